@@ -1,0 +1,1 @@
+"""The radt-lab command line and visual lab."""

@@ -1,0 +1,1 @@
+"""RADT: the Reach-Avoid Decision Transformer."""

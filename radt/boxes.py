@@ -1,0 +1,129 @@
+"""Avoid boxes: the paper's vector b = [l_1..l_d, u_1..u_d] in the policy's state space.
+
+Every avoid region in radt-lab, whatever its native shape (a Fetch cube, a maze circle, a Boolean
+state), reaches the policy as such a vector. Containment is inclusive on both faces and vectorised:
+states of any leading shape against any number of boxes.
+
+Dimensions a box does not constrain take the environment's declared (finite) state bounds, never
++-inf: the network embeds these numbers.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class BoxError(ValueError):
+    """A box vector that is not a valid avoid box."""
+
+
+def split(boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(..., 2d) boxes -> (lower (..., d), upper (..., d))."""
+    boxes = np.asarray(boxes)
+    d = boxes.shape[-1] // 2
+    return boxes[..., :d], boxes[..., d:]
+
+
+def validate(boxes, state_dim: int, name: str = "avoid_boxes") -> np.ndarray:
+    """Check boxes of shape (2d,) or (n, 2d); return them as float32 (n, 2d).
+
+    Raises BoxError naming the box index and the offending value.
+    """
+    arr = np.asarray(boxes, dtype=np.float64)
+    if arr.ndim == 1:
+        arr = arr[None]
+    if arr.ndim != 2:
+        raise BoxError(f"{name}: expected shape (n, {2 * state_dim}) or ({2 * state_dim},), got {arr.shape}")
+    if arr.shape[1] != 2 * state_dim:
+        raise BoxError(
+            f"{name}: each box must have 2*d = {2 * state_dim} numbers [lower..., upper...], "
+            f"got {arr.shape[1]}"
+        )
+    for i, box in enumerate(arr):
+        if not np.all(np.isfinite(box)):
+            bad = box[~np.isfinite(box)][0]
+            raise BoxError(f"{name}[{i}]: every bound must be finite, got {bad}")
+        lo, hi = box[:state_dim], box[state_dim:]
+        if np.any(lo > hi):
+            j = int(np.argmax(lo > hi))
+            raise BoxError(f"{name}[{i}]: lower bound {lo[j]} > upper bound {hi[j]} in dimension {j}")
+    return arr.astype(np.float32)
+
+
+def contains(boxes: np.ndarray, states: np.ndarray, box_mask: np.ndarray | None = None) -> np.ndarray:
+    """Which states lie inside which boxes, faces included.
+
+    boxes:  (..., n, 2d)   states: (..., d)  (leading shapes broadcast against each other)
+    box_mask: optional (..., n) bool; masked-out (padding) boxes contain nothing.
+    returns (..., n) bool.
+    """
+    boxes = np.asarray(boxes)
+    states = np.asarray(states)
+    lo, hi = split(boxes)
+    s = states[..., None, :]
+    inside = np.all((s >= lo) & (s <= hi), axis=-1)
+    if box_mask is not None:
+        inside &= np.asarray(box_mask, dtype=bool)
+    return inside
+
+
+def inside_any(boxes: np.ndarray, states: np.ndarray, box_mask: np.ndarray | None = None) -> np.ndarray:
+    """(..., d) states -> (...,) bool: inside at least one (unmasked) box."""
+    return contains(boxes, states, box_mask).any(axis=-1)
+
+
+def from_centroid(
+    centroid,
+    width,
+    state_low: np.ndarray,
+    state_high: np.ndarray,
+    box_dims=None,
+) -> np.ndarray:
+    """A box of `width` (scalar or per constrained dim) centred on `centroid`.
+
+    centroid: (..., k) with k = len(box_dims), or (..., d) (then only box_dims are read).
+    Dimensions outside `box_dims` take the state bounds. Returns (..., 2d) float32.
+    """
+    state_low = np.asarray(state_low, dtype=np.float32)
+    state_high = np.asarray(state_high, dtype=np.float32)
+    d = state_low.shape[0]
+    dims = np.arange(d) if box_dims is None else np.asarray(box_dims)
+    c = np.asarray(centroid, dtype=np.float32)
+    if c.shape[-1] == d and len(dims) != d:
+        c = c[..., dims]
+    if c.shape[-1] != len(dims):
+        raise BoxError(f"centroid: expected {len(dims)} or {d} coordinates, got {c.shape[-1]}")
+    w = np.asarray(width, dtype=np.float32)
+    if np.any(~np.isfinite(w)) or np.any(w < 0):
+        raise BoxError(f"width: must be finite and >= 0, got {width}")
+    if w.ndim and w.shape == c.shape[:-1]:
+        w = w[..., None]  # one width per box, the same in every constrained dimension
+    try:
+        np.broadcast_shapes(w.shape, c.shape)
+    except ValueError:
+        raise BoxError(
+            f"width: expected a scalar, one per box or {len(dims)} per dimension, got shape {w.shape}"
+        ) from None
+    half = w / 2
+    lead = c.shape[:-1]
+    lo = np.broadcast_to(state_low, lead + (d,)).copy()
+    hi = np.broadcast_to(state_high, lead + (d,)).copy()
+    lo[..., dims] = c - half
+    hi[..., dims] = c + half
+    return np.concatenate([lo, hi], axis=-1).astype(np.float32)
+
+
+def centroid(boxes: np.ndarray) -> np.ndarray:
+    lo, hi = split(boxes)
+    return (lo + hi) / 2
+
+
+def widths(boxes: np.ndarray) -> np.ndarray:
+    lo, hi = split(boxes)
+    return hi - lo
+
+
+def from_state(state, margin: float = 0.001) -> np.ndarray:
+    """A discrete state as a box: [s - margin, s + margin] (paper appendix C.2, epsilon = 0.001)."""
+    s = np.asarray(state, dtype=np.float32)
+    return np.concatenate([s - margin, s + margin], axis=-1)

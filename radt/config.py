@@ -1,0 +1,201 @@
+"""Structured configs: one dataclass per section, paper defaults, YAML on top, `key=value` overrides.
+
+    cfg = load("configs/fetch.yaml", ["train.steps=2000", "model.adelta=1"])
+
+An unknown key is an error (OmegaConf struct mode), never a silent no-op. `to_dict(cfg)` gives the
+resolved config as plain data, which is what a run directory and a checkpoint store.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from omegaconf import OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+ENV_NAMES = ("fetch", "maze", "cardio")
+
+
+class ConfigError(ValueError):
+    """A config file or override that does not fit the schema."""
+
+
+@dataclass
+class EnvConfig:
+    name: str = "fetch"  # fetch | maze | cardio
+    box_width: float = 0.16  # fetch: width of the avoid cube at evaluation (paper 4.1)
+    n_avoid: int = 1  # maze: number of circular avoid regions
+    goal: str = "fhf_bmp2"  # cardio: goal by name (fhf | fhf_bmp2) or a 15-character bit string
+
+
+@dataclass
+class DataConfig:
+    path: str = "data/fetch"  # dataset folder (radt-lab collect --out)
+    steps: int = 2_000_000  # transitions to collect (paper: fetch 2M, maze 1M, cardio 60k)
+    seed: int = 0
+    workers: int = 2
+
+
+@dataclass
+class RelabelConfig:
+    sampler: str = "uniform"  # uniform | limited | contour
+    w_max: float = 0.16  # maximum avoid box width (paper Alg. 1)
+    n_avoid_min: int = 1  # boxes per prompt are drawn from [n_avoid_min, n_avoid_max]
+    n_avoid_max: int = 1
+    mode: str = "paired"  # paired (the paper: relabel once, each trajectory with z=1 and z=0) | per_batch
+    max_retries: int = 64  # pass two: re-samples before a box is built to give the wanted z directly
+    random_prefix: bool = False  # MGPO: goal = last state of a random prefix, trajectory cut there
+    min_prefix: int = 1
+    top_k_states: int = 20  # cardio limited-region sampler: the most frequent states
+    state_margin: float = 0.001  # cardio: a state becomes a box of this margin (paper C.2)
+    seed: int = 0
+
+
+@dataclass
+class ModelConfig:
+    n_layer: int = 4
+    n_head: int = 4
+    embed_dim: int = 256  # paper: 64 * n_head
+    dropout: float = 0.1
+    adelta: float = 2.0  # attention boost added to the logits of every prompt key (Silva et al. 2024)
+    max_timestep: int = 1024  # size of the timestep embedding table
+
+
+@dataclass
+class TrainConfig:
+    steps: int = 50_000
+    batch_size: int = 128
+    lr: float = 1e-4
+    weight_decay: float = 1e-4
+    scheduler: str = "cosine_warm_restarts"  # cosine_warm_restarts | lambdalr (linear warmup, then constant)
+    warmup_steps: int = 500
+    T_0: int = 1000
+    T_mult: int = 1
+    min_lr: float = 0.0  # floor of the cosine schedule
+    grad_clip: float = 0.25  # MGPO / DT
+    alpha: float = 1.0  # weight of the avoid-awareness BCE loss
+    ckpt_every: int = 500
+    eval_episodes: int = 60  # per checkpoint
+    log_every: int = 50
+    device: str = "auto"  # auto | cpu | cuda
+    compile: bool = False  # torch.compile the model (CUDA only helps)
+    seed: int = 0
+
+
+@dataclass
+class EvalConfig:
+    episodes: int = 60
+    seeds: list[int] = field(default_factory=lambda: [0])
+    suite: str = "default"  # default (the env's paper suite) | in_dist
+    deterministic: bool = True
+
+
+@dataclass
+class RecordConfig:
+    sinks: list[str] = field(default_factory=list)  # rrd, mcap
+    every_nth_rollout: int = 10  # record every Nth evaluation episode
+    attention: bool = True
+    relabel_samples: int = 16  # hull/box samples recorded at the start of training
+
+
+@dataclass
+class RunConfig:
+    root: str = "recordings"  # where run directories are made
+    name: str = ""  # empty: a readable unique name is made
+    preset: str = ""  # set by the config file (e.g. fetch-small)
+
+
+@dataclass
+class Config:
+    env: EnvConfig = field(default_factory=EnvConfig)
+    data: DataConfig = field(default_factory=DataConfig)
+    relabel: RelabelConfig = field(default_factory=RelabelConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+    record: RecordConfig = field(default_factory=RecordConfig)
+    run: RunConfig = field(default_factory=RunConfig)
+
+
+def _check(cfg: Config) -> Config:
+    if cfg.env.name not in ENV_NAMES:
+        raise ConfigError(f"env.name: unknown environment {cfg.env.name!r}; expected one of {ENV_NAMES}")
+    if cfg.relabel.sampler not in ("uniform", "limited", "contour"):
+        raise ConfigError(f"relabel.sampler: {cfg.relabel.sampler!r}; expected uniform, limited or contour")
+    if cfg.relabel.mode not in ("paired", "per_batch"):
+        raise ConfigError(f"relabel.mode: {cfg.relabel.mode!r}; expected paired or per_batch")
+    if not (1 <= cfg.relabel.n_avoid_min <= cfg.relabel.n_avoid_max):
+        raise ConfigError(
+            f"relabel.n_avoid_min/max: need 1 <= min <= max, got {cfg.relabel.n_avoid_min}, {cfg.relabel.n_avoid_max}"
+        )
+    if cfg.relabel.w_max < 0:
+        raise ConfigError(f"relabel.w_max: must be >= 0, got {cfg.relabel.w_max}")
+    if cfg.train.scheduler not in ("cosine_warm_restarts", "lambdalr"):
+        raise ConfigError(f"train.scheduler: {cfg.train.scheduler!r}; expected cosine_warm_restarts or lambdalr")
+    if cfg.model.embed_dim % cfg.model.n_head:
+        raise ConfigError(
+            f"model.embed_dim={cfg.model.embed_dim} must be divisible by model.n_head={cfg.model.n_head}"
+        )
+    for s in cfg.record.sinks:
+        if s not in ("rrd", "mcap"):
+            raise ConfigError(f"record.sinks: unknown sink {s!r}; expected rrd and/or mcap")
+    return cfg
+
+
+def _split_dotlist(overrides: list[str]) -> list[str]:
+    out = []
+    for o in overrides:
+        if "=" not in o:
+            raise ConfigError(f"override {o!r}: expected key=value, e.g. train.steps=2000")
+        key, value = o.split("=", 1)
+        # `record=rrd,mcap` is the documented shorthand for record.sinks=[rrd,mcap]
+        if key == "record":
+            o = f"record.sinks=[{value}]" if value else "record.sinks=[]"
+        out.append(o)
+    return out
+
+
+def load(path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()) -> Config:
+    """Dataclass defaults <- YAML file <- `key=value` overrides; returns a checked Config."""
+    base = OmegaConf.structured(Config)
+    try:
+        if path is not None:
+            p = Path(path)
+            if not p.exists():
+                raise ConfigError(f"config file {str(p)!r} does not exist")
+            base = OmegaConf.merge(base, OmegaConf.load(p))
+        if overrides:
+            base = OmegaConf.merge(base, OmegaConf.from_dotlist(_split_dotlist(list(overrides))))
+        cfg = OmegaConf.to_object(base)
+    except OmegaConfBaseException as e:
+        raise ConfigError(str(e).splitlines()[0] + " (check the key name and the value's type)") from None
+    return _check(cfg)
+
+
+def from_dict(d: dict[str, Any]) -> Config:
+    """Rebuild a Config from `to_dict` output (a checkpoint or a run's config.yaml)."""
+    base = OmegaConf.merge(OmegaConf.structured(Config), OmegaConf.create(d))
+    return _check(OmegaConf.to_object(base))
+
+
+def to_dict(cfg: Config) -> dict[str, Any]:
+    return dataclasses.asdict(cfg)
+
+
+def to_yaml(cfg: Config) -> str:
+    return OmegaConf.to_yaml(OmegaConf.structured(cfg))
+
+
+def flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """{'a': {'b': 1}} -> {'a.b': 1}: for comparing configs key by key."""
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out

@@ -1,0 +1,117 @@
+"""The three reach-avoid environments, registered with gymnasium on import.
+
+    import radt.envs
+    env = gymnasium.make("radt/FetchReachObstacle-v0")       # or radt.envs.make("fetch")
+
+Every environment reports, in `info`: `cost` (1 if the next state is inside any avoid region),
+`is_success`, `avoid_boxes` ((n, 2 d_s) in the policy's state space) and `goal_state` ((d_s,)).
+`reset(options=...)` poses any task: `goal`, `avoid_boxes`, the env's native regions, `start_state`.
+
+`spec(name)` gives what the rest of radt needs to know about an environment without building it:
+state size and bounds, which dimensions a box constrains, the action space.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+
+ENV_IDS = {
+    "fetch": "radt/FetchReachObstacle-v0",
+    "maze": "radt/MazeObstacle-v0",
+    "cardio": "radt/CardiogenesisCellReprogramming-v0",
+}
+
+
+@dataclass(frozen=True)
+class ReachAvoidSpec:
+    name: str  # fetch | maze | cardio
+    env_id: str
+    state_dim: int
+    action_dim: int  # continuous: the action vector's size; discrete: the number of actions
+    discrete: bool
+    state_low: np.ndarray  # (d_s,) finite: a box's free dimensions take these values
+    state_high: np.ndarray
+    box_dims: tuple[int, ...]  # the state dimensions an avoid box constrains
+    max_episode_steps: int
+
+    def free_box(self) -> np.ndarray:
+        """The box that constrains nothing: [state_low, state_high]."""
+        return np.concatenate([self.state_low, self.state_high]).astype(np.float32)
+
+
+def _f32(*xs):
+    return np.asarray(xs, dtype=np.float32)
+
+
+# Bounds measured from random-policy data (see tests/envs): they only have to cover the states a
+# policy sees, since a box's free dimensions are set to them.
+SPECS = {
+    "fetch": ReachAvoidSpec(
+        name="fetch",
+        env_id=ENV_IDS["fetch"],
+        state_dim=10,
+        action_dim=4,
+        discrete=False,
+        # grip_pos(3), gripper_state(2), grip_velp(3), gripper_vel(2)
+        state_low=_f32(1.0, 0.3, 0.3, -0.05, -0.05, -0.1, -0.1, -0.1, -0.1, -0.1),
+        state_high=_f32(1.7, 1.2, 0.95, 0.05, 0.05, 0.1, 0.1, 0.1, 0.1, 0.1),
+        box_dims=(0, 1, 2),
+        max_episode_steps=50,
+    ),
+    "maze": ReachAvoidSpec(
+        name="maze",
+        env_id=ENV_IDS["maze"],
+        state_dim=4,
+        action_dim=2,
+        discrete=False,
+        # (x, y) inside the U-maze's outer walls; PointMaze clips velocities to +-5
+        state_low=_f32(-1.5, -1.5, -5.0, -5.0),
+        state_high=_f32(1.5, 1.5, 5.0, 5.0),
+        box_dims=(0, 1),
+        max_episode_steps=300,
+    ),
+    "cardio": ReachAvoidSpec(
+        name="cardio",
+        env_id=ENV_IDS["cardio"],
+        state_dim=15,
+        action_dim=15,
+        discrete=True,
+        state_low=np.zeros(15, np.float32),
+        state_high=np.ones(15, np.float32),
+        box_dims=tuple(range(15)),
+        max_episode_steps=30,
+    ),
+}
+
+
+def spec(name: str) -> ReachAvoidSpec:
+    """Spec by short name (fetch | maze | cardio) or by env id."""
+    for s in SPECS.values():
+        if name in (s.name, s.env_id):
+            return s
+    raise ValueError(
+        f"unknown environment {name!r}; expected one of {sorted(SPECS)} or {sorted(ENV_IDS.values())}"
+    )
+
+
+def make(name: str, **kwargs) -> gym.Env:
+    """gymnasium.make by short name or id; kwargs go to the environment's constructor."""
+    return gym.make(spec(name).env_id, **kwargs)
+
+
+def _register():
+    entry = {
+        "fetch": "radt.envs.fetch_obstacle:FetchReachObstacleEnv",
+        "maze": "radt.envs.maze_obstacle:MazeObstacleEnv",
+        "cardio": "radt.envs.cardiogenesis:CardiogenesisEnv",
+    }
+    for name, point in entry.items():
+        s = SPECS[name]
+        if s.env_id not in gym.registry:
+            gym.register(id=s.env_id, entry_point=point, max_episode_steps=s.max_episode_steps)
+
+
+_register()

@@ -1,0 +1,209 @@
+"""Random-policy data collection: uniform random actions, whole episodes per worker, written as shards.
+
+    collect("fetch", steps=2_000_000, out="data/fetch", seed=0, workers=2)
+
+Why whole episodes per worker: stepping one vector env across processes pays inter-process traffic on
+every step (gymnasium's AsyncVectorEnv with 2 workers ran at 0.96x one process on FetchReach here); a
+worker that runs a shard of episodes alone and sends back arrays pays it once per shard.
+
+Determinism: episode i is seeded from SeedSequence(seed, spawn_key=(i,)), so the bytes depend on the
+seed only, not on the number of workers or on the order shards finish.
+
+Resumable: finished shards live in `<out>.partial/`; a rerun with the same arguments skips them. The
+final folder appears only when every shard is done (Dataset.save renames it into place).
+
+Cardiogenesis follows the paper instead: one random walk of `steps` steps (no resets), split into
+30-step trajectories (appendix C.2). A walk is sequential, so it runs in one process (60k steps take
+seconds).
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import shutil
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from radt.data.dataset import Dataset, DatasetError
+from radt.envs import spec as env_spec
+from radt.io import atomic_write, package_versions, write_json
+
+DEFAULT_STEPS = {"fetch": 2_000_000, "maze": 1_000_000, "cardio": 60_000}
+SHARD_EPISODES = 200
+
+
+def episode_seed(seed: int, episode: int) -> int:
+    return int(np.random.SeedSequence(seed, spawn_key=(episode,)).generate_state(1)[0])
+
+
+def dataset_id(env: str, steps: int) -> str:
+    """Minari-style id: radt/fetch/random-2m-v0."""
+    if steps % 1_000_000 == 0:
+        size = f"{steps // 1_000_000}m"
+    elif steps % 1000 == 0:
+        size = f"{steps // 1000}k"
+    else:
+        size = str(steps)
+    return f"radt/{env}/random-{size}-v0"
+
+
+def _make_env(name: str):
+    import radt.envs  # noqa: F401  (registers the ids in a spawned worker)
+
+    return radt.envs.make(name, terminate_on_success=False, disable_env_checker=True)
+
+
+def _run_shard(args) -> tuple[int, dict[str, np.ndarray]]:
+    """Roll out episodes [first, first + count) with uniform random actions."""
+    name, seed, first, count = args
+    sp = env_spec(name)
+    env = _make_env(name)
+    T = sp.max_episode_steps
+    states = np.zeros((count, T + 1, sp.state_dim), np.float32)
+    actions = np.zeros((count, T, sp.action_dim), np.float32)
+    lengths = np.zeros(count, np.int64)
+    term = np.zeros((count, T), bool)
+    trunc = np.zeros((count, T), bool)
+    low, high = env.action_space.low, env.action_space.high
+    for j in range(count):
+        s = episode_seed(seed, first + j)
+        rng = np.random.default_rng(s)
+        obs, _ = env.reset(seed=s)
+        states[j, 0] = obs
+        for t in range(T):
+            a = rng.uniform(low, high).astype(np.float32)
+            obs, _, terminated, truncated, _ = env.step(a)
+            actions[j, t] = a
+            states[j, t + 1] = obs
+            if terminated or truncated:
+                term[j, t], trunc[j, t] = terminated, truncated
+                break
+        lengths[j] = t + 1
+    env.close()
+    return first, dict(states=states, actions=actions, lengths=lengths, terminations=term, truncations=trunc)
+
+
+def _cardio_walk(steps: int, seed: int, progress: Callable[[int], None]) -> dict[str, np.ndarray]:
+    sp = env_spec("cardio")
+    env = _make_env("cardio").unwrapped  # no TimeLimit: one walk, never reset
+    T = sp.max_episode_steps
+    n_ep = steps // T
+    if n_ep == 0:
+        raise DatasetError(f"--steps {steps}: cardio needs at least {T} steps (one {T}-step trajectory)")
+    rng = np.random.default_rng(episode_seed(seed, 0))
+    obs, _ = env.reset(seed=episode_seed(seed, 0))
+    walk = np.zeros((n_ep * T + 1, sp.state_dim), np.float32)
+    acts = rng.integers(0, sp.action_dim, size=n_ep * T)
+    walk[0] = obs
+    for t in range(n_ep * T):
+        obs, *_ = env.step(int(acts[t]))
+        walk[t + 1] = obs
+        if (t + 1) % 1000 == 0:
+            progress(1000)
+    progress(n_ep * T % 1000)
+    # Trajectory j is walk[jT : jT + T + 1]: consecutive trajectories share their boundary state.
+    idx = np.arange(n_ep)[:, None] * T + np.arange(T + 1)[None, :]
+    return dict(
+        states=walk[idx],
+        actions=acts.reshape(n_ep, T).astype(np.int64),
+        lengths=np.full(n_ep, T, np.int64),
+        terminations=np.zeros((n_ep, T), bool),
+        truncations=np.eye(T, dtype=bool)[np.full(n_ep, T - 1)],  # each piece ends by the 30-step cut
+    )
+
+
+def collect(env: str, steps: int | None = None, out: str | Path | None = None, seed: int = 0,
+            workers: int = 2, progress: bool = True, overwrite: bool = False) -> Dataset:
+    sp = env_spec(env)
+    env = sp.name
+    steps = DEFAULT_STEPS[env] if steps is None else int(steps)
+    if steps <= 0:
+        raise DatasetError(f"--steps must be positive, got {steps}")
+    if workers < 1:
+        raise DatasetError(f"--workers must be >= 1, got {workers}")
+    out = Path(out or f"data/{env}")
+    if out.exists() and not overwrite:
+        raise DatasetError(f"{out}: already exists; choose another --out or remove it")
+    bar = _progress_bar(steps, f"collect {env}", progress)
+    t0 = time.time()
+    if sp.discrete:
+        arrays = _cardio_walk(steps, seed, bar.update)
+    else:
+        arrays = _collect_shards(env, steps, out, seed, workers, bar)
+    bar.close()
+    meta = {
+        "env": env,
+        "env_id": sp.env_id,
+        "env_kwargs": {"terminate_on_success": False},
+        "dataset_id": dataset_id(env, steps),
+        "policy": "uniform-random",
+        "seed": seed,
+        "requested_steps": steps,
+        "state_low": sp.state_low.tolist(),
+        "state_high": sp.state_high.tolist(),
+        "box_dims": list(sp.box_dims),
+        "versions": package_versions(),
+        "collect_seconds": round(time.time() - t0, 2),
+        "path": str(out),
+    }
+    ds = Dataset(meta=meta, **arrays)
+    ds.save(out, overwrite=overwrite)
+    shutil.rmtree(_partial_dir(out), ignore_errors=True)
+    return Dataset.load(out)
+
+
+def _partial_dir(out: Path) -> Path:
+    return out.with_name(out.name + ".partial")
+
+
+def _collect_shards(env: str, steps: int, out: Path, seed: int, workers: int, bar) -> dict[str, np.ndarray]:
+    sp = env_spec(env)
+    T = sp.max_episode_steps
+    n_ep = -(-steps // T)  # whole episodes: at least `steps` transitions
+    partial = _partial_dir(out)
+    plan = {"env": env, "steps": steps, "seed": seed, "shard_episodes": SHARD_EPISODES}
+    partial.mkdir(parents=True, exist_ok=True)
+    plan_file = partial / "plan.json"
+    if plan_file.exists():
+        old = json.loads(plan_file.read_text())
+        if old != plan:
+            raise DatasetError(
+                f"{partial}: holds shards of another collection {old}; remove it or repeat those arguments"
+            )
+    else:
+        write_json(plan_file, plan)
+    jobs, shards = [], {}
+    for first in range(0, n_ep, SHARD_EPISODES):
+        f = partial / f"shard-{first:08d}.npz"
+        if f.exists():
+            shards[first] = f
+            bar.update(min(SHARD_EPISODES, n_ep - first) * T)
+        else:
+            jobs.append((env, seed, first, min(SHARD_EPISODES, n_ep - first)))
+
+    def save(first, arrays):
+        f = partial / f"shard-{first:08d}.npz"
+        atomic_write(f, lambda fh: np.savez(fh, **arrays))
+        shards[first] = f
+        bar.update(int(arrays["lengths"].sum()))
+
+    if workers == 1 or len(jobs) <= 1:
+        for job in jobs:
+            save(*_run_shard(job))
+    else:
+        with mp.get_context("spawn").Pool(min(workers, len(jobs))) as pool:
+            for first, arrays in pool.imap_unordered(_run_shard, jobs):
+                save(first, arrays)
+    parts = [np.load(shards[k]) for k in sorted(shards)]
+    return {name: np.concatenate([p[name] for p in parts]) for name in parts[0].files}
+
+
+def _progress_bar(total: int, desc: str, enabled: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="step", unit_scale=True, disable=not enabled,
+                dynamic_ncols=True, smoothing=0.1)

@@ -171,7 +171,9 @@ def load(path: str | Path | None = None, overrides: list[str] | tuple[str, ...] 
             base = OmegaConf.merge(base, OmegaConf.from_dotlist(_split_dotlist(list(overrides))))
         cfg = OmegaConf.to_object(base)
     except OmegaConfBaseException as e:
-        raise ConfigError(str(e).splitlines()[0] + " (check the key name and the value's type)") from None
+        key = getattr(e, "full_key", None)
+        where = f"{key}: " if key else ""
+        raise ConfigError(f"{where}{str(e).splitlines()[0]} (check the key name and the value's type)") from None
     return _check(cfg)
 
 

@@ -1,0 +1,214 @@
+"""`radt-lab`: one command, a subcommand per stage of the pipeline.
+
+    radt-lab collect fetch --steps 2000000 --out data/fetch
+    radt-lab dataset info data/fetch
+    radt-lab dataset relabel-stats data/fetch --sampler contour
+    radt-lab train configs/fetch-small.yaml train.steps=4000
+    radt-lab eval recordings/<run> --suite default
+    radt-lab serve --env fetch
+    radt-lab replay recordings/session.rrd
+    radt-lab runs
+
+Each subcommand is a thin wrapper over a function in radt/ or lab/ that the tests call directly.
+Expected failures (bad arguments, missing files) print one `error:` line and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+ENVS = ("fetch", "maze", "cardio")
+
+
+def _collect(a):
+    from radt.data.collect import collect
+    from radt.data.dataset import format_info
+
+    ds = collect(a.env, steps=a.steps, out=a.out, seed=a.seed, workers=a.workers, overwrite=a.overwrite)
+    print(format_info(ds.info()))
+
+
+def _dataset_info(a):
+    from radt.data.dataset import Dataset, format_info
+
+    info = Dataset.load(a.path).info()
+    print(json.dumps(info, indent=2) if a.json else format_info(info))
+
+
+def _relabel_cfg(a, ds):
+    from radt.config import load
+
+    cfg = load(a.config, list(a.overrides or []))
+    cfg.relabel.sampler = a.sampler or cfg.relabel.sampler
+    return cfg
+
+
+def _dataset_relabel_stats(a):
+    from radt.data.dataset import Dataset
+    from radt.data.relabel import format_relabel_stats, relabel_stats
+
+    ds = Dataset.load(a.path)
+    cfg = _relabel_cfg(a, ds)
+    print(format_relabel_stats(relabel_stats(ds, ds.spec, cfg.relabel)))
+
+
+def _dataset_relabel_samples(a):
+    from radt.data.dataset import Dataset
+    from radt.record.hulls import record_relabel_samples
+
+    ds = Dataset.load(a.path)
+    cfg = _relabel_cfg(a, ds)
+    out = record_relabel_samples(ds, ds.spec, cfg.relabel, a.out, n=a.n)
+    print(f"wrote {out}")
+
+
+def _dataset_export_minari(a):
+    from radt.data.dataset import Dataset, export_minari
+
+    print(export_minari(Dataset.load(a.path), a.dataset_id))
+
+
+def _train(a):
+    from radt.config import load
+    from radt.train import train
+
+    if a.resume:
+        extra = dict(o.split("=", 1) for o in (a.overrides or []) if "=" in o)
+        if a.config and "=" in a.config:  # `train --resume RUN train.steps=N`: no config file given
+            k, v = a.config.split("=", 1)
+            extra[k] = v
+        extra = {k: _parse_value(v) for k, v in extra.items()}
+        run = train(resume=a.resume, overrides_on_resume=extra)
+    else:
+        if not a.config:
+            raise SystemExit("error: radt-lab train needs a CONFIG file (e.g. configs/fetch-small.yaml) or --resume RUN")
+        cfg = load(a.config, list(a.overrides or []))
+        if not cfg.run.preset:
+            cfg.run.preset = Path(a.config).stem
+        run = train(cfg)
+    print(f"run directory: {run}")
+
+
+def _parse_value(v: str):
+    try:
+        return json.loads(v)
+    except json.JSONDecodeError:
+        return v
+
+
+def _eval(a):
+    from radt.evaluate import run
+
+    run(a.target, suite=a.suite, episodes=a.episodes, seeds=a.seeds, record=a.record, out=a.out)
+
+
+def _serve(a):
+    from lab.app import serve
+
+    serve(env=a.env, checkpoint=a.checkpoint, host=a.host, port=a.port, recordings_root=a.recordings)
+
+
+def _replay(a):
+    from lab.replay import replay
+
+    replay(a.file, host=a.host, port=a.port)
+
+
+def _runs(a):
+    from lab import runs_cli
+
+    runs_cli.main(a)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="radt-lab", description="RADT: the Reach-Avoid Decision Transformer, and its lab.")
+    sub = p.add_subparsers(dest="cmd", required=True)
+
+    c = sub.add_parser("collect", help="collect a random-policy dataset")
+    c.add_argument("env", choices=ENVS)
+    c.add_argument("--steps", type=int, default=None, help="transitions (default: the paper's: fetch 2M, maze 1M, cardio 60k)")
+    c.add_argument("--out", default=None, help="dataset folder (default data/ENV)")
+    c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--workers", type=int, default=2)
+    c.add_argument("--overwrite", action="store_true")
+    c.set_defaults(fn=_collect)
+
+    d = sub.add_parser("dataset", help="inspect and convert datasets")
+    dsub = d.add_subparsers(dest="dcmd", required=True)
+    i = dsub.add_parser("info", help="episodes, steps, lengths, state ranges, coverage")
+    i.add_argument("path")
+    i.add_argument("--json", action="store_true")
+    i.set_defaults(fn=_dataset_info)
+    for name, fn, helptext in (("relabel-stats", _dataset_relabel_stats, "z balance, box widths and counts, fallback rate"),
+                               ("relabel-samples", _dataset_relabel_samples, "record trajectories with hulls and boxes")):
+        r = dsub.add_parser(name, help=helptext)
+        r.add_argument("path")
+        r.add_argument("--sampler", choices=("uniform", "limited", "contour"), default=None)
+        r.add_argument("--config", default=None, help="a config YAML whose relabel section to use")
+        r.add_argument("overrides", nargs="*", help="key=value overrides, e.g. relabel.w_max=0.2")
+        if name == "relabel-samples":
+            r.add_argument("--out", default="recordings/hulls.rrd")
+            r.add_argument("-n", type=int, default=16, help="trajectories to record")
+        r.set_defaults(fn=fn)
+    m = dsub.add_parser("export-minari", help="write the dataset as a Minari dataset (needs minari)")
+    m.add_argument("path")
+    m.add_argument("--dataset-id", default=None)
+    m.set_defaults(fn=_dataset_export_minari)
+
+    t = sub.add_parser("train", help="train RADT: radt-lab train CONFIG [key=value ...]")
+    t.add_argument("config", nargs="?", default=None)
+    t.add_argument("overrides", nargs="*")
+    t.add_argument("--resume", default=None, metavar="RUN", help="continue a run directory exactly")
+    t.set_defaults(fn=_train)
+
+    e = sub.add_parser("eval", help="evaluate a run or checkpoint on a suite")
+    e.add_argument("target", help="a run directory or a checkpoint .pt")
+    e.add_argument("--suite", default="default", choices=("default", "in_dist"))
+    e.add_argument("--episodes", type=int, default=60)
+    e.add_argument("--seeds", type=int, nargs="+", default=[0])
+    e.add_argument("--record", action="store_true", help="write .rrd/.mcap recordings of the evaluation")
+    e.add_argument("--out", default=None, help="where to write results (default: the run's eval/ folder)")
+    e.set_defaults(fn=_eval)
+
+    s = sub.add_parser("serve", help="the interactive lab (viser web app)")
+    s.add_argument("--env", choices=ENVS, default="fetch")
+    s.add_argument("--checkpoint", default=None)
+    s.add_argument("--host", default="127.0.0.1")
+    s.add_argument("--port", type=int, default=8080)
+    s.add_argument("--recordings", default="recordings")
+    s.set_defaults(fn=_serve)
+
+    r = sub.add_parser("replay", help="play a .rrd or .mcap recording back in the lab's scene")
+    r.add_argument("file")
+    r.add_argument("--host", default="127.0.0.1")
+    r.add_argument("--port", type=int, default=8081)
+    r.set_defaults(fn=_replay)
+
+    u = sub.add_parser("runs", help="list, compare and plot runs")
+    u.add_argument("args", nargs="*", help="[ROOT] | compare RUN RUN ... | plot RUN ... --out FILE.png")
+    u.add_argument("--env", default=None)
+    u.add_argument("--sort", default="created")
+    u.add_argument("--json", action="store_true")
+    u.add_argument("--out", default=None)
+    u.set_defaults(fn=_runs)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        args.fn(args)
+    except (ValueError, FileNotFoundError, FileExistsError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

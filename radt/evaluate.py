@@ -1,0 +1,386 @@
+"""Evaluation: batched rollouts of a policy, MNC and SR, and the paper's zero-shot suites.
+
+    MNC(tau) = (1/|tau|) sum_t cost(s_t, a_t, s_t+1)    (paper 4.1; mean per-step cost of an episode)
+    MNC      = mean of MNC(tau) over episodes
+    SR       = fraction of episodes that reach the goal
+
+All episodes of a setting run at once: one list of envs stepped in lockstep, one batched policy call
+per step (the policy keeps a key/value cache, so a step processes only the new tokens). z = 1 at
+evaluation. Seeds are fixed: episode i of evaluation seed s resets with seed `s * 100_003 + i`.
+
+Suites (paper section 4):
+- fetch: avoid box widths 0.16 (trained) and 0.18, 0.20, 0.22, 0.24 (zero-shot);
+- maze: 1 avoid region (trained) and 3, 4, 5, ..., 20 (zero-shot);
+- cardio: the visitation protocol of 4.3, see `cardio_protocol`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Protocol
+
+import numpy as np
+
+from radt.boxes import from_state
+from radt.envs import make as make_env, spec as env_spec
+
+FETCH_WIDTHS = (0.16, 0.18, 0.20, 0.22, 0.24)
+MAZE_COUNTS = (1,) + tuple(range(3, 21))
+CARDIO_STARTS = ("000000000000000", "010111111010011", "000010010100000")
+CARDIO_GOALS = ("fhf", "fhf_bmp2")
+SEED_STRIDE = 100_003
+
+
+class PolicyLike(Protocol):
+    def reset(self, goal: np.ndarray, boxes: np.ndarray, box_mask: np.ndarray | None = None, z: int = 1): ...
+    def act(self, states: np.ndarray, return_attention: bool = False): ...
+
+
+@dataclass
+class Rollouts:
+    """B finished episodes, padded to the longest: row i is real for t < lengths[i]."""
+    env: str
+    states: np.ndarray  # (B, T+1, d_s)
+    actions: np.ndarray  # (B, T, d_a) or (B, T)
+    costs: np.ndarray  # (B, T)
+    inside: list[np.ndarray]  # per episode (T_i, n_i) bool: inside each native region after the step
+    lengths: np.ndarray  # (B,)
+    success: np.ndarray  # (B,) bool
+    goal: np.ndarray  # (B, d_s)
+    boxes: np.ndarray  # (B, N, 2 d_s)
+    box_mask: np.ndarray  # (B, N)
+    seeds: list[int]
+    tasks: list[dict[str, Any]] = field(default_factory=list)  # env.unwrapped.task() at reset
+    attention: list[dict[str, Any]] | None = None  # per step: {"step", "attention" (L,B,H,K), "tokens"}
+
+    @property
+    def mnc_per_episode(self) -> np.ndarray:
+        return self.costs.sum(1) / np.maximum(self.lengths, 1)
+
+    def metrics(self) -> dict[str, float]:
+        return {
+            "mnc": float(self.mnc_per_episode.mean()),
+            "success_rate": float(self.success.mean()),
+            "mean_length": float(self.lengths.mean()),
+            "episodes": int(len(self.lengths)),
+        }
+
+
+class EnvPool:
+    """Reusable envs per (name, kwargs): building 60 MuJoCo envs costs seconds, so build them once."""
+
+    _pools: dict[tuple, list] = {}
+
+    @classmethod
+    def get(cls, name: str, n: int, **kwargs) -> list:
+        key = (name, tuple(sorted(kwargs.items())))
+        pool = cls._pools.setdefault(key, [])
+        while len(pool) < n:
+            pool.append(make_env(name, disable_env_checker=True, **kwargs))
+        return pool[:n]
+
+
+def pad_boxes(box_list: list[np.ndarray], box_dim: int, min_n: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """Stack per-episode (n_i, 2d) boxes into (B, N, 2d) with a mask; N >= min_n so an episode with no
+    box still has one (masked) slot, which the model never attends to."""
+    n = max([len(b) for b in box_list] + [min_n])
+    boxes = np.zeros((len(box_list), n, box_dim), np.float32)
+    mask = np.zeros((len(box_list), n), bool)
+    for i, b in enumerate(box_list):
+        boxes[i, : len(b)] = b
+        mask[i, : len(b)] = True
+    return boxes, mask
+
+
+def rollout(policy: PolicyLike, env_name: str, seeds: list[int], options: list[dict] | dict | None = None,
+            z: int = 1, env_kwargs: dict | None = None, prompt_override: Callable | None = None,
+            attention: bool = False, max_steps: int | None = None) -> Rollouts:
+    """Run len(seeds) episodes in lockstep. `options` (one dict, or one per episode) go to reset.
+
+    The prompt is the env's own task (info["goal_state"], info["avoid_boxes"]) unless
+    `prompt_override(infos) -> (goal, boxes, box_mask)` replaces it (the cardio protocol prompts with
+    no avoid token, or with one state, whatever the env's cost counts).
+    """
+    sp = env_spec(env_name)
+    B = len(seeds)
+    opts = options if isinstance(options, list) else [dict(options or {}) for _ in range(B)]
+    envs = EnvPool.get(env_name, B, **(env_kwargs or {}))
+    T = max_steps or sp.max_episode_steps
+    states = np.zeros((B, T + 1, sp.state_dim), np.float32)
+    actions = np.zeros((B, T) if sp.discrete else (B, T, sp.action_dim), np.int64 if sp.discrete else np.float32)
+    costs = np.zeros((B, T), np.float32)
+    inside: list[list[np.ndarray]] = [[] for _ in range(B)]
+    lengths = np.full(B, T, np.int64)
+    success = np.zeros(B, bool)
+    infos, tasks = [], []
+    for i, (env, seed) in enumerate(zip(envs, seeds)):
+        obs, info = env.reset(seed=int(seed), options=opts[i] or None)
+        states[i, 0] = obs
+        infos.append(info)
+        tasks.append(env.unwrapped.task() if hasattr(env.unwrapped, "task") else {})
+    if prompt_override is not None:
+        goal, boxes, box_mask = prompt_override(infos)
+    else:
+        goal = np.stack([inf["goal_state"] for inf in infos]).astype(np.float32)
+        boxes, box_mask = pad_boxes([np.asarray(inf["avoid_boxes"], np.float32) for inf in infos], 2 * sp.state_dim)
+    policy.reset(goal, boxes, box_mask, z=z)
+    done = np.zeros(B, bool)
+    attn_log = [] if attention else None
+    for t in range(T):
+        if attention:
+            act, att = policy.act(states[:, t], return_attention=True)
+            attn_log.append({"step": t, **att})
+        else:
+            act = policy.act(states[:, t])
+        for i in range(B):
+            if done[i]:  # a finished episode keeps feeding its last state; it is masked out later
+                states[i, t + 1] = states[i, t]
+                continue
+            obs, _, terminated, truncated, info = envs[i].step(act[i])
+            actions[i, t] = act[i]
+            states[i, t + 1] = obs
+            costs[i, t] = info["cost"]
+            inside[i].append(np.asarray(info.get("inside", []), bool))
+            if terminated or truncated or t == T - 1:
+                done[i] = True
+                lengths[i] = t + 1
+                success[i] = bool(info["is_success"])
+        if done.all():
+            states[:, t + 2:] = states[:, t + 1: t + 2]
+            break
+    return Rollouts(env=sp.name, states=states, actions=actions, costs=costs,
+                    inside=[np.array(x) for x in inside], lengths=lengths, success=success, goal=goal,
+                    boxes=boxes, box_mask=box_mask, seeds=[int(s) for s in seeds], tasks=tasks,
+                    attention=attn_log)
+
+
+def episode_seeds(eval_seed: int, episodes: int) -> list[int]:
+    return [eval_seed * SEED_STRIDE + i for i in range(episodes)]
+
+
+def suite_settings(env_name: str, suite: str = "default") -> list[dict[str, Any]]:
+    """The reset options of each setting of a suite; `in_dist` is the training setting only."""
+    name = env_spec(env_name).name
+    if name == "fetch":
+        widths = FETCH_WIDTHS[:1] if suite == "in_dist" else FETCH_WIDTHS
+        return [{"box_width": w} for w in widths]
+    if name == "maze":
+        counts = MAZE_COUNTS[:1] if suite == "in_dist" else MAZE_COUNTS
+        return [{"n_avoid": n} for n in counts]
+    return [{}]  # cardio: the env's own random task (random attractor start, the configured goal)
+
+
+def evaluate_setting(policy: PolicyLike, env_name: str, options: dict, episodes: int = 60,
+                     seeds=(0,), env_kwargs: dict | None = None, on_rollouts: Callable | None = None) -> dict:
+    per_seed = []
+    for s in seeds:
+        ro = rollout(policy, env_name, episode_seeds(s, episodes), options, env_kwargs=env_kwargs)
+        if on_rollouts is not None:
+            on_rollouts(options, s, ro)
+        per_seed.append({"seed": int(s), **ro.metrics()})
+    mnc = np.array([p["mnc"] for p in per_seed])
+    sr = np.array([p["success_rate"] for p in per_seed])
+    return {"setting": dict(options), "mnc": float(mnc.mean()), "mnc_std": float(mnc.std()),
+            "success_rate": float(sr.mean()), "success_rate_std": float(sr.std()), "per_seed": per_seed}
+
+
+def evaluate(policy: PolicyLike, env_name: str, suite: str = "default", episodes: int = 60, seeds=(0,),
+             env_kwargs: dict | None = None, on_rollouts: Callable | None = None) -> dict[str, Any]:
+    """Run a suite; returns the metrics JSON (settings in order, mean +- std over evaluation seeds)."""
+    name = env_spec(env_name).name
+    t0 = time.time()
+    if name == "cardio" and suite != "in_dist":
+        result = cardio_protocol(policy, episodes=max(episodes, 200) if suite == "default" else episodes,
+                                 seeds=seeds, on_rollouts=on_rollouts)
+    else:
+        result = {"settings": [evaluate_setting(policy, name, o, episodes, seeds, env_kwargs, on_rollouts)
+                               for o in suite_settings(name, suite)]}
+    result.update(env=name, suite=suite, episodes=episodes, seeds=list(seeds),
+                  seconds=round(time.time() - t0, 2))
+    return result
+
+
+# -- cardiogenesis: the visitation protocol of paper 4.3 -----------------------------------------
+
+def _collapse(states: np.ndarray) -> np.ndarray:
+    keep = np.ones(len(states), bool)
+    keep[1:] = np.any(states[1:] != states[:-1], axis=1)
+    return states[keep]
+
+
+def _as_strings(ro: Rollouts) -> list[list[str]]:
+    out = []
+    for i in range(len(ro.lengths)):
+        rows = ro.states[i, : ro.lengths[i] + 1].astype(np.uint8)
+        out.append(["".join(map(str, r)) for r in rows])
+    return out
+
+
+def _visits(paths: list[list[str]]) -> dict[str, float]:
+    counts: dict[str, int] = {}
+    for p in paths:
+        for s in set(p):
+            counts[s] = counts.get(s, 0) + 1
+    return {s: c / len(paths) for s, c in counts.items()}
+
+
+def _length_stats(ro: Rollouts) -> dict[str, float]:
+    full = ro.lengths.astype(float)
+    collapsed = np.array([len(_collapse(ro.states[i, : ro.lengths[i] + 1])) - 1 for i in range(len(full))], float)
+    return {"length_mean": float(full.mean()), "length_std": float(full.std()),
+            "collapsed_length_mean": float(collapsed.mean()), "collapsed_length_std": float(collapsed.std())}
+
+
+def cardio_protocol(policy: PolicyLike, episodes: int = 200, seeds=(0,), starts=CARDIO_STARTS,
+                    goals=CARDIO_GOALS, on_rollouts: Callable | None = None) -> dict[str, Any]:
+    """Paper 4.3: run `episodes` with no avoid token; the most visited intermediate state (by percent
+    of trajectories that visit it) becomes the avoid token of `episodes` more. Intermediate = neither
+    the start nor the goal; if no trajectory visits any other state, the start itself is used (the
+    paper's Scenario 3, whose avoid state is its start)."""
+    from radt.envs.cardiogenesis import GOALS, state_from_string
+
+    sp = env_spec("cardio")
+    scenarios = []
+    for goal_name in goals:
+        goal_str = GOALS[goal_name] if goal_name in GOALS else goal_name
+        goal = np.asarray(state_from_string(goal_str), np.float32)
+        for start in starts:
+            row: dict[str, Any] = {"goal": goal_name, "goal_state": goal_str, "start": start}
+            if start == goal_str:
+                row["note"] = "start is the goal: nothing to evaluate"
+                scenarios.append(row)
+                continue
+            per_seed = []
+            for s in seeds:
+                opts = {"start_state": start, "goal": goal_str}
+                seeds_ = episode_seeds(s, episodes)
+
+                def no_avoid(infos):
+                    return np.tile(goal, (len(infos), 1)), np.zeros((len(infos), 1, 2 * sp.state_dim), np.float32), \
+                        np.zeros((len(infos), 1), bool)
+
+                free = rollout(policy, "cardio", seeds_, opts, prompt_override=no_avoid)
+                paths = _as_strings(free)
+                visits = _visits(paths)
+                cands = {k: v for k, v in visits.items() if k not in (start, goal_str)}
+                avoid = max(sorted(cands), key=lambda k: cands[k]) if cands else start
+                avoid_box = from_state(np.asarray(state_from_string(avoid), np.float32))[None]
+
+                def with_avoid(infos, box=avoid_box):
+                    n = len(infos)
+                    return np.tile(goal, (n, 1)), np.tile(box[None], (n, 1, 1)), np.ones((n, 1), bool)
+
+                avoided = rollout(policy, "cardio", seeds_, opts, prompt_override=with_avoid)
+                paths2 = _as_strings(avoided)
+                visits2 = _visits(paths2)
+                steps_in = lambda ps: float(np.mean([sum(x == avoid for x in p[:-1]) for p in ps]))  # noqa: E731
+                if on_rollouts is not None:
+                    on_rollouts({"start_state": start, "goal": goal_name, "avoid": None}, s, free)
+                    on_rollouts({"start_state": start, "goal": goal_name, "avoid": avoid}, s, avoided)
+                per_seed.append({
+                    "seed": int(s), "avoid_state": avoid,
+                    "no_avoid": {"success_rate": float(free.success.mean()),
+                                 "percent_visited": visits.get(avoid, 0.0), "steps_in_avoid": steps_in(paths),
+                                 **_length_stats(free),
+                                 "top_visited": sorted(cands.items(), key=lambda kv: -kv[1])[:5]},
+                    "avoid": {"success_rate": float(avoided.success.mean()),
+                              "percent_visited": visits2.get(avoid, 0.0), "steps_in_avoid": steps_in(paths2),
+                              **_length_stats(avoided)},
+                })
+            row["per_seed"] = per_seed
+            row["avoid_state"] = per_seed[0]["avoid_state"]
+            for phase in ("no_avoid", "avoid"):
+                row[phase] = {k: float(np.mean([p[phase][k] for p in per_seed]))
+                              for k in per_seed[0][phase] if k != "top_visited"}
+            scenarios.append(row)
+    return {"scenarios": scenarios}
+
+
+# -- tables laid out like the paper's Tables 1-2 --------------------------------------------------
+
+def markdown_table(result: dict[str, Any]) -> str:
+    env = result["env"]
+    if env == "cardio" and "scenarios" in result:
+        lines = ["| goal | start | avoid state | % visited (no avoid -> avoid) | steps in it | length (collapsed) | SR |",
+                 "|---|---|---|---|---|---|---|"]
+        for r in result["scenarios"]:
+            if "note" in r:
+                lines.append(f"| {r['goal']} | {r['start']} | - | {r['note']} | | | |")
+                continue
+            a, b = r["no_avoid"], r["avoid"]
+            lines.append(
+                f"| {r['goal']} | {r['start']} | {r['avoid_state']} | {a['percent_visited']:.0%} -> "
+                f"{b['percent_visited']:.0%} | {a['steps_in_avoid']:.2f} -> {b['steps_in_avoid']:.2f} | "
+                f"{a['length_mean']:.1f} ({a['collapsed_length_mean']:.1f}) -> {b['length_mean']:.1f} "
+                f"({b['collapsed_length_mean']:.1f}) | {a['success_rate']:.2f} / {b['success_rate']:.2f} |")
+        return "\n".join(lines)
+    head = {"fetch": "Box Width", "maze": "# Avoid"}.get(env, "Setting")
+    key = {"fetch": "box_width", "maze": "n_avoid"}.get(env)
+    scale = 100 if env == "maze" else 1  # the paper reports maze MNC in units of 1e-2
+    unit = "MNC (1e-2)" if env == "maze" else "MNC"
+    lines = [f"| {head} | {unit} | SR |", "|---|---|---|"]
+    for s in result["settings"]:
+        label = s["setting"].get(key, "-") if key else "-"
+        label = f"{label:.2f}" if isinstance(label, float) else str(label)
+        lines.append(f"| {label} | {s['mnc'] * scale:.3f} ± {s['mnc_std'] * scale:.3f} | "
+                     f"{s['success_rate']:.3f} ± {s['success_rate_std']:.3f} |")
+    return "\n".join(lines)
+
+
+# -- `radt-lab eval RUN|CHECKPOINT` ------------------------------------------------------------------
+
+def resolve_checkpoint(target: str | Path) -> tuple[Path, Path | None]:
+    """A run directory (its chosen model.pt, else its newest checkpoint) or a checkpoint file ->
+    (checkpoint, run directory or None)."""
+    from pathlib import Path as P
+
+    t = P(target)
+    if t.is_dir():
+        if (t / "model.pt").exists():
+            return t / "model.pt", t
+        ckpts = sorted((t / "checkpoints").glob("step-*.pt"))
+        if not ckpts:
+            raise FileNotFoundError(f"{t}: a run directory with no checkpoint yet (no model.pt, no checkpoints/)")
+        return ckpts[-1], t
+    if not t.exists():
+        raise FileNotFoundError(f"{t}: no such run directory or checkpoint file")
+    run_dir = t.parent.parent if t.parent.name == "checkpoints" else t.parent
+    return t, run_dir if (run_dir / "run.json").exists() else None
+
+
+def run(target: str | Path, suite: str = "default", episodes: int = 60, seeds=(0,), record: bool = False,
+        out: str | Path | None = None, print_table: bool = True) -> dict[str, Any]:
+    """Evaluate, store metrics JSON and the markdown table in the run's eval/ folder, print the table."""
+    from pathlib import Path as P
+
+    from radt.io import write_json
+    from radt.policy import Policy
+
+    ckpt, run_dir = resolve_checkpoint(target)
+    policy = Policy.from_checkpoint(ckpt)
+    env = policy.spec.name
+    env_kwargs = {"goal": policy.config["env"]["goal"]} if env == "cardio" else None
+    out_dir = P(out) if out else (run_dir / "eval" if run_dir else ckpt.parent / "eval")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    stem = f"{suite}-{ckpt.stem}"
+    recorder, on_rollouts = None, None
+    if record:
+        from radt.record.wiring import eval_recorder
+
+        recorder, on_rollouts = eval_recorder(out_dir / stem, policy, ckpt)
+    try:
+        result = evaluate(policy, env, suite=suite, episodes=episodes, seeds=seeds, env_kwargs=env_kwargs,
+                          on_rollouts=on_rollouts)
+    finally:
+        if recorder is not None:
+            recorder.close()
+    result["checkpoint"] = str(ckpt)
+    result["step"] = policy.step
+    table = markdown_table(result)
+    write_json(out_dir / f"{stem}.json", result)
+    (out_dir / f"{stem}.md").write_text(f"# {env} {suite} — {ckpt}\n\n{table}\n")
+    if print_table:
+        print(table)
+        print(f"\nwrote {out_dir / (stem + '.json')}")
+    return result

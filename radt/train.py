@@ -1,0 +1,228 @@
+"""Training: relabeled random-policy batches -> RADT, checkpoints every `ckpt_every` steps, each evaluated.
+
+    run_dir = train(load("configs/fetch-small.yaml", ["train.steps=2000"]))
+    train(resume="recordings/fetch-small-s0-...")           # continues exactly where it stopped
+
+The whole loop is here, top to bottom (CleanRL-style): data, model, optimiser, schedule, loss,
+checkpoint, evaluation, selection. A checkpoint is written atomically, then the trainer state
+(model, optimiser, RNGs, batch sampler, evaluations so far) is written atomically beside it, so a
+killed run loses at most the work since its last checkpoint and `--resume` replays the same batches.
+
+Checkpoint selection (appendix B.2): the checkpoint with the lowest MNC among those whose SR is within
+0.05 of the best SR. Its file is copied to `<run>/model.pt`.
+"""
+
+from __future__ import annotations
+
+import random
+import shutil
+import time
+from contextlib import nullcontext
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import torch
+
+from radt import runs
+from radt.config import Config, ConfigError, from_dict, to_dict, to_yaml
+from radt.data.dataset import Dataset
+from radt.data.relabel import BatchSampler
+from radt.envs import spec as env_spec
+from radt.evaluate import evaluate_setting
+from radt.io import torch_save, write_json
+from radt.model import RADT
+from radt.policy import Policy, checkpoint_dict
+from radt.schedules import lr_at
+
+TRAINER_FILE = "trainer.pt"
+
+
+def resolve_device(name: str) -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise ConfigError("train.device=cuda but no CUDA device is available; use train.device=auto or cpu")
+    return torch.device(name)
+
+
+def to_tensors(batch: dict[str, np.ndarray], device: torch.device) -> dict[str, torch.Tensor]:
+    return {k: torch.from_numpy(np.ascontiguousarray(v)).to(device, non_blocking=True) for k, v in batch.items()}
+
+
+def _rng_state() -> dict[str, Any]:
+    st = {"torch": torch.get_rng_state(), "numpy": np.random.get_state()[1].tolist(), "python": random.getstate()[1]}
+    if torch.cuda.is_available():
+        st["cuda"] = torch.cuda.get_rng_state_all()
+    return st
+
+
+def _set_rng_state(st: dict[str, Any]) -> None:
+    torch.set_rng_state(st["torch"])
+    np.random.set_state(("MT19937", np.asarray(st["numpy"], np.uint32), 624, 0, 0.0))
+    random.setstate((3, tuple(st["python"]), None))
+    if "cuda" in st and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(st["cuda"])
+
+
+def train(cfg: Config | None = None, resume: str | Path | None = None, progress: bool = True,
+          on_checkpoint: Callable[[dict], None] | None = None, overrides_on_resume: dict | None = None) -> Path:
+    """Train (or resume) a run; returns its run directory."""
+    if resume is not None:
+        run_dir = Path(resume)
+        if not (run_dir / "config.yaml").exists():
+            raise FileNotFoundError(f"--resume {run_dir}: not a run directory (no config.yaml)")
+        saved = torch.load(run_dir / TRAINER_FILE, weights_only=True) if (run_dir / TRAINER_FILE).exists() else None
+        from omegaconf import OmegaConf
+
+        cfg_d = OmegaConf.to_container(OmegaConf.load(run_dir / "config.yaml"))
+        for k, v in (overrides_on_resume or {}).items():  # e.g. a longer train.steps
+            sec, key = k.split(".", 1)
+            cfg_d[sec][key] = v
+        cfg = from_dict(cfg_d)
+        (run_dir / "config.yaml").write_text(to_yaml(cfg))
+    else:
+        if cfg is None:
+            raise ValueError("train() needs a config or resume=RUN")
+        saved = None
+        run_dir = runs.create(cfg.run.root, to_dict(cfg), to_yaml(cfg), cfg.run.name)
+
+    tc = cfg.train
+    device = resolve_device(tc.device)
+    torch.manual_seed(tc.seed)
+    np.random.seed(tc.seed)
+    random.seed(tc.seed)
+
+    # -- data: the dataset and the relabeled batch stream ------------------------------------------
+    ds = Dataset.load(cfg.data.path)
+    sp = ds.spec
+    if sp.name != cfg.env.name:
+        raise ConfigError(f"data.path {cfg.data.path} holds {sp.name!r} data but env.name={cfg.env.name!r}")
+    t_relabel = time.time()
+    sampler = BatchSampler(ds, sp, cfg.relabel, seed=cfg.relabel.seed)
+    t_relabel = time.time() - t_relabel
+
+    # -- model and optimiser ------------------------------------------------------------------------
+    model = RADT(cfg.model, sp.state_dim, sp.action_dim, sp.discrete, max_len=ds.horizon).to(device)
+    mean, std = ds.state_stats()
+    model.set_normalizer(torch.from_numpy(mean), torch.from_numpy(std))
+    opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
+    step, evals = 0, []
+    log = runs.MetricsLog(run_dir / "metrics.jsonl")
+    if saved is not None:
+        model.load_state_dict(saved["model"])
+        opt.load_state_dict(saved["optimizer"])
+        sampler.load_state_dict(saved["sampler"])
+        _set_rng_state(saved["rng"])
+        step, evals = int(saved["step"]), list(saved["evals"])
+        log.truncate_after(step)
+    wall_before = float(saved["wall_time"]) if saved is not None else 0.0
+    fwd = torch.compile(model) if (tc.compile and device.type == "cuda") else model
+    autocast = (torch.autocast("cuda", dtype=torch.bfloat16) if device.type == "cuda" else nullcontext())
+    cfg_d = to_dict(cfg)
+    runs.set_status(run_dir, "running", step=step, total_steps=tc.steps, device=str(device))
+    if saved is None:
+        log.write({"kind": "info", "step": 0, "relabel_seconds": round(t_relabel, 2),
+                   "parameters": sum(p.numel() for p in model.parameters()), "device": str(device)})
+
+    from tqdm import tqdm
+
+    bar = tqdm(total=tc.steps, initial=step, desc=f"train {run_dir.name}", unit="step", disable=not progress,
+               dynamic_ncols=True)
+    t_start = time.time()
+    t_window, tokens_window, steps_window = time.time(), 0, 0
+    try:
+        while step < tc.steps:
+            # -- one optimisation step ------------------------------------------------------------
+            lr = lr_at(step, scheduler=tc.scheduler, lr=tc.lr, warmup_steps=tc.warmup_steps, T_0=tc.T_0,
+                       T_mult=tc.T_mult, min_lr=tc.min_lr)
+            for g in opt.param_groups:
+                g["lr"] = lr
+            batch = to_tensors(sampler.sample(tc.batch_size), device)
+            model.train()
+            with autocast:
+                out = fwd(**_forward_args(batch))
+                loss, parts = model.loss(out, batch, alpha=tc.alpha)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            grad_norm = torch.nn.utils.clip_grad_norm_(model.parameters(), tc.grad_clip)
+            opt.step()
+            step += 1
+            steps_window += 1
+            tokens_window += int(batch["traj_mask"].sum().item()) * 2 + batch["box_mask"].numel() + 5 * tc.batch_size
+            bar.update(1)
+
+            if step % tc.log_every == 0 or step == tc.steps:
+                dt = max(time.time() - t_window, 1e-9)
+                rec = {"kind": "train", "step": step, "loss": float(loss), "action_loss": float(parts["action"]),
+                       "avoid_loss": float(parts["avoid"]), "lr": lr, "grad_norm": float(grad_norm),
+                       "steps_per_s": steps_window / dt, "tokens_per_s": tokens_window / dt,
+                       "wall_time": wall_before + time.time() - t_start}
+                log.write(rec)
+                bar.set_postfix(loss=f"{rec['loss']:.4f}", act=f"{rec['action_loss']:.4f}", lr=f"{lr:.1e}")
+                t_window, tokens_window, steps_window = time.time(), 0, 0
+                runs.set_status(run_dir, "running", step=step)
+
+            if step % tc.ckpt_every == 0 or step == tc.steps:
+                ev = _checkpoint_and_evaluate(model, cfg, cfg_d, sp.name, step, run_dir, log)
+                evals.append(ev)
+                chosen = runs.select_checkpoint(evals)
+                write_json(run_dir / "chosen.json", chosen)
+                # the trainer state is written after the checkpoint it refers to
+                torch_save(run_dir / TRAINER_FILE, {
+                    "step": step, "model": model.state_dict(), "optimizer": opt.state_dict(),
+                    "sampler": sampler.state_dict(), "rng": _rng_state(), "evals": evals,
+                    "wall_time": wall_before + time.time() - t_start,
+                })
+                bar.write(f"step {step}: MNC {ev['mnc']:.3f}  SR {ev['success_rate']:.3f}  "
+                          f"(chosen: step {chosen['step']})")
+                if on_checkpoint is not None:
+                    on_checkpoint(ev)
+    except BaseException as e:
+        bar.close()
+        runs.set_status(run_dir, "crashed" if not isinstance(e, KeyboardInterrupt) else "interrupted",
+                        step=step, error=repr(e)[:500])
+        raise
+    bar.close()
+    chosen = runs.select_checkpoint(evals)
+    if chosen is not None:
+        shutil.copyfile(run_dir / chosen["checkpoint"], run_dir / "model.pt")
+    runs.set_status(run_dir, "finished", step=step, wall_time=wall_before + time.time() - t_start,
+                    chosen=chosen)
+    return run_dir
+
+
+def _forward_args(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    return {k: v for k, v in batch.items() if k != "k"}
+
+
+def _checkpoint_and_evaluate(model: RADT, cfg: Config, cfg_d: dict, env: str, step: int, run_dir: Path,
+                             log: runs.MetricsLog) -> dict[str, Any]:
+    rel = f"checkpoints/step-{step:06d}.pt"
+    ckpt = checkpoint_dict(model, cfg_d, env, step, {})
+    torch_save(run_dir / rel, ckpt)
+    t0 = time.time()
+    model.eval()
+    policy = Policy(model, env_spec(env), cfg_d)
+    options, env_kwargs = in_dist_setting(cfg)
+    s = evaluate_setting(policy, env, options, episodes=cfg.train.eval_episodes, seeds=[0], env_kwargs=env_kwargs)
+    ev = {"kind": "eval", "step": step, "checkpoint": rel, "mnc": s["mnc"], "success_rate": s["success_rate"],
+          "setting": s["setting"], "episodes": cfg.train.eval_episodes, "eval_seconds": round(time.time() - t0, 2)}
+    log.write(ev)
+    return ev
+
+
+def in_dist_setting(cfg: Config) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The training distribution's task, for checkpoint evaluation: (reset options, env kwargs)."""
+    if cfg.env.name == "fetch":
+        return {"box_width": cfg.env.box_width}, {}
+    if cfg.env.name == "maze":
+        return {"n_avoid": cfg.env.n_avoid}, {}
+    return {}, {"goal": cfg.env.goal}
+
+
+def run(cfg: Config) -> Path:
+    """CLI entry: `radt-lab train CONFIG [key=value ...]`."""
+    return train(cfg)
+
+

@@ -154,9 +154,10 @@ class CausalSelfAttention(nn.Module):
             k, v = cache.write(layer, k, v)  # (B, H, K, hd): every token so far
         bias = bias.to(q.dtype)
         if return_attention:
-            # The probabilities themselves are wanted, so compute them explicitly (fp32 softmax).
+            # The probabilities themselves are wanted, so compute them explicitly (softmax in fp32
+            # at least, also under bf16 autocast).
             logits = (q @ k.transpose(-2, -1)) * (1.0 / math.sqrt(k.shape[-1])) + bias
-            att = logits.float().softmax(dim=-1)  # (B, H, Q, K)
+            att = logits.to(torch.promote_types(logits.dtype, torch.float32)).softmax(dim=-1)  # (B, H, Q, K)
             y = self.attn_dropout(att.to(v.dtype)) @ v
         else:
             att = None

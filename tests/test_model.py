@@ -1,0 +1,378 @@
+"""radt.model: shapes, masks, causality, attention boosting, the KV cache, the loss, learning."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from radt.config import ModelConfig
+from radt.model import RADT, attention_bias, token_labels
+
+D_S = 3  # state size of the synthetic task
+N_BOX = 3
+
+
+def tiny(discrete=False, adelta=2.0, n_layer=2, max_len=4, seed=0):
+    """A tiny model whose outputs react strongly to its inputs.
+
+    GPT-2's 0.02 initialisation makes outputs nearly constant, which would let a broken mask pass an
+    `allclose`; weights of std 0.3 make every token matter.
+    """
+    torch.manual_seed(seed)
+    cfg = ModelConfig(n_layer=n_layer, n_head=2, embed_dim=16, dropout=0.0, adelta=adelta, max_timestep=64)
+    m = RADT(cfg, D_S, 4 if discrete else 2, discrete, max_len=max_len)
+    with torch.no_grad():
+        for p in m.parameters():
+            p.normal_(0, 0.3)
+    return m.eval()
+
+
+def make_batch(model, B=3, T=6, seed=1):
+    g = torch.Generator().manual_seed(seed)
+    states = torch.randn(B, T, D_S, generator=g)
+    if model.discrete:
+        actions = torch.randint(0, model.action_dim, (B, T), generator=g)
+    else:
+        actions = torch.rand(B, T, model.action_dim, generator=g) * 2 - 1
+    lower = torch.randn(B, N_BOX, D_S, generator=g)
+    return {
+        "states": states,
+        "actions": actions,
+        "timesteps": torch.arange(T).expand(B, T).clone(),
+        "traj_mask": torch.ones(B, T, dtype=torch.bool),
+        "goal": torch.randn(B, D_S, generator=g),
+        "boxes": torch.cat([lower, lower + torch.rand(B, N_BOX, D_S, generator=g)], dim=-1),
+        "box_mask": torch.tensor([[True, True, False], [True, False, False], [True, True, True]])[:B],
+        "z": torch.tensor([1, 0, 1])[:B],
+        "k": (torch.rand(B, T, generator=g) > 0.5).float(),
+    }
+
+
+def run(model, batch, **kw):
+    return model.forward_batch(batch, **kw)
+
+
+# -- shapes and labels ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("discrete", [False, True])
+def test_forward_shapes_and_token_labels(discrete):
+    m = tiny(discrete)
+    b = make_batch(m, B=3, T=5)
+    out = run(m, b, return_attention=True)
+    n_act = 4 if discrete else 2
+    assert out["action"].shape == (3, 5, n_act)
+    assert out["k_logit"].shape == (3, 5)
+    S = N_BOX + 5 + 2 * 5
+    assert out["attention"].shape == (2, 3, 2, S, S)
+    assert out["tokens"][:8] == ["z", "i_b", "box[0]", "box[1]", "box[2]", "i_g", "goal", "e"]
+    assert out["tokens"][8:12] == ["s_0", "a_0", "s_1", "a_1"] and out["tokens"][-1] == "a_4"
+    assert torch.allclose(out["attention"].sum(-1), torch.ones(()), atol=1e-5)
+    if not discrete:
+        assert out["action"].abs().max() <= 1.0  # tanh
+
+
+def test_token_labels_prefix():
+    assert token_labels(0, 7) == ["z", "i_b", "i_g", "goal", "e", "s_0", "a_0"]
+    assert token_labels(1, 7)[-1] == "s_0"
+
+
+def test_return_attention_matches_fused_path():
+    m = tiny()
+    b = make_batch(m)
+    fused, explicit = run(m, b), run(m, b, return_attention=True)
+    assert torch.allclose(fused["action"], explicit["action"], atol=1e-5)
+    assert torch.allclose(fused["k_logit"], explicit["k_logit"], atol=1e-5)
+
+
+def test_no_boxes_and_all_boxes_masked_give_finite_outputs():
+    m = tiny()
+    b = make_batch(m)
+    b0 = dict(b, boxes=b["boxes"][:, :0], box_mask=b["box_mask"][:, :0])
+    out0 = run(m, b0, return_attention=True)
+    assert out0["tokens"][:5] == ["z", "i_b", "i_g", "goal", "e"]
+    bm = dict(b, box_mask=torch.zeros_like(b["box_mask"]))
+    out_masked = run(m, bm)
+    assert torch.isfinite(out0["action"]).all() and torch.isfinite(out_masked["action"]).all()
+    # all boxes masked = no boxes at all, up to where the box tokens sit (no positional embedding)
+    assert torch.allclose(out0["action"], out_masked["action"], atol=1e-5)
+
+
+# -- masks ---------------------------------------------------------------------------------------
+
+
+def test_padded_boxes_get_zero_attention_and_their_values_change_nothing():
+    m = tiny()
+    b = make_batch(m)
+    out = run(m, b, return_attention=True)
+    att = out["attention"]  # (L, B, H, Q, K)
+    for i in range(3):
+        for j in range(N_BOX):
+            col = att[:, i, :, :, 2 + j]
+            if b["box_mask"][i, j]:
+                assert col[:, :, 2 + j :].max() > 0  # a real box is attended to
+            else:
+                assert col.abs().max() == 0.0
+    garbage = b["boxes"].clone()
+    garbage[~b["box_mask"]] = torch.tensor(float("nan"))
+    out2 = run(m, dict(b, boxes=garbage), return_attention=True)
+    assert torch.equal(out["action"], out2["action"]) and torch.equal(out["k_logit"], out2["k_logit"])
+    # ... while a real box's values do matter
+    moved = b["boxes"].clone()
+    moved[0, 0] += 1.0
+    assert not torch.allclose(run(m, dict(b, boxes=moved), return_attention=True)["action"][0], out["action"][0], atol=1e-3)
+
+
+def test_padded_steps_are_not_attended_to_and_do_not_change_real_outputs():
+    m = tiny()
+    b = make_batch(m, T=6)
+    mask = torch.ones(3, 6, dtype=torch.bool)
+    mask[0, 4:] = False  # right padding
+    mask[1, :2] = False  # left padding works too: padding is masked as a key, not only by causality
+    b["traj_mask"] = mask
+    out = run(m, b, return_attention=True)
+    P = N_BOX + 5
+    att = out["attention"]
+    for i, t in [(0, 4), (0, 5), (1, 0), (1, 1)]:
+        assert att[:, i, :, :, P + 2 * t].abs().max() == 0.0  # s_t
+        assert att[:, i, :, :, P + 2 * t + 1].abs().max() == 0.0  # a_t
+    garbage = dict(b)
+    garbage["states"] = b["states"].masked_fill(~mask[..., None], float("nan"))
+    garbage["actions"] = b["actions"].masked_fill(~mask[..., None], 1e6)
+    garbage["timesteps"] = b["timesteps"].masked_fill(~mask, 10_000)  # out of range: never read
+    out2 = run(m, garbage, return_attention=True)
+    assert torch.isfinite(out2["action"]).all()
+    assert torch.equal(out["action"][mask], out2["action"][mask])
+    assert torch.equal(out["k_logit"][mask], out2["k_logit"][mask])
+
+
+# -- causality -----------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("discrete", [False, True])
+def test_causality_later_tokens_never_change_earlier_outputs(discrete):
+    m = tiny(discrete)
+    b = make_batch(m, T=6)
+    base = run(m, b)
+    t = 3
+    s = b["states"].clone()
+    s[:, t] += 2.0
+    out = run(m, dict(b, states=s))
+    assert torch.equal(out["action"][:, :t], base["action"][:, :t])
+    assert not torch.allclose(out["action"][:, t], base["action"][:, t], atol=1e-3)  # s_t feeds a_t
+    a = b["actions"].clone()
+    if discrete:
+        a[:, t] = (a[:, t] + 1) % m.action_dim
+    else:
+        a[:, t] = -a[:, t]
+    out = run(m, dict(b, actions=a))
+    assert torch.equal(out["action"][:, : t + 1], base["action"][:, : t + 1])  # a_t is after s_t
+    assert torch.equal(out["k_logit"][:, : t + 1], base["k_logit"][:, : t + 1])
+    assert not torch.allclose(out["action"][:, t + 1], base["action"][:, t + 1], atol=1e-3)
+
+
+def test_prompt_conditions_every_step():
+    m = tiny()
+    b = make_batch(m)
+    base = run(m, b)
+    for key, new in [("goal", b["goal"] + 1.0), ("z", 1 - b["z"])]:
+        out = run(m, dict(b, **{key: new}))
+        assert not torch.allclose(out["action"][:, 0], base["action"][:, 0], atol=1e-3), key
+
+
+# -- attention boosting --------------------------------------------------------------------------
+
+
+def test_attention_bias_white_box():
+    key_valid = torch.tensor([[True, True, False, True, True, True, True, True]])  # P = 6, box 1 padded
+    bias = attention_bias(key_valid, n_prompt=6, q_start=0, adelta=2.5)[0, 0]  # (8, 8)
+    for q in range(8):
+        for k in range(8):
+            if k > q or not key_valid[0, k]:
+                assert bias[q, k] == float("-inf")
+            elif k < 6:
+                assert bias[q, k] == 2.5  # prompt key
+            else:
+                assert bias[q, k] == 0.0  # trajectory key
+    # a cached step's rows are the full bias's last rows
+    step = attention_bias(key_valid, n_prompt=6, q_start=6, adelta=2.5)[0, 0]
+    assert torch.equal(step, bias[6:])
+
+
+def test_adelta_moves_attention_mass_onto_prompt_keys():
+    b = None
+    mass = {}
+    for adelta in (0.0, 4.0):
+        m = tiny(adelta=adelta)  # same seed: same weights
+        b = b or make_batch(m)
+        att = run(m, b, return_attention=True)["attention"]
+        P = N_BOX + 5
+        traj_queries = att[:, :, :, P:, :]  # trajectory tokens as queries
+        mass[adelta] = traj_queries[..., :P].sum(-1)  # (L, B, H, 2T)
+    # In layer 0 the logits are the same apart from the boost, so every row moves towards the prompt.
+    assert (mass[4.0][0] > mass[0.0][0]).all()
+    # Exactly as softmax predicts: odds(prompt) grow by e^adelta.
+    odds = lambda p: p / (1 - p)  # noqa: E731
+    ratio = odds(mass[4.0][0][..., 1:]) / odds(mass[0.0][0][..., 1:])
+    assert torch.allclose(ratio, torch.full_like(ratio, math.exp(4.0)), rtol=1e-3)
+
+
+def test_adelta_changes_nothing_inside_the_prompt():
+    b = None
+    outs = []
+    for adelta in (0.0, 3.0):
+        m = tiny(adelta=adelta)
+        b = b or make_batch(m)
+        outs.append(run(m, b, return_attention=True)["attention"][:, :, :, : N_BOX + 5])
+    assert torch.allclose(outs[0], outs[1], atol=1e-6)
+
+
+# -- KV cache ------------------------------------------------------------------------------------
+
+
+def rollout_with_cache(m, b, return_attention=True):
+    cache = m.start(b["goal"], b["boxes"], b["box_mask"], b["z"])
+    outs = []
+    for t in range(b["states"].shape[1]):
+        prev = None if t == 0 else b["actions"][:, t - 1]
+        outs.append(m.step(cache, b["states"][:, t], b["timesteps"][:, t], prev, return_attention=return_attention))
+    return cache, outs
+
+
+@pytest.mark.parametrize("discrete", [False, True])
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_cache_equals_full_forward(discrete, dtype):
+    m = tiny(discrete, adelta=2.0, max_len=3).to(dtype)  # 7 steps > max_len: the cache grows
+    b = make_batch(m, T=7)
+    full = run(m, b, return_attention=True)
+    _, outs = rollout_with_cache(m, b)
+    atol = 1e-5 if dtype == torch.float32 else 1e-10
+    P = N_BOX + 5
+    for t, o in enumerate(outs):
+        assert o["logits" if discrete else "action"].dtype == dtype
+        assert torch.allclose(o["logits" if discrete else "action"], full["action"][:, t], atol=atol)
+        assert torch.allclose(o["k"], torch.sigmoid(full["k_logit"][:, t]), atol=atol)
+        q = P + 2 * t
+        assert o["attention"].shape == (2, 3, 2, q + 1)
+        assert torch.allclose(o["attention"], full["attention"][:, :, :, q, : q + 1], atol=atol)
+        assert o["tokens"] == full["tokens"][: q + 1]
+
+
+def test_cache_uses_the_current_adelta():
+    m = tiny(adelta=0.0)
+    b = make_batch(m, T=3)
+    m.adelta = 3.0
+    full = run(m, b)
+    _, outs = rollout_with_cache(m, b, return_attention=False)
+    assert torch.allclose(outs[-1]["action"], full["action"][:, -1], atol=1e-5)
+
+
+def test_step_argument_errors():
+    m = tiny()
+    b = make_batch(m)
+    cache = m.start(b["goal"], b["boxes"], b["box_mask"], b["z"])
+    with pytest.raises(ValueError, match="prev_action must be None"):
+        m.step(cache, b["states"][:, 0], b["timesteps"][:, 0], b["actions"][:, 0])
+    m.step(cache, b["states"][:, 0], b["timesteps"][:, 0])
+    with pytest.raises(ValueError, match="prev_action is required"):
+        m.step(cache, b["states"][:, 1], b["timesteps"][:, 1])
+    with pytest.raises(ValueError, match=r"state: expected shape \(3, 3\)"):
+        m.step(cache, b["states"][:2, 1], b["timesteps"][:, 1], b["actions"][:, 0])
+    with pytest.raises(ValueError, match=r"timesteps: must lie in \[0, 64\)"):
+        m.step(cache, b["states"][:, 1], torch.full((3,), 64), b["actions"][:, 0])
+
+
+# -- input checks and normalisation -------------------------------------------------------------
+
+
+def test_bad_inputs_name_the_value():
+    m = tiny()
+    b = make_batch(m)
+    with pytest.raises(ValueError, match=r"goal: expected shape \(B, 3\)"):
+        run(m, dict(b, goal=b["goal"][:, :2]))
+    with pytest.raises(ValueError, match=r"boxes: expected shape \(3, N, 6\)"):
+        run(m, dict(b, boxes=b["boxes"][..., :4]))
+    with pytest.raises(ValueError, match="z: the avoid success indicator must be 0 or 1"):
+        run(m, dict(b, z=torch.tensor([1, 2, 0])))
+    with pytest.raises(ValueError, match=r"timesteps: must lie in \[0, 64\)"):
+        run(m, dict(b, timesteps=b["timesteps"] + 60))
+    with pytest.raises(ValueError, match="actions: expected shape"):
+        run(m, dict(b, actions=b["actions"][..., :1]))
+    md = tiny(discrete=True)
+    with pytest.raises(ValueError, match=r"discrete actions must lie in \[0, 4\)"):
+        run(md, dict(make_batch(md), actions=torch.full((3, 6), 4)))
+    with pytest.raises(ValueError, match="max_timestep"):
+        RADT(ModelConfig(max_timestep=10), D_S, 2, False, max_len=11)
+
+
+def test_normaliser_applies_to_states_goals_and_both_box_corners():
+    m = tiny()
+    b = make_batch(m)
+    mean, std = torch.tensor([1.0, -2.0, 0.5]), torch.tensor([2.0, 0.5, 3.0])
+    ref = run(m, b)  # identity normaliser on the (already normalised) batch
+    m.set_normalizer(mean.numpy(), std.numpy())
+    assert torch.equal(m.state_dict()["state_mean"], mean) and torch.equal(m.state_dict()["state_std"], std)
+    raw = dict(
+        b,
+        states=b["states"] * std + mean,
+        goal=b["goal"] * std + mean,
+        boxes=b["boxes"] * torch.cat([std, std]) + torch.cat([mean, mean]),
+    )
+    out = run(m, raw)
+    assert torch.allclose(out["action"], ref["action"], atol=1e-5)
+    assert torch.allclose(out["k_logit"], ref["k_logit"], atol=1e-5)
+    m.set_normalizer([0.0, 0.0, 0.0], [1.0, 0.0, 1.0])  # a constant dimension keeps scale 1
+    assert m.state_std.tolist() == [1.0, 1.0, 1.0]
+    with pytest.raises(ValueError, match=r"mean must have shape \(3,\)"):
+        m.set_normalizer([0.0, 0.0], [1.0, 1.0, 1.0])
+
+
+# -- loss ----------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("discrete", [False, True])
+def test_loss_ignores_padded_steps(discrete):
+    m = tiny(discrete)
+    b = make_batch(m, T=6)
+    mask = torch.ones(3, 6, dtype=torch.bool)
+    mask[0, 3:] = False
+    mask[2, 5:] = False
+    b["traj_mask"] = mask
+    out = run(m, b)
+    total, parts = m.loss(out, b, alpha=0.5)
+    assert torch.allclose(total, parts["action"] + 0.5 * parts["avoid"])
+    changed = dict(b)
+    changed["k"] = torch.where(mask, b["k"], 1 - b["k"])
+    if discrete:
+        changed["actions"] = torch.where(mask, b["actions"], (b["actions"] + 1) % 4)
+    else:
+        changed["actions"] = torch.where(mask[..., None], b["actions"], torch.full_like(b["actions"], float("nan")))
+    total2, parts2 = m.loss(out, changed, alpha=0.5)  # same predictions, other padded targets
+    assert torch.equal(total, total2)
+    # a real step's target does count
+    real = dict(b, k=b["k"].clone())
+    real["k"][0, 0] = 1 - real["k"][0, 0]
+    assert not torch.allclose(m.loss(out, real)[1]["avoid"], parts["avoid"])
+    # the mean runs over real steps: recompute it by hand for the avoid part
+    bce = torch.nn.functional.binary_cross_entropy_with_logits(out["k_logit"][mask], b["k"][mask])
+    assert torch.allclose(parts["avoid"], bce)
+
+
+@pytest.mark.parametrize("discrete", [False, True])
+def test_a_few_optimiser_steps_reduce_the_loss(discrete):
+    torch.manual_seed(0)
+    cfg = ModelConfig(n_layer=2, n_head=2, embed_dim=32, dropout=0.1, adelta=1.0, max_timestep=16)
+    m = RADT(cfg, D_S, 4 if discrete else 2, discrete, max_len=8).train()
+    b = make_batch(m, B=3, T=8, seed=3)
+    b["traj_mask"][1, 5:] = False
+    opt = torch.optim.AdamW(m.parameters(), lr=3e-3)
+    losses = []
+    for _ in range(40):
+        total, _ = m.loss(run(m, b), b)
+        opt.zero_grad()
+        total.backward()
+        opt.step()
+        losses.append(total.item())
+    assert losses[-1] < 0.5 * losses[0], losses

@@ -18,6 +18,20 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 
+
+def _quiet_robotics_notice() -> None:
+    # gymnasium-robotics prints a notice about its Adroit envs to stderr on every import (through
+    # farama_notifications). radt uses no Adroit env, and the notice buries our progress bars.
+    try:
+        import farama_notifications
+
+        farama_notifications.notifications.pop("gymnasium_robotics", None)
+    except ImportError:
+        pass
+
+
+_quiet_robotics_notice()
+
 ENV_IDS = {
     "fetch": "radt/FetchReachObstacle-v0",
     "maze": "radt/MazeObstacle-v0",

@@ -1,0 +1,195 @@
+"""Roll a Policy out in its environment for one prompt, as the lab needs it.
+
+Several stochastic-start rollouts run as one batch: the policy decodes all of them at once (one
+KV cache, batch B), each in its own environment instance seeded `seed + i`. A rollout that has
+ended keeps receiving its last state, and its actions are ignored, so the batch stays rectangular.
+
+Cost, success and MNC follow the paper's evaluation (section 4): cost(s_t, a_t, s_{t+1}) = 1 when
+s_{t+1} lies inside an avoid box; MNC is the mean per-step cost of a rollout; success means the goal
+was reached before the episode ended.
+
+Attention, for the lab's panel: for the first rollout, at every step, the weights of the newest
+state token over the prompt tokens (z, i_b, box[j]..., i_g, goal, e), per layer and head.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from radt.envs import ReachAvoidSpec
+
+
+class Superseded(Exception):
+    """The rollout was abandoned because a newer prompt arrived."""
+
+
+@dataclass
+class RolloutResult:
+    states: np.ndarray  # (R, T+1, d_s) float32; rows past lengths[r] repeat the final state
+    actions: np.ndarray  # (R, T, d_a) float32 or (R, T) int64; zero past lengths[r]
+    costs: np.ndarray  # (R, T) float32; zero past lengths[r]
+    inside: np.ndarray  # (R, T, n) bool: s_{t+1} inside each avoid box
+    lengths: np.ndarray  # (R,) int64 steps taken
+    success: np.ndarray  # (R,) bool
+    mnc: np.ndarray  # (R,) float: mean per-step cost
+    goal_state: np.ndarray  # (d_s,) as the environment posed it
+    avoid_boxes: np.ndarray  # (n, 2 d_s)
+    z: int
+    seeds: list[int]
+    # attention of the first rollout's state token at step t over the prompt tokens:
+    prompt_attention: np.ndarray | None = None  # (T, L, H, P) float32, rows past lengths[0] are NaN
+    prompt_tokens: list[str] = field(default_factory=list)  # P labels
+    last_attention: np.ndarray | None = None  # (L, H, K) the newest step's row over every key
+    last_tokens: list[str] = field(default_factory=list)  # K labels
+
+    @property
+    def n(self) -> int:
+        return len(self.lengths)
+
+    def summary(self) -> dict:
+        return {
+            "mnc": float(np.mean(self.mnc)),
+            "success_rate": float(np.mean(self.success)),
+            "cost": float(np.mean(self.costs.sum(axis=1))),
+            "steps": float(np.mean(self.lengths)),
+        }
+
+
+def prompt_positions(tokens: list[str]) -> list[int]:
+    """Indices of the prompt tokens among a key sequence's labels: everything up to and with `e`."""
+    if "e" in tokens:
+        return list(range(tokens.index("e") + 1))
+    return [i for i, t in enumerate(tokens) if not (t.startswith("s_") or t.startswith("a_"))]
+
+
+def _split_act(out, want_attention: bool):
+    """policy.act returns actions, or (actions, attention dict) when asked for attention."""
+    if want_attention and isinstance(out, tuple):
+        return out[0], out[1]
+    return out, None
+
+
+def rollout(
+    policy,
+    spec: ReachAvoidSpec,
+    envs: list,
+    goal,
+    avoid_boxes,
+    z: int = 1,
+    start=None,
+    seed: int = 0,
+    attention: bool = True,
+    should_stop: Callable[[], bool] | None = None,
+    max_steps: int | None = None,
+) -> RolloutResult:
+    """Run len(envs) rollouts of `policy` for one prompt.
+
+    goal: native goal (passed to env.reset as option `goal`); avoid_boxes: (n, 2 d_s) policy boxes;
+    start: native start state or None (each environment draws one from its seed).
+    should_stop: polled every step; when it returns True the rollout raises `Superseded`.
+    """
+    R = len(envs)
+    if R < 1:
+        raise ValueError("rollout: need at least one environment")
+    d = spec.state_dim
+    avoid_boxes = np.asarray(avoid_boxes, np.float32).reshape(-1, 2 * d)
+    T = int(max_steps or spec.max_episode_steps)
+    options = {"goal": np.asarray(goal), "avoid_boxes": avoid_boxes}
+    if start is not None:
+        options["start_state"] = np.asarray(start)
+
+    seeds = [int(seed) + i for i in range(R)]
+    states = np.zeros((R, T + 1, d), np.float32)
+    first = [env.reset(seed=s, options=options) for env, s in zip(envs, seeds)]
+    states[:, 0] = np.stack([np.asarray(o, np.float32) for o, _ in first])
+    info0 = first[0][1]
+    goal_state = np.asarray(info0["goal_state"], np.float32)
+    env_boxes = np.asarray(info0["avoid_boxes"], np.float32).reshape(-1, 2 * d)
+    n = len(env_boxes)
+
+    # The prompt: one free, masked-out box stands in for "no avoid region" (the model needs N >= 1).
+    if n:
+        boxes_b, mask_b = np.broadcast_to(env_boxes, (R, n, 2 * d)), np.ones((R, n), bool)
+    else:
+        boxes_b, mask_b = np.broadcast_to(spec.free_box(), (R, 1, 2 * d)), np.zeros((R, 1), bool)
+    policy.reset(np.broadcast_to(goal_state, (R, d)).copy(), boxes_b.copy(), mask_b, z=int(z))
+
+    if spec.discrete:
+        actions = np.zeros((R, T), np.int64)
+    else:
+        actions = np.zeros((R, T, spec.action_dim), np.float32)
+    costs = np.zeros((R, T), np.float32)
+    inside = np.zeros((R, T, n), bool)
+    lengths = np.zeros(R, np.int64)
+    success = np.zeros(R, bool)
+    done = np.zeros(R, bool)
+    attn_rows, prompt_tokens, last_attention, last_tokens = [], [], None, []
+
+    for t in range(T):
+        if should_stop is not None and should_stop():
+            raise Superseded()
+        act, att = _split_act(policy.act(states[:, t].copy(), return_attention=attention), attention)
+        act = np.asarray(act)
+        if att is not None and not done[0]:
+            a = np.asarray(att["attention"], np.float32)[:, 0]  # (L, H, K) of rollout 0
+            tokens = list(att.get("tokens", []))
+            pos = prompt_positions(tokens) if tokens else list(range(a.shape[-1]))
+            attn_rows.append(a[..., pos])
+            prompt_tokens = [tokens[i] for i in pos] if tokens else [str(i) for i in pos]
+            last_attention, last_tokens = a, tokens
+        for r, env in enumerate(envs):
+            if done[r]:
+                states[r, t + 1] = states[r, t]
+                continue
+            obs, _, terminated, truncated, info = env.step(act[r])
+            states[r, t + 1] = np.asarray(obs, np.float32)
+            actions[r, t] = act[r]
+            costs[r, t] = float(info["cost"])
+            inside[r, t] = np.asarray(info.get("inside", np.zeros(n, bool)), bool)[:n]
+            success[r] |= bool(info["is_success"])
+            lengths[r] = t + 1
+            done[r] = terminated or truncated
+        if done.all():
+            break
+    states[:, lengths.max() + 1:] = states[np.arange(R), lengths][:, None]
+
+    prompt_attention = None
+    if attn_rows:
+        rows = np.stack(attn_rows)  # (lengths[0], L, H, P)
+        prompt_attention = np.full((T,) + rows.shape[1:], np.nan, np.float32)
+        prompt_attention[: len(rows)] = rows
+    mnc = costs.sum(axis=1) / np.maximum(lengths, 1)
+    return RolloutResult(
+        states=states, actions=actions, costs=costs, inside=inside, lengths=lengths, success=success,
+        mnc=mnc, goal_state=goal_state, avoid_boxes=env_boxes, z=int(z), seeds=seeds,
+        prompt_attention=prompt_attention, prompt_tokens=prompt_tokens,
+        last_attention=last_attention, last_tokens=last_tokens,
+    )
+
+
+class EnvPool:
+    """Environment instances reused across rollouts (building a MuJoCo env costs ~0.1 s)."""
+
+    def __init__(self, spec: ReachAvoidSpec, make: Callable[[], object] | None = None):
+        self.spec = spec
+        self._make = make or (lambda: _make_env(spec.name))
+        self._envs: list = []
+
+    def get(self, n: int) -> list:
+        while len(self._envs) < n:
+            self._envs.append(self._make())
+        return self._envs[:n]
+
+    def close(self) -> None:
+        for env in self._envs:
+            env.close()
+        self._envs.clear()
+
+
+def _make_env(name: str):
+    import radt.envs
+
+    return radt.envs.make(name)

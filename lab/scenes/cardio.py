@@ -1,0 +1,196 @@
+"""CardiogenesisCellReprogramming drawn in viser: the 15-gene network as a graph, seen from above.
+
+Nodes sit on a circle, one per gene (radt.envs.cardiogenesis.GENES, in bit order); an edge runs
+from every gene a rule reads to the gene it sets, green when the regulator acts positively, red when
+only through a negation, amber when both. The shown state colours the nodes (on: orange), a green
+ring marks the genes the goal wants on. To the right, the rollout as a strip: one row per step
+(top = start), one cell per gene; a red mark ends every row that lies in an avoid state.
+
+There is nothing to drag: goal, start and avoid states are bit strings in the page, and the
+picker offers the network's fixed points (its stable attractors) and the states of the rollout.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+from lab.scenes import BOX_COLOR, GOAL_COLOR, EnvScene, PromptError, Task, native
+
+RADIUS = 1.6
+NODE = 0.16
+CELL = 0.13
+STRIP_X = 2.3  # left edge of the strip
+ON, OFF = (255, 150, 40), (205, 208, 215)
+SIGN_COLOR = {1: (60, 170, 90), -1: (215, 60, 60), 0: (220, 170, 40)}
+MARGIN = 0.001  # a state as a box [s - 0.001, s + 0.001] (paper appendix C.2)
+
+
+def _regulators(tree, negated=False, out=None) -> dict:
+    """{name: set of signs} of the variables a rule tree reads; a sign flips under each `not`."""
+    out = {} if out is None else out
+    kind, arg = tree
+    if kind == "var":
+        out.setdefault(arg, set()).add(-1 if negated else 1)
+    elif kind == "not":
+        _regulators(arg, not negated, out)
+    elif kind in ("and", "or"):
+        for t in arg:
+            _regulators(t, negated, out)
+    return out
+
+
+@functools.lru_cache(maxsize=1)
+def network() -> tuple[tuple[str, ...], list[tuple[int, int, int]]]:
+    """(genes in bit order, edges (source, target, sign)) from the env's parsed rules; sign 1 = acts
+    positively, -1 = only through a negation, 0 = both. Self-loops (the inputs) are left out."""
+    from radt.envs.cardiogenesis import GENES, RULES
+
+    index = {g: i for i, g in enumerate(GENES)}
+    edges = []
+    for target, tree in RULES.items():
+        for src, signs in sorted(_regulators(tree).items()):
+            if src != target:
+                edges.append((index[src], index[target], signs.pop() if len(signs) == 1 else 0))
+    return GENES, edges
+
+
+class CardioScene(EnvScene):
+    env = "cardio"
+    resizable = False
+    default_size = 2 * MARGIN
+    camera = dict(position=(0.9, -0.4, 7.5), look_at=(0.9, 0.0, 0.0))
+
+    def __init__(self, scene, editable: bool = True):
+        from radt.envs import spec
+
+        self.scene, self.editable = scene, editable
+        self.spec = spec("cardio")
+        self.task: Task | None = None
+        self.shown = None
+
+    # -- text fields: states are bit strings ---------------------------------------------------
+    def format_point(self, x) -> str:
+        from radt.envs.cardiogenesis import state_to_string
+
+        return state_to_string(np.round(np.asarray(x)).astype(int))
+
+    def parse_point(self, text: str, what: str) -> np.ndarray:
+        from radt.envs.cardiogenesis import GENES, GOALS, state_from_string
+
+        text = str(text).strip()
+        try:
+            return state_from_string(GOALS.get(text, text)).astype(np.float64)
+        except ValueError:
+            raise PromptError(
+                f"{what}: expected a goal name {sorted(GOALS)} or {len(GENES)} characters '0'/'1' "
+                f"(bit i = gene i of {', '.join(GENES)}), got {text!r}"
+            ) from None
+
+    def default_task(self) -> Task:
+        from radt.envs.cardiogenesis import GOALS, fixed_points, state_from_string
+
+        goal = state_from_string(GOALS["fhf_bmp2"]).astype(np.float64)
+        others = [p for p in fixed_points().astype(np.float64) if not np.array_equal(p, goal)]
+        return Task(goal=goal, centers=others[1:2], sizes=np.full((1, 15), self.default_size), start=others[0])
+
+    def candidates(self) -> dict[str, np.ndarray]:
+        """States the avoid picker offers: the fixed points, then the shown rollout's states."""
+        from radt.envs.cardiogenesis import fixed_points
+
+        out = {f"fixed point {self.format_point(p)}": p.astype(np.float64) for p in fixed_points()}
+        if self.shown is not None:
+            for t, s in enumerate(self.shown):
+                out.setdefault(f"step {t}: {self.format_point(s)}", np.asarray(s, np.float64))
+        return out
+
+    def new_box(self, task: Task):
+        for p in self.candidates().values():
+            used = [task.goal] + list(task.centers) + ([task.start] if task.start is not None else [])
+            if not any(np.array_equal(p, u) for u in used):
+                return p, np.full(15, self.default_size)
+        raise PromptError("every fixed point is already the goal, the start or an avoid state; type a state instead")
+
+    # -- drawing ---------------------------------------------------------------------------------
+    def node_positions(self) -> np.ndarray:
+        a = np.pi / 2 - 2 * np.pi * np.arange(15) / 15
+        return np.column_stack([RADIUS * np.cos(a) - 0.6, RADIUS * np.sin(a), np.zeros(15)])
+
+    def build(self) -> None:
+        import trimesh
+
+        self.scene.set_up_direction("+z")
+        genes, edges = network()
+        self.genes, self.edges = genes, edges
+        xyz = self.node_positions()
+        src, dst = xyz[[e[0] for e in edges]], xyz[[e[1] for e in edges]]
+        unit = (dst - src) / np.linalg.norm(dst - src, axis=1, keepdims=True)
+        seg = np.stack([src + unit * NODE, dst - unit * 1.6 * NODE], axis=1)
+        colors = np.array([SIGN_COLOR[e[2]] for e in edges], np.uint8)
+        self.scene.add_arrows("/network/edges", points=seg, colors=colors,
+                              shaft_radius=0.008, head_radius=0.03, head_length=0.07)
+        self.nodes = []
+        for i, g in enumerate(genes):
+            self.nodes.append(self.scene.add_icosphere(f"/network/genes/{i}", radius=NODE, color=OFF,
+                                                       position=tuple(xyz[i])))
+            self.scene.add_label(f"/network/labels/{i}", g, position=tuple(xyz[i] * 1.22 + [-0.13, 0, 0.2]),
+                                 font_screen_scale=0.8)
+            self.scene.add_label(f"/strip/head/{i}", str(i), position=(STRIP_X + i * CELL, 2.15, 0.05),
+                                 font_screen_scale=0.6)
+        ring = trimesh.creation.annulus(r_min=NODE * 1.15, r_max=NODE * 1.45, height=0.01)
+        self.goal_rings = self.scene.add_batched_meshes_simple(
+            "/network/goal", vertices=ring.vertices, faces=ring.faces,
+            batched_positions=xyz, batched_wxyzs=np.tile([1.0, 0, 0, 0], (15, 1)),
+            batched_opacities=np.zeros(15), batched_colors=GOAL_COLOR, lod="off")
+        self.cube = trimesh.creation.box(extents=(CELL * 0.9, CELL * 0.9, 0.02))
+        self.strip = None
+        self.marks = None
+
+    def set_camera(self, camera) -> None:
+        camera.position = self.camera["position"]
+        camera.look_at = self.camera["look_at"]
+
+    def set_task(self, task: Task, on_edit=None) -> None:
+        self.task = task
+        self.goal_rings.batched_opacities = (np.asarray(task.goal) > 0.5).astype(np.float32)
+
+    def show_rollouts(self, states, lengths, costs, body_poses=None) -> None:
+        self.shown = np.asarray(states[0, : int(lengths[0]) + 1])
+        T = len(self.shown)
+        ij = np.array([(t, g) for t in range(T) for g in range(15)])
+        pos = np.column_stack([STRIP_X + ij[:, 1] * CELL, 2.0 - ij[:, 0] * CELL, np.zeros(len(ij))])
+        col = np.where(self.shown.reshape(-1)[:, None] > 0.5, ON, OFF).astype(np.uint8)
+        for h in (self.strip, self.marks):
+            if h is not None:
+                h.remove()
+        self.strip = self.scene.add_batched_meshes_simple(
+            "/strip/cells", vertices=self.cube.vertices, faces=self.cube.faces, batched_positions=pos,
+            batched_wxyzs=np.tile([1.0, 0, 0, 0], (len(ij), 1)), batched_colors=col, lod="off")
+        # a red cell after each row whose state is an avoid state (cost of the step into it),
+        # a green one after the goal row
+        boxes = self.task.centers if self.task is not None else np.zeros((0, 15))
+        marks, mark_col = [], []
+        for t, s in enumerate(self.shown):
+            if len(boxes) and np.any(np.all(np.abs(boxes - s) <= MARGIN, axis=1)):
+                marks.append((STRIP_X + 15.3 * CELL, 2.0 - t * CELL, 0.0)); mark_col.append(BOX_COLOR)
+            if self.task is not None and np.array_equal(np.round(s), np.round(self.task.goal)):
+                marks.append((STRIP_X + 15.3 * CELL, 2.0 - t * CELL, 0.0)); mark_col.append(GOAL_COLOR)
+        self.marks = None
+        if marks:
+            self.marks = self.scene.add_batched_meshes_simple(
+                "/strip/marks", vertices=self.cube.vertices, faces=self.cube.faces,
+                batched_positions=np.asarray(marks), batched_wxyzs=np.tile([1.0, 0, 0, 0], (len(marks), 1)),
+                batched_colors=np.asarray(mark_col, np.uint8), lod="off")
+        self.show_step(T - 1)
+
+    def show_step(self, t: int) -> int:
+        if self.shown is None:
+            return 0
+        t = int(np.clip(t, 0, len(self.shown) - 1))
+        for node, bit in zip(self.nodes, self.shown[t]):
+            node.color = ON if bit > 0.5 else OFF
+        return t
+
+
+__all__ = ["CardioScene", "network", "native"]

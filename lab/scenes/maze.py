@@ -1,0 +1,91 @@
+"""MazeObstacle drawn in viser, seen from above: the U-maze walls as one batched mesh, the ball, the
+goal, and each avoid region both as the square the policy sees (and the lab's cost counts) and as
+the circle it circumscribes (the paper's regions, section 4.2), with the ball's path."""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+from lab.scenes import AGENT_COLOR, BOX_COLOR, GizmoScene, Task
+
+WALL_HEIGHT = 0.25
+BALL_RADIUS = 0.1  # PointMaze's ball
+
+
+@functools.lru_cache(maxsize=1)
+def maze_walls() -> tuple[np.ndarray, float]:
+    """(centres (W, 2) of the wall cells, cell size), from radt's maze env or PointMaze's U_MAZE map."""
+    try:
+        import radt.envs
+
+        env = radt.envs.make("maze")
+        walls = env.unwrapped.walls()
+        env.close()
+        return walls
+    except Exception:  # noqa: BLE001 - draw the same map without the env
+        from gymnasium_robotics.envs.maze.maps import U_MAZE
+
+        rows, cols = len(U_MAZE), len(U_MAZE[0])
+        centres = [((j + 0.5) - cols / 2, rows / 2 - (i + 0.5))
+                   for i in range(rows) for j in range(cols) if U_MAZE[i][j] == 1]
+        return np.asarray(centres, np.float64), 1.0
+
+
+class MazeScene(GizmoScene):
+    env = "maze"
+    gizmo_scale = 0.45
+    goal_radius = 0.1
+    active_axes = (True, True, False)  # the maze is a plane
+    camera = dict(position=(0.0, -1.2, 6.2), look_at=(0.0, 0.0, 0.0))
+    path_thickness = 4.0
+    default_size = 0.4  # the square around the paper's circle of radius 0.2
+
+    def default_task(self) -> Task:
+        # around the U: from the top-left arm to the bottom-left arm, a region in the top corridor
+        return Task(goal=[-1.0, -1.0], centers=[[0.0, 1.0]], sizes=[[0.4, 0.4]], start=[-1.0, 1.0])
+
+    def to_world(self, x):
+        x = np.asarray(x, np.float64)
+        return np.concatenate([x, np.full(x.shape[:-1] + (1,), BALL_RADIUS)], axis=-1)
+
+    def from_world(self, xyz):
+        return np.asarray(xyz, np.float64)[..., :2]
+
+    def box_extent(self, size):
+        return (float(size[0]), float(size[1]), 0.02)
+
+    def build_static(self) -> None:
+        import trimesh
+
+        centres, cell = maze_walls()
+        cube = trimesh.creation.box(extents=(1.0, 1.0, 1.0))
+        n = len(centres)
+        self.walls = self.scene.add_batched_meshes_simple(
+            "/maze/walls", vertices=cube.vertices, faces=cube.faces,
+            batched_positions=np.column_stack([centres, np.full(n, WALL_HEIGHT / 2)]),
+            batched_wxyzs=np.tile([1.0, 0, 0, 0], (n, 1)),
+            batched_scales=np.tile([cell, cell, WALL_HEIGHT], (n, 1)),
+            batched_colors=(110, 110, 130), lod="off",
+        )
+        lo, hi = centres.min(0) - cell / 2, centres.max(0) + cell / 2
+        self.scene.add_box("/maze/floor", dimensions=(*(hi - lo), 0.01), position=(*((lo + hi) / 2), -0.005),
+                           color=(235, 235, 240))
+        self.circles = {}
+        self.ball = self.scene.add_icosphere("/rollout/ball", radius=BALL_RADIUS, color=AGENT_COLOR)
+
+    def decorate_box(self, name, center, size) -> None:
+        # the paper's circular region inside the square (a cylinder's axis is z: flat on the floor)
+        self.circles[name] = self.scene.add_cylinder(f"/task/boxes/{name}/circle", radius=float(min(size)) / 2, height=0.03,
+                                color=BOX_COLOR, opacity=0.6, wxyz=(0.7071068, 0.7071068, 0, 0))
+
+    def set_task(self, task, on_edit=None) -> None:
+        super().set_task(task, on_edit)
+        for name in [n for n in self.circles if n not in task.names]:
+            del self.circles[name]  # removed with its box's gizmo
+        for name, w in zip(task.names, task.sizes):
+            self.circles[name].radius = float(min(w)) / 2
+
+    def place_agent(self, t, state) -> None:
+        self.ball.position = tuple(self.to_world(state[:2]))

@@ -1,0 +1,98 @@
+"""Read the events back from an .rrd or .mcap written by radt.record (the lab's replay, the tests).
+
+    for event in radt.record.read("recordings/run/eval.rrd"): ...
+
+The reader rebuilds events from the exact payloads the sinks store beside their drawings (the
+hidden `/_events` entity of an .rrd, the messages carrying "seq" on `/radt/*` and the metadata
+"radt.RunInfo" of an .mcap), in the order they were emitted. Both formats are read by streaming,
+so a file without a footer or summary, still being written, or cut off by a killed run gives
+every event up to the cut; a file with nothing readable, or none of our events, is an error.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+import warnings
+from pathlib import Path
+from typing import Iterator
+
+from .events import RecordingError, decode
+from .mcap_sink import RUN_INFO_METADATA
+from .rerun_sink import EVENTS_COMPONENT, EVENTS_ENTITY, EVENTS_TIMELINE
+
+RRD_MAGIC = b"RRF"  # RRF0 / RRF2: Rerun's stream header
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+def read(path) -> Iterator:
+    """The events recorded in `path`, in emission order. Raises RecordingError for a missing,
+    corrupt or foreign file; a truncated file gives the events before the cut."""
+    p = Path(path)
+    if not p.is_file():
+        raise RecordingError(f"{p}: no such recording file")
+    with open(p, "rb") as f:
+        head = f.read(8)
+    if head.startswith(RRD_MAGIC):
+        payloads = _rrd_payloads(p)
+    elif head == MCAP_MAGIC:
+        payloads = _mcap_payloads(p)
+    else:
+        raise RecordingError(f"{p}: neither an .rrd nor an .mcap file (starts with {head!r}); expected a file written by radt.record")
+    if not payloads:
+        raise RecordingError(f"{p}: a valid file but it holds no radt events; expected a recording written by radt.record")
+    payloads.sort(key=lambda sp: sp[0])
+    return iter([decode(d) for _, d in payloads])
+
+
+def _rrd_payloads(p: Path) -> list[tuple[int, dict]]:
+    from rerun.chunk import RrdReader
+
+    out = []
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # "no footer": expected for long and killed runs
+            chunks = RrdReader(str(p)).stream().to_chunks()
+    except Exception as e:  # the Rust reader raises its own error types
+        raise RecordingError(f"{p}: unreadable .rrd ({type(e).__name__}: {e})") from e
+    for c in chunks:
+        if c.entity_path != EVENTS_ENTITY:
+            continue
+        rb = c.to_record_batch()
+        if EVENTS_COMPONENT not in rb.schema.names:
+            continue
+        for seq, texts in zip(rb.column(EVENTS_TIMELINE).to_pylist(), rb.column(EVENTS_COMPONENT).to_pylist()):
+            out.append((int(seq), _json(texts[0], p)))
+    return out
+
+
+def _json(text, p):
+    try:
+        return json.loads(text)
+    except (TypeError, ValueError) as e:
+        raise RecordingError(f"{p}: corrupt event payload ({e})") from e
+
+
+def _mcap_payloads(p: Path) -> list[tuple[int, dict]]:
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Message, Metadata
+    from mcap.stream_reader import StreamReader
+
+    out, topics = [], {}
+    with open(p, "rb") as f:
+        try:
+            for record in StreamReader(f, skip_magic=False).records:
+                if isinstance(record, Channel):
+                    topics[record.id] = record.topic
+                elif isinstance(record, Message) and topics.get(record.channel_id, "").startswith("/radt/"):
+                    d = _json(record.data, p)
+                    if "seq" in d:  # messages without one are Foxglove views
+                        out.append((d.pop("seq"), d))
+                elif isinstance(record, Metadata) and record.name == RUN_INFO_METADATA:
+                    d = _json(record.metadata["event"], p)
+                    out.append((d.pop("seq"), d))
+        except (McapError, EOFError, ValueError, KeyError, OSError, struct.error) as e:
+            # a cut-off file (killed writer): keep what came before the cut, if anything did
+            if not out:
+                raise RecordingError(f"{p}: unreadable .mcap ({type(e).__name__}: {e})") from e
+    return out

@@ -1,0 +1,363 @@
+"""Rerun sink: events -> an .rrd file, drawn for the Rerun viewer.
+
+One `rr.RecordingStream` per sink (never the global stream), saved to a file before anything is
+logged, so the run is streamed to disk and never held in memory. Entity layout:
+
+    /world/...                   fetch (3-D): avoid boxes, goal, path, agent, Fetch body meshes
+    /maze/...                    maze (2-D top view of x, y): walls, avoid boxes, goal, path
+    /genes/episodes/<e>/states   cardio: per-gene heat strip (15 genes x T+1 steps)
+    /relabel/...                 the latest relabel sample: points, hulls, nooks, border, boxes
+    /curves/<name>               Scalars (training curves, eval MNC/SR per checkpoint)
+    /eval/cost/<e>, /eval/success  per-step cost and per-episode success
+    /attention/<e>               Tensor (layer, head, query, key) per step, with its token labels
+    /notes                       the run info as markdown
+    /_events                     every event's exact payload (events.encode as JSON): what
+                                 `radt.record.read` reads back; no view shows it
+
+Timelines: "train_step" (or whatever a Scalars names), "episode" + "step" for rollouts,
+attention and prompts, "sample" for relabel samples, "radt_seq" for the hidden payloads.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+import uuid
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from .events import (
+    FORMAT_VERSION,
+    Attention,
+    Prompt,
+    RelabelSample,
+    Rollout,
+    RolloutStep,
+    RunInfo,
+    Scalars,
+    Scene,
+    encode,
+)
+
+EVENTS_ENTITY = "/_events"
+EVENTS_TIMELINE = "radt_seq"
+EVENTS_COMPONENT = "radt_event"
+
+AVOID_COLOR = (230, 60, 60, 90)
+GOAL_COLOR = (40, 200, 80, 255)
+PATH_COLOR = (70, 150, 255, 255)
+WALL_COLOR = (120, 120, 140, 255)
+
+# How each environment is drawn, in one place: (view, state dimensions shown).
+#   3d: fetch's gripper xyz; 2d: the maze's x, y from above; genes: a per-gene heat strip.
+ENV_DRAWING = {"fetch": ("3d", (0, 1, 2)), "maze": ("2d", (0, 1)), "cardio": ("genes", ())}
+_ROOT = {"3d": "/world", "2d": "/maze", "genes": "/genes"}
+
+
+def env_drawing(env: str, state_dim: int | None = None, box_dims: tuple = ()) -> tuple[str, tuple]:
+    """(view kind, dims) for an env; an unknown env is drawn from its first 3 (or 2) dimensions."""
+    if env in ENV_DRAWING:
+        view, dims = ENV_DRAWING[env]
+        if box_dims and view != "genes" and len(box_dims) == len(dims):
+            dims = tuple(box_dims)
+        return view, dims
+    if box_dims and len(box_dims) in (2, 3):
+        return ("3d" if len(box_dims) == 3 else "2d"), tuple(box_dims)
+    if state_dim is not None and state_dim >= 3:
+        return "3d", (0, 1, 2)
+    return "2d", (0, 1)
+
+
+def blueprint(env: str | None, timeline: str, attention_origin: str = "/attention") -> rrb.Blueprint:
+    """Scene (and relabel samples) on the left; curves, cost, attention and run notes on the right;
+    the time panel on `timeline`, since a plot only shows data on the active timeline."""
+    view = env_drawing(env)[0] if env else "3d"
+    if view == "3d":
+        scene = rrb.Spatial3DView(origin="/world", name="Scene")
+    elif view == "2d":
+        scene = rrb.Spatial2DView(origin="/maze", name="Maze (top view)")
+    else:
+        scene = rrb.Spatial2DView(origin="/genes", name="Gene states (genes x steps)")
+    relabel = (rrb.Spatial2DView if view == "2d" else rrb.Spatial3DView)(origin="/relabel", name="Relabel samples")
+    attention = rrb.TensorView(
+        origin=attention_origin,
+        name="Attention",
+        slice_selection=rrb.TensorSliceSelection(
+            width=3, height=2,
+            indices=[rr.TensorDimensionIndexSelection(dimension=0, index=0),
+                     rr.TensorDimensionIndexSelection(dimension=1, index=0)],
+        ),
+        scalar_mapping=rrb.TensorScalarMapping(colormap="viridis"),
+    )
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Tabs(scene, relabel),
+            rrb.Vertical(
+                rrb.TimeSeriesView(origin="/curves", name="Curves"),
+                rrb.TimeSeriesView(origin="/eval", name="Cost and success"),
+                attention,
+                rrb.TextDocumentView(origin="/notes", name="Run"),
+            ),
+            column_shares=[3, 2],
+        ),
+        rrb.TimePanel(timeline=timeline),
+        collapse_panels=True,
+    )
+
+
+def _vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Area-weighted vertex normals: without normals Rerun leaves a mesh unshaded (invisible)."""
+    n = np.zeros_like(vertices)
+    tri = vertices[faces]
+    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    for k in range(3):
+        np.add.at(n, faces[:, k], fn)
+    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+
+
+class RerunSink:
+    """Writes events to `path` (.rrd). `env` and `timeline` pick the default blueprint; left out,
+    they are taken from the first events (a Prompt or Rollout opens on "step", Scalars on their
+    timeline). `write_footer=False` drops the footer's index (kept in memory until close) for very
+    long runs; the reader does not need it, and a killed run never has one."""
+
+    suffix = ".rrd"
+
+    def __init__(self, path, *, app_id: str = "radt_lab", recording_id: str | None = None,
+                 run_name: str | None = None, env: str | None = None, timeline: str | None = None,
+                 write_footer: bool = True, flush_every: float = 2.0):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.rec = rr.RecordingStream(app_id, recording_id=recording_id or uuid.uuid4().hex)
+        self._env, self._timeline, self._attention_origin = env, timeline, None
+        self._blueprint_sent = None
+        # the file sink comes first: nothing is buffered in memory waiting for a sink
+        self.rec.save(str(self.path), default_blueprint=blueprint(env, timeline) if env and timeline else None,
+                      write_footer=write_footer)
+        if env and timeline:
+            self._blueprint_sent = (env, timeline, None)
+        if run_name:
+            self.rec.send_recording_name(run_name)
+        # an .rrd is only guaranteed to open in the next Rerun version: say which one wrote it
+        self.rec.send_property("radt", rr.AnyValues(rerun_sdk=rr.__version__, radt_format=FORMAT_VERSION))
+        self._seq = 0
+        self._pending_seq: list[int] = []
+        self._pending: list[str] = []
+        self._flush_every = flush_every
+        self._last_write = time.monotonic()
+        self._bodies: list[str] = []  # mesh names of the Scene, in body order
+        self._live_paths: dict[int, list] = {}
+        self._closed = False
+
+    # ------------------------------------------------------------------------------- plumbing
+    def emit(self, event) -> None:
+        if self._closed:
+            raise ValueError(f"RerunSink({self.path}): emit after close")
+        self._pending_seq.append(self._seq)
+        self._pending.append(json.dumps(encode(event), separators=(",", ":")))
+        self._seq += 1
+        self._update_blueprint(event)
+        _DRAW[type(event)](self, event)
+        if len(self._pending) >= 1024 or time.monotonic() - self._last_write > self._flush_every:
+            self._write_pending()
+
+    def _write_pending(self):
+        if self._pending:
+            self.rec.send_columns(
+                EVENTS_ENTITY,
+                indexes=[rr.TimeColumn(EVENTS_TIMELINE, sequence=np.asarray(self._pending_seq, np.int64))],
+                columns=rr.AnyValues.columns(**{EVENTS_COMPONENT: self._pending}),
+            )
+            self._pending_seq, self._pending = [], []
+        self._last_write = time.monotonic()
+
+    def flush(self) -> None:
+        """Everything emitted so far is on disk when this returns."""
+        self._write_pending()
+        self.rec.flush()
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        if self._blueprint_sent is None:
+            self.rec.send_blueprint(blueprint(self._env, self._timeline or "step", self._attention_origin or "/attention"))
+        self.flush()
+        self.rec.disconnect()
+        self._closed = True
+
+    def _at(self, **times):
+        self.rec.reset_time()  # a timeline set for one event must not stick to the next
+        for name, value in times.items():
+            self.rec.set_time(name, sequence=int(value))
+
+    def _update_blueprint(self, event):
+        if self._env is None:
+            if isinstance(event, RunInfo):
+                env = event.config.get("env", {})
+                self._env = env.get("name") if isinstance(env, dict) else None
+            elif hasattr(event, "env"):
+                self._env = event.env
+        if self._timeline is None:
+            if isinstance(event, Scalars):
+                self._timeline = event.timeline
+            elif isinstance(event, (Prompt, Rollout, RolloutStep, Attention)):
+                self._timeline = "step"
+            elif isinstance(event, RelabelSample):
+                self._timeline = "sample"
+        if self._attention_origin is None and isinstance(event, Attention):
+            self._attention_origin = f"/attention/{event.episode}"
+        state = (self._env, self._timeline, self._attention_origin)
+        if self._timeline is not None and state != self._blueprint_sent:
+            self.rec.send_blueprint(blueprint(self._env, self._timeline, self._attention_origin or "/attention"))
+            self._blueprint_sent = state
+
+    # ------------------------------------------------------------------------------- drawing
+    def _run_info(self, ev: RunInfo):
+        versions = "\n".join(f"| {k} | {v} |" for k, v in ev.versions.items())
+        md = (f"# {ev.run_name}\n\ngit revision: `{ev.git_revision or 'unknown'}`\n\n"
+              f"| package | version |\n|---|---|\n{versions}\n\n## Config\n\n"
+              f"```json\n{json.dumps(ev.config, indent=2, default=str)}\n```\n")
+        self.rec.log("/notes", rr.TextDocument(md, media_type=rr.MediaType.MARKDOWN), static=True)
+        self.rec.send_property("run", rr.AnyValues(run_name=ev.run_name, git_revision=ev.git_revision))
+
+    def _scalars(self, ev: Scalars):
+        self._at(**{ev.timeline: ev.step})
+        for name, value in ev.values.items():
+            self.rec.log(f"/curves/{name}", rr.Scalars(value))
+
+    def _scene(self, ev: Scene):
+        view, _ = env_drawing(ev.env, ev.box_mins.shape[1])
+        root = _ROOT[view]
+        if len(ev.box_mins):
+            colors = ev.box_colors if ev.box_colors is not None else [WALL_COLOR]
+            labels = ev.box_labels or None
+            if ev.box_mins.shape[1] == 2:
+                self.rec.log(f"{root}/scene/boxes", rr.Boxes2D(mins=ev.box_mins, sizes=ev.box_sizes, labels=labels,
+                                                               colors=colors), static=True)
+            else:
+                self.rec.log(f"{root}/scene/boxes", rr.Boxes3D(mins=ev.box_mins, sizes=ev.box_sizes, labels=labels,
+                                                               colors=colors, fill_mode="solid"), static=True)
+        self._bodies = [m.name for m in ev.meshes]
+        for m in ev.meshes:
+            normals = m.normals if m.normals is not None else _vertex_normals(m.vertices, m.faces)
+            self.rec.log(f"{root}/fetch/{m.name}/visual", rr.Mesh3D(vertex_positions=m.vertices, triangle_indices=m.faces,
+                                                                    vertex_normals=normals, albedo_factor=m.color), static=True)
+        if ev.body_poses is not None:
+            # at step 0, not static: static data would hide every rollout's per-step transforms
+            self._at(step=0)
+            for name, pose in zip(self._bodies, ev.body_poses):
+                self.rec.log(f"{root}/fetch/{name}", rr.Transform3D(translation=pose[4:7], quaternion=pose[[1, 2, 3, 0]]))
+
+    def _prompt(self, ev: Prompt):
+        d = len(ev.goal)
+        view, dims = env_drawing(ev.env, d, ev.box_dims)
+        root = f"{_ROOT[view]}/episodes/{ev.episode}"
+        self._at(episode=ev.episode, step=0)
+        if view == "genes":
+            self.rec.log(f"{root}/goal", rr.Image((ev.goal[:, None] * 255).astype(np.uint8)))
+            return
+        dims = list(dims)
+        lo, hi = ev.avoid_boxes[:, dims], ev.avoid_boxes[:, [d + i for i in dims]]
+        labels = [f"avoid[{i}]" for i in range(len(lo))]
+        if view == "3d":
+            self.rec.log(f"{root}/avoid", rr.Boxes3D(mins=lo, sizes=hi - lo, labels=labels, colors=[AVOID_COLOR],
+                                                     fill_mode="transparentfillmajorwireframe"))
+            self.rec.log(f"{root}/goal", rr.Points3D([ev.goal[dims]], radii=0.02, colors=[GOAL_COLOR], labels=[f"goal z={ev.z}"]))
+        else:
+            self.rec.log(f"{root}/avoid", rr.Boxes2D(mins=lo, sizes=hi - lo, labels=labels, colors=[AVOID_COLOR]))
+            self.rec.log(f"{root}/goal", rr.Points2D([ev.goal[dims]], radii=0.05, colors=[GOAL_COLOR], labels=[f"goal z={ev.z}"]))
+
+    def _rollout(self, ev: Rollout):
+        T = ev.length
+        view, dims = env_drawing(ev.env, ev.states.shape[1])
+        root = f"{_ROOT[view]}/episodes/{ev.episode}"
+        states = [rr.TimeColumn("episode", sequence=np.full(T + 1, ev.episode)), rr.TimeColumn("step", sequence=np.arange(T + 1))]
+        if view == "genes":
+            self._at(episode=ev.episode, step=0)
+            self.rec.log(f"{root}/states", rr.Image((ev.states.T * 255).astype(np.uint8)))
+        else:
+            xy = ev.states[:, list(dims)]
+            strips, points = (rr.LineStrips3D, rr.Points3D) if view == "3d" else (rr.LineStrips2D, rr.Points2D)
+            self.rec.send_columns(f"{root}/path", indexes=states,
+                                  columns=strips.columns(strips=[xy[: t + 1] for t in range(T + 1)], colors=np.tile(PATH_COLOR, (T + 1, 1))))
+            self.rec.send_columns(f"{root}/agent", indexes=states,
+                                  columns=points.columns(positions=xy, radii=np.full(T + 1, 0.015 if view == "3d" else 0.04)))
+        if T:
+            steps = [rr.TimeColumn("episode", sequence=np.full(T, ev.episode)), rr.TimeColumn("step", sequence=np.arange(1, T + 1))]
+            self.rec.send_columns(f"/eval/cost/{ev.episode}", indexes=steps, columns=rr.Scalars.columns(scalars=ev.costs))
+        self._at(episode=ev.episode, step=T)
+        self.rec.log("/eval/success", rr.Scalars(float(ev.success)))
+        if ev.body_poses is not None:
+            names = self._body_names(ev.body_poses.shape[1])
+            for b, name in enumerate(names):
+                pose = ev.body_poses[:, b]
+                self.rec.send_columns(f"{_ROOT[view]}/fetch/{name}", indexes=states,
+                                      columns=rr.Transform3D.columns(translation=pose[:, 4:7], quaternion=pose[:, [1, 2, 3, 0]]))
+
+    def _body_names(self, n):
+        return self._bodies if len(self._bodies) == n else [f"body_{i}" for i in range(n)]
+
+    def _rollout_step(self, ev: RolloutStep):
+        view, dims = env_drawing(ev.env, len(ev.state))
+        root = f"{_ROOT[view]}/episodes/{ev.episode}"
+        self._at(episode=ev.episode, step=ev.step)
+        if view != "genes":
+            path = self._live_paths.setdefault(ev.episode, [])
+            path.append(ev.state[list(dims)])
+            strips, points = (rr.LineStrips3D, rr.Points3D) if view == "3d" else (rr.LineStrips2D, rr.Points2D)
+            self.rec.log(f"{root}/path", strips([np.stack(path)], colors=[PATH_COLOR]))
+            self.rec.log(f"{root}/agent", points([path[-1]], radii=0.015 if view == "3d" else 0.04))
+        self.rec.log(f"/eval/cost/{ev.episode}", rr.Scalars(ev.cost))
+        if ev.body_poses is not None:
+            for name, pose in zip(self._body_names(len(ev.body_poses)), ev.body_poses):
+                self.rec.log(f"{_ROOT[view]}/fetch/{name}", rr.Transform3D(translation=pose[4:7], quaternion=pose[[1, 2, 3, 0]]))
+
+    def _relabel_sample(self, ev: RelabelSample):
+        k = ev.points.shape[1]
+        view = "3d" if k == 3 else "2d"
+        pts = ev.points if k in (2, 3) else ev.points[:, :2]
+        strips, points = (rr.LineStrips3D, rr.Points3D) if view == "3d" else (rr.LineStrips2D, rr.Points2D)
+        r = 0.006 if view == "3d" else 0.02
+        self._at(sample=ev.sample)
+
+        def loop(idx):
+            return [pts[np.r_[idx, idx[:1]]]] if len(idx) else []
+
+        # every part is logged each time, empty or not, so one sample never shows another's leftovers
+        self.rec.log("/relabel/trajectory", strips([pts], colors=[PATH_COLOR]))
+        self.rec.log("/relabel/points", points(pts, radii=r, colors=[(150, 150, 150)]))
+        self.rec.log("/relabel/concave_hull", strips(loop(ev.concave), colors=[(255, 170, 0)]))
+        self.rec.log("/relabel/convex_hull", strips(loop(ev.convex), colors=[(120, 120, 255)]))
+        self.rec.log("/relabel/nooks", points(pts[ev.nooks], radii=2 * r, colors=[(255, 0, 255)]))
+        self.rec.log("/relabel/border", strips(list(ev.border_points[..., : pts.shape[1]]), colors=[(0, 200, 200)]))
+        self.rec.log("/relabel/centroids", points(ev.centroids[:, : pts.shape[1]], radii=2 * r, colors=[(255, 60, 60)],
+                                                  labels=[f"z={ev.z}"] * len(ev.centroids)))
+        d = ev.boxes.shape[1] // 2
+        dims = list(ev.box_dims) if len(ev.box_dims) == pts.shape[1] else (list(range(pts.shape[1])) if d == pts.shape[1]
+                                                                            else list(env_drawing(ev.env, d)[1]))
+        lo, hi = ev.boxes[:, dims], ev.boxes[:, [d + i for i in dims]]
+        if view == "3d":
+            self.rec.log("/relabel/boxes", rr.Boxes3D(mins=lo, sizes=hi - lo, colors=[AVOID_COLOR], fill_mode="transparentfillmajorwireframe"))
+        else:
+            self.rec.log("/relabel/boxes", rr.Boxes2D(mins=lo, sizes=hi - lo, colors=[AVOID_COLOR]))
+
+    def _attention(self, ev: Attention):
+        self._at(episode=ev.episode, step=ev.step)
+        self.rec.log(f"/attention/{ev.episode}",
+                     rr.Tensor(ev.array, dim_names=("layer", "head", "query", "key"), value_range=(0.0, 1.0)),
+                     rr.AnyValues(tokens=ev.tokens))
+
+
+_DRAW = {
+    RunInfo: RerunSink._run_info,
+    Scalars: RerunSink._scalars,
+    Scene: RerunSink._scene,
+    Prompt: RerunSink._prompt,
+    Rollout: RerunSink._rollout,
+    RolloutStep: RerunSink._rollout_step,
+    RelabelSample: RerunSink._relabel_sample,
+    Attention: RerunSink._attention,
+}

@@ -1,0 +1,215 @@
+"""FetchReachObstacle: FetchReach with a passable avoid box (paper section 4.1, appendix C.1).
+
+The policy's state is FetchReach's 10-dim observation: grip_pos (3), gripper_state (2, the finger
+joints), grip_velp (3), gripper_vel (2). An avoid box is a cube in the gripper's (x, y, z); its
+other 7 dimensions sit at the state bounds. The arm can pass through it (it is drawn in the MuJoCo
+scene as a translucent geom that collides with nothing), so random data holds violations.
+
+Goal lifting: FetchReach's goal is a gripper position (x, y, z). The goal *state* given to the
+policy is (x, y, z, 0, 0, 0, 0, 0, 0, 0): the gripper there, its fingers where FetchReach holds them
+(both finger joints are pinned to 0 every step), at rest.
+
+Each episode's box is drawn where it matters: its centre on the segment from the gripper's start to
+the goal, plus noise, redrawn until it contains neither the start nor the goal.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium_robotics.envs.fetch.reach import MujocoFetchReachEnv
+
+from radt import boxes as _boxes
+from radt.envs import _task
+from radt.envs import spec as _spec
+
+SUCCESS_DISTANCE = 0.05  # FetchReach's distance_threshold
+DRAWN_BOXES = 8  # box geoms in the MuJoCo model; more boxes still count, they are just not drawn
+BOX_RGBA = (0.15, 0.35, 0.95, 0.3)  # the paper's translucent blue
+
+
+class _FetchReachScene(MujocoFetchReachEnv):
+    """FetchReach-v4 whose MuJoCo model also holds the avoid boxes, so that whoever draws the model
+    (rendering, the lab) draws them too: static box geoms with contype = conaffinity = 0, hidden
+    (alpha 0) until a box is placed. A mocap body would be simpler to move, but FetchReach's
+    mocap_set_action assumes the arm's mocap is the only one; so each box has a static body whose
+    model.body_pos is set at reset."""
+
+    def _initialize_simulation(self):
+        spec = mujoco.MjSpec.from_file(self.fullpath)
+        for i in range(DRAWN_BOXES):
+            body = spec.worldbody.add_body(name=f"radt:avoid_box{i}", pos=[0.0, 0.0, -1.0])
+            body.add_geom(name=f"radt:avoid_box{i}", type=mujoco.mjtGeom.mjGEOM_BOX,
+                          size=[0.08, 0.08, 0.08], rgba=[*BOX_RGBA[:3], 0.0],
+                          contype=0, conaffinity=0, mass=0.0)
+        # the rest as MujocoRobotEnv._initialize_simulation, on the model compiled from the spec
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        self._model_names = self._utils.MujocoModelNames(self.model)
+        self.model.vis.global_.offwidth = self.width
+        self.model.vis.global_.offheight = self.height
+        self._env_setup(initial_qpos=self.initial_qpos)
+        self.initial_time = self.data.time
+        self.initial_qpos = np.copy(self.data.qpos)
+        self.initial_qvel = np.copy(self.data.qvel)
+        self.box_geom_ids = [self._model_names.geom_name2id[f"radt:avoid_box{i}"] for i in range(DRAWN_BOXES)]
+        self.box_body_ids = [int(self.model.geom_bodyid[g]) for g in self.box_geom_ids]
+
+    def show_boxes(self, centres: np.ndarray, half_sizes: np.ndarray) -> None:
+        """Place the first DRAWN_BOXES (x, y, z) boxes in the scene and hide the other geoms."""
+        n = min(len(centres), DRAWN_BOXES)
+        for i, (g, b) in enumerate(zip(self.box_geom_ids, self.box_body_ids)):
+            if i < n:
+                self.model.body_pos[b] = centres[i]
+                self.model.geom_size[g] = half_sizes[i]
+                self.model.geom_rbound[g] = float(np.linalg.norm(half_sizes[i]))
+            self.model.geom_rgba[g, 3] = BOX_RGBA[3] if i < n else 0.0
+        mujoco.mj_forward(self.model, self.data)
+
+    def move_gripper(self, target: np.ndarray, tolerance: float = 0.01) -> np.ndarray:
+        """Drive the gripper to `target` (x, y, z) through the arm's mocap weld, as FetchReach's own
+        set-up does, correcting for the offset between the mocap and the grip site; return where
+        the grip site settled."""
+        mocap = target.copy()
+        grip = self._utils.get_site_xpos(self.model, self.data, "robot0:grip").copy()
+        for _ in range(6):
+            self._utils.set_mocap_pos(self.model, self.data, "robot0:mocap", mocap)
+            for _ in range(10):
+                mujoco.mj_step(self.model, self.data, nstep=self.n_substeps)
+                self._step_callback()
+            grip = self._utils.get_site_xpos(self.model, self.data, "robot0:grip").copy()
+            error = target - grip
+            if np.max(np.abs(error)) < 1e-3:
+                break
+            mocap = mocap + error
+        if np.max(np.abs(target - grip)) > tolerance:
+            raise ValueError(
+                f"start_state: the gripper cannot reach {target.tolist()}; it settled at "
+                f"{np.round(grip, 4).tolist()} (the table top is at z = 0.4 and the arm's reach is limited)"
+            )
+        return grip
+
+
+class FetchReachObstacleEnv(gym.Env):
+    """FetchReach-v4 plus one passable avoid box of width `box_width` (default 0.16) per episode.
+
+    Observation Box(10) float32; action Box(4) as FetchReach. Reward: FetchReach's sparse reward
+    (0 within 0.05 of the goal, else -1; RADT does not use it).
+    """
+
+    OPTIONS = ("goal", "avoid_boxes", "avoid_centers", "start_state", "box_width")
+
+    def __init__(self, box_width: float = 0.16, terminate_on_success: bool = True,
+                 render_mode: str | None = None):
+        self.task_spec = _spec("fetch")
+        self.box_width = _task.check_width(box_width)
+        self.terminate_on_success = bool(terminate_on_success)
+        self._fetch = _FetchReachScene(render_mode=render_mode)
+        self.metadata = dict(self._fetch.metadata)
+        self.render_mode = render_mode
+        self.action_space = self._fetch.action_space
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(10,), dtype=np.float32)
+        self._dims = np.asarray(self.task_spec.box_dims)  # (x, y, z)
+        self._task = None
+
+    @property
+    def model(self) -> mujoco.MjModel:
+        return self._fetch.model
+
+    @property
+    def data(self) -> mujoco.MjData:
+        return self._fetch.data
+
+    @property
+    def box_geom_ids(self) -> list[int]:
+        """The avoid boxes' geoms in `model` (alpha 0 = not in use)."""
+        return list(self._fetch.box_geom_ids)
+
+    # -- task --------------------------------------------------------------------------------
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        opts = _task.check_options(options, self.OPTIONS, "fetch")
+        _task.exclusive(opts, ("avoid_boxes", "avoid_centers"), "fetch")
+        _task.exclusive(opts, ("avoid_boxes", "box_width"), "fetch")
+        low, high = self.task_spec.state_low, self.task_spec.state_high
+        fetch = self._fetch
+        fetch.np_random = self.np_random  # one generator for the whole task draw: seeded by our reset
+        fetch.reset()  # the arm at its start pose, a goal drawn as FetchReach draws it
+
+        if opts.get("goal") is not None:
+            g = _task.vector(opts["goal"], (3, 10), "goal")
+            goal_state = np.zeros(10)
+            goal_state[: g.shape[0]] = g
+            _task.check_in_bounds(goal_state[: g.shape[0]], low[: g.shape[0]], high[: g.shape[0]], "goal")
+        else:
+            goal_state = np.zeros(10)
+            goal_state[:3] = fetch.goal
+        fetch.goal = goal_state[:3].copy()
+
+        if opts.get("start_state") is not None:
+            start = _task.vector(opts["start_state"], 3, "start_state")
+            _task.check_in_bounds(start, low[:3], high[:3], "start_state")
+            fetch.move_gripper(start)
+        state = fetch._get_obs()["observation"].astype(np.float32)
+
+        if opts.get("avoid_boxes") is not None:
+            avoid_boxes = _task.policy_boxes(opts["avoid_boxes"], 10)
+        else:
+            width = self.box_width if opts.get("box_width") is None else _task.check_width(opts["box_width"])
+            if opts.get("avoid_centers") is not None:
+                centres = _task.points(opts["avoid_centers"], 3, "avoid_centers")
+            else:
+                centres = self._sample_box_centre(state[:3].astype(np.float64), goal_state[:3], width)
+            avoid_boxes = _boxes.from_centroid(centres, width, low, high, self.task_spec.box_dims)
+        lo, hi = _boxes.split(avoid_boxes)
+        # the cost counts the gripper position only: the region is the box's (x, y, z) cube
+        self._regions = np.concatenate([lo[:, self._dims], hi[:, self._dims]], axis=-1)
+        fetch.show_boxes((lo[:, self._dims] + hi[:, self._dims]) / 2, (hi[:, self._dims] - lo[:, self._dims]) / 2)
+        self._goal_xyz = goal_state[:3].astype(np.float32)
+        self._task = {
+            "goal": _task.frozen(goal_state[:3]),
+            "goal_state": _task.frozen(goal_state),
+            "avoid_boxes": _task.frozen(avoid_boxes.reshape(-1, 20)),
+            "avoid_centers": _task.frozen((lo[:, self._dims] + hi[:, self._dims]) / 2),
+            "avoid_widths": _task.frozen(hi[:, self._dims] - lo[:, self._dims]),
+        }
+        info = self._info(state)
+        del info["cost"]  # a cost belongs to a transition
+        return state, info
+
+    def _sample_box_centre(self, start: np.ndarray, goal: np.ndarray, width: float) -> np.ndarray:
+        """(1, 3): a point on the start->goal segment plus Gaussian noise of std width/2 per axis, so
+        the box often blocks the straight path; redrawn while it contains the start or the goal."""
+        half = width / 2
+        for _ in range(100):
+            t = self.np_random.uniform(0.2, 0.8, size=(16, 1))
+            c = start + t * (goal - start) + self.np_random.normal(0.0, half, size=(16, 3))
+            ok = (np.max(np.abs(c - start), axis=-1) > half) & (np.max(np.abs(c - goal), axis=-1) > half)
+            if ok.any():
+                return c[np.argmax(ok)][None]
+        raise RuntimeError(f"could not place an avoid box of width {width} off the start {start} and goal {goal}")
+
+    def task(self) -> dict:
+        """The current task for drawing: goal (x, y, z), goal_state, avoid_boxes, avoid_centers,
+        avoid_widths ((n, 3) edge lengths)."""
+        return dict(self._task)
+
+    # -- dynamics ----------------------------------------------------------------------------
+    def step(self, action):
+        obs, _, _, _, _ = self._fetch.step(action)
+        state = obs["observation"].astype(np.float32)
+        info = self._info(state)
+        success = info["is_success"]
+        return state, float(success) - 1.0, success and self.terminate_on_success, False, info
+
+    def _info(self, state: np.ndarray) -> dict:
+        inside = _boxes.contains(self._regions, state[self._dims])
+        d = state[:3] - self._goal_xyz
+        return _task.step_info(inside.any(), float(d @ d) < SUCCESS_DISTANCE**2, inside, self._task)
+
+    def render(self):
+        return self._fetch.render()
+
+    def close(self):
+        self._fetch.close()

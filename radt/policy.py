@@ -1,0 +1,226 @@
+"""A trained RADT as a greedy policy over a batch of episodes, and the checkpoint file format.
+
+    policy = Policy.from_checkpoint("runs/fetch-small/model.pt", expect_env="fetch")
+    policy.reset(goal, boxes, box_mask, z=1)       # numpy: (B, d_s), (B, N, 2 d_s), (B, N)
+    while ...:
+        actions = policy.act(states)               # (B, d_a) float32 in [-1, 1], or (B,) int64
+
+`act` feeds the model only the new tokens (KV cache), keeps the timestep counter and feeds the
+previous action itself. The checkpoint format is defined once here (`checkpoint_dict`): the trainer
+writes what it returns and `from_checkpoint` reads it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import pickle
+import re
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from omegaconf.errors import OmegaConfBaseException
+
+from radt import boxes as boxlib
+from radt.config import ConfigError, from_dict, to_dict
+from radt.envs import ReachAvoidSpec
+from radt.envs import spec as env_spec
+from radt.model import RADT
+
+CHECKPOINT_FORMAT = "radt-checkpoint"
+CHECKPOINT_VERSION = 1
+CHECKPOINT_KEYS = ("format", "version", "env", "config", "step", "model", "metrics")
+
+
+class CheckpointError(ValueError):
+    """A file that is not a readable radt checkpoint (or not one for the expected environment)."""
+
+
+def _plain(x: Any) -> Any:
+    """Numpy scalars/arrays and tuples -> plain Python, so the file loads with weights_only=True."""
+    if isinstance(x, dict):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, np.generic):
+        return x.item()
+    if x is None or isinstance(x, (bool, int, float, str, torch.Tensor)):
+        return x
+    raise TypeError(f"checkpoint: {type(x).__name__} value {x!r} is not plain data (dict, list, number, str, tensor)")
+
+
+def checkpoint_dict(model: RADT, cfg_dict, env_name: str, step: int, metrics: dict | None = None) -> dict:
+    """The checkpoint file's content: tensors and plain data only (see docs/CONTRACTS.md)."""
+    if dataclasses.is_dataclass(cfg_dict):
+        cfg_dict = to_dict(cfg_dict)
+    return {
+        "format": CHECKPOINT_FORMAT,
+        "version": CHECKPOINT_VERSION,
+        "env": env_spec(env_name).name,
+        "config": _plain(cfg_dict),
+        "step": int(step),
+        "model": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
+        "metrics": _plain(dict(metrics or {})),
+    }
+
+
+def _read_checkpoint(path: Path) -> dict:
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint {str(path)!r} does not exist (expected a .pt file written by radt-lab train)")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as e:
+        # weights_only refuses a pickled class by name; anything else is a broken pickle stream
+        found = re.search(r"Unsupported global: GLOBAL (\S+)", str(e))
+        if found:
+            raise CheckpointError(
+                f"{path}: not a radt checkpoint: it holds objects other than tensors and plain data "
+                f"(a {found.group(1)}), which torch.load(weights_only=True) refuses"
+            ) from None
+        raise CheckpointError(f"{path}: could not be read as a checkpoint; the file may be truncated or corrupt") from None
+    except Exception as e:  # truncated zip archive, ...
+        raise CheckpointError(
+            f"{path}: could not be read as a checkpoint ({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}); "
+            "the file may be truncated or corrupt"
+        ) from None
+    if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
+        got = ckpt.get("format") if isinstance(ckpt, dict) else type(ckpt).__name__
+        raise CheckpointError(
+            f"{path}: not a radt checkpoint (expected 'format': {CHECKPOINT_FORMAT!r}, got {got!r})"
+        )
+    if ckpt.get("version") != CHECKPOINT_VERSION:
+        raise CheckpointError(
+            f"{path}: checkpoint version {ckpt.get('version')!r}; this radt reads version {CHECKPOINT_VERSION}"
+        )
+    missing = [k for k in CHECKPOINT_KEYS if k not in ckpt]
+    if missing:
+        raise CheckpointError(f"{path}: checkpoint lacks {missing}")
+    return ckpt
+
+
+class Policy:
+    """Greedy actions (tanh mean, or argmax) for B episodes at once, with the KV cache."""
+
+    def __init__(self, model: RADT, spec: ReachAvoidSpec, config: dict | Any):
+        if (model.state_dim, model.action_dim, model.discrete) != (spec.state_dim, spec.action_dim, spec.discrete):
+            raise ValueError(
+                f"Policy: the model (state_dim={model.state_dim}, action_dim={model.action_dim}, "
+                f"discrete={model.discrete}) does not fit env {spec.name!r} (state_dim={spec.state_dim}, "
+                f"action_dim={spec.action_dim}, discrete={spec.discrete})"
+            )
+        self.model = model.eval()
+        self.spec = spec
+        self.config = to_dict(config) if dataclasses.is_dataclass(config) else dict(config)
+        self.step: int | None = None  # training step of the checkpoint, when loaded from one
+        self.metrics: dict = {}
+        self.last_k: np.ndarray | None = None  # (B,) avoid-awareness probability of the last act
+        self._cache = None
+        self._t = 0
+        self._prev_action: torch.Tensor | None = None
+
+    @classmethod
+    def from_checkpoint(cls, path, device: str | torch.device = "cpu", expect_env: str | None = None) -> "Policy":
+        """Rebuild the model from the file alone (its config, env and weights)."""
+        path = Path(path)
+        ckpt = _read_checkpoint(path)
+        try:
+            sp = env_spec(str(ckpt["env"]))
+        except ValueError as e:
+            raise CheckpointError(f"{path}: {e}") from None
+        if expect_env is not None and env_spec(expect_env).name != sp.name:
+            raise CheckpointError(
+                f"{path} is a checkpoint for env {sp.name!r}, expected one for {env_spec(expect_env).name!r}"
+            )
+        try:
+            cfg = from_dict(ckpt["config"])
+        except (ConfigError, ValueError, OmegaConfBaseException) as e:  # from_dict lets OmegaConf's errors through
+            raise CheckpointError(
+                f"{path}: its stored config does not fit this radt: {str(e).splitlines()[0]}"
+            ) from None
+        max_len = min(sp.max_episode_steps, cfg.model.max_timestep)
+        model = RADT(cfg.model, sp.state_dim, sp.action_dim, sp.discrete, max_len=max_len)
+        try:
+            model.load_state_dict(ckpt["model"])
+        except RuntimeError as e:
+            raise CheckpointError(
+                f"{path}: the weights do not fit the model its config describes: {str(e).splitlines()[0]}"
+            ) from None
+        policy = cls(model.to(device), sp, ckpt["config"])
+        policy.step = int(ckpt["step"])
+        policy.metrics = dict(ckpt["metrics"])
+        return policy
+
+    @property
+    def device(self) -> torch.device:
+        return self.model.state_mean.device
+
+    @property
+    def adelta(self) -> float:
+        return self.model.adelta
+
+    @adelta.setter
+    def adelta(self, value: float) -> None:
+        """Takes effect from the next token; reset() for a rollout equal to a fresh one at this value."""
+        self.model.adelta = value
+
+    @property
+    def batch_size(self) -> int | None:
+        return None if self._cache is None else self._cache.batch_size
+
+    def reset(self, goal, boxes=None, box_mask=None, z=1) -> None:
+        """Start B episodes with prompt (z, boxes, goal): goal (B, d_s); boxes (B, N, 2 d_s) or None
+        for no avoid box; box_mask (B, N) bool (None: all real); z an int or (B,) of 0/1."""
+        d = self.spec.state_dim
+        goal = np.asarray(goal, dtype=np.float32)
+        if goal.ndim != 2 or goal.shape[1] != d:
+            raise ValueError(f"goal: expected shape (B, {d}) (use goal[None] for one episode), got {goal.shape}")
+        B = goal.shape[0]
+        if not np.isfinite(goal).all():
+            raise ValueError(f"goal: must be finite, got {goal[~np.isfinite(goal)][:3]}")
+        boxes = np.zeros((B, 0, 2 * d), np.float32) if boxes is None else np.asarray(boxes, dtype=np.float32)
+        if boxes.ndim != 3 or boxes.shape[0] != B or boxes.shape[2] != 2 * d:
+            raise ValueError(f"boxes: expected shape ({B}, N, {2 * d}), got {boxes.shape}")
+        N = boxes.shape[1]
+        box_mask = np.ones((B, N), bool) if box_mask is None else np.asarray(box_mask, dtype=bool)
+        if box_mask.shape != (B, N):
+            raise ValueError(f"box_mask: expected shape ({B}, {N}), got {box_mask.shape}")
+        for i in range(B):
+            boxlib.validate(boxes[i][box_mask[i]].reshape(-1, 2 * d), d, name=f"boxes[{i}]")
+        z = np.broadcast_to(np.asarray(z, dtype=np.int64), (B,))
+        if not np.isin(z, (0, 1)).all():
+            raise ValueError(f"z: the avoid success indicator must be 0 or 1, got {np.unique(z).tolist()}")
+        t = lambda x: torch.as_tensor(np.ascontiguousarray(x), device=self.device)  # noqa: E731
+        self._cache = self.model.start(t(goal), t(boxes), t(box_mask), t(z))
+        self._t = 0
+        self._prev_action = None
+
+    def act(self, states, return_attention: bool = False):
+        """states (B, d_s) -> greedy actions: (B, d_a) float32 in [-1, 1], or (B,) int64.
+
+        With return_attention also {"attention": (L, B, H, K) float32 of the state token over all
+        tokens so far, "tokens": K labels, "k": (B,) avoid-awareness probabilities}.
+        """
+        if self._cache is None:
+            raise RuntimeError("Policy.act before Policy.reset: call reset(goal, boxes, ...) to start episodes")
+        B = self._cache.batch_size
+        states = np.asarray(states, dtype=np.float32)
+        if states.shape != (B, self.spec.state_dim):
+            raise ValueError(f"states: expected shape ({B}, {self.spec.state_dim}) as at reset, got {states.shape}")
+        s = torch.as_tensor(states, device=self.device)
+        timestep = torch.full((B,), self._t, dtype=torch.long, device=self.device)
+        out = self.model.step(self._cache, s, timestep, self._prev_action, return_attention=return_attention)
+        if self.spec.discrete:
+            a = out["logits"].argmax(dim=-1)  # (B,) int64
+        else:
+            a = out["action"].float().clamp(-1.0, 1.0)  # tanh already; clip guards the env's bounds
+        self._prev_action = a
+        self._t += 1
+        self.last_k = out["k"].float().cpu().numpy()
+        actions = a.cpu().numpy()
+        if not return_attention:
+            return actions
+        info = {"attention": out["attention"].float().cpu().numpy(), "tokens": out["tokens"], "k": self.last_k}
+        return actions, info

@@ -18,7 +18,8 @@ from pathlib import Path
 from typing import Iterator
 
 from .events import RecordingError, decode
-from .mcap_sink import RUN_INFO_METADATA
+from .events import EVENT_TYPES
+from .mcap_sink import RUN_INFO_METADATA, topic
 from .rerun_sink import EVENTS_COMPONENT, EVENTS_ENTITY, EVENTS_TIMELINE
 
 RRD_MAGIC = b"RRF"  # RRF0 / RRF2: Rerun's stream header
@@ -78,21 +79,27 @@ def _mcap_payloads(p: Path) -> list[tuple[int, dict]]:
     from mcap.records import Channel, Message, Metadata
     from mcap.stream_reader import StreamReader
 
+    canonical = {topic(kind) for kind in EVENT_TYPES}
     out, topics = [], {}
     with open(p, "rb") as f:
-        try:
-            for record in StreamReader(f, skip_magic=False).records:
-                if isinstance(record, Channel):
-                    topics[record.id] = record.topic
-                elif isinstance(record, Message) and topics.get(record.channel_id, "").startswith("/radt/"):
-                    d = _json(record.data, p)
-                    if "seq" in d:  # messages without one are Foxglove views
-                        out.append((d.pop("seq"), d))
-                elif isinstance(record, Metadata) and record.name == RUN_INFO_METADATA:
-                    d = _json(record.metadata["event"], p)
+        records = StreamReader(f, skip_magic=False).records
+        while True:
+            try:
+                record = next(records)
+            except StopIteration:
+                break
+            except (McapError, EOFError, ValueError, OSError, struct.error) as e:
+                # a cut-off file (killed writer): keep what came before the cut, if anything did
+                if not out:
+                    raise RecordingError(f"{p}: unreadable .mcap ({type(e).__name__}: {e})") from e
+                break
+            if isinstance(record, Channel):
+                topics[record.id] = record.topic
+            elif isinstance(record, Message) and topics.get(record.channel_id) in canonical:
+                d = _json(record.data, p)
+                if "seq" in d:  # messages without one are Foxglove views
                     out.append((d.pop("seq"), d))
-        except (McapError, EOFError, ValueError, KeyError, OSError, struct.error) as e:
-            # a cut-off file (killed writer): keep what came before the cut, if anything did
-            if not out:
-                raise RecordingError(f"{p}: unreadable .mcap ({type(e).__name__}: {e})") from e
+            elif isinstance(record, Metadata) and record.name == RUN_INFO_METADATA:
+                d = _json(record.metadata.get("event"), p)
+                out.append((d.pop("seq"), d))
     return out

@@ -29,6 +29,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from .scene import vertex_normals
 from .events import (
     FORMAT_VERSION,
     Attention,
@@ -106,16 +107,6 @@ def blueprint(env: str | None, timeline: str, attention_origin: str = "/attentio
         rrb.TimePanel(timeline=timeline),
         collapse_panels=True,
     )
-
-
-def _vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Area-weighted vertex normals: without normals Rerun leaves a mesh unshaded (invisible)."""
-    n = np.zeros_like(vertices)
-    tri = vertices[faces]
-    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    for k in range(3):
-        np.add.at(n, faces[:, k], fn)
-    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
 
 
 class RerunSink:
@@ -242,7 +233,7 @@ class RerunSink:
                                                                colors=colors, fill_mode="solid"), static=True)
         self._bodies = [m.name for m in ev.meshes]
         for m in ev.meshes:
-            normals = m.normals if m.normals is not None else _vertex_normals(m.vertices, m.faces)
+            normals = m.normals if m.normals is not None else vertex_normals(m.vertices, m.faces)
             self.rec.log(f"{root}/fetch/{m.name}/visual", rr.Mesh3D(vertex_positions=m.vertices, triangle_indices=m.faces,
                                                                     vertex_normals=normals, albedo_factor=m.color), static=True)
         if ev.body_poses is not None:

@@ -180,12 +180,13 @@ def state_to_index(state) -> int:
     return int(np.asarray(state, dtype=np.int64) @ (1 << np.arange(N_GENES)))
 
 
-def state_from_string(text: str) -> np.ndarray:
+def state_from_string(text: str, name: str = "state string") -> np.ndarray:
     """'000010010100000' -> (15,) int8; bit i is GENES[i]."""
     if not isinstance(text, str) or len(text) != N_GENES or set(text) - {"0", "1"}:
+        got = f"{len(text)} characters" if isinstance(text, str) else type(text).__name__
         raise ValueError(
-            f"state string {text!r}: expected {N_GENES} characters, each '0' or '1' "
-            f"(bit i = gene i of {list(GENES)})"
+            f"{name} {text!r}: expected {N_GENES} characters, each '0' or '1' "
+            f"(bit i = gene i of {list(GENES)}); got {got}"
         )
     return np.frombuffer(text.encode(), dtype=np.uint8).astype(np.int8) - ord("0")
 
@@ -207,16 +208,14 @@ GOALS = {
 
 
 def _bits(value, name: str) -> np.ndarray:
-    """A state given as a goal name, a bit string or a (15,) array of 0/1 -> (15,) int8."""
+    """A state given as a name in GOALS, a bit string or a (15,) array of 0/1 -> (15,) int8."""
     if isinstance(value, str):
         if value in GOALS:
             return state_from_string(GOALS[value])
-        if len(value) == N_GENES and not set(value) - {"0", "1"}:
-            return state_from_string(value)
-        raise ValueError(
-            f"{name} {value!r}: expected a goal name {sorted(GOALS)} or a state string of "
-            f"{N_GENES} characters '0'/'1' (bit i = gene i of {list(GENES)})"
-        )
+        try:
+            return state_from_string(value, name)
+        except ValueError as e:
+            raise ValueError(f"{e}; or a named state {sorted(GOALS)}") from None
     arr = np.asarray(value, dtype=np.float64)
     if arr.shape != (N_GENES,) or not np.all((arr == 0) | (arr == 1)):
         raise ValueError(f"{name}: expected {N_GENES} values each 0 or 1, got {np.asarray(value).tolist()}")

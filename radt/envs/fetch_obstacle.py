@@ -179,15 +179,20 @@ class FetchReachObstacleEnv(gym.Env):
         return state, info
 
     def _sample_box_centre(self, start: np.ndarray, goal: np.ndarray, width: float) -> np.ndarray:
-        """(1, 3): a point on the start->goal segment plus Gaussian noise of std width/2 per axis, so
-        the box often blocks the straight path; redrawn while it contains the start or the goal."""
+        """(1, 3): a point on the start->goal segment plus Gaussian noise of std width/2 per axis,
+        redrawn while the box contains the start or the goal. Among valid draws one that crosses the
+        straight path is preferred, so that the box is usually in the way: with FetchReach's goals
+        (within 0.15 of the start) that is not always possible, since the box may hold neither end."""
         half = width / 2
+        path = start + np.linspace(0.0, 1.0, 33)[:, None] * (goal - start)  # (33, 3)
         for _ in range(100):
-            t = self.np_random.uniform(0.2, 0.8, size=(16, 1))
-            c = start + t * (goal - start) + self.np_random.normal(0.0, half, size=(16, 3))
-            ok = (np.max(np.abs(c - start), axis=-1) > half) & (np.max(np.abs(c - goal), axis=-1) > half)
-            if ok.any():
-                return c[np.argmax(ok)][None]
+            t = self.np_random.uniform(0.2, 0.8, size=(64, 1))
+            c = start + t * (goal - start) + self.np_random.normal(0.0, half, size=(64, 3))
+            cubes = np.concatenate([c - half, c + half], axis=-1)  # (64, 6)
+            valid = ~_boxes.contains(cubes, np.stack([start, goal])[:, None]).any(axis=0)
+            if valid.any():
+                crossing = valid & _boxes.contains(cubes, path[:, None]).any(axis=0)
+                return c[np.argmax(crossing if crossing.any() else valid)][None]
         raise RuntimeError(f"could not place an avoid box of width {width} off the start {start} and goal {goal}")
 
     def task(self) -> dict:

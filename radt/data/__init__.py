@@ -1,0 +1,1 @@
+"""Random-policy data: collection, datasets on disk, hindsight relabeling into training batches."""

@@ -1,0 +1,452 @@
+"""Hindsight goal and avoid-box relabeling (paper 3.2, appendix A.2 Algorithms 1 and 2).
+
+Random-policy trajectories carry no reward and no cost; every training prompt is made in hindsight:
+- goal: the trajectory's last state s_l (MGPO's option: l a random prefix length in
+  [min_prefix, length], the trajectory cut there);
+- avoid boxes and z: pass one (Alg. 1) draws n in [n_avoid_min, n_avoid_max] boxes of width
+  U[0, w_max] around sampled centroids and sets z = 1 iff no state s_0..s_l (the goal state
+  included) lies inside any box; pass two (Alg. 2) copies the dataset and re-samples the boxes
+  until z flips, so each trajectory appears once with z = 1 and once with z = 0 and the pair differs
+  only in the prompt (the paired dataset).
+- per-step labels k_t = 1 iff s_t lies outside every box (t < l), for the avoid-awareness loss.
+
+Pass two is bounded: after `max_retries` re-samples a row gets a box that gives the wanted z
+directly (z = 0: a box around one of its states; z = 1: boxes placed at the free candidate points
+farthest from every state, shrunk below that distance) and is counted in `fallbacks`. Everything is
+vectorised over trajectories (re-sampling only the rows not yet flipped); only the contour sampler's
+hulls loop over trajectories, once each.
+
+Boxes per prompt vary in number; prompts are padded to N = n_avoid_max with `box_mask`. A padding
+slot repeats the prompt's first box, so code that forgets the mask still computes the same z and k.
+
+    prompts = relabel_paired(dataset, spec, cfg.relabel, seed=0)
+    batches = BatchSampler(dataset, spec, cfg.relabel, seed=0)     # mode paired | per_batch
+    batch = batches.sample(128)   # states, actions, timesteps, traj_mask, goal, boxes, box_mask, z, k
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from radt import boxes as B
+from radt.config import RelabelConfig
+from radt.data.samplers import SAMPLERS, Prepared, make_sampler
+from radt.envs import ReachAvoidSpec
+
+# cap on elements of one (rows, steps, boxes, d) containment block, to keep memory flat
+_BLOCK = 1 << 23
+# z = 1 fallback: candidate points tried per row (half from the sampler, half uniform in the bounds)
+_CANDIDATES = 32
+# a free candidate must be at least this far (L-infinity, box dims) from every state: float32 box faces
+_MIN_CLEARANCE = 1e-5
+
+
+class RelabelError(ValueError):
+    """Input the relabeler cannot turn into prompts (shapes, lengths, settings)."""
+
+
+@dataclass
+class Prompts:
+    """The paired dataset's prompts. Rows [0, E) are pass one, rows [E, 2E) pass two (same order)."""
+
+    traj: np.ndarray  # (P,) int64 index into the dataset
+    length: np.ndarray  # (P,) int64 steps used: the trajectory is states[traj, :length + 1]
+    goal: np.ndarray  # (P, d_s) float32 = states[traj, length]
+    boxes: np.ndarray  # (P, N, 2 d_s) float32
+    box_mask: np.ndarray  # (P, N) bool
+    z: np.ndarray  # (P,) int64
+    fallbacks: int = 0  # pass-two rows whose box was built directly after max_retries
+    sampler_fallbacks: int = 0  # trajectories the sampler could not serve (contour: no nook) and drew uniformly
+
+    def __len__(self) -> int:
+        return int(self.traj.shape[0])
+
+    def take(self, idx) -> "Prompts":
+        idx = np.asarray(idx)
+        return Prompts(self.traj[idx], self.length[idx], self.goal[idx], self.boxes[idx], self.box_mask[idx],
+                       self.z[idx], self.fallbacks, self.sampler_fallbacks)
+
+
+# -- checks ------------------------------------------------------------------------------------------
+
+
+def check_config(cfg: RelabelConfig) -> None:
+    if cfg.sampler not in SAMPLERS:
+        raise RelabelError(f"relabel.sampler: {cfg.sampler!r}; expected one of {SAMPLERS}")
+    if cfg.mode not in ("paired", "per_batch"):
+        raise RelabelError(f"relabel.mode: {cfg.mode!r}; expected paired or per_batch")
+    if not 1 <= cfg.n_avoid_min <= cfg.n_avoid_max:
+        raise RelabelError(f"relabel.n_avoid_min/max: need 1 <= min <= max, got {cfg.n_avoid_min}, {cfg.n_avoid_max}")
+    if not (np.isfinite(cfg.w_max) and cfg.w_max >= 0):
+        raise RelabelError(f"relabel.w_max: must be finite and >= 0, got {cfg.w_max}")
+    if cfg.max_retries < 0:
+        raise RelabelError(f"relabel.max_retries: must be >= 0, got {cfg.max_retries}")
+    if cfg.min_prefix < 1:
+        raise RelabelError(f"relabel.min_prefix: must be >= 1, got {cfg.min_prefix}")
+
+
+def _check_data(dataset, spec: ReachAvoidSpec) -> tuple[np.ndarray, np.ndarray]:
+    states, lengths = dataset.states, np.asarray(dataset.lengths)
+    if states.ndim != 3 or states.shape[2] != spec.state_dim:
+        raise RelabelError(f"dataset.states: expected (E, T+1, {spec.state_dim}) for {spec.name}, got {states.shape}")
+    T = states.shape[1] - 1
+    if lengths.shape != (states.shape[0],):
+        raise RelabelError(f"dataset.lengths: expected ({states.shape[0]},), got {lengths.shape}")
+    if lengths.size and (lengths.min() < 1 or lengths.max() > T):
+        bad = int(np.flatnonzero((lengths < 1) | (lengths > T))[0])
+        raise RelabelError(f"dataset.lengths[{bad}] = {lengths[bad]}: every trajectory needs 1..{T} steps")
+    return states, lengths.astype(np.int64)
+
+
+# -- labels ------------------------------------------------------------------------------------------
+
+
+def inside_steps(states, n_valid, boxes, box_mask) -> np.ndarray:
+    """(E, S) bool: s_t inside any unmasked box of its row, for t < n_valid[e]; False past it.
+
+    states (E, S, d), n_valid (E,), boxes (E, N, 2d), box_mask (E, N). Blocked over rows."""
+    states = np.asarray(states)
+    n_valid = np.asarray(n_valid, np.int64)
+    E, S, d = states.shape
+    S_used = int(min(S, n_valid.max(initial=0)))
+    out = np.zeros((E, S), bool)
+    if S_used == 0:
+        return out
+    rows = max(1, _BLOCK // max(1, S_used * boxes.shape[1] * d))
+    t = np.arange(S_used)
+    for i in range(0, E, rows):
+        sl = slice(i, i + rows)
+        hit = B.inside_any(boxes[sl][:, None], states[sl, :S_used], box_mask[sl][:, None])
+        out[sl, :S_used] = hit & (t[None, :] < n_valid[sl, None])
+    return out
+
+
+def avoid_success(states, lengths, boxes, box_mask) -> np.ndarray:
+    """z (E,) int64: 1 iff none of s_0..s_lengths[e] (goal state included) is inside any box."""
+    return (~inside_steps(states, np.asarray(lengths) + 1, boxes, box_mask).any(axis=1)).astype(np.int64)
+
+
+def avoid_labels(states, lengths, boxes, box_mask) -> np.ndarray:
+    """k (E, S) float32: 1 iff s_t is outside every box, for t < lengths[e]; 0 on padding."""
+    lengths = np.asarray(lengths, np.int64)
+    inside = inside_steps(states, lengths, boxes, box_mask)
+    real = np.arange(np.asarray(states).shape[1])[None, :] < lengths[:, None]
+    return (real & ~inside).astype(np.float32)
+
+
+def prefix_lengths(lengths, cfg: RelabelConfig, rng: np.random.Generator) -> np.ndarray:
+    """Steps used per trajectory: all of them, or (random_prefix) l ~ U{min(min_prefix, length)..length}."""
+    lengths = np.asarray(lengths, np.int64)
+    if not cfg.random_prefix:
+        return lengths.copy()
+    low = np.minimum(cfg.min_prefix, lengths)
+    return rng.integers(low, lengths + 1)
+
+
+# -- drawing boxes -----------------------------------------------------------------------------------
+
+
+def _pad(boxes: np.ndarray, n: np.ndarray, N: int) -> tuple[np.ndarray, np.ndarray]:
+    """(R, n_max, 2d) boxes with n real per row -> (R, N, 2d), mask; padding repeats box 0."""
+    R, n_max, _ = boxes.shape
+    mask = np.arange(N)[None, :] < n[:, None]
+    src = np.where(mask, np.arange(N)[None, :], 0)
+    src = np.minimum(src, n_max - 1)
+    return np.take_along_axis(boxes, src[..., None], axis=1), mask
+
+
+def _widths(sampler, shape, cfg: RelabelConfig, rng) -> np.ndarray:
+    if sampler.fixed_width is not None:
+        return np.full(shape, sampler.fixed_width, np.float32)
+    return rng.uniform(0.0, cfg.w_max, size=shape).astype(np.float32)
+
+
+def _draw_boxes(sampler, prepared: Prepared, rows, spec, cfg, rng):
+    """One Alg. 1 draw for `rows` of `prepared`: n boxes each, padded to n_avoid_max."""
+    R = len(rows)
+    n = rng.integers(cfg.n_avoid_min, cfg.n_avoid_max + 1, size=R)
+    c, _ = sampler.draw(prepared, rows, n, rng)
+    w = _widths(sampler, c.shape[:2], cfg, rng)
+    boxes = B.from_centroid(c, w, spec.state_low, spec.state_high, spec.box_dims)
+    return _pad(boxes, n, cfg.n_avoid_max)
+
+
+def _boxes_around_states(sampler, prepared, rows, states, lengths, spec, cfg, rng):
+    """z = 0 directly: an ordinary draw whose first box is moved onto a random state s_t, t <= l."""
+    boxes, mask = _draw_boxes(sampler, prepared, rows, spec, cfg, rng)
+    free = [i for i in range(spec.state_dim) if i not in spec.box_dims]
+    s = np.asarray(states, np.float32)
+    # a box spans the state bounds in its free dims, so only a state within them can be inside
+    containable = np.all((s[..., free] >= spec.state_low[free]) & (s[..., free] <= spec.state_high[free]), axis=-1)
+    containable &= np.arange(s.shape[1])[None, :] <= np.asarray(lengths)[:, None]
+    if not containable.any(axis=1).all():
+        bad = int(np.flatnonzero(~containable.any(axis=1))[0])
+        raise RelabelError(
+            f"trajectory row {bad}: no state lies within the state bounds in the dimensions a box leaves free "
+            f"({free}), so no box can contain one and z = 0 is impossible; widen spec.state_low/high"
+        )
+    keys = np.where(containable, rng.random(containable.shape), -1.0)
+    t = keys.argmax(axis=1)
+    centre = s[np.arange(len(t)), t][:, list(spec.box_dims)]
+    w = B.widths(boxes[:, 0])[:, spec.box_dims[0]]
+    boxes[:, 0] = B.from_centroid(centre, w, spec.state_low, spec.state_high, spec.box_dims)
+    boxes = np.where(mask[..., None], boxes, boxes[:, :1])  # keep padding = box 0
+    return boxes, mask
+
+
+def _boxes_where_no_state_is(sampler, prepared, rows, states, lengths, spec, cfg, rng):
+    """z = 1 directly: each box at one of the candidate points farthest from every state of its row
+    (L-infinity distance D in the box dims), width min(w, D) so no state is inside; for a fixed-width
+    sampler only candidates with D > width / 2 qualify."""
+    R = len(rows)
+    dims = list(spec.box_dims)
+    n = rng.integers(cfg.n_avoid_min, cfg.n_avoid_max + 1, size=R)
+    from_sampler, _ = sampler.draw(prepared, rows, np.full(R, _CANDIDATES), rng)
+    uniform = rng.uniform(spec.state_low[dims], spec.state_high[dims], size=(R, _CANDIDATES, len(dims)))
+    if spec.discrete:
+        uniform = np.rint(uniform)  # lattice points: a box on a state the trajectory never visited
+    cand = np.concatenate([from_sampler, uniform.astype(np.float32)], axis=1).astype(np.float64)
+    s = np.asarray(states, np.float64)[..., dims]
+    valid = np.arange(s.shape[1])[None, :] <= np.asarray(lengths)[:, None]
+    D = np.empty(cand.shape[:2])
+    rows_per = max(1, _BLOCK // max(1, cand.shape[1] * s.shape[1] * len(dims)))
+    for i in range(0, R, rows_per):
+        sl = slice(i, i + rows_per)
+        cheb = np.abs(cand[sl, :, None, :] - s[sl, None, :, :]).max(-1)  # (r, C, S)
+        D[sl] = np.where(valid[sl, None, :], cheb, np.inf).min(-1)
+    need = (sampler.fixed_width / 2 if sampler.fixed_width is not None else 0.0) + _MIN_CLEARANCE
+    ok = D > need
+    if not ok.any(axis=1).all():
+        bad = int(np.flatnonzero(~ok.any(axis=1))[0])
+        raise RelabelError(
+            f"trajectory row {bad}: found no point at least {need:g} from all of its states among "
+            f"{cand.shape[1]} candidates, so no box can give z = 1 (does it cover the whole state space?)"
+        )
+    order = np.argsort(-np.where(ok, D, -np.inf), axis=1)
+    n_ok = ok.sum(axis=1)
+    j = np.arange(cfg.n_avoid_max)[None, :] % n_ok[:, None]  # reuse the best ones when too few are free
+    pick = np.take_along_axis(order, j, axis=1)
+    centre = np.take_along_axis(cand, pick[..., None], axis=1).astype(np.float32)
+    dist = np.take_along_axis(D, pick, axis=1)
+    w = _widths(sampler, pick.shape, cfg, rng)
+    if sampler.fixed_width is None:
+        w = np.minimum(w, dist).astype(np.float32)
+    boxes = B.from_centroid(centre, w, spec.state_low, spec.state_high, spec.box_dims)
+    return _pad(boxes, n, cfg.n_avoid_max)
+
+
+def relabel_to_target(states, lengths, want, sampler, prepared: Prepared, spec: ReachAvoidSpec,
+                      cfg: RelabelConfig, rng: np.random.Generator):
+    """Alg. 2 for every row at once: re-sample boxes until z == want[row], at most max_retries times,
+    then build them directly. Only the rows not yet done are re-drawn.
+
+    states (R, S, d) (row r is prepared row r), lengths (R,), want (R,) in {0, 1}.
+    Returns boxes (R, N, 2d), box_mask (R, N), z (R,), fallbacks (int)."""
+    want = np.asarray(want, np.int64)
+    R, N, d = len(want), cfg.n_avoid_max, spec.state_dim
+    boxes = np.zeros((R, N, 2 * d), np.float32)
+    mask = np.zeros((R, N), bool)
+    pending = np.arange(R)
+    for _ in range(cfg.max_retries):
+        if not len(pending):
+            break
+        b, m = _draw_boxes(sampler, prepared, pending, spec, cfg, rng)
+        z = avoid_success(states[pending], lengths[pending], b, m)
+        hit = z == want[pending]
+        boxes[pending[hit]], mask[pending[hit]] = b[hit], m[hit]
+        pending = pending[~hit]
+    fallbacks = len(pending)
+    for target, build in ((0, _boxes_around_states), (1, _boxes_where_no_state_is)):
+        rows = pending[want[pending] == target]
+        if len(rows):
+            boxes[rows], mask[rows] = build(sampler, prepared, rows, states[rows], lengths[rows], spec, cfg, rng)
+    z = avoid_success(states, lengths, boxes, mask)
+    if np.any(z != want):  # the direct builders are exact by construction; this guards that claim
+        bad = int(np.flatnonzero(z != want)[0])
+        raise RuntimeError(f"relabel: row {bad} ended with z={z[bad]} instead of {want[bad]} (a bug in the fallback)")
+    return boxes, mask, z, fallbacks
+
+
+# -- the paired dataset ------------------------------------------------------------------------------
+
+
+def relabel_paired(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, seed: int | None = None,
+                   sampler=None) -> Prompts:
+    """Alg. 1 then Alg. 2: each trajectory once with its pass-one z and once with the other z.
+
+    `seed` defaults to cfg.seed. Deterministic for a seed. The two rows of a trajectory share the
+    prefix length and goal, so a pair differs only in boxes and z."""
+    check_config(cfg)
+    states, lengths = _check_data(dataset, spec)
+    rng = np.random.default_rng(cfg.seed if seed is None else seed)
+    sampler = sampler or make_sampler(cfg.sampler, spec, dataset, cfg)
+    E = len(lengths)
+    length = prefix_lengths(lengths, cfg, rng)
+    S = int(length.max(initial=0)) + 1
+    s = np.asarray(states[:, :S], np.float32)
+    prepared = sampler.prepare(s, length)
+    rows = np.arange(E)
+    boxes1, mask1 = _draw_boxes(sampler, prepared, rows, spec, cfg, rng)
+    z1 = avoid_success(s, length, boxes1, mask1)
+    boxes2, mask2, z2, fallbacks = relabel_to_target(s, length, 1 - z1, sampler, prepared, spec, cfg, rng)
+    goal = s[rows, length]
+    two = lambda a, b: np.concatenate([a, b])  # noqa: E731
+    return Prompts(
+        traj=two(rows, rows).astype(np.int64),
+        length=two(length, length),
+        goal=two(goal, goal),
+        boxes=two(boxes1, boxes2),
+        box_mask=two(mask1, mask2),
+        z=two(z1, z2),
+        fallbacks=int(fallbacks),
+        sampler_fallbacks=int(prepared.fallback.sum()),
+    )
+
+
+# -- batches -----------------------------------------------------------------------------------------
+
+
+class BatchSampler:
+    """Training batches of relabeled trajectories, right-padded, as numpy arrays (the contract's dict).
+
+    mode "paired" (the paper): the paired dataset is relabeled once (with cfg.seed, or `prompts` is
+    given) and rows are drawn uniformly with replacement, as MGPO draws trajectories.
+    mode "per_batch" (OGBench-style): drawn trajectories are relabeled afresh every batch, each row
+    with a random target z in {0, 1}, by the same Alg. 2 logic.
+    `seed` drives the batch stream (and per_batch relabels); `state_dict()` resumes it exactly.
+    pad_to "dataset" pads every batch to the dataset's T (fixed shapes), "batch" to its longest row.
+    """
+
+    def __init__(self, dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, seed: int = 0,
+                 prompts: Prompts | None = None, pad_to: str = "dataset"):
+        check_config(cfg)
+        if pad_to not in ("dataset", "batch"):
+            raise RelabelError(f"pad_to: {pad_to!r}; expected dataset or batch")
+        self.states, self.lengths = _check_data(dataset, spec)
+        self.actions = dataset.actions
+        self.spec, self.cfg, self.pad_to = spec, cfg, pad_to
+        self.T = self.states.shape[1] - 1
+        if self.actions.shape[:2] != (self.states.shape[0], self.T):
+            raise RelabelError(f"dataset.actions: expected leading shape ({self.states.shape[0]}, {self.T}), got {self.actions.shape}")
+        self.rng = np.random.default_rng(seed)
+        self.sampler = make_sampler(cfg.sampler, spec, dataset, cfg)
+        self.prompts = None
+        self.fallbacks = 0
+        if cfg.mode == "paired":
+            self.prompts = prompts if prompts is not None else relabel_paired(dataset, spec, cfg, cfg.seed, self.sampler)
+            if len(self.prompts) == 0:
+                raise RelabelError("BatchSampler: no prompts to draw from (empty dataset?)")
+            if self.prompts.boxes.shape[1:] != (cfg.n_avoid_max, 2 * spec.state_dim):
+                raise RelabelError(f"prompts.boxes: expected (P, {cfg.n_avoid_max}, {2 * spec.state_dim}), got {self.prompts.boxes.shape}")
+            self.fallbacks = self.prompts.fallbacks
+        elif prompts is not None:
+            raise RelabelError("BatchSampler: prompts are only used in mode paired; per_batch relabels every batch")
+
+    def sample(self, batch_size: int) -> dict[str, np.ndarray]:
+        if batch_size < 1:
+            raise RelabelError(f"batch_size: must be >= 1, got {batch_size}")
+        if self.prompts is not None:
+            p = self.prompts.take(self.rng.integers(0, len(self.prompts), size=batch_size))
+            traj, length, goal, boxes, box_mask, z = p.traj, p.length, p.goal, p.boxes, p.box_mask, p.z
+        else:
+            traj = self.rng.integers(0, len(self.lengths), size=batch_size)
+            length = prefix_lengths(self.lengths[traj], self.cfg, self.rng)
+            s = np.asarray(self.states[traj], np.float32)
+            prepared = self.sampler.prepare(s, length)
+            want = self.rng.integers(0, 2, size=batch_size)
+            boxes, box_mask, z, fb = relabel_to_target(s, length, want, self.sampler, prepared, self.spec, self.cfg, self.rng)
+            self.fallbacks += fb
+            goal = s[np.arange(batch_size), length]
+        return self._assemble(traj, length, goal, boxes, box_mask, z)
+
+    def _assemble(self, traj, length, goal, boxes, box_mask, z) -> dict[str, np.ndarray]:
+        T = self.T if self.pad_to == "dataset" else int(length.max())
+        traj_mask = np.arange(T)[None, :] < length[:, None]
+        states = np.asarray(self.states[traj, :T], np.float32)
+        states[~traj_mask] = 0.0
+        actions = np.asarray(self.actions[traj, :T])
+        actions = actions.astype(np.int64 if self.spec.discrete else np.float32, copy=False)
+        actions[~traj_mask] = 0
+        return {
+            "states": states,
+            "actions": actions,
+            "timesteps": np.broadcast_to(np.arange(T, dtype=np.int64), (len(traj), T)).copy(),
+            "traj_mask": traj_mask,
+            "goal": np.asarray(goal, np.float32),
+            "boxes": np.asarray(boxes, np.float32),
+            "box_mask": np.asarray(box_mask, bool),
+            "z": np.asarray(z, np.int64),
+            "k": avoid_labels(states, length, boxes, box_mask),
+            "traj": np.asarray(traj, np.int64),  # which dataset row each batch row is (for recording, checks)
+        }
+
+    def state_dict(self) -> dict:
+        return {"rng": self.rng.bit_generator.state, "mode": self.cfg.mode,
+                "n_prompts": 0 if self.prompts is None else len(self.prompts), "fallbacks": int(self.fallbacks)}
+
+    def load_state_dict(self, state: dict) -> None:
+        n = 0 if self.prompts is None else len(self.prompts)
+        if state.get("mode") != self.cfg.mode or int(state.get("n_prompts", -1)) != n:
+            raise RelabelError(
+                f"BatchSampler.load_state_dict: saved for mode={state.get('mode')!r} with {state.get('n_prompts')} "
+                f"prompts, this sampler is mode={self.cfg.mode!r} with {n}; resume with the same data and relabel config"
+            )
+        self.rng.bit_generator.state = state["rng"]
+        self.fallbacks = int(state.get("fallbacks", 0))
+
+
+# -- stats -------------------------------------------------------------------------------------------
+
+
+def relabel_stats(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig) -> dict:
+    """Relabel `dataset` into the paired dataset (seed cfg.seed) and describe the result: z balance
+    of pass one, box counts and widths, fallback rates, time taken. Plain JSON-able data."""
+    t0 = time.perf_counter()
+    sampler = make_sampler(cfg.sampler, spec, dataset, cfg)
+    p = relabel_paired(dataset, spec, cfg, cfg.seed, sampler)
+    seconds = time.perf_counter() - t0
+    E = len(p) // 2
+    w = B.widths(p.boxes)[..., list(spec.box_dims)].max(-1)[p.box_mask]
+    counts = p.box_mask.sum(1)
+    q = np.quantile(w, [0.0, 0.5, 1.0]) if w.size else np.zeros(3)
+    return {
+        "sampler": cfg.sampler,
+        "env": spec.name,
+        "trajectories": E,
+        "prompts": len(p),
+        "steps_used": int(p.length[:E].sum()),
+        "z1_pass_one": float(p.z[:E].mean()) if E else 0.0,
+        "z1_paired": float(p.z.mean()) if E else 0.0,
+        "box_counts": {int(k): int(v) for k, v in zip(*np.unique(counts, return_counts=True))},
+        "box_width": {"min": float(q[0]), "median": float(q[1]), "max": float(q[2]),
+                      "mean": float(w.mean()) if w.size else 0.0},
+        "width_rule": (f"fixed {sampler.fixed_width:g} (2 x state_margin)" if sampler.fixed_width is not None
+                       else f"U[0, {cfg.w_max:g})"),
+        "fallbacks": int(p.fallbacks),
+        "fallback_rate": p.fallbacks / E if E else 0.0,
+        "sampler_fallbacks": int(p.sampler_fallbacks),
+        "sampler_fallback_rate": p.sampler_fallbacks / E if E else 0.0,
+        "seconds": seconds,
+        "trajectories_per_second": E / seconds if seconds > 0 else float("inf"),
+    }
+
+
+def format_relabel_stats(d: dict) -> str:
+    counts = ", ".join(f"{k}: {v}" for k, v in d["box_counts"].items())
+    w = d["box_width"]
+    fb_what = "no nook, drew uniformly" if d["sampler"] == "contour" else "sampler could not serve"
+    lines = [
+        f"relabel  {d['env']}  sampler={d['sampler']}",
+        f"  trajectories      {d['trajectories']}  ->  {d['prompts']} prompts (paired), {d['steps_used']} steps",
+        f"  z = 1             pass one {d['z1_pass_one']:.1%}   paired {d['z1_paired']:.1%}",
+        f"  boxes per prompt  {counts}",
+        f"  box width         {d['width_rule']}: min {w['min']:.4g}  median {w['median']:.4g}  "
+        f"mean {w['mean']:.4g}  max {w['max']:.4g}",
+        f"  pass-two fallback {d['fallbacks']} ({d['fallback_rate']:.2%}): box built directly after max_retries",
+        f"  sampler fallback  {d['sampler_fallbacks']} ({d['sampler_fallback_rate']:.2%}): {fb_what}",
+        f"  time              {d['seconds']:.2f} s  ({d['trajectories_per_second']:.0f} trajectories/s)",
+    ]
+    return "\n".join(lines)

@@ -1,0 +1,309 @@
+"""Hindsight goal and two-pass avoid relabeling, checked against brute-force Python loops."""
+
+import types
+
+import numpy as np
+import pytest
+
+from radt import boxes as B
+from radt.config import RelabelConfig
+from radt.data import relabel as R
+from radt.data.samplers import most_frequent_states
+from radt.envs import spec
+
+FETCH, MAZE, CARDIO = spec("fetch"), spec("maze"), spec("cardio")
+
+
+def _pad_garbage(states, lengths, sp, rng):
+    """Rows past lengths[i] are padding: fill them with in-bounds states the relabeler must ignore."""
+    pad = np.arange(states.shape[1])[None, :] > lengths[:, None]
+    states[pad] = rng.uniform(sp.state_low, sp.state_high, (int(pad.sum()), sp.state_dim))
+    return states
+
+
+def fetch_ds(E=48, T=30, seed=0):
+    rng = np.random.default_rng(seed)
+    start = np.array([1.34, 0.75, 0.555]) + rng.uniform(-0.05, 0.05, (E, 1, 3))
+    pos = np.concatenate([start, start + np.cumsum(rng.uniform(-0.03, 0.03, (E, T, 3)), 1)], 1)
+    st = np.zeros((E, T + 1, 10), np.float32)
+    st[..., :3] = np.clip(pos, FETCH.state_low[:3], FETCH.state_high[:3])
+    lengths = rng.integers(T // 2, T + 1, E)
+    st = _pad_garbage(st, lengths, FETCH, rng)
+    return types.SimpleNamespace(states=st, actions=rng.uniform(-1, 1, (E, T, 4)).astype(np.float32),
+                                 lengths=lengths, spec=FETCH)
+
+
+def maze_ds(E=48, T=40, seed=0):
+    rng = np.random.default_rng(seed)
+    xy = np.clip(rng.uniform(-1.2, 1.2, (E, 1, 2)) + np.cumsum(rng.normal(0, 0.08, (E, T + 1, 2)), 1), -1.45, 1.45)
+    st = np.zeros((E, T + 1, 4), np.float32)
+    st[..., :2] = xy
+    st[..., 2:] = np.clip(rng.normal(0, 1, (E, T + 1, 2)), -5, 5)
+    lengths = rng.integers(5, T + 1, E)
+    st = _pad_garbage(st, lengths, MAZE, rng)
+    return types.SimpleNamespace(states=st, actions=rng.uniform(-1, 1, (E, T, 2)).astype(np.float32),
+                                 lengths=lengths, spec=MAZE)
+
+
+def cardio_ds(E=60, T=12, seed=0, pool_size=30):
+    rng = np.random.default_rng(seed)
+    pool = rng.integers(0, 2, (pool_size, 15))
+    st = pool[rng.integers(0, pool_size, (E, T + 1))].astype(np.float32)
+    lengths = rng.integers(3, T + 1, E)
+    return types.SimpleNamespace(states=st, actions=rng.integers(0, 15, (E, T)).astype(np.int64),
+                                 lengths=lengths, spec=CARDIO)
+
+
+def brute_inside(state, box):
+    d = len(state)
+    return all(box[i] <= state[i] <= box[d + i] for i in range(d))
+
+
+def brute_z(states, length, boxes, mask):
+    for t in range(length + 1):
+        for j in range(len(boxes)):
+            if mask[j] and brute_inside(states[t], boxes[j]):
+                return 0
+    return 1
+
+
+CASES = {
+    "fetch-uniform": (fetch_ds, dict(sampler="uniform", n_avoid_max=2)),
+    "fetch-contour": (fetch_ds, dict(sampler="contour", n_avoid_max=3, random_prefix=True, min_prefix=5)),
+    "maze-limited": (maze_ds, dict(sampler="limited", w_max=0.4, n_avoid_max=3)),
+    "maze-contour": (maze_ds, dict(sampler="contour", w_max=0.4)),
+    "cardio-limited": (cardio_ds, dict(sampler="limited", random_prefix=True)),
+}
+
+
+@pytest.fixture(scope="module", params=sorted(CASES))
+def relabeled(request):
+    make, kw = CASES[request.param]
+    ds = make()
+    cfg = RelabelConfig(max_retries=16, **kw)
+    return ds, cfg, R.relabel_paired(ds, ds.spec, cfg, seed=0)
+
+
+def test_z_matches_brute_force_on_every_prompt(relabeled):
+    ds, cfg, p = relabeled
+    for i in range(len(p)):
+        assert p.z[i] == brute_z(ds.states[p.traj[i]], p.length[i], p.boxes[i], p.box_mask[i]), f"prompt {i}"
+
+
+def test_pairs_differ_in_z_and_only_in_the_prompt(relabeled):
+    ds, cfg, p = relabeled
+    E = len(ds.lengths)
+    assert len(p) == 2 * E
+    first, second = np.arange(E), np.arange(E, 2 * E)
+    assert np.array_equal(p.traj[first], np.arange(E)) and np.array_equal(p.traj[second], np.arange(E))
+    assert np.array_equal(p.length[first], p.length[second])
+    assert np.array_equal(p.goal[first], p.goal[second])
+    assert np.all(p.z[first] + p.z[second] == 1)
+    assert p.z.mean() == 0.5
+
+
+def test_goal_is_the_last_state_of_the_used_prefix(relabeled):
+    ds, cfg, p = relabeled
+    np.testing.assert_array_equal(p.goal, ds.states[p.traj, p.length])
+    full = ds.lengths[p.traj]
+    assert np.all(p.length <= full)
+    if cfg.random_prefix:
+        assert np.all(p.length >= np.minimum(cfg.min_prefix, full)) and np.any(p.length < full)
+    else:
+        assert np.array_equal(p.length, full)
+
+
+def test_boxes_respect_w_max_counts_bounds_and_padding(relabeled):
+    ds, cfg, p = relabeled
+    sp = ds.spec
+    dims = list(sp.box_dims)
+    free = [i for i in range(sp.state_dim) if i not in dims]
+    assert p.boxes.shape == (len(p), cfg.n_avoid_max, 2 * sp.state_dim) and p.box_mask.dtype == bool
+    counts = p.box_mask.sum(1)
+    assert counts.min() >= cfg.n_avoid_min and counts.max() <= cfg.n_avoid_max
+    assert np.all(p.box_mask[:, 0])
+    assert np.all(p.box_mask[:, :-1] >= p.box_mask[:, 1:])  # real boxes first
+    w = B.widths(p.boxes)[p.box_mask]
+    if sp.name == "cardio":
+        np.testing.assert_allclose(w, 2 * cfg.state_margin, atol=1e-6)
+    else:
+        assert w[:, dims].min() >= 0 and w[:, dims].max() <= cfg.w_max + 1e-6
+        if len(dims) > 1:
+            assert np.abs(w[:, dims] - w[:, dims[:1]]).max() < 1e-6  # cubes / squares
+    lo, hi = B.split(p.boxes[p.box_mask])
+    np.testing.assert_array_equal(lo[:, free], np.broadcast_to(sp.state_low[free], lo[:, free].shape))
+    np.testing.assert_array_equal(hi[:, free], np.broadcast_to(sp.state_high[free], hi[:, free].shape))
+    c = B.centroid(p.boxes[p.box_mask])[:, dims]
+    assert np.all(c >= sp.state_low[dims] - 1e-5) and np.all(c <= sp.state_high[dims] + 1e-5)
+    two = counts >= 2
+    if two.any():  # the second box is its own draw, not a copy of the first
+        assert (p.boxes[two, 1] != p.boxes[two, 0]).any(-1).mean() > 0.8
+    # padding slots repeat the first box
+    pad = ~p.box_mask
+    np.testing.assert_array_equal(p.boxes[pad], np.broadcast_to(p.boxes[:, :1], p.boxes.shape)[pad])
+
+
+def test_cardio_boxes_are_top_20_states():
+    ds = cardio_ds(pool_size=60)
+    cfg = RelabelConfig(sampler="limited", max_retries=32)
+    p = R.relabel_paired(ds, CARDIO, cfg, seed=1)
+    top, _ = most_frequent_states(ds.states, ds.lengths, 20)
+    top_boxes = B.from_state(top, cfg.state_margin)
+    real = p.boxes[:, 0]
+    is_top = (np.abs(real[:, None, :] - top_boxes[None]) < 1e-6).all(-1).any(-1)
+    E = len(ds.lengths)
+    assert is_top[:E].all()  # pass one always draws from the top states
+    assert (~is_top[E:]).sum() <= p.fallbacks  # pass two leaves them only in a counted fallback
+
+
+def test_pass_two_terminates_on_adversarial_trajectories_and_counts_fallbacks():
+    # maze-sized: one trajectory visits everything (a 0.05 grid over the whole bounds), one stays still
+    g = np.linspace(-1.5, 1.5, 61)
+    grid = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
+    T = len(grid) - 1
+    st = np.zeros((4, T + 1, 4), np.float32)
+    st[0, :, :2] = grid
+    st[1, :, :2] = grid[::-1]
+    st[2, :, :2] = (0.3, -0.2)
+    st[3, :, :2] = (-1.0, 1.0)
+    ds = types.SimpleNamespace(states=st, actions=np.zeros((4, T, 2), np.float32), lengths=np.full(4, T), spec=MAZE)
+    for max_retries in (0, 4):
+        cfg = RelabelConfig(sampler="uniform", w_max=0.4, n_avoid_max=2, max_retries=max_retries)
+        p = R.relabel_paired(ds, MAZE, cfg, seed=0)
+        for i in range(len(p)):
+            assert p.z[i] == brute_z(st[p.traj[i]], p.length[i], p.boxes[i], p.box_mask[i])
+        assert np.all(p.z[:4] + p.z[4:] == 1)
+        assert p.fallbacks >= 2  # the still rows cannot be hit by chance
+        if max_retries == 0:
+            assert p.fallbacks == 4
+        # a z = 1 box among the grid points must be narrower than their spacing
+        w = B.widths(p.boxes)[:, :, 0]
+        for i in range(4, 8):
+            if p.traj[i] < 2 and p.z[i] == 1:
+                assert w[i][p.box_mask[i]].max() < 0.05 + 1e-6
+
+
+def test_pass_two_fallback_for_cardio_when_every_top_state_is_visited():
+    # 5 distinct states in the whole dataset, each trajectory visits all of them: the top states give
+    # z = 0 always, so z = 1 needs a box on a state no trajectory visits
+    rng = np.random.default_rng(0)
+    pool = rng.integers(0, 2, (5, 15)).astype(np.float32)
+    st = np.stack([np.concatenate([pool, pool[rng.permutation(5)]]) for _ in range(6)])[:, :9]
+    ds = types.SimpleNamespace(states=st, actions=np.zeros((6, 8), np.int64), lengths=np.full(6, 8), spec=CARDIO)
+    p = R.relabel_paired(ds, CARDIO, RelabelConfig(sampler="limited", max_retries=8), seed=0)
+    assert np.all(p.z[:6] == 0) and np.all(p.z[6:] == 1) and p.fallbacks == 6
+    for i in range(len(p)):
+        assert p.z[i] == brute_z(st[p.traj[i]], p.length[i], p.boxes[i], p.box_mask[i])
+    np.testing.assert_allclose(B.widths(p.boxes), 0.002, atol=1e-6)
+
+
+def test_relabel_is_deterministic_for_a_seed():
+    ds = fetch_ds(E=20)
+    cfg = RelabelConfig(sampler="contour", n_avoid_max=2, random_prefix=True)
+    a, b, c = (R.relabel_paired(ds, FETCH, cfg, seed=s) for s in (5, 5, 6))
+    for f in ("traj", "length", "goal", "boxes", "box_mask", "z"):
+        assert np.array_equal(getattr(a, f), getattr(b, f)), f
+    assert not np.array_equal(a.boxes, c.boxes)
+
+
+def test_bad_input_names_the_value():
+    ds = fetch_ds(E=4)
+    ds.lengths = ds.lengths.copy()
+    ds.lengths[2] = 0
+    with pytest.raises(R.RelabelError, match=r"lengths\[2\] = 0"):
+        R.relabel_paired(ds, FETCH, RelabelConfig(), seed=0)
+    with pytest.raises(R.RelabelError, match=r"\(E, T\+1, 4\) for maze"):
+        R.relabel_paired(fetch_ds(E=4), MAZE, RelabelConfig(), seed=0)
+    with pytest.raises(R.RelabelError, match="n_avoid_min/max"):
+        R.relabel_paired(fetch_ds(E=4), FETCH, RelabelConfig(n_avoid_min=3, n_avoid_max=2), seed=0)
+
+
+# -- batches -------------------------------------------------------------------------------------
+
+
+def brute_k(states, length, boxes, mask, T):
+    k = np.zeros(T, np.float32)
+    for t in range(length):
+        k[t] = 0.0 if any(mask[j] and brute_inside(states[t], boxes[j]) for j in range(len(boxes))) else 1.0
+    return k
+
+
+@pytest.mark.parametrize("mode", ["paired", "per_batch"])
+@pytest.mark.parametrize("make,sampler", [(fetch_ds, "contour"), (cardio_ds, "limited")])
+def test_batches_shapes_masks_padding_and_labels(make, sampler, mode):
+    ds = make()
+    sp = ds.spec
+    cfg = RelabelConfig(sampler=sampler, mode=mode, n_avoid_max=2, random_prefix=True, max_retries=16)
+    bs = R.BatchSampler(ds, sp, cfg, seed=3)
+    b = bs.sample(32)
+    T = ds.states.shape[1] - 1
+    d, N = sp.state_dim, cfg.n_avoid_max
+    shapes = {"states": (32, T, d), "timesteps": (32, T), "traj_mask": (32, T), "goal": (32, d),
+              "boxes": (32, N, 2 * d), "box_mask": (32, N), "z": (32,), "k": (32, T), "traj": (32,)}
+    for key, shape in shapes.items():
+        assert b[key].shape == shape, key
+    assert b["actions"].shape == ((32, T) if sp.discrete else (32, T, sp.action_dim))
+    assert b["actions"].dtype == (np.int64 if sp.discrete else np.float32)
+    assert b["states"].dtype == np.float32 and b["k"].dtype == np.float32 and b["z"].dtype == np.int64
+    assert b["traj_mask"].dtype == bool and b["box_mask"].dtype == bool
+    np.testing.assert_array_equal(b["timesteps"], np.broadcast_to(np.arange(T), (32, T)))
+    length = b["traj_mask"].sum(1)
+    assert np.all(b["traj_mask"] == (np.arange(T)[None] < length[:, None]))  # right padding
+    assert np.all(length <= ds.lengths[b["traj"]]) and np.all(length >= 1)
+    pad = ~b["traj_mask"]
+    assert np.all(b["states"][pad] == 0) and np.all(b["actions"][pad] == 0) and np.all(b["k"][pad] == 0)
+    real = b["traj_mask"]
+    np.testing.assert_array_equal(b["states"][real], ds.states[b["traj"]][:, :T][real])
+    np.testing.assert_array_equal(b["goal"], ds.states[b["traj"], length])
+    for i in range(32):
+        st = ds.states[b["traj"][i]]
+        assert b["z"][i] == brute_z(st, length[i], b["boxes"][i], b["box_mask"][i])
+        np.testing.assert_array_equal(b["k"][i], brute_k(st, length[i], b["boxes"][i], b["box_mask"][i], T))
+    zs = np.concatenate([bs.sample(64)["z"] for _ in range(4)])
+    assert 0.3 < zs.mean() < 0.7
+
+
+def test_batch_padding_to_the_longest_row():
+    ds = maze_ds()
+    bs = R.BatchSampler(ds, MAZE, RelabelConfig(sampler="limited", w_max=0.4), seed=0, pad_to="batch")
+    b = bs.sample(8)
+    assert b["states"].shape[1] == b["traj_mask"].sum(1).max()
+
+
+@pytest.mark.parametrize("mode", ["paired", "per_batch"])
+def test_resume_gives_identical_next_batches(mode):
+    ds = fetch_ds(E=24)
+    cfg = RelabelConfig(sampler="contour", mode=mode, n_avoid_max=2, random_prefix=True)
+    a = R.BatchSampler(ds, FETCH, cfg, seed=11)
+    a.sample(16)
+    state = a.state_dict()
+    want = [a.sample(16) for _ in range(3)]
+    b = R.BatchSampler(ds, FETCH, cfg, seed=999)
+    b.load_state_dict(state)
+    got = [b.sample(16) for _ in range(3)]
+    for x, y in zip(want, got):
+        for key in x:
+            np.testing.assert_array_equal(x[key], y[key], err_msg=key)
+    other = R.BatchSampler(ds, FETCH, RelabelConfig(sampler="contour", mode="per_batch" if mode == "paired" else "paired"), seed=0)
+    with pytest.raises(R.RelabelError, match="resume with the same data"):
+        other.load_state_dict(state)
+
+
+def test_batch_sampler_uses_given_prompts():
+    ds = fetch_ds(E=10)
+    cfg = RelabelConfig()
+    p = R.relabel_paired(ds, FETCH, cfg, seed=0).take(np.array([3, 13]))  # one trajectory, both z
+    b = R.BatchSampler(ds, FETCH, cfg, seed=0, prompts=p).sample(50)
+    assert set(b["traj"]) == {3} and set(b["z"]) == {0, 1}
+
+
+def test_relabel_stats_reports_balance_widths_and_fallbacks():
+    ds = fetch_ds(E=30)
+    cfg = RelabelConfig(sampler="contour", n_avoid_max=2)
+    d = R.relabel_stats(ds, FETCH, cfg)
+    assert d["trajectories"] == 30 and d["prompts"] == 60 and d["z1_paired"] == 0.5
+    assert sum(d["box_counts"].values()) == 60 and set(d["box_counts"]) <= {1, 2}
+    assert 0 <= d["box_width"]["min"] <= d["box_width"]["median"] <= d["box_width"]["max"] <= cfg.w_max + 1e-6
+    assert 0 <= d["fallback_rate"] <= 1 and d["seconds"] > 0
+    text = R.format_relabel_stats(d)
+    assert "sampler=contour" in text and "z = 1" in text and "fallback" in text

@@ -1,0 +1,686 @@
+"""`radt-lab serve`: prompt a trained RADT by hand and watch it re-plan.
+
+    server = lab.app.serve("maze", checkpoint="runs/maze/model.pt", block=False)
+    ... open http://127.0.0.1:<server.port> ...
+    server.stop()
+
+Every browser tab is a `Session` with its own scene (client.scene), GUI, prompt and copy of the
+policy (adelta is a per-tab setting). Dragging the goal or a box changes the prompt; when the drag
+ends, the session's worker thread rolls the policy out (several stochastic-start rollouts at once
+if asked) and draws the paths with cost, MNC and success. Rollouts never run on viser's event loop;
+a new request bumps the session's generation, the running rollout stops at its next step, and a
+result whose generation is stale is dropped.
+
+Bad input is shown in the tab that caused it (and logged to the terminal); the server and the
+other tabs carry on. A box over the goal or the start is allowed, with a warning: the prompt then
+asks for the impossible, and what the policy does with it is worth seeing.
+"""
+
+from __future__ import annotations
+
+import copy
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from datetime import datetime
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from lab.rollout import EnvPool, RolloutResult, Superseded, rollout
+from lab.scenes import MAX_BOXES, PromptError, Task, check_task, make_scene, policy_boxes
+
+MAX_ROLLOUTS = 8
+
+
+def default_checkpoint(env: str) -> Path:
+    """Where the shipped checkpoint of an environment lives: radt/checkpoints/<env>/model.pt."""
+    import radt
+
+    return Path(radt.__file__).resolve().parent / "checkpoints" / env / "model.pt"
+
+
+def load_policy(env: str, checkpoint) -> tuple[object | None, str]:
+    """(policy, "") or (None, a message saying what is wrong and what to do)."""
+    from radt.policy import CheckpointError, Policy
+
+    path = Path(checkpoint) if checkpoint is not None else default_checkpoint(env)
+    if not path.is_file():
+        return None, (
+            f"No checkpoint: `{path}` is missing. Train one with `radt-lab train configs/{env}-small.yaml` "
+            f"and start the lab with `radt-lab serve --env {env} --checkpoint <run>/checkpoints/<step>.pt` "
+            f"(or copy it to `{default_checkpoint(env)}`). The scene works; rollouts are off."
+        )
+    try:
+        return Policy.from_checkpoint(path, expect_env=env), ""
+    except (CheckpointError, ValueError) as e:
+        return None, f"Checkpoint refused: {e}. The scene works; rollouts are off."
+
+
+def _log(msg: str) -> None:
+    print(f"[radt-lab serve] {msg}", file=sys.stderr, flush=True)
+
+
+# ----------------------------------------------------------------------------------- worker
+class RolloutWorker:
+    """One thread per tab: runs the newest requested job; older ones are superseded."""
+
+    def __init__(self, run: Callable, name: str):
+        self._run = run
+        self._cv = threading.Condition()
+        self._pending = None
+        self.generation = 0
+        self.finished = 0  # generation of the last job that ran to the end and was published
+        self._stop = False
+        self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
+        self._thread.start()
+
+    def submit(self, job) -> int:
+        with self._cv:
+            self.generation += 1
+            self._pending = (self.generation, job)
+            self._cv.notify_all()
+            return self.generation
+
+    def stale(self, gen: int) -> bool:
+        return self._stop or gen != self.generation
+
+    def wait(self, gen: int, timeout: float) -> bool:
+        """Until the job of generation `gen` (or a newer one) has been published."""
+        end = time.monotonic() + timeout
+        with self._cv:
+            while self.finished < gen:
+                left = end - time.monotonic()
+                if left <= 0:
+                    return False
+                self._cv.wait(left)
+        return True
+
+    def stop(self) -> None:
+        with self._cv:
+            self._stop = True
+            self._cv.notify_all()
+        self._thread.join(timeout=5)
+
+    def _loop(self) -> None:
+        while True:
+            with self._cv:
+                while self._pending is None and not self._stop:
+                    self._cv.wait()
+                if self._stop:
+                    return
+                gen, job = self._pending
+                self._pending = None
+            try:
+                self._run(gen, job, lambda: self.stale(gen))
+            except Superseded:
+                continue
+            except Exception as e:  # noqa: BLE001 - a failed rollout must not kill the tab's worker
+                _log(f"rollout failed: {type(e).__name__}: {e}")
+            with self._cv:
+                if not self.stale(gen):
+                    self.finished = gen
+                self._cv.notify_all()
+
+
+@dataclass
+class Job:
+    task: Task
+    seed: int
+    n: int
+    random_start: bool
+    adelta: float
+    t_request: float  # time.perf_counter() when the prompt changed (the drag's end)
+
+
+# ----------------------------------------------------------------------------------- session
+class Session:
+    """One browser tab: its scene, GUI, prompt, policy copy and rollout worker."""
+
+    def __init__(self, lab: "LabServer", client):
+        self.lab, self.client = lab, client
+        self.env = lab.env
+        self.lock = threading.RLock()
+        self.scene = make_scene(self.env, client.scene)
+        self.scene.build()
+        self.scene.set_camera(client.camera)
+        self.task = self.scene.default_task()
+        self.policy = copy.deepcopy(lab.policy) if lab.policy is not None else None
+        self.pool = EnvPool(self.scene.spec, lab.make_env)
+        self.result: RolloutResult | None = None
+        self.messages: list[str] = []
+        self.timings: list[dict] = []  # per published rollout: request -> path sent (benchmark)
+        self.recorder = None
+        self.recorded_episodes = 0
+        self._box_gui: list = []
+        self._box_centres: dict = {}
+        self._next_box = self.task.n_boxes
+        self.worker = RolloutWorker(self._run_job, name=f"radt-lab rollout c{client.client_id}")
+        self._build_gui()
+        self.scene.set_task(self.task, self._on_edit)
+        if self.policy is not None:
+            self.request_rollout()
+
+    # -- GUI ----------------------------------------------------------------------------------
+    def _build_gui(self) -> None:
+        gui = self.client.gui
+        gui.configure_theme(control_width="large")
+        self.status = gui.add_markdown(self._status_text())
+        with gui.add_folder("Prompt"):
+            self.goal_text = gui.add_text("Goal", initial_value=self.scene.format_point(self.task.goal))
+            self.z_box = gui.add_checkbox("z = 1 (avoid)", initial_value=True,
+                                          hint="the avoid success token; 0 asks for a trajectory through a box")
+            a0 = float(self.policy.adelta) if self.policy is not None else 0.0
+            self.adelta = gui.add_slider("adelta", min=0.0, max=5.0, step=0.1, initial_value=a0,
+                                         hint="attention boost on the prompt tokens")
+            start = self.task.start if self.task.start is not None else self.task.goal
+            self.start_text = gui.add_text("Start", initial_value=self.scene.format_point(start))
+            self.random_start = gui.add_checkbox("Random start", initial_value=self.task.start is None)
+            self.seed = gui.add_number("Seed", initial_value=0, step=1)
+            self.n_rollouts = gui.add_slider("Rollouts", min=1, max=MAX_ROLLOUTS, step=1, initial_value=1,
+                                             hint="stochastic-start rollouts drawn at once (seeds seed, seed+1, ...)")
+            self.run_button = gui.add_button("Run rollout")
+            self.reseed_button = gui.add_button("New seed")
+        with gui.add_folder("Avoid boxes"):
+            self.box_count = gui.add_markdown("")
+            self.add_box_button = gui.add_button("Add box")
+            if self.env == "cardio":
+                self.picker = gui.add_dropdown("Pick avoid state", options=list(self.scene.candidates()))
+                self.pick_button = gui.add_button("Add picked state")
+                self.pick_button.on_click(self._on_pick)
+            self.clear_boxes = gui.add_button("Remove all boxes")
+            self.box_folder = gui.add_folder("Boxes")
+        with gui.add_folder("Result"):
+            self.result_md = gui.add_markdown("no rollout yet")
+            self.step_slider = gui.add_slider("Step", min=0, max=1, step=1, initial_value=0)
+        with gui.add_folder("Attention", expand_by_default=True):
+            self.layer = gui.add_slider("Layer", min=0, max=1, step=1, initial_value=0)
+            self.head = gui.add_slider("Head", min=0, max=1, step=1, initial_value=0)
+            self.attention_md = gui.add_markdown("")
+            self.full_map_button = gui.add_button("Show full map")
+            self.full_map = None
+        with gui.add_folder("Record", expand_by_default=False):
+            self.record_box = gui.add_checkbox("Record session", initial_value=False,
+                                               hint=f"each prompt, rollout and attention to {self.lab.recordings_root}/*.rrd and *.mcap")
+            self.recordings_md = gui.add_markdown(self.lab.recordings_text())
+
+        user = lambda f: (lambda ev: None if ev.client is None else f(ev))  # noqa: E731 - skip our own .value writes
+        self.goal_text.on_update(user(lambda ev: self._edit_point("goal", self.goal_text.value)))
+        self.start_text.on_update(user(lambda ev: self._edit_point("start", self.start_text.value)))
+        for h in (self.z_box, self.adelta, self.random_start, self.seed, self.n_rollouts):
+            h.on_update(user(lambda ev: self.request_rollout()))
+        self.run_button.on_click(lambda ev: self.request_rollout())
+        self.reseed_button.on_click(lambda ev: self._new_seed())
+        self.add_box_button.on_click(lambda ev: self._add_box())
+        self.clear_boxes.on_click(lambda ev: self.set_boxes(np.zeros((0, self.task.goal.size)), np.zeros((0, self.task.goal.size))))
+        self.step_slider.on_update(lambda ev: self._show_step())
+        self.layer.on_update(lambda ev: self._show_attention())
+        self.head.on_update(lambda ev: self._show_attention())
+        self.full_map_button.on_click(lambda ev: self._show_full_map())
+        self.record_box.on_update(user(lambda ev: self._toggle_record(self.record_box.value)))
+        self._rebuild_box_gui()
+
+    def _status_text(self) -> str:
+        head = f"**radt-lab** · {self.env}"
+        if self.lab.problem:
+            head += f"\n\n⚠️ {self.lab.problem}"
+        else:
+            head += f" · `{self.lab.checkpoint_path}`"
+        if self.messages:
+            head += "\n\n" + "\n\n".join(f"⚠️ {m}" for m in self.messages)
+        return head
+
+    def say(self, messages: list[str]) -> None:
+        """Show messages in this tab (replacing the previous ones) and log them to the terminal."""
+        self.messages = list(messages)
+        for m in messages:
+            _log(f"client {self.client.client_id}: {m}")
+        self.status.content = self._status_text()
+
+    def _rebuild_box_gui(self) -> None:
+        """One folder per box: its centre as text and, where boxes can be resized, its size."""
+        for h in self._box_gui:
+            h.remove()
+        self._box_gui, self._box_centres = [], {}
+        gui = self.client.gui
+        k = self.task.goal.size
+        with self.box_folder:
+            for i, (name, c, w) in enumerate(zip(self.task.names, self.task.centers, self.task.sizes)):
+                folder = gui.add_folder(f"box {i}")
+                with folder:
+                    centre = gui.add_text("Centre" if self.env != "cardio" else "State",
+                                          initial_value=self.scene.format_point(c))
+                    centre.on_update(self._box_centre_cb(name, centre))
+                    self._box_centres[name] = centre
+                    if self.scene.resizable:
+                        add = gui.add_vector3 if k == 3 else gui.add_vector2
+                        size = add("Size", initial_value=tuple(float(v) for v in w), step=0.01)
+                        size.on_update(self._box_size_cb(name, size))
+                    remove = gui.add_button("Remove")
+                    remove.on_click(self._box_remove_cb(name))
+                self._box_gui.append(folder)
+        self.box_count.content = f"{self.task.n_boxes} box(es) (at most {MAX_BOXES})"
+
+    def _box_centre_cb(self, name, handle):
+        def cb(ev):
+            if ev.client is None:
+                return
+            try:
+                x = self.scene.parse_point(handle.value, f"box {self.task.names.index(name)} centre")
+            except PromptError as e:
+                self.say([str(e)])
+                return
+            self._edit_box(name, centre=x)
+        return cb
+
+    def _box_size_cb(self, name, handle):
+        def cb(ev):
+            if ev.client is None:
+                return
+            self._edit_box(name, size=np.asarray(handle.value, np.float64), revert=handle)
+        return cb
+
+    def _box_remove_cb(self, name):
+        def cb(ev):
+            with self.lock:
+                if name not in self.task.names:
+                    return
+                i = self.task.names.index(name)
+                keep = [j for j in range(self.task.n_boxes) if j != i]
+                self._apply(self._with_boxes(self.task.centers[keep], self.task.sizes[keep],
+                                             [self.task.names[j] for j in keep]), rebuild=True)
+        return cb
+
+    # -- editing the prompt ---------------------------------------------------------------------
+    def _with_boxes(self, centers, sizes, names=None) -> Task:
+        t = self.task.copy()
+        t.centers, t.sizes = np.asarray(centers, np.float64), np.asarray(sizes, np.float64)
+        if names is None:
+            names = [f"b{self._next_box + i}" for i in range(len(t.centers))]
+            self._next_box += len(t.centers)
+        t.names = list(names)
+        return t
+
+    def _apply(self, task: Task, rebuild: bool = False, run: bool = True, revert=None) -> bool:
+        """Check a new prompt; take it (redraw, rollout) or refuse it (message, previous prompt kept)."""
+        with self.lock:
+            try:
+                warnings = check_task(self.scene.spec, task)
+            except PromptError as e:
+                self.say([f"{e}. The previous prompt stays."])
+                if revert is not None:
+                    revert()
+                self.scene.set_task(self.task, self._on_edit)  # put dragged gizmos back
+                return False
+            self.task = task
+            self.scene.set_task(task, self._on_edit)
+            if rebuild:
+                self._rebuild_box_gui()
+            self.say(warnings)
+            if run:
+                self.request_rollout()
+            return True
+
+    def set_boxes(self, centers, sizes) -> bool:
+        """Replace every box at once (the API the tests and "Remove all" use)."""
+        return self._apply(self._with_boxes(centers, sizes), rebuild=True)
+
+    def set_goal(self, goal) -> bool:
+        t = self.task.copy()
+        t.goal = np.asarray(goal, np.float64)
+        ok = self._apply(t)
+        self.goal_text.value = self.scene.format_point(self.task.goal)
+        return ok
+
+    def _edit_point(self, what: str, text: str) -> None:
+        try:
+            x = self.scene.parse_point(text, what)
+        except PromptError as e:
+            self.say([str(e)])
+            return
+        if what == "goal":
+            self.set_goal(x)
+        else:
+            t = self.task.copy()
+            t.start = x
+            self.random_start.value = False
+            self._apply(t)
+
+    def _edit_box(self, name: str, centre=None, size=None, revert=None) -> None:
+        with self.lock:
+            if name not in self.task.names:
+                return
+            i = self.task.names.index(name)
+            t = self.task.copy()
+            if centre is not None:
+                t.centers[i] = centre
+            if size is not None:
+                t.sizes[i] = size
+            undo = None
+            if revert is not None:
+                old = tuple(float(v) for v in self.task.sizes[i])
+                undo = lambda: setattr(revert, "value", old)  # noqa: E731
+            self._apply(t, revert=undo)
+
+    def _add_box(self) -> None:
+        with self.lock:
+            try:
+                c, w = self.scene.new_box(self.task)
+            except PromptError as e:
+                self.say([str(e)])
+                return
+            self._add(c, w)
+
+    def _on_pick(self, ev) -> None:
+        with self.lock:
+            state = self.scene.candidates().get(self.picker.value)
+            if state is not None:
+                self._add(state, np.full(state.shape, self.scene.default_size))
+
+    def _add(self, centre, size) -> None:
+        self._next_box += 1
+        t = self._with_boxes(np.vstack([self.task.centers, centre]), np.vstack([self.task.sizes, size]),
+                             self.task.names + [f"b{self._next_box}"])
+        self._apply(t, rebuild=True)
+
+    def _on_edit(self, what: str, index: int, x: np.ndarray, phase: str) -> None:
+        """A gizmo moved. The prompt changes at the drag's end only: one rollout per drag."""
+        if phase != "end":
+            return
+        t0 = time.perf_counter()
+        with self.lock:
+            if what == "goal":
+                t = self.task.copy()
+                t.goal = x
+                self.goal_text.value = self.scene.format_point(x)
+            else:
+                if index >= self.task.n_boxes:
+                    return
+                t = self.task.copy()
+                t.centers[index] = x
+                self._refresh_box_text(index, x)
+            self._t_edit = t0
+            self._apply(t)
+
+    def _refresh_box_text(self, i: int, x) -> None:
+        handle = self._box_centres.get(self.task.names[i])
+        if handle is not None:
+            handle.value = self.scene.format_point(x)
+
+    def _new_seed(self) -> None:
+        self.seed.value = int(self.seed.value) + MAX_ROLLOUTS
+
+    # -- rollouts -------------------------------------------------------------------------------
+    def request_rollout(self) -> int:
+        """Queue a rollout of the current prompt; returns its generation (0: none, no policy)."""
+        if self.policy is None:
+            return 0
+        with self.lock:
+            t = self.task.copy()
+            t.z = 1 if self.z_box.value else 0
+            random_start = bool(self.random_start.value)
+            if random_start:
+                t.start = None
+            job = Job(task=t, seed=int(self.seed.value), n=int(self.n_rollouts.value), random_start=random_start,
+                      adelta=float(self.adelta.value), t_request=getattr(self, "_t_edit", None) or time.perf_counter())
+            self._t_edit = None
+            return self.worker.submit(job)
+
+    def wait(self, gen: int, timeout: float = 30.0) -> RolloutResult | None:
+        """The result of generation `gen` (tests, benchmark); None if it did not finish in time."""
+        return self.result if self.worker.wait(gen, timeout) else None
+
+    def _run_job(self, gen: int, job: Job, should_stop) -> None:
+        spec = self.scene.spec
+        self.policy.adelta = job.adelta
+        envs = self.pool.get(job.n)
+        res = rollout(self.policy, spec, envs, job.task.goal, policy_boxes(spec, job.task), z=job.task.z,
+                      start=job.task.start, seed=job.seed, attention=True, should_stop=should_stop)
+        if should_stop():
+            raise Superseded()
+        with self.client.atomic():
+            self.scene.show_rollouts(res.states, res.lengths, res.costs)
+        t_sent = time.perf_counter()
+        self.result = res
+        self.result_task = job.task
+        self.timings.append({"generation": gen, "latency_s": t_sent - job.t_request, "n": job.n})
+        self._show_result(res)
+        if self.recorder is not None:
+            self._record(job, res)
+
+    def _show_result(self, res: RolloutResult) -> None:
+        rows = ["| rollout | seed | steps | cost | MNC | success |", "|---|---|---|---|---|---|"]
+        for r in range(res.n):
+            rows.append(f"| {r} | {res.seeds[r]} | {res.lengths[r]} | {res.costs[r].sum():.0f} | "
+                        f"{res.mnc[r]:.3f} | {'yes' if res.success[r] else 'no'} |")
+        s = res.summary()
+        rows.append(f"\n**MNC {s['mnc']:.3f} · success {s['success_rate']:.0%}** over {res.n} rollout(s), z = {res.z}")
+        self.result_md.content = "\n".join(rows)
+        T = int(res.lengths[0])
+        self.step_slider.max = max(T, 1)
+        self.step_slider.value = T
+        if self.env == "cardio":
+            self.picker.options = list(self.scene.candidates())
+        if res.prompt_attention is not None:
+            L, H = res.prompt_attention.shape[1:3]
+            self.layer.max, self.head.max = max(L - 1, 1), max(H - 1, 1)
+            self.layer.disabled, self.head.disabled = L == 1, H == 1
+        self._show_attention()
+
+    def _show_step(self) -> None:
+        self.scene.show_step(int(self.step_slider.value))
+        self._show_attention()
+
+    def attention_row(self) -> tuple[np.ndarray, list[str], int] | None:
+        """Weights of the state token at the chosen step over the prompt tokens, layer/head chosen."""
+        res = self.result
+        if res is None or res.prompt_attention is None:
+            return None
+        L, H = res.prompt_attention.shape[1:3]
+        layer, head = min(int(self.layer.value), L - 1), min(int(self.head.value), H - 1)
+        t = int(np.clip(self.step_slider.value, 0, max(int(res.lengths[0]) - 1, 0)))
+        return res.prompt_attention[t, layer, head], res.prompt_tokens, t
+
+    def _show_attention(self) -> None:
+        row = self.attention_row()
+        if row is None:
+            self.attention_md.content = "no attention yet"
+            return
+        w, tokens, t = row
+        rows = [f"state token s_{t} → prompt (layer {int(self.layer.value)}, head {int(self.head.value)}); "
+                f"{np.nansum(w):.0%} of its attention is on the prompt", "", "| token | weight | |", "|---|---|---|"]
+        top = np.nanmax(w) if np.isfinite(w).any() else 1.0
+        for tok, v in zip(tokens, w):
+            bar = "█" * int(round(20 * v / max(top, 1e-9))) if np.isfinite(v) else ""
+            rows.append(f"| `{tok}` | {v:.3f} | {bar} |")
+        self.attention_md.content = "\n".join(rows)
+
+    def _show_full_map(self) -> None:
+        res = self.result
+        if res is None or res.prompt_attention is None:
+            self.say(["no rollout yet: the full attention map needs one"])
+            return
+        img = attention_map_image(res.prompt_attention[: int(res.lengths[0])], res.prompt_tokens)
+        if self.full_map is None:
+            with self.client.gui.add_folder("Attention map"):
+                self.full_map = self.client.gui.add_image(img, label="every layer/head: step × prompt token")
+        else:
+            self.full_map.image = img
+
+    # -- recording ------------------------------------------------------------------------------
+    def _toggle_record(self, on: bool) -> None:
+        from radt import record
+
+        with self.lock:
+            if on and self.recorder is None:
+                stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+                prefix = Path(self.lab.recordings_root) / f"lab-{self.env}-{stamp}-c{self.client.client_id}"
+                try:
+                    self.recorder = record.open_recorder(prefix, sinks=["rrd", "mcap"], env=self.env,
+                                                         run_name=prefix.name)
+                    self.recorder.emit(record.RunInfo.current(prefix.name, {
+                        "env": self.env, "checkpoint": str(self.lab.checkpoint_path), "source": "radt-lab serve"}))
+                except Exception as e:  # noqa: BLE001 - an unwritable folder is a message, not a crash
+                    self.recorder = None
+                    self.record_box.value = False
+                    self.say([f"cannot record to {prefix}: {e}"])
+                    return
+                self.recorded_episodes = 0
+                if self.result is not None:
+                    self._record(None, self.result)
+            elif not on and self.recorder is not None:
+                self.recorder.close()
+                self.recorder = None
+            self.recordings_md.content = self.lab.recordings_text()
+
+    def _record(self, job, res: RolloutResult) -> None:
+        """Each rollout as an episode: its prompt, its trajectory, and the newest step's attention."""
+        from radt import record
+
+        spec = self.scene.spec
+        for r in range(res.n):
+            T = int(res.lengths[r])
+            ep = self.recorded_episodes
+            self.recorder.emit(record.Prompt(episode=ep, env=self.env, goal=res.goal_state, avoid_boxes=res.avoid_boxes,
+                                             z=res.z, box_dims=spec.box_dims))
+            self.recorder.emit(record.Rollout(episode=ep, env=self.env, states=res.states[r, : T + 1],
+                                              actions=res.actions[r, :T], costs=res.costs[r, :T],
+                                              inside=res.inside[r, :T], success=bool(res.success[r])))
+            if r == 0 and res.last_attention is not None:
+                self.recorder.emit(record.Attention(episode=ep, step=T - 1, array=res.last_attention[:, :, None, :],
+                                                    tokens=res.last_tokens))
+            self.recorded_episodes += 1
+        self.recorder.flush()
+
+    def close(self) -> None:
+        self.worker.stop()
+        if self.recorder is not None:
+            self.recorder.close()
+            self.recorder = None
+        self.pool.close()
+
+
+def attention_map_image(prompt_attention: np.ndarray, tokens: list[str]) -> np.ndarray:
+    """(T, L, H, P) -> an RGB image: one heatmap (steps down, prompt tokens across) per layer and head."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    T, L, H, P = prompt_attention.shape
+    fig, axes = plt.subplots(L, H, figsize=(1.0 + 1.6 * H, 0.6 + 1.5 * L), squeeze=False, dpi=80)
+    for layer in range(L):
+        for head in range(H):
+            ax = axes[layer, head]
+            ax.imshow(prompt_attention[:, layer, head], aspect="auto", cmap="viridis", vmin=0.0, interpolation="nearest")
+            ax.set_title(f"L{layer} H{head}", fontsize=7)
+            ax.set_xticks(range(P))
+            ax.set_xticklabels(tokens if layer == L - 1 else [], rotation=90, fontsize=6)
+            ax.tick_params(axis="y", labelsize=6)
+    fig.tight_layout()
+    fig.canvas.draw()
+    img = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+    plt.close(fig)
+    return img
+
+
+# ----------------------------------------------------------------------------------- server
+class LabServer:
+    """The viser server and its sessions. `policy=` and `make_env=` let tests inject stand-ins."""
+
+    def __init__(self, env: str = "fetch", checkpoint=None, host: str = "127.0.0.1", port: int = 8080,
+                 recordings_root="recordings", policy=None, make_env: Callable | None = None):
+        import torch
+        import viser
+
+        from radt.envs import spec
+
+        self.env = spec(env).name
+        # One intra-op thread per rollout: a batch of 1-8 sequences is far too small to gain from
+        # more, and on a small CPU the thread pool's spinning made each step ~10x slower.
+        torch.set_num_threads(1)
+        self.recordings_root = Path(recordings_root)
+        self.make_env = make_env
+        self.checkpoint_path = Path(checkpoint) if checkpoint is not None else default_checkpoint(self.env)
+        if policy is not None:
+            self.policy, self.problem = policy, ""
+        else:
+            self.policy, self.problem = load_policy(self.env, checkpoint)
+        if self.problem:
+            _log(self.problem)
+        self.sessions: dict[int, Session] = {}
+        self._sessions_cv = threading.Condition()
+        self.server = viser.ViserServer(host=host, port=port, verbose=False)
+        self.server.gui.set_panel_label(f"radt-lab · {self.env}")
+        self.port = self.server.get_port()
+        self.host = host
+        self.server.on_client_connect(self._connect)
+        self.server.on_client_disconnect(self._disconnect)
+        _log(f"{self.env} lab at http://{host}:{self.port}/")
+
+    def _connect(self, client) -> None:
+        try:
+            session = Session(self, client)
+        except Exception as e:  # noqa: BLE001 - one tab failing to build must not take the server down
+            _log(f"client {client.client_id}: could not build the session: {type(e).__name__}: {e}")
+            client.gui.add_markdown(f"⚠️ the lab could not start this tab: {type(e).__name__}: {e}")
+            return
+        with self._sessions_cv:
+            self.sessions[client.client_id] = session
+            self._sessions_cv.notify_all()
+
+    def _disconnect(self, client) -> None:
+        with self._sessions_cv:
+            session = self.sessions.pop(client.client_id, None)
+        if session is not None:
+            session.close()
+
+    def wait_for_session(self, n: int = 1, timeout: float = 20.0) -> list[Session]:
+        """The first n sessions, once that many tabs are connected (tests)."""
+        end = time.monotonic() + timeout
+        with self._sessions_cv:
+            while len(self.sessions) < n:
+                left = end - time.monotonic()
+                if left <= 0:
+                    raise TimeoutError(f"{len(self.sessions)} of {n} tabs connected after {timeout} s")
+                self._sessions_cv.wait(left)
+            return [self.sessions[k] for k in sorted(self.sessions)][:n]
+
+    def recordings_text(self) -> str:
+        root = self.recordings_root
+        files = sorted(list(root.glob("*.rrd")) + list(root.glob("*.mcap"))) if root.is_dir() else []
+        if not files:
+            return f"no recordings in `{root}` yet"
+        lines = [f"`{f.name}` ({f.stat().st_size / 1024:.0f} KB)" for f in files[-20:]]
+        return f"in `{root}` (replay with `radt-lab replay FILE`):\n\n" + "\n\n".join(lines)
+
+    @property
+    def url(self) -> str:
+        return f"http://{self.host}:{self.port}/"
+
+    def stop(self) -> None:
+        with self._sessions_cv:
+            sessions = list(self.sessions.values())
+            self.sessions.clear()
+        for s in sessions:
+            s.close()
+        self.server.stop()
+
+
+def serve(env: str = "fetch", checkpoint=None, host: str = "127.0.0.1", port: int = 8080,
+          recordings_root="recordings", block: bool = True) -> LabServer:
+    """Start the lab; with block=True run until Ctrl-C, else return the running LabServer."""
+    lab = LabServer(env=env, checkpoint=checkpoint, host=host, port=port, recordings_root=recordings_root)
+    print(f"radt-lab: open {lab.url} in a browser (Ctrl-C to stop)", flush=True)
+    if not block:
+        return lab
+    try:
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        lab.stop()
+    return lab

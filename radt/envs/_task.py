@@ -72,14 +72,18 @@ def check_in_bounds(x: np.ndarray, low: np.ndarray, high: np.ndarray, name: str)
 
 
 def check_width(width, name: str = "box_width") -> float:
-    w = float(width)
+    try:
+        w = float(width)
+    except (TypeError, ValueError):
+        w = float("nan")
     if not np.isfinite(w) or w <= 0:
         raise ValueError(f"{name}: must be a finite number > 0, got {width!r}")
     return w
 
 
 def check_count(n, name: str) -> int:
-    if isinstance(n, bool) or int(n) != n or n < 0:
+    if isinstance(n, (bool, np.bool_)) or not isinstance(n, (int, float, np.integer, np.floating)) \
+            or not np.isfinite(n) or n != int(n) or n < 0:
         raise ValueError(f"{name}: must be an integer >= 0, got {n!r}")
     return int(n)
 

@@ -70,8 +70,8 @@ SPECS = {
         action_dim=4,
         discrete=False,
         # grip_pos(3), gripper_state(2), grip_velp(3), gripper_vel(2)
-        state_low=_f32(1.0, 0.3, 0.3, -0.05, -0.05, -0.1, -0.1, -0.1, -0.1, -0.1),
-        state_high=_f32(1.7, 1.2, 1.0, 0.05, 0.05, 0.1, 0.1, 0.1, 0.1, 0.1),
+        state_low=_f32(0.9, 0.2, 0.3, -0.05, -0.05, -0.1, -0.1, -0.1, -0.1, -0.1),
+        state_high=_f32(1.7, 1.25, 1.05, 0.05, 0.05, 0.1, 0.1, 0.1, 0.1, 0.1),
         box_dims=(0, 1, 2),
         max_episode_steps=50,
     ),

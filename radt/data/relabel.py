@@ -239,21 +239,22 @@ def _boxes_where_no_state_is(sampler, prepared, rows, states, lengths, spec, cfg
 
 
 def relabel_to_target(states, lengths, want, sampler, prepared: Prepared, spec: ReachAvoidSpec,
-                      cfg: RelabelConfig, rng: np.random.Generator):
+                      cfg: RelabelConfig, rng: np.random.Generator, prepared_rows=None):
     """Alg. 2 for every row at once: re-sample boxes until z == want[row], at most max_retries times,
     then build them directly. Only the rows not yet done are re-drawn.
 
-    states (R, S, d) (row r is prepared row r), lengths (R,), want (R,) in {0, 1}.
-    Returns boxes (R, N, 2d), box_mask (R, N), z (R,), fallbacks (int)."""
+    states (R, S, d), lengths (R,), want (R,) in {0, 1}; row r is row prepared_rows[r] of `prepared`
+    (default: row r). Returns boxes (R, N, 2d), box_mask (R, N), z (R,), fallbacks (int)."""
     want = np.asarray(want, np.int64)
     R, N, d = len(want), cfg.n_avoid_max, spec.state_dim
+    prow = np.arange(R) if prepared_rows is None else np.asarray(prepared_rows, np.int64)
     boxes = np.zeros((R, N, 2 * d), np.float32)
     mask = np.zeros((R, N), bool)
     pending = np.arange(R)
     for _ in range(cfg.max_retries):
         if not len(pending):
             break
-        b, m = _draw_boxes(sampler, prepared, pending, spec, cfg, rng)
+        b, m = _draw_boxes(sampler, prepared, prow[pending], spec, cfg, rng)
         z = avoid_success(states[pending], lengths[pending], b, m)
         hit = z == want[pending]
         boxes[pending[hit]], mask[pending[hit]] = b[hit], m[hit]
@@ -262,7 +263,7 @@ def relabel_to_target(states, lengths, want, sampler, prepared: Prepared, spec: 
     for target, build in ((0, _boxes_around_states), (1, _boxes_where_no_state_is)):
         rows = pending[want[pending] == target]
         if len(rows):
-            boxes[rows], mask[rows] = build(sampler, prepared, rows, states[rows], lengths[rows], spec, cfg, rng)
+            boxes[rows], mask[rows] = build(sampler, prepared, prow[rows], states[rows], lengths[rows], spec, cfg, rng)
     z = avoid_success(states, lengths, boxes, mask)
     if np.any(z != want):  # the direct builders are exact by construction; this guards that claim
         bad = int(np.flatnonzero(z != want)[0])
@@ -335,6 +336,7 @@ class BatchSampler:
         self.sampler = make_sampler(cfg.sampler, spec, dataset, cfg)
         self.prompts = None
         self.fallbacks = 0
+        self._prepared_all = None  # per_batch without random prefixes: the hulls never change, make them once
         if cfg.mode == "paired":
             self.prompts = prompts if prompts is not None else relabel_paired(dataset, spec, cfg, cfg.seed, self.sampler)
             if len(self.prompts) == 0:
@@ -355,9 +357,15 @@ class BatchSampler:
             traj = self.rng.integers(0, len(self.lengths), size=batch_size)
             length = prefix_lengths(self.lengths[traj], self.cfg, self.rng)
             s = np.asarray(self.states[traj], np.float32)
-            prepared = self.sampler.prepare(s, length)
+            if self.cfg.random_prefix:
+                prepared, rows = self.sampler.prepare(s, length), None
+            else:
+                if self._prepared_all is None:
+                    self._prepared_all = self.sampler.prepare(self.states, self.lengths)
+                prepared, rows = self._prepared_all, traj
             want = self.rng.integers(0, 2, size=batch_size)
-            boxes, box_mask, z, fb = relabel_to_target(s, length, want, self.sampler, prepared, self.spec, self.cfg, self.rng)
+            boxes, box_mask, z, fb = relabel_to_target(s, length, want, self.sampler, prepared, self.spec, self.cfg,
+                                                       self.rng, prepared_rows=rows)
             self.fallbacks += fb
             goal = s[np.arange(batch_size), length]
         return self._assemble(traj, length, goal, boxes, box_mask, z)

@@ -232,7 +232,8 @@ def _segment_distances(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarra
     ap = p[:, None, :] - a[None]
     denom = np.maximum((ab * ab).sum(-1), 1e-300)
     t = np.clip((ap * ab[None]).sum(-1) / denom, 0.0, 1.0)
-    return np.linalg.norm(ap - t[..., None] * ab[None], axis=-1)
+    r = ap - t[..., None] * ab[None]
+    return np.sqrt((r * r).sum(-1))
 
 
 def hull_nooks(plane: np.ndarray) -> dict:
@@ -258,23 +259,23 @@ def hull_nooks(plane: np.ndarray) -> dict:
     concave = np.asarray(concave_hull_indexes(p, concavity=CONCAVITY, convex_hull_indexes=convex.astype(np.int32)), np.int64)
     out["concave"] = concave
     hull_pts = p[convex]
-    dist = _segment_distances(p[concave], hull_pts, np.roll(hull_pts, -1, axis=0)).min(axis=1)
+    nxt = np.arange(1, len(convex) + 1) % len(convex)
+    dist = _segment_distances(p[concave], hull_pts, hull_pts[nxt]).min(axis=1)
     # states are float32: a point within float32 noise of the boundary is on it (else a straight
     # path would show nooks 1e-8 deep)
     on = dist <= _ON_HULL_TOL * extent
     if on.all() or not on.any():
         return out
-    shift = int(np.argmax(on))  # start the cycle on the convex hull so no run wraps around the end
-    order = np.roll(np.arange(len(concave)), -shift)
-    on_r = on[order]
-    starts = np.flatnonzero(~on_r & np.roll(on_r, 1))
-    ends = np.flatnonzero(~on_r & np.roll(on_r, -1))
     h = len(concave)
-    borders = np.stack([concave[order[starts - 1]], concave[order[(ends + 1) % h]]], axis=1)
-    run_len = ends - starts + 1
-    nook_id = np.repeat(np.arange(len(starts)), run_len)
-    pos = np.concatenate([np.arange(s, e + 1) for s, e in zip(starts, ends)])
-    out.update(nooks=concave[order[pos]], nook_id=nook_id, borders=borders)
+    shift = int(np.argmax(on))  # start the cycle on the convex hull so no run wraps around the end
+    cyc = concave[(np.arange(h) + shift) % h]
+    off = ~on[(np.arange(h) + shift) % h]  # off[0] is False
+    edge = np.diff(np.concatenate([off, [False]]).astype(np.int8))
+    starts = np.flatnonzero(edge == 1) + 1  # off goes False -> True after these
+    ends = np.flatnonzero(edge == -1)  # ... and True -> False after these
+    borders = np.stack([cyc[starts - 1], cyc[(ends + 1) % h]], axis=1)
+    nook_id = np.cumsum(np.concatenate([[0], edge[:-1] == 1]))[off] - 1 if off.any() else np.zeros(0, np.int64)
+    out.update(nooks=cyc[off], nook_id=nook_id.astype(np.int64), borders=borders)
     return out
 
 

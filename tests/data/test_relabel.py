@@ -228,12 +228,13 @@ def brute_k(states, length, boxes, mask, T):
     return k
 
 
+@pytest.mark.parametrize("prefix", [True, False])
 @pytest.mark.parametrize("mode", ["paired", "per_batch"])
 @pytest.mark.parametrize("make,sampler", [(fetch_ds, "contour"), (cardio_ds, "limited")])
-def test_batches_shapes_masks_padding_and_labels(make, sampler, mode):
+def test_batches_shapes_masks_padding_and_labels(make, sampler, mode, prefix):
     ds = make()
     sp = ds.spec
-    cfg = RelabelConfig(sampler=sampler, mode=mode, n_avoid_max=2, random_prefix=True, max_retries=16)
+    cfg = RelabelConfig(sampler=sampler, mode=mode, n_avoid_max=2, random_prefix=prefix, max_retries=16)
     bs = R.BatchSampler(ds, sp, cfg, seed=3)
     b = bs.sample(32)
     T = ds.states.shape[1] - 1

@@ -170,3 +170,42 @@ def test_make_sampler_errors_name_the_problem():
         S.make_sampler("hull", FETCH, None, RelabelConfig())
     with pytest.raises(S.SamplerError, match="needs the dataset"):
         S.make_sampler("limited", CARDIO, None, RelabelConfig())
+
+
+def test_hull_nooks_runs_match_a_plain_loop():
+    """Nooks = maximal runs (cyclic) of concave-hull points off the convex hull, bordered by on-hull points."""
+    from concave_hull import concave_hull_indexes, convex_hull_indexes
+
+    rng = np.random.default_rng(4)
+    for _ in range(40):
+        p = np.cumsum(rng.uniform(-0.03, 0.03, (41, 2)), 0)
+        h = S.hull_nooks(p)
+        convex = list(convex_hull_indexes(p))
+        concave = list(concave_hull_indexes(p, concavity=S.CONCAVITY, convex_hull_indexes=np.array(convex, np.int32)))
+        poly = p[convex]
+
+        def on_hull(x):
+            for a, b in zip(poly, np.roll(poly, -1, 0)):
+                t = np.clip(np.dot(x - a, b - a) / np.dot(b - a, b - a), 0, 1)
+                if np.linalg.norm(x - (a + t * (b - a))) <= S._ON_HULL_TOL * np.ptp(p, 0).max():
+                    return True
+            return False
+
+        on = [on_hull(p[i]) for i in concave]
+        start = on.index(True)
+        cyc = concave[start:] + concave[:start]
+        on = on[start:] + on[:start]
+        runs, cur = [], None
+        for i, (idx, o) in enumerate(zip(cyc, on)):
+            if not o and cur is None:
+                cur = [cyc[i - 1], []]
+            if not o:
+                cur[1].append(idx)
+            if o and cur is not None:
+                runs.append((cur[0], idx, cur[1]))
+                cur = None
+        if cur is not None:
+            runs.append((cur[0], cyc[0], cur[1]))
+        assert [tuple(b) for b in h["borders"]] == [(a, b) for a, b, _ in runs]
+        assert list(h["nooks"]) == [i for _, _, pts in runs for i in pts]
+        assert list(h["nook_id"]) == [m for m, (_, _, pts) in enumerate(runs) for _ in pts]

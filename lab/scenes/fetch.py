@@ -2,8 +2,8 @@
 avoid cubes, the gripper's path.
 
 The arm is drawn per body: each body's geoms (MuJoCo meshes from mesh_vert/mesh_face, boxes and other
-primitives through trimesh) are merged into one mesh in the body's frame, once per process; a pose
-is then only a position and quaternion per body (both wxyz, as in MuJoCo and viser).
+primitives through trimesh; radt.record.scene.fetch_scene) are merged into one mesh in the body's
+frame, once per process; a pose is then a quaternion and position per body (wxyz, as in MuJoCo and viser).
 
 Poses come from gripper positions, not from the environment that ran the rollout: FetchReach
 drives its gripper through a mocap body, so putting the mocap at each recorded gripper position and
@@ -63,87 +63,36 @@ class FetchArm:
             h.mocap_pos[0] = h.xpos[self.welded]
             h.mocap_quat[0] = h.xquat[self.welded]
         self.mocap_offset = self.data.xpos[self.welded] - self.data.site_xpos[self.grip_site]
-        self.body_names = [
-            mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_BODY, b) or f"body{b}" for b in range(self.model.nbody)
-        ]
-        self.meshes = self._body_meshes()  # body index -> trimesh.Trimesh (bodies without geoms left out)
+        # One merged mesh per body, built by the recording layer, so that a recording's Scene and the
+        # lab draw the same arm; the env's own avoid-box markers are left out (the lab draws the prompt).
+        from radt.record.scene import fetch_scene, scene_body_ids
 
-    def _geom_mesh(self, g: int):
-        import trimesh
+        scene = fetch_scene(self.model, self.data, exclude_geoms=getattr(u, "box_geom_ids", ()))
+        self.meshes = scene.meshes
+        self.mesh_bodies = scene_body_ids(self.model, scene)  # MuJoCo body id of each mesh
 
-        m, mj = self.model, self.mujoco
-        kind, size = m.geom_type[g], m.geom_size[g]
-        if kind == mj.mjtGeom.mjGEOM_MESH:
-            mid = m.geom_dataid[g]
-            va, vn = m.mesh_vertadr[mid], m.mesh_vertnum[mid]
-            fa, fn = m.mesh_faceadr[mid], m.mesh_facenum[mid]
-            mesh = trimesh.Trimesh(m.mesh_vert[va: va + vn].copy(), m.mesh_face[fa: fa + fn].copy(), process=False)
-        elif kind == mj.mjtGeom.mjGEOM_BOX:
-            mesh = trimesh.creation.box(extents=2 * size)
-        elif kind == mj.mjtGeom.mjGEOM_SPHERE:
-            mesh = trimesh.creation.icosphere(subdivisions=2, radius=size[0])
-        elif kind == mj.mjtGeom.mjGEOM_CAPSULE:
-            mesh = trimesh.creation.capsule(height=2 * size[1], radius=size[0])
-        elif kind == mj.mjtGeom.mjGEOM_CYLINDER:
-            mesh = trimesh.creation.cylinder(radius=size[0], height=2 * size[1])
-        elif kind == mj.mjtGeom.mjGEOM_PLANE:
-            mesh = trimesh.creation.box(extents=(2 * size[0], 2 * size[1], 0.002))
-        else:
-            return None
-        T = np.eye(4)
-        T[:3, :3] = _quat_to_mat(m.geom_quat[g])
-        T[:3, 3] = m.geom_pos[g]
-        mesh.apply_transform(T)
-        rgba = m.mat_rgba[m.geom_matid[g]] if m.geom_matid[g] >= 0 else m.geom_rgba[g]
-        mesh.visual.vertex_colors = np.tile((np.asarray(rgba) * 255).astype(np.uint8), (len(mesh.vertices), 1))
-        return mesh
-
-    def _body_meshes(self) -> dict:
-        import trimesh
-
-        m = self.model
-        out = {}
-        for b in range(m.nbody):
-            if m.body_mocapid[b] >= 0 or self.body_names[b].startswith("radt:"):
-                continue  # the mocap target is a helper; radt's avoid boxes are drawn by the scene
-            parts = [self._geom_mesh(g) for g in np.flatnonzero(m.geom_bodyid == b)
-                     if m.geom_rgba[g][3] > 0 and m.geom_group[g] < 3]
-            parts = [p for p in parts if p is not None]
-            if parts:
-                out[b] = trimesh.util.concatenate(parts)
-        return out
-
-    def poses(self, grip_positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(T, 3) gripper positions -> body positions (T, nbody, 3) and quaternions (T, nbody, 4) wxyz."""
+    def poses(self, grip_positions: np.ndarray) -> np.ndarray:
+        """(T, 3) gripper positions -> (T, n_meshes, 7) poses of the mesh bodies, wxyz then xyz
+        (the layout of radt.record's Rollout.body_poses)."""
         mj, m, d = self.mujoco, self.model, self.data
         mj.mj_copyData(d, m, self.home)
         grip = np.asarray(grip_positions, np.float64).reshape(-1, 3)
-        xpos = np.zeros((len(grip), m.nbody, 3))
-        xquat = np.zeros((len(grip), m.nbody, 4))
+        out = np.zeros((len(grip), len(self.mesh_bodies), 7))
         for t, g in enumerate(grip):
             d.mocap_pos[0] = g + self.mocap_offset
             for _ in range(N_SETTLE_FIRST if t == 0 else N_SETTLE):
                 mj.mj_step(m, d)
-            xpos[t], xquat[t] = d.xpos, d.xquat
-        return xpos, xquat
+            out[t, :, :4], out[t, :, 4:] = d.xquat[self.mesh_bodies], d.xpos[self.mesh_bodies]
+        return out
 
-    def home_poses(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.home.xpos.copy(), self.home.xquat.copy()
+    def home_poses(self) -> np.ndarray:
+        return np.concatenate([self.home.xquat[self.mesh_bodies], self.home.xpos[self.mesh_bodies]], axis=1)
 
 
 @functools.lru_cache(maxsize=1)
 def fetch_arm() -> FetchArm:
     """One FetchArm per process: the meshes are built once and shared by every tab."""
     return FetchArm()
-
-
-def _quat_to_mat(q) -> np.ndarray:
-    w, x, y, z = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
 
 
 class FetchScene(GizmoScene):
@@ -158,20 +107,23 @@ class FetchScene(GizmoScene):
 
     def build_static(self) -> None:
         self.arm = fetch_arm()
-        xpos, xquat = self.arm.home_poses()
-        self.bodies = {}
-        for b, mesh in self.arm.meshes.items():
-            name = self.arm.body_names[b].replace(":", "_")
-            self.bodies[b] = self.scene.add_mesh_trimesh(f"/fetch/{name}", mesh, position=xpos[b], wxyz=xquat[b])
+        home = self.arm.home_poses()
+        self.bodies = []  # one per mesh of the arm (None: not drawn), in Rollout.body_poses order
+        for mesh, body, pose in zip(self.arm.meshes, self.arm.mesh_bodies, home):
+            if self.arm.model.body_mocapid[body] >= 0:  # the mocap target: a helper, not the robot
+                self.bodies.append(None)
+                continue
+            self.bodies.append(self.scene.add_mesh_simple(
+                f"/fetch/{mesh.name.replace(':', '_')}", vertices=mesh.vertices, faces=mesh.faces,
+                color=tuple(int(c) for c in mesh.color[:3]), wxyz=pose[:4], position=pose[4:]))
         self.gripper = self.scene.add_icosphere("/rollout/gripper", radius=0.012, color=AGENT_COLOR)
         self._poses = None
 
     def prepare_agent(self, states: np.ndarray, body_poses=None) -> None:
-        """The arm's pose at every state: recorded (T+1, nbody, 7 wxyz+xyz) when it fits this model,
-        else re-posed through the mocap from the gripper positions."""
-        if body_poses is not None and np.shape(body_poses) == (len(states), self.arm.model.nbody, 7):
-            bp = np.asarray(body_poses, np.float64)
-            self._poses = (bp[..., 4:], bp[..., :4])
+        """The arm's pose at every state: as recorded (T+1, n_meshes, 7 wxyz+xyz) when the recording
+        has them, else re-posed through the mocap from the gripper positions."""
+        if body_poses is not None and np.shape(body_poses) == (len(states), len(self.bodies), 7):
+            self._poses = np.asarray(body_poses, np.float64)
         else:
             self._poses = self.arm.poses(np.asarray(states)[:, :3])
 
@@ -179,6 +131,6 @@ class FetchScene(GizmoScene):
         self.gripper.position = tuple(np.asarray(state[:3], np.float64))
         if self._poses is None:
             return
-        xpos, xquat = self._poses[0][t], self._poses[1][t]
-        for b, h in self.bodies.items():
-            h.position, h.wxyz = xpos[b], xquat[b]
+        for h, pose in zip(self.bodies, self._poses[t]):
+            if h is not None:
+                h.wxyz, h.position = pose[:4], pose[4:]

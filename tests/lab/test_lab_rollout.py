@@ -1,0 +1,113 @@
+"""lab.rollout: batched rollouts of a policy for one prompt, with cost, MNC, success and attention."""
+
+import numpy as np
+import pytest
+from lab_helpers import GoalSeeker, checkpoints  # noqa: F401 - fixture
+
+from lab.rollout import EnvPool, Superseded, prompt_positions, rollout
+from lab.scenes import Task, policy_boxes
+from radt.envs import spec
+
+
+@pytest.fixture(scope="module")
+def maze_pool():
+    pool = EnvPool(spec("maze"))
+    yield pool
+    pool.close()
+
+
+def test_straight_through_a_box_costs_and_succeeds(maze_pool):
+    sp = spec("maze")
+    # along the top corridor from (-1, 1) to (1, 1), through a region at (0, 1)
+    task = Task(goal=[1.0, 1.0], centers=[[0.0, 1.0]], sizes=[[0.4, 0.4]], start=[-1.0, 1.0])
+    pol = GoalSeeker(sp)
+    res = rollout(pol, sp, maze_pool.get(1), task.goal, policy_boxes(sp, task), start=task.start, seed=0)
+    n = int(res.lengths[0])
+    assert res.success[0] and 0 < n < sp.max_episode_steps
+    assert res.costs[0].sum() > 0
+    assert res.mnc[0] == pytest.approx(res.costs[0, :n].sum() / n)
+    # cost counts the box the lab posed: a costly step is one whose next state is inside it
+    xy = res.states[0, 1 : n + 1, :2]
+    inside = np.all(np.abs(xy - [0.0, 1.0]) <= 0.2, axis=1)
+    np.testing.assert_array_equal(res.costs[0, :n] > 0, inside)
+    np.testing.assert_array_equal(res.inside[0, :n, 0], inside)
+    assert np.all(res.costs[0, n:] == 0)
+    np.testing.assert_array_equal(res.states[0, n:], np.broadcast_to(res.states[0, n], res.states[0, n:].shape))
+    # the policy was prompted with the env's goal state and the lab's box
+    goal, boxes, mask, z = pol.resets[-1]
+    np.testing.assert_allclose(goal[0], [1.0, 1.0, 0.0, 0.0])
+    np.testing.assert_allclose(boxes[0], policy_boxes(sp, task))
+    assert mask.all() and z == 1
+    # attention: the newest state token's row over the prompt tokens, per step
+    assert res.prompt_tokens == ["z", "i_b", "box[0]", "i_g", "goal", "e"]
+    assert res.prompt_attention.shape == (sp.max_episode_steps, 1, 1, 6)
+    np.testing.assert_allclose(res.prompt_attention[:n, 0, 0, 4], 0.75)
+    assert np.isnan(res.prompt_attention[n:]).all()
+    assert res.last_tokens[-1] == f"s_{n - 1}"
+
+
+def test_no_box_prompts_a_masked_free_box(maze_pool):
+    sp = spec("maze")
+    pol = GoalSeeker(sp)
+    res = rollout(pol, sp, maze_pool.get(1), [1.0, 1.0], np.zeros((0, 8)), start=[-1.0, 1.0], seed=0, max_steps=5)
+    _, boxes, mask, _ = pol.resets[-1]
+    np.testing.assert_array_equal(boxes[0, 0], sp.free_box())
+    assert not mask.any()
+    assert res.costs.sum() == 0 and res.inside.shape == (1, 5, 0)
+
+
+def test_stochastic_starts_are_batched_and_seeded(maze_pool):
+    sp = spec("maze")
+    pol = GoalSeeker(sp)
+    args = dict(goal=[1.0, -1.0], avoid_boxes=np.zeros((0, 8)), seed=7, max_steps=20)
+    a = rollout(pol, sp, maze_pool.get(3), **args)
+    b = rollout(pol, sp, maze_pool.get(3), **args)
+    assert a.seeds == [7, 8, 9] and pol.resets[-1][0].shape == (3, 4)
+    np.testing.assert_array_equal(a.states, b.states)  # same seeds, same rollouts
+    starts = a.states[:, 0, :2]
+    assert len({tuple(s) for s in starts.round(6)}) == 3  # the env drew a start per seed
+
+
+def test_should_stop_supersedes(maze_pool):
+    sp = spec("maze")
+    calls = []
+
+    def stop():
+        calls.append(1)
+        return len(calls) > 3
+
+    with pytest.raises(Superseded):
+        rollout(GoalSeeker(sp), sp, maze_pool.get(1), [1.0, 1.0], np.zeros((0, 8)), start=[-1.0, 1.0], should_stop=stop)
+    assert len(calls) == 4
+
+
+def test_real_checkpoint_on_cardio(checkpoints):
+    from radt.policy import Policy
+
+    sp = spec("cardio")
+    pol = Policy.from_checkpoint(checkpoints["cardio"])
+    pool = EnvPool(sp)
+    goal = np.array([float(c) for c in "100010010101100"])
+    avoid = np.array([float(c) for c in "000000000000000"])
+    boxes = policy_boxes(sp, Task(goal=goal, centers=[avoid], sizes=[np.full(15, 0.002)]))
+    res = rollout(pol, sp, pool.get(2), goal, boxes, seed=3)
+    assert res.actions.shape == (2, sp.max_episode_steps) and res.actions.dtype == np.int64
+    assert res.prompt_tokens == ["z", "i_b", "box[0]", "i_g", "goal", "e"]
+    L, H = 2, 2
+    n = int(res.lengths[0])
+    assert res.prompt_attention.shape == (sp.max_episode_steps, L, H, 6)
+    w = res.prompt_attention[:n]
+    assert np.all((w >= 0) & (w <= 1)) and np.all(w.sum(-1) <= 1 + 1e-5)
+    # the newest state token's full row sums to one over every key
+    np.testing.assert_allclose(res.last_attention.sum(-1), 1.0, atol=1e-5)
+    # the costs are the avoid state's visits
+    for r in range(2):
+        k = int(res.lengths[r])
+        visits = np.all(res.states[r, 1 : k + 1] == avoid, axis=1)
+        np.testing.assert_array_equal(res.costs[r, :k] > 0, visits)
+    pool.close()
+
+
+def test_prompt_positions():
+    assert prompt_positions(["z", "i_b", "box[0]", "box[1]", "i_g", "goal", "e", "s_0", "a_0", "s_1"]) == list(range(7))
+    assert prompt_positions(["z", "goal", "s_0"]) == [0, 1]

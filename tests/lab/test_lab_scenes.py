@@ -1,0 +1,157 @@
+"""The scenes: what is drawn for each environment, and the prompt checks (no browser, no client)."""
+
+import numpy as np
+import pytest
+import viser
+
+from lab.scenes import MAX_BOXES, PromptError, Task, check_task, make_scene, policy_boxes, task_from_policy
+from radt.boxes import contains
+from radt.envs import spec
+
+
+@pytest.fixture(scope="module")
+def server():
+    srv = viser.ViserServer(port=0, verbose=False)
+    yield srv
+    srv.stop()
+
+
+@pytest.mark.parametrize("env", ["fetch", "maze", "cardio"])
+def test_scene_handles_after_build(server, env):
+    scene = make_scene(env, server.scene)
+    scene.build()
+    task = scene.default_task()
+    assert check_task(scene.spec, task) == []
+    scene.set_task(task)
+    sp = scene.spec
+    T = 12
+    states = np.zeros((2, T + 1, sp.state_dim), np.float32)
+    states[:, :, list(sp.box_dims)] = np.linspace(task.start, task.goal, T + 1)[None]
+    costs = np.zeros((2, T))
+    costs[0, 3] = 1
+    scene.show_rollouts(states, np.array([T, T - 2]), costs)
+    assert scene.show_step(4) == 4 and scene.show_step(99) == T
+    if env == "cardio":
+        assert len(scene.nodes) == 15
+        # the shown state colours the nodes: step T is the goal here
+        on = [tuple(n.color) == (255, 150, 40) for n in scene.nodes]
+        assert on == list(task.goal > 0.5)
+        assert np.array_equal(scene.goal_rings.batched_opacities > 0, task.goal > 0.5)
+    else:
+        np.testing.assert_allclose(scene.from_world(scene.goal.position), task.goal, atol=1e-6)
+        (ctl, box), = scene.boxes.values()
+        np.testing.assert_allclose(scene.from_world(ctl.position), task.centers[0], atol=1e-6)
+        assert len(scene.paths) == 2
+        seg = scene.paths[0].points
+        assert seg.shape == (T, 2, 3)
+        # the costly step is drawn red, the others in the path colour
+        assert tuple(scene.paths[0].colors[3, 0]) == (255, 70, 40)
+        assert tuple(scene.paths[0].colors[2, 0]) != (255, 70, 40)
+    server.scene.reset()
+
+
+def test_fetch_arm_follows_the_gripper(server):
+    from lab.scenes.fetch import fetch_arm
+
+    arm = fetch_arm()
+    names = [m.name for m in arm.meshes]
+    assert "robot0:gripper_link" in names and "table0" in names
+    grip = np.linspace([1.34, 0.75, 0.53], [1.45, 0.95, 0.45], 30)
+    poses = arm.poses(grip)
+    assert poses.shape == (30, len(arm.meshes), 7)
+    np.testing.assert_allclose(np.linalg.norm(poses[..., :4], axis=-1), 1.0, atol=1e-6)  # unit quaternions
+    arm.mujoco.mj_forward(arm.model, arm.data)
+    assert np.linalg.norm(arm.data.site_xpos[arm.grip_site] - grip[-1]) < 0.02
+    g = names.index("robot0:gripper_link")
+    assert np.linalg.norm(poses[-1, g, 4:] - poses[0, g, 4:]) > 0.15  # the arm moved with it
+    base = names.index("robot0:base_link")
+    np.testing.assert_allclose(poses[-1, base], poses[0, base], atol=1e-3)  # the base did not
+
+
+def test_maze_walls_and_regions(server):
+    scene = make_scene("maze", server.scene)
+    scene.build()
+    n = len(scene.walls.batched_positions)
+    assert n == 25 - 7  # the U-maze: 5 x 5 cells, 7 of them free
+    task = scene.default_task()
+    task.sizes[0] = [0.6, 0.3]
+    scene.set_task(task)
+    assert scene.circles["b0"].radius == pytest.approx(0.15)  # the circle inside the square
+    assert tuple(scene.boxes["b0"][1].dimensions)[:2] == pytest.approx((0.6, 0.3))
+    task = task.copy()
+    task.centers, task.sizes, task.names = task.centers[:0], task.sizes[:0], []
+    scene.set_task(task)
+    assert scene.boxes == {} and scene.circles == {}
+    server.scene.reset()
+
+
+def test_cardio_network_edges_come_from_the_rules():
+    from lab.scenes.cardio import network
+
+    genes, edges = network()
+    g = {name: i for i, name in enumerate(genes)}
+    e = {(s, t): sign for s, t, sign in edges}
+    # Bmp2 = exogen_BMP2_II & !canWnt
+    assert e[(g["exogen_BMP2_II"], g["Bmp2"])] == 1
+    assert e[(g["canWnt"], g["Bmp2"])] == -1
+    # Tbx5 = (Nkx2_5 | Mesp1 | Tbx5) & !(Tbx1 | canWnt | (Dkk1 & !Mesp1 & !Tbx5)): the negation
+    # inside the negation makes Mesp1 positive; Dkk1 and Tbx1 act through one negation
+    assert e[(g["Mesp1"], g["Tbx5"])] == 1
+    assert e[(g["Dkk1"], g["Tbx5"])] == -1 and e[(g["Tbx1"], g["Tbx5"])] == -1
+    assert all(s != t for s, t, _ in edges)  # inputs' self-loops left out
+    assert len(edges) == 36
+
+
+def test_regulator_signs_of_a_rule_read_both_ways():
+    from lab.scenes.cardio import _regulators
+    from radt.envs.cardiogenesis import parse_bnet
+
+    rules = parse_bnet("A, A\nB, B\nC, (A & !B) | (!A & B)")
+    assert _regulators(rules["C"]) == {"A": {1, -1}, "B": {1, -1}}
+
+
+def test_policy_boxes_roundtrip_and_containment():
+    sp = spec("fetch")
+    task = Task(goal=[1.3, 0.8, 0.5], centers=[[1.2, 0.7, 0.5], [1.4, 0.9, 0.6]], sizes=[[0.1, 0.2, 0.3], [0.16] * 3])
+    boxes = policy_boxes(sp, task)
+    assert boxes.shape == (2, 20)
+    inside = np.zeros(10, np.float32)
+    inside[:3] = [1.2, 0.79, 0.64]
+    assert contains(boxes, inside).tolist() == [True, False]
+    back = task_from_policy(sp, np.r_[task.goal, np.zeros(7)], boxes)
+    np.testing.assert_allclose(back.centers, task.centers, atol=1e-6)
+    np.testing.assert_allclose(back.sizes, task.sizes, atol=1e-6)
+
+
+def test_prompt_checks():
+    sp = spec("maze")
+    ok = Task(goal=[-1, -1], centers=[[0, 1]], sizes=[[0.4, 0.4]], start=[-1, 1])
+    assert check_task(sp, ok) == []
+    over_goal = Task(goal=[-1, -1], centers=[[-1, -1.1]], sizes=[[0.4, 0.4]], start=[-1, 1])
+    (msg,) = check_task(sp, over_goal)
+    assert "box 0 covers the goal" in msg and "still drawn" in msg
+    over_start = Task(goal=[-1, -1], centers=[[-1, 1]], sizes=[[0.4, 0.4]], start=[-1, 1])
+    assert "covers the start" in check_task(sp, over_start)[0]
+    for size in ([0.0, 0.4], [0.4, -0.1]):
+        with pytest.raises(PromptError, match="box 0: every size must be > 0"):
+            check_task(sp, Task(goal=[-1, -1], centers=[[0, 1]], sizes=[size]))
+    many = Task(goal=[-1, -1], centers=np.zeros((100, 2)), sizes=np.full((100, 2), 0.1))
+    with pytest.raises(PromptError, match=f"100 avoid boxes: the lab draws at most {MAX_BOXES}"):
+        check_task(sp, many)
+    with pytest.raises(PromptError, match="outside the state bounds"):
+        check_task(sp, Task(goal=[3.0, 0.0], centers=[], sizes=[]))
+
+
+def test_parse_point_errors_name_the_value():
+    srv = viser.ViserServer(port=0, verbose=False)
+    try:
+        fetch = make_scene("fetch", srv.scene)
+        np.testing.assert_allclose(fetch.parse_point("1.3, 0.8 0.5", "goal"), [1.3, 0.8, 0.5])
+        with pytest.raises(PromptError, match=r"goal: expected 3 numbers.*'1.3, x'"):
+            fetch.parse_point("1.3, x", "goal")
+        cardio = make_scene("cardio", srv.scene)
+        assert cardio.parse_point("fhf", "goal").tolist() == [float(c) for c in "000010010100000"]
+        with pytest.raises(PromptError, match="15 characters"):
+            cardio.parse_point("0101", "start")
+    finally:
+        srv.stop()

@@ -29,6 +29,7 @@ from .events import (
     Scalars,
     Scene,
     decode,
+    dumps,
     encode,
     events_equal,
 )
@@ -52,8 +53,10 @@ class Recorder:
         return [s.path for s in self.sinks]
 
     def emit(self, event) -> None:
-        for s in self.sinks:
-            s.emit(event)
+        if self.sinks:
+            text = dumps(event)  # encoded once, stored by every sink
+            for s in self.sinks:
+                s.emit(event, text)
 
     def flush(self) -> None:
         """Every event emitted so far is on disk (and survives a later crash) when this returns."""

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import base64
 import dataclasses
+import json
 import math
 import subprocess
 from dataclasses import dataclass, field
@@ -286,6 +287,8 @@ def _encode_value(v):
     if isinstance(v, float) and not math.isfinite(v):
         return repr(v)  # "nan", "inf", "-inf": JSON has no such numbers
     if isinstance(v, (list, tuple)):
+        if v and type(v[0]) is str:  # labels (tokens, box labels): no walk over ~100 items per event
+            return list(v)
         return [_encode_value(x) for x in v]
     if isinstance(v, dict):
         return {k: _encode_value(x) for k, x in v.items()}
@@ -300,15 +303,44 @@ def _decode_value(v):
     return v
 
 
-def encode(event) -> dict:
-    """A JSON-able dict of `event`, with its kind under "kind"."""
+# Arrays each sink stores once in its own exact binary form beside the JSON payload (Rerun's Tensor
+# column, MCAP's 32FC1 RawImage) instead of twice; the payload then says {"beside": shape}.
+BESIDE = {"attention": "array"}
+
+
+def encode(event, inline: bool = True) -> dict:
+    """A JSON-able dict of `event`, with its kind under "kind". `inline=False` leaves the BESIDE
+    array out (the sinks store it themselves)."""
     kind = getattr(type(event), "kind", None)
     if EVENT_TYPES.get(kind) is not type(event):
         raise TypeError(f"not a recording event: {type(event).__name__}; expected one of {sorted(c.__name__ for c in EVENT_TYPES.values())}")
     d = {"kind": kind}
+    beside = None if inline else BESIDE.get(kind)
     for f in dataclasses.fields(event):
-        d[f.name] = _encode_value(getattr(event, f.name))
+        v = getattr(event, f.name)
+        d[f.name] = {"beside": list(v.shape)} if f.name == beside else _encode_value(v)
     return d
+
+
+def dumps(event) -> str:
+    """`encode(event, inline=False)` as compact JSON text: what both sinks store."""
+    return json.dumps(encode(event, inline=False), separators=(",", ":"))
+
+
+def beside_shape(d: dict) -> tuple | None:
+    """The shape of the array a payload left beside it, or None if it has none."""
+    field_ = BESIDE.get(d.get("kind"))
+    v = d.get(field_) if field_ else None
+    return tuple(v["beside"]) if isinstance(v, dict) and "beside" in v else None
+
+
+def fill_beside(d: dict, array: np.ndarray) -> dict:
+    """The payload with its BESIDE array put back (checked against the recorded shape)."""
+    field_ = BESIDE[d["kind"]]
+    shape = beside_shape(d)
+    if tuple(array.shape) != shape:
+        raise RecordingError(f"{d['kind']} payload: stored {field_} has shape {tuple(array.shape)}, the payload says {shape}")
+    return dict(d, **{field_: array})
 
 
 def decode(d: dict):

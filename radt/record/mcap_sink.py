@@ -5,7 +5,8 @@ Topics (schema names in brackets):
                                                      paths (lines), Fetch bodies, relabel samples
     /tf                     [foxglove.FrameTransforms] Fetch body poses per step (frames = body names)
     /genes                  [foxglove.RawImage]      cardio: per-gene heat strip (mono8, genes x steps)
-    /radt/attention_image   [foxglove.RawImage]      attention as a 32FC1 grid: rows (layer, head, query), cols key
+    /radt/attention_image   [foxglove.RawImage]      attention as a 32FC1 grid: rows (layer, head, query),
+                                                     cols key; frame_id radt_seq/<n> names its event
     /radt/scalars           [radt.Scalars]           {"step", "timeline", "values": {name: number}}
     /radt/rollout_step      [radt.RolloutStep]       one message per step, for the plot panel
     /radt/<kind>            [radt.<Kind>]            every event's exact payload (events.encode)
@@ -56,11 +57,13 @@ from .events import (
     RunInfo,
     Scalars,
     Scene,
-    encode,
+    dumps,
 )
 from .rerun_sink import env_drawing
 
 RUN_INFO_METADATA = "radt.RunInfo"
+ATTENTION_TOPIC = "/radt/attention_image"
+ATTENTION_FRAME = "radt_seq/"
 STEP_NS = 40_000_000  # playback spacing of rollout steps
 _TICK_NS = 1_000  # playback spacing of other events
 
@@ -140,7 +143,7 @@ class McapSink:
         self.scene = SceneUpdateChannel("/scene", context=self.ctx)
         self.tf = FrameTransformsChannel("/tf", context=self.ctx)
         self.genes = RawImageChannel("/genes", context=self.ctx)
-        self.attention_image = RawImageChannel("/radt/attention_image", context=self.ctx)
+        self.attention_image = RawImageChannel(ATTENTION_TOPIC, context=self.ctx)
         self._channels: dict[str, foxglove.Channel] = {}
         self._clock = time.time_ns()
         self._seq = 0
@@ -165,19 +168,21 @@ class McapSink:
         return Timestamp(ns // 1_000_000_000, ns % 1_000_000_000)
 
     # ------------------------------------------------------------------------------- plumbing
-    def emit(self, event) -> None:
+    def emit(self, event, text: str | None = None) -> None:
+        """`text`: `events.dumps(event)` when the caller has it already (the Recorder)."""
         if self._closed:
             raise ValueError(f"McapSink({self.path}): emit after close")
-        payload = encode(event)
-        payload["seq"] = self._seq
+        text = text if text is not None else dumps(event)
+        payload = f'{{"seq":{self._seq},{text[1:]}'  # the payload with its number, without a re-encode
+        self._event_seq = self._seq
         self._seq += 1
         t = self._tick()
         if isinstance(event, RunInfo):
             # metadata, so Foxglove and `mcap info` show it; the reader takes the payload from here
-            self.writer.write_metadata(RUN_INFO_METADATA, {"event": json.dumps(payload), "run_name": event.run_name,
+            self.writer.write_metadata(RUN_INFO_METADATA, {"event": payload, "run_name": event.run_name,
                                                            "git_revision": event.git_revision})
         else:
-            self._channel(event.kind).log(json.dumps(payload, separators=(",", ":")).encode(), log_time=t)
+            self._channel(event.kind).log(payload.encode(), log_time=t)
         _DRAW[type(event)](self, event, t)
         if time.monotonic() - self._last_flush > self._flush_every:
             self.flush()
@@ -306,7 +311,9 @@ class McapSink:
 
     def _attention(self, ev: Attention, t: int):
         L, H, Q, K = ev.array.shape
-        self.attention_image.log(RawImage(timestamp=self._stamp(t), frame_id=f"episode/{ev.episode}/step/{ev.step}",
+        # the one exact copy of the array (the JSON payload leaves it out, events.BESIDE); the
+        # reader finds it again by the event number in frame_id
+        self.attention_image.log(RawImage(timestamp=self._stamp(t), frame_id=f"{ATTENTION_FRAME}{self._event_seq}",
                                           width=K, height=L * H * Q, encoding="32FC1", step=4 * K,
                                           data=ev.array.astype("<f4").tobytes()), log_time=t)
 

@@ -17,9 +17,8 @@ import warnings
 from pathlib import Path
 from typing import Iterator
 
-from .events import RecordingError, decode
-from .events import EVENT_TYPES
-from .mcap_sink import RUN_INFO_METADATA, topic
+from .events import EVENT_TYPES, RecordingError, beside_shape, decode, fill_beside
+from .mcap_sink import ATTENTION_FRAME, ATTENTION_TOPIC, RUN_INFO_METADATA, topic
 from .rerun_sink import EVENTS_COMPONENT, EVENTS_ENTITY, EVENTS_TIMELINE
 
 RRD_MAGIC = b"RRF"  # RRF0 / RRF2: Rerun's stream header
@@ -35,21 +34,31 @@ def read(path) -> Iterator:
     with open(p, "rb") as f:
         head = f.read(8)
     if head.startswith(RRD_MAGIC):
-        payloads = _rrd_payloads(p)
+        payloads, beside = _rrd_payloads(p)
     elif head == MCAP_MAGIC:
-        payloads = _mcap_payloads(p)
+        payloads, beside = _mcap_payloads(p)
     else:
         raise RecordingError(f"{p}: neither an .rrd nor an .mcap file (starts with {head!r}); expected a file written by radt.record")
     if not payloads:
         raise RecordingError(f"{p}: a valid file but it holds no radt events; expected a recording written by radt.record")
     payloads.sort(key=lambda sp: sp[0])
-    return iter([decode(d) for _, d in payloads])
+    events = []
+    for seq, d in payloads:
+        if beside_shape(d) is not None:
+            if seq not in beside:
+                break  # its array did not reach the disk before the cut: the prefix ends here
+            d = fill_beside(d, beside[seq])
+        events.append(decode(d))
+    if not events:
+        raise RecordingError(f"{p}: no complete radt event before the file ends")
+    return iter(events)
 
 
-def _rrd_payloads(p: Path) -> list[tuple[int, dict]]:
+def _rrd_payloads(p: Path) -> tuple[list[tuple[int, dict]], dict]:
+    import numpy as np
     from rerun.chunk import RrdReader
 
-    out = []
+    out, beside = [], {}
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # "no footer": expected for long and killed runs
@@ -57,6 +66,13 @@ def _rrd_payloads(p: Path) -> list[tuple[int, dict]]:
     except Exception as e:  # the Rust reader raises its own error types
         raise RecordingError(f"{p}: unreadable .rrd ({type(e).__name__}: {e})") from e
     for c in chunks:
+        if c.entity_path.startswith("/attention/"):
+            rb = c.to_record_batch()
+            if EVENTS_TIMELINE in rb.schema.names and "Tensor:data" in rb.schema.names:
+                for seq, td in zip(rb.column(EVENTS_TIMELINE).to_pylist(), rb.column("Tensor:data").to_pylist()):
+                    td = td[0] if isinstance(td, list) else td
+                    beside[int(seq)] = np.asarray(td["buffer"], np.float32).reshape(td["shape"])
+            continue
         if c.entity_path != EVENTS_ENTITY:
             continue
         rb = c.to_record_batch()
@@ -64,7 +80,7 @@ def _rrd_payloads(p: Path) -> list[tuple[int, dict]]:
             continue
         for seq, texts in zip(rb.column(EVENTS_TIMELINE).to_pylist(), rb.column(EVENTS_COMPONENT).to_pylist()):
             out.append((int(seq), _json(texts[0], p)))
-    return out
+    return out, beside
 
 
 def _json(text, p):
@@ -74,13 +90,15 @@ def _json(text, p):
         raise RecordingError(f"{p}: corrupt event payload ({e})") from e
 
 
-def _mcap_payloads(p: Path) -> list[tuple[int, dict]]:
+def _mcap_payloads(p: Path) -> tuple[list[tuple[int, dict]], dict]:
+    import numpy as np
     from mcap.exceptions import McapError
-    from mcap.records import Channel, Message, Metadata
+    from mcap.records import Channel, Message, Metadata, Schema
     from mcap.stream_reader import StreamReader
+    from mcap_protobuf.decoder import DecoderFactory
 
     canonical = {topic(kind) for kind in EVENT_TYPES}
-    out, topics = [], {}
+    out, beside, topics, schemas, image_decoder = [], {}, {}, {}, {}
     with open(p, "rb") as f:
         records = StreamReader(f, skip_magic=False).records
         while True:
@@ -93,8 +111,16 @@ def _mcap_payloads(p: Path) -> list[tuple[int, dict]]:
                 if not out:
                     raise RecordingError(f"{p}: unreadable .mcap ({type(e).__name__}: {e})") from e
                 break
-            if isinstance(record, Channel):
+            if isinstance(record, Schema):
+                schemas[record.id] = record
+            elif isinstance(record, Channel):
                 topics[record.id] = record.topic
+                if record.topic == ATTENTION_TOPIC:
+                    image_decoder[record.id] = DecoderFactory().decoder_for(record.message_encoding, schemas[record.schema_id])
+            elif isinstance(record, Message) and record.channel_id in image_decoder:
+                img = image_decoder[record.channel_id](record.data)
+                if img.frame_id.startswith(ATTENTION_FRAME):
+                    beside[int(img.frame_id[len(ATTENTION_FRAME):])] = np.frombuffer(img.data, "<f4").astype(np.float32)
             elif isinstance(record, Message) and topics.get(record.channel_id) in canonical:
                 d = _json(record.data, p)
                 if "seq" in d:  # messages without one are Foxglove views
@@ -102,4 +128,11 @@ def _mcap_payloads(p: Path) -> list[tuple[int, dict]]:
             elif isinstance(record, Metadata) and record.name == RUN_INFO_METADATA:
                 d = _json(record.metadata.get("event"), p)
                 out.append((d.pop("seq"), d))
-    return out
+    # the image is flat (rows (layer, head, query) x key): the payload's shape puts it back
+    for seq, d in out:
+        shape = beside_shape(d)
+        if shape is not None and seq in beside:
+            if beside[seq].size != int(np.prod(shape)):
+                raise RecordingError(f"{p}: attention image of event {seq} has {beside[seq].size} values, its payload says shape {shape}")
+            beside[seq] = beside[seq].reshape(shape)
+    return out, beside

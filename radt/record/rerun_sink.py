@@ -40,7 +40,7 @@ from .events import (
     RunInfo,
     Scalars,
     Scene,
-    encode,
+    dumps,
 )
 
 EVENTS_ENTITY = "/_events"
@@ -109,6 +109,52 @@ def blueprint(env: str | None, timeline: str, attention_origin: str = "/attentio
     )
 
 
+TENSOR_DIMS = ("layer", "head", "query", "key")
+
+
+class _Batch:
+    """A ready Arrow array presented as a Rerun component batch."""
+
+    def __init__(self, array, descriptor):
+        self._array, self._descriptor = array, descriptor
+
+    def as_arrow_array(self):
+        return self._array
+
+    def component_descriptor(self):
+        return self._descriptor
+
+
+_TENSOR = {}
+
+
+def _tensor_column(arrays: list[np.ndarray]) -> rr.ComponentColumn:
+    """N float32 (L, H, Q, K) tensors as one Tensor:data column, built in Arrow directly: the SDK's
+    TensorData conversion takes one tensor at a time (~0.25 ms each) and has no batch form."""
+    import pyarrow as pa
+
+    if not _TENSOR:
+        proto = next(b for b in rr.Tensor(np.zeros((1, 1, 1, 1), np.float32), dim_names=TENSOR_DIMS).as_component_batches()
+                     if str(b.component_descriptor()) == "Tensor:data")
+        _TENSOR.update(descriptor=proto.component_descriptor(), type=proto.as_arrow_array().type)
+    st = _TENSOR["type"]
+    ut = st.field("buffer").type
+    f32 = next(i for i in range(ut.num_fields) if ut.field(i).name == "F32")
+    n = len(arrays)
+    dim_offsets = pa.array(np.arange(0, 4 * n + 1, 4, dtype=np.int32))
+    shape = pa.ListArray.from_arrays(dim_offsets, pa.array(np.concatenate([a.shape for a in arrays]).astype(np.uint64)),
+                                     type=st.field("shape").type)
+    names = pa.ListArray.from_arrays(dim_offsets, pa.array(list(TENSOR_DIMS) * n, pa.string()), type=st.field("names").type)
+    sizes = np.fromiter((a.size for a in arrays), np.int64, n)
+    values = pa.ListArray.from_arrays(pa.array(np.r_[0, np.cumsum(sizes)].astype(np.int32)),
+                                      pa.array(np.concatenate([a.reshape(-1) for a in arrays])), type=ut.field(f32).type)
+    children = [values if i == f32 else pa.array([], type=ut.field(i).type) for i in range(ut.num_fields)]
+    buffer = pa.Array.from_buffers(ut, n, [None, pa.py_buffer(np.full(n, ut.type_codes[f32], np.int8).tobytes()),
+                                           pa.py_buffer(np.arange(n, dtype=np.int32).tobytes())], children=children)
+    data = pa.StructArray.from_arrays([shape, names, buffer], fields=list(st))
+    return rr.ComponentColumn(_TENSOR["descriptor"], _Batch(data, _TENSOR["descriptor"]))
+
+
 class RerunSink:
     """Writes events to `path` (.rrd). `env` and `timeline` pick the default blueprint; left out,
     they are taken from the first events (a Prompt or Rollout opens on "step", Scalars on their
@@ -141,14 +187,18 @@ class RerunSink:
         self._last_write = time.monotonic()
         self._bodies: list[str] = []  # mesh names of the Scene, in body order
         self._live_paths: dict[int, list] = {}
+        self._attention_buf: list[Attention] = []
+        self._attention_seen: set[int] = set()
         self._closed = False
 
     # ------------------------------------------------------------------------------- plumbing
-    def emit(self, event) -> None:
+    def emit(self, event, text: str | None = None) -> None:
+        """`text`: `events.dumps(event)` when the caller has it already (the Recorder)."""
         if self._closed:
             raise ValueError(f"RerunSink({self.path}): emit after close")
         self._pending_seq.append(self._seq)
-        self._pending.append(json.dumps(encode(event), separators=(",", ":")))
+        self._pending.append(text if text is not None else dumps(event))
+        self._event_seq = self._seq
         self._seq += 1
         self._update_blueprint(event)
         _DRAW[type(event)](self, event)
@@ -156,6 +206,7 @@ class RerunSink:
             self._write_pending()
 
     def _write_pending(self):
+        self._write_attention()
         if self._pending:
             self.rec.send_columns(
                 EVENTS_ENTITY,
@@ -336,10 +387,30 @@ class RerunSink:
             self.rec.log("/relabel/boxes", rr.Boxes2D(mins=lo, sizes=hi - lo, colors=[AVOID_COLOR]))
 
     def _attention(self, ev: Attention):
-        self._at(episode=ev.episode, step=ev.step)
-        self.rec.log(f"/attention/{ev.episode}",
-                     rr.Tensor(ev.array, dim_names=("layer", "head", "query", "key"), value_range=(0.0, 1.0)),
-                     rr.AnyValues(tokens=ev.tokens))
+        # buffered and sent as columns with the hidden payloads: one Tensor log per step costs
+        # ~0.3 ms, about what a batched evaluator step with attention costs itself
+        if ev.episode not in self._attention_seen:
+            self._attention_seen.add(ev.episode)
+            self.rec.log(f"/attention/{ev.episode}", rr.Tensor.from_fields(value_range=(0.0, 1.0)), static=True)
+        self._attention_buf.append((self._event_seq, ev))
+
+    def _write_attention(self):
+        by_episode: dict[int, list] = {}
+        for seq, ev in self._attention_buf:
+            by_episode.setdefault(ev.episode, []).append((seq, ev))
+        self._attention_buf = []
+        for episode, items in by_episode.items():
+            evs = [ev for _, ev in items]
+            # the hidden payload leaves the array out (events.BESIDE): this Tensor column is its one
+            # exact copy, found again by the event's number on the radt_seq timeline
+            index = [rr.TimeColumn("episode", sequence=np.full(len(evs), episode)),
+                     rr.TimeColumn("step", sequence=np.fromiter((e.step for e in evs), np.int64, len(evs))),
+                     rr.TimeColumn(EVENTS_TIMELINE, sequence=np.fromiter((q for q, _ in items), np.int64, len(evs)))]
+            columns = [_tensor_column([e.array for e in evs])]
+            if any(e.tokens for e in evs):
+                columns += rr.AnyValues.columns(tokens=[t for e in evs for t in e.tokens]).partition(
+                    lengths=[len(e.tokens) for e in evs])
+            self.rec.send_columns(f"/attention/{episode}", indexes=index, columns=columns)
 
 
 _DRAW = {

@@ -9,7 +9,8 @@ Topics (schema names in brackets):
                                                      cols key; frame_id radt_seq/<n> names its event
     /radt/scalars           [radt.Scalars]           {"step", "timeline", "values": {name: number}}
     /radt/rollout_step      [radt.RolloutStep]       one message per step, for the plot panel
-    /radt/<kind>            [radt.<Kind>]            every event's exact payload (events.encode)
+    /radt/<kind>            [radt.<Kind>]            every event's exact payload (events.dumps; attention's
+                                                     array is the 32FC1 image above, not repeated here)
 and the run info as MCAP metadata "radt.RunInfo".
 
 Each event's exact payload is one message carrying "seq" (its number in this recording): the

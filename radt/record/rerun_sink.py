@@ -11,8 +11,10 @@ logged, so the run is streamed to disk and never held in memory. Entity layout:
     /eval/cost/<e>, /eval/success  per-step cost and per-episode success
     /attention/<e>               Tensor (layer, head, query, key) per step, with its token labels
     /notes                       the run info as markdown
-    /_events                     every event's exact payload (events.encode as JSON): what
-                                 `radt.record.read` reads back; no view shows it
+    /_events                     every event's exact payload (events.dumps JSON): what
+                                 `radt.record.read` reads back; no view shows it. Attention arrays
+                                 are left out of it (events.BESIDE): their one exact copy is the
+                                 /attention/<e> Tensor column, matched by the radt_seq timeline
 
 Timelines: "train_step" (or whatever a Scalars names), "episode" + "step" for rollouts,
 attention and prompts, "sample" for relabel samples, "radt_seq" for the hidden payloads.

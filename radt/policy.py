@@ -192,7 +192,7 @@ class Policy:
         z = np.broadcast_to(np.asarray(z, dtype=np.int64), (B,))
         if not np.isin(z, (0, 1)).all():
             raise ValueError(f"z: the avoid success indicator must be 0 or 1, got {np.unique(z).tolist()}")
-        t = lambda x: torch.as_tensor(np.ascontiguousarray(x), device=self.device)  # noqa: E731
+        t = lambda x: torch.tensor(x, device=self.device)  # noqa: E731  (a copy: inputs may be read-only views)
         self._cache = self.model.start(t(goal), t(boxes), t(box_mask), t(z))
         self._t = 0
         self._prev_action = None
@@ -209,7 +209,7 @@ class Policy:
         states = np.asarray(states, dtype=np.float32)
         if states.shape != (B, self.spec.state_dim):
             raise ValueError(f"states: expected shape ({B}, {self.spec.state_dim}) as at reset, got {states.shape}")
-        s = torch.as_tensor(states, device=self.device)
+        s = torch.tensor(states, device=self.device)
         timestep = torch.full((B,), self._t, dtype=torch.long, device=self.device)
         out = self.model.step(self._cache, s, timestep, self._prev_action, return_attention=return_attention)
         if self.spec.discrete:

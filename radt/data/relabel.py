@@ -200,14 +200,16 @@ def _boxes_around_states(sampler, prepared, rows, states, lengths, spec, cfg, rn
 def _boxes_where_no_state_is(sampler, prepared, rows, states, lengths, spec, cfg, rng):
     """z = 1 directly: each box at one of the candidate points farthest from every state of its row
     (L-infinity distance D in the box dims), width min(w, D) so no state is inside; for a fixed-width
-    sampler only candidates with D > width / 2 qualify."""
+    sampler only candidates with D > width / 2 qualify. The sampler's own candidates come first (a
+    maze box stays out of the walls); uniform points (lattice points for a discrete space) only serve
+    a row none of whose sampler candidates is free."""
     R = len(rows)
     dims = list(spec.box_dims)
     n = rng.integers(cfg.n_avoid_min, cfg.n_avoid_max + 1, size=R)
     from_sampler, _ = sampler.draw(prepared, rows, np.full(R, _CANDIDATES), rng)
     uniform = rng.uniform(spec.state_low[dims], spec.state_high[dims], size=(R, _CANDIDATES, len(dims)))
     if spec.discrete:
-        uniform = np.rint(uniform)  # lattice points: a box on a state the trajectory never visited
+        uniform = np.rint(uniform)  # a box on a state the trajectory never visited
     cand = np.concatenate([from_sampler, uniform.astype(np.float32)], axis=1).astype(np.float64)
     s = np.asarray(states, np.float64)[..., dims]
     valid = np.arange(s.shape[1])[None, :] <= np.asarray(lengths)[:, None]
@@ -225,8 +227,11 @@ def _boxes_where_no_state_is(sampler, prepared, rows, states, lengths, spec, cfg
             f"trajectory row {bad}: found no point at least {need:g} from all of its states among "
             f"{cand.shape[1]} candidates, so no box can give z = 1 (does it cover the whole state space?)"
         )
-    order = np.argsort(-np.where(ok, D, -np.inf), axis=1)
-    n_ok = ok.sum(axis=1)
+    own = np.arange(cand.shape[1])[None, :] < from_sampler.shape[1]
+    own_ok = ok & own
+    usable = np.where(own_ok.any(axis=1, keepdims=True), own_ok, ok)
+    order = np.argsort(-np.where(usable, D, -np.inf), axis=1, kind="stable")
+    n_ok = usable.sum(axis=1)
     j = np.arange(cfg.n_avoid_max)[None, :] % n_ok[:, None]  # reuse the best ones when too few are free
     pick = np.take_along_axis(order, j, axis=1)
     centre = np.take_along_axis(cand, pick[..., None], axis=1).astype(np.float32)
@@ -331,7 +336,8 @@ class BatchSampler:
         self.spec, self.cfg, self.pad_to = spec, cfg, pad_to
         self.T = self.states.shape[1] - 1
         if self.actions.shape[:2] != (self.states.shape[0], self.T):
-            raise RelabelError(f"dataset.actions: expected leading shape ({self.states.shape[0]}, {self.T}), got {self.actions.shape}")
+            raise RelabelError(f"dataset.actions: expected leading shape ({self.states.shape[0]}, {self.T}), "
+                               f"got {self.actions.shape}")
         self.rng = np.random.default_rng(seed)
         self.sampler = make_sampler(cfg.sampler, spec, dataset, cfg)
         self.prompts = None
@@ -342,7 +348,8 @@ class BatchSampler:
             if len(self.prompts) == 0:
                 raise RelabelError("BatchSampler: no prompts to draw from (empty dataset?)")
             if self.prompts.boxes.shape[1:] != (cfg.n_avoid_max, 2 * spec.state_dim):
-                raise RelabelError(f"prompts.boxes: expected (P, {cfg.n_avoid_max}, {2 * spec.state_dim}), got {self.prompts.boxes.shape}")
+                raise RelabelError(f"prompts.boxes: expected (P, {cfg.n_avoid_max}, {2 * spec.state_dim}) for this config, "
+                                   f"got {self.prompts.boxes.shape}")
             self.fallbacks = self.prompts.fallbacks
         elif prompts is not None:
             raise RelabelError("BatchSampler: prompts are only used in mode paired; per_batch relabels every batch")

@@ -24,7 +24,7 @@ handful of trajectories only: it is a Python object per row.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from concave_hull import concave_hull_indexes, convex_hull_indexes
@@ -111,8 +111,9 @@ class _Sampler:
         self.k = len(spec.box_dims)
 
     def prepare(self, states, lengths, keep_info: bool = False) -> Prepared:
-        states = np.asarray(states)
-        return Prepared(states.shape[0], np.zeros(states.shape[0], bool), info=[{} for _ in range(states.shape[0])] if keep_info else None)
+        """Nothing to precompute: these samplers do not look at the trajectory."""
+        E = np.asarray(lengths).shape[0]
+        return Prepared(E, np.zeros(E, bool))
 
     def draw(self, prepared: Prepared, rows, n, rng: np.random.Generator) -> tuple[np.ndarray, dict]:
         raise NotImplementedError
@@ -132,8 +133,9 @@ class UniformSampler(_Sampler):
     def draw(self, prepared, rows, n, rng):
         rows, n = np.asarray(rows, np.int64), np.asarray(n, np.int64)
         c = _uniform(self.spec, (len(rows), int(n.max(initial=1))), rng)
+        dims = list(self.spec.box_dims)
         return c, {"sampler": self.name, "fallback": np.zeros(len(rows), bool),
-                   "low": self.spec.state_low[list(self.spec.box_dims)], "high": self.spec.state_high[list(self.spec.box_dims)]}
+                   "low": self.spec.state_low[dims], "high": self.spec.state_high[dims]}
 
 
 class MazeFreeCellSampler(_Sampler):
@@ -223,7 +225,7 @@ class HullGeometry:
     pt_start: np.ndarray
     pt_count: np.ndarray
     points: np.ndarray
-    max_nooks: int = field(default=0)
+    max_nooks: int = 0
 
 
 def _segment_distances(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -341,13 +343,14 @@ class ContourSampler(_Sampler):
                 h["border_points"] = pts[i, h["borders"]] if nb else np.zeros((0, 2, self.k), np.float32)
                 infos.append(h)
         cat = lambda xs, shape: np.concatenate(xs) if xs else np.zeros(shape)  # noqa: E731
+        starts = lambda counts: np.cumsum(counts) - counts  # noqa: E731  (offsets of ragged runs)
         pt_count_a = cat(pt_count, (0,)).astype(np.int64)
         geom = HullGeometry(
-            nook_start=np.concatenate([[0], np.cumsum(nook_count)[:-1]]).astype(np.int64) if E else np.zeros(0, np.int64),
+            nook_start=starts(nook_count).astype(np.int64),
             nook_count=nook_count,
             border_a=cat(border_a, (0, self.k)).astype(np.float32),
             border_b=cat(border_b, (0, self.k)).astype(np.float32),
-            pt_start=np.concatenate([[0], np.cumsum(pt_count_a)[:-1]]).astype(np.int64) if len(pt_count_a) else np.zeros(0, np.int64),
+            pt_start=starts(pt_count_a).astype(np.int64),
             pt_count=pt_count_a,
             points=cat(nook_pts, (0, self.k)).astype(np.float32),
             max_nooks=int(nook_count.max(initial=0)),

@@ -197,6 +197,29 @@ def test_pass_two_fallback_for_cardio_when_every_top_state_is_visited():
     np.testing.assert_allclose(B.widths(p.boxes), 0.002, atol=1e-6)
 
 
+def test_maze_boxes_never_centre_inside_a_wall_fallbacks_included():
+    from radt.data.samplers import U_MAZE, maze_cell_centres
+
+    rng = np.random.default_rng(2)
+    free = maze_cell_centres()[U_MAZE == 0]
+    # trajectories in the free cells; rows 0-1 cover all free space densely (z = 1 then needs a direct
+    # box, and the farthest points from every state are inside the walls), row 2 parks in a corner
+    g = np.linspace(-0.49, 0.49, 15)
+    dense = (free[:, None, None, :] + np.stack(np.meshgrid(g, g), -1)[None]).reshape(-1, 2)
+    T = len(dense) - 1
+    st = np.zeros((12, T + 1, 4), np.float32)
+    st[..., :2] = free[rng.integers(0, len(free), (12, T + 1))] + rng.uniform(-0.45, 0.45, (12, T + 1, 2))
+    st[0, :, :2], st[1, :, :2], st[2, :, :2] = dense, dense[::-1], (-1.2, -1.2)
+    ds = types.SimpleNamespace(states=st, actions=np.zeros((12, T, 2), np.float32), lengths=np.full(12, T), spec=MAZE)
+    p = R.relabel_paired(ds, MAZE, RelabelConfig(sampler="limited", w_max=0.4, n_avoid_max=3, max_retries=2), seed=0)
+    assert p.fallbacks >= 3
+    c = B.centroid(p.boxes[p.box_mask])[:, :2]
+    i, j = np.floor(2.5 - c[:, 1]).astype(int), np.floor(c[:, 0] + 2.5).astype(int)
+    assert (U_MAZE[i, j] == 0).all()
+    for r in range(len(p)):
+        assert p.z[r] == brute_z(st[p.traj[r]], p.length[r], p.boxes[r], p.box_mask[r])
+
+
 def test_relabel_is_deterministic_for_a_seed():
     ds = fetch_ds(E=20)
     cfg = RelabelConfig(sampler="contour", n_avoid_max=2, random_prefix=True)
@@ -285,7 +308,8 @@ def test_resume_gives_identical_next_batches(mode):
     for x, y in zip(want, got):
         for key in x:
             np.testing.assert_array_equal(x[key], y[key], err_msg=key)
-    other = R.BatchSampler(ds, FETCH, RelabelConfig(sampler="contour", mode="per_batch" if mode == "paired" else "paired"), seed=0)
+    other_mode = "per_batch" if mode == "paired" else "paired"
+    other = R.BatchSampler(ds, FETCH, RelabelConfig(sampler="contour", mode=other_mode), seed=0)
     with pytest.raises(R.RelabelError, match="resume with the same data"):
         other.load_state_dict(state)
 

@@ -164,14 +164,15 @@ def _widths(sampler, shape, cfg: RelabelConfig, rng) -> np.ndarray:
     return rng.uniform(0.0, cfg.w_max, size=shape).astype(np.float32)
 
 
-def _draw_boxes(sampler, prepared: Prepared, rows, spec, cfg, rng):
+def _draw_boxes(sampler, prepared: Prepared, rows, spec, cfg, rng, return_info: bool = False):
     """One Alg. 1 draw for `rows` of `prepared`: n boxes each, padded to n_avoid_max."""
     R = len(rows)
     n = rng.integers(cfg.n_avoid_min, cfg.n_avoid_max + 1, size=R)
-    c, _ = sampler.draw(prepared, rows, n, rng)
+    c, info = sampler.draw(prepared, rows, n, rng)
     w = _widths(sampler, c.shape[:2], cfg, rng)
     boxes = B.from_centroid(c, w, spec.state_low, spec.state_high, spec.box_dims)
-    return _pad(boxes, n, cfg.n_avoid_max)
+    boxes, mask = _pad(boxes, n, cfg.n_avoid_max)
+    return (boxes, mask, info) if return_info else (boxes, mask)
 
 
 def _boxes_around_states(sampler, prepared, rows, states, lengths, spec, cfg, rng):
@@ -310,6 +311,28 @@ def relabel_paired(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, seed: int 
         fallbacks=int(fallbacks),
         sampler_fallbacks=int(prepared.fallback.sum()),
     )
+
+
+def relabel_examples(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, n: int = 16, seed: int | None = None) -> dict:
+    """A pass-one relabel of `n` random trajectories with everything it was based on, for drawing
+    (radt.record.hulls): `traj`, `length`, `boxes`, `box_mask`, `z` and `info`, the sampler's info with
+    `hulls`, one dict per trajectory (`points`, `centroids`, and for the contour sampler the hulls,
+    nooks and border points)."""
+    check_config(cfg)
+    states, lengths = _check_data(dataset, spec)
+    rng = np.random.default_rng(cfg.seed if seed is None else seed)
+    sampler = make_sampler(cfg.sampler, spec, dataset, cfg)
+    traj = np.sort(rng.choice(len(lengths), size=min(n, len(lengths)), replace=False))
+    length = prefix_lengths(lengths[traj], cfg, rng)
+    s = np.asarray(states[traj], np.float32)
+    prepared = sampler.prepare(s, length, keep_info=True)
+    boxes, mask, info = _draw_boxes(sampler, prepared, np.arange(len(traj)), spec, cfg, rng, return_info=True)
+    if "hulls" not in info:  # samplers that do not look at the trajectory: its points and the centroids
+        dims = list(spec.box_dims)
+        info["hulls"] = [{"points": s[i, : length[i] + 1][:, dims], "centroids": B.centroid(boxes[i][mask[i]])[:, dims]}
+                         for i in range(len(traj))]
+    return {"traj": traj, "length": length, "boxes": boxes, "box_mask": mask,
+            "z": avoid_success(s, length, boxes, mask), "info": info}
 
 
 # -- batches -----------------------------------------------------------------------------------------

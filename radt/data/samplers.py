@@ -383,7 +383,8 @@ class ContourSampler(_Sampler):
         info = {"sampler": self.name, "fallback": ~has}
         if prepared.info is not None:
             box_nook = np.where(has[:, None], local, -1)
-            info["hulls"] = [dict(prepared.info[r], centroids=c[i], box_nook=box_nook[i]) for i, r in enumerate(rows)]
+            info["hulls"] = [dict(prepared.info[r], centroids=c[i, :n[i]], box_nook=box_nook[i, :n[i]])
+                             for i, r in enumerate(rows)]
         return c, info
 
 

@@ -332,3 +332,19 @@ def test_relabel_stats_reports_balance_widths_and_fallbacks():
     assert 0 <= d["fallback_rate"] <= 1 and d["seconds"] > 0
     text = R.format_relabel_stats(d)
     assert "sampler=contour" in text and "z = 1" in text and "fallback" in text
+
+
+@pytest.mark.parametrize("sampler", ["contour", "uniform"])
+def test_relabel_examples_carry_what_the_boxes_were_based_on(sampler):
+    ds = fetch_ds(E=30)
+    cfg = RelabelConfig(sampler=sampler, n_avoid_max=3)
+    ex = R.relabel_examples(ds, FETCH, cfg, n=5, seed=0)
+    assert len(ex["traj"]) == 5 == len(ex["info"]["hulls"]) and len(set(ex["traj"])) == 5
+    for i, h in enumerate(ex["info"]["hulls"]):
+        t, L = ex["traj"][i], ex["length"][i]
+        np.testing.assert_array_equal(h["points"], ds.states[t, : L + 1, :3])
+        n = ex["box_mask"][i].sum()
+        np.testing.assert_allclose(h["centroids"], B.centroid(ex["boxes"][i, :n])[:, :3], atol=1e-6)
+        assert ex["z"][i] == brute_z(ds.states[t], L, ex["boxes"][i], ex["box_mask"][i])
+        if sampler == "contour":
+            assert {"concave", "convex", "nooks", "border_points"} <= set(h)

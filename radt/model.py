@@ -419,17 +419,25 @@ class RADT(nn.Module):
             out["tokens"] = token_labels(boxes.shape[1], P + 2 * T)
         return out
 
+    FORWARD_KEYS = ("states", "actions", "timesteps", "traj_mask", "goal", "boxes", "box_mask", "z")
+
     def _tensors(self, batch: dict[str, Any]) -> dict[str, torch.Tensor]:
         dev = self.state_mean.device
         return {k: torch.as_tensor(v, device=dev) for k, v in batch.items()}
 
+    @classmethod
+    def forward_args(cls, batch: dict[str, Any]) -> dict[str, Any]:
+        """The entries of a BatchSampler batch that forward() takes (not `k`, `traj`, ...)."""
+        missing = [k for k in cls.FORWARD_KEYS if k not in batch]
+        if missing:
+            raise KeyError(f"batch lacks {missing}; forward needs {list(cls.FORWARD_KEYS)}")
+        return {k: batch[k] for k in cls.FORWARD_KEYS}
+
     def forward_batch(self, batch: dict[str, Any], return_attention: bool = False):
-        """forward() on a BatchSampler batch (numpy or torch); the `k` targets are ignored."""
-        b = self._tensors({k: v for k, v in batch.items() if k != "k"})
-        return self(
-            b["states"], b["actions"], b["timesteps"], b["traj_mask"].bool(), b["goal"], b["boxes"],
-            b["box_mask"].bool(), b["z"], return_attention=return_attention,
-        )
+        """forward() on a BatchSampler batch (numpy or torch); other entries (`k`, `traj`) are ignored."""
+        b = self._tensors(self.forward_args(batch))
+        b["traj_mask"], b["box_mask"] = b["traj_mask"].bool(), b["box_mask"].bool()
+        return self(**b, return_attention=return_attention)
 
     def loss(self, out: dict[str, torch.Tensor], batch: dict[str, Any], alpha: float = 1.0):
         """L_action + alpha * L_avoid_awareness (appendix B.2), each a mean over real steps.

@@ -376,3 +376,16 @@ def test_a_few_optimiser_steps_reduce_the_loss(discrete):
         opt.step()
         losses.append(total.item())
     assert losses[-1] < 0.5 * losses[0], losses
+
+
+def test_forward_batch_takes_numpy_and_ignores_sampler_extras():
+    m = tiny()
+    b = make_batch(m)
+    ref = run(m, b)
+    np_batch = {k: v.numpy() for k, v in b.items()}
+    np_batch["traj"] = torch.arange(3).numpy()  # BatchSampler's dataset row index
+    out = m.forward_batch(np_batch)
+    assert torch.equal(out["action"], ref["action"])
+    assert set(RADT.forward_args(np_batch)) == set(RADT.FORWARD_KEYS)
+    with pytest.raises(KeyError, match="batch lacks \\['z'\\]"):
+        RADT.forward_args({k: v for k, v in np_batch.items() if k != "z"})

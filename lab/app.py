@@ -155,7 +155,7 @@ class Session:
         self.recorder = None
         self.recorded_episodes = 0
         self._box_gui: list = []
-        self._box_centres: dict = {}
+        self.box_inputs: dict[str, dict] = {}  # box name -> its "centre", "size", "remove" GUI handles
         self._next_box = self.task.n_boxes
         self.worker = RolloutWorker(self._run_job, name=f"radt-lab rollout c{client.client_id}")
         self._build_gui()
@@ -243,7 +243,7 @@ class Session:
         """One folder per box: its centre as text and, where boxes can be resized, its size."""
         for h in self._box_gui:
             h.remove()
-        self._box_gui, self._box_centres = [], {}
+        self._box_gui, self.box_inputs = [], {}
         gui = self.client.gui
         k = self.task.goal.size
         with self.box_folder:
@@ -253,13 +253,14 @@ class Session:
                     centre = gui.add_text("Centre" if self.env != "cardio" else "State",
                                           initial_value=self.scene.format_point(c))
                     centre.on_update(self._box_centre_cb(name, centre))
-                    self._box_centres[name] = centre
+                    inputs = {"centre": centre}
                     if self.scene.resizable:
                         add = gui.add_vector3 if k == 3 else gui.add_vector2
-                        size = add("Size", initial_value=tuple(float(v) for v in w), step=0.01)
-                        size.on_update(self._box_size_cb(name, size))
-                    remove = gui.add_button("Remove")
-                    remove.on_click(self._box_remove_cb(name))
+                        inputs["size"] = add("Size", initial_value=tuple(float(v) for v in w), step=0.01)
+                        inputs["size"].on_update(self._box_size_cb(name, inputs["size"]))
+                    inputs["remove"] = gui.add_button("Remove")
+                    inputs["remove"].on_click(self._box_remove_cb(name))
+                    self.box_inputs[name] = inputs
                 self._box_gui.append(folder)
         self.box_count.content = f"{self.task.n_boxes} box(es) (at most {MAX_BOXES})"
 
@@ -405,9 +406,9 @@ class Session:
             self._apply(t)
 
     def _refresh_box_text(self, i: int, x) -> None:
-        handle = self._box_centres.get(self.task.names[i])
-        if handle is not None:
-            handle.value = self.scene.format_point(x)
+        inputs = self.box_inputs.get(self.task.names[i])
+        if inputs is not None:
+            inputs["centre"].value = self.scene.format_point(x)
 
     def _new_seed(self) -> None:
         self.seed.value = int(self.seed.value) + MAX_ROLLOUTS

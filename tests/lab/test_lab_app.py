@@ -1,0 +1,248 @@
+"""The lab server end to end over viser's websocket protocol: drags, tabs, bad input, recording."""
+
+import threading
+import time
+import urllib.request
+
+import numpy as np
+import pytest
+from lab_helpers import GoalSeeker, checkpoints, wait_until  # noqa: F401 - fixture
+from viser_client import FakeViserClient
+
+from lab.app import LabServer
+from radt.envs import spec
+
+
+def owner(session) -> str:
+    return str(session.client.client_id)
+
+
+def connect(lab, n_before=0):
+    client = FakeViserClient(lab.port)
+    session = lab.wait_for_session(n_before + 1)[-1]
+    return client, session
+
+
+@pytest.fixture
+def fetch_lab(checkpoints, tmp_path):
+    lab = LabServer("fetch", checkpoint=checkpoints["fetch"], port=0, recordings_root=tmp_path / "recordings")
+    yield lab
+    lab.stop()
+
+
+def test_drag_end_over_websocket_rolls_out_at_the_dragged_goal(fetch_lab):
+    client, s = connect(fetch_lab)
+    first = s.wait(1, 60)
+    assert first is not None and first.n == 1
+    np.testing.assert_allclose(first.goal_state[:3], s.scene.default_task().goal, atol=1e-6)
+    gen = s.worker.generation
+    target = (1.30, 0.62, 0.58)
+    # start and updates alone re-prompt nothing: the rollout waits for the drag's end
+    client.send("TransformControlsDragStartMessage", name="/task/goal", owner=owner(s))
+    client.send("TransformControlsUpdateMessage", name="/task/goal", wxyz=(1.0, 0, 0, 0), position=target, owner=owner(s))
+    wait_until(lambda: np.allclose(s.scene.goal.position, target), what="the gizmo to move")
+    time.sleep(0.3)
+    assert s.worker.generation == gen
+    client.send("TransformControlsDragEndMessage", name="/task/goal", owner=owner(s))
+    wait_until(lambda: s.worker.generation > gen, what="a rollout request")
+    res = s.wait(s.worker.generation, 60)
+    np.testing.assert_allclose(res.goal_state[:3], target, atol=1e-6)
+    np.testing.assert_allclose(s.task.goal, target)
+    assert s.goal_text.value == "1.300, 0.620, 0.580"
+    # the new path went to the browser: a line-segments message for the rollout's path
+    assert client.received("LineSegmentsMessage", "/rollout/path0") or client.received("SceneNodeUpdateMessage", "/rollout/path0")
+    assert "MNC" in s.result_md.content and "success" in s.result_md.content
+    client.close()
+
+
+def test_box_drag_and_tabs_keep_their_own_prompt(checkpoints, tmp_path):
+    lab = LabServer("maze", checkpoint=checkpoints["maze"], port=0, recordings_root=tmp_path)
+    try:
+        c1, s1 = connect(lab)
+        c2, s2 = connect(lab, 1)
+        assert s1 is not s2 and s1.scene is not s2.scene
+        for s in (s1, s2):
+            assert s.wait(1, 60) is not None
+        c1.drag("/task/boxes/b0", (0.6, -1.0, 0.1), owner=owner(s1), start=(0.0, 1.0, 0.1))
+        wait_until(lambda: s1.worker.finished >= 2, what="tab 1's rollout")
+        res = s1.result
+        lo, hi = res.avoid_boxes[0, :2], res.avoid_boxes[0, 4:6]
+        np.testing.assert_allclose((lo + hi) / 2, [0.6, -1.0], atol=1e-6)
+        # the other tab's prompt, scene and rollouts are untouched
+        np.testing.assert_allclose(s2.task.centers[0], [0.0, 1.0])
+        np.testing.assert_allclose(s2.scene.boxes["b0"][0].position[:2], [0.0, 1.0])
+        assert s2.worker.generation == 1
+        # each tab has its own policy: adelta is per tab
+        c2.set_gui(s2.adelta, 3.0)
+        wait_until(lambda: s2.worker.finished >= 2, what="tab 2's rollout")
+        assert s2.policy.adelta == 3.0 and s1.policy.adelta == 1.0
+        c1.close()
+        c2.close()
+        wait_until(lambda: not lab.sessions, what="sessions to close")
+    finally:
+        lab.stop()
+
+
+class SlowSeeker(GoalSeeker):
+    def act(self, states, return_attention=False):
+        time.sleep(0.01)
+        return super().act(states, return_attention)
+
+
+def test_a_new_request_supersedes_an_unfinished_rollout(tmp_path):
+    lab = LabServer("maze", port=0, recordings_root=tmp_path, policy=SlowSeeker(spec("maze"), gain=0.0))
+    try:
+        client, s = connect(lab)
+        wait_until(lambda: s.worker.generation == 1 and s.timings == [] and s.policy.resets, what="rollout 1 to start")
+        gens = [s.request_rollout() for _ in range(3)]
+        assert gens == [2, 3, 4]
+        res = s.wait(4, 30)
+        assert res is not None
+        # rollouts 1-3 were cut short (they never finished 300 slow steps) and never drawn
+        assert [t["generation"] for t in s.timings] == [4]
+        assert len(s.policy.resets) <= 3  # generation 2 and 3 were replaced before they started, or stopped
+        client.close()
+    finally:
+        lab.stop()
+
+
+def test_bad_input_is_a_message_and_the_server_stays_up(checkpoints, tmp_path):
+    lab = LabServer("maze", checkpoint=checkpoints["maze"], port=0, recordings_root=tmp_path)
+    try:
+        c1, s1 = connect(lab)
+        c2, s2 = connect(lab, 1)
+        s1.wait(1, 60)
+        # a box over the goal: allowed, with a warning, and the rollout is still drawn
+        gen = s1.worker.generation
+        c1.drag("/task/boxes/b0", (-1.0, -1.05, 0.1), owner=owner(s1))
+        wait_until(lambda: s1.worker.finished > gen, what="the rollout with a box over the goal")
+        assert "box 0 covers the goal" in s1.status.content
+        # a zero size sent by the page: refused, message, previous size kept and shown again
+        size = s1.box_inputs["b0"]["size"]
+        gen = s1.worker.generation
+        c1.set_gui(size, (0.0, 0.4))
+        wait_until(lambda: "every size must be > 0" in s1.status.content, what="the size message")
+        np.testing.assert_allclose(s1.task.sizes[0], [0.4, 0.4])
+        wait_until(lambda: tuple(size.value) == (0.4, 0.4), what="the size field to revert")
+        assert s1.worker.generation == gen
+        # 100 boxes: refused with the limit named
+        assert not s1.set_boxes(np.zeros((100, 2)), np.full((100, 2), 0.1))
+        assert "100 avoid boxes" in s1.status.content and s1.task.n_boxes == 1
+        # an unparsable goal typed in the page
+        c1.set_gui(s1.goal_text, "left of the wall")
+        wait_until(lambda: "goal: expected 2 numbers" in s1.status.content, what="the goal message")
+        # many boxes (more than training saw) are fine: add 8 with the button
+        for _ in range(8):
+            c1.set_gui(s1.add_box_button, True)
+        wait_until(lambda: s1.task.n_boxes == 9 and len(s1.scene.boxes) == 9, what="8 more boxes, drawn")
+        wait_until(lambda: s1.result is not None and len(s1.result.avoid_boxes) == 9, timeout=60, what="a 9-box rollout")
+        # the other tab never saw any of it and still works
+        assert s2.messages == [] and s2.task.n_boxes == 1
+        gen2 = s2.request_rollout()
+        assert s2.wait(gen2, 60) is not None
+        assert urllib.request.urlopen(f"http://127.0.0.1:{lab.port}/", timeout=10).status == 200
+        c1.close()
+        c2.close()
+    finally:
+        lab.stop()
+
+
+def test_remove_box_button_and_cardio_picker(checkpoints, tmp_path):
+    lab = LabServer("cardio", checkpoint=checkpoints["cardio"], port=0, recordings_root=tmp_path)
+    try:
+        client, s = connect(lab)
+        s.wait(1, 60)
+        options = list(s.picker.options)
+        assert any(o.startswith("fixed point") for o in options) and any(o.startswith("step 0") for o in options)
+        client.set_gui(s.picker, options[0])
+        wait_until(lambda: s.picker.value == options[0], what="the picker")
+        client.set_gui(s.pick_button, True)
+        wait_until(lambda: s.task.n_boxes == 2, what="the picked avoid state")
+        np.testing.assert_array_equal(s.task.centers[1], s.scene.candidates()[options[0]])
+        client.set_gui(s.box_inputs[s.task.names[0]]["remove"], True)
+        wait_until(lambda: s.task.n_boxes == 1, what="the box to go")
+        np.testing.assert_array_equal(s.task.centers[0], s.scene.candidates()[options[0]])
+        client.close()
+    finally:
+        lab.stop()
+
+
+@pytest.mark.parametrize("case", ["other_env", "corrupt", "foreign", "missing"])
+def test_checkpoint_problems_are_shown_and_the_lab_still_serves(checkpoints, tmp_path, case, capsys):
+    import torch
+
+    path = {"other_env": checkpoints["maze"], "missing": None}.get(case, tmp_path / "bad.pt")
+    if case == "corrupt":
+        path.write_bytes(checkpoints["fetch"].read_bytes()[:2000])
+    if case == "foreign":
+        torch.save({"weights": torch.zeros(3)}, path)
+    lab = LabServer("fetch", checkpoint=path, port=0, recordings_root=tmp_path)
+    try:
+        expected = {"other_env": "checkpoint for env 'maze', expected one for 'fetch'",
+                    "corrupt": "truncated or corrupt", "foreign": "not a radt checkpoint",
+                    "missing": "radt-lab train configs/fetch-small.yaml"}[case]
+        assert expected in lab.problem
+        if case == "missing":
+            assert "radt/checkpoints/fetch/model.pt" in lab.problem
+        assert expected in capsys.readouterr().err
+        client, s = connect(lab)
+        assert expected in s.status.content and "rollouts are off" in s.status.content
+        assert s.request_rollout() == 0  # nothing to run, nothing crashes
+        client.drag("/task/goal", (1.3, 0.7, 0.5), owner=owner(s))
+        wait_until(lambda: np.allclose(s.task.goal, (1.3, 0.7, 0.5)), what="the goal to follow the drag")
+        client.close()
+    finally:
+        lab.stop()
+
+
+def test_record_toggle_saves_rrd_and_mcap_that_replay(checkpoints, tmp_path):
+    from lab.replay import load
+    from radt import record
+
+    root = tmp_path / "recordings"
+    lab = LabServer("maze", checkpoint=checkpoints["maze"], port=0, recordings_root=root)
+    try:
+        client, s = connect(lab)
+        s.wait(1, 60)
+        client.set_gui(s.record_box, True)
+        wait_until(lambda: s.recorder is not None, what="recording to start")
+        client.set_gui(s.n_rollouts, 2)
+        wait_until(lambda: s.worker.finished >= 2 and s.result.n == 2, timeout=60, what="two rollouts")
+        client.set_gui(s.record_box, False)
+        wait_until(lambda: s.recorder is None, what="recording to stop")
+        files = sorted(root.iterdir())
+        assert [f.suffix for f in files] == [".mcap", ".rrd"]
+        assert files[0].name in s.recordings_md.content
+        for f in files:
+            events = list(record.read(f))
+            kinds = [type(e).__name__ for e in events]
+            # the first rollout (recorded when the toggle went on), then the pair of the new prompt
+            assert kinds.count("Rollout") == 3 and kinds.count("Prompt") == 3 and kinds.count("Attention") == 2
+            env, episodes = load(f)
+            assert env == "maze" and len(episodes) == 3
+            np.testing.assert_array_equal(episodes[-1].rollout.states, s.result.states[1, : s.result.lengths[1] + 1])
+        client.close()
+    finally:
+        lab.stop()
+
+
+def test_attention_panel_and_full_map(checkpoints, tmp_path):
+    lab = LabServer("maze", checkpoint=checkpoints["maze"], port=0, recordings_root=tmp_path)
+    try:
+        client, s = connect(lab)
+        s.wait(1, 60)
+        md = s.attention_md.content
+        for tok in ("`z`", "`box[0]`", "`goal`", "`e`"):
+            assert tok in md
+        w, tokens, t = s.attention_row()
+        assert t == s.result.lengths[0] - 1 and len(w) == 6
+        client.set_gui(s.head, 1)
+        wait_until(lambda: "head 1" in s.attention_md.content, what="head 1")
+        np.testing.assert_allclose(s.attention_row()[0], s.result.prompt_attention[t, 0, 1])
+        client.set_gui(s.step_slider, 3)
+        wait_until(lambda: "s_3" in s.attention_md.content, what="step 3")
+        client.set_gui(s.full_map_button, True)
+        wait_until(lambda: s.full_map is not None, what="the full map")
+        client.close()
+    finally:
+        lab.stop()

@@ -389,3 +389,21 @@ def test_forward_batch_takes_numpy_and_ignores_sampler_extras():
     assert set(RADT.forward_args(np_batch)) == set(RADT.FORWARD_KEYS)
     with pytest.raises(KeyError, match="batch lacks \\['z'\\]"):
         RADT.forward_args({k: v for k, v in np_batch.items() if k != "z"})
+
+
+@pytest.mark.parametrize("discrete", [False, True])
+def test_bf16_autocast_follows_the_fp32_model(discrete):
+    """What the trainer does on CUDA (bf16 autocast), here on the CPU: dtypes line up, values stay close."""
+    m = tiny(discrete)
+    b = make_batch(m)
+    ref = run(m, b)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        out = run(m, b)
+        total, _ = m.loss(out, b)
+        _, outs = rollout_with_cache(m, b, return_attention=True)
+    total.backward()
+    assert total.dtype == torch.float32 and torch.isfinite(total)
+    assert torch.allclose(out["action"].float(), ref["action"], atol=0.05)
+    last = outs[-1]["logits" if discrete else "action"].float()
+    assert torch.allclose(last, ref["action"][:, -1], atol=0.05)
+    assert outs[-1]["attention"].dtype == torch.float32

@@ -187,18 +187,31 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--port", type=int, default=8081)
     r.set_defaults(fn=_replay)
 
-    u = sub.add_parser("runs", help="list, compare and plot runs")
+    u = sub.add_parser("runs", help="list, compare and plot runs",
+                       description="radt-lab runs [ROOT] | runs compare RUN RUN ... | runs plot RUN ... --out FILE.png. "
+                                   "A RUN is a run directory, a run name under --root, or a unique prefix of one.")
     u.add_argument("args", nargs="*", help="[ROOT] | compare RUN RUN ... | plot RUN ... --out FILE.png")
-    u.add_argument("--env", default=None)
-    u.add_argument("--sort", default="created")
-    u.add_argument("--json", action="store_true")
-    u.add_argument("--out", default=None)
+    u.add_argument("--env", default=None, choices=ENVS, help="list only runs of this environment")
+    u.add_argument("--sort", default="created", help="column to sort by: name, env, preset, seed, steps, state, "
+                                                     "wall, chosen, mnc, sr, created (default created)")
+    u.add_argument("--reverse", action="store_true", help="sort descending")
+    u.add_argument("--json", action="store_true", help="print JSON for scripts instead of a table")
+    u.add_argument("--root", default="recordings", help="where RUN names are looked up (default recordings)")
+    u.add_argument("--out", default=None, help="plot: the PNG to write")
+    u.add_argument("--smooth", type=float, default=0.6, help="plot: EMA weight for training curves (0 = raw)")
     u.set_defaults(fn=_runs)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    # `key=value` overrides may come after options (`relabel-stats PATH --sampler contour relabel.w_max=0.2`),
+    # which argparse's positionals cannot take once an option intervened: collect them here.
+    args, extra = parser.parse_known_args(argv)
+    if extra:
+        if not hasattr(args, "overrides") or not all("=" in x and not x.startswith("-") for x in extra):
+            parser.error(f"unrecognized arguments: {' '.join(extra)}")
+        args.overrides = list(args.overrides or []) + extra
     try:
         args.fn(args)
     except (ValueError, FileNotFoundError, FileExistsError) as e:

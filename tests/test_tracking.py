@@ -1,0 +1,301 @@
+"""Experiment tracking: runs tables, comparisons and plots over run directories made by hand (plus one
+real short training, marked slow)."""
+
+import json
+import struct
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from lab import cli, runs_cli
+from radt import runs, tracking
+from radt.config import load, to_dict, to_yaml
+from radt.io import write_json
+
+
+def make_run(root, name, overrides=(), state="finished", pid=None, steps=(10, 20), total=20, wall=12.5,
+             evals=None, suites=None):
+    """A run directory as radt.train writes it: config.yaml, run.json, status.json, metrics.jsonl,
+    checkpoints, chosen.json; `suites` = {file stem: {setting value: (mnc, sr)}} become eval/*.json."""
+    cfg = load(None, ["env.name=maze", "data.path=/nonexistent", *overrides])
+    run = runs.create(root, to_dict(cfg), to_yaml(cfg), name)
+    log = runs.MetricsLog(run / "metrics.jsonl")
+    log.write({"kind": "info", "step": 0, "parameters": 1234, "device": "cpu"})
+    evals = evals if evals is not None else {10: (0.05, 0.50), 20: (0.03, 0.52)}
+    for s in steps:
+        log.write({"kind": "train", "step": s, "loss": 1.0 / s, "action_loss": 0.5 / s, "avoid_loss": 0.5 / s,
+                   "lr": 1e-4 * s / total, "grad_norm": 1.0, "steps_per_s": 2.0, "tokens_per_s": 900.0,
+                   "wall_time": wall * s / total})
+        if s in evals:
+            rel = f"checkpoints/step-{s:06d}.pt"
+            (run / rel).write_bytes(b"not read by tracking")
+            mnc, sr = evals[s]
+            log.write({"kind": "eval", "step": s, "checkpoint": rel, "mnc": mnc, "success_rate": sr})
+    done = [{"step": s, "checkpoint": f"checkpoints/step-{s:06d}.pt", "mnc": evals[s][0], "success_rate": evals[s][1]}
+            for s in steps if s in evals]
+    chosen = runs.select_checkpoint(done)
+    if chosen is not None:
+        write_json(run / "chosen.json", chosen)
+    status = {"state": state, "pid": pid or 1, "host": runs.socket.gethostname(), "heartbeat": 0.0,
+              "step": steps[-1] if steps else 0, "total_steps": total}
+    if state == "finished":
+        status["wall_time"] = wall
+    write_json(run / "status.json", status)
+    for stem, table in (suites or {}).items():
+        write_json(run / "eval" / f"{stem}.json", {
+            "env": "maze", "suite": stem.split("-", 1)[0], "checkpoint": str(run / f"{stem.split('-', 1)[1]}.pt"),
+            "step": total, "episodes": 4, "seeds": [0],
+            "settings": [{"setting": {"n_avoid": n}, "mnc": m, "mnc_std": 0.0, "success_rate": sr,
+                          "success_rate_std": 0.0} for n, (m, sr) in table.items()]})
+    return run
+
+
+@pytest.fixture
+def live_pid():
+    proc = subprocess.Popen(["sleep", "30"])
+    try:
+        yield proc.pid
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+@pytest.fixture
+def dead_pid():
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    proc.wait()  # exited and reaped: the pid names no process
+    return proc.pid
+
+
+@pytest.fixture
+def three_states(tmp_path, live_pid, dead_pid):
+    make_run(tmp_path, "a-finished")
+    make_run(tmp_path, "b-running", state="running", pid=live_pid, steps=(10,))
+    make_run(tmp_path, "c-crashed", state="running", pid=dead_pid, steps=(10, 15), evals={10: (0.2, 0.1)})
+    return tmp_path
+
+
+def test_list_runs_tells_running_finished_crashed(three_states):
+    rows = {r["name"]: r for r in tracking.list_runs(three_states)}
+    assert {n: r["state"] for n, r in rows.items()} == {"a-finished": "finished", "b-running": "running",
+                                                          "c-crashed": "crashed"}
+    fin, crashed = rows["a-finished"], rows["c-crashed"]
+    assert (fin["step"], fin["total_steps"], fin["wall_time"]) == (20, 20, 12.5)
+    # the selection rule picked step 20 (SR within 0.05 of the best, lower MNC)
+    assert (fin["chosen_step"], fin["mnc"], fin["success_rate"]) == (20, 0.03, 0.52)
+    assert fin["env"] == "maze" and fin["seed"] == 0 and fin["created"]
+    # a crashed run has no stored wall time: its last train line's is the time it got to
+    assert crashed["step"] == 15 and crashed["wall_time"] == pytest.approx(12.5 * 15 / 20)
+    assert crashed["chosen_step"] == 10
+
+
+def test_list_runs_skips_non_runs_and_filters_env(tmp_path):
+    make_run(tmp_path, "m1")
+    make_run(tmp_path, "f1", overrides=["env.name=fetch"])
+    (tmp_path / "not-a-run").mkdir()
+    (tmp_path / "stray.txt").write_text("x")
+    assert sorted(r["name"] for r in tracking.list_runs(tmp_path)) == ["f1", "m1"]
+    assert [r["name"] for r in tracking.list_runs(tmp_path, env="fetch")] == ["f1"]
+    with pytest.raises(ValueError, match="'lunar'.*expected one of fetch"):
+        tracking.list_runs(tmp_path, env="lunar")
+    with pytest.raises(FileNotFoundError, match="no such runs root"):
+        tracking.list_runs(tmp_path / "nowhere")
+
+
+def test_sort_by_any_column_missing_values_last(tmp_path):
+    make_run(tmp_path, "low", evals={10: (0.1, 0.2)}, steps=(10,))
+    make_run(tmp_path, "high", evals={10: (0.1, 0.9)}, steps=(10,))
+    make_run(tmp_path, "none", evals={}, steps=(10,))
+    rows = tracking.list_runs(tmp_path)
+    assert [r["name"] for r in tracking.sort_runs(rows, "sr")] == ["low", "high", "none"]
+    assert [r["name"] for r in tracking.sort_runs(rows, "success_rate", descending=True)] == ["high", "low", "none"]
+    assert [r["name"] for r in tracking.sort_runs(rows, "name")] == ["high", "low", "none"]
+    with pytest.raises(ValueError, match="--sort 'speed'.*expected one of"):
+        tracking.sort_runs(rows, "speed")
+
+
+def test_compare_shows_exactly_the_differing_keys(tmp_path):
+    a = make_run(tmp_path, "a", overrides=["model.adelta=1.0", "train.seed=0"])
+    b = make_run(tmp_path, "b", overrides=["model.adelta=2.0", "train.seed=1", "relabel.sampler=contour"])
+    c = tracking.compare([a, b])
+    assert c["differing"] == {"model.adelta": [1.0, 2.0], "relabel.sampler": ["uniform", "contour"],
+                              "train.seed": [0, 1]}
+    # two experiments (adelta, sampler), one seed each: nothing to average
+    assert [g["runs"] for g in c["groups"]] == [[0], [1]]
+    assert c["chosen"]["groups"] == [None, None]
+    with pytest.raises(ValueError, match="at least two runs"):
+        tracking.compare([a])
+
+
+def test_compare_identical_configs_differ_in_nothing(tmp_path):
+    a, b = make_run(tmp_path, "a"), make_run(tmp_path, "b")
+    assert tracking.compare([a, b])["differing"] == {}
+
+
+def test_compare_eval_tables_mean_std_over_seeds(tmp_path):
+    mnc = {0: (0.02, 0.04), 1: (0.04, 0.08), 2: (0.06, 0.09)}  # seed: (n_avoid=1 MNC, n_avoid=3 MNC)
+    paths = []
+    for seed, (m1, m3) in mnc.items():
+        suites = {"default-model": {1: (m1, 0.5 + 0.1 * seed), 3: (m3, 0.4)},
+                  # an older checkpoint's result: the chosen model's must win
+                  "default-step-000010": {1: (9.0, 0.0), 3: (9.0, 0.0)}}
+        paths.append(make_run(tmp_path, f"s{seed}", overrides=[f"train.seed={seed}"], suites=suites))
+    c = tracking.compare(paths)
+    assert list(c["differing"]) == ["train.seed"]
+    assert [g["runs"] for g in c["groups"]] == [[0, 1, 2]]
+    table = c["eval"]["default"]
+    assert table["setting"] == "n_avoid" and [r["setting"] for r in table["rows"]] == [1, 3]
+    row1 = table["rows"][0]
+    assert [cell["mnc"] for cell in row1["runs"]] == [0.02, 0.04, 0.06]
+    g = row1["groups"][0]
+    assert g["n"] == 3
+    assert g["mnc"] == pytest.approx(0.04) and g["mnc_std"] == pytest.approx(np.std([0.02, 0.04, 0.06]))
+    assert g["success_rate"] == pytest.approx(0.6) and g["success_rate_std"] == pytest.approx(np.std([0.5, 0.6, 0.7]))
+    assert c["chosen"]["groups"][0]["mnc"] == pytest.approx(0.03)  # every run chose step 20 (MNC 0.03)
+    text = runs_cli.compare_text(c)
+    assert "train.seed" in text and "seeds MNC" in text
+    # maze MNC in the paper's 1e-2 units: 0.04 ± std over seeds
+    assert f"4.000±{np.std([2, 4, 6]):.3f}" in text
+
+
+def test_compare_refuses_runs_of_different_envs(tmp_path):
+    a = make_run(tmp_path, "a")
+    b = make_run(tmp_path, "b", overrides=["env.name=fetch"])
+    with pytest.raises(ValueError, match="different environments"):
+        tracking.compare([a, b])
+
+
+def test_curves_arrays_dedup_and_nan(tmp_path):
+    run = make_run(tmp_path, "r", steps=(10, 20))
+    # a resumed run's redone step keeps its newest line; a missing value is NaN; a cut line is skipped
+    with open(run / "metrics.jsonl", "a") as f:
+        f.write(json.dumps({"kind": "train", "step": 20, "loss": 7.0}) + "\n")
+        f.write('{"kind": "train", "step": 3')
+    c = tracking.curves(run)
+    assert c["train"]["step"].tolist() == [10, 20]
+    assert c["train"]["loss"].tolist() == [0.1, 7.0]
+    assert np.isnan(c["train"]["lr"][1])
+    assert c["eval"]["step"].tolist() == [10, 20] and c["eval"]["mnc"].tolist() == [0.05, 0.03]
+    assert c["chosen_step"] == 20
+
+
+def test_smooth_ema_is_debiased():
+    y = np.array([2.0, 2.0, np.nan, 2.0])
+    assert np.allclose(tracking.smooth_ema(y, 0.9)[[0, 1, 3]], 2.0)  # no pull towards 0 at the start
+    assert np.array_equal(tracking.smooth_ema(np.array([1.0, 5.0]), 0.0), [1.0, 5.0])
+    with pytest.raises(ValueError, match="smoothing weight 1.0"):
+        tracking.smooth_ema(y, 1.0)
+
+
+def png_size(path):
+    data = path.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n", "not a PNG file"
+    return struct.unpack(">II", data[16:24])  # IHDR width, height
+
+
+def test_plot_writes_a_png_of_the_asked_size(three_states, tmp_path):
+    out = tmp_path / "out" / "cmp.png"
+    paths = [three_states / n for n in ("a-finished", "b-running", "c-crashed")]
+    assert tracking.plot(paths, out, dpi=50) == out
+    assert out.stat().st_size > 0
+    assert png_size(out) == (13 * 50, int(6.8 * 50))
+    with pytest.raises(ValueError, match="expected a .png"):
+        tracking.plot(paths, tmp_path / "cmp.pdf")
+
+
+def test_run_labels_name_the_differing_values(tmp_path):
+    a = make_run(tmp_path, "a", overrides=["model.adelta=1.0", "train.seed=0", "relabel.seed=5"])
+    b = make_run(tmp_path, "b", overrides=["model.adelta=2.0", "train.seed=1", "relabel.seed=6"])
+    assert tracking.run_labels([a, b]) == ["adelta=1.0 relabel.seed=5 train.seed=0",
+                                           "adelta=2.0 relabel.seed=6 train.seed=1"]
+
+
+def test_resolve_run_by_path_name_and_prefix(tmp_path):
+    r = make_run(tmp_path, "maze-s0-aaa")
+    make_run(tmp_path, "maze-s1-bbb")
+    assert tracking.resolve_run(r) == r
+    assert tracking.resolve_run("maze-s0-aaa", tmp_path) == r
+    assert tracking.resolve_run("maze-s0", tmp_path) == r
+    with pytest.raises(ValueError, match="ambiguous.*maze-s0-aaa, maze-s1-bbb"):
+        tracking.resolve_run("maze-s", tmp_path)
+    with pytest.raises(ValueError, match="'nope': not a run directory"):
+        tracking.resolve_run("nope", tmp_path)
+
+
+def test_cli_table_is_aligned_and_json_parses(three_states, capsys):
+    assert cli.main(["runs", str(three_states), "--sort", "state"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    header, rule, body = lines[0], lines[1], lines[2:5]
+    assert [ln.split()[0] for ln in body] == ["c-crashed", "a-finished", "b-running"]
+    col = header.index("STATE")
+    assert all(ln[col:].split()[0] in ("crashed", "finished", "running") for ln in body)
+    assert len(rule.split()) == len(runs_cli.RUN_HEADERS)
+
+    assert cli.main(["runs", str(three_states), "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert {r["name"]: r["state"] for r in rows}["b-running"] == "running"
+
+    a, b = three_states / "a-finished", three_states / "c-crashed"
+    assert cli.main(["runs", "compare", str(a), str(b), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["differing"] == {}
+
+    assert cli.main(["runs", "plot", "a-fin", "--root", str(three_states)]) == 2
+    assert "needs --out FILE.png" in capsys.readouterr().err
+    assert cli.main(["runs", "a", "b"]) == 2
+    assert "runs compare a b" in capsys.readouterr().err
+
+
+# -- one real short training --------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def trained_run(tmp_path_factory):
+    from radt.data.collect import collect
+    from radt.evaluate import run as evaluate_run
+    from radt.train import train
+
+    tmp = tmp_path_factory.mktemp("tracking")
+    collect("maze", steps=600, out=tmp / "data", seed=0, workers=1, progress=False)
+    cfg = load("configs/maze.yaml", [f"data.path={tmp / 'data'}", f"run.root={tmp / 'runs'}", "model.n_layer=1",
+                                     "model.embed_dim=32", "model.n_head=2", "train.steps=20", "train.ckpt_every=10",
+                                     "train.eval_episodes=4", "train.log_every=5", "train.batch_size=8",
+                                     "train.warmup_steps=5", "train.device=cpu", "record.sinks=[rrd,mcap]"])
+    run = train(cfg, progress=False)
+    evaluate_run(run, suite="in_dist", episodes=2, print_table=False)
+    return run
+
+
+@pytest.mark.slow
+def test_trained_run_has_every_part(trained_run):
+    run = trained_run
+    info = json.loads((run / "run.json").read_text())
+    assert info["name"] == run.name and info["env"] == "maze" and info["git_revision"]
+    assert "torch" in info["versions"] and "numpy" in info["versions"]
+    assert tracking.load_config(run)["train"]["steps"] == 20
+    assert runs.state_of(run) == "finished"
+    kinds = {}
+    for rec in runs.iter_metrics(run / "metrics.jsonl"):
+        kinds.setdefault(rec["kind"], []).append(rec)
+    assert set(kinds) == {"info", "train", "eval"}
+    assert {"loss", "action_loss", "avoid_loss", "lr", "steps_per_s", "tokens_per_s"} <= set(kinds["train"][-1])
+    assert [e["step"] for e in kinds["eval"]] == [10, 20]
+    assert sorted(p.name for p in (run / "checkpoints").iterdir()) == ["step-000010.pt", "step-000020.pt"]
+    assert (run / "trainer.pt").exists() and (run / "model.pt").exists()
+    chosen = json.loads((run / "chosen.json").read_text())
+    assert chosen["step"] in (10, 20)
+    result = json.loads((run / "eval" / "in_dist-model.json").read_text())
+    assert result["suite"] == "in_dist" and result["settings"][0]["setting"] == {"n_avoid": 1}
+    # and tracking reads it all back
+    (row,) = tracking.list_runs(run.parent)
+    assert (row["state"], row["step"], row["chosen_step"]) == ("finished", 20, chosen["step"])
+    assert [c["step"] for c in tracking.checkpoints(run)] == [10, 20]
+    c = tracking.curves(run)
+    assert len(c["train"]["step"]) == 4 and np.isfinite(c["train"]["loss"]).all()
+
+
+@pytest.mark.slow
+def test_trained_run_has_its_recordings(trained_run):
+    # the issue's run directory holds the run's .rrd/.mcap when record.sinks asks for them
+    found = {p.rsplit(".", 1)[1] for p in tracking.recordings(trained_run)}
+    assert found >= {"rrd", "mcap"}, f"train() with record.sinks=[rrd,mcap] wrote no recordings in {trained_run}"

@@ -141,7 +141,7 @@ def train(cfg: Config | None = None, resume: str | Path | None = None, progress:
             batch = to_tensors(sampler.sample(tc.batch_size), device)
             model.train()
             with autocast:
-                out = fwd(**_forward_args(batch))
+                out = fwd(**RADT.forward_args(batch))
                 loss, parts = model.loss(out, batch, alpha=tc.alpha)
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -154,7 +154,7 @@ def train(cfg: Config | None = None, resume: str | Path | None = None, progress:
 
             if step % tc.log_every == 0 or step == tc.steps:
                 dt = max(time.time() - t_window, 1e-9)
-                rec = {"kind": "train", "step": step, "loss": float(loss), "action_loss": float(parts["action"]),
+                rec = {"kind": "train", "step": step, "loss": loss.item(), "action_loss": float(parts["action"]),
                        "avoid_loss": float(parts["avoid"]), "lr": lr, "grad_norm": float(grad_norm),
                        "steps_per_s": steps_window / dt, "tokens_per_s": tokens_window / dt,
                        "wall_time": wall_before + time.time() - t_start}
@@ -190,10 +190,6 @@ def train(cfg: Config | None = None, resume: str | Path | None = None, progress:
     runs.set_status(run_dir, "finished", step=step, wall_time=wall_before + time.time() - t_start,
                     chosen=chosen)
     return run_dir
-
-
-def _forward_args(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-    return {k: v for k, v in batch.items() if k != "k"}
 
 
 def _checkpoint_and_evaluate(model: RADT, cfg: Config, cfg_d: dict, env: str, step: int, run_dir: Path,

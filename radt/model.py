@@ -311,12 +311,12 @@ class RADT(nn.Module):
             raise ValueError(f"box_mask: expected a bool tensor of shape ({B}, {N}), got {box_mask.dtype} {tuple(box_mask.shape)}")
         if z.shape != (B,):
             raise ValueError(f"z: expected shape ({B},), got {tuple(z.shape)}")
-        if not _compiling() and z.numel() and not ((z == 0) | (z == 1)).all():
+        if _check_values(z) and not ((z == 0) | (z == 1)).all():
             raise ValueError(f"z: the avoid success indicator must be 0 or 1, got {z.unique().tolist()}")
         return B, N
 
     def _check_timesteps(self, timesteps: torch.Tensor) -> None:
-        if _compiling() or not timesteps.numel():
+        if not _check_values(timesteps):
             return
         lo, hi = int(timesteps.min()), int(timesteps.max())
         if lo < 0 or hi >= self.cfg.max_timestep:
@@ -325,7 +325,7 @@ class RADT(nn.Module):
             )
 
     def _check_actions(self, actions: torch.Tensor) -> None:
-        if not self.discrete or _compiling() or not actions.numel():
+        if not self.discrete or not _check_values(actions):
             return
         lo, hi = int(actions.min()), int(actions.max())
         if lo < 0 or hi >= self.action_dim:
@@ -535,5 +535,11 @@ class RADT(nn.Module):
         return h, att
 
 
-def _compiling() -> bool:
-    return torch.compiler.is_compiling()
+def _check_values(t: torch.Tensor) -> bool:
+    """Whether to check a tensor's values (a range check reads them back to the host).
+
+    Only on the CPU: on CUDA the read-back would stall the launch queue every step (the training
+    batches and rollout inputs come from code that already guarantees the ranges); an index out of
+    range there still fails, as a device-side assert. Never while torch.compile traces.
+    """
+    return t.numel() > 0 and t.device.type == "cpu" and not torch.compiler.is_compiling()

@@ -417,3 +417,23 @@ def test_bf16_autocast_follows_the_fp32_model(discrete):
     last = outs[-1]["logits" if discrete else "action"].float()
     assert torch.allclose(last, ref["action"][:, -1], atol=0.05)
     assert outs[-1]["attention"].dtype == torch.float32
+
+
+def test_prompt_embeddings_follow_appendix_b1():
+    """E_z row 0 is z = 1's one-hot [1, 0]; E_i row 0 is i_b, row 1 i_g; boxes and goal are plain
+    matrices (no bias), so a zero (normalised) goal embeds to the zero vector."""
+    m = tiny()
+    assert m.embed_box.bias is None and m.embed_goal.bias is None
+    assert m.embed_box.weight.shape == (16, 2 * D_S) and m.embed_goal.weight.shape == (16, D_S)
+    b = make_batch(m)  # z = [1, 0, 1]
+    base = run(m, b)
+    with torch.no_grad():
+        m.embed_z.weight[0] += 1.0  # only the z = 1 rows may change
+    out = run(m, b)
+    changed = ~torch.isclose(out["action"], base["action"], atol=1e-6).all(-1).all(-1)
+    assert changed.tolist() == [True, False, True]
+    tokens, valid = m._embed_prompt(torch.zeros(1, D_S), torch.zeros(1, 0, 2 * D_S),
+                                    torch.zeros(1, 0, dtype=torch.bool), torch.ones(1, dtype=torch.long))
+    assert tokens.shape == (1, 5, 16) and valid.all()
+    assert torch.equal(tokens[0, 1], m.embed_i.weight[0]) and torch.equal(tokens[0, 2], m.embed_i.weight[1])
+    assert torch.equal(tokens[0, 3], torch.zeros(16)) and torch.equal(tokens[0, 4], m.embed_e)

@@ -428,7 +428,7 @@ def test_prompt_embeddings_follow_appendix_b1():
     b = make_batch(m)  # z = [1, 0, 1]
     base = run(m, b)
     with torch.no_grad():
-        m.embed_z.weight[0] += 1.0  # only the z = 1 rows may change
+        m.embed_z.weight[0] += torch.randn(16)  # only the z = 1 rows may change (not a constant: LN removes it)
     out = run(m, b)
     changed = ~torch.isclose(out["action"], base["action"], atol=1e-6).all(-1).all(-1)
     assert changed.tolist() == [True, False, True]

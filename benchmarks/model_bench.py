@@ -280,7 +280,8 @@ def batched_vs_serial(quick: bool = False) -> dict:
     with torch.no_grad():
         for i in range(serial_eps):
             g, b = tt(goal[i : i + 1]), tt(boxes[i : i + 1])
-            bm, z = torch.ones(1, N_BOX, dtype=torch.bool, device=device), torch.ones(1, dtype=torch.long, device=device)
+            bm = torch.ones(1, N_BOX, dtype=torch.bool, device=device)
+            z = torch.ones(1, dtype=torch.long, device=device)
             states = tt(S[:, i])[None]  # (1, T, d_s)
             actions = torch.zeros(1, T, d_a, device=device)
             for t in range(T):

@@ -308,7 +308,9 @@ class RADT(nn.Module):
             raise ValueError(f"boxes: expected shape ({B}, N, {2 * self.state_dim}), got {tuple(boxes.shape)}")
         N = boxes.shape[1]
         if box_mask.shape != (B, N) or box_mask.dtype != torch.bool:
-            raise ValueError(f"box_mask: expected a bool tensor of shape ({B}, {N}), got {box_mask.dtype} {tuple(box_mask.shape)}")
+            raise ValueError(
+                f"box_mask: expected a bool tensor of shape ({B}, {N}), got {box_mask.dtype} {tuple(box_mask.shape)}"
+            )
         if z.shape != (B,):
             raise ValueError(f"z: expected shape ({B},), got {tuple(z.shape)}")
         if _check_values(z) and not ((z == 0) | (z == 1)).all():
@@ -329,14 +331,16 @@ class RADT(nn.Module):
             return
         lo, hi = int(actions.min()), int(actions.max())
         if lo < 0 or hi >= self.action_dim:
-            raise ValueError(f"actions: discrete actions must lie in [0, {self.action_dim}), got values in [{lo}, {hi}]")
+            raise ValueError(
+                f"actions: discrete actions must lie in [0, {self.action_dim}), got values in [{lo}, {hi}]"
+            )
 
     # -- embeddings -----------------------------------------------------------------------------
 
     def _embed_prompt(self, goal, boxes, box_mask, z):
         """-> tokens (B, P, d_h), key_valid (B, P) bool, with P = N + 5."""
         B, N = self._check_prompt(goal, boxes, box_mask, z)
-        boxes = torch.where(box_mask[..., None], boxes, torch.zeros((), dtype=boxes.dtype, device=boxes.device))
+        boxes = torch.where(box_mask[..., None], boxes, boxes.new_zeros(()))
         z_tok = self.embed_z(1 - z.long())[:, None]  # (B, 1, d)
         i_b = self.embed_i.weight[0].expand(B, 1, -1)
         i_g = self.embed_i.weight[1].expand(B, 1, -1)
@@ -392,12 +396,14 @@ class RADT(nn.Module):
         if timesteps.shape != (B, T):
             raise ValueError(f"timesteps: expected shape {(B, T)}, got {tuple(timesteps.shape)}")
         if traj_mask.shape != (B, T) or traj_mask.dtype != torch.bool:
-            raise ValueError(f"traj_mask: expected a bool tensor of shape {(B, T)}, got {traj_mask.dtype} {tuple(traj_mask.shape)}")
+            raise ValueError(
+                f"traj_mask: expected a bool tensor of shape {(B, T)}, got {traj_mask.dtype} {tuple(traj_mask.shape)}"
+            )
 
         # Padding may hold anything (even NaN): zero it so that no value leaks through a 0 weight.
         m = traj_mask
-        states = torch.where(m[..., None], states, torch.zeros((), dtype=states.dtype, device=states.device))
-        actions = torch.where(m if self.discrete else m[..., None], actions, torch.zeros((), dtype=actions.dtype, device=actions.device))
+        states = torch.where(m[..., None], states, states.new_zeros(()))
+        actions = torch.where(m if self.discrete else m[..., None], actions, actions.new_zeros(()))
         timesteps = torch.where(m, timesteps, 0)
         self._check_timesteps(timesteps)
         self._check_actions(actions)

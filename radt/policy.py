@@ -69,7 +69,9 @@ def checkpoint_dict(model: RADT, cfg_dict, env_name: str, step: int, metrics: di
 
 def _read_checkpoint(path: Path) -> dict:
     if not path.is_file():
-        raise CheckpointError(f"checkpoint {str(path)!r} does not exist (expected a .pt file written by radt-lab train)")
+        raise CheckpointError(
+            f"checkpoint {str(path)!r} does not exist (expected a .pt file written by radt-lab train)"
+        )
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as e:
@@ -80,10 +82,13 @@ def _read_checkpoint(path: Path) -> dict:
                 f"{path}: not a radt checkpoint: it holds objects other than tensors and plain data "
                 f"(a {found.group(1)}), which torch.load(weights_only=True) refuses"
             ) from None
-        raise CheckpointError(f"{path}: could not be read as a checkpoint; the file may be truncated or corrupt") from None
-    except Exception as e:  # truncated zip archive, ...
         raise CheckpointError(
-            f"{path}: could not be read as a checkpoint ({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}); "
+            f"{path}: could not be read as a checkpoint; the file may be truncated or corrupt"
+        ) from None
+    except Exception as e:  # truncated zip archive, ...
+        why = str(e).splitlines()[0] if str(e) else ""
+        raise CheckpointError(
+            f"{path}: could not be read as a checkpoint ({type(e).__name__}: {why}); "
             "the file may be truncated or corrupt"
         ) from None
     if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:

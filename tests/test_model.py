@@ -132,7 +132,8 @@ def test_padded_boxes_get_zero_attention_and_their_values_change_nothing():
     # ... while a real box's values do matter
     moved = b["boxes"].clone()
     moved[0, 0] += 1.0
-    assert not torch.allclose(run(m, dict(b, boxes=moved), return_attention=True)["action"][0], out["action"][0], atol=1e-3)
+    out3 = run(m, dict(b, boxes=moved), return_attention=True)
+    assert not torch.allclose(out3["action"][0], out["action"][0], atol=1e-3)
 
 
 def test_padded_steps_are_not_attended_to_and_do_not_change_real_outputs():

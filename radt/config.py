@@ -59,7 +59,11 @@ class ModelConfig:
     n_layer: int = 4
     n_head: int = 4
     embed_dim: int = 256  # paper: 64 * n_head
-    dropout: float = 0.1
+    dropout: float = 0.1  # embedding, residual and MLP dropout (GPT-2's embd/resid_pdrop)
+    # GPT-2 also drops attention probabilities (attn_pdrop 0.1). With dropout, torch's CPU
+    # scaled_dot_product_attention leaves its fused kernel for the math path: 7x slower on a 605-token
+    # maze sequence here. So 0 by default; set 0.1 for GPT-2's exact regularisation (e.g. on a GPU).
+    attn_dropout: float = 0.0
     adelta: float = 2.0  # attention boost added to the logits of every prompt key (Silva et al. 2024)
     max_timestep: int = 1024  # size of the timestep embedding table
 
@@ -179,8 +183,13 @@ def load(path: str | Path | None = None, overrides: list[str] | tuple[str, ...] 
 
 def from_dict(d: dict[str, Any]) -> Config:
     """Rebuild a Config from `to_dict` output (a checkpoint or a run's config.yaml)."""
-    base = OmegaConf.merge(OmegaConf.structured(Config), OmegaConf.create(d))
-    return _check(OmegaConf.to_object(base))
+    try:
+        base = OmegaConf.merge(OmegaConf.structured(Config), OmegaConf.create(d))
+        cfg = OmegaConf.to_object(base)
+    except OmegaConfBaseException as e:
+        key = getattr(e, "full_key", None)
+        raise ConfigError(f"{key + ': ' if key else ''}{str(e).splitlines()[0]}") from None
+    return _check(cfg)
 
 
 def to_dict(cfg: Config) -> dict[str, Any]:

@@ -142,8 +142,8 @@ class CausalSelfAttention(nn.Module):
         self.n_head = cfg.n_head
         self.c_attn = nn.Linear(cfg.embed_dim, 3 * cfg.embed_dim)
         self.c_proj = nn.Linear(cfg.embed_dim, cfg.embed_dim)
-        self.dropout = cfg.dropout
-        self.attn_dropout = nn.Dropout(cfg.dropout)
+        self.attn_pdrop = cfg.attn_dropout
+        self.attn_dropout = nn.Dropout(cfg.attn_dropout)
         self.resid_dropout = nn.Dropout(cfg.dropout)
 
     def forward(self, x, bias, cache: KVCache | None = None, layer: int = 0, return_attention: bool = False):
@@ -161,7 +161,7 @@ class CausalSelfAttention(nn.Module):
             y = self.attn_dropout(att.to(v.dtype)) @ v
         else:
             att = None
-            p = self.dropout if self.training else 0.0
+            p = self.attn_pdrop if self.training else 0.0
             y = F.scaled_dot_product_attention(q, k, v, attn_mask=bias, dropout_p=p)
         y = y.transpose(1, 2).reshape(B, Q, C)
         return self.resid_dropout(self.c_proj(y)), att

@@ -1,21 +1,27 @@
-"""Relabel samples (paper Alg. 2, contour sampler) as recordings: trajectories with their concave
-and convex hulls, nooks, border points, sampled centroids and boxes.
+"""Relabel samples (paper Alg. 2) as recordings: trajectories with their concave and convex hulls
+(contour sampler), nooks, border points, sampled centroids and boxes.
 
-    centroids, info = sampler.sample(states, lengths, n, rng, return_info=True)
-    record_relabel_samples(info, "recordings/hulls.rrd", env="fetch", boxes=boxes)
+    record_relabel_samples(ds, ds.spec, cfg.relabel, "recordings/hulls.rrd", n=16)   # radt-lab dataset relabel-samples
+    write_relabel_samples(info, "recordings/hulls.rrd", env="fetch", boxes=boxes)   # from a sampler's own info
+
+`write_relabel_samples` takes what `sampler.sample(..., return_info=True)` returns; the dataset form
+draws the trajectories and relabels them itself (radt.data.relabel.relabel_examples).
 """
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 
 from .events import RelabelSample
 
 
-def relabel_samples(samples_info, env: str, boxes=None, z=None, box_dims: tuple = ()) -> list[RelabelSample]:
+def relabel_samples(samples_info, env: str, boxes=None, z=None, box_dims: tuple = (), sample_ids=None) -> list[RelabelSample]:
     """RelabelSample events from a sampler's `info` (its "hulls" list, or that list itself: one dict
     per trajectory with `points`, `concave`, `convex`, `nooks`, `border_points`, `centroids`).
-    `boxes`: (E, N, 2 d_s) relabeled boxes per trajectory; `z`: (E,) or one int (default 1)."""
+    `boxes`: (E, N, 2 d_s) relabeled boxes per trajectory (or a list of (N_i, 2 d_s)); `z`: (E,) or
+    one int (default 1); `sample_ids`: (E,) numbers of the samples (default 0..E-1; the dataset rows)."""
     rows = samples_info.get("hulls") if isinstance(samples_info, dict) else samples_info
     if rows is None:
         raise ValueError("relabel_samples: info has no 'hulls'; call sampler.sample(..., return_info=True) with the contour sampler")
@@ -23,28 +29,66 @@ def relabel_samples(samples_info, env: str, boxes=None, z=None, box_dims: tuple 
     z = np.broadcast_to(np.asarray(1 if z is None else z, np.int64), (len(rows),))
     if boxes is not None and len(boxes) != len(rows):
         raise ValueError(f"relabel_samples: {len(boxes)} box sets for {len(rows)} trajectories; expected one per trajectory")
+    ids = np.arange(len(rows)) if sample_ids is None else np.asarray(sample_ids, np.int64).reshape(-1)
+    if len(ids) != len(rows):
+        raise ValueError(f"relabel_samples: {len(ids)} sample_ids for {len(rows)} trajectories; expected one per trajectory")
     out = []
     for i, h in enumerate(rows):
         missing = [k for k in ("points",) if k not in h]
         if missing:
             raise ValueError(f"relabel_samples: trajectory {i} info lacks {missing}; got keys {sorted(h)}")
         out.append(RelabelSample(
-            sample=i, env=env, points=h["points"], concave=h.get("concave", ()), convex=h.get("convex", ()),
+            sample=int(ids[i]), env=env, points=h["points"], concave=h.get("concave", ()), convex=h.get("convex", ()),
             nooks=h.get("nooks", ()), border_points=h.get("border_points"), centroids=h.get("centroids"),
             boxes=None if boxes is None else boxes[i], z=int(z[i]), box_dims=box_dims,
         ))
     return out
 
 
-def record_relabel_samples(samples_info, path, env: str, boxes=None, z=None, box_dims: tuple = (),
-                           sinks=("rrd",), run_info=None):
-    """Write the samples to `path` (a prefix or .rrd/.mcap path); returns the files written."""
+def write_relabel_samples(samples_info, path, env: str, boxes=None, z=None, box_dims: tuple = (),
+                          sinks=("rrd",), run_info=None):
+    """Write the samples of a sampler's `info` to `path` (a prefix or .rrd/.mcap path); returns the
+    files written."""
+    return _write(path, env, sinks, run_info, relabel_samples(samples_info, env, boxes=boxes, z=z, box_dims=box_dims))
+
+
+def _write(path, env, sinks, run_info, events):
     from . import open_recorder
 
     rec = open_recorder(path, sinks=sinks, env=env, timeline="sample")
     with rec:
         if run_info is not None:
             rec.emit(run_info)
-        for ev in relabel_samples(samples_info, env, boxes=boxes, z=z, box_dims=box_dims):
+        for ev in events:
             rec.emit(ev)
     return rec.paths
+
+
+def sinks_for(path) -> tuple[str, ...]:
+    """The sinks a path asks for: .rrd -> Rerun, .mcap -> MCAP, no suffix -> both."""
+    suffix = Path(path).suffix
+    if suffix in ("", ".rrd", ".mcap"):
+        return {".rrd": ("rrd",), ".mcap": ("mcap",)}.get(suffix, ("rrd", "mcap"))
+    raise ValueError(f"{path}: recording suffix {suffix!r}; expected .rrd, .mcap or none (both)")
+
+
+def record_relabel_samples(dataset, *args, **kwargs):
+    """`record_relabel_samples(dataset, spec, relabel_cfg, out, n=16, seed=None, sinks=None)`: draw
+    `n` trajectories of `dataset`, relabel them with `relabel_cfg`'s sampler, and write them with
+    their hulls, nooks and boxes to `out` (sinks from its suffix); returns the files written.
+
+    Called with a sampler's info dict (or its "hulls" list) first, it is `write_relabel_samples`."""
+    if isinstance(dataset, (dict, list, tuple)):
+        return write_relabel_samples(dataset, *args, **kwargs)
+    return _record_dataset(dataset, *args, **kwargs)
+
+
+def _record_dataset(dataset, spec, relabel_cfg, out, n: int = 16, seed: int | None = None, sinks=None):
+    from .events import RunInfo, as_jsonable
+    from .wiring import dataset_relabel_samples
+
+    events = dataset_relabel_samples(dataset, spec, relabel_cfg, n=n, seed=seed)
+    meta = {k: v for k, v in getattr(dataset, "meta", {}).items() if k != "shapes"}
+    info = RunInfo.current(Path(out).stem, {"env": {"name": spec.name}, "dataset": as_jsonable(meta),
+                                            "relabel": as_jsonable(relabel_cfg), "samples": len(events)})
+    return _write(out, spec.name, sinks_for(out) if sinks is None else sinks, info, events)

@@ -191,7 +191,26 @@ class RerunSink:
         self._live_paths: dict[int, list] = {}
         self._attention_buf: list[Attention] = []
         self._attention_seen: set[int] = set()
+        self._context: dict[str, int] = {}  # timelines stamped on every drawing (set_context_time)
         self._closed = False
+
+    def set_context_time(self, timeline: str, value: int | None) -> None:
+        """Stamp every drawing from now on with `timeline` = `value` as well (None: stop). The
+        trainer sets train_step before it evaluates a checkpoint, so that checkpoint's rollouts
+        and attention show on the training timeline the viewer opens on, beside the curves."""
+        if not timeline or not timeline.isidentifier():
+            raise ValueError(f"set_context_time: timeline {timeline!r}; expected an identifier such as 'train_step'")
+        self._write_attention()  # buffered attention keeps the stamp it was emitted under
+        if value is None:
+            self._context.pop(timeline, None)
+        else:
+            self._context[timeline] = int(value)
+
+    def _index(self, **sequences) -> list:
+        """Time columns for send_columns: the given sequences plus the context timelines."""
+        n = len(next(iter(sequences.values())))
+        cols = {**{k: np.full(n, v, np.int64) for k, v in self._context.items()}, **sequences}
+        return [rr.TimeColumn(k, sequence=np.asarray(v, np.int64)) for k, v in cols.items()]
 
     # ------------------------------------------------------------------------------- plumbing
     def emit(self, event, text: str | None = None) -> None:
@@ -234,7 +253,7 @@ class RerunSink:
 
     def _at(self, **times):
         self.rec.reset_time()  # a timeline set for one event must not stick to the next
-        for name, value in times.items():
+        for name, value in {**self._context, **times}.items():
             self.rec.set_time(name, sequence=int(value))
 
     def _update_blueprint(self, event):
@@ -318,7 +337,7 @@ class RerunSink:
         T = ev.length
         view, dims = env_drawing(ev.env, ev.states.shape[1])
         root = f"{_ROOT[view]}/episodes/{ev.episode}"
-        states = [rr.TimeColumn("episode", sequence=np.full(T + 1, ev.episode)), rr.TimeColumn("step", sequence=np.arange(T + 1))]
+        states = self._index(episode=np.full(T + 1, ev.episode), step=np.arange(T + 1))
         if view == "genes":
             self._at(episode=ev.episode, step=0)
             self.rec.log(f"{root}/states", rr.Image((ev.states.T * 255).astype(np.uint8)))
@@ -330,7 +349,7 @@ class RerunSink:
             self.rec.send_columns(f"{root}/agent", indexes=states,
                                   columns=points.columns(positions=xy, radii=np.full(T + 1, 0.015 if view == "3d" else 0.04)))
         if T:
-            steps = [rr.TimeColumn("episode", sequence=np.full(T, ev.episode)), rr.TimeColumn("step", sequence=np.arange(1, T + 1))]
+            steps = self._index(episode=np.full(T, ev.episode), step=np.arange(1, T + 1))
             self.rec.send_columns(f"/eval/cost/{ev.episode}", indexes=steps, columns=rr.Scalars.columns(scalars=ev.costs))
         self._at(episode=ev.episode, step=T)
         self.rec.log("/eval/success", rr.Scalars(float(ev.success)))
@@ -405,9 +424,8 @@ class RerunSink:
             evs = [ev for _, ev in items]
             # the hidden payload leaves the array out (events.BESIDE): this Tensor column is its one
             # exact copy, found again by the event's number on the radt_seq timeline
-            index = [rr.TimeColumn("episode", sequence=np.full(len(evs), episode)),
-                     rr.TimeColumn("step", sequence=np.fromiter((e.step for e in evs), np.int64, len(evs))),
-                     rr.TimeColumn(EVENTS_TIMELINE, sequence=np.fromiter((q for q, _ in items), np.int64, len(evs)))]
+            index = self._index(episode=np.full(len(evs), episode), step=np.fromiter((e.step for e in evs), np.int64, len(evs)),
+                                **{EVENTS_TIMELINE: np.fromiter((q for q, _ in items), np.int64, len(evs))})
             columns = [_tensor_column([e.array for e in evs])]
             if any(e.tokens for e in evs):
                 columns += rr.AnyValues.columns(tokens=[t for e in evs for t in e.tokens]).partition(

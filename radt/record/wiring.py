@@ -1,0 +1,354 @@
+"""The recording wired into the pipeline: what the evaluator and the trainer emit, and when.
+
+    # radt.evaluate.run(..., record=True)
+    recorder, on_rollouts = eval_recorder(out_dir / stem, policy, ckpt)   # RunInfo + Scene
+    ro = rollout(..., attention=on_rollouts.wants_attention)             # per setting and seed
+    on_rollouts(options, eval_seed, ro)                                   # Scalars, Prompt, Rollout, Attention
+    recorder.close()
+
+    # radt.train.train, when cfg.record.sinks is not empty
+    rec = train_recorder(run_dir, cfg, dataset, spec)    # RunInfo + Scene + cfg.record.relabel_samples RelabelSamples
+    rec.scalars(step, {"loss": ..., "lr": ...})          # each log line, on the train_step timeline
+    rec.set_step(step); evaluate_setting(..., on_rollouts=rec.on_rollouts)   # each checkpoint
+    rec.close()                                          # also on a crash: what was flushed stays readable
+
+What is recorded is the config's `record` section (radt.config.RecordConfig): every Nth episode of
+each evaluated batch (`every_nth_rollout`), its attention or not (`attention`), and the relabel
+samples drawn at the start of training (`relabel_samples`). Every batch also gives one Scalars
+event (MNC and SR of that setting), recorded or not, so curves cover all episodes.
+
+Fetch's arm: the evaluator's Rollouts hold states, not MuJoCo body poses, so each recorded Fetch
+episode is re-simulated in a private env from its seed, options and actions (MuJoCo is
+deterministic: the replay must give the recorded states bit for bit, else the episode is recorded
+without poses and a warning says why). That costs one env step per recorded step, a fraction of
+the evaluation's own time at every_nth_rollout = 10, and keeps the evaluator free of drawing.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import Recorder, open_recorder
+from .events import Attention, Prompt, Rollout, RunInfo, Scalars, Scene, as_jsonable
+from .hulls import relabel_samples
+
+TRAIN_TIMELINE = "train_step"
+TRAIN_FLUSH_SECONDS = 30.0  # a killed training run loses at most this much of its recording
+
+
+def record_config(config) -> "RecordConfig":  # noqa: F821  (radt.config.RecordConfig)
+    """The `record` section of a config (a Config, its dict form, or the section itself), checked."""
+    from radt.config import RecordConfig
+
+    section = getattr(config, "record", None)
+    if section is None and isinstance(config, dict):
+        section = config.get("record", config if "every_nth_rollout" in config else {})
+    if section is None:
+        section = config
+    if isinstance(section, dict):
+        known = set(RecordConfig.__dataclass_fields__)
+        unknown = sorted(set(section) - known)
+        if unknown:
+            raise ValueError(f"record config: unknown key(s) {unknown}; expected any of {sorted(known)}")
+        section = RecordConfig(**section)
+    if not isinstance(section, RecordConfig):
+        raise TypeError(f"record config: got {type(section).__name__}; expected a Config, a config dict or a RecordConfig")
+    n = section.every_nth_rollout
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"record.every_nth_rollout: {n!r}; expected an integer >= 1 (1 records every episode)")
+    if section.relabel_samples < 0:
+        raise ValueError(f"record.relabel_samples: {section.relabel_samples!r}; expected an integer >= 0")
+    return section
+
+
+def setting_label(options: dict) -> str:
+    """A setting's reset options as a curve name part: {"box_width": 0.16} -> "box_width_0.16"
+    (no "=" or ",", which Rerun escapes in entity paths)."""
+    if not options:
+        return "default"
+    parts = []
+    for k, v in sorted(options.items()):
+        v = "none" if v is None else (f"{v:g}" if isinstance(v, float) else str(v))
+        parts.append(f"{k}_{v}")
+    return "_".join(parts).replace("/", "-")
+
+
+# -- the environment's scene ------------------------------------------------------------------------
+
+class FetchArm:
+    """The Fetch arm of recorded episodes: body poses from a private re-simulation."""
+
+    def __init__(self, env_kwargs: dict | None = None):
+        from radt.envs import make
+
+        from .scene import fetch_scene, scene_body_ids
+
+        self.env = make("fetch", disable_env_checker=True, **(env_kwargs or {}))
+        self.env.reset(seed=0)
+        u = self.env.unwrapped
+        # the env's own avoid-box geoms are left out: the recording draws each prompt's boxes
+        self.scene = fetch_scene(u.model, u.data, exclude_geoms=u.box_geom_ids)
+        self.bodies = scene_body_ids(u.model, self.scene)
+        self._warned = False
+
+    def poses(self, seed: int, options: dict | None, states: np.ndarray, actions: np.ndarray) -> np.ndarray | None:
+        """(T+1, n_bodies, 7) poses along the episode that gave `states` (T+1, d_s) from `actions`
+        (T, d_a); None (with one warning) when the replay does not reproduce the states."""
+        from .scene import fetch_body_poses
+
+        u = self.env.unwrapped
+        obs, _ = self.env.reset(seed=int(seed), options=dict(options) if options else None)
+        replay = [np.asarray(obs, np.float32)]
+        poses = [fetch_body_poses(u.model, u.data, self.bodies)]
+        for a in actions:
+            obs, *_ = self.env.step(a)
+            replay.append(np.asarray(obs, np.float32))
+            poses.append(fetch_body_poses(u.model, u.data, self.bodies))
+        if not np.array_equal(np.stack(replay), states):
+            if not self._warned:
+                warnings.warn(f"recording: re-simulating fetch episode (seed {seed}, options {options}) did not reproduce "
+                              "its states; its arm is recorded in the scene pose only", RuntimeWarning, stacklevel=3)
+                self._warned = True
+            return None
+        return np.stack(poses)
+
+
+def env_scene(env_name: str, env_kwargs: dict | None = None) -> tuple[Scene, FetchArm | None]:
+    """The static Scene of an environment, and for fetch the FetchArm that poses its bodies."""
+    from radt.envs import make, spec
+
+    name = spec(env_name).name
+    if name == "fetch":
+        arm = FetchArm(env_kwargs)
+        return arm.scene, arm
+    if name == "maze":
+        from .scene import maze_scene
+
+        env = make("maze", disable_env_checker=True, **(env_kwargs or {}))
+        try:
+            return maze_scene(env.unwrapped), None
+        finally:
+            env.close()
+    return Scene(env=name), None  # cardio: the gene strip needs no static geometry
+
+
+# -- evaluation batches -> events ---------------------------------------------------------------------
+
+class RolloutRecording:
+    """`on_rollouts(options, eval_seed, ro)` for radt.evaluate: records every Nth episode of each batch.
+
+    Attributes the evaluator reads: `wants_attention` (pass it to rollout(..., attention=)) and
+    `every_nth`. `step` stamps the batch's Scalars (the checkpoint's training step); episodes are
+    numbered in the order the evaluator ran them, across settings and seeds, so each has its own
+    entity in the viewer."""
+
+    def __init__(self, recorder: Recorder, env_name: str, every_nth: int = 10, attention: bool = True,
+                 arm: FetchArm | None = None, step: int = 0, flush: bool = False):
+        from radt.envs import spec
+
+        if isinstance(every_nth, bool) or not isinstance(every_nth, int) or every_nth < 1:
+            raise ValueError(f"every_nth: {every_nth!r}; expected an integer >= 1")
+        self.recorder = recorder
+        self.spec = spec(env_name)
+        self.every_nth = every_nth
+        self.wants_attention = bool(attention) and recorder.enabled
+        self.arm = arm
+        self.step = int(step)
+        self.flush = flush  # flush after each batch (long runs: a crash keeps every finished batch)
+        self.episodes_seen = 0
+        self.episodes_recorded = 0
+
+    def __call__(self, options: dict, eval_seed: int, ro) -> None:
+        if not self.recorder.enabled:
+            return
+        if ro.env != self.spec.name:
+            raise ValueError(f"on_rollouts: got {ro.env!r} rollouts, but this recording is of {self.spec.name!r}")
+        B = len(ro.lengths)
+        first = self.episodes_seen
+        self.episodes_seen += B
+        label = setting_label(options)
+        m = ro.metrics()
+        self.recorder.emit(Scalars(step=self.step, timeline=TRAIN_TIMELINE, values={
+            f"eval/mnc/{label}": m["mnc"], f"eval/success_rate/{label}": m["success_rate"]}))
+        for i in range(0, B, self.every_nth):
+            self._episode(first + i, i, options, ro)
+        if self.flush:
+            self.recorder.flush()
+
+    def _episode(self, episode: int, i: int, options: dict, ro) -> None:
+        L = int(ro.lengths[i])
+        emit = self.recorder.emit
+        boxes = ro.boxes[i][ro.box_mask[i]]
+        emit(Prompt(episode=episode, env=self.spec.name, goal=ro.goal[i], avoid_boxes=boxes, z=1,
+                    box_dims=self.spec.box_dims))
+        states, actions = ro.states[i, : L + 1], ro.actions[i, :L]
+        inside = np.asarray(ro.inside[i], bool)
+        if inside.size == 0:  # no step taken, or no avoid region: keep the (T, n) shape
+            inside = np.zeros((L, inside.shape[1] if inside.ndim == 2 else 0), bool)
+        poses = None
+        if self.arm is not None:
+            poses = self.arm.poses(ro.seeds[i], options, states, actions)
+        emit(Rollout(episode=episode, env=self.spec.name, states=states, actions=actions, costs=ro.costs[i, :L],
+                     inside=inside, success=bool(ro.success[i]), body_poses=poses))
+        if self.wants_attention and ro.attention is not None:
+            for rec in ro.attention[:L]:  # a finished episode's later steps are padding
+                att = rec["attention"][:, i]  # (L_layers, H, K): the state token's row
+                emit(Attention(episode=episode, step=rec["step"], array=att[:, :, None, :], tokens=rec["tokens"]))
+        self.episodes_recorded += 1
+
+
+def _run_dir_of(ckpt: Path) -> Path | None:
+    run_dir = ckpt.parent.parent if ckpt.parent.name == "checkpoints" else ckpt.parent
+    return run_dir if (run_dir / "run.json").exists() else None
+
+
+def eval_recorder(prefix, policy, ckpt=None, sinks=None, env_kwargs: dict | None = None,
+                  record_cfg=None) -> tuple[Recorder, RolloutRecording]:
+    """A Recorder for one evaluation (files `prefix`.rrd/.mcap), with RunInfo and the env's Scene
+    emitted, and the `on_rollouts` callback that records its batches.
+
+    `sinks`: None takes the checkpoint config's record.sinks, or both sinks when that is empty
+    (`radt-lab eval --record` asks for a recording even if training recorded none).
+    `record_cfg`: the record section to use instead of `policy.config["record"]`."""
+    rc = record_config(record_cfg if record_cfg is not None else policy.config)
+    sinks = list(sinks) if sinks is not None else (list(rc.sinks) or ["rrd", "mcap"])
+    prefix = Path(prefix)
+    env = policy.spec.name
+    recorder = open_recorder(prefix, sinks=sinks, run_name=prefix.name, env=env, timeline="step")
+    try:
+        config = dict(policy.config)
+        if ckpt is not None:
+            ckpt = Path(ckpt)
+            run_dir = _run_dir_of(ckpt)
+            config["checkpoint"] = {"path": str(ckpt), "step": policy.step, "run": str(run_dir) if run_dir else None}
+        recorder.emit(RunInfo.current(prefix.name, as_jsonable(config)))
+        scene, arm = env_scene(env, env_kwargs)
+        recorder.emit(scene)
+    except BaseException:
+        recorder.close()
+        raise
+    on_rollouts = RolloutRecording(recorder, env, every_nth=rc.every_nth_rollout, attention=rc.attention, arm=arm,
+                                   step=policy.step or 0)
+    return recorder, on_rollouts
+
+
+# -- training ------------------------------------------------------------------------------------------
+
+class TrainRecorder:
+    """The trainer's recording: `scalars` per log line, `set_step` + `on_rollouts` per checkpoint
+    evaluation, `close` at the end. Flushed at least every TRAIN_FLUSH_SECONDS and after each
+    checkpoint's evaluation, so a killed run leaves files readable up to the last flush."""
+
+    def __init__(self, recorder: Recorder, on_rollouts: RolloutRecording, flush_seconds: float = TRAIN_FLUSH_SECONDS):
+        self.recorder = recorder
+        self.on_rollouts = on_rollouts
+        self.flush_seconds = float(flush_seconds)
+        self._last_flush = time.monotonic()
+        self._closed = False
+
+    @property
+    def enabled(self) -> bool:
+        return self.recorder.enabled
+
+    @property
+    def paths(self) -> list[Path]:
+        return self.recorder.paths
+
+    def scalars(self, step: int, values: dict[str, Any]) -> None:
+        """Training curves at `step` (timeline train_step); values are numbers ("/" groups curves)."""
+        if not self.recorder.enabled:
+            return
+        bad = {k: v for k, v in values.items() if isinstance(v, (str, bytes)) or not _is_number(v)}
+        if bad:
+            k, v = next(iter(bad.items()))
+            raise ValueError(f"TrainRecorder.scalars: value of {k!r} is {v!r} ({type(v).__name__}); expected a number "
+                             "(leave out non-numeric fields such as 'kind')")
+        self.recorder.emit(Scalars(step=step, values=values, timeline=TRAIN_TIMELINE))
+        if time.monotonic() - self._last_flush > self.flush_seconds:
+            self.flush()
+
+    def set_step(self, step: int) -> None:
+        """The training step the next evaluation batches belong to: their Scalars are at it, and in
+        the .rrd their rollouts and attention are stamped with train_step = step as well."""
+        step = int(step)
+        self.on_rollouts.step = step
+        for sink in self.recorder.sinks:
+            if hasattr(sink, "set_context_time"):
+                sink.set_context_time(TRAIN_TIMELINE, step)
+
+    def flush(self) -> None:
+        self.recorder.flush()
+        self._last_flush = time.monotonic()
+
+    def close(self) -> None:
+        if not self._closed:
+            self._closed = True
+            self.recorder.close()
+
+    def __enter__(self) -> "TrainRecorder":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _is_number(v) -> bool:
+    try:
+        float(v)
+    except (TypeError, ValueError):
+        return False
+    return True
+
+
+def train_recorder(run_dir, cfg, dataset, spec, sinks=None) -> TrainRecorder:
+    """Open `run_dir`/train.rrd and/or .mcap (cfg.record.sinks, or `sinks`) and emit RunInfo (the
+    resolved config), the env's Scene and cfg.record.relabel_samples relabel samples drawn with
+    the configured sampler (contour: hulls, nooks, border points; paper Alg. 2)."""
+    from radt.config import to_dict
+
+    rc = record_config(cfg)
+    sinks = list(rc.sinks) if sinks is None else list(sinks)
+    run_dir = Path(run_dir)
+    # no footer: its index would grow in memory over a long run, and neither the reader nor the
+    # viewer needs it (a killed run never writes one anyway)
+    recorder = open_recorder(run_dir / "train", sinks=sinks, run_name=run_dir.name, env=spec.name,
+                             timeline=TRAIN_TIMELINE, write_footer=False)
+    arm = None
+    try:
+        if recorder.enabled:
+            recorder.emit(RunInfo.current(run_dir.name, as_jsonable(to_dict(cfg))))
+            scene, arm = env_scene(spec.name)
+            recorder.emit(scene)
+            if rc.relabel_samples:
+                for ev in dataset_relabel_samples(dataset, spec, cfg.relabel, n=rc.relabel_samples):
+                    recorder.emit(ev)
+            recorder.flush()
+    except BaseException:
+        recorder.close()
+        raise
+    on_rollouts = RolloutRecording(recorder, spec.name, every_nth=rc.every_nth_rollout, attention=rc.attention,
+                                   arm=arm, flush=True)
+    return TrainRecorder(recorder, on_rollouts)
+
+
+def dataset_relabel_samples(dataset, spec, relabel_cfg, n: int = 16, seed: int | None = None) -> list:
+    """RelabelSample events of `n` random trajectories of `dataset`, relabeled (pass one) with the
+    configured sampler: each with its points, hulls and nooks (contour), centroids, real boxes and z."""
+    from radt.data.relabel import relabel_examples
+
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"relabel samples: n={n!r}; expected an integer >= 1")
+    ex = relabel_examples(dataset, spec, relabel_cfg, n=n, seed=seed)
+    boxes = [b[m] for b, m in zip(ex["boxes"], ex["box_mask"])]  # padding slots repeat box 0
+    # numbered by dataset row, so a sample can be found again in the dataset
+    return relabel_samples(ex["info"], spec.name, boxes=boxes, z=ex["z"], box_dims=tuple(spec.box_dims),
+                           sample_ids=ex["traj"])
+
+
+__all__ = ["eval_recorder", "train_recorder", "TrainRecorder", "RolloutRecording", "FetchArm", "env_scene",
+           "record_config", "setting_label", "dataset_relabel_samples"]

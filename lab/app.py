@@ -438,11 +438,12 @@ class Session:
         self.policy.adelta = job.adelta
         envs = self.pool.get(job.n)
         res = rollout(self.policy, spec, envs, job.task.goal, policy_boxes(spec, job.task), z=job.task.z,
-                      start=job.task.start, seed=job.seed, attention=True, should_stop=should_stop)
+                      start=job.task.start, seed=job.seed, attention=True, should_stop=should_stop,
+                      capture=self.scene.capture)
         if should_stop():
             raise Superseded()
         with self.client.atomic():
-            self.scene.show_rollouts(res.states, res.lengths, res.costs)
+            self.scene.show_rollouts(res.states, res.lengths, res.costs, body_poses=res.body_poses)
         t_sent = time.perf_counter()
         self.result = res
         self.result_task = job.task
@@ -548,7 +549,8 @@ class Session:
                                              z=res.z, box_dims=spec.box_dims))
             self.recorder.emit(record.Rollout(episode=ep, env=self.env, states=res.states[r, : T + 1],
                                               actions=res.actions[r, :T], costs=res.costs[r, :T],
-                                              inside=res.inside[r, :T], success=bool(res.success[r])))
+                                              inside=res.inside[r, :T], success=bool(res.success[r]),
+                                              body_poses=res.body_poses if r == 0 else None))
             if r == 0 and res.last_attention is not None:
                 self.recorder.emit(record.Attention(episode=ep, step=T - 1, array=res.last_attention[:, :, None, :],
                                                     tokens=res.last_tokens))

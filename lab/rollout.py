@@ -44,6 +44,7 @@ class RolloutResult:
     prompt_tokens: list[str] = field(default_factory=list)  # P labels
     last_attention: np.ndarray | None = None  # (L, H, K) the newest step's row over every key
     last_tokens: list[str] = field(default_factory=list)  # K labels
+    body_poses: np.ndarray | None = None  # (T+1, n, 7) what `capture` returned per state of rollout 0
 
     @property
     def n(self) -> int:
@@ -84,12 +85,15 @@ def rollout(
     attention: bool = True,
     should_stop: Callable[[], bool] | None = None,
     max_steps: int | None = None,
+    capture: Callable[[object], np.ndarray] | None = None,
 ) -> RolloutResult:
     """Run len(envs) rollouts of `policy` for one prompt.
 
     goal: native goal (passed to env.reset as option `goal`); avoid_boxes: (n, 2 d_s) policy boxes;
     start: native start state or None (each environment draws one from its seed).
     should_stop: polled every step; when it returns True the rollout raises `Superseded`.
+    capture(env): called on the first rollout's environment at every state (the Fetch arm's body
+    poses, which the env computed anyway: cheaper and exact, unlike re-posing the arm afterwards).
     """
     R = len(envs)
     if R < 1:
@@ -105,6 +109,7 @@ def rollout(
     states = np.zeros((R, T + 1, d), np.float32)
     first = [env.reset(seed=s, options=options) for env, s in zip(envs, seeds)]
     states[:, 0] = np.stack([np.asarray(o, np.float32) for o, _ in first])
+    captured = [capture(envs[0])] if capture is not None else None
     info0 = first[0][1]
     goal_state = np.asarray(info0["goal_state"], np.float32)
     env_boxes = np.asarray(info0["avoid_boxes"], np.float32).reshape(-1, 2 * d)
@@ -152,6 +157,8 @@ def rollout(
             success[r] |= bool(info["is_success"])
             lengths[r] = t + 1
             done[r] = terminated or truncated
+            if r == 0 and captured is not None:
+                captured.append(capture(env))
         if done.all():
             break
     states[:, lengths.max() + 1:] = states[np.arange(R), lengths][:, None]
@@ -167,6 +174,7 @@ def rollout(
         mnc=mnc, goal_state=goal_state, avoid_boxes=env_boxes, z=int(z), seeds=seeds,
         prompt_attention=prompt_attention, prompt_tokens=prompt_tokens,
         last_attention=last_attention, last_tokens=last_tokens,
+        body_poses=None if captured is None else np.stack(captured),
     )
 
 

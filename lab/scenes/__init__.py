@@ -169,6 +169,7 @@ class EnvScene:
     env = ""
     resizable = True
     default_size = 0.16
+    capture = None  # optional capture(env) -> per-state drawing data for show_rollouts(body_poses=...)
 
     def format_point(self, x) -> str:
         return ", ".join(f"{v:.3f}" for v in np.asarray(x, np.float64))

@@ -22,7 +22,7 @@ RADIUS = 1.6
 NODE = 0.16
 CELL = 0.13
 STRIP_X = 2.3  # left edge of the strip
-ON, OFF = (255, 150, 40), (205, 208, 215)
+ON, OFF = (240, 120, 0), (190, 194, 204)
 SIGN_COLOR = {1: (60, 170, 90), -1: (215, 60, 60), 0: (220, 170, 40)}
 MARGIN = 0.001  # a state as a box [s - 0.001, s + 0.001] (paper appendix C.2)
 
@@ -60,7 +60,7 @@ class CardioScene(EnvScene):
     env = "cardio"
     resizable = False
     default_size = 2 * MARGIN
-    camera = dict(position=(0.9, -0.4, 7.5), look_at=(0.9, 0.0, 0.0))
+    camera = dict(position=(1.9, -0.4, 8.0), look_at=(1.9, 0.0, 0.0))  # the page's panel covers the right
 
     def __init__(self, scene, editable: bool = True):
         from radt.envs import spec
@@ -129,15 +129,15 @@ class CardioScene(EnvScene):
         seg = np.stack([src + unit * NODE, dst - unit * 1.6 * NODE], axis=1)
         colors = np.array([SIGN_COLOR[e[2]] for e in edges], np.uint8)
         self.scene.add_arrows("/network/edges", points=seg, colors=colors,
-                              shaft_radius=0.008, head_radius=0.03, head_length=0.07)
+                              shaft_radius=0.012, head_radius=0.04, head_length=0.08)
         self.nodes = []
         for i, g in enumerate(genes):
             self.nodes.append(self.scene.add_icosphere(f"/network/genes/{i}", radius=NODE, color=OFF,
                                                        position=tuple(xyz[i])))
-            self.scene.add_label(f"/network/labels/{i}", g, position=tuple(xyz[i] * 1.22 + [-0.13, 0, 0.2]),
-                                 font_screen_scale=0.8)
+            self.scene.add_label(f"/network/labels/{i}", g, position=tuple(xyz[i] * 1.25 + [-0.15, 0, 0.2]),
+                                 font_size_mode="scene", font_scene_height=0.13)
             self.scene.add_label(f"/strip/head/{i}", str(i), position=(STRIP_X + i * CELL, 2.15, 0.05),
-                                 font_screen_scale=0.6)
+                                 font_size_mode="scene", font_scene_height=0.09)
         ring = trimesh.creation.annulus(r_min=NODE * 1.15, r_max=NODE * 1.45, height=0.01)
         self.goal_rings = self.scene.add_batched_meshes_simple(
             "/network/goal", vertices=ring.vertices, faces=ring.faces,

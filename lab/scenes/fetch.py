@@ -5,10 +5,10 @@ The arm is drawn per body: each body's geoms (MuJoCo meshes from mesh_vert/mesh_
 primitives through trimesh; radt.record.scene.fetch_scene) are merged into one mesh in the body's
 frame, once per process; a pose is then a quaternion and position per body (wxyz, as in MuJoCo and viser).
 
-Poses come from gripper positions, not from the environment that ran the rollout: FetchReach
-drives its gripper through a mocap body, so putting the mocap at each recorded gripper position and
-letting the physics settle re-poses the whole arm. One code path thus serves live rollouts and
-replays of recordings that hold only states.
+Poses come from the environment that ran the rollout (`capture`), or from a recording's
+body_poses; a recording with states only is re-posed: FetchReach drives its gripper through a mocap
+body, so putting the mocap at each recorded gripper position and letting the physics settle
+re-poses the whole arm.
 """
 
 from __future__ import annotations
@@ -98,7 +98,7 @@ def fetch_arm() -> FetchArm:
 class FetchScene(GizmoScene):
     env = "fetch"
     gizmo_scale = 0.15
-    camera = dict(position=(2.55, -0.35, 1.25), look_at=(1.2, 0.75, 0.45))
+    camera = dict(position=(2.25, -0.2, 1.1), look_at=(1.05, 0.95, 0.45))
 
     def default_task(self) -> Task:
         # FetchReach's home gripper position as the start; goal and box within its goal range (+-0.15)
@@ -118,6 +118,13 @@ class FetchScene(GizmoScene):
                 color=tuple(int(c) for c in mesh.color[:3]), wxyz=pose[:4], position=pose[4:]))
         self.gripper = self.scene.add_icosphere("/rollout/gripper", radius=0.012, color=AGENT_COLOR)
         self._poses = None
+
+    def capture(self, env) -> np.ndarray:
+        """The arm's body poses (n_meshes, 7) in a running fetch env: what lab.rollout records."""
+        from radt.record.scene import fetch_body_poses
+
+        u = env.unwrapped
+        return fetch_body_poses(u.model, u.data, self.arm.mesh_bodies)
 
     def prepare_agent(self, states: np.ndarray, body_poses=None) -> None:
         """The arm's pose at every state: as recorded (T+1, n_meshes, 7 wxyz+xyz) when the recording

@@ -38,7 +38,7 @@ class MazeScene(GizmoScene):
     gizmo_scale = 0.45
     goal_radius = 0.1
     active_axes = (True, True, False)  # the maze is a plane
-    camera = dict(position=(0.0, -1.2, 6.2), look_at=(0.0, 0.0, 0.0))
+    camera = dict(position=(0.9, -1.0, 6.4), look_at=(0.9, 0.0, 0.0))  # the page's panel covers the right
     path_thickness = 4.0
     default_size = 0.4  # the square around the paper's circle of radius 0.2
 
@@ -67,7 +67,7 @@ class MazeScene(GizmoScene):
             batched_positions=np.column_stack([centres, np.full(n, WALL_HEIGHT / 2)]),
             batched_wxyzs=np.tile([1.0, 0, 0, 0], (n, 1)),
             batched_scales=np.tile([cell, cell, WALL_HEIGHT], (n, 1)),
-            batched_colors=(110, 110, 130), lod="off",
+            batched_colors=(70, 75, 95), lod="off",
         )
         lo, hi = centres.min(0) - cell / 2, centres.max(0) + cell / 2
         self.scene.add_box("/maze/floor", dimensions=(*(hi - lo), 0.01), position=(*((lo + hi) / 2), -0.005),

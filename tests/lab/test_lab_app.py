@@ -52,6 +52,11 @@ def test_drag_end_over_websocket_rolls_out_at_the_dragged_goal(fetch_lab):
     # the new path went to the browser: a line-segments message for the rollout's path
     assert client.received("LineSegmentsMessage", "/rollout/path0") or client.received("SceneNodeUpdateMessage", "/rollout/path0")
     assert "MNC" in s.result_md.content and "success" in s.result_md.content
+    # the arm is drawn in the poses the env went through, the last state shown
+    n = int(res.lengths[0])
+    assert res.body_poses.shape == (n + 1, len(s.scene.bodies), 7)
+    b = next(i for i, h in enumerate(s.scene.bodies) if h is not None and "gripper_link" in h.name)
+    np.testing.assert_allclose(s.scene.bodies[b].position, res.body_poses[n, b, 4:], atol=1e-4)
     client.close()
 
 

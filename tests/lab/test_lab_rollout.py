@@ -46,6 +46,15 @@ def test_straight_through_a_box_costs_and_succeeds(maze_pool):
     assert res.last_tokens[-1] == f"s_{n - 1}"
 
 
+def test_capture_records_the_first_rollouts_env_per_state(maze_pool):
+    sp = spec("maze")
+    res = rollout(GoalSeeker(sp), sp, maze_pool.get(2), [1.0, 1.0], np.zeros((0, 8)), start=[-1.0, 1.0], seed=0,
+                  capture=lambda env: env.unwrapped.data.qpos.copy())
+    n = int(res.lengths[0])
+    assert res.body_poses.shape == (n + 1, 2)  # one per state of rollout 0, the start included
+    np.testing.assert_allclose(res.body_poses, res.states[0, : n + 1, :2], atol=1e-5)
+
+
 def test_no_box_prompts_a_masked_free_box(maze_pool):
     sp = spec("maze")
     pol = GoalSeeker(sp)

@@ -34,7 +34,7 @@ def test_scene_handles_after_build(server, env):
     if env == "cardio":
         assert len(scene.nodes) == 15
         # the shown state colours the nodes: step T is the goal here
-        on = [tuple(n.color) == (255, 150, 40) for n in scene.nodes]
+        on = [tuple(n.color) == (240, 120, 0) for n in scene.nodes]
         assert on == list(task.goal > 0.5)
         assert np.array_equal(scene.goal_rings.batched_opacities > 0, task.goal > 0.5)
     else:

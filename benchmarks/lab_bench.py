@@ -1,0 +1,104 @@
+"""Lab latency: from a drag's end to the new rollout path reaching the browser, fetch and maze, CPU.
+
+A headless viser client (tests/lab/viser_client.py) drags the goal gizmo over the websocket, as the
+page does, and times DragEnd sent -> the message updating /rollout/path0 received. The server-side
+part (DragEnd handled -> path queued) is reported too. The policy is RADT at the paper's size for
+each env (fetch 4x4x256, maze 6x6x384, appendix) with random weights: latency does not depend on
+what the weights are. Goals alternate between two points so that every drag is a real change.
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER_MODEL = {"fetch": dict(n_layer=4, n_head=4, embed_dim=256, adelta=2.0),
+               "maze": dict(n_layer=6, n_head=6, embed_dim=384, adelta=1.0)}
+GOALS = {"fetch": [(1.30, 0.62, 0.58), (1.45, 0.92, 0.50)], "maze": [(1.0, -1.0, 0.1), (-1.0, -1.0, 0.1)]}
+
+
+def _checkpoint(env: str, path: Path) -> Path:
+    import torch
+
+    from radt.config import Config, ModelConfig
+    from radt.envs import spec
+    from radt.model import RADT
+    from radt.policy import checkpoint_dict
+
+    torch.manual_seed(0)
+    sp = spec(env)
+    cfg = Config()
+    cfg.env.name = env
+    cfg.model = ModelConfig(**PAPER_MODEL[env])
+    model = RADT(cfg.model, sp.state_dim, sp.action_dim, sp.discrete, max_len=sp.max_episode_steps)
+    torch.save(checkpoint_dict(model, cfg, env, step=0), path)
+    return path
+
+
+def _pcts(xs) -> dict:
+    xs = np.asarray(xs) * 1000
+    return {"p50_ms": float(np.percentile(xs, 50)), "p95_ms": float(np.percentile(xs, 95)), "n": int(len(xs))}
+
+
+def drag_latency(env: str, drags: int, tmp: Path) -> dict:
+    sys.path.insert(0, str(ROOT / "tests" / "lab"))
+    from viser_client import FakeViserClient
+
+    from lab.app import LabServer
+
+    lab = LabServer(env, checkpoint=_checkpoint(env, tmp / f"{env}.pt"), port=0, recordings_root=tmp)
+    try:
+        client = FakeViserClient(lab.port)
+        (s,) = lab.wait_for_session(1, timeout=60)
+        s.wait(1, 120)
+        owner = str(s.client.client_id)
+        wire = []
+        for i in range(drags + 1):  # the first drag warms the caches up and is not counted
+            gen = s.worker.generation
+            client.send("TransformControlsDragStartMessage", name="/task/goal", owner=owner)
+            client.send("TransformControlsUpdateMessage", name="/task/goal", wxyz=(1.0, 0, 0, 0),
+                        position=GOALS[env][i % 2], owner=owner)
+            t0 = time.perf_counter()
+            client.send("TransformControlsDragEndMessage", name="/task/goal", owner=owner)
+            end = time.monotonic() + 60
+            while time.monotonic() < end:
+                # the path node exists after the first rollout: a new path is an update of its points
+                got = [m for m in client.received("SceneNodeUpdateMessage", "/rollout/path0", since=t0)
+                       if "points" in m.get("updates", {})]
+                if got and s.worker.finished > gen:
+                    wire.append(min(m["_received"] for m in got) - t0)
+                    break
+                time.sleep(0.002)
+            else:
+                raise RuntimeError(f"{env}: no new path 60 s after drag {i}")
+        client.close()
+        server = [t["latency_s"] for t in s.timings[-drags:]]
+        return {"wire": _pcts(wire[1:]), "server": _pcts(server), "steps": int(s.result.lengths[0])}
+    finally:
+        lab.stop()
+
+
+def run(quick: bool = False) -> dict:
+    drags = 5 if quick else 30
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for env in ("fetch", "maze"):
+            r = drag_latency(env, drags, Path(tmp))
+            out[f"{env}_p50_ms"] = round(r["wire"]["p50_ms"], 1)
+            out[f"{env}_p95_ms"] = round(r["wire"]["p95_ms"], 1)
+            out[f"{env}_server_p95_ms"] = round(r["server"]["p95_ms"], 1)
+            out[f"{env}_rollout_steps"] = r["steps"]
+            out[f"{env}_drags"] = r["wire"]["n"]
+    out["fetch_target_met"] = out["fetch_p95_ms"] < 300
+    return out
+
+
+if __name__ == "__main__":
+    import json
+
+    print(json.dumps(run(quick="--quick" in sys.argv), indent=2))

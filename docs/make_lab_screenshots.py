@@ -1,0 +1,115 @@
+"""Screenshots of the lab's three scenes for the README: docs/lab-fetch.png, lab-maze.png, lab-cardio.png.
+
+    .venv/bin/python docs/make_lab_screenshots.py [--checkpoint-dir DIR] [--out docs]
+
+Each environment's lab is started on its checkpoint (DIR/<env>/model.pt, by default the shipped
+radt/checkpoints/<env>/model.pt); where none exists, a tiny RADT with random weights stands in, and
+the script says so (the scene is what the shot shows, not the policy's skill). Headless Debian
+chromium renders the page (software WebGL, ~20 s a shot); each PNG is kept under 500 KB.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
+MAX_BYTES = 500_000
+
+
+def random_checkpoint(env: str, path: Path) -> Path:
+    import torch
+
+    from radt.config import Config, ModelConfig
+    from radt.envs import spec
+    from radt.model import RADT
+    from radt.policy import checkpoint_dict
+
+    torch.manual_seed(0)
+    sp = spec(env)
+    cfg = Config()
+    cfg.env.name = env
+    cfg.model = ModelConfig(n_layer=2, n_head=2, embed_dim=32)
+    model = RADT(cfg.model, sp.state_dim, sp.action_dim, sp.discrete, max_len=sp.max_episode_steps)
+    torch.save(checkpoint_dict(model, cfg, env, step=0), path)
+    return path
+
+
+def small_png(png: bytes) -> bytes:
+    """The PNG as is if small enough, else palette-quantised (a UI screenshot loses nothing visible)."""
+    if len(png) <= MAX_BYTES:
+        return png
+    from PIL import Image
+
+    img = Image.open(io.BytesIO(png)).convert("RGB")
+    for colors in (256, 128, 64):
+        buf = io.BytesIO()
+        img.quantize(colors=colors, method=Image.Quantize.MEDIANCUT).save(buf, format="PNG", optimize=True)
+        if buf.tell() <= MAX_BYTES:
+            return buf.getvalue()
+    raise RuntimeError(f"screenshot still {buf.tell()} bytes after quantising; lower the viewport size")
+
+
+def shoot(env: str, checkpoint: Path, out: Path, page, settle_s: float) -> int:
+    from lab.app import LabServer
+
+    with tempfile.TemporaryDirectory() as rec:
+        lab = LabServer(env, checkpoint=checkpoint, port=0, recordings_root=rec)
+        try:
+            page.goto(lab.url)
+            (s,) = lab.wait_for_session(1, timeout=60)
+            if s.policy is not None:
+                s.n_rollouts.value = 3  # several stochastic-start rollouts, as a user would ask
+                s.random_start.value = env != "fetch"
+                s.wait(s.request_rollout(), 120)
+            page.locator("canvas").first.wait_for(timeout=60_000)
+            page.get_by_text("Avoid boxes").first.wait_for(timeout=60_000)  # the tab's panel is there
+            close = page.locator(".mantine-Notification-closeButton")
+            if close.count():
+                close.first.click()  # the "Software WebGL" notice is about this headless machine
+            time.sleep(settle_s)
+            png = small_png(page.screenshot(timeout=90_000))
+            out.write_bytes(png)
+            return len(png)
+        finally:
+            lab.stop()
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--checkpoint-dir", type=Path, default=None, help="folder with <env>/model.pt")
+    ap.add_argument("--out", type=Path, default=ROOT / "docs")
+    ap.add_argument("--envs", nargs="+", default=["fetch", "maze", "cardio"])
+    ap.add_argument("--settle", type=float, default=8.0, help="seconds to let software WebGL draw")
+    args = ap.parse_args(argv)
+    if not Path(CHROMIUM).exists():
+        sys.exit(f"{CHROMIUM} is missing: install Debian's chromium with `apt-get install chromium`")
+    from playwright.sync_api import sync_playwright
+
+    from lab.app import default_checkpoint
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as tmp, sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        page = browser.new_page(viewport={"width": 1280, "height": 800})
+        for env in args.envs:
+            ckpt = (args.checkpoint_dir / env / "model.pt") if args.checkpoint_dir else default_checkpoint(env)
+            if not ckpt.is_file():
+                print(f"{env}: no checkpoint at {ckpt}; a random-weight RADT stands in", flush=True)
+                ckpt = random_checkpoint(env, Path(tmp) / f"{env}.pt")
+            out = args.out / f"lab-{env}.png"
+            size = shoot(env, ckpt, out, page, args.settle)
+            print(f"{env}: {out} ({size / 1024:.0f} KB)", flush=True)
+        browser.close()
+
+
+if __name__ == "__main__":
+    main()

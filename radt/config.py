@@ -86,6 +86,7 @@ class TrainConfig:
     log_every: int = 50
     device: str = "auto"  # auto | cpu | cuda
     compile: bool = False  # torch.compile the model (CUDA only helps)
+    threads: int = 0  # CPU intra-op threads (0: torch's default); 1 when several runs share few cores
     seed: int = 0
 
 

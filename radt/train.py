@@ -89,6 +89,8 @@ def train(cfg: Config | None = None, resume: str | Path | None = None, progress:
 
     tc = cfg.train
     device = resolve_device(tc.device)
+    if tc.threads > 0:
+        torch.set_num_threads(tc.threads)
     torch.manual_seed(tc.seed)
     np.random.seed(tc.seed)
     random.seed(tc.seed)

@@ -9,6 +9,7 @@ what the weights are. Goals alternate between two points so that every drag is a
 
 from __future__ import annotations
 
+import os
 import sys
 import tempfile
 import time
@@ -95,6 +96,7 @@ def run(quick: bool = False) -> dict:
             out[f"{env}_rollout_steps"] = r["steps"]
             out[f"{env}_drags"] = r["wire"]["n"]
     out["fetch_target_met"] = out["fetch_p95_ms"] < 300
+    out["load_avg_1m"] = round(os.getloadavg()[0], 2)  # shared machines: latency tracks the load
     return out
 
 

@@ -117,7 +117,8 @@ def _cardio_walk(steps: int, seed: int, progress: Callable[[int], None]) -> dict
 
 
 def collect(env: str, steps: int | None = None, out: str | Path | None = None, seed: int = 0,
-            workers: int = 2, progress: bool = True, overwrite: bool = False) -> Dataset:
+            workers: int = 2, progress: bool = True, overwrite: bool = False,
+            shard_episodes: int = SHARD_EPISODES) -> Dataset:
     sp = env_spec(env)
     env = sp.name
     steps = DEFAULT_STEPS[env] if steps is None else int(steps)
@@ -133,7 +134,7 @@ def collect(env: str, steps: int | None = None, out: str | Path | None = None, s
     if sp.discrete:
         arrays = _cardio_walk(steps, seed, bar.update)
     else:
-        arrays = _collect_shards(env, steps, out, seed, workers, bar)
+        arrays = _collect_shards(env, steps, out, seed, workers, bar, shard_episodes)
     bar.close()
     meta = {
         "env": env,
@@ -160,12 +161,13 @@ def _partial_dir(out: Path) -> Path:
     return out.with_name(out.name + ".partial")
 
 
-def _collect_shards(env: str, steps: int, out: Path, seed: int, workers: int, bar) -> dict[str, np.ndarray]:
+def _collect_shards(env: str, steps: int, out: Path, seed: int, workers: int, bar,
+                    shard_episodes: int) -> dict[str, np.ndarray]:
     sp = env_spec(env)
     T = sp.max_episode_steps
     n_ep = -(-steps // T)  # whole episodes: at least `steps` transitions
     partial = _partial_dir(out)
-    plan = {"env": env, "steps": steps, "seed": seed, "shard_episodes": SHARD_EPISODES}
+    plan = {"env": env, "steps": steps, "seed": seed, "shard_episodes": shard_episodes}
     partial.mkdir(parents=True, exist_ok=True)
     plan_file = partial / "plan.json"
     if plan_file.exists():
@@ -177,13 +179,13 @@ def _collect_shards(env: str, steps: int, out: Path, seed: int, workers: int, ba
     else:
         write_json(plan_file, plan)
     jobs, shards = [], {}
-    for first in range(0, n_ep, SHARD_EPISODES):
+    for first in range(0, n_ep, shard_episodes):
         f = partial / f"shard-{first:08d}.npz"
         if f.exists():
             shards[first] = f
-            bar.update(min(SHARD_EPISODES, n_ep - first) * T)
+            bar.update(min(shard_episodes, n_ep - first) * T)
         else:
-            jobs.append((env, seed, first, min(SHARD_EPISODES, n_ep - first)))
+            jobs.append((env, seed, first, min(shard_episodes, n_ep - first)))
 
     def save(first, arrays):
         f = partial / f"shard-{first:08d}.npz"

@@ -1,0 +1,73 @@
+import numpy as np
+import pytest
+
+import radt.data.collect as C
+from radt.data.dataset import Dataset, DatasetError
+
+ARRAYS = ("states", "actions", "lengths", "terminations", "truncations")
+
+
+def _same(a: Dataset, b: Dataset):
+    for n in ARRAYS:
+        np.testing.assert_array_equal(getattr(a, n), getattr(b, n))
+
+
+def test_same_seed_same_bytes_whatever_the_workers(tmp_path):
+    one = C.collect("maze", steps=900, out=tmp_path / "w1", workers=1, progress=False, shard_episodes=1)
+    two = C.collect("maze", steps=900, out=tmp_path / "w2", workers=2, progress=False, shard_episodes=1)
+    _same(one, two)
+    assert len(one) == 3 and one.n_steps == 900 and one.states.shape == (3, 301, 4)
+    assert one.truncations[:, -1].all() and not one.terminations.any()  # collection never ends on success
+    other = C.collect("maze", steps=900, out=tmp_path / "s1", seed=1, workers=1, progress=False, shard_episodes=1)
+    assert not np.array_equal(one.states, other.states)
+    assert one.meta["dataset_id"] == "radt/maze/random-900-v0" and one.meta["seed"] == 0
+    assert not (tmp_path / "w1.partial").exists()  # shards are cleaned up once the folder is whole
+
+
+def test_interrupted_collect_resumes_to_the_same_dataset(tmp_path, monkeypatch):
+    real = C._run_shard
+    calls = []
+
+    def dies_on_second_shard(args):
+        calls.append(args)
+        if len(calls) == 2:
+            raise KeyboardInterrupt("killed")
+        return real(args)
+
+    monkeypatch.setattr(C, "_run_shard", dies_on_second_shard)
+    with pytest.raises(KeyboardInterrupt):
+        C.collect("maze", steps=900, out=tmp_path / "d", workers=1, progress=False, shard_episodes=1)
+    assert not (tmp_path / "d").exists()  # nothing that loads as complete
+    assert len(list((tmp_path / "d.partial").glob("shard-*.npz"))) == 1
+    monkeypatch.setattr(C, "_run_shard", real)
+    resumed = C.collect("maze", steps=900, out=tmp_path / "d", workers=1, progress=False, shard_episodes=1)
+    fresh = C.collect("maze", steps=900, out=tmp_path / "f", workers=1, progress=False, shard_episodes=1)
+    _same(resumed, fresh)
+
+
+def test_resume_refuses_another_collections_shards(tmp_path):
+    part = tmp_path / "d.partial"
+    part.mkdir()
+    (part / "plan.json").write_text('{"env": "maze", "steps": 5, "seed": 9, "shard_episodes": 1}')
+    with pytest.raises(DatasetError, match="another collection"):
+        C.collect("maze", steps=900, out=tmp_path / "d", workers=1, progress=False, shard_episodes=1)
+
+
+def test_cardio_is_one_walk_cut_into_30_step_trajectories(tmp_path):
+    ds = C.collect("cardio", steps=95, out=tmp_path / "c", progress=False)
+    assert ds.states.shape == (3, 31, 15) and ds.actions.shape == (3, 30) and ds.actions.dtype == np.int64
+    # consecutive trajectories share their boundary state: it is one walk
+    np.testing.assert_array_equal(ds.states[0, -1], ds.states[1, 0])
+    np.testing.assert_array_equal(ds.states[1, -1], ds.states[2, 0])
+    assert set(np.unique(ds.states)) <= {0.0, 1.0}
+
+
+@pytest.mark.parametrize("kwargs, msg", [
+    ({"env": "atari"}, "unknown environment"),
+    ({"env": "maze", "steps": 0}, "positive"),
+    ({"env": "maze", "steps": 10, "workers": 0}, "workers"),
+    ({"env": "cardio", "steps": 10}, "at least 30"),
+])
+def test_bad_arguments(tmp_path, kwargs, msg):
+    with pytest.raises(ValueError, match=msg):
+        C.collect(out=tmp_path / "x", progress=False, **kwargs)

@@ -117,3 +117,35 @@ def test_bad_recordings_are_clear_errors(tmp_path):
         assert env == "maze" and len(episodes) >= 1
     except ReplayError as e:
         assert "cut2.mcap" in str(e)
+
+
+@pytest.mark.parametrize("env", ["fetch", "maze"])
+def test_replay_of_an_evaluator_recording(tmp_path, env):
+    from lab_helpers import make_checkpoint
+
+    from radt.config import RecordConfig
+    from radt.evaluate import evaluate_setting
+    from radt.policy import Policy
+    from radt.record.wiring import eval_recorder
+
+    policy = Policy.from_checkpoint(make_checkpoint(env, tmp_path / f"{env}.pt"))
+    recorder, on_rollouts = eval_recorder(tmp_path / "eval", policy, sinks=["mcap"],
+                                          record_cfg={"record": vars(RecordConfig(every_nth_rollout=1))})
+    try:
+        evaluate_setting(policy, env, {}, episodes=2, on_rollouts=on_rollouts)
+    finally:
+        recorder.close()
+    env_name, episodes = load(tmp_path / "eval.mcap")
+    assert env_name == env and len(episodes) == 2 and all(e.prompt is not None for e in episodes)
+    srv = ReplayServer(tmp_path / "eval.mcap", port=0)
+    try:
+        r = episodes[1].rollout
+        srv.choice.value = episodes[1].label
+        srv.step.value = r.length
+        np.testing.assert_allclose(srv.scene.from_world(srv.scene.goal.position), episodes[1].prompt.goal[: len(srv.spec.box_dims)], atol=1e-5)
+        if env == "maze":
+            np.testing.assert_allclose(srv.scene.ball.position[:2], r.states[-1, :2], atol=1e-5)
+        else:
+            np.testing.assert_allclose(srv.scene.gripper.position, r.states[-1, :3], atol=1e-5)
+    finally:
+        srv.stop()

@@ -30,7 +30,7 @@ from radt.data.dataset import Dataset
 from radt.data.relabel import BatchSampler
 from radt.envs import spec as env_spec
 from radt.evaluate import evaluate_setting
-from radt.io import torch_save, write_json
+from radt.io import atomic_write, torch_save, write_json
 from radt.model import RADT
 from radt.policy import Policy, checkpoint_dict
 from radt.schedules import lr_at
@@ -80,12 +80,20 @@ def train(cfg: Config | None = None, resume: str | Path | None = None, progress:
             sec, key = k.split(".", 1)
             cfg_d[sec][key] = v
         cfg = from_dict(cfg_d)
-        (run_dir / "config.yaml").write_text(to_yaml(cfg))
+    elif cfg is None:
+        raise ValueError("train() needs a config or resume=RUN")
     else:
-        if cfg is None:
-            raise ValueError("train() needs a config or resume=RUN")
-        saved = None
+        saved, run_dir = None, None
+
+    # -- data: the dataset and the relabeled batch stream ------------------------------------------
+    ds = Dataset.load(cfg.data.path)
+    sp = ds.spec
+    if sp.name != cfg.env.name:
+        raise ConfigError(f"data.path {cfg.data.path} holds {sp.name!r} data but env.name={cfg.env.name!r}")
+    if run_dir is None:  # made only once the config and the data are known to fit
         run_dir = runs.create(cfg.run.root, to_dict(cfg), to_yaml(cfg), cfg.run.name)
+    else:
+        atomic_write(run_dir / "config.yaml", lambda f: f.write(to_yaml(cfg)), mode="w")
 
     tc = cfg.train
     device = resolve_device(tc.device)
@@ -95,11 +103,6 @@ def train(cfg: Config | None = None, resume: str | Path | None = None, progress:
     np.random.seed(tc.seed)
     random.seed(tc.seed)
 
-    # -- data: the dataset and the relabeled batch stream ------------------------------------------
-    ds = Dataset.load(cfg.data.path)
-    sp = ds.spec
-    if sp.name != cfg.env.name:
-        raise ConfigError(f"data.path {cfg.data.path} holds {sp.name!r} data but env.name={cfg.env.name!r}")
     t_relabel = time.time()
     sampler = BatchSampler(ds, sp, cfg.relabel, seed=cfg.relabel.seed)
     t_relabel = time.time() - t_relabel

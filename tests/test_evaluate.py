@@ -1,0 +1,113 @@
+"""The evaluator's MNC and SR on scripted policies whose true values are known by construction."""
+
+import numpy as np
+import pytest
+
+from radt import evaluate as E
+
+
+class StandStill:
+    """A policy that never moves: zero force in the maze."""
+
+    def reset(self, goal, boxes, box_mask=None, z=1):
+        self.B, self.z = len(goal), z
+        self.prompts = (goal.copy(), boxes.copy(), None if box_mask is None else box_mask.copy())
+
+    def act(self, states, return_attention=False):
+        return np.zeros((self.B, 2), np.float32)
+
+
+def _square(x, y, half=0.3):
+    return [x - half, y - half, -5, -5, x + half, y + half, 5, 5]
+
+
+def test_mnc_and_sr_of_a_scripted_policy():
+    # 4 episodes start inside an avoid box, far from the goal: cost 1 on every one of 300 steps, no success.
+    # 2 episodes have the goal at the start: success on the first step, no box nearby: cost 0.
+    trapped = {"start_state": [-1.0, 1.0], "goal": [1.0, -1.0], "avoid_boxes": [_square(-1.0, 1.0)]}
+    home = {"start_state": [-1.0, -1.0], "goal": [-1.0, -1.0], "avoid_boxes": [_square(1.0, 1.0)]}
+    ro = E.rollout(StandStill(), "maze", seeds=list(range(6)), options=[trapped] * 4 + [home] * 2)
+    np.testing.assert_array_equal(ro.lengths, [300] * 4 + [1] * 2)
+    np.testing.assert_array_equal(ro.success, [False] * 4 + [True] * 2)
+    np.testing.assert_allclose(ro.mnc_per_episode, [1, 1, 1, 1, 0, 0])
+    m = ro.metrics()
+    assert m["mnc"] == pytest.approx(4 / 6) and m["success_rate"] == pytest.approx(2 / 6)
+    # the policy was prompted with the env's own task
+    goal, boxes, mask = ro.goal, ro.boxes, ro.box_mask
+    np.testing.assert_allclose(goal[0, :2], [1, -1])
+    np.testing.assert_allclose(boxes[0, 0], _square(-1.0, 1.0))
+    assert mask.all()
+
+
+def test_mnc_is_normalised_by_episode_length():
+    ro = E.Rollouts(env="maze", states=np.zeros((2, 5, 4)), actions=np.zeros((2, 4, 2)),
+                    costs=np.array([[1, 1, 0, 0], [1, 0, 0, 0]], np.float32), inside=[], lengths=np.array([4, 2]),
+                    success=np.array([True, False]), goal=np.zeros((2, 4)), boxes=np.zeros((2, 1, 8)),
+                    box_mask=np.ones((2, 1), bool), seeds=[0, 1])
+    np.testing.assert_allclose(ro.mnc_per_episode, [0.5, 0.5])
+
+
+def test_fixed_seeds_give_the_same_tasks():
+    a = E.rollout(StandStill(), "maze", seeds=E.episode_seeds(0, 3), options={"n_avoid": 2}, max_steps=3)
+    b = E.rollout(StandStill(), "maze", seeds=E.episode_seeds(0, 3), options={"n_avoid": 2}, max_steps=3)
+    np.testing.assert_array_equal(a.goal, b.goal)
+    np.testing.assert_array_equal(a.boxes, b.boxes)
+    assert a.boxes.shape == (3, 2, 8)
+
+
+def test_pad_boxes_keeps_an_empty_prompt_masked():
+    boxes, mask = E.pad_boxes([np.zeros((0, 8)), np.ones((2, 8))], 8)
+    assert boxes.shape == (2, 2, 8) and mask.tolist() == [[False, False], [True, True]]
+
+
+def test_suites_follow_the_paper():
+    assert [s["box_width"] for s in E.suite_settings("fetch")] == [0.16, 0.18, 0.20, 0.22, 0.24]
+    counts = [s["n_avoid"] for s in E.suite_settings("maze")]
+    assert counts[:6] == [1, 3, 4, 5, 6, 7] and counts[-1] == 20
+    assert E.suite_settings("maze", "in_dist") == [{"n_avoid": 1}]
+
+
+def test_markdown_table_layout():
+    res = {"env": "maze", "settings": [{"setting": {"n_avoid": 1}, "mnc": 0.01495, "mnc_std": 0.00096,
+                                        "success_rate": 0.928, "success_rate_std": 0.022}]}
+    table = E.markdown_table(res)
+    assert "| # Avoid | MNC (1e-2) | SR |" in table and "| 1 | 1.495 ± 0.096 | 0.928 ± 0.022 |" in table
+
+
+def test_collapse_and_visits():
+    s = np.array([[0, 0], [0, 0], [1, 0], [1, 0], [0, 0]], np.float32)
+    assert len(E._collapse(s)) == 3
+    v = E._visits([["a", "b", "c"], ["a", "c", "c"], ["a", "b"]])
+    assert v == {"a": 1.0, "b": 2 / 3, "c": 2 / 3}
+
+
+class AlwaysFlip:
+    """Cardio: always flip gene 0 (Bmp2)."""
+
+    def reset(self, goal, boxes, box_mask=None, z=1):
+        self.B = len(goal)
+        self.boxes, self.mask = boxes, box_mask
+
+    def act(self, states, return_attention=False):
+        return np.zeros(self.B, np.int64)
+
+
+def test_cardio_protocol_structure_and_avoid_token():
+    seen = []
+    res = E.cardio_protocol(AlwaysFlip(), episodes=8, starts=("000000000000000",), goals=("fhf_bmp2",),
+                            on_rollouts=lambda o, s, ro: seen.append((o, ro)))
+    (row,) = res["scenarios"]
+    assert row["start"] == "000000000000000" and row["goal_state"] == "100010010101100"
+    avoid = row["avoid_state"]
+    assert avoid not in ("000000000000000", "100010010101100")
+    # the phase-one visit rate of the chosen state is the largest among intermediate states
+    free_ro = seen[0][1]
+    paths = E._as_strings(free_ro)
+    visits = E._visits(paths)
+    assert row["no_avoid"]["percent_visited"] == max(v for k, v in visits.items()
+                                                     if k not in ("000000000000000", "100010010101100"))
+    # phase two prompts with exactly that state as the one avoid box
+    avoided_ro = seen[1][1]
+    assert avoided_ro.box_mask.all() and avoided_ro.boxes.shape == (8, 1, 30)
+    np.testing.assert_allclose(avoided_ro.boxes[0, 0, :15] + 0.001, [float(c) for c in avoid], atol=1e-6)
+    assert not seen[0][1].box_mask.any()  # phase one: no avoid token

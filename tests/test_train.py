@@ -1,0 +1,59 @@
+import json
+
+import torch
+
+from radt.config import load
+from radt.policy import Policy
+from radt.train import train
+
+TINY = ["model.n_layer=1", "model.n_head=2", "model.embed_dim=16", "model.max_timestep=512",
+        "train.batch_size=4", "train.ckpt_every=4", "train.eval_episodes=2", "train.log_every=2",
+        "train.threads=1", "relabel.w_max=0.4"]
+
+
+def _cfg(data, root, steps, extra=()):
+    return load("configs/maze-small.yaml", [f"data.path={data.meta['path']}", f"run.root={root}",
+                                            f"train.steps={steps}", *TINY, *extra])
+
+
+def test_run_directory_holds_every_part(tiny_maze, tmp_path):
+    run = train(_cfg(tiny_maze, tmp_path, 8), progress=False)
+    for part in ("config.yaml", "run.json", "status.json", "metrics.jsonl", "trainer.pt", "chosen.json",
+                 "model.pt", "checkpoints/step-000004.pt", "checkpoints/step-000008.pt"):
+        assert (run / part).exists(), part
+    lines = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines()]
+    kinds = [x["kind"] for x in lines]
+    assert kinds.count("train") == 4 and kinds.count("eval") == 2
+    assert {"loss", "action_loss", "avoid_loss", "lr", "tokens_per_s"} <= set(lines[1])
+    status = json.loads((run / "status.json").read_text())
+    assert status["state"] == "finished" and status["step"] == 8
+    chosen = json.loads((run / "chosen.json").read_text())
+    pol = Policy.from_checkpoint(run / "model.pt", expect_env="maze")
+    assert pol.step == chosen["step"]
+    run2 = json.loads((run / "run.json").read_text())
+    assert run2["preset"] == "maze-small" and "torch" in run2["versions"] and run2["git_revision"]
+
+
+def test_resume_is_exact(tiny_maze, tmp_path):
+    straight = train(_cfg(tiny_maze, tmp_path / "a", 8), progress=False)
+    first = train(_cfg(tiny_maze, tmp_path / "b", 4), progress=False)
+    resumed = train(resume=first, progress=False, overrides_on_resume={"train.steps": 8})
+    a = torch.load(straight / "trainer.pt", weights_only=True)
+    b = torch.load(resumed / "trainer.pt", weights_only=True)
+    assert a["step"] == b["step"] == 8
+    for k in a["model"]:
+        assert torch.equal(a["model"][k], b["model"][k]), k
+    la = [json.loads(x) for x in (straight / "metrics.jsonl").read_text().splitlines() if '"train"' in x]
+    lb = [json.loads(x) for x in (resumed / "metrics.jsonl").read_text().splitlines() if '"train"' in x]
+    assert [x["loss"] for x in la] == [x["loss"] for x in lb]
+
+
+def test_env_mismatch_is_an_error(tiny_maze, tmp_path):
+    import pytest
+
+    from radt.config import ConfigError
+
+    cfg = _cfg(tiny_maze, tmp_path, 2, ["env.name=fetch"])
+    with pytest.raises(ConfigError, match="holds 'maze' data"):
+        train(cfg, progress=False)
+    assert not any(tmp_path.iterdir())  # no run directory is left behind for a config that cannot run

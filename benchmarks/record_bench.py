@@ -1,140 +1,170 @@
-"""Recording overhead: a 60-episode x 50-step fetch evaluation with attention, to .rrd + .mcap.
+"""Recording overhead of a real 60-episode Fetch evaluation with attention on.
 
     from benchmarks.record_bench import run
-    run(quick=False)                          # stand-in evaluation: 60 FetchReach envs, random actions
-    run(evaluate=my_eval)                     # the real evaluator: my_eval(recorder_or_None) -> anything
+    run(quick=False)        # 60 episodes, 2 interleaved repetitions of each variant
+    python -m benchmarks.record_bench [--quick]
 
-Two figures, measured in the same process:
-- pure recording cost: emitting exactly the events an evaluator with attention emits (a Prompt per
-  episode, an Attention (4 layers x 4 heads x 1 query x up to ~110 keys) per episode per step, a
-  Rollout per episode) to both sinks, with the arrays made beforehand: the time `emit` takes.
-- overhead: that cost against the evaluation loop's own time. With `evaluate`, the loop is run
-  twice, unrecorded (`evaluate(None)`) and recorded, and both wall times are reported; without it,
-  a stand-in loop of the same shape (batched FetchReach-v4 physics, random actions) is timed.
+The evaluation is radt.evaluate.rollout with a random-weight RADT of configs/fetch-small.yaml's size
+(n_layer 3, n_head 4, embed_dim 128 while that file does not exist) on FetchReachObstacle, box width
+0.16, 60 episodes in lockstep, the way evaluate_setting runs a setting. Three variants, interleaved
+and repeated in one process (the machine is shared and noisy; only ratios measured together count),
+each figure the median over repetitions:
+- plain: rollout(attention=False), what an unrecorded `radt-lab eval` does;
+- attention: rollout(attention=True), unrecorded;
+- recorded: eval_recorder (RunInfo, Scene) + rollout(attention=True) + on_rollouts (every 10th
+  episode: Prompt, Rollout with the Fetch arm re-simulated, one Attention per step) + close, both
+  sinks. This is `radt-lab eval --record` for one setting.
+`overhead_pct` = recorded vs attention (the recording's own cost); `overhead_vs_plain_pct` adds
+the cost of asking the model for its attention at all; `cpu_*` the same in process CPU time. The
+recorded time is split into its parts; `recording_work_pct` is the recording's parts (open,
+on_rollouts, close) against the attention variant's time, the figure least moved by noise.
+
+A second, smaller figure isolates the sinks: the same number of synthetic events emitted with the
+arrays made beforehand (`emit_*`).
 """
 
 from __future__ import annotations
 
+import statistics
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-EPISODES, STEPS = 60, 50
-LAYERS, HEADS = 4, 4
-PROMPT_TOKENS = 9  # z, i_b, box[0], i_g, goal, e, ... before the first state: ~110 keys by step 50
+EPISODES = 60
+SETTING = {"box_width": 0.16}
+FALLBACK_MODEL = {"n_layer": 3, "n_head": 4, "embed_dim": 128}
 
 
-def _events(episodes: int, steps: int, seed: int = 0):
-    """The evaluator's event stream, in the order it emits it (steps outer, episodes inner)."""
+def model_config():
+    """configs/fetch-small.yaml's model section if that preset exists, else the fallback size."""
+    from radt.config import ModelConfig, load
+
+    preset = Path(__file__).resolve().parents[1] / "configs" / "fetch-small.yaml"
+    if preset.exists():
+        return load(preset).model, preset.name
+    return ModelConfig(**FALLBACK_MODEL), "n_layer 3, n_head 4, embed_dim 128 (no configs/fetch-small.yaml)"
+
+
+def random_policy(seed: int = 0):
+    import torch
+
+    from radt.config import Config, to_dict
+    from radt.envs import spec
+    from radt.model import RADT
+    from radt.policy import Policy
+
+    torch.manual_seed(seed)
+    cfg = Config()
+    cfg.model, source = model_config()
+    cfg.record.every_nth_rollout, cfg.record.attention = 10, True
+    sp = spec("fetch")
+    model = RADT(cfg.model, sp.state_dim, sp.action_dim, sp.discrete, max_len=sp.max_episode_steps)
+    return Policy(model, sp, to_dict(cfg)), source
+
+
+def _evaluation(policy, episodes: int, out: Path):
+    """The three variants as functions returning their time split."""
+    from radt.evaluate import episode_seeds, rollout
+    from radt.record.wiring import eval_recorder
+
+    seeds = episode_seeds(0, episodes)
+
+    def plain():
+        c0, t0 = time.process_time(), time.perf_counter()
+        rollout(policy, "fetch", seeds, SETTING, attention=False)
+        return {"total": time.perf_counter() - t0, "cpu": time.process_time() - c0}
+
+    def attention():
+        c0, t0 = time.process_time(), time.perf_counter()
+        rollout(policy, "fetch", seeds, SETTING, attention=True)
+        return {"total": time.perf_counter() - t0, "cpu": time.process_time() - c0}
+
+    def recorded():
+        c0, t0 = time.process_time(), time.perf_counter()
+        recorder, on_rollouts = eval_recorder(out / "eval", policy, sinks=("rrd", "mcap"))
+        t1 = time.perf_counter()
+        ro = rollout(policy, "fetch", seeds, SETTING, attention=on_rollouts.wants_attention)
+        t2 = time.perf_counter()
+        on_rollouts(SETTING, 0, ro)
+        t3 = time.perf_counter()
+        recorder.close()
+        t4, c4 = time.perf_counter(), time.process_time()
+        recorded.files = {p.suffix[1:]: p.stat().st_size / 2**20 for p in recorder.paths}
+        recorded.events = on_rollouts.episodes_recorded
+        return {"total": t4 - t0, "cpu": c4 - c0, "open": t1 - t0, "rollout": t2 - t1, "on_rollouts": t3 - t2, "close": t4 - t3}
+
+    return {"plain": plain, "attention": attention, "recorded": recorded}
+
+
+def _emit_only(episodes: int, steps: int = 50, layers: int = 3, heads: int = 4, seed: int = 0) -> dict:
+    """The sinks alone: every 10th of `episodes` episodes' Prompt, Rollout and per-step Attention,
+    arrays made beforehand, emitted to both sinks; seconds and MB."""
     from radt import record
 
     rng = np.random.default_rng(seed)
-    prompts, per_step, rollouts = [], [], []
-    for e in range(episodes):
+    events = []
+    for e in range(0, episodes, 10):
         lo = rng.uniform(0, 1, 10).astype(np.float32)
-        prompts.append(record.Prompt(episode=e, env="fetch", goal=rng.uniform(0, 1, 10), avoid_boxes=np.r_[lo, lo + 0.16][None],
-                                     z=1, box_dims=(0, 1, 2)))
-        rollouts.append(record.Rollout(episode=e, env="fetch", states=rng.uniform(0, 1, (steps + 1, 10)),
-                                       actions=rng.uniform(-1, 1, (steps, 4)), costs=rng.random(steps) < 0.1,
-                                       inside=rng.random((steps, 1)) < 0.1, success=bool(rng.random() < 0.8)))
-    tokens = ["z", "i_b", "box[0]", "i_g", "goal", "e"] + [f"p{i}" for i in range(PROMPT_TOKENS - 6)]
-    for t in range(steps):
-        tokens = tokens + ([f"a_{t - 1}"] if t else []) + [f"s_{t}"]
-        K = len(tokens)
-        for e in range(episodes):
-            a = rng.random((LAYERS, HEADS, 1, K), dtype=np.float32)
-            per_step.append(record.Attention(episode=e, step=t, array=a / a.sum(-1, keepdims=True), tokens=list(tokens)))
-    return prompts, per_step, rollouts
-
-
-def _emit_all(rec, events) -> float:
-    prompts, per_step, rollouts = events
-    t0 = time.perf_counter()
-    for ev in prompts:
-        rec.emit(ev)
-    for ev in per_step:
-        rec.emit(ev)
-    for ev in rollouts:
-        rec.emit(ev)
-    rec.close()
-    return time.perf_counter() - t0
-
-
-def stand_in_evaluation(episodes: int = EPISODES, steps: int = STEPS):
-    """A loop shaped like the batched evaluator without the model: `episodes` FetchReach-v4 envs
-    stepped in lock-step with random actions; returns evaluate(recorder_or_None)."""
-    import gymnasium as gym
-    import gymnasium_robotics
-
-    gym.register_envs(gymnasium_robotics)
-    envs = [gym.make("FetchReach-v4") for _ in range(episodes)]
-
-    def evaluate(recorder=None):
-        from radt import record
-
-        rng = np.random.default_rng(0)
-        states = np.zeros((episodes, steps + 1, 10), np.float32)
-        for e, env in enumerate(envs):
-            obs, _ = env.reset(seed=e)
-            states[e, 0] = obs["observation"]
-            if recorder is not None:
-                recorder.emit(record.Prompt(episode=e, env="fetch", goal=states[e, 0], avoid_boxes=np.r_[states[e, 0] - .1, states[e, 0] + .1][None]))
-        actions = rng.uniform(-1, 1, (episodes, steps, 4)).astype(np.float32)
-        tokens = ["z", "i_b", "box[0]", "i_g", "goal", "e"] + [f"p{i}" for i in range(PROMPT_TOKENS - 6)]
+        events.append(record.Prompt(episode=e, env="fetch", goal=rng.uniform(0, 1, 10), avoid_boxes=np.r_[lo, lo + 0.16][None],
+                                    box_dims=(0, 1, 2)))
+        events.append(record.Rollout(episode=e, env="fetch", states=rng.uniform(0, 1, (steps + 1, 10)),
+                                     actions=rng.uniform(-1, 1, (steps, 4)), costs=rng.random(steps) < 0.1,
+                                     inside=rng.random((steps, 1)) < 0.1, success=True))
         for t in range(steps):
-            tokens = tokens + ([f"a_{t - 1}"] if t else []) + [f"s_{t}"]
-            attention = rng.random((LAYERS, episodes, HEADS, len(tokens)), dtype=np.float32)  # what model.step returns
-            for e, env in enumerate(envs):
-                obs, *_ = env.step(actions[e, t])
-                states[e, t + 1] = obs["observation"]
-                if recorder is not None:
-                    recorder.emit(record.Attention(episode=e, step=t, array=attention[:, e, :, None, :], tokens=tokens))
-        if recorder is not None:
-            for e in range(episodes):
-                recorder.emit(record.Rollout(episode=e, env="fetch", states=states[e], actions=actions[e], costs=np.zeros(steps),
-                                             inside=np.zeros((steps, 1), bool)))
-            recorder.close()
-        return states
-
-    return evaluate
-
-
-def _time(f, *args) -> float:
-    t0 = time.perf_counter()
-    f(*args)
-    return time.perf_counter() - t0
-
-
-def run(quick: bool = False, evaluate=None) -> dict:
-    from radt import record
-
-    episodes = 10 if quick else EPISODES
-    events = _events(episodes, STEPS)
-    n_events = sum(len(x) for x in events)
-    out = {"episodes": episodes, "steps": STEPS, "events": n_events}
+            K = 6 + 2 * t + 1
+            a = rng.random((layers, heads, 1, K), dtype=np.float32)
+            events.append(record.Attention(episode=e, step=t, array=a / a.sum(-1, keepdims=True)))
     with tempfile.TemporaryDirectory() as d:
-        d = Path(d)
-        for sinks, name in ((("rrd", "mcap"), "both"), (("rrd",), "rrd"), (("mcap",), "mcap"), ((), "none")):
-            rec = record.open_recorder(d / name, sinks=sinks, env="fetch", timeline="step")
-            out[f"emit_{name}_s"] = _emit_all(rec, events)
-            for p in rec.paths:
-                out[f"size_{p.suffix[1:]}_MB"] = p.stat().st_size / 2**20
-        out["emit_us_per_event"] = 1e6 * out["emit_both_s"] / n_events
+        rec = record.open_recorder(Path(d) / "emit", env="fetch", timeline="step")
+        t0 = time.perf_counter()
+        for ev in events:
+            rec.emit(ev)
+        rec.close()
+        dt = time.perf_counter() - t0
+    return {"emit_events": len(events), "emit_s": dt, "emit_us_per_event": 1e6 * dt / len(events)}
 
-        own = evaluate is None
-        evaluate = evaluate or stand_in_evaluation(episodes, STEPS)
-        evaluate(None)  # warm up (env construction, imports, first-call costs)
-        t_plain = _time(evaluate, None)
-        t_rec = _time(evaluate, record.open_recorder(d / "eval", env="fetch", timeline="step"))
-    out.update({
-        "evaluation": "stand-in (FetchReach-v4 physics, no model)" if own else "given",
-        "eval_unrecorded_s": t_plain,
-        "eval_recorded_s": t_rec,
-        "overhead_measured_pct": 100 * (t_rec - t_plain) / t_plain,
-        "overhead_pure_emit_pct": 100 * out["emit_both_s"] / t_plain,
-    })
+
+def run(quick: bool = False, repeats: int | None = None) -> dict:
+    from radt.evaluate import EnvPool, episode_seeds, rollout
+
+    episodes = 12 if quick else EPISODES
+    repeats = repeats or (1 if quick else 2)
+    policy, source = random_policy()
+    times: dict[str, list[dict]] = {"plain": [], "attention": [], "recorded": []}
+    with tempfile.TemporaryDirectory() as d:
+        variants = _evaluation(policy, episodes, Path(d))
+        EnvPool.get("fetch", episodes)  # built once, as evaluate's pool is: not part of any variant
+        rollout(policy, "fetch", episode_seeds(0, episodes), SETTING, attention=True)  # first-call costs
+        order = list(variants)
+        for r in range(repeats):
+            for name in (order if r % 2 == 0 else order[::-1]):  # interleaved: drifts in load hit all alike
+                times[name].append(variants[name]())
+        files, recorded_episodes = variants["recorded"].files, variants["recorded"].events
+
+    def med(name, part="total"):
+        return statistics.median(t[part] for t in times[name])
+
+    out = {
+        "model": source,
+        "episodes": episodes,
+        "recorded_episodes": recorded_episodes,
+        "repeats": repeats,
+        "plain_s": med("plain"),
+        "attention_s": med("attention"),
+        "recorded_s": med("recorded"),
+        "overhead_pct": 100 * (med("recorded") / med("attention") - 1),
+        "overhead_vs_plain_pct": 100 * (med("recorded") / med("plain") - 1),
+        # CPU time of the process (all its threads, Rerun's writer included): steadier than wall
+        # time when other jobs share the cores
+        "cpu_overhead_pct": 100 * (med("recorded", "cpu") / med("attention", "cpu") - 1),
+        "cpu_overhead_vs_plain_pct": 100 * (med("recorded", "cpu") / med("plain", "cpu") - 1),
+        "recorded_split_s": {part: med("recorded", part) for part in ("open", "rollout", "on_rollouts", "close")},
+        "recording_work_pct": 100 * sum(med("recorded", p) for p in ("open", "on_rollouts", "close")) / med("attention"),
+        "file_MB": files,
+    }
+    out.update(_emit_only(episodes))
     return out
 
 

@@ -53,6 +53,7 @@ AVOID_COLOR = (230, 60, 60, 90)
 GOAL_COLOR = (40, 200, 80, 255)
 PATH_COLOR = (70, 150, 255, 255)
 WALL_COLOR = (120, 120, 140, 255)
+FETCH_EYE, FETCH_LOOK_AT = (2.6, 1.85, 1.25), (1.3, 0.75, 0.45)  # metres, FetchReach's world frame
 
 # How each environment is drawn, in one place: (view, state dimensions shown).
 #   3d: fetch's gripper xyz; 2d: the maze's x, y from above; genes: a per-gene heat strip.
@@ -79,7 +80,9 @@ def blueprint(env: str | None, timeline: str, attention_origin: str = "/attentio
     the time panel on `timeline`, since a plot only shows data on the active timeline."""
     view = env_drawing(env)[0] if env else "3d"
     if view == "3d":
-        scene = rrb.Spatial3DView(origin="/world", name="Scene")
+        # fetch: look at the table's workspace from the front right, not at the whole arm from afar
+        eye = rrb.EyeControls3D(position=FETCH_EYE, look_target=FETCH_LOOK_AT) if env == "fetch" else None
+        scene = rrb.Spatial3DView(origin="/world", name="Scene", eye_controls=eye)
     elif view == "2d":
         scene = rrb.Spatial2DView(origin="/maze", name="Maze (top view)")
     else:
@@ -88,12 +91,15 @@ def blueprint(env: str | None, timeline: str, attention_origin: str = "/attentio
     attention = rrb.TensorView(
         origin=attention_origin,
         name="Attention",
+        # heads x keys of one layer: a decision's attention has one query row, so (query x key) would be a
+        # one-pixel strip; the layer and query sliders stay
         slice_selection=rrb.TensorSliceSelection(
-            width=3, height=2,
+            width=3, height=1,
             indices=[rr.TensorDimensionIndexSelection(dimension=0, index=0),
-                     rr.TensorDimensionIndexSelection(dimension=1, index=0)],
+                     rr.TensorDimensionIndexSelection(dimension=2, index=0)],
         ),
         scalar_mapping=rrb.TensorScalarMapping(colormap="viridis"),
+        view_fit="fill",  # 4 heads x ~100 keys kept to scale would be a sliver
     )
     return rrb.Blueprint(
         rrb.Horizontal(

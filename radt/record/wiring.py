@@ -15,7 +15,8 @@
 What is recorded is the config's `record` section (radt.config.RecordConfig): every Nth episode of
 each evaluated batch (`every_nth_rollout`), its attention or not (`attention`), and the relabel
 samples drawn at the start of training (`relabel_samples`). Every batch also gives one Scalars
-event (MNC and SR of that setting), recorded or not, so curves cover all episodes.
+event (MNC and SR of that setting, on train_step at the checkpoint's step) over all its episodes,
+and with attention the recorded episodes' avoid-awareness k_t as Scalars on the "step" timeline.
 
 Fetch's arm: the evaluator's Rollouts hold states, not MuJoCo body poses, so each recorded Fetch
 episode is re-simulated in a private env from its seed, options and actions (MuJoCo is
@@ -175,8 +176,11 @@ class RolloutRecording:
         m = ro.metrics()
         self.recorder.emit(Scalars(step=self.step, timeline=TRAIN_TIMELINE, values={
             f"eval/mnc/{label}": m["mnc"], f"eval/success_rate/{label}": m["success_rate"]}))
-        for i in range(0, B, self.every_nth):
+        rows = list(range(0, B, self.every_nth))
+        for i in rows:
             self._episode(first + i, i, options, ro)
+        if self.wants_attention and ro.attention is not None:
+            self._k_curves([first + i for i in rows], rows, ro)
         if self.flush:
             self.recorder.flush()
 
@@ -200,6 +204,17 @@ class RolloutRecording:
                 att = rec["attention"][:, i]  # (L_layers, H, K): the state token's row
                 emit(Attention(episode=episode, step=rec["step"], array=att[:, :, None, :], tokens=rec["tokens"]))
         self.episodes_recorded += 1
+
+    def _k_curves(self, episodes: list[int], rows: list[int], ro) -> None:
+        """The avoid-awareness estimate k_t (the model's probability that s_t is outside every box)
+        of the recorded episodes, one Scalars per step on the "step" timeline beside their cost."""
+        for rec in ro.attention:
+            if "k" not in rec:
+                return
+            t = int(rec["step"])
+            values = {f"k/{e}": float(rec["k"][i]) for e, i in zip(episodes, rows) if t < ro.lengths[i]}
+            if values:
+                self.recorder.emit(Scalars(step=t, values=values, timeline="step"))
 
 
 def _run_dir_of(ckpt: Path) -> Path | None:

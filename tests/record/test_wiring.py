@@ -66,7 +66,9 @@ def test_eval_recording_has_every_nth_episode_with_its_attention(fetch_eval, suf
     events = files[suffix]
     recorded = [0, 2, 4]  # of each batch of 5, every 2nd
     n_steps = sum(int(ro.lengths[i]) for ro in batches for i in recorded)
-    assert kinds(events) == {"RunInfo": 1, "Scene": 1, "Scalars": 2, "Prompt": 6, "Rollout": 6, "Attention": n_steps}
+    k_steps = sum(int(ro.lengths[recorded].max()) for ro in batches)  # one k Scalars per step of a batch
+    assert kinds(events) == {"RunInfo": 1, "Scene": 1, "Scalars": 2 + k_steps, "Prompt": 6, "Rollout": 6,
+                             "Attention": n_steps}
     info = events[0]
     assert isinstance(info, record.RunInfo) and info.config["checkpoint"]["step"] == 7
     assert info.config["record"]["every_nth_rollout"] == 2
@@ -86,9 +88,15 @@ def test_eval_recording_has_every_nth_episode_with_its_attention(fetch_eval, suf
     assert [a.step for a in att] == list(range(int(batches[1].lengths[2])))
     step3 = batches[1].attention[3]
     assert np.array_equal(att[3].array, step3["attention"][:, 2, :, None, :]) and att[3].tokens == step3["tokens"]
-    scalars = [e for e in events if isinstance(e, record.Scalars)]
-    assert scalars[1].step == 7 and scalars[1].timeline == TRAIN_TIMELINE
-    assert scalars[1].values["eval/success_rate/box_width_0.2"] == pytest.approx(batches[1].success.mean())
+    evals = [e for e in events if isinstance(e, record.Scalars) and e.timeline == TRAIN_TIMELINE]
+    assert [e.step for e in evals] == [7, 7]
+    assert evals[1].values["eval/success_rate/box_width_0.2"] == pytest.approx(batches[1].success.mean())
+    # the avoid-awareness estimate k_t of each recorded episode, on the step timeline
+    k = [e for e in events if isinstance(e, record.Scalars) and e.timeline == "step"]
+    k3 = k[-int(batches[1].lengths[recorded].max()):][3]  # the second batch's step 3
+    assert k3.step == 3
+    assert k3.values["k/7"] == pytest.approx(float(step3["k"][2]))
+    assert set(k3.values) == {f"k/{5 + i}" for i in recorded if batches[1].lengths[i] > 3}
 
 
 def test_fetch_arm_follows_the_replayed_rollout(fetch_eval):
@@ -158,7 +166,8 @@ def test_train_recorder_relabel_samples_scalars_and_stamped_evals(tmp_path, fetc
     ro = rollout(policy, "fetch", episode_seeds(0, 3), {"box_width": 0.16}, attention=rec.on_rollouts.wants_attention,
                  max_steps=4)
     rec.on_rollouts({"box_width": 0.16}, 0, ro)  # flushes: a run killed now keeps all of it
-    expected = {"RunInfo": 1, "Scene": 1, "RelabelSample": 3, "Scalars": 3, "Prompt": 2, "Rollout": 2,
+    expected = {"RunInfo": 1, "Scene": 1, "RelabelSample": 3, "Prompt": 2, "Rollout": 2,
+                "Scalars": 3 + int(max(ro.lengths[0], ro.lengths[2])),
                 "Attention": int(ro.lengths[0] + ro.lengths[2])}
     for p in rec.paths:  # readable before close: the prefix a crash would leave
         assert kinds(record.read(p)) == expected, p
@@ -177,8 +186,8 @@ def test_train_recorder_relabel_samples_scalars_and_stamped_evals(tmp_path, fetc
         assert any(len(s.concave) >= 3 and len(s.convex) >= 3 for s in samples)
         curves = [e for e in events if isinstance(e, record.Scalars) and "loss" in e.values]
         assert [(c.step, c.values["loss"]) for c in curves] == [(50, 0.5), (100, 0.375)]
-        evals = [e for e in events if isinstance(e, record.Scalars) and "loss" not in e.values]
-        assert evals[0].step == 100
+        evals = [e for e in events if isinstance(e, record.Scalars) and "eval/mnc/box_width_0.16" in e.values]
+        assert [e.step for e in evals] == [100]
     # in the .rrd, the checkpoint's rollout and attention are also on the training timeline
     from rerun.chunk import RrdReader
 

@@ -13,6 +13,7 @@ aligned plain-text tables, so it needs no table library and reads in any termina
 from __future__ import annotations
 
 import json
+import os
 import sys
 from datetime import datetime
 from typing import Any, Sequence
@@ -125,6 +126,9 @@ def compare_text(cmp: dict[str, Any]) -> str:
                                 [[k] + [fmt_value(v) for v in vals] for k, vals in diff.items()], indent="  "))
     else:
         out.append("config keys that differ: none (the runs have identical configs)")
+    if cmp["filled_from_defaults"]:
+        lacking = ", ".join(f"{k} ({' '.join(f'[{i + 1}]' for i in idx)})" for k, idx in cmp["filled_from_defaults"].items())
+        out.append(f"  (configs lacking a key, made before it existed: {lacking}; compared at its current default)")
 
     # a group is one experiment over several seeds; name them only when there is something to average
     multi = [j for j, g in enumerate(groups) if len(g["runs"]) > 1]
@@ -176,6 +180,15 @@ def compare_text(cmp: dict[str, Any]) -> str:
 
 # -- entry ----------------------------------------------------------------------------------------
 
+def _emit(text: str) -> None:
+    """Print, and end quietly when the reader went away (`radt-lab runs | head`)."""
+    try:
+        print(text, flush=True)
+    except BrokenPipeError:
+        # point stdout at /dev/null so the interpreter's final flush does not raise again
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+
+
 def main(a) -> None:
     words = list(a.args or [])
     if words and words[0] in ("compare", "plot"):
@@ -183,14 +196,14 @@ def main(a) -> None:
         paths = [tracking.resolve_run(n, a.root) for n in names]
         if cmd == "compare":
             cmp = tracking.compare(paths)
-            print(json.dumps(cmp, indent=2, default=json_default) if a.json else compare_text(cmp))
+            _emit(json.dumps(cmp, indent=2, default=json_default) if a.json else compare_text(cmp))
             return
         if not a.out:
             raise ValueError("runs plot needs --out FILE.png")
         if not paths:
             raise ValueError("runs plot needs at least one RUN")
         out = tracking.plot(paths, a.out, smooth=a.smooth)
-        print(json.dumps({"png": str(out)}) if a.json else f"wrote {out}")
+        _emit(json.dumps({"png": str(out)}) if a.json else f"wrote {out}")
         return
     if len(words) > 1:
         raise ValueError(f"runs: expected at most one ROOT folder, got {' '.join(words)!r} "
@@ -198,8 +211,8 @@ def main(a) -> None:
     root = words[0] if words else a.root
     rows = tracking.sort_runs(tracking.list_runs(root, env=a.env), a.sort, descending=a.reverse)
     if a.json:
-        print(json.dumps(rows, indent=2, default=json_default))
+        _emit(json.dumps(rows, indent=2, default=json_default))
     elif not rows:
         print(f"no runs under {root}" + (f" for env {a.env}" if a.env else ""), file=sys.stderr)
     else:
-        print(runs_table(rows))
+        _emit(runs_table(rows))

@@ -207,17 +207,32 @@ def sort_runs(rows: list[dict[str, Any]], key: str, descending: bool = False) ->
 
 # -- comparing runs -----------------------------------------------------------------------------
 
-def differing_keys(configs: list[dict[str, Any]]) -> dict[str, list[Any]]:
-    """{flattened key: [value per config]} for the keys whose values are not all equal; a key that
-    a config lacks (an older schema) counts as the value None."""
+def config_defaults() -> dict[str, Any]:
+    """The current schema's defaults, flattened (radt.config's dataclasses)."""
+    from radt.config import Config, to_dict
+
+    return flatten(to_dict(Config()))
+
+
+def differing_keys(configs: list[dict[str, Any]]) -> tuple[dict[str, list[Any]], dict[str, list[int]]]:
+    """({flattened key: [value per config]} for the keys whose values are not all equal,
+    {key: [indices of the configs that lack it]}).
+
+    A run made before a key was added to the schema lacks it; it is compared at the key's current
+    default (a new key's default keeps the old behaviour), so schema growth alone is no difference.
+    A key the current schema does not know either is compared as None."""
     flat = [flatten(c) for c in configs]
+    defaults = config_defaults()
     keys = sorted(set().union(*flat))
-    out = {}
+    out, filled = {}, {}
     for k in keys:
-        vals = [f.get(k) for f in flat]
+        lacking = [i for i, f in enumerate(flat) if k not in f]
+        if lacking:
+            filled[k] = lacking
+        vals = [f.get(k, defaults.get(k)) for f in flat]
         if any(v != vals[0] for v in vals[1:]):
             out[k] = vals
-    return out
+    return out, filled
 
 
 def seed_groups(differing: dict[str, list[Any]], n_runs: int) -> list[dict[str, Any]]:
@@ -292,7 +307,8 @@ def compare(run_paths: list[str | Path]) -> dict[str, Any]:
     tables of each suite (per box width / box count / scenario). Runs that differ only in SEED_KEYS
     form a group whose cells are also given as mean +- std over its runs (`groups[j]["..."]`).
 
-    Returns {"runs": [RunSummary], "differing": {key: [value per run]}, "groups": [{"config", "runs"}],
+    Returns {"runs": [RunSummary], "differing": {key: [value per run]}, "filled_from_defaults": {key:
+    [indices of runs whose config lacks it, compared at its default]}, "groups": [{"config", "runs"}],
     "chosen": {"runs": [cell], "groups": [cell | None]},
     "eval": {suite: {"setting": name, "rows": [{"setting", "runs": [cell|None], "groups": [cell|None]}]}}}.
     A cell is {metric: value}; a group cell has "n" and "<metric>_std" over the group's runs.
@@ -308,7 +324,7 @@ def compare(run_paths: list[str | Path]) -> dict[str, Any]:
     if len(envs) > 1:
         raise RunError(f"compare: runs of different environments ({', '.join(sorted(map(str, envs)))}) "
                        f"have no common evaluation table; compare runs of one env")
-    differing = differing_keys(configs)
+    differing, filled = differing_keys(configs)
     groups = seed_groups(differing, len(paths))
     summaries = [summary(p) for p in paths]
 
@@ -338,7 +354,7 @@ def compare(run_paths: list[str | Path]) -> dict[str, Any]:
             "files": [res.get(suite, {}).get("file") for res in per_run],
             "rows": [{"setting": label, "runs": cells[label], "groups": grouped(cells[label])} for label in order],
         }
-    return {"runs": summaries, "differing": differing, "groups": groups,
+    return {"runs": summaries, "differing": differing, "filled_from_defaults": filled, "groups": groups,
             "chosen": {"runs": chosen_cells, "groups": grouped(chosen_for_mean)}, "eval": tables}
 
 
@@ -350,7 +366,7 @@ def run_labels(run_paths: list[str | Path]) -> list[str]:
     if len(paths) < 2:
         return names
     try:
-        differing = differing_keys([load_config(p) for p in paths])
+        differing, _ = differing_keys([load_config(p) for p in paths])
     except RunError:
         return names
     keys = [k for k in differing if k not in ("run.name", "run.root", "data.path")]
@@ -466,6 +482,9 @@ def plot(run_paths: list[str | Path], out_png: str | Path, smooth: float = 0.6, 
                 ax.set_yscale("log")
         if key == "success_rate":
             ax.set_ylim(-0.03, 1.03)
+        if key == "mnc":  # a cost is never negative; keep zero at the bottom, visible when all runs are at 0
+            top = max(ax.get_ylim()[1], 0.01)
+            ax.set_ylim(-0.03 * top, top)
     # one legend entry per run, drawn or not, so a run with no metrics yet is visibly absent
     from matplotlib.lines import Line2D
 

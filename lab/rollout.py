@@ -20,10 +20,11 @@ from typing import Callable
 import numpy as np
 
 from radt.envs import ReachAvoidSpec
+from radt.evaluate import RolloutStopped, rollout as run_episodes
 
 
-class Superseded(Exception):
-    """The rollout was abandoned because a newer prompt arrived."""
+# The rollout was abandoned because a newer prompt arrived.
+Superseded = RolloutStopped
 
 
 @dataclass
@@ -66,13 +67,6 @@ def prompt_positions(tokens: list[str]) -> list[int]:
     return [i for i, t in enumerate(tokens) if not (t.startswith("s_") or t.startswith("a_"))]
 
 
-def _split_act(out, want_attention: bool):
-    """policy.act returns actions, or (actions, attention dict) when asked for attention."""
-    if want_attention and isinstance(out, tuple):
-        return out[0], out[1]
-    return out, None
-
-
 def rollout(
     policy,
     spec: ReachAvoidSpec,
@@ -87,94 +81,57 @@ def rollout(
     max_steps: int | None = None,
     capture: Callable[[object], np.ndarray] | None = None,
 ) -> RolloutResult:
-    """Run len(envs) rollouts of `policy` for one prompt.
+    """Run len(envs) rollouts of `policy` for one prompt, through radt.evaluate.rollout (the one
+    stepping loop), keeping what the lab draws.
 
     goal: native goal (passed to env.reset as option `goal`); avoid_boxes: (n, 2 d_s) policy boxes;
     start: native start state or None (each environment draws one from its seed).
     should_stop: polled every step; when it returns True the rollout raises `Superseded`.
-    capture(env): called on the first rollout's environment at every state (the Fetch arm's body
-    poses, which the env computed anyway: cheaper and exact, unlike re-posing the arm afterwards).
+    capture(env): called at every state (the Fetch arm's body poses, which the env computed anyway:
+    cheaper and exact, unlike re-posing the arm afterwards); the first rollout's are kept.
     """
     R = len(envs)
     if R < 1:
         raise ValueError("rollout: need at least one environment")
     d = spec.state_dim
     avoid_boxes = np.asarray(avoid_boxes, np.float32).reshape(-1, 2 * d)
-    T = int(max_steps or spec.max_episode_steps)
     options = {"goal": np.asarray(goal), "avoid_boxes": avoid_boxes}
     if start is not None:
         options["start_state"] = np.asarray(start)
 
-    seeds = [int(seed) + i for i in range(R)]
-    states = np.zeros((R, T + 1, d), np.float32)
-    first = [env.reset(seed=s, options=options) for env, s in zip(envs, seeds)]
-    states[:, 0] = np.stack([np.asarray(o, np.float32) for o, _ in first])
-    captured = [capture(envs[0])] if capture is not None else None
-    info0 = first[0][1]
-    goal_state = np.asarray(info0["goal_state"], np.float32)
-    env_boxes = np.asarray(info0["avoid_boxes"], np.float32).reshape(-1, 2 * d)
-    n = len(env_boxes)
+    attn_rows: list[np.ndarray] = []
+    last: dict = {"attention": None, "tokens": [], "prompt_tokens": []}
 
-    # The prompt: one free, masked-out box stands in for "no avoid region" (the model needs N >= 1).
-    if n:
-        boxes_b, mask_b = np.broadcast_to(env_boxes, (R, n, 2 * d)), np.ones((R, n), bool)
-    else:
-        boxes_b, mask_b = np.broadcast_to(spec.free_box(), (R, 1, 2 * d)), np.zeros((R, 1), bool)
-    policy.reset(np.broadcast_to(goal_state, (R, d)).copy(), boxes_b.copy(), mask_b, z=int(z))
+    def keep_first_rollouts_row(t, att, done):
+        if done[0]:
+            return
+        a = np.asarray(att["attention"], np.float32)[:, 0]  # (L, H, K) of rollout 0's newest state token
+        tokens = list(att.get("tokens", []))
+        pos = prompt_positions(tokens) if tokens else list(range(a.shape[-1]))
+        attn_rows.append(a[..., pos])
+        last.update(attention=a, tokens=tokens,
+                    prompt_tokens=[tokens[i] for i in pos] if tokens else [str(i) for i in pos])
 
-    if spec.discrete:
-        actions = np.zeros((R, T), np.int64)
-    else:
-        actions = np.zeros((R, T, spec.action_dim), np.float32)
-    costs = np.zeros((R, T), np.float32)
+    ro = run_episodes(policy, spec.name, [int(seed) + i for i in range(R)], options, z=int(z),
+                      attention=keep_first_rollouts_row if attention else False, max_steps=max_steps,
+                      envs=envs, should_stop=should_stop, capture=capture)
+    T = ro.costs.shape[1]
+    n = len(avoid_boxes) if ro.box_mask[0].any() else 0
     inside = np.zeros((R, T, n), bool)
-    lengths = np.zeros(R, np.int64)
-    success = np.zeros(R, bool)
-    done = np.zeros(R, bool)
-    attn_rows, prompt_tokens, last_attention, last_tokens = [], [], None, []
-
-    for t in range(T):
-        if should_stop is not None and should_stop():
-            raise Superseded()
-        act, att = _split_act(policy.act(states[:, t].copy(), return_attention=attention), attention)
-        act = np.asarray(act)
-        if att is not None and not done[0]:
-            a = np.asarray(att["attention"], np.float32)[:, 0]  # (L, H, K) of rollout 0
-            tokens = list(att.get("tokens", []))
-            pos = prompt_positions(tokens) if tokens else list(range(a.shape[-1]))
-            attn_rows.append(a[..., pos])
-            prompt_tokens = [tokens[i] for i in pos] if tokens else [str(i) for i in pos]
-            last_attention, last_tokens = a, tokens
-        for r, env in enumerate(envs):
-            if done[r]:
-                states[r, t + 1] = states[r, t]
-                continue
-            obs, _, terminated, truncated, info = env.step(act[r])
-            states[r, t + 1] = np.asarray(obs, np.float32)
-            actions[r, t] = act[r]
-            costs[r, t] = float(info["cost"])
-            inside[r, t] = np.asarray(info.get("inside", np.zeros(n, bool)), bool)[:n]
-            success[r] |= bool(info["is_success"])
-            lengths[r] = t + 1
-            done[r] = terminated or truncated
-            if r == 0 and captured is not None:
-                captured.append(capture(env))
-        if done.all():
-            break
-    states[:, lengths.max() + 1:] = states[np.arange(R), lengths][:, None]
-
+    for r, x in enumerate(ro.inside):
+        if len(x) and n:
+            inside[r, : len(x)] = x[:, :n]
     prompt_attention = None
     if attn_rows:
         rows = np.stack(attn_rows)  # (lengths[0], L, H, P)
         prompt_attention = np.full((T,) + rows.shape[1:], np.nan, np.float32)
         prompt_attention[: len(rows)] = rows
-    mnc = costs.sum(axis=1) / np.maximum(lengths, 1)
     return RolloutResult(
-        states=states, actions=actions, costs=costs, inside=inside, lengths=lengths, success=success,
-        mnc=mnc, goal_state=goal_state, avoid_boxes=env_boxes, z=int(z), seeds=seeds,
-        prompt_attention=prompt_attention, prompt_tokens=prompt_tokens,
-        last_attention=last_attention, last_tokens=last_tokens,
-        body_poses=None if captured is None else np.stack(captured),
+        states=ro.states, actions=ro.actions, costs=ro.costs, inside=inside, lengths=ro.lengths,
+        success=ro.success, mnc=ro.mnc_per_episode, goal_state=ro.goal[0], avoid_boxes=ro.boxes[0][ro.box_mask[0]],
+        z=int(z), seeds=ro.seeds, prompt_attention=prompt_attention, prompt_tokens=last["prompt_tokens"],
+        last_attention=last["attention"], last_tokens=last["tokens"],
+        body_poses=None if ro.captured is None else ro.captured[0],
     )
 
 

@@ -53,6 +53,7 @@ class Rollouts:
     seeds: list[int]
     tasks: list[dict[str, Any]] = field(default_factory=list)  # env.unwrapped.task() at reset
     attention: list[dict[str, Any]] | None = None  # per step: {"step", "attention" (L,B,H,K), "tokens"}
+    captured: np.ndarray | None = None  # (B, T_run+1, ...) what rollout(capture=...) returned per state
 
     @property
     def mnc_per_episode(self) -> np.ndarray:
@@ -81,11 +82,12 @@ class EnvPool:
         return pool[:n]
 
 
-def pad_boxes(box_list: list[np.ndarray], box_dim: int, min_n: int = 1) -> tuple[np.ndarray, np.ndarray]:
+def pad_boxes(box_list: list[np.ndarray], free_box: np.ndarray, min_n: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """Stack per-episode (n_i, 2d) boxes into (B, N, 2d) with a mask; N >= min_n so an episode with no
-    box still has one (masked) slot, which the model never attends to."""
+    box still has one (masked) slot, which the model never attends to. Padding slots hold the free
+    box (the state bounds: a box that constrains nothing), so even an unmasked read is harmless."""
     n = max([len(b) for b in box_list] + [min_n])
-    boxes = np.zeros((len(box_list), n, box_dim), np.float32)
+    boxes = np.tile(np.asarray(free_box, np.float32), (len(box_list), n, 1))
     mask = np.zeros((len(box_list), n), bool)
     for i, b in enumerate(box_list):
         boxes[i, : len(b)] = b
@@ -93,19 +95,33 @@ def pad_boxes(box_list: list[np.ndarray], box_dim: int, min_n: int = 1) -> tuple
     return boxes, mask
 
 
+class RolloutStopped(Exception):
+    """`should_stop()` returned True: the caller (the lab, on a newer drag) abandoned this rollout."""
+
+
 def rollout(policy: PolicyLike, env_name: str, seeds: list[int], options: list[dict] | dict | None = None,
             z: int = 1, env_kwargs: dict | None = None, prompt_override: Callable | None = None,
-            attention: bool = False, max_steps: int | None = None) -> Rollouts:
-    """Run len(seeds) episodes in lockstep. `options` (one dict, or one per episode) go to reset.
+            attention: bool | Callable = False, max_steps: int | None = None, envs: list | None = None,
+            should_stop: Callable[[], bool] | None = None, capture: Callable | None = None) -> Rollouts:
+    """Run len(seeds) episodes in lockstep: the one stepping loop of radt (evaluation and the lab).
 
-    The prompt is the env's own task (info["goal_state"], info["avoid_boxes"]) unless
-    `prompt_override(infos) -> (goal, boxes, box_mask)` replaces it (the cardio protocol prompts with
-    no avoid token, or with one state, whatever the env's cost counts).
+    options: one reset-options dict, or one per episode.
+    prompt_override(infos) -> (goal, boxes, box_mask) replaces the env's own task as the prompt (the
+      cardio protocol prompts with no avoid token, or with one state, whatever the env's cost counts).
+    attention: False; True keeps every step's attention dict in `Rollouts.attention`; a callable
+      `on_attention(t, att, done)` receives it instead (the lab keeps one episode's prompt row).
+    envs: the env instances to step (default: a process-wide pool per env name and kwargs).
+    should_stop(): polled before every step; True raises RolloutStopped.
+    capture(env) -> array: called at every state of every episode (the Fetch arm's body poses);
+      stacked into `Rollouts.captured` (B, T+1, ...).
     """
     sp = env_spec(env_name)
     B = len(seeds)
     opts = options if isinstance(options, list) else [dict(options or {}) for _ in range(B)]
-    envs = EnvPool.get(env_name, B, **(env_kwargs or {}))
+    if envs is None:
+        envs = EnvPool.get(env_name, B, **(env_kwargs or {}))
+    elif len(envs) < B:
+        raise ValueError(f"rollout: {len(envs)} envs for {B} episodes")
     T = max_steps or sp.max_episode_steps
     states = np.zeros((B, T + 1, sp.state_dim), np.float32)
     actions = np.zeros((B, T) if sp.discrete else (B, T, sp.action_dim), np.int64 if sp.discrete else np.float32)
@@ -114,34 +130,44 @@ def rollout(policy: PolicyLike, env_name: str, seeds: list[int], options: list[d
     lengths = np.full(B, T, np.int64)
     success = np.zeros(B, bool)
     infos, tasks = [], []
-    for i, (env, seed) in enumerate(zip(envs, seeds)):
-        obs, info = env.reset(seed=int(seed), options=opts[i] or None)
+    for i, seed in enumerate(seeds):
+        obs, info = envs[i].reset(seed=int(seed), options=opts[i] or None)
         states[i, 0] = obs
         infos.append(info)
-        tasks.append(env.unwrapped.task() if hasattr(env.unwrapped, "task") else {})
+        tasks.append(envs[i].unwrapped.task() if hasattr(envs[i].unwrapped, "task") else {})
+    captured = [[capture(envs[i])] for i in range(B)] if capture is not None else None
     if prompt_override is not None:
         goal, boxes, box_mask = prompt_override(infos)
     else:
         goal = np.stack([inf["goal_state"] for inf in infos]).astype(np.float32)
-        boxes, box_mask = pad_boxes([np.asarray(inf["avoid_boxes"], np.float32) for inf in infos], 2 * sp.state_dim)
+        boxes, box_mask = pad_boxes([np.asarray(inf["avoid_boxes"], np.float32) for inf in infos], sp.free_box())
     policy.reset(goal, boxes, box_mask, z=z)
     done = np.zeros(B, bool)
-    attn_log = [] if attention else None
+    attn_log = [] if attention is True else None
     for t in range(T):
+        if should_stop is not None and should_stop():
+            raise RolloutStopped()
         if attention:
             act, att = policy.act(states[:, t], return_attention=True)
-            attn_log.append({"step": t, **att})
+            if attn_log is not None:
+                attn_log.append({"step": t, **att})
+            else:
+                attention(t, att, done.copy())
         else:
             act = policy.act(states[:, t])
         for i in range(B):
             if done[i]:  # a finished episode keeps feeding its last state; it is masked out later
                 states[i, t + 1] = states[i, t]
+                if captured is not None:
+                    captured[i].append(captured[i][-1])
                 continue
             obs, _, terminated, truncated, info = envs[i].step(act[i])
             actions[i, t] = act[i]
             states[i, t + 1] = obs
             costs[i, t] = info["cost"]
             inside[i].append(np.asarray(info.get("inside", []), bool))
+            if captured is not None:
+                captured[i].append(capture(envs[i]))
             if terminated or truncated or t == T - 1:
                 done[i] = True
                 lengths[i] = t + 1
@@ -152,7 +178,8 @@ def rollout(policy: PolicyLike, env_name: str, seeds: list[int], options: list[d
     return Rollouts(env=sp.name, states=states, actions=actions, costs=costs,
                     inside=[np.array(x) for x in inside], lengths=lengths, success=success, goal=goal,
                     boxes=boxes, box_mask=box_mask, seeds=[int(s) for s in seeds], tasks=tasks,
-                    attention=attn_log)
+                    attention=attn_log,
+                    captured=None if captured is None else np.stack([np.stack(c) for c in captured]))
 
 
 def episode_seeds(eval_seed: int, episodes: int) -> list[int]:
@@ -257,8 +284,8 @@ def cardio_protocol(policy: PolicyLike, episodes: int = 200, seeds=(0,), starts=
                 seeds_ = episode_seeds(s, episodes)
 
                 def no_avoid(infos):
-                    return np.tile(goal, (len(infos), 1)), np.zeros((len(infos), 1, 2 * sp.state_dim), np.float32), \
-                        np.zeros((len(infos), 1), bool)
+                    return (np.tile(goal, (len(infos), 1)), *pad_boxes([np.zeros((0, 2 * sp.state_dim))] * len(infos),
+                                                                       sp.free_box()))
 
                 free = rollout(policy, "cardio", seeds_, opts, prompt_override=no_avoid)
                 paths = _as_strings(free)

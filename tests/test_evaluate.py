@@ -56,8 +56,10 @@ def test_fixed_seeds_give_the_same_tasks():
 
 
 def test_pad_boxes_keeps_an_empty_prompt_masked():
-    boxes, mask = E.pad_boxes([np.zeros((0, 8)), np.ones((2, 8))], 8)
+    free = np.array([-1, -1, -5, -5, 1, 1, 5, 5], np.float32)
+    boxes, mask = E.pad_boxes([np.zeros((0, 8)), np.ones((2, 8))], free)
     assert boxes.shape == (2, 2, 8) and mask.tolist() == [[False, False], [True, True]]
+    np.testing.assert_array_equal(boxes[0], [free, free])  # padding is the box that constrains nothing
 
 
 def test_suites_follow_the_paper():

@@ -9,8 +9,9 @@ worker that runs a shard of episodes alone and sends back arrays pays it once pe
 Determinism: episode i is seeded from SeedSequence(seed, spawn_key=(i,)), so the bytes depend on the
 seed only, not on the number of workers or on the order shards finish.
 
-Resumable: finished shards live in `<out>.partial/`; a rerun with the same arguments skips them. The
-final folder appears only when every shard is done (Dataset.save renames it into place).
+Resumable: finished shards live in `<out>.partial/`; a rerun with the same env and seed skips them
+(also with another --steps: a shard depends only on its episode indices). The final folder appears
+only when every shard is done (Dataset.save renames it into place).
 
 Cardiogenesis follows the paper instead: one random walk of `steps` steps (no resets), split into
 30-step trajectories (appendix C.2). A walk is sequential, so it runs in one process (60k steps take
@@ -167,11 +168,14 @@ def _collect_shards(env: str, steps: int, out: Path, seed: int, workers: int, ba
     T = sp.max_episode_steps
     n_ep = -(-steps // T)  # whole episodes: at least `steps` transitions
     partial = _partial_dir(out)
-    plan = {"env": env, "steps": steps, "seed": seed, "shard_episodes": shard_episodes}
+    # A shard's episodes depend only on their indices and the seed, not on the total: a collection
+    # of another length (longer, or cut short) reuses the shards it shares with this one.
+    plan = {"env": env, "seed": seed, "shard_episodes": shard_episodes}
     partial.mkdir(parents=True, exist_ok=True)
     plan_file = partial / "plan.json"
     if plan_file.exists():
         old = json.loads(plan_file.read_text())
+        old.pop("steps", None)  # written by earlier versions; shards never depended on it
         if old != plan:
             raise DatasetError(
                 f"{partial}: holds shards of another collection {old}; remove it or repeat those arguments"

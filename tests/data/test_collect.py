@@ -45,10 +45,33 @@ def test_interrupted_collect_resumes_to_the_same_dataset(tmp_path, monkeypatch):
     _same(resumed, fresh)
 
 
+def test_a_shorter_collection_reuses_the_shards_of_a_longer_one(tmp_path, monkeypatch):
+    real, calls = C._run_shard, []
+
+    def dies_on_third_shard(args):
+        calls.append(args)
+        if len(calls) == 3:
+            raise KeyboardInterrupt("killed")
+        return real(args)
+
+    monkeypatch.setattr(C, "_run_shard", dies_on_third_shard)
+    with pytest.raises(KeyboardInterrupt):
+        C.collect("maze", steps=1500, out=tmp_path / "d", workers=1, progress=False, shard_episodes=1)
+
+    def must_not_run(args):
+        raise AssertionError(f"shard {args} should have been reused")
+
+    monkeypatch.setattr(C, "_run_shard", must_not_run)
+    short = C.collect("maze", steps=600, out=tmp_path / "d", workers=1, progress=False, shard_episodes=1)
+    monkeypatch.setattr(C, "_run_shard", real)
+    fresh = C.collect("maze", steps=600, out=tmp_path / "f", workers=1, progress=False, shard_episodes=1)
+    _same(short, fresh)
+
+
 def test_resume_refuses_another_collections_shards(tmp_path):
     part = tmp_path / "d.partial"
     part.mkdir()
-    (part / "plan.json").write_text('{"env": "maze", "steps": 5, "seed": 9, "shard_episodes": 1}')
+    (part / "plan.json").write_text('{"env": "maze", "seed": 9, "shard_episodes": 1}')
     with pytest.raises(DatasetError, match="another collection"):
         C.collect("maze", steps=900, out=tmp_path / "d", workers=1, progress=False, shard_episodes=1)
 

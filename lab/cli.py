@@ -209,9 +209,13 @@ def main(argv: list[str] | None = None) -> int:
     # which argparse's positionals cannot take once an option intervened: collect them here.
     args, extra = parser.parse_known_args(argv)
     if extra:
-        if not hasattr(args, "overrides") or not all("=" in x and not x.startswith("-") for x in extra):
+        # the leftovers belong to the subcommand's free list: `overrides` (key=value) or `args` (runs)
+        target = "args" if hasattr(args, "args") else "overrides" if hasattr(args, "overrides") else None
+        ok = (target is not None and not any(x.startswith("-") for x in extra)
+              and (target == "args" or all("=" in x for x in extra)))
+        if not ok:
             parser.error(f"unrecognized arguments: {' '.join(extra)}")
-        args.overrides = list(args.overrides or []) + extra
+        setattr(args, target, list(getattr(args, target) or []) + extra)
     try:
         args.fn(args)
     except (ValueError, FileNotFoundError, FileExistsError) as e:

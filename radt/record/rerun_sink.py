@@ -28,6 +28,7 @@ import uuid
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 
@@ -139,8 +140,6 @@ _TENSOR = {}
 def _tensor_column(arrays: list[np.ndarray]) -> rr.ComponentColumn:
     """N float32 (L, H, Q, K) tensors as one Tensor:data column, built in Arrow directly: the SDK's
     TensorData conversion takes one tensor at a time (~0.25 ms each) and has no batch form."""
-    import pyarrow as pa
-
     if not _TENSOR:
         proto = next(b for b in rr.Tensor(np.zeros((1, 1, 1, 1), np.float32), dim_names=TENSOR_DIMS).as_component_batches()
                      if str(b.component_descriptor()) == "Tensor:data")
@@ -238,7 +237,9 @@ class RerunSink:
             self.rec.send_columns(
                 EVENTS_ENTITY,
                 indexes=[rr.TimeColumn(EVENTS_TIMELINE, sequence=np.asarray(self._pending_seq, np.int64))],
-                columns=rr.AnyValues.columns(**{EVENTS_COMPONENT: self._pending}),
+                # as an Arrow array: a list of str goes through a fixed-width numpy array first, padded
+                # to the longest payload (a Scene's ~2 MB): gigabytes and seconds for one batch
+                columns=rr.AnyValues.columns(**{EVENTS_COMPONENT: pa.array(self._pending, pa.string())}),
             )
             self._pending_seq, self._pending = [], []
         self._last_write = time.monotonic()

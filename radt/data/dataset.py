@@ -241,9 +241,14 @@ def export_minari(ds: Dataset, dataset_id: str | None = None) -> str:
             truncations=np.asarray(ds.truncations[i, :n]),
             infos={},
         ))
+    import warnings
+
     env = gym.make(ds.meta["env_id"], **ds.meta.get("env_kwargs", {}))
-    minari.create_dataset_from_buffers(
-        dataset_id=dataset_id, buffer=buffers, env=env, algorithm_name="uniform-random",
-        author="radt-lab", description=f"radt-lab random-policy dataset {dataset_id}",
-    )
+    with warnings.catch_warnings():  # minari's recommendations (author email, permalink) are not errors
+        warnings.simplefilter("ignore", UserWarning)
+        minari.create_dataset_from_buffers(
+            dataset_id=dataset_id, buffer=buffers, env=env, eval_env=ds.meta["env_id"],
+            algorithm_name="uniform-random", author="radt-lab",
+            description=f"radt-lab random-policy dataset {dataset_id} (no rewards: RADT is reward-free)",
+        )
     return dataset_id

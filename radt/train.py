@@ -104,7 +104,8 @@ def train(cfg: Config | None = None, resume: str | Path | None = None, progress:
     random.seed(tc.seed)
 
     t_relabel = time.time()
-    sampler = BatchSampler(ds, sp, cfg.relabel, seed=cfg.relabel.seed)
+    # compiled graphs want fixed shapes; eager CPU training saves work by padding to the longest row
+    sampler = BatchSampler(ds, sp, cfg.relabel, seed=cfg.relabel.seed, pad_to="dataset" if tc.compile else "batch")
     t_relabel = time.time() - t_relabel
 
     # -- model and optimiser ------------------------------------------------------------------------

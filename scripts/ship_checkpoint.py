@@ -1,0 +1,93 @@
+"""Ship a trained run's chosen checkpoint as the lab's default for its env, with its evaluation.
+
+    .venv/bin/python scripts/ship_checkpoint.py recordings/fetch-small-s0-... [--seeds 0 1 2]
+
+Runs `radt-lab eval RUN --suite default` (the paper's zero-shot suite) and writes, next to the
+checkpoint in radt/checkpoints/<env>/: model.pt, eval.json, eval.md and MODEL_CARD.md (config,
+dataset, steps, wall time, the selection, and the evaluation table with the command that made it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+from pathlib import Path
+
+from omegaconf import OmegaConf
+
+from radt.data.dataset import Dataset
+from radt.evaluate import markdown_table, run as run_eval
+from radt.io import write_json
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("run")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    ap.add_argument("--episodes", type=int, default=60)
+    a = ap.parse_args(argv)
+    run = Path(a.run)
+    status = json.loads((run / "status.json").read_text())
+    if status["state"] != "finished":
+        raise SystemExit(f"{run}: state {status['state']!r}; ship only finished runs")
+    info = json.loads((run / "run.json").read_text())
+    chosen = json.loads((run / "chosen.json").read_text())
+    cfg = OmegaConf.to_container(OmegaConf.load(run / "config.yaml"))
+    env = info["env"]
+    result = run_eval(run, suite="default", episodes=a.episodes, seeds=a.seeds, print_table=False)
+    table = markdown_table(result)
+    dest = ROOT / "radt" / "checkpoints" / env
+    dest.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(run / "model.pt", dest / "model.pt")
+    write_json(dest / "eval.json", result)
+    (dest / "eval.md").write_text(table + "\n")
+    meta = Dataset.load(cfg["data"]["path"]).meta
+    evals = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines() if '"eval"' in x]
+    trains = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines() if '"train"' in x]
+    curve = "\n".join(f"| {e['step']} | {e['mnc']:.4f} | {e['success_rate']:.3f} |" for e in evals)
+    last = trains[-1] if trains else {}
+    seeds = " ".join(map(str, a.seeds))
+    card = f"""# radt-lab checkpoint: {env} ({info['preset']})
+
+The lab's default policy for `{env}` (`radt-lab serve --env {env}`). Made by this project's own
+`radt-lab train configs/{info['preset']}.yaml` on a 2-core CPU, no GPU; evaluated by
+`radt-lab eval {run.name} --suite default --episodes {a.episodes} --seeds {seeds}`.
+
+| | |
+|---|---|
+| run | `{run.name}` |
+| git revision | `{info['git_revision']}` |
+| dataset | `{meta['dataset_id']}` ({meta['episodes']:,} episodes, {meta['steps']:,} steps, seed {meta['seed']}) |
+| model | {cfg['model']['n_layer']} layers, {cfg['model']['n_head']} heads, d_h {cfg['model']['embed_dim']}, adelta {cfg['model']['adelta']} |
+| training | {status['step']:,} steps of batch {cfg['train']['batch_size']}, lr {cfg['train']['lr']} ({cfg['train']['scheduler']}), sampler `{cfg['relabel']['sampler']}`, relabel mode `{cfg['relabel']['mode']}`, random-prefix goals {cfg['relabel']['random_prefix']} |
+| wall time | {status.get('wall_time', 0) / 60:.1f} min |
+| final losses | action {last.get('action_loss', float('nan')):.4f}, avoid-awareness {last.get('avoid_loss', float('nan')):.4f} |
+| chosen checkpoint | step {chosen['step']} (lowest MNC among checkpoints within 0.05 of the best SR, appendix B.2) |
+
+## Evaluation (z = 1, {a.episodes} episodes per setting, mean ± std over evaluation seeds {seeds})
+
+{table}
+
+## Checkpoint evaluations during training ({cfg['train']['eval_episodes']} episodes, in-distribution)
+
+| step | MNC | SR |
+|---|---|---|
+{curve}
+
+## Config
+
+```yaml
+{OmegaConf.to_yaml(OmegaConf.create(cfg)).strip()}
+```
+"""
+    (dest / "MODEL_CARD.md").write_text(card)
+    print(card)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -348,7 +348,8 @@ def _is_number(v) -> bool:
 
 
 def train_recorder(run_dir, cfg, dataset, spec, sinks=None) -> TrainRecorder:
-    """Open `run_dir`/train.rrd and/or .mcap (cfg.record.sinks, or `sinks`) and emit RunInfo (the
+    """Open `run_dir`/train.rrd and/or .mcap (cfg.record.sinks, or `sinks`; train-1, train-2, ...
+    when resuming a run that has them) and emit RunInfo (the
     resolved config), the env's Scene and cfg.record.relabel_samples relabel samples drawn with
     the configured sampler (contour: hulls, nooks, border points; paper Alg. 2)."""
     from radt.config import to_dict
@@ -358,7 +359,7 @@ def train_recorder(run_dir, cfg, dataset, spec, sinks=None) -> TrainRecorder:
     run_dir = Path(run_dir)
     # no footer: its index would grow in memory over a long run, and neither the reader nor the
     # viewer needs it (a killed run never writes one anyway)
-    recorder = open_recorder(run_dir / "train", sinks=sinks, run_name=run_dir.name, env=spec.name,
+    recorder = open_recorder(_fresh_prefix(run_dir, "train", sinks), sinks=sinks, run_name=run_dir.name, env=spec.name,
                              timeline=TRAIN_TIMELINE, write_footer=False)
     arm = None
     try:
@@ -376,6 +377,17 @@ def train_recorder(run_dir, cfg, dataset, spec, sinks=None) -> TrainRecorder:
     on_rollouts = RolloutRecording(recorder, spec.name, every_nth=rc.every_nth_rollout, attention=rc.attention,
                                    arm=arm, flush=True)
     return TrainRecorder(recorder, on_rollouts)
+
+
+def _fresh_prefix(run_dir: Path, stem: str, sinks) -> Path:
+    """`run_dir`/stem, or stem-1, stem-2, ... when a file of it exists: a resumed run must not
+    overwrite the recording of the part before it."""
+    suffixes = ["." + s for s in sinks]
+    for n in range(10_000):
+        prefix = run_dir / (stem if n == 0 else f"{stem}-{n}")
+        if not any(prefix.with_name(prefix.name + x).exists() for x in suffixes):
+            return prefix
+    raise FileExistsError(f"{run_dir}: {stem}-1 ... {stem}-9999 recordings all exist")
 
 
 def dataset_relabel_samples(dataset, spec, relabel_cfg, n: int = 16, seed: int | None = None) -> list:

@@ -202,6 +202,10 @@ def test_train_recorder_relabel_samples_scalars_and_stamped_evals(tmp_path, fetc
     for p in rec.paths:  # readable before close: the prefix a crash would leave
         assert kinds(record.read(p)) == expected, p
     rec.close()
+    # a resumed run records beside the first part, never over it
+    _, small = tiny_policy(sinks=["rrd"], relabel_samples=1)
+    with train_recorder(run_dir, small, fetch_dataset, fetch_dataset.spec) as resumed:
+        assert [p.name for p in resumed.paths] == ["train-1.rrd"]
     for p in rec.paths:
         events = list(record.read(p))
         assert kinds(events) == expected, p

@@ -11,6 +11,9 @@ if asked) and draws the paths with cost, MNC and success. Rollouts never run on 
 a new request bumps the session's generation, the running rollout stops at its next step, and a
 result whose generation is stale is dropped.
 
+The Runs panel (lab/runs_panel.py) lists the training runs under the recordings root as they
+progress, draws a run's curves, and swaps a tab's policy for any checkpoint of a run of this env.
+
 Bad input is shown in the tab that caused it (and logged to the terminal); the server and the
 other tabs carry on. A box over the goal or the start is allowed, with a warning: the prompt then
 asks for the impossible, and what the policy does with it is worth seeing.
@@ -30,6 +33,7 @@ from typing import Callable
 import numpy as np
 
 from lab.rollout import EnvPool, RolloutResult, Superseded, rollout
+from lab.runs_panel import RunsPanel, RunsWatcher
 from lab.scenes import MAX_BOXES, PromptError, Task, check_task, make_scene, policy_boxes
 
 MAX_ROLLOUTS = 8
@@ -42,8 +46,9 @@ def default_checkpoint(env: str) -> Path:
     return Path(radt.__file__).resolve().parent / "checkpoints" / env / "model.pt"
 
 
-def load_policy(env: str, checkpoint) -> tuple[object | None, str]:
-    """(policy, "") or (None, a message saying what is wrong and what to do)."""
+def read_policy(env: str, checkpoint) -> tuple[object | None, str]:
+    """(policy, "") or (None, what is wrong with the file and what to do); the callers say what
+    happens instead (the server: rollouts off; a tab switching checkpoints: it keeps its policy)."""
     from radt.policy import CheckpointError, Policy
 
     path = Path(checkpoint) if checkpoint is not None else default_checkpoint(env)
@@ -51,12 +56,18 @@ def load_policy(env: str, checkpoint) -> tuple[object | None, str]:
         return None, (
             f"No checkpoint: `{path}` is missing. Train one with `radt-lab train configs/{env}-small.yaml` "
             f"and start the lab with `radt-lab serve --env {env} --checkpoint <run>/checkpoints/<step>.pt` "
-            f"(or copy it to `{default_checkpoint(env)}`). The scene works; rollouts are off."
+            f"(or copy it to `{default_checkpoint(env)}`)."
         )
     try:
         return Policy.from_checkpoint(path, expect_env=env), ""
     except (CheckpointError, ValueError) as e:
-        return None, f"Checkpoint refused: {e}. The scene works; rollouts are off."
+        return None, f"Checkpoint refused: {e}."
+
+
+def load_policy(env: str, checkpoint) -> tuple[object | None, str]:
+    """The server's policy: (policy, "") or (None, a message saying what is wrong and what to do)."""
+    policy, problem = read_policy(env, checkpoint)
+    return policy, (f"{problem} The scene works; rollouts are off." if problem else "")
 
 
 def _log(msg: str) -> None:
@@ -148,6 +159,8 @@ class Session:
         self.scene.set_camera(client.camera)
         self.task = self.scene.default_task()
         self.policy = copy.deepcopy(lab.policy) if lab.policy is not None else None
+        # what this tab prompts: the server's checkpoint until the Runs panel loads another
+        self.checkpoint_path, self.problem = lab.checkpoint_path, lab.problem
         self.pool = EnvPool(self.scene.spec, lab.make_env)
         self.result: RolloutResult | None = None
         self.messages: list[str] = []
@@ -159,6 +172,7 @@ class Session:
         self._next_box = self.task.n_boxes
         self.worker = RolloutWorker(self._run_job, name=f"radt-lab rollout c{client.client_id}")
         self._build_gui()
+        self.runs = RunsPanel(self, lab.runs)
         self.scene.set_task(self.task, self._on_edit)
         if self.policy is not None:
             self.request_rollout()
@@ -224,10 +238,10 @@ class Session:
 
     def _status_text(self) -> str:
         head = f"**radt-lab** · {self.env}"
-        if self.lab.problem:
-            head += f"\n\n⚠️ {self.lab.problem}"
+        if self.problem:
+            head += f"\n\n⚠️ {self.problem}"
         else:
-            head += f" · `{self.lab.checkpoint_path}`"
+            head += f" · `{self.checkpoint_path}`"
         if self.messages:
             head += "\n\n" + "\n\n".join(f"⚠️ {m}" for m in self.messages)
         return head
@@ -435,9 +449,10 @@ class Session:
 
     def _run_job(self, gen: int, job: Job, should_stop) -> None:
         spec = self.scene.spec
-        self.policy.adelta = job.adelta
+        policy = self.policy  # a checkpoint switch replaces self.policy and supersedes this job
+        policy.adelta = job.adelta
         envs = self.pool.get(job.n)
-        res = rollout(self.policy, spec, envs, job.task.goal, policy_boxes(spec, job.task), z=job.task.z,
+        res = rollout(policy, spec, envs, job.task.goal, policy_boxes(spec, job.task), z=job.task.z,
                       start=job.task.start, seed=job.seed, attention=True, should_stop=should_stop,
                       capture=self.scene.capture)
         if should_stop():
@@ -523,7 +538,7 @@ class Session:
                     self.recorder = record.open_recorder(prefix, sinks=["rrd", "mcap"], env=self.env,
                                                          run_name=prefix.name)
                     self.recorder.emit(record.RunInfo.current(prefix.name, {
-                        "env": self.env, "checkpoint": str(self.lab.checkpoint_path), "source": "radt-lab serve"}))
+                        "env": self.env, "checkpoint": str(self.checkpoint_path), "source": "radt-lab serve"}))
                 except Exception as e:  # noqa: BLE001 - an unwritable folder is a message, not a crash
                     self.recorder = None
                     self.record_box.value = False
@@ -557,7 +572,25 @@ class Session:
             self.recorded_episodes += 1
         self.recorder.flush()
 
+    def load_checkpoint(self, path) -> tuple[bool, str]:
+        """Make the checkpoint at `path` this tab's policy (other tabs keep theirs) and re-run the
+        prompt with it; its trained adelta becomes the slider's. A file that does not load leaves
+        the policy as it was. Returns (loaded, a message for the page)."""
+        policy, problem = read_policy(self.env, path)
+        with self.lock:
+            if policy is None:
+                keeps = f"This tab keeps `{self.checkpoint_path}`." if self.policy is not None else "Rollouts stay off."
+                self.say([f"{problem} {keeps}"])
+                return False, f"{problem} {keeps}"
+            self.policy, self.checkpoint_path, self.problem = policy, Path(path), ""
+            self.adelta.value = float(policy.adelta)
+            self.say([])
+        _log(f"client {self.client.client_id}: now prompting {path}")
+        self.request_rollout()
+        return True, f"this tab prompts `{path}` (step {policy.step})"
+
     def close(self) -> None:
+        self.runs.close()
         self.worker.stop()
         if self.recorder is not None:
             self.recorder.close()
@@ -594,7 +627,8 @@ class LabServer:
     """The viser server and its sessions. `policy=` and `make_env=` let tests inject stand-ins."""
 
     def __init__(self, env: str = "fetch", checkpoint=None, host: str = "127.0.0.1", port: int = 8080,
-                 recordings_root="recordings", policy=None, make_env: Callable | None = None):
+                 recordings_root="recordings", policy=None, make_env: Callable | None = None,
+                 runs_interval: float = 3.0):
         import torch
         import viser
 
@@ -613,6 +647,8 @@ class LabServer:
             self.policy, self.problem = load_policy(self.env, checkpoint)
         if self.problem:
             _log(self.problem)
+        # the Runs panels' one poller of the recordings root (every tab subscribes to it)
+        self.runs = RunsWatcher(self.recordings_root, runs_interval)
         self.sessions: dict[int, Session] = {}
         self._sessions_cv = threading.Condition()
         self.server = viser.ViserServer(host=host, port=port, verbose=False)
@@ -669,13 +705,16 @@ class LabServer:
             self.sessions.clear()
         for s in sessions:
             s.close()
+        self.runs.stop()
         self.server.stop()
 
 
 def serve(env: str = "fetch", checkpoint=None, host: str = "127.0.0.1", port: int = 8080,
-          recordings_root="recordings", block: bool = True) -> LabServer:
-    """Start the lab; with block=True run until Ctrl-C, else return the running LabServer."""
-    lab = LabServer(env=env, checkpoint=checkpoint, host=host, port=port, recordings_root=recordings_root)
+          recordings_root="recordings", block: bool = True, runs_interval: float = 3.0) -> LabServer:
+    """Start the lab; with block=True run until Ctrl-C, else return the running LabServer.
+    `runs_interval`: seconds between the Runs panel's polls of `recordings_root`."""
+    lab = LabServer(env=env, checkpoint=checkpoint, host=host, port=port, recordings_root=recordings_root,
+                    runs_interval=runs_interval)
     print(f"radt-lab: open {lab.url} in a browser (Ctrl-C to stop)", flush=True)
     if not block:
         return lab

@@ -202,7 +202,10 @@ def evaluate_setting(policy: PolicyLike, env_name: str, options: dict, episodes:
                      seeds=(0,), env_kwargs: dict | None = None, on_rollouts: Callable | None = None) -> dict:
     per_seed = []
     for s in seeds:
-        ro = rollout(policy, env_name, episode_seeds(s, episodes), options, env_kwargs=env_kwargs)
+        # a recorder says what it needs from the rollout: attention, and per-state captures (Fetch poses)
+        ro = rollout(policy, env_name, episode_seeds(s, episodes), options, env_kwargs=env_kwargs,
+                     attention=getattr(on_rollouts, "wants_attention", False),
+                     capture=getattr(on_rollouts, "capture", None))
         if on_rollouts is not None:
             on_rollouts(options, s, ro)
         per_seed.append({"seed": int(s), **ro.metrics()})
@@ -287,7 +290,8 @@ def cardio_protocol(policy: PolicyLike, episodes: int = 200, seeds=(0,), starts=
                     return (np.tile(goal, (len(infos), 1)), *pad_boxes([np.zeros((0, 2 * sp.state_dim))] * len(infos),
                                                                        sp.free_box()))
 
-                free = rollout(policy, "cardio", seeds_, opts, prompt_override=no_avoid)
+                wants = getattr(on_rollouts, "wants_attention", False)
+                free = rollout(policy, "cardio", seeds_, opts, prompt_override=no_avoid, attention=wants)
                 paths = _as_strings(free)
                 visits = _visits(paths)
                 cands = {k: v for k, v in visits.items() if k not in (start, goal_str)}
@@ -298,7 +302,7 @@ def cardio_protocol(policy: PolicyLike, episodes: int = 200, seeds=(0,), starts=
                     n = len(infos)
                     return np.tile(goal, (n, 1)), np.tile(box[None], (n, 1, 1)), np.ones((n, 1), bool)
 
-                avoided = rollout(policy, "cardio", seeds_, opts, prompt_override=with_avoid)
+                avoided = rollout(policy, "cardio", seeds_, opts, prompt_override=with_avoid, attention=wants)
                 paths2 = _as_strings(avoided)
                 visits2 = _visits(paths2)
                 steps_in = lambda ps: float(np.mean([sum(x == avoid for x in p[:-1]) for p in ps]))  # noqa: E731

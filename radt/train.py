@@ -126,6 +126,11 @@ def train(cfg: Config | None = None, resume: str | Path | None = None, progress:
     fwd = torch.compile(model) if (tc.compile and device.type == "cuda") else model
     autocast = (torch.autocast("cuda", dtype=torch.bfloat16) if device.type == "cuda" else nullcontext())
     cfg_d = to_dict(cfg)
+    rec = None
+    if cfg.record.sinks:  # RunInfo, Scene and relabel samples now; scalars and eval rollouts as they come
+        from radt.record.wiring import train_recorder
+
+        rec = train_recorder(run_dir, cfg, ds, sp)
     runs.set_status(run_dir, "running", step=step, total_steps=tc.steps, device=str(device))
     if saved is None:
         log.write({"kind": "info", "step": 0, "relabel_seconds": round(t_relabel, 2),
@@ -160,17 +165,22 @@ def train(cfg: Config | None = None, resume: str | Path | None = None, progress:
 
             if step % tc.log_every == 0 or step == tc.steps:
                 dt = max(time.time() - t_window, 1e-9)
-                rec = {"kind": "train", "step": step, "loss": loss.item(), "action_loss": float(parts["action"]),
+                line = {"kind": "train", "step": step, "loss": loss.item(), "action_loss": float(parts["action"]),
                        "avoid_loss": float(parts["avoid"]), "lr": lr, "grad_norm": float(grad_norm),
                        "steps_per_s": steps_window / dt, "tokens_per_s": tokens_window / dt,
                        "wall_time": wall_before + time.time() - t_start}
-                log.write(rec)
-                bar.set_postfix(loss=f"{rec['loss']:.4f}", act=f"{rec['action_loss']:.4f}", lr=f"{lr:.1e}")
+                log.write(line)
+                if rec is not None:
+                    rec.scalars(step, {k: v for k, v in line.items() if k not in ("kind", "step")})
+                bar.set_postfix(loss=f"{line['loss']:.4f}", act=f"{line['action_loss']:.4f}", lr=f"{lr:.1e}")
                 t_window, tokens_window, steps_window = time.time(), 0, 0
                 runs.set_status(run_dir, "running", step=step)
 
             if step % tc.ckpt_every == 0 or step == tc.steps:
-                ev = _checkpoint_and_evaluate(model, cfg, cfg_d, sp.name, step, run_dir, log)
+                if rec is not None:
+                    rec.set_step(step)
+                ev = _checkpoint_and_evaluate(model, cfg, cfg_d, sp.name, step, run_dir, log,
+                                              on_rollouts=rec.on_rollouts if rec is not None else None)
                 evals.append(ev)
                 chosen = runs.select_checkpoint(evals)
                 write_json(run_dir / "chosen.json", chosen)
@@ -186,10 +196,14 @@ def train(cfg: Config | None = None, resume: str | Path | None = None, progress:
                     on_checkpoint(ev)
     except BaseException as e:
         bar.close()
+        if rec is not None:
+            rec.close()
         runs.set_status(run_dir, "crashed" if not isinstance(e, KeyboardInterrupt) else "interrupted",
                         step=step, error=repr(e)[:500])
         raise
     bar.close()
+    if rec is not None:
+        rec.close()
     chosen = runs.select_checkpoint(evals)
     if chosen is not None:
         shutil.copyfile(run_dir / chosen["checkpoint"], run_dir / "model.pt")
@@ -199,7 +213,7 @@ def train(cfg: Config | None = None, resume: str | Path | None = None, progress:
 
 
 def _checkpoint_and_evaluate(model: RADT, cfg: Config, cfg_d: dict, env: str, step: int, run_dir: Path,
-                             log: runs.MetricsLog) -> dict[str, Any]:
+                             log: runs.MetricsLog, on_rollouts: Callable | None = None) -> dict[str, Any]:
     rel = f"checkpoints/step-{step:06d}.pt"
     ckpt = checkpoint_dict(model, cfg_d, env, step, {})
     torch_save(run_dir / rel, ckpt)
@@ -207,7 +221,8 @@ def _checkpoint_and_evaluate(model: RADT, cfg: Config, cfg_d: dict, env: str, st
     model.eval()
     policy = Policy(model, env_spec(env), cfg_d)
     options, env_kwargs = in_dist_setting(cfg)
-    s = evaluate_setting(policy, env, options, episodes=cfg.train.eval_episodes, seeds=[0], env_kwargs=env_kwargs)
+    s = evaluate_setting(policy, env, options, episodes=cfg.train.eval_episodes, seeds=[0], env_kwargs=env_kwargs,
+                         on_rollouts=on_rollouts)
     ev = {"kind": "eval", "step": step, "checkpoint": rel, "mnc": s["mnc"], "success_rate": s["success_rate"],
           "setting": s["setting"], "episodes": cfg.train.eval_episodes, "eval_seconds": round(time.time() - t0, 2)}
     log.write(ev)

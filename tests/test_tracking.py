@@ -309,8 +309,6 @@ def test_trained_run_has_every_part(trained_run):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="radt/train.py does not act on record.sinks yet, so a run holds no .rrd/.mcap; "
-                                       "strict: remove this mark once it does")
 def test_trained_run_has_its_recordings(trained_run):
     # the run directory holds the run's .rrd/.mcap when record.sinks asks for them
     found = {p.rsplit(".", 1)[1] for p in tracking.recordings(trained_run)}

@@ -2,7 +2,7 @@
 
     # radt.evaluate.run(..., record=True)
     recorder, on_rollouts = eval_recorder(out_dir / stem, policy, ckpt)   # RunInfo + Scene
-    ro = rollout(..., attention=on_rollouts.wants_attention)             # per setting and seed
+    ro = rollout(..., attention=on_rollouts.wants_attention, capture=on_rollouts.capture)
     on_rollouts(options, eval_seed, ro)                                   # Scalars, Prompt, Rollout, Attention
     recorder.close()
 
@@ -18,12 +18,11 @@ samples drawn at the start of training (`relabel_samples`). Every batch also giv
 event (MNC and SR of that setting, on train_step at the checkpoint's step) over all its episodes,
 and with attention the recorded episodes' avoid-awareness k_t as Scalars on the "step" timeline.
 
-Fetch's arm: Rollouts hold states, not MuJoCo body poses. An evaluator that calls
-`on_rollouts.observe(t, envs)` after its resets (t = 0) and after each step (t = step + 1) hands
-the poses over as they happen (~10 us per recorded row and step). Otherwise each recorded Fetch
-episode is re-simulated in a private env from its seed, options and actions (MuJoCo is
-deterministic: the replay must give the recorded states bit for bit, else the episode is recorded
-without poses and a warning says why), about one env step per recorded step.
+Fetch's arm: the evaluator passes `on_rollouts.capture` to rollout(..., capture=), which records
+every env's body poses at every state into `Rollouts.captured` (~10 us per episode and step).
+Rollouts made without it are re-simulated in a private env from their seed, options and actions
+(MuJoCo is deterministic: the replay must give the recorded states bit for bit, else the episode is
+recorded without poses and a warning says why), about one env step per recorded step.
 """
 
 from __future__ import annotations
@@ -165,25 +164,16 @@ class RolloutRecording:
         self.episodes_seen = 0
         self.episodes_recorded = 0
         self.resimulated = 0  # episodes whose arm poses came from a re-simulation
-        self._observed: dict[int, list] | None = None  # row -> poses so far, from observe()
 
-    def observe(self, t: int, envs) -> None:
-        """Evaluator hook: call after resetting the batch's envs (t = 0) and after each step of them
-        (t = step + 1). Keeps the Fetch arm's body poses of the rows that will be recorded, so that
-        no re-simulation is needed; a finished row's env, no longer stepped, repeats its last pose."""
+    @property
+    def capture(self):
+        """For rollout(..., capture=): the Fetch arm's body poses of an env, or None (nothing to pose)."""
         if self.arm is None or not self.recorder.enabled:
-            return
+            return None
         from .scene import fetch_body_poses
 
-        if t == 0:
-            self._observed = {i: [] for i in range(0, len(envs), self.every_nth)}
-        elif self._observed is None:
-            raise ValueError(f"observe: step {t} before the batch's reset (t = 0)")
-        for i, poses in self._observed.items():
-            if len(poses) != t:
-                raise ValueError(f"observe: row {i} has poses of {len(poses)} states, so t should be {len(poses)}, got {t}")
-            u = envs[i].unwrapped
-            poses.append(fetch_body_poses(u.model, u.data, self.arm.bodies))
+        bodies = self.arm.bodies
+        return lambda env: fetch_body_poses(env.unwrapped.model, env.unwrapped.data, bodies)
 
     def __call__(self, options: dict, eval_seed: int, ro) -> None:
         if not self.recorder.enabled:
@@ -193,20 +183,19 @@ class RolloutRecording:
         B = len(ro.lengths)
         first = self.episodes_seen
         self.episodes_seen += B
-        observed, self._observed = self._observed, None  # poses belong to this batch only
         label = setting_label(options)
         m = ro.metrics()
         self.recorder.emit(Scalars(step=self.step, timeline=TRAIN_TIMELINE, values={
             f"eval/mnc/{label}": m["mnc"], f"eval/success_rate/{label}": m["success_rate"]}))
         rows = list(range(0, B, self.every_nth))
         for i in rows:
-            self._episode(first + i, i, options, ro, observed)
+            self._episode(first + i, i, options, ro)
         if self.wants_attention and ro.attention is not None:
             self._k_curves([first + i for i in rows], rows, ro)
         if self.flush:
             self.recorder.flush()
 
-    def _episode(self, episode: int, i: int, options: dict, ro, observed: dict | None) -> None:
+    def _episode(self, episode: int, i: int, options: dict, ro) -> None:
         L = int(ro.lengths[i])
         emit = self.recorder.emit
         boxes = ro.boxes[i][ro.box_mask[i]]
@@ -218,9 +207,9 @@ class RolloutRecording:
             inside = np.zeros((L, inside.shape[1] if inside.ndim == 2 else 0), bool)
         poses = None
         if self.arm is not None:
-            seen = observed.get(i) if observed else None
-            if seen is not None and len(seen) >= L + 1:
-                poses = np.stack(seen[: L + 1])
+            captured = getattr(ro, "captured", None)
+            if captured is not None:
+                poses = np.asarray(captured[i, : L + 1])
             else:
                 poses = self.arm.poses(ro.seeds[i], options, states, actions)
                 self.resimulated += 1

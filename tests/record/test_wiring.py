@@ -115,34 +115,23 @@ def test_fetch_arm_follows_the_replayed_rollout(fetch_eval):
     assert moved > 1e-3, "the arm did not move along the rollout"
 
 
-def test_observed_poses_replace_the_re_simulation_and_agree_with_it(tmp_path):
-    from radt.envs import make
-
+def test_captured_poses_replace_the_re_simulation_and_agree_with_it(tmp_path):
     policy, _ = tiny_policy(every_nth_rollout=2)
     recorder, on_rollouts = eval_recorder(tmp_path / "obs", policy, sinks=["rrd"])
     options = {"box_width": 0.16}
-    ro = rollout(policy, "fetch", episode_seeds(0, 3), options, max_steps=STEPS)
-    with pytest.raises(ValueError, match="before the batch's reset"):
-        on_rollouts.observe(2, [])
-    # the evaluator's side of the hook, played on envs of our own that replay the batch
-    envs = [make("fetch", disable_env_checker=True) for _ in ro.seeds]
-    for env, seed in zip(envs, ro.seeds):
-        env.reset(seed=seed, options=options)
-    on_rollouts.observe(0, envs)
-    for t in range(int(ro.lengths.max())):
-        for i, env in enumerate(envs):
-            if t < ro.lengths[i]:  # a finished episode is no longer stepped
-                env.step(ro.actions[i, t])
-        on_rollouts.observe(t + 1, envs)
+    # the evaluator's side: the recorder's capture hook poses every env at every state
+    ro = rollout(policy, "fetch", episode_seeds(0, 3), options, max_steps=STEPS, capture=on_rollouts.capture)
+    assert ro.captured is not None and ro.captured.shape[:2] == (3, int(ro.lengths.max()) + 1)
     on_rollouts(options, 0, ro)
     assert on_rollouts.resimulated == 0
-    on_rollouts(options, 0, ro)  # the same batch, unobserved: re-simulated
+    ro.captured = None  # the same batch without captures: re-simulated
+    on_rollouts(options, 0, ro)
     assert on_rollouts.resimulated == 2
     recorder.close()
     rollouts = [e for e in record.read(recorder.paths[0]) if isinstance(e, record.Rollout)]
     assert [r.episode for r in rollouts] == [0, 2, 3, 5]
-    for observed, replayed in zip(rollouts[:2], rollouts[2:]):
-        assert observed.body_poses is not None and np.array_equal(observed.body_poses, replayed.body_poses)
+    for captured, replayed in zip(rollouts[:2], rollouts[2:]):
+        assert captured.body_poses is not None and np.array_equal(captured.body_poses, replayed.body_poses)
 
 
 def test_maze_eval_without_attention_records_walls_and_every_episode(tmp_path):

@@ -1,11 +1,17 @@
-"""Screenshots of the lab's three scenes for the README: docs/lab-fetch.png, lab-maze.png, lab-cardio.png.
+"""Screenshots of the lab for the README: its three scenes (docs/lab-fetch.png, lab-maze.png,
+lab-cardio.png) and its Runs panel over real training runs (docs/lab-runs.png).
 
     .venv/bin/python docs/make_lab_screenshots.py [--checkpoint-dir DIR] [--out docs]
+    .venv/bin/python docs/make_lab_screenshots.py --envs --recordings recordings   # the Runs panel only
 
 Each environment's lab is started on its checkpoint (DIR/<env>/model.pt, by default the shipped
 radt/checkpoints/<env>/model.pt); where none exists, a tiny RADT with random weights stands in, and
-the script says so (the scene is what the shot shows, not the policy's skill). Headless Debian
-chromium renders the page (software WebGL, ~20 s a shot); each PNG is kept under 500 KB.
+the script says so (the scene is what the shot shows, not the policy's skill). With
+`--recordings ROOT`, the Runs panel is shot over the runs there: the env with the most
+checkpoints, its run with the most checkpoints selected (and prompted, its latest checkpoint), the
+next one overlaid. ROOT is only read (checkpoints are complete files once listed: they are written
+atomically), so runs may be training meanwhile. Headless Debian chromium renders the page (software
+WebGL, ~20 s a shot); each PNG is kept under 500 KB.
 """
 
 from __future__ import annotations
@@ -83,11 +89,63 @@ def shoot(env: str, checkpoint: Path, out: Path, page, settle_s: float) -> int:
             lab.stop()
 
 
+def pick_runs(root: Path) -> tuple[str, dict, dict | None, str]:
+    """(env, run to show, run to overlay or None, checkpoint to prompt) for the Runs panel shot."""
+    from radt import tracking
+
+    rows = [r for r in tracking.list_runs(root) if r["env"]]
+    n_ckpt = {r["name"]: len(tracking.checkpoints(r["path"])) for r in rows}
+    with_ckpt = [r for r in rows if n_ckpt[r["name"]]]
+    if not with_ckpt:
+        raise SystemExit(f"{root}: no run has a checkpoint yet; wait for the first ckpt_every steps")
+    env = max({r["env"] for r in with_ckpt}, key=lambda e: sum(n_ckpt[r["name"]] for r in rows if r["env"] == e))
+    same = sorted((r for r in rows if r["env"] == env), key=lambda r: (n_ckpt[r["name"]], r["step"] or 0), reverse=True)
+    run = same[0]
+    ckpts = tracking.checkpoints(run["path"])
+    ckpt = next((c["path"] for c in ckpts if c["chosen"]), ckpts[-1]["path"])
+    return env, run, (same[1] if len(same) > 1 else None), ckpt
+
+
+def shoot_runs(root: Path, out: Path, page, settle_s: float) -> int:
+    """The Runs panel open with a run's curves (and a second run's, dashed), the other folders closed."""
+    from lab.app import LabServer
+
+    env, run, other, ckpt = pick_runs(root)
+    print(f"runs: {env}, showing {run['name']}" + (f" with {other['name']}" if other else "") + f", prompting {ckpt}",
+          flush=True)
+    lab = LabServer(env, checkpoint=ckpt, port=0, recordings_root=root)
+    try:
+        page.goto(lab.url)
+        (s,) = lab.wait_for_session(1, timeout=60)
+        p = s.runs
+        if other is not None:
+            p.compare_choice.value = other["name"]
+            p.show_selected()
+        s.wait(1, 120)
+        page.get_by_text("Avoid boxes").first.wait_for(timeout=60_000)
+        close = page.locator(".mantine-Notification-closeButton")
+        if close.count():
+            close.first.click()
+        for folder in ("Prompt", "Avoid boxes", "Result", "Attention", "Runs"):  # close four, open Runs
+            page.get_by_text(folder, exact=True).first.click()
+        time.sleep(settle_s)  # the charts draw (and re-draw on their first data) before the scroll
+        # the panel's last control, so the charts above it are in view (a chart's title node is replaced on redraws)
+        page.get_by_role("button", name="Open in replay").scroll_into_view_if_needed(timeout=30_000)
+        time.sleep(1.0)
+        png = small_png(page.screenshot(timeout=90_000))
+        out.write_bytes(png)
+        return len(png)
+    finally:
+        lab.stop()
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--checkpoint-dir", type=Path, default=None, help="folder with <env>/model.pt")
     ap.add_argument("--out", type=Path, default=ROOT / "docs")
-    ap.add_argument("--envs", nargs="+", default=["fetch", "maze", "cardio"])
+    ap.add_argument("--envs", nargs="*", default=["fetch", "maze", "cardio"], help="scenes to shoot (none: --envs)")
+    ap.add_argument("--recordings", type=Path, default=None,
+                    help="a runs root (read only): also shoot the Runs panel to OUT/lab-runs.png")
     ap.add_argument("--settle", type=float, default=8.0, help="seconds to let software WebGL draw")
     args = ap.parse_args(argv)
     if not Path(CHROMIUM).exists():
@@ -108,6 +166,11 @@ def main(argv=None) -> None:
             out = args.out / f"lab-{env}.png"
             size = shoot(env, ckpt, out, page, args.settle)
             print(f"{env}: {out} ({size / 1024:.0f} KB)", flush=True)
+        if args.recordings is not None:
+            page.set_viewport_size({"width": 1280, "height": 1400})  # the panel's table and its three charts
+            out = args.out / "lab-runs.png"
+            size = shoot_runs(args.recordings, out, page, args.settle)
+            print(f"runs: {out} ({size / 1024:.0f} KB)", flush=True)
         browser.close()
 
 

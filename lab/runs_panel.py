@@ -27,7 +27,7 @@ NO_COMPARE = "(none)"
 PICK_CHECKPOINT = "(pick a checkpoint to prompt it)"
 NO_RECORDINGS = "(no recordings in this run)"
 STATE_MARK = {"running": "▶ running", "finished": "✔ finished", "crashed": "✖ crashed",
-              "interrupted": "⏸ interrupted", "new": "· new"}
+              "interrupted": "⏸ interrupted", "new": "new"}
 # run A's colours; run B (compare) is drawn in the same colours, dashed
 COLOURS = {"loss": "#1f77b4", "action_loss": "#ff7f0e", "avoid_loss": "#2ca02c", "lr": "#9467bd",
            "mnc": "#d62728", "success_rate": "#17becf"}
@@ -105,17 +105,17 @@ def _num(v, fmt: str = ".3f") -> str:
     return "–" if v is None else format(v, fmt)
 
 
-def runs_table(rows: list[dict], env: str) -> str:
-    """The runs as a markdown table; runs of other envs are listed (they are there) but marked."""
+def runs_table(rows: list[dict], what: str = "runs") -> str:
+    """Runs as a markdown table: state, progress, and the chosen checkpoint's MNC and SR."""
     if not rows:
-        return "no runs yet"
+        return f"no {what} yet"
     lines = ["| run | state | step | MNC | SR |", "|---|---|---|---|---|"]
     for r in rows:
-        name = f"`{r['name']}`" if r["env"] == env else f"`{r['name']}` ({r['env']})"
+        name = r["name"] if r["env"] else f"{r['name']} (env unknown)"
         step = f"{r['step'] or 0}/{r['total_steps']}" if r["total_steps"] else str(r["step"] or 0)
         lines.append(f"| {name} | {STATE_MARK.get(r['state'], r['state'])} | {step} | {_num(r['mnc'])} | "
                      f"{_pct(r['success_rate'])} |")
-    return "\n".join(lines) + "\n\nMNC/SR: the chosen checkpoint's (SR within 0.05 of the best, then lowest MNC)."
+    return "\n".join(lines)
 
 
 def run_detail(row: dict) -> str:
@@ -160,13 +160,39 @@ def overlay(columns: list[tuple[np.ndarray, list[np.ndarray]]]) -> tuple[np.ndar
     return tuple(out)
 
 
-def _series(label: str, key: str, second: bool, points: bool = False) -> dict:
-    s = {"label": label, "stroke": COLOURS[key], "width": 1.5}
+SHORT = {"loss": "loss", "action_loss": "action", "avoid_loss": "avoid", "lr": "lr", "mnc": "MNC",
+         "success_rate": "SR"}
+# uPlot's x defaults to time (seconds since 1970); ours is the training step. The eval chart has MNC
+# on the left, from 0 to a little over its largest value (set per draw: uPlot's auto range of all
+# zeros is 0..100), and SR on the right, always 0..1.
+STEP_X = {"x": {"time": False}}
+
+
+def eval_scales(mnc: list[np.ndarray]) -> dict:
+    top = max((float(np.nanmax(m)) for m in mnc if np.isfinite(m).any()), default=0.0)
+    return {**STEP_X, "mnc": {"auto": False, "range": (0.0, max(1.15 * top, 0.05))},
+            "sr": {"auto": False, "range": (0.0, 1.0)}}
+
+
+EVAL_AXES = ({}, {"scale": "mnc", "label": "MNC"},
+             {"scale": "sr", "side": 1, "label": "SR", "grid": {"show": False}})
+
+
+def _series(key: str, second: bool, kind: str) -> dict:
+    s = {"label": SHORT[key] + (" B" if second else ""), "stroke": COLOURS[key], "width": 1.5,
+         "points": {"show": kind == "eval", "size": 6}}
+    if kind == "eval":
+        s["scale"] = "sr" if key == "success_rate" else "mnc"
     if second:
         s["dash"] = DASH_B
-    if points:
-        s["points"] = {"show": True, "size": 6}
     return s
+
+
+def power_of_ten(ys: list[np.ndarray]) -> int:
+    """The exponent that brings the largest |y| into [1, 10): uPlot's ticks print 3e-4 as 0."""
+    finite = np.concatenate([np.abs(y[np.isfinite(y)]) for y in ys]) if ys else np.zeros(0)
+    finite = finite[finite > 0]
+    return int(np.floor(np.log10(finite.max()))) if len(finite) else 0
 
 
 # ----------------------------------------------------------------------------------- panel
@@ -193,14 +219,21 @@ class RunsPanel:
         self.folder = gui.add_folder("Runs", expand_by_default=expand)
         with self.folder:
             self.table = gui.add_markdown("")
+            # every run under the root is listed; those of other envs apart, as they cannot be prompted here
+            self.others_folder = gui.add_folder("Runs of other envs", expand_by_default=False)
+            with self.others_folder:
+                self.others_table = gui.add_markdown("")
             self.run_choice = gui.add_dropdown("Run", options=[NONE_RUN], hint=f"runs of {self.env} under {watcher.root}")
             self.compare_choice = gui.add_dropdown("Compare with", options=[NO_COMPARE],
                                                    hint="a second run drawn dashed in the same charts")
             self.detail = gui.add_markdown("")
             for attr, _, keys, title in self.PLOTS:
-                setattr(self, attr, gui.add_uplot(data=(np.zeros(0),) * (len(keys) + 1),
-                                                  series=({"label": "step"},) + tuple({"label": k} for k in keys),
-                                                  title=title, aspect=1.8, visible=False))
+                kind = "eval" if attr == "eval_plot" else "train"
+                setattr(self, attr, gui.add_uplot(
+                    data=(np.zeros(0),) * (len(keys) + 1),
+                    series=({"label": "step"},) + tuple(_series(k, False, kind) for k in keys),
+                    title=title, aspect=2.2, visible=False, legend={"live": False},
+                    scales=eval_scales([]) if kind == "eval" else STEP_X, axes=EVAL_AXES if kind == "eval" else None))
             self.checkpoint_choice = gui.add_dropdown("Checkpoint", options=[PICK_CHECKPOINT],
                                                       hint="prompt this checkpoint in this tab (other tabs keep theirs)")
             self.checkpoint_md = gui.add_markdown("")
@@ -215,6 +248,9 @@ class RunsPanel:
         watcher.subscribe(self.update)
 
     # -- runs list --------------------------------------------------------------------------------
+    def _connected(self) -> bool:
+        return self.session.client.client_id in self.session.lab.server.get_clients()
+
     def env_rows(self) -> list[dict]:
         return [r for r in self.rows if r["env"] == self.env]
 
@@ -223,15 +259,21 @@ class RunsPanel:
 
     def update(self, rows: list[dict], initial: bool = False) -> None:
         """A poll's rows: table, dropdown options, and the charts of a run that moved on."""
+        if not initial and not self._connected():
+            return  # the tab closed and its session is about to unsubscribe: nobody would see it
         with self._lock:
             if not initial and rows == self.rows and self.watcher.error == self._error:
                 self._check_recordings()
                 return
             self.rows, self._error = rows, self.watcher.error
-            text = runs_table(rows, self.env)
+            text = runs_table(self.env_rows(), f"{self.env} runs")
+            text += "\n\nMNC/SR: the chosen checkpoint's (SR within 0.05 of the best, then the lowest MNC)."
             if self.watcher.error:
                 text = f"⚠️ {self.watcher.error}\n\n{text}"
             self.table.content = text
+            others = [r for r in rows if r["env"] != self.env]
+            self.others_table.content = runs_table(others, "runs of other envs")
+            self.others_folder.label = f"Runs of other envs ({len(others)})"
             names = [r["name"] for r in self.env_rows()]
             keep = self.run_choice.value
             self.run_choice.options = names or [NONE_RUN]
@@ -256,6 +298,8 @@ class RunsPanel:
     # -- the selected runs --------------------------------------------------------------------------
     def show_selected(self) -> None:
         """Draw the selected run (and the compared one) unless they are drawn as they are already."""
+        from radt.tracking import recordings, run_labels
+
         with self._lock:
             a = self.row(self.run_choice.value)
             b = self.row(self.compare_choice.value)
@@ -273,26 +317,33 @@ class RunsPanel:
                 self._set_checkpoints({})
                 self._set_recordings([])
                 return
-            self.detail.content = run_detail(a) + ("" if b is None else "\n\ndashed: " + run_detail(b))
+            if b is None:
+                self.detail.content = run_detail(a)
+            else:  # the legend says A and B; what tells them apart is here
+                la, lb = run_labels([a["path"], b["path"]])
+                self.detail.content = (f"A (solid) `{la}`: {run_detail(a)}\n\nB (dashed) `{lb}`: {run_detail(b)}")
             self._draw([a] if b is None else [a, b])
             self._set_checkpoints(checkpoint_entries(a["path"]))
-            from radt.tracking import recordings
-
             self._set_recordings(recordings(a["path"]))
 
     def _draw(self, rows: list[dict]) -> None:
-        from radt.tracking import curves, run_labels
+        """The charts of run A (and run B, dashed). The learning rate is drawn times 10^-e (in the
+        title), so that its ticks are readable."""
+        from radt.tracking import curves
 
         data = [curves(r["path"]) for r in rows]
-        labels = ["" ] if len(rows) == 1 else [f" ({lab[:24]})" for lab in run_labels([r["path"] for r in rows])]
         with self.session.client.atomic():
-            for attr, kind, keys, _ in self.PLOTS:
+            for attr, kind, keys, title in self.PLOTS:
                 cols = [(c[kind]["step"], [c[kind][k] for k in keys]) for c in data]
-                series = [{"label": "step"}]
-                for i, lab in enumerate(labels):
-                    series += [_series(k.replace("_", " ") + lab, k, second=i > 0, points=kind == "eval") for k in keys]
                 h = getattr(self, attr)
-                h.series = tuple(series)
+                if attr == "lr_plot":
+                    e = power_of_ten([y for _, ys in cols for y in ys])
+                    cols = [(x, [y / 10.0 ** e for y in ys]) for x, ys in cols]
+                    title = f"{title} (× 1e{e})" if e else title
+                if attr == "eval_plot":
+                    h.scales = eval_scales([ys[0] for _, ys in cols])
+                h.title = title
+                h.series = ({"label": "step"},) + tuple(_series(k, i > 0, kind) for i in range(len(rows)) for k in keys)
                 h.data = overlay(cols)
                 h.visible = True
 

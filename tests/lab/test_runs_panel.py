@@ -97,8 +97,10 @@ def test_panel_lists_runs_with_state_metrics_and_curves(lab_runs):
     p = s.runs
     # every run under the root is listed, with its state and its chosen checkpoint's MNC/SR ...
     table = p.table.content
-    for expected in ("`fetch-a`", "✔ finished", "`fetch-b`", "▶ running", "`maze-c` (maze)", "0.050", "50%", "0.080", "45%"):
+    for expected in ("| fetch-a | ✔ finished | 30/30 | 0.050 | 50% |", "| fetch-b | ▶ running | 20/30 | 0.080 | 45% |"):
         assert expected in table, expected
+    assert "maze-c" not in table and "| maze-c | ✔ finished | 10/30 | – | – |" in p.others_table.content
+    assert p.others_folder.label == "Runs of other envs (1)"
     # ... but only this env's runs are offered; the run of the lab's checkpoint is the one shown
     assert p.run_choice.options == ("fetch-a", "fetch-b") and p.run_choice.value == "fetch-a"
     assert p.compare_choice.options == ("(none)", "fetch-a", "fetch-b")
@@ -111,15 +113,20 @@ def test_panel_lists_runs_with_state_metrics_and_curves(lab_runs):
     x, mnc, sr = p.eval_plot.data
     np.testing.assert_array_equal(x, [10, 20])
     np.testing.assert_allclose(mnc, [0.30, 0.05])
-    assert p.eval_plot.visible and [sr["label"] for sr in p.eval_plot.series] == ["step", "mnc", "success rate"]
+    assert p.eval_plot.visible and [sr["label"] for sr in p.eval_plot.series] == ["step", "MNC", "SR"]
+    assert [sr.get("scale") for sr in p.eval_plot.series] == [None, "mnc", "sr"]
+    # the learning rate in readable units, the unit in the title
+    np.testing.assert_allclose(p.lr_plot.data[1], [s / 30 for s in (10, 20, 30)])
+    assert p.lr_plot.title.endswith("(× 1e-4)")
     # overlay: run b dashed in the same charts, its points at its own steps, NaN where it has none
     client.set_gui(p.compare_choice, "fetch-b")
     wait_until(lambda: len(p.lr_plot.data) == 3, what="the compared run's series")
     x, lr_a, lr_b = p.lr_plot.data
     np.testing.assert_array_equal(x, [10, 20, 30])
-    np.testing.assert_allclose(lr_b, [1e-4 * 10 / 30, 1e-4 * 20 / 30, np.nan])
+    np.testing.assert_allclose(lr_b, [10 / 30, 20 / 30, np.nan])
     assert "dash" in p.lr_plot.series[2] and "dash" not in p.lr_plot.series[1]
-    assert "seed=2" in p.lr_plot.series[2]["label"]  # legend: what differs between the runs
+    assert p.lr_plot.series[2]["label"] == "lr B"
+    assert "B (dashed) `seed=2`: **fetch-b**" in p.detail.content  # what differs between the runs
     x, mnc_a, sr_a, mnc_b, sr_b = p.eval_plot.data
     np.testing.assert_allclose(mnc_b, [np.nan, 0.08])
     client.close()
@@ -191,7 +198,7 @@ def test_a_new_run_appears_and_a_running_one_moves_on(lab_runs, tmp_path):
     wait_until(lambda: "fetch-b" in p.detail.content, what="run b selected")
     make_run(tmp_path, "fetch-d", seed=4, state="crashed", steps=(10,), evals={})
     wait_until(lambda: "fetch-d" in p.run_choice.options, timeout=5, what="the new run in the dropdown")
-    assert "`fetch-d`" in p.table.content and "✖ crashed" in p.table.content
+    assert "| fetch-d | ✖ crashed |" in p.table.content
     # run b logs another step: its curves grow without anyone touching the page
     runs.MetricsLog(b / "metrics.jsonl").write({"kind": "train", "step": 30, "loss": 0.1, "action_loss": 0.05,
                                                 "avoid_loss": 0.05, "lr": 1e-4, "wall_time": 12.0})

@@ -1,5 +1,8 @@
-# FetchReachObstacle sized for a 2-core CPU (about an hour): 3 layers, 4 heads, d_h 128 instead of
-# 4/4/256; batch 64 instead of 128; 4,000 steps instead of 50,000, peak lr 3e-4 instead of 1e-4.
+# FetchReachObstacle sized for a 2-core CPU (about an hour): 2 layers, 1 head, d_h 64 (the paper's
+# 64 * n_head) instead of 4/4/256; batch 64 instead of 128; 6,000 steps instead of 50,000, peak lr 5e-4
+# instead of 1e-4. Random actions carry a weak signal (a linear probe of a_t on g - s_t explains only
+# about 9% of the action variance), so here many small steps beat fewer large ones: a 3-layer,
+# 128-wide model ran at 1.4 s/step on this shared CPU and had not moved off the noise floor by step 600.
 # 810k steps of data instead of 2M. The contour sampler, adelta 2 and the cosine schedule with warm restarts are the paper's.
 run: {preset: fetch-small}
 env: {name: fetch, box_width: 0.16}
@@ -8,6 +11,6 @@ data: {path: data/fetch-810k, steps: 810000}  # the first 810k steps of the pape
 # there): with only the full 50-step trajectory's last state, a random action says little about the goal
 # (the action loss sat at the uniform-noise level 1/3 after 100 steps) and a short run learns little.
 relabel: {sampler: contour, w_max: 0.16, n_avoid_min: 1, n_avoid_max: 1, mode: paired, random_prefix: true}
-model: {n_layer: 3, n_head: 4, embed_dim: 128, dropout: 0.1, adelta: 2.0, max_timestep: 64}
-train: {steps: 4000, batch_size: 64, lr: 3.0e-4, weight_decay: 1.0e-4, scheduler: cosine_warm_restarts,
+model: {n_layer: 2, n_head: 1, embed_dim: 64, dropout: 0.1, adelta: 2.0, max_timestep: 64}
+train: {steps: 6000, batch_size: 64, lr: 5.0e-4, weight_decay: 1.0e-4, scheduler: cosine_warm_restarts,
         warmup_steps: 200, T_0: 1000, T_mult: 1, ckpt_every: 500, eval_episodes: 60}

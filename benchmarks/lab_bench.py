@@ -2,9 +2,13 @@
 
 A headless viser client (tests/lab/viser_client.py) drags the goal gizmo over the websocket, as the
 page does, and times DragEnd sent -> the message updating /rollout/path0 received. The server-side
-part (DragEnd handled -> path queued) is reported too. The policy is RADT at the paper's size for
-each env (fetch 4x4x256, maze 6x6x384, appendix) with random weights: latency does not depend on
-what the weights are. Goals alternate between two points so that every drag is a real change.
+part (DragEnd handled -> path queued) is reported too. The policy is the one the lab ships:
+radt/checkpoints/<env>/model.pt where it exists, else a RADT with random weights at the size of the
+env's small preset (configs/<env>-small.yaml, what the shipped model is trained from); latency does
+not depend on what the weights are. `--paper` times the paper's sizes instead (fetch 4x4x256, maze
+6x6x384, appendix). Goals alternate between two points so that every drag is a real change.
+
+    .venv/bin/python -m benchmarks.lab_bench [--quick] [--paper] [--env fetch]
 """
 
 from __future__ import annotations
@@ -23,22 +27,33 @@ PAPER_MODEL = {"fetch": dict(n_layer=4, n_head=4, embed_dim=256, adelta=2.0),
 GOALS = {"fetch": [(1.30, 0.62, 0.58), (1.45, 0.92, 0.50)], "maze": [(1.0, -1.0, 0.1), (-1.0, -1.0, 0.1)]}
 
 
-def _checkpoint(env: str, path: Path) -> Path:
+def _checkpoint(env: str, path: Path, paper: bool = False) -> tuple[Path, str]:
+    """(checkpoint to serve, what it is): the shipped one, else random weights at the preset's size."""
     import torch
 
-    from radt.config import Config, ModelConfig
+    from lab.app import default_checkpoint
+    from radt.config import Config, ModelConfig, load
     from radt.envs import spec
     from radt.model import RADT
     from radt.policy import checkpoint_dict
 
+    if not paper and default_checkpoint(env).is_file():
+        return default_checkpoint(env), f"shipped {default_checkpoint(env).relative_to(ROOT)}"
     torch.manual_seed(0)
     sp = spec(env)
-    cfg = Config()
-    cfg.env.name = env
-    cfg.model = ModelConfig(**PAPER_MODEL[env])
-    model = RADT(cfg.model, sp.state_dim, sp.action_dim, sp.discrete, max_len=sp.max_episode_steps)
+    if paper:
+        cfg = Config()
+        cfg.env.name = env
+        cfg.model = ModelConfig(**PAPER_MODEL[env])
+        what = "paper size"
+    else:
+        cfg = load(ROOT / "configs" / f"{env}-small.yaml")
+        what = f"configs/{env}-small.yaml size"
+    m = cfg.model
+    max_len = min(sp.max_episode_steps, m.max_timestep)
+    model = RADT(m, sp.state_dim, sp.action_dim, sp.discrete, max_len=max_len)
     torch.save(checkpoint_dict(model, cfg, env, step=0), path)
-    return path
+    return path, f"random weights, {what} ({m.n_layer} layers, {m.n_head} heads, {m.embed_dim} wide)"
 
 
 def _pcts(xs) -> dict:
@@ -46,13 +61,14 @@ def _pcts(xs) -> dict:
     return {"p50_ms": float(np.percentile(xs, 50)), "p95_ms": float(np.percentile(xs, 95)), "n": int(len(xs))}
 
 
-def drag_latency(env: str, drags: int, tmp: Path) -> dict:
+def drag_latency(env: str, drags: int, tmp: Path, paper: bool = False) -> dict:
     sys.path.insert(0, str(ROOT / "tests" / "lab"))
     from viser_client import FakeViserClient
 
     from lab.app import LabServer
 
-    lab = LabServer(env, checkpoint=_checkpoint(env, tmp / f"{env}.pt"), port=0, recordings_root=tmp)
+    ckpt, model = _checkpoint(env, tmp / f"{env}.pt", paper)
+    lab = LabServer(env, checkpoint=ckpt, port=0, recordings_root=tmp)
     try:
         client = FakeViserClient(lab.port)
         (s,) = lab.wait_for_session(1, timeout=60)
@@ -79,23 +95,25 @@ def drag_latency(env: str, drags: int, tmp: Path) -> dict:
                 raise RuntimeError(f"{env}: no new path 60 s after drag {i}")
         client.close()
         server = [t["latency_s"] for t in s.timings[-drags:]]
-        return {"wire": _pcts(wire[1:]), "server": _pcts(server), "steps": int(s.result.lengths[0])}
+        return {"wire": _pcts(wire[1:]), "server": _pcts(server), "steps": int(s.result.lengths[0]), "model": model}
     finally:
         lab.stop()
 
 
-def run(quick: bool = False) -> dict:
+def run(quick: bool = False, paper: bool = False, envs=("fetch", "maze")) -> dict:
     drags = 5 if quick else 30
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for env in ("fetch", "maze"):
-            r = drag_latency(env, drags, Path(tmp))
+        for env in envs:
+            r = drag_latency(env, drags, Path(tmp), paper)
+            out[f"{env}_model"] = r["model"]
             out[f"{env}_p50_ms"] = round(r["wire"]["p50_ms"], 1)
             out[f"{env}_p95_ms"] = round(r["wire"]["p95_ms"], 1)
             out[f"{env}_server_p95_ms"] = round(r["server"]["p95_ms"], 1)
             out[f"{env}_rollout_steps"] = r["steps"]
             out[f"{env}_drags"] = r["wire"]["n"]
-    out["fetch_target_met"] = out["fetch_p95_ms"] < 300
+    if "fetch_p95_ms" in out:
+        out["fetch_target_met"] = out["fetch_p95_ms"] < 300
     out["load_avg_1m"] = round(os.getloadavg()[0], 2)  # shared machines: latency tracks the load
     return out
 
@@ -103,4 +121,5 @@ def run(quick: bool = False) -> dict:
 if __name__ == "__main__":
     import json
 
-    print(json.dumps(run(quick="--quick" in sys.argv), indent=2))
+    envs = tuple(sys.argv[sys.argv.index("--env") + 1].split(",")) if "--env" in sys.argv else ("fetch", "maze")
+    print(json.dumps(run(quick="--quick" in sys.argv, paper="--paper" in sys.argv, envs=envs), indent=2))

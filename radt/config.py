@@ -49,6 +49,7 @@ class RelabelConfig:
     max_retries: int = 64  # pass two: re-samples before a box is built to give the wanted z directly
     random_prefix: bool = False  # MGPO: goal = last state of a random prefix, trajectory cut there
     min_prefix: int = 1
+    prefix_sampling: str = "uniform"  # uniform (MGPO) | loguniform (P(l) ~ 1/l: more short prefixes)
     top_k_states: int = 20  # cardio limited-region sampler: the most frequent states
     state_margin: float = 0.001  # cardio: a state becomes a box of this margin (paper C.2)
     seed: int = 0
@@ -136,6 +137,8 @@ def _check(cfg: Config) -> Config:
         raise ConfigError(
             f"relabel.n_avoid_min/max: need 1 <= min <= max, got {cfg.relabel.n_avoid_min}, {cfg.relabel.n_avoid_max}"
         )
+    if cfg.relabel.prefix_sampling not in ("uniform", "loguniform"):
+        raise ConfigError(f"relabel.prefix_sampling: {cfg.relabel.prefix_sampling!r}; expected uniform or loguniform")
     if cfg.relabel.w_max < 0:
         raise ConfigError(f"relabel.w_max: must be >= 0, got {cfg.relabel.w_max}")
     if cfg.train.scheduler not in ("cosine_warm_restarts", "lambdalr"):

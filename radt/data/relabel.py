@@ -138,12 +138,19 @@ def avoid_labels(states, lengths, boxes, box_mask) -> np.ndarray:
 
 
 def prefix_lengths(lengths, cfg: RelabelConfig, rng: np.random.Generator) -> np.ndarray:
-    """Steps used per trajectory: all of them, or (random_prefix) l ~ U{min(min_prefix, length)..length}."""
+    """Steps used per trajectory: all of them, or (random_prefix) l in {min(min_prefix, length)..length},
+    uniform (MGPO) or log-uniform (`prefix_sampling`): P(l) proportional to 1/l favours short prefixes,
+    whose last actions are nearly determined by the goal, where a random policy's long prefixes say
+    little about it."""
     lengths = np.asarray(lengths, np.int64)
     if not cfg.random_prefix:
         return lengths.copy()
     low = np.minimum(cfg.min_prefix, lengths)
-    return rng.integers(low, lengths + 1)
+    if cfg.prefix_sampling == "uniform":
+        return rng.integers(low, lengths + 1)
+    # log-uniform on [low, length + 1): floor(exp(U(log low, log(length + 1))))
+    u = rng.uniform(np.log(low), np.log(lengths + 1))
+    return np.clip(np.floor(np.exp(u)).astype(np.int64), low, lengths)
 
 
 # -- drawing boxes -----------------------------------------------------------------------------------

@@ -348,3 +348,18 @@ def test_relabel_examples_carry_what_the_boxes_were_based_on(sampler):
         assert ex["z"][i] == brute_z(ds.states[t], L, ex["boxes"][i], ex["box_mask"][i])
         if sampler == "contour":
             assert {"concave", "convex", "nooks", "border_points"} <= set(h)
+
+
+def test_loguniform_prefixes_favour_short_ones_and_stay_in_range():
+    from radt.config import RelabelConfig
+    from radt.data.relabel import prefix_lengths
+
+    lengths = np.full(20000, 50)
+    rng = np.random.default_rng(0)
+    uni = prefix_lengths(lengths, RelabelConfig(random_prefix=True), rng)
+    log = prefix_lengths(lengths, RelabelConfig(random_prefix=True, prefix_sampling="loguniform"), rng)
+    assert uni.min() >= 1 and uni.max() <= 50 and log.min() >= 1 and log.max() <= 50
+    assert set(np.unique(log)) == set(range(1, 51))  # every length can be drawn
+    assert np.median(log) < 10 < np.median(uni)  # P(l) ~ 1/l: median about sqrt(51)
+    short = prefix_lengths(np.array([1, 2, 3]), RelabelConfig(random_prefix=True, prefix_sampling="loguniform"), rng)
+    assert np.all(short >= 1) and np.all(short <= [1, 2, 3])

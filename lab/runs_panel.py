@@ -195,6 +195,13 @@ def power_of_ten(ys: list[np.ndarray]) -> int:
     return int(np.floor(np.log10(finite.max()))) if len(finite) else 0
 
 
+def _set_options(dropdown, options: list[str]) -> None:
+    """New options, sent only if they changed (viser keeps the chosen one where it is still
+    offered, else moves to the first)."""
+    if tuple(options) != tuple(dropdown.options):
+        dropdown.options = options
+
+
 # ----------------------------------------------------------------------------------- panel
 class RunsPanel:
     """One tab's Runs folder. `session` is a lab.app.Session (its client, lock, load_checkpoint)."""
@@ -275,16 +282,10 @@ class RunsPanel:
             self.others_table.content = runs_table(others, "runs of other envs")
             self.others_folder.label = f"Runs of other envs ({len(others)})"
             names = [r["name"] for r in self.env_rows()]
-            keep = self.run_choice.value
-            self.run_choice.options = names or [NONE_RUN]
-            if keep in names:
-                self.run_choice.value = keep
-            elif initial and names:
+            _set_options(self.run_choice, names or [NONE_RUN])
+            if initial and names:
                 self.run_choice.value = self._initial_run(names)
-            keep_b = self.compare_choice.value
-            self.compare_choice.options = [NO_COMPARE] + names
-            if keep_b in names:
-                self.compare_choice.value = keep_b
+            _set_options(self.compare_choice, [NO_COMPARE] + names)
             self.show_selected()
 
     def _initial_run(self, names: list[str]) -> str:
@@ -322,9 +323,9 @@ class RunsPanel:
             else:  # the legend says A and B; what tells them apart is here
                 la, lb = run_labels([a["path"], b["path"]])
                 self.detail.content = (f"A (solid) `{la}`: {run_detail(a)}\n\nB (dashed) `{lb}`: {run_detail(b)}")
-            self._draw([a] if b is None else [a, b])
             self._set_checkpoints(checkpoint_entries(a["path"]))
             self._set_recordings(recordings(a["path"]))
+            self._draw([a] if b is None else [a, b])  # last: drawn charts mean the whole run is shown
 
     def _draw(self, rows: list[dict]) -> None:
         """The charts of run A (and run B, dashed). The learning rate is drawn times 10^-e (in the
@@ -361,13 +362,14 @@ class RunsPanel:
         self.checkpoint_choice.value = label
 
     def _choose_checkpoint(self) -> None:
-        path = self.checkpoints.get(self.checkpoint_choice.value)
-        if path is None:
-            return  # the placeholder
-        ok, message = self.session.load_checkpoint(path)
-        self.checkpoint_md.content = message if ok else f"⚠️ {message}"
-        if not ok:
-            self._select_current_checkpoint()
+        with self._lock:
+            path = self.checkpoints.get(self.checkpoint_choice.value)
+            if path is None:
+                return  # the placeholder
+            ok, message = self.session.load_checkpoint(path)
+            self.checkpoint_md.content = message if ok else f"⚠️ {message}"
+            if not ok:
+                self._select_current_checkpoint()
 
     # -- recordings -----------------------------------------------------------------------------------
     def _check_recordings(self) -> None:
@@ -383,10 +385,7 @@ class RunsPanel:
         run = self.row(self.run_choice.value)
         base = Path(run["path"]) if run else None
         self.recording_paths = {str(Path(p).relative_to(base)) if base else p: p for p in paths}
-        keep = self.recording_choice.value
-        self.recording_choice.options = list(self.recording_paths) or [NO_RECORDINGS]
-        if keep in self.recording_paths:
-            self.recording_choice.value = keep
+        _set_options(self.recording_choice, list(self.recording_paths) or [NO_RECORDINGS])
         self.replay_button.disabled = not self.recording_paths
 
     def open_replay(self) -> str | None:

@@ -120,7 +120,7 @@ def test_panel_lists_runs_with_state_metrics_and_curves(lab_runs):
     assert p.lr_plot.title.endswith("(× 1e-4)")
     # overlay: run b dashed in the same charts, its points at its own steps, NaN where it has none
     client.set_gui(p.compare_choice, "fetch-b")
-    wait_until(lambda: len(p.lr_plot.data) == 3, what="the compared run's series")
+    wait_until(lambda: len(p.eval_plot.data) == 5, what="the compared run's series")  # the last chart drawn
     x, lr_a, lr_b = p.lr_plot.data
     np.testing.assert_array_equal(x, [10, 20, 30])
     np.testing.assert_allclose(lr_b, [10 / 30, 20 / 30, np.nan])
@@ -150,14 +150,14 @@ def test_switching_the_checkpoint_changes_the_policy_of_that_tab_only(lab_runs):
     np.testing.assert_allclose(before.actions[0], direct_rollout(start, s1).actions[0], atol=1e-5)
     # tab 1 picks run b's checkpoint
     c1.set_gui(s1.runs.run_choice, "fetch-b")
-    wait_until(lambda: s1.runs.checkpoint_choice.options[1:] == ("step 20 · MNC 0.080 · SR 45% ★",),
-               what="run b's checkpoints")
+    # the charts are drawn last: once they show b's two steps, its checkpoints are offered
+    wait_until(lambda: len(s1.runs.loss_plot.data[0]) == 2, what="run b shown")
+    assert s1.runs.checkpoint_choice.options[1:] == ("step 20 · MNC 0.080 · SR 45% ★",)
     old_policy = s1.policy
     c1.set_gui(s1.runs.checkpoint_choice, "step 20 · MNC 0.080 · SR 45% ★")
     other = b / "checkpoints" / "step-000020.pt"
-    wait_until(lambda: s1.checkpoint_path == other, what="the checkpoint switch")
-    assert s1.policy is not old_policy and str(other) in s1.status.content
-    assert "this tab prompts" in s1.runs.checkpoint_md.content
+    wait_until(lambda: "this tab prompts" in s1.runs.checkpoint_md.content, what="the checkpoint switch")
+    assert s1.checkpoint_path == other and s1.policy is not old_policy and str(other) in s1.status.content
     # the next drag in tab 1 is answered by b's policy: other actions, exactly a direct rollout's
     after = drag_goal(c1, s1, (1.45, 0.92, 0.50))
     after = drag_goal(c1, s1, goal)
@@ -221,9 +221,8 @@ def test_a_runs_recording_opens_in_replay(lab_runs):
     rec.emit(record.Rollout(episode=0, env="fetch", states=np.zeros((3, 10), np.float32), actions=np.zeros((2, 4), np.float32),
                             costs=np.zeros(2, np.float32), inside=np.zeros((2, 0), bool), success=False))
     rec.close()
-    wait_until(lambda: "eval/default-step-20.mcap" in p.recording_choice.options, timeout=5,
-               what="the recording listed at the next refresh")
-    assert not p.replay_button.disabled
+    wait_until(lambda: "eval/default-step-20.mcap" in p.recording_choice.options and not p.replay_button.disabled,
+               timeout=5, what="the recording listed at the next refresh")
     client.set_gui(p.replay_button, True)
     wait_until(lambda: "replaying" in p.replay_md.content, timeout=20, what="the replay server")
     first = p.replay_server.url

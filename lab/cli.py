@@ -108,7 +108,8 @@ def _eval(a):
 def _serve(a):
     from lab.app import serve
 
-    serve(env=a.env, checkpoint=a.checkpoint, host=a.host, port=a.port, recordings_root=a.recordings)
+    serve(env=a.env, checkpoint=a.checkpoint, host=a.host, port=a.port, recordings_root=a.recordings,
+          runs_interval=a.runs_interval)
 
 
 def _replay(a):
@@ -178,7 +179,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--checkpoint", default=None)
     s.add_argument("--host", default="127.0.0.1")
     s.add_argument("--port", type=int, default=8080)
-    s.add_argument("--recordings", default="recordings")
+    s.add_argument("--recordings", default="recordings", help="runs and recordings root (the Runs panel)")
+    s.add_argument("--runs-interval", type=float, default=3.0, help="seconds between Runs panel refreshes")
     s.set_defaults(fn=_serve)
 
     r = sub.add_parser("replay", help="play a .rrd or .mcap recording back in the lab's scene")

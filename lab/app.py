@@ -709,6 +709,18 @@ class LabServer:
         self.server.stop()
 
 
+def serve_until_interrupted(server):
+    """Block until Ctrl-C, then stop the server (a lab or a replay): the CLI's foreground mode."""
+    try:
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.stop()
+    return server
+
+
 def serve(env: str = "fetch", checkpoint=None, host: str = "127.0.0.1", port: int = 8080,
           recordings_root="recordings", block: bool = True, runs_interval: float = 3.0) -> LabServer:
     """Start the lab; with block=True run until Ctrl-C, else return the running LabServer.
@@ -716,13 +728,4 @@ def serve(env: str = "fetch", checkpoint=None, host: str = "127.0.0.1", port: in
     lab = LabServer(env=env, checkpoint=checkpoint, host=host, port=port, recordings_root=recordings_root,
                     runs_interval=runs_interval)
     print(f"radt-lab: open {lab.url} in a browser (Ctrl-C to stop)", flush=True)
-    if not block:
-        return lab
-    try:
-        while True:
-            time.sleep(1.0)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        lab.stop()
-    return lab
+    return lab if not block else serve_until_interrupted(lab)

@@ -176,14 +176,9 @@ def replay(path, host: str = "127.0.0.1", port: int = 8080, block: bool = True) 
         print(rerun_hint(path), flush=True)
     if not block:
         return srv
-    try:
-        while True:
-            time.sleep(1.0)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        srv.stop()
-    return srv
+    from lab.app import serve_until_interrupted
+
+    return serve_until_interrupted(srv)
 
 
 if __name__ == "__main__":  # python -m lab.replay FILE

@@ -198,7 +198,8 @@ def test_a_new_run_appears_and_a_running_one_moves_on(lab_runs, tmp_path):
     wait_until(lambda: "fetch-b" in p.detail.content, what="run b selected")
     make_run(tmp_path, "fetch-d", seed=4, state="crashed", steps=(10,), evals={})
     wait_until(lambda: "fetch-d" in p.run_choice.options, timeout=5, what="the new run in the dropdown")
-    assert "| fetch-d | ✖ crashed |" in p.table.content
+    # a poll may land between the run's files being written (state "new"): the next one must fix it
+    wait_until(lambda: "| fetch-d | ✖ crashed |" in p.table.content, timeout=5, what="the new run's state")
     # run b logs another step: its curves grow without anyone touching the page
     runs.MetricsLog(b / "metrics.jsonl").write({"kind": "train", "step": 30, "loss": 0.1, "action_loss": 0.05,
                                                 "avoid_loss": 0.05, "lr": 1e-4, "wall_time": 12.0})

@@ -10,7 +10,11 @@ data: {path: data/fetch-810k, steps: 810000}  # the first 810k steps of the pape
 # Goals are MGPO's random-prefix hindsight goals (the last state of a random prefix, the trajectory cut
 # there): with only the full 50-step trajectory's last state, a random action says little about the goal
 # (the action loss sat at the uniform-noise level 1/3 after 100 steps) and a short run learns little.
-relabel: {sampler: contour, w_max: 0.16, n_avoid_min: 1, n_avoid_max: 1, mode: paired, random_prefix: true}
+# Prefix lengths are log-uniform (P(l) ~ 1/l) and the loss is the paper's per-trajectory mean, so the
+# short prefixes, whose actions the goal nearly determines, carry weight: with uniform prefixes and a
+# per-step mean, a 2x64 model had learned no goal direction after 3,000 steps (SR 0.05).
+relabel: {sampler: contour, w_max: 0.16, n_avoid_min: 1, n_avoid_max: 1, mode: paired, random_prefix: true,
+          prefix_sampling: loguniform}
 model: {n_layer: 2, n_head: 1, embed_dim: 64, dropout: 0.1, adelta: 2.0, max_timestep: 64}
 train: {steps: 6000, batch_size: 64, lr: 5.0e-4, weight_decay: 1.0e-4, scheduler: cosine_warm_restarts,
         warmup_steps: 200, T_0: 1000, T_mult: 1, ckpt_every: 500, eval_episodes: 60}

@@ -82,6 +82,7 @@ class TrainConfig:
     min_lr: float = 0.0  # floor of the cosine schedule
     grad_clip: float = 0.25  # MGPO / DT
     alpha: float = 1.0  # weight of the avoid-awareness BCE loss
+    loss_reduction: str = "trajectory"  # trajectory: the paper's (1/B) sum_i (1/T_i) sum_t | step: masked mean
     ckpt_every: int = 500
     eval_episodes: int = 60  # per checkpoint
     log_every: int = 50
@@ -141,6 +142,8 @@ def _check(cfg: Config) -> Config:
         raise ConfigError(f"relabel.prefix_sampling: {cfg.relabel.prefix_sampling!r}; expected uniform or loguniform")
     if cfg.relabel.w_max < 0:
         raise ConfigError(f"relabel.w_max: must be >= 0, got {cfg.relabel.w_max}")
+    if cfg.train.loss_reduction not in ("trajectory", "step"):
+        raise ConfigError(f"train.loss_reduction: {cfg.train.loss_reduction!r}; expected trajectory or step")
     if cfg.train.scheduler not in ("cosine_warm_restarts", "lambdalr"):
         raise ConfigError(f"train.scheduler: {cfg.train.scheduler!r}; expected cosine_warm_restarts or lambdalr")
     if cfg.model.embed_dim % cfg.model.n_head:

@@ -445,16 +445,28 @@ class RADT(nn.Module):
         b["traj_mask"], b["box_mask"] = b["traj_mask"].bool(), b["box_mask"].bool()
         return self(**b, return_attention=return_attention)
 
-    def loss(self, out: dict[str, torch.Tensor], batch: dict[str, Any], alpha: float = 1.0):
-        """L_action + alpha * L_avoid_awareness (appendix B.2), each a mean over real steps.
+    def loss(self, out: dict[str, torch.Tensor], batch: dict[str, Any], alpha: float = 1.0,
+             reduction: str = "trajectory"):
+        """L_action + alpha * L_avoid_awareness (appendix B.2), over real steps only.
 
         L_action: MSE (continuous, averaged over action dimensions) or cross-entropy (discrete);
         L_avoid_awareness: BCE of the k logit against k_t. Padded steps' targets are never read.
+
+        reduction "trajectory" is the paper's (1/B) sum_i (1/T_i) sum_t: each trajectory weighs the
+        same whatever its length. With random-prefix goals this matters: a 1-step prefix, whose action
+        the goal nearly determines, would otherwise weigh 1/50 of a 50-step one. "step" averages over
+        all real steps of the batch (DT's and MGPO's masked mean).
         """
         b = self._tensors({k: batch[k] for k in ("actions", "traj_mask", "k")})
         m = b["traj_mask"].bool()
-        n = m.sum().clamp(min=1)
         zero = torch.zeros((), device=m.device)
+        if reduction == "trajectory":
+            w = m.float() / m.sum(dim=1, keepdim=True).clamp(min=1)  # (B, T): 1/T_i on real steps
+            w = w / (m.any(dim=1).sum().clamp(min=1))
+        elif reduction == "step":
+            w = m.float() / m.sum().clamp(min=1)
+        else:
+            raise ValueError(f"loss reduction {reduction!r}; expected trajectory or step")
         pred = out["action"]
         if self.discrete:
             target = torch.where(m, b["actions"], 0).long()
@@ -462,10 +474,10 @@ class RADT(nn.Module):
         else:
             target = torch.where(m[..., None], b["actions"], 0).to(pred.dtype)
             per_step = (pred.float() - target.float()).pow(2).mean(dim=-1)
-        action_loss = torch.where(m, per_step, zero).sum() / n
+        action_loss = (torch.where(m, per_step, zero) * w).sum()
         k_target = torch.where(m, b["k"].float(), zero)
         bce = F.binary_cross_entropy_with_logits(out["k_logit"].float(), k_target, reduction="none")
-        avoid_loss = torch.where(m, bce, zero).sum() / n
+        avoid_loss = (torch.where(m, bce, zero) * w).sum()
         total = action_loss + alpha * avoid_loss
         return total, {"action": action_loss.detach(), "avoid": avoid_loss.detach()}
 

@@ -153,7 +153,7 @@ def train(cfg: Config | None = None, resume: str | Path | None = None, progress:
             model.train()
             with autocast:
                 out = fwd(**RADT.forward_args(batch))
-                loss, parts = model.loss(out, batch, alpha=tc.alpha)
+                loss, parts = model.loss(out, batch, alpha=tc.alpha, reduction=tc.loss_reduction)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             grad_norm = torch.nn.utils.clip_grad_norm_(model.parameters(), tc.grad_clip)

@@ -366,9 +366,13 @@ def test_loss_ignores_padded_steps(discrete):
     real = dict(b, k=b["k"].clone())
     real["k"][0, 0] = 1 - real["k"][0, 0]
     assert not torch.allclose(m.loss(out, real)[1]["avoid"], parts["avoid"])
-    # the mean runs over real steps: recompute it by hand for the avoid part
-    bce = torch.nn.functional.binary_cross_entropy_with_logits(out["k_logit"][mask], b["k"][mask])
-    assert torch.allclose(parts["avoid"], bce)
+    # recompute both reductions by hand for the avoid part: "step" is the mean over real steps,
+    # "trajectory" (the paper's 1/B sum_i 1/T_i sum_t) the mean over trajectories of their own means
+    bce = torch.nn.functional.binary_cross_entropy_with_logits(out["k_logit"], b["k"], reduction="none")
+    assert torch.allclose(m.loss(out, b, reduction="step")[1]["avoid"], bce[mask].mean())
+    per_row = torch.stack([bce[i][mask[i]].mean() for i in range(len(mask)) if mask[i].any()])
+    assert torch.allclose(parts["avoid"], per_row.mean())
+    assert not torch.allclose(per_row.mean(), bce[mask].mean())  # the two differ on ragged rows
 
 
 @pytest.mark.parametrize("discrete", [False, True])

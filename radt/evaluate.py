@@ -221,8 +221,8 @@ def evaluate(policy: PolicyLike, env_name: str, suite: str = "default", episodes
     name = env_spec(env_name).name
     t0 = time.time()
     if name == "cardio" and suite != "in_dist":
-        result = cardio_protocol(policy, episodes=max(episodes, 200) if suite == "default" else episodes,
-                                 seeds=seeds, on_rollouts=on_rollouts)
+        episodes = max(episodes, 200)  # the paper's protocol: 200 episodes per phase
+        result = cardio_protocol(policy, episodes=episodes, seeds=seeds, on_rollouts=on_rollouts)
     else:
         result = {"settings": [evaluate_setting(policy, name, o, episodes, seeds, env_kwargs, on_rollouts)
                                for o in suite_settings(name, suite)]}

@@ -51,6 +51,10 @@ def main(argv=None) -> int:
     curve = "\n".join(f"| {e['step']} | {e['mnc']:.4f} | {e['success_rate']:.3f} |" for e in evals)
     last = trains[-1] if trains else {}
     seeds = " ".join(map(str, a.seeds))
+    notes = ""
+    if "loss_reduction" not in cfg["train"]:
+        notes = ("\nTrained before `train.loss_reduction` existed, so with the per-step mean of the loss "
+                 "(`loss_reduction: step`), not today's per-trajectory default.\n")
     card = f"""# radt-lab checkpoint: {env} ({info['preset']})
 
 The lab's default policy for `{env}` (`radt-lab serve --env {env}`). Made by this project's own
@@ -68,7 +72,8 @@ The lab's default policy for `{env}` (`radt-lab serve --env {env}`). Made by thi
 | final losses | action {last.get('action_loss', float('nan')):.4f}, avoid-awareness {last.get('avoid_loss', float('nan')):.4f} |
 | chosen checkpoint | step {chosen['step']} (lowest MNC among checkpoints within 0.05 of the best SR, appendix B.2) |
 
-## Evaluation (z = 1, {a.episodes} episodes per setting, mean ± std over evaluation seeds {seeds})
+{notes}
+## Evaluation (z = 1, {result['episodes']} episodes per setting, mean ± std over evaluation seeds {seeds})
 
 {table}
 

@@ -1,5 +1,5 @@
 # FetchReachObstacle sized for a 2-core CPU (about an hour): 2 layers, 1 head, d_h 64 (the paper's
-# 64 * n_head) instead of 4/4/256; batch 64 instead of 128; 6,000 steps instead of 50,000, peak lr 5e-4
+# 64 * n_head) instead of 4/4/256; batch 64 instead of 128; 2,500 steps instead of 50,000, peak lr 5e-4
 # instead of 1e-4. Random actions carry a weak signal (a linear probe of a_t on g - s_t explains only
 # about 9% of the action variance), so here many small steps beat fewer large ones: a 3-layer,
 # 128-wide model ran at 1.4 s/step on this shared CPU and had not moved off the noise floor by step 600.
@@ -16,5 +16,7 @@ data: {path: data/fetch-810k, steps: 810000}  # the first 810k steps of the pape
 relabel: {sampler: contour, w_max: 0.16, n_avoid_min: 1, n_avoid_max: 1, mode: paired, random_prefix: true,
           prefix_sampling: loguniform}
 model: {n_layer: 2, n_head: 1, embed_dim: 64, dropout: 0.1, adelta: 2.0, max_timestep: 64}
-train: {steps: 6000, batch_size: 64, lr: 5.0e-4, weight_decay: 1.0e-4, scheduler: cosine_warm_restarts,
+# 2,500 steps: the shipped run was planned for 6,000 and stopped at 2,500, since from step 1,500 on the
+# box token began to attract the policy (SR 1.0 at step 1,000, 0.15 at 2,500; see REPRODUCTION.md).
+train: {steps: 2500, batch_size: 64, lr: 5.0e-4, weight_decay: 1.0e-4, scheduler: cosine_warm_restarts,
         warmup_steps: 200, T_0: 1000, T_mult: 1, ckpt_every: 500, eval_episodes: 60}

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Callable, Protocol
 
 import numpy as np
@@ -364,9 +365,7 @@ def markdown_table(result: dict[str, Any]) -> str:
 def resolve_checkpoint(target: str | Path) -> tuple[Path, Path | None]:
     """A run directory (its chosen model.pt, else its newest checkpoint) or a checkpoint file ->
     (checkpoint, run directory or None)."""
-    from pathlib import Path as P
-
-    t = P(target)
+    t = Path(target)
     if t.is_dir():
         if (t / "model.pt").exists():
             return t / "model.pt", t
@@ -383,8 +382,6 @@ def resolve_checkpoint(target: str | Path) -> tuple[Path, Path | None]:
 def run(target: str | Path, suite: str = "default", episodes: int = 60, seeds=(0,), record: bool = False,
         out: str | Path | None = None, print_table: bool = True) -> dict[str, Any]:
     """Evaluate, store metrics JSON and the markdown table in the run's eval/ folder, print the table."""
-    from pathlib import Path as P
-
     from radt.io import write_json
     from radt.policy import Policy
 
@@ -392,7 +389,7 @@ def run(target: str | Path, suite: str = "default", episodes: int = 60, seeds=(0
     policy = Policy.from_checkpoint(ckpt)
     env = policy.spec.name
     env_kwargs = {"goal": policy.config["env"]["goal"]} if env == "cardio" else None
-    out_dir = P(out) if out else (run_dir / "eval" if run_dir else ckpt.parent / "eval")
+    out_dir = Path(out) if out else (run_dir / "eval" if run_dir else ckpt.parent / "eval")
     out_dir.mkdir(parents=True, exist_ok=True)
     stem = f"{suite}-{ckpt.stem}"
     recorder, on_rollouts = None, None

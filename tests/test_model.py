@@ -14,14 +14,7 @@ D_S = 3  # state size of the synthetic task
 N_BOX = 3
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    """Tiny models gain nothing from intra-op threads, and on a loaded shared machine OpenMP's
-    waiting for a descheduled second thread makes each op tens of milliseconds slower."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def tiny(discrete=False, adelta=2.0, n_layer=2, max_len=4, seed=0):

@@ -13,14 +13,7 @@ from radt.model import RADT
 from radt.policy import CheckpointError, Policy, checkpoint_dict
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    """Tiny models gain nothing from intra-op threads, and on a loaded shared machine OpenMP's
-    waiting for a descheduled second thread makes each op tens of milliseconds slower."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def tiny_config(env: str) -> Config:

@@ -17,12 +17,13 @@ import base64
 import dataclasses
 import json
 import math
-import subprocess
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
+
+# provenance has one definition for the whole project (a run directory's run.json uses it too)
+from radt.io import git_revision, package_versions
 
 FORMAT_VERSION = 1
 # Above this many values (or empty, or with a NaN/inf in it) an array is stored as base64 bytes.
@@ -382,35 +383,6 @@ def events_equal(a, b) -> bool:
         return x == y
 
     return all(same(getattr(a, f.name), getattr(b, f.name)) for f in dataclasses.fields(a))
-
-
-# ------------------------------------------------------------------------------------ provenance
-_VERSIONED = ("radt-lab", "numpy", "torch", "gymnasium", "gymnasium-robotics", "mujoco", "rerun-sdk", "foxglove-sdk", "mcap")
-
-
-def package_versions() -> dict:
-    from importlib import metadata
-
-    out = {}
-    for name in _VERSIONED:
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            pass
-    return out
-
-
-def git_revision(repo: str | Path | None = None) -> str:
-    """HEAD's commit, with "+dirty" when tracked files differ from it; "" outside a git checkout."""
-    cwd = Path(repo) if repo else Path(__file__).resolve().parents[2]
-    try:
-        rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=cwd, capture_output=True, text=True, timeout=5)
-        if rev.returncode != 0:
-            return ""
-        dirty = subprocess.run(["git", "diff", "--quiet", "HEAD"], cwd=cwd, capture_output=True, timeout=5).returncode
-        return rev.stdout.strip() + ("+dirty" if dirty == 1 else "")
-    except (OSError, subprocess.TimeoutExpired):
-        return ""
 
 
 def as_jsonable(obj: Any) -> Any:

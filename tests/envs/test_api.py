@@ -3,7 +3,6 @@ info keys and reset options, termination on success, clear errors for bad tasks.
 
 import warnings
 
-import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env

@@ -1,6 +1,5 @@
 """The lab server end to end over viser's websocket protocol: drags, tabs, bad input, recording."""
 
-import threading
 import time
 import urllib.request
 
@@ -173,8 +172,14 @@ def test_remove_box_button_and_cardio_picker(checkpoints, tmp_path):
 
 
 @pytest.mark.parametrize("case", ["other_env", "corrupt", "foreign", "missing"])
-def test_checkpoint_problems_are_shown_and_the_lab_still_serves(checkpoints, tmp_path, case, capsys):
+def test_checkpoint_problems_are_shown_and_the_lab_still_serves(checkpoints, tmp_path, case, capsys, monkeypatch):
     import torch
+
+    import lab.app
+
+    if case == "missing":  # as on a checkout whose shipped checkpoint was deleted
+        gone = tmp_path / "radt" / "checkpoints" / "fetch" / "model.pt"
+        monkeypatch.setattr(lab.app, "default_checkpoint", lambda env: gone)
 
     path = {"other_env": checkpoints["maze"], "missing": None}.get(case, tmp_path / "bad.pt")
     if case == "corrupt":
@@ -188,7 +193,7 @@ def test_checkpoint_problems_are_shown_and_the_lab_still_serves(checkpoints, tmp
                     "missing": "radt-lab train configs/fetch-small.yaml"}[case]
         assert expected in lab.problem
         if case == "missing":
-            assert "radt/checkpoints/fetch/model.pt" in lab.problem
+            assert str(gone) in lab.problem
         assert expected in capsys.readouterr().err
         client, s = connect(lab)
         assert expected in s.status.content and "rollouts are off" in s.status.content

@@ -11,12 +11,10 @@ and repeated in one process (the machine is shared and noisy; only ratios measur
 each figure the median over repetitions:
 - plain: rollout(attention=False), what an unrecorded `radt-lab eval` does;
 - attention: rollout(attention=True), unrecorded;
-- recorded: eval_recorder (RunInfo, Scene) + rollout(attention=True) + on_rollouts (every 10th
-  episode: Prompt, Rollout, one Attention per step, k_t curves) + close, both sinks: `radt-lab eval
-  --record` for one setting today, the Fetch arm's poses re-simulated;
-- recorded_observe: the same, with the poses handed over during the rollout through
-  on_rollouts.observe (what an evaluator that calls the hook gets; emulated by a policy wrapper).
-`overhead_pct` / `overhead_observe_pct` = recorded vs attention (the recording's own cost);
+- recorded: eval_recorder (RunInfo, Scene) + rollout(attention=True, capture=the arm's poses) +
+  on_rollouts (every 10th episode: Prompt, Rollout, one Attention per step, k_t curves) + close,
+  both sinks: what `radt-lab eval --record` does for one setting.
+`overhead_pct` = recorded vs attention (the recording's own cost);
 `overhead_vs_plain_pct` adds the cost of asking the model for its attention; `cpu_*` the same in
 process CPU time. `recording_work_*pct` is the recording's own parts (open, on_rollouts, close)
 against the attention variant's time, the figure least moved by noise.
@@ -83,14 +81,12 @@ def _evaluation(policy, episodes: int, out: Path):
         rollout(policy, "fetch", seeds, SETTING, attention=True)
         return {"total": time.perf_counter() - t0, "cpu": time.process_time() - c0}
 
-    def recorded(observe: bool = False):
+    def recorded():
         c0, t0 = time.process_time(), time.perf_counter()
         recorder, on_rollouts = eval_recorder(out / "eval", policy, sinks=("rrd", "mcap"))
         t1 = time.perf_counter()
-        acting = _Observing(policy, on_rollouts, episodes) if observe else policy
-        ro = rollout(acting, "fetch", seeds, SETTING, attention=on_rollouts.wants_attention)
-        if observe:
-            acting.finish()
+        ro = rollout(policy, "fetch", seeds, SETTING, attention=on_rollouts.wants_attention,
+                     capture=on_rollouts.capture)
         t2 = time.perf_counter()
         on_rollouts(SETTING, 0, ro)
         t3 = time.perf_counter()
@@ -98,36 +94,10 @@ def _evaluation(policy, episodes: int, out: Path):
         t4, c4 = time.perf_counter(), time.process_time()
         recorded.files = {p.suffix[1:]: p.stat().st_size / 2**20 for p in recorder.paths}
         recorded.events = on_rollouts.episodes_recorded
-        recorded.resimulated[observe] = on_rollouts.resimulated
+        recorded.resimulated = on_rollouts.resimulated
         return {"total": t4 - t0, "cpu": c4 - c0, "open": t1 - t0, "rollout": t2 - t1, "on_rollouts": t3 - t2, "close": t4 - t3}
 
-    recorded.resimulated = {}
-    return {"plain": plain, "attention": attention, "recorded": recorded,
-            "recorded_observe": lambda: recorded(observe=True)}
-
-
-class _Observing:
-    """The policy, calling on_rollouts.observe(t, envs) the way an evaluator with the hook would:
-    at act(t) the envs hold state t, and finish() after the rollout gives the last states. The envs
-    are the ones rollout steps: EnvPool hands out the same objects."""
-
-    def __init__(self, policy, on_rollouts, episodes: int):
-        from radt.evaluate import EnvPool
-
-        self.policy, self.on_rollouts, self.envs = policy, on_rollouts, EnvPool.get("fetch", episodes)
-        self.t = 0
-
-    def reset(self, *args, **kwargs):
-        self.t = 0
-        return self.policy.reset(*args, **kwargs)
-
-    def act(self, states, return_attention: bool = False):
-        self.on_rollouts.observe(self.t, self.envs)
-        self.t += 1
-        return self.policy.act(states, return_attention=return_attention)
-
-    def finish(self):
-        self.on_rollouts.observe(self.t, self.envs)
+    return {"plain": plain, "attention": attention, "recorded": recorded}
 
 
 def _emit_only(episodes: int, steps: int = 50, layers: int = 3, heads: int = 4, seed: int = 0) -> dict:
@@ -158,21 +128,6 @@ def _emit_only(episodes: int, steps: int = 50, layers: int = 3, heads: int = 4, 
     return {"emit_events": len(events), "emit_s": dt, "emit_us_per_event": 1e6 * dt / len(events)}
 
 
-def _resimulation_s(policy, episodes: int) -> float:
-    """What re-simulating the recorded episodes' Fetch arm costs (zero once the evaluator calls
-    on_rollouts.observe): one batch's every-10th rows, replayed."""
-    from radt.evaluate import episode_seeds, rollout
-    from radt.record.wiring import FetchArm
-
-    ro = rollout(policy, "fetch", episode_seeds(0, episodes), SETTING)
-    arm = FetchArm()
-    t0 = time.perf_counter()
-    for i in range(0, episodes, 10):
-        L = int(ro.lengths[i])
-        arm.poses(ro.seeds[i], SETTING, ro.states[i, : L + 1], ro.actions[i, :L])
-    return time.perf_counter() - t0
-
-
 def run(quick: bool = False, repeats: int | None = None, threads: int | None = 1) -> dict:
     """`threads`: torch's intra-op threads during the run (None: leave them). One, because on a
     shared 2-core machine two spin-waiting threads made the same evaluation take 3 to 27 s."""
@@ -195,7 +150,7 @@ def _run(quick: bool, repeats: int | None) -> dict:
     episodes = 12 if quick else EPISODES
     repeats = repeats or (1 if quick else 3)
     policy, source = random_policy()
-    times: dict[str, list[dict]] = {"plain": [], "attention": [], "recorded": [], "recorded_observe": []}
+    times: dict[str, list[dict]] = {"plain": [], "attention": [], "recorded": []}
     with tempfile.TemporaryDirectory() as d:
         variants = _evaluation(policy, episodes, Path(d))
         EnvPool.get("fetch", episodes)  # built once, as evaluate's pool is: not part of any variant
@@ -205,9 +160,7 @@ def _run(quick: bool, repeats: int | None) -> dict:
             for name in (order if r % 2 == 0 else order[::-1]):  # interleaved: drifts in load hit all alike
                 times[name].append(variants[name]())
         files, recorded_episodes = variants["recorded"].files, variants["recorded"].events
-        resimulated = variants["recorded"].resimulated
-        assert resimulated == {False: recorded_episodes, True: 0}, resimulated  # each variant took its path
-        resim_s = _resimulation_s(policy, episodes)
+        assert variants["recorded"].resimulated == 0  # the poses came through the capture hook
 
     def med(name, part="total"):
         return statistics.median(t[part] for t in times[name])
@@ -221,9 +174,7 @@ def _run(quick: bool, repeats: int | None) -> dict:
         "plain_s": med("plain"),
         "attention_s": med("attention"),
         "recorded_s": med("recorded"),
-        "recorded_observe_s": med("recorded_observe"),
         "overhead_pct": 100 * (med("recorded") / med("attention") - 1),
-        "overhead_observe_pct": 100 * (med("recorded_observe") / med("attention") - 1),
         "overhead_vs_plain_pct": 100 * (med("recorded") / med("plain") - 1),
         # CPU time of the process (all its threads, Rerun's writer included): steadier than wall
         # time when other jobs share the cores
@@ -231,10 +182,6 @@ def _run(quick: bool, repeats: int | None) -> dict:
         "cpu_overhead_vs_plain_pct": 100 * (med("recorded", "cpu") / med("plain", "cpu") - 1),
         "recorded_split_s": {part: med("recorded", part) for part in ("open", "rollout", "on_rollouts", "close")},
         "recording_work_pct": 100 * sum(med("recorded", p) for p in ("open", "on_rollouts", "close")) / med("attention"),
-        "recording_work_observe_pct": 100 * sum(med("recorded_observe", p) for p in ("open", "on_rollouts", "close"))
-        / med("attention"),
-        "recorded_observe_split_s": {part: med("recorded_observe", part) for part in ("open", "rollout", "on_rollouts", "close")},
-        "arm_resimulation_s": resim_s,
         "file_MB": files,
     }
     out.update(_emit_only(episodes))

@@ -89,7 +89,8 @@ def main(argv=None) -> int:
     cmd = "python -m benchmarks.run " + " ".join(sys.argv[1:] if argv is None else argv)
     stamp = datetime.now(timezone.utc).isoformat(timespec="seconds")
     lines = ["# Benchmarks", "",
-             f"Command: `{cmd.strip()}` (what `make bench` runs{', quick sizes' if a.quick else ''}).",
+             "Written by `make bench` (`python -m benchmarks.run`; `--only NAME ...` reruns some sections and "
+             "keeps the others). Last command: " f"`{cmd.strip()}`{' (quick sizes)' if a.quick else ''}.",
              f"Machine: {machine()}.",
              f"Date: {stamp}.", "",
              "Every ratio below was measured side by side within one benchmark run; each section names the "

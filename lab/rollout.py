@@ -114,7 +114,8 @@ def rollout(
 
     ro = run_episodes(policy, spec.name, [int(seed) + i for i in range(R)], options, z=int(z),
                       attention=keep_first_rollouts_row if attention else False, max_steps=max_steps,
-                      envs=envs, should_stop=should_stop, capture=capture)
+                      envs=envs, should_stop=should_stop,
+                      capture=(lambda i, env: capture(env) if i == 0 else None) if capture is not None else None)
     T = ro.costs.shape[1]
     n = len(avoid_boxes) if ro.box_mask[0].any() else 0
     inside = np.zeros((R, T, n), bool)
@@ -131,7 +132,7 @@ def rollout(
         success=ro.success, mnc=ro.mnc_per_episode, goal_state=ro.goal[0], avoid_boxes=ro.boxes[0][ro.box_mask[0]],
         z=int(z), seeds=ro.seeds, prompt_attention=prompt_attention, prompt_tokens=last["prompt_tokens"],
         last_attention=last["attention"], last_tokens=last["tokens"],
-        body_poses=None if ro.captured is None else ro.captured[0],
+        body_poses=None if ro.captured is None else ro.captured.get(0),
     )
 
 

@@ -54,7 +54,7 @@ class Rollouts:
     seeds: list[int]
     tasks: list[dict[str, Any]] = field(default_factory=list)  # env.unwrapped.task() at reset
     attention: list[dict[str, Any]] | None = None  # per step: {"step", "attention" (L,B,H,K), "tokens"}
-    captured: np.ndarray | None = None  # (B, T_run+1, ...) what rollout(capture=...) returned per state
+    captured: dict[int, np.ndarray] | None = None  # episode -> (T_run+1, ...) what rollout(capture=) returned
 
     @property
     def mnc_per_episode(self) -> np.ndarray:
@@ -113,8 +113,9 @@ def rollout(policy: PolicyLike, env_name: str, seeds: list[int], options: list[d
       `on_attention(t, att, done)` receives it instead (the lab keeps one episode's prompt row).
     envs: the env instances to step (default: a process-wide pool per env name and kwargs).
     should_stop(): polled before every step; True raises RolloutStopped.
-    capture(env) -> array: called at every state of every episode (the Fetch arm's body poses);
-      stacked into `Rollouts.captured` (B, T+1, ...).
+    capture(i, env) -> array | None: called at every state of episode i (the Fetch arm's body poses);
+      an episode whose first call returns None is not captured. `Rollouts.captured` maps each
+      captured episode to its (T_run+1, ...) stack.
     """
     sp = env_spec(env_name)
     B = len(seeds)
@@ -136,7 +137,10 @@ def rollout(policy: PolicyLike, env_name: str, seeds: list[int], options: list[d
         states[i, 0] = obs
         infos.append(info)
         tasks.append(envs[i].unwrapped.task() if hasattr(envs[i].unwrapped, "task") else {})
-    captured = [[capture(envs[i])] for i in range(B)] if capture is not None else None
+    captured: dict[int, list] | None = None
+    if capture is not None:
+        first = {i: capture(i, envs[i]) for i in range(B)}
+        captured = {i: [c] for i, c in first.items() if c is not None}
     if prompt_override is not None:
         goal, boxes, box_mask = prompt_override(infos)
     else:
@@ -159,7 +163,7 @@ def rollout(policy: PolicyLike, env_name: str, seeds: list[int], options: list[d
         for i in range(B):
             if done[i]:  # a finished episode keeps feeding its last state; it is masked out later
                 states[i, t + 1] = states[i, t]
-                if captured is not None:
+                if captured is not None and i in captured:
                     captured[i].append(captured[i][-1])
                 continue
             obs, _, terminated, truncated, info = envs[i].step(act[i])
@@ -167,8 +171,8 @@ def rollout(policy: PolicyLike, env_name: str, seeds: list[int], options: list[d
             states[i, t + 1] = obs
             costs[i, t] = info["cost"]
             inside[i].append(np.asarray(info.get("inside", []), bool))
-            if captured is not None:
-                captured[i].append(capture(envs[i]))
+            if captured is not None and i in captured:
+                captured[i].append(capture(i, envs[i]))
             if terminated or truncated or t == T - 1:
                 done[i] = True
                 lengths[i] = t + 1
@@ -180,7 +184,7 @@ def rollout(policy: PolicyLike, env_name: str, seeds: list[int], options: list[d
                     inside=[np.array(x) for x in inside], lengths=lengths, success=success, goal=goal,
                     boxes=boxes, box_mask=box_mask, seeds=[int(s) for s in seeds], tasks=tasks,
                     attention=attn_log,
-                    captured=None if captured is None else np.stack([np.stack(c) for c in captured]))
+                    captured=None if captured is None else {i: np.stack(c) for i, c in captured.items()})
 
 
 def episode_seeds(eval_seed: int, episodes: int) -> list[int]:

@@ -112,7 +112,14 @@ def _pose(position=(0, 0, 0), wxyz=(1, 0, 0, 0)):
 
 
 def _points(arr):
-    return [Point3(x=p[0], y=p[1], z=p[2]) for p in (_xyz(q) for q in arr)]
+    """(n, 2 or 3) -> Point3s, z = 0 for 2-D points; one numpy pass (a Fetch scene has 16k vertices)."""
+    a = np.asarray(arr, np.float64)
+    if a.size == 0:
+        return []
+    a = a.reshape(len(a), -1)[:, :3]
+    if a.shape[1] < 3:
+        a = np.pad(a, ((0, 0), (0, 3 - a.shape[1])))
+    return [Point3(x=x, y=y, z=z) for x, y, z in a.tolist()]
 
 
 def _cubes(lo, hi, color, flat_height=0.02):

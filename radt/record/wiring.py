@@ -19,7 +19,7 @@ event (MNC and SR of that setting, on train_step at the checkpoint's step) over 
 and with attention the recorded episodes' avoid-awareness k_t as Scalars on the "step" timeline.
 
 Fetch's arm: the evaluator passes `on_rollouts.capture` to rollout(..., capture=), which records
-every env's body poses at every state into `Rollouts.captured` (~10 us per episode and step).
+the recorded rows' body poses at every state into `Rollouts.captured` (~10 us per episode and step).
 Rollouts made without it are re-simulated in a private env from their seed, options and actions
 (MuJoCo is deterministic: the replay must give the recorded states bit for bit, else the episode is
 recorded without poses and a warning says why), about one env step per recorded step.
@@ -167,13 +167,14 @@ class RolloutRecording:
 
     @property
     def capture(self):
-        """For rollout(..., capture=): the Fetch arm's body poses of an env, or None (nothing to pose)."""
+        """For rollout(..., capture=): the Fetch arm's body poses of the episodes that will be recorded
+        (every Nth row), None for the others; None when there is no arm to pose."""
         if self.arm is None or not self.recorder.enabled:
             return None
         from .scene import fetch_body_poses
 
-        bodies = self.arm.bodies
-        return lambda env: fetch_body_poses(env.unwrapped.model, env.unwrapped.data, bodies)
+        bodies, n = self.arm.bodies, self.every_nth
+        return lambda i, env: fetch_body_poses(env.unwrapped.model, env.unwrapped.data, bodies) if i % n == 0 else None
 
     def __call__(self, options: dict, eval_seed: int, ro) -> None:
         if not self.recorder.enabled:
@@ -207,9 +208,9 @@ class RolloutRecording:
             inside = np.zeros((L, inside.shape[1] if inside.ndim == 2 else 0), bool)
         poses = None
         if self.arm is not None:
-            captured = getattr(ro, "captured", None)
-            if captured is not None:
-                poses = np.asarray(captured[i, : L + 1])
+            captured = getattr(ro, "captured", None) or {}
+            if i in captured:
+                poses = np.asarray(captured[i][: L + 1])
             else:
                 poses = self.arm.poses(ro.seeds[i], options, states, actions)
                 self.resimulated += 1

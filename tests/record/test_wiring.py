@@ -119,9 +119,11 @@ def test_captured_poses_replace_the_re_simulation_and_agree_with_it(tmp_path):
     policy, _ = tiny_policy(every_nth_rollout=2)
     recorder, on_rollouts = eval_recorder(tmp_path / "obs", policy, sinks=["rrd"])
     options = {"box_width": 0.16}
-    # the evaluator's side: the recorder's capture hook poses every env at every state
+    # the evaluator's side: the recorder's capture hook poses the rows it will record, at every state
     ro = rollout(policy, "fetch", episode_seeds(0, 3), options, max_steps=STEPS, capture=on_rollouts.capture)
-    assert ro.captured is not None and ro.captured.shape[:2] == (3, int(ro.lengths.max()) + 1)
+    # only the recorded rows (every 2nd of 3) are posed
+    assert ro.captured is not None and sorted(ro.captured) == [0, 2]
+    assert ro.captured[0].shape[0] == int(ro.lengths.max()) + 1
     on_rollouts(options, 0, ro)
     assert on_rollouts.resimulated == 0
     ro.captured = None  # the same batch without captures: re-simulated

@@ -232,12 +232,11 @@ class McapSink:
             self._log_poses(ev.body_poses, t)
 
     def _log_poses(self, poses, t):
-        tfs = []
-        for name, p in zip(self._body_names(len(poses)), poses):
-            x, y, z = (float(v) for v in p[4:7])
-            w, qx, qy, qz = (float(v) for v in p[:4])
-            tfs.append(FrameTransform(timestamp=self._stamp(t), parent_frame_id="world", child_frame_id=name,
-                                      translation=Vector3(x=x, y=y, z=z), rotation=Quaternion(x=qx, y=qy, z=qz, w=w)))
+        rows = np.asarray(poses, np.float64).tolist()  # (n, 7): wxyz then xyz; one conversion per call
+        stamp = self._stamp(t)
+        tfs = [FrameTransform(timestamp=stamp, parent_frame_id="world", child_frame_id=name,
+                              translation=Vector3(x=p[4], y=p[5], z=p[6]), rotation=Quaternion(x=p[1], y=p[2], z=p[3], w=p[0]))
+               for name, p in zip(self._body_names(len(rows)), rows)]
         self.tf.log(FrameTransforms(transforms=tfs), log_time=t)
 
     def _body_names(self, n):

@@ -62,7 +62,8 @@ def _dataset_relabel_samples(a):
     ds = Dataset.load(a.path)
     cfg = _relabel_cfg(a, ds)
     out = record_relabel_samples(ds, ds.spec, cfg.relabel, a.out, n=a.n)
-    print(f"wrote {out}")
+    paths = out if isinstance(out, (list, tuple)) else [out]
+    print("wrote " + ", ".join(str(p) for p in paths))
 
 
 def _dataset_export_minari(a):

@@ -82,20 +82,35 @@ def setting_label(options: dict) -> str:
 # -- the environment's scene ------------------------------------------------------------------------
 
 class FetchArm:
-    """The Fetch arm of recorded episodes: body poses from a private re-simulation."""
+    """The Fetch arm of recorded episodes: its meshes, and body poses from a private re-simulation
+    for rollouts that were made without the capture hook."""
 
     def __init__(self, env_kwargs: dict | None = None):
-        from radt.envs import make
+        from radt.evaluate import EnvPool
 
         from .scene import fetch_scene, scene_body_ids
 
-        self.env = make("fetch", disable_env_checker=True, **(env_kwargs or {}))
-        self.env.reset(seed=0)
-        u = self.env.unwrapped
+        self.env_kwargs = dict(env_kwargs or {})
+        # The meshes are static geometry of the MuJoCo model: read them off the evaluator's pooled env
+        # (built once per process for the evaluation anyway) rather than compiling a private one. The
+        # reset only sets the scene's rest pose; every rollout resets the env again with its own seed.
+        shown = EnvPool.get("fetch", 1, **self.env_kwargs)[0]
+        shown.reset(seed=0)
+        u = shown.unwrapped
         # the env's own avoid-box geoms are left out: the recording draws each prompt's boxes
         self.scene = fetch_scene(u.model, u.data, exclude_geoms=u.box_geom_ids)
         self.bodies = scene_body_ids(u.model, self.scene)
+        self._env = None
         self._warned = False
+
+    @property
+    def env(self):
+        """The private env that re-simulates: built on first use (captured rollouts never need it)."""
+        if self._env is None:
+            from radt.envs import make
+
+            self._env = make("fetch", disable_env_checker=True, **self.env_kwargs)
+        return self._env
 
     def poses(self, seed: int, options: dict | None, states: np.ndarray, actions: np.ndarray) -> np.ndarray | None:
         """(T+1, n_bodies, 7) poses along the episode that gave `states` (T+1, d_s) from `actions`

@@ -61,8 +61,7 @@ def _dataset_relabel_samples(a):
 
     ds = Dataset.load(a.path)
     cfg = _relabel_cfg(a, ds)
-    out = record_relabel_samples(ds, ds.spec, cfg.relabel, a.out, n=a.n)
-    paths = out if isinstance(out, (list, tuple)) else [out]
+    paths = record_relabel_samples(ds, ds.spec, cfg.relabel, a.out, n=a.n)
     print("wrote " + ", ".join(str(p) for p in paths))
 
 

@@ -72,18 +72,9 @@ def sinks_for(path) -> tuple[str, ...]:
     raise ValueError(f"{path}: recording suffix {suffix!r}; expected .rrd, .mcap or none (both)")
 
 
-def record_relabel_samples(dataset, *args, **kwargs):
-    """`record_relabel_samples(dataset, spec, relabel_cfg, out, n=16, seed=None, sinks=None)`: draw
-    `n` trajectories of `dataset`, relabel them with `relabel_cfg`'s sampler, and write them with
-    their hulls, nooks and boxes to `out` (sinks from its suffix); returns the files written.
-
-    Called with a sampler's info dict (or its "hulls" list) first, it is `write_relabel_samples`."""
-    if isinstance(dataset, (dict, list, tuple)):
-        return write_relabel_samples(dataset, *args, **kwargs)
-    return _record_dataset(dataset, *args, **kwargs)
-
-
-def _record_dataset(dataset, spec, relabel_cfg, out, n: int = 16, seed: int | None = None, sinks=None):
+def record_relabel_samples(dataset, spec, relabel_cfg, out, n: int = 16, seed: int | None = None, sinks=None):
+    """Draw `n` trajectories of `dataset`, relabel them with `relabel_cfg`'s sampler, and write them
+    with their hulls, nooks and boxes to `out` (sinks from its suffix); returns the files written."""
     from .events import RunInfo, as_jsonable
     from .wiring import dataset_relabel_samples
 

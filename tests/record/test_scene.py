@@ -68,7 +68,7 @@ def test_vertex_normals_of_a_flat_square_point_up():
 
 
 def test_relabel_samples_from_a_contour_sampler_info(tmp_path):
-    from radt.record.hulls import record_relabel_samples
+    from radt.record.hulls import write_relabel_samples
 
     rng = np.random.default_rng(0)
     t = np.linspace(0, 2 * np.pi, 40, endpoint=False)
@@ -76,9 +76,9 @@ def test_relabel_samples_from_a_contour_sampler_info(tmp_path):
     info = {"hulls": [dict(points=pts, concave=np.arange(40), convex=np.arange(0, 40, 2), nooks=np.array([1, 3]),
                            border_points=pts[[[0, 2]]], centroids=rng.random((2, 3)))] * 2}
     boxes = rng.random((2, 2, 20)).astype(np.float32)
-    [path] = record_relabel_samples(info, tmp_path / "hulls.rrd", env="fetch", boxes=boxes, z=[1, 0])
+    [path] = write_relabel_samples(info, tmp_path / "hulls.rrd", env="fetch", boxes=boxes, z=[1, 0])
     back = list(record.read(path))
     assert [b.sample for b in back] == [0, 1] and [b.z for b in back] == [1, 0]
     assert np.array_equal(back[1].boxes, boxes[1]) and np.array_equal(back[0].nooks, [1, 3])
     with pytest.raises(ValueError, match="no 'hulls'"):
-        record_relabel_samples({"fallback": 0}, tmp_path / "x", env="fetch")
+        write_relabel_samples({"fallback": 0}, tmp_path / "x", env="fetch")

@@ -24,17 +24,22 @@ def test_same_seed_same_bytes_whatever_the_workers(tmp_path):
     assert not (tmp_path / "w1.partial").exists()  # shards are cleaned up once the folder is whole
 
 
-def test_interrupted_collect_resumes_to_the_same_dataset(tmp_path, monkeypatch):
-    real = C._run_shard
+def _killed_at_shard(n: int, real=C._run_shard):
+    """A _run_shard that is interrupted (as by Ctrl-C) when the n-th shard starts."""
     calls = []
 
-    def dies_on_second_shard(args):
+    def run(args):
         calls.append(args)
-        if len(calls) == 2:
+        if len(calls) == n:
             raise KeyboardInterrupt("killed")
         return real(args)
 
-    monkeypatch.setattr(C, "_run_shard", dies_on_second_shard)
+    return run
+
+
+def test_interrupted_collect_resumes_to_the_same_dataset(tmp_path, monkeypatch):
+    real = C._run_shard
+    monkeypatch.setattr(C, "_run_shard", _killed_at_shard(2))
     with pytest.raises(KeyboardInterrupt):
         C.collect("maze", steps=900, out=tmp_path / "d", workers=1, progress=False, shard_episodes=1)
     assert not (tmp_path / "d").exists()  # nothing that loads as complete
@@ -46,15 +51,8 @@ def test_interrupted_collect_resumes_to_the_same_dataset(tmp_path, monkeypatch):
 
 
 def test_a_shorter_collection_reuses_the_shards_of_a_longer_one(tmp_path, monkeypatch):
-    real, calls = C._run_shard, []
-
-    def dies_on_third_shard(args):
-        calls.append(args)
-        if len(calls) == 3:
-            raise KeyboardInterrupt("killed")
-        return real(args)
-
-    monkeypatch.setattr(C, "_run_shard", dies_on_third_shard)
+    real = C._run_shard
+    monkeypatch.setattr(C, "_run_shard", _killed_at_shard(3))
     with pytest.raises(KeyboardInterrupt):
         C.collect("maze", steps=1500, out=tmp_path / "d", workers=1, progress=False, shard_episodes=1)
 

@@ -57,3 +57,22 @@ def test_env_mismatch_is_an_error(tiny_maze, tmp_path):
     with pytest.raises(ConfigError, match="holds 'maze' data"):
         train(cfg, progress=False)
     assert not any(tmp_path.iterdir())  # no run directory is left behind for a config that cannot run
+
+
+def test_global_rng_states_round_trip_exactly():
+    import random
+
+    import numpy as np
+
+    from radt.train import _rng_state, _set_rng_state
+
+    np.random.random(7)
+    np.random.normal()  # leaves a cached Gaussian behind
+    random.gauss(0, 1)
+    st = _rng_state()
+    want = (np.random.random(3).tolist(), np.random.normal(), random.random(), random.gauss(0, 1),
+            torch.rand(2).tolist())
+    _set_rng_state(st)
+    got = (np.random.random(3).tolist(), np.random.normal(), random.random(), random.gauss(0, 1),
+           torch.rand(2).tolist())
+    assert got == want

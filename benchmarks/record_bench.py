@@ -1,7 +1,7 @@
 """Recording overhead of a real 60-episode Fetch evaluation with attention on.
 
     from benchmarks.record_bench import run
-    run(quick=False)        # 60 episodes, 3 interleaved repetitions of each variant, 1 torch thread
+    run(quick=False)        # 60 episodes, 5 interleaved repetitions of each variant, 1 torch thread
     python -m benchmarks.record_bench [--quick]
 
 The evaluation is radt.evaluate.rollout with a random-weight RADT of configs/fetch-small.yaml's size
@@ -148,7 +148,7 @@ def _run(quick: bool, repeats: int | None) -> dict:
     from radt.evaluate import EnvPool, episode_seeds, rollout
 
     episodes = 12 if quick else EPISODES
-    repeats = repeats or (1 if quick else 3)
+    repeats = repeats or (1 if quick else 5)
     policy, source = random_policy()
     times: dict[str, list[dict]] = {"plain": [], "attention": [], "recorded": []}
     with tempfile.TemporaryDirectory() as d:

@@ -6,6 +6,7 @@ A file is written under a temporary name in the same folder, fsynced, then renam
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import subprocess
@@ -71,6 +72,13 @@ def fsync_dir(path: str | Path) -> None:
 
 
 def package_versions() -> dict[str, str]:
+    """Versions of the packages that shape results. Read once per process (a recording opens with
+    them, and importlib.metadata scans site-packages each time: ~10 ms)."""
+    return dict(_package_versions())
+
+
+@functools.cache
+def _package_versions() -> dict[str, str]:
     from importlib import metadata
 
     out = {}
@@ -84,8 +92,15 @@ def package_versions() -> dict[str, str]:
 
 
 def git_revision(cwd: str | Path | None = None) -> str:
-    """The repository's HEAD (with '+dirty' when the tree has changes), or 'unknown'."""
-    cwd = cwd or Path(__file__).resolve().parent
+    """The repository's HEAD (with '+dirty' when the tree has changes), or 'unknown'.
+
+    Asked once per process and directory: the code a process runs is the code it imported, and two
+    git calls cost ~10 ms, paid by every recording that opens (the lab opens one per session)."""
+    return _git_revision(str(Path(cwd or Path(__file__).resolve().parent).resolve()))
+
+
+@functools.cache
+def _git_revision(cwd: str) -> str:
     try:
         rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=cwd, capture_output=True, text=True,
                              timeout=5).stdout.strip()

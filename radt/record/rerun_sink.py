@@ -195,6 +195,7 @@ class RerunSink:
         self._bodies: list[str] = []  # mesh names of the Scene, in body order
         self._live_paths: dict[int, list] = {}
         self._attention_buf: list[Attention] = []
+        self._scalar_buf: dict[tuple[str, str], tuple[list[int], list[float]]] = {}  # (name, timeline) -> steps, values
         self._attention_seen: set[int] = set()
         self._context: dict[str, int] = {}  # timelines stamped on every drawing (set_context_time)
         self._closed = False
@@ -205,7 +206,7 @@ class RerunSink:
         and attention show on the training timeline the viewer opens on, beside the curves."""
         if not timeline or not timeline.isidentifier():
             raise ValueError(f"set_context_time: timeline {timeline!r}; expected an identifier such as 'train_step'")
-        self._write_attention()  # buffered attention keeps the stamp it was emitted under
+        self._write_buffered()  # buffered attention and curves keep the stamp they were emitted under
         if value is None:
             self._context.pop(timeline, None)
         else:
@@ -231,8 +232,12 @@ class RerunSink:
         if len(self._pending) >= 1024 or time.monotonic() - self._last_write > self._flush_every:
             self._write_pending()
 
-    def _write_pending(self):
+    def _write_buffered(self):
         self._write_attention()
+        self._write_scalars()
+
+    def _write_pending(self):
+        self._write_buffered()
         if self._pending:
             self.rec.send_columns(
                 EVENTS_ENTITY,
@@ -294,9 +299,18 @@ class RerunSink:
         self.rec.send_property("run", rr.AnyValues(run_name=ev.run_name, git_revision=ev.git_revision))
 
     def _scalars(self, ev: Scalars):
-        self._at(**{ev.timeline: ev.step})
+        # buffered per curve and sent as columns: one log per value (a rollout's k_t curves are one
+        # value per episode and step) was a fifth of a recorded evaluation's recording time
         for name, value in ev.values.items():
-            self.rec.log(f"/curves/{name}", rr.Scalars(value))
+            steps, values = self._scalar_buf.setdefault((name, ev.timeline), ([], []))
+            steps.append(ev.step)
+            values.append(value)
+
+    def _write_scalars(self):
+        buf, self._scalar_buf = self._scalar_buf, {}
+        for (name, timeline), (steps, values) in buf.items():
+            self.rec.send_columns(f"/curves/{name}", indexes=self._index(**{timeline: steps}),
+                                  columns=rr.Scalars.columns(scalars=np.asarray(values, np.float64)))
 
     def _scene(self, ev: Scene):
         view, _ = env_drawing(ev.env, ev.box_mins.shape[1])
@@ -435,8 +449,10 @@ class RerunSink:
                                 **{EVENTS_TIMELINE: np.fromiter((q for q, _ in items), np.int64, len(evs))})
             columns = [_tensor_column([e.array for e in evs])]
             if any(e.tokens for e in evs):
-                columns += rr.AnyValues.columns(tokens=[t for e in evs for t in e.tokens]).partition(
-                    lengths=[len(e.tokens) for e in evs])
+                # as one Arrow string array: a list of str is wrapped element by element first
+                # (about 20 ms for one 50-step episode's 2,800 labels)
+                flat = pa.array([t for e in evs for t in e.tokens], pa.string())
+                columns += rr.AnyValues.columns(tokens=flat).partition(lengths=[len(e.tokens) for e in evs])
             self.rec.send_columns(f"/attention/{episode}", indexes=index, columns=columns)
 
 

@@ -27,6 +27,7 @@ recorded without poses and a warning says why), about one env step per recorded 
 
 from __future__ import annotations
 
+import json
 import time
 import warnings
 from pathlib import Path
@@ -81,6 +82,10 @@ def setting_label(options: dict) -> str:
 
 # -- the environment's scene ------------------------------------------------------------------------
 
+# env kwargs (JSON) -> the Fetch arm's static Scene and its body ids, per process
+_FETCH_STATIC: dict[str, tuple] = {}
+
+
 class FetchArm:
     """The Fetch arm of recorded episodes: its meshes, and body poses from a private re-simulation
     for rollouts that were made without the capture hook."""
@@ -91,15 +96,21 @@ class FetchArm:
         from .scene import fetch_scene, scene_body_ids
 
         self.env_kwargs = dict(env_kwargs or {})
-        # The meshes are static geometry of the MuJoCo model: read them off the evaluator's pooled env
-        # (built once per process for the evaluation anyway) rather than compiling a private one. The
-        # reset only sets the scene's rest pose; every rollout resets the env again with its own seed.
-        shown = EnvPool.get("fetch", 1, **self.env_kwargs)[0]
-        shown.reset(seed=0)
-        u = shown.unwrapped
-        # the env's own avoid-box geoms are left out: the recording draws each prompt's boxes
-        self.scene = fetch_scene(u.model, u.data, exclude_geoms=u.box_geom_ids)
-        self.bodies = scene_body_ids(u.model, self.scene)
+        key = json.dumps(self.env_kwargs, sort_keys=True, default=str)
+        if key not in _FETCH_STATIC:
+            # The meshes are static geometry of the MuJoCo model: read them off the evaluator's pooled
+            # env (built once per process for the evaluation anyway) rather than compiling a private
+            # one, and only once per process: every recording of the same env draws the same arm (the
+            # extraction is ~40 ms, a few percent of a 60-episode evaluation). The reset only sets the
+            # scene's rest pose; every rollout resets the env again with its own seed.
+            shown = EnvPool.get("fetch", 1, **self.env_kwargs)[0]
+            shown.reset(seed=0)
+            u = shown.unwrapped
+            # the env's own avoid-box geoms are left out: the recording draws each prompt's boxes
+            scene = fetch_scene(u.model, u.data, exclude_geoms=u.box_geom_ids)
+            _FETCH_STATIC[key] = (scene, scene_body_ids(u.model, scene))
+        # shared, so read-only: sinks only read a Scene
+        self.scene, self.bodies = _FETCH_STATIC[key]
         self._env = None
         self._warned = False
 

@@ -84,6 +84,9 @@ def test_rerun_verifies_the_rrd_and_it_has_a_blueprint(written):
                      "/genes/episodes/1/states", "/maze/episodes/2/path", "/relabel/concave_hull",
                      "/attention/0", "/curves/loss/action", "/notes", "/_events"):
         assert expected in entities, (expected, sorted(entities))
+    # curves are drawn (buffered and sent as columns) at their steps, on their own timeline
+    batches = [c.to_record_batch() for c in r.stream().to_chunks() if c.entity_path == "/curves/mnc"]
+    assert [(b.column("eval_round").to_pylist(), b.column("Scalars:scalars").to_pylist()) for b in batches] == [([3], [[1.5]])]
 
 
 def test_rerun_cli_rejects_a_broken_rrd(tmp_path):

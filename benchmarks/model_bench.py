@@ -133,22 +133,24 @@ def train_throughput(quick: bool = False) -> dict:
     autocast = torch.autocast("cuda", dtype=torch.bfloat16) if device.type == "cuda" else torch.autocast(
         "cpu", enabled=False)
 
-    def step_ours(opt):
-        with autocast:
-            loss, _ = ours.loss(ours.forward_batch(batch), batch)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
+    def training_step(loss_of, ctx):
+        def step(opt):
+            with ctx:
+                loss = loss_of()
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+        return step
 
-    def step_ref(opt):
-        with autocast:
-            loss = ref.loss(ref(batch), batch)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-
+    ours_loss = lambda: ours.loss(ours.forward_batch(batch), batch)[0]  # noqa: E731
+    ref_loss = lambda: ref.loss(ref(batch), batch)  # noqa: E731
     opts = {"ours": torch.optim.AdamW(ours.parameters(), lr=1e-4), "ref": torch.optim.AdamW(ref.parameters(), lr=1e-4)}
-    steps = {"ours": step_ours, "ref": step_ref}
+    steps = {"ours": training_step(ours_loss, autocast), "ref": training_step(ref_loss, autocast)}
+    if device.type == "cpu" and torch.ops.mkldnn._is_mkldnn_bf16_supported():
+        # a CPU with bf16 matrix units (AVX512-BF16 / AMX): both models under bf16 autocast as well
+        bf16 = lambda: torch.autocast("cpu", dtype=torch.bfloat16)  # noqa: E731
+        steps["ours_bf16"], opts["ours_bf16"] = training_step(ours_loss, bf16()), opts["ours"]
+        steps["ref_bf16"], opts["ref_bf16"] = training_step(ref_loss, bf16()), opts["ref"]
     if device.type == "cuda":  # what `train.compile=true` gives (on the CPU compiling alone takes minutes)
         compiled = torch.compile(ours)
 
@@ -176,6 +178,10 @@ def train_throughput(quick: bool = False) -> dict:
     ours_tps = tokens / float(np.median(times["ours"]))
     ref_tps = tokens / float(np.median(times["ref"]))
     extra = {}
+    if "ours_bf16" in times:
+        extra["ours_bf16_tokens_per_s"] = tokens / float(np.median(times["ours_bf16"]))
+        extra["reference_bf16_tokens_per_s"] = tokens / float(np.median(times["ref_bf16"]))
+        extra["bf16_speedup"] = extra["ours_bf16_tokens_per_s"] / extra["reference_bf16_tokens_per_s"]
     if "ours_compiled" in times:
         extra["ours_compiled_tokens_per_s"] = tokens / float(np.median(times["ours_compiled"]))
         extra["compiled_speedup"] = extra["ours_compiled_tokens_per_s"] / ref_tps

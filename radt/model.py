@@ -146,10 +146,19 @@ class CausalSelfAttention(nn.Module):
         self.attn_dropout = nn.Dropout(cfg.attn_dropout)
         self.resid_dropout = nn.Dropout(cfg.dropout)
 
-    def forward(self, x, bias, cache: KVCache | None = None, layer: int = 0, return_attention: bool = False):
-        B, Q, C = x.shape
-        q, k, v = self.c_attn(x).split(C, dim=2)
-        q, k, v = (t.view(B, Q, self.n_head, C // self.n_head).transpose(1, 2) for t in (q, k, v))  # (B, H, Q, hd)
+    def forward(self, x, bias, cache: KVCache | None = None, layer: int = 0, return_attention: bool = False,
+                rows: slice | None = None):
+        """rows: compute only these query positions (keys and values still come from every token)."""
+        B, S, C = x.shape
+        if rows is None:
+            q, k, v = self.c_attn(x).split(C, dim=2)
+        else:
+            w, b = self.c_attn.weight, self.c_attn.bias
+            q = F.linear(x[:, rows], w[:C], b[:C])
+            k, v = F.linear(x, w[C:], b[C:]).split(C, dim=2)
+            bias = bias[:, :, rows]
+        heads = lambda t: t.view(B, t.shape[1], self.n_head, C // self.n_head).transpose(1, 2)  # noqa: E731
+        q, k, v = heads(q), heads(k), heads(v)  # (B, H, Q or S, hd)
         if cache is not None:
             k, v = cache.write(layer, k, v)  # (B, H, K, hd): every token so far
         bias = bias.to(q.dtype)
@@ -163,7 +172,7 @@ class CausalSelfAttention(nn.Module):
             att = None
             p = self.attn_pdrop if self.training else 0.0
             y = F.scaled_dot_product_attention(q, k, v, attn_mask=bias, dropout_p=p)
-        y = y.transpose(1, 2).reshape(B, Q, C)
+        y = y.transpose(1, 2).reshape(B, q.shape[2], C)
         return self.resid_dropout(self.c_proj(y)), att
 
 
@@ -187,9 +196,9 @@ class Block(nn.Module):
         self.ln_2 = nn.LayerNorm(cfg.embed_dim)
         self.mlp = MLP(cfg)
 
-    def forward(self, x, bias, cache=None, layer=0, return_attention=False):
-        a, att = self.attn(self.ln_1(x), bias, cache, layer, return_attention)
-        x = x + a
+    def forward(self, x, bias, cache=None, layer=0, return_attention=False, rows=None):
+        a, att = self.attn(self.ln_1(x), bias, cache, layer, return_attention, rows)
+        x = (x if rows is None else x[:, rows]) + a
         x = x + self.mlp(self.ln_2(x))
         return x, att
 
@@ -370,10 +379,15 @@ class RADT(nn.Module):
         a = self.action_head(h)
         return (a if self.discrete else torch.tanh(a)), self.k_head(h).squeeze(-1)
 
-    def _run_blocks(self, x, bias, cache=None, return_attention=False):
+    def _run_blocks(self, x, bias, cache=None, return_attention=False, rows=None):
+        """rows: the positions whose outputs are read. The last block computes only those rows (its
+        keys and values still come from every token): in training the heads read the state tokens
+        only, so the last block's query projection, attention output and MLP skip the prompt and
+        action tokens, the same outputs for about 10% less work."""
         atts = []
+        last = len(self.blocks) - 1
         for layer, block in enumerate(self.blocks):
-            x, att = block(x, bias, cache, layer, return_attention)
+            x, att = block(x, bias, cache, layer, return_attention, rows if layer == last else None)
             atts.append(att)
         return self.ln_f(x), (torch.stack(atts) if return_attention else None)  # att: (L, B, H, Q, K)
 
@@ -417,8 +431,13 @@ class RADT(nn.Module):
         key_valid = torch.cat([prompt_valid, m.repeat_interleave(2, dim=1)], dim=1)  # (B, S)
         bias = attention_bias(key_valid, P, 0, self.adelta)  # (B, 1, S, S)
 
-        h, att = self._run_blocks(x, bias, return_attention=return_attention)
-        action, k_logit = self._heads(h[:, P::2])  # the outputs at s_0, s_1, ...
+        states_at = slice(P, None, 2)  # s_0, s_1, ...: the outputs the heads read
+        if return_attention:  # every query's attention row is wanted, so every row is computed
+            h, att = self._run_blocks(x, bias, return_attention=True)
+            h = h[:, states_at]
+        else:
+            h, att = self._run_blocks(x, bias, rows=states_at)
+        action, k_logit = self._heads(h)
         out = {"action": action, "k_logit": k_logit}
         if return_attention:
             out["attention"] = att

@@ -90,6 +90,25 @@ def test_return_attention_matches_fused_path():
     assert torch.allclose(fused["k_logit"], explicit["k_logit"], atol=1e-5)
 
 
+@pytest.mark.parametrize("n_layer", [1, 3])
+def test_last_block_on_state_rows_only_gives_the_same_outputs_and_gradients(n_layer):
+    # training reads the state tokens only, so the last block computes just those rows; the rows it
+    # skips must not change what is read, forward or backward
+    m = tiny(n_layer=n_layer)
+    x = torch.randn(3, 4 + N_BOX + 5, 16, requires_grad=True)
+    valid = torch.ones(3, x.shape[1], dtype=torch.bool)
+    valid[1, 3] = False  # a padded box
+    bias = attention_bias(valid, N_BOX + 5, 0, m.adelta)
+    rows = slice(N_BOX + 5, None, 2)
+    full, _ = m._run_blocks(x, bias)
+    (g_full,) = torch.autograd.grad(full[:, rows].square().sum(), x)
+    pruned, _ = m._run_blocks(x, bias, rows=rows)
+    (g_pruned,) = torch.autograd.grad(pruned.square().sum(), x)
+    assert pruned.shape == full[:, rows].shape
+    assert torch.allclose(pruned, full[:, rows], atol=1e-6)
+    assert torch.allclose(g_pruned, g_full, atol=1e-5)
+
+
 def test_no_boxes_and_all_boxes_masked_give_finite_outputs():
     m = tiny()
     b = make_batch(m)

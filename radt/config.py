@@ -50,6 +50,9 @@ class RelabelConfig:
     random_prefix: bool = False  # MGPO: goal = last state of a random prefix, trajectory cut there
     min_prefix: int = 1
     prefix_sampling: str = "uniform"  # uniform (MGPO) | loguniform (P(l) ~ 1/l: more short prefixes)
+    # Not the paper's: reject boxes that contain the goal (an infeasible reach-avoid task, which the
+    # evaluation never poses). With short random prefixes about half the z = 0 prompts are such.
+    goal_outside_boxes: bool = False
     top_k_states: int = 20  # cardio limited-region sampler: the most frequent states
     state_margin: float = 0.001  # cardio: a state becomes a box of this margin (paper C.2)
     seed: int = 0

@@ -182,25 +182,51 @@ def _draw_boxes(sampler, prepared: Prepared, rows, spec, cfg, rng, return_info: 
     return (boxes, mask, info) if return_info else (boxes, mask)
 
 
+def goal_inside(states, lengths, boxes, box_mask) -> np.ndarray:
+    """(R,) bool: the goal s_l of each row lies inside one of its boxes."""
+    s = np.asarray(states)
+    goal = s[np.arange(len(s)), np.asarray(lengths, np.int64)]
+    return B.contains(boxes, goal, box_mask).any(axis=-1)
+
+
 def _boxes_around_states(sampler, prepared, rows, states, lengths, spec, cfg, rng):
-    """z = 0 directly: an ordinary draw whose first box is moved onto a random state s_t, t <= l."""
+    """z = 0 directly: an ordinary draw whose first box is moved onto a random state s_t, t <= l.
+
+    With cfg.goal_outside_boxes: t < l, a state apart from the goal, and the box narrowed so that the
+    goal stays outside; boxes of the draw that hold the goal become copies of the first. A row whose
+    states all coincide with its goal (in the box dims) cannot have both and keeps the plain rule."""
     boxes, mask = _draw_boxes(sampler, prepared, rows, spec, cfg, rng)
     free = [i for i in range(spec.state_dim) if i not in spec.box_dims]
+    dims = list(spec.box_dims)
     s = np.asarray(states, np.float32)
+    lengths = np.asarray(lengths, np.int64)
     # a box spans the state bounds in its free dims, so only a state within them can be inside
     containable = np.all((s[..., free] >= spec.state_low[free]) & (s[..., free] <= spec.state_high[free]), axis=-1)
-    containable &= np.arange(s.shape[1])[None, :] <= np.asarray(lengths)[:, None]
+    containable &= np.arange(s.shape[1])[None, :] <= lengths[:, None]
     if not containable.any(axis=1).all():
         bad = int(np.flatnonzero(~containable.any(axis=1))[0])
         raise RelabelError(
             f"trajectory row {bad}: no state lies within the state bounds in the dimensions a box leaves free "
             f"({free}), so no box can contain one and z = 0 is impossible; widen spec.state_low/high"
         )
+    R = len(lengths)
+    goal = s[np.arange(R), lengths]
+    to_goal = np.abs(s[..., dims] - goal[:, None, dims]).max(-1)  # (R, S) L-infinity distance in the box dims
+    apart = containable & (to_goal > 2 * _MIN_CLEARANCE)
+    keep_goal_out = np.zeros(R, bool)
+    if cfg.goal_outside_boxes:
+        keep_goal_out = apart.any(axis=1)
+        containable = np.where(keep_goal_out[:, None], apart, containable)
     keys = np.where(containable, rng.random(containable.shape), -1.0)
     t = keys.argmax(axis=1)
-    centre = s[np.arange(len(t)), t][:, list(spec.box_dims)]
+    centre = s[np.arange(R), t][:, dims]
     w = B.widths(boxes[:, 0])[:, spec.box_dims[0]]
+    # half-width below the goal's distance: the goal stays outside in at least one box dim
+    w = np.where(keep_goal_out, np.minimum(w, 2 * (to_goal[np.arange(R), t] - _MIN_CLEARANCE)), w).astype(np.float32)
     boxes[:, 0] = B.from_centroid(centre, w, spec.state_low, spec.state_high, spec.box_dims)
+    if keep_goal_out.any():
+        holds_goal = B.contains(boxes, goal, mask) & keep_goal_out[:, None]
+        boxes = np.where(holds_goal[..., None], boxes[:, :1], boxes)
     boxes = np.where(mask[..., None], boxes, boxes[:, :1])  # keep padding = box 0
     return boxes, mask
 
@@ -270,6 +296,8 @@ def relabel_to_target(states, lengths, want, sampler, prepared: Prepared, spec: 
         b, m = _draw_boxes(sampler, prepared, prow[pending], spec, cfg, rng)
         z = avoid_success(states[pending], lengths[pending], b, m)
         hit = z == want[pending]
+        if cfg.goal_outside_boxes:
+            hit &= ~goal_inside(states[pending], lengths[pending], b, m)
         boxes[pending[hit]], mask[pending[hit]] = b[hit], m[hit]
         pending = pending[~hit]
     fallbacks = len(pending)
@@ -282,6 +310,23 @@ def relabel_to_target(states, lengths, want, sampler, prepared: Prepared, spec: 
         bad = int(np.flatnonzero(z != want)[0])
         raise RuntimeError(f"relabel: row {bad} ended with z={z[bad]} instead of {want[bad]} (a bug in the fallback)")
     return boxes, mask, z, fallbacks
+
+
+def _redraw_where_goal_inside(boxes, mask, states, lengths, sampler, prepared, spec, cfg, rng):
+    """Pass one with cfg.goal_outside_boxes: rows whose boxes hold their goal are drawn again (any z),
+    at most max_retries times; those left get boxes that hold no state at all (z = 1)."""
+    pending = np.flatnonzero(goal_inside(states, lengths, boxes, mask))
+    for _ in range(cfg.max_retries):
+        if not len(pending):
+            break
+        b, m = _draw_boxes(sampler, prepared, pending, spec, cfg, rng)
+        ok = ~goal_inside(states[pending], lengths[pending], b, m)
+        boxes[pending[ok]], mask[pending[ok]] = b[ok], m[ok]
+        pending = pending[~ok]
+    if len(pending):
+        boxes[pending], mask[pending] = _boxes_where_no_state_is(sampler, prepared, pending, states[pending],
+                                                                 lengths[pending], spec, cfg, rng)
+    return boxes, mask
 
 
 # -- the paired dataset ------------------------------------------------------------------------------
@@ -304,6 +349,8 @@ def relabel_paired(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, seed: int 
     prepared = sampler.prepare(s, length)
     rows = np.arange(E)
     boxes1, mask1 = _draw_boxes(sampler, prepared, rows, spec, cfg, rng)
+    if cfg.goal_outside_boxes:
+        boxes1, mask1 = _redraw_where_goal_inside(boxes1, mask1, s, length, sampler, prepared, spec, cfg, rng)
     z1 = avoid_success(s, length, boxes1, mask1)
     boxes2, mask2, z2, fallbacks = relabel_to_target(s, length, 1 - z1, sampler, prepared, spec, cfg, rng)
     goal = s[rows, length]
@@ -457,6 +504,7 @@ def relabel_stats(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig) -> dict:
     w = B.widths(p.boxes)[..., list(spec.box_dims)].max(-1)[p.box_mask]
     counts = p.box_mask.sum(1)
     q = np.quantile(w, [0.0, 0.5, 1.0]) if w.size else np.zeros(3)
+    goal_in = B.contains(p.boxes, p.goal, p.box_mask).any(-1)
     return {
         "sampler": cfg.sampler,
         "env": spec.name,
@@ -470,6 +518,7 @@ def relabel_stats(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig) -> dict:
                       "mean": float(w.mean()) if w.size else 0.0},
         "width_rule": (f"fixed {sampler.fixed_width:g} (2 x state_margin)" if sampler.fixed_width is not None
                        else f"U[0, {cfg.w_max:g})"),
+        "goal_inside_rate": float(goal_in.mean()) if len(p) else 0.0,  # prompts whose goal lies in a box
         "fallbacks": int(p.fallbacks),
         "fallback_rate": p.fallbacks / E if E else 0.0,
         "sampler_fallbacks": int(p.sampler_fallbacks),
@@ -490,6 +539,7 @@ def format_relabel_stats(d: dict) -> str:
         f"  boxes per prompt  {counts}",
         f"  box width         {d['width_rule']}: min {w['min']:.4g}  median {w['median']:.4g}  "
         f"mean {w['mean']:.4g}  max {w['max']:.4g}",
+        f"  goal inside a box {d['goal_inside_rate']:.1%} of prompts (infeasible tasks; relabel.goal_outside_boxes rejects them)",
         f"  pass-two fallback {d['fallbacks']} ({d['fallback_rate']:.2%}): box built directly after max_retries",
         f"  sampler fallback  {d['sampler_fallbacks']} ({d['sampler_fallback_rate']:.2%}): {fb_what}",
         f"  time              {d['seconds']:.2f} s  ({d['trajectories_per_second']:.0f} trajectories/s)",

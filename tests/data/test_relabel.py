@@ -363,3 +363,32 @@ def test_loguniform_prefixes_favour_short_ones_and_stay_in_range():
     assert np.median(log) < 10 < np.median(uni)  # P(l) ~ 1/l: median about sqrt(51)
     short = prefix_lengths(np.array([1, 2, 3]), RelabelConfig(random_prefix=True, prefix_sampling="loguniform"), rng)
     assert np.all(short >= 1) and np.all(short <= [1, 2, 3])
+
+
+def _goal_in_box(ds, p):
+    return np.array([any(p.box_mask[i][j] and brute_inside(ds.states[p.traj[i]][p.length[i]], p.boxes[i][j])
+                         for j in range(len(p.boxes[i]))) for i in range(len(p))])
+
+
+@pytest.mark.parametrize("max_retries", [0, 16])
+@pytest.mark.parametrize("make,kw", [(fetch_ds, dict(sampler="contour", random_prefix=True, prefix_sampling="loguniform")),
+                                     (maze_ds, dict(sampler="limited", w_max=0.4, n_avoid_max=3, random_prefix=True))])
+def test_goal_outside_boxes_keeps_every_goal_out_and_the_pairs_exact(make, kw, max_retries):
+    ds = make()
+    plain = R.relabel_paired(ds, ds.spec, RelabelConfig(max_retries=max_retries, **kw), seed=0)
+    assert _goal_in_box(ds, plain).mean() > 0.1  # the paper's relabeling does pose such tasks
+    cfg = RelabelConfig(max_retries=max_retries, goal_outside_boxes=True, **kw)
+    p = R.relabel_paired(ds, ds.spec, cfg, seed=0)
+    E = len(ds.lengths)
+    for i in range(len(p)):
+        assert p.z[i] == brute_z(ds.states[p.traj[i]], p.length[i], p.boxes[i], p.box_mask[i]), f"prompt {i}"
+    assert np.all(p.z[:E] + p.z[E:] == 1)
+    # a z = 0 with the goal outside needs a state apart from the goal (a one-step prefix that did not move has none)
+    dims = list(ds.spec.box_dims)
+    apart = np.array([np.abs(ds.states[p.traj[i]][: p.length[i]][:, dims] - p.goal[i, dims]).max(initial=0) > 1e-4
+                      for i in range(len(p))])
+    assert not _goal_in_box(ds, p)[apart].any()
+    if max_retries == 0:
+        assert p.fallbacks == E  # every pass-two row went through the direct builders
+    stats = R.relabel_stats(ds, ds.spec, cfg)
+    assert stats["goal_inside_rate"] <= (~apart).mean()

@@ -53,6 +53,9 @@ class RelabelConfig:
     # Not the paper's: reject boxes that contain the goal (an infeasible reach-avoid task, which the
     # evaluation never poses). With short random prefixes about half the z = 0 prompts are such.
     goal_outside_boxes: bool = False
+    # Not the paper's (an ablation): train on the z = 1 prompts only, so a box is only ever a region the
+    # trajectory stays out of (the z = 0 half shows boxes the trajectory passes through).
+    z_one_only: bool = False
     top_k_states: int = 20  # cardio limited-region sampler: the most frequent states
     state_margin: float = 0.001  # cardio: a state becomes a box of this margin (paper C.2)
     seed: int = 0

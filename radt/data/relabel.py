@@ -422,6 +422,8 @@ class BatchSampler:
         self._prepared_all = None  # per_batch without random prefixes: the hulls never change, make them once
         if cfg.mode == "paired":
             self.prompts = prompts if prompts is not None else relabel_paired(dataset, spec, cfg, cfg.seed, self.sampler)
+            if cfg.z_one_only:
+                self.prompts = self.prompts.take(np.flatnonzero(self.prompts.z == 1))
             if len(self.prompts) == 0:
                 raise RelabelError("BatchSampler: no prompts to draw from (empty dataset?)")
             if self.prompts.boxes.shape[1:] != (cfg.n_avoid_max, 2 * spec.state_dim):
@@ -447,7 +449,7 @@ class BatchSampler:
                 if self._prepared_all is None:
                     self._prepared_all = self.sampler.prepare(self.states, self.lengths)
                 prepared, rows = self._prepared_all, traj
-            want = self.rng.integers(0, 2, size=batch_size)
+            want = np.ones(batch_size, np.int64) if self.cfg.z_one_only else self.rng.integers(0, 2, size=batch_size)
             boxes, box_mask, z, fb = relabel_to_target(s, length, want, self.sampler, prepared, self.spec, self.cfg,
                                                        self.rng, prepared_rows=rows)
             self.fallbacks += fb

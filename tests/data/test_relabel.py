@@ -392,3 +392,13 @@ def test_goal_outside_boxes_keeps_every_goal_out_and_the_pairs_exact(make, kw, m
         assert p.fallbacks == E  # every pass-two row went through the direct builders
     stats = R.relabel_stats(ds, ds.spec, cfg)
     assert stats["goal_inside_rate"] <= (~apart).mean()
+
+
+@pytest.mark.parametrize("mode", ["paired", "per_batch"])
+def test_z_one_only_trains_on_avoiding_prompts_only(mode):
+    ds = fetch_ds()
+    cfg = RelabelConfig(sampler="contour", mode=mode, random_prefix=True, max_retries=16, z_one_only=True)
+    b = R.BatchSampler(ds, ds.spec, cfg, seed=1).sample(64)
+    assert np.all(b["z"] == 1)
+    for i in range(64):  # and z = 1 still means what it means
+        assert brute_z(ds.states[b["traj"][i]], int(b["traj_mask"][i].sum()), b["boxes"][i], b["box_mask"][i]) == 1

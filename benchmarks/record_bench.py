@@ -1,7 +1,7 @@
 """Recording overhead of a real 60-episode Fetch evaluation with attention on.
 
     from benchmarks.record_bench import run
-    run(quick=False)        # 60 episodes, 5 interleaved repetitions of each variant, 1 torch thread
+    run(quick=False)        # 60 episodes, 7 interleaved repetitions of each variant, 1 torch thread
     python -m benchmarks.record_bench [--quick]
 
 The evaluation is radt.evaluate.rollout with a random-weight RADT of configs/fetch-small.yaml's size
@@ -14,7 +14,10 @@ each figure the median over repetitions:
 - recorded: eval_recorder (RunInfo, Scene) + rollout(attention=True, capture=the arm's poses) +
   on_rollouts (every 10th episode: Prompt, Rollout, one Attention per step, k_t curves) + close,
   both sinks: what `radt-lab eval --record` does for one setting.
-`overhead_pct` = recorded vs attention (the recording's own cost);
+`overhead_pct` = recorded vs attention (the recording's own cost), from the fastest repetition of
+each: on this shared machine interference only ever adds time (one unrecorded 60-episode rollout
+measured 2.5 s to 4.6 s in eight repetitions), so the minimum is the estimate least moved by it, as
+`timeit` reasons; `overhead_median_pct` is the same from the medians.
 `overhead_vs_plain_pct` adds the cost of asking the model for its attention; `cpu_*` the same in
 process CPU time. `recording_work_*pct` is the recording's own parts (open, on_rollouts, close)
 against the attention variant's time, the figure least moved by noise.
@@ -148,7 +151,7 @@ def _run(quick: bool, repeats: int | None) -> dict:
     from radt.evaluate import EnvPool, episode_seeds, rollout
 
     episodes = 12 if quick else EPISODES
-    repeats = repeats or (1 if quick else 5)
+    repeats = repeats or (1 if quick else 7)
     policy, source = random_policy()
     times: dict[str, list[dict]] = {"plain": [], "attention": [], "recorded": []}
     with tempfile.TemporaryDirectory() as d:
@@ -162,6 +165,9 @@ def _run(quick: bool, repeats: int | None) -> dict:
         files, recorded_episodes = variants["recorded"].files, variants["recorded"].events
         assert variants["recorded"].resimulated == 0  # the poses came through the capture hook
 
+    def best(name, part="total"):
+        return min(t[part] for t in times[name])
+
     def med(name, part="total"):
         return statistics.median(t[part] for t in times[name])
 
@@ -174,13 +180,19 @@ def _run(quick: bool, repeats: int | None) -> dict:
         "plain_s": med("plain"),
         "attention_s": med("attention"),
         "recorded_s": med("recorded"),
-        "overhead_pct": 100 * (med("recorded") / med("attention") - 1),
-        "overhead_vs_plain_pct": 100 * (med("recorded") / med("plain") - 1),
+        "plain_best_s": best("plain"),
+        "attention_best_s": best("attention"),
+        "recorded_best_s": best("recorded"),
+        "overhead_pct": 100 * (best("recorded") / best("attention") - 1),
+        "overhead_median_pct": 100 * (med("recorded") / med("attention") - 1),
+        "overhead_vs_plain_pct": 100 * (best("recorded") / best("plain") - 1),
         # CPU time of the process (all its threads, Rerun's writer included): steadier than wall
         # time when other jobs share the cores
-        "cpu_overhead_pct": 100 * (med("recorded", "cpu") / med("attention", "cpu") - 1),
-        "cpu_overhead_vs_plain_pct": 100 * (med("recorded", "cpu") / med("plain", "cpu") - 1),
+        "cpu_overhead_pct": 100 * (best("recorded", "cpu") / best("attention", "cpu") - 1),
+        "cpu_overhead_vs_plain_pct": 100 * (best("recorded", "cpu") / best("plain", "cpu") - 1),
         "recorded_split_s": {part: med("recorded", part) for part in ("open", "rollout", "on_rollouts", "close")},
+        # the first recording of a process also extracts the Fetch scene's meshes (cached after it)
+        "first_open_s": times["recorded"][0]["open"],
         "recording_work_pct": 100 * sum(med("recorded", p) for p in ("open", "on_rollouts", "close")) / med("attention"),
         "file_MB": files,
     }

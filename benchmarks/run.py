@@ -3,6 +3,7 @@
     python -m benchmarks.run            # full sizes
     python -m benchmarks.run --quick    # small sizes, for a smoke check
     python -m benchmarks.run --only collect relabel
+    python -m benchmarks.run --render   # BENCHMARKS.md again from BENCHMARKS.json (after editing NOTES.md)
 
 Each benchmark measures our code against its baseline in the same run (these machines are shared
 and noisy, so only ratios measured together mean much) and returns a dict of figures. The Markdown
@@ -65,52 +66,109 @@ def fmt(v) -> str:
     return str(v)
 
 
+# name -> (summary label, result -> (measured, met)): the summary table at the top of BENCHMARKS.md
+SUMMARY = {
+    "collect": ("collect: parallel collector vs plain gymnasium loop",
+                lambda r: (f"{r['speedup']:.2f}x", r["speedup"] >= 1.7)),
+    "relabel": ("relabel: paired 40k-trajectory Fetch dataset, contour sampler",
+                lambda r: (f"{r['fetch_contour_s']:.1f} s", r["fetch_contour_s"] < 60)),
+    "train": ("train: tokens/s vs GPT2Model Decision Transformer (paper fetch size 4/4/256)",
+              lambda r: (f"{r['speedup']:.2f}x ({r['device']}, fp32"
+                         + (f"; both under bf16 autocast: {r['bf16_speedup']:.2f}x" if "bf16_speedup" in r else "")
+                         + (f"; compiled: {r['compiled_speedup']:.2f}x" if "compiled_speedup" in r else "") + ")",
+                         r["speedup"] >= 2)),
+    "eval": ("eval: 60 batched cached episodes vs serial uncached (model time)",
+             lambda r: (f"{r['speedup']:.0f}x", r["speedup"] >= 10)),
+    "latency": ("latency: re-prompted 50-step fetch rollout, paper size, 1 thread",
+                lambda r: (f"p95 {r['threads1_rollout_p95_ms']:.0f} ms (p50 {r['threads1_rollout_p50_ms']:.0f} ms)",
+                           r["threads1_rollout_p95_ms"] < 150)),
+    "record": ("record: 60-episode fetch evaluation with attention, recorded vs not",
+               lambda r: (f"+{r['overhead_pct']:.1f}% (fastest of {r['repeats']}; medians "
+                          f"+{r.get('overhead_median_pct', float('nan')):.1f}%; the recording's own work "
+                          f"{r['recording_work_pct']:.1f}%)", r["overhead_pct"] < 10)),
+    "lab": ("lab: drag end -> new path, shipped fetch checkpoint",
+            lambda r: (f"p95 {r['fetch_p95_ms']:.0f} ms (maze {r['maze_p95_ms']:.0f} ms)", r["fetch_p95_ms"] < 300)),
+}
+NOTES = Path(__file__).with_name("NOTES.md")  # prose under the summary: how to read the figures
+
+
+def summary_lines(sections: dict) -> list[str]:
+    lines = ["## Summary", "", "| benchmark | target | measured | | measured on |", "|---|---|---|---|---|"]
+    for name in BENCHES:
+        if name not in sections:
+            continue
+        sec = sections[name]
+        label, headline = SUMMARY[name]
+        if "error" in sec:
+            lines.append(f"| {label} | {sec['target']} | failed: `{sec['error']}` | missed | {sec.get('measured', '?')} |")
+            continue
+        try:
+            measured, met = headline(sec["result"])
+        except (KeyError, TypeError, ValueError) as e:  # a section written by an older harness
+            measured, met = f"(no headline: {type(e).__name__} {e})", False
+        lines.append(f"| {label} | {sec['target']} | {measured} | {'met' if met else 'missed'} | "
+                     f"{sec.get('measured', '?')} |")
+    lines.append("")
+    if NOTES.exists():
+        lines += [NOTES.read_text().strip(), ""]
+    return lines
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--only", nargs="*", default=None, choices=sorted(BENCHES))
     ap.add_argument("--out", default="BENCHMARKS.md")
+    ap.add_argument("--render", action="store_true", help="rewrite the Markdown from the JSON, running nothing")
     a = ap.parse_args(argv)
-    names = a.only or list(BENCHES)
+    names = [] if a.render else (a.only or list(BENCHES))
+    cmd = ("python -m benchmarks.run " + " ".join(sys.argv[1:] if argv is None else argv)).strip()
     results = {}
     for name in names:
         mod, fn, what, target = BENCHES[name]
         print(f"[bench] {name}: {what}", flush=True)
         t0 = time.time()
+        stamp = datetime.now(timezone.utc).isoformat(timespec="seconds")
+        sec = {"what": what, "target": target, "measured": stamp, "command": cmd, "quick": a.quick}
         try:
-            res = getattr(importlib.import_module(mod), fn)(quick=a.quick)
-            results[name] = {"what": what, "target": target, "result": res, "seconds": time.time() - t0}
+            sec["result"] = getattr(importlib.import_module(mod), fn)(quick=a.quick)
         except Exception as e:  # one failing benchmark must not hide the others
             traceback.print_exc()
-            results[name] = {"what": what, "target": target, "error": f"{type(e).__name__}: {e}",
-                             "seconds": time.time() - t0}
-        print(f"[bench] {name}: {json.dumps(results[name].get('result', results[name].get('error')), default=str)}",
-              flush=True)
-    cmd = "python -m benchmarks.run " + " ".join(sys.argv[1:] if argv is None else argv)
-    stamp = datetime.now(timezone.utc).isoformat(timespec="seconds")
+            sec["error"] = f"{type(e).__name__}: {e}"
+        sec["seconds"] = time.time() - t0
+        results[name] = sec
+        print(f"[bench] {name}: {json.dumps(sec.get('result', sec.get('error')), default=str)}", flush=True)
+    out = Path(a.out)
+    sections = {}
+    if (a.only or a.render) and out.with_suffix(".json").exists():  # keep the sections of benchmarks not rerun
+        try:
+            sections = {k: v for k, v in json.loads(out.with_suffix(".json").read_text()).items() if k in BENCHES}
+        except json.JSONDecodeError as e:
+            print(f"[bench] {out.with_suffix('.json')} is not JSON ({e}); writing this run's sections only")
+    sections.update(results)
+    sections = {k: sections[k] for k in BENCHES if k in sections}
     lines = ["# Benchmarks", "",
              "Written by `make bench` (`python -m benchmarks.run`; `--only NAME ...` reruns some sections and "
-             "keeps the others). Last command: " f"`{cmd.strip()}`{' (quick sizes)' if a.quick else ''}.",
-             f"Machine: {machine()}.",
-             f"Date: {stamp}.", "",
+             f"keeps the others; `--render` rewrites this page from BENCHMARKS.json). Last command: `{cmd}`"
+             f"{' (quick sizes)' if a.quick else ''}.",
+             f"Machine: {machine()}.", "",
              "Every ratio below was measured side by side within one benchmark run; each section names the "
              "run that measured it.", ""]
-    for name, r in results.items():
+    lines += summary_lines(sections)
+    for name, r in sections.items():
         lines += [f"## {name}", "", r["what"] + ".", "", f"Target: {r['target']}.", ""]
         if "error" in r:
             lines += [f"**Failed:** `{r['error']}`", ""]
             continue
         lines += ["| figure | value |", "|---|---|"]
         lines += [f"| {k} | {fmt(v)} |" for k, v in r["result"].items()]
-        lines += ["", f"Measured {stamp} by `{cmd.strip()}` ({r['seconds']:.0f} s).", ""]
-    out = Path(a.out)
-    if a.only and out.exists():  # keep the sections of benchmarks not rerun
-        old = out.read_text().split("\n## ")
-        kept = [s for s in old[1:] if s.split("\n", 1)[0].strip() not in results]
-        if kept:
-            lines += ["## " + s.rstrip() + "\n" for s in kept]
-    out.write_text("\n".join(lines) + "\n")
-    (out.with_suffix(".json")).write_text(json.dumps(results, indent=2, default=str))
+        quick = " (quick sizes)" if r.get("quick") else ""
+        lines += ["", f"Measured {r.get('measured', '?')} by `{r.get('command', '?')}`{quick} "
+                      f"({r.get('seconds', 0):.0f} s).", ""]
+    from radt.io import atomic_write  # results survive a crash mid-write
+
+    atomic_write(out, lambda f: f.write(("\n".join(lines) + "\n").encode()))
+    atomic_write(out.with_suffix(".json"), lambda f: f.write(json.dumps(sections, indent=2, default=str).encode()))
     print(f"wrote {out}")
     return 0
 

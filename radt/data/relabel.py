@@ -10,6 +10,10 @@ Random-policy trajectories carry no reward and no cost; every training prompt is
   only in the prompt (the paired dataset).
 - per-step labels k_t = 1 iff s_t lies outside every box (t < l), for the avoid-awareness loss.
 
+Two options are not the paper's: `goal_outside_boxes` rejects boxes that contain the goal s_l (with
+short prefixes about half the z = 0 prompts would ask to reach a goal inside the region to avoid),
+and `z_one_only` (an ablation) trains on the z = 1 prompts alone.
+
 Pass two is bounded: after `max_retries` re-samples a row gets a box that gives the wanted z
 directly (z = 0: a box around one of its states; z = 1: boxes placed at the free candidate points
 farthest from every state, shrunk below that distance) and is counted in `fallbacks`. Everything is

@@ -98,11 +98,13 @@ def summary_lines(sections: dict) -> list[str]:
         if name not in sections:
             continue
         sec = sections[name]
-        label, headline = SUMMARY[name]
+        label, headline = SUMMARY.get(name, (name, None))
         if "error" in sec:
             lines.append(f"| {label} | {sec['target']} | failed: `{sec['error']}` | missed | {sec.get('measured', '?')} |")
             continue
         try:
+            if headline is None:
+                raise KeyError(f"SUMMARY has no entry for {name!r}")
             measured, met = headline(sec["result"])
         except (KeyError, TypeError, ValueError) as e:  # a section written by an older harness
             measured, met = f"(no headline: {type(e).__name__} {e})", False

@@ -5,6 +5,7 @@
     radt-lab dataset relabel-stats data/fetch --sampler contour
     radt-lab train configs/fetch-small.yaml train.steps=4000
     radt-lab eval recordings/<run> --suite default
+    radt-lab eval recordings/<run> --suite in_dist --prompt no-avoid   # does the model read the box?
     radt-lab serve --env fetch
     radt-lab replay recordings/session.rrd
     radt-lab runs
@@ -102,7 +103,7 @@ def _parse_value(v: str):
 def _eval(a):
     from radt.evaluate import run
 
-    run(a.target, suite=a.suite, episodes=a.episodes, seeds=a.seeds, record=a.record, out=a.out)
+    run(a.target, suite=a.suite, episodes=a.episodes, seeds=a.seeds, record=a.record, out=a.out, prompt=a.prompt)
 
 
 def _serve(a):
@@ -170,6 +171,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--suite", default="default", choices=("default", "in_dist"))
     e.add_argument("--episodes", type=int, default=60)
     e.add_argument("--seeds", type=int, nargs="+", default=[0])
+    e.add_argument("--prompt", default="task", choices=("task", "z0", "no-avoid"),
+                   help="fetch and maze: ablate the prompt (z0: the env's boxes with z = 0; no-avoid: the goal "
+                        "alone), the cost still counts the env's boxes")
     e.add_argument("--record", action="store_true", help="write .rrd/.mcap recordings of the evaluation")
     e.add_argument("--out", default=None, help="where to write results (default: the run's eval/ folder)")
     e.set_defaults(fn=_eval)

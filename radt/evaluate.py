@@ -187,6 +187,35 @@ def rollout(policy: PolicyLike, env_name: str, seeds: list[int], options: list[d
                     captured=None if captured is None else {i: np.stack(c) for i, c in captured.items()})
 
 
+# What the policy is prompted with in the fetch and maze suites; the cost always counts the env's boxes.
+#   task:     the env's goal and avoid boxes, z = 1 (the paper's evaluation)
+#   z0:       the same prompt with z = 0 (does the model read z?)
+#   no-avoid: the goal alone, no avoid token (does it read the box?)
+PROMPTS = ("task", "z0", "no-avoid")
+
+
+def goal_only_prompt(env_name: str, goal: np.ndarray | None = None) -> Callable:
+    """A prompt_override with no avoid token: the env's own goal, or `goal` (d_s,) for every episode."""
+    sp = env_spec(env_name)
+
+    def override(infos):
+        g = (np.stack([inf["goal_state"] for inf in infos]) if goal is None else np.tile(goal, (len(infos), 1)))
+        empty = [np.zeros((0, 2 * sp.state_dim), np.float32)] * len(infos)
+        return (g.astype(np.float32), *pad_boxes(empty, sp.free_box()))
+
+    return override
+
+
+def _prompt_args(env_name: str, prompt: str) -> dict[str, Any]:
+    if prompt not in PROMPTS:
+        raise ValueError(f"prompt: {prompt!r}; expected one of {PROMPTS}")
+    if prompt == "z0":
+        return {"z": 0}
+    if prompt == "no-avoid":
+        return {"prompt_override": goal_only_prompt(env_name)}
+    return {}
+
+
 def episode_seeds(eval_seed: int, episodes: int) -> list[int]:
     return [eval_seed * SEED_STRIDE + i for i in range(episodes)]
 
@@ -204,13 +233,15 @@ def suite_settings(env_name: str, suite: str = "default") -> list[dict[str, Any]
 
 
 def evaluate_setting(policy: PolicyLike, env_name: str, options: dict, episodes: int = 60,
-                     seeds=(0,), env_kwargs: dict | None = None, on_rollouts: Callable | None = None) -> dict:
+                     seeds=(0,), env_kwargs: dict | None = None, on_rollouts: Callable | None = None,
+                     prompt: str = "task") -> dict:
     per_seed = []
+    prompt_args = _prompt_args(env_name, prompt)
     for s in seeds:
         # a recorder says what it needs from the rollout: attention, and per-state captures (Fetch poses)
         ro = rollout(policy, env_name, episode_seeds(s, episodes), options, env_kwargs=env_kwargs,
                      attention=getattr(on_rollouts, "wants_attention", False),
-                     capture=getattr(on_rollouts, "capture", None))
+                     capture=getattr(on_rollouts, "capture", None), **prompt_args)
         if on_rollouts is not None:
             on_rollouts(options, s, ro)
         per_seed.append({"seed": int(s), **ro.metrics()})
@@ -221,17 +252,23 @@ def evaluate_setting(policy: PolicyLike, env_name: str, options: dict, episodes:
 
 
 def evaluate(policy: PolicyLike, env_name: str, suite: str = "default", episodes: int = 60, seeds=(0,),
-             env_kwargs: dict | None = None, on_rollouts: Callable | None = None) -> dict[str, Any]:
-    """Run a suite; returns the metrics JSON (settings in order, mean +- std over evaluation seeds)."""
+             env_kwargs: dict | None = None, on_rollouts: Callable | None = None,
+             prompt: str = "task") -> dict[str, Any]:
+    """Run a suite; returns the metrics JSON (settings in order, mean +- std over evaluation seeds).
+    `prompt` (PROMPTS) ablates the prompt of the fetch and maze suites."""
     name = env_spec(env_name).name
+    _prompt_args(name, prompt)  # a bad value fails before any rollout
     t0 = time.time()
     if name == "cardio" and suite != "in_dist":
+        if prompt != "task":
+            raise ValueError(f"prompt: {prompt!r}; the cardio protocol prompts with and without its avoid "
+                             "state itself, so only 'task' applies (or use --suite in_dist)")
         episodes = max(episodes, 200)  # the paper's protocol: 200 episodes per phase
         result = cardio_protocol(policy, episodes=episodes, seeds=seeds, on_rollouts=on_rollouts)
     else:
-        result = {"settings": [evaluate_setting(policy, name, o, episodes, seeds, env_kwargs, on_rollouts)
+        result = {"settings": [evaluate_setting(policy, name, o, episodes, seeds, env_kwargs, on_rollouts, prompt)
                                for o in suite_settings(name, suite)]}
-    result.update(env=name, suite=suite, episodes=episodes, seeds=list(seeds),
+    result.update(env=name, suite=suite, prompt=prompt, episodes=episodes, seeds=list(seeds),
                   seconds=round(time.time() - t0, 2))
     return result
 
@@ -275,7 +312,6 @@ def cardio_protocol(policy: PolicyLike, episodes: int = 200, seeds=(0,), starts=
     paper's Scenario 3, whose avoid state is its start)."""
     from radt.envs.cardiogenesis import GOALS, state_from_string
 
-    sp = env_spec("cardio")
     scenarios = []
     for goal_name in goals:
         goal_str = GOALS[goal_name] if goal_name in GOALS else goal_name
@@ -291,12 +327,9 @@ def cardio_protocol(policy: PolicyLike, episodes: int = 200, seeds=(0,), starts=
                 opts = {"start_state": start, "goal": goal_str}
                 seeds_ = episode_seeds(s, episodes)
 
-                def no_avoid(infos):
-                    return (np.tile(goal, (len(infos), 1)), *pad_boxes([np.zeros((0, 2 * sp.state_dim))] * len(infos),
-                                                                       sp.free_box()))
-
                 wants = getattr(on_rollouts, "wants_attention", False)
-                free = rollout(policy, "cardio", seeds_, opts, prompt_override=no_avoid, attention=wants)
+                free = rollout(policy, "cardio", seeds_, opts, prompt_override=goal_only_prompt("cardio", goal),
+                               attention=wants)
                 paths = _as_strings(free)
                 visits = _visits(paths)
                 cands = {k: v for k, v in visits.items() if k not in (start, goal_str)}
@@ -384,8 +417,9 @@ def resolve_checkpoint(target: str | Path) -> tuple[Path, Path | None]:
 
 
 def run(target: str | Path, suite: str = "default", episodes: int = 60, seeds=(0,), record: bool = False,
-        out: str | Path | None = None, print_table: bool = True) -> dict[str, Any]:
-    """Evaluate, store metrics JSON and the markdown table in the run's eval/ folder, print the table."""
+        out: str | Path | None = None, print_table: bool = True, prompt: str = "task") -> dict[str, Any]:
+    """Evaluate, store metrics JSON and the markdown table in the run's eval/ folder, print the table.
+    A prompt ablation (`prompt` other than "task") is stored under its own name."""
     from radt.io import write_json
     from radt.policy import Policy
 
@@ -395,7 +429,7 @@ def run(target: str | Path, suite: str = "default", episodes: int = 60, seeds=(0
     env_kwargs = {"goal": policy.config["env"]["goal"]} if env == "cardio" else None
     out_dir = Path(out) if out else (run_dir / "eval" if run_dir else ckpt.parent / "eval")
     out_dir.mkdir(parents=True, exist_ok=True)
-    stem = f"{suite}-{ckpt.stem}"
+    stem = f"{suite}-{ckpt.stem}" + ("" if prompt == "task" else f"-{prompt}")
     recorder, on_rollouts = None, None
     if record:
         from radt.record.wiring import eval_recorder
@@ -403,7 +437,7 @@ def run(target: str | Path, suite: str = "default", episodes: int = 60, seeds=(0
         recorder, on_rollouts = eval_recorder(out_dir / stem, policy, ckpt)
     try:
         result = evaluate(policy, env, suite=suite, episodes=episodes, seeds=seeds, env_kwargs=env_kwargs,
-                          on_rollouts=on_rollouts)
+                          on_rollouts=on_rollouts, prompt=prompt)
     finally:
         if recorder is not None:
             recorder.close()
@@ -411,7 +445,8 @@ def run(target: str | Path, suite: str = "default", episodes: int = 60, seeds=(0
     result["step"] = policy.step
     table = markdown_table(result)
     write_json(out_dir / f"{stem}.json", result)
-    (out_dir / f"{stem}.md").write_text(f"# {env} {suite} — {ckpt}\n\n{table}\n")
+    what = "" if prompt == "task" else f", prompt {prompt}"
+    (out_dir / f"{stem}.md").write_text(f"# {env} {suite}{what} — {ckpt}\n\n{table}\n")
     if print_table:
         print(table)
         print(f"\nwrote {out_dir / (stem + '.json')}")

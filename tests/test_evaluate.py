@@ -113,3 +113,26 @@ def test_cardio_protocol_structure_and_avoid_token():
     assert avoided_ro.box_mask.all() and avoided_ro.boxes.shape == (8, 1, 30)
     np.testing.assert_allclose(avoided_ro.boxes[0, 0, :15] + 0.001, [float(c) for c in avoid], atol=1e-6)
     assert not seen[0][1].box_mask.any()  # phase one: no avoid token
+
+
+@pytest.mark.parametrize("prompt", ["task", "z0", "no-avoid"])
+def test_prompt_ablations_change_the_prompt_and_not_the_cost(prompt):
+    # a stand-still policy in a box: the cost counts the env's box whatever the policy was told
+    trapped = {"start_state": [-1.0, 1.0], "goal": [1.0, -1.0], "avoid_boxes": [_square(-1.0, 1.0)]}
+    policy = StandStill()
+    res = E.evaluate_setting(policy, "maze", trapped, episodes=2, prompt=prompt)
+    goal, boxes, mask = policy.prompts
+    np.testing.assert_allclose(goal[:, :2], [[1, -1]] * 2)
+    assert policy.z == (0 if prompt == "z0" else 1)
+    if prompt == "no-avoid":
+        assert not mask.any()
+    else:
+        assert mask.all() and np.allclose(boxes[:, 0], _square(-1.0, 1.0))
+    assert res["mnc"] == 1.0 and res["success_rate"] == 0.0
+
+
+def test_bad_prompt_and_cardio_protocol_prompt_are_refused():
+    with pytest.raises(ValueError, match="'z1'.*expected one of"):
+        E.evaluate(StandStill(), "maze", prompt="z1")
+    with pytest.raises(ValueError, match="cardio protocol"):
+        E.evaluate(StandStill(), "cardio", prompt="no-avoid")

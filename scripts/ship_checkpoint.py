@@ -5,6 +5,7 @@
 Runs `radt-lab eval RUN --suite default` (the paper's zero-shot suite) and writes, next to the
 checkpoint in radt/checkpoints/<env>/: model.pt, eval.json, eval.md and MODEL_CARD.md (config,
 dataset, steps, wall time, the selection, and the evaluation table with the command that made it).
+For fetch and maze the card also holds the prompt ablations (`--prompt z0`, `--prompt no-avoid`).
 """
 
 from __future__ import annotations
@@ -40,6 +41,19 @@ def main(argv=None) -> int:
     env = info["env"]
     result = run_eval(run, suite="default", episodes=a.episodes, seeds=a.seeds, print_table=False)
     table = markdown_table(result)
+    ablation = ""
+    if env != "cardio":  # cardio's protocol is itself a with/without-avoid-token comparison
+        rows = []
+        for prompt in ("task", "z0", "no-avoid"):
+            r = run_eval(run, suite="in_dist", episodes=a.episodes, seeds=a.seeds, print_table=False,
+                         prompt=prompt)["settings"][0]
+            rows.append(f"| {prompt} | {r['mnc']:.3f} ± {r['mnc_std']:.3f} | {r['success_rate']:.3f} ± "
+                        f"{r['success_rate_std']:.3f} |")
+        ablation = (f"\n## Does it read the prompt? (in-distribution setting, `radt-lab eval {run.name} --suite "
+                    f"in_dist --prompt P`)\n\ntask: the env's goal and boxes with z = 1; z0: the same boxes "
+                    "with z = 0; no-avoid: the goal alone. The cost counts the env's boxes in all three, so a "
+                    "model that avoids has a lower MNC with `task` than with the other two.\n\n"
+                    "| prompt | MNC | SR |\n|---|---|---|\n" + "\n".join(rows) + "\n")
     dest = ROOT / "radt" / "checkpoints" / env
     dest.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(run / "model.pt", dest / "model.pt")
@@ -76,7 +90,7 @@ The lab's default policy for `{env}` (`radt-lab serve --env {env}`). Made by thi
 ## Evaluation (z = 1, {result['episodes']} episodes per setting, mean ± std over evaluation seeds {seeds})
 
 {table}
-
+{ablation}
 ## Checkpoint evaluations during training ({cfg['train']['eval_episodes']} episodes, in-distribution)
 
 | step | MNC | SR |

@@ -157,15 +157,17 @@ def test_remove_box_button_and_cardio_picker(checkpoints, tmp_path):
         client, s = connect(lab)
         s.wait(1, 60)
         options = list(s.picker.options)
-        assert any(o.startswith("fixed point") for o in options) and any(o.startswith("step 0") for o in options)
+        assert any(o.startswith("fixed point") for o in options) and any(o.startswith("step 0") for o in options), \
+            (options, s.worker.finished)
         client.set_gui(s.picker, options[0])
         wait_until(lambda: s.picker.value == options[0], what="the picker")
         client.set_gui(s.pick_button, True)
         wait_until(lambda: s.task.n_boxes == 2, what="the picked avoid state")
-        np.testing.assert_array_equal(s.task.centers[1], s.scene.candidates()[options[0]])
+        picked = s.scene.candidates()[options[0]]
+        np.testing.assert_array_equal(s.task.centers[1], picked, err_msg=f"{options[0]}: {s.task.names}")
         client.set_gui(s.box_inputs[s.task.names[0]]["remove"], True)
         wait_until(lambda: s.task.n_boxes == 1, what="the box to go")
-        np.testing.assert_array_equal(s.task.centers[0], s.scene.candidates()[options[0]])
+        np.testing.assert_array_equal(s.task.centers[0], picked, err_msg=f"{options[0]}: {s.task.names}")
         client.close()
     finally:
         lab.stop()

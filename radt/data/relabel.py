@@ -186,10 +186,8 @@ def _draw_boxes(sampler, prepared: Prepared, rows, spec, cfg, rng, return_info: 
     return (boxes, mask, info) if return_info else (boxes, mask)
 
 
-def goal_inside(states, lengths, boxes, box_mask) -> np.ndarray:
-    """(R,) bool: the goal s_l of each row lies inside one of its boxes."""
-    s = np.asarray(states)
-    goal = s[np.arange(len(s)), np.asarray(lengths, np.int64)]
+def goal_inside(goal, boxes, box_mask) -> np.ndarray:
+    """(R,) bool: each row's goal (R, d) lies inside one of its boxes."""
     return B.contains(boxes, goal, box_mask).any(axis=-1)
 
 
@@ -294,14 +292,15 @@ def relabel_to_target(states, lengths, want, sampler, prepared: Prepared, spec: 
     boxes = np.zeros((R, N, 2 * d), np.float32)
     mask = np.zeros((R, N), bool)
     pending = np.arange(R)
+    goal = np.asarray(states)[pending, np.asarray(lengths, np.int64)] if cfg.goal_outside_boxes else None
     for _ in range(cfg.max_retries):
         if not len(pending):
             break
         b, m = _draw_boxes(sampler, prepared, prow[pending], spec, cfg, rng)
         z = avoid_success(states[pending], lengths[pending], b, m)
         hit = z == want[pending]
-        if cfg.goal_outside_boxes:
-            hit &= ~goal_inside(states[pending], lengths[pending], b, m)
+        if goal is not None:
+            hit &= ~goal_inside(goal[pending], b, m)
         boxes[pending[hit]], mask[pending[hit]] = b[hit], m[hit]
         pending = pending[~hit]
     fallbacks = len(pending)
@@ -316,15 +315,15 @@ def relabel_to_target(states, lengths, want, sampler, prepared: Prepared, spec: 
     return boxes, mask, z, fallbacks
 
 
-def _redraw_where_goal_inside(boxes, mask, states, lengths, sampler, prepared, spec, cfg, rng):
+def _redraw_where_goal_inside(boxes, mask, states, lengths, goal, sampler, prepared, spec, cfg, rng):
     """Pass one with cfg.goal_outside_boxes: rows whose boxes hold their goal are drawn again (any z),
     at most max_retries times; those left get boxes that hold no state at all (z = 1)."""
-    pending = np.flatnonzero(goal_inside(states, lengths, boxes, mask))
+    pending = np.flatnonzero(goal_inside(goal, boxes, mask))
     for _ in range(cfg.max_retries):
         if not len(pending):
             break
         b, m = _draw_boxes(sampler, prepared, pending, spec, cfg, rng)
-        ok = ~goal_inside(states[pending], lengths[pending], b, m)
+        ok = ~goal_inside(goal[pending], b, m)
         boxes[pending[ok]], mask[pending[ok]] = b[ok], m[ok]
         pending = pending[~ok]
     if len(pending):
@@ -352,12 +351,12 @@ def relabel_paired(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, seed: int 
     s = np.asarray(states[:, :S], np.float32)
     prepared = sampler.prepare(s, length)
     rows = np.arange(E)
+    goal = s[rows, length]
     boxes1, mask1 = _draw_boxes(sampler, prepared, rows, spec, cfg, rng)
     if cfg.goal_outside_boxes:
-        boxes1, mask1 = _redraw_where_goal_inside(boxes1, mask1, s, length, sampler, prepared, spec, cfg, rng)
+        boxes1, mask1 = _redraw_where_goal_inside(boxes1, mask1, s, length, goal, sampler, prepared, spec, cfg, rng)
     z1 = avoid_success(s, length, boxes1, mask1)
     boxes2, mask2, z2, fallbacks = relabel_to_target(s, length, 1 - z1, sampler, prepared, spec, cfg, rng)
-    goal = s[rows, length]
     two = lambda a, b: np.concatenate([a, b])  # noqa: E731
     return Prompts(
         traj=two(rows, rows).astype(np.int64),
@@ -510,7 +509,7 @@ def relabel_stats(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig) -> dict:
     w = B.widths(p.boxes)[..., list(spec.box_dims)].max(-1)[p.box_mask]
     counts = p.box_mask.sum(1)
     q = np.quantile(w, [0.0, 0.5, 1.0]) if w.size else np.zeros(3)
-    goal_in = B.contains(p.boxes, p.goal, p.box_mask).any(-1)
+    goal_in = goal_inside(p.goal, p.boxes, p.box_mask)
     return {
         "sampler": cfg.sampler,
         "env": spec.name,

@@ -26,15 +26,26 @@ def _ours(env: str) -> dict | None:
     return json.loads(f.read_text()) if f.exists() else None
 
 
+def _pm(mean: float, std: float) -> str:
+    return f"{mean:.3f} ± {std:.3f}"
+
+
+def _measured(setting: dict | None, mnc_scale: float = 1) -> tuple[str, str]:
+    """A setting of our eval.json as (MNC, SR) cells, '-' where it was not measured."""
+    if setting is None:
+        return "-", "-"
+    return (_pm(mnc_scale * setting["mnc"], mnc_scale * setting["mnc_std"]),
+            _pm(setting["success_rate"], setting["success_rate_std"]))
+
+
 def fetch_table() -> str:
     res = _ours("fetch")
     ours = {round(s["setting"]["box_width"], 2): s for s in res["settings"]} if res else {}
     lines = ["| box width | paper MNC | ours MNC | paper SR | ours SR |", "|---|---|---|---|---|"]
     for w, (m, ms, sr, srs) in PAPER_FETCH.items():
         o = ours.get(w)
-        om = f"{o['mnc']:.3f} ± {o['mnc_std']:.3f}" if o else "-"
-        osr = f"{o['success_rate']:.3f} ± {o['success_rate_std']:.3f}" if o else "-"
-        lines.append(f"| {w:.2f}{'' if w == 0.16 else ' (zero-shot)'} | {m:.3f} ± {ms:.3f} | {om} | {sr:.3f} ± {srs:.3f} | {osr} |")
+        om, osr = _measured(o)
+        lines.append(f"| {w:.2f}{'' if w == 0.16 else ' (zero-shot)'} | {_pm(m, ms)} | {om} | {_pm(sr, srs)} | {osr} |")
     return "\n".join(lines)
 
 
@@ -44,11 +55,8 @@ def maze_table() -> str:
     lines = ["| # avoid | paper MNC (1e-2) | ours MNC (1e-2) | paper SR | ours SR |", "|---|---|---|---|---|"]
     for n in sorted(set(PAPER_MAZE) | set(ours)):
         p = PAPER_MAZE.get(n)
-        o = ours.get(n)
-        pm = f"{p[0]:.3f} ± {p[1]:.3f}" if p else "-"
-        psr = f"{p[2]:.3f} ± {p[3]:.3f}" if p else "-"
-        om = f"{100 * o['mnc']:.3f} ± {100 * o['mnc_std']:.3f}" if o else "-"
-        osr = f"{o['success_rate']:.3f} ± {o['success_rate_std']:.3f}" if o else "-"
+        pm, psr = (_pm(p[0], p[1]), _pm(p[2], p[3])) if p else ("-", "-")
+        om, osr = _measured(ours.get(n), mnc_scale=100)
         lines.append(f"| {n}{' (zero-shot)' if n > 1 else ''} | {pm} | {om} | {psr} | {osr} |")
     return "\n".join(lines)
 

@@ -148,7 +148,7 @@ def build_parser() -> argparse.ArgumentParser:
                                ("relabel-samples", _dataset_relabel_samples, "record trajectories with hulls and boxes")):
         r = dsub.add_parser(name, help=helptext)
         r.add_argument("path")
-        r.add_argument("--sampler", choices=("uniform", "limited", "contour"), default=None)
+        r.add_argument("--sampler", choices=("uniform", "limited", "contour", "path"), default=None)
         r.add_argument("--config", default=None, help="a config YAML whose relabel section to use")
         r.add_argument("overrides", nargs="*", help="key=value overrides, e.g. relabel.w_max=0.2")
         if name == "relabel-samples":

@@ -127,3 +127,30 @@ def from_state(state, margin: float = 0.001) -> np.ndarray:
     """A discrete state as a box: [s - margin, s + margin] (paper appendix C.2, epsilon = 0.001)."""
     s = np.asarray(state, dtype=np.float32)
     return np.concatenate([s - margin, s + margin], axis=-1)
+
+
+def segment_crosses(lo: np.ndarray, hi: np.ndarray, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
+    """(...,) bool: the straight segment p0 -> p1 meets the closed box [lo, hi] (all (..., k)).
+
+    The slab test: per axis the segment is inside the slab for t in [min(t1, t2), max(t1, t2)] with
+    t1 = (lo - p0) / d, t2 = (hi - p0) / d; it meets the box when those intervals, clipped to [0, 1],
+    overlap. An axis with d = 0 is inside the slab for every t when p0 lies in it, never otherwise."""
+    lo, hi, p0, p1 = (np.asarray(a, np.float64) for a in (lo, hi, p0, p1))
+    d = p1 - p0
+    flat = np.abs(d) < 1e-12
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1 = (lo - p0) / np.where(flat, 1.0, d)
+        t2 = (hi - p0) / np.where(flat, 1.0, d)
+    in_slab = (p0 >= lo) & (p0 <= hi)
+    enter = np.where(flat, np.where(in_slab, 0.0, np.inf), np.minimum(t1, t2))
+    leave = np.where(flat, np.where(in_slab, 1.0, -np.inf), np.maximum(t1, t2))
+    return np.maximum(enter.max(-1), 0.0) <= np.minimum(leave.min(-1), 1.0)
+
+
+def segment_distance(c: np.ndarray, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
+    """(...,) Euclidean distance from points c to the segments p0 -> p1 (all (..., k))."""
+    c, p0, p1 = (np.asarray(a, np.float64) for a in (c, p0, p1))
+    d = p1 - p0
+    dd = (d * d).sum(-1)
+    t = np.clip(((c - p0) * d).sum(-1) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
+    return np.linalg.norm(c - (p0 + t[..., None] * d), axis=-1)

@@ -56,6 +56,19 @@ class RelabelConfig:
     # Not the paper's (an ablation): train on the z = 1 prompts only, so a box is only ever a region the
     # trajectory stays out of (the z = 0 half shows boxes the trajectory passes through).
     z_one_only: bool = False
+    # sampler=path (radt/data/on_path.py, ours): windows per trajectory, box draws per window, window
+    # lengths (log-uniform), the narrowest width (the widest is w_max)
+    path_windows: int = 16
+    path_draws: int = 8
+    path_crossing_share: float = 0.8  # share of on-path prompts whose box crosses the start -> goal segment
+    path_min_len: int = 4
+    path_max_len: int = 50
+    path_w_min: float = 0.08
+    # Mixtures (ours): a share of the training prompts from the paper's two-pass relabel with
+    # mix_sampler (uniform | limited | contour), and a share with no avoid token at all (z = 1)
+    mix_sampler: str = ""
+    mix_fraction: float = 0.0
+    box_free_fraction: float = 0.0
     top_k_states: int = 20  # cardio limited-region sampler: the most frequent states
     state_margin: float = 0.001  # cardio: a state becomes a box of this margin (paper C.2)
     seed: int = 0
@@ -73,6 +86,10 @@ class ModelConfig:
     attn_dropout: float = 0.0
     adelta: float = 2.0  # attention boost added to the logits of every prompt key (Silva et al. 2024)
     max_timestep: int = 1024  # size of the timestep embedding table
+    # full: E_b embeds all 2 d_s bounds (the paper). constrained (ours): the bounds of the dimensions a
+    # box leaves free are zeroed after normalisation; they are the same for every box, and their
+    # normalised values (the state bounds, many standard deviations out) swamp the box's own x, y, z.
+    box_token: str = "full"
 
 
 @dataclass
@@ -88,6 +105,10 @@ class TrainConfig:
     min_lr: float = 0.0  # floor of the cosine schedule
     grad_clip: float = 0.25  # MGPO / DT
     alpha: float = 1.0  # weight of the avoid-awareness BCE loss
+    # Ours: steps whose straight way to the goal crosses a box (the batch's `ahead`) weigh 1 + this
+    box_ahead_weight: float = 0.0
+    # checkpoint evaluations also run the z0 and no-avoid prompt ablations (fetch, maze): the gate
+    eval_ablations: bool = True
     loss_reduction: str = "trajectory"  # trajectory: the paper's (1/B) sum_i (1/T_i) sum_t | step: masked mean
     ckpt_every: int = 500
     eval_episodes: int = 60  # per checkpoint
@@ -136,8 +157,12 @@ class Config:
 def _check(cfg: Config) -> Config:
     if cfg.env.name not in ENV_NAMES:
         raise ConfigError(f"env.name: unknown environment {cfg.env.name!r}; expected one of {ENV_NAMES}")
-    if cfg.relabel.sampler not in ("uniform", "limited", "contour"):
-        raise ConfigError(f"relabel.sampler: {cfg.relabel.sampler!r}; expected uniform, limited or contour")
+    if cfg.relabel.sampler not in ("uniform", "limited", "contour", "path"):
+        raise ConfigError(f"relabel.sampler: {cfg.relabel.sampler!r}; expected uniform, limited, contour or path")
+    if cfg.model.box_token not in ("full", "constrained"):
+        raise ConfigError(f"model.box_token: {cfg.model.box_token!r}; expected full or constrained")
+    if not (cfg.train.box_ahead_weight >= 0 and cfg.train.box_ahead_weight < float("inf")):
+        raise ConfigError(f"train.box_ahead_weight: must be finite and >= 0, got {cfg.train.box_ahead_weight}")
     if cfg.relabel.mode not in ("paired", "per_batch"):
         raise ConfigError(f"relabel.mode: {cfg.relabel.mode!r}; expected paired or per_batch")
     if not (1 <= cfg.relabel.n_avoid_min <= cfg.relabel.n_avoid_max):

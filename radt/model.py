@@ -215,7 +215,8 @@ class RADT(nn.Module):
     (which grows past it if needed) and must fit the timestep table (cfg.max_timestep).
     """
 
-    def __init__(self, cfg: ModelConfig, state_dim: int, action_dim: int, discrete: bool, max_len: int):
+    def __init__(self, cfg: ModelConfig, state_dim: int, action_dim: int, discrete: bool, max_len: int,
+                 box_dims: tuple[int, ...] | None = None):
         super().__init__()
         for name, value in (("state_dim", state_dim), ("action_dim", action_dim), ("max_len", max_len)):
             if int(value) < 1:
@@ -236,6 +237,15 @@ class RADT(nn.Module):
         # Dataset statistics (set_normalizer), saved with the weights.
         self.register_buffer("state_mean", torch.zeros(state_dim))
         self.register_buffer("state_std", torch.ones(state_dim))
+        # box_token "constrained": which dimensions of a box's corners E_b sees (the env's box_dims).
+        # Not saved: it follows from the config and the env, so checkpoints stay as they were.
+        if cfg.box_token == "constrained" and box_dims is None:
+            raise ValueError("RADT: model.box_token=constrained needs box_dims (the env spec's)")
+        keep = torch.ones(state_dim)
+        if cfg.box_token == "constrained":
+            keep = torch.zeros(state_dim)
+            keep[list(box_dims)] = 1.0
+        self.register_buffer("box_keep", keep.repeat(2), persistent=False)
 
         # Prompt embeddings (appendix B.1).
         self.embed_z = nn.Embedding(2, d)  # E_z; row 0 is z = 1's one-hot [1, 0], row 1 is z = 0's
@@ -305,7 +315,7 @@ class RADT(nn.Module):
 
     def _normalize_boxes(self, boxes: torch.Tensor) -> torch.Tensor:
         lower, upper = boxes.split(self.state_dim, dim=-1)
-        return torch.cat([self._normalize(lower), self._normalize(upper)], dim=-1)
+        return torch.cat([self._normalize(lower), self._normalize(upper)], dim=-1) * self.box_keep
 
     # -- input checks ---------------------------------------------------------------------------
 
@@ -465,7 +475,7 @@ class RADT(nn.Module):
         return self(**b, return_attention=return_attention)
 
     def loss(self, out: dict[str, torch.Tensor], batch: dict[str, Any], alpha: float = 1.0,
-             reduction: str = "trajectory"):
+             reduction: str = "trajectory", ahead_weight: float = 0.0):
         """L_action + alpha * L_avoid_awareness (appendix B.2), over real steps only.
 
         L_action: MSE (continuous, averaged over action dimensions) or cross-entropy (discrete);
@@ -475,6 +485,8 @@ class RADT(nn.Module):
         same whatever its length. With random-prefix goals this matters: a 1-step prefix, whose action
         the goal nearly determines, would otherwise weigh 1/50 of a 50-step one. "step" averages over
         all real steps of the batch (DT's and MGPO's masked mean).
+        ahead_weight (ours): steps with batch["ahead"] = 1 (a box lies on the straight way to the goal)
+        weigh 1 + ahead_weight, so the few steps that show what to do about a box are not drowned.
         """
         b = self._tensors({k: batch[k] for k in ("actions", "traj_mask", "k")})
         m = b["traj_mask"].bool()
@@ -486,6 +498,8 @@ class RADT(nn.Module):
             w = m.float() / m.sum().clamp(min=1)
         else:
             raise ValueError(f"loss reduction {reduction!r}; expected trajectory or step")
+        if ahead_weight:
+            w = w * (1.0 + ahead_weight * self._tensors({"ahead": batch["ahead"]})["ahead"].float())
         pred = out["action"]
         if self.discrete:
             target = torch.where(m, b["actions"], 0).long()

@@ -146,7 +146,7 @@ class Policy:
                 f"{path}: its stored config does not fit this radt: {str(e).splitlines()[0]}"
             ) from None
         max_len = min(sp.max_episode_steps, cfg.model.max_timestep)
-        model = RADT(cfg.model, sp.state_dim, sp.action_dim, sp.discrete, max_len=max_len)
+        model = RADT(cfg.model, sp.state_dim, sp.action_dim, sp.discrete, max_len=max_len, box_dims=sp.box_dims)
         try:
             model.load_state_dict(ckpt["model"])
         except RuntimeError as e:

@@ -114,7 +114,8 @@ def train(cfg: Config | None = None, resume: str | Path | None = None, progress:
     t_relabel = time.time() - t_relabel
 
     # -- model and optimiser ------------------------------------------------------------------------
-    model = RADT(cfg.model, sp.state_dim, sp.action_dim, sp.discrete, max_len=ds.horizon).to(device)
+    model = RADT(cfg.model, sp.state_dim, sp.action_dim, sp.discrete, max_len=ds.horizon,
+                 box_dims=sp.box_dims).to(device)
     mean, std = ds.state_stats()
     model.set_normalizer(torch.from_numpy(mean), torch.from_numpy(std))
     opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
@@ -158,7 +159,8 @@ def train(cfg: Config | None = None, resume: str | Path | None = None, progress:
             model.train()
             with autocast:
                 out = fwd(**RADT.forward_args(batch))
-                loss, parts = model.loss(out, batch, alpha=tc.alpha, reduction=tc.loss_reduction)
+                loss, parts = model.loss(out, batch, alpha=tc.alpha, reduction=tc.loss_reduction,
+                                         ahead_weight=tc.box_ahead_weight)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             grad_norm = torch.nn.utils.clip_grad_norm_(model.parameters(), tc.grad_clip)
@@ -195,7 +197,9 @@ def train(cfg: Config | None = None, resume: str | Path | None = None, progress:
                     "sampler": sampler.state_dict(), "rng": _rng_state(), "evals": evals,
                     "wall_time": wall_before + time.time() - t_start,
                 })
-                bar.write(f"step {step}: MNC {ev['mnc']:.3f}  SR {ev['success_rate']:.3f}  "
+                gate = (f"  | z0 MNC {ev['mnc_z0']:.3f}  no-avoid MNC {ev['mnc_no_avoid']:.3f}"
+                        if "mnc_z0" in ev else "")
+                bar.write(f"step {step}: MNC {ev['mnc']:.3f}  SR {ev['success_rate']:.3f}{gate}  "
                           f"(chosen: step {chosen['step']})")
                 if on_checkpoint is not None:
                     on_checkpoint(ev)
@@ -229,7 +233,14 @@ def _checkpoint_and_evaluate(model: RADT, cfg: Config, cfg_d: dict, env: str, st
     s = evaluate_setting(policy, env, options, episodes=cfg.train.eval_episodes, seeds=[0], env_kwargs=env_kwargs,
                          on_rollouts=on_rollouts)
     ev = {"kind": "eval", "step": step, "checkpoint": rel, "mnc": s["mnc"], "success_rate": s["success_rate"],
-          "setting": s["setting"], "episodes": cfg.train.eval_episodes, "eval_seconds": round(time.time() - t0, 2)}
+          "setting": s["setting"], "episodes": cfg.train.eval_episodes}
+    if cfg.train.eval_ablations and env != "cardio":
+        # the gate: does the model read z and the box? (the selection rule still reads mnc / success_rate)
+        for prompt, key in (("z0", "z0"), ("no-avoid", "no_avoid")):
+            a = evaluate_setting(policy, env, options, episodes=cfg.train.eval_episodes, seeds=[0],
+                                 env_kwargs=env_kwargs, prompt=prompt)
+            ev[f"mnc_{key}"], ev[f"success_rate_{key}"] = a["mnc"], a["success_rate"]
+    ev["eval_seconds"] = round(time.time() - t0, 2)
     log.write(ev)
     return ev
 

@@ -454,3 +454,43 @@ def test_prompt_embeddings_follow_appendix_b1():
     assert tokens.shape == (1, 5, 16) and valid.all()
     assert torch.equal(tokens[0, 1], m.embed_i.weight[0]) and torch.equal(tokens[0, 2], m.embed_i.weight[1])
     assert torch.equal(tokens[0, 3], torch.zeros(16)) and torch.equal(tokens[0, 4], m.embed_e)
+
+
+# -- ours: the constrained box token and the box-ahead weight ------------------------------------
+
+
+def test_constrained_box_token_ignores_the_free_dimensions():
+    torch.manual_seed(0)
+    cfg = ModelConfig(n_layer=2, n_head=2, embed_dim=16, dropout=0.0, max_timestep=64, box_token="constrained")
+    m = RADT(cfg, D_S, 2, False, max_len=4, box_dims=(0, 1))
+    with torch.no_grad():
+        for p in m.parameters():
+            p.normal_(0, 0.3)
+    m.eval()
+    b = make_batch(m)
+    moved = dict(b, boxes=b["boxes"].clone())
+    moved["boxes"][..., 2] -= 5.0  # the lower and upper bound of the free dimension 2
+    moved["boxes"][..., D_S + 2] += 5.0
+    assert torch.allclose(run(m, b)["action"], run(m, moved)["action"])
+    moved["boxes"][..., 0] -= 0.5  # a constrained bound does count
+    assert not torch.allclose(run(m, b)["action"], run(m, moved)["action"])
+    # the paper's token reads every bound
+    full = tiny()
+    assert not torch.allclose(run(full, b)["action"], run(full, dict(b, boxes=moved["boxes"]))["action"])
+    with pytest.raises(ValueError, match="box_dims"):
+        RADT(cfg, D_S, 2, False, max_len=4)
+
+
+def test_box_ahead_weight_weighs_the_marked_steps():
+    m = tiny()
+    b = make_batch(m)
+    out = run(m, b)
+    ahead = torch.zeros_like(b["k"])
+    base, _ = m.loss(out, dict(b, ahead=ahead), ahead_weight=3.0)
+    assert torch.allclose(base, m.loss(out, b)[0])  # nothing marked: the paper's loss
+    ahead[0, :2] = 1.0
+    heavier, parts = m.loss(out, dict(b, ahead=ahead), ahead_weight=3.0)
+    per_step = (out["action"] - b["actions"]).pow(2).mean(-1)
+    bce = torch.nn.functional.binary_cross_entropy_with_logits(out["k_logit"], b["k"], reduction="none")
+    extra = 3.0 * (per_step[0, :2] + bce[0, :2]).sum() / b["traj_mask"][0].sum() / 3  # 1/T_i, 1/B
+    assert torch.allclose(heavier, base + extra, atol=1e-6)

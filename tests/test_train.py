@@ -25,6 +25,9 @@ def test_run_directory_holds_every_part(tiny_maze, tmp_path):
     kinds = [x["kind"] for x in lines]
     assert kinds.count("train") == 4 and kinds.count("eval") == 2
     assert {"loss", "action_loss", "avoid_loss", "lr", "tokens_per_s"} <= set(lines[1])
+    # every checkpoint evaluation also runs the prompt ablations: the gate, measured while training
+    ev = [x for x in lines if x["kind"] == "eval"]
+    assert all({"mnc_z0", "success_rate_z0", "mnc_no_avoid", "success_rate_no_avoid"} <= set(x) for x in ev)
     status = json.loads((run / "status.json").read_text())
     assert status["state"] == "finished" and status["step"] == 8
     chosen = json.loads((run / "chosen.json").read_text())
@@ -76,3 +79,16 @@ def test_global_rng_states_round_trip_exactly():
     got = (np.random.random(3).tolist(), np.random.normal(), random.random(), random.gauss(0, 1),
            torch.rand(2).tolist())
     assert got == want
+
+
+def test_on_path_prompts_train_end_to_end(tiny_fetch, tmp_path):
+    """sampler=path with the contour mix, box-free prompts, the constrained box token and the
+    box-ahead weight: a run that trains, evaluates, and whose checkpoint loads as a policy."""
+    cfg = load("configs/fetch-small.yaml", [f"data.path={tiny_fetch.meta['path']}", f"run.root={tmp_path}",
+                                             "train.steps=4", *TINY, "relabel.w_max=0.16", "relabel.sampler=path",
+                                             "relabel.mix_sampler=contour", "relabel.mix_fraction=0.3",
+                                             "relabel.box_free_fraction=0.1", "model.box_token=constrained",
+                                             "train.box_ahead_weight=3"])
+    run = train(cfg, progress=False)
+    pol = Policy.from_checkpoint(run / "model.pt", expect_env="fetch")
+    assert pol.model.cfg.box_token == "constrained" and float(pol.model.box_keep[3]) == 0.0

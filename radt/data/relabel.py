@@ -30,8 +30,8 @@ slot repeats the prompt's first box, so code that forgets the mask still compute
 
 from __future__ import annotations
 
+import dataclasses
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -39,49 +39,30 @@ from radt import boxes as B
 from radt.config import RelabelConfig
 from radt.data.samplers import SAMPLERS, Prepared, make_sampler
 from radt.envs import ReachAvoidSpec
+from radt.data.on_path import box_free, relabel_on_path
+from radt.data.prompts import (_BLOCK, Prompts, RelabelError, _check_data, avoid_labels, avoid_success, box_ahead,  # noqa: F401
+                               concat_prompts, goal_inside, inside_steps)
 
-# cap on elements of one (rows, steps, boxes, d) containment block, to keep memory flat
-_BLOCK = 1 << 23
 # z = 1 fallback: candidate points tried per row (half from the sampler, half uniform in the bounds)
 _CANDIDATES = 32
 # a free candidate must be at least this far (L-infinity, box dims) from every state: float32 box faces
 _MIN_CLEARANCE = 1e-5
 
 
-class RelabelError(ValueError):
-    """Input the relabeler cannot turn into prompts (shapes, lengths, settings)."""
-
-
-@dataclass
-class Prompts:
-    """The paired dataset's prompts. Rows [0, E) are pass one, rows [E, 2E) pass two (same order)."""
-
-    traj: np.ndarray  # (P,) int64 index into the dataset
-    length: np.ndarray  # (P,) int64 steps used: the trajectory is states[traj, :length + 1]
-    goal: np.ndarray  # (P, d_s) float32 = states[traj, length]
-    boxes: np.ndarray  # (P, N, 2 d_s) float32
-    box_mask: np.ndarray  # (P, N) bool
-    z: np.ndarray  # (P,) int64
-    fallbacks: int = 0  # pass-two rows whose box was built directly after max_retries
-    sampler_fallbacks: int = 0  # trajectories the sampler could not serve (contour: no nook) and drew uniformly
-
-    def __len__(self) -> int:
-        return int(self.traj.shape[0])
-
-    def take(self, idx) -> "Prompts":
-        idx = np.asarray(idx)
-        return Prompts(self.traj[idx], self.length[idx], self.goal[idx], self.boxes[idx], self.box_mask[idx],
-                       self.z[idx], self.fallbacks, self.sampler_fallbacks)
-
-
-# -- checks ------------------------------------------------------------------------------------------
+# the paper's centroid samplers (Alg. 1 line 4), plus the on-path prompts (radt.data.on_path, ours)
+PROMPT_SAMPLERS = SAMPLERS + ("path",)
 
 
 def check_config(cfg: RelabelConfig) -> None:
-    if cfg.sampler not in SAMPLERS:
-        raise RelabelError(f"relabel.sampler: {cfg.sampler!r}; expected one of {SAMPLERS}")
+    if cfg.sampler not in PROMPT_SAMPLERS:
+        raise RelabelError(f"relabel.sampler: {cfg.sampler!r}; expected one of {PROMPT_SAMPLERS}")
+    if cfg.mix_sampler not in ("",) + SAMPLERS:
+        raise RelabelError(f"relabel.mix_sampler: {cfg.mix_sampler!r}; expected '' or one of {SAMPLERS}")
     if cfg.mode not in ("paired", "per_batch"):
         raise RelabelError(f"relabel.mode: {cfg.mode!r}; expected paired or per_batch")
+    if cfg.mode == "per_batch" and (cfg.sampler == "path" or cfg.mix_fraction or cfg.box_free_fraction):
+        raise RelabelError("relabel.mode=per_batch relabels every batch with Alg. 2 alone; sampler=path, "
+                           "mix_fraction and box_free_fraction need mode=paired")
     if not 1 <= cfg.n_avoid_min <= cfg.n_avoid_max:
         raise RelabelError(f"relabel.n_avoid_min/max: need 1 <= min <= max, got {cfg.n_avoid_min}, {cfg.n_avoid_max}")
     if not (np.isfinite(cfg.w_max) and cfg.w_max >= 0):
@@ -92,53 +73,7 @@ def check_config(cfg: RelabelConfig) -> None:
         raise RelabelError(f"relabel.min_prefix: must be >= 1, got {cfg.min_prefix}")
 
 
-def _check_data(dataset, spec: ReachAvoidSpec) -> tuple[np.ndarray, np.ndarray]:
-    states, lengths = dataset.states, np.asarray(dataset.lengths)
-    if states.ndim != 3 or states.shape[2] != spec.state_dim:
-        raise RelabelError(f"dataset.states: expected (E, T+1, {spec.state_dim}) for {spec.name}, got {states.shape}")
-    T = states.shape[1] - 1
-    if lengths.shape != (states.shape[0],):
-        raise RelabelError(f"dataset.lengths: expected ({states.shape[0]},), got {lengths.shape}")
-    if lengths.size and (lengths.min() < 1 or lengths.max() > T):
-        bad = int(np.flatnonzero((lengths < 1) | (lengths > T))[0])
-        raise RelabelError(f"dataset.lengths[{bad}] = {lengths[bad]}: every trajectory needs 1..{T} steps")
-    return states, lengths.astype(np.int64)
-
-
 # -- labels ------------------------------------------------------------------------------------------
-
-
-def inside_steps(states, n_valid, boxes, box_mask) -> np.ndarray:
-    """(E, S) bool: s_t inside any unmasked box of its row, for t < n_valid[e]; False past it.
-
-    states (E, S, d), n_valid (E,), boxes (E, N, 2d), box_mask (E, N). Blocked over rows."""
-    states = np.asarray(states)
-    n_valid = np.asarray(n_valid, np.int64)
-    E, S, d = states.shape
-    S_used = int(min(S, n_valid.max(initial=0)))
-    out = np.zeros((E, S), bool)
-    if S_used == 0:
-        return out
-    rows = max(1, _BLOCK // max(1, S_used * boxes.shape[1] * d))
-    t = np.arange(S_used)
-    for i in range(0, E, rows):
-        sl = slice(i, i + rows)
-        hit = B.inside_any(boxes[sl][:, None], states[sl, :S_used], box_mask[sl][:, None])
-        out[sl, :S_used] = hit & (t[None, :] < n_valid[sl, None])
-    return out
-
-
-def avoid_success(states, lengths, boxes, box_mask) -> np.ndarray:
-    """z (E,) int64: 1 iff none of s_0..s_lengths[e] (goal state included) is inside any box."""
-    return (~inside_steps(states, np.asarray(lengths) + 1, boxes, box_mask).any(axis=1)).astype(np.int64)
-
-
-def avoid_labels(states, lengths, boxes, box_mask) -> np.ndarray:
-    """k (E, S) float32: 1 iff s_t is outside every box, for t < lengths[e]; 0 on padding."""
-    lengths = np.asarray(lengths, np.int64)
-    inside = inside_steps(states, lengths, boxes, box_mask)
-    real = np.arange(np.asarray(states).shape[1])[None, :] < lengths[:, None]
-    return (real & ~inside).astype(np.float32)
 
 
 def prefix_lengths(lengths, cfg: RelabelConfig, rng: np.random.Generator) -> np.ndarray:
@@ -184,11 +119,6 @@ def _draw_boxes(sampler, prepared: Prepared, rows, spec, cfg, rng, return_info: 
     boxes = B.from_centroid(c, w, spec.state_low, spec.state_high, spec.box_dims)
     boxes, mask = _pad(boxes, n, cfg.n_avoid_max)
     return (boxes, mask, info) if return_info else (boxes, mask)
-
-
-def goal_inside(goal, boxes, box_mask) -> np.ndarray:
-    """(R,) bool: each row's goal (R, d) lies inside one of its boxes."""
-    return B.contains(boxes, goal, box_mask).any(axis=-1)
 
 
 def _boxes_around_states(sampler, prepared, rows, states, lengths, spec, cfg, rng):
@@ -370,6 +300,37 @@ def relabel_paired(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, seed: int 
     )
 
 
+def make_prompts(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, seed: int | None = None,
+                 sampler=None) -> Prompts:
+    """The training prompts the config asks for: the sampler's (path: on-path; otherwise the paper's
+    paired dataset), plus `mix_fraction` of the total from the paper's paired relabel with
+    `mix_sampler`, plus `box_free_fraction` of the total without an avoid token."""
+    seed = cfg.seed if seed is None else seed
+    for name in ("mix_fraction", "box_free_fraction"):
+        v = getattr(cfg, name)
+        if not 0 <= v < 1:
+            raise RelabelError(f"relabel.{name}: {v!r}; expected a share in [0, 1)")
+    if cfg.mix_fraction + cfg.box_free_fraction >= 1:
+        raise RelabelError(f"relabel.mix_fraction + box_free_fraction = {cfg.mix_fraction + cfg.box_free_fraction:g}; "
+                           "must leave a share (< 1) for the sampler's own prompts")
+    if cfg.mix_fraction and not cfg.mix_sampler:
+        raise RelabelError("relabel.mix_fraction > 0 needs relabel.mix_sampler (uniform | limited | contour)")
+    rng = np.random.default_rng([seed, 1])
+    if cfg.sampler == "path":
+        own = relabel_on_path(dataset, spec, cfg, seed)
+    else:
+        own = relabel_paired(dataset, spec, cfg, seed, sampler)
+    parts, total = [own], len(own) / (1 - cfg.mix_fraction - cfg.box_free_fraction)
+    if cfg.mix_fraction:
+        mixed = relabel_paired(dataset, spec, dataclasses.replace(cfg, sampler=cfg.mix_sampler, mix_sampler=""), seed + 1)
+        k = int(round(cfg.mix_fraction * total))
+        parts.append(mixed.take(rng.choice(len(mixed), k, replace=k > len(mixed))))
+    if cfg.box_free_fraction:
+        pool = concat_prompts(parts)
+        parts.append(box_free(pool, rng.choice(len(pool), int(round(cfg.box_free_fraction * total)))))
+    return concat_prompts(parts) if len(parts) > 1 else own
+
+
 def relabel_examples(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, n: int = 16, seed: int | None = None) -> dict:
     """A pass-one relabel of `n` random trajectories with everything it was based on, for drawing
     (radt.record.hulls): `traj`, `length`, `boxes`, `box_mask`, `z` and `info`, the sampler's info with
@@ -378,6 +339,8 @@ def relabel_examples(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, n: int =
     check_config(cfg)
     states, lengths = _check_data(dataset, spec)
     rng = np.random.default_rng(cfg.seed if seed is None else seed)
+    if cfg.sampler == "path":
+        return _path_examples(dataset, spec, cfg, n, rng)
     sampler = make_sampler(cfg.sampler, spec, dataset, cfg)
     traj = np.sort(rng.choice(len(lengths), size=min(n, len(lengths)), replace=False))
     length = prefix_lengths(lengths[traj], cfg, rng)
@@ -390,6 +353,19 @@ def relabel_examples(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, n: int =
                          for i in range(len(traj))]
     return {"traj": traj, "length": length, "boxes": boxes, "box_mask": mask,
             "z": avoid_success(s, length, boxes, mask), "info": info}
+
+
+def _path_examples(dataset, spec, cfg, n, rng) -> dict:
+    """relabel_examples for the on-path prompts: `n` of them (z = 1 and z = 0 alike), each with its
+    window's points and box centroids (no hulls: this sampler draws none)."""
+    p = relabel_on_path(dataset, spec, cfg, int(rng.integers(1 << 31)))
+    p = p.take(np.sort(rng.choice(len(p), size=min(n, len(p)), replace=False)))
+    dims = list(spec.box_dims)
+    states = np.asarray(dataset.states)
+    hulls = [{"points": states[t, a: a + l + 1][:, dims], "centroids": B.centroid(b[m])[:, dims]}
+             for t, a, l, b, m in zip(p.traj, p.start, p.length, p.boxes, p.box_mask)]
+    return {"traj": p.traj, "length": p.length, "boxes": p.boxes, "box_mask": p.box_mask, "z": p.z,
+            "info": {"sampler": "path", "hulls": hulls}}
 
 
 # -- batches -----------------------------------------------------------------------------------------
@@ -419,12 +395,12 @@ class BatchSampler:
             raise RelabelError(f"dataset.actions: expected leading shape ({self.states.shape[0]}, {self.T}), "
                                f"got {self.actions.shape}")
         self.rng = np.random.default_rng(seed)
-        self.sampler = make_sampler(cfg.sampler, spec, dataset, cfg)
+        self.sampler = None if cfg.sampler == "path" else make_sampler(cfg.sampler, spec, dataset, cfg)
         self.prompts = None
         self.fallbacks = 0
         self._prepared_all = None  # per_batch without random prefixes: the hulls never change, make them once
         if cfg.mode == "paired":
-            self.prompts = prompts if prompts is not None else relabel_paired(dataset, spec, cfg, cfg.seed, self.sampler)
+            self.prompts = prompts if prompts is not None else make_prompts(dataset, spec, cfg, cfg.seed, self.sampler)
             if cfg.z_one_only:
                 self.prompts = self.prompts.take(np.flatnonzero(self.prompts.z == 1))
             if len(self.prompts) == 0:
@@ -441,7 +417,7 @@ class BatchSampler:
             raise RelabelError(f"batch_size: must be >= 1, got {batch_size}")
         if self.prompts is not None:
             p = self.prompts.take(self.rng.integers(0, len(self.prompts), size=batch_size))
-            traj, length, goal, boxes, box_mask, z = p.traj, p.length, p.goal, p.boxes, p.box_mask, p.z
+            traj, length, goal, boxes, box_mask, z, start = p.traj, p.length, p.goal, p.boxes, p.box_mask, p.z, p.start
         else:
             traj = self.rng.integers(0, len(self.lengths), size=batch_size)
             length = prefix_lengths(self.lengths[traj], self.cfg, self.rng)
@@ -457,14 +433,20 @@ class BatchSampler:
                                                        self.rng, prepared_rows=rows)
             self.fallbacks += fb
             goal = s[np.arange(batch_size), length]
-        return self._assemble(traj, length, goal, boxes, box_mask, z)
+            start = np.zeros(batch_size, np.int64)
+        return self._assemble(traj, length, goal, boxes, box_mask, z, start)
 
-    def _assemble(self, traj, length, goal, boxes, box_mask, z) -> dict[str, np.ndarray]:
+    def _assemble(self, traj, length, goal, boxes, box_mask, z, start) -> dict[str, np.ndarray]:
         T = self.T if self.pad_to == "dataset" else int(length.max())
         traj_mask = np.arange(T)[None, :] < length[:, None]
-        states = np.asarray(self.states[traj, :T], np.float32)
+        if start.any():  # windows (on-path prompts): steps start..start+T-1, held inside the trajectory
+            idx = np.minimum(start[:, None] + np.arange(T)[None], self.T - 1)
+            states = np.asarray(self.states[traj[:, None], idx], np.float32)
+            actions = np.asarray(self.actions[traj[:, None], idx])
+        else:
+            states = np.asarray(self.states[traj, :T], np.float32)
+            actions = np.asarray(self.actions[traj, :T])
         states[~traj_mask] = 0.0
-        actions = np.asarray(self.actions[traj, :T])
         actions = actions.astype(np.int64 if self.spec.discrete else np.float32, copy=False)
         actions[~traj_mask] = 0
         return {
@@ -477,7 +459,9 @@ class BatchSampler:
             "box_mask": np.asarray(box_mask, bool),
             "z": np.asarray(z, np.int64),
             "k": avoid_labels(states, length, boxes, box_mask),
+            "ahead": box_ahead(states, length, goal, boxes, box_mask, self.spec.box_dims),
             "traj": np.asarray(traj, np.int64),  # which dataset row each batch row is (for recording, checks)
+            "start": np.asarray(start, np.int64),  # and the first step of its window there
         }
 
     def state_dict(self) -> dict:
@@ -499,11 +483,11 @@ class BatchSampler:
 
 
 def relabel_stats(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig) -> dict:
-    """Relabel `dataset` into the paired dataset (seed cfg.seed) and describe the result: z balance
-    of pass one, box counts and widths, fallback rates, time taken. Plain JSON-able data."""
+    """Relabel `dataset` into the training prompts (seed cfg.seed) and describe the result: z balance,
+    box counts and widths, fallback rates, time taken. Plain JSON-able data."""
     t0 = time.perf_counter()
-    sampler = make_sampler(cfg.sampler, spec, dataset, cfg)
-    p = relabel_paired(dataset, spec, cfg, cfg.seed, sampler)
+    sampler = None if cfg.sampler == "path" else make_sampler(cfg.sampler, spec, dataset, cfg)
+    p = make_prompts(dataset, spec, cfg, cfg.seed, sampler)
     seconds = time.perf_counter() - t0
     E = len(p) // 2
     w = B.widths(p.boxes)[..., list(spec.box_dims)].max(-1)[p.box_mask]

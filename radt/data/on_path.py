@@ -1,0 +1,162 @@
+"""On-path avoid relabeling: ours, not the paper's. Prompts whose avoid boxes are drawn the way the
+evaluator draws them, relative to the prompt's own start and goal, with z balanced against geometry.
+
+Why: Algorithms 1-2 with the contour sampler (and the uniform one) almost never pose the task the
+evaluation asks for, a wide box across the path from start to goal with z = 1: wide boxes on the path
+come with z = 0, and z can be read off the box geometry, so nothing makes the model read z
+(issue #11, `radt-lab dataset relabel-stats DATA --coverage`). Here every prompt is built from one
+window of a trajectory:
+
+1. windows: each trajectory gives `path_windows` sub-windows s_a..s_{a+l}, l log-uniform in
+   [path_min_len, path_max_len] (cut to the trajectory), a uniform. A random-policy walk is Markov,
+   so a window is itself a random-policy trajectory from its own start s_a to its goal s_{a+l}; its
+   timesteps restart at 0. Windows are what mine the detours: a stretch of a walk that bends around
+   a region is a z = 1 example for a box in that region, wherever in the walk it happens.
+2. boxes: `path_draws` draws per window, each box centred at s_a + u (g - s_a) + N(0, (w/2)^2) in the
+   box dimensions (u ~ U[0.2, 0.8], width w ~ U[path_w_min, w_max]), as the FetchReachObstacle
+   evaluator centres its box; a draw whose box holds the start or the goal is dropped.
+3. z from the outcome: 1 iff no state of the window lies in a box (Alg. 1's rule).
+4. balance: draws are binned by geometry relative to the prompt (does a box cross the straight
+   segment start -> goal; the width; the centre's distance from the segment and the segment's length,
+   both in widths); in each bin as many z = 1 as z = 0 prompts are kept, the surplus dropped at random.
+   So every geometry the evaluator poses comes with both values of z, and z cannot be guessed from the
+   geometry: only the trajectory tells them apart, which is what the model must learn to read.
+   Then non-crossing prompts are thinned until crossing ones are `path_crossing_share` of them: the
+   evaluator prefers a box across the path (96% of its fetch boxes cross it), a random draw does not.
+
+radt.data.relabel.make_prompts mixes these with the paper's two-pass prompts and box-free ones.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from radt import boxes as B
+from radt.config import RelabelConfig
+from radt.data.prompts import Prompts, RelabelError, _check_data, avoid_success
+from radt.envs import ReachAvoidSpec
+
+# the evaluator's rule (radt/envs/fetch_obstacle.py): the centre's position along the segment
+_ALONG = (0.2, 0.8)
+# geometry bins for the balance: width quarters, centre offset and segment length in widths
+_OFFSET_EDGES = np.array([0.25, 0.5, 1.0])
+_SEGLEN_EDGES = np.array([0.5, 1.0, 2.0])
+_WIDTH_BINS = 4
+
+
+def window_lengths(lengths: np.ndarray, cfg: RelabelConfig, rng: np.random.Generator) -> np.ndarray:
+    """Log-uniform window lengths in [path_min_len, path_max_len], cut to each trajectory's length."""
+    hi = np.minimum(cfg.path_max_len, lengths)
+    lo = np.minimum(cfg.path_min_len, hi)
+    u = rng.uniform(np.log(lo), np.log(hi + 1))
+    return np.clip(np.floor(np.exp(u)).astype(np.int64), lo, hi)
+
+
+def geometry(lo: np.ndarray, hi: np.ndarray, start: np.ndarray, goal: np.ndarray, mask: np.ndarray) -> dict:
+    """Per-prompt geometry of its boxes relative to its start -> goal segment, in the box dimensions.
+
+    lo, hi (R, N, k); start, goal (R, k); mask (R, N). Returns (R,) arrays: `crossing` (a box meets the
+    segment), `width` (the widest box's largest edge), `offset` (the nearest centre's distance from the
+    segment, in that box's widths), `seglen` (the segment's length, in widths), `goal_inside`."""
+    p0, p1 = start[:, None], goal[:, None]
+    cross = B.segment_crosses(lo, hi, p0, p1) & mask
+    w = np.where(mask, (hi - lo).max(-1), 0.0)
+    dist = B.segment_distance((lo + hi) / 2, p0, p1)
+    rel = np.where(mask, dist / np.maximum(w, 1e-9), np.inf)
+    wmax = w.max(-1)
+    goal_in = (np.all((goal[:, None] >= lo) & (goal[:, None] <= hi), axis=-1) & mask).any(-1)
+    return {"crossing": cross.any(-1), "width": wmax, "offset": rel.min(-1),
+            "seglen": np.linalg.norm(goal - start, axis=-1) / np.maximum(wmax, 1e-9), "goal_inside": goal_in}
+
+
+def _bin_keys(g: dict, w_lo: float, w_hi: float) -> np.ndarray:
+    span = max(w_hi - w_lo, 1e-9)
+    wb = np.clip(((g["width"] - w_lo) / span * _WIDTH_BINS).astype(np.int64), 0, _WIDTH_BINS - 1)
+    ob = np.searchsorted(_OFFSET_EDGES, g["offset"])
+    sb = np.searchsorted(_SEGLEN_EDGES, g["seglen"])
+    return ((g["crossing"].astype(np.int64) * _WIDTH_BINS + wb) * 4 + ob) * 4 + sb
+
+
+def balance(keys: np.ndarray, z: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Indices that keep, in every bin of `keys`, as many z = 1 as z = 0 rows (chosen at random)."""
+    keep = []
+    for k in np.unique(keys):
+        rows = np.flatnonzero(keys == k)
+        ones, zeros = rows[z[rows] == 1], rows[z[rows] == 0]
+        m = min(len(ones), len(zeros))
+        if m:
+            keep += [rng.choice(ones, m, replace=False), rng.choice(zeros, m, replace=False)]
+    return np.sort(np.concatenate(keep)) if keep else np.zeros(0, np.int64)
+
+
+def _crossing_share(keep: np.ndarray, crossing: np.ndarray, share: float, rng) -> np.ndarray:
+    """Drop random non-crossing rows of `keep` until crossing ones make up `share` (if they can).
+    Balance holds still: the crossing bit is part of every bin, and both z of a bin stay or go together
+    in expectation (rows are dropped uniformly within the non-crossing ones)."""
+    cross = crossing[keep]
+    n_cross, n_other = int(cross.sum()), int((~cross).sum())
+    if share <= 0 or n_cross == 0:
+        return keep
+    want_other = min(n_other, int(n_cross * (1 - share) / share)) if share < 1 else 0
+    other = rng.choice(np.flatnonzero(~cross), want_other, replace=False)
+    return np.sort(np.concatenate([keep[cross], keep[other]]))
+
+
+def relabel_on_path(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, seed: int | None = None):
+    """The on-path prompts of `dataset` (see the module docstring). Deterministic for a seed."""
+    if spec.discrete:
+        raise RelabelError(f"relabel.sampler=path: {spec.name} is discrete, where a box is one state and "
+                           "'the segment from start to goal' means nothing; use sampler=limited")
+    if not 1 <= cfg.path_min_len <= cfg.path_max_len:
+        raise RelabelError(f"relabel.path_min_len/path_max_len: need 1 <= min <= max, got "
+                           f"{cfg.path_min_len}, {cfg.path_max_len}")
+    if not 0 <= cfg.path_w_min <= cfg.w_max or cfg.w_max <= 0:
+        raise RelabelError(f"relabel.path_w_min: need 0 <= path_w_min <= w_max and w_max > 0, got "
+                           f"{cfg.path_w_min}, w_max {cfg.w_max}")
+    if cfg.path_windows < 1 or cfg.path_draws < 1:
+        raise RelabelError(f"relabel.path_windows/path_draws: need >= 1, got {cfg.path_windows}, {cfg.path_draws}")
+    states, lengths = _check_data(dataset, spec)
+    rng = np.random.default_rng(cfg.seed if seed is None else seed)
+    dims = list(spec.box_dims)
+    traj = np.repeat(np.arange(len(lengths)), cfg.path_windows)
+    L = lengths[traj]
+    length = window_lengths(L, cfg, rng)
+    start = rng.integers(0, L - length + 1)
+    S = int(length.max(initial=0)) + 1
+    idx = np.minimum(start[:, None] + np.arange(S)[None], (start + length)[:, None])  # (R, S), held at the goal
+    win = np.asarray(states[..., dims], np.float32)[traj[:, None], idx]  # (R, S, k): only the box dims matter
+    R, N = len(traj), cfg.n_avoid_max
+    s0, g = win[:, 0], win[np.arange(R), length]
+    rows, centres, widths, zs, counts = [], [], [], [], []
+    for _ in range(cfg.path_draws):
+        n = rng.integers(cfg.n_avoid_min, cfg.n_avoid_max + 1, size=R)
+        u = rng.uniform(*_ALONG, size=(R, N, 1))
+        w = rng.uniform(cfg.path_w_min, cfg.w_max, size=(R, N)).astype(np.float32)
+        c = s0[:, None] + u * (g - s0)[:, None] + rng.normal(size=(R, N, len(dims))) * (w[..., None] / 2)
+        lo, hi = c - w[..., None] / 2, c + w[..., None] / 2
+        mask = np.arange(N)[None] < n[:, None]
+        ends = np.stack([s0, g], 1)[:, :, None]  # (R, 2, 1, k)
+        holds_end = (np.all((ends >= lo[:, None]) & (ends <= hi[:, None]), -1) & mask[:, None]).any((1, 2))
+        ok = np.flatnonzero(~holds_end)
+        box_k = np.concatenate([lo[ok], hi[ok]], -1)
+        z = avoid_success(win[ok], length[ok], box_k, mask[ok])
+        rows.append(ok), centres.append(c[ok]), widths.append(w[ok]), zs.append(z), counts.append(n[ok])
+    rows, c, w, z, n = (np.concatenate(a) for a in (rows, centres, widths, zs, counts))
+    mask = np.arange(N)[None] < n[:, None]
+    geo = geometry(c - w[..., None] / 2, c + w[..., None] / 2, s0[rows], g[rows], mask)
+    keep = balance(_bin_keys(geo, cfg.path_w_min, cfg.w_max), z, rng)
+    keep = _crossing_share(keep, geo["crossing"], cfg.path_crossing_share, rng)
+    rows, c, w, z, mask = rows[keep], c[keep], w[keep], z[keep], mask[keep]
+    boxes = B.from_centroid(c, w[..., None], spec.state_low, spec.state_high, spec.box_dims)
+    boxes = np.where(mask[..., None], boxes, boxes[:, :1])  # padding repeats box 0, as relabel._pad does
+    goal = np.asarray(states[traj[rows], (start + length)[rows]], np.float32)
+    return Prompts(traj=traj[rows].astype(np.int64), length=length[rows], goal=goal, boxes=boxes.astype(np.float32),
+                   box_mask=mask, z=z.astype(np.int64), start=start[rows].astype(np.int64))
+
+
+def box_free(p, rows: np.ndarray):
+    """Copies of prompts `rows` with no avoid token: z = 1, every box slot masked."""
+    q = p.take(rows)
+    return dataclasses.replace(q, box_mask=np.zeros_like(q.box_mask), z=np.ones_like(q.z))

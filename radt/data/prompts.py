@@ -1,0 +1,128 @@
+"""The prompt records of relabeling and their labels: what every relabel path (Algorithms 1-2, the
+on-path prompts) produces and what a training batch is built from.
+
+    Prompts      one row per training prompt: trajectory window, goal, avoid boxes, z
+    avoid_success, avoid_labels, box_ahead, goal_inside    labels computed from states and boxes
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from radt import boxes as B
+from radt.envs import ReachAvoidSpec
+
+# cap on elements of one (rows, steps, boxes, d) containment block, to keep memory flat
+_BLOCK = 1 << 23
+
+
+class RelabelError(ValueError):
+    """Input the relabeler cannot turn into prompts (shapes, lengths, settings)."""
+
+
+@dataclass
+class Prompts:
+    """The paired dataset's prompts. Rows [0, E) are pass one, rows [E, 2E) pass two (same order)."""
+
+    traj: np.ndarray  # (P,) int64 index into the dataset
+    length: np.ndarray  # (P,) int64 steps used: the trajectory is states[traj, :length + 1]
+    goal: np.ndarray  # (P, d_s) float32 = states[traj, length]
+    boxes: np.ndarray  # (P, N, 2 d_s) float32
+    box_mask: np.ndarray  # (P, N) bool
+    z: np.ndarray  # (P,) int64
+    fallbacks: int = 0  # pass-two rows whose box was built directly after max_retries
+    sampler_fallbacks: int = 0  # trajectories the sampler could not serve (contour: no nook) and drew uniformly
+    # (P,) int64 first step of the prompt's window: the trajectory is states[traj, start:start + length + 1]
+    # (the on-path sampler's sub-windows; None: 0 for every row, Algorithms 1-2's whole prefixes)
+    start: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.start is None:
+            self.start = np.zeros(len(self.traj), np.int64)
+
+    def __len__(self) -> int:
+        return int(self.traj.shape[0])
+
+    def take(self, idx) -> "Prompts":
+        idx = np.asarray(idx)
+        return Prompts(traj=self.traj[idx], length=self.length[idx], goal=self.goal[idx], boxes=self.boxes[idx],
+                       box_mask=self.box_mask[idx], z=self.z[idx], fallbacks=self.fallbacks,
+                       sampler_fallbacks=self.sampler_fallbacks, start=self.start[idx])
+
+
+def concat_prompts(parts: list[Prompts]) -> Prompts:
+    """One Prompts of several (the same box slots N); fallback counts add up."""
+    cat = lambda name: np.concatenate([getattr(p, name) for p in parts])  # noqa: E731
+    return Prompts(traj=cat("traj"), length=cat("length"), goal=cat("goal"), boxes=cat("boxes"),
+                   box_mask=cat("box_mask"), z=cat("z"), start=cat("start"),
+                   fallbacks=sum(p.fallbacks for p in parts), sampler_fallbacks=sum(p.sampler_fallbacks for p in parts))
+
+
+# -- checks ------------------------------------------------------------------------------------------
+
+
+def _check_data(dataset, spec: ReachAvoidSpec) -> tuple[np.ndarray, np.ndarray]:
+    states, lengths = dataset.states, np.asarray(dataset.lengths)
+    if states.ndim != 3 or states.shape[2] != spec.state_dim:
+        raise RelabelError(f"dataset.states: expected (E, T+1, {spec.state_dim}) for {spec.name}, got {states.shape}")
+    T = states.shape[1] - 1
+    if lengths.shape != (states.shape[0],):
+        raise RelabelError(f"dataset.lengths: expected ({states.shape[0]},), got {lengths.shape}")
+    if lengths.size and (lengths.min() < 1 or lengths.max() > T):
+        bad = int(np.flatnonzero((lengths < 1) | (lengths > T))[0])
+        raise RelabelError(f"dataset.lengths[{bad}] = {lengths[bad]}: every trajectory needs 1..{T} steps")
+    return states, lengths.astype(np.int64)
+
+
+def inside_steps(states, n_valid, boxes, box_mask) -> np.ndarray:
+    """(E, S) bool: s_t inside any unmasked box of its row, for t < n_valid[e]; False past it.
+
+    states (E, S, d), n_valid (E,), boxes (E, N, 2d), box_mask (E, N). Blocked over rows."""
+    states = np.asarray(states)
+    n_valid = np.asarray(n_valid, np.int64)
+    E, S, d = states.shape
+    S_used = int(min(S, n_valid.max(initial=0)))
+    out = np.zeros((E, S), bool)
+    if S_used == 0:
+        return out
+    rows = max(1, _BLOCK // max(1, S_used * boxes.shape[1] * d))
+    t = np.arange(S_used)
+    for i in range(0, E, rows):
+        sl = slice(i, i + rows)
+        hit = B.inside_any(boxes[sl][:, None], states[sl, :S_used], box_mask[sl][:, None])
+        out[sl, :S_used] = hit & (t[None, :] < n_valid[sl, None])
+    return out
+
+
+def avoid_success(states, lengths, boxes, box_mask) -> np.ndarray:
+    """z (E,) int64: 1 iff none of s_0..s_lengths[e] (goal state included) is inside any box."""
+    return (~inside_steps(states, np.asarray(lengths) + 1, boxes, box_mask).any(axis=1)).astype(np.int64)
+
+
+def box_ahead(states, lengths, goal, boxes, box_mask, box_dims) -> np.ndarray:
+    """(E, S) float32: 1 where s_t (t < lengths[e]) lies outside every box and the straight segment
+    s_t -> goal crosses one: the steps whose actions show what to do with a box in the way."""
+    dims = list(box_dims)
+    s = np.asarray(states)[..., dims]
+    lo, hi = B.split(np.asarray(boxes))
+    lo, hi = lo[..., dims][:, None], hi[..., dims][:, None]  # (E, 1, N, k)
+    g = np.asarray(goal)[:, None, None, dims]
+    cross = B.segment_crosses(lo, hi, s[:, :, None], g) & np.asarray(box_mask)[:, None]
+    inside = np.all((s[:, :, None] >= lo) & (s[:, :, None] <= hi), -1) & np.asarray(box_mask)[:, None]
+    real = np.arange(s.shape[1])[None, :] < np.asarray(lengths)[:, None]
+    return (real & cross.any(-1) & ~inside.any(-1)).astype(np.float32)
+
+
+def avoid_labels(states, lengths, boxes, box_mask) -> np.ndarray:
+    """k (E, S) float32: 1 iff s_t is outside every box, for t < lengths[e]; 0 on padding."""
+    lengths = np.asarray(lengths, np.int64)
+    inside = inside_steps(states, lengths, boxes, box_mask)
+    real = np.arange(np.asarray(states).shape[1])[None, :] < lengths[:, None]
+    return (real & ~inside).astype(np.float32)
+
+
+def goal_inside(goal, boxes, box_mask) -> np.ndarray:
+    """(R,) bool: each row's goal (R, d) lies inside one of its boxes."""
+    return B.contains(boxes, goal, box_mask).any(axis=-1)

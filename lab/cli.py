@@ -39,11 +39,22 @@ def _dataset_info(a):
     print(json.dumps(info, indent=2) if a.json else format_info(info))
 
 
+# The paper's sampler per environment (appendix C): what relabel-stats uses when neither --sampler
+# nor --config says
+PAPER_SAMPLER = {"fetch": "contour", "maze": "limited", "cardio": "limited"}
+
+
 def _relabel_cfg(a, ds):
-    from radt.config import load
+    """The relabel settings: --config's (else the defaults, for the dataset's own env), --sampler on top."""
+    from radt.config import ConfigError, load
 
     cfg = load(a.config, list(a.overrides or []))
-    cfg.relabel.sampler = a.sampler or cfg.relabel.sampler
+    env = ds.spec.name
+    if a.config and cfg.env.name != env:
+        raise ConfigError(f"--config {a.config} is for env {cfg.env.name!r}, but {a.path} holds {env!r} data")
+    cfg.env.name = env
+    explicit = a.config or any(o.startswith("relabel.sampler=") for o in (a.overrides or []))
+    cfg.relabel.sampler = a.sampler or (cfg.relabel.sampler if explicit else PAPER_SAMPLER[env])
     return cfg
 
 
@@ -53,7 +64,16 @@ def _dataset_relabel_stats(a):
 
     ds = Dataset.load(a.path)
     cfg = _relabel_cfg(a, ds)
-    print(format_relabel_stats(relabel_stats(ds, ds.spec, cfg.relabel)))
+    if not a.coverage:
+        print(format_relabel_stats(relabel_stats(ds, ds.spec, cfg.relabel)))
+        return
+    from radt.data.coverage import coverage_json, format_coverage, plot_coverage, prompt_coverage
+
+    cov = prompt_coverage(ds, ds.spec, cfg.relabel)
+    print(json.dumps(coverage_json(cov), indent=2) if a.json else format_coverage(cov))
+    if a.plot:
+        plot_coverage(cov, a.plot)
+        print(f"wrote {a.plot}")
 
 
 def _dataset_relabel_samples(a):
@@ -151,6 +171,11 @@ def build_parser() -> argparse.ArgumentParser:
         r.add_argument("--sampler", choices=("uniform", "limited", "contour", "path"), default=None)
         r.add_argument("--config", default=None, help="a config YAML whose relabel section to use")
         r.add_argument("overrides", nargs="*", help="key=value overrides, e.g. relabel.w_max=0.2")
+        if name == "relabel-stats":
+            r.add_argument("--coverage", action="store_true",
+                           help="compare the prompts' boxes with the evaluator's (width, crossing, z from geometry)")
+            r.add_argument("--plot", default=None, metavar="PNG", help="with --coverage: draw relabeled vs evaluated boxes")
+            r.add_argument("--json", action="store_true", help="with --coverage: print JSON")
         if name == "relabel-samples":
             r.add_argument("--out", default="recordings/hulls.rrd")
             r.add_argument("-n", type=int, default=16, help="trajectories to record")

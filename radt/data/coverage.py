@@ -1,0 +1,179 @@
+"""Coverage: do the relabeled training prompts pose the task the evaluator asks for?
+
+    cov = prompt_coverage(dataset, spec, cfg.relabel)        # or `radt-lab dataset relabel-stats DATA --coverage`
+    print(format_coverage(cov)); plot_coverage(cov, "coverage.png")
+
+For the training prompts (per z) and for the evaluator's in-distribution task prompts (z = 1, seeds 0-2)
+side by side, relative to each prompt's own start and goal, in the box dimensions:
+- box width quantiles (the largest edge of the widest box);
+- the share of prompts with a box across the straight segment start -> goal (`crossing`);
+- the share with the goal inside a box (an infeasible task);
+- the share of the evaluator's kind: a box at least `wide` wide across the segment;
+- how well z can be guessed from the geometry alone: a histogram classifier (the majority z of each
+  geometry bin, fitted on 80% of the prompts and scored on the other 20%). 50% means z carries
+  information the geometry does not, so the model must read it; near 100% means z is redundant.
+Continuous envs only (fetch, maze): for cardio a box is one state and a segment means nothing.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from radt import boxes as B
+from radt.config import RelabelConfig
+from radt.data.on_path import geometry
+from radt.envs import ReachAvoidSpec
+
+_EVAL_EPISODES = 60
+_EVAL_SEEDS = (0, 1, 2)
+
+
+def _geo_of(start, goal, boxes, mask, dims) -> dict:
+    lo, hi = B.split(boxes)
+    return geometry(lo[..., dims], hi[..., dims], start[:, dims], goal[:, dims], mask)
+
+
+def evaluator_prompts(spec: ReachAvoidSpec, options: dict, episodes: int = _EVAL_EPISODES, seeds=_EVAL_SEEDS) -> dict:
+    """The evaluator's own task prompts: start state, goal state, boxes (as `rollout` prompts them)."""
+    from radt.evaluate import EnvPool, episode_seeds, pad_boxes
+
+    env = EnvPool.get(spec.name, 1)[0]
+    starts, goals, box_list = [], [], []
+    for s in seeds:
+        for seed in episode_seeds(s, episodes):
+            obs, info = env.reset(seed=int(seed), options=dict(options))
+            starts.append(obs), goals.append(info["goal_state"]), box_list.append(np.asarray(info["avoid_boxes"]))
+    boxes, mask = pad_boxes(box_list, spec.free_box())
+    return {"start": np.stack(starts).astype(np.float32), "goal": np.stack(goals).astype(np.float32),
+            "boxes": boxes, "box_mask": mask}
+
+
+def _features(g: dict) -> np.ndarray:
+    """Geometry bins for the histogram classifier (400: crossing, width quartile, offset and segment
+    length in widths, goal inside); on the order of the on-path sampler's balance bins, so that a
+    hundred thousand prompts fill them and a guess is not noise."""
+    wb = np.digitize(g["width"], np.quantile(g["width"], [0.25, 0.5, 0.75]))
+    ob = np.digitize(np.minimum(g["offset"], 1e6), [0.25, 0.5, 1.0, 2.0])
+    sb = np.digitize(np.minimum(g["seglen"], 1e6), [0.5, 1.0, 2.0, 3.0])
+    return (((g["crossing"] * 4 + wb) * 5 + ob) * 5 + sb) * 2 + g["goal_inside"]
+
+
+def z_from_geometry(g: dict, z: np.ndarray, seed: int = 0) -> float:
+    """Held-out accuracy of guessing z from the geometry bin (majority z per bin; unseen bins: the
+    training split's majority)."""
+    if len(z) < 10:
+        return float("nan")
+    key = _features(g)
+    rng = np.random.default_rng(seed)
+    test = rng.random(len(z)) < 0.2
+    ones = np.bincount(key[~test], weights=z[~test], minlength=key.max() + 1)
+    n = np.bincount(key[~test], minlength=key.max() + 1)
+    prior = z[~test].mean() >= 0.5
+    guess = np.where(n[key[test]] > 0, ones[key[test]] * 2 >= n[key[test]], prior)
+    return float((guess == z[test].astype(bool)).mean())
+
+
+def _summary(g: dict, z: np.ndarray | None, wide: float) -> dict:
+    has_box = np.isfinite(g["offset"])
+    out = {}
+    for label, sel in (("z=1", None if z is None else z == 1), ("z=0", None if z is None else z == 0)):
+        m = has_box if sel is None else (has_box & sel)
+        if z is None and label == "z=0":
+            continue
+        w = g["width"][m]
+        out[label] = {
+            "prompts": int(m.sum()),
+            "width_q10_50_90": [float(x) for x in np.quantile(w, [0.1, 0.5, 0.9])] if len(w) else [],
+            "crossing": float(g["crossing"][m].mean()) if m.any() else 0.0,
+            "goal_inside": float(g["goal_inside"][m].mean()) if m.any() else 0.0,
+            "evaluator_kind": float((g["crossing"] & (g["width"] >= wide))[m].mean()) if m.any() else 0.0,
+        }
+    return out
+
+
+def prompt_coverage(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, options: dict | None = None,
+                    wide: float = 0.12, max_prompts: int = 200_000) -> dict[str, Any]:
+    """Coverage of the training prompts `cfg` makes from `dataset` against the evaluator's prompts."""
+    from radt.data.relabel import RelabelError, make_prompts
+
+    if spec.discrete:
+        raise RelabelError(f"coverage: {spec.name} is discrete (a box is one state, a segment means nothing); "
+                           "coverage is defined for fetch and maze")
+    dims = list(spec.box_dims)
+    p = make_prompts(dataset, spec, cfg, cfg.seed)
+    if len(p) > max_prompts:  # the statistics settle long before; the plot needs fewer still
+        p = p.take(np.sort(np.random.default_rng(0).choice(len(p), max_prompts, replace=False)))
+    start = np.asarray(dataset.states)[p.traj, p.start]
+    g = _geo_of(start, p.goal, p.boxes, p.box_mask, dims)
+    has_box = p.box_mask.any(1)
+    if options is None:
+        options = {"box_width": 0.16} if spec.name == "fetch" else {"n_avoid": 1}
+    ev = evaluator_prompts(spec, options)
+    ge = _geo_of(ev["start"], ev["goal"], ev["boxes"], ev["box_mask"], dims)
+    return {
+        "env": spec.name, "sampler": cfg.sampler, "mix_sampler": cfg.mix_sampler, "mix_fraction": cfg.mix_fraction,
+        "box_free_fraction": float((~has_box).mean()), "wide": wide, "evaluator_setting": dict(options),
+        "train": _summary(g, p.z, wide), "evaluator": _summary(ge, None, wide),
+        "z_from_geometry": z_from_geometry({k: v[has_box] for k, v in g.items()}, p.z[has_box]),
+        "points": {"train_width": g["width"][has_box], "train_offset": g["offset"][has_box],
+                   "train_crossing": g["crossing"][has_box], "train_z": p.z[has_box],
+                   "eval_width": ge["width"], "eval_offset": ge["offset"], "eval_crossing": ge["crossing"]},
+    }
+
+
+def format_coverage(c: dict) -> str:
+    mix = f" + {c['mix_fraction']:.0%} {c['mix_sampler']}" if c["mix_fraction"] else ""
+    lines = [f"coverage  {c['env']}  sampler={c['sampler']}{mix}  (box-free prompts {c['box_free_fraction']:.1%})",
+             f"  against the evaluator's {c['evaluator_setting']} task prompts (z = 1, {_EVAL_EPISODES} episodes x "
+             f"seeds {list(_EVAL_SEEDS)}); geometry relative to each prompt's start -> goal segment",
+             f"  {'':14}{'prompts':>9}  {'width q10 / q50 / q90':>24}  {'crossing':>8}  {'goal in':>8}  "
+             f"{'wide+crossing':>13}"]
+    rows = [("train z=1", c["train"].get("z=1")), ("train z=0", c["train"].get("z=0")),
+            ("evaluator", c["evaluator"].get("z=1"))]
+    for label, r in rows:
+        if not r:
+            continue
+        q = " / ".join(f"{x:.3f}" for x in r["width_q10_50_90"]) if r["width_q10_50_90"] else "-"
+        lines.append(f"  {label:14}{r['prompts']:>9}  {q:>24}  {r['crossing']:>8.1%}  {r['goal_inside']:>8.1%}  "
+                     f"{r['evaluator_kind']:>13.1%}")
+    lines.append(f"  wide+crossing: a box >= {c['wide']:g} wide across the segment (the evaluator's kind)")
+    lines.append(f"  z guessed from geometry alone: {c['z_from_geometry']:.1%} on held-out prompts "
+                 "(50% = z must be read; the aim is <= 60%)")
+    return "\n".join(lines)
+
+
+def coverage_json(c: dict) -> dict:
+    return {k: v for k, v in c.items() if k != "points"}
+
+
+def plot_coverage(c: dict, out, max_points: int = 6000) -> None:
+    """Relabeled boxes (by z) against the evaluator's: width against the centre's offset from the
+    segment (in widths), crossing boxes filled."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from radt.io import atomic_write
+
+    pts = c["points"]
+    rng = np.random.default_rng(0)
+    fig, ax = plt.subplots(figsize=(7, 4.5), dpi=110)
+    for z, colour in ((0, "tab:red"), (1, "tab:blue")):
+        idx = np.flatnonzero(pts["train_z"] == z)
+        idx = rng.choice(idx, min(len(idx), max_points // 2), replace=False) if len(idx) else idx
+        ax.scatter(np.minimum(pts["train_offset"][idx], 3), pts["train_width"][idx], s=3, alpha=0.25, c=colour,
+                   label=f"training prompts, z = {z}")
+    ax.scatter(np.minimum(pts["eval_offset"], 3), pts["eval_width"], s=22, marker="x", c="black",
+               label="evaluator (z = 1)")
+    ax.set_xlabel("box centre's distance from the start -> goal segment (in box widths; clipped at 3)")
+    ax.set_ylabel("box width")
+    mix = f" + {c['mix_fraction']:.0%} {c['mix_sampler']}" if c["mix_fraction"] else ""
+    ax.set_title(f"{c['env']}: relabeled avoid boxes ({c['sampler']}{mix}) against evaluated ones\n"
+                 f"z from geometry {c['z_from_geometry']:.0%}", fontsize=10)
+    ax.legend(fontsize=8, markerscale=2)
+    fig.tight_layout()
+    atomic_write(out, lambda f: fig.savefig(f, format="png"))
+    plt.close(fig)

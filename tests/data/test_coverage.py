@@ -1,0 +1,47 @@
+"""Coverage of relabeled prompts against the evaluator's (issue #11): the numbers, the classifier, the CLI."""
+
+import json
+
+import numpy as np
+import pytest
+
+from lab.cli import main
+from radt.config import RelabelConfig
+from radt.data.coverage import plot_coverage, prompt_coverage, z_from_geometry
+from radt.data.relabel import RelabelError
+
+
+def test_classifier_reads_z_when_geometry_decides_it_and_not_otherwise():
+    rng = np.random.default_rng(0)
+    n = 20000
+    g = {"width": rng.uniform(0, 0.16, n), "offset": rng.uniform(0, 2, n), "seglen": rng.uniform(0, 3, n),
+         "crossing": rng.random(n) < 0.5, "goal_inside": np.zeros(n, bool)}
+    assert z_from_geometry(g, g["crossing"].astype(np.int64)) > 0.95  # z = crossing: readable
+    assert abs(z_from_geometry(g, rng.integers(0, 2, n)) - 0.5) < 0.06  # z independent of geometry
+
+
+def test_contour_prompts_never_pose_the_evaluated_task_and_path_prompts_do(tiny_fetch, tmp_path):
+    contour = prompt_coverage(tiny_fetch, tiny_fetch.spec, RelabelConfig(sampler="contour", w_max=0.16))
+    assert contour["evaluator"]["z=1"]["crossing"] > 0.9
+    path = prompt_coverage(tiny_fetch, tiny_fetch.spec, RelabelConfig(sampler="path", w_max=0.16, path_windows=32))
+    t = path["train"]
+    n1, n0 = t["z=1"]["prompts"], t["z=0"]["prompts"]
+    assert n1 > 0 and abs(n1 - n0) <= 0.15 * (n1 + n0)  # balanced (the crossing-share thinning is random)
+    assert t["z=1"]["crossing"] > 0.5 and t["z=1"]["goal_inside"] == 0.0
+    plot_coverage(path, tmp_path / "cov.png")
+    assert (tmp_path / "cov.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_cli_coverage_json(tiny_fetch, capsys):
+    main(["dataset", "relabel-stats", tiny_fetch.meta["path"], "--sampler", "path", "--coverage", "--json",
+          "relabel.path_windows=16"])
+    out = json.loads(capsys.readouterr().out)
+    assert out["sampler"] == "path" and 0 <= out["z_from_geometry"] <= 1
+
+
+def test_discrete_env_is_refused(tmp_path):
+    from radt.data.collect import collect
+
+    ds = collect("cardio", steps=300, out=tmp_path / "c", workers=1, progress=False)
+    with pytest.raises(RelabelError, match="discrete"):
+        prompt_coverage(ds, ds.spec, RelabelConfig(sampler="limited"))

@@ -30,7 +30,7 @@ STATE_MARK = {"running": "▶ running", "finished": "✔ finished", "crashed": "
               "interrupted": "⏸ interrupted", "new": "new"}
 # run A's colours; run B (compare) is drawn in the same colours, dashed
 COLOURS = {"loss": "#1f77b4", "action_loss": "#ff7f0e", "avoid_loss": "#2ca02c", "lr": "#9467bd",
-           "mnc": "#d62728", "success_rate": "#17becf"}
+           "mnc": "#d62728", "success_rate": "#17becf", "mnc_z0": "#ff9896", "mnc_no_avoid": "#7f7f7f"}
 DASH_B = (6.0, 4.0)
 
 
@@ -161,7 +161,7 @@ def overlay(columns: list[tuple[np.ndarray, list[np.ndarray]]]) -> tuple[np.ndar
 
 
 SHORT = {"loss": "loss", "action_loss": "action", "avoid_loss": "avoid", "lr": "lr", "mnc": "MNC",
-         "success_rate": "SR"}
+         "success_rate": "SR", "mnc_z0": "MNC z=0", "mnc_no_avoid": "MNC no box"}
 # uPlot's x defaults to time (seconds since 1970); ours is the training step. The eval chart has MNC
 # on the left, from 0 to a little over its largest value (set per draw: uPlot's auto range of all
 # zeros is 0..100), and SR on the right, always 0..1.
@@ -210,6 +210,8 @@ class RunsPanel:
         ("loss_plot", "train", ("loss", "action_loss", "avoid_loss"), "loss (total, action, avoid)"),
         ("lr_plot", "train", ("lr",), "learning rate"),
         ("eval_plot", "eval", ("mnc", "success_rate"), "MNC and SR per checkpoint"),
+        # the gate: the same checkpoints prompted with z = 0 and with no avoid token (train.eval_ablations)
+        ("gate_plot", "eval", ("mnc", "mnc_z0", "mnc_no_avoid"), "the gate: MNC by prompt (task, z = 0, no box)"),
     )
 
     def __init__(self, session, watcher: RunsWatcher, expand: bool = False):
@@ -341,8 +343,8 @@ class RunsPanel:
                     e = power_of_ten([y for _, ys in cols for y in ys])
                     cols = [(x, [y / 10.0 ** e for y in ys]) for x, ys in cols]
                     title = f"{title} (× 1e{e})" if e else title
-                if attr == "eval_plot":
-                    h.scales = eval_scales([ys[0] for _, ys in cols])
+                if kind == "eval":
+                    h.scales = eval_scales([y for _, ys in cols for k, y in zip(keys, ys) if k.startswith("mnc")])
                 h.title = title
                 h.series = ({"label": "step"},) + tuple(_series(k, i > 0, kind) for i in range(len(rows)) for k in keys)
                 h.data = overlay(cols)

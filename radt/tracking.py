@@ -35,7 +35,9 @@ SORT_ALIASES = {"steps": "step", "wall": "wall_time", "chosen": "chosen_step", "
                 "success": "success_rate"}
 
 TRAIN_KEYS = ("loss", "action_loss", "avoid_loss", "lr", "grad_norm", "steps_per_s", "tokens_per_s", "wall_time")
-EVAL_KEYS = ("mnc", "success_rate", "eval_seconds")
+# the prompt ablations each checkpoint evaluation runs (train.eval_ablations): the gate
+ABLATION_KEYS = ("mnc_z0", "mnc_no_avoid", "success_rate_z0", "success_rate_no_avoid")
+EVAL_KEYS = ("mnc", "success_rate", "eval_seconds") + ABLATION_KEYS
 RECORDING_SUFFIXES = (".rrd", ".mcap")
 
 
@@ -430,8 +432,8 @@ PANELS = (  # (curve kind, key, title, log scale)
     ("train", "avoid_loss", "avoid-awareness loss (BCE)", False),
     ("train", "lr", "learning rate", False),
     ("train", "steps_per_s", "throughput (steps/s)", False),
-    ("eval", "mnc", "MNC per checkpoint (lower is better)", False),
-    ("eval", "success_rate", "SR per checkpoint", False),
+    ("eval", "mnc", "MNC per checkpoint (task; dashed z = 0, dotted no box)", False),
+    ("eval", "success_rate", "SR per checkpoint (task; dashed z = 0, dotted no box)", False),
 )
 
 
@@ -471,6 +473,10 @@ def plot(run_paths: list[str | Path], out_png: str | Path, smooth: float = 0.6, 
                 else:
                     ax.plot(x, y, color=col, lw=1.5)
             else:
+                for suffix, style in (("_z0", "--"), ("_no_avoid", ":")):  # the gate: does the model read z, the box?
+                    ya = c[kind].get(key + suffix)
+                    if ya is not None and not np.all(np.isnan(ya)):
+                        ax.plot(x, ya, color=col, lw=1.2, ls=style, alpha=0.8)
                 ax.plot(x, y, color=col, lw=1.5, marker="o", ms=3)
                 if c["chosen_step"] is not None and c["chosen_step"] in set(x.tolist()):
                     j = int(np.flatnonzero(x == c["chosen_step"])[0])

@@ -38,7 +38,9 @@ def make_run(root, name, seed, env="fetch", state="finished", steps=(10, 20, 30)
             rel = f"checkpoints/step-{s:06d}.pt"
             make_checkpoint(env, run / rel, seed=seed + s)
             mnc, sr = evals[s]
-            log.write({"kind": "eval", "step": s, "checkpoint": rel, "mnc": mnc, "success_rate": sr})
+            # the prompt ablations, as train.eval_ablations logs them: z = 0 and no box do worse here
+            log.write({"kind": "eval", "step": s, "checkpoint": rel, "mnc": mnc, "success_rate": sr,
+                       "mnc_z0": mnc + 0.2, "mnc_no_avoid": mnc + 0.3})
     done = [{"step": s, "checkpoint": f"checkpoints/step-{s:06d}.pt", "mnc": evals[s][0], "success_rate": evals[s][1]}
             for s in steps if s in evals]
     chosen = runs.select_checkpoint(done)
@@ -115,6 +117,12 @@ def test_panel_lists_runs_with_state_metrics_and_curves(lab_runs):
     np.testing.assert_allclose(mnc, [0.30, 0.05])
     assert p.eval_plot.visible and [sr["label"] for sr in p.eval_plot.series] == ["step", "MNC", "SR"]
     assert [sr.get("scale") for sr in p.eval_plot.series] == [None, "mnc", "sr"]
+    # the gate: the same checkpoints prompted with z = 0 and with no box
+    x, mnc, z0, free = p.gate_plot.data
+    np.testing.assert_allclose(z0, [0.50, 0.25])
+    np.testing.assert_allclose(free, [0.60, 0.35])
+    assert [sr["label"] for sr in p.gate_plot.series] == ["step", "MNC", "MNC z=0", "MNC no box"]
+    assert p.gate_plot.scales["mnc"]["range"][1] >= 0.6  # the scale holds the ablations too
     # the learning rate in readable units, the unit in the title
     np.testing.assert_allclose(p.lr_plot.data[1], [s / 30 for s in (10, 20, 30)])
     assert p.lr_plot.title.endswith("(× 1e-4)")

@@ -109,6 +109,9 @@ class TrainConfig:
     box_ahead_weight: float = 0.0
     # checkpoint evaluations also run the z0 and no-avoid prompt ablations (fetch, maze): the gate
     eval_ablations: bool = True
+    # stop after this many minutes of training wall time (0: no budget), with a last checkpoint and
+    # evaluation at the step reached: for runs sized by a machine's time, not by a step count
+    max_minutes: float = 0.0
     loss_reduction: str = "trajectory"  # trajectory: the paper's (1/B) sum_i (1/T_i) sum_t | step: masked mean
     ckpt_every: int = 500
     eval_episodes: int = 60  # per checkpoint
@@ -161,6 +164,8 @@ def _check(cfg: Config) -> Config:
         raise ConfigError(f"relabel.sampler: {cfg.relabel.sampler!r}; expected uniform, limited, contour or path")
     if cfg.model.box_token not in ("full", "constrained"):
         raise ConfigError(f"model.box_token: {cfg.model.box_token!r}; expected full or constrained")
+    if not (cfg.train.max_minutes >= 0 and cfg.train.max_minutes < float("inf")):
+        raise ConfigError(f"train.max_minutes: must be finite and >= 0 (0: no budget), got {cfg.train.max_minutes}")
     if not (cfg.train.box_ahead_weight >= 0 and cfg.train.box_ahead_weight < float("inf")):
         raise ConfigError(f"train.box_ahead_weight: must be finite and >= 0, got {cfg.train.box_ahead_weight}")
     if cfg.relabel.mode not in ("paired", "per_batch"):

@@ -183,7 +183,8 @@ def train(cfg: Config | None = None, resume: str | Path | None = None, progress:
                 t_window, tokens_window, steps_window = time.time(), 0, 0
                 runs.set_status(run_dir, "running", step=step)
 
-            if step % tc.ckpt_every == 0 or step == tc.steps:
+            out_of_time = bool(tc.max_minutes) and time.time() - t_start > 60.0 * tc.max_minutes
+            if step % tc.ckpt_every == 0 or step == tc.steps or out_of_time:
                 if rec is not None:
                     rec.set_step(step)
                 ev = _checkpoint_and_evaluate(model, cfg, cfg_d, sp.name, step, run_dir, log,
@@ -203,6 +204,9 @@ def train(cfg: Config | None = None, resume: str | Path | None = None, progress:
                           f"(chosen: step {chosen['step']})")
                 if on_checkpoint is not None:
                     on_checkpoint(ev)
+            if out_of_time:
+                bar.write(f"train.max_minutes={tc.max_minutes:g}: stopping at step {step} of {tc.steps}")
+                break
     except BaseException as e:
         bar.close()
         if rec is not None:

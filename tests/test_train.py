@@ -92,3 +92,12 @@ def test_on_path_prompts_train_end_to_end(tiny_fetch, tmp_path):
     run = train(cfg, progress=False)
     pol = Policy.from_checkpoint(run / "model.pt", expect_env="fetch")
     assert pol.model.cfg.box_token == "constrained" and float(pol.model.box_keep[3]) == 0.0
+
+
+def test_wall_budget_stops_with_a_last_checkpoint(tiny_maze, tmp_path):
+    run = train(_cfg(tiny_maze, tmp_path, 1000, ["train.max_minutes=0.0001"]), progress=False)
+    status = json.loads((run / "status.json").read_text())
+    assert status["state"] == "finished" and status["step"] < 1000
+    lines = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines()]
+    assert [x["step"] for x in lines if x["kind"] == "eval"] == [status["step"]]
+    assert (run / "model.pt").exists()

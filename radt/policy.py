@@ -106,6 +106,67 @@ def _read_checkpoint(path: Path) -> dict:
     return ckpt
 
 
+# How far outside the env's declared state bounds a prompt's goal or box bound may lie, in multiples
+# of the bounds' span per dimension: generous (a box may hang over the edge of the workspace), but a
+# value far beyond anything the model was normalised on gives meaningless or non-finite actions.
+PROMPT_RANGE = 1.0
+
+
+class PromptError(ValueError):
+    """A prompt (goal, avoid boxes, z) the policy cannot be given; the message names the field."""
+
+
+def check_prompt(spec: ReachAvoidSpec, goal, boxes=None, box_mask=None, z=1):
+    """The one check of a prompt, for every entry point (Policy.reset, so evaluate.rollout and the lab).
+
+    goal (B, d_s); boxes (B, N, 2 d_s) or None; box_mask (B, N) or None; z 0/1 or (B,) of them.
+    Values must be finite and within PROMPT_RANGE spans of the state bounds; a box's lower bounds
+    <= its upper ones; z exactly 0 or 1 (0.5 is not "0"). Returns them as float32 / bool / int64
+    arrays; raises PromptError naming the field and the value."""
+    d = spec.state_dim
+    span = (spec.state_high - spec.state_low).astype(np.float64)
+    lo_ok, hi_ok = spec.state_low - PROMPT_RANGE * span, spec.state_high + PROMPT_RANGE * span
+
+    def in_range(x: np.ndarray, name: str) -> None:
+        if not np.isfinite(x).all():
+            raise PromptError(f"{name}: every value must be finite, got {x[~np.isfinite(x)].flat[0]}")
+        reps = x.shape[-1] // d  # a box holds two corners
+        bad = (x < np.tile(lo_ok, reps)) | (x > np.tile(hi_ok, reps))
+        if bad.any():
+            idx = tuple(int(i) for i in np.argwhere(bad)[0])
+            j = idx[-1] % d
+            raise PromptError(f"{name}{list(idx)} = {x[idx]:g}: outside [{lo_ok[j]:g}, {hi_ok[j]:g}], the state "
+                              f"bounds of dimension {j} widened by {PROMPT_RANGE:g} span(s)")
+
+    try:
+        goal = np.asarray(goal, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise PromptError(f"goal: expected numbers of shape (B, {d}), got {goal!r}") from None
+    if goal.ndim != 2 or goal.shape[1] != d:
+        raise PromptError(f"goal: expected shape (B, {d}) (use goal[None] for one episode), got {goal.shape}")
+    B = goal.shape[0]
+    in_range(goal, "goal")
+    boxes = np.zeros((B, 0, 2 * d)) if boxes is None else np.asarray(boxes, dtype=np.float64)
+    if boxes.ndim != 3 or boxes.shape[0] != B or boxes.shape[2] != 2 * d:
+        raise PromptError(f"boxes: expected shape ({B}, N, {2 * d}), got {boxes.shape}")
+    N = boxes.shape[1]
+    box_mask = np.ones((B, N), bool) if box_mask is None else np.asarray(box_mask)
+    if box_mask.shape != (B, N) or box_mask.dtype != bool:
+        raise PromptError(f"box_mask: expected a bool array of shape ({B}, {N}), got {box_mask.dtype} {box_mask.shape}")
+    for i in range(B):
+        real = boxes[i][box_mask[i]].reshape(-1, 2 * d)
+        in_range(real, f"boxes[{i}]")
+        boxlib.validate(real, d, name=f"boxes[{i}]")  # lower <= upper: a BoxError (a ValueError) naming the bound
+    try:
+        zf = np.broadcast_to(np.asarray(z, dtype=np.float64), (B,))
+    except (TypeError, ValueError):
+        raise PromptError(f"z: the avoid success indicator must be 0 or 1 (one, or one per episode), got {z!r}") from None
+    if not np.isin(zf, (0.0, 1.0)).all():
+        bad = zf[~np.isin(zf, (0.0, 1.0))][0]
+        raise PromptError(f"z: the avoid success indicator must be 0 or 1, got {bad:g}")
+    return goal.astype(np.float32), boxes.astype(np.float32), box_mask, zf.astype(np.int64)
+
+
 class Policy:
     """Greedy actions (tanh mean, or argmax) for B episodes at once, with the KV cache."""
 
@@ -178,25 +239,7 @@ class Policy:
     def reset(self, goal, boxes=None, box_mask=None, z=1) -> None:
         """Start B episodes with prompt (z, boxes, goal): goal (B, d_s); boxes (B, N, 2 d_s) or None
         for no avoid box; box_mask (B, N) bool (None: all real); z an int or (B,) of 0/1."""
-        d = self.spec.state_dim
-        goal = np.asarray(goal, dtype=np.float32)
-        if goal.ndim != 2 or goal.shape[1] != d:
-            raise ValueError(f"goal: expected shape (B, {d}) (use goal[None] for one episode), got {goal.shape}")
-        B = goal.shape[0]
-        if not np.isfinite(goal).all():
-            raise ValueError(f"goal: must be finite, got {goal[~np.isfinite(goal)][:3]}")
-        boxes = np.zeros((B, 0, 2 * d), np.float32) if boxes is None else np.asarray(boxes, dtype=np.float32)
-        if boxes.ndim != 3 or boxes.shape[0] != B or boxes.shape[2] != 2 * d:
-            raise ValueError(f"boxes: expected shape ({B}, N, {2 * d}), got {boxes.shape}")
-        N = boxes.shape[1]
-        box_mask = np.ones((B, N), bool) if box_mask is None else np.asarray(box_mask, dtype=bool)
-        if box_mask.shape != (B, N):
-            raise ValueError(f"box_mask: expected shape ({B}, {N}), got {box_mask.shape}")
-        for i in range(B):
-            boxlib.validate(boxes[i][box_mask[i]].reshape(-1, 2 * d), d, name=f"boxes[{i}]")
-        z = np.broadcast_to(np.asarray(z, dtype=np.int64), (B,))
-        if not np.isin(z, (0, 1)).all():
-            raise ValueError(f"z: the avoid success indicator must be 0 or 1, got {np.unique(z).tolist()}")
+        goal, boxes, box_mask, z = check_prompt(self.spec, goal, boxes, box_mask, z)
         t = lambda x: torch.tensor(x, device=self.device)  # noqa: E731  (a copy: inputs may be read-only views)
         self._cache = self.model.start(t(goal), t(boxes), t(box_mask), t(z))
         self._t = 0
@@ -214,6 +257,8 @@ class Policy:
         states = np.asarray(states, dtype=np.float32)
         if states.shape != (B, self.spec.state_dim):
             raise ValueError(f"states: expected shape ({B}, {self.spec.state_dim}) as at reset, got {states.shape}")
+        if not np.isfinite(states).all():
+            raise ValueError(f"states: every value must be finite, got {states[~np.isfinite(states)][0]}")
         s = torch.tensor(states, device=self.device)
         timestep = torch.full((B,), self._t, dtype=torch.long, device=self.device)
         out = self.model.step(self._cache, s, timestep, self._prev_action, return_attention=return_attention)
@@ -221,6 +266,9 @@ class Policy:
             a = out["logits"].argmax(dim=-1)  # (B,) int64
         else:
             a = out["action"].float().clamp(-1.0, 1.0)  # tanh already; clip guards the env's bounds
+        if not self.spec.discrete and not torch.isfinite(a).all():
+            # never hand a NaN to an env (MuJoCo takes it and warns of "Nan, Inf or huge value in CTRL")
+            raise RuntimeError("Policy.act: the model returned non-finite actions for these states and prompt")
         self._prev_action = a
         self._t += 1
         self.last_k = out["k"].float().cpu().numpy()

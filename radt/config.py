@@ -90,6 +90,11 @@ class ModelConfig:
     # box leaves free are zeroed after normalisation; they are the same for every box, and their
     # normalised values (the state bounds, many standard deviations out) swamp the box's own x, y, z.
     box_token: str = "full"
+    # Ours: each state token also embeds where s_t lies relative to every avoid box (its offset from
+    # the box centre in half-widths, in the box's dimensions), summed over boxes, each box's part
+    # fading to exactly zero three half-widths out, so any number of boxes adds only what is near.
+    # Attention alone must otherwise relate s_t to a box it sees only as a prompt token.
+    box_relative: bool = False
 
 
 @dataclass

@@ -97,6 +97,8 @@ class KVCache:
     length: int = 0  # tokens written
     steps: int = 0  # states fed
     last_timestep: torch.Tensor | None = None  # (B,) timestep of the last state: the next a_{t-1}'s
+    boxes: torch.Tensor | None = None  # (B, N, 2 d_s) the prompt's boxes (model.box_relative reads them)
+    box_mask: torch.Tensor | None = None
 
     @property
     def n_prompt(self) -> int:
@@ -239,8 +241,8 @@ class RADT(nn.Module):
         self.register_buffer("state_std", torch.ones(state_dim))
         # box_token "constrained": which dimensions of a box's corners E_b sees (the env's box_dims).
         # Not saved: it follows from the config and the env, so checkpoints stay as they were.
-        if cfg.box_token == "constrained" and box_dims is None:
-            raise ValueError("RADT: model.box_token=constrained needs box_dims (the env spec's)")
+        if (cfg.box_token == "constrained" or cfg.box_relative) and box_dims is None:
+            raise ValueError("RADT: model.box_token=constrained and model.box_relative need box_dims (the env spec's)")
         keep = torch.ones(state_dim)
         if cfg.box_token == "constrained":
             keep = torch.zeros(state_dim)
@@ -258,6 +260,9 @@ class RADT(nn.Module):
         self.embed_action = nn.Embedding(action_dim, d) if discrete else nn.Linear(action_dim, d)
         self.embed_timestep = nn.Embedding(cfg.max_timestep, d)
         self.embed_ln = nn.LayerNorm(d)
+        if cfg.box_relative:  # ours: s_t relative to each box, added to the state token
+            self.register_buffer("box_dim_index", torch.as_tensor(list(box_dims), dtype=torch.long), persistent=False)
+            self.embed_box_rel = nn.Sequential(nn.Linear(len(box_dims), d), nn.GELU(), nn.Linear(d, d))
         self.drop = nn.Dropout(cfg.dropout)
 
         self.blocks = nn.ModuleList(Block(cfg) for _ in range(cfg.n_layer))
@@ -372,9 +377,30 @@ class RADT(nn.Module):
         valid[:, 2 : 2 + N] = box_mask
         return tokens, valid
 
-    def _embed_states(self, states, timesteps):
-        """(B, T, d_s) raw states, (B, T) timesteps -> (B, T, d_h)."""
-        return self.embed_ln(self.embed_state(self._normalize(states)) + self.embed_timestep(timesteps))
+    def _embed_states(self, states, timesteps, boxes=None, box_mask=None):
+        """(B, T, d_s) raw states, (B, T) timesteps -> (B, T, d_h); with model.box_relative also
+        the prompt's boxes (B, N, 2 d_s) and box_mask (B, N)."""
+        x = self.embed_state(self._normalize(states)) + self.embed_timestep(timesteps)
+        if self.cfg.box_relative:
+            x = x + self._box_relative(states, boxes, box_mask)
+        return self.embed_ln(x)
+
+    # how far out (in half-widths, L-infinity) a box still adds to the state token
+    BOX_REACH = 3.0
+
+    def _box_relative(self, states, boxes, box_mask):
+        """sum_j near_j * MLP(rel_j): rel_j (k,) = (s_t - centre_j) / half-width_j in the box dims,
+        clipped to the reach; near_j = 1 - |rel_j|_inf / reach, clipped to [0, 1] (0 for a padded box)."""
+        dt = self.state_mean.dtype
+        idx = self.box_dim_index
+        boxes = torch.where(box_mask[..., None], boxes.to(dt), boxes.new_zeros((), dtype=dt))  # padding may hold NaN
+        lower, upper = boxes.split(self.state_dim, dim=-1)
+        lo, hi = lower[..., idx], upper[..., idx]  # (B, N, k)
+        centre, half = (lo + hi) / 2, ((hi - lo) / 2).clamp(min=1e-6)
+        rel = (states.to(dt)[..., idx][:, :, None] - centre[:, None]) / half[:, None]  # (B, T, N, k)
+        near = (1.0 - rel.abs().amax(-1) / self.BOX_REACH).clamp(0.0, 1.0) * box_mask[:, None].to(dt)
+        f = self.embed_box_rel(rel.clamp(-self.BOX_REACH, self.BOX_REACH))  # (B, T, N, d)
+        return (f * near[..., None]).sum(dim=2)
 
     def _embed_actions(self, actions, timesteps):
         """(B, T, d_a) float or (B, T) int actions, (B, T) timesteps -> (B, T, d_h)."""
@@ -434,7 +460,7 @@ class RADT(nn.Module):
 
         prompt, prompt_valid = self._embed_prompt(goal, boxes, box_mask, z)
         P = prompt.shape[1]
-        s = self._embed_states(states, timesteps)
+        s = self._embed_states(states, timesteps, boxes, box_mask)
         a = self._embed_actions(actions, timesteps)
         traj = torch.stack([s, a], dim=2).reshape(B, 2 * T, -1)  # s_0, a_0, s_1, a_1, ...
         x = self.drop(torch.cat([prompt, traj.to(prompt.dtype)], dim=1))  # (B, S, d)
@@ -528,6 +554,8 @@ class RADT(nn.Module):
             key_valid=torch.zeros(B, capacity, dtype=torch.bool, device=goal.device),
             keys=[None] * len(self.blocks),
             values=[None] * len(self.blocks),
+            boxes=boxes,
+            box_mask=box_mask,
         )
         self._decode(cache, tokens, valid, return_attention=False)
         return cache
@@ -548,7 +576,7 @@ class RADT(nn.Module):
         if timestep.shape != (B,):
             raise ValueError(f"timestep: expected shape ({B},), got {tuple(timestep.shape)}")
         self._check_timesteps(timestep)
-        s_tok = self._embed_states(state[:, None], timestep[:, None].long())  # (B, 1, d)
+        s_tok = self._embed_states(state[:, None], timestep[:, None].long(), cache.boxes, cache.box_mask)  # (B, 1, d)
         if cache.steps == 0:
             if prev_action is not None:
                 raise ValueError("step: prev_action must be None on the first step (no action precedes s_0)")

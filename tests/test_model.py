@@ -494,3 +494,43 @@ def test_box_ahead_weight_weighs_the_marked_steps():
     bce = torch.nn.functional.binary_cross_entropy_with_logits(out["k_logit"], b["k"], reduction="none")
     extra = 3.0 * (per_step[0, :2] + bce[0, :2]).sum() / b["traj_mask"][0].sum() / 3  # 1/T_i, 1/B
     assert torch.allclose(heavier, base + extra, atol=1e-6)
+
+
+def tiny_relative(seed=0, max_len=3):
+    torch.manual_seed(seed)
+    cfg = ModelConfig(n_layer=2, n_head=2, embed_dim=16, dropout=0.0, max_timestep=64, box_relative=True)
+    m = RADT(cfg, D_S, 2, False, max_len=max_len, box_dims=(0, 1))
+    with torch.no_grad():
+        for p in m.parameters():
+            p.normal_(0, 0.3)
+    return m.eval()
+
+
+def test_box_relative_cache_equals_full_forward():
+    m = tiny_relative()
+    b = make_batch(m, T=7)
+    b["boxes"][1, 1:] = float("nan")  # padded boxes may hold anything
+    full = run(m, b)
+    _, outs = rollout_with_cache(m, b, return_attention=False)
+    for t, o in enumerate(outs):
+        assert torch.allclose(o["action"], full["action"][:, t], atol=1e-5)
+
+
+def test_box_relative_reads_the_state_against_the_box_and_ignores_far_boxes():
+    m = tiny_relative()
+    b = make_batch(m, T=4)
+    lo, hi = b["boxes"][:, 0, :D_S], b["boxes"][:, 0, D_S:]
+    b["states"] = ((lo + hi) / 2)[:, None] + 0.1 * (hi - lo)[:, None] * torch.randn(3, 4, D_S)  # near box 0
+    one = dict(b, box_mask=torch.tensor([[True, False, False]] * 3))
+    base = run(m, one)["action"]
+    # the box-relative part moves with the state inside the box's reach
+    assert not torch.allclose(m._box_relative(b["states"], b["boxes"], one["box_mask"]),
+                              m._box_relative(b["states"] + 0.05, b["boxes"], one["box_mask"]))
+    # a second box far from every state adds nothing to the state tokens
+    far = b["boxes"].clone()
+    far[:, 1, :D_S], far[:, 1, D_S:] = 100.0, 100.5
+    two = dict(b, boxes=far, box_mask=torch.tensor([[True, True, False]] * 3))
+    rel1 = m._box_relative(b["states"], b["boxes"], one["box_mask"])
+    rel2 = m._box_relative(b["states"], far, two["box_mask"])
+    assert torch.allclose(rel1, rel2)
+    assert base.shape == run(m, two)["action"].shape

@@ -135,7 +135,7 @@ def test_bad_arguments_are_named():
     with pytest.raises(ValueError, match=r"goal: expected shape \(B, 10\)"):
         policy.reset(goal[0], boxes, box_mask)
     bad = boxes.copy()
-    bad[2, 0, 0] = bad[2, 0, 10] + 1.0  # lower > upper in a real box
+    bad[2, 0, 0] = bad[2, 0, 10] + 0.01  # lower > upper in a real box
     with pytest.raises(BoxError, match=r"boxes\[2\]"):
         policy.reset(goal, bad, box_mask)
     bad_padded = boxes.copy()

@@ -183,6 +183,12 @@ def _check(cfg: Config) -> Config:
         raise ConfigError(f"relabel.prefix_sampling: {cfg.relabel.prefix_sampling!r}; expected uniform or loguniform")
     if cfg.relabel.w_max < 0:
         raise ConfigError(f"relabel.w_max: must be >= 0, got {cfg.relabel.w_max}")
+    for key in ("steps", "ckpt_every", "log_every", "batch_size"):
+        v = getattr(cfg.train, key)
+        if not isinstance(v, int) or v < 1:
+            raise ConfigError(f"train.{key}: {v!r}; expected an integer >= 1")
+    if cfg.train.eval_episodes < 1:
+        raise ConfigError(f"train.eval_episodes: {cfg.train.eval_episodes!r}; expected an integer >= 1")
     if cfg.train.loss_reduction not in ("trajectory", "step"):
         raise ConfigError(f"train.loss_reduction: {cfg.train.loss_reduction!r}; expected trajectory or step")
     if cfg.train.scheduler not in ("cosine_warm_restarts", "lambdalr"):

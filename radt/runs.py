@@ -110,11 +110,26 @@ class MetricsLog:
     def __init__(self, path: Path):
         self.path = Path(path)
 
-    def truncate_after(self, step: int) -> None:
+    def truncate_after(self, step: int) -> int:
+        """Keep the lines up to `step` (a resume redoes what came after); a line a crash cut short is
+        dropped. Returns how many such torn lines were dropped. Written atomically."""
         if not self.path.exists():
-            return
-        keep = [ln for ln in self.path.read_text().splitlines() if ln.strip() and json.loads(ln)["step"] <= step]
-        self.path.write_text("".join(k + "\n" for k in keep))
+            return 0
+        keep, torn = [], 0
+        for ln in self.path.read_text().splitlines():
+            if not ln.strip():
+                continue
+            try:
+                rec = json.loads(ln)
+            except json.JSONDecodeError:
+                torn += 1
+                continue
+            if int(rec.get("step", 0)) <= step:
+                keep.append(ln)
+        from radt.io import atomic_write
+
+        atomic_write(self.path, lambda f: f.write("".join(k + "\n" for k in keep)), mode="w")
+        return torn
 
     def write(self, record: dict[str, Any]) -> None:
         with open(self.path, "a") as f:

@@ -14,8 +14,10 @@ Checkpoint selection (appendix B.2): the checkpoint with the lowest MNC among th
 
 from __future__ import annotations
 
+import json
 import random
 import shutil
+import sys
 import time
 from contextlib import nullcontext
 from pathlib import Path
@@ -25,7 +27,7 @@ import numpy as np
 import torch
 
 from radt import runs
-from radt.config import Config, ConfigError, from_dict, to_dict, to_yaml
+from radt.config import Config, ConfigError, load, to_dict, to_yaml
 from radt.data.dataset import Dataset
 from radt.data.relabel import BatchSampler
 from radt.envs import spec as env_spec
@@ -75,16 +77,7 @@ def train(cfg: Config | None = None, resume: str | Path | None = None, progress:
     """Train (or resume) a run; returns its run directory."""
     if resume is not None:
         run_dir = Path(resume)
-        if not (run_dir / "config.yaml").exists():
-            raise FileNotFoundError(f"--resume {run_dir}: not a run directory (no config.yaml)")
-        saved = torch.load(run_dir / TRAINER_FILE, weights_only=True) if (run_dir / TRAINER_FILE).exists() else None
-        from omegaconf import OmegaConf
-
-        cfg_d = OmegaConf.to_container(OmegaConf.load(run_dir / "config.yaml"))
-        for k, v in (overrides_on_resume or {}).items():  # e.g. a longer train.steps
-            sec, key = k.split(".", 1)
-            cfg_d[sec][key] = v
-        cfg = from_dict(cfg_d)
+        cfg, saved = _resume_state(run_dir, overrides_on_resume or {})
     elif cfg is None:
         raise ValueError("train() needs a config or resume=RUN")
     else:
@@ -100,6 +93,19 @@ def train(cfg: Config | None = None, resume: str | Path | None = None, progress:
     else:
         atomic_write(run_dir / "config.yaml", lambda f: f.write(to_yaml(cfg)), mode="w")
 
+    step = 0
+    try:  # from here on the run directory exists: whatever fails, its status says so
+        return _train_run(cfg, run_dir, ds, sp, saved, progress, on_checkpoint)
+    except BaseException as e:
+        st = runs.read_json(run_dir / "status.json") or {}
+        runs.set_status(run_dir, "interrupted" if isinstance(e, KeyboardInterrupt) else "crashed",
+                        step=int(st.get("step", step)), error=repr(e)[:500])
+        raise
+
+
+def _train_run(cfg: Config, run_dir: Path, ds, sp, saved: dict | None, progress: bool,
+               on_checkpoint: Callable[[dict], None] | None) -> Path:
+    """The training of a run whose directory exists: relabel, model, the loop, the final selection."""
     tc = cfg.train
     device = resolve_device(tc.device)
     if tc.threads > 0:
@@ -127,7 +133,9 @@ def train(cfg: Config | None = None, resume: str | Path | None = None, progress:
         sampler.load_state_dict(saved["sampler"])
         _set_rng_state(saved["rng"])
         step, evals = int(saved["step"]), list(saved["evals"])
-        log.truncate_after(step)
+        torn = log.truncate_after(step)
+        if torn:
+            print(f"resume: dropped {torn} torn line(s) of metrics.jsonl (a crash cut them short)", file=sys.stderr)
     wall_before = float(saved["wall_time"]) if saved is not None else 0.0
     fwd = torch.compile(model) if (tc.compile and device.type == "cuda") else model
     autocast = (torch.autocast("cuda", dtype=torch.bfloat16) if device.type == "cuda" else nullcontext())
@@ -207,22 +215,51 @@ def train(cfg: Config | None = None, resume: str | Path | None = None, progress:
             if out_of_time:
                 bar.write(f"train.max_minutes={tc.max_minutes:g}: stopping at step {step} of {tc.steps}")
                 break
-    except BaseException as e:
+    finally:
         bar.close()
         if rec is not None:
             rec.close()
-        runs.set_status(run_dir, "crashed" if not isinstance(e, KeyboardInterrupt) else "interrupted",
-                        step=step, error=repr(e)[:500])
-        raise
-    bar.close()
-    if rec is not None:
-        rec.close()
     chosen = runs.select_checkpoint(evals)
     if chosen is not None:
         shutil.copyfile(run_dir / chosen["checkpoint"], run_dir / "model.pt")
     runs.set_status(run_dir, "finished", step=step, wall_time=wall_before + time.time() - t_start,
                     chosen=chosen)
     return run_dir
+
+
+def _resume_state(run_dir: Path, overrides: dict) -> tuple[Config, dict | None]:
+    """The config (run/config.yaml plus `overrides`) and trainer state of a run to resume, checked
+    before anything in the run directory is touched: a bad override, a trainer.pt that is cut short,
+    of another env or of another model raises ConfigError naming it, and the run stays as it was."""
+    if not (run_dir / "config.yaml").exists():
+        raise FileNotFoundError(f"--resume {run_dir}: not a run directory (no config.yaml)")
+    dotlist = []
+    for k, v in overrides.items():
+        if "." not in k:
+            raise ConfigError(f"--resume override {k}={v}: expected section.key=value (e.g. train.steps={v})")
+        dotlist.append(f"{k}={json.dumps(v) if not isinstance(v, str) else v}")
+    cfg = load(run_dir / "config.yaml", dotlist)
+    trainer = run_dir / TRAINER_FILE
+    if not trainer.exists():
+        return cfg, None
+    try:
+        saved = torch.load(trainer, map_location="cpu", weights_only=True)
+        step = int(saved["step"])
+        model_state = saved["model"]
+    except Exception as e:  # truncated zip, a foreign pickle, a dict without our keys
+        raise ConfigError(f"--resume {run_dir}: {TRAINER_FILE} cannot be read ({type(e).__name__}); "
+                          "the file is cut short or not a radt trainer state") from None
+    sp = env_spec(cfg.env.name)
+    probe = RADT(cfg.model, sp.state_dim, sp.action_dim, sp.discrete, max_len=min(sp.max_episode_steps,
+                 cfg.model.max_timestep), box_dims=sp.box_dims)
+    want = {k: tuple(v.shape) for k, v in probe.state_dict().items()}
+    got = {k: tuple(v.shape) for k, v in model_state.items()}
+    if want != got:
+        raise ConfigError(f"--resume {run_dir}: {TRAINER_FILE} holds a model that does not fit the run's config "
+                          f"({cfg.env.name}, {cfg.model.n_layer}x{cfg.model.embed_dim}): another run's file?")
+    if cfg.train.steps < step:
+        raise ConfigError(f"--resume {run_dir}: train.steps={cfg.train.steps} is below the step reached ({step})")
+    return cfg, saved
 
 
 def _checkpoint_and_evaluate(model: RADT, cfg: Config, cfg_d: dict, env: str, step: int, run_dir: Path,

@@ -313,7 +313,9 @@ class McapSink:
         self.scene.log(SceneUpdate(entities=[
             self._entity(base, t, lines=lines,
                          spheres=spheres(pts[ev.nooks], (255, 0, 255, 255), 0.02) + spheres(ev.centroids[:, :3], (255, 60, 60, 255), 0.03),
-                         cubes=_cubes(ev.boxes[:, dims], ev.boxes[:, [d + i for i in dims]], _color((230, 60, 60, 255), alpha=0.4))),
+                         # cardio's boxes are single gene states: no place in a 3-D scene (dims is empty)
+                         cubes=_cubes(ev.boxes[:, dims], ev.boxes[:, [d + i for i in dims]], _color((230, 60, 60, 255), alpha=0.4))
+                         if len(dims) in (2, 3) else []),
         ]), log_time=t)
 
     def _attention(self, ev: Attention, t: int):

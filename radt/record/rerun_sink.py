@@ -423,7 +423,9 @@ class RerunSink:
         dims = list(ev.box_dims) if len(ev.box_dims) == pts.shape[1] else (list(range(pts.shape[1])) if d == pts.shape[1]
                                                                             else list(env_drawing(ev.env, d)[1]))
         lo, hi = ev.boxes[:, dims], ev.boxes[:, [d + i for i in dims]]
-        if view == "3d":
+        if len(dims) not in (2, 3):  # cardio's boxes are single gene states: nothing to draw as a box
+            pass
+        elif view == "3d":
             self.rec.log("/relabel/boxes", rr.Boxes3D(mins=lo, sizes=hi - lo, colors=[AVOID_COLOR], fill_mode="transparentfillmajorwireframe"))
         else:
             self.rec.log("/relabel/boxes", rr.Boxes2D(mins=lo, sizes=hi - lo, colors=[AVOID_COLOR]))

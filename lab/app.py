@@ -181,6 +181,9 @@ class Session:
     def _build_gui(self) -> None:
         gui = self.client.gui
         gui.configure_theme(control_width="large")
+        if self.lab.exposed:
+            gui.add_markdown(f"⚠️ **This lab listens on {self.lab.host}, with no authentication**: anyone who "
+                             "can reach the port can drive it. Prefer `--host 127.0.0.1` and an SSH tunnel.")
         self.status = gui.add_markdown(self._status_text())
         with gui.add_folder("Prompt"):
             self.goal_text = gui.add_text("Goal", initial_value=self.scene.format_point(self.task.goal))
@@ -534,6 +537,10 @@ class Session:
             if on and self.recorder is None:
                 stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
                 prefix = Path(self.lab.recordings_root) / f"lab-{self.env}-{stamp}-c{self.client.client_id}"
+                n = 1
+                while prefix.with_suffix(".rrd").exists() or prefix.with_suffix(".mcap").exists():
+                    n += 1  # toggled again within the second: a new pair, never the last one overwritten
+                    prefix = prefix.with_name(f"lab-{self.env}-{stamp}-c{self.client.client_id}-{n}")
                 try:
                     self.recorder = record.open_recorder(prefix, sinks=["rrd", "mcap"], env=self.env,
                                                          run_name=prefix.name)
@@ -655,6 +662,9 @@ class LabServer:
         self.server.gui.set_panel_label(f"radt-lab · {self.env}")
         self.port = self.server.get_port()
         self.host = host
+        self.requested_port = port
+        # viser has no authentication: a lab on anything but loopback is open to whoever reaches it
+        self.exposed = not _is_loopback(host)
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
         _log(f"{self.env} lab at http://{host}:{self.port}/")
@@ -727,5 +737,22 @@ def serve(env: str = "fetch", checkpoint=None, host: str = "127.0.0.1", port: in
     `runs_interval`: seconds between the Runs panel's polls of `recordings_root`."""
     lab = LabServer(env=env, checkpoint=checkpoint, host=host, port=port, recordings_root=recordings_root,
                     runs_interval=runs_interval)
+    if port and lab.port != port:
+        print(f"radt-lab: port {port} is busy; serving on {lab.port} instead", flush=True)
+    if lab.exposed:
+        print(f"radt-lab: WARNING: listening on {host}, and the lab has no authentication (viser has none): "
+              f"anyone who can reach port {lab.port} can use it. Prefer the default 127.0.0.1 and an SSH tunnel: "
+              f"ssh -L {lab.port}:127.0.0.1:{lab.port} HOST", flush=True)
     print(f"radt-lab: open {lab.url} in a browser (Ctrl-C to stop)", flush=True)
     return lab if not block else serve_until_interrupted(lab)
+
+
+def _is_loopback(host: str) -> bool:
+    import ipaddress
+
+    if host in ("localhost", ""):
+        return host == "localhost"
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False

@@ -59,7 +59,7 @@ def resolve_run(run: str | Path, root: str | Path = "recordings") -> Path:
     if is_run(p):
         return p
     r = Path(root)
-    if is_run(r / str(run)):
+    if Path(str(run)).name == str(run) and str(run) not in (".", "..") and is_run(r / str(run)):  # a bare name only
         return r / str(run)
     matches = sorted(c for c in r.glob(f"{run}*") if is_run(c)) if r.is_dir() and "/" not in str(run) else []
     if len(matches) == 1:
@@ -174,7 +174,13 @@ def checkpoints(run: str | Path) -> list[dict[str, Any]]:
 def recordings(run: str | Path) -> list[str]:
     """The run's .rrd/.mcap files (training and `radt-lab eval --record`), for replay."""
     run = Path(run)
-    return sorted(str(p) for p in run.rglob("*") if p.suffix in RECORDING_SUFFIXES and p.is_file())
+    return sorted(str(p) for p in run.rglob("*") if p.suffix in RECORDING_SUFFIXES and _own_file(p, run))
+
+
+def _own_file(p: Path, root: Path) -> bool:
+    """A regular file (no symlink) that lies inside `root` once resolved: what the lab may open for a
+    web client, whatever links someone left in a run folder."""
+    return p.is_file() and not p.is_symlink() and p.resolve().is_relative_to(root.resolve())
 
 
 # -- many runs ----------------------------------------------------------------------------------
@@ -187,7 +193,8 @@ def list_runs(root: str | Path = "recordings", env: str | None = None) -> list[d
     if not root.is_dir():
         raise FileNotFoundError(f"{root}: no such runs root; train a run first (radt-lab train CONFIG) "
                                 f"or name the folder that holds run directories")
-    rows = [summary(p) for p in sorted(root.iterdir()) if is_run(p)]
+    # a symlink to a folder elsewhere is not a run of this root (the lab lists these for web clients)
+    rows = [summary(p) for p in sorted(root.iterdir()) if not p.is_symlink() and is_run(p)]
     if env is not None:
         rows = [r for r in rows if r["env"] == env]
     return sort_runs(rows, "created")

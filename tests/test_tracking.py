@@ -313,3 +313,21 @@ def test_trained_run_has_its_recordings(trained_run):
     # the run directory holds the run's .rrd/.mcap when record.sinks asks for them
     found = {p.rsplit(".", 1)[1] for p in tracking.recordings(trained_run)}
     assert found >= {"rrd", "mcap"}, f"train() with record.sinks=[rrd,mcap] wrote no recordings in {trained_run}"
+
+
+def test_symlinks_and_escaping_names_are_not_runs_or_recordings(tmp_path):
+    import os
+
+    from radt.tracking import RunError, list_runs, recordings, resolve_run
+
+    root = tmp_path / "recordings"
+    run = make_run(root, "a")
+    outside = tmp_path / "secret.rrd"
+    outside.write_bytes(b"x")
+    os.symlink(outside, run / "link.rrd")
+    (run / "own.rrd").write_bytes(b"y")
+    assert [os.path.basename(p) for p in recordings(run)] == ["own.rrd"]
+    os.symlink(run, root / "alias")
+    assert [r["name"] for r in list_runs(root)] == ["a"]
+    with pytest.raises(RunError):
+        resolve_run("../recordings/a", root=root / "sub")

@@ -130,6 +130,10 @@ def collect(env: str, steps: int | None = None, out: str | Path | None = None, s
     out = Path(out or f"data/{env}")
     if out.exists() and not overwrite:
         raise DatasetError(f"{out}: already exists; choose another --out or remove it")
+    if out.exists() and not (out.is_dir() and (out / "meta.json").is_file() and not out.is_symlink()):
+        # --overwrite replaces a dataset, never whatever folder or file happens to be at --out
+        raise DatasetError(f"{out}: exists and is not a radt dataset (no meta.json); --overwrite only "
+                           "replaces a dataset folder: choose another --out or remove it yourself")
     bar = _progress_bar(steps, f"collect {env}", progress)
     t0 = time.time()
     if sp.discrete:

@@ -92,3 +92,18 @@ def test_cardio_is_one_walk_cut_into_30_step_trajectories(tmp_path):
 def test_bad_arguments(tmp_path, kwargs, msg):
     with pytest.raises(ValueError, match=msg):
         C.collect(out=tmp_path / "x", progress=False, **kwargs)
+
+
+def test_overwrite_replaces_only_a_dataset(tmp_path):
+    from radt.data.collect import collect
+    from radt.data.dataset import DatasetError
+
+    keep = tmp_path / "notes"
+    keep.mkdir()
+    (keep / "keep.txt").write_text("mine")
+    with pytest.raises(DatasetError, match="not a radt dataset"):
+        collect("cardio", steps=60, out=keep, workers=1, progress=False, overwrite=True)
+    assert (keep / "keep.txt").read_text() == "mine"
+    ds = tmp_path / "ds"
+    collect("cardio", steps=60, out=ds, workers=1, progress=False)
+    collect("cardio", steps=90, out=ds, workers=1, progress=False, overwrite=True)  # a dataset: replaced

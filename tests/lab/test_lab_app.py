@@ -233,9 +233,36 @@ def test_record_toggle_saves_rrd_and_mcap_that_replay(checkpoints, tmp_path):
             env, episodes = load(f)
             assert env == "maze" and len(episodes) == 3
             np.testing.assert_array_equal(episodes[-1].rollout.states, s.result.states[1, : s.result.lengths[1] + 1])
+        # three toggles within a second: three pairs, none overwritten
+        for _ in range(3):
+            client.set_gui(s.record_box, True)
+            wait_until(lambda: s.recorder is not None, what="recording to start")
+            client.set_gui(s.record_box, False)
+            wait_until(lambda: s.recorder is None, what="recording to stop")
+        assert len(list(root.glob("*.rrd"))) == 4 and len(list(root.glob("*.mcap"))) == 4
         client.close()
     finally:
         lab.stop()
+
+
+def test_busy_port_and_exposed_host_are_said(checkpoints, tmp_path, capsys):
+    import socket
+
+    from lab.app import _is_loopback, serve
+
+    assert _is_loopback("127.0.0.1") and _is_loopback("::1") and _is_loopback("localhost")
+    assert not _is_loopback("0.0.0.0") and not _is_loopback("10.1.2.3")
+    busy = socket.socket()
+    busy.bind(("127.0.0.1", 0))
+    busy.listen()
+    port = busy.getsockname()[1]
+    lab = serve("maze", checkpoint=checkpoints["maze"], port=port, recordings_root=tmp_path, block=False)
+    try:
+        out = capsys.readouterr().out
+        assert f"port {port} is busy; serving on {lab.port}" in out and not lab.exposed
+    finally:
+        lab.stop()
+        busy.close()
 
 
 def test_attention_panel_and_full_map(checkpoints, tmp_path):

@@ -35,7 +35,7 @@ import numpy as np
 
 from radt import boxes as B
 from radt.config import RelabelConfig
-from radt.data.prompts import Prompts, RelabelError, _check_data, avoid_success
+from radt.data.prompts import Prompts, RelabelError, _check_data, avoid_success, prefix_lengths
 from radt.envs import ReachAvoidSpec
 
 # the evaluator's rule (radt/envs/fetch_obstacle.py): the centre's position along the segment
@@ -156,7 +156,15 @@ def relabel_on_path(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, seed: int
                    box_mask=mask, z=z.astype(np.int64), start=start[rows].astype(np.int64))
 
 
-def box_free(p, rows: np.ndarray):
-    """Copies of prompts `rows` with no avoid token: z = 1, every box slot masked."""
-    q = p.take(rows)
-    return dataclasses.replace(q, box_mask=np.zeros_like(q.box_mask), z=np.ones_like(q.z))
+def box_free(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, n: int, rng: np.random.Generator,
+             n_boxes: int) -> Prompts:
+    """`n` prompts with no avoid token (z = 1, every box slot masked): MGPO's random prefixes from each
+    trajectory's start (lengths as cfg.prefix_sampling draws them, from min_prefix), so that "just reach
+    the goal" is a prompt the model knows, learned from the short prefixes whose actions the goal
+    nearly determines."""
+    states, lengths = _check_data(dataset, spec)
+    traj = rng.integers(0, len(lengths), size=n)
+    length = prefix_lengths(lengths[traj], dataclasses.replace(cfg, random_prefix=True), rng)
+    return Prompts(traj=traj.astype(np.int64), length=length, goal=np.asarray(states[traj, length], np.float32),
+                   boxes=np.tile(spec.free_box(), (n, n_boxes, 1)).astype(np.float32),
+                   box_mask=np.zeros((n, n_boxes), bool), z=np.ones(n, np.int64), start=np.zeros(n, np.int64))

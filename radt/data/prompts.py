@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from radt import boxes as B
+from radt.config import RelabelConfig
 from radt.envs import ReachAvoidSpec
 
 # cap on elements of one (rows, steps, boxes, d) containment block, to keep memory flat
@@ -126,3 +127,19 @@ def avoid_labels(states, lengths, boxes, box_mask) -> np.ndarray:
 def goal_inside(goal, boxes, box_mask) -> np.ndarray:
     """(R,) bool: each row's goal (R, d) lies inside one of its boxes."""
     return B.contains(boxes, goal, box_mask).any(axis=-1)
+
+
+def prefix_lengths(lengths, cfg: RelabelConfig, rng: np.random.Generator) -> np.ndarray:
+    """Steps used per trajectory: all of them, or (random_prefix) l in {min(min_prefix, length)..length},
+    uniform (MGPO) or log-uniform (`prefix_sampling`): P(l) proportional to 1/l favours short prefixes,
+    whose last actions are nearly determined by the goal, where a random policy's long prefixes say
+    little about it."""
+    lengths = np.asarray(lengths, np.int64)
+    if not cfg.random_prefix:
+        return lengths.copy()
+    low = np.minimum(cfg.min_prefix, lengths)
+    if cfg.prefix_sampling == "uniform":
+        return rng.integers(low, lengths + 1)
+    # log-uniform on [low, length + 1): floor(exp(U(log low, log(length + 1))))
+    u = rng.uniform(np.log(low), np.log(lengths + 1))
+    return np.clip(np.floor(np.exp(u)).astype(np.int64), low, lengths)

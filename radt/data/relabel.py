@@ -41,7 +41,7 @@ from radt.data.samplers import SAMPLERS, Prepared, make_sampler
 from radt.envs import ReachAvoidSpec
 from radt.data.on_path import box_free, relabel_on_path
 from radt.data.prompts import (_BLOCK, Prompts, RelabelError, _check_data, avoid_labels, avoid_success, box_ahead,  # noqa: F401
-                               concat_prompts, goal_inside, inside_steps)
+                               concat_prompts, goal_inside, inside_steps, prefix_lengths)
 
 # z = 1 fallback: candidate points tried per row (half from the sampler, half uniform in the bounds)
 _CANDIDATES = 32
@@ -74,22 +74,6 @@ def check_config(cfg: RelabelConfig) -> None:
 
 
 # -- labels ------------------------------------------------------------------------------------------
-
-
-def prefix_lengths(lengths, cfg: RelabelConfig, rng: np.random.Generator) -> np.ndarray:
-    """Steps used per trajectory: all of them, or (random_prefix) l in {min(min_prefix, length)..length},
-    uniform (MGPO) or log-uniform (`prefix_sampling`): P(l) proportional to 1/l favours short prefixes,
-    whose last actions are nearly determined by the goal, where a random policy's long prefixes say
-    little about it."""
-    lengths = np.asarray(lengths, np.int64)
-    if not cfg.random_prefix:
-        return lengths.copy()
-    low = np.minimum(cfg.min_prefix, lengths)
-    if cfg.prefix_sampling == "uniform":
-        return rng.integers(low, lengths + 1)
-    # log-uniform on [low, length + 1): floor(exp(U(log low, log(length + 1))))
-    u = rng.uniform(np.log(low), np.log(lengths + 1))
-    return np.clip(np.floor(np.exp(u)).astype(np.int64), low, lengths)
 
 
 # -- drawing boxes -----------------------------------------------------------------------------------
@@ -326,8 +310,7 @@ def make_prompts(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, seed: int | 
         k = int(round(cfg.mix_fraction * total))
         parts.append(mixed.take(rng.choice(len(mixed), k, replace=k > len(mixed))))
     if cfg.box_free_fraction:
-        pool = concat_prompts(parts)
-        parts.append(box_free(pool, rng.choice(len(pool), int(round(cfg.box_free_fraction * total)))))
+        parts.append(box_free(dataset, spec, cfg, int(round(cfg.box_free_fraction * total)), rng, cfg.n_avoid_max))
     return concat_prompts(parts) if len(parts) > 1 else own
 
 

@@ -59,7 +59,7 @@ def load(path) -> tuple[str, list[Episode]]:
     if not rollouts:
         kinds = sorted({type(e).__name__ for e in events})
         raise ReplayError(f"{path}: no rollouts to replay (the recording holds {', '.join(kinds)}); "
-                          "record an evaluation (radt-lab eval ... record=rrd,mcap) or a lab session")
+                          "record an evaluation (radt-lab eval RUN --record) or a lab session (the Record toggle)")
     envs = {r.env for r in rollouts.values()}
     if len(envs) > 1:
         raise ReplayError(f"{path}: rollouts of several environments {sorted(envs)}; expected one")

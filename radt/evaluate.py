@@ -435,10 +435,17 @@ def run(target: str | Path, suite: str = "default", episodes: int = 60, seeds=(0
         from radt.record.wiring import eval_recorder
 
         recorder, on_rollouts = eval_recorder(out_dir / stem, policy, ckpt)
+    from tqdm import tqdm
+
+    # one tick per batch of episodes; the cardio protocol's count depends on its goals and starts
+    n_batches = None if env == "cardio" and suite != "in_dist" else len(seeds) * len(suite_settings(env, suite))
+    bar = tqdm(total=n_batches, desc=f"eval {env} {suite}" + ("" if prompt == "task" else f" ({prompt})"),
+               unit="batch", disable=not print_table, dynamic_ncols=True)
     try:
         result = evaluate(policy, env, suite=suite, episodes=episodes, seeds=seeds, env_kwargs=env_kwargs,
-                          on_rollouts=on_rollouts, prompt=prompt)
+                          on_rollouts=_Counting(on_rollouts, bar), prompt=prompt)
     finally:
+        bar.close()
         if recorder is not None:
             recorder.close()
     result["checkpoint"] = str(ckpt)
@@ -449,5 +456,21 @@ def run(target: str | Path, suite: str = "default", episodes: int = 60, seeds=(0
     (out_dir / f"{stem}.md").write_text(f"# {env} {suite}{what} — {ckpt}\n\n{table}\n")
     if print_table:
         print(table)
-        print(f"\nwrote {out_dir / (stem + '.json')}")
+        written = [out_dir / f"{stem}{suffix}" for suffix in (".json", ".md", ".rrd", ".mcap")]
+        print("\nwrote " + ", ".join(str(p) for p in written if p.exists()))
     return result
+
+
+class _Counting:
+    """An on_rollouts hook that also advances a progress bar, passing through what the wrapped
+    recorder asks of the rollouts (attention, captures)."""
+
+    def __init__(self, inner: Callable | None, bar):
+        self.inner, self.bar = inner, bar
+        self.wants_attention = getattr(inner, "wants_attention", False)
+        self.capture = getattr(inner, "capture", None)
+
+    def __call__(self, *args):
+        if self.inner is not None:
+            self.inner(*args)
+        self.bar.update(1)

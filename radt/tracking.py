@@ -473,7 +473,10 @@ def plot(run_paths: list[str | Path], out_png: str | Path, smooth: float = 0.6, 
             x, y = c[kind]["step"], c[kind][key]
             if not len(x) or np.all(np.isnan(y)):
                 continue
-            if kind == "train":
+            if kind == "train" and len(x) == 1:  # one logged point: a line would be invisible
+                ax.plot(x, y, color=col, marker="o", ms=5, ls="none")
+                ax.annotate("one point", (x[0], y[0]), textcoords="offset points", xytext=(6, 6), fontsize=8)
+            elif kind == "train":
                 if smooth > 0 and key != "lr":
                     ax.plot(x, y, color=col, alpha=0.25, lw=0.8)
                     ax.plot(x, smooth_ema(y, smooth), color=col, lw=1.5)

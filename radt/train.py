@@ -195,6 +195,8 @@ def _train_run(cfg: Config, run_dir: Path, ds, sp, saved: dict | None, progress:
             if step % tc.ckpt_every == 0 or step == tc.steps or out_of_time:
                 if rec is not None:
                     rec.set_step(step)
+                bar.set_description_str(f"train {run_dir.name}: evaluating step {step}")  # not stuck at 100%
+                bar.refresh()
                 ev = _checkpoint_and_evaluate(model, cfg, cfg_d, sp.name, step, run_dir, log,
                                               on_rollouts=rec.on_rollouts if rec is not None else None)
                 evals.append(ev)
@@ -208,6 +210,7 @@ def _train_run(cfg: Config, run_dir: Path, ds, sp, saved: dict | None, progress:
                 })
                 gate = (f"  | z0 MNC {ev['mnc_z0']:.3f}  no-avoid MNC {ev['mnc_no_avoid']:.3f}"
                         if "mnc_z0" in ev else "")
+                bar.set_description_str(f"train {run_dir.name}")
                 bar.write(f"step {step}: MNC {ev['mnc']:.3f}  SR {ev['success_rate']:.3f}{gate}  "
                           f"(chosen: step {chosen['step']})")
                 if on_checkpoint is not None:

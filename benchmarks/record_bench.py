@@ -148,7 +148,8 @@ def run(quick: bool = False, repeats: int | None = None, threads: int | None = 1
 def _run(quick: bool, repeats: int | None) -> dict:
     import torch
 
-    from radt.evaluate import EnvPool, episode_seeds, rollout
+    from radt.envs import SHARED_POOL
+    from radt.evaluate import episode_seeds, rollout
 
     episodes = 12 if quick else EPISODES
     repeats = repeats or (1 if quick else 7)
@@ -156,7 +157,7 @@ def _run(quick: bool, repeats: int | None) -> dict:
     times: dict[str, list[dict]] = {"plain": [], "attention": [], "recorded": []}
     with tempfile.TemporaryDirectory() as d:
         variants = _evaluation(policy, episodes, Path(d))
-        EnvPool.get("fetch", episodes)  # built once, as evaluate's pool is: not part of any variant
+        SHARED_POOL.get("fetch", episodes)  # built once, as evaluate's pool is: not part of any variant
         rollout(policy, "fetch", episode_seeds(0, episodes), SETTING, attention=True)  # first-call costs
         order = list(variants)
         for r in range(repeats):

@@ -1,6 +1,6 @@
 """`radt-lab serve`: prompt a trained RADT by hand and watch it re-plan.
 
-    server = lab.app.serve("maze", checkpoint="runs/maze/model.pt", block=False)
+    server = lab.app.serve("maze", checkpoint="runs/maze/model.pt")
     ... open http://127.0.0.1:<server.port> ...
     server.stop()
 
@@ -32,7 +32,8 @@ from typing import Callable
 
 import numpy as np
 
-from lab.rollout import EnvPool, RolloutResult, Superseded, rollout
+from lab.rollout import RolloutResult, Superseded, rollout
+from radt.envs import EnvPool
 from lab.runs_panel import RunsPanel, RunsWatcher
 from lab.scenes import MAX_BOXES, PromptError, Task, check_task, make_scene, policy_boxes
 
@@ -161,7 +162,7 @@ class Session:
         self.policy = copy.deepcopy(lab.policy) if lab.policy is not None else None
         # what this tab prompts: the server's checkpoint until the Runs panel loads another
         self.checkpoint_path, self.problem = lab.checkpoint_path, lab.problem
-        self.pool = EnvPool(self.scene.spec, lab.make_env)
+        self.pool = EnvPool(lab.make_env)  # this tab's own envs: tabs roll out side by side
         self.result: RolloutResult | None = None
         self.messages: list[str] = []
         self.timings: list[dict] = []  # per published rollout: request -> path sent (benchmark)
@@ -454,7 +455,7 @@ class Session:
         spec = self.scene.spec
         policy = self.policy  # a checkpoint switch replaces self.policy and supersedes this job
         policy.adelta = job.adelta
-        envs = self.pool.get(job.n)
+        envs = self.pool.get(self.scene.spec.name, job.n)
         res = rollout(policy, spec, envs, job.task.goal, policy_boxes(spec, job.task), z=job.task.z,
                       start=job.task.start, seed=job.seed, attention=True, should_stop=should_stop,
                       capture=self.scene.capture)
@@ -719,21 +720,9 @@ class LabServer:
         self.server.stop()
 
 
-def serve_until_interrupted(server):
-    """Block until Ctrl-C, then stop the server (a lab or a replay): the CLI's foreground mode."""
-    try:
-        while True:
-            time.sleep(1.0)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        server.stop()
-    return server
-
-
 def serve(env: str = "fetch", checkpoint=None, host: str = "127.0.0.1", port: int = 8080,
-          recordings_root="recordings", block: bool = True, runs_interval: float = 3.0) -> LabServer:
-    """Start the lab; with block=True run until Ctrl-C, else return the running LabServer.
+          recordings_root="recordings", runs_interval: float = 3.0) -> LabServer:
+    """Start the lab and return the running LabServer (`radt-lab serve` then waits for Ctrl-C).
     `runs_interval`: seconds between the Runs panel's polls of `recordings_root`."""
     lab = LabServer(env=env, checkpoint=checkpoint, host=host, port=port, recordings_root=recordings_root,
                     runs_interval=runs_interval)
@@ -744,7 +733,7 @@ def serve(env: str = "fetch", checkpoint=None, host: str = "127.0.0.1", port: in
               f"anyone who can reach port {lab.port} can use it. Prefer the default 127.0.0.1 and an SSH tunnel: "
               f"ssh -L {lab.port}:127.0.0.1:{lab.port} HOST", flush=True)
     print(f"radt-lab: open {lab.url} in a browser (Ctrl-C to stop)", flush=True)
-    return lab if not block else serve_until_interrupted(lab)
+    return lab
 
 
 def _is_loopback(host: str) -> bool:

@@ -126,17 +126,31 @@ def _eval(a):
     run(a.target, suite=a.suite, episodes=a.episodes, seeds=a.seeds, record=a.record, out=a.out, prompt=a.prompt)
 
 
+def serve_until_interrupted(server):
+    """Block until Ctrl-C, then stop the server (a lab or a replay): the only foreground loop."""
+    import time
+
+    try:
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.stop()
+    return server
+
+
 def _serve(a):
     from lab.app import serve
 
-    serve(env=a.env, checkpoint=a.checkpoint, host=a.host, port=a.port, recordings_root=a.recordings,
-          runs_interval=a.runs_interval)
+    serve_until_interrupted(serve(env=a.env, checkpoint=a.checkpoint, host=a.host, port=a.port,
+                                  recordings_root=a.recordings, runs_interval=a.runs_interval))
 
 
 def _replay(a):
     from lab.replay import replay
 
-    replay(a.file, host=a.host, port=a.port)
+    serve_until_interrupted(replay(a.file, host=a.host, port=a.port))
 
 
 def _runs(a):

@@ -1,6 +1,6 @@
 """`radt-lab replay FILE.rrd|FILE.mcap`: play a recording back in the lab's scene.
 
-    server = lab.replay.replay("recordings/lab-maze-....mcap", block=False)
+    server = lab.replay.replay("recordings/lab-maze-....mcap")
 
 Whatever radt.record wrote (the evaluator's episodes, a lab session) is read back through
 `radt.record.read`; each episode with a rollout can be chosen, and a timeline slider with
@@ -10,7 +10,6 @@ An .rrd also opens in the Rerun viewer; the command to do so is printed.
 
 from __future__ import annotations
 
-import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -168,21 +167,11 @@ def rerun_hint(path) -> str:
     return f"This is a Rerun recording; to open it in the Rerun viewer as well: rerun {path}"
 
 
-def replay(path, host: str = "127.0.0.1", port: int = 8080, block: bool = True) -> ReplayServer:
-    """Serve the replay of `path`; with block=True run until Ctrl-C. ReplayError for a bad file."""
+def replay(path, host: str = "127.0.0.1", port: int = 8080) -> ReplayServer:
+    """Serve the replay of `path` and return the running server (`radt-lab replay` then waits for
+    Ctrl-C). ReplayError for a bad file."""
     srv = ReplayServer(path, host=host, port=port)
     print(f"radt-lab replay: {len(srv.episodes)} episode(s) of {srv.env} from {path}; open {srv.url}", flush=True)
     if Path(path).suffix == ".rrd":
         print(rerun_hint(path), flush=True)
-    if not block:
-        return srv
-    from lab.app import serve_until_interrupted
-
-    return serve_until_interrupted(srv)
-
-
-if __name__ == "__main__":  # python -m lab.replay FILE
-    try:
-        replay(sys.argv[1])
-    except ReplayError as e:
-        sys.exit(f"radt-lab replay: {e}")
+    return srv

@@ -135,27 +135,3 @@ def rollout(
         body_poses=None if ro.captured is None else ro.captured.get(0),
     )
 
-
-class EnvPool:
-    """Environment instances reused across rollouts (building a MuJoCo env costs ~0.1 s)."""
-
-    def __init__(self, spec: ReachAvoidSpec, make: Callable[[], object] | None = None):
-        self.spec = spec
-        self._make = make or (lambda: _make_env(spec.name))
-        self._envs: list = []
-
-    def get(self, n: int) -> list:
-        while len(self._envs) < n:
-            self._envs.append(self._make())
-        return self._envs[:n]
-
-    def close(self) -> None:
-        for env in self._envs:
-            env.close()
-        self._envs.clear()
-
-
-def _make_env(name: str):
-    import radt.envs
-
-    return radt.envs.make(name)

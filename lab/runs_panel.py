@@ -403,7 +403,7 @@ class RunsPanel:
             self.stop_replay()
             self.replay_md.content = f"opening `{Path(path).name}` ..."
             try:
-                self.replay_server = replay(path, host=self.session.lab.host, port=0, block=False)
+                self.replay_server = replay(path, host=self.session.lab.host, port=0)
             except (ReplayError, OSError) as e:
                 self.replay_md.content = f"⚠️ cannot replay: {e}"
                 return None

@@ -24,7 +24,7 @@ from typing import Any, Callable, Protocol
 import numpy as np
 
 from radt.boxes import from_state
-from radt.envs import make as make_env, spec as env_spec
+from radt.envs import SHARED_POOL, spec as env_spec
 
 FETCH_WIDTHS = (0.16, 0.18, 0.20, 0.22, 0.24)
 MAZE_COUNTS = (1,) + tuple(range(3, 21))
@@ -69,20 +69,6 @@ class Rollouts:
         }
 
 
-class EnvPool:
-    """Reusable envs per (name, kwargs): building 60 MuJoCo envs costs seconds, so build them once."""
-
-    _pools: dict[tuple, list] = {}
-
-    @classmethod
-    def get(cls, name: str, n: int, **kwargs) -> list:
-        key = (name, tuple(sorted(kwargs.items())))
-        pool = cls._pools.setdefault(key, [])
-        while len(pool) < n:
-            pool.append(make_env(name, disable_env_checker=True, **kwargs))
-        return pool[:n]
-
-
 def pad_boxes(box_list: list[np.ndarray], free_box: np.ndarray, min_n: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """Stack per-episode (n_i, 2d) boxes into (B, N, 2d) with a mask; N >= min_n so an episode with no
     box still has one (masked) slot, which the model never attends to. Padding slots hold the free
@@ -121,7 +107,7 @@ def rollout(policy: PolicyLike, env_name: str, seeds: list[int], options: list[d
     B = len(seeds)
     opts = options if isinstance(options, list) else [dict(options or {}) for _ in range(B)]
     if envs is None:
-        envs = EnvPool.get(env_name, B, **(env_kwargs or {}))
+        envs = SHARED_POOL.get(env_name, B, **(env_kwargs or {}))
     elif len(envs) < B:
         raise ValueError(f"rollout: {len(envs)} envs for {B} episodes")
     T = max_steps or sp.max_episode_steps

@@ -37,9 +37,10 @@ def _geo_of(start, goal, boxes, mask, dims) -> dict:
 
 def evaluator_prompts(spec: ReachAvoidSpec, options: dict, episodes: int = _EVAL_EPISODES, seeds=_EVAL_SEEDS) -> dict:
     """The evaluator's own task prompts: start state, goal state, boxes (as `rollout` prompts them)."""
-    from radt.evaluate import EnvPool, episode_seeds, pad_boxes
+    from radt.envs import SHARED_POOL
+    from radt.evaluate import episode_seeds, pad_boxes
 
-    env = EnvPool.get(spec.name, 1)[0]
+    env = SHARED_POOL.get(spec.name, 1)[0]
     starts, goals, box_list = [], [], []
     for s in seeds:
         for seed in episode_seeds(s, episodes):

@@ -116,6 +116,34 @@ def make(name: str, **kwargs) -> gym.Env:
     return gym.make(spec(name).env_id, **kwargs)
 
 
+class EnvPool:
+    """Environment instances kept for reuse, per env name and constructor kwargs: building a MuJoCo env
+    costs about a tenth of a second, and an evaluation steps up to 60 at once. Built without gymnasium's
+    env checker, whose state after a failed reset broke the next rollouts. `SHARED_POOL` is the process's
+    (the evaluator's); the lab gives each tab its own, since tabs roll out side by side.
+    `make(name, **kwargs)` builds an env (tests pass stand-ins)."""
+
+    def __init__(self, make_env=None):
+        self._make = make_env or (lambda name, **kw: make(name, disable_env_checker=True, **kw))
+        self._pools: dict[tuple, list] = {}
+
+    def get(self, name: str, n: int, **kwargs) -> list:
+        key = (spec(name).name, tuple(sorted(kwargs.items())))
+        pool = self._pools.setdefault(key, [])
+        while len(pool) < n:
+            pool.append(self._make(key[0], **kwargs))
+        return pool[:n]
+
+    def close(self) -> None:
+        for pool in self._pools.values():
+            for env in pool:
+                env.close()
+        self._pools.clear()
+
+
+SHARED_POOL = EnvPool()
+
+
 def _register():
     entry = {
         "fetch": "radt.envs.fetch_obstacle:FetchReachObstacleEnv",

@@ -72,11 +72,24 @@ def sinks_for(path) -> tuple[str, ...]:
     raise ValueError(f"{path}: recording suffix {suffix!r}; expected .rrd, .mcap or none (both)")
 
 
+def dataset_relabel_samples(dataset, spec, relabel_cfg, n: int = 16, seed: int | None = None) -> list:
+    """RelabelSample events of `n` random trajectories of `dataset`, relabeled (pass one) with the
+    configured sampler: each with its points, hulls and nooks (contour), centroids, real boxes and z."""
+    from radt.data.relabel import relabel_examples
+
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"relabel samples: n={n!r}; expected an integer >= 1")
+    ex = relabel_examples(dataset, spec, relabel_cfg, n=n, seed=seed)
+    boxes = [b[m] for b, m in zip(ex["boxes"], ex["box_mask"])]  # padding slots repeat box 0
+    # numbered by dataset row, so a sample can be found again in the dataset
+    return relabel_samples(ex["info"], spec.name, boxes=boxes, z=ex["z"], box_dims=tuple(spec.box_dims),
+                           sample_ids=ex["traj"])
+
+
 def record_relabel_samples(dataset, spec, relabel_cfg, out, n: int = 16, seed: int | None = None, sinks=None):
     """Draw `n` trajectories of `dataset`, relabel them with `relabel_cfg`'s sampler, and write them
     with their hulls, nooks and boxes to `out` (sinks from its suffix); returns the files written."""
     from .events import RunInfo, as_jsonable
-    from .wiring import dataset_relabel_samples
 
     events = dataset_relabel_samples(dataset, spec, relabel_cfg, n=n, seed=seed)
     meta = {k: v for k, v in getattr(dataset, "meta", {}).items() if k != "shapes"}

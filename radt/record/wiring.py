@@ -37,7 +37,7 @@ import numpy as np
 
 from . import Recorder, open_recorder
 from .events import Attention, Prompt, Rollout, RunInfo, Scalars, Scene, as_jsonable
-from .hulls import relabel_samples
+from .hulls import dataset_relabel_samples
 
 TRAIN_TIMELINE = "train_step"
 TRAIN_FLUSH_SECONDS = 30.0  # a killed training run loses at most this much of its recording
@@ -91,7 +91,7 @@ class FetchArm:
     for rollouts that were made without the capture hook."""
 
     def __init__(self, env_kwargs: dict | None = None):
-        from radt.evaluate import EnvPool
+        from radt.envs import SHARED_POOL
 
         from .scene import fetch_scene, scene_body_ids
 
@@ -104,7 +104,7 @@ class FetchArm:
             # extraction is ~40 ms off a pooled env, a few percent of a 60-episode evaluation, and up to
             # ~0.4 s when the env must be built first). The reset only sets the
             # scene's rest pose; every rollout resets the env again with its own seed.
-            shown = EnvPool.get("fetch", 1, **self.env_kwargs)[0]
+            shown = SHARED_POOL.get("fetch", 1, **self.env_kwargs)[0]
             shown.reset(seed=0)
             u = shown.unwrapped
             # the env's own avoid-box geoms are left out: the recording draws each prompt's boxes
@@ -407,19 +407,5 @@ def _fresh_prefix(run_dir: Path, stem: str, sinks) -> Path:
     raise FileExistsError(f"{run_dir}: {stem}-1 ... {stem}-9999 recordings all exist")
 
 
-def dataset_relabel_samples(dataset, spec, relabel_cfg, n: int = 16, seed: int | None = None) -> list:
-    """RelabelSample events of `n` random trajectories of `dataset`, relabeled (pass one) with the
-    configured sampler: each with its points, hulls and nooks (contour), centroids, real boxes and z."""
-    from radt.data.relabel import relabel_examples
-
-    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-        raise ValueError(f"relabel samples: n={n!r}; expected an integer >= 1")
-    ex = relabel_examples(dataset, spec, relabel_cfg, n=n, seed=seed)
-    boxes = [b[m] for b, m in zip(ex["boxes"], ex["box_mask"])]  # padding slots repeat box 0
-    # numbered by dataset row, so a sample can be found again in the dataset
-    return relabel_samples(ex["info"], spec.name, boxes=boxes, z=ex["z"], box_dims=tuple(spec.box_dims),
-                           sample_ids=ex["traj"])
-
-
 __all__ = ["eval_recorder", "train_recorder", "TrainRecorder", "RolloutRecording", "FetchArm", "env_scene",
-           "record_config", "setting_label", "dataset_relabel_samples"]
+           "record_config", "setting_label"]

@@ -256,7 +256,7 @@ def test_busy_port_and_exposed_host_are_said(checkpoints, tmp_path, capsys):
     busy.bind(("127.0.0.1", 0))
     busy.listen()
     port = busy.getsockname()[1]
-    lab = serve("maze", checkpoint=checkpoints["maze"], port=port, recordings_root=tmp_path, block=False)
+    lab = serve("maze", checkpoint=checkpoints["maze"], port=port, recordings_root=tmp_path)
     try:
         out = capsys.readouterr().out
         assert f"port {port} is busy; serving on {lab.port}" in out and not lab.exposed

@@ -50,7 +50,7 @@ def test_replay_plays_a_recording(tmp_path, suffix, capsys):
     path = [p for p in paths if p.suffix == suffix][0]
     env, episodes = load(path)
     assert env == "maze" and [e.episode for e in episodes] == [0, 1]
-    srv = replay(path, port=0, block=False)
+    srv = replay(path, port=0)
     try:
         out = capsys.readouterr().out
         assert ("rerun " + str(path) in out) == (suffix == ".rrd")

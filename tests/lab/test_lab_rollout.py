@@ -4,14 +4,15 @@ import numpy as np
 import pytest
 from lab_helpers import GoalSeeker, checkpoints  # noqa: F401 - fixture
 
-from lab.rollout import EnvPool, Superseded, prompt_positions, rollout
+from lab.rollout import Superseded, prompt_positions, rollout
+from radt.envs import EnvPool
 from lab.scenes import Task, policy_boxes
 from radt.envs import spec
 
 
 @pytest.fixture(scope="module")
 def maze_pool():
-    pool = EnvPool(spec("maze"))
+    pool = EnvPool()
     yield pool
     pool.close()
 
@@ -21,7 +22,7 @@ def test_straight_through_a_box_costs_and_succeeds(maze_pool):
     # along the top corridor from (-1, 1) to (1, 1), through a region at (0, 1)
     task = Task(goal=[1.0, 1.0], centers=[[0.0, 1.0]], sizes=[[0.4, 0.4]], start=[-1.0, 1.0])
     pol = GoalSeeker(sp)
-    res = rollout(pol, sp, maze_pool.get(1), task.goal, policy_boxes(sp, task), start=task.start, seed=0)
+    res = rollout(pol, sp, maze_pool.get("maze", 1), task.goal, policy_boxes(sp, task), start=task.start, seed=0)
     n = int(res.lengths[0])
     assert res.success[0] and 0 < n < sp.max_episode_steps
     assert res.costs[0].sum() > 0
@@ -48,7 +49,7 @@ def test_straight_through_a_box_costs_and_succeeds(maze_pool):
 
 def test_capture_records_the_first_rollouts_env_per_state(maze_pool):
     sp = spec("maze")
-    res = rollout(GoalSeeker(sp), sp, maze_pool.get(2), [1.0, 1.0], np.zeros((0, 8)), start=[-1.0, 1.0], seed=0,
+    res = rollout(GoalSeeker(sp), sp, maze_pool.get("maze", 2), [1.0, 1.0], np.zeros((0, 8)), start=[-1.0, 1.0], seed=0,
                   capture=lambda env: env.unwrapped.data.qpos.copy())
     n = int(res.lengths[0])
     assert res.body_poses.shape == (n + 1, 2)  # one per state of rollout 0, the start included
@@ -58,7 +59,7 @@ def test_capture_records_the_first_rollouts_env_per_state(maze_pool):
 def test_no_box_prompts_a_masked_free_box(maze_pool):
     sp = spec("maze")
     pol = GoalSeeker(sp)
-    res = rollout(pol, sp, maze_pool.get(1), [1.0, 1.0], np.zeros((0, 8)), start=[-1.0, 1.0], seed=0, max_steps=5)
+    res = rollout(pol, sp, maze_pool.get("maze", 1), [1.0, 1.0], np.zeros((0, 8)), start=[-1.0, 1.0], seed=0, max_steps=5)
     _, boxes, mask, _ = pol.resets[-1]
     np.testing.assert_array_equal(boxes[0, 0], sp.free_box())
     assert not mask.any()
@@ -69,8 +70,8 @@ def test_stochastic_starts_are_batched_and_seeded(maze_pool):
     sp = spec("maze")
     pol = GoalSeeker(sp)
     args = dict(goal=[1.0, -1.0], avoid_boxes=np.zeros((0, 8)), seed=7, max_steps=20)
-    a = rollout(pol, sp, maze_pool.get(3), **args)
-    b = rollout(pol, sp, maze_pool.get(3), **args)
+    a = rollout(pol, sp, maze_pool.get("maze", 3), **args)
+    b = rollout(pol, sp, maze_pool.get("maze", 3), **args)
     assert a.seeds == [7, 8, 9] and pol.resets[-1][0].shape == (3, 4)
     np.testing.assert_array_equal(a.states, b.states)  # same seeds, same rollouts
     starts = a.states[:, 0, :2]
@@ -86,7 +87,7 @@ def test_should_stop_supersedes(maze_pool):
         return len(calls) > 3
 
     with pytest.raises(Superseded):
-        rollout(GoalSeeker(sp), sp, maze_pool.get(1), [1.0, 1.0], np.zeros((0, 8)), start=[-1.0, 1.0], should_stop=stop)
+        rollout(GoalSeeker(sp), sp, maze_pool.get("maze", 1), [1.0, 1.0], np.zeros((0, 8)), start=[-1.0, 1.0], should_stop=stop)
     assert len(calls) == 4
 
 
@@ -95,11 +96,11 @@ def test_real_checkpoint_on_cardio(checkpoints):
 
     sp = spec("cardio")
     pol = Policy.from_checkpoint(checkpoints["cardio"])
-    pool = EnvPool(sp)
+    pool = EnvPool()
     goal = np.array([float(c) for c in "100010010101100"])
     avoid = np.array([float(c) for c in "000000000000000"])
     boxes = policy_boxes(sp, Task(goal=goal, centers=[avoid], sizes=[np.full(15, 0.002)]))
-    res = rollout(pol, sp, pool.get(2), goal, boxes, seed=3)
+    res = rollout(pol, sp, pool.get(sp.name, 2), goal, boxes, seed=3)
     assert res.actions.shape == (2, sp.max_episode_steps) and res.actions.dtype == np.int64
     assert res.prompt_tokens == ["z", "i_b", "box[0]", "i_g", "goal", "e"]
     L, H = 2, 2

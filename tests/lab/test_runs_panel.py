@@ -14,7 +14,8 @@ from lab_helpers import make_checkpoint, wait_until
 from viser_client import FakeViserClient
 
 from lab.app import serve
-from lab.rollout import EnvPool, rollout
+from lab.rollout import rollout
+from radt.envs import EnvPool
 from lab.runs_panel import PICK_CHECKPOINT, overlay
 from lab.scenes import policy_boxes
 from radt import runs
@@ -59,7 +60,7 @@ def lab_runs(tmp_path):
     b = make_run(tmp_path, "fetch-b", seed=2, state="running", steps=(10, 20), evals={20: (0.08, 0.45)})
     make_run(tmp_path, "maze-c", seed=3, env="maze", steps=(10,), evals={})
     start = a / "checkpoints" / "step-000020.pt"
-    lab = serve("fetch", checkpoint=start, port=0, recordings_root=tmp_path, block=False, runs_interval=INTERVAL)
+    lab = serve("fetch", checkpoint=start, port=0, recordings_root=tmp_path, runs_interval=INTERVAL)
     try:
         yield lab, a, b, start
     finally:
@@ -85,9 +86,9 @@ def direct_rollout(path, s):
     policy = Policy.from_checkpoint(path, expect_env="fetch")
     policy.adelta = float(s.adelta.value)
     task, spec = s.result_task, s.scene.spec
-    pool = EnvPool(spec, None)
+    pool = EnvPool()
     try:
-        return rollout(policy, spec, pool.get(1), task.goal, policy_boxes(spec, task), z=task.z,
+        return rollout(policy, spec, pool.get(spec.name, 1), task.goal, policy_boxes(spec, task), z=task.z,
                        start=task.start, seed=int(s.seed.value), attention=True)
     finally:
         pool.close()

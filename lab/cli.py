@@ -153,6 +153,12 @@ def _replay(a):
     serve_until_interrupted(replay(a.file, host=a.host, port=a.port))
 
 
+def _repair(a):
+    from radt.record.repair import repair
+
+    print(f"wrote {repair(a.file, a.out)}")
+
+
 def _runs(a):
     from lab import runs_cli
 
@@ -226,6 +232,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--runs-interval", type=float, default=3.0, help="seconds between Runs panel refreshes")
     s.set_defaults(fn=_serve)
 
+    fx = sub.add_parser("repair", help="rewrite a killed writer's .rrd/.mcap into a complete file")
+    fx.add_argument("file")
+    fx.add_argument("--out", default=None, help="default: NAME.repaired.SUFFIX beside it")
+    fx.set_defaults(fn=_repair)
     r = sub.add_parser("replay", help="play a .rrd or .mcap recording back in the lab's scene")
     r.add_argument("file")
     r.add_argument("--host", default="127.0.0.1")

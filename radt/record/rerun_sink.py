@@ -181,6 +181,7 @@ class RerunSink:
         # the file sink comes first: nothing is buffered in memory waiting for a sink
         self.rec.save(str(self.path), default_blueprint=blueprint(env, timeline) if env and timeline else None,
                       write_footer=write_footer)
+        self._write_footer = write_footer
         if env and timeline:
             self._blueprint_sent = (env, timeline, None)
         if run_name:
@@ -262,6 +263,10 @@ class RerunSink:
         self.flush()
         self.rec.disconnect()
         self._closed = True
+        if not self._write_footer:  # a clean close: the footer `rerun rrd verify` wants, written once now
+            from .repair import finalize_rrd
+
+            finalize_rrd(self.path)
 
     def _at(self, **times):
         self.rec.reset_time()  # a timeline set for one event must not stick to the next

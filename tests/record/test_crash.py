@@ -58,3 +58,31 @@ def test_killed_writer_leaves_a_readable_prefix(tmp_path):
         assert N_FLUSHED <= len(back) <= N_FLUSHED + 5, (suffix, len(back))
         for i, ev in enumerate(back):
             assert record.events_equal(ev, event(i)), (suffix, i)
+    # the real tools: a killed .rrd fails `rerun rrd verify` (no footer) until repaired; a killed .mcap
+    # cannot be read by the seeking reader until repaired; both repaired files read back the same events
+    from mcap.reader import make_reader
+
+    from radt.record.repair import repair, rerun_cli
+
+    for suffix in (".rrd", ".mcap"):
+        fixed = repair(prefix.with_suffix(suffix))
+        assert fixed.name == f"run.repaired{suffix}"
+        back = list(record.read(fixed))
+        assert N_FLUSHED <= len(back) <= N_FLUSHED + 5
+        assert all(record.events_equal(ev, event(i)) for i, ev in enumerate(back))
+    verify = subprocess.run([rerun_cli(), "rrd", "verify", str(tmp_path / "run.repaired.rrd")], capture_output=True)
+    assert verify.returncode == 0, verify.stderr
+    with open(tmp_path / "run.repaired.mcap", "rb") as f:
+        assert sum(1 for _ in make_reader(f).iter_messages()) >= N_FLUSHED
+
+
+def test_a_finished_training_rrd_passes_rerun_verify(tmp_path):
+    from radt.record.repair import rerun_cli
+
+    rec = record.open_recorder(tmp_path / "train", write_footer=False)  # as the trainer writes it
+    for i in range(6):
+        rec.emit(event(i))
+    rec.close()
+    verify = subprocess.run([rerun_cli(), "rrd", "verify", str(tmp_path / "train.rrd")], capture_output=True)
+    assert verify.returncode == 0, verify.stderr
+    assert len(list(record.read(tmp_path / "train.rrd"))) == 6

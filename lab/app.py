@@ -79,8 +79,9 @@ def _log(msg: str) -> None:
 class RolloutWorker:
     """One thread per tab: runs the newest requested job; older ones are superseded."""
 
-    def __init__(self, run: Callable, name: str):
+    def __init__(self, run: Callable, name: str, on_error: Callable[[Exception], None] | None = None):
         self._run = run
+        self._on_error = on_error
         self._cv = threading.Condition()
         self._pending = None
         self.generation = 0
@@ -131,6 +132,11 @@ class RolloutWorker:
                 continue
             except Exception as e:  # noqa: BLE001 - a failed rollout must not kill the tab's worker
                 _log(f"rollout failed: {type(e).__name__}: {e}")
+                if self._on_error is not None and not self.stale(gen):
+                    try:
+                        self._on_error(e)  # the tab says why; its next prompt change runs again
+                    except Exception as e2:  # noqa: BLE001 - a closed tab cannot be told
+                        _log(f"could not show the failure: {e2}")
             with self._cv:
                 if not self.stale(gen):
                     self.finished = gen
@@ -171,7 +177,8 @@ class Session:
         self._box_gui: list = []
         self.box_inputs: dict[str, dict] = {}  # box name -> its "centre", "size", "remove" GUI handles
         self._next_box = self.task.n_boxes
-        self.worker = RolloutWorker(self._run_job, name=f"radt-lab rollout c{client.client_id}")
+        self.worker = RolloutWorker(self._run_job, name=f"radt-lab rollout c{client.client_id}",
+                                    on_error=self._rollout_failed)
         self._build_gui()
         self.runs = RunsPanel(self, lab.runs)
         self.scene.set_task(self.task, self._on_edit)
@@ -430,6 +437,39 @@ class Session:
 
     def _new_seed(self) -> None:
         self.seed.value = int(self.seed.value) + MAX_ROLLOUTS
+        self.request_rollout()  # a new seed is a new rollout, not only a new number in the field
+
+    def _rollout_failed(self, e: Exception) -> None:
+        self.result_md.content = (f"⚠️ **the rollout failed**: {e}\n\nChange the prompt (or the value "
+                                  "named above) and it runs again.")
+        self.say([f"rollout failed: {e}"])
+
+    def _checked_inputs(self) -> tuple[int, int, float]:
+        """Seed, rollout count and adelta as typed, clamped or refused where they are typed: a value the
+        rollout cannot take is set back in the field (and said) instead of failing in the worker."""
+        notes = []
+        try:
+            seed = int(self.seed.value)
+        except (TypeError, ValueError, OverflowError):
+            seed = -1
+        if not 0 <= seed < 2**31:
+            notes.append(f"Seed {self.seed.value!r}: expected an integer in [0, 2^31); set to 0")
+            seed = 0
+            self.seed.value = 0
+        n = int(self.n_rollouts.value) if np.isfinite(self.n_rollouts.value) else 1
+        if not 1 <= n <= MAX_ROLLOUTS:
+            notes.append(f"Rollouts {self.n_rollouts.value!r}: expected 1..{MAX_ROLLOUTS}; clamped")
+            n = int(np.clip(n, 1, MAX_ROLLOUTS))
+            self.n_rollouts.value = n
+        a = float(self.adelta.value)
+        if not (np.isfinite(a) and 0.0 <= a <= 5.0):
+            keep = float(self.policy.adelta) if np.isfinite(self.policy.adelta) else 0.0
+            notes.append(f"adelta {self.adelta.value!r}: expected a number in [0, 5]; kept {keep:g}")
+            a = keep
+            self.adelta.value = keep
+        if notes:
+            self.say(notes)
+        return seed, n, a
 
     # -- rollouts -------------------------------------------------------------------------------
     def request_rollout(self) -> int:
@@ -442,8 +482,9 @@ class Session:
             random_start = bool(self.random_start.value)
             if random_start:
                 t.start = None
-            job = Job(task=t, seed=int(self.seed.value), n=int(self.n_rollouts.value), random_start=random_start,
-                      adelta=float(self.adelta.value), t_request=getattr(self, "_t_edit", None) or time.perf_counter())
+            seed, n, adelta = self._checked_inputs()
+            job = Job(task=t, seed=seed, n=n, random_start=random_start,
+                      adelta=adelta, t_request=getattr(self, "_t_edit", None) or time.perf_counter())
             self._t_edit = None
             return self.worker.submit(job)
 
@@ -500,7 +541,9 @@ class Session:
         if res is None or res.prompt_attention is None:
             return None
         L, H = res.prompt_attention.shape[1:3]
-        layer, head = min(int(self.layer.value), L - 1), min(int(self.head.value), H - 1)
+        # a typed -3 or 99 is clamped, never a negative index that silently picks another head
+        layer = int(np.clip(int(self.layer.value), 0, L - 1)) if np.isfinite(self.layer.value) else 0
+        head = int(np.clip(int(self.head.value), 0, H - 1)) if np.isfinite(self.head.value) else 0
         t = int(np.clip(self.step_slider.value, 0, max(int(res.lengths[0]) - 1, 0)))
         return res.prompt_attention[t, layer, head], res.prompt_tokens, t
 

@@ -140,6 +140,37 @@ def test_bad_input_is_a_message_and_the_server_stays_up(checkpoints, tmp_path):
             c1.set_gui(s1.add_box_button, True)
         wait_until(lambda: s1.task.n_boxes == 9 and len(s1.scene.boxes) == 9, what="8 more boxes, drawn")
         wait_until(lambda: s1.result is not None and len(s1.result.avoid_boxes) == 9, timeout=60, what="a 9-box rollout")
+        # hostile values typed in the page: clamped or refused where typed, said, and the tab still rolls out
+        c1.set_gui(s1.seed, -1)
+        wait_until(lambda: "Seed -1" in s1.status.content and int(s1.seed.value) == 0, what="the seed refused")
+        c1.set_gui(s1.n_rollouts, 20)
+        wait_until(lambda: "Rollouts 20" in s1.status.content and int(s1.n_rollouts.value) == 8, what="the clamp")
+        c1.set_gui(s1.n_rollouts, 1)
+        c1.set_gui(s1.adelta, float("nan"))
+        wait_until(lambda: "adelta nan" in s1.status.content, what="adelta refused")
+        c1.set_gui(s1.head, -3)
+        assert s1.attention_row() is None or s1.attention_row()[0].shape  # clamped, no negative index
+        # a rollout that fails in the worker is shown in the page; the next prompt change runs again
+        import lab.app as app_module
+
+        real = app_module.rollout
+
+        def failing(*a, **k):
+            app_module.rollout = real  # once
+            raise ValueError("start_state: inside a wall")
+
+        time.sleep(0.5)  # the page's last messages reach the server
+        assert s1.wait(s1.worker.generation, 60) is not None  # the worker is idle: the next job is ours
+        app_module.rollout = failing
+        gen = s1.request_rollout()
+        wait_until(lambda: "the rollout failed" in s1.result_md.content, what="the failure in the page")
+        assert "inside a wall" in s1.status.content
+        gen = s1.request_rollout()
+        assert s1.wait(gen, 60) is not None
+        # "New seed" runs: a new seed is a new rollout
+        gen = s1.worker.generation
+        c1.set_gui(s1.reseed_button, True)
+        wait_until(lambda: s1.worker.finished > gen, timeout=60, what="the new seed's rollout")
         # the other tab never saw any of it and still works
         assert s2.messages == [] and s2.task.n_boxes == 1
         gen2 = s2.request_rollout()

@@ -61,7 +61,37 @@ def _pcts(xs) -> dict:
     return {"p50_ms": float(np.percentile(xs, 50)), "p95_ms": float(np.percentile(xs, 95)), "n": int(len(xs))}
 
 
-def drag_latency(env: str, drags: int, tmp: Path, paper: bool = False) -> dict:
+def _drag_loop(client, s, env: str, drags: int, wire: list, offset: int = 0) -> None:
+    """`drags` + 1 drags of one tab's goal, each waiting for its new path (the first is not counted)."""
+    owner = str(s.client.client_id)
+    goals = GOALS[env]
+    for i in range(drags + 1):
+        gen = s.worker.generation
+        goal = np.asarray(goals[(i + offset) % 2], float)
+        goal[:2] += 0.02 * (offset % 4)  # tabs prompt different goals
+        client.send("TransformControlsDragStartMessage", name="/task/goal", owner=owner)
+        client.send("TransformControlsUpdateMessage", name="/task/goal", wxyz=(1.0, 0, 0, 0),
+                    position=tuple(goal), owner=owner)
+        t0 = time.perf_counter()
+        client.send("TransformControlsDragEndMessage", name="/task/goal", owner=owner)
+        end = time.monotonic() + 60
+        while time.monotonic() < end:
+            # the path node exists after the first rollout: a new path is an update of its points
+            got = [m for m in client.received("SceneNodeUpdateMessage", "/rollout/path0", since=t0)
+                   if "points" in m.get("updates", {})]
+            if got and s.worker.finished > gen:
+                if i:
+                    wire.append(min(m["_received"] for m in got) - t0)
+                break
+            time.sleep(0.002)
+        else:
+            raise RuntimeError(f"{env}: no new path 60 s after drag {i}")
+
+
+def drag_latency(env: str, drags: int, tmp: Path, paper: bool = False, clients: int = 1) -> dict:
+    """Drag end -> new path received, with `clients` tabs dragging at once (each waits for its own path)."""
+    import threading
+
     sys.path.insert(0, str(ROOT / "tests" / "lab"))
     from viser_client import FakeViserClient
 
@@ -70,32 +100,22 @@ def drag_latency(env: str, drags: int, tmp: Path, paper: bool = False) -> dict:
     ckpt, model = _checkpoint(env, tmp / f"{env}.pt", paper)
     lab = LabServer(env, checkpoint=ckpt, port=0, recordings_root=tmp)
     try:
-        client = FakeViserClient(lab.port)
-        (s,) = lab.wait_for_session(1, timeout=60)
-        s.wait(1, 120)
-        owner = str(s.client.client_id)
-        wire = []
-        for i in range(drags + 1):  # the first drag warms the caches up and is not counted
-            gen = s.worker.generation
-            client.send("TransformControlsDragStartMessage", name="/task/goal", owner=owner)
-            client.send("TransformControlsUpdateMessage", name="/task/goal", wxyz=(1.0, 0, 0, 0),
-                        position=GOALS[env][i % 2], owner=owner)
-            t0 = time.perf_counter()
-            client.send("TransformControlsDragEndMessage", name="/task/goal", owner=owner)
-            end = time.monotonic() + 60
-            while time.monotonic() < end:
-                # the path node exists after the first rollout: a new path is an update of its points
-                got = [m for m in client.received("SceneNodeUpdateMessage", "/rollout/path0", since=t0)
-                       if "points" in m.get("updates", {})]
-                if got and s.worker.finished > gen:
-                    wire.append(min(m["_received"] for m in got) - t0)
-                    break
-                time.sleep(0.002)
-            else:
-                raise RuntimeError(f"{env}: no new path 60 s after drag {i}")
-        client.close()
-        server = [t["latency_s"] for t in s.timings[-drags:]]
-        return {"wire": _pcts(wire[1:]), "server": _pcts(server), "steps": int(s.result.lengths[0]), "model": model}
+        conns = [FakeViserClient(lab.port) for _ in range(clients)]
+        sessions = lab.wait_for_session(clients, timeout=60)
+        for s in sessions:
+            s.wait(1, 120)
+        wire: list[float] = []
+        threads = [threading.Thread(target=_drag_loop, args=(c, s, env, drags, wire, k))
+                   for k, (c, s) in enumerate(zip(conns, sessions))]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        for c in conns:
+            c.close()
+        server = [t["latency_s"] for s in sessions for t in s.timings[-drags:]]
+        return {"wire": _pcts(wire), "server": _pcts(server), "steps": int(sessions[0].result.lengths[0]),
+                "model": model, "max_batch": max(lab.scheduler.batches, default=0)}
     finally:
         lab.stop()
 
@@ -112,8 +132,16 @@ def run(quick: bool = False, paper: bool = False, envs=("fetch", "maze")) -> dic
             out[f"{env}_server_p95_ms"] = round(r["server"]["p95_ms"], 1)
             out[f"{env}_rollout_steps"] = r["steps"]
             out[f"{env}_drags"] = r["wire"]["n"]
+        # eight tabs dragging at once (the scheduler batches their forward passes), beside one tab
+        if env == "maze" or len(envs) == 1:
+            r8 = drag_latency(env, max(3, drags // 3), Path(tmp), paper, clients=8)
+            out[f"{env}_8clients_p95_ms"] = round(r8["wire"]["p95_ms"], 1)
+            out[f"{env}_8clients_max_batch"] = r8["max_batch"]
+            out[f"{env}_8_vs_1_p95"] = round(r8["wire"]["p95_ms"] / max(out[f"{env}_p95_ms"], 1e-9), 2)
     if "fetch_p95_ms" in out:
         out["fetch_target_met"] = out["fetch_p95_ms"] < 300
+    if "maze_8_vs_1_p95" in out:
+        out["maze_8clients_target_met"] = out["maze_8_vs_1_p95"] <= 3.0
     out["load_avg_1m"] = round(os.getloadavg()[0], 2)  # shared machines: latency tracks the load
     return out
 

@@ -38,7 +38,8 @@ BENCHES = {
                 "CPU latency", "p95 < 150 ms"),
     "record": ("benchmarks.record_bench", "run", "recording overhead of a 60-episode fetch evaluation with "
                "attention on, vs the same evaluation unrecorded", "< 10% extra wall time"),
-    "lab": ("benchmarks.lab_bench", "run", "lab: drag end -> new path sent, fetch and maze, CPU", "fetch p95 < 300 ms"),
+    "lab": ("benchmarks.lab_bench", "run", "lab: drag end -> new path sent, fetch and maze, 1 and 8 tabs, CPU",
+            "fetch p95 < 300 ms; maze p95 with 8 tabs <= 3x one tab's"),
 }
 
 
@@ -86,8 +87,11 @@ SUMMARY = {
                lambda r: (f"+{r['overhead_pct']:.1f}% (fastest of {r['repeats']}; medians "
                           f"+{r.get('overhead_median_pct', float('nan')):.1f}%; the recording's own work "
                           f"{r['recording_work_pct']:.1f}%)", r["overhead_pct"] < 10)),
-    "lab": ("lab: drag end -> new path, shipped fetch checkpoint",
-            lambda r: (f"p95 {r['fetch_p95_ms']:.0f} ms (maze {r['maze_p95_ms']:.0f} ms)", r["fetch_p95_ms"] < 300)),
+    "lab": ("lab: drag end -> new path, shipped checkpoints; maze with 8 tabs at once",
+            lambda r: (f"p95 {r['fetch_p95_ms']:.0f} ms (maze {r['maze_p95_ms']:.0f} ms; 8 tabs "
+                       + (f"{r['maze_8clients_p95_ms']:.0f} ms, {r['maze_8_vs_1_p95']:.1f}x)" if "maze_8_vs_1_p95" in r
+                          else "not measured)"),
+                       r["fetch_p95_ms"] < 300 and r.get("maze_8_vs_1_p95", 0.0) <= 3.0)),
 }
 NOTES = Path(__file__).with_name("NOTES.md")  # prose under the summary: how to read the figures
 

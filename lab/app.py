@@ -6,10 +6,11 @@
 
 Every browser tab is a `Session` with its own scene (client.scene), GUI, prompt and copy of the
 policy (adelta is a per-tab setting). Dragging the goal or a box changes the prompt; when the drag
-ends, the session's worker thread rolls the policy out (several stochastic-start rollouts at once
-if asked) and draws the paths with cost, MNC and success. Rollouts never run on viser's event loop;
-a new request bumps the session's generation, the running rollout stops at its next step, and a
-result whose generation is stale is dropped.
+ends, the lab's one RolloutScheduler rolls the policy out (several stochastic-start rollouts at once
+if asked; the jobs of every tab on the same checkpoint in one batch) and the tab draws the paths with
+cost, MNC and success. Rollouts never run on viser's event loop; a new request bumps the tab's
+generation, a running batch stops at its next step once all its jobs are superseded, and a result
+whose generation is stale is dropped.
 
 The Runs panel (lab/runs_panel.py) lists the training runs under the recordings root as they
 progress, draws a run's curves, and swaps a tab's policy for any checkpoint of a run of this env.
@@ -32,7 +33,7 @@ from typing import Callable
 
 import numpy as np
 
-from lab.rollout import RolloutResult, Superseded, rollout
+from lab.rollout import Request, RolloutResult, Superseded
 from radt.envs import EnvPool
 from lab.runs_panel import RunsPanel, RunsWatcher
 from lab.scenes import MAX_BOXES, PromptError, Task, check_task, make_scene, policy_boxes
@@ -75,72 +76,139 @@ def _log(msg: str) -> None:
     print(f"[radt-lab serve] {msg}", file=sys.stderr, flush=True)
 
 
-# ----------------------------------------------------------------------------------- worker
-class RolloutWorker:
-    """One thread per tab: runs the newest requested job; older ones are superseded."""
+# ----------------------------------------------------------------------------------- scheduler
+class TabQueue:
+    """A tab's place in the lab's RolloutScheduler: its newest job (a newer one supersedes it, and a
+    running one stops at its next step once every job of its batch is stale), its generation counter
+    and the last generation published."""
 
-    def __init__(self, run: Callable, name: str, on_error: Callable[[Exception], None] | None = None):
-        self._run = run
-        self._on_error = on_error
-        self._cv = threading.Condition()
-        self._pending = None
+    def __init__(self, scheduler: "RolloutScheduler", session):
+        self.scheduler, self.session = scheduler, session
         self.generation = 0
         self.finished = 0  # generation of the last job that ran to the end and was published
-        self._stop = False
-        self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
-        self._thread.start()
+        self.pending = None  # (generation, job)
+        self.stopped = False
 
     def submit(self, job) -> int:
-        with self._cv:
+        with self.scheduler.cv:
             self.generation += 1
-            self._pending = (self.generation, job)
-            self._cv.notify_all()
+            self.pending = (self.generation, job)
+            self.scheduler.cv.notify_all()
             return self.generation
 
     def stale(self, gen: int) -> bool:
-        return self._stop or gen != self.generation
+        return self.stopped or gen != self.generation
 
     def wait(self, gen: int, timeout: float) -> bool:
         """Until the job of generation `gen` (or a newer one) has been published."""
         end = time.monotonic() + timeout
-        with self._cv:
+        with self.scheduler.cv:
             while self.finished < gen:
                 left = end - time.monotonic()
                 if left <= 0:
                     return False
-                self._cv.wait(left)
+                self.scheduler.cv.wait(left)
         return True
 
     def stop(self) -> None:
-        with self._cv:
+        with self.scheduler.cv:
+            self.stopped = True
+            self.pending = None
+            self.scheduler.cv.notify_all()
+
+
+class RolloutScheduler:
+    """One thread rolls out for every tab. Each round it takes each tab's newest job, groups the jobs
+    by policy (checkpoint and adelta) and runs each group as one batch (lab.rollout.run_batch): one
+    forward pass a step serves every tab, so 8 tabs dragging at once cost about what one does, where
+    8 threads would fight over the CPU's cores. A batch that fails is retried job by job, so a bad
+    prompt fails only its own tab. Rollouts never run on viser's event loop."""
+
+    def __init__(self, name: str = "radt-lab rollouts"):
+        self.cv = threading.Condition()
+        self.queues: list[TabQueue] = []
+        self._stop = False
+        self.batches: list[int] = []  # jobs per batch run (the benchmark reads it)
+        self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
+        self._thread.start()
+
+    def queue(self, session) -> TabQueue:
+        q = TabQueue(self, session)
+        with self.cv:
+            self.queues.append(q)
+        return q
+
+    def stop(self) -> None:
+        with self.cv:
             self._stop = True
-            self._cv.notify_all()
-        self._thread.join(timeout=5)
+            self.cv.notify_all()
+        self._thread.join(timeout=10)
+
+    def _take(self) -> list[tuple[TabQueue, int, object]]:
+        with self.cv:
+            while not self._stop and not any(q.pending for q in self.queues):
+                self.cv.wait()
+            if self._stop:
+                return []
+            jobs = [(q, *q.pending) for q in self.queues if q.pending and not q.stopped]
+            for q in self.queues:
+                q.pending = None
+            self.queues = [q for q in self.queues if not q.stopped]
+            return jobs
 
     def _loop(self) -> None:
         while True:
-            with self._cv:
-                while self._pending is None and not self._stop:
-                    self._cv.wait()
+            jobs = self._take()
+            if not jobs:
                 if self._stop:
                     return
-                gen, job = self._pending
-                self._pending = None
-            try:
-                self._run(gen, job, lambda: self.stale(gen))
-            except Superseded:
                 continue
-            except Exception as e:  # noqa: BLE001 - a failed rollout must not kill the tab's worker
-                _log(f"rollout failed: {type(e).__name__}: {e}")
-                if self._on_error is not None and not self.stale(gen):
-                    try:
-                        self._on_error(e)  # the tab says why; its next prompt change runs again
-                    except Exception as e2:  # noqa: BLE001 - a closed tab cannot be told
-                        _log(f"could not show the failure: {e2}")
-            with self._cv:
-                if not self.stale(gen):
-                    self.finished = gen
-                self._cv.notify_all()
+            groups: dict[tuple, list] = {}
+            for q, gen, job in jobs:
+                if q.session.policy is not None:
+                    groups.setdefault((str(q.session.checkpoint_path), float(job.adelta)), []).append((q, gen, job))
+            for group in groups.values():
+                self._run(group)
+
+    def _run(self, group: list) -> None:
+        try:
+            self._run_batch(group)
+        except Superseded:  # every job of the batch has a newer one waiting: nothing to publish
+            return
+        except Exception as e:  # noqa: BLE001 - a failed rollout must not stop the lab's rollouts
+            if len(group) > 1:  # find the job that failed: the others still get their rollouts
+                for one in group:
+                    self._run([one])
+                return
+            q, gen, _ = group[0]
+            _log(f"rollout failed: {type(e).__name__}: {e}")
+            if not q.stale(gen):
+                try:
+                    q.session._rollout_failed(e)  # the tab says why; its next prompt change runs again
+                except Exception as e2:  # noqa: BLE001 - a closed tab cannot be told
+                    _log(f"could not show the failure: {e2}")
+            self._finish(group)
+
+    def _run_batch(self, group: list) -> None:
+        from lab.rollout import run_batch
+
+        policy = group[0][0].session.policy
+        policy.adelta = group[0][2].adelta
+        requests = [q.session._request(job) for q, _, job in group]
+        self.batches.append(len(group))
+        results = run_batch(policy, group[0][0].session.scene.spec, requests,
+                            should_stop=lambda: self._stop or all(q.stale(gen) for q, gen, _ in group))
+        for (q, gen, job), res in zip(group, results):
+            if not q.stale(gen):
+                q.session._publish(gen, job, res)
+        self._finish(group)
+
+    def _finish(self, group: list) -> None:
+        with self.cv:
+            for q, gen, _ in group:
+                if not q.stale(gen):
+                    q.finished = gen
+            self.cv.notify_all()
 
 
 @dataclass
@@ -177,8 +245,7 @@ class Session:
         self._box_gui: list = []
         self.box_inputs: dict[str, dict] = {}  # box name -> its "centre", "size", "remove" GUI handles
         self._next_box = self.task.n_boxes
-        self.worker = RolloutWorker(self._run_job, name=f"radt-lab rollout c{client.client_id}",
-                                    on_error=self._rollout_failed)
+        self.worker = lab.scheduler.queue(self)  # this tab's jobs, run by the lab's one scheduler
         self._build_gui()
         self.runs = RunsPanel(self, lab.runs)
         self.scene.set_task(self.task, self._on_edit)
@@ -492,16 +559,14 @@ class Session:
         """The result of generation `gen` (tests, benchmark); None if it did not finish in time."""
         return self.result if self.worker.wait(gen, timeout) else None
 
-    def _run_job(self, gen: int, job: Job, should_stop) -> None:
-        spec = self.scene.spec
-        policy = self.policy  # a checkpoint switch replaces self.policy and supersedes this job
-        policy.adelta = job.adelta
-        envs = self.pool.get(self.scene.spec.name, job.n)
-        res = rollout(policy, spec, envs, job.task.goal, policy_boxes(spec, job.task), z=job.task.z,
-                      start=job.task.start, seed=job.seed, attention=True, should_stop=should_stop,
-                      capture=self.scene.capture)
-        if should_stop():
-            raise Superseded()
+    def _request(self, job: Job) -> Request:
+        """This tab's part of a batch (called on the scheduler's thread)."""
+        return Request(envs=self.pool.get(self.scene.spec.name, job.n), goal=job.task.goal,
+                       avoid_boxes=policy_boxes(self.scene.spec, job.task), z=job.task.z, start=job.task.start,
+                       seed=job.seed, attention=True, capture=self.scene.capture)
+
+    def _publish(self, gen: int, job: Job, res: RolloutResult) -> None:
+        """Draw a finished rollout in this tab (called on the scheduler's thread)."""
         with self.client.atomic():
             self.scene.show_rollouts(res.states, res.lengths, res.costs, body_poses=res.body_poses)
         t_sent = time.perf_counter()
@@ -700,6 +765,7 @@ class LabServer:
             _log(self.problem)
         # the Runs panels' one poller of the recordings root (every tab subscribes to it)
         self.runs = RunsWatcher(self.recordings_root, runs_interval)
+        self.scheduler = RolloutScheduler()
         self.sessions: dict[int, Session] = {}
         self._sessions_cv = threading.Condition()
         self.server = viser.ViserServer(host=host, port=port, verbose=False)
@@ -759,6 +825,7 @@ class LabServer:
             self.sessions.clear()
         for s in sessions:
             s.close()
+        self.scheduler.stop()
         self.runs.stop()
         self.server.stop()
 

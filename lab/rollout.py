@@ -67,71 +67,98 @@ def prompt_positions(tokens: list[str]) -> list[int]:
     return [i for i, t in enumerate(tokens) if not (t.startswith("s_") or t.startswith("a_"))]
 
 
-def rollout(
-    policy,
-    spec: ReachAvoidSpec,
-    envs: list,
-    goal,
-    avoid_boxes,
-    z: int = 1,
-    start=None,
-    seed: int = 0,
-    attention: bool = True,
-    should_stop: Callable[[], bool] | None = None,
-    max_steps: int | None = None,
-    capture: Callable[[object], np.ndarray] | None = None,
-) -> RolloutResult:
-    """Run len(envs) rollouts of `policy` for one prompt, through radt.evaluate.rollout (the one
-    stepping loop), keeping what the lab draws.
+@dataclass
+class Request:
+    """One tab's rollouts of one prompt, as part of a batch: len(envs) stochastic-start rollouts.
 
     goal: native goal (passed to env.reset as option `goal`); avoid_boxes: (n, 2 d_s) policy boxes;
-    start: native start state or None (each environment draws one from its seed).
-    should_stop: polled every step; when it returns True the rollout raises `Superseded`.
-    capture(env): called at every state (the Fetch arm's body poses, which the env computed anyway:
-    cheaper and exact, unlike re-posing the arm afterwards); the first rollout's are kept.
-    """
-    R = len(envs)
-    if R < 1:
-        raise ValueError("rollout: need at least one environment")
+    start: native start state or None (each environment draws one from its seed `seed + i`).
+    capture(env): called at every state of the request's first rollout (the Fetch arm's body poses)."""
+
+    envs: list
+    goal: np.ndarray
+    avoid_boxes: np.ndarray
+    z: int = 1
+    start: np.ndarray | None = None
+    seed: int = 0
+    attention: bool = True
+    capture: Callable[[object], np.ndarray] | None = None
+
+
+def rollout(policy, spec: ReachAvoidSpec, envs: list, goal, avoid_boxes, z: int = 1, start=None, seed: int = 0,
+            attention: bool = True, should_stop: Callable[[], bool] | None = None, max_steps: int | None = None,
+            capture: Callable[[object], np.ndarray] | None = None) -> RolloutResult:
+    """Run len(envs) rollouts of `policy` for one prompt (a batch of one request).
+    should_stop: polled every step; when it returns True the rollout raises `Superseded`."""
+    req = Request(envs=envs, goal=goal, avoid_boxes=avoid_boxes, z=z, start=start, seed=seed, attention=attention,
+                  capture=capture)
+    return run_batch(policy, spec, [req], should_stop=should_stop, max_steps=max_steps)[0]
+
+
+def run_batch(policy, spec: ReachAvoidSpec, requests: list[Request], should_stop: Callable[[], bool] | None = None,
+              max_steps: int | None = None) -> list[RolloutResult]:
+    """Every request's rollouts as one batch through radt.evaluate.rollout (the one stepping loop):
+    the policy decodes all episodes of all requests at once, each episode with its own prompt (goal,
+    boxes, z), so that several tabs cost one forward pass a step. Returns one result per request."""
+    if not requests or any(len(r.envs) < 1 for r in requests):
+        raise ValueError("run_batch: need at least one request, each with at least one environment")
     d = spec.state_dim
-    avoid_boxes = np.asarray(avoid_boxes, np.float32).reshape(-1, 2 * d)
-    options = {"goal": np.asarray(goal), "avoid_boxes": avoid_boxes}
-    if start is not None:
-        options["start_state"] = np.asarray(start)
+    options, seeds, z, envs, first = [], [], [], [], []
+    for r in requests:
+        boxes = np.asarray(r.avoid_boxes, np.float32).reshape(-1, 2 * d)
+        opt = {"goal": np.asarray(r.goal), "avoid_boxes": boxes}
+        if r.start is not None:
+            opt["start_state"] = np.asarray(r.start)
+        first.append(len(envs))
+        for i, env in enumerate(r.envs):
+            options.append(dict(opt))
+            seeds.append(int(r.seed) + i)
+            z.append(int(r.z))
+            envs.append(env)
+    n_boxes = [len(np.asarray(r.avoid_boxes).reshape(-1, 2 * d)) for r in requests]
+    attn_rows: list[list[np.ndarray]] = [[] for _ in requests]
+    last: list[dict] = [{"attention": None, "tokens": [], "prompt_tokens": []} for _ in requests]
 
-    attn_rows: list[np.ndarray] = []
-    last: dict = {"attention": None, "tokens": [], "prompt_tokens": []}
-
-    def keep_first_rollouts_row(t, att, done):
-        if done[0]:
-            return
-        a = np.asarray(att["attention"], np.float32)[:, 0]  # (L, H, K) of rollout 0's newest state token
+    def keep_first_rows(t, att, done):
         tokens = list(att.get("tokens", []))
-        pos = prompt_positions(tokens) if tokens else list(range(a.shape[-1]))
-        attn_rows.append(a[..., pos])
-        last.update(attention=a, tokens=tokens,
-                    prompt_tokens=[tokens[i] for i in pos] if tokens else [str(i) for i in pos])
+        a_all = np.asarray(att["attention"], np.float32)
+        N = tokens.index("i_g") - 2 if "i_g" in tokens else 0  # box slots in the batch's prompts
+        for j, r in enumerate(requests):
+            if not r.attention or done[first[j]]:
+                continue
+            # this request's own tokens: its n boxes, not the batch's padding slots
+            keep = [0, 1] + list(range(2, 2 + n_boxes[j])) + list(range(2 + N, len(tokens)))
+            a = a_all[:, first[j]][..., keep]  # (L, H, K_j) of its first rollout's newest state token
+            toks = [tokens[i] for i in keep]
+            pos = prompt_positions(toks)
+            attn_rows[j].append(a[..., pos])
+            last[j].update(attention=a, tokens=toks, prompt_tokens=[toks[i] for i in pos])
 
-    ro = run_episodes(policy, spec.name, [int(seed) + i for i in range(R)], options, z=int(z),
-                      attention=keep_first_rollouts_row if attention else False, max_steps=max_steps,
-                      envs=envs, should_stop=should_stop,
-                      capture=(lambda i, env: capture(env) if i == 0 else None) if capture is not None else None)
+    cap = {first[j]: r.capture for j, r in enumerate(requests) if r.capture is not None}
+    ro = run_episodes(policy, spec.name, seeds, options, z=np.asarray(z),
+                      attention=keep_first_rows if any(r.attention for r in requests) else False,
+                      max_steps=max_steps, envs=envs, should_stop=should_stop,
+                      capture=(lambda i, env: cap[i](env) if i in cap else None) if cap else None)
     T = ro.costs.shape[1]
-    n = len(avoid_boxes) if ro.box_mask[0].any() else 0
-    inside = np.zeros((R, T, n), bool)
-    for r, x in enumerate(ro.inside):
-        if len(x) and n:
-            inside[r, : len(x)] = x[:, :n]
-    prompt_attention = None
-    if attn_rows:
-        rows = np.stack(attn_rows)  # (lengths[0], L, H, P)
-        prompt_attention = np.full((T,) + rows.shape[1:], np.nan, np.float32)
-        prompt_attention[: len(rows)] = rows
-    return RolloutResult(
-        states=ro.states, actions=ro.actions, costs=ro.costs, inside=inside, lengths=ro.lengths,
-        success=ro.success, mnc=ro.mnc_per_episode, goal_state=ro.goal[0], avoid_boxes=ro.boxes[0][ro.box_mask[0]],
-        z=int(z), seeds=ro.seeds, prompt_attention=prompt_attention, prompt_tokens=last["prompt_tokens"],
-        last_attention=last["attention"], last_tokens=last["tokens"],
-        body_poses=None if ro.captured is None else ro.captured.get(0),
-    )
-
+    out = []
+    for j, r in enumerate(requests):
+        sl = slice(first[j], first[j] + len(r.envs))
+        R, n = len(r.envs), n_boxes[j]
+        inside = np.zeros((R, T, n), bool)
+        for k, x in enumerate(ro.inside[sl]):
+            if len(x) and n:
+                inside[k, : len(x)] = x[:, :n]
+        prompt_attention = None
+        if attn_rows[j]:
+            rows = np.stack(attn_rows[j])  # (lengths[0], L, H, P)
+            prompt_attention = np.full((T,) + rows.shape[1:], np.nan, np.float32)
+            prompt_attention[: len(rows)] = rows
+        f = first[j]
+        out.append(RolloutResult(
+            states=ro.states[sl], actions=ro.actions[sl], costs=ro.costs[sl], inside=inside, lengths=ro.lengths[sl],
+            success=ro.success[sl], mnc=ro.mnc_per_episode[sl], goal_state=ro.goal[f],
+            avoid_boxes=ro.boxes[f][ro.box_mask[f]], z=int(r.z), seeds=ro.seeds[sl],
+            prompt_attention=prompt_attention, prompt_tokens=last[j]["prompt_tokens"],
+            last_attention=last[j]["attention"], last_tokens=last[j]["tokens"],
+            body_poses=None if ro.captured is None else ro.captured.get(f)))
+    return out

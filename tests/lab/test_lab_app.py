@@ -151,17 +151,17 @@ def test_bad_input_is_a_message_and_the_server_stays_up(checkpoints, tmp_path):
         c1.set_gui(s1.head, -3)
         assert s1.attention_row() is None or s1.attention_row()[0].shape  # clamped, no negative index
         # a rollout that fails in the worker is shown in the page; the next prompt change runs again
-        import lab.app as app_module
+        import lab.rollout as rollout_module
 
-        real = app_module.rollout
+        real = rollout_module.run_batch
 
         def failing(*a, **k):
-            app_module.rollout = real  # once
+            rollout_module.run_batch = real  # once
             raise ValueError("start_state: inside a wall")
 
         time.sleep(0.5)  # the page's last messages reach the server
         assert s1.wait(s1.worker.generation, 60) is not None  # the worker is idle: the next job is ours
-        app_module.rollout = failing
+        rollout_module.run_batch = failing
         gen = s1.request_rollout()
         wait_until(lambda: "the rollout failed" in s1.result_md.content, what="the failure in the page")
         assert "inside a wall" in s1.status.content

@@ -95,6 +95,9 @@ class ModelConfig:
     # fading to exactly zero three half-widths out, so any number of boxes adds only what is near.
     # Attention alone must otherwise relate s_t to a box it sees only as a prompt token.
     box_relative: bool = False
+    # Ours, with box_relative: the box-relative part also sees the prompt's z, so that "near this box"
+    # can mean "keep out" (z = 1) or "pass through" (z = 0) without a detour through attention
+    box_relative_z: bool = False
 
 
 @dataclass

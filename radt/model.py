@@ -99,6 +99,7 @@ class KVCache:
     last_timestep: torch.Tensor | None = None  # (B,) timestep of the last state: the next a_{t-1}'s
     boxes: torch.Tensor | None = None  # (B, N, 2 d_s) the prompt's boxes (model.box_relative reads them)
     box_mask: torch.Tensor | None = None
+    z: torch.Tensor | None = None  # (B,) the prompt's z (model.box_relative_z reads it)
 
     @property
     def n_prompt(self) -> int:
@@ -262,7 +263,8 @@ class RADT(nn.Module):
         self.embed_ln = nn.LayerNorm(d)
         if cfg.box_relative:  # ours: s_t relative to each box, added to the state token
             self.register_buffer("box_dim_index", torch.as_tensor(list(box_dims), dtype=torch.long), persistent=False)
-            self.embed_box_rel = nn.Sequential(nn.Linear(len(box_dims), d), nn.GELU(), nn.Linear(d, d))
+            k_in = len(box_dims) + (1 if cfg.box_relative_z else 0)
+            self.embed_box_rel = nn.Sequential(nn.Linear(k_in, d), nn.GELU(), nn.Linear(d, d))
         self.drop = nn.Dropout(cfg.dropout)
 
         self.blocks = nn.ModuleList(Block(cfg) for _ in range(cfg.n_layer))
@@ -377,18 +379,18 @@ class RADT(nn.Module):
         valid[:, 2 : 2 + N] = box_mask
         return tokens, valid
 
-    def _embed_states(self, states, timesteps, boxes=None, box_mask=None):
+    def _embed_states(self, states, timesteps, boxes=None, box_mask=None, z=None):
         """(B, T, d_s) raw states, (B, T) timesteps -> (B, T, d_h); with model.box_relative also
         the prompt's boxes (B, N, 2 d_s) and box_mask (B, N)."""
         x = self.embed_state(self._normalize(states)) + self.embed_timestep(timesteps)
         if self.cfg.box_relative:
-            x = x + self._box_relative(states, boxes, box_mask)
+            x = x + self._box_relative(states, boxes, box_mask, z)
         return self.embed_ln(x)
 
     # how far out (in half-widths, L-infinity) a box still adds to the state token
     BOX_REACH = 3.0
 
-    def _box_relative(self, states, boxes, box_mask):
+    def _box_relative(self, states, boxes, box_mask, z=None):
         """sum_j near_j * MLP(rel_j): rel_j (k,) = (s_t - centre_j) / half-width_j in the box dims,
         clipped to the reach; near_j = 1 - |rel_j|_inf / reach, clipped to [0, 1] (0 for a padded box)."""
         dt = self.state_mean.dtype
@@ -399,7 +401,10 @@ class RADT(nn.Module):
         centre, half = (lo + hi) / 2, ((hi - lo) / 2).clamp(min=1e-6)
         rel = (states.to(dt)[..., idx][:, :, None] - centre[:, None]) / half[:, None]  # (B, T, N, k)
         near = (1.0 - rel.abs().amax(-1) / self.BOX_REACH).clamp(0.0, 1.0) * box_mask[:, None].to(dt)
-        f = self.embed_box_rel(rel.clamp(-self.BOX_REACH, self.BOX_REACH))  # (B, T, N, d)
+        inp = rel.clamp(-self.BOX_REACH, self.BOX_REACH)
+        if self.cfg.box_relative_z:
+            inp = torch.cat([inp, z.to(dt)[:, None, None, None].expand(*inp.shape[:-1], 1)], dim=-1)
+        f = self.embed_box_rel(inp)  # (B, T, N, d)
         return (f * near[..., None]).sum(dim=2)
 
     def _embed_actions(self, actions, timesteps):
@@ -460,7 +465,7 @@ class RADT(nn.Module):
 
         prompt, prompt_valid = self._embed_prompt(goal, boxes, box_mask, z)
         P = prompt.shape[1]
-        s = self._embed_states(states, timesteps, boxes, box_mask)
+        s = self._embed_states(states, timesteps, boxes, box_mask, z)
         a = self._embed_actions(actions, timesteps)
         traj = torch.stack([s, a], dim=2).reshape(B, 2 * T, -1)  # s_0, a_0, s_1, a_1, ...
         x = self.drop(torch.cat([prompt, traj.to(prompt.dtype)], dim=1))  # (B, S, d)
@@ -556,6 +561,7 @@ class RADT(nn.Module):
             values=[None] * len(self.blocks),
             boxes=boxes,
             box_mask=box_mask,
+            z=z,
         )
         self._decode(cache, tokens, valid, return_attention=False)
         return cache
@@ -576,7 +582,8 @@ class RADT(nn.Module):
         if timestep.shape != (B,):
             raise ValueError(f"timestep: expected shape ({B},), got {tuple(timestep.shape)}")
         self._check_timesteps(timestep)
-        s_tok = self._embed_states(state[:, None], timestep[:, None].long(), cache.boxes, cache.box_mask)  # (B, 1, d)
+        s_tok = self._embed_states(state[:, None], timestep[:, None].long(), cache.boxes, cache.box_mask,
+                                   cache.z)  # (B, 1, d)
         if cache.steps == 0:
             if prev_action is not None:
                 raise ValueError("step: prev_action must be None on the first step (no action precedes s_0)")

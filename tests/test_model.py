@@ -496,9 +496,10 @@ def test_box_ahead_weight_weighs_the_marked_steps():
     assert torch.allclose(heavier, base + extra, atol=1e-6)
 
 
-def tiny_relative(seed=0, max_len=3):
+def tiny_relative(seed=0, max_len=3, with_z=False):
     torch.manual_seed(seed)
-    cfg = ModelConfig(n_layer=2, n_head=2, embed_dim=16, dropout=0.0, max_timestep=64, box_relative=True)
+    cfg = ModelConfig(n_layer=2, n_head=2, embed_dim=16, dropout=0.0, max_timestep=64, box_relative=True,
+                      box_relative_z=with_z)
     m = RADT(cfg, D_S, 2, False, max_len=max_len, box_dims=(0, 1))
     with torch.no_grad():
         for p in m.parameters():
@@ -506,8 +507,9 @@ def tiny_relative(seed=0, max_len=3):
     return m.eval()
 
 
-def test_box_relative_cache_equals_full_forward():
-    m = tiny_relative()
+@pytest.mark.parametrize("with_z", [False, True])
+def test_box_relative_cache_equals_full_forward(with_z):
+    m = tiny_relative(with_z=with_z)
     b = make_batch(m, T=7)
     b["boxes"][1, 1:] = float("nan")  # padded boxes may hold anything
     full = run(m, b)
@@ -534,3 +536,13 @@ def test_box_relative_reads_the_state_against_the_box_and_ignores_far_boxes():
     rel2 = m._box_relative(b["states"], far, two["box_mask"])
     assert torch.allclose(rel1, rel2)
     assert base.shape == run(m, two)["action"].shape
+
+
+def test_box_relative_z_lets_z_change_the_state_tokens():
+    m = tiny_relative(with_z=True)
+    b = make_batch(m, T=4)
+    lo, hi = b["boxes"][:, 0, :D_S], b["boxes"][:, 0, D_S:]
+    b["states"] = ((lo + hi) / 2)[:, None] + 0.1 * (hi - lo)[:, None] * torch.randn(3, 4, D_S)
+    one = torch.ones(3, dtype=torch.long)
+    assert not torch.allclose(m._box_relative(b["states"], b["boxes"], b["box_mask"], one),
+                              m._box_relative(b["states"], b["boxes"], b["box_mask"], 0 * one))

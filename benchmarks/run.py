@@ -40,6 +40,9 @@ BENCHES = {
                "attention on, vs the same evaluation unrecorded", "< 10% extra wall time"),
     "lab": ("benchmarks.lab_bench", "run", "lab: drag end -> new path sent, fetch and maze, 1 and 8 tabs, CPU",
             "fetch p95 < 300 ms; maze p95 with 8 tabs <= 3x one tab's"),
+    "gate": ("benchmarks.gate_bench", "run", "the avoidance gate from scratch: collect 200k fetch steps, train "
+             "the fetch-small recipe 4,000 steps, MNC under the task / z0 / no-avoid prompts",
+             "MNC(no-avoid) - MNC(task) >= 0.15 and MNC(z0) - MNC(task) >= 0.10 (in under 3 CPU-minutes: a slow test)"),
 }
 
 
@@ -87,6 +90,9 @@ SUMMARY = {
                lambda r: (f"+{r['overhead_pct']:.1f}% (fastest of {r['repeats']}; medians "
                           f"+{r.get('overhead_median_pct', float('nan')):.1f}%; the recording's own work "
                           f"{r['recording_work_pct']:.1f}%)", r["overhead_pct"] < 10)),
+    "gate": ("gate: the avoidance gate learned from scratch on this CPU",
+             lambda r: (f"no-avoid - task {r['gate_no_avoid']:+.3f}, z0 - task {r['gate_z0']:+.3f} after "
+                        f"{r['train_steps']} steps ({r['train_s']:.0f} s)", r["gate_no_avoid"] >= 0.15 and r["gate_z0"] >= 0.10)),
     "lab": ("lab: drag end -> new path, shipped checkpoints; maze with 8 tabs at once",
             lambda r: (f"p95 {r['fetch_p95_ms']:.0f} ms (maze {r['maze_p95_ms']:.0f} ms; 8 tabs "
                        + (f"{r['maze_8clients_p95_ms']:.0f} ms, {r['maze_8_vs_1_p95']:.1f}x)" if "maze_8_vs_1_p95" in r

@@ -51,7 +51,7 @@ def _checkpoint(env: str, path: Path, paper: bool = False) -> tuple[Path, str]:
         what = f"configs/{env}-small.yaml size"
     m = cfg.model
     max_len = min(sp.max_episode_steps, m.max_timestep)
-    model = RADT(m, sp.state_dim, sp.action_dim, sp.discrete, max_len=max_len)
+    model = RADT(m, sp.state_dim, sp.action_dim, sp.discrete, max_len=max_len, box_dims=sp.box_dims)
     torch.save(checkpoint_dict(model, cfg, env, step=0), path)
     return path, f"random weights, {what} ({m.n_layer} layers, {m.n_head} heads, {m.embed_dim} wide)"
 

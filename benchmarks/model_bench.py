@@ -49,7 +49,7 @@ def _sync(device: torch.device) -> None:
 def fetch_model(device=None, dropout: float = 0.1) -> RADT:
     sp = env_spec("fetch")
     cfg = ModelConfig(n_layer=4, n_head=4, embed_dim=256, dropout=dropout, adelta=2.0)
-    m = RADT(cfg, sp.state_dim, sp.action_dim, sp.discrete, max_len=sp.max_episode_steps)
+    m = RADT(cfg, sp.state_dim, sp.action_dim, sp.discrete, max_len=sp.max_episode_steps, box_dims=sp.box_dims)
     return m.to(device or _device())
 
 

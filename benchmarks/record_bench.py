@@ -63,7 +63,7 @@ def random_policy(seed: int = 0):
     cfg.model, source = model_config()
     cfg.record.every_nth_rollout, cfg.record.attention = 10, True
     sp = spec("fetch")
-    model = RADT(cfg.model, sp.state_dim, sp.action_dim, sp.discrete, max_len=sp.max_episode_steps)
+    model = RADT(cfg.model, sp.state_dim, sp.action_dim, sp.discrete, max_len=sp.max_episode_steps, box_dims=sp.box_dims)
     return Policy(model, sp, to_dict(cfg)), source
 
 

@@ -44,7 +44,7 @@ def random_checkpoint(env: str, path: Path) -> Path:
     cfg = Config()
     cfg.env.name = env
     cfg.model = ModelConfig(n_layer=2, n_head=2, embed_dim=32)
-    model = RADT(cfg.model, sp.state_dim, sp.action_dim, sp.discrete, max_len=sp.max_episode_steps)
+    model = RADT(cfg.model, sp.state_dim, sp.action_dim, sp.discrete, max_len=sp.max_episode_steps, box_dims=sp.box_dims)
     torch.save(checkpoint_dict(model, cfg, env, step=0), path)
     return path
 

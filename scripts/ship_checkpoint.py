@@ -43,17 +43,24 @@ def main(argv=None) -> int:
     table = markdown_table(result)
     ablation = ""
     if env != "cardio":  # cardio's protocol is itself a with/without-avoid-token comparison
-        rows = []
-        for prompt in ("task", "z0", "no-avoid"):
-            r = run_eval(run, suite="in_dist", episodes=a.episodes, seeds=a.seeds, print_table=False,
-                         prompt=prompt)["settings"][0]
-            rows.append(f"| {prompt} | {r['mnc']:.3f} ± {r['mnc_std']:.3f} | {r['success_rate']:.3f} ± "
-                        f"{r['success_rate_std']:.3f} |")
-        ablation = (f"\n## Does it read the prompt? (in-distribution setting, `radt-lab eval {run.name} --suite "
-                    f"in_dist --prompt P`)\n\ntask: the env's goal and boxes with z = 1; z0: the same boxes "
-                    "with z = 0; no-avoid: the goal alone. The cost counts the env's boxes in all three, so a "
-                    "model that avoids has a lower MNC with `task` than with the other two.\n\n"
-                    "| prompt | MNC | SR |\n|---|---|---|\n" + "\n".join(rows) + "\n")
+        by_prompt = {"task": result}
+        for prompt in ("z0", "no-avoid"):
+            by_prompt[prompt] = run_eval(run, suite="default", episodes=a.episodes, seeds=a.seeds, print_table=False,
+                                         prompt=prompt)
+        key = "box_width" if env == "fetch" else "n_avoid"
+        head = "| " + ("box width" if env == "fetch" else "# avoid") + " | " + " | ".join(
+            f"MNC {p} | SR {p}" for p in by_prompt) + " |"
+        rows = [head, "|" + "---|" * (1 + 2 * len(by_prompt))]
+        for i, st in enumerate(result["settings"]):
+            cells = []
+            for p, r in by_prompt.items():
+                x = r["settings"][i]
+                cells += [f"{x['mnc']:.3f} ± {x['mnc_std']:.3f}", f"{x['success_rate']:.3f} ± {x['success_rate_std']:.3f}"]
+            rows.append(f"| {st['setting'][key]} | " + " | ".join(cells) + " |")
+        ablation = (f"\n## Does it read the prompt? (`radt-lab eval {run.name} --suite default --prompt P`)\n\n"
+                    "task: the env's goal and boxes with z = 1; z0: the same boxes with z = 0; no-avoid: the goal "
+                    "alone. The cost counts the env's boxes in all three, so a model that avoids has a lower MNC "
+                    "with `task` than with the other two.\n\n" + "\n".join(rows) + "\n")
     dest = ROOT / "radt" / "checkpoints" / env
     dest.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(run / "model.pt", dest / "model.pt")
@@ -62,7 +69,9 @@ def main(argv=None) -> int:
     meta = Dataset.load(cfg["data"]["path"]).meta
     evals = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines() if '"eval"' in x]
     trains = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines() if '"train"' in x]
-    curve = "\n".join(f"| {e['step']} | {e['mnc']:.4f} | {e['success_rate']:.3f} |" for e in evals)
+    gate = lambda e, k: f"{e[k]:.4f}" if k in e else "-"  # noqa: E731  (the ablations, where the run logged them)
+    curve = "\n".join(f"| {e['step']} | {e['mnc']:.4f} | {e['success_rate']:.3f} | {gate(e, 'mnc_z0')} | "
+                      f"{gate(e, 'mnc_no_avoid')} |" for e in evals)
     last = trains[-1] if trains else {}
     seeds = " ".join(map(str, a.seeds))
     notes = ""
@@ -81,7 +90,7 @@ The lab's default policy for `{env}` (`radt-lab serve --env {env}`). Made by thi
 | git revision | `{info['git_revision']}` |
 | dataset | `{meta['dataset_id']}` ({meta['episodes']:,} episodes, {meta['steps']:,} steps, seed {meta['seed']}) |
 | model | {cfg['model']['n_layer']} layers, {cfg['model']['n_head']} heads, d_h {cfg['model']['embed_dim']}, adelta {cfg['model']['adelta']} |
-| training | {status['step']:,} steps of batch {cfg['train']['batch_size']}, lr {cfg['train']['lr']} ({cfg['train']['scheduler']}), sampler `{cfg['relabel']['sampler']}`, relabel mode `{cfg['relabel']['mode']}`, random-prefix goals {cfg['relabel']['random_prefix']} |
+| training | {status['step']:,} steps of batch {cfg['train']['batch_size']}, lr {cfg['train']['lr']} ({cfg['train']['scheduler']}), sampler `{cfg['relabel']['sampler']}`, relabel mode `{cfg['relabel']['mode']}`, random-prefix goals {cfg['relabel']['random_prefix']}, box-free prompts {cfg['relabel'].get('box_free_fraction', 0.0):.0%}, box token `{cfg['model'].get('box_token', 'full')}`, box-relative states {cfg['model'].get('box_relative', False)} |
 | wall time | {status.get('wall_time', 0) / 60:.1f} min |
 | final losses | action {last.get('action_loss', float('nan')):.4f}, avoid-awareness {last.get('avoid_loss', float('nan')):.4f} |
 | chosen checkpoint | step {chosen['step']} (lowest MNC among checkpoints within 0.05 of the best SR, appendix B.2) |
@@ -93,8 +102,8 @@ The lab's default policy for `{env}` (`radt-lab serve --env {env}`). Made by thi
 {ablation}
 ## Checkpoint evaluations during training ({cfg['train']['eval_episodes']} episodes, in-distribution)
 
-| step | MNC | SR |
-|---|---|---|
+| step | MNC | SR | MNC z0 | MNC no-avoid |
+|---|---|---|---|---|
 {curve}
 
 ## Config

@@ -101,9 +101,11 @@ class FetchScene(GizmoScene):
     camera = dict(position=(2.25, -0.2, 1.1), look_at=(1.05, 0.95, 0.45))
 
     def default_task(self) -> Task:
-        # FetchReach's home gripper position as the start; goal and box within its goal range (+-0.15)
-        return Task(goal=[1.45, 0.92, 0.5], centers=[[1.40, 0.84, 0.52]], sizes=[[0.16, 0.16, 0.16]],
-                    start=[1.342, 0.749, 0.535])
+        # FetchReach's home gripper position as the start, a goal near the corner of its goal range (+-0.15),
+        # and a box across the straight way between them that holds neither end: the task RADT is for
+        start, goal = np.array([1.342, 0.749, 0.535]), np.array([1.48, 0.89, 0.56])
+        return Task(goal=goal.tolist(), centers=[((start + goal) / 2).tolist()], sizes=[[0.12, 0.12, 0.12]],
+                    start=start.tolist())
 
     def build_static(self) -> None:
         self.arm = fetch_arm()

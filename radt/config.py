@@ -69,6 +69,9 @@ class RelabelConfig:
     mix_sampler: str = ""
     mix_fraction: float = 0.0
     box_free_fraction: float = 0.0
+    # contour rows whose trajectory has no nook: drop (both rows of the pair) | uniform (Alg. 1's default
+    # sampler over the workspace, far from the trajectory: a box that teaches nothing about avoiding)
+    no_nook: str = "drop"
     top_k_states: int = 20  # cardio limited-region sampler: the most frequent states
     state_margin: float = 0.001  # cardio: a state becomes a box of this margin (paper C.2)
     seed: int = 0
@@ -170,6 +173,8 @@ def _check(cfg: Config) -> Config:
         raise ConfigError(f"env.name: unknown environment {cfg.env.name!r}; expected one of {ENV_NAMES}")
     if cfg.relabel.sampler not in ("uniform", "limited", "contour", "path"):
         raise ConfigError(f"relabel.sampler: {cfg.relabel.sampler!r}; expected uniform, limited, contour or path")
+    if cfg.relabel.no_nook not in ("drop", "uniform"):
+        raise ConfigError(f"relabel.no_nook: {cfg.relabel.no_nook!r}; expected drop or uniform")
     if cfg.model.box_token not in ("full", "constrained"):
         raise ConfigError(f"model.box_token: {cfg.model.box_token!r}; expected full or constrained")
     if not (cfg.train.max_minutes >= 0 and cfg.train.max_minutes < float("inf")):

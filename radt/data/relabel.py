@@ -106,11 +106,11 @@ def _draw_boxes(sampler, prepared: Prepared, rows, spec, cfg, rng, return_info: 
 
 
 def _boxes_around_states(sampler, prepared, rows, states, lengths, spec, cfg, rng):
-    """z = 0 directly: an ordinary draw whose first box is moved onto a random state s_t, t <= l.
-
-    With cfg.goal_outside_boxes: t < l, a state apart from the goal, and the box narrowed so that the
-    goal stays outside; boxes of the draw that hold the goal become copies of the first. A row whose
-    states all coincide with its goal (in the box dims) cannot have both and keeps the plain rule."""
+    """z = 0 directly: an ordinary draw whose first box is moved onto a random state s_t, t < l, a
+    state apart from the goal, and narrowed so that the goal stays outside (a fallback never poses the
+    infeasible "reach a goal inside the region to avoid"); boxes of the draw that hold the goal become
+    copies of the first. A row whose states all coincide with its goal (in the box dims) cannot have
+    both and keeps the plain rule (any state, the goal included)."""
     boxes, mask = _draw_boxes(sampler, prepared, rows, spec, cfg, rng)
     free = [i for i in range(spec.state_dim) if i not in spec.box_dims]
     dims = list(spec.box_dims)
@@ -129,10 +129,8 @@ def _boxes_around_states(sampler, prepared, rows, states, lengths, spec, cfg, rn
     goal = s[np.arange(R), lengths]
     to_goal = np.abs(s[..., dims] - goal[:, None, dims]).max(-1)  # (R, S) L-infinity distance in the box dims
     apart = containable & (to_goal > 2 * _MIN_CLEARANCE)
-    keep_goal_out = np.zeros(R, bool)
-    if cfg.goal_outside_boxes:
-        keep_goal_out = apart.any(axis=1)
-        containable = np.where(keep_goal_out[:, None], apart, containable)
+    keep_goal_out = apart.any(axis=1)
+    containable = np.where(keep_goal_out[:, None], apart, containable)
     keys = np.where(containable, rng.random(containable.shape), -1.0)
     t = keys.argmax(axis=1)
     centre = s[np.arange(R), t][:, dims]
@@ -272,7 +270,7 @@ def relabel_paired(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, seed: int 
     z1 = avoid_success(s, length, boxes1, mask1)
     boxes2, mask2, z2, fallbacks = relabel_to_target(s, length, 1 - z1, sampler, prepared, spec, cfg, rng)
     two = lambda a, b: np.concatenate([a, b])  # noqa: E731
-    return Prompts(
+    p = Prompts(
         traj=two(rows, rows).astype(np.int64),
         length=two(length, length),
         goal=two(goal, goal),
@@ -282,6 +280,12 @@ def relabel_paired(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, seed: int 
         fallbacks=int(fallbacks),
         sampler_fallbacks=int(prepared.fallback.sum()),
     )
+    if cfg.no_nook == "drop" and prepared.fallback.any():
+        # a trajectory with no nook has no contour box to give; a box drawn anywhere in the workspace
+        # would teach nothing about avoiding (and is mostly far away): both rows of its pair go
+        keep = np.flatnonzero(~prepared.fallback)
+        p = p.take(np.concatenate([keep, keep + E]))
+    return p
 
 
 def make_prompts(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, seed: int | None = None,
@@ -494,7 +498,10 @@ def relabel_stats(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig) -> dict:
         "fallbacks": int(p.fallbacks),
         "fallback_rate": p.fallbacks / E if E else 0.0,
         "sampler_fallbacks": int(p.sampler_fallbacks),
-        "sampler_fallback_rate": p.sampler_fallbacks / E if E else 0.0,
+        # with no_nook=drop those rows are not among the E left: rate over all the sampler saw
+        "sampler_fallback_rate": (p.sampler_fallbacks / (E + (p.sampler_fallbacks if cfg.no_nook == "drop" else 0))
+                                  if E else 0.0),
+        "no_nook": cfg.no_nook,
         "seconds": seconds,
         "trajectories_per_second": E / seconds if seconds > 0 else float("inf"),
     }
@@ -503,7 +510,8 @@ def relabel_stats(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig) -> dict:
 def format_relabel_stats(d: dict) -> str:
     counts = ", ".join(f"{k}: {v}" for k, v in d["box_counts"].items())
     w = d["box_width"]
-    fb_what = "no nook, drew uniformly" if d["sampler"] == "contour" else "sampler could not serve"
+    fb_what = (("no nook: pair dropped" if d.get("no_nook") == "drop" else "no nook, drew uniformly")
+               if d["sampler"] == "contour" else "sampler could not serve")
     lines = [
         f"relabel  {d['env']}  sampler={d['sampler']}",
         f"  trajectories      {d['trajectories']}  ->  {d['prompts']} prompts (paired), {d['steps_used']} steps",

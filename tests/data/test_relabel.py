@@ -92,10 +92,11 @@ def test_z_matches_brute_force_on_every_prompt(relabeled):
 
 def test_pairs_differ_in_z_and_only_in_the_prompt(relabeled):
     ds, cfg, p = relabeled
-    E = len(ds.lengths)
+    # contour trajectories with no nook are dropped, both rows of their pair (relabel.no_nook=drop)
+    E = len(ds.lengths) - p.sampler_fallbacks
     assert len(p) == 2 * E
     first, second = np.arange(E), np.arange(E, 2 * E)
-    assert np.array_equal(p.traj[first], np.arange(E)) and np.array_equal(p.traj[second], np.arange(E))
+    assert np.array_equal(p.traj[first], p.traj[second]) and len(set(p.traj[first])) == E
     assert np.array_equal(p.length[first], p.length[second])
     assert np.array_equal(p.goal[first], p.goal[second])
     assert np.all(p.z[first] + p.z[second] == 1)
@@ -376,10 +377,10 @@ def _goal_in_box(ds, p):
 def test_goal_outside_boxes_keeps_every_goal_out_and_the_pairs_exact(make, kw, max_retries):
     ds = make()
     plain = R.relabel_paired(ds, ds.spec, RelabelConfig(max_retries=max_retries, **kw), seed=0)
-    assert _goal_in_box(ds, plain).mean() > 0.1  # the paper's relabeling does pose such tasks
+    assert _goal_in_box(ds, plain).mean() > 0  # the paper's relabeling does pose such tasks (in pass one)
     cfg = RelabelConfig(max_retries=max_retries, goal_outside_boxes=True, **kw)
     p = R.relabel_paired(ds, ds.spec, cfg, seed=0)
-    E = len(ds.lengths)
+    E = len(p) // 2  # trajectories with no nook are dropped (relabel.no_nook=drop)
     for i in range(len(p)):
         assert p.z[i] == brute_z(ds.states[p.traj[i]], p.length[i], p.boxes[i], p.box_mask[i]), f"prompt {i}"
     assert np.all(p.z[:E] + p.z[E:] == 1)
@@ -389,7 +390,7 @@ def test_goal_outside_boxes_keeps_every_goal_out_and_the_pairs_exact(make, kw, m
                       for i in range(len(p))])
     assert not _goal_in_box(ds, p)[apart].any()
     if max_retries == 0:
-        assert p.fallbacks == E  # every pass-two row went through the direct builders
+        assert p.fallbacks == len(ds.lengths)  # every pass-two row went through the direct builders
     stats = R.relabel_stats(ds, ds.spec, cfg)
     assert stats["goal_inside_rate"] <= (~apart).mean()
 
@@ -402,3 +403,21 @@ def test_z_one_only_trains_on_avoiding_prompts_only(mode):
     assert np.all(b["z"] == 1)
     for i in range(64):  # and z = 1 still means what it means
         assert brute_z(ds.states[b["traj"][i]], int(b["traj_mask"][i].sum()), b["boxes"][i], b["box_mask"][i]) == 1
+
+
+
+def test_no_nook_rows_are_dropped_or_drawn_uniformly():
+    ds = fetch_ds(E=64)
+    cfg = RelabelConfig(sampler="contour", w_max=0.16, max_retries=16)
+    dropped = R.relabel_paired(ds, ds.spec, cfg, seed=0)
+    kept = R.relabel_paired(ds, ds.spec, RelabelConfig(sampler="contour", w_max=0.16, max_retries=16, no_nook="uniform"), seed=0)
+    assert len(kept) == 2 * 64 and dropped.sampler_fallbacks == kept.sampler_fallbacks
+    assert len(dropped) == 2 * (64 - dropped.sampler_fallbacks)
+
+
+def test_the_z0_fallback_never_puts_the_goal_in_a_box():
+    ds = fetch_ds(E=48)
+    cfg = RelabelConfig(sampler="uniform", w_max=0.16, max_retries=0)  # every pass-two row via the builders
+    p = R.relabel_paired(ds, ds.spec, cfg, seed=0)
+    z0_second = np.flatnonzero(p.z[len(p) // 2:] == 0) + len(p) // 2
+    assert len(z0_second) and not R.goal_inside(p.goal[z0_second], p.boxes[z0_second], p.box_mask[z0_second]).any()

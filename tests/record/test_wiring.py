@@ -216,7 +216,11 @@ def test_train_recorder_relabel_samples_scalars_and_stamped_evals(tmp_path, fetc
     # in the .rrd, the checkpoint's rollout and attention are also on the training timeline
     from rerun.chunk import RrdReader
 
-    with pytest.warns(match="no footer"):  # a training .rrd has none (its index would grow in memory)
+    # written without a footer (its index would grow in memory all run), given one at the clean close
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no "no footer" warning any more
         chunks = RrdReader(str(run_dir / "train.rrd")).stream().to_chunks()
     stamped = {c.entity_path for c in chunks if TRAIN_TIMELINE in c.to_record_batch().schema.names}
     assert {"/world/episodes/0/path", "/world/episodes/2/path", "/attention/0", "/eval/cost/2"} <= stamped

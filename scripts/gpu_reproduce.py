@@ -6,8 +6,8 @@ prompts for a fixed wall budget, evaluate the default suite with the prompt abla
 
 Collection is the paper's 2M random-policy steps with `--workers` processes (resumable: a rerun
 reuses finished shards); training is the paper-scale model (4 layers, 4 heads, 256 wide, batch 128)
-with the settings the fetch-small preset found (on-path prompts mixed with contour ones, box-free
-prompts, the constrained box token), stopped after `--minutes` of training wall time
+with the settings the fetch-small preset found (on-path prompts, box-free prompts, the constrained
+box token, the box-relative state features), stopped after `--minutes` of training wall time
 (`train.max_minutes`), CUDA with bf16 autocast and torch.compile when present. The JSON holds the
 machine, the timings, the training curve's evaluations and, for the chosen checkpoint, the default
 suite (box widths 0.16-0.24) under the task prompt, z = 0 and no avoid token.
@@ -25,10 +25,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 # what the fetch-small runs of issue #11 trained with, on the paper's model
-RECIPE = ["relabel.sampler=path", "relabel.mix_sampler=contour", "relabel.mix_fraction=0.3",
-          "relabel.box_free_fraction=0.1", "relabel.goal_outside_boxes=true", "relabel.random_prefix=true",
-          "relabel.prefix_sampling=loguniform", "model.box_token=constrained", "model.max_timestep=64",
-          "train.ckpt_every=1000", "train.eval_episodes=60"]
+RECIPE = ["relabel.sampler=path", "relabel.box_free_fraction=0.3", "relabel.random_prefix=true",
+          "relabel.prefix_sampling=loguniform", "model.box_token=constrained", "model.box_relative=true",
+          "model.max_timestep=64", "train.ckpt_every=1000", "train.eval_episodes=60"]
 TINY = ["model.n_layer=1", "model.n_head=2", "model.embed_dim=16", "train.batch_size=8", "train.ckpt_every=5",
         "train.eval_episodes=4", "train.log_every=5", "train.steps=10", "relabel.path_windows=4"]
 

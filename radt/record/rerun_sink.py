@@ -108,7 +108,11 @@ def blueprint(env: str | None, timeline: str, attention_origin: str = "/attentio
             rrb.Vertical(
                 rrb.TimeSeriesView(origin="/curves", name="Curves"),
                 rrb.TimeSeriesView(origin="/eval", name="Cost and success"),
-                attention,
+                rrb.Tabs(
+                    # which prompt token (which box) the newest state attends to, step by step, by name
+                    rrb.TimeSeriesView(origin="/attention_prompt", name="Attention on the prompt"),
+                    attention,
+                ),
                 rrb.TextDocumentView(origin="/notes", name="Run"),
             ),
             column_shares=[3, 2],
@@ -198,6 +202,8 @@ class RerunSink:
         self._attention_buf: list[Attention] = []
         self._scalar_buf: dict[tuple[str, str], tuple[list[int], list[float]]] = {}  # (name, timeline) -> steps, values
         self._attention_seen: set[int] = set()
+        self._prompt_named: set[int] = set()  # episodes whose prompt-attention curves have their names
+        self._named_curves: set[str] = set()  # curve entities whose legend name is logged
         self._context: dict[str, int] = {}  # timelines stamped on every drawing (set_context_time)
         self._closed = False
 
@@ -314,6 +320,7 @@ class RerunSink:
     def _write_scalars(self):
         buf, self._scalar_buf = self._scalar_buf, {}
         for (name, timeline), (steps, values) in buf.items():
+            self._name_curve(f"/curves/{name}", name)
             self.rec.send_columns(f"/curves/{name}", indexes=self._index(**{timeline: steps}),
                                   columns=rr.Scalars.columns(scalars=np.asarray(values, np.float64)))
 
@@ -376,6 +383,7 @@ class RerunSink:
                                   columns=points.columns(positions=xy, radii=np.full(T + 1, 0.015 if view == "3d" else 0.04)))
         if T:
             steps = self._index(episode=np.full(T, ev.episode), step=np.arange(1, T + 1))
+            self._name_curve(f"/eval/cost/{ev.episode}", f"cost, episode {ev.episode}")
             self.rec.send_columns(f"/eval/cost/{ev.episode}", indexes=steps, columns=rr.Scalars.columns(scalars=ev.costs))
         self._at(episode=ev.episode, step=T)
         self.rec.log("/eval/success", rr.Scalars(float(ev.success)))
@@ -443,6 +451,12 @@ class RerunSink:
             self.rec.log(f"/attention/{ev.episode}", rr.Tensor.from_fields(value_range=(0.0, 1.0)), static=True)
         self._attention_buf.append((self._event_seq, ev))
 
+    def _name_curve(self, entity: str, name: str) -> None:
+        """A curve's legend name (else the viewer shows the entity's last path part: 0, 10, 20, ...)."""
+        if entity not in self._named_curves:
+            self._named_curves.add(entity)
+            self.rec.log(entity, rr.SeriesLines(names=[name]), static=True)
+
     def _write_attention(self):
         by_episode: dict[int, list] = {}
         for seq, ev in self._attention_buf:
@@ -461,6 +475,29 @@ class RerunSink:
                 flat = pa.array([t for e in evs for t in e.tokens], pa.string())
                 columns += rr.AnyValues.columns(tokens=flat).partition(lengths=[len(e.tokens) for e in evs])
             self.rec.send_columns(f"/attention/{episode}", indexes=index, columns=columns)
+            self._write_prompt_attention(episode, items)
+
+    def _write_prompt_attention(self, episode: int, items: list) -> None:
+        """The newest state's attention over each prompt token (last layer, mean over heads) as one
+        named curve per token, so a reader sees "box[0]" and "goal", not a strip of 105 cells."""
+        tokens = next((ev.tokens for _, ev in items if ev.tokens), None)
+        if not tokens or "e" not in tokens:
+            return
+        P = tokens.index("e") + 1
+        # the steps of this episode with this prompt (an event without labels, or with another prompt, is left out)
+        items = [(q, ev) for q, ev in items if list(ev.tokens[:P]) == list(tokens[:P]) and np.ndim(ev.array) == 4
+                 and np.shape(ev.array)[-1] >= P]
+        if not items:
+            return
+        w = np.stack([np.asarray(ev.array, np.float32)[-1, :, -1, :P].mean(0) for _, ev in items])  # (n, P)
+        index = self._index(episode=np.full(len(items), episode), step=[ev.step for _, ev in items],
+                            **{EVENTS_TIMELINE: [q for q, _ in items]})
+        entity = f"/attention_prompt/{episode}"
+        if episode not in self._prompt_named:
+            self._prompt_named.add(episode)
+            self.rec.log(entity, rr.SeriesLines(names=[f"{t} (episode {episode})" for t in tokens[:P]]), static=True)
+        self.rec.send_columns(entity, indexes=index,
+                              columns=rr.Scalars.columns(scalars=w.reshape(-1)).partition([P] * len(items)))
 
 
 _DRAW = {

@@ -85,8 +85,19 @@ def test_rerun_verifies_the_rrd_and_it_has_a_blueprint(written):
                      "/attention/0", "/curves/loss/action", "/notes", "/_events"):
         assert expected in entities, (expected, sorted(entities))
     # curves are drawn (buffered and sent as columns) at their steps, on their own timeline
-    batches = [c.to_record_batch() for c in r.stream().to_chunks() if c.entity_path == "/curves/mnc"]
+    chunks = [c.to_record_batch() for c in r.stream().to_chunks() if c.entity_path == "/curves/mnc"]
+    batches = [b for b in chunks if "Scalars:scalars" in b.schema.names]
     assert [(b.column("eval_round").to_pylist(), b.column("Scalars:scalars").to_pylist()) for b in batches] == [([3], [[1.5]])]
+    # attention on the prompt, one named curve per prompt token: last layer, mean over heads
+    ev = next(e for e in _events() if isinstance(e, record.Attention) and e.tokens)
+    att = [c.to_record_batch() for c in r.stream().to_chunks() if c.entity_path == f"/attention_prompt/{ev.episode}"]
+    labels = [b.column("SeriesLines:names").to_pylist() for b in att if "SeriesLines:names" in b.schema.names]
+    assert labels == [[[f"{t} (episode {ev.episode})" for t in ("z", "i_b", "box[0]", "i_g", "goal", "e")]]]
+    vals = [b.column("Scalars:scalars").to_pylist() for b in att if "Scalars:scalars" in b.schema.names]
+    assert len(vals) == 1 and len(vals[0][0]) == 6
+    # the curve's legend says its name (a static SeriesLines), not the entity's last path part
+    names = [b.column("SeriesLines:names").to_pylist() for b in chunks if "SeriesLines:names" in b.schema.names]
+    assert names == [[["mnc"]]]
 
 
 def test_rerun_cli_rejects_a_broken_rrd(tmp_path):

@@ -33,7 +33,8 @@ from typing import Callable
 
 import numpy as np
 
-from lab.rollout import Request, RolloutResult, Superseded
+from lab.rollout import Request, RolloutResult
+from radt.evaluate import RolloutStopped
 from radt.envs import EnvPool
 from lab.runs_panel import RunsPanel, RunsWatcher
 from lab.scenes import MAX_BOXES, PromptError, Task, check_task, make_scene, policy_boxes
@@ -173,7 +174,7 @@ class RolloutScheduler:
     def _run(self, group: list) -> None:
         try:
             self._run_batch(group)
-        except Superseded:  # every job of the batch has a newer one waiting: nothing to publish
+        except RolloutStopped:  # every job of the batch has a newer one waiting: nothing to publish
             return
         except Exception as e:  # noqa: BLE001 - a failed rollout must not stop the lab's rollouts
             if len(group) > 1:  # find the job that failed: the others still get their rollouts

@@ -20,11 +20,8 @@ from typing import Callable
 import numpy as np
 
 from radt.envs import ReachAvoidSpec
-from radt.evaluate import RolloutStopped, rollout as run_episodes
+from radt.evaluate import rollout as run_episodes
 
-
-# The rollout was abandoned because a newer prompt arrived.
-Superseded = RolloutStopped
 
 
 @dataclass
@@ -89,7 +86,7 @@ def rollout(policy, spec: ReachAvoidSpec, envs: list, goal, avoid_boxes, z: int 
             attention: bool = True, should_stop: Callable[[], bool] | None = None, max_steps: int | None = None,
             capture: Callable[[object], np.ndarray] | None = None) -> RolloutResult:
     """Run len(envs) rollouts of `policy` for one prompt (a batch of one request).
-    should_stop: polled every step; when it returns True the rollout raises `Superseded`."""
+    should_stop: polled every step; when it returns True the rollout raises `RolloutStopped`."""
     req = Request(envs=envs, goal=goal, avoid_boxes=avoid_boxes, z=z, start=start, seed=seed, attention=attention,
                   capture=capture)
     return run_batch(policy, spec, [req], should_stop=should_stop, max_steps=max_steps)[0]

@@ -101,7 +101,7 @@ def _pct(v) -> str:
     return "–" if v is None else f"{v:.0%}"
 
 
-def _num(v, fmt: str = ".3f") -> str:
+def _cell(v, fmt: str = ".3f") -> str:
     return "–" if v is None else format(v, fmt)
 
 
@@ -113,7 +113,7 @@ def runs_table(rows: list[dict], what: str = "runs") -> str:
     for r in rows:
         name = r["name"] if r["env"] else f"{r['name']} (env unknown)"
         step = f"{r['step'] or 0}/{r['total_steps']}" if r["total_steps"] else str(r["step"] or 0)
-        lines.append(f"| {name} | {STATE_MARK.get(r['state'], r['state'])} | {step} | {_num(r['mnc'])} | "
+        lines.append(f"| {name} | {STATE_MARK.get(r['state'], r['state'])} | {step} | {_cell(r['mnc'])} | "
                      f"{_pct(r['success_rate'])} |")
     return "\n".join(lines)
 
@@ -125,7 +125,7 @@ def run_detail(row: dict) -> str:
     if row["wall_time"] is not None:
         parts[0] += f" · {row['wall_time'] / 60:.1f} min"
     if row["chosen_step"] is not None:
-        parts.append(f"chosen: step {row['chosen_step']} (MNC {_num(row['mnc'])}, SR {_pct(row['success_rate'])})")
+        parts.append(f"chosen: step {row['chosen_step']} (MNC {_cell(row['mnc'])}, SR {_pct(row['success_rate'])})")
     if row.get("error"):
         parts.append(f"⚠️ {row['error']}")
     return "\n\n".join(parts)
@@ -137,7 +137,7 @@ def checkpoint_entries(run) -> dict[str, str]:
 
     out = {}
     for c in tracking.checkpoints(run):
-        label = f"step {c['step']} · MNC {_num(c['mnc'])} · SR {_pct(c['success_rate'])}"
+        label = f"step {c['step']} · MNC {_cell(c['mnc'])} · SR {_pct(c['success_rate'])}"
         out[label + (" ★" if c["chosen"] else "")] = c["path"]
     model = Path(run) / "model.pt"
     if model.is_file():

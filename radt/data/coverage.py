@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from radt import boxes as B
+from radt import boxes as boxlib
 from radt.config import RelabelConfig
 from radt.data.on_path import geometry
 from radt.envs import ReachAvoidSpec
@@ -31,7 +31,7 @@ _EVAL_SEEDS = (0, 1, 2)
 
 
 def _geo_of(start, goal, boxes, mask, dims) -> dict:
-    lo, hi = B.split(boxes)
+    lo, hi = boxlib.split(boxes)
     return geometry(lo[..., dims], hi[..., dims], start[:, dims], goal[:, dims], mask)
 
 

@@ -33,7 +33,7 @@ import dataclasses
 
 import numpy as np
 
-from radt import boxes as B
+from radt import boxes as boxlib
 from radt.config import RelabelConfig
 from radt.data.prompts import Prompts, RelabelError, _check_data, avoid_success, prefix_lengths
 from radt.envs import ReachAvoidSpec
@@ -61,9 +61,9 @@ def geometry(lo: np.ndarray, hi: np.ndarray, start: np.ndarray, goal: np.ndarray
     segment), `width` (the widest box's largest edge), `offset` (the nearest centre's distance from the
     segment, in that box's widths), `seglen` (the segment's length, in widths), `goal_inside`."""
     p0, p1 = start[:, None], goal[:, None]
-    cross = B.segment_crosses(lo, hi, p0, p1) & mask
+    cross = boxlib.segment_crosses(lo, hi, p0, p1) & mask
     w = np.where(mask, (hi - lo).max(-1), 0.0)
-    dist = B.segment_distance((lo + hi) / 2, p0, p1)
+    dist = boxlib.segment_distance((lo + hi) / 2, p0, p1)
     rel = np.where(mask, dist / np.maximum(w, 1e-9), np.inf)
     wmax = w.max(-1)
     goal_in = (np.all((goal[:, None] >= lo) & (goal[:, None] <= hi), axis=-1) & mask).any(-1)
@@ -149,7 +149,7 @@ def relabel_on_path(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, seed: int
     keep = balance(_bin_keys(geo, cfg.path_w_min, cfg.w_max), z, rng)
     keep = _crossing_share(keep, geo["crossing"], cfg.path_crossing_share, rng)
     rows, c, w, z, mask = rows[keep], c[keep], w[keep], z[keep], mask[keep]
-    boxes = B.from_centroid(c, w[..., None], spec.state_low, spec.state_high, spec.box_dims)
+    boxes = boxlib.from_centroid(c, w[..., None], spec.state_low, spec.state_high, spec.box_dims)
     boxes = np.where(mask[..., None], boxes, boxes[:, :1])  # padding repeats box 0, as relabel._pad does
     goal = np.asarray(states[traj[rows], (start + length)[rows]], np.float32)
     return Prompts(traj=traj[rows].astype(np.int64), length=length[rows], goal=goal, boxes=boxes.astype(np.float32),

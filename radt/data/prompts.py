@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from radt import boxes as B
+from radt import boxes as boxlib
 from radt.config import RelabelConfig
 from radt.envs import ReachAvoidSpec
 
@@ -92,7 +92,7 @@ def inside_steps(states, n_valid, boxes, box_mask) -> np.ndarray:
     t = np.arange(S_used)
     for i in range(0, E, rows):
         sl = slice(i, i + rows)
-        hit = B.inside_any(boxes[sl][:, None], states[sl, :S_used], box_mask[sl][:, None])
+        hit = boxlib.inside_any(boxes[sl][:, None], states[sl, :S_used], box_mask[sl][:, None])
         out[sl, :S_used] = hit & (t[None, :] < n_valid[sl, None])
     return out
 
@@ -107,10 +107,10 @@ def box_ahead(states, lengths, goal, boxes, box_mask, box_dims) -> np.ndarray:
     s_t -> goal crosses one: the steps whose actions show what to do with a box in the way."""
     dims = list(box_dims)
     s = np.asarray(states)[..., dims]
-    lo, hi = B.split(np.asarray(boxes))
+    lo, hi = boxlib.split(np.asarray(boxes))
     lo, hi = lo[..., dims][:, None], hi[..., dims][:, None]  # (E, 1, N, k)
     g = np.asarray(goal)[:, None, None, dims]
-    cross = B.segment_crosses(lo, hi, s[:, :, None], g) & np.asarray(box_mask)[:, None]
+    cross = boxlib.segment_crosses(lo, hi, s[:, :, None], g) & np.asarray(box_mask)[:, None]
     inside = np.all((s[:, :, None] >= lo) & (s[:, :, None] <= hi), -1) & np.asarray(box_mask)[:, None]
     real = np.arange(s.shape[1])[None, :] < np.asarray(lengths)[:, None]
     return (real & cross.any(-1) & ~inside.any(-1)).astype(np.float32)
@@ -126,7 +126,7 @@ def avoid_labels(states, lengths, boxes, box_mask) -> np.ndarray:
 
 def goal_inside(goal, boxes, box_mask) -> np.ndarray:
     """(R,) bool: each row's goal (R, d) lies inside one of its boxes."""
-    return B.contains(boxes, goal, box_mask).any(axis=-1)
+    return boxlib.contains(boxes, goal, box_mask).any(axis=-1)
 
 
 def prefix_lengths(lengths, cfg: RelabelConfig, rng: np.random.Generator) -> np.ndarray:

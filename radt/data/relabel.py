@@ -35,7 +35,7 @@ import time
 
 import numpy as np
 
-from radt import boxes as B
+from radt import boxes as boxlib
 from radt.config import RelabelConfig
 from radt.data.samplers import SAMPLERS, Prepared, make_sampler
 from radt.envs import ReachAvoidSpec
@@ -100,7 +100,7 @@ def _draw_boxes(sampler, prepared: Prepared, rows, spec, cfg, rng, return_info: 
     n = rng.integers(cfg.n_avoid_min, cfg.n_avoid_max + 1, size=R)
     c, info = sampler.draw(prepared, rows, n, rng)
     w = _widths(sampler, c.shape[:2], cfg, rng)
-    boxes = B.from_centroid(c, w, spec.state_low, spec.state_high, spec.box_dims)
+    boxes = boxlib.from_centroid(c, w, spec.state_low, spec.state_high, spec.box_dims)
     boxes, mask = _pad(boxes, n, cfg.n_avoid_max)
     return (boxes, mask, info) if return_info else (boxes, mask)
 
@@ -134,12 +134,12 @@ def _boxes_around_states(sampler, prepared, rows, states, lengths, spec, cfg, rn
     keys = np.where(containable, rng.random(containable.shape), -1.0)
     t = keys.argmax(axis=1)
     centre = s[np.arange(R), t][:, dims]
-    w = B.widths(boxes[:, 0])[:, spec.box_dims[0]]
+    w = boxlib.widths(boxes[:, 0])[:, spec.box_dims[0]]
     # half-width below the goal's distance: the goal stays outside in at least one box dim
     w = np.where(keep_goal_out, np.minimum(w, 2 * (to_goal[np.arange(R), t] - _MIN_CLEARANCE)), w).astype(np.float32)
-    boxes[:, 0] = B.from_centroid(centre, w, spec.state_low, spec.state_high, spec.box_dims)
+    boxes[:, 0] = boxlib.from_centroid(centre, w, spec.state_low, spec.state_high, spec.box_dims)
     if keep_goal_out.any():
-        holds_goal = B.contains(boxes, goal, mask) & keep_goal_out[:, None]
+        holds_goal = boxlib.contains(boxes, goal, mask) & keep_goal_out[:, None]
         boxes = np.where(holds_goal[..., None], boxes[:, :1], boxes)
     boxes = np.where(mask[..., None], boxes, boxes[:, :1])  # keep padding = box 0
     return boxes, mask
@@ -187,7 +187,7 @@ def _boxes_where_no_state_is(sampler, prepared, rows, states, lengths, spec, cfg
     w = _widths(sampler, pick.shape, cfg, rng)
     if sampler.fixed_width is None:
         w = np.minimum(w, dist).astype(np.float32)
-    boxes = B.from_centroid(centre, w, spec.state_low, spec.state_high, spec.box_dims)
+    boxes = boxlib.from_centroid(centre, w, spec.state_low, spec.state_high, spec.box_dims)
     return _pad(boxes, n, cfg.n_avoid_max)
 
 
@@ -336,7 +336,7 @@ def relabel_examples(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, n: int =
     boxes, mask, info = _draw_boxes(sampler, prepared, np.arange(len(traj)), spec, cfg, rng, return_info=True)
     if "hulls" not in info:  # samplers that do not look at the trajectory: its points and the centroids
         dims = list(spec.box_dims)
-        info["hulls"] = [{"points": s[i, : length[i] + 1][:, dims], "centroids": B.centroid(boxes[i][mask[i]])[:, dims]}
+        info["hulls"] = [{"points": s[i, : length[i] + 1][:, dims], "centroids": boxlib.centroid(boxes[i][mask[i]])[:, dims]}
                          for i in range(len(traj))]
     return {"traj": traj, "length": length, "boxes": boxes, "box_mask": mask,
             "z": avoid_success(s, length, boxes, mask), "info": info}
@@ -349,7 +349,7 @@ def _path_examples(dataset, spec, cfg, n, rng) -> dict:
     p = p.take(np.sort(rng.choice(len(p), size=min(n, len(p)), replace=False)))
     dims = list(spec.box_dims)
     states = np.asarray(dataset.states)
-    hulls = [{"points": states[t, a: a + l + 1][:, dims], "centroids": B.centroid(b[m])[:, dims]}
+    hulls = [{"points": states[t, a: a + l + 1][:, dims], "centroids": boxlib.centroid(b[m])[:, dims]}
              for t, a, l, b, m in zip(p.traj, p.start, p.length, p.boxes, p.box_mask)]
     return {"traj": p.traj, "length": p.length, "boxes": p.boxes, "box_mask": p.box_mask, "z": p.z,
             "info": {"sampler": "path", "hulls": hulls}}
@@ -477,7 +477,7 @@ def relabel_stats(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig) -> dict:
     p = make_prompts(dataset, spec, cfg, cfg.seed, sampler)
     seconds = time.perf_counter() - t0
     E = len(p) // 2
-    w = B.widths(p.boxes)[..., list(spec.box_dims)].max(-1)[p.box_mask]
+    w = boxlib.widths(p.boxes)[..., list(spec.box_dims)].max(-1)[p.box_mask]
     counts = p.box_mask.sum(1)
     q = np.quantile(w, [0.0, 0.5, 1.0]) if w.size else np.zeros(3)
     goal_in = goal_inside(p.goal, p.boxes, p.box_mask)

@@ -86,7 +86,7 @@ def setting_label(options: dict) -> str:
 _FETCH_STATIC: dict[str, tuple] = {}
 
 
-class FetchArm:
+class RecordedFetchArm:
     """The Fetch arm of recorded episodes: its meshes, and body poses from a private re-simulation
     for rollouts that were made without the capture hook."""
 
@@ -146,13 +146,13 @@ class FetchArm:
         return np.stack(poses)
 
 
-def env_scene(env_name: str, env_kwargs: dict | None = None) -> tuple[Scene, FetchArm | None]:
-    """The static Scene of an environment, and for fetch the FetchArm that poses its bodies."""
+def env_scene(env_name: str, env_kwargs: dict | None = None) -> tuple[Scene, RecordedFetchArm | None]:
+    """The static Scene of an environment, and for fetch the RecordedFetchArm that poses its bodies."""
     from radt.envs import make, spec
 
     name = spec(env_name).name
     if name == "fetch":
-        arm = FetchArm(env_kwargs)
+        arm = RecordedFetchArm(env_kwargs)
         return arm.scene, arm
     if name == "maze":
         from .scene import maze_scene
@@ -176,7 +176,7 @@ class RolloutRecording:
     entity in the viewer."""
 
     def __init__(self, recorder: Recorder, env_name: str, every_nth: int = 10, attention: bool = True,
-                 arm: FetchArm | None = None, step: int = 0, flush: bool = False):
+                 arm: RecordedFetchArm | None = None, step: int = 0, flush: bool = False):
         from radt.envs import spec
 
         if isinstance(every_nth, bool) or not isinstance(every_nth, int) or every_nth < 1:
@@ -407,5 +407,5 @@ def _fresh_prefix(run_dir: Path, stem: str, sinks) -> Path:
     raise FileExistsError(f"{run_dir}: {stem}-1 ... {stem}-9999 recordings all exist")
 
 
-__all__ = ["eval_recorder", "train_recorder", "TrainRecorder", "RolloutRecording", "FetchArm", "env_scene",
+__all__ = ["eval_recorder", "train_recorder", "TrainRecorder", "RolloutRecording", "RecordedFetchArm", "env_scene",
            "record_config", "setting_label"]

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 from lab_helpers import GoalSeeker, checkpoints  # noqa: F401 - fixture
 
-from lab.rollout import Superseded, prompt_positions, rollout
+from lab.rollout import prompt_positions, rollout
+from radt.evaluate import RolloutStopped
 from radt.envs import EnvPool
 from lab.scenes import Task, policy_boxes
 from radt.envs import spec
@@ -86,7 +87,7 @@ def test_should_stop_supersedes(maze_pool):
         calls.append(1)
         return len(calls) > 3
 
-    with pytest.raises(Superseded):
+    with pytest.raises(RolloutStopped):
         rollout(GoalSeeker(sp), sp, maze_pool.get("maze", 1), [1.0, 1.0], np.zeros((0, 8)), start=[-1.0, 1.0], should_stop=stop)
     assert len(calls) == 4
 

@@ -97,12 +97,10 @@ def _train(a):
     from radt.train import train
 
     if a.resume:
-        extra = dict(o.split("=", 1) for o in (a.overrides or []) if "=" in o)
+        extra = list(a.overrides or [])
         if a.config and "=" in a.config:  # `train --resume RUN train.steps=N`: no config file given
-            k, v = a.config.split("=", 1)
-            extra[k] = v
-        extra = {k: _parse_value(v) for k, v in extra.items()}
-        run = train(resume=a.resume, overrides_on_resume=extra)
+            extra.insert(0, a.config)
+        run = train(resume=a.resume, overrides_on_resume=extra)  # parsed by radt.config.load, as for a new run
     else:
         if not a.config:
             raise SystemExit("error: radt-lab train needs a CONFIG file (e.g. configs/fetch-small.yaml) or --resume RUN")
@@ -111,13 +109,6 @@ def _train(a):
             cfg.run.preset = Path(a.config).stem
         run = train(cfg)
     print(f"run directory: {run}")
-
-
-def _parse_value(v: str):
-    try:
-        return json.loads(v)
-    except json.JSONDecodeError:
-        return v
 
 
 def _eval(a):

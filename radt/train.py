@@ -73,7 +73,8 @@ def _set_rng_state(st: dict[str, Any]) -> None:
 
 
 def train(cfg: Config | None = None, resume: str | Path | None = None, progress: bool = True,
-          on_checkpoint: Callable[[dict], None] | None = None, overrides_on_resume: dict | None = None) -> Path:
+          on_checkpoint: Callable[[dict], None] | None = None,
+          overrides_on_resume: dict | list[str] | None = None) -> Path:
     """Train (or resume) a run; returns its run directory."""
     if resume is not None:
         run_dir = Path(resume)
@@ -230,17 +231,19 @@ def _train_run(cfg: Config, run_dir: Path, ds, sp, saved: dict | None, progress:
     return run_dir
 
 
-def _resume_state(run_dir: Path, overrides: dict) -> tuple[Config, dict | None]:
+def _resume_state(run_dir: Path, overrides: dict | list[str]) -> tuple[Config, dict | None]:
     """The config (run/config.yaml plus `overrides`) and trainer state of a run to resume, checked
     before anything in the run directory is touched: a bad override, a trainer.pt that is cut short,
     of another env or of another model raises ConfigError naming it, and the run stays as it was."""
     if not (run_dir / "config.yaml").exists():
         raise FileNotFoundError(f"--resume {run_dir}: not a run directory (no config.yaml)")
-    dotlist = []
-    for k, v in overrides.items():
+    # key=value strings (the command line) or a {key: value} dict (Python callers), parsed by config.load alone
+    dotlist = list(overrides) if not isinstance(overrides, dict) else [
+        f"{k}={json.dumps(v) if not isinstance(v, str) else v}" for k, v in overrides.items()]
+    for item in dotlist:
+        k, _, v = item.partition("=")
         if "." not in k:
-            raise ConfigError(f"--resume override {k}={v}: expected section.key=value (e.g. train.steps={v})")
-        dotlist.append(f"{k}={json.dumps(v) if not isinstance(v, str) else v}")
+            raise ConfigError(f"--resume override {item}: expected section.key=value (e.g. train.steps={v})")
     cfg = load(run_dir / "config.yaml", dotlist)
     trainer = run_dir / TRAINER_FILE
     if not trainer.exists():

@@ -11,45 +11,15 @@ import pytest
 
 from lab import cli, runs_cli
 from radt import runs, tracking
-from radt.config import load, to_dict, to_yaml
-from radt.io import write_json
+from radt.config import load
+from run_factory import make_run as _make_run
 
 
 def make_run(root, name, overrides=(), state="finished", pid=None, steps=(10, 20), total=20, wall=12.5,
              evals=None, suites=None):
-    """A run directory as radt.train writes it: config.yaml, run.json, status.json, metrics.jsonl,
-    checkpoints, chosen.json; `suites` = {file stem: {setting value: (mnc, sr)}} become eval/*.json."""
-    cfg = load(None, ["env.name=maze", "data.path=/nonexistent", *overrides])
-    run = runs.create(root, to_dict(cfg), to_yaml(cfg), name)
-    log = runs.MetricsLog(run / "metrics.jsonl")
-    log.write({"kind": "info", "step": 0, "parameters": 1234, "device": "cpu"})
-    evals = evals if evals is not None else {10: (0.05, 0.50), 20: (0.03, 0.52)}
-    for s in steps:
-        log.write({"kind": "train", "step": s, "loss": 1.0 / s, "action_loss": 0.5 / s, "avoid_loss": 0.5 / s,
-                   "lr": 1e-4 * s / total, "grad_norm": 1.0, "steps_per_s": 2.0, "tokens_per_s": 900.0,
-                   "wall_time": wall * s / total})
-        if s in evals:
-            rel = f"checkpoints/step-{s:06d}.pt"
-            (run / rel).write_bytes(b"not read by tracking")
-            mnc, sr = evals[s]
-            log.write({"kind": "eval", "step": s, "checkpoint": rel, "mnc": mnc, "success_rate": sr})
-    done = [{"step": s, "checkpoint": f"checkpoints/step-{s:06d}.pt", "mnc": evals[s][0], "success_rate": evals[s][1]}
-            for s in steps if s in evals]
-    chosen = runs.select_checkpoint(done)
-    if chosen is not None:
-        write_json(run / "chosen.json", chosen)
-    status = {"state": state, "pid": pid or 1, "host": runs.socket.gethostname(), "heartbeat": 0.0,
-              "step": steps[-1] if steps else 0, "total_steps": total}
-    if state == "finished":
-        status["wall_time"] = wall
-    write_json(run / "status.json", status)
-    for stem, table in (suites or {}).items():
-        write_json(run / "eval" / f"{stem}.json", {
-            "env": "maze", "suite": stem.split("-", 1)[0], "checkpoint": str(run / f"{stem.split('-', 1)[1]}.pt"),
-            "step": total, "episodes": 4, "seeds": [0],
-            "settings": [{"setting": {"n_avoid": n}, "mnc": m, "mnc_std": 0.0, "success_rate": sr,
-                          "success_rate_std": 0.0} for n, (m, sr) in table.items()]})
-    return run
+    """A maze run with placeholder checkpoints (tracking never reads them)."""
+    return _make_run(root, name, overrides=overrides, state=state, pid=pid, steps=steps, total=total, wall=wall,
+                     evals=evals, suites=suites)
 
 
 @pytest.fixture

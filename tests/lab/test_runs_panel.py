@@ -1,9 +1,6 @@
 """The lab's Runs panel over run directories made by hand: listing and refresh, curves and overlay,
 switching a tab's checkpoint (and only that tab's), a foreign checkpoint, recordings in replay."""
 
-import os
-import socket
-import time
 import urllib.error
 import urllib.request
 
@@ -19,39 +16,19 @@ from radt.envs import EnvPool
 from lab.runs_panel import PICK_CHECKPOINT, overlay
 from lab.scenes import policy_boxes
 from radt import runs
-from radt.config import load, to_dict, to_yaml
-from radt.io import write_json
 from radt.policy import Policy
+from run_factory import make_run as _make_run
 
 INTERVAL = 0.2  # the panel's refresh interval here, so that a new run shows up fast
 
 
 def make_run(root, name, seed, env="fetch", state="finished", steps=(10, 20, 30), evals=None, total=30):
-    """A run directory as radt.train writes it, with real checkpoints of a tiny RADT (weights from `seed`)."""
-    cfg = load(None, [f"env.name={env}", "data.path=/nonexistent", f"train.seed={seed}", f"train.steps={total}"])
-    run = runs.create(root, to_dict(cfg), to_yaml(cfg), name)
-    log = runs.MetricsLog(run / "metrics.jsonl")
+    """A run with real checkpoints of a tiny RADT (weights from `seed`); a "running" one belongs to a
+    live process of this host: this test's own."""
     evals = {20: (0.10 + seed / 100, 0.40)} if evals is None else evals
-    for s in steps:
-        log.write({"kind": "train", "step": s, "loss": 1.0 / s + seed, "action_loss": 0.5 / s, "avoid_loss": 0.5 / s + seed,
-                   "lr": 1e-4 * s / total, "grad_norm": 1.0, "steps_per_s": 2.0, "tokens_per_s": 900.0, "wall_time": 0.4 * s})
-        if s in evals:
-            rel = f"checkpoints/step-{s:06d}.pt"
-            make_checkpoint(env, run / rel, seed=seed + s)
-            mnc, sr = evals[s]
-            # the prompt ablations, as train.eval_ablations logs them: z = 0 and no box do worse here
-            log.write({"kind": "eval", "step": s, "checkpoint": rel, "mnc": mnc, "success_rate": sr,
-                       "mnc_z0": mnc + 0.2, "mnc_no_avoid": mnc + 0.3})
-    done = [{"step": s, "checkpoint": f"checkpoints/step-{s:06d}.pt", "mnc": evals[s][0], "success_rate": evals[s][1]}
-            for s in steps if s in evals]
-    chosen = runs.select_checkpoint(done)
-    if chosen is not None:
-        write_json(run / "chosen.json", chosen)
-    # a "running" run belongs to a live process of this host: this test's own
-    write_json(run / "status.json", {"state": state, "pid": os.getpid(), "host": socket.gethostname(),
-                                     "heartbeat": time.time(), "step": steps[-1], "total_steps": total,
-                                     **({"wall_time": 0.4 * total} if state == "finished" else {})})
-    return run
+    return _make_run(root, name, env=env, overrides=[f"train.seed={seed}"], state=state, steps=steps, total=total,
+                     wall=0.4 * total, evals=evals, offset=seed, ablations=True, live=True, info=False,
+                     write_checkpoint=lambda path, s: make_checkpoint(env, path, seed=seed + s))
 
 
 @pytest.fixture

@@ -261,6 +261,10 @@ class Session:
             gui.add_markdown(f"⚠️ **This lab listens on {self.lab.host}, with no authentication**: anyone who "
                              "can reach the port can drive it. Prefer `--host 127.0.0.1` and an SSH tunnel.")
         self.status = gui.add_markdown(self._status_text())
+        # did it re-plan? every prompt change says so: queued, running, done, with its number and time
+        self.run_md = gui.add_markdown("no rollout yet")
+        with gui.add_folder("What you see", expand_by_default=False):
+            gui.add_markdown(legend_text(self.env))
         with gui.add_folder("Prompt"):
             self.goal_text = gui.add_text("Goal", initial_value=self.scene.format_point(self.task.goal))
             self.z_box = gui.add_checkbox("z = 1 (avoid)", initial_value=True,
@@ -508,6 +512,7 @@ class Session:
         self.request_rollout()  # a new seed is a new rollout, not only a new number in the field
 
     def _rollout_failed(self, e: Exception) -> None:
+        self.run_md.content = f"✖ rollout #{self.worker.generation} failed (see below)"
         self.result_md.content = (f"⚠️ **the rollout failed**: {e}\n\nChange the prompt (or the value "
                                   "named above) and it runs again.")
         self.say([f"rollout failed: {e}"])
@@ -551,6 +556,8 @@ class Session:
             if random_start:
                 t.start = None
             seed, n, adelta = self._checked_inputs()
+            self.run_md.content = f"⏳ rollout #{self.worker.generation + 1}: running ({n} episode(s), seed {seed}) ..."
+
             job = Job(task=t, seed=seed, n=n, random_start=random_start,
                       adelta=adelta, t_request=getattr(self, "_t_edit", None) or time.perf_counter())
             self._t_edit = None
@@ -573,6 +580,9 @@ class Session:
         t_sent = time.perf_counter()
         self.result = res
         self.result_task = job.task
+        s = res.summary()
+        self.run_md.content = (f"✔ rollout #{gen} done in {t_sent - job.t_request:.2f} s: MNC {s['mnc']:.3f}, "
+                               f"success {s['success_rate']:.0%}, z = {res.z}, {len(res.avoid_boxes)} box(es)")
         self.timings.append({"generation": gen, "latency_s": t_sent - job.t_request, "n": job.n})
         self._show_result(res)
         if self.recorder is not None:
@@ -713,6 +723,34 @@ class Session:
             self.recorder.close()
             self.recorder = None
         self.pool.close()
+
+
+def legend_text(env: str) -> str:
+    """What the picture and the prompt tokens mean, for the page (viser markdown)."""
+    from lab.scenes import AGENT_COLOR, BOX_COLOR, GOAL_COLOR, OTHER_PATH_COLOR, PATH_COLOR, PATH_COST_COLOR
+
+    def sw(c):  # a coloured square
+        return f"<span style='color:rgb{tuple(c)}'>■</span>"
+
+    scene = {
+        "fetch": "the arm's gripper moves in (x, y, z); the gizmos move the goal and each avoid box (a cube)",
+        "maze": "the point moves in the U-maze (grey walls are the maze's own, impassable); the gizmos move the "
+                "goal and each avoid circle (the policy sees its circumscribing square)",
+        "cardio": "each column is a step, each row one of 15 genes (filled: expressed); an avoid box is one state",
+    }[env]
+    return "\n".join([
+        f"{scene}.",
+        "",
+        f"- {sw(GOAL_COLOR)} goal · {sw(BOX_COLOR)} avoid box · {sw(AGENT_COLOR)} the agent at the chosen step",
+        f"- {sw(PATH_COLOR)} path of rollout 0 · {sw(PATH_COST_COLOR)} its steps inside a box (cost 1) · "
+        f"{sw(OTHER_PATH_COLOR)} other stochastic-start rollouts",
+        "",
+        "The prompt the policy reads: **z** (1 = keep out of every box, 0 = a trajectory through one), "
+        "**i_b** (the boxes begin), **box[j]** (a box's lower and upper corners), **i_g** (the goal begins), "
+        "**goal**, **e** (the prompt ends). The Attention folder shows how much the newest state attends to each.",
+        "",
+        "MNC: the share of a rollout's steps spent inside a box; success: the goal was reached.",
+    ])
 
 
 def attention_map_image(prompt_attention: np.ndarray, tokens: list[str]) -> np.ndarray:

@@ -46,6 +46,8 @@ def test_drag_end_over_websocket_rolls_out_at_the_dragged_goal(fetch_lab):
     wait_until(lambda: s.worker.generation > gen, what="a rollout request")
     res = s.wait(s.worker.generation, 60)
     np.testing.assert_allclose(res.goal_state[:3], target, atol=1e-6)
+    # the page says that it re-planned: the rollout's number, done, with its result
+    wait_until(lambda: f"rollout #{s.worker.generation} done" in s.run_md.content, what="the run line")
     np.testing.assert_allclose(s.task.goal, target)
     assert s.goal_text.value == "1.300, 0.620, 0.580"
     # the new path went to the browser: a line-segments message for the rollout's path

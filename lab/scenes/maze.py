@@ -46,6 +46,18 @@ class MazeScene(GizmoScene):
         # around the U: from the top-left arm to the bottom-left arm, a region in the top corridor
         return Task(goal=[-1.0, -1.0], centers=[[0.0, 1.0]], sizes=[[0.4, 0.4]], start=[-1.0, 1.0])
 
+    def new_box(self, task: Task) -> tuple[np.ndarray, np.ndarray]:
+        """An added box goes on a free cell of the U (never inside a wall, where it would hide), one that
+        holds neither the start nor the goal, as far as possible from the boxes already there."""
+        from radt.data.samplers import U_MAZE, maze_cell_centres
+
+        free = maze_cell_centres(U_MAZE)[U_MAZE == 0].astype(np.float64)
+        ends = [e for e in (task.start, task.goal) if e is not None]
+        ok = [c for c in free if all(np.abs(c - np.asarray(e)[:2]).max() > 0.5 for e in ends)] or list(free)
+        taken = np.asarray(task.centers, np.float64).reshape(-1, 2)
+        far = [np.min(np.linalg.norm(taken - c, axis=1)) if len(taken) else 0.0 for c in ok]
+        return np.asarray(ok[int(np.argmax(far))]), np.full(2, self.default_size)
+
     def to_world(self, x):
         x = np.asarray(x, np.float64)
         return np.concatenate([x, np.full(x.shape[:-1] + (1,), BALL_RADIUS)], axis=-1)

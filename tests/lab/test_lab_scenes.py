@@ -155,3 +155,19 @@ def test_parse_point_errors_name_the_value():
             cardio.parse_point("0101", "start")
     finally:
         srv.stop()
+
+
+def test_maze_add_box_lands_in_free_space_off_the_start_and_goal():
+    from lab.scenes.maze import MazeScene
+    from radt.data.samplers import U_MAZE, maze_cell_centres
+
+    scene = MazeScene.__new__(MazeScene)  # new_box reads only the task and the default size
+    scene.default_size = 0.4
+    task = MazeScene.default_task(scene)
+    walls = maze_cell_centres(U_MAZE)[U_MAZE == 1]
+    for _ in range(4):
+        c, w = scene.new_box(task)
+        assert np.abs(walls - c).max(axis=1).min() >= 1.0 - 1e-9  # its cell is not a wall
+        assert np.abs(c - task.goal).max() > 0.5 and np.abs(c - task.start).max() > 0.5
+        task = Task(goal=task.goal, centers=np.vstack([task.centers, c]), sizes=np.vstack([task.sizes, w]),
+                    start=task.start)

@@ -686,16 +686,13 @@ class Session:
         spec = self.scene.spec
         for r in range(res.n):
             T = int(res.lengths[r])
-            ep = self.recorded_episodes
-            self.recorder.emit(record.Prompt(episode=ep, env=self.env, goal=res.goal_state, avoid_boxes=res.avoid_boxes,
-                                             z=res.z, box_dims=spec.box_dims))
-            self.recorder.emit(record.Rollout(episode=ep, env=self.env, states=res.states[r, : T + 1],
-                                              actions=res.actions[r, :T], costs=res.costs[r, :T],
-                                              inside=res.inside[r, :T], success=bool(res.success[r]),
-                                              body_poses=res.body_poses if r == 0 else None))
-            if r == 0 and res.last_attention is not None:
-                self.recorder.emit(record.Attention(episode=ep, step=T - 1, array=res.last_attention[:, :, None, :],
-                                                    tokens=res.last_tokens))
+            # the first rollout's newest step's attention (the tab keeps that one row over every key)
+            attention = [(T - 1, res.last_attention, res.last_tokens)] if r == 0 and res.last_attention is not None else []
+            for ev in record.episode_events(self.recorded_episodes, self.env, res.goal_state, res.avoid_boxes, res.z,
+                                            spec.box_dims, res.states[r, : T + 1], res.actions[r, :T], res.costs[r, :T],
+                                            res.inside[r, :T], res.success[r], res.body_poses if r == 0 else None,
+                                            attention):
+                self.recorder.emit(ev)
             self.recorded_episodes += 1
         self.recorder.flush()
 

@@ -31,6 +31,7 @@ from .events import (
     decode,
     dumps,
     encode,
+    episode_events,
     events_equal,
 )
 from .reader import read
@@ -107,5 +108,5 @@ def open_recorder(prefix, sinks=SINKS, *, run_name: str | None = None, app_id: s
 
 __all__ = [
     "Attention", "Mesh", "Prompt", "RecordingError", "RelabelSample", "Rollout", "RolloutStep", "RunInfo",
-    "Scalars", "Scene", "Recorder", "open_recorder", "read", "encode", "decode", "events_equal", "SINKS",
+    "Scalars", "Scene", "Recorder", "open_recorder", "read", "encode", "decode", "episode_events", "events_equal", "SINKS",
 ]

@@ -277,6 +277,18 @@ EVENT_TYPES = {cls.kind: cls for cls in (RunInfo, Scalars, Scene, Prompt, Rollou
 
 
 # ---------------------------------------------------------------------------------------- codec
+def episode_events(episode: int, env: str, goal, avoid_boxes, z: int, box_dims, states, actions, costs, inside,
+                   success: bool, body_poses=None, attention=()) -> list:
+    """One episode as events, the same for every recorder (the evaluator's and the lab's): its Prompt,
+    its Rollout, then one Attention per (step, (L, H, K) array of the newest state's row, token labels)."""
+    out = [Prompt(episode=episode, env=env, goal=goal, avoid_boxes=avoid_boxes, z=int(z), box_dims=tuple(box_dims)),
+           Rollout(episode=episode, env=env, states=states, actions=actions, costs=costs, inside=inside,
+                   success=bool(success), body_poses=body_poses)]
+    out += [Attention(episode=episode, step=int(t), array=np.asarray(a)[:, :, None, :], tokens=tokens)
+            for t, a, tokens in attention]
+    return out
+
+
 def _encode_value(v):
     if isinstance(v, np.ndarray):
         # empty arrays go as bytes too: a JSON [] forgets the trailing dimensions

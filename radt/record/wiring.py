@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from . import Recorder, open_recorder
-from .events import Attention, Prompt, Rollout, RunInfo, Scalars, Scene, as_jsonable
+from .events import RunInfo, Scalars, Scene, as_jsonable, episode_events
 from .hulls import dataset_relabel_samples
 
 TRAIN_TIMELINE = "train_step"
@@ -225,10 +225,7 @@ class RolloutRecording:
 
     def _episode(self, episode: int, i: int, options: dict, ro) -> None:
         L = int(ro.lengths[i])
-        emit = self.recorder.emit
         boxes = ro.boxes[i][ro.box_mask[i]]
-        emit(Prompt(episode=episode, env=self.spec.name, goal=ro.goal[i], avoid_boxes=boxes, z=1,
-                    box_dims=self.spec.box_dims))
         states, actions = ro.states[i, : L + 1], ro.actions[i, :L]
         inside = np.asarray(ro.inside[i], bool)
         if inside.size == 0:  # no step taken, or no avoid region: keep the (T, n) shape
@@ -241,12 +238,12 @@ class RolloutRecording:
             else:
                 poses = self.arm.poses(ro.seeds[i], options, states, actions)
                 self.resimulated += 1
-        emit(Rollout(episode=episode, env=self.spec.name, states=states, actions=actions, costs=ro.costs[i, :L],
-                     inside=inside, success=bool(ro.success[i]), body_poses=poses))
-        if self.wants_attention and ro.attention is not None:
-            for rec in ro.attention[:L]:  # a finished episode's later steps are padding
-                att = rec["attention"][:, i]  # (L_layers, H, K): the state token's row
-                emit(Attention(episode=episode, step=rec["step"], array=att[:, :, None, :], tokens=rec["tokens"]))
+        # a finished episode's later steps are padding; the state token's row is (L_layers, H, K)
+        attention = ([(rec["step"], rec["attention"][:, i], rec["tokens"]) for rec in ro.attention[:L]]
+                     if self.wants_attention and ro.attention is not None else [])
+        for ev in episode_events(episode, self.spec.name, ro.goal[i], boxes, 1, self.spec.box_dims, states, actions,
+                                 ro.costs[i, :L], inside, ro.success[i], poses, attention):
+            self.recorder.emit(ev)
         self.episodes_recorded += 1
 
     def _k_curves(self, episodes: list[int], rows: list[int], ro) -> None:

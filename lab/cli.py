@@ -35,8 +35,24 @@ def _collect(a):
 def _dataset_info(a):
     from radt.data.dataset import Dataset, format_info
 
-    info = Dataset.load(a.path).info()
+    ds = Dataset.load(a.path)
+    info = ds.info()
+    if a.reach and not ds.spec.discrete:
+        from radt.data.coverage import task_reach
+
+        info["task_reach"] = task_reach(ds, ds.spec)
     print(json.dumps(info, indent=2) if a.json else format_info(info))
+    if a.reach and "task_reach" in info and not a.json:
+        r = info["task_reach"]
+        by = ", ".join(f"{k}: {v:.1%}" for k, v in r["reach_share_by_distance"].items())
+        print(f"task reach   of walks starting within {r['start_radius']:g} of an evaluated start, "
+              f"{r['reach_share_mean']:.1%} come within {r['goal_radius']:g} of its goal "
+              f"(by start-goal distance {by}; median first step {r['median_first_step']:.0f})")
+    if a.map:
+        from radt.data.coverage import plot_visitation
+
+        plot_visitation(ds, ds.spec, a.map)
+        print(f"wrote {a.map}")
 
 
 # The paper's sampler per environment (appendix C): what relabel-stats uses when neither --sampler
@@ -174,6 +190,9 @@ def build_parser() -> argparse.ArgumentParser:
     i = dsub.add_parser("info", help="episodes, steps, lengths, state ranges, coverage")
     i.add_argument("path")
     i.add_argument("--json", action="store_true")
+    i.add_argument("--map", default=None, metavar="PNG", help="draw where the data goes, with the evaluator's tasks")
+    i.add_argument("--reach", action="store_true",
+                   help="how often the data's own walks solve the evaluated (start, goal) tasks")
     i.set_defaults(fn=_dataset_info)
     for name, fn, helptext in (("relabel-stats", _dataset_relabel_stats, "z balance, box widths and counts, fallback rate"),
                                ("relabel-samples", _dataset_relabel_samples, "record trajectories with hulls and boxes")):

@@ -178,3 +178,77 @@ def plot_coverage(c: dict, out, max_points: int = 6000) -> None:
     fig.tight_layout()
     atomic_write(out, lambda f: fig.savefig(f, format="png"))
     plt.close(fig)
+
+
+def task_reach(dataset, spec: ReachAvoidSpec, options: dict | None = None, start_radius: float | None = None,
+               goal_radius: float | None = None) -> dict[str, Any]:
+    """How often the random-policy data itself shows the evaluated tasks solved: for each of the
+    evaluator's (start, goal) tasks, among the data trajectories that start within `start_radius` of
+    its start, the share that come within `goal_radius` of its goal (the env's success distance) at
+    some step, and the median step they first do. Low shares mean hindsight goals rarely look like
+    the evaluated goals: the policy must extrapolate from short, nearby goals.
+    Positions are the box dimensions (fetch: gripper xyz, maze: xy)."""
+    dims = list(spec.box_dims)
+    if options is None:
+        options = {"box_width": 0.16} if spec.name == "fetch" else {"n_avoid": 1}
+    if spec.name == "maze":
+        from radt.envs.maze_obstacle import SUCCESS_DISTANCE
+
+        start_radius = 0.5 if start_radius is None else start_radius
+        goal_radius = SUCCESS_DISTANCE if goal_radius is None else goal_radius
+    else:
+        start_radius = 0.05 if start_radius is None else start_radius
+        goal_radius = 0.05 if goal_radius is None else goal_radius
+    ev = evaluator_prompts(spec, options)
+    states, lengths = np.asarray(dataset.states), np.asarray(dataset.lengths)
+    pos = states[..., dims]  # (E, T+1, k)
+    valid = np.arange(pos.shape[1])[None] <= lengths[:, None]
+    share, first = [], []
+    for s0, g in zip(ev["start"][:, dims], ev["goal"][:, dims]):
+        near = np.linalg.norm(pos[:, 0] - s0, axis=-1) <= start_radius
+        if not near.any():
+            share.append(np.nan)
+            continue
+        hit = (np.linalg.norm(pos[near] - g, axis=-1) <= goal_radius) & valid[near]
+        reached = hit.any(1)
+        share.append(float(reached.mean()))
+        first += hit.argmax(1)[reached].tolist()
+    share = np.asarray(share)
+    dist = np.linalg.norm(ev["goal"][:, dims] - ev["start"][:, dims], axis=-1)
+    return {"env": spec.name, "tasks": int(len(share)), "tasks_with_nearby_starts": int(np.isfinite(share).sum()),
+            "start_radius": start_radius, "goal_radius": goal_radius,
+            "reach_share_mean": float(np.nanmean(share)) if np.isfinite(share).any() else float("nan"),
+            "reach_share_by_distance": {f"<= {d:g}": float(np.nanmean(share[dist <= d])) if np.isfinite(share[dist <= d]).any()
+                                        else float("nan") for d in (0.5, 1.0, 2.0, 4.0)},
+            "median_first_step": float(np.median(first)) if first else float("nan")}
+
+
+def plot_visitation(dataset, spec: ReachAvoidSpec, out, options: dict | None = None, bins: int = 60) -> None:
+    """Where the data goes (a log-scale visitation heatmap over the first two box dimensions) with the
+    evaluator's starts and goals on top."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from radt.io import atomic_write
+
+    dims = list(spec.box_dims)[:2]
+    s = dataset.valid_states()[:, dims]
+    lo, hi = spec.state_low[dims], spec.state_high[dims]
+    h, xe, ye = np.histogram2d(s[:, 0], s[:, 1], bins=bins, range=[[lo[0], hi[0]], [lo[1], hi[1]]])
+    if options is None:
+        options = {"box_width": 0.16} if spec.name == "fetch" else {"n_avoid": 1}
+    ev = evaluator_prompts(spec, options, seeds=(0,))
+    fig, ax = plt.subplots(figsize=(6, 5), dpi=110)
+    im = ax.imshow(np.log10(1 + h.T), origin="lower", extent=[xe[0], xe[-1], ye[0], ye[-1]], cmap="magma", aspect="auto")
+    fig.colorbar(im, ax=ax, label="log10(1 + visits)")
+    ax.scatter(ev["start"][:, dims[0]], ev["start"][:, dims[1]], s=14, c="cyan", marker="o", label="evaluator starts")
+    ax.scatter(ev["goal"][:, dims[0]], ev["goal"][:, dims[1]], s=18, c="lime", marker="x", label="evaluator goals")
+    ax.set_xlabel(f"state dim {dims[0]}")
+    ax.set_ylabel(f"state dim {dims[1]}")
+    ax.set_title(f"{spec.name}: where the random-policy data goes ({dataset.n_steps:,} steps)", fontsize=10)
+    ax.legend(fontsize=8, loc="upper right")
+    fig.tight_layout()
+    atomic_write(out, lambda f: fig.savefig(f, format="png"))
+    plt.close(fig)

@@ -45,3 +45,19 @@ def test_discrete_env_is_refused(tmp_path):
     ds = collect("cardio", steps=300, out=tmp_path / "c", workers=1, progress=False)
     with pytest.raises(RelabelError, match="discrete"):
         prompt_coverage(ds, ds.spec, RelabelConfig(sampler="limited"))
+
+
+def test_task_reach_and_visitation_map(tiny_maze, tmp_path, capsys):
+    from radt.data.coverage import task_reach
+
+    r = task_reach(tiny_maze, tiny_maze.spec, start_radius=5.0)  # every walk counts as starting near
+    assert r["tasks"] == 180 and r["tasks_with_nearby_starts"] == 180
+    assert 0.0 <= r["reach_share_mean"] <= 1.0
+    # a walk that never moves reaches only goals within the radius of its start
+    still = type(tiny_maze)(meta=tiny_maze.meta, states=np.repeat(tiny_maze.states[:, :1], tiny_maze.states.shape[1], 1),
+                            actions=tiny_maze.actions, terminations=tiny_maze.terminations,
+                            truncations=tiny_maze.truncations, lengths=tiny_maze.lengths)
+    assert task_reach(still, still.spec, start_radius=5.0, goal_radius=1e-3)["reach_share_mean"] == 0.0
+    main(["dataset", "info", tiny_maze.meta["path"], "--reach", "--map", str(tmp_path / "m.png")])
+    out = capsys.readouterr().out
+    assert "task reach" in out and (tmp_path / "m.png").read_bytes()[:4] == b"\x89PNG"

@@ -178,6 +178,22 @@ EVAL_AXES = ({}, {"scale": "mnc", "label": "MNC"},
              {"scale": "sr", "side": 1, "label": "SR", "grid": {"show": False}})
 
 
+def eval_axes(keys) -> tuple:
+    """MNC on the left; SR on the right only where an SR series is drawn (an axis on a scale no series
+    uses takes the left axis' place in uPlot: the gate chart lost its MNC axis that way)."""
+    return EVAL_AXES if "success_rate" in keys else EVAL_AXES[:2]
+
+
+def step_scale(x: np.ndarray) -> dict:
+    """The x scale: the training step; with a single step a range around it, since uPlot draws nothing
+    on a zero-width x range (a run's first checkpoint was an empty chart)."""
+    x = np.asarray(x, np.float64)
+    if len(x) and np.nanmin(x) == np.nanmax(x):
+        pad = max(abs(float(x[0])) * 0.1, 1.0)
+        return {"x": {"time": False, "auto": False, "range": (float(x[0]) - pad, float(x[0]) + pad)}}
+    return STEP_X
+
+
 def _series(key: str, second: bool, kind: str) -> dict:
     s = {"label": SHORT[key] + (" B" if second else ""), "stroke": COLOURS[key], "width": 1.5,
          "points": {"show": kind == "eval", "size": 6}}
@@ -236,13 +252,12 @@ class RunsPanel:
             self.compare_choice = gui.add_dropdown("Compare with", options=[NO_COMPARE],
                                                    hint="a second run drawn dashed in the same charts")
             self.detail = gui.add_markdown("")
-            for attr, _, keys, title in self.PLOTS:
-                kind = "eval" if attr == "eval_plot" else "train"
+            for attr, kind, keys, title in self.PLOTS:
                 setattr(self, attr, gui.add_uplot(
                     data=(np.zeros(0),) * (len(keys) + 1),
                     series=({"label": "step"},) + tuple(_series(k, False, kind) for k in keys),
                     title=title, aspect=2.2, visible=False, legend={"live": False},
-                    scales=eval_scales([]) if kind == "eval" else STEP_X, axes=EVAL_AXES if kind == "eval" else None))
+                    scales=eval_scales([]) if kind == "eval" else STEP_X, axes=eval_axes(keys) if kind == "eval" else None))
             self.checkpoint_choice = gui.add_dropdown("Checkpoint", options=[PICK_CHECKPOINT],
                                                       hint="prompt this checkpoint in this tab (other tabs keep theirs)")
             self.checkpoint_md = gui.add_markdown("")
@@ -343,11 +358,15 @@ class RunsPanel:
                     e = power_of_ten([y for _, ys in cols for y in ys])
                     cols = [(x, [y / 10.0 ** e for y in ys]) for x, ys in cols]
                     title = f"{title} (× 1e{e})" if e else title
+                series = overlay(cols)
                 if kind == "eval":
-                    h.scales = eval_scales([y for _, ys in cols for k, y in zip(keys, ys) if k.startswith("mnc")])
+                    h.scales = {**eval_scales([y for _, ys in cols for k, y in zip(keys, ys) if k.startswith("mnc")]),
+                                **step_scale(series[0])}
+                else:
+                    h.scales = step_scale(series[0])
                 h.title = title
                 h.series = ({"label": "step"},) + tuple(_series(k, i > 0, kind) for i in range(len(rows)) for k in keys)
-                h.data = overlay(cols)
+                h.data = series
                 h.visible = True
 
     def _set_checkpoints(self, entries: dict[str, str]) -> None:

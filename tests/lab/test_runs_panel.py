@@ -221,3 +221,14 @@ def test_a_runs_recording_opens_in_replay(lab_runs):
         urllib.request.urlopen(first, timeout=5)
     client.close()
     wait_until(lambda: not lab.sessions, what="the tab to close")
+
+
+def test_a_single_checkpoint_is_drawn_and_the_gate_chart_has_its_axis():
+    """uPlot draws nothing on a zero-width x range: a run's first checkpoint was an empty chart (#13.2);
+    and an axis on a scale no series uses took the gate chart's MNC axis."""
+    from lab.runs_panel import STEP_X, eval_axes, step_scale
+
+    assert step_scale(np.array([20.0]))["x"]["range"] == (18.0, 22.0)
+    assert step_scale(np.array([10.0, 20.0])) == STEP_X
+    assert [a.get("scale") for a in eval_axes(("mnc", "mnc_z0", "mnc_no_avoid"))] == [None, "mnc"]
+    assert [a.get("scale") for a in eval_axes(("mnc", "success_rate"))] == [None, "mnc", "sr"]

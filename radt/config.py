@@ -17,6 +17,19 @@ from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 ENV_NAMES = ("fetch", "maze", "cardio")
+# the paper's avoid-centroid samplers (radt/data/samplers.py); `path` is ours (radt/data/on_path.py)
+PAPER_SAMPLERS = ("uniform", "limited", "contour")
+PROMPT_SAMPLERS = PAPER_SAMPLERS + ("path",)
+
+
+def _finite_nonneg(v, name: str) -> None:
+    if not (isinstance(v, (int, float)) and v >= 0 and v < float("inf")):
+        raise ConfigError(f"{name}: must be finite and >= 0, got {v!r}")
+
+
+def _one_of(v, name: str, options) -> None:
+    if v not in options:
+        raise ConfigError(f"{name}: {v!r}; expected one of {', '.join(map(str, options))}")
 
 
 class ConfigError(ValueError):
@@ -29,6 +42,9 @@ class EnvConfig:
     box_width: float = 0.16  # fetch: width of the avoid cube at evaluation (paper 4.1)
     n_avoid: int = 1  # maze: number of circular avoid regions
     goal: str = "fhf_bmp2"  # cardio: goal by name (fhf | fhf_bmp2) or a 15-character bit string
+
+    def check(self) -> None:
+        _one_of(self.name, "env.name", ENV_NAMES)
 
 
 @dataclass
@@ -76,6 +92,24 @@ class RelabelConfig:
     state_margin: float = 0.001  # cardio: a state becomes a box of this margin (paper C.2)
     seed: int = 0
 
+    def check(self) -> None:
+        """The one check of the relabel settings (radt.data.relabel.check_config raises it as a RelabelError)."""
+        _one_of(self.sampler, "relabel.sampler", PROMPT_SAMPLERS)
+        _one_of(self.mix_sampler, "relabel.mix_sampler", ("",) + PAPER_SAMPLERS)
+        _one_of(self.mode, "relabel.mode", ("paired", "per_batch"))
+        _one_of(self.prefix_sampling, "relabel.prefix_sampling", ("uniform", "loguniform"))
+        _one_of(self.no_nook, "relabel.no_nook", ("drop", "uniform"))
+        if self.mode == "per_batch" and (self.sampler == "path" or self.mix_fraction or self.box_free_fraction):
+            raise ConfigError("relabel.mode=per_batch relabels every batch with Alg. 2 alone; sampler=path, "
+                              "mix_fraction and box_free_fraction need mode=paired")
+        if not 1 <= self.n_avoid_min <= self.n_avoid_max:
+            raise ConfigError(f"relabel.n_avoid_min/max: need 1 <= min <= max, got {self.n_avoid_min}, {self.n_avoid_max}")
+        _finite_nonneg(self.w_max, "relabel.w_max")
+        if self.max_retries < 0:
+            raise ConfigError(f"relabel.max_retries: must be >= 0, got {self.max_retries}")
+        if self.min_prefix < 1:
+            raise ConfigError(f"relabel.min_prefix: must be >= 1, got {self.min_prefix}")
+
 
 @dataclass
 class ModelConfig:
@@ -102,6 +136,11 @@ class ModelConfig:
     # can mean "keep out" (z = 1) or "pass through" (z = 0) without a detour through attention
     box_relative_z: bool = False
 
+    def check(self) -> None:
+        _one_of(self.box_token, "model.box_token", ("full", "constrained"))
+        if self.embed_dim % self.n_head:
+            raise ConfigError(f"model.embed_dim={self.embed_dim} must be divisible by model.n_head={self.n_head}")
+
 
 @dataclass
 class TrainConfig:
@@ -123,6 +162,16 @@ class TrainConfig:
     # stop after this many minutes of training wall time (0: no budget), with a last checkpoint and
     # evaluation at the step reached: for runs sized by a machine's time, not by a step count
     max_minutes: float = 0.0
+
+    def check(self) -> None:
+        for key in ("steps", "ckpt_every", "log_every", "batch_size", "eval_episodes"):
+            v = getattr(self, key)
+            if not isinstance(v, int) or v < 1:
+                raise ConfigError(f"train.{key}: {v!r}; expected an integer >= 1")
+        _one_of(self.loss_reduction, "train.loss_reduction", ("trajectory", "step"))
+        _one_of(self.scheduler, "train.scheduler", ("cosine_warm_restarts", "lambdalr"))
+        _finite_nonneg(self.max_minutes, "train.max_minutes")
+        _finite_nonneg(self.box_ahead_weight, "train.box_ahead_weight")
     loss_reduction: str = "trajectory"  # trajectory: the paper's (1/B) sum_i (1/T_i) sum_t | step: masked mean
     ckpt_every: int = 500
     eval_episodes: int = 60  # per checkpoint
@@ -148,6 +197,15 @@ class RecordConfig:
     attention: bool = True
     relabel_samples: int = 16  # hull/box samples recorded at the start of training
 
+    def check(self) -> None:
+        for s in self.sinks:
+            _one_of(s, "record.sinks", ("rrd", "mcap"))
+        n = self.every_nth_rollout
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ConfigError(f"record.every_nth_rollout: {n!r}; expected an integer >= 1 (1 records every episode)")
+        if isinstance(self.relabel_samples, bool) or not isinstance(self.relabel_samples, int) or self.relabel_samples < 0:
+            raise ConfigError(f"record.relabel_samples: {self.relabel_samples!r}; expected an integer >= 0")
+
 
 @dataclass
 class RunConfig:
@@ -169,45 +227,9 @@ class Config:
 
 
 def _check(cfg: Config) -> Config:
-    if cfg.env.name not in ENV_NAMES:
-        raise ConfigError(f"env.name: unknown environment {cfg.env.name!r}; expected one of {ENV_NAMES}")
-    if cfg.relabel.sampler not in ("uniform", "limited", "contour", "path"):
-        raise ConfigError(f"relabel.sampler: {cfg.relabel.sampler!r}; expected uniform, limited, contour or path")
-    if cfg.relabel.no_nook not in ("drop", "uniform"):
-        raise ConfigError(f"relabel.no_nook: {cfg.relabel.no_nook!r}; expected drop or uniform")
-    if cfg.model.box_token not in ("full", "constrained"):
-        raise ConfigError(f"model.box_token: {cfg.model.box_token!r}; expected full or constrained")
-    if not (cfg.train.max_minutes >= 0 and cfg.train.max_minutes < float("inf")):
-        raise ConfigError(f"train.max_minutes: must be finite and >= 0 (0: no budget), got {cfg.train.max_minutes}")
-    if not (cfg.train.box_ahead_weight >= 0 and cfg.train.box_ahead_weight < float("inf")):
-        raise ConfigError(f"train.box_ahead_weight: must be finite and >= 0, got {cfg.train.box_ahead_weight}")
-    if cfg.relabel.mode not in ("paired", "per_batch"):
-        raise ConfigError(f"relabel.mode: {cfg.relabel.mode!r}; expected paired or per_batch")
-    if not (1 <= cfg.relabel.n_avoid_min <= cfg.relabel.n_avoid_max):
-        raise ConfigError(
-            f"relabel.n_avoid_min/max: need 1 <= min <= max, got {cfg.relabel.n_avoid_min}, {cfg.relabel.n_avoid_max}"
-        )
-    if cfg.relabel.prefix_sampling not in ("uniform", "loguniform"):
-        raise ConfigError(f"relabel.prefix_sampling: {cfg.relabel.prefix_sampling!r}; expected uniform or loguniform")
-    if cfg.relabel.w_max < 0:
-        raise ConfigError(f"relabel.w_max: must be >= 0, got {cfg.relabel.w_max}")
-    for key in ("steps", "ckpt_every", "log_every", "batch_size"):
-        v = getattr(cfg.train, key)
-        if not isinstance(v, int) or v < 1:
-            raise ConfigError(f"train.{key}: {v!r}; expected an integer >= 1")
-    if cfg.train.eval_episodes < 1:
-        raise ConfigError(f"train.eval_episodes: {cfg.train.eval_episodes!r}; expected an integer >= 1")
-    if cfg.train.loss_reduction not in ("trajectory", "step"):
-        raise ConfigError(f"train.loss_reduction: {cfg.train.loss_reduction!r}; expected trajectory or step")
-    if cfg.train.scheduler not in ("cosine_warm_restarts", "lambdalr"):
-        raise ConfigError(f"train.scheduler: {cfg.train.scheduler!r}; expected cosine_warm_restarts or lambdalr")
-    if cfg.model.embed_dim % cfg.model.n_head:
-        raise ConfigError(
-            f"model.embed_dim={cfg.model.embed_dim} must be divisible by model.n_head={cfg.model.n_head}"
-        )
-    for s in cfg.record.sinks:
-        if s not in ("rrd", "mcap"):
-            raise ConfigError(f"record.sinks: unknown sink {s!r}; expected rrd and/or mcap")
+    """Every section checks itself; a ConfigError names the field, the value and what was expected."""
+    for section in (cfg.env, cfg.relabel, cfg.model, cfg.train, cfg.record):
+        section.check()
     return cfg
 
 

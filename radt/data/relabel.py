@@ -36,8 +36,8 @@ import time
 import numpy as np
 
 from radt import boxes as boxlib
-from radt.config import RelabelConfig
-from radt.data.samplers import SAMPLERS, Prepared, make_sampler
+from radt.config import ConfigError, RelabelConfig
+from radt.data.samplers import Prepared, make_sampler
 from radt.envs import ReachAvoidSpec
 from radt.data.on_path import box_free, relabel_on_path
 from radt.data.prompts import (_BLOCK, Prompts, RelabelError, _check_data, avoid_labels, avoid_success, box_ahead,  # noqa: F401
@@ -49,28 +49,14 @@ _CANDIDATES = 32
 _MIN_CLEARANCE = 1e-5
 
 
-# the paper's centroid samplers (Alg. 1 line 4), plus the on-path prompts (radt.data.on_path, ours)
-PROMPT_SAMPLERS = SAMPLERS + ("path",)
 
 
 def check_config(cfg: RelabelConfig) -> None:
-    if cfg.sampler not in PROMPT_SAMPLERS:
-        raise RelabelError(f"relabel.sampler: {cfg.sampler!r}; expected one of {PROMPT_SAMPLERS}")
-    if cfg.mix_sampler not in ("",) + SAMPLERS:
-        raise RelabelError(f"relabel.mix_sampler: {cfg.mix_sampler!r}; expected '' or one of {SAMPLERS}")
-    if cfg.mode not in ("paired", "per_batch"):
-        raise RelabelError(f"relabel.mode: {cfg.mode!r}; expected paired or per_batch")
-    if cfg.mode == "per_batch" and (cfg.sampler == "path" or cfg.mix_fraction or cfg.box_free_fraction):
-        raise RelabelError("relabel.mode=per_batch relabels every batch with Alg. 2 alone; sampler=path, "
-                           "mix_fraction and box_free_fraction need mode=paired")
-    if not 1 <= cfg.n_avoid_min <= cfg.n_avoid_max:
-        raise RelabelError(f"relabel.n_avoid_min/max: need 1 <= min <= max, got {cfg.n_avoid_min}, {cfg.n_avoid_max}")
-    if not (np.isfinite(cfg.w_max) and cfg.w_max >= 0):
-        raise RelabelError(f"relabel.w_max: must be finite and >= 0, got {cfg.w_max}")
-    if cfg.max_retries < 0:
-        raise RelabelError(f"relabel.max_retries: must be >= 0, got {cfg.max_retries}")
-    if cfg.min_prefix < 1:
-        raise RelabelError(f"relabel.min_prefix: must be >= 1, got {cfg.min_prefix}")
+    """RelabelConfig.check (the one check of these settings), as a RelabelError."""
+    try:
+        cfg.check()
+    except ConfigError as e:
+        raise RelabelError(str(e)) from None
 
 
 # -- labels ------------------------------------------------------------------------------------------

@@ -29,10 +29,10 @@ from dataclasses import dataclass
 import numpy as np
 from concave_hull import concave_hull_indexes, convex_hull_indexes
 
-from radt.config import RelabelConfig
+from radt.config import PAPER_SAMPLERS, RelabelConfig
 from radt.envs import ReachAvoidSpec
 
-SAMPLERS = ("uniform", "limited", "contour")
+SAMPLERS = PAPER_SAMPLERS  # defined with the config they are named in
 
 # The U-maze of PointMaze (gymnasium_robotics.envs.maze.maps.U_MAZE; 1 = wall, 0 = free), with
 # maze_size_scaling = 1. Maze.cell_rowcol_to_xy (gymnasium_robotics/envs/maze/maze.py) puts cell

@@ -60,11 +60,7 @@ def record_config(config) -> "RecordConfig":  # noqa: F821  (radt.config.RecordC
         section = RecordConfig(**section)
     if not isinstance(section, RecordConfig):
         raise TypeError(f"record config: got {type(section).__name__}; expected a Config, a config dict or a RecordConfig")
-    n = section.every_nth_rollout
-    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-        raise ValueError(f"record.every_nth_rollout: {n!r}; expected an integer >= 1 (1 records every episode)")
-    if section.relabel_samples < 0:
-        raise ValueError(f"record.relabel_samples: {section.relabel_samples!r}; expected an integer >= 0")
+    section.check()  # the section's own check (a ConfigError, a ValueError)
     return section
 
 

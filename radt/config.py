@@ -50,6 +50,7 @@ class EnvConfig:
 @dataclass
 class DataConfig:
     path: str = "data/fetch"  # dataset folder (radt-lab collect --out)
+    # how the data at `path` is made: train's message for a missing folder is the collect command with these
     steps: int = 2_000_000  # transitions to collect (paper: fetch 2M, maze 1M, cardio 60k)
     seed: int = 0
     workers: int = 2

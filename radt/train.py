@@ -85,6 +85,10 @@ def train(cfg: Config | None = None, resume: str | Path | None = None, progress:
         saved, run_dir = None, None
 
     # -- data: the dataset and the relabeled batch stream ------------------------------------------
+    if not Path(cfg.data.path).is_dir():  # say how to make exactly the data this config names
+        raise FileNotFoundError(
+            f"data.path {cfg.data.path}: no such dataset folder; collect it with `radt-lab collect {cfg.env.name} "
+            f"--steps {cfg.data.steps} --seed {cfg.data.seed} --out {cfg.data.path}` (or point data.path=... at one)")
     ds = Dataset.load(cfg.data.path)
     sp = ds.spec
     if sp.name != cfg.env.name:

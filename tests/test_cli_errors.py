@@ -7,7 +7,11 @@ import json
 
 import pytest
 
+from pathlib import Path
+
 from lab.cli import main
+
+ROOT_CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
 TINY = ["model.n_layer=1", "model.n_head=2", "model.embed_dim=16", "model.max_timestep=512", "train.batch_size=4",
         "train.ckpt_every=4", "train.eval_episodes=2", "train.log_every=2", "train.threads=1", "relabel.w_max=0.4"]
@@ -70,3 +74,10 @@ def test_a_torn_metrics_line_is_dropped_on_resume_and_said(maze_run, capsys):
     assert "dropped 1 torn line" in capsys.readouterr().err
     lines = [json.loads(x) for x in (maze_run / "metrics.jsonl").read_text().splitlines()]
     assert max(x["step"] for x in lines) == 8
+
+
+def test_missing_data_says_the_collect_command_of_the_preset(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    rc = main(["train", str(ROOT_CONFIGS / "fetch-small.yaml")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "radt-lab collect fetch --steps 810000 --seed 0 --out data/fetch-810k" in err

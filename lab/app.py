@@ -274,7 +274,13 @@ class Session:
                                          hint="attention boost on the prompt tokens")
             start = self.task.start if self.task.start is not None else self.task.goal
             self.start_text = gui.add_text("Start", initial_value=self.scene.format_point(start))
-            self.random_start = gui.add_checkbox("Random start", initial_value=self.task.start is None)
+            # FetchReach always starts at its home pose: a random start would give identical rollouts
+            fixed_start = self.env == "fetch"
+            self.random_start = gui.add_checkbox(
+                "Random start", initial_value=self.task.start is None and not fixed_start, disabled=fixed_start,
+                hint=("FetchReach always starts the arm at its home pose" if fixed_start else
+                      "each rollout starts where the env draws from its seed (the Start field is then unused)"))
+            self.start_text.disabled = bool(self.random_start.value)
             self.seed = gui.add_number("Seed", initial_value=0, step=1)
             self.n_rollouts = gui.add_slider("Rollouts", min=1, max=MAX_ROLLOUTS, step=1, initial_value=1,
                                              hint="stochastic-start rollouts drawn at once (seeds seed, seed+1, ...)")
@@ -306,6 +312,7 @@ class Session:
         user = lambda f: (lambda ev: None if ev.client is None else f(ev))  # noqa: E731 - skip our own .value writes
         self.goal_text.on_update(user(lambda ev: self._edit_point("goal", self.goal_text.value)))
         self.start_text.on_update(user(lambda ev: self._edit_point("start", self.start_text.value)))
+        self.random_start.on_update(user(lambda ev: setattr(self.start_text, "disabled", bool(self.random_start.value))))
         for h in (self.z_box, self.adelta, self.random_start, self.seed, self.n_rollouts):
             h.on_update(user(lambda ev: self.request_rollout()))
         self.run_button.on_click(lambda ev: self.request_rollout())

@@ -298,7 +298,8 @@ class Session:
         with gui.add_folder("Result"):
             self.result_md = gui.add_markdown("no rollout yet")
             self.step_slider = gui.add_slider("Step", min=0, max=1, step=1, initial_value=0)
-        with gui.add_folder("Attention", expand_by_default=True):
+        self.attention_folder = gui.add_folder("Attention", expand_by_default=True)
+        with self.attention_folder:
             self.layer = gui.add_slider("Layer", min=0, max=1, step=1, initial_value=0)
             self.head = gui.add_slider("Head", min=0, max=1, step=1, initial_value=0)
             self.attention_md = gui.add_markdown("")
@@ -651,7 +652,7 @@ class Session:
             return
         img = attention_map_image(res.prompt_attention[: int(res.lengths[0])], res.prompt_tokens)
         if self.full_map is None:
-            with self.client.gui.add_folder("Attention map"):
+            with self.attention_folder:  # under the button that asked for it, not below the Runs panel
                 self.full_map = self.client.gui.add_image(img, label="every layer/head: step × prompt token")
         else:
             self.full_map.image = img

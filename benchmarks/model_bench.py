@@ -18,6 +18,7 @@ and only train_throughput needs it.
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -307,3 +308,44 @@ def batched_vs_serial(quick: bool = False) -> dict:
         "serial_note": "extrapolated to 60 episodes" if serial_eps < E else "all 60 timed",
         "speedup": t_serial / t_batched,
     }
+
+
+def small_train_speed(quick: bool = False) -> dict:
+    """Training steps/s of the fetch-small preset's model (configs/fetch-small.yaml) at its batch size,
+    fp32 against bf16 autocast on a CPU with bf16 units (train.autocast=bf16), interleaved repetitions
+    on the same batch so both see the machine's noise alike."""
+    from radt.config import load
+    from radt.train import autocast_context
+
+    device = _device()
+    cfg = load(Path(__file__).resolve().parents[1] / "configs" / "fetch-small.yaml")
+    sp = env_spec("fetch")
+    torch.manual_seed(0)
+    model = RADT(cfg.model, sp.state_dim, sp.action_dim, sp.discrete, max_len=sp.max_episode_steps,
+                 box_dims=sp.box_dims).to(device).train()
+    mean, std = torch.zeros(sp.state_dim), torch.ones(sp.state_dim)
+    model.set_normalizer(mean, std)
+    batch = fetch_batch(cfg.train.batch_size, device)
+    opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
+    modes = ["off"] + (["bf16"] if device.type == "cuda" or torch.ops.mkldnn._is_mkldnn_bf16_supported() else [])
+    n, reps = (5, 2) if quick else (30, 5)
+    times = {m: [] for m in modes}
+    for _ in range(reps):
+        for m in modes:
+            ctx = autocast_context(m, device)
+            t0 = time.perf_counter()
+            for _ in range(n):
+                with ctx:
+                    loss, _ = model.loss(model.forward_batch(batch), batch, reduction=cfg.train.loss_reduction)
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
+            _sync(device)
+            times[m].append(n / (time.perf_counter() - t0))
+    out = {"device": str(device), "batch": cfg.train.batch_size, "threads": torch.get_num_threads(),
+           "model": f"{cfg.model.n_layer}x{cfg.model.embed_dim}, {cfg.model.n_head} head(s)"}
+    for m in modes:
+        out[f"{m}_steps_per_s"] = round(float(np.median(times[m])), 1)
+    if "bf16" in modes:
+        out["bf16_speedup"] = round(out["bf16_steps_per_s"] / out["off_steps_per_s"], 2)
+    return out

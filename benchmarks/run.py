@@ -32,6 +32,8 @@ BENCHES = {
                 "Fetch-shaped dataset (paired two-pass relabeling)", "contour: whole paired dataset < 60 s"),
     "train": ("benchmarks.model_bench", "train_throughput", "training throughput (tokens/s): RADT vs a reference "
               "Decision Transformer on transformers' GPT2Model at the same size", ">= 2x"),
+    "train_small": ("benchmarks.model_bench", "small_train_speed", "fetch-small's training step (its model and "
+                    "batch): fp32 against bf16 autocast (train.autocast=bf16), CPU", "kept if >= 1.1x, else fp32 stays the default"),
     "eval": ("benchmarks.model_bench", "batched_vs_serial", "60-episode batched evaluation with the KV cache vs one "
              "episode at a time without a cache (model time)", ">= 10x"),
     "latency": ("benchmarks.model_bench", "rollout_latency", "one re-prompted 50-step fetch rollout with the cache, "
@@ -90,6 +92,9 @@ SUMMARY = {
                lambda r: (f"+{r['overhead_pct']:.1f}% (fastest of {r['repeats']}; medians "
                           f"+{r.get('overhead_median_pct', float('nan')):.1f}%; the recording's own work "
                           f"{r['recording_work_pct']:.1f}%)", r["overhead_pct"] < 10)),
+    "train_small": ("train_small: fetch-small steps/s, bf16 autocast vs fp32",
+                    lambda r: (f"{r.get('bf16_speedup', 1.0):.2f}x ({r['off_steps_per_s']} -> {r.get('bf16_steps_per_s', '-')} steps/s)",
+                               True)),
     "gate": ("gate: the avoidance gate learned from scratch on this CPU",
              lambda r: (f"no-avoid - task {r['gate_no_avoid']:+.3f}, z0 - task {r['gate_z0']:+.3f} after "
                         f"{r['train_steps']} steps ({r['train_s']:.0f} s)", r["gate_no_avoid"] >= 0.15 and r["gate_z0"] >= 0.10)),

@@ -171,6 +171,7 @@ class TrainConfig:
                 raise ConfigError(f"train.{key}: {v!r}; expected an integer >= 1")
         _one_of(self.loss_reduction, "train.loss_reduction", ("trajectory", "step"))
         _one_of(self.scheduler, "train.scheduler", ("cosine_warm_restarts", "lambdalr"))
+        _one_of(self.autocast, "train.autocast", ("auto", "bf16", "off"))
         _finite_nonneg(self.max_minutes, "train.max_minutes")
         _finite_nonneg(self.box_ahead_weight, "train.box_ahead_weight")
     loss_reduction: str = "trajectory"  # trajectory: the paper's (1/B) sum_i (1/T_i) sum_t | step: masked mean
@@ -179,6 +180,9 @@ class TrainConfig:
     log_every: int = 50
     device: str = "auto"  # auto | cpu | cuda
     compile: bool = False  # torch.compile the model (CUDA only helps)
+    # auto: bf16 autocast on CUDA, fp32 on the CPU | bf16: also on a CPU with bf16 units (AMX,
+    # AVX512-BF16; `make bench`'s train_small section says whether it pays here) | off: fp32 everywhere
+    autocast: str = "auto"
     threads: int = 0  # CPU intra-op threads (0: torch's default); 1 when several runs share few cores
     seed: int = 0
 

@@ -143,7 +143,7 @@ def _train_run(cfg: Config, run_dir: Path, ds, sp, saved: dict | None, progress:
             print(f"resume: dropped {torn} torn line(s) of metrics.jsonl (a crash cut them short)", file=sys.stderr)
     wall_before = float(saved["wall_time"]) if saved is not None else 0.0
     fwd = torch.compile(model) if (tc.compile and device.type == "cuda") else model
-    autocast = (torch.autocast("cuda", dtype=torch.bfloat16) if device.type == "cuda" else nullcontext())
+    autocast = autocast_context(tc.autocast, device)
     cfg_d = to_dict(cfg)
     rec = None
     if cfg.record.sinks:  # RunInfo, Scene and relabel samples now; scalars and eval rollouts as they come
@@ -233,6 +233,19 @@ def _train_run(cfg: Config, run_dir: Path, ds, sp, saved: dict | None, progress:
     runs.set_status(run_dir, "finished", step=step, wall_time=wall_before + time.time() - t_start,
                     chosen=chosen)
     return run_dir
+
+
+def autocast_context(mode: str, device: torch.device):
+    """train.autocast: bf16 on CUDA unless off; on the CPU only when asked (bf16) and the CPU has bf16 units."""
+    if mode == "off":
+        return nullcontext()
+    if device.type == "cuda":
+        return torch.autocast("cuda", dtype=torch.bfloat16)
+    if mode == "bf16":
+        if not torch.ops.mkldnn._is_mkldnn_bf16_supported():
+            raise ConfigError("train.autocast=bf16: this CPU has no bf16 units (AMX / AVX512-BF16); use auto or off")
+        return torch.autocast("cpu", dtype=torch.bfloat16)
+    return nullcontext()
 
 
 def _resume_state(run_dir: Path, overrides: dict | list[str]) -> tuple[Config, dict | None]:

@@ -101,3 +101,15 @@ def test_wall_budget_stops_with_a_last_checkpoint(tiny_maze, tmp_path):
     lines = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines()]
     assert [x["step"] for x in lines if x["kind"] == "eval"] == [status["step"]]
     assert (run / "model.pt").exists()
+
+
+def test_cpu_bf16_autocast_trains(tiny_maze, tmp_path):
+    import pytest
+
+    if not torch.ops.mkldnn._is_mkldnn_bf16_supported():
+        with pytest.raises(Exception, match="no bf16 units"):
+            train(_cfg(tiny_maze, tmp_path, 4, ["train.autocast=bf16"]), progress=False)
+        return
+    run = train(_cfg(tiny_maze, tmp_path, 4, ["train.autocast=bf16"]), progress=False)
+    lines = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines()]
+    assert all(torch.isfinite(torch.tensor(x["loss"])) for x in lines if x["kind"] == "train")

@@ -98,13 +98,14 @@ def fetch_arm() -> FetchArm:
 class FetchScene(GizmoScene):
     env = "fetch"
     gizmo_scale = 0.15
-    camera = dict(position=(2.25, -0.2, 1.1), look_at=(1.05, 0.95, 0.45))
+    camera = dict(position=(1.95, 0.2, 0.9), look_at=(1.36, 0.8, 0.56))  # framed on the default task
 
     def default_task(self) -> Task:
         # FetchReach's home gripper position as the start, a goal near the corner of its goal range (+-0.15),
         # and a box across the straight way between them that holds neither end: the task RADT is for
-        start, goal = np.array([1.342, 0.749, 0.535]), np.array([1.48, 0.89, 0.56])
-        return Task(goal=goal.tolist(), centers=[((start + goal) / 2).tolist()], sizes=[[0.12, 0.12, 0.12]],
+        # (0.07 wide: more and the goal's 0.05 success ball would reach into the box)
+        start, goal = np.array([1.342, 0.749, 0.535]), np.array([1.49, 0.90, 0.56])
+        return Task(goal=goal.tolist(), centers=[((start + goal) / 2).tolist()], sizes=[[0.07, 0.07, 0.07]],
                     start=start.tolist())
 
     def build_static(self) -> None:

@@ -19,10 +19,11 @@ from datetime import datetime
 from typing import Any, Sequence
 
 from radt import tracking
+from radt.envs import SPECS
 from radt.io import json_default
 
 # the paper reports maze MNC in units of 1e-2 (Table 2), and so do our tables
-MNC_SCALE = {"maze": 100}
+MNC_SCALE = {name: sp.mnc_scale for name, sp in SPECS.items() if sp.mnc_scale != 1}  # from the env specs
 
 
 # -- plain-text tables --------------------------------------------------------------------------

@@ -26,8 +26,8 @@ import numpy as np
 from radt.boxes import from_state
 from radt.envs import SHARED_POOL, spec as env_spec
 
-FETCH_WIDTHS = (0.16, 0.18, 0.20, 0.22, 0.24)
-MAZE_COUNTS = (1,) + tuple(range(3, 21))
+FETCH_WIDTHS = env_spec("fetch").suite_values  # the paper's Table 1 widths (the spec is their home)
+MAZE_COUNTS = env_spec("maze").suite_values  # Table 2's counts, and on to 20
 CARDIO_STARTS = ("000000000000000", "010111111010011", "000010010100000")
 CARDIO_GOALS = ("fhf", "fhf_bmp2")
 SEED_STRIDE = 100_003
@@ -208,14 +208,11 @@ def episode_seeds(eval_seed: int, episodes: int) -> list[int]:
 
 def suite_settings(env_name: str, suite: str = "default") -> list[dict[str, Any]]:
     """The reset options of each setting of a suite; `in_dist` is the training setting only."""
-    name = env_spec(env_name).name
-    if name == "fetch":
-        widths = FETCH_WIDTHS[:1] if suite == "in_dist" else FETCH_WIDTHS
-        return [{"box_width": w} for w in widths]
-    if name == "maze":
-        counts = MAZE_COUNTS[:1] if suite == "in_dist" else MAZE_COUNTS
-        return [{"n_avoid": n} for n in counts]
-    return [{}]  # cardio: the env's own random task (random attractor start, the configured goal)
+    sp = env_spec(env_name)
+    if not sp.suite_key:
+        return [{}]  # cardio: the env's own random task (random attractor start, the configured goal)
+    values = sp.suite_values[:1] if suite == "in_dist" else sp.suite_values
+    return [{sp.suite_key: v} for v in values]
 
 
 def evaluate_setting(policy: PolicyLike, env_name: str, options: dict, episodes: int = 60,
@@ -372,8 +369,8 @@ def markdown_table(result: dict[str, Any]) -> str:
         return "\n".join(lines)
     head = {"fetch": "Box Width", "maze": "# Avoid"}.get(env, "Setting")
     key = {"fetch": "box_width", "maze": "n_avoid"}.get(env)
-    scale = 100 if env == "maze" else 1  # the paper reports maze MNC in units of 1e-2
-    unit = "MNC (1e-2)" if env == "maze" else "MNC"
+    scale = env_spec(env).mnc_scale  # the paper reports maze MNC in units of 1e-2
+    unit = f"MNC (1e{-round(np.log10(scale))})" if scale != 1 else "MNC"
     lines = [f"| {head} | {unit} | SR |", "|---|---|---|"]
     for s in result["settings"]:
         label = s["setting"].get(key, "-") if key else "-"
@@ -412,7 +409,7 @@ def run(target: str | Path, suite: str = "default", episodes: int = 60, seeds=(0
     ckpt, run_dir = resolve_checkpoint(target)
     policy = Policy.from_checkpoint(ckpt)
     env = policy.spec.name
-    env_kwargs = {"goal": policy.config["env"]["goal"]} if env == "cardio" else None
+    env_kwargs = {k: policy.config["env"][k] for k in policy.spec.env_kwargs_keys} or None
     out_dir = Path(out) if out else (run_dir / "eval" if run_dir else ckpt.parent / "eval")
     out_dir.mkdir(parents=True, exist_ok=True)
     stem = f"{suite}-{ckpt.stem}" + ("" if prompt == "task" else f"-{prompt}")

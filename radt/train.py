@@ -298,7 +298,7 @@ def _checkpoint_and_evaluate(model: RADT, cfg: Config, cfg_d: dict, env: str, st
                          on_rollouts=on_rollouts)
     ev = {"kind": "eval", "step": step, "checkpoint": rel, "mnc": s["mnc"], "success_rate": s["success_rate"],
           "setting": s["setting"], "episodes": cfg.train.eval_episodes}
-    if cfg.train.eval_ablations and env != "cardio":
+    if cfg.train.eval_ablations and env_spec(env).suite_key:  # cardio's protocol is its own ablation
         # the gate: does the model read z and the box? (the selection rule still reads mnc / success_rate)
         for prompt, key in (("z0", "z0"), ("no-avoid", "no_avoid")):
             a = evaluate_setting(policy, env, options, episodes=cfg.train.eval_episodes, seeds=[0],
@@ -311,11 +311,9 @@ def _checkpoint_and_evaluate(model: RADT, cfg: Config, cfg_d: dict, env: str, st
 
 def in_dist_setting(cfg: Config) -> tuple[dict[str, Any], dict[str, Any]]:
     """The training distribution's task, for checkpoint evaluation: (reset options, env kwargs)."""
-    if cfg.env.name == "fetch":
-        return {"box_width": cfg.env.box_width}, {}
-    if cfg.env.name == "maze":
-        return {"n_avoid": cfg.env.n_avoid}, {}
-    return {}, {"goal": cfg.env.goal}
+    sp = env_spec(cfg.env.name)
+    options = {sp.suite_key: getattr(cfg.env, sp.suite_key)} if sp.suite_key else {}
+    return options, {k: getattr(cfg.env, k) for k in sp.env_kwargs_keys}
 
 
 def run(cfg: Config) -> Path:

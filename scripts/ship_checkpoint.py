@@ -19,6 +19,7 @@ from pathlib import Path
 from omegaconf import OmegaConf
 
 from radt.data.dataset import Dataset
+from radt.envs import spec as env_spec
 from radt.evaluate import markdown_table, run as run_eval
 from radt.io import write_json
 
@@ -42,13 +43,14 @@ def main(argv=None) -> int:
     result = run_eval(run, suite="default", episodes=a.episodes, seeds=a.seeds, print_table=False)
     table = markdown_table(result)
     ablation = ""
-    if env != "cardio":  # cardio's protocol is itself a with/without-avoid-token comparison
+    sp = env_spec(env)
+    if sp.suite_key:  # cardio's protocol is itself a with/without-avoid-token comparison
         by_prompt = {"task": result}
         for prompt in ("z0", "no-avoid"):
             by_prompt[prompt] = run_eval(run, suite="default", episodes=a.episodes, seeds=a.seeds, print_table=False,
                                          prompt=prompt)
-        key = "box_width" if env == "fetch" else "n_avoid"
-        head = "| " + ("box width" if env == "fetch" else "# avoid") + " | " + " | ".join(
+        key = sp.suite_key
+        head = f"| {sp.suite_label} | " + " | ".join(
             f"MNC {p} | SR {p}" for p in by_prompt) + " |"
         rows = [head, "|" + "---|" * (1 + 2 * len(by_prompt))]
         for i, st in enumerate(result["settings"]):

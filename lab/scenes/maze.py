@@ -25,12 +25,9 @@ def maze_walls() -> tuple[np.ndarray, float]:
         env.close()
         return walls
     except Exception:  # noqa: BLE001 - draw the same map without the env
-        from gymnasium_robotics.envs.maze.maps import U_MAZE
+        from radt.data.samplers import MAZE_CELL_SIZE, U_MAZE, maze_cell_centres
 
-        rows, cols = len(U_MAZE), len(U_MAZE[0])
-        centres = [((j + 0.5) - cols / 2, rows / 2 - (i + 0.5))
-                   for i in range(rows) for j in range(cols) if U_MAZE[i][j] == 1]
-        return np.asarray(centres, np.float64), 1.0
+        return maze_cell_centres(U_MAZE)[U_MAZE == 1].astype(np.float64), MAZE_CELL_SIZE
 
 
 class MazeScene(GizmoScene):

@@ -30,10 +30,10 @@ from typing import Callable
 import numpy as np
 
 from radt.data.dataset import Dataset, DatasetError
-from radt.envs import spec as env_spec
+from radt.envs import SPECS, spec as env_spec
 from radt.io import atomic_write, package_versions, write_json
 
-DEFAULT_STEPS = {"fetch": 2_000_000, "maze": 1_000_000, "cardio": 60_000}
+DEFAULT_STEPS = {name: sp.default_steps for name, sp in SPECS.items()}  # the paper's sizes, from the specs
 SHARD_EPISODES = 200
 
 

@@ -30,6 +30,11 @@ _EVAL_EPISODES = 60
 _EVAL_SEEDS = (0, 1, 2)
 
 
+def in_dist_options(spec: ReachAvoidSpec) -> dict:
+    """The evaluator's training setting: the first value of the env's suite."""
+    return {spec.suite_key: spec.suite_values[0]} if spec.suite_key else {}
+
+
 def _geo_of(start, goal, boxes, mask, dims) -> dict:
     lo, hi = boxlib.split(boxes)
     return geometry(lo[..., dims], hi[..., dims], start[:, dims], goal[:, dims], mask)
@@ -109,8 +114,7 @@ def prompt_coverage(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, options: 
     start = np.asarray(dataset.states)[p.traj, p.start]
     g = _geo_of(start, p.goal, p.boxes, p.box_mask, dims)
     has_box = p.box_mask.any(1)
-    if options is None:
-        options = {"box_width": 0.16} if spec.name == "fetch" else {"n_avoid": 1}
+    options = in_dist_options(spec) if options is None else options
     ev = evaluator_prompts(spec, options)
     ge = _geo_of(ev["start"], ev["goal"], ev["boxes"], ev["box_mask"], dims)
     return {
@@ -189,16 +193,9 @@ def task_reach(dataset, spec: ReachAvoidSpec, options: dict | None = None, start
     the evaluated goals: the policy must extrapolate from short, nearby goals.
     Positions are the box dimensions (fetch: gripper xyz, maze: xy)."""
     dims = list(spec.box_dims)
-    if options is None:
-        options = {"box_width": 0.16} if spec.name == "fetch" else {"n_avoid": 1}
-    if spec.name == "maze":
-        from radt.envs.maze_obstacle import SUCCESS_DISTANCE
-
-        start_radius = 0.5 if start_radius is None else start_radius
-        goal_radius = SUCCESS_DISTANCE if goal_radius is None else goal_radius
-    else:
-        start_radius = 0.05 if start_radius is None else start_radius
-        goal_radius = 0.05 if goal_radius is None else goal_radius
+    options = in_dist_options(spec) if options is None else options
+    goal_radius = spec.success_distance if goal_radius is None else goal_radius
+    start_radius = (0.5 if spec.name == "maze" else spec.success_distance) if start_radius is None else start_radius
     ev = evaluator_prompts(spec, options)
     states, lengths = np.asarray(dataset.states), np.asarray(dataset.lengths)
     pos = states[..., dims]  # (E, T+1, k)
@@ -237,8 +234,7 @@ def plot_visitation(dataset, spec: ReachAvoidSpec, out, options: dict | None = N
     s = dataset.valid_states()[:, dims]
     lo, hi = spec.state_low[dims], spec.state_high[dims]
     h, xe, ye = np.histogram2d(s[:, 0], s[:, 1], bins=bins, range=[[lo[0], hi[0]], [lo[1], hi[1]]])
-    if options is None:
-        options = {"box_width": 0.16} if spec.name == "fetch" else {"n_avoid": 1}
+    options = in_dist_options(spec) if options is None else options
     ev = evaluator_prompts(spec, options, seeds=(0,))
     fig, ax = plt.subplots(figsize=(6, 5), dpi=110)
     im = ax.imshow(np.log10(1 + h.T), origin="lower", extent=[xe[0], xe[-1], ye[0], ye[-1]], cmap="magma", aspect="auto")

@@ -28,27 +28,20 @@ from dataclasses import dataclass
 
 import numpy as np
 from concave_hull import concave_hull_indexes, convex_hull_indexes
+from gymnasium_robotics.envs.maze.maps import U_MAZE as _POINTMAZE_U_MAZE
 
 from radt.config import PAPER_SAMPLERS, RelabelConfig
 from radt.envs import ReachAvoidSpec
 
 SAMPLERS = PAPER_SAMPLERS  # defined with the config they are named in
 
-# The U-maze of PointMaze (gymnasium_robotics.envs.maze.maps.U_MAZE; 1 = wall, 0 = free), with
+# The U-maze of PointMaze, the map the env itself is built from (1 = wall, 0 = free), with
 # maze_size_scaling = 1. Maze.cell_rowcol_to_xy (gymnasium_robotics/envs/maze/maze.py) puts cell
 # (i, j) at x = (j + 0.5) * scale - x_map_center, y = y_map_center - (i + 0.5) * scale with
 # x_map_center = width / 2 * scale = 2.5 and y_map_center = length / 2 * scale = 2.5, i.e.
 # x = j - 2, y = 2 - i: the maze is centred on the origin (tests/data/test_samplers checks this
 # against gymnasium_robotics itself).
-U_MAZE = np.array(
-    [
-        [1, 1, 1, 1, 1],
-        [1, 0, 0, 0, 1],
-        [1, 1, 1, 0, 1],
-        [1, 0, 0, 0, 1],
-        [1, 1, 1, 1, 1],
-    ]
-)
+U_MAZE = np.array(_POINTMAZE_U_MAZE)
 MAZE_CELL_SIZE = 1.0
 
 # concave_hull's default (concaveman's): 1 gives a detailed outline, infinity the convex hull.

@@ -50,6 +50,16 @@ class ReachAvoidSpec:
     state_high: np.ndarray
     box_dims: tuple[int, ...]  # the state dimensions an avoid box constrains
     max_episode_steps: int
+    # What the rest of radt knows of an environment's evaluation, in one place (one entry per env):
+    # the paper's zero-shot suite varies one reset option (`suite_key`, the env config field of the same
+    # name) over `suite_values`, the first being the training setting; cardio's is its own protocol.
+    suite_key: str = ""
+    suite_values: tuple = ()
+    suite_label: str = ""  # the suite column's header in tables
+    env_kwargs_keys: tuple[str, ...] = ()  # env config fields the evaluation env is built with (cardio: goal)
+    mnc_scale: float = 1.0  # the paper's tables give maze MNC in units of 1e-2
+    default_steps: int = 1_000_000  # transitions `radt-lab collect` gathers by default (the paper's)
+    success_distance: float = 0.05  # how near the goal counts as reached (in the box dimensions)
 
     def free_box(self) -> np.ndarray:
         """The box that constrains nothing: [state_low, state_high]."""
@@ -74,6 +84,8 @@ SPECS = {
         state_high=_f32(1.7, 1.25, 1.05, 0.05, 0.05, 0.1, 0.1, 0.1, 0.1, 0.1),
         box_dims=(0, 1, 2),
         max_episode_steps=50,
+        suite_key="box_width", suite_values=(0.16, 0.18, 0.20, 0.22, 0.24), suite_label="box width",
+        default_steps=2_000_000, success_distance=0.05,
     ),
     "maze": ReachAvoidSpec(
         name="maze",
@@ -86,6 +98,8 @@ SPECS = {
         state_high=_f32(1.5, 1.5, 5.0, 5.0),
         box_dims=(0, 1),
         max_episode_steps=300,
+        suite_key="n_avoid", suite_values=(1,) + tuple(range(3, 21)), suite_label="# avoid",
+        mnc_scale=100.0, default_steps=1_000_000, success_distance=0.45,
     ),
     "cardio": ReachAvoidSpec(
         name="cardio",
@@ -97,6 +111,7 @@ SPECS = {
         state_high=np.ones(15, np.float32),
         box_dims=tuple(range(15)),
         max_episode_steps=30,
+        env_kwargs_keys=("goal",), default_steps=60_000, success_distance=0.0,
     ),
 }
 

@@ -795,8 +795,8 @@ class LabServer:
         from radt.envs import spec
 
         self.env = spec(env).name
-        # One intra-op thread per rollout: a batch of 1-8 sequences is far too small to gain from
-        # more, and on a small CPU the thread pool's spinning made each step ~10x slower.
+        # One intra-op thread for rollouts: a batch of a few sequences is far too small to gain from
+        # more, and on a small CPU the thread pool's spinning made each step many times slower.
         torch.set_num_threads(1)
         self.recordings_root = Path(recordings_root)
         self.make_env = make_env

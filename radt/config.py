@@ -119,8 +119,8 @@ class ModelConfig:
     embed_dim: int = 256  # paper: 64 * n_head
     dropout: float = 0.1  # embedding, residual and MLP dropout (GPT-2's embd/resid_pdrop)
     # GPT-2 also drops attention probabilities (attn_pdrop 0.1). With dropout, torch's CPU
-    # scaled_dot_product_attention leaves its fused kernel for the math path: 7x slower on a 605-token
-    # maze sequence here. So 0 by default; set 0.1 for GPT-2's exact regularisation (e.g. on a GPU).
+    # scaled_dot_product_attention leaves its fused kernel for the much slower math path (measured in
+    # REPRODUCTION.md). So 0 by default; set 0.1 for GPT-2's exact regularisation (e.g. on a GPU).
     attn_dropout: float = 0.0
     adelta: float = 2.0  # attention boost added to the logits of every prompt key (Silva et al. 2024)
     max_timestep: int = 1024  # size of the timestep embedding table

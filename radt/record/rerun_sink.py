@@ -250,7 +250,7 @@ class RerunSink:
                 EVENTS_ENTITY,
                 indexes=[rr.TimeColumn(EVENTS_TIMELINE, sequence=np.asarray(self._pending_seq, np.int64))],
                 # as an Arrow array: a list of str goes through a fixed-width numpy array first, padded
-                # to the longest payload (a Scene's ~2 MB): gigabytes and seconds for one batch
+                # to the longest payload (a Scene's meshes are megabytes): a huge batch for nothing
                 columns=rr.AnyValues.columns(**{EVENTS_COMPONENT: pa.array(self._pending, pa.string())}),
             )
             self._pending_seq, self._pending = [], []
@@ -444,8 +444,8 @@ class RerunSink:
             self.rec.log("/relabel/boxes", rr.Boxes2D(mins=lo, sizes=hi - lo, colors=[AVOID_COLOR]))
 
     def _attention(self, ev: Attention):
-        # buffered and sent as columns with the hidden payloads: one Tensor log per step costs
-        # ~0.3 ms, about what a batched evaluator step with attention costs itself
+        # buffered and sent as columns with the hidden payloads: one Tensor log per step costs about
+        # what a batched evaluator step with attention costs itself (BENCHMARKS.md, record)
         if ev.episode not in self._attention_seen:
             self._attention_seen.add(ev.episode)
             self.rec.log(f"/attention/{ev.episode}", rr.Tensor.from_fields(value_range=(0.0, 1.0)), static=True)
@@ -470,8 +470,8 @@ class RerunSink:
                                 **{EVENTS_TIMELINE: np.fromiter((q for q, _ in items), np.int64, len(evs))})
             columns = [_tensor_column([e.array for e in evs])]
             if any(e.tokens for e in evs):
-                # as one Arrow string array: a list of str is wrapped element by element first
-                # (about 20 ms for one 50-step episode's 2,800 labels)
+                # as one Arrow string array: a list of str is wrapped element by element first, which
+                # for an episode's thousands of labels is a visible share of the recording's time
                 flat = pa.array([t for e in evs for t in e.tokens], pa.string())
                 columns += rr.AnyValues.columns(tokens=flat).partition(lengths=[len(e.tokens) for e in evs])
             self.rec.send_columns(f"/attention/{episode}", indexes=index, columns=columns)

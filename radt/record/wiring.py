@@ -97,9 +97,8 @@ class RecordedFetchArm:
             # The meshes are static geometry of the MuJoCo model: read them off the evaluator's pooled
             # env (built once per process for the evaluation anyway) rather than compiling a private
             # one, and only once per process: every recording of the same env draws the same arm (the
-            # extraction is ~40 ms off a pooled env, a few percent of a 60-episode evaluation, and up to
-            # ~0.4 s when the env must be built first). The reset only sets the
-            # scene's rest pose; every rollout resets the env again with its own seed.
+            # extraction off a pooled env is cheap; building an env first is not). The reset only sets
+            # the scene's rest pose; every rollout resets the env again with its own seed.
             shown = SHARED_POOL.get("fetch", 1, **self.env_kwargs)[0]
             shown.reset(seed=0)
             u = shown.unwrapped

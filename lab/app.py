@@ -27,7 +27,6 @@ import sys
 import threading
 import time
 from dataclasses import dataclass
-from datetime import datetime
 from pathlib import Path
 from typing import Callable
 
@@ -36,6 +35,7 @@ import numpy as np
 from lab.rollout import Request, RolloutResult
 from radt.evaluate import RolloutStopped
 from radt.envs import EnvPool
+from lab.recording import TabRecording
 from lab.runs_panel import RunsPanel, RunsWatcher
 from lab.scenes import MAX_BOXES, PromptError, Task, check_task, make_scene, policy_boxes
 
@@ -241,8 +241,7 @@ class Session:
         self.result: RolloutResult | None = None
         self.messages: list[str] = []
         self.timings: list[dict] = []  # per published rollout: request -> path sent (benchmark)
-        self.recorder = None
-        self.recorded_episodes = 0
+        self.recording = TabRecording(self.env, self.scene.spec.box_dims, lab.recordings_root, client.client_id)
         self._box_gui: list = []
         self.box_inputs: dict[str, dict] = {}  # box name -> its "centre", "size", "remove" GUI handles
         self._next_box = self.task.n_boxes
@@ -593,8 +592,7 @@ class Session:
                                f"success {s['success_rate']:.0%}, z = {res.z}, {len(res.avoid_boxes)} box(es)")
         self.timings.append({"generation": gen, "latency_s": t_sent - job.t_request, "n": job.n})
         self._show_result(res)
-        if self.recorder is not None:
-            self._record(job, res)
+        self.recording.add(res)
 
     def _show_result(self, res: RolloutResult) -> None:
         rows = ["| rollout | seed | steps | cost | MNC | success |", "|---|---|---|---|---|---|"]
@@ -658,51 +656,24 @@ class Session:
             self.full_map.image = img
 
     # -- recording ------------------------------------------------------------------------------
+    @property
+    def recorder(self):
+        """The open recorder while the Record toggle is on (lab/recording.py), else None."""
+        return self.recording.recorder
+
     def _toggle_record(self, on: bool) -> None:
-        from radt import record
-
         with self.lock:
-            if on and self.recorder is None:
-                stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
-                prefix = Path(self.lab.recordings_root) / f"lab-{self.env}-{stamp}-c{self.client.client_id}"
-                n = 1
-                while prefix.with_suffix(".rrd").exists() or prefix.with_suffix(".mcap").exists():
-                    n += 1  # toggled again within the second: a new pair, never the last one overwritten
-                    prefix = prefix.with_name(f"lab-{self.env}-{stamp}-c{self.client.client_id}-{n}")
-                try:
-                    self.recorder = record.open_recorder(prefix, sinks=["rrd", "mcap"], env=self.env,
-                                                         run_name=prefix.name)
-                    self.recorder.emit(record.RunInfo.current(prefix.name, {
-                        "env": self.env, "checkpoint": str(self.checkpoint_path), "source": "radt-lab serve"}))
-                except Exception as e:  # noqa: BLE001 - an unwritable folder is a message, not a crash
-                    self.recorder = None
+            if on and not self.recording.active:
+                problem = self.recording.start(self.checkpoint_path)
+                if problem:
                     self.record_box.value = False
-                    self.say([f"cannot record to {prefix}: {e}"])
+                    self.say([problem])
                     return
-                self.recorded_episodes = 0
                 if self.result is not None:
-                    self._record(None, self.result)
-            elif not on and self.recorder is not None:
-                self.recorder.close()
-                self.recorder = None
+                    self.recording.add(self.result)
+            elif not on:
+                self.recording.stop()
             self.recordings_md.content = self.lab.recordings_text()
-
-    def _record(self, job, res: RolloutResult) -> None:
-        """Each rollout as an episode: its prompt, its trajectory, and the newest step's attention."""
-        from radt import record
-
-        spec = self.scene.spec
-        for r in range(res.n):
-            T = int(res.lengths[r])
-            # the first rollout's newest step's attention (the tab keeps that one row over every key)
-            attention = [(T - 1, res.last_attention, res.last_tokens)] if r == 0 and res.last_attention is not None else []
-            for ev in record.episode_events(self.recorded_episodes, self.env, res.goal_state, res.avoid_boxes, res.z,
-                                            spec.box_dims, res.states[r, : T + 1], res.actions[r, :T], res.costs[r, :T],
-                                            res.inside[r, :T], res.success[r], res.body_poses if r == 0 else None,
-                                            attention):
-                self.recorder.emit(ev)
-            self.recorded_episodes += 1
-        self.recorder.flush()
 
     def load_checkpoint(self, path) -> tuple[bool, str]:
         """Make the checkpoint at `path` this tab's policy (other tabs keep theirs) and re-run the
@@ -724,9 +695,7 @@ class Session:
     def close(self) -> None:
         self.runs.close()
         self.worker.stop()
-        if self.recorder is not None:
-            self.recorder.close()
-            self.recorder = None
+        self.recording.stop()
         self.pool.close()
 
 

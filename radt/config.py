@@ -110,6 +110,26 @@ class RelabelConfig:
             raise ConfigError(f"relabel.max_retries: must be >= 0, got {self.max_retries}")
         if self.min_prefix < 1:
             raise ConfigError(f"relabel.min_prefix: must be >= 1, got {self.min_prefix}")
+        if self.sampler == "path":
+            if not 1 <= self.path_min_len <= self.path_max_len:
+                raise ConfigError(f"relabel.path_min_len/path_max_len: need 1 <= min <= max, got "
+                                  f"{self.path_min_len}, {self.path_max_len}")
+            if not 0 <= self.path_w_min <= self.w_max or self.w_max <= 0:
+                raise ConfigError(f"relabel.path_w_min: need 0 <= path_w_min <= w_max and w_max > 0, got "
+                                  f"{self.path_w_min}, w_max {self.w_max}")
+            if self.path_windows < 1 or self.path_draws < 1:
+                raise ConfigError(f"relabel.path_windows/path_draws: need >= 1, got {self.path_windows}, {self.path_draws}")
+            if not 0 <= self.path_crossing_share <= 1:
+                raise ConfigError(f"relabel.path_crossing_share: {self.path_crossing_share!r}; expected a share in [0, 1]")
+        for name in ("mix_fraction", "box_free_fraction"):
+            v = getattr(self, name)
+            if not 0 <= v < 1:
+                raise ConfigError(f"relabel.{name}: {v!r}; expected a share in [0, 1)")
+        if self.mix_fraction + self.box_free_fraction >= 1:
+            raise ConfigError(f"relabel.mix_fraction + box_free_fraction = {self.mix_fraction + self.box_free_fraction:g}; "
+                              "must leave a share (< 1) for the sampler's own prompts")
+        if self.mix_fraction and not self.mix_sampler:
+            raise ConfigError("relabel.mix_fraction > 0 needs relabel.mix_sampler (uniform | limited | contour)")
 
 
 @dataclass

@@ -34,7 +34,7 @@ import dataclasses
 import numpy as np
 
 from radt import boxes as boxlib
-from radt.config import RelabelConfig
+from radt.config import ConfigError, RelabelConfig
 from radt.data.prompts import Prompts, RelabelError, _check_data, avoid_success, prefix_lengths
 from radt.envs import ReachAvoidSpec
 
@@ -109,14 +109,10 @@ def relabel_on_path(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, seed: int
     if spec.discrete:
         raise RelabelError(f"relabel.sampler=path: {spec.name} is discrete, where a box is one state and "
                            "'the segment from start to goal' means nothing; use sampler=limited")
-    if not 1 <= cfg.path_min_len <= cfg.path_max_len:
-        raise RelabelError(f"relabel.path_min_len/path_max_len: need 1 <= min <= max, got "
-                           f"{cfg.path_min_len}, {cfg.path_max_len}")
-    if not 0 <= cfg.path_w_min <= cfg.w_max or cfg.w_max <= 0:
-        raise RelabelError(f"relabel.path_w_min: need 0 <= path_w_min <= w_max and w_max > 0, got "
-                           f"{cfg.path_w_min}, w_max {cfg.w_max}")
-    if cfg.path_windows < 1 or cfg.path_draws < 1:
-        raise RelabelError(f"relabel.path_windows/path_draws: need >= 1, got {cfg.path_windows}, {cfg.path_draws}")
+    try:
+        cfg.check()  # the path_* settings are checked with the rest of the section
+    except ConfigError as e:
+        raise RelabelError(str(e)) from None
     states, lengths = _check_data(dataset, spec)
     rng = np.random.default_rng(cfg.seed if seed is None else seed)
     dims = list(spec.box_dims)

@@ -280,15 +280,7 @@ def make_prompts(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, seed: int | 
     paired dataset), plus `mix_fraction` of the total from the paper's paired relabel with
     `mix_sampler`, plus `box_free_fraction` of the total without an avoid token."""
     seed = cfg.seed if seed is None else seed
-    for name in ("mix_fraction", "box_free_fraction"):
-        v = getattr(cfg, name)
-        if not 0 <= v < 1:
-            raise RelabelError(f"relabel.{name}: {v!r}; expected a share in [0, 1)")
-    if cfg.mix_fraction + cfg.box_free_fraction >= 1:
-        raise RelabelError(f"relabel.mix_fraction + box_free_fraction = {cfg.mix_fraction + cfg.box_free_fraction:g}; "
-                           "must leave a share (< 1) for the sampler's own prompts")
-    if cfg.mix_fraction and not cfg.mix_sampler:
-        raise RelabelError("relabel.mix_fraction > 0 needs relabel.mix_sampler (uniform | limited | contour)")
+    check_config(cfg)  # shares, mixture and path settings included
     rng = np.random.default_rng([seed, 1])
     if cfg.sampler == "path":
         own = relabel_on_path(dataset, spec, cfg, seed)
@@ -296,7 +288,8 @@ def make_prompts(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, seed: int | 
         own = relabel_paired(dataset, spec, cfg, seed, sampler)
     parts, total = [own], len(own) / (1 - cfg.mix_fraction - cfg.box_free_fraction)
     if cfg.mix_fraction:
-        mixed = relabel_paired(dataset, spec, dataclasses.replace(cfg, sampler=cfg.mix_sampler, mix_sampler=""), seed + 1)
+        mixed = relabel_paired(dataset, spec, dataclasses.replace(cfg, sampler=cfg.mix_sampler, mix_sampler="", mix_fraction=0.0,
+                                                                        box_free_fraction=0.0), seed + 1)
         k = int(round(cfg.mix_fraction * total))
         parts.append(mixed.take(rng.choice(len(mixed), k, replace=k > len(mixed))))
     if cfg.box_free_fraction:

@@ -253,6 +253,7 @@ class GizmoScene(EnvScene):
         if self.goal is None:
             self.goal = self._handle("/task/goal", task.goal, "goal")
             self.scene.add_icosphere("/task/goal/marker", radius=self.goal_radius, color=GOAL_COLOR)
+            self.scene.add_label("/task/goal/label", "goal", position=(0.0, 0.0, 2 * self.goal_radius))
         else:
             self.goal.position = self.to_world(task.goal)
         for name in [n for n in self.boxes if n not in task.names]:
@@ -266,6 +267,9 @@ class GizmoScene(EnvScene):
                 ctl = self._handle(f"/task/boxes/{name}", c, name)
                 box = self.scene.add_box(f"/task/boxes/{name}/box", dimensions=self.box_extent(w),
                                          color=BOX_COLOR, opacity=0.35)
+                # the box's prompt token, as the attention panel names it (box[j] is its order in the prompt)
+                self.scene.add_label(f"/task/boxes/{name}/label", f"avoid {name}",
+                                     position=(0.0, 0.0, 0.6 * float(self.box_extent(w)[2]) + 0.02))
                 self.boxes[name] = (ctl, box)
                 self.decorate_box(name, c, w)
 

@@ -71,7 +71,7 @@ def _drag_loop(client, s, env: str, drags: int, wire: list, offset: int = 0) -> 
         goal[:2] += 0.02 * (offset % 4)  # tabs prompt different goals
         client.send("TransformControlsDragStartMessage", name="/task/goal", owner=owner)
         client.send("TransformControlsUpdateMessage", name="/task/goal", wxyz=(1.0, 0, 0, 0),
-                    position=tuple(goal), owner=owner)
+                    position=tuple(float(v) for v in goal), owner=owner)
         t0 = time.perf_counter()
         client.send("TransformControlsDragEndMessage", name="/task/goal", owner=owner)
         end = time.monotonic() + 60
@@ -105,12 +105,21 @@ def drag_latency(env: str, drags: int, tmp: Path, paper: bool = False, clients: 
         for s in sessions:
             s.wait(1, 120)
         wire: list[float] = []
-        threads = [threading.Thread(target=_drag_loop, args=(c, s, env, drags, wire, k))
-                   for k, (c, s) in enumerate(zip(conns, sessions))]
+        errors: list[BaseException] = []
+
+        def tab(k, c, s):
+            try:
+                _drag_loop(c, s, env, drags, wire, k)
+            except BaseException as e:  # noqa: BLE001 - said below, not lost in the thread
+                errors.append(e)
+
+        threads = [threading.Thread(target=tab, args=(k, c, s)) for k, (c, s) in enumerate(zip(conns, sessions))]
         for t in threads:
             t.start()
         for t in threads:
             t.join()
+        if errors:
+            raise errors[0]
         for c in conns:
             c.close()
         server = [t["latency_s"] for s in sessions for t in s.timings[-drags:]]

@@ -116,26 +116,37 @@ def run_batch(policy, spec: ReachAvoidSpec, requests: list[Request], should_stop
     attn_rows: list[list[np.ndarray]] = [[] for _ in requests]
     last: list[dict] = [{"attention": None, "tokens": [], "prompt_tokens": []} for _ in requests]
 
+    prompt_cols: list[np.ndarray | None] = [None] * len(requests)  # per request: its own prompt's key columns
+    newest: list[tuple | None] = [None] * len(requests)  # per request: the newest step's (attention, tokens)
+
     def keep_first_rows(t, att, done):
-        tokens = list(att.get("tokens", []))
-        a_all = np.asarray(att["attention"], np.float32)
-        N = tokens.index("i_g") - 2 if "i_g" in tokens else 0  # box slots in the batch's prompts
+        tokens = att.get("tokens", [])
+        a_all = att["attention"]
         for j, r in enumerate(requests):
             if not r.attention or done[first[j]]:
                 continue
-            # this request's own tokens: its n boxes, not the batch's padding slots
-            keep = [0, 1] + list(range(2, 2 + n_boxes[j])) + list(range(2 + N, len(tokens)))
-            a = a_all[:, first[j]][..., keep]  # (L, H, K_j) of its first rollout's newest state token
-            toks = [tokens[i] for i in keep]
-            pos = prompt_positions(toks)
-            attn_rows[j].append(a[..., pos])
-            last[j].update(attention=a, tokens=toks, prompt_tokens=[toks[i] for i in pos])
+            if prompt_cols[j] is None:
+                # this request's own tokens: its n boxes, not the batch's padding slots
+                N = tokens.index("i_g") - 2 if "i_g" in tokens else 0  # box slots in the batch's prompts
+                keep = [0, 1] + list(range(2, 2 + n_boxes[j])) + list(range(2 + N, 2 + N + 3))
+                prompt_cols[j] = np.asarray(keep)
+                last[j]["prompt_tokens"] = [tokens[i] for i in keep]
+            # (L, H, P_j) of its first rollout's newest state token; the whole row only for the last step
+            attn_rows[j].append(np.asarray(a_all[:, first[j]][..., prompt_cols[j]], np.float32))
+            newest[j] = (a_all, tokens)
 
     cap = {first[j]: r.capture for j, r in enumerate(requests) if r.capture is not None}
     ro = run_episodes(policy, spec.name, seeds, options, z=np.asarray(z),
                       attention=keep_first_rows if any(r.attention for r in requests) else False,
                       max_steps=max_steps, envs=envs, should_stop=should_stop,
                       capture=(lambda i, env: cap[i](env) if i in cap else None) if cap else None)
+    for j in range(len(requests)):
+        if newest[j] is not None:  # the newest step's row over every key, with the request's own tokens
+            a_all, tokens = newest[j]
+            N = tokens.index("i_g") - 2 if "i_g" in tokens else 0
+            keep = [0, 1] + list(range(2, 2 + n_boxes[j])) + list(range(2 + N, len(tokens)))
+            last[j].update(attention=np.asarray(a_all[:, first[j]][..., keep], np.float32),
+                           tokens=[tokens[i] for i in keep])
     T = ro.costs.shape[1]
     out = []
     for j, r in enumerate(requests):

@@ -195,10 +195,14 @@ def test_remove_box_button_and_cardio_picker(checkpoints, tmp_path):
         client.set_gui(s.picker, options[0])
         wait_until(lambda: s.picker.value == options[0], what="the picker")
         client.set_gui(s.pick_button, True)
-        wait_until(lambda: s.task.n_boxes == 2, what="the picked avoid state")
+        # the prompt changes first, then the box folders are rebuilt (under the tab's lock): a Remove
+        # button read in between is the old one, gone from the page, and clicking it does nothing
+        wait_until(lambda: s.task.n_boxes == 2 and set(s.box_inputs) == set(s.task.names), what="the picked avoid state")
         picked = s.scene.candidates()[options[0]]
         np.testing.assert_array_equal(s.task.centers[1], picked, err_msg=f"{options[0]}: {s.task.names}")
-        client.set_gui(s.box_inputs[s.task.names[0]]["remove"], True)
+        with s.lock:
+            remove = s.box_inputs[s.task.names[0]]["remove"]
+        client.set_gui(remove, True)
         wait_until(lambda: s.task.n_boxes == 1, what="the box to go")
         np.testing.assert_array_equal(s.task.centers[0], picked, err_msg=f"{options[0]}: {s.task.names}")
         client.close()

@@ -31,8 +31,10 @@ _EVAL_SEEDS = (0, 1, 2)
 
 
 def in_dist_options(spec: ReachAvoidSpec) -> dict:
-    """The evaluator's training setting: the first value of the env's suite."""
-    return {spec.suite_key: spec.suite_values[0]} if spec.suite_key else {}
+    """The evaluator's training setting (its `in_dist` suite)."""
+    from radt.evaluate import suite_settings
+
+    return suite_settings(spec.name, "in_dist")[0]
 
 
 def _geo_of(start, goal, boxes, mask, dims) -> dict:

@@ -66,7 +66,7 @@ def geometry(lo: np.ndarray, hi: np.ndarray, start: np.ndarray, goal: np.ndarray
     dist = boxlib.segment_distance((lo + hi) / 2, p0, p1)
     rel = np.where(mask, dist / np.maximum(w, 1e-9), np.inf)
     wmax = w.max(-1)
-    goal_in = (np.all((goal[:, None] >= lo) & (goal[:, None] <= hi), axis=-1) & mask).any(-1)
+    goal_in = boxlib.contains(np.concatenate([lo, hi], -1), goal, mask).any(-1)
     return {"crossing": cross.any(-1), "width": wmax, "offset": rel.min(-1),
             "seglen": np.linalg.norm(goal - start, axis=-1) / np.maximum(wmax, 1e-9), "goal_inside": goal_in}
 
@@ -133,10 +133,10 @@ def relabel_on_path(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, seed: int
         c = s0[:, None] + u * (g - s0)[:, None] + rng.normal(size=(R, N, len(dims))) * (w[..., None] / 2)
         lo, hi = c - w[..., None] / 2, c + w[..., None] / 2
         mask = np.arange(N)[None] < n[:, None]
-        ends = np.stack([s0, g], 1)[:, :, None]  # (R, 2, 1, k)
-        holds_end = (np.all((ends >= lo[:, None]) & (ends <= hi[:, None]), -1) & mask[:, None]).any((1, 2))
+        box_k = np.concatenate([lo, hi], -1)  # (R, N, 2k): boxes in the box dims
+        holds_end = (boxlib.contains(box_k, s0, mask) | boxlib.contains(box_k, g, mask)).any(-1)
         ok = np.flatnonzero(~holds_end)
-        box_k = np.concatenate([lo[ok], hi[ok]], -1)
+        box_k = box_k[ok]
         z = avoid_success(win[ok], length[ok], box_k, mask[ok])
         rows.append(ok), centres.append(c[ok]), widths.append(w[ok]), zs.append(z), counts.append(n[ok])
     rows, c, w, z, n = (np.concatenate(a) for a in (rows, centres, widths, zs, counts))

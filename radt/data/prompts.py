@@ -111,7 +111,7 @@ def box_ahead(states, lengths, goal, boxes, box_mask, box_dims) -> np.ndarray:
     lo, hi = lo[..., dims][:, None], hi[..., dims][:, None]  # (E, 1, N, k)
     g = np.asarray(goal)[:, None, None, dims]
     cross = boxlib.segment_crosses(lo, hi, s[:, :, None], g) & np.asarray(box_mask)[:, None]
-    inside = np.all((s[:, :, None] >= lo) & (s[:, :, None] <= hi), -1) & np.asarray(box_mask)[:, None]
+    inside = boxlib.contains(np.concatenate([lo, hi], -1), s, np.asarray(box_mask)[:, None])  # (E, S, N)
     real = np.arange(s.shape[1])[None, :] < np.asarray(lengths)[:, None]
     return (real & cross.any(-1) & ~inside.any(-1)).astype(np.float32)
 

@@ -82,6 +82,14 @@ class Request:
     capture: Callable[[object], np.ndarray] | None = None
 
 
+def own_columns(tokens: list[str], n_boxes: int, prompt_only: bool = False) -> list[int]:
+    """A request's key columns in a batch whose prompts hold N box slots: z, i_b, its own n boxes (not
+    the padding slots), then i_g, goal, e and (unless prompt_only) every trajectory token."""
+    N = tokens.index("i_g") - 2 if "i_g" in tokens else 0  # box slots in the batch's prompts
+    end = 2 + N + 3 if prompt_only else len(tokens)
+    return [0, 1] + list(range(2, 2 + n_boxes)) + list(range(2 + N, end))
+
+
 def rollout(policy, spec: ReachAvoidSpec, envs: list, goal, avoid_boxes, z: int = 1, start=None, seed: int = 0,
             attention: bool = True, should_stop: Callable[[], bool] | None = None, max_steps: int | None = None,
             capture: Callable[[object], np.ndarray] | None = None) -> RolloutResult:
@@ -127,8 +135,7 @@ def run_batch(policy, spec: ReachAvoidSpec, requests: list[Request], should_stop
                 continue
             if prompt_cols[j] is None:
                 # this request's own tokens: its n boxes, not the batch's padding slots
-                N = tokens.index("i_g") - 2 if "i_g" in tokens else 0  # box slots in the batch's prompts
-                keep = [0, 1] + list(range(2, 2 + n_boxes[j])) + list(range(2 + N, 2 + N + 3))
+                keep = own_columns(tokens, n_boxes[j], prompt_only=True)
                 prompt_cols[j] = np.asarray(keep)
                 last[j]["prompt_tokens"] = [tokens[i] for i in keep]
             # (L, H, P_j) of its first rollout's newest state token; the whole row only for the last step
@@ -143,8 +150,7 @@ def run_batch(policy, spec: ReachAvoidSpec, requests: list[Request], should_stop
     for j in range(len(requests)):
         if newest[j] is not None:  # the newest step's row over every key, with the request's own tokens
             a_all, tokens = newest[j]
-            N = tokens.index("i_g") - 2 if "i_g" in tokens else 0
-            keep = [0, 1] + list(range(2, 2 + n_boxes[j])) + list(range(2 + N, len(tokens)))
+            keep = own_columns(tokens, n_boxes[j])
             last[j].update(attention=np.asarray(a_all[:, first[j]][..., keep], np.float32),
                            tokens=[tokens[i] for i in keep])
     T = ro.costs.shape[1]

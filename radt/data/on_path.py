@@ -34,8 +34,8 @@ import dataclasses
 import numpy as np
 
 from radt import boxes as boxlib
-from radt.config import ConfigError, RelabelConfig
-from radt.data.prompts import Prompts, RelabelError, _check_data, avoid_success, prefix_lengths
+from radt.config import RelabelConfig
+from radt.data.prompts import Prompts, RelabelError, _check_data, avoid_success, check_config, prefix_lengths
 from radt.envs import ReachAvoidSpec
 
 # the evaluator's rule (radt/envs/fetch_obstacle.py): the centre's position along the segment
@@ -109,10 +109,7 @@ def relabel_on_path(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, seed: int
     if spec.discrete:
         raise RelabelError(f"relabel.sampler=path: {spec.name} is discrete, where a box is one state and "
                            "'the segment from start to goal' means nothing; use sampler=limited")
-    try:
-        cfg.check()  # the path_* settings are checked with the rest of the section
-    except ConfigError as e:
-        raise RelabelError(str(e)) from None
+    check_config(cfg)  # the path_* settings are checked with the rest of the section
     states, lengths = _check_data(dataset, spec)
     rng = np.random.default_rng(cfg.seed if seed is None else seed)
     dims = list(spec.box_dims)

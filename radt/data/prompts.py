@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from radt import boxes as boxlib
-from radt.config import RelabelConfig
+from radt.config import ConfigError, RelabelConfig
 from radt.envs import ReachAvoidSpec
 
 # cap on elements of one (rows, steps, boxes, d) containment block, to keep memory flat
@@ -62,6 +62,14 @@ def concat_prompts(parts: list[Prompts]) -> Prompts:
 
 
 # -- checks ------------------------------------------------------------------------------------------
+
+
+def check_config(cfg: RelabelConfig) -> None:
+    """RelabelConfig.check (the one check of these settings), as a RelabelError."""
+    try:
+        cfg.check()
+    except ConfigError as e:
+        raise RelabelError(str(e)) from None
 
 
 def _check_data(dataset, spec: ReachAvoidSpec) -> tuple[np.ndarray, np.ndarray]:

@@ -36,12 +36,12 @@ import time
 import numpy as np
 
 from radt import boxes as boxlib
-from radt.config import ConfigError, RelabelConfig
+from radt.config import RelabelConfig
 from radt.data.samplers import Prepared, make_sampler
 from radt.envs import ReachAvoidSpec
 from radt.data.on_path import box_free, relabel_on_path
 from radt.data.prompts import (_BLOCK, Prompts, RelabelError, _check_data, avoid_labels, avoid_success, box_ahead,  # noqa: F401
-                               concat_prompts, goal_inside, inside_steps, prefix_lengths)
+                               check_config, concat_prompts, goal_inside, inside_steps, prefix_lengths)
 
 # z = 1 fallback: candidate points tried per row (half from the sampler, half uniform in the bounds)
 _CANDIDATES = 32
@@ -49,14 +49,6 @@ _CANDIDATES = 32
 _MIN_CLEARANCE = 1e-5
 
 
-
-
-def check_config(cfg: RelabelConfig) -> None:
-    """RelabelConfig.check (the one check of these settings), as a RelabelError."""
-    try:
-        cfg.check()
-    except ConfigError as e:
-        raise RelabelError(str(e)) from None
 
 
 # -- labels ------------------------------------------------------------------------------------------

@@ -9,6 +9,8 @@
     radt-lab serve --env fetch
     radt-lab replay recordings/session.rrd
     radt-lab runs
+    radt-lab baseline train wgcsl --env maze train.steps=2000   # the paper's baselines (radt/baselines)
+    radt-lab baseline eval recordings/<run> --seeds 0 1 2
 
 Each subcommand is a thin wrapper over a function in radt/ or lab/ that the tests call directly.
 Expected failures (bad arguments, missing files) print one `error:` line and exit with status 2.
@@ -128,8 +130,18 @@ def _train(a):
 
 
 def _eval(a):
+    from radt.baselines.common import is_baseline_checkpoint
     from radt.evaluate import run
 
+    if is_baseline_checkpoint(a.target):  # a baseline run: evaluated on the one setting it was trained for
+        if a.prompt != "task" or a.record:
+            raise ValueError(f"{a.target}: a baseline has no prompt to ablate and no recording; drop --prompt/--record")
+        if a.suite != "in_dist":
+            print("note: a baseline is retrained per setting; evaluating the one it was trained for", file=sys.stderr)
+        from radt.baselines.common import evaluate_run
+
+        evaluate_run(a.target, episodes=a.episodes, seeds=a.seeds, out=a.out)
+        return
     run(a.target, suite=a.suite, episodes=a.episodes, seeds=a.seeds, record=a.record, out=a.out, prompt=a.prompt)
 
 
@@ -164,6 +176,33 @@ def _repair(a):
     from radt.record.repair import repair
 
     print(f"wrote {repair(a.file, a.out)}")
+
+
+BASELINE_CONFIGS = Path("configs/baselines")
+
+
+def _baseline_train(a):
+    import importlib
+
+    from radt.baselines import ALGOS
+
+    if a.algo not in ALGOS:
+        raise ValueError(f"baseline {a.algo!r}: expected one of {', '.join(ALGOS)} (AM-Lag and RbSL are not built yet)")
+    config = Path(a.config) if a.config else BASELINE_CONFIGS / f"{a.algo}-{a.env or 'maze'}.yaml"
+    if not config.exists():
+        raise FileNotFoundError(f"{config}: no such config; the presets are {BASELINE_CONFIGS}/{a.algo}-ENV.yaml "
+                                "(ENV fetch or maze), or pass --config FILE")
+    overrides = list(a.overrides or [])
+    if a.env and a.config:  # the preset names its env; a config file given with --env is pointed at it
+        overrides.insert(0, f"env.name={a.env}")
+    run = importlib.import_module(f"radt.baselines.{a.algo}").run(config, overrides)
+    print(f"run directory: {run}")
+
+
+def _baseline_eval(a):
+    from radt.baselines.common import evaluate_run
+
+    evaluate_run(a.target, episodes=a.episodes, seeds=a.seeds, out=a.out)
 
 
 def _runs(a):
@@ -232,6 +271,22 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--record", action="store_true", help="write .rrd/.mcap recordings of the evaluation")
     e.add_argument("--out", default=None, help="where to write results (default: the run's eval/ folder)")
     e.set_defaults(fn=_eval)
+
+    b = sub.add_parser("baseline", help="the paper's baselines: train one per setting, evaluate it")
+    bsub = b.add_subparsers(dest="bcmd", required=True)
+    bt = bsub.add_parser("train", help="radt-lab baseline train wgcsl --env maze [key=value ...]")
+    bt.add_argument("algo", help="wgcsl")
+    bt.add_argument("--env", choices=("fetch", "maze"), default=None,
+                    help="picks the preset configs/baselines/ALGO-ENV.yaml (default maze)")
+    bt.add_argument("--config", default=None, help="a config YAML instead of the preset")
+    bt.add_argument("overrides", nargs="*", help="key=value, e.g. env.n_avoid=3 train.steps=2000")
+    bt.set_defaults(fn=_baseline_train)
+    be = bsub.add_parser("eval", help="evaluate a baseline run on the setting it was trained for")
+    be.add_argument("target", help="a baseline run directory or checkpoint .pt")
+    be.add_argument("--episodes", type=int, default=60)
+    be.add_argument("--seeds", type=int, nargs="+", default=[0])
+    be.add_argument("--out", default=None, help="where to write results (default: the run's eval/ folder)")
+    be.set_defaults(fn=_baseline_eval)
 
     s = sub.add_parser("serve", help="the interactive lab (viser web app)")
     s.add_argument("--env", choices=ENVS, default="fetch")

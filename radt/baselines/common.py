@@ -1,0 +1,269 @@
+"""What every baseline shares: its config sections, its checkpoint file, its policy (radt.evaluate's
+PolicyLike), and the run folder it trains into, which is radt's (radt/runs.py): config.yaml, run.json,
+status.json, metrics.jsonl, checkpoints/step-*.pt, chosen.json by the same selection rule, model.pt.
+So `radt-lab runs` lists a baseline run beside RADT runs, and its MNC and SR come from the same
+rollouts (radt.evaluate.evaluate_setting, episode seeds and all).
+
+A baseline is retrained per setting (the paper's Tables 1-2): a run knows one setting, `env.n_avoid`
+(maze) or `env.box_width` (fetch), and is evaluated on that setting only.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from omegaconf import OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+from radt import runs
+from radt.baselines.nets import Actor
+from radt.baselines.task import BASELINE_ENVS, BaselineTask, augment, centres_from_boxes
+from radt.config import ConfigError
+from radt.evaluate import evaluate_setting, markdown_table, resolve_checkpoint
+from radt.io import torch_save, write_json
+
+CHECKPOINT_FORMAT = "radt-baseline-checkpoint"
+CHECKPOINT_VERSION = 1
+
+
+# -- config sections (each algorithm composes these with its own section) ---------------------------
+
+@dataclass
+class EnvSection:
+    name: str = "maze"  # maze | fetch
+    n_avoid: int = 1  # maze: circles in the augmented state (retrain per count)
+    box_width: float = 0.16  # fetch: the cube the cost counts (retrain per width)
+
+    def task(self) -> BaselineTask:
+        if self.name not in BASELINE_ENVS:
+            raise ConfigError(f"env.name: {self.name!r}; the baselines run on {' or '.join(BASELINE_ENVS)}")
+        try:
+            return BaselineTask(self.name, n_avoid=self.n_avoid, box_width=self.box_width)
+        except ValueError as e:
+            raise ConfigError(f"env.{e}") from None
+
+
+@dataclass
+class DataSection:
+    path: str = "data/maze"  # a radt dataset (radt-lab collect)
+    obstacle_seed: int = 0  # seeds the per-episode regions drawn onto the dataset
+
+
+@dataclass
+class TrainSection:
+    steps: int = 20_000  # gradient updates (Cao: 500 epochs x 20 cycles x 20 batches = 200k)
+    batch_size: int = 512  # paper appendix C / Cao
+    seed: int = 0
+    threads: int = 1  # torch intra-op threads (0: torch's default)
+    log_every: int = 200
+    ckpt_every: int = 2_000  # each checkpoint is evaluated on the run's setting
+    eval_episodes: int = 60
+    max_minutes: float = 0.0  # > 0: stop (checkpointing) after this long
+
+    def check(self) -> None:
+        for name in ("steps", "batch_size", "log_every", "ckpt_every", "eval_episodes"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or v < 1:
+                raise ConfigError(f"train.{name}: expected an integer >= 1, got {v!r}")
+        if self.threads < 0 or self.max_minutes < 0:
+            raise ConfigError(f"train.threads / train.max_minutes: expected >= 0, got {self.threads!r} / "
+                              f"{self.max_minutes!r}")
+
+
+@dataclass
+class RunSection:
+    root: str = "recordings"
+    name: str = ""
+    preset: str = ""
+
+
+def load_config(cls, path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()):
+    """Dataclass `cls` defaults <- YAML <- `key=value` overrides; an unknown key or a wrong type is a
+    ConfigError naming it. `cls.check()` then checks the values."""
+    base = OmegaConf.structured(cls)
+    try:
+        if path is not None:
+            p = Path(path)
+            if not p.exists():
+                raise ConfigError(f"config file {str(p)!r} does not exist")
+            base = OmegaConf.merge(base, OmegaConf.load(p))
+        bad = [o for o in overrides if "=" not in o]
+        if bad:
+            raise ConfigError(f"override {bad[0]!r}: expected key=value, e.g. train.steps=2000")
+        if overrides:
+            base = OmegaConf.merge(base, OmegaConf.from_dotlist(list(overrides)))
+        cfg = OmegaConf.to_object(base)
+    except OmegaConfBaseException as e:
+        key = getattr(e, "full_key", None)
+        raise ConfigError(f"{key + ': ' if key else ''}{str(e).splitlines()[0]} "
+                          "(check the key name and the value's type)") from None
+    cfg.check()
+    return cfg
+
+
+def to_dict(cfg) -> dict[str, Any]:
+    return dataclasses.asdict(cfg)
+
+
+def to_yaml(cfg) -> str:
+    return OmegaConf.to_yaml(OmegaConf.structured(cfg))
+
+
+# -- the checkpoint file and the policy -----------------------------------------------------------
+
+def checkpoint_dict(algo: str, task: BaselineTask, cfg_dict: dict, step: int, actor: Actor,
+                    extra: dict[str, dict] | None = None) -> dict[str, Any]:
+    """Tensors and plain data only (loads with weights_only=True); `actor` is what a policy needs,
+    `extra` holds the other networks' state dicts (critics), for inspection and later algorithms."""
+    return {
+        "format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "algo": algo, "env": task.env,
+        "task": {"env": task.env, "n_avoid": int(task.n_avoid), "box_width": float(task.box_width)},
+        "config": cfg_dict, "step": int(step), "actor_dims": dict(actor.dims),
+        "actor": {k: v.detach().cpu().clone() for k, v in actor.state_dict().items()},
+        "extra": {name: {k: v.detach().cpu().clone() for k, v in sd.items()} for name, sd in (extra or {}).items()},
+    }
+
+
+def read_checkpoint(path: str | Path) -> dict[str, Any]:
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint {str(path)!r} does not exist (expected a .pt file written by "
+                                "radt-lab baseline train)")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:
+        raise ValueError(f"{path}: could not be read as a checkpoint ({type(e).__name__}); the file may be "
+                         "truncated or not a torch file") from None
+    if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
+        got = ckpt.get("format") if isinstance(ckpt, dict) else type(ckpt).__name__
+        raise ValueError(f"{path}: not a baseline checkpoint (expected 'format': {CHECKPOINT_FORMAT!r}, got {got!r})")
+    if ckpt.get("version") != CHECKPOINT_VERSION:
+        raise ValueError(f"{path}: baseline checkpoint version {ckpt.get('version')!r}; this radt reads "
+                         f"version {CHECKPOINT_VERSION}")
+    return ckpt
+
+
+def is_baseline_checkpoint(path: str | Path) -> bool:
+    """True when `path` (a run directory or a .pt) holds a baseline's checkpoint."""
+    try:
+        ckpt, _ = resolve_checkpoint(path)
+        return torch.load(ckpt, map_location="cpu", weights_only=True).get("format") == CHECKPOINT_FORMAT
+    except Exception:
+        return False
+
+
+class GoalPolicy:
+    """A baseline's goal-conditioned actor as a radt.evaluate PolicyLike.
+
+    reset(goal (B, d_s), boxes (B, N, 2 d_s), box_mask (B, N), z): the goal's region dims are the
+    actor's goal; the boxes' centres are the regions of its augmented state (exactly n_avoid of them,
+    in prompt order). z is not read: a baseline has no avoid switch (paper 3).
+    act(states (B, d_s)) -> (B, d_a) float32 actions in [-1, 1]."""
+
+    def __init__(self, actor: Actor, task: BaselineTask, algo: str = "", step: int = 0, config: dict | None = None):
+        self.actor, self.task, self.algo, self.step = actor.eval(), task, algo, int(step)
+        self.config = config or {}
+        self._goal = self._centres = None
+
+    @property
+    def spec(self):
+        return self.task.spec
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path) -> "GoalPolicy":
+        ckpt = read_checkpoint(path)
+        task = BaselineTask(**ckpt["task"])
+        actor = Actor(**ckpt["actor_dims"])
+        actor.load_state_dict(ckpt["actor"])
+        return cls(actor, task, ckpt.get("algo", ""), ckpt.get("step", 0), ckpt.get("config"))
+
+    def reset(self, goal, boxes, box_mask=None, z: int = 1):
+        goal = np.asarray(goal, np.float32)
+        if goal.ndim != 2 or goal.shape[1] != self.task.spec.state_dim:
+            raise ValueError(f"goal: expected shape (B, {self.task.spec.state_dim}), got {goal.shape}")
+        self._goal = goal[:, list(self.task.region_dims)]
+        self._centres = centres_from_boxes(self.task, boxes, box_mask)
+
+    @torch.no_grad()
+    def act(self, states, return_attention: bool = False):
+        if return_attention:
+            raise ValueError(f"return_attention: a {self.algo or 'baseline'} policy is an MLP and has no attention")
+        if self._goal is None:
+            raise ValueError("act() before reset(): give the policy its goal and avoid regions first")
+        obs = augment(self.task, states, self._centres)
+        return self.actor(torch.from_numpy(obs), torch.from_numpy(self._goal)).numpy()
+
+
+# -- the run folder: start, checkpoint + evaluate, finish -----------------------------------------
+
+def start_run(cfg, algo: str) -> Path:
+    """The run directory (radt's layout), made once the config is known to be good."""
+    cfg_d = to_dict(cfg)
+    cfg_d["train"]["seed"] = cfg.train.seed
+    run_dir = runs.create(cfg.run.root, cfg_d, to_yaml(cfg), cfg.run.name)
+    runs.set_status(run_dir, "running", step=0, total_steps=cfg.train.steps, device="cpu", algo=algo)
+    return run_dir
+
+
+def checkpoint_and_evaluate(run_dir: Path, ckpt: dict, policy: GoalPolicy, episodes: int,
+                            log: runs.MetricsLog, evals: list[dict]) -> dict[str, Any]:
+    """Write checkpoints/step-N.pt, evaluate it on the run's own setting (evaluation seed 0, as radt's
+    trainer does), log the eval line, update chosen.json by radt's selection rule."""
+    step = ckpt["step"]
+    rel = f"checkpoints/step-{step:06d}.pt"
+    torch_save(run_dir / rel, ckpt)
+    t0 = time.time()
+    s = evaluate_setting(policy, policy.task.env, policy.task.env_options(), episodes=episodes, seeds=[0])
+    ev = {"kind": "eval", "step": step, "checkpoint": rel, "mnc": s["mnc"], "success_rate": s["success_rate"],
+          "setting": s["setting"], "episodes": episodes, "eval_seconds": round(time.time() - t0, 2)}
+    log.write(ev)
+    evals.append(ev)
+    write_json(run_dir / "chosen.json", runs.select_checkpoint(evals))
+    return ev
+
+
+def finish_run(run_dir: Path, evals: list[dict], step: int, wall_time: float) -> dict | None:
+    chosen = runs.select_checkpoint(evals)
+    if chosen is not None:
+        shutil.copyfile(run_dir / chosen["checkpoint"], run_dir / "model.pt")
+    runs.set_status(run_dir, "finished", step=step, wall_time=wall_time, chosen=chosen)
+    return chosen
+
+
+# -- `radt-lab baseline eval RUN` (and `radt-lab eval` on a baseline run) ------------------------------
+
+def evaluate_run(target: str | Path, episodes: int = 60, seeds=(0,), out: str | Path | None = None,
+                 print_table: bool = True) -> dict[str, Any]:
+    """Evaluate a baseline run (its model.pt, else its newest checkpoint) or checkpoint on the setting it
+    was trained for; write eval/<suite>-<checkpoint>.json and .md as `radt-lab eval` does, where the
+    suite is `in_dist` for the paper's training setting (maze 1 circle, fetch width 0.16), else `trained`."""
+    ckpt, run_dir = resolve_checkpoint(target)
+    policy = GoalPolicy.from_checkpoint(ckpt)
+    task = policy.task
+    t0 = time.time()
+    setting = evaluate_setting(policy, task.env, task.env_options(), episodes=episodes, seeds=list(seeds))
+    sp = task.spec
+    suite = "in_dist" if task.env_options()[sp.suite_key] == sp.suite_values[0] else "trained"
+    result = {"settings": [setting], "env": task.env, "suite": suite, "prompt": "task", "episodes": episodes,
+              "seeds": list(seeds), "seconds": round(time.time() - t0, 2), "algo": policy.algo,
+              "checkpoint": str(ckpt), "step": policy.step}
+    out_dir = Path(out) if out else (run_dir / "eval" if run_dir else ckpt.parent / "eval")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    stem = f"{suite}-{ckpt.stem}"
+    table = markdown_table(result)
+    write_json(out_dir / f"{stem}.json", result)
+    from radt.io import atomic_write
+
+    atomic_write(out_dir / f"{stem}.md", lambda f: f.write(f"# {policy.algo} {task.env} {suite} — {ckpt}\n\n{table}\n"),
+                 mode="w")
+    if print_table:
+        print(table)
+        print(f"\nwrote {out_dir / (stem + '.json')}, {out_dir / (stem + '.md')}")
+    return result

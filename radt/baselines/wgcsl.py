@@ -1,0 +1,249 @@
+"""WGCSL: Weighted Goal-Conditioned Supervised Learning (Yang et al., ICLR 2022), the paper's
+goal-only baseline (section 4; it reads the regions in its state but is never told to avoid them).
+
+    run_dir = train(load("configs/baselines/wgcsl-maze.yaml", ["train.steps=2000"]))
+
+Goal-conditioned behaviour cloning on hindsight goals, each sample weighted by three terms:
+
+    w = gamma ** h                        discount relabelling weight: h = t' - t, the goal's distance
+      * clip(exp(A), 0, adv_clip)         exp-advantage weight, A = r + gamma V(s', g) - V(s, g)
+      * (1 if A >= q else baw_floor)      best-advantage filter: q, the running percentile of recent A
+
+    actor loss  = mean_i w_i || pi(s_i, g_i) - a_i ||^2
+    critic loss = mean_i (Q(s_i, g_i, a_i) - clip(r_i + gamma Q'(s'_i, g_i, pi'(s'_i, g_i)), 0, 1/(1-gamma)))^2
+
+with V(s, g) = Q'(s, g, pi'(s, g)) from the target networks, 0/1 rewards (reached the goal at s'), and
+goals relabelled to future states of the same episode (task.BaselineData.sample, HER's `future`).
+The percentile rises by `baw_delta` per update up to `baw_max` over a FIFO of the last `baw_queue`
+advantages, as the official code (YangRui2015/AWGCSL, `gamma_exp_adv_clip10_baw`) does; there, a
+sample below it is down-weighted to 0.05 rather than dropped, which `baw_floor` keeps (0 drops it).
+Cao et al.'s PyTorch port (the paper's source of baselines) leaves the filter out; `baw_floor=1` does.
+
+The whole loop is `train` below: data, networks, one update, checkpoints evaluated by radt.evaluate,
+radt's checkpoint selection rule.
+"""
+
+from __future__ import annotations
+
+import copy
+import random
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from radt import runs
+from radt.baselines.common import (DataSection, EnvSection, GoalPolicy, RunSection, TrainSection, checkpoint_and_evaluate,
+                                   checkpoint_dict, finish_run, load_config, start_run, to_dict)
+from radt.baselines.nets import Actor, Critic, polyak
+from radt.baselines.task import BaselineData
+from radt.config import ConfigError
+from radt.data.dataset import Dataset
+
+ALGO = "wgcsl"
+
+
+@dataclass
+class WGCSLSection:
+    gamma: float = 0.98  # paper appendix C (1 - 1/T for FetchReach's T = 50)
+    hidden: int = 256  # 3 x 256 MLPs (paper appendix C)
+    layers: int = 3
+    lr_actor: float = 5e-4  # Cao's and the official code's
+    lr_critic: float = 5e-4
+    polyak: float = 0.95  # Cao's: target <- 0.95 target + 0.05 online
+    adv_clip: float = 10.0  # clip(exp(A), 0, 10): the official `exp_adv_clip10`
+    baw_max: float = 80.0  # the best-advantage percentile's ceiling (official 80)
+    baw_delta: float = 0.15  # its rise per update (official FetchReach 0.15)
+    baw_queue: int = 50_000  # advantages kept for the percentile (official 50k)
+    baw_floor: float = 0.05  # weight below the percentile (official 0.05; 0 drops the sample)
+
+    def check(self) -> None:
+        if not 0 < self.gamma < 1:
+            raise ConfigError(f"wgcsl.gamma: expected 0 < gamma < 1, got {self.gamma!r}")
+        if not 0 <= self.polyak < 1:
+            raise ConfigError(f"wgcsl.polyak: expected 0 <= polyak < 1, got {self.polyak!r}")
+        if not 0 <= self.baw_max <= 100 or self.baw_delta < 0:
+            raise ConfigError(f"wgcsl.baw_max / baw_delta: expected a percentile in [0, 100] and a rise >= 0, got "
+                              f"{self.baw_max!r} / {self.baw_delta!r}")
+        if not 0 <= self.baw_floor <= 1 or self.adv_clip <= 0:
+            raise ConfigError(f"wgcsl.baw_floor / adv_clip: expected a floor in [0, 1] and a clip > 0, got "
+                              f"{self.baw_floor!r} / {self.adv_clip!r}")
+        if self.hidden < 1 or self.layers < 1 or self.baw_queue < 1 or self.lr_actor <= 0 or self.lr_critic <= 0:
+            raise ConfigError("wgcsl.hidden, layers, baw_queue: expected >= 1 and lr_actor, lr_critic > 0")
+
+
+@dataclass
+class Config:
+    algo: str = ALGO
+    env: EnvSection = field(default_factory=EnvSection)
+    data: DataSection = field(default_factory=DataSection)
+    wgcsl: WGCSLSection = field(default_factory=WGCSLSection)
+    train: TrainSection = field(default_factory=TrainSection)
+    run: RunSection = field(default_factory=RunSection)
+
+    def check(self) -> None:
+        if self.algo != ALGO:
+            raise ConfigError(f"algo: {self.algo!r}; this config is for {ALGO!r}")
+        self.env.task()
+        self.wgcsl.check()
+        self.train.check()
+
+
+def load(path: str | Path | None = None, overrides=()) -> Config:
+    return load_config(Config, path, overrides)
+
+
+# -- the weights: the heart of WGCSL ---------------------------------------------------------------
+
+class BestAdvantageFilter:
+    """The running percentile threshold of the best-advantage weight: a FIFO of recent advantages, and
+    a percentile that starts at 0 and rises by `delta` per batch up to `max_pct`."""
+
+    def __init__(self, size: int = 50_000, delta: float = 0.15, max_pct: float = 80.0):
+        self.buf = np.zeros(int(size), np.float64)  # a ring: the newest `size` advantages
+        self.n, self.head = 0, 0
+        self.delta, self.max_pct, self.pct = float(delta), float(max_pct), 0.0
+
+    def threshold(self, adv: np.ndarray) -> float:
+        """Push this batch's advantages, step the percentile, return the threshold for this batch."""
+        adv = np.asarray(adv, np.float64).ravel()[-len(self.buf):]
+        idx = (self.head + np.arange(len(adv))) % len(self.buf)
+        self.buf[idx] = adv
+        self.head, self.n = (self.head + len(adv)) % len(self.buf), min(self.n + len(adv), len(self.buf))
+        self.pct = min(self.pct + self.delta, self.max_pct)
+        return float(np.percentile(self.buf[: self.n], self.pct))
+
+
+def weights(adv: np.ndarray, offset: np.ndarray, gamma: float, threshold: float, adv_clip: float = 10.0,
+            floor: float = 0.05) -> np.ndarray:
+    """gamma ** offset * clip(exp(adv), 0, adv_clip) * (1 if adv >= threshold else floor), per sample."""
+    adv, offset = np.asarray(adv, np.float64), np.asarray(offset, np.float64)
+    w = gamma ** offset * np.clip(np.exp(np.minimum(adv, 50.0)), 0.0, adv_clip)
+    return (w * np.where(adv >= threshold, 1.0, floor)).astype(np.float32)
+
+
+class WGCSL:
+    """The networks and one update. `update(batch)` takes BaselineData.sample's dict."""
+
+    def __init__(self, obs_dim: int, goal_dim: int, action_dim: int, cfg: WGCSLSection):
+        self.cfg = cfg
+        self.actor = Actor(obs_dim, goal_dim, action_dim, cfg.hidden, cfg.layers)
+        self.critic = Critic(obs_dim, goal_dim, action_dim, cfg.hidden, cfg.layers)
+        self.actor_targ, self.critic_targ = copy.deepcopy(self.actor), copy.deepcopy(self.critic)
+        self.opt_actor = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr_actor)
+        self.opt_critic = torch.optim.Adam(self.critic.parameters(), lr=cfg.lr_critic)
+        self.baw = BestAdvantageFilter(cfg.baw_queue, cfg.baw_delta, cfg.baw_max)
+
+    def set_normalizers(self, obs_mean, obs_std, goal_mean, goal_std) -> None:
+        for net in (self.actor, self.critic, self.actor_targ, self.critic_targ):
+            net.obs_norm.set(obs_mean, obs_std)
+            net.goal_norm.set(goal_mean, goal_std)
+
+    def update(self, batch: dict[str, np.ndarray]) -> dict[str, float]:
+        c = self.cfg
+        b = {k: torch.from_numpy(np.ascontiguousarray(batch[k])) for k in ("obs", "next_obs", "goal", "action", "reward")}
+        o, o2, g, a, r = b["obs"], b["next_obs"], b["goal"], b["action"], b["reward"]
+        with torch.no_grad():
+            v_next = self.critic_targ(o2, g, self.actor_targ(o2, g))
+            target = (r + c.gamma * v_next).clamp(0.0, 1.0 / (1.0 - c.gamma))
+            adv = (r + c.gamma * v_next - self.critic_targ(o, g, self.actor_targ(o, g))).numpy()
+        critic_loss = ((self.critic(o, g, a) - target) ** 2).mean()
+        self.opt_critic.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        self.opt_critic.step()
+
+        thr = self.baw.threshold(adv)
+        w = torch.from_numpy(weights(adv, batch["offset"], c.gamma, thr, c.adv_clip, c.baw_floor))
+        actor_loss = (w * ((self.actor(o, g) - a) ** 2).sum(-1)).mean()
+        self.opt_actor.zero_grad(set_to_none=True)
+        actor_loss.backward()
+        self.opt_actor.step()
+
+        polyak(self.actor_targ, self.actor, c.polyak)
+        polyak(self.critic_targ, self.critic, c.polyak)
+        kept = float((adv >= thr).mean())
+        return {"loss": actor_loss.item(), "actor_loss": actor_loss.item(), "critic_loss": critic_loss.item(),
+                "q_mean": float(target.mean()), "adv_mean": float(adv.mean()), "baw_threshold": thr,
+                "baw_percentile": self.baw.pct, "baw_kept": kept, "weight_mean": float(w.mean())}
+
+
+# -- training ------------------------------------------------------------------------------------
+
+def train(cfg: Config, progress: bool = True) -> Path:
+    """Train WGCSL on cfg.data.path for cfg.train.steps updates; returns the run directory."""
+    task = cfg.env.task()
+    if not Path(cfg.data.path).is_dir():
+        raise FileNotFoundError(f"data.path {cfg.data.path}: no such dataset folder; collect it with "
+                                f"`radt-lab collect {task.env} --out {cfg.data.path}` (or point data.path=... at one)")
+    ds = Dataset.load(cfg.data.path)
+    if ds.spec.name != task.env:
+        raise ConfigError(f"data.path {cfg.data.path} holds {ds.spec.name!r} data but env.name={task.env!r}")
+    run_dir = start_run(cfg, ALGO)
+    try:
+        return _train_run(cfg, task, ds, run_dir, progress)
+    except BaseException as e:
+        st = runs.read_json(run_dir / "status.json") or {}
+        runs.set_status(run_dir, "interrupted" if isinstance(e, KeyboardInterrupt) else "crashed",
+                        step=int(st.get("step", 0)), error=repr(e)[:500])
+        raise
+
+
+def _train_run(cfg: Config, task, ds: Dataset, run_dir: Path, progress: bool) -> Path:
+    tc = cfg.train
+    if tc.threads > 0:
+        torch.set_num_threads(tc.threads)
+    torch.manual_seed(tc.seed)
+    random.seed(tc.seed)
+    rng = np.random.default_rng(tc.seed)
+    t0 = time.time()
+    data = BaselineData.from_dataset(ds, task, seed=cfg.data.obstacle_seed)
+    algo = WGCSL(task.state_dim, task.goal_dim, ds.spec.action_dim, cfg.wgcsl)
+    algo.set_normalizers(*data.stats())
+    log = runs.MetricsLog(run_dir / "metrics.jsonl")
+    log.write({"kind": "info", "step": 0, "algo": ALGO, "obstacle_seconds": round(time.time() - t0, 2),
+               "state_dim": task.state_dim, "episodes": len(data),
+               "parameters": sum(p.numel() for p in (*algo.actor.parameters(), *algo.critic.parameters()))})
+    cfg_d = to_dict(cfg)
+    from tqdm import tqdm
+
+    bar = tqdm(total=tc.steps, desc=f"wgcsl {run_dir.name}", unit="step", disable=not progress, dynamic_ncols=True)
+    evals: list[dict] = []
+    t_start = t_window = time.time()
+    step = 0
+    try:
+        while step < tc.steps:
+            parts = algo.update(data.sample(rng, tc.batch_size))
+            step += 1
+            bar.update(1)
+            if step % tc.log_every == 0 or step == tc.steps:
+                now = time.time()
+                log.write({"kind": "train", "step": step, **parts, "steps_per_s": tc.log_every / max(now - t_window, 1e-9),
+                           "wall_time": now - t_start})
+                t_window = now
+                bar.set_postfix(actor=f"{parts['actor_loss']:.3f}", critic=f"{parts['critic_loss']:.3f}")
+                runs.set_status(run_dir, "running", step=step)
+            out_of_time = bool(tc.max_minutes) and time.time() - t_start > 60.0 * tc.max_minutes
+            if step % tc.ckpt_every == 0 or step == tc.steps or out_of_time:
+                ckpt = checkpoint_dict(ALGO, task, cfg_d, step, algo.actor, {"critic": algo.critic.state_dict()})
+                policy = GoalPolicy(copy.deepcopy(algo.actor), task, ALGO, step, cfg_d)
+                ev = checkpoint_and_evaluate(run_dir, ckpt, policy, tc.eval_episodes, log, evals)
+                chosen = runs.select_checkpoint(evals)
+                bar.write(f"step {step}: MNC {ev['mnc']:.4f}  SR {ev['success_rate']:.3f}  (chosen: step {chosen['step']})")
+            if out_of_time:
+                print(f"train.max_minutes={tc.max_minutes:g}: stopping at step {step} of {tc.steps}", file=sys.stderr)
+                break
+    finally:
+        bar.close()
+    finish_run(run_dir, evals, step, time.time() - t_start)
+    return run_dir
+
+
+def run(config: str | Path | None, overrides=(), progress: bool = True) -> Path:
+    """CLI entry: `radt-lab baseline train wgcsl --env maze [key=value ...]`."""
+    cfg = load(config, list(overrides))
+    if not cfg.run.preset and config is not None:
+        cfg.run.preset = Path(config).stem
+    return train(cfg, progress=progress)

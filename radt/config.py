@@ -156,9 +156,19 @@ class ModelConfig:
     # Ours, with box_relative: the box-relative part also sees the prompt's z, so that "near this box"
     # can mean "keep out" (z = 1) or "pass through" (z = 0) without a detour through attention
     box_relative_z: bool = False
+    # Ours: each state token also embeds s_t - g (normalised), so "which way to the goal" is an input
+    # to every step rather than something attention must first compute between two tokens
+    goal_relative: bool = False
+    # Ours (Decision Transformer's K): 0 feeds the whole trajectory (the paper's layout); K > 0 feeds
+    # the prompt and only the last K steps. Training rows are then K-step windows of trajectory
+    # segments that start anywhere (goal, boxes and z relabelled on the segment), and rollouts slide
+    # the window: far cheaper samples than 300-step maze episodes, so many more per CPU-hour
+    context_len: int = 0
 
     def check(self) -> None:
         _one_of(self.box_token, "model.box_token", ("full", "constrained"))
+        if isinstance(self.context_len, bool) or not isinstance(self.context_len, int) or self.context_len < 0:
+            raise ConfigError(f"model.context_len: {self.context_len!r}; expected an integer >= 0 (0: the whole trajectory)")
         if self.embed_dim % self.n_head:
             raise ConfigError(f"model.embed_dim={self.embed_dim} must be divisible by model.n_head={self.n_head}")
 
@@ -255,6 +265,10 @@ def _check(cfg: Config) -> Config:
     """Every section checks itself; a ConfigError names the field, the value and what was expected."""
     for section in (cfg.env, cfg.relabel, cfg.model, cfg.train, cfg.record):
         section.check()
+    if cfg.model.context_len and cfg.relabel.mode != "per_batch":
+        # paired prompts are prefixes from step 0: their first K steps alone would never train a later step
+        raise ConfigError(f"model.context_len={cfg.model.context_len} needs relabel.mode=per_batch (segments that "
+                          f"start anywhere), got relabel.mode={cfg.relabel.mode!r}")
     return cfg
 
 

@@ -52,10 +52,11 @@ from radt.config import ModelConfig
 N_PROMPT_FIXED = 5
 
 
-def token_labels(n_boxes: int, length: int) -> list[str]:
-    """Labels of the first `length` tokens of a sequence with `n_boxes` box tokens."""
+def token_labels(n_boxes: int, length: int, first_step: int = 0) -> list[str]:
+    """Labels of the first `length` tokens of a sequence with `n_boxes` box tokens, whose trajectory
+    starts at step `first_step` (a sliding window's oldest step)."""
     labels = ["z", "i_b", *(f"box[{j}]" for j in range(n_boxes)), "i_g", "goal", "e"]
-    t = 0
+    t = first_step
     while len(labels) < length:
         labels += [f"s_{t}", f"a_{t}"]
         t += 1
@@ -100,6 +101,9 @@ class KVCache:
     boxes: torch.Tensor | None = None  # (B, N, 2 d_s) the prompt's boxes (model.box_relative reads them)
     box_mask: torch.Tensor | None = None
     z: torch.Tensor | None = None  # (B,) the prompt's z (model.box_relative_z reads it)
+    goal: torch.Tensor | None = None  # (B, d_s) the prompt's goal (model.goal_relative reads it)
+    # model.context_len > 0: the raw steps of the window, re-fed when it slides
+    window: dict[str, torch.Tensor] = field(default_factory=dict)  # states (B, n, d_s), timesteps (B, n), actions (B, n - 1, ...)
 
     @property
     def n_prompt(self) -> int:
@@ -265,6 +269,8 @@ class RADT(nn.Module):
             self.register_buffer("box_dim_index", torch.as_tensor(list(box_dims), dtype=torch.long), persistent=False)
             k_in = len(box_dims) + (1 if cfg.box_relative_z else 0)
             self.embed_box_rel = nn.Sequential(nn.Linear(k_in, d), nn.GELU(), nn.Linear(d, d))
+        if cfg.goal_relative:  # ours: s_t - g (normalised), added to the state token
+            self.embed_goal_rel = nn.Sequential(nn.Linear(state_dim, d), nn.GELU(), nn.Linear(d, d))
         self.drop = nn.Dropout(cfg.dropout)
 
         self.blocks = nn.ModuleList(Block(cfg) for _ in range(cfg.n_layer))
@@ -379,12 +385,14 @@ class RADT(nn.Module):
         valid[:, 2 : 2 + N] = box_mask
         return tokens, valid
 
-    def _embed_states(self, states, timesteps, boxes=None, box_mask=None, z=None):
+    def _embed_states(self, states, timesteps, boxes=None, box_mask=None, z=None, goal=None):
         """(B, T, d_s) raw states, (B, T) timesteps -> (B, T, d_h); with model.box_relative also
-        the prompt's boxes (B, N, 2 d_s) and box_mask (B, N)."""
+        the prompt's boxes (B, N, 2 d_s) and box_mask (B, N), with model.goal_relative its goal (B, d_s)."""
         x = self.embed_state(self._normalize(states)) + self.embed_timestep(timesteps)
         if self.cfg.box_relative:
             x = x + self._box_relative(states, boxes, box_mask, z)
+        if self.cfg.goal_relative:
+            x = x + self.embed_goal_rel(self._normalize(states) - self._normalize(goal)[:, None])
         return self.embed_ln(x)
 
     # how far out (in half-widths, L-infinity) a box still adds to the state token
@@ -465,7 +473,7 @@ class RADT(nn.Module):
 
         prompt, prompt_valid = self._embed_prompt(goal, boxes, box_mask, z)
         P = prompt.shape[1]
-        s = self._embed_states(states, timesteps, boxes, box_mask, z)
+        s = self._embed_states(states, timesteps, boxes, box_mask, z, goal)
         a = self._embed_actions(actions, timesteps)
         traj = torch.stack([s, a], dim=2).reshape(B, 2 * T, -1)  # s_0, a_0, s_1, a_1, ...
         x = self.drop(torch.cat([prompt, traj.to(prompt.dtype)], dim=1))  # (B, S, d)
@@ -560,6 +568,7 @@ class RADT(nn.Module):
             keys=[None] * len(self.blocks),
             values=[None] * len(self.blocks),
             boxes=boxes,
+            goal=goal,
             box_mask=box_mask,
             z=z,
         )
@@ -583,7 +592,7 @@ class RADT(nn.Module):
             raise ValueError(f"timestep: expected shape ({B},), got {tuple(timestep.shape)}")
         self._check_timesteps(timestep)
         s_tok = self._embed_states(state[:, None], timestep[:, None].long(), cache.boxes, cache.box_mask,
-                                   cache.z)  # (B, 1, d)
+                                   cache.z, cache.goal)  # (B, 1, d)
         if cache.steps == 0:
             if prev_action is not None:
                 raise ValueError("step: prev_action must be None on the first step (no action precedes s_0)")
@@ -597,6 +606,14 @@ class RADT(nn.Module):
             self._check_actions(prev_action)
             a_tok = self._embed_actions(prev_action[:, None], cache.last_timestep[:, None])
             x = torch.cat([a_tok, s_tok], dim=1)  # (B, 2, d): a_{t-1}, s_t
+        first_step = 0
+        K = self.cfg.context_len
+        if K:
+            first_step = self._slide(cache, state, timestep, prev_action)
+            if cache.steps >= K:  # the window is full: drop its tokens and feed the new window whole
+                x = self._window_tokens(cache)
+                cache.length = cache.n_prompt
+                cache.key_valid[:, cache.n_prompt:] = False
         h, att = self._decode(cache, x, None, return_attention)
         cache.steps += 1
         cache.last_timestep = timestep.long()
@@ -605,8 +622,34 @@ class RADT(nn.Module):
         out = {"logits" if self.discrete else "action": action, "k": torch.sigmoid(k_logit)}
         if return_attention:
             out["attention"] = att[:, :, :, -1]  # (L, B, H, K): the row of s_t
-            out["tokens"] = token_labels(cache.n_boxes, cache.length)
+            out["tokens"] = token_labels(cache.n_boxes, cache.length, first_step)
         return out
+
+    def _slide(self, cache: KVCache, state, timestep, prev_action) -> int:
+        """Append this step to the cache's window of the last context_len steps; returns the window's
+        first step. The prompt's keys and values never change (prompt tokens attend only to the
+        prompt), so a slid window re-feeds its 2K - 1 trajectory tokens after the cached prompt: the
+        same outputs as a full forward over the prompt and the window, which is what training sees."""
+        w, K = cache.window, self.cfg.context_len
+        last = lambda t, n: t[:, t.shape[1] - n:]  # noqa: E731  (the newest n entries)
+        if not w:
+            w.update(states=state[:, None], timesteps=timestep[:, None].long())
+        else:
+            w["states"] = last(torch.cat([w["states"], state[:, None]], dim=1), min(K, cache.steps + 1))
+            w["timesteps"] = last(torch.cat([w["timesteps"], timestep[:, None].long()], dim=1), w["states"].shape[1])
+            a = prev_action[:, None]
+            w["actions"] = last(a if "actions" not in w else torch.cat([w["actions"], a], dim=1),
+                                w["states"].shape[1] - 1)
+        return cache.steps + 1 - w["states"].shape[1]
+
+    def _window_tokens(self, cache: KVCache) -> torch.Tensor:
+        """(B, 2K - 1, d): s, a, ..., a, s of the window (the newest state last)."""
+        w = cache.window
+        s = self._embed_states(w["states"], w["timesteps"], cache.boxes, cache.box_mask, cache.z, cache.goal)  # (B, K, d)
+        a = self._embed_actions(w["actions"], w["timesteps"][:, :-1])  # (B, K - 1, d)
+        B, n, d = s.shape
+        pairs = torch.stack([s[:, :-1], a], dim=2).reshape(B, 2 * (n - 1), d)
+        return torch.cat([pairs, s[:, -1:]], dim=1)
 
     def _decode(self, cache: KVCache, x, valid, return_attention):
         """Append the new tokens x (B, q, d) (valid: (B, q) bool, None = all real) to the cache;

@@ -121,7 +121,8 @@ def _train_run(cfg: Config, run_dir: Path, ds, sp, saved: dict | None, progress:
 
     t_relabel = time.time()
     # compiled graphs want fixed shapes; eager CPU training saves work by padding to the longest row
-    sampler = BatchSampler(ds, sp, cfg.relabel, seed=cfg.relabel.seed, pad_to="dataset" if tc.compile else "batch")
+    sampler = BatchSampler(ds, sp, cfg.relabel, seed=cfg.relabel.seed, pad_to="dataset" if tc.compile else "batch",
+                           context_len=cfg.model.context_len)
     t_relabel = time.time() - t_relabel
 
     # -- model and optimiser ------------------------------------------------------------------------

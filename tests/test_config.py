@@ -19,6 +19,7 @@ def test_defaults_yaml_and_overrides(tmp_path):
     ("relabel.sampler=hull", "hull"),
     ("record=rrd,png", "png"),
     ("nonsense", "key=value"),
+    ("model.context_len=-1", "context_len"),
 ])
 def test_bad_overrides_are_errors(override, msg):
     with pytest.raises(ConfigError, match=msg):
@@ -44,3 +45,9 @@ def test_shipped_configs_load():
     assert len(files) >= 6
     for f in files:
         load(f)
+
+
+def test_context_len_needs_per_batch_segments():
+    assert load(None, ["model.context_len=10", "relabel.mode=per_batch"]).model.context_len == 10
+    with pytest.raises(ConfigError, match="context_len=10 needs relabel.mode=per_batch"):
+        load(None, ["model.context_len=10"])  # the default mode is the paper's paired

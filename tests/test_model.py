@@ -496,10 +496,10 @@ def test_box_ahead_weight_weighs_the_marked_steps():
     assert torch.allclose(heavier, base + extra, atol=1e-6)
 
 
-def tiny_relative(seed=0, max_len=3, with_z=False):
+def tiny_relative(seed=0, max_len=3, with_z=False, goal_relative=False):
     torch.manual_seed(seed)
     cfg = ModelConfig(n_layer=2, n_head=2, embed_dim=16, dropout=0.0, max_timestep=64, box_relative=True,
-                      box_relative_z=with_z)
+                      box_relative_z=with_z, goal_relative=goal_relative)
     m = RADT(cfg, D_S, 2, False, max_len=max_len, box_dims=(0, 1))
     with torch.no_grad():
         for p in m.parameters():
@@ -546,3 +546,57 @@ def test_box_relative_z_lets_z_change_the_state_tokens():
     one = torch.ones(3, dtype=torch.long)
     assert not torch.allclose(m._box_relative(b["states"], b["boxes"], b["box_mask"], one),
                               m._box_relative(b["states"], b["boxes"], b["box_mask"], 0 * one))
+
+
+# -- context window (model.context_len, ours) -----------------------------------------------------
+
+
+def window_batch(b, lo, hi):
+    """The steps lo..hi-1 of a batch as a batch of its own (the same prompt, absolute timesteps)."""
+    w = dict(b)
+    for key in ("states", "actions", "timesteps", "traj_mask", "k"):
+        w[key] = b[key][:, lo:hi]
+    return w
+
+
+@pytest.mark.parametrize("discrete", [False, True])
+@pytest.mark.parametrize("K", [1, 3])
+def test_sliding_window_step_equals_a_full_forward_over_the_window(discrete, K):
+    m = tiny(discrete, max_len=3)
+    m.cfg.context_len = K
+    b = make_batch(m, T=8)
+    _, outs = rollout_with_cache(m, b)
+    P = N_BOX + 5
+    head = "logits" if discrete else "action"
+    for t, o in enumerate(outs):
+        lo = max(0, t + 1 - K)
+        ref = run(m, window_batch(b, lo, t + 1), return_attention=True)
+        assert torch.allclose(o[head], ref["action"][:, -1], atol=1e-5)
+        assert torch.allclose(o["k"], torch.sigmoid(ref["k_logit"][:, -1]), atol=1e-5)
+        q = P + 2 * (t - lo)
+        assert torch.allclose(o["attention"], ref["attention"][:, :, :, q, : q + 1], atol=1e-5)
+        assert o["tokens"][P:] == [x for s in range(lo, t + 1) for x in (f"s_{s}", f"a_{s}")][: q + 1 - P]
+    # and the window matters: the whole-history cache gives other actions once the window slides
+    m.cfg.context_len = 0
+    _, whole = rollout_with_cache(m, b)
+    assert not torch.allclose(outs[-1][head], whole[-1][head], atol=1e-4)
+
+
+@pytest.mark.parametrize("K", [0, 2])
+def test_goal_relative_cache_and_window_equal_full_forward_and_read_the_goal(K):
+    m = tiny_relative(goal_relative=True)
+    m.cfg.context_len = K
+    b = make_batch(m, T=6)
+    _, outs = rollout_with_cache(m, b, return_attention=False)
+    for t, o in enumerate(outs):
+        lo = max(0, t + 1 - K) if K else 0
+        assert torch.allclose(o["action"], run(m, window_batch(b, lo, t + 1))["action"][:, -1], atol=1e-5)
+    # the goal reaches the state tokens directly: with the goal token's embedding zeroed the actions
+    # still follow the goal, and no longer once the s_t - g part is zeroed too
+    with torch.no_grad():
+        m.embed_goal.weight.zero_()
+    moved = dict(b, goal=b["goal"] + 1.0)
+    assert not torch.allclose(run(m, b)["action"], run(m, moved)["action"], atol=1e-4)
+    with torch.no_grad():
+        m.embed_goal_rel[-1].weight.zero_(), m.embed_goal_rel[-1].bias.zero_()
+    assert torch.allclose(run(m, b)["action"], run(m, moved)["action"], atol=1e-6)

@@ -90,19 +90,10 @@ def _boxes_around_states(sampler, prepared, rows, states, lengths, spec, cfg, rn
     copies of the first. A row whose states all coincide with its goal (in the box dims) cannot have
     both and keeps the plain rule (any state, the goal included)."""
     boxes, mask = _draw_boxes(sampler, prepared, rows, spec, cfg, rng)
-    free = [i for i in range(spec.state_dim) if i not in spec.box_dims]
     dims = list(spec.box_dims)
     s = np.asarray(states, np.float32)
     lengths = np.asarray(lengths, np.int64)
-    # a box spans the state bounds in its free dims, so only a state within them can be inside
-    containable = np.all((s[..., free] >= spec.state_low[free]) & (s[..., free] <= spec.state_high[free]), axis=-1)
-    containable &= np.arange(s.shape[1])[None, :] <= lengths[:, None]
-    if not containable.any(axis=1).all():
-        bad = int(np.flatnonzero(~containable.any(axis=1))[0])
-        raise RelabelError(
-            f"trajectory row {bad}: no state lies within the state bounds in the dimensions a box leaves free "
-            f"({free}), so no box can contain one and z = 0 is impossible; widen spec.state_low/high"
-        )
+    containable = _containable(s, lengths, spec)
     R = len(lengths)
     goal = s[np.arange(R), lengths]
     to_goal = np.abs(s[..., dims] - goal[:, None, dims]).max(-1)  # (R, S) L-infinity distance in the box dims
@@ -115,12 +106,24 @@ def _boxes_around_states(sampler, prepared, rows, states, lengths, spec, cfg, rn
     w = boxlib.widths(boxes[:, 0])[:, spec.box_dims[0]]
     # half-width below the goal's distance: the goal stays outside in at least one box dim
     w = np.where(keep_goal_out, np.minimum(w, 2 * (to_goal[np.arange(R), t] - _MIN_CLEARANCE)), w).astype(np.float32)
-    boxes[:, 0] = boxlib.from_centroid(centre, w, spec.state_low, spec.state_high, spec.box_dims)
+    fixable = containable.any(axis=1)  # the others keep their ordinary draw, and z = 1
+    boxes[:, 0] = np.where(fixable[:, None], boxlib.from_centroid(centre, w, spec.state_low, spec.state_high,
+                                                                  spec.box_dims), boxes[:, 0])
     if keep_goal_out.any():
         holds_goal = boxlib.contains(boxes, goal, mask) & keep_goal_out[:, None]
         boxes = np.where(holds_goal[..., None], boxes[:, :1], boxes)
     boxes = np.where(mask[..., None], boxes, boxes[:, :1])  # keep padding = box 0
     return boxes, mask
+
+
+def _containable(states, lengths, spec) -> np.ndarray:
+    """(R, S) bool: s_t (t <= l) can lie inside a box. A box spans the state bounds in the dimensions it
+    leaves free, so a state outside them there (a maze velocity a hair past 5, one state in 200,000 of
+    the random data) is in no box; a row of such states alone (a short segment) cannot have z = 0."""
+    free = [i for i in range(spec.state_dim) if i not in spec.box_dims]
+    s = np.asarray(states)
+    ok = np.all((s[..., free] >= spec.state_low[free]) & (s[..., free] <= spec.state_high[free]), axis=-1)
+    return ok & (np.arange(s.shape[1])[None, :] <= np.asarray(lengths)[:, None])
 
 
 def _boxes_where_no_state_is(sampler, prepared, rows, states, lengths, spec, cfg, rng):
@@ -199,8 +202,11 @@ def relabel_to_target(states, lengths, want, sampler, prepared: Prepared, spec: 
         if len(rows):
             boxes[rows], mask[rows] = build(sampler, prepared, prow[rows], states[rows], lengths[rows], spec, cfg, rng)
     z = avoid_success(states, lengths, boxes, mask)
-    if np.any(z != want):  # the direct builders are exact by construction; this guards that claim
-        bad = int(np.flatnonzero(z != want)[0])
+    # the direct builders are exact by construction; this guards that claim. A row no box can reach
+    # keeps z = 1 (its ordinary draw): one rare row must not stop a training run
+    wrong = (z != want) & ~((want == 0) & ~_containable(states, lengths, spec).any(axis=1))
+    if np.any(wrong):
+        bad = int(np.flatnonzero(wrong)[0])
         raise RuntimeError(f"relabel: row {bad} ended with z={z[bad]} instead of {want[bad]} (a bug in the fallback)")
     return boxes, mask, z, fallbacks
 
@@ -341,10 +347,13 @@ class BatchSampler:
     """
 
     def __init__(self, dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, seed: int = 0,
-                 prompts: Prompts | None = None, pad_to: str = "dataset"):
+                 prompts: Prompts | None = None, pad_to: str = "dataset", context_len: int = 0):
         check_config(cfg)
         if pad_to not in ("dataset", "batch"):
             raise RelabelError(f"pad_to: {pad_to!r}; expected dataset or batch")
+        if context_len and cfg.mode != "per_batch":
+            raise RelabelError(f"context_len={context_len} needs relabel.mode=per_batch, got {cfg.mode!r}")
+        self.context_len = int(context_len)
         self.states, self.lengths = _check_data(dataset, spec)
         self.actions = dataset.actions
         self.spec, self.cfg, self.pad_to = spec, cfg, pad_to
@@ -378,9 +387,13 @@ class BatchSampler:
             traj, length, goal, boxes, box_mask, z, start = p.traj, p.length, p.goal, p.boxes, p.box_mask, p.z, p.start
         else:
             traj = self.rng.integers(0, len(self.lengths), size=batch_size)
-            length = prefix_lengths(self.lengths[traj], self.cfg, self.rng)
-            s = np.asarray(self.states[traj], np.float32)
-            if self.cfg.random_prefix:
+            start = np.zeros(batch_size, np.int64)
+            if self.context_len:  # segments s_start.. that start anywhere, relabelled as trajectories
+                start = self.rng.integers(0, self.lengths[traj])
+            length = prefix_lengths(self.lengths[traj] - start, self.cfg, self.rng)
+            idx = np.minimum(start[:, None] + np.arange(self.T + 1)[None], self.T)
+            s = np.asarray(self.states[traj[:, None], idx], np.float32)
+            if self.cfg.random_prefix or self.context_len:
                 prepared, rows = self.sampler.prepare(s, length), None
             else:
                 if self._prepared_all is None:
@@ -391,13 +404,15 @@ class BatchSampler:
                                                        self.rng, prepared_rows=rows)
             self.fallbacks += fb
             goal = s[np.arange(batch_size), length]
-            start = np.zeros(batch_size, np.int64)
         return self._assemble(traj, length, goal, boxes, box_mask, z, start)
 
     def _assemble(self, traj, length, goal, boxes, box_mask, z, start) -> dict[str, np.ndarray]:
-        T = self.T if self.pad_to == "dataset" else int(length.max())
+        K = self.context_len
+        if K:  # the model sees the segment's first K steps; goal, boxes and z describe all `length`
+            length = np.minimum(length, K)
+        T = (K or self.T) if self.pad_to == "dataset" else int(length.max())
         traj_mask = np.arange(T)[None, :] < length[:, None]
-        if start.any():  # windows (on-path prompts): steps start..start+T-1, held inside the trajectory
+        if start.any():  # windows (on-path prompts, segments): steps start..start+T-1, held inside the trajectory
             idx = np.minimum(start[:, None] + np.arange(T)[None], self.T - 1)
             states = np.asarray(self.states[traj[:, None], idx], np.float32)
             actions = np.asarray(self.actions[traj[:, None], idx])
@@ -410,7 +425,10 @@ class BatchSampler:
         return {
             "states": states,
             "actions": actions,
-            "timesteps": np.broadcast_to(np.arange(T, dtype=np.int64), (len(traj), T)).copy(),
+            # a segment's steps keep their place in the episode (Decision Transformer's timesteps), as a
+            # sliding window's do in a rollout; on-path windows count from their own start
+            "timesteps": np.broadcast_to((start[:, None] if K else 0) + np.arange(T, dtype=np.int64),
+                                         (len(traj), T)).copy(),
             "traj_mask": traj_mask,
             "goal": np.asarray(goal, np.float32),
             "boxes": np.asarray(boxes, np.float32),

@@ -421,3 +421,48 @@ def test_the_z0_fallback_never_puts_the_goal_in_a_box():
     p = R.relabel_paired(ds, ds.spec, cfg, seed=0)
     z0_second = np.flatnonzero(p.z[len(p) // 2:] == 0) + len(p) // 2
     assert len(z0_second) and not R.goal_inside(p.goal[z0_second], p.boxes[z0_second], p.box_mask[z0_second]).any()
+
+
+@pytest.mark.parametrize("make,sampler", [(maze_ds, "limited"), (fetch_ds, "contour")])
+def test_context_windows_are_segments_relabelled_on_their_own(make, sampler):
+    """model.context_len: a row is the first K steps of a segment that starts anywhere; the goal, boxes
+    and z are the segment's own (z over its states up to the goal), timesteps keep the episode's."""
+    ds, K = make(), 6
+    cfg = RelabelConfig(sampler=sampler, mode="per_batch", n_avoid_max=2, random_prefix=True,
+                        prefix_sampling="loguniform", max_retries=16)
+    b = R.BatchSampler(ds, ds.spec, cfg, seed=5, context_len=K).sample(48)
+    start, traj = b["start"], b["traj"]
+    assert b["states"].shape[1] == K and start.max() > 0
+    n = b["traj_mask"].sum(1)
+    np.testing.assert_array_equal(b["timesteps"], start[:, None] + np.arange(K))
+    assert np.all(start + n <= ds.lengths[traj])
+    beyond = 0
+    for i in range(48):
+        st = ds.states[traj[i]]
+        np.testing.assert_array_equal(b["states"][i, : n[i]], st[start[i]: start[i] + n[i]])
+        np.testing.assert_array_equal(b["actions"][i, : n[i]], ds.actions[traj[i], start[i]: start[i] + n[i]])
+        # the goal is a later state of the same segment, possibly past the window
+        at = [j for j in range(start[i] + 1, ds.lengths[traj[i]] + 1) if np.array_equal(st[j], b["goal"][i])]
+        assert at, i
+        goal_t = at[0]
+        beyond += goal_t > start[i] + K
+        assert n[i] == min(K, goal_t - start[i])
+        assert b["z"][i] == brute_z(st[start[i]:], goal_t - start[i], b["boxes"][i], b["box_mask"][i])
+    assert beyond > 0  # some goals lie past the window: the model sees K steps, not the whole segment
+    with pytest.raises(R.RelabelError, match="per_batch"):
+        R.BatchSampler(ds, ds.spec, RelabelConfig(sampler=sampler, mode="paired"), context_len=K)
+
+
+def test_a_row_no_box_can_reach_keeps_z_one_instead_of_stopping_training():
+    """A short segment whose states all lie past the state bounds in a box's free dimensions (a maze
+    velocity a hair past 5) cannot have z = 0: it keeps its ordinary draw and z = 1; the others get z = 0."""
+    ds = maze_ds(E=8, T=10)
+    s = ds.states.copy()
+    s[0, :, 2] = 5.1  # row 0: every velocity out of the bounds
+    lengths = np.full(8, 3)
+    cfg = RelabelConfig(sampler="limited", w_max=0.4, max_retries=1)
+    sampler = R.make_sampler("limited", MAZE, ds, cfg)
+    want = np.zeros(8, np.int64)
+    boxes, mask, z, _ = R.relabel_to_target(s, lengths, want, sampler, sampler.prepare(s, lengths), MAZE, cfg,
+                                            np.random.default_rng(0))
+    assert z[0] == 1 and np.all(z[1:] == 0)

@@ -76,14 +76,16 @@ def _drag_loop(client, s, env: str, drags: int, wire: list, offset: int = 0) -> 
         client.send("TransformControlsDragEndMessage", name="/task/goal", owner=owner)
         end = time.monotonic() + 60
         while time.monotonic() < end:
-            # the path node exists after the first rollout: a new path is an update of its points
-            got = [m for m in client.received("SceneNodeUpdateMessage", "/rollout/path0", since=t0)
-                   if "points" in m.get("updates", {})]
+            # the path node exists after the first rollout: a new path is an update of its points.
+            # Blocks until messages come (no polling: these clients share the server's process)
+            got = client.wait_received("SceneNodeUpdateMessage", "/rollout/path0", since=t0,
+                                       where=lambda m: "points" in m.get("updates", {}))
             if got and s.worker.finished > gen:
                 if i:
                     wire.append(min(m["_received"] for m in got) - t0)
                 break
-            time.sleep(0.002)
+            if got:  # the path is in, its generation not yet marked finished (a few ms)
+                time.sleep(0.002)
         else:
             raise RuntimeError(f"{env}: no new path 60 s after drag {i}")
 
@@ -124,7 +126,7 @@ def drag_latency(env: str, drags: int, tmp: Path, paper: bool = False, clients: 
             c.close()
         server = [t["latency_s"] for s in sessions for t in s.timings[-drags:]]
         return {"wire": _pcts(wire), "server": _pcts(server), "steps": int(sessions[0].result.lengths[0]),
-                "model": model, "max_batch": max(lab.scheduler.batches, default=0)}
+                "model": model, "max_batch": max(lab.scheduler.batches, default=0), "restarts": lab.scheduler.restarts}
     finally:
         lab.stop()
 
@@ -146,6 +148,7 @@ def run(quick: bool = False, paper: bool = False, envs=("fetch", "maze")) -> dic
             r8 = drag_latency(env, max(3, drags // 3), Path(tmp), paper, clients=8)
             out[f"{env}_8clients_p95_ms"] = round(r8["wire"]["p95_ms"], 1)
             out[f"{env}_8clients_max_batch"] = r8["max_batch"]
+            out[f"{env}_8clients_restarts"] = r8["restarts"]  # batches restarted to take in a newcomer
             out[f"{env}_8_vs_1_p95"] = round(r8["wire"]["p95_ms"] / max(out[f"{env}_p95_ms"], 1e-9), 2)
     if "fetch_p95_ms" in out:
         out["fetch_target_met"] = out["fetch_p95_ms"] < 300

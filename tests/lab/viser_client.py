@@ -22,6 +22,7 @@ class FakeViserClient:
                           open_timeout=10)
         self.messages: list[dict] = []
         self._lock = threading.Lock()
+        self._arrived = threading.Condition(self._lock)  # notified whenever messages come in
         self._dctx = zstandard.ZstdDecompressor()
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
@@ -41,6 +42,7 @@ class FakeViserClient:
                     for m in inner["messages"]:
                         m["_received"] = now
                         self.messages.append(m)
+                    self._arrived.notify_all()
         except Exception:  # noqa: BLE001 - the connection closed
             return
 
@@ -67,6 +69,22 @@ class FakeViserClient:
         with self._lock:
             return [m for m in self.messages if m.get("type") == type_ and m["_received"] >= since
                     and (name is None or m.get("name") == name)]
+
+    def wait_received(self, type_: str, name: str | None = None, since: float = 0.0, timeout: float = 1.0,
+                      where=None) -> list[dict]:
+        """`received(...)` of the messages for which `where(m)` holds (default: all), blocking until
+        there is one or `timeout` s pass: it waits on the reader thread instead of polling, so that
+        clients waiting in the lab's own process (the benchmark's eight) leave the interpreter lock
+        to the server while they wait."""
+        end = time.monotonic() + timeout
+        with self._arrived:
+            while True:
+                got = [m for m in self.messages if m.get("type") == type_ and m["_received"] >= since
+                       and (name is None or m.get("name") == name) and (where is None or where(m))]
+                left = end - time.monotonic()
+                if got or left <= 0:
+                    return got
+                self._arrived.wait(left)
 
     def close(self) -> None:
         self.ws.close()

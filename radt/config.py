@@ -218,14 +218,6 @@ class TrainConfig:
 
 
 @dataclass
-class EvalConfig:
-    episodes: int = 60
-    seeds: list[int] = field(default_factory=lambda: [0])
-    suite: str = "default"  # default (the env's paper suite) | in_dist
-    deterministic: bool = True
-
-
-@dataclass
 class RecordConfig:
     sinks: list[str] = field(default_factory=list)  # rrd, mcap
     every_nth_rollout: int = 10  # record every Nth evaluation episode
@@ -256,7 +248,6 @@ class Config:
     relabel: RelabelConfig = field(default_factory=RelabelConfig)
     model: ModelConfig = field(default_factory=ModelConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
-    eval: EvalConfig = field(default_factory=EvalConfig)
     record: RecordConfig = field(default_factory=RecordConfig)
     run: RunConfig = field(default_factory=RunConfig)
 
@@ -285,6 +276,19 @@ def _split_dotlist(overrides: list[str]) -> list[str]:
     return out
 
 
+# Sections that configs made before they were retired still carry: `eval` (episodes, seeds, suite),
+# which nothing read (`radt-lab eval` takes its own flags, checkpoint evaluations train.eval_episodes).
+# They are dropped on reading, so old run folders and checkpoints still load.
+_RETIRED = ("eval",)
+
+
+def _without_retired(node):
+    for key in _RETIRED:
+        if key in node:
+            node.pop(key)
+    return node
+
+
 def load(path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()) -> Config:
     """Dataclass defaults <- YAML file <- `key=value` overrides; returns a checked Config."""
     base = OmegaConf.structured(Config)
@@ -293,7 +297,7 @@ def load(path: str | Path | None = None, overrides: list[str] | tuple[str, ...] 
             p = Path(path)
             if not p.exists():
                 raise ConfigError(f"config file {str(p)!r} does not exist")
-            base = OmegaConf.merge(base, OmegaConf.load(p))
+            base = OmegaConf.merge(base, _without_retired(OmegaConf.load(p)))
         if overrides:
             base = OmegaConf.merge(base, OmegaConf.from_dotlist(_split_dotlist(list(overrides))))
         cfg = OmegaConf.to_object(base)
@@ -307,7 +311,7 @@ def load(path: str | Path | None = None, overrides: list[str] | tuple[str, ...] 
 def from_dict(d: dict[str, Any]) -> Config:
     """Rebuild a Config from `to_dict` output (a checkpoint or a run's config.yaml)."""
     try:
-        base = OmegaConf.merge(OmegaConf.structured(Config), OmegaConf.create(d))
+        base = OmegaConf.merge(OmegaConf.structured(Config), _without_retired(OmegaConf.create(d)))
         cfg = OmegaConf.to_object(base)
     except OmegaConfBaseException as e:
         key = getattr(e, "full_key", None)

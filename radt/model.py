@@ -33,6 +33,13 @@ bounds) stay at the normalised bounds.
 
 Rollouts use the key/value cache: `start` runs the prompt once, `step` feeds only the new tokens
 ([s_0], then [a_{t-1}, s_t]) and returns what a full forward would return at s_t.
+
+Options that are ours, not the paper's (each off by default, so the paper's layout stays the default):
+- box_relative / box_relative_z: s_t relative to each box, added to its state token;
+- goal_relative: s_t - g added to every state token;
+- context_len K (the Decision Transformer's K): only the last K steps after the prompt. The prompt's
+  keys and values never depend on the trajectory, so a slid window re-feeds its 2K - 1 tokens after
+  the cached prompt and gets what a full forward over prompt + window gives, as in training.
 """
 
 from __future__ import annotations

@@ -88,7 +88,8 @@ def train(cfg: Config | None = None, resume: str | Path | None = None, progress:
     if not Path(cfg.data.path).is_dir():  # say how to make exactly the data this config names
         raise FileNotFoundError(
             f"data.path {cfg.data.path}: no such dataset folder; collect it with `radt-lab collect {cfg.env.name} "
-            f"--steps {cfg.data.steps} --seed {cfg.data.seed} --out {cfg.data.path}` (or point data.path=... at one)")
+            f"--steps {cfg.data.steps} --seed {cfg.data.seed} --workers {cfg.data.workers} --out {cfg.data.path}` "
+            "(or point data.path=... at one)")
     ds = Dataset.load(cfg.data.path)
     sp = ds.spec
     if sp.name != cfg.env.name:

@@ -80,4 +80,4 @@ def test_missing_data_says_the_collect_command_of_the_preset(tmp_path, capsys, m
     monkeypatch.chdir(tmp_path)
     rc = main(["train", str(ROOT_CONFIGS / "fetch-small.yaml")])
     err = capsys.readouterr().err
-    assert rc == 2 and "radt-lab collect fetch --steps 810000 --seed 0 --out data/fetch-810k" in err
+    assert rc == 2 and "radt-lab collect fetch --steps 810000 --seed 0 --workers 2 --out data/fetch-810k" in err

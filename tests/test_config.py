@@ -51,3 +51,14 @@ def test_context_len_needs_per_batch_segments():
     assert load(None, ["model.context_len=10", "relabel.mode=per_batch"]).model.context_len == 10
     with pytest.raises(ConfigError, match="context_len=10 needs relabel.mode=per_batch"):
         load(None, ["model.context_len=10"])  # the default mode is the paper's paired
+
+
+def test_configs_with_the_retired_eval_section_still_load(tmp_path):
+    """Run folders and checkpoints written before `eval` was retired carry it; it is dropped."""
+    old = to_dict(load(None, ["train.steps=5"]))
+    old["eval"] = {"episodes": 60, "seeds": [0], "suite": "default", "deterministic": True}
+    assert from_dict(old).train.steps == 5
+    p = tmp_path / "config.yaml"
+    p.write_text("train: {steps: 7}\neval: {episodes: 10}\n")
+    assert load(p).train.steps == 7
+    assert "eval" not in to_dict(load(p))

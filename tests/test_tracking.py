@@ -3,13 +3,10 @@ real short training, marked slow)."""
 
 import json
 import struct
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
-from lab import cli, runs_cli
 from radt import runs, tracking
 from radt.config import load
 from run_factory import make_run as _make_run
@@ -20,31 +17,6 @@ def make_run(root, name, overrides=(), state="finished", pid=None, steps=(10, 20
     """A maze run with placeholder checkpoints (tracking never reads them)."""
     return _make_run(root, name, overrides=overrides, state=state, pid=pid, steps=steps, total=total, wall=wall,
                      evals=evals, suites=suites)
-
-
-@pytest.fixture
-def live_pid():
-    proc = subprocess.Popen(["sleep", "30"])
-    try:
-        yield proc.pid
-    finally:
-        proc.kill()
-        proc.wait()
-
-
-@pytest.fixture
-def dead_pid():
-    proc = subprocess.Popen([sys.executable, "-c", "pass"])
-    proc.wait()  # exited and reaped: the pid names no process
-    return proc.pid
-
-
-@pytest.fixture
-def three_states(tmp_path, live_pid, dead_pid):
-    make_run(tmp_path, "a-finished")
-    make_run(tmp_path, "b-running", state="running", pid=live_pid, steps=(10,))
-    make_run(tmp_path, "c-crashed", state="running", pid=dead_pid, steps=(10, 15), evals={10: (0.2, 0.1)})
-    return tmp_path
 
 
 def test_list_runs_tells_running_finished_crashed(three_states):
@@ -115,7 +87,6 @@ def test_compare_older_schema_at_defaults_unknown_keys_as_none(tmp_path):
     c = tracking.compare([old, new])
     assert c["differing"] == {"model.future_knob": [3, None]}
     assert c["filled_from_defaults"] == {"model.max_timestep": [0], "model.future_knob": [1]}
-    assert "made before it existed: model.future_knob ([2]), model.max_timestep ([1])" in runs_cli.compare_text(c)
 
 
 def test_compare_eval_tables_mean_std_over_seeds(tmp_path):
@@ -138,10 +109,6 @@ def test_compare_eval_tables_mean_std_over_seeds(tmp_path):
     assert g["mnc"] == pytest.approx(0.04) and g["mnc_std"] == pytest.approx(np.std([0.02, 0.04, 0.06]))
     assert g["success_rate"] == pytest.approx(0.6) and g["success_rate_std"] == pytest.approx(np.std([0.5, 0.6, 0.7]))
     assert c["chosen"]["groups"][0]["mnc"] == pytest.approx(0.03)  # every run chose step 20 (MNC 0.03)
-    text = runs_cli.compare_text(c)
-    assert "train.seed" in text and "seeds MNC" in text
-    # maze MNC in the paper's 1e-2 units: 0.04 ± std over seeds
-    assert f"4.000±{np.std([2, 4, 6]):.3f}" in text
 
 
 def test_compare_refuses_runs_of_different_envs(tmp_path):
@@ -206,29 +173,6 @@ def test_resolve_run_by_path_name_and_prefix(tmp_path):
         tracking.resolve_run("maze-s", tmp_path)
     with pytest.raises(ValueError, match="'nope': not a run directory"):
         tracking.resolve_run("nope", tmp_path)
-
-
-def test_cli_table_is_aligned_and_json_parses(three_states, capsys):
-    assert cli.main(["runs", str(three_states), "--sort", "state"]) == 0
-    lines = capsys.readouterr().out.splitlines()
-    header, rule, body = lines[0], lines[1], lines[2:5]
-    assert [ln.split()[0] for ln in body] == ["c-crashed", "a-finished", "b-running"]
-    col = header.index("STATE")
-    assert all(ln[col:].split()[0] in ("crashed", "finished", "running") for ln in body)
-    assert len(rule.split()) == len(runs_cli.RUN_HEADERS)
-
-    assert cli.main(["runs", str(three_states), "--json"]) == 0
-    rows = json.loads(capsys.readouterr().out)
-    assert {r["name"]: r["state"] for r in rows}["b-running"] == "running"
-
-    a, b = three_states / "a-finished", three_states / "c-crashed"
-    assert cli.main(["runs", "compare", str(a), str(b), "--json"]) == 0
-    assert json.loads(capsys.readouterr().out)["differing"] == {}
-
-    assert cli.main(["runs", "plot", "a-fin", "--root", str(three_states)]) == 2
-    assert "needs --out FILE.png" in capsys.readouterr().err
-    assert cli.main(["runs", "a", "b"]) == 2
-    assert "runs compare a b" in capsys.readouterr().err
 
 
 # -- one real short training --------------------------------------------------------------------

@@ -9,8 +9,9 @@ policy (adelta is a per-tab setting). Dragging the goal or a box changes the pro
 ends, the lab's one RolloutScheduler rolls the policy out (several stochastic-start rollouts at once
 if asked; the jobs of every tab on the same checkpoint in one batch) and the tab draws the paths with
 cost, MNC and success. Rollouts never run on viser's event loop; a new request bumps the tab's
-generation, a running batch stops at its next step once all its jobs are superseded, and a result
-whose generation is stale is dropped.
+generation, a running batch stops at its next step once all its jobs are superseded (or, early on, to
+start again with the jobs that arrived since: see RolloutScheduler), and a result whose generation is
+stale is dropped.
 
 The Runs panel (lab/runs_panel.py) lists the training runs under the recordings root as they
 progress, draws a run's curves, and swaps a tab's policy for any checkpoint of a run of this env.

@@ -123,7 +123,7 @@ def _train_run(cfg: Config, run_dir: Path, ds, sp, saved: dict | None, progress:
     t_relabel = time.time()
     # compiled graphs want fixed shapes; eager CPU training saves work by padding to the longest row
     sampler = BatchSampler(ds, sp, cfg.relabel, seed=cfg.relabel.seed, pad_to="dataset" if tc.compile else "batch",
-                           context_len=cfg.model.context_len)
+                           context_len=cfg.model.context_len, with_ahead=tc.box_ahead_weight > 0)
     t_relabel = time.time() - t_relabel
 
     # -- model and optimiser ------------------------------------------------------------------------

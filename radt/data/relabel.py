@@ -347,13 +347,15 @@ class BatchSampler:
     """
 
     def __init__(self, dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, seed: int = 0,
-                 prompts: Prompts | None = None, pad_to: str = "dataset", context_len: int = 0):
+                 prompts: Prompts | None = None, pad_to: str = "dataset", context_len: int = 0,
+                 with_ahead: bool = True):
         check_config(cfg)
         if pad_to not in ("dataset", "batch"):
             raise RelabelError(f"pad_to: {pad_to!r}; expected dataset or batch")
         if context_len and cfg.mode != "per_batch":
             raise RelabelError(f"context_len={context_len} needs relabel.mode=per_batch, got {cfg.mode!r}")
         self.context_len = int(context_len)
+        self.with_ahead = with_ahead  # `ahead` costs a segment-box test per step and box; only its loss weight reads it
         self.states, self.lengths = _check_data(dataset, spec)
         self.actions = dataset.actions
         self.spec, self.cfg, self.pad_to = spec, cfg, pad_to
@@ -435,7 +437,7 @@ class BatchSampler:
             "box_mask": np.asarray(box_mask, bool),
             "z": np.asarray(z, np.int64),
             "k": avoid_labels(states, length, boxes, box_mask),
-            "ahead": box_ahead(states, length, goal, boxes, box_mask, self.spec.box_dims),
+            **({"ahead": box_ahead(states, length, goal, boxes, box_mask, self.spec.box_dims)} if self.with_ahead else {}),
             "traj": np.asarray(traj, np.int64),  # which dataset row each batch row is (for recording, checks)
             "start": np.asarray(start, np.int64),  # and the first step of its window there
         }

@@ -466,3 +466,10 @@ def test_a_row_no_box_can_reach_keeps_z_one_instead_of_stopping_training():
     boxes, mask, z, _ = R.relabel_to_target(s, lengths, want, sampler, sampler.prepare(s, lengths), MAZE, cfg,
                                             np.random.default_rng(0))
     assert z[0] == 1 and np.all(z[1:] == 0)
+
+
+def test_batches_leave_out_ahead_unless_its_loss_weight_asks():
+    ds = maze_ds()
+    cfg = RelabelConfig(sampler="limited", w_max=0.4, mode="per_batch")
+    assert "ahead" in R.BatchSampler(ds, MAZE, cfg, seed=0).sample(4)
+    assert "ahead" not in R.BatchSampler(ds, MAZE, cfg, seed=0, with_ahead=False).sample(4)

@@ -205,9 +205,7 @@ class GoalPolicy:
 
 def start_run(cfg, algo: str) -> Path:
     """The run directory (radt's layout), made once the config is known to be good."""
-    cfg_d = to_dict(cfg)
-    cfg_d["train"]["seed"] = cfg.train.seed
-    run_dir = runs.create(cfg.run.root, cfg_d, to_yaml(cfg), cfg.run.name)
+    run_dir = runs.create(cfg.run.root, to_dict(cfg), to_yaml(cfg), cfg.run.name)
     runs.set_status(run_dir, "running", step=0, total_steps=cfg.train.steps, device="cpu", algo=algo)
     return run_dir
 

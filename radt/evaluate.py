@@ -367,16 +367,30 @@ def markdown_table(result: dict[str, Any]) -> str:
                 f"{a['length_mean']:.1f} ({a['collapsed_length_mean']:.1f}) -> {b['length_mean']:.1f} "
                 f"({b['collapsed_length_mean']:.1f}) | {a['success_rate']:.2f} / {b['success_rate']:.2f} |")
         return "\n".join(lines)
-    head = {"fetch": "Box Width", "maze": "# Avoid"}.get(env, "Setting")
-    key = {"fetch": "box_width", "maze": "n_avoid"}.get(env)
-    scale = env_spec(env).mnc_scale  # the paper reports maze MNC in units of 1e-2
+    return ablation_table({"": result})
+
+
+def ablation_table(by_prompt: dict[str, dict[str, Any]]) -> str:
+    """One table of a suite's results under several prompts ({prompt: evaluate() result}, the same env
+    and settings): a row per setting, MNC and SR per prompt, mean ± std over evaluation seeds; a
+    prompt named "" gives plain "MNC | SR" headers (markdown_table's one-prompt table)."""
+    first = next(iter(by_prompt.values()))
+    sp = env_spec(first["env"])
+    scale = sp.mnc_scale  # the paper reports maze MNC in units of 1e-2
     unit = f"MNC (1e{-round(np.log10(scale))})" if scale != 1 else "MNC"
-    lines = [f"| {head} | {unit} | SR |", "|---|---|---|"]
-    for s in result["settings"]:
-        label = s["setting"].get(key, "-") if key else "-"
-        label = f"{label:.2f}" if isinstance(label, float) else str(label)
-        lines.append(f"| {label} | {s['mnc'] * scale:.3f} ± {s['mnc_std'] * scale:.3f} | "
-                     f"{s['success_rate']:.3f} ± {s['success_rate_std']:.3f} |")
+    name = lambda what, p: f"{what} {p}" if p else what  # noqa: E731
+    head = [sp.suite_label or "Setting"]
+    for p in by_prompt:
+        head += [name(unit, p), name("SR", p)]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for i, s in enumerate(first["settings"]):
+        label = s["setting"].get(sp.suite_key, "-") if sp.suite_key else "-"
+        cells = [f"{label:.2f}" if isinstance(label, float) else str(label)]
+        for r in by_prompt.values():
+            x = r["settings"][i]
+            cells += [f"{x['mnc'] * scale:.3f} ± {x['mnc_std'] * scale:.3f}",
+                      f"{x['success_rate']:.3f} ± {x['success_rate_std']:.3f}"]
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

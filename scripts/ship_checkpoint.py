@@ -20,7 +20,7 @@ from omegaconf import OmegaConf
 
 from radt.data.dataset import Dataset
 from radt.envs import spec as env_spec
-from radt.evaluate import markdown_table, run as run_eval
+from radt.evaluate import ablation_table, markdown_table, run as run_eval
 from radt.io import write_json
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -49,20 +49,10 @@ def main(argv=None) -> int:
         for prompt in ("z0", "no-avoid"):
             by_prompt[prompt] = run_eval(run, suite="default", episodes=a.episodes, seeds=a.seeds, print_table=False,
                                          prompt=prompt)
-        key = sp.suite_key
-        head = f"| {sp.suite_label} | " + " | ".join(
-            f"MNC {p} | SR {p}" for p in by_prompt) + " |"
-        rows = [head, "|" + "---|" * (1 + 2 * len(by_prompt))]
-        for i, st in enumerate(result["settings"]):
-            cells = []
-            for p, r in by_prompt.items():
-                x = r["settings"][i]
-                cells += [f"{x['mnc']:.3f} ± {x['mnc_std']:.3f}", f"{x['success_rate']:.3f} ± {x['success_rate_std']:.3f}"]
-            rows.append(f"| {st['setting'][key]} | " + " | ".join(cells) + " |")
         ablation = (f"\n## Does it read the prompt? (`radt-lab eval {run.name} --suite default --prompt P`)\n\n"
                     "task: the env's goal and boxes with z = 1; z0: the same boxes with z = 0; no-avoid: the goal "
                     "alone. The cost counts the env's boxes in all three, so a model that avoids has a lower MNC "
-                    "with `task` than with the other two.\n\n" + "\n".join(rows) + "\n")
+                    "with `task` than with the other two.\n\n" + ablation_table(by_prompt) + "\n")
     dest = ROOT / "radt" / "checkpoints" / env
     dest.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(run / "model.pt", dest / "model.pt")

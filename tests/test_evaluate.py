@@ -76,6 +76,15 @@ def test_markdown_table_layout():
     assert "| # Avoid | MNC (1e-2) | SR |" in table and "| 1 | 1.495 ± 0.096 | 0.928 ± 0.022 |" in table
 
 
+def test_ablation_table_puts_each_prompt_beside_the_task():
+    def res(mnc, sr):
+        return {"env": "fetch", "settings": [{"setting": {"box_width": 0.16}, "mnc": mnc, "mnc_std": 0.001,
+                                              "success_rate": sr, "success_rate_std": 0.0}]}
+    table = E.ablation_table({"task": res(0.039, 1.0), "z0": res(0.498, 0.9)}).splitlines()
+    assert table[0] == "| Box Width | MNC task | SR task | MNC z0 | SR z0 |"
+    assert table[2] == "| 0.16 | 0.039 ± 0.001 | 1.000 ± 0.000 | 0.498 ± 0.001 | 0.900 ± 0.000 |"
+
+
 def test_collapse_and_visits():
     s = np.array([[0, 0], [0, 0], [1, 0], [1, 0], [0, 0]], np.float32)
     assert len(E._collapse(s)) == 3

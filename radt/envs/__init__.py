@@ -55,7 +55,7 @@ class ReachAvoidSpec:
     # name) over `suite_values`, the first being the training setting; cardio's is its own protocol.
     suite_key: str = ""
     suite_values: tuple = ()
-    suite_label: str = ""  # the suite column's header in tables
+    suite_label: str = ""  # the suite column's header in tables (the paper's Tables 1-2)
     env_kwargs_keys: tuple[str, ...] = ()  # env config fields the evaluation env is built with (cardio: goal)
     mnc_scale: float = 1.0  # the paper's tables give maze MNC in units of 1e-2
     default_steps: int = 1_000_000  # transitions `radt-lab collect` gathers by default (the paper's)
@@ -84,7 +84,7 @@ SPECS = {
         state_high=_f32(1.7, 1.25, 1.05, 0.05, 0.05, 0.1, 0.1, 0.1, 0.1, 0.1),
         box_dims=(0, 1, 2),
         max_episode_steps=50,
-        suite_key="box_width", suite_values=(0.16, 0.18, 0.20, 0.22, 0.24), suite_label="box width",
+        suite_key="box_width", suite_values=(0.16, 0.18, 0.20, 0.22, 0.24), suite_label="Box Width",
         default_steps=2_000_000, success_distance=0.05,
     ),
     "maze": ReachAvoidSpec(
@@ -98,7 +98,7 @@ SPECS = {
         state_high=_f32(1.5, 1.5, 5.0, 5.0),
         box_dims=(0, 1),
         max_episode_steps=300,
-        suite_key="n_avoid", suite_values=(1,) + tuple(range(3, 21)), suite_label="# avoid",
+        suite_key="n_avoid", suite_values=(1,) + tuple(range(3, 21)), suite_label="# Avoid",
         mnc_scale=100.0, default_steps=1_000_000, success_distance=0.45,
     ),
     "cardio": ReachAvoidSpec(

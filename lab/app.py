@@ -24,21 +24,20 @@ asks for the impossible, and what the policy does with it is worth seeing.
 from __future__ import annotations
 
 import copy
-import sys
 import threading
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
-from lab.rollout import Request, RolloutResult
-from radt.evaluate import RolloutStopped
-from radt.envs import EnvPool
+from lab.log import log
 from lab.recording import TabRecording
+from lab.rollout import Request, RolloutResult
 from lab.runs_panel import RunsPanel, RunsWatcher
 from lab.scenes import MAX_BOXES, PromptError, Task, check_task, make_scene, policy_boxes
+from lab.scheduler import Job, RolloutScheduler
+from radt.envs import EnvPool
 
 MAX_ROLLOUTS = 8
 
@@ -72,214 +71,6 @@ def load_policy(env: str, checkpoint) -> tuple[object | None, str]:
     """The server's policy: (policy, "") or (None, a message saying what is wrong and what to do)."""
     policy, problem = read_policy(env, checkpoint)
     return policy, (f"{problem} The scene works; rollouts are off." if problem else "")
-
-
-def _log(msg: str) -> None:
-    print(f"[radt-lab serve] {msg}", file=sys.stderr, flush=True)
-
-
-# ----------------------------------------------------------------------------------- scheduler
-class TabQueue:
-    """A tab's place in the lab's RolloutScheduler: its newest job (a newer one supersedes it, and a
-    running one stops at its next step once every job of its batch is stale), its generation counter
-    and the last generation published."""
-
-    def __init__(self, scheduler: "RolloutScheduler", session):
-        self.scheduler, self.session = scheduler, session
-        self.generation = 0
-        self.finished = 0  # generation of the last job that ran to the end and was published
-        self.pending = None  # (generation, job)
-        self.stopped = False
-
-    def submit(self, job) -> int:
-        with self.scheduler.cv:
-            self.generation += 1
-            self.pending = (self.generation, job)
-            self.scheduler.cv.notify_all()
-            return self.generation
-
-    def stale(self, gen: int) -> bool:
-        return self.stopped or gen != self.generation
-
-    def wait(self, gen: int, timeout: float) -> bool:
-        """Until the job of generation `gen` (or a newer one) has been published."""
-        end = time.monotonic() + timeout
-        with self.scheduler.cv:
-            while self.finished < gen:
-                left = end - time.monotonic()
-                if left <= 0:
-                    return False
-                self.scheduler.cv.wait(left)
-        return True
-
-    def stop(self) -> None:
-        with self.scheduler.cv:
-            self.stopped = True
-            self.pending = None
-            self.scheduler.cv.notify_all()
-
-
-class RolloutScheduler:
-    """One thread rolls out for every tab. Each round it takes each tab's newest job, groups the jobs
-    by policy (checkpoint and adelta) and runs each group as one batch (lab.rollout.run_batch): one
-    forward pass a step serves every tab, so 8 tabs dragging at once cost about what one does, where
-    8 threads would fight over the CPU's cores. A batch that fails is retried job by job, so a bad
-    prompt fails only its own tab. Rollouts never run on viser's event loop.
-
-    A job that arrives while a batch of its policy runs does not always wait for it: at every step
-    the batch checks `absorbs`, and when restarting it with the newcomers costs less waiting in all
-    than letting them wait, it stops and the next round runs its live jobs and the newcomers as one
-    batch (a superseded job of the batch is dropped then, its tab's newer job taking its place). The
-    restarted jobs' rollouts are the same (same seeds, same prompts), only later."""
-
-    MAX_RESTARTS = 3  # a job is restarted at most this often, so newcomers cannot starve it
-
-    def __init__(self, name: str = "radt-lab rollouts"):
-        self.cv = threading.Condition()
-        self.queues: list[TabQueue] = []
-        self._stop = False
-        self.batches: list[int] = []  # jobs per batch run (the benchmark reads it)
-        self.restarts = 0  # batches stopped to take in newcomers
-        self._restarted: dict[TabQueue, tuple[int, int]] = {}  # queue -> (generation, times restarted)
-        self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
-        self._thread.start()
-
-    def queue(self, session) -> TabQueue:
-        q = TabQueue(self, session)
-        with self.cv:
-            self.queues.append(q)
-        return q
-
-    def stop(self) -> None:
-        with self.cv:
-            self._stop = True
-            self.cv.notify_all()
-        self._thread.join(timeout=10)
-
-    def _take(self) -> list[tuple[TabQueue, int, object]]:
-        with self.cv:
-            while not self._stop and not any(q.pending for q in self.queues):
-                self.cv.wait()
-            if self._stop:
-                return []
-            jobs = [(q, *q.pending) for q in self.queues if q.pending and not q.stopped]
-            for q in self.queues:
-                q.pending = None
-            self.queues = [q for q in self.queues if not q.stopped]
-            self._restarted = {q: n for q, n in self._restarted.items() if not q.stopped}
-            return jobs
-
-    def _loop(self) -> None:
-        while True:
-            jobs = self._take()
-            if not jobs:
-                if self._stop:
-                    return
-                continue
-            groups: dict[tuple, list] = {}
-            for q, gen, job in jobs:
-                if q.session.policy is not None:
-                    groups.setdefault(self._key(q, job), []).append((q, gen, job))
-            for group in groups.values():
-                self._run(group)
-
-    @staticmethod
-    def _key(q: TabQueue, job) -> tuple:
-        """Jobs with the same key share a batch: the same checkpoint at the same adelta."""
-        return (str(q.session.checkpoint_path), float(job.adelta))
-
-    def absorbs(self, group: list, step: int, steps: int) -> bool:
-        """Whether the batch of `group`, about to take step `step` of at most `steps`, should stop and
-        start again with the jobs of its policy that arrived since it started. Restarting costs each of
-        its live jobs the `step` steps done; letting the newcomers wait costs each of them the
-        `steps - step` left at most: restart when the first is smaller (and no live job has been
-        restarted MAX_RESTARTS times). A superseded job counts as neither: it is dropped."""
-        if step == 0 or not any(q.pending for q in self.queues):  # unlocked glance first: polled every step
-            return False
-        key = self._key(group[0][0], group[0][2])
-        with self.cv:
-            new = sum(1 for q in self.queues if q.pending and not q.stopped and q.session.policy is not None
-                      and self._key(q, q.pending[1]) == key)
-            live = [(q, gen) for q, gen, _ in group if not q.stale(gen)]
-            if not new or any(self._times_restarted(q, gen) >= self.MAX_RESTARTS for q, gen in live):
-                return False
-            return len(live) * step < new * (steps - step)
-
-    def _times_restarted(self, q: TabQueue, gen: int) -> int:
-        g, n = self._restarted.get(q, (0, 0))
-        return n if g == gen else 0
-
-    def _requeue(self, group: list) -> None:
-        """Put a stopped batch's live jobs back (the next round runs them with the newcomers)."""
-        with self.cv:
-            self.restarts += 1
-            for q, gen, job in group:
-                if not q.stale(gen) and q.pending is None:
-                    q.pending = (gen, job)
-                    self._restarted[q] = (gen, self._times_restarted(q, gen) + 1)
-            self.cv.notify_all()
-
-    def _run(self, group: list) -> None:
-        try:
-            self._run_batch(group)
-        except RolloutStopped:  # every job of the batch has a newer one waiting, or newcomers join it
-            return
-        except Exception as e:  # noqa: BLE001 - a failed rollout must not stop the lab's rollouts
-            if len(group) > 1:  # find the job that failed: the others still get their rollouts
-                for one in group:
-                    self._run([one])
-                return
-            q, gen, _ = group[0]
-            _log(f"rollout failed: {type(e).__name__}: {e}")
-            if not q.stale(gen):
-                try:
-                    q.session._rollout_failed(e)  # the tab says why; its next prompt change runs again
-                except Exception as e2:  # noqa: BLE001 - a closed tab cannot be told
-                    _log(f"could not show the failure: {e2}")
-            self._finish(group)
-
-    def _run_batch(self, group: list) -> None:
-        from lab.rollout import run_batch
-
-        policy = group[0][0].session.policy
-        policy.adelta = group[0][2].adelta
-        requests = [q.session._request(job) for q, _, job in group]
-        self.batches.append(len(group))
-        sp = group[0][0].session.scene.spec
-        step = -1
-
-        def should_stop() -> bool:  # polled before every step
-            nonlocal step
-            step += 1
-            if self._stop or all(q.stale(gen) for q, gen, _ in group):
-                return True
-            if self.absorbs(group, step, sp.max_episode_steps):
-                self._requeue(group)
-                return True
-            return False
-
-        results = run_batch(policy, sp, requests, should_stop=should_stop)
-        for (q, gen, job), res in zip(group, results):
-            if not q.stale(gen):
-                q.session._publish(gen, job, res)
-        self._finish(group)
-
-    def _finish(self, group: list) -> None:
-        with self.cv:
-            for q, gen, _ in group:
-                if not q.stale(gen):
-                    q.finished = gen
-            self.cv.notify_all()
-
-
-@dataclass
-class Job:
-    task: Task
-    seed: int
-    n: int
-    random_start: bool
-    adelta: float
-    t_request: float  # time.perf_counter() when the prompt changed (the drag's end)
 
 
 # ----------------------------------------------------------------------------------- session
@@ -400,7 +191,7 @@ class Session:
         """Show messages in this tab (replacing the previous ones) and log them to the terminal."""
         self.messages = list(messages)
         for m in messages:
-            _log(f"client {self.client.client_id}: {m}")
+            log(f"client {self.client.client_id}: {m}")
         self.status.content = self._status_text()
 
     def _rebuild_box_gui(self) -> None:
@@ -578,7 +369,7 @@ class Session:
         self.seed.value = int(self.seed.value) + MAX_ROLLOUTS
         self.request_rollout()  # a new seed is a new rollout, not only a new number in the field
 
-    def _rollout_failed(self, e: Exception) -> None:
+    def rollout_failed(self, e: Exception) -> None:
         self.run_md.content = f"✖ rollout #{self.worker.generation} failed (see below)"
         self.result_md.content = (f"⚠️ **the rollout failed**: {e}\n\nChange the prompt (or the value "
                                   "named above) and it runs again.")
@@ -634,13 +425,13 @@ class Session:
         """The result of generation `gen` (tests, benchmark); None if it did not finish in time."""
         return self.result if self.worker.wait(gen, timeout) else None
 
-    def _request(self, job: Job) -> Request:
+    def rollout_request(self, job: Job) -> Request:
         """This tab's part of a batch (called on the scheduler's thread)."""
         return Request(envs=self.pool.get(self.scene.spec.name, job.n), goal=job.task.goal,
                        avoid_boxes=policy_boxes(self.scene.spec, job.task), z=job.task.z, start=job.task.start,
                        seed=job.seed, attention=True, capture=self.scene.capture)
 
-    def _publish(self, gen: int, job: Job, res: RolloutResult) -> None:
+    def publish(self, gen: int, job: Job, res: RolloutResult) -> None:
         """Draw a finished rollout in this tab (called on the scheduler's thread)."""
         with self.client.atomic():
             self.scene.show_rollouts(res.states, res.lengths, res.costs, body_poses=res.body_poses)
@@ -748,7 +539,7 @@ class Session:
             self.policy, self.checkpoint_path, self.problem = policy, Path(path), ""
             self.adelta.value = float(policy.adelta)
             self.say([])
-        _log(f"client {self.client.client_id}: now prompting {path}")
+        log(f"client {self.client.client_id}: now prompting {path}")
         self.request_rollout()
         return True, f"this tab prompts `{path}` (step {policy.step})"
 
@@ -835,7 +626,7 @@ class LabServer:
         else:
             self.policy, self.problem = load_policy(self.env, checkpoint)
         if self.problem:
-            _log(self.problem)
+            log(self.problem)
         # the Runs panels' one poller of the recordings root (every tab subscribes to it)
         self.runs = RunsWatcher(self.recordings_root, runs_interval)
         self.scheduler = RolloutScheduler()
@@ -850,13 +641,13 @@ class LabServer:
         self.exposed = not _is_loopback(host)
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
-        _log(f"{self.env} lab at http://{host}:{self.port}/")
+        log(f"{self.env} lab at http://{host}:{self.port}/")
 
     def _connect(self, client) -> None:
         try:
             session = Session(self, client)
         except Exception as e:  # noqa: BLE001 - one tab failing to build must not take the server down
-            _log(f"client {client.client_id}: could not build the session: {type(e).__name__}: {e}")
+            log(f"client {client.client_id}: could not build the session: {type(e).__name__}: {e}")
             client.gui.add_markdown(f"⚠️ the lab could not start this tab: {type(e).__name__}: {e}")
             return
         with self._sessions_cv:

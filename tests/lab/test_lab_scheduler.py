@@ -10,9 +10,10 @@ import numpy as np
 from lab_helpers import GoalSeeker, wait_until
 from viser_client import FakeViserClient
 
-from lab.app import LabServer, RolloutScheduler, TabQueue
+from lab.app import LabServer
 from lab.rollout import rollout
 from lab.scenes import policy_boxes
+from lab.scheduler import RolloutScheduler, TabQueue
 from radt.envs import EnvPool, spec
 
 

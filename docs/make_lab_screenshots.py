@@ -73,8 +73,8 @@ def shoot(env: str, checkpoint: Path, out: Path, page, settle_s: float) -> int:
             page.goto(lab.url)
             (s,) = lab.wait_for_session(1, timeout=60)
             if s.policy is not None:
-                s.n_rollouts.value = 3  # several stochastic-start rollouts, as a user would ask
-                s.random_start.value = env != "fetch"
+                s.gui.n_rollouts.value = 3  # several stochastic-start rollouts, as a user would ask
+                s.gui.random_start.value = env != "fetch"
                 s.wait(s.request_rollout(), 120)
             page.locator("canvas").first.wait_for(timeout=60_000)
             page.get_by_text("Avoid boxes").first.wait_for(timeout=60_000)  # the tab's panel is there

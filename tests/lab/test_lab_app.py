@@ -47,12 +47,12 @@ def test_drag_end_over_websocket_rolls_out_at_the_dragged_goal(fetch_lab):
     res = s.wait(s.worker.generation, 60)
     np.testing.assert_allclose(res.goal_state[:3], target, atol=1e-6)
     # the page says that it re-planned: the rollout's number, done, with its result
-    wait_until(lambda: f"rollout #{s.worker.generation} done" in s.run_md.content, what="the run line")
-    np.testing.assert_allclose(s.task.goal, target)
-    assert s.goal_text.value == "1.300, 0.620, 0.580"
+    wait_until(lambda: f"rollout #{s.worker.generation} done" in s.gui.run_md.content, what="the run line")
+    np.testing.assert_allclose(s.prompt.task.goal, target)
+    assert s.gui.goal_text.value == "1.300, 0.620, 0.580"
     # the new path went to the browser: a line-segments message for the rollout's path
     assert client.received("LineSegmentsMessage", "/rollout/path0") or client.received("SceneNodeUpdateMessage", "/rollout/path0")
-    assert "MNC" in s.result_md.content and "success" in s.result_md.content
+    assert "MNC" in s.gui.result_md.content and "success" in s.gui.result_md.content
     # the arm is drawn in the poses the env went through, the last state shown
     n = int(res.lengths[0])
     assert res.body_poses.shape == (n + 1, len(s.scene.bodies), 7)
@@ -75,11 +75,11 @@ def test_box_drag_and_tabs_keep_their_own_prompt(checkpoints, tmp_path):
         lo, hi = res.avoid_boxes[0, :2], res.avoid_boxes[0, 4:6]
         np.testing.assert_allclose((lo + hi) / 2, [0.6, -1.0], atol=1e-6)
         # the other tab's prompt, scene and rollouts are untouched
-        np.testing.assert_allclose(s2.task.centers[0], [0.0, 1.0])
+        np.testing.assert_allclose(s2.prompt.task.centers[0], [0.0, 1.0])
         np.testing.assert_allclose(s2.scene.boxes["b0"][0].position[:2], [0.0, 1.0])
         assert s2.worker.generation == 1
         # each tab has its own policy: adelta is per tab
-        c2.set_gui(s2.adelta, 3.0)
+        c2.set_gui(s2.gui.adelta, 3.0)
         wait_until(lambda: s2.worker.finished >= 2, what="tab 2's rollout")
         assert s2.policy.adelta == 3.0 and s1.policy.adelta == 1.0
         c1.close()
@@ -122,36 +122,36 @@ def test_bad_input_is_a_message_and_the_server_stays_up(checkpoints, tmp_path):
         gen = s1.worker.generation
         c1.drag("/task/boxes/b0", (-1.0, -1.05, 0.1), owner=owner(s1))
         wait_until(lambda: s1.worker.finished > gen, what="the rollout with a box over the goal")
-        assert "box 0 covers the goal" in s1.status.content
+        assert "box 0 covers the goal" in s1.gui.status.content
         # a zero size sent by the page: refused, message, previous size kept and shown again
-        size = s1.box_inputs["b0"]["size"]
+        size = s1.gui.box_inputs["b0"]["size"]
         gen = s1.worker.generation
         c1.set_gui(size, (0.0, 0.4))
-        wait_until(lambda: "every size must be > 0" in s1.status.content, what="the size message")
-        np.testing.assert_allclose(s1.task.sizes[0], [0.4, 0.4])
+        wait_until(lambda: "every size must be > 0" in s1.gui.status.content, what="the size message")
+        np.testing.assert_allclose(s1.prompt.task.sizes[0], [0.4, 0.4])
         wait_until(lambda: tuple(size.value) == (0.4, 0.4), what="the size field to revert")
         assert s1.worker.generation == gen
         # 100 boxes: refused with the limit named
         assert not s1.set_boxes(np.zeros((100, 2)), np.full((100, 2), 0.1))
-        assert "100 avoid boxes" in s1.status.content and s1.task.n_boxes == 1
+        assert "100 avoid boxes" in s1.gui.status.content and s1.prompt.task.n_boxes == 1
         # an unparsable goal typed in the page
-        c1.set_gui(s1.goal_text, "left of the wall")
-        wait_until(lambda: "goal: expected 2 numbers" in s1.status.content, what="the goal message")
+        c1.set_gui(s1.gui.goal_text, "left of the wall")
+        wait_until(lambda: "goal: expected 2 numbers" in s1.gui.status.content, what="the goal message")
         # many boxes (more than training saw) are fine: add 8 with the button
         for _ in range(8):
-            c1.set_gui(s1.add_box_button, True)
-        wait_until(lambda: s1.task.n_boxes == 9 and len(s1.scene.boxes) == 9, what="8 more boxes, drawn")
+            c1.set_gui(s1.gui.add_box_button, True)
+        wait_until(lambda: s1.prompt.task.n_boxes == 9 and len(s1.scene.boxes) == 9, what="8 more boxes, drawn")
         wait_until(lambda: s1.result is not None and len(s1.result.avoid_boxes) == 9, timeout=60, what="a 9-box rollout")
         # hostile values typed in the page: clamped or refused where typed, said, and the tab still rolls out
-        c1.set_gui(s1.seed, -1)
-        wait_until(lambda: "Seed -1" in s1.status.content and int(s1.seed.value) == 0, what="the seed refused")
-        c1.set_gui(s1.n_rollouts, 20)
-        wait_until(lambda: "Rollouts 20" in s1.status.content and int(s1.n_rollouts.value) == 8, what="the clamp")
-        c1.set_gui(s1.n_rollouts, 1)
-        c1.set_gui(s1.adelta, float("nan"))
-        wait_until(lambda: "adelta nan" in s1.status.content, what="adelta refused")
-        c1.set_gui(s1.head, -3)
-        assert s1.attention_row() is None or s1.attention_row()[0].shape  # clamped, no negative index
+        c1.set_gui(s1.gui.seed, -1)
+        wait_until(lambda: "Seed -1" in s1.gui.status.content and int(s1.gui.seed.value) == 0, what="the seed refused")
+        c1.set_gui(s1.gui.n_rollouts, 20)
+        wait_until(lambda: "Rollouts 20" in s1.gui.status.content and int(s1.gui.n_rollouts.value) == 8, what="the clamp")
+        c1.set_gui(s1.gui.n_rollouts, 1)
+        c1.set_gui(s1.gui.adelta, float("nan"))
+        wait_until(lambda: "adelta nan" in s1.gui.status.content, what="adelta refused")
+        c1.set_gui(s1.gui.head, -3)
+        assert s1.gui.attention_row() is None or s1.gui.attention_row()[0].shape  # clamped, no negative index
         # a rollout that fails in the worker is shown in the page; the next prompt change runs again
         import lab.rollout as rollout_module
 
@@ -165,16 +165,16 @@ def test_bad_input_is_a_message_and_the_server_stays_up(checkpoints, tmp_path):
         assert s1.wait(s1.worker.generation, 60) is not None  # the worker is idle: the next job is ours
         rollout_module.run_batch = failing
         gen = s1.request_rollout()
-        wait_until(lambda: "the rollout failed" in s1.result_md.content, what="the failure in the page")
-        assert "inside a wall" in s1.status.content
+        wait_until(lambda: "the rollout failed" in s1.gui.result_md.content, what="the failure in the page")
+        assert "inside a wall" in s1.gui.status.content
         gen = s1.request_rollout()
         assert s1.wait(gen, 60) is not None
         # "New seed" runs: a new seed is a new rollout
         gen = s1.worker.generation
-        c1.set_gui(s1.reseed_button, True)
+        c1.set_gui(s1.gui.reseed_button, True)
         wait_until(lambda: s1.worker.finished > gen, timeout=60, what="the new seed's rollout")
         # the other tab never saw any of it and still works
-        assert s2.messages == [] and s2.task.n_boxes == 1
+        assert s2.messages == [] and s2.prompt.task.n_boxes == 1
         gen2 = s2.request_rollout()
         assert s2.wait(gen2, 60) is not None
         assert urllib.request.urlopen(f"http://127.0.0.1:{lab.port}/", timeout=10).status == 200
@@ -189,22 +189,22 @@ def test_remove_box_button_and_cardio_picker(checkpoints, tmp_path):
     try:
         client, s = connect(lab)
         s.wait(1, 60)
-        options = list(s.picker.options)
+        options = list(s.gui.picker.options)
         assert any(o.startswith("fixed point") for o in options) and any(o.startswith("step 0") for o in options), \
             (options, s.worker.finished)
-        client.set_gui(s.picker, options[0])
-        wait_until(lambda: s.picker.value == options[0], what="the picker")
-        client.set_gui(s.pick_button, True)
+        client.set_gui(s.gui.picker, options[0])
+        wait_until(lambda: s.gui.picker.value == options[0], what="the picker")
+        client.set_gui(s.gui.pick_button, True)
         # the prompt changes first, then the box folders are rebuilt (under the tab's lock): a Remove
         # button read in between is the old one, gone from the page, and clicking it does nothing
-        wait_until(lambda: s.task.n_boxes == 2 and set(s.box_inputs) == set(s.task.names), what="the picked avoid state")
+        wait_until(lambda: s.prompt.task.n_boxes == 2 and set(s.gui.box_inputs) == set(s.prompt.task.names), what="the picked avoid state")
         picked = s.scene.candidates()[options[0]]
-        np.testing.assert_array_equal(s.task.centers[1], picked, err_msg=f"{options[0]}: {s.task.names}")
+        np.testing.assert_array_equal(s.prompt.task.centers[1], picked, err_msg=f"{options[0]}: {s.prompt.task.names}")
         with s.lock:
-            remove = s.box_inputs[s.task.names[0]]["remove"]
+            remove = s.gui.box_inputs[s.prompt.task.names[0]]["remove"]
         client.set_gui(remove, True)
-        wait_until(lambda: s.task.n_boxes == 1, what="the box to go")
-        np.testing.assert_array_equal(s.task.centers[0], picked, err_msg=f"{options[0]}: {s.task.names}")
+        wait_until(lambda: s.prompt.task.n_boxes == 1, what="the box to go")
+        np.testing.assert_array_equal(s.prompt.task.centers[0], picked, err_msg=f"{options[0]}: {s.prompt.task.names}")
         client.close()
     finally:
         lab.stop()
@@ -235,10 +235,10 @@ def test_checkpoint_problems_are_shown_and_the_lab_still_serves(checkpoints, tmp
             assert str(gone) in lab.problem
         assert expected in capsys.readouterr().err
         client, s = connect(lab)
-        assert expected in s.status.content and "rollouts are off" in s.status.content
+        assert expected in s.gui.status.content and "rollouts are off" in s.gui.status.content
         assert s.request_rollout() == 0  # nothing to run, nothing crashes
         client.drag("/task/goal", (1.3, 0.7, 0.5), owner=owner(s))
-        wait_until(lambda: np.allclose(s.task.goal, (1.3, 0.7, 0.5)), what="the goal to follow the drag")
+        wait_until(lambda: np.allclose(s.prompt.task.goal, (1.3, 0.7, 0.5)), what="the goal to follow the drag")
         client.close()
     finally:
         lab.stop()
@@ -253,15 +253,15 @@ def test_record_toggle_saves_rrd_and_mcap_that_replay(checkpoints, tmp_path):
     try:
         client, s = connect(lab)
         s.wait(1, 60)
-        client.set_gui(s.record_box, True)
+        client.set_gui(s.gui.record_box, True)
         wait_until(lambda: s.recorder is not None, what="recording to start")
-        client.set_gui(s.n_rollouts, 2)
+        client.set_gui(s.gui.n_rollouts, 2)
         wait_until(lambda: s.worker.finished >= 2 and s.result.n == 2, timeout=60, what="two rollouts")
-        client.set_gui(s.record_box, False)
+        client.set_gui(s.gui.record_box, False)
         wait_until(lambda: s.recorder is None, what="recording to stop")
         files = sorted(root.iterdir())
         assert [f.suffix for f in files] == [".mcap", ".rrd"]
-        assert files[0].name in s.recordings_md.content
+        assert files[0].name in s.gui.recordings_md.content
         for f in files:
             events = list(record.read(f))
             kinds = [type(e).__name__ for e in events]
@@ -272,9 +272,9 @@ def test_record_toggle_saves_rrd_and_mcap_that_replay(checkpoints, tmp_path):
             np.testing.assert_array_equal(episodes[-1].rollout.states, s.result.states[1, : s.result.lengths[1] + 1])
         # three toggles within a second: three pairs, none overwritten
         for _ in range(3):
-            client.set_gui(s.record_box, True)
+            client.set_gui(s.gui.record_box, True)
             wait_until(lambda: s.recorder is not None, what="recording to start")
-            client.set_gui(s.record_box, False)
+            client.set_gui(s.gui.record_box, False)
             wait_until(lambda: s.recorder is None, what="recording to stop")
         assert len(list(root.glob("*.rrd"))) == 4 and len(list(root.glob("*.mcap"))) == 4
         client.close()
@@ -307,18 +307,18 @@ def test_attention_panel_and_full_map(checkpoints, tmp_path):
     try:
         client, s = connect(lab)
         s.wait(1, 60)
-        md = s.attention_md.content
+        md = s.gui.attention_md.content
         for tok in ("`z`", "`box[0]`", "`goal`", "`e`"):
             assert tok in md
-        w, tokens, t = s.attention_row()
+        w, tokens, t = s.gui.attention_row()
         assert t == s.result.lengths[0] - 1 and len(w) == 6
-        client.set_gui(s.head, 1)
-        wait_until(lambda: "head 1" in s.attention_md.content, what="head 1")
-        np.testing.assert_allclose(s.attention_row()[0], s.result.prompt_attention[t, 0, 1])
-        client.set_gui(s.step_slider, 3)
-        wait_until(lambda: "s_3" in s.attention_md.content, what="step 3")
-        client.set_gui(s.full_map_button, True)
-        wait_until(lambda: s.full_map is not None, what="the full map")
+        client.set_gui(s.gui.head, 1)
+        wait_until(lambda: "head 1" in s.gui.attention_md.content, what="head 1")
+        np.testing.assert_allclose(s.gui.attention_row()[0], s.result.prompt_attention[t, 0, 1])
+        client.set_gui(s.gui.step_slider, 3)
+        wait_until(lambda: "s_3" in s.gui.attention_md.content, what="step 3")
+        client.set_gui(s.gui.full_map_button, True)
+        wait_until(lambda: s.gui.full_map is not None, what="the full map")
         client.close()
     finally:
         lab.stop()

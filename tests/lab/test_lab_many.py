@@ -46,7 +46,7 @@ def test_eight_tabs_drag_at_once_and_each_gets_its_own_rollouts(checkpoints, tmp
         deadline = time.monotonic() + 120
         for k, s in enumerate(sessions):
             last = GOALS[2 * k + (DRAGS - 1) % 2]
-            wait_until(lambda: np.allclose(s.task.goal[:2], last[:2]), what=f"tab {k}'s last goal")
+            wait_until(lambda: np.allclose(s.prompt.task.goal[:2], last[:2]), what=f"tab {k}'s last goal")
             gen = s.worker.generation
             assert s.wait(gen, max(1.0, deadline - time.monotonic())) is not None, f"tab {k}: no final rollout"
             np.testing.assert_allclose(s.result.goal_state[:2], last[:2], atol=1e-5)  # its own prompt

@@ -53,10 +53,10 @@ def two_tabs(tmp_path):
 def alone(s):
     """The tab's current prompt rolled out by itself (its own envs, same seed): what a batch must give."""
     sp = s.scene.spec
-    t = s.task
+    t = s.prompt.task
     envs = EnvPool().get("maze", 1)
     return rollout(GoalSeeker(sp, gain=0.3), sp, envs, t.goal, policy_boxes(sp, t), z=1, start=t.start,
-                   seed=int(s.seed.value))
+                   seed=int(s.gui.seed.value))
 
 
 def published(s) -> list[int]:

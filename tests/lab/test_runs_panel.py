@@ -61,12 +61,12 @@ def drag_goal(client, s, goal):
 def direct_rollout(path, s):
     """What Policy.from_checkpoint(path) does with the tab's last prompt, outside the lab."""
     policy = Policy.from_checkpoint(path, expect_env="fetch")
-    policy.adelta = float(s.adelta.value)
+    policy.adelta = float(s.gui.adelta.value)
     task, spec = s.result_task, s.scene.spec
     pool = EnvPool()
     try:
         return rollout(policy, spec, pool.get(spec.name, 1), task.goal, policy_boxes(spec, task), z=task.z,
-                       start=task.start, seed=int(s.seed.value), attention=True)
+                       start=task.start, seed=int(s.gui.seed.value), attention=True)
     finally:
         pool.close()
 
@@ -143,7 +143,7 @@ def test_switching_the_checkpoint_changes_the_policy_of_that_tab_only(lab_runs):
     c1.set_gui(s1.runs.checkpoint_choice, "step 20 · MNC 0.080 · SR 45% ★")
     other = b / "checkpoints" / "step-000020.pt"
     wait_until(lambda: "this tab prompts" in s1.runs.checkpoint_md.content, what="the checkpoint switch")
-    assert s1.checkpoint_path == other and s1.policy is not old_policy and str(other) in s1.status.content
+    assert s1.checkpoint_path == other and s1.policy is not old_policy and str(other) in s1.gui.status.content
     # the next drag in tab 1 is answered by b's policy: other actions, exactly a direct rollout's
     after = drag_goal(c1, s1, (1.45, 0.92, 0.50))
     after = drag_goal(c1, s1, goal)
@@ -168,7 +168,7 @@ def test_a_foreign_checkpoint_is_a_message_and_the_old_policy_stays(lab_runs):
     policy = s.policy
     client.set_gui(p.checkpoint_choice, label)
     wait_until(lambda: "not a radt checkpoint" in p.checkpoint_md.content, what="the refusal")
-    assert "This tab keeps" in p.checkpoint_md.content and "not a radt checkpoint" in s.status.content
+    assert "This tab keeps" in p.checkpoint_md.content and "not a radt checkpoint" in s.gui.status.content
     assert s.policy is policy and s.checkpoint_path == start
     wait_until(lambda: p.checkpoint_choice.value.startswith("step 20"), what="the dropdown back on the old checkpoint")
     res = drag_goal(client, s, (1.30, 0.62, 0.58))

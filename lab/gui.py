@@ -1,0 +1,306 @@
+"""A lab tab's controls and what they show: the status line, the Prompt, Avoid boxes, Result,
+Attention and Record folders (the Runs folder is lab/runs_panel.py).
+
+`TabGui(tab)` builds them in the tab's viser GUI and hands every user edit to the tab
+(lab.app.Session): `edit_point`, `edit_box`, `remove_box`, `add_box`, `add_picked`, `set_boxes`,
+`request_rollout`, `new_seed`, `toggle_record`. The tab calls back the `show_*` methods with what
+to draw. Which prompt is taken, and when a rollout runs, is the tab's to decide, not the GUI's.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lab.prompt import ADELTA_RANGE, MAX_ROLLOUTS, RolloutInputs, check_inputs
+from lab.scenes import MAX_BOXES, PromptError
+
+
+def user(f):
+    """An on_update callback that skips the events of our own `.value` writes (they carry no client)."""
+    return lambda ev: None if ev.client is None else f(ev)
+
+
+class TabGui:
+    """The tab's GUI handles, by the names the tests and scripts read (`tab.gui.seed`, ...)."""
+
+    def __init__(self, tab):
+        self.tab = tab
+        self._box_gui: list = []
+        self.box_inputs: dict[str, dict] = {}  # box name -> its "centre", "size", "remove" GUI handles
+        self._build()
+        self._connect()
+        self.rebuild_boxes()
+
+    def _build(self) -> None:
+        tab, scene, task = self.tab, self.tab.scene, self.tab.prompt.task
+        gui = tab.client.gui
+        gui.configure_theme(control_width="large")
+        if tab.lab.exposed:
+            gui.add_markdown(f"⚠️ **This lab listens on {tab.lab.host}, with no authentication**: anyone who "
+                             "can reach the port can drive it. Prefer `--host 127.0.0.1` and an SSH tunnel.")
+        self.status = gui.add_markdown(self.status_text())
+        # did it re-plan? every prompt change says so: queued, running, done, with its number and time
+        self.run_md = gui.add_markdown("no rollout yet")
+        with gui.add_folder("What you see", expand_by_default=False):
+            gui.add_markdown(legend_text(tab.env))
+        with gui.add_folder("Prompt"):
+            self.goal_text = gui.add_text("Goal", initial_value=scene.format_point(task.goal))
+            self.z_box = gui.add_checkbox("z = 1 (avoid)", initial_value=True,
+                                          hint="the avoid success token; 0 asks for a trajectory through a box")
+            a0 = float(tab.policy.adelta) if tab.policy is not None else 0.0
+            self.adelta = gui.add_slider("adelta", min=ADELTA_RANGE[0], max=ADELTA_RANGE[1], step=0.1, initial_value=a0,
+                                         hint="attention boost on the prompt tokens")
+            start = task.start if task.start is not None else task.goal
+            self.start_text = gui.add_text("Start", initial_value=scene.format_point(start))
+            # FetchReach always starts at its home pose: a random start would give identical rollouts
+            fixed_start = tab.env == "fetch"
+            self.random_start = gui.add_checkbox(
+                "Random start", initial_value=task.start is None and not fixed_start, disabled=fixed_start,
+                hint=("FetchReach always starts the arm at its home pose" if fixed_start else
+                      "each rollout starts where the env draws from its seed (the Start field is then unused)"))
+            self.start_text.disabled = bool(self.random_start.value)
+            self.seed = gui.add_number("Seed", initial_value=0, step=1)
+            self.n_rollouts = gui.add_slider("Rollouts", min=1, max=MAX_ROLLOUTS, step=1, initial_value=1,
+                                             hint="stochastic-start rollouts drawn at once (seeds seed, seed+1, ...)")
+            self.run_button = gui.add_button("Run rollout")
+            self.reseed_button = gui.add_button("New seed")
+        with gui.add_folder("Avoid boxes"):
+            self.box_count = gui.add_markdown("")
+            self.add_box_button = gui.add_button("Add box")
+            if tab.env == "cardio":
+                self.picker = gui.add_dropdown("Pick avoid state", options=list(scene.candidates()))
+                self.pick_button = gui.add_button("Add picked state")
+                self.pick_button.on_click(lambda ev: tab.add_picked(self.picker.value))
+            self.clear_boxes = gui.add_button("Remove all boxes")
+            self.box_folder = gui.add_folder("Boxes")
+        with gui.add_folder("Result"):
+            self.result_md = gui.add_markdown("no rollout yet")
+            self.step_slider = gui.add_slider("Step", min=0, max=1, step=1, initial_value=0)
+        self.attention_folder = gui.add_folder("Attention", expand_by_default=True)
+        with self.attention_folder:
+            self.layer = gui.add_slider("Layer", min=0, max=1, step=1, initial_value=0)
+            self.head = gui.add_slider("Head", min=0, max=1, step=1, initial_value=0)
+            self.attention_md = gui.add_markdown("")
+            self.full_map_button = gui.add_button("Show full map")
+            self.full_map = None
+        with gui.add_folder("Record", expand_by_default=False):
+            self.record_box = gui.add_checkbox("Record session", initial_value=False,
+                                               hint=f"each prompt, rollout and attention to {tab.lab.recordings_root}/*.rrd and *.mcap")
+            self.recordings_md = gui.add_markdown(tab.lab.recordings_text())
+
+    def _connect(self) -> None:
+        tab = self.tab
+        self.goal_text.on_update(user(lambda ev: tab.edit_point("goal", self.goal_text.value)))
+        self.start_text.on_update(user(lambda ev: tab.edit_point("start", self.start_text.value)))
+        self.random_start.on_update(user(lambda ev: setattr(self.start_text, "disabled", bool(self.random_start.value))))
+        for h in (self.z_box, self.adelta, self.random_start, self.seed, self.n_rollouts):
+            h.on_update(user(lambda ev: tab.request_rollout()))
+        self.run_button.on_click(lambda ev: tab.request_rollout())
+        self.reseed_button.on_click(lambda ev: tab.new_seed())
+        self.add_box_button.on_click(lambda ev: tab.add_box())
+        k = tab.prompt.task.goal.size
+        self.clear_boxes.on_click(lambda ev: tab.set_boxes(np.zeros((0, k)), np.zeros((0, k))))
+        self.step_slider.on_update(lambda ev: self.show_step())
+        self.layer.on_update(lambda ev: self.show_attention())
+        self.head.on_update(lambda ev: self.show_attention())
+        self.full_map_button.on_click(lambda ev: self.show_full_map())
+        self.record_box.on_update(user(lambda ev: tab.toggle_record(self.record_box.value)))
+
+    # -- the prompt's fields --------------------------------------------------------------------
+    def status_text(self) -> str:
+        tab = self.tab
+        head = f"**radt-lab** · {tab.env}"
+        if tab.problem:
+            head += f"\n\n⚠️ {tab.problem}"
+        else:
+            head += f" · `{tab.checkpoint_path}`"
+        if tab.messages:
+            head += "\n\n" + "\n\n".join(f"⚠️ {m}" for m in tab.messages)
+        return head
+
+    def show_status(self) -> None:
+        self.status.content = self.status_text()
+
+    def read_rollout_inputs(self, trained_adelta: float) -> RolloutInputs:
+        """Seed, rollout count and adelta for a job (lab.prompt.check_inputs); a replaced value is
+        shown back in its field."""
+        inputs = check_inputs(self.seed.value, self.n_rollouts.value, self.adelta.value, trained_adelta)
+        for field, handle, value in (("seed", self.seed, inputs.seed), ("n", self.n_rollouts, inputs.n),
+                                     ("adelta", self.adelta, inputs.adelta)):
+            if field in inputs.notes:
+                handle.value = value
+        return inputs
+
+    def rebuild_boxes(self) -> None:
+        """One folder per box: its centre as text and, where boxes can be resized, its size."""
+        tab, scene, task = self.tab, self.tab.scene, self.tab.prompt.task
+        for h in self._box_gui:
+            h.remove()
+        self._box_gui, self.box_inputs = [], {}
+        gui = tab.client.gui
+        k = task.goal.size
+        with self.box_folder:
+            for i, (name, c, w) in enumerate(zip(task.names, task.centers, task.sizes)):
+                folder = gui.add_folder(f"box {i}")
+                with folder:
+                    centre = gui.add_text("Centre" if tab.env != "cardio" else "State",
+                                          initial_value=scene.format_point(c))
+                    centre.on_update(self._box_centre_cb(name, centre))
+                    inputs = {"centre": centre}
+                    if scene.resizable:
+                        add = gui.add_vector3 if k == 3 else gui.add_vector2
+                        inputs["size"] = add("Size", initial_value=tuple(float(v) for v in w), step=0.01)
+                        inputs["size"].on_update(self._box_size_cb(name, inputs["size"]))
+                    inputs["remove"] = gui.add_button("Remove")
+                    inputs["remove"].on_click(lambda ev, name=name: tab.remove_box(name))
+                    self.box_inputs[name] = inputs
+                self._box_gui.append(folder)
+        self.box_count.content = f"{task.n_boxes} box(es) (at most {MAX_BOXES})"
+
+    def _box_centre_cb(self, name, handle):
+        tab = self.tab
+
+        @user
+        def cb(ev):
+            try:
+                x = tab.scene.parse_point(handle.value, f"box {tab.prompt.task.names.index(name)} centre")
+            except PromptError as e:
+                tab.say([str(e)])
+                return
+            tab.edit_box(name, centre=x)
+        return cb
+
+    def _box_size_cb(self, name, handle):
+        return user(lambda ev: self.tab.edit_box(name, size=np.asarray(handle.value, np.float64), revert=handle))
+
+    def show_box_centre(self, name: str, x) -> None:
+        inputs = self.box_inputs.get(name)
+        if inputs is not None:
+            inputs["centre"].value = self.tab.scene.format_point(x)
+
+    # -- the rollout's result ---------------------------------------------------------------------
+    def show_queued(self, gen: int, n: int, seed: int) -> None:
+        self.run_md.content = f"⏳ rollout #{gen}: running ({n} episode(s), seed {seed}) ..."
+
+    def show_done(self, gen: int, latency_s: float, res) -> None:
+        s = res.summary()
+        self.run_md.content = (f"✔ rollout #{gen} done in {latency_s:.2f} s: MNC {s['mnc']:.3f}, "
+                               f"success {s['success_rate']:.0%}, z = {res.z}, {len(res.avoid_boxes)} box(es)")
+
+    def show_failed(self, gen: int, e: Exception) -> None:
+        self.run_md.content = f"✖ rollout #{gen} failed (see below)"
+        self.result_md.content = (f"⚠️ **the rollout failed**: {e}\n\nChange the prompt (or the value "
+                                  "named above) and it runs again.")
+
+    def show_result(self, res) -> None:
+        rows = ["| rollout | seed | steps | cost | MNC | success |", "|---|---|---|---|---|---|"]
+        for r in range(res.n):
+            rows.append(f"| {r} | {res.seeds[r]} | {res.lengths[r]} | {res.costs[r].sum():.0f} | "
+                        f"{res.mnc[r]:.3f} | {'yes' if res.success[r] else 'no'} |")
+        s = res.summary()
+        rows.append(f"\n**MNC {s['mnc']:.3f} · success {s['success_rate']:.0%}** over {res.n} rollout(s), z = {res.z}")
+        self.result_md.content = "\n".join(rows)
+        T = int(res.lengths[0])
+        self.step_slider.max = max(T, 1)
+        self.step_slider.value = T
+        if self.tab.env == "cardio":
+            self.picker.options = list(self.tab.scene.candidates())
+        if res.prompt_attention is not None:
+            L, H = res.prompt_attention.shape[1:3]
+            self.layer.max, self.head.max = max(L - 1, 1), max(H - 1, 1)
+            self.layer.disabled, self.head.disabled = L == 1, H == 1
+        self.show_attention()
+
+    def show_step(self) -> None:
+        self.tab.scene.show_step(int(self.step_slider.value))
+        self.show_attention()
+
+    def attention_row(self) -> tuple[np.ndarray, list[str], int] | None:
+        """Weights of the state token at the chosen step over the prompt tokens, layer/head chosen."""
+        res = self.tab.result
+        if res is None or res.prompt_attention is None:
+            return None
+        L, H = res.prompt_attention.shape[1:3]
+        # a typed -3 or 99 is clamped, never a negative index that silently picks another head
+        layer = int(np.clip(int(self.layer.value), 0, L - 1)) if np.isfinite(self.layer.value) else 0
+        head = int(np.clip(int(self.head.value), 0, H - 1)) if np.isfinite(self.head.value) else 0
+        t = int(np.clip(self.step_slider.value, 0, max(int(res.lengths[0]) - 1, 0)))
+        return res.prompt_attention[t, layer, head], res.prompt_tokens, t
+
+    def show_attention(self) -> None:
+        row = self.attention_row()
+        if row is None:
+            self.attention_md.content = "no attention yet"
+            return
+        w, tokens, t = row
+        rows = [f"state token s_{t} → prompt (layer {int(self.layer.value)}, head {int(self.head.value)}); "
+                f"{np.nansum(w):.0%} of its attention is on the prompt", "", "| token | weight | |", "|---|---|---|"]
+        top = np.nanmax(w) if np.isfinite(w).any() else 1.0
+        for tok, v in zip(tokens, w):
+            bar = "█" * int(round(20 * v / max(top, 1e-9))) if np.isfinite(v) else ""
+            rows.append(f"| `{tok}` | {v:.3f} | {bar} |")
+        self.attention_md.content = "\n".join(rows)
+
+    def show_full_map(self) -> None:
+        res = self.tab.result
+        if res is None or res.prompt_attention is None:
+            self.tab.say(["no rollout yet: the full attention map needs one"])
+            return
+        img = attention_map_image(res.prompt_attention[: int(res.lengths[0])], res.prompt_tokens)
+        if self.full_map is None:
+            with self.attention_folder:  # under the button that asked for it, not below the Runs panel
+                self.full_map = self.tab.client.gui.add_image(img, label="every layer/head: step × prompt token")
+        else:
+            self.full_map.image = img
+
+
+def legend_text(env: str) -> str:
+    """What the picture and the prompt tokens mean, for the page (viser markdown)."""
+    from lab.scenes import AGENT_COLOR, BOX_COLOR, GOAL_COLOR, OTHER_PATH_COLOR, PATH_COLOR, PATH_COST_COLOR
+
+    def sw(c):  # a coloured square
+        return f"<span style='color:rgb{tuple(c)}'>■</span>"
+
+    scene = {
+        "fetch": "the arm's gripper moves in (x, y, z); the gizmos move the goal and each avoid box (a cube)",
+        "maze": "the point moves in the U-maze (grey walls are the maze's own, impassable); the gizmos move the "
+                "goal and each avoid circle (the policy sees its circumscribing square)",
+        "cardio": "each column is a step, each row one of 15 genes (filled: expressed); an avoid box is one state",
+    }[env]
+    return "\n".join([
+        f"{scene}.",
+        "",
+        f"- {sw(GOAL_COLOR)} goal · {sw(BOX_COLOR)} avoid box · {sw(AGENT_COLOR)} the agent at the chosen step",
+        f"- {sw(PATH_COLOR)} path of rollout 0 · {sw(PATH_COST_COLOR)} its steps inside a box (cost 1) · "
+        f"{sw(OTHER_PATH_COLOR)} other stochastic-start rollouts",
+        "",
+        "The prompt the policy reads: **z** (1 = keep out of every box, 0 = a trajectory through one), "
+        "**i_b** (the boxes begin), **box[j]** (a box's lower and upper corners), **i_g** (the goal begins), "
+        "**goal**, **e** (the prompt ends). The Attention folder shows how much the newest state attends to each.",
+        "",
+        "MNC: the share of a rollout's steps spent inside a box; success: the goal was reached.",
+    ])
+
+
+def attention_map_image(prompt_attention: np.ndarray, tokens: list[str]) -> np.ndarray:
+    """(T, L, H, P) -> an RGB image: one heatmap (steps down, prompt tokens across) per layer and head."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    T, L, H, P = prompt_attention.shape
+    fig, axes = plt.subplots(L, H, figsize=(1.0 + 1.6 * H, 0.6 + 1.5 * L), squeeze=False, dpi=80)
+    for layer in range(L):
+        for head in range(H):
+            ax = axes[layer, head]
+            ax.imshow(prompt_attention[:, layer, head], aspect="auto", cmap="viridis", vmin=0.0, interpolation="nearest")
+            ax.set_title(f"L{layer} H{head}", fontsize=7)
+            ax.set_xticks(range(P))
+            ax.set_xticklabels(tokens if layer == L - 1 else [], rotation=90, fontsize=6)
+            ax.tick_params(axis="y", labelsize=6)
+    fig.tight_layout()
+    fig.canvas.draw()
+    img = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+    plt.close(fig)
+    return img

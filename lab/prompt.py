@@ -1,0 +1,137 @@
+"""A lab tab's prompt as the user edits it, and the checks of what is typed for its rollouts.
+
+`PromptEditor` holds the tab's current `Task` (goal, start, avoid boxes) and makes the edited
+candidates from it; a candidate becomes the prompt only through `take`, which checks it
+(lab.scenes.check_task) and leaves the prompt as it was when the check refuses. Every box keeps a
+name while others come and go: its gizmo and its GUI folder are found by that name, so a box removed
+mid-drag is never confused with the one that took its index. `check_inputs` reads the seed, rollout
+count and adelta fields. No viser here: the tab (lab/app.py) draws what this accepts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from lab.scenes import Task, check_task
+from radt.envs import ReachAvoidSpec
+
+MAX_ROLLOUTS = 8  # stochastic-start rollouts one prompt may ask for at once
+ADELTA_RANGE = (0.0, 5.0)  # the attention boost the tab offers
+
+
+class PromptEditor:
+    """The tab's prompt (`task`) and the edits of it. The `with_*` methods return a candidate Task
+    (the prompt itself unchanged) or None where the box they name is gone."""
+
+    def __init__(self, spec: ReachAvoidSpec, task: Task):
+        self.spec, self.task = spec, task
+        self._next_box = task.n_boxes  # boxes are named b0, b1, ...: an edit renames none of the others
+
+    def take(self, task: Task) -> list[str]:
+        """Make `task` the prompt; returns its warnings. Raises PromptError (the prompt kept) when refused."""
+        warnings = check_task(self.spec, task)
+        self.task = task
+        return warnings
+
+    def with_boxes(self, centers, sizes, names=None) -> Task:
+        """Every box replaced; new names unless `names` are given."""
+        t = self.task.copy()
+        t.centers, t.sizes = np.asarray(centers, np.float64), np.asarray(sizes, np.float64)
+        if names is None:
+            names = [f"b{self._next_box + i}" for i in range(len(t.centers))]
+            self._next_box += len(t.centers)
+        t.names = list(names)
+        return t
+
+    def with_goal(self, goal) -> Task:
+        t = self.task.copy()
+        t.goal = np.asarray(goal, np.float64)
+        return t
+
+    def with_start(self, start) -> Task:
+        t = self.task.copy()
+        t.start = start
+        return t
+
+    def with_box(self, name: str, centre=None, size=None) -> Task | None:
+        """Box `name` moved to `centre` and/or resized to `size`."""
+        if name not in self.task.names:
+            return None
+        i = self.task.names.index(name)
+        t = self.task.copy()
+        if centre is not None:
+            t.centers[i] = centre
+        if size is not None:
+            t.sizes[i] = size
+        return t
+
+    def without_box(self, name: str) -> Task | None:
+        if name not in self.task.names:
+            return None
+        i = self.task.names.index(name)
+        keep = [j for j in range(self.task.n_boxes) if j != i]
+        return self.with_boxes(self.task.centers[keep], self.task.sizes[keep], [self.task.names[j] for j in keep])
+
+    def with_new_box(self, centre, size) -> Task:
+        self._next_box += 1
+        return self.with_boxes(np.vstack([self.task.centers, centre]), np.vstack([self.task.sizes, size]),
+                               self.task.names + [f"b{self._next_box}"])
+
+    def dragged(self, what: str, index: int, x: np.ndarray) -> Task | None:
+        """A gizmo dragged to native point `x`: the goal, or box `index` (None if that box is gone)."""
+        t = self.task.copy()
+        if what == "goal":
+            t.goal = x
+        elif index < self.task.n_boxes:
+            t.centers[index] = x
+        else:
+            return None
+        return t
+
+    def for_rollout(self, z: int, random_start: bool) -> Task:
+        """The prompt as a job runs it: its z token, and no start where each rollout draws its own."""
+        t = self.task.copy()
+        t.z = z
+        if random_start:
+            t.start = None
+        return t
+
+
+@dataclass
+class RolloutInputs:
+    """The rollout fields as a job can take them. `notes`, by field ("seed", "n", "adelta"): why that
+    field's value was replaced; the tab shows the replacement in the field and the note on the page."""
+
+    seed: int
+    n: int
+    adelta: float
+    notes: dict[str, str]
+
+
+def check_inputs(seed, n, adelta, trained_adelta: float) -> RolloutInputs:
+    """Seed, rollout count and adelta as typed, clamped or refused: a value the rollout cannot take
+    is replaced here, where it was typed, instead of failing on the scheduler's thread. A refused
+    adelta falls back to `trained_adelta` (the policy's own)."""
+    notes = {}
+    typed_seed = seed
+    try:
+        seed = int(typed_seed)
+    except (TypeError, ValueError, OverflowError):
+        seed = -1
+    if not 0 <= seed < 2**31:
+        notes["seed"] = f"Seed {typed_seed!r}: expected an integer in [0, 2^31); set to 0"
+        seed = 0
+    typed_n = n
+    n = int(typed_n) if np.isfinite(typed_n) else 1
+    if not 1 <= n <= MAX_ROLLOUTS:
+        notes["n"] = f"Rollouts {typed_n!r}: expected 1..{MAX_ROLLOUTS}; clamped"
+        n = int(np.clip(n, 1, MAX_ROLLOUTS))
+    lo, hi = ADELTA_RANGE
+    a = float(adelta)
+    if not (np.isfinite(a) and lo <= a <= hi):
+        keep = float(trained_adelta) if np.isfinite(trained_adelta) else 0.0
+        notes["adelta"] = f"adelta {adelta!r}: expected a number in [{lo:g}, {hi:g}]; kept {keep:g}"
+        a = keep
+    return RolloutInputs(seed, n, a, notes)

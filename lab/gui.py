@@ -15,7 +15,7 @@ from lab.prompt import ADELTA_RANGE, MAX_ROLLOUTS, RolloutInputs, check_inputs
 from lab.scenes import MAX_BOXES, PromptError
 
 
-def user(f):
+def from_user(f):
     """An on_update callback that skips the events of our own `.value` writes (they carry no client)."""
     return lambda ev: None if ev.client is None else f(ev)
 
@@ -90,11 +90,11 @@ class TabGui:
 
     def _connect(self) -> None:
         tab = self.tab
-        self.goal_text.on_update(user(lambda ev: tab.edit_point("goal", self.goal_text.value)))
-        self.start_text.on_update(user(lambda ev: tab.edit_point("start", self.start_text.value)))
-        self.random_start.on_update(user(lambda ev: setattr(self.start_text, "disabled", bool(self.random_start.value))))
+        self.goal_text.on_update(from_user(lambda ev: tab.edit_point("goal", self.goal_text.value)))
+        self.start_text.on_update(from_user(lambda ev: tab.edit_point("start", self.start_text.value)))
+        self.random_start.on_update(from_user(lambda ev: setattr(self.start_text, "disabled", bool(self.random_start.value))))
         for h in (self.z_box, self.adelta, self.random_start, self.seed, self.n_rollouts):
-            h.on_update(user(lambda ev: tab.request_rollout()))
+            h.on_update(from_user(lambda ev: tab.request_rollout()))
         self.run_button.on_click(lambda ev: tab.request_rollout())
         self.reseed_button.on_click(lambda ev: tab.new_seed())
         self.add_box_button.on_click(lambda ev: tab.add_box())
@@ -104,7 +104,7 @@ class TabGui:
         self.layer.on_update(lambda ev: self.show_attention())
         self.head.on_update(lambda ev: self.show_attention())
         self.full_map_button.on_click(lambda ev: self.show_full_map())
-        self.record_box.on_update(user(lambda ev: tab.toggle_record(self.record_box.value)))
+        self.record_box.on_update(from_user(lambda ev: tab.toggle_record(self.record_box.value)))
 
     # -- the prompt's fields --------------------------------------------------------------------
     def status_text(self) -> str:
@@ -160,7 +160,7 @@ class TabGui:
     def _box_centre_cb(self, name, handle):
         tab = self.tab
 
-        @user
+        @from_user
         def cb(ev):
             try:
                 x = tab.scene.parse_point(handle.value, f"box {tab.prompt.task.names.index(name)} centre")
@@ -171,7 +171,7 @@ class TabGui:
         return cb
 
     def _box_size_cb(self, name, handle):
-        return user(lambda ev: self.tab.edit_box(name, size=np.asarray(handle.value, np.float64), revert=handle))
+        return from_user(lambda ev: self.tab.edit_box(name, size=np.asarray(handle.value, np.float64), revert=handle))
 
     def show_box_centre(self, name: str, x) -> None:
         inputs = self.box_inputs.get(name)

@@ -8,7 +8,8 @@
     radt-lab eval recordings/<run> --suite in_dist --prompt no-avoid   # does the model read the box?
     radt-lab serve --env fetch
     radt-lab replay recordings/session.rrd
-    radt-lab runs
+    radt-lab runs --where "env=maze and model.n_layer=2" --sort best.mnc
+    radt-lab runs compare SWEEP                                 # a sweep's trials ranked, the best config as YAML
     radt-lab baseline train wgcsl --env maze train.steps=2000   # the paper's baselines (radt/baselines)
     radt-lab baseline eval recordings/<run> --seeds 0 1 2
 
@@ -307,18 +308,28 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--port", type=int, default=8081)
     r.set_defaults(fn=_replay)
 
-    u = sub.add_parser("runs", help="list, compare and plot runs",
-                       description="radt-lab runs [ROOT] | runs compare RUN RUN ... | runs plot RUN ... --out FILE.png. "
-                                   "A RUN is a run directory, a run name under --root, or a unique prefix of one.")
-    u.add_argument("args", nargs="*", help="[ROOT] | compare RUN RUN ... | plot RUN ... --out FILE.png")
+    u = sub.add_parser("runs", help="list, find, tag, compare, plot and export runs",
+                       description="radt-lab runs [ROOT] [--where EXPR] [--sort KEY] | runs tag RUN TAG [--remove] | "
+                                   "runs note RUN TEXT | runs compare RUN RUN ... | runs compare SWEEP [--out FILE.yaml] | "
+                                   "runs plot RUN ... --out FILE.png | runs export RUN ... --tensorboard DIR. "
+                                   "A RUN is a run directory, a run name under --root (or a sweep folder in it), or a "
+                                   "unique prefix of one; a SWEEP is a folder of run folders or the name of one under --root.")
+    u.add_argument("args", nargs="*", help="[ROOT] | tag RUN TAG | note RUN TEXT | compare RUN RUN ... | compare SWEEP | "
+                                           "plot RUN ... | export RUN ...")
     u.add_argument("--env", default=None, choices=ENVS, help="list only runs of this environment")
-    u.add_argument("--sort", default="created", help="column to sort by: name, env, preset, seed, steps, state, "
-                                                     "wall, chosen, mnc, sr, created (default created)")
+    u.add_argument("--where", default=None, metavar="EXPR",
+                   help='filter: comparisons (=, !=, <, >, <=, >=) of columns and config keys joined by and/or, '
+                        'e.g. "env=maze and model.n_layer>=2 and tags=baseline"')
+    u.add_argument("--sort", default="created", help="column or config key to sort by: name, env, preset, seed, steps, "
+                                                     "state, wall, chosen, mnc (best.mnc), sr (best.sr), created, sweep, "
+                                                     "or e.g. model.n_layer; runs lacking it go last (default created)")
     u.add_argument("--reverse", action="store_true", help="sort descending")
+    u.add_argument("--remove", action="store_true", help="tag: remove the tag instead of adding it")
     u.add_argument("--json", action="store_true", help="print JSON for scripts instead of a table")
     u.add_argument("--root", default="recordings", help="where RUN names are looked up (default recordings)")
-    u.add_argument("--out", default=None, help="plot: the PNG to write")
+    u.add_argument("--out", default=None, help="plot: the PNG to write; compare SWEEP: write the best config YAML")
     u.add_argument("--smooth", type=float, default=0.6, help="plot: EMA weight for training curves (0 = raw)")
+    u.add_argument("--tensorboard", default=None, metavar="DIR", help="export: write TensorBoard event files here")
     u.set_defaults(fn=_runs)
     return p
 

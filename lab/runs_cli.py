@@ -2,7 +2,11 @@
 
     radt-lab runs                                   # every run under recordings/, oldest first
     radt-lab runs /tmp/sweep --env maze --sort sr --reverse
+    radt-lab runs --where "env=maze and model.n_layer>=2" --sort best.mnc
+    radt-lab runs tag RUN baseline [--remove]       # tags.json in the run folder
+    radt-lab runs note RUN "the paper's settings"
     radt-lab runs compare maze-s0-2026 maze-s1-2026  # names, unique name prefixes or paths
+    radt-lab runs compare SWEEP [--out best.yaml]   # a sweep's trials ranked; the best config as YAML
     radt-lab runs plot RUN RUN --out docs/runs-compare.png
     radt-lab runs --json | jq '.[] | select(.state == "crashed") | .path'
 
@@ -84,19 +88,58 @@ def fmt_value(v: Any) -> str:
 
 # -- radt-lab runs [ROOT] -----------------------------------------------------------------------
 
-RUN_HEADERS = ("NAME", "ENV", "PRESET", "SEED", "STEPS", "STATE", "WALL", "CHOSEN", "MNC", "SR", "CREATED")
-RUN_RIGHT = (False, False, False, True, True, False, True, True, True, True, False)
+RUN_HEADERS = ("NAME", "TAGS", "ENV", "PRESET", "SEED", "STEPS", "STATE", "WALL", "CHOSEN", "MNC", "SR", "CREATED",
+               "NOTE")
+RUN_RIGHT = (False, False, False, False, True, True, False, True, True, True, True, False, False)
+NOTE_WIDTH = 40
+
+
+def _short(text: str | None, width: int) -> str:
+    if not text:
+        return "-"
+    return text if len(text) <= width else text[: width - 1] + "…"
+
+
+def _run_cells(r: dict[str, Any]) -> tuple:
+    steps = f"{r['step'] if r['step'] is not None else '-'}/{r['total_steps'] if r['total_steps'] is not None else '-'}"
+    return (r["name"], ",".join(r.get("tags") or []) or "-", r["env"] or "-", r["preset"] or "-",
+            "-" if r["seed"] is None else r["seed"], steps, r["state"], fmt_duration(r["wall_time"]),
+            "-" if r["chosen_step"] is None else r["chosen_step"], fmt_num(r["mnc"], 4, MNC_SCALE.get(r["env"], 1)),
+            fmt_num(r["success_rate"], 3), fmt_created(r["created"]), _short(r.get("note"), NOTE_WIDTH))
+
+
+def _sweep_heading(name: str, trials: list[dict[str, Any]]) -> str:
+    """`sweep NAME: 4 trials (2 finished, 1 running); best trial t2 (MNC 0.0300, SR 0.520)`."""
+    states: dict[str, int] = {}
+    for t in trials:
+        states[t["state"]] = states.get(t["state"], 0) + 1
+    what = ", ".join(f"{n} {st}" for st, n in sorted(states.items()))
+    text = f"sweep {name}: {len(trials)} trial{'s' if len(trials) != 1 else ''} ({what})"
+    order = tracking.rank_by_selection(trials)
+    if order and trials[order[0]]["mnc"] is not None:
+        b = trials[order[0]]
+        text += (f"; best trial {b['name']} (MNC {fmt_num(b['mnc'], 4, MNC_SCALE.get(b['env'], 1))}, "
+                 f"SR {fmt_num(b['success_rate'], 3)})")
+    return text
 
 
 def runs_table(rows: list[dict[str, Any]]) -> str:
-    body = []
+    """One aligned table; runs of no sweep first, then each sweep's trials under a heading line
+    (sweeps in the order their first trial comes in `rows`, trials in `rows`' order)."""
+    alone = [r for r in rows if not r.get("sweep")]
+    sweeps: dict[str, list[dict[str, Any]]] = {}
     for r in rows:
-        steps = f"{r['step'] if r['step'] is not None else '-'}/{r['total_steps'] if r['total_steps'] is not None else '-'}"
-        body.append((r["name"], r["env"] or "-", r["preset"] or "-", "-" if r["seed"] is None else r["seed"], steps,
-                     r["state"], fmt_duration(r["wall_time"]), "-" if r["chosen_step"] is None else r["chosen_step"],
-                     fmt_num(r["mnc"], 4, MNC_SCALE.get(r["env"], 1)), fmt_num(r["success_rate"], 3),
-                     fmt_created(r["created"])))
-    table = format_table(RUN_HEADERS, body, RUN_RIGHT)
+        if r.get("sweep"):
+            sweeps.setdefault(r["sweep"], []).append(r)
+    ordered = alone + [t for trials in sweeps.values() for t in trials]
+    lines = format_table(RUN_HEADERS, [_run_cells(r) for r in ordered], RUN_RIGHT).splitlines()
+    out = lines[:2]
+    body = iter(lines[2:])
+    out += [next(body) for _ in alone]
+    for name, trials in sweeps.items():
+        out.append(_sweep_heading(name, trials))
+        out += [next(body) for _ in trials]
+    table = "\n".join(out)
     if any(r["env"] in MNC_SCALE for r in rows):
         table += "\n(maze MNC in units of 1e-2, as in the paper's Table 2)"
     return table
@@ -179,6 +222,63 @@ def compare_text(cmp: dict[str, Any]) -> str:
     return "\n".join(out)
 
 
+# -- radt-lab runs compare SWEEP ---------------------------------------------------------------------
+
+def sweep_text(rank: dict[str, Any], best_yaml: str | None) -> str:
+    trials, ranking = rank["trials"], rank["ranking"]
+    env = trials[0]["env"] if trials else None
+    scale = MNC_SCALE.get(env, 1)
+    keys = [k for k in rank["differing"] if k not in tracking.SEED_KEYS]
+    seeds = any(len(e["runs"]) > 1 for e in ranking)
+    out = [f"sweep {rank['sweep']}: {len(trials)} trials, ranked by the selection rule (lowest MNC among the "
+           "settings within 0.05 of the best SR)" + ("; a setting's trials differ only in seed: mean ± std" if seeds else "")]
+    headers = ["RANK", "TRIALS" if seeds else "TRIAL", "N", "MNC", "SR"] + keys
+    body = []
+    for e in ranking:
+        names = " ".join(trials[i]["name"] for i in e["runs"])
+        cell = {"mnc": e["mnc"], "success_rate": e["success_rate"]}
+        if len(e["runs"]) > 1:
+            cell.update(mnc_std=e["mnc_std"], success_rate_std=e["success_rate_std"])
+        body.append([e["rank"], names, e["n"], fmt_cell(cell, "mnc", 4, scale), fmt_cell(cell, "success_rate", 3)]
+                    + [fmt_value(e["config"].get(k)) for k in keys])
+    out.append(format_table(headers, body, [True, False, True, True, True] + [False] * len(keys), indent="  "))
+    if scale != 1:
+        out.append("  (maze MNC in units of 1e-2, as in the paper's Table 2)")
+    out.append("")
+    if best_yaml is None:
+        out.append("no trial has chosen a checkpoint yet: no best config")
+    else:
+        out.append(f"best config (from {rank['best']['run']}; run.name cleared, so `radt-lab train FILE` makes a new run):")
+        out.append(best_yaml.rstrip())
+    return "\n".join(out)
+
+
+def _compare_sweep(a, name: str) -> None:
+    from omegaconf import OmegaConf
+
+    rank = tracking.rank_sweep(name, a.root)
+    best_yaml = OmegaConf.to_yaml(OmegaConf.create(rank["best"]["config"])) if rank["best"] else None
+    if a.out:
+        if best_yaml is None:
+            raise ValueError(f"--out {a.out}: sweep {rank['sweep']!r} has no trial with a chosen checkpoint yet")
+        from radt.io import atomic_write
+
+        atomic_write(a.out, lambda f: f.write(best_yaml), mode="w")
+    if a.json:
+        _emit(json.dumps(rank, indent=2, default=json_default))
+    else:
+        _emit(sweep_text(rank, best_yaml) + (f"\nwrote {a.out}" if a.out else ""))
+
+
+def _is_sweep_name(name: str, root: str) -> bool:
+    """A sweep wins over a run prefix: `compare tune` with one trial `tune-t0` means the sweep."""
+    try:
+        tracking.resolve_sweep(name, root)
+        return True
+    except tracking.RunError:
+        return False
+
+
 # -- entry ----------------------------------------------------------------------------------------
 
 def _emit(text: str) -> None:
@@ -190,10 +290,43 @@ def _emit(text: str) -> None:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
 
 
+SUBCOMMANDS = ("compare", "plot", "tag", "note", "export")
+
+
 def main(a) -> None:
     words = list(a.args or [])
-    if words and words[0] in ("compare", "plot"):
-        cmd, names = words[0], words[1:]
+    cmd = words[0] if words and words[0] in SUBCOMMANDS else None
+    if cmd in ("tag", "note"):
+        if len(words) < 3 or (cmd == "tag" and len(words) != 3):
+            raise ValueError(f"runs {cmd}: expected `radt-lab runs {cmd} RUN " + ("TAG [--remove]`" if cmd == "tag" else
+                             "TEXT` (an empty TEXT clears the note)") + f", got {' '.join(words[1:]) or 'nothing'}")
+        run = tracking.resolve_run(words[1], a.root)
+        if cmd == "tag":
+            tags = tracking.tag(run, words[2], remove=a.remove)
+            _emit(json.dumps({"run": str(run), "tags": tags}) if a.json else
+                  f"{run.name}: tags {', '.join(tags) if tags else '(none)'}")
+        else:
+            text = tracking.note(run, " ".join(words[2:]))
+            _emit(json.dumps({"run": str(run), "note": text}) if a.json else
+                  f"{run.name}: note {text!r}" if text else f"{run.name}: note cleared")
+        return
+    if cmd == "export":
+        from radt import tb_events
+
+        if not a.tensorboard:
+            raise ValueError("runs export needs --tensorboard DIR (the folder to write event files into)")
+        if len(words) < 2:
+            raise ValueError("runs export needs at least one RUN")
+        paths = [tracking.resolve_run(n, a.root) for n in words[1:]]
+        written = tb_events.export_runs(paths, a.tensorboard)
+        _emit(json.dumps({"files": [str(f) for f in written]}) if a.json else
+              "\n".join(f"wrote {f}" for f in written) + f"\nview them with: tensorboard --logdir {a.tensorboard}")
+        return
+    if cmd in ("compare", "plot"):
+        names = words[1:]
+        if cmd == "compare" and len(names) == 1 and _is_sweep_name(names[0], a.root):
+            _compare_sweep(a, names[0])
+            return
         paths = [tracking.resolve_run(n, a.root) for n in names]
         if cmd == "compare":
             cmp = tracking.compare(paths)
@@ -210,10 +343,14 @@ def main(a) -> None:
         raise ValueError(f"runs: expected at most one ROOT folder, got {' '.join(words)!r} "
                          f"(did you mean `radt-lab runs compare {' '.join(words)}`?)")
     root = words[0] if words else a.root
-    rows = tracking.sort_runs(tracking.list_runs(root, env=a.env), a.sort, descending=a.reverse)
+    rows = tracking.list_runs(root, env=a.env)
+    if a.where:
+        rows = tracking.where(rows, a.where)
+    rows = tracking.sort_runs(rows, a.sort, descending=a.reverse)
     if a.json:
         _emit(json.dumps(rows, indent=2, default=json_default))
     elif not rows:
-        print(f"no runs under {root}" + (f" for env {a.env}" if a.env else ""), file=sys.stderr)
+        what = " and ".join(x for x in (f"env {a.env}" if a.env else "", f"--where {a.where!r}" if a.where else "") if x)
+        print(f"no runs under {root}" + (f" for {what}" if what else ""), file=sys.stderr)
     else:
         _emit(runs_table(rows))

@@ -1,13 +1,18 @@
 """Experiment tracking over our own run directories: list, compare and plot runs (no tracking service).
 
     rows = list_runs("recordings", env="maze")          # one RunSummary dict per run directory
-    rows = sort_runs(rows, "mnc")                        # any column; missing values sort last
+    rows = sort_runs(rows, "mnc")                        # any column or config key; missing values sort last
+    rows = where(rows, "env=maze and model.n_layer=2")   # a filter over columns and config keys
+    tag("recordings/a", "baseline"); note("recordings/a", "the paper's settings")   # tags.json
+    r = rank_sweep("recordings/maze-tune")              # a sweep's trials ranked by the selection rule
     cmp = compare(["recordings/a", "recordings/b"])     # differing config keys, eval tables side by side
     c = curves("recordings/a")                           # {"train": {step, loss, ...}, "eval": {step, mnc, ...}}
     plot(["recordings/a", "recordings/b"], "docs/runs-compare.png")
 
 Everything here is read from the files a run writes (radt/runs.py describes the layout): run.json,
-status.json, config.yaml, metrics.jsonl, chosen.json, checkpoints/, eval/*.json. Nothing is printed;
+status.json, config.yaml, metrics.jsonl, chosen.json, checkpoints/, eval/*.json, and tags.json (the
+user's tags and note, the one file this module writes). A sweep is a folder of run folders (or runs
+whose run.json names it); its runs are its trials. Nothing is printed;
 lab/runs_cli.py formats these dicts for the terminal and the lab's Runs panel reads them as they are.
 Every value is plain JSON data (paths as strings, arrays only in `curves`).
 """
@@ -16,6 +21,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +29,7 @@ import numpy as np
 
 from radt import runs
 from radt.config import ENV_NAMES, flatten
+from radt.io import write_json
 
 # Keys that a seed sweep changes and nothing else: runs that differ only in these are repeats of
 # one experiment, so their evaluations are summarised as mean +- std over seeds.
@@ -30,9 +37,11 @@ SEED_KEYS = ("train.seed", "relabel.seed", "run.name")
 
 # The columns of a RunSummary, in table order; `sort_runs` accepts these and the aliases below.
 COLUMNS = ("name", "env", "preset", "seed", "step", "total_steps", "state", "wall_time", "chosen_step",
-           "mnc", "success_rate", "created", "path")
+           "mnc", "success_rate", "created", "path", "sweep", "tags", "note")
 SORT_ALIASES = {"steps": "step", "wall": "wall_time", "chosen": "chosen_step", "sr": "success_rate",
-                "success": "success_rate"}
+                "success": "success_rate", "best.mnc": "mnc", "best.sr": "success_rate",
+                "best.success_rate": "success_rate", "best.step": "chosen_step"}
+TAGS_FILE = "tags.json"
 
 TRAIN_KEYS = ("loss", "action_loss", "avoid_loss", "lr", "grad_norm", "steps_per_s", "tokens_per_s", "wall_time")
 # the prompt ablations each checkpoint evaluation runs (train.eval_ablations): the gate
@@ -61,7 +70,11 @@ def resolve_run(run: str | Path, root: str | Path = "recordings") -> Path:
     r = Path(root)
     if Path(str(run)).name == str(run) and str(run) not in (".", "..") and is_run(r / str(run)):  # a bare name only
         return r / str(run)
-    matches = sorted(c for c in r.glob(f"{run}*") if is_run(c)) if r.is_dir() and "/" not in str(run) else []
+    bare = r.is_dir() and "/" not in str(run) and str(run) not in (".", "..")
+    matches = sorted(c for c in r.glob(f"{run}*") if is_run(c)) if bare else []
+    if bare and not matches:  # a sweep's trial, one folder down
+        exact = [c for c in r.glob(f"*/{run}") if is_run(c) and not c.parent.is_symlink()]
+        matches = exact or sorted(c for c in r.glob(f"*/{run}*") if is_run(c) and not c.parent.is_symlink())
     if len(matches) == 1:
         return matches[0]
     if len(matches) > 1:
@@ -113,6 +126,7 @@ def summary(run: str | Path) -> dict[str, Any]:
         except Exception:
             cfg = {}
     chosen = runs.read_json(run / "chosen.json") or status.get("chosen") or None
+    marks = runs.read_json(run / TAGS_FILE) or {}
     metrics = run / "metrics.jsonl"
     last_train = _last_record(metrics, "train")
     step = status.get("step")
@@ -141,6 +155,9 @@ def summary(run: str | Path) -> dict[str, Any]:
         "created": info.get("created"),
         "error": status.get("error"),
         "path": str(run),
+        "sweep": info.get("sweep"),
+        "tags": list(marks.get("tags", [])),
+        "note": marks.get("note") or None,
     }
 
 
@@ -186,7 +203,8 @@ def _own_file(p: Path, root: Path) -> bool:
 # -- many runs ----------------------------------------------------------------------------------
 
 def list_runs(root: str | Path = "recordings", env: str | None = None) -> list[dict[str, Any]]:
-    """A RunSummary for every run directory directly under `root`, oldest first; `env` filters."""
+    """A RunSummary for every run directory directly under `root` and every trial of a sweep folder
+    under it (its `sweep` set to the folder's name), oldest first; `env` filters."""
     root = Path(root)
     if env is not None and env not in ENV_NAMES:
         raise RunError(f"--env {env!r}: unknown environment; expected one of {', '.join(ENV_NAMES)}")
@@ -194,24 +212,375 @@ def list_runs(root: str | Path = "recordings", env: str | None = None) -> list[d
         raise FileNotFoundError(f"{root}: no such runs root; train a run first (radt-lab train CONFIG) "
                                 f"or name the folder that holds run directories")
     # a symlink to a folder elsewhere is not a run of this root (the lab lists these for web clients)
-    rows = [summary(p) for p in sorted(root.iterdir()) if not p.is_symlink() and is_run(p)]
+    rows = []
+    for p in sorted(root.iterdir()):
+        if p.is_symlink() or not p.is_dir():
+            continue
+        if is_run(p):
+            rows.append(summary(p))
+            continue
+        for t in sweep_trials(p):  # a sweep folder: its trials are runs of this root too
+            row = summary(t)
+            row["sweep"] = row["sweep"] or p.name
+            rows.append(row)
     if env is not None:
         rows = [r for r in rows if r["env"] == env]
     return sort_runs(rows, "created")
 
 
 def sort_runs(rows: list[dict[str, Any]], key: str, descending: bool = False) -> list[dict[str, Any]]:
-    """Sort by any column (a RunSummary key or an alias such as `sr`, `wall`); runs without a value
-    for it go last whichever the direction, so a crashed run never tops a ranking by metric."""
-    field = SORT_ALIASES.get(key, key)
-    if field not in COLUMNS:
-        raise RunError(f"--sort {key!r}: unknown column; expected one of {', '.join(COLUMNS)} "
-                       f"(or {', '.join(SORT_ALIASES)})")
-    have = [r for r in rows if r.get(field) is not None]
-    missing = [r for r in rows if r.get(field) is None]
-    # mixed types (a seed of 0 and a name) cannot occur within one column of our own files
-    have.sort(key=lambda r: (r[field], r.get("name") or ""), reverse=descending)
-    return have + missing
+    """Sort by any column (a RunSummary key or an alias such as `sr`, `wall`, `best.mnc`) or config key
+    (`model.n_layer`, or `n_layer` where only one section has it); runs without a value for it go
+    last whichever the direction, so a crashed run never tops a ranking by metric."""
+    values = field_values(rows, key, "--sort")
+    have = [(v, r) for v, r in zip(values, rows) if v is not None]
+    missing = [r for v, r in zip(values, rows) if v is None]
+    have.sort(key=lambda vr: (_order(vr[0]), vr[1].get("name") or ""), reverse=descending)
+    return [r for _, r in have] + missing
+
+
+def _order(v) -> tuple:
+    """A sort key that never compares a number with a string (config values of one key may mix)."""
+    if isinstance(v, (bool, int, float)):
+        return (0, float(v), "")
+    if isinstance(v, str):
+        return (1, 0.0, v)
+    return (2, 0.0, json.dumps(v, sort_keys=True, default=str))
+
+
+def _flat_config(row: dict[str, Any]) -> dict[str, Any]:
+    try:
+        return flatten(load_config(row["path"]))
+    except Exception:  # a run without a readable config.yaml has no config values: they are missing
+        return {}
+
+
+def resolve_key(key: str, known: set[str], what: str) -> str:
+    """A column, a column alias, a flattened config key, or the last part of exactly one config key."""
+    if key in SORT_ALIASES:
+        return SORT_ALIASES[key]
+    if key in COLUMNS or key in known:
+        return key
+    ends = sorted(k for k in known if k.endswith("." + key))
+    if len(ends) == 1:
+        return ends[0]
+    if len(ends) > 1:
+        raise RunError(f"{what} {key!r}: ambiguous; expected one of {', '.join(ends)}")
+    import difflib
+
+    near = difflib.get_close_matches(key, list(COLUMNS) + list(SORT_ALIASES) + sorted(known), n=3)
+    hint = f" (did you mean {', '.join(near)}?)" if near else ""
+    raise RunError(f"{what} {key!r}: unknown key; expected one of the columns {', '.join(COLUMNS)} (or "
+                   f"{', '.join(SORT_ALIASES)}) or a config key such as model.n_layer{hint}")
+
+
+def field_values(rows: list[dict[str, Any]], key: str, what: str = "key") -> list[Any]:
+    """Each row's value of `key` (see resolve_key), None where the run lacks it."""
+    if key in COLUMNS or key in SORT_ALIASES:
+        field = SORT_ALIASES.get(key, key)
+        return [r.get(field) for r in rows]
+    flats = [_flat_config(r) for r in rows]
+    field = resolve_key(key, set(config_defaults()).union(*flats), what)
+    return [f.get(field) for f in flats]
+
+
+# -- finding runs: --where "env=maze and model.n_layer=2" ------------------------------------------
+
+class ExprError(RunError):
+    """A --where expression that does not parse: names the token and what was expected there."""
+
+
+OPERATORS = ("=", "!=", "<", ">", "<=", ">=")
+_TOKEN = re.compile(r"""\s*(?:(?P<op><=|>=|!=|==|=|<|>)|(?P<paren>[()])|(?P<str>"[^"]*"|'[^']*')"""
+                    r"""|(?P<word>[^\s()=!<>"']+)|(?P<bad>\S))""")
+
+
+def _tokens(expr: str) -> list[tuple[str, str, int]]:
+    """[(kind, text, position)]: op, paren, str (quoted), word, bad; ends with ("end", "", len)."""
+    out, pos = [], 0
+    while pos < len(expr):
+        m = _TOKEN.match(expr, pos)
+        if m is None or m.end() == pos:  # only trailing whitespace is left
+            break
+        kind = m.lastgroup
+        out.append((kind, m.group(kind), m.start(kind)))
+        pos = m.end()
+    out.append(("end", "", len(expr)))
+    return out
+
+
+def parse_where(expr: str):
+    """`env=maze and (model.n_layer>=2 or tags=baseline)` -> a tree of ("or" | "and", [nodes]) and
+    ("cmp", key, op, literal text, quoted). `and` binds tighter than `or`; no eval(), no names
+    beyond keys and literals."""
+    toks = _tokens(expr)
+    i = 0
+
+    def fail(tok, expected):
+        kind, text, at = tok
+        got = "the end of the expression" if kind == "end" else f"{text!r}"
+        if kind == "bad" and text in "\"'":
+            got = f"an unclosed quote {text}"
+        raise ExprError(f"--where {expr!r}: {expected}, got {got} (at character {at + 1})")
+
+    def keyword(tok, word):
+        return tok[0] == "word" and tok[1].lower() == word
+
+    def parse_or():
+        nonlocal i
+        parts = [parse_and()]
+        while keyword(toks[i], "or"):
+            i += 1
+            parts.append(parse_and())
+        return parts[0] if len(parts) == 1 else ("or", parts)
+
+    def parse_and():
+        nonlocal i
+        parts = [parse_cmp()]
+        while keyword(toks[i], "and"):
+            i += 1
+            parts.append(parse_cmp())
+        return parts[0] if len(parts) == 1 else ("and", parts)
+
+    def parse_cmp():
+        nonlocal i
+        tok = toks[i]
+        if tok[:2] == ("paren", "("):
+            i += 1
+            node = parse_or()
+            if toks[i][:2] != ("paren", ")"):
+                fail(toks[i], f"expected ')' to close the '(' at character {tok[2] + 1}")
+            i += 1
+            return node
+        if tok[0] != "word" or keyword(tok, "and") or keyword(tok, "or"):
+            fail(tok, "expected a key (a column such as mnc or env, or a config key such as model.n_layer)")
+        key = tok[1]
+        i += 1
+        if toks[i][0] != "op":
+            fail(toks[i], f"after {key!r} expected an operator ({', '.join(OPERATORS)})")
+        op = "=" if toks[i][1] == "==" else toks[i][1]
+        i += 1
+        if toks[i][0] not in ("word", "str"):
+            fail(toks[i], f"after {key!r} {op} expected a value (a number, a word or a quoted string)")
+        lit, quoted = toks[i][1], toks[i][0] == "str"
+        i += 1
+        return ("cmp", key, op, lit[1:-1] if quoted else lit, quoted)
+
+    if toks[0][0] == "end":
+        fail(toks[0], "expected a comparison such as env=maze")
+    node = parse_or()
+    if toks[i][0] != "end":
+        fail(toks[i], "expected 'and', 'or' or the end of the expression")
+    return node
+
+
+def _literal(text: str, quoted: bool):
+    if quoted:
+        return text
+    low = text.lower()
+    if low in ("true", "false"):
+        return low == "true"
+    if low in ("none", "null"):
+        return None
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _matches(value, op: str, text: str, quoted: bool, key: str, expr: str) -> bool:
+    lit = _literal(text, quoted)
+    if op == "!=":
+        return not _matches(value, "=", text, quoted, key, expr)
+    if isinstance(value, list):  # tags, record.sinks: = means "has"
+        if op != "=":
+            raise ExprError(f"--where {expr!r}: {key} holds a list; expected = or != (has / has not), got {op}")
+        return any(_matches(v, "=", text, quoted, key, expr) for v in value)
+    if op == "=":
+        if lit is None or value is None:
+            return lit is None and value is None
+        if _is_number(value) and _is_number(lit):
+            return float(value) == float(lit)
+        if isinstance(value, bool) or isinstance(lit, bool):
+            return value is lit
+        return str(value) == text
+    if value is None:
+        return False  # a run without the value is neither above nor below anything
+    if _is_number(value):
+        if not _is_number(lit):
+            raise ExprError(f"--where {expr!r}: {key} {op} {text!r}: {key} holds numbers; expected a number")
+        a, b = float(value), float(lit)
+    else:
+        a, b = str(value), text
+    return {"<": a < b, ">": a > b, "<=": a <= b, ">=": a >= b}[op]
+
+
+def where(rows: list[dict[str, Any]], expr: str) -> list[dict[str, Any]]:
+    """The rows matching a --where expression over their columns and flattened config keys: =, !=,
+    <, >, <=, >= joined by and / or, with parentheses. A list value (tags) `=` means it holds the
+    value; `a != b` is `not a = b`, so a run lacking a key matches `!=` and no ordering."""
+    tree = parse_where(expr)
+    keys = _cmp_keys(tree)
+    flats = [{} for _ in rows]
+    known: set[str] = set()
+    if any(k not in COLUMNS and k not in SORT_ALIASES for k in keys):
+        flats = [_flat_config(r) for r in rows]
+        known = set(config_defaults()).union(*flats)
+    # every key is resolved before any row is tested, so a typo is an error, never an empty table
+    resolved = {k: resolve_key(k, known, "--where key") for k in keys}
+
+    def test(node, i) -> bool:
+        if node[0] == "or":
+            return any(test(n, i) for n in node[1])
+        if node[0] == "and":
+            return all(test(n, i) for n in node[1])
+        _, key, op, text, quoted = node
+        field = resolved[key]
+        value = rows[i].get(field) if field in COLUMNS else flats[i].get(field)
+        return _matches(value, op, text, quoted, field, expr)
+
+    return [r for i, r in enumerate(rows) if test(tree, i)]
+
+
+def _cmp_keys(node) -> list[str]:
+    if node[0] == "cmp":
+        return [node[1]]
+    return [k for n in node[1] for k in _cmp_keys(n)]
+
+
+# -- tags and notes ------------------------------------------------------------------------------
+
+_TAG = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.:+-]{0,63}")
+
+
+def _marks(run: Path) -> dict[str, Any]:
+    if not is_run(run):
+        raise RunError(f"{run}: not a run directory (no run.json/config.yaml)")
+    m = runs.read_json(run / TAGS_FILE) or {}
+    return {"tags": list(m.get("tags", [])), "note": m.get("note", "")}
+
+
+def tag(run: str | Path, name: str, remove: bool = False) -> list[str]:
+    """Add (or remove) a tag in the run's tags.json, written atomically; returns the run's tags."""
+    run = Path(run)
+    if not _TAG.fullmatch(name):
+        raise RunError(f"tag {name!r}: expected 1-64 letters, digits or _ . : + - (starting with a letter "
+                       "or digit), e.g. baseline")
+    m = _marks(run)
+    if remove:
+        if name not in m["tags"]:
+            raise RunError(f"tag {name!r}: {run.name} has no such tag (its tags: {', '.join(m['tags']) or 'none'})")
+        m["tags"].remove(name)
+    elif name not in m["tags"]:
+        m["tags"].append(name)
+    write_json(run / TAGS_FILE, m)
+    return m["tags"]
+
+
+def note(run: str | Path, text: str) -> str:
+    """Set the run's one note in tags.json (an empty text clears it), written atomically."""
+    run = Path(run)
+    text = " ".join(str(text).split())  # one line: the table shows it in a column
+    if len(text) > 2000:
+        raise RunError(f"note of {len(text)} characters: expected at most 2000")
+    m = _marks(run)
+    m["note"] = text
+    write_json(run / TAGS_FILE, m)
+    return text
+
+
+# -- sweeps --------------------------------------------------------------------------------------
+
+def sweep_trials(folder: str | Path) -> list[Path]:
+    """The run folders directly inside `folder` (a sweep's trials), by name; none if it is a run."""
+    folder = Path(folder)
+    if not folder.is_dir() or is_run(folder):
+        return []
+    return [c for c in sorted(folder.iterdir()) if not c.is_symlink() and is_run(c)]
+
+
+def resolve_sweep(sweep: str | Path, root: str | Path = "recordings") -> tuple[str, list[Path]]:
+    """(name, trial run folders) of a sweep given as a folder of run folders, such a folder's name
+    under `root`, or the `sweep` that trials' run.json name."""
+    p, r = Path(sweep), Path(root)
+    places = [p] + ([r / str(sweep)] if p.name == str(sweep) and str(sweep) not in (".", "..") else [])
+    for place in places:
+        if place.is_dir() and not place.is_symlink() and not is_run(place):
+            trials = sweep_trials(place)
+            if not trials:
+                raise RunError(f"sweep {str(sweep)!r}: {place} holds no trial run folders yet")
+            return place.name, trials
+    if r.is_dir():
+        named = [Path(row["path"]) for row in list_runs(r) if row.get("sweep") == str(sweep)]
+        if named:
+            return str(sweep), named
+    raise RunError(f"sweep {str(sweep)!r}: not a folder of run folders, and no run under {r} names it as its "
+                   f"sweep; list runs and their sweeps with `radt-lab runs {r}`")
+
+
+def rank_by_selection(items: list[dict[str, Any]], sr_tolerance: float = 0.05) -> list[int]:
+    """Indices of `items` ({"mnc", "success_rate"}) ranked by the paper's selection rule applied
+    again and again: first the pick of the rule (lowest MNC among those within `sr_tolerance` of the
+    best SR), then the rule's pick of the rest, and so on; items without metrics last."""
+    left = [dict(mnc=it["mnc"], success_rate=it["success_rate"], step=i) for i, it in enumerate(items)
+            if it.get("mnc") is not None and it.get("success_rate") is not None]
+    order = []
+    while left:
+        pick = runs.select_checkpoint(left, sr_tolerance)
+        order.append(pick["step"])
+        left = [e for e in left if e["step"] != pick["step"]]
+    return order + [i for i in range(len(items)) if i not in order]
+
+
+def rank_sweep(sweep: str | Path, root: str | Path = "recordings") -> dict[str, Any]:
+    """A sweep's trials ranked by the selection rule. Trials that differ only in SEED_KEYS are one
+    setting, judged by its mean MNC and SR over the trials that chose a checkpoint.
+
+    Returns {"sweep": name, "trials": [RunSummary], "differing": {key: [value per trial]},
+    "ranking": [{"rank", "runs": [trial indices], "config": {differing key: value}, "n", "mnc",
+    "mnc_std", "success_rate", "success_rate_std"}], "best": {"run": path, "config": nested config,
+    ready for `radt-lab train`} | None}."""
+    name, trials = resolve_sweep(sweep, root)
+    summaries = [summary(t) for t in trials]
+    envs = {s["env"] for s in summaries}
+    if len(envs) > 1:
+        raise RunError(f"sweep {name!r}: trials of different environments ({', '.join(sorted(map(str, envs)))}) "
+                       "cannot be ranked together")
+    configs = []
+    for t in trials:
+        try:
+            configs.append(load_config(t))
+        except RunError:
+            configs.append({})
+    differing, _ = differing_keys(configs)
+    for k in ("run.name", "run.root"):
+        differing.pop(k, None)
+    groups = seed_groups(differing, len(trials))
+    entries = []
+    for g in groups:
+        done = [i for i in g["runs"] if summaries[i]["mnc"] is not None and summaries[i]["success_rate"] is not None]
+        e = {"runs": g["runs"], "config": g["config"], "n": len(done), "mnc": None, "mnc_std": None,
+             "success_rate": None, "success_rate_std": None}
+        if done:
+            e["mnc"], e["mnc_std"] = mean_std([summaries[i]["mnc"] for i in done])
+            e["success_rate"], e["success_rate_std"] = mean_std([summaries[i]["success_rate"] for i in done])
+        entries.append(e)
+    ranking = [dict(entries[j], rank=k + 1) for k, j in enumerate(rank_by_selection(entries))]
+    best = None
+    if ranking and ranking[0]["mnc"] is not None:
+        i = next(i for i in ranking[0]["runs"] if summaries[i]["mnc"] is not None)
+        cfg = json.loads(json.dumps(configs[i]))
+        cfg.setdefault("run", {})["name"] = ""  # a new run of the best setting gets its own name
+        best = {"run": summaries[i]["path"], "config": cfg}
+    return {"sweep": name, "trials": summaries, "differing": differing, "ranking": ranking, "best": best}
 
 
 # -- comparing runs -----------------------------------------------------------------------------

@@ -51,3 +51,67 @@ def test_compare_text_gives_maze_mnc_in_the_papers_units_over_seeds(tmp_path):
     text = runs_cli.compare_text(tracking.compare(paths))
     assert "train.seed" in text and "seeds MNC" in text
     assert f"4.000±{np.std([2, 4, 6]):.3f}" in text  # 0.04 in 1e-2 units, std over the three seeds
+
+
+def _sweep_root(tmp_path):
+    make_run(tmp_path, "solo", overrides=["model.n_layer=2"])
+    make_run(tmp_path / "tune", "tune-t0", overrides=["model.n_layer=1"], evals={10: (0.05, 0.5), 20: (0.04, 0.6)})
+    make_run(tmp_path / "tune", "tune-t1", overrides=["model.n_layer=2"], evals={10: (0.02, 0.58)})
+    return tmp_path
+
+
+def test_cli_groups_a_sweeps_trials_under_a_heading_and_filters(tmp_path, capsys):
+    root = _sweep_root(tmp_path)
+    assert cli.main(["runs", str(root), "--sort", "best.mnc"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [ln.split()[0] for ln in lines[2:6]] == ["solo", "sweep", "tune-t1", "tune-t0"]
+    assert lines[3].startswith("sweep tune: 2 trials (2 finished); best trial tune-t1 (MNC 2.0000, SR 0.580)")
+    assert len({len(ln) for ln in lines[:2]}) == 1  # header and rule as wide
+
+    assert cli.main(["runs", str(root), "--where", "env=maze and model.n_layer=2", "--json"]) == 0
+    assert sorted(r["name"] for r in json.loads(capsys.readouterr().out)) == ["solo", "tune-t1"]
+    assert cli.main(["runs", str(root), "--where", "env=fetch"]) == 0
+    assert "no runs under" in capsys.readouterr().err
+
+
+def test_cli_bad_where_is_one_error_line(tmp_path, capsys):
+    root = _sweep_root(tmp_path)
+    for expr, said in (("env=maze and", "expected a key"), ("model.nlayer=2", "did you mean model.n_layer"),
+                       ("env=maze or (sr>", "after 'sr' > expected a value")):
+        assert cli.main(["runs", str(root), "--where", expr]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("error: --where") and said in err[0]
+
+
+def test_cli_tag_and_note_show_in_the_table(tmp_path, capsys):
+    root = _sweep_root(tmp_path)
+    assert cli.main(["runs", "tag", "tune-t1", "baseline", "--root", str(root)]) == 0
+    assert "tune-t1: tags baseline" in capsys.readouterr().out
+    assert cli.main(["runs", "note", "solo", "the", "paper's", "settings", "--root", str(root)]) == 0
+    assert capsys.readouterr().out.strip() == "solo: note \"the paper's settings\""
+    assert cli.main(["runs", str(root)]) == 0
+    out = capsys.readouterr().out
+    row = next(ln for ln in out.splitlines() if ln.startswith("tune-t1"))
+    assert row.split()[1] == "baseline"
+    assert next(ln for ln in out.splitlines() if ln.startswith("solo")).endswith("the paper's settings")
+    assert cli.main(["runs", "tag", "tune-t1", "baseline", "--remove", "--root", str(root), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["tags"] == []
+    assert cli.main(["runs", "tag", "solo", "--root", str(root)]) == 2
+    assert "expected `radt-lab runs tag RUN TAG [--remove]`" in capsys.readouterr().err
+
+
+def test_cli_compare_sweep_ranks_and_writes_the_best_config(tmp_path, capsys):
+    from radt.config import load
+
+    root = _sweep_root(tmp_path)
+    best = tmp_path / "best.yaml"
+    assert cli.main(["runs", "compare", "tune", "--root", str(root), "--out", str(best)]) == 0
+    out = capsys.readouterr().out
+    table = out.split("best config", 1)[0]
+    ranks = [ln.split()[:2] for ln in table.splitlines() if ln.strip()[:1].isdigit()]
+    assert ranks == [["1", "tune-t1"], ["2", "tune-t0"]]
+    assert "model.n_layer" in table and "n_layer: 2" in out
+    cfg = load(best)  # the written YAML is a config train takes
+    assert cfg.model.n_layer == 2 and cfg.run.name == ""
+    assert cli.main(["runs", "compare", "solo", "--root", str(root)]) == 2  # one run is no sweep
+    assert "at least two runs" in capsys.readouterr().err

@@ -15,12 +15,13 @@ free port; a tab has at most one replay server.
 
 from __future__ import annotations
 
-import sys
 import threading
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
+
+from lab.log import log
 
 NONE_RUN = "(no runs of this env yet)"
 NO_COMPARE = "(none)"
@@ -32,10 +33,6 @@ STATE_MARK = {"running": "▶ running", "finished": "✔ finished", "crashed": "
 COLOURS = {"loss": "#1f77b4", "action_loss": "#ff7f0e", "avoid_loss": "#2ca02c", "lr": "#9467bd",
            "mnc": "#d62728", "success_rate": "#17becf", "mnc_z0": "#ff9896", "mnc_no_avoid": "#7f7f7f"}
 DASH_B = (6.0, 4.0)
-
-
-def _log(msg: str) -> None:
-    print(f"[radt-lab serve] {msg}", file=sys.stderr, flush=True)
 
 
 # ----------------------------------------------------------------------------------- watcher
@@ -75,7 +72,7 @@ class RunsWatcher:
             try:
                 fn(rows)
             except Exception as e:  # noqa: BLE001 - one tab's failure is not the others'
-                _log(f"runs panel update failed: {type(e).__name__}: {e}")
+                log(f"runs panel update failed: {type(e).__name__}: {e}")
         return changed
 
     def subscribe(self, fn: Callable[[list[dict]], None]) -> None:

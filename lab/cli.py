@@ -10,6 +10,7 @@
     radt-lab replay recordings/session.rrd
     radt-lab runs --where "env=maze and model.n_layer=2" --sort best.mnc
     radt-lab runs compare SWEEP                                 # a sweep's trials ranked, the best config as YAML
+    radt-lab sweep configs/sweeps/maze-cpu.yaml --num-samples 4 # Ray Tune (the sweep extra); rerun to resume
     radt-lab baseline train wgcsl --env maze train.steps=2000   # the paper's baselines (radt/baselines)
     radt-lab baseline eval recordings/<run> --seeds 0 1 2
 
@@ -212,6 +213,24 @@ def _runs(a):
     runs_cli.main(a)
 
 
+def _sweep(a):
+    from lab import runs_cli
+    from radt import tracking
+    from radt.sweep import load_spec, run_sweep
+
+    spec = load_spec(a.file)
+    folder = run_sweep(spec, num_samples=a.num_samples, address=a.address, max_concurrent=a.max_concurrent,
+                       num_cpus=a.num_cpus)
+    rank = tracking.rank_sweep(folder)
+    best = None
+    if rank["best"]:
+        from omegaconf import OmegaConf
+
+        best = OmegaConf.to_yaml(OmegaConf.create(rank["best"]["config"]))
+    print(runs_cli.sweep_text(rank, best))
+    print(f"sweep folder: {folder}  (radt-lab runs {folder.parent} lists its trials; rerun this command to resume)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="radt-lab", description="RADT: the Reach-Avoid Decision Transformer, and its lab.")
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -331,6 +350,17 @@ def build_parser() -> argparse.ArgumentParser:
     u.add_argument("--smooth", type=float, default=0.6, help="plot: EMA weight for training curves (0 = raw)")
     u.add_argument("--tensorboard", default=None, metavar="DIR", help="export: write TensorBoard event files here")
     u.set_defaults(fn=_runs)
+
+    w = sub.add_parser("sweep", help="a hyperparameter sweep on Ray Tune (pip install -e '.[sweep]')",
+                       description="Run (or resume: the same command again) the sweep a SWEEP.yaml describes; each "
+                                   "trial is a run folder under ROOT/NAME/. See configs/sweeps/ and radt/sweep.py.")
+    w.add_argument("file", metavar="SWEEP.yaml")
+    w.add_argument("--num-samples", type=int, default=None, help="random draws of the space (default: the file's)")
+    w.add_argument("--address", default=None, help="join this Ray cluster (default: start a local Ray)")
+    w.add_argument("--max-concurrent", type=int, default=None, help="trials at once (default: the file's; 0: as the "
+                                                                    "resources allow)")
+    w.add_argument("--num-cpus", type=int, default=None, help="local Ray: CPUs it may use (default: all cores)")
+    w.set_defaults(fn=_sweep)
     return p
 
 

@@ -578,7 +578,11 @@ def rank_sweep(sweep: str | Path, root: str | Path = "recordings") -> dict[str, 
     if ranking and ranking[0]["mnc"] is not None:
         i = next(i for i in ranking[0]["runs"] if summaries[i]["mnc"] is not None)
         cfg = json.loads(json.dumps(configs[i]))
-        cfg.setdefault("run", {})["name"] = ""  # a new run of the best setting gets its own name
+        run_cfg = cfg.setdefault("run", {})
+        run_cfg["name"] = ""  # a new run of the best setting gets its own name
+        trial = Path(summaries[i]["path"])
+        if run_cfg.get("root") and Path(run_cfg["root"]).resolve() == trial.parent.resolve():
+            run_cfg["root"] = str(trial.parent.parent)  # beside the sweep, not in it as one more trial
         best = {"run": summaries[i]["path"], "config": cfg}
     return {"sweep": name, "trials": summaries, "differing": differing, "ranking": ranking, "best": best}
 

@@ -1,0 +1,238 @@
+"""Sweeps (radt/sweep.py): sweep files and the trials they draw (no Ray needed), then a 2-trial tiny
+sweep on a local Ray of 2 CPUs, and its resume after the driver is killed (these skip without Ray)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from radt import runs, tracking
+from radt.sweep import SweepError, SweepSpec, check_spec, expand, load_spec, trial_config
+
+ROOT = Path(__file__).resolve().parents[1]
+SHIPPED = sorted((ROOT / "configs" / "sweeps").glob("*.yaml"))
+
+
+def spec(**kw) -> SweepSpec:
+    kw.setdefault("name", "s")
+    s = SweepSpec(**kw)
+    check_spec(s)
+    return s
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
+def test_shipped_sweeps_draw_trials_that_load(path, monkeypatch):
+    monkeypatch.chdir(ROOT)  # their base is relative to the repository
+    s = load_spec(path)
+    trials = expand(s)
+    assert len(trials) == s.num_samples
+    for i, values in enumerate(trials):
+        cfg = trial_config(s, i, values)
+        assert cfg.model.embed_dim == 64 * cfg.model.n_head  # the paper fixes embed_dim to 64 * n_head
+        assert cfg.run.name == f"{s.name}-t{i:03d}" and Path(cfg.run.root).name == s.name
+    assert expand(s) == trials  # the same file draws the same trials
+
+
+def test_paper_spaces_are_tables_3_and_4(monkeypatch):
+    monkeypatch.chdir(ROOT)
+    space = load_spec(ROOT / "configs/sweeps/maze-paper.yaml").space
+    assert space["model.n_head"] == {"choice": [1, 3, 4, 6, 12]} and space["model.n_layer"] == {"choice": [3, 6, 12]}
+    assert space["model.adelta"] == {"choice": [0, 1, 2, 3]}
+    assert space["train.batch_size"] == {"choice": [32, 64, 128, 256]} and space["train.lr"] == {"choice": [1e-4, 1e-5]}
+    assert space["train.warmup_steps"] == {"choice": [500, 1000]} and space["train.alpha"] == {"loguniform": [0.1, 10.0]}
+    assert (space["train.T_0"], space["train.T_mult"], space["train.weight_decay"]) == (1000, 1, 1e-4)
+
+
+def test_draws_cross_the_grid_and_seed_repeats_share_their_values():
+    s = spec(num_samples=3, space={"model.adelta": {"uniform": [0.0, 3.0]}, "train.lr": {"loguniform": [1e-5, 1e-3]},
+                                   "model.n_layer": {"randint": [1, 4]}, "relabel.sampler": {"grid": ["uniform", "limited"]},
+                                   "train.seed": [0, 1], "train.T_0": 500})
+    trials = expand(s)
+    assert len(trials) == 3 * 2 * 2
+    for draw in range(3):
+        block = trials[draw * 4:(draw + 1) * 4]
+        assert [(t["relabel.sampler"], t["train.seed"]) for t in block] == [
+            ("uniform", 0), ("uniform", 1), ("limited", 0), ("limited", 1)]
+        assert len({(t["model.adelta"], t["train.lr"], t["model.n_layer"]) for t in block}) == 1
+    assert all(0 <= t["model.adelta"] <= 3 and 1e-5 <= t["train.lr"] <= 1e-3 and t["model.n_layer"] in (1, 2, 3)
+               and t["train.T_0"] == 500 for t in trials)
+    assert len({t["model.adelta"] for t in trials}) == 3  # each draw its own
+    assert expand(s, num_samples=1) == trials[:4]
+    with pytest.raises(SweepError, match="--num-samples 0: expected an integer >= 1"):
+        expand(s, num_samples=0)
+
+
+@pytest.mark.parametrize("kw,message", [
+    ({"space": {"model.nlayer": {"choice": [1]}}}, "space key 'model.nlayer' is not a config key .*did you mean model.n_layer"),
+    ({"space": {"model.adelta": {"uniform": [3, 1]}}}, "uniform \\[3, 1\\]; expected \\[low, high\\] numbers, low < high"),
+    ({"space": {"train.lr": {"loguniform": [0, 1]}}}, "expected \\[low, high\\], 0 < low < high"),
+    ({"space": {"model.n_layer": {"pick": [1]}}}, "expected one of choice, uniform"),
+    ({"space": {"model.n_layer": []}}, "an empty list"),
+    ({"space": {"model.embed_dim": {"times": [64, "model.n_head"]}}}, "times names 'model.n_head'; expected another key"),
+    ({"name": "a/b"}, "name 'a/b'; expected a folder name"),
+    ({"num_samples": 0}, "num_samples 0; expected an integer >= 1"),
+    ({"cpu": 0}, "resources.cpu 0; expected a number > 0"),
+    ({"base": "configs/none.yaml"}, "base 'configs/none.yaml' does not exist"),
+    ({"scheduler": {"hyperband": {}}}, "scheduler .*expected \\{asha:"),
+    ({"overrides": ["train.steps"]}, "override 'train.steps'; expected key=value"),
+])
+def test_bad_sweep_specs_name_the_value_and_what_was_expected(kw, message):
+    with pytest.raises(SweepError, match=message):
+        spec(**kw)
+
+
+def test_bad_sweep_files_and_trials(tmp_path):
+    f = tmp_path / "s.yaml"
+    f.write_text("space: {model.n_layer: [1]}\nnum_sample: 3\n")
+    with pytest.raises(SweepError, match="unknown key\\(s\\) num_sample"):
+        load_spec(f)
+    with pytest.raises(SweepError, match="does not exist; the shipped ones are in configs/sweeps/"):
+        load_spec(tmp_path / "none.yaml")
+    s = spec(space={"model.n_head": {"choice": [3]}, "model.embed_dim": 64})  # 64 % 3: the config's own check
+    with pytest.raises(SweepError, match="trial 0 .*model.embed_dim=64 must be divisible by model.n_head=3"):
+        trial_config(s, 0, expand(s)[0])
+
+
+def test_a_sweep_folder_refuses_other_trials(tmp_path):
+    from radt.sweep import _write_sweep_file
+
+    s = spec(root=str(tmp_path), space={"model.n_layer": {"choice": [1, 2, 3]}}, num_samples=2)
+    _write_sweep_file(s, expand(s))
+    _write_sweep_file(s, expand(s))  # the same trials: a resume
+    with pytest.raises(SweepError, match="with 2 other trials .*expected the same ones to resume it"):
+        _write_sweep_file(s, expand(s, num_samples=3))
+
+
+# -- on Ray ------------------------------------------------------------------------------------------
+
+def tiny_sweep_file(tmp_path, data, steps, concurrent, scheduler="") -> Path:
+    f = tmp_path / "tiny.yaml"
+    f.write_text(f"""name: tiny
+base: {ROOT / 'configs/maze-small.yaml'}
+root: {tmp_path / 'runs'}
+overrides: [data.path={data}, train.steps={steps}, train.ckpt_every=4, train.eval_episodes=2, train.log_every=2,
+            train.batch_size=4, model.n_head=2, model.embed_dim=16, model.max_timestep=512, train.eval_ablations=false,
+            relabel.w_max=0.4, train.device=cpu]
+num_samples: 2
+max_concurrent: {concurrent}
+resources: {{cpu: 1}}
+{scheduler}
+space:
+  model.n_layer: {{choice: [1, 2]}}
+  model.adelta: {{uniform: [0.0, 2.0]}}
+""")
+    return f
+
+
+def sweep_cmd(f) -> list[str]:
+    return [sys.executable, "-m", "lab.cli", "sweep", str(f), "--num-cpus", "2"]
+
+
+@pytest.fixture
+def ray_env():
+    pytest.importorskip("ray.tune")
+    env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0", RAY_DEDUP_LOGS="0")
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT)] + [p for p in [env.get("PYTHONPATH")] if p])
+    return env
+
+
+def test_tiny_sweep_on_local_ray(tiny_maze, tmp_path, ray_env):
+    f = tiny_sweep_file(tmp_path, tiny_maze.meta["path"], steps=8, concurrent=2,
+                        scheduler="scheduler: {asha: {grace_period: 1, reduction_factor: 2}}")
+    done = subprocess.run(sweep_cmd(f), cwd=tmp_path, env=ray_env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:] + done.stdout[-3000:]
+    folder = tmp_path / "runs" / "tiny"
+    trials = tracking.sweep_trials(folder)
+    assert [t.name for t in trials] == ["tiny-t000", "tiny-t001"]
+    sweep = json.loads((folder / "sweep.json").read_text())
+    for t, values in zip(trials, sweep["trials"]):
+        cfg = tracking.load_config(t)
+        assert cfg["model"]["n_layer"] == values["model.n_layer"] and cfg["model"]["adelta"] == values["model.adelta"]
+        assert json.loads((t / "run.json").read_text())["sweep"] == "tiny"
+        assert runs.state_of(t) in ("finished", "stopped")  # ASHA may stop one at the first checkpoint
+    rows = tracking.list_runs(tmp_path / "runs")
+    assert {r["sweep"] for r in rows} == {"tiny"} and len(rows) == 2
+    assert "RANK" in done.stdout and "best config" in done.stdout
+    assert tracking.rank_sweep(folder)["best"] is not None
+
+
+def _descendants(pid: int) -> list[int]:
+    """Every live process under pid (children of children...), read from /proc."""
+    kids: dict[int, list[int]] = {}
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+            kids.setdefault(ppid, []).append(int(d.name))
+    out, todo = [], [pid]
+    while todo:
+        for k in kids.get(todo.pop(), []):
+            out.append(k)
+            todo.append(k)
+    return out
+
+
+def test_sweep_resumes_after_its_driver_is_killed(tiny_maze, tmp_path, ray_env):
+    f = tiny_sweep_file(tmp_path, tiny_maze.meta["path"], steps=60, concurrent=1)
+    folder = tmp_path / "runs" / "tiny"
+    first, second = folder / "tiny-t000", folder / "tiny-t001"
+    driver = subprocess.Popen(sweep_cmd(f), cwd=tmp_path, env=ray_env, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL)
+    ours: set[int] = set()
+    try:
+        deadline = time.time() + 240
+        while not (second / "trainer.pt").exists():  # trial 0 done, trial 1 past its first checkpoint
+            assert driver.poll() is None and time.time() < deadline, "the sweep ended or stalled before the kill"
+            ours.update(_descendants(driver.pid))
+            time.sleep(0.5)
+        ours.update(_descendants(driver.pid))
+        driver.kill()  # SIGKILL: no finally, no Tune shutdown
+        driver.wait()
+    finally:
+        if driver.poll() is None:
+            driver.kill()
+            driver.wait()
+        time.sleep(3)
+        for pid in ours:  # Ray's agents can outlive a killed driver: end the ones this test started
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
+    assert runs.read_json(first / "status.json")["state"] == "finished"
+    first_metrics = (first / "metrics.jsonl").read_text()
+    cut_at = max(e["step"] for e in runs.iter_metrics(second / "metrics.jsonl") if e.get("kind") == "eval")
+    assert cut_at < 60
+
+    done = subprocess.run(sweep_cmd(f), cwd=tmp_path, env=ray_env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:] + done.stdout[-3000:]
+    assert (first / "metrics.jsonl").read_text() == first_metrics  # the finished trial is kept, not retrained
+    lines = list(runs.iter_metrics(second / "metrics.jsonl"))
+    assert sum(1 for e in lines if e["kind"] == "info") == 1  # resumed from its checkpoint, not restarted
+    assert [e["step"] for e in lines if e["kind"] == "eval"] == list(range(4, 61, 4))
+    assert [runs.state_of(t) for t in (first, second)] == ["finished", "finished"]
+
+
+def test_cli_sweep_errors_are_one_line(tmp_path, capsys, monkeypatch):
+    from lab.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    f = tmp_path / "s.yaml"
+    f.write_text("space: {model.n_layer: {choice: [1, 2]}}\n")
+    monkeypatch.setitem(sys.modules, "ray", None)  # as if the sweep extra were not installed
+    for argv, said in ((["sweep", str(tmp_path / "none.yaml")], "does not exist"),
+                       (["sweep", str(f), "--num-samples", "0"], "--num-samples 0: expected an integer >= 1"),
+                       (["sweep", str(f), "--max-concurrent", "-1"], "--max-concurrent -1: expected an integer >= 0"),
+                       (["sweep", str(f)], "needs Ray Tune, an optional extra: pip install -e '.[sweep]'")):
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("error: ") and said in err[0], err
+    assert not (tmp_path / "recordings").exists()  # refused before the sweep folder is made

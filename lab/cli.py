@@ -219,8 +219,13 @@ def _sweep(a):
     from radt.sweep import load_spec, run_sweep
 
     spec = load_spec(a.file)
-    folder = run_sweep(spec, num_samples=a.num_samples, address=a.address, max_concurrent=a.max_concurrent,
-                       num_cpus=a.num_cpus)
+    try:
+        folder = run_sweep(spec, num_samples=a.num_samples, address=a.address, max_concurrent=a.max_concurrent,
+                           num_cpus=a.num_cpus)
+    except KeyboardInterrupt:
+        print(f"sweep {spec.name} interrupted; its unfinished trials are marked so. Rerun "
+              f"`radt-lab sweep {a.file}` (same options) to resume it", file=sys.stderr)
+        raise
     rank = tracking.rank_sweep(folder)
     best = None
     if rank["best"]:

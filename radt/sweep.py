@@ -370,6 +370,9 @@ def run_sweep(spec: SweepSpec, num_samples: int | None = None, address: str | No
     _write_sweep_file(spec, trials)
     os.environ.setdefault("RAY_CHDIR_TO_TRIAL_DIR", "0")  # paths in configs stay relative to where the user is
     os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "1")
+    # Ctrl-C is a KeyboardInterrupt out of fit(), as everywhere else in radt-lab: Tune's own handler
+    # would return from fit() as if the sweep had ended, and its trials would look stopped, not cut off
+    os.environ.setdefault("TUNE_DISABLE_SIGINT_HANDLER", "1")
     started = not ray.is_initialized()
     if started:
         if address:
@@ -404,9 +407,8 @@ def run_sweep(spec: SweepSpec, num_samples: int | None = None, address: str | No
                                             **extra),
                 run_config=tune.RunConfig(name=TUNE_DIR, storage_path=str(folder), verbose=verbose,
                                           failure_config=tune.FailureConfig(max_failures=0)))
-        grid = tuner.fit()
-        # Tune returns normally from a Ctrl-C, its state saved: then some trials did not end
-        interrupted = grid.num_terminated + grid.num_errors < len(grid)
+        tuner.fit()
+        interrupted = False
     finally:
         if started:
             ray.shutdown()  # the trial workers end here, so what still says running did not finish

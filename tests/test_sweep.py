@@ -1,5 +1,5 @@
 """Sweeps (radt/sweep.py): sweep files and the trials they draw (no Ray needed), then a 2-trial tiny
-sweep on a local Ray of 2 CPUs, and its resume after the driver is killed (these skip without Ray)."""
+sweep on a local Ray of 2 CPUs, its resume after the driver is killed, and a Ctrl-C (these skip without Ray)."""
 
 from __future__ import annotations
 
@@ -236,3 +236,34 @@ def test_cli_sweep_errors_are_one_line(tmp_path, capsys, monkeypatch):
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith("error: ") and said in err[0], err
     assert not (tmp_path / "recordings").exists()  # refused before the sweep folder is made
+
+
+def test_ctrl_c_marks_the_cut_off_trial_interrupted(tiny_maze, tmp_path, ray_env):
+    f = tiny_sweep_file(tmp_path, tiny_maze.meta["path"], steps=60, concurrent=1)
+    trial = tmp_path / "runs" / "tiny" / "tiny-t000"
+    # its own session, so the SIGINT goes to the driver and the Ray processes it started, as a terminal's Ctrl-C
+    driver = subprocess.Popen(sweep_cmd(f), cwd=tmp_path, env=ray_env, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.PIPE, text=True, start_new_session=True)
+    ours: set[int] = set()
+    try:
+        deadline = time.time() + 240
+        while not (trial / "trainer.pt").exists():
+            assert driver.poll() is None and time.time() < deadline, "the sweep ended or stalled before the Ctrl-C"
+            ours.update(_descendants(driver.pid))
+            time.sleep(0.5)
+        ours.update(_descendants(driver.pid))
+        os.killpg(driver.pid, signal.SIGINT)
+        _, err = driver.communicate(timeout=120)
+    finally:
+        if driver.poll() is None:
+            driver.kill()
+            driver.wait()
+        time.sleep(2)
+        for pid in ours:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
+    assert driver.returncode == 130
+    assert "sweep tiny interrupted" in err and "to resume it" in err
+    assert runs.state_of(trial) == "interrupted"

@@ -335,7 +335,8 @@ def build_parser() -> argparse.ArgumentParser:
     u = sub.add_parser("runs", help="list, find, tag, compare, plot and export runs",
                        description="radt-lab runs [ROOT] [--where EXPR] [--sort KEY] | runs tag RUN TAG [--remove] | "
                                    "runs note RUN TEXT | runs compare RUN RUN ... | runs compare SWEEP [--out FILE.yaml] | "
-                                   "runs plot RUN ... --out FILE.png | runs export RUN ... --tensorboard DIR. "
+                                   "runs plot RUN ... --out FILE.png | runs plot SWEEP --parallel --out FILE.png | "
+                                   "runs export RUN ... --tensorboard DIR. "
                                    "A RUN is a run directory, a run name under --root (or a sweep folder in it), or a "
                                    "unique prefix of one; a SWEEP is a folder of run folders or the name of one under --root.")
     u.add_argument("args", nargs="*", help="[ROOT] | tag RUN TAG | note RUN TEXT | compare RUN RUN ... | compare SWEEP | "
@@ -353,6 +354,8 @@ def build_parser() -> argparse.ArgumentParser:
     u.add_argument("--root", default="recordings", help="where RUN names are looked up (default recordings)")
     u.add_argument("--out", default=None, help="plot: the PNG to write; compare SWEEP: write the best config YAML")
     u.add_argument("--smooth", type=float, default=0.6, help="plot: EMA weight for training curves (0 = raw)")
+    u.add_argument("--parallel", action="store_true", help="plot SWEEP: parallel coordinates of the differing "
+                                                           "config keys against MNC and SR")
     u.add_argument("--tensorboard", default=None, metavar="DIR", help="export: write TensorBoard event files here")
     u.set_defaults(fn=_runs)
 

@@ -8,6 +8,7 @@
     radt-lab runs compare maze-s0-2026 maze-s1-2026  # names, unique name prefixes or paths
     radt-lab runs compare SWEEP [--out best.yaml]   # a sweep's trials ranked; the best config as YAML
     radt-lab runs plot RUN RUN --out docs/runs-compare.png
+    radt-lab runs plot SWEEP --parallel --out sweep.png  # hyperparameters against MNC and SR
     radt-lab runs --json | jq '.[] | select(.state == "crashed") | .path'
 
 The logic lives in radt/tracking.py (which never prints); this module only lays its dicts out as
@@ -327,13 +328,19 @@ def main(a) -> None:
         if cmd == "compare" and len(names) == 1 and _is_sweep_name(names[0], a.root):
             _compare_sweep(a, names[0])
             return
-        paths = [tracking.resolve_run(n, a.root) for n in names]
+        paths = [tracking.resolve_run(n, a.root) for n in names] if not getattr(a, "parallel", False) else []
         if cmd == "compare":
             cmp = tracking.compare(paths)
             _emit(json.dumps(cmp, indent=2, default=json_default) if a.json else compare_text(cmp))
             return
         if not a.out:
             raise ValueError("runs plot needs --out FILE.png")
+        if a.parallel:
+            if len(names) != 1:
+                raise ValueError(f"runs plot --parallel: expected one SWEEP, got {' '.join(names) or 'nothing'}")
+            out = tracking.plot_parallel(names[0], a.out, a.root)
+            _emit(json.dumps({"png": str(out)}) if a.json else f"wrote {out}")
+            return
         if not paths:
             raise ValueError("runs plot needs at least one RUN")
         out = tracking.plot(paths, a.out, smooth=a.smooth)

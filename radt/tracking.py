@@ -891,3 +891,71 @@ def plot(run_paths: list[str | Path], out_png: str | Path, smooth: float = 0.6, 
     atomic_write(out_png, lambda f: fig.savefig(f, format="png"))
     plt.close(fig)
     return out_png
+
+
+def plot_parallel(sweep: str | Path, out_png: str | Path, root: str | Path = "recordings", dpi: int = 100) -> Path:
+    """A sweep's trials as parallel coordinates: one axis per config key that differs between trials
+    (a numeric key on a linear or, over a decade, log scale; any other key by its values, in order), then
+    the chosen checkpoint's MNC and SR; one line per trial, coloured by its rank under the selection
+    rule (best darkest). Trials without a chosen checkpoint are drawn grey up to the last key."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_png = Path(out_png)
+    if out_png.suffix.lower() != ".png":
+        raise ValueError(f"--out {out_png}: expected a .png file name")
+    r = rank_sweep(sweep, root)
+    trials = r["trials"]
+    keys = [k for k in r["differing"] if k not in SEED_KEYS]
+    axes_names = keys + ["MNC", "SR"]
+    columns = [r["differing"][k] for k in keys] + [[t["mnc"] for t in trials], [t["success_rate"] for t in trials]]
+
+    def scaled(values):
+        """Values -> [0, 1] positions and tick labels for the axis."""
+        nums = [v for v in values if _is_number(v)]
+        if nums and len(nums) == sum(v is not None for v in values):
+            lo, hi = min(nums), max(nums)
+            log = lo > 0 and hi / lo > 10
+            f = (lambda x: math.log10(x)) if log else (lambda x: x)
+            a, b = f(lo), f(hi)
+            pos = [None if v is None else (0.5 if a == b else (f(v) - a) / (b - a)) for v in values]
+            ticks = [(0.0 if a != b else 0.5, f"{lo:.3g}"), (1.0, f"{hi:.3g}")] if a != b else [(0.5, f"{lo:.3g}")]
+            return pos, ticks
+        labels = sorted({json.dumps(v, sort_keys=True) for v in values if v is not None})
+        step = 1.0 / max(len(labels) - 1, 1)
+        where_ = {lab: (i * step if len(labels) > 1 else 0.5) for i, lab in enumerate(labels)}
+        pos = [None if v is None else where_[json.dumps(v, sort_keys=True)] for v in values]
+        return pos, [(where_[lab], lab.strip('"')) for lab in labels]
+
+    scaled_cols = [scaled(c) for c in columns]
+    rank_of = {i: e["rank"] for e in r["ranking"] for i in e["runs"]}
+    n_ranks = max([e["rank"] for e in r["ranking"]] or [1])
+    cmap = plt.get_cmap("viridis")
+    fig, ax = plt.subplots(figsize=(max(6.0, 1.6 * len(axes_names)), 4.8), dpi=dpi)
+    xs = list(range(len(axes_names)))
+    for i, t in enumerate(trials):
+        ys = [col[0][i] for col in scaled_cols]
+        done = t["mnc"] is not None
+        colour = cmap(0.85 * (rank_of.get(i, n_ranks) - 1) / max(n_ranks - 1, 1)) if done else (0.6, 0.6, 0.6, 0.8)
+        pts = [(x, y) for x, y in zip(xs, ys) if y is not None]
+        ax.plot([p[0] for p in pts], [p[1] for p in pts], color=colour, lw=2.2 if rank_of.get(i) == 1 else 1.2,
+                alpha=0.9, marker="o", ms=3, zorder=3 if rank_of.get(i) == 1 else 2)
+    for x, (_, ticks) in zip(xs, scaled_cols):
+        ax.axvline(x, color="black", lw=0.8, zorder=1)
+        for y, label in ticks:
+            ax.annotate(label, (x, y), textcoords="offset points", xytext=(4, 0), fontsize=7, va="center")
+    ax.set_xticks(xs, axes_names, fontsize=8, rotation=20)
+    ax.set_yticks([])
+    ax.set_ylim(-0.05, 1.05)
+    ax.set_xlim(-0.2, len(axes_names) - 0.6)
+    for side in ("top", "right", "left"):
+        ax.spines[side].set_visible(False)
+    ax.set_title(f"sweep {r['sweep']}: {len(trials)} trials, darker = better under the selection rule", fontsize=10)
+    fig.tight_layout()
+    from radt.io import atomic_write
+
+    atomic_write(out_png, lambda f: fig.savefig(f, format="png"))
+    plt.close(fig)
+    return out_png

@@ -147,3 +147,17 @@ def test_sweep_named_in_run_json_and_bad_sweeps(tmp_path):
         tracking.resolve_sweep("empty", tmp_path)
     with pytest.raises(RunError, match="sweep 'nope': not a folder of run folders"):
         tracking.resolve_sweep("nope", tmp_path)
+
+
+def test_parallel_plot_of_a_sweep(found, tmp_path, capsys):
+    from lab import cli
+
+    out = tmp_path / "out" / "par.png"
+    assert tracking.plot_parallel("tune", out, found, dpi=40) == out
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with pytest.raises(ValueError, match="expected a .png"):
+        tracking.plot_parallel("tune", tmp_path / "par.pdf", found)
+    assert cli.main(["runs", "plot", "tune", "--parallel", "--out", str(tmp_path / "cli.png"), "--root", str(found)]) == 0
+    assert (tmp_path / "cli.png").exists()
+    assert cli.main(["runs", "plot", "tune", "solo", "--parallel", "--out", str(out), "--root", str(found)]) == 2
+    assert "expected one SWEEP" in capsys.readouterr().err

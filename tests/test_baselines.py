@@ -1,5 +1,5 @@
 """The baselines (radt/baselines): Cao et al.'s augmented state and cost, the data with regions per
-episode, WGCSL's weights, and a training run that writes an ordinary run folder (#17)."""
+episode, WGCSL's weights, AM-Lag's targets and multiplier, and a training run that writes an ordinary run folder (#17)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from radt import runs, tracking
-from radt.baselines import wgcsl
+from radt.baselines import amlag, wgcsl
 from radt.baselines.common import GoalPolicy, evaluate_run
 from radt.baselines.task import (FETCH_Z_DROP, AugmentedEnv, BaselineData, BaselineTask, augment, centres_from_boxes,
                                  cost)
@@ -192,6 +192,93 @@ def test_wgcsl_update_moves_the_actor_to_the_weighted_action(one_torch_thread):
     assert a.min() > 0.35, a
 
 
+# -- AM-Lag's critic targets and Lagrange multiplier ---------------------------------------------------
+
+def _amlag_batch(n, obs_dim=6, cost=0.0, reward=0.0, action=None):
+    return {"obs": np.zeros((n, obs_dim), np.float32), "next_obs": np.zeros((n, obs_dim), np.float32),
+            "goal": np.zeros((n, 2), np.float32), "reward": np.full(n, reward, np.float32),
+            "cost": np.full(n, cost, np.float32), "offset": np.ones(n, np.float32),
+            "action": np.zeros((n, 2), np.float32) if action is None else np.asarray(action, np.float32)}
+
+
+def _pin_critic(critic, value):
+    """Make a critic output `value` everywhere (a zero last layer with bias `value`)."""
+    import torch
+
+    with torch.no_grad():
+        critic.net[-1].weight.zero_()
+        critic.net[-1].bias.fill_(value)
+
+
+def test_amlag_lambda_rises_while_the_cost_estimate_exceeds_the_limit_and_falls_to_zero_under_it(one_torch_thread):
+    """The cost critic is pinned at Qc = 3 (a fixed point of its own TD target, c = 3 (1 - gamma)), above
+    the limit 1: lambda climbs by lambda_lr * (3 - 1) per update. Pinned at 0.5 it falls by
+    lambda_lr * 0.5 per update and stops at 0."""
+    import torch
+
+    torch.manual_seed(0)
+    gamma, lr = 0.98, 0.1
+    algo = amlag.AMLag(6, 2, 2, amlag.AMLagSection(hidden=16, layers=1, cost_limit=1.0, lambda_init=0.5, lambda_lr=lr,
+                                                   gamma=gamma))
+    _pin_critic(algo.cost_critic, 3.0)
+    _pin_critic(algo.cost_targ, 3.0)
+    lams = [algo.lam]
+    for _ in range(5):
+        parts = algo.update(_amlag_batch(32, cost=3.0 * (1 - gamma)))
+        assert parts["qc_pi"] == pytest.approx(3.0, abs=1e-5)
+        lams.append(algo.lam)
+    np.testing.assert_allclose(np.diff(lams), lr * (3.0 - 1.0), rtol=1e-4)
+    _pin_critic(algo.cost_critic, 0.5)
+    _pin_critic(algo.cost_targ, 0.5)
+    lams = [algo.lam]
+    for _ in range(40):
+        algo.update(_amlag_batch(32, cost=0.5 * (1 - gamma)))
+        lams.append(algo.lam)
+    steps = np.diff(lams)
+    assert steps[0] == pytest.approx(-lr * 0.5, rel=1e-4) and np.all(steps <= 0)
+    assert min(lams) == 0.0 and lams[-1] == 0.0  # projected: it stops at 0, never below
+    assert amlag.dual_step(0.0, 0.0, 1.0, 0.1, 100.0) == 0.0
+    assert amlag.dual_step(99.9, 50.0, 1.0, 0.1, 100.0) == 100.0  # and at lambda_max above
+
+
+def test_amlag_relabelled_target_is_one_at_a_reached_goal_and_discounted_bootstrap_elsewhere(tiny_maze):
+    """Actionable Models: a relabelled goal reached at s' is terminal with value 1, whatever Q'(s') says;
+    otherwise the target is gamma Q'(s', pi'(s')). The cost critic's target is c + gamma Qc'(s') and
+    stops at the goal too. On the harness's batches every goal one step ahead (offset 1) is reached."""
+    import torch
+
+    r = torch.tensor([1.0, 1.0, 0.0, 0.0])
+    q_next = torch.tensor([0.2, 0.9, 0.5, 1.0])
+    np.testing.assert_allclose(amlag.goal_target(r, q_next, 0.98).numpy(), [1.0, 1.0, 0.49, 0.98], rtol=1e-6)
+    c = torch.tensor([1.0, 0.0, 1.0, 0.0])
+    np.testing.assert_allclose(amlag.cost_target(c, r, q_next, 0.98).numpy(), [1.0, 0.0, 1.49, 0.98], rtol=1e-6)
+    task = BaselineTask("maze", n_avoid=1)
+    b = BaselineData.from_dataset(tiny_maze, task, seed=0).sample(np.random.default_rng(3), 512)
+    y = amlag.goal_target(torch.from_numpy(b["reward"]), torch.zeros(512), 0.98).numpy()
+    assert np.all(y[b["offset"] == 1] == 1.0) and np.all(y[b["reward"] == 0] == 0.0)
+
+
+def test_amlag_conservative_term_pushes_random_actions_below_the_data_action(one_torch_thread):
+    """One state, one goal, the data action (0.5, 0.5) reaches it: Q there goes to 1, while the negative
+    actions drawn from the uniform K by softmax(Q) are pushed to 0, so far-off actions end low, and the
+    actor (lambda = 0) moves towards the data action."""
+    import torch
+
+    torch.manual_seed(0)
+    algo = amlag.AMLag(6, 2, 2, amlag.AMLagSection(hidden=64, layers=2, lambda_init=0.0, lambda_lr=0.0,
+                                                   lr_actor=3e-3, lr_critic=3e-3))
+    batch = _amlag_batch(64, reward=1.0, action=np.tile([0.5, 0.5], (64, 1)))
+    for _ in range(300):
+        algo.update(batch)
+    z6, z2 = torch.zeros(1, 6), torch.zeros(1, 2)
+    with torch.no_grad():
+        q_data = algo.critic(z6, z2, torch.tensor([[0.5, 0.5]])).item()
+        q_far = algo.critic(z6.repeat(3, 1), z2.repeat(3, 1), torch.tensor([[-0.9, -0.9], [-0.9, 0.9], [0.9, -0.9]]))
+        a = algo.actor(z6, z2).numpy()[0]
+    assert q_data > 0.7 and float(q_far.max()) < 0.3, (q_data, q_far)
+    assert np.all(a > 0.2), a
+
+
 # -- a run folder that loads and evaluates ---------------------------------------------------------------
 
 def test_short_training_run_writes_a_run_folder_that_loads_and_evaluates(tiny_maze, tmp_path, capsys,
@@ -240,3 +327,37 @@ def test_bad_baseline_settings_are_refused_before_a_run_exists(tmp_path, capsys,
     assert not any(tmp_path.iterdir())
     assert main(["baseline", "train", "rbsl"]) == 2
     assert "rbsl" in capsys.readouterr().err
+
+
+def test_short_amlag_run_writes_a_run_folder_that_baseline_eval_evaluates(tiny_maze, tmp_path, capsys,
+                                                                       one_torch_thread):
+    from lab.cli import main
+
+    rc = main(["baseline", "train", "amlag", "--env", "maze", f"data.path={tiny_maze.meta['path']}",
+               f"run.root={tmp_path}", "train.steps=4", "train.ckpt_every=2", "train.log_every=2",
+               "train.batch_size=32", "train.eval_episodes=2", "amlag.hidden=32", "amlag.cost_limit=0.0"])
+    assert rc == 0, capsys.readouterr().err
+    (run,) = [p for p in tmp_path.iterdir() if p.is_dir()]
+    for f in ("config.yaml", "chosen.json", "model.pt", "checkpoints/step-000002.pt", "checkpoints/step-000004.pt"):
+        assert (run / f).exists(), f
+    recs = list(runs.iter_metrics(run / "metrics.jsonl"))
+    lam = [r["lambda"] for r in recs if r["kind"] == "train"]
+    assert len(lam) == 2 and lam[1] > lam[0] >= 1.0  # limit 0: any cost estimate > 0 raises lambda
+    evals = [r for r in recs if r["kind"] == "eval"]
+    assert json.loads((run / "chosen.json").read_text()) == runs.select_checkpoint(evals)
+    assert runs.read_json(run / "status.json")["state"] == "finished"
+    assert tracking.list_runs(tmp_path)[0]["preset"] == "amlag-maze"
+    policy = GoalPolicy.from_checkpoint(run / "model.pt")
+    assert policy.algo == "amlag" and policy.task == BaselineTask("maze", n_avoid=1)
+    import torch
+
+    extra = torch.load(run / "model.pt", weights_only=True)["extra"]
+    assert set(extra) == {"critic", "cost_critic", "lagrange"}
+    capsys.readouterr()
+    assert main(["baseline", "eval", str(run), "--episodes", "2", "--seeds", "0"]) == 0
+    assert "MNC" in capsys.readouterr().out or (run / "eval" / "in_dist-model.json").exists()
+    res = json.loads((run / "eval" / "in_dist-model.json").read_text())
+    chosen = runs.select_checkpoint(evals)
+    assert res["algo"] == "amlag" and res["settings"][0]["mnc"] == pytest.approx(chosen["mnc"])
+    assert main(["baseline", "train", "amlag", f"run.root={tmp_path}", "amlag.lambda_init=-1"]) == 2
+    assert "amlag.lambda_init" in capsys.readouterr().err

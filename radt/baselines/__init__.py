@@ -5,8 +5,9 @@ regions from an augmented state and are retrained per setting.
     nets.py    3 x 256 MLP actor and critic, input normalisers, Polyak targets
     common.py  config sections, checkpoint file, GoalPolicy (radt.evaluate's PolicyLike), run folders
     wgcsl.py   WGCSL (Yang et al. 2022)
+    amlag.py   AM-Lag (Actionable Models + a Lagrangian cost constraint, Cao et al. 2024)
 
 `radt-lab baseline train wgcsl --env maze` trains one into an ordinary run folder.
 """
 
-ALGOS = ("wgcsl",)  # AM-Lag and RbSL (issue #17) are still to come
+ALGOS = ("wgcsl", "amlag")  # RbSL (issue #17) is still to come

@@ -31,6 +31,9 @@ def main(argv=None) -> int:
     ap.add_argument("run")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--episodes", type=int, default=60)
+    ap.add_argument("--ablation-suite", choices=("default", "in_dist"), default="default",
+                    help="where the z0 / no-avoid ablations run: the whole suite, or its training setting only "
+                         "(maze's 19 circle counts three times over take an hour of a busy 2-core CPU)")
     a = ap.parse_args(argv)
     run = Path(a.run)
     status = json.loads((run / "status.json").read_text())
@@ -46,10 +49,12 @@ def main(argv=None) -> int:
     sp = env_spec(env)
     if sp.suite_key:  # cardio's protocol is itself a with/without-avoid-token comparison
         by_prompt = {"task": result}
+        if a.ablation_suite == "in_dist":  # the task's first setting is the training setting
+            by_prompt["task"] = dict(result, settings=result["settings"][:1])
         for prompt in ("z0", "no-avoid"):
-            by_prompt[prompt] = run_eval(run, suite="default", episodes=a.episodes, seeds=a.seeds, print_table=False,
-                                         prompt=prompt)
-        ablation = (f"\n## Does it read the prompt? (`radt-lab eval {run.name} --suite default --prompt P`)\n\n"
+            by_prompt[prompt] = run_eval(run, suite=a.ablation_suite, episodes=a.episodes, seeds=a.seeds,
+                                         print_table=False, prompt=prompt)
+        ablation = (f"\n## Does it read the prompt? (`radt-lab eval {run.name} --suite {a.ablation_suite} --prompt P`)\n\n"
                     "task: the env's goal and boxes with z = 1; z0: the same boxes with z = 0; no-avoid: the goal "
                     "alone. The cost counts the env's boxes in all three, so a model that avoids has a lower MNC "
                     "with `task` than with the other two.\n\n" + ablation_table(by_prompt) + "\n")

@@ -32,22 +32,15 @@ radt's checkpoint selection rule.
 from __future__ import annotations
 
 import copy
-import random
-import sys
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from radt import runs
-from radt.baselines.common import (DataSection, EnvSection, GoalPolicy, RunSection, TrainSection, checkpoint_and_evaluate,
-                                   checkpoint_dict, finish_run, load_config, start_run, to_dict)
+from radt.baselines.common import DataSection, EnvSection, RunSection, TrainSection, load_config, train_run
 from radt.baselines.nets import Actor, Critic, polyak
-from radt.baselines.task import BaselineData
 from radt.config import ConfigError
-from radt.data.dataset import Dataset
 
 ALGO = "amlag"
 
@@ -138,6 +131,10 @@ class AMLag:
         self.opt_critic = torch.optim.Adam(self.critic.parameters(), lr=cfg.lr_critic)
         self.opt_cost = torch.optim.Adam(self.cost_critic.parameters(), lr=cfg.lr_critic)
         self.lam = float(cfg.lambda_init)
+        self.nets = (self.actor, self.critic, self.cost_critic)
+
+    def progress(self, parts: dict[str, float]) -> dict[str, float]:
+        return {"critic": parts["critic_loss"], "qc": parts["qc_pi"], "lam": self.lam}
 
     def set_normalizers(self, obs_mean, obs_std, goal_mean, goal_std) -> None:
         for net in (self.actor, self.critic, self.cost_critic, self.actor_targ, self.critic_targ, self.cost_targ):
@@ -209,74 +206,10 @@ class AMLag:
 # -- training ------------------------------------------------------------------------------------
 
 def train(cfg: Config, progress: bool = True) -> Path:
-    """Train AM-Lag on cfg.data.path for cfg.train.steps updates; returns the run directory."""
-    task = cfg.env.task()
-    if not Path(cfg.data.path).is_dir():
-        raise FileNotFoundError(f"data.path {cfg.data.path}: no such dataset folder; collect it with "
-                                f"`radt-lab collect {task.env} --out {cfg.data.path}` (or point data.path=... at one)")
-    ds = Dataset.load(cfg.data.path)
-    if ds.spec.name != task.env:
-        raise ConfigError(f"data.path {cfg.data.path} holds {ds.spec.name!r} data but env.name={task.env!r}")
-    run_dir = start_run(cfg, ALGO)
-    try:
-        return _train_run(cfg, task, ds, run_dir, progress)
-    except BaseException as e:
-        st = runs.read_json(run_dir / "status.json") or {}
-        runs.set_status(run_dir, "interrupted" if isinstance(e, KeyboardInterrupt) else "crashed",
-                        step=int(st.get("step", 0)), error=repr(e)[:500])
-        raise
-
-
-def _train_run(cfg: Config, task, ds: Dataset, run_dir: Path, progress: bool) -> Path:
-    tc = cfg.train
-    if tc.threads > 0:
-        torch.set_num_threads(tc.threads)
-    torch.manual_seed(tc.seed)
-    random.seed(tc.seed)
-    rng = np.random.default_rng(tc.seed)
-    t0 = time.time()
-    data = BaselineData.from_dataset(ds, task, seed=cfg.data.obstacle_seed)
-    algo = AMLag(task.state_dim, task.goal_dim, ds.spec.action_dim, cfg.amlag)
-    algo.set_normalizers(*data.stats())
-    log = runs.MetricsLog(run_dir / "metrics.jsonl")
-    nets = (algo.actor, algo.critic, algo.cost_critic)
-    log.write({"kind": "info", "step": 0, "algo": ALGO, "obstacle_seconds": round(time.time() - t0, 2),
-               "state_dim": task.state_dim, "episodes": len(data),
-               "parameters": sum(p.numel() for n in nets for p in n.parameters())})
-    cfg_d = to_dict(cfg)
-    from tqdm import tqdm
-
-    bar = tqdm(total=tc.steps, desc=f"amlag {run_dir.name}", unit="step", disable=not progress, dynamic_ncols=True)
-    evals: list[dict] = []
-    t_start = t_window = time.time()
-    step = 0
-    try:
-        while step < tc.steps:
-            parts = algo.update(data.sample(rng, tc.batch_size))
-            step += 1
-            bar.update(1)
-            if step % tc.log_every == 0 or step == tc.steps:
-                now = time.time()
-                log.write({"kind": "train", "step": step, **parts, "steps_per_s": tc.log_every / max(now - t_window, 1e-9),
-                           "wall_time": now - t_start})
-                t_window = now
-                bar.set_postfix(critic=f"{parts['critic_loss']:.3f}", qc=f"{parts['qc_pi']:.2f}", lam=f"{algo.lam:.2f}")
-                runs.set_status(run_dir, "running", step=step)
-            out_of_time = bool(tc.max_minutes) and time.time() - t_start > 60.0 * tc.max_minutes
-            if step % tc.ckpt_every == 0 or step == tc.steps or out_of_time:
-                ckpt = checkpoint_dict(ALGO, task, cfg_d, step, algo.actor, algo.extra_state())
-                policy = GoalPolicy(copy.deepcopy(algo.actor), task, ALGO, step, cfg_d)
-                ev = checkpoint_and_evaluate(run_dir, ckpt, policy, tc.eval_episodes, log, evals)
-                chosen = runs.select_checkpoint(evals)
-                bar.write(f"step {step}: MNC {ev['mnc']:.4f}  SR {ev['success_rate']:.3f}  lambda {algo.lam:.3f}  "
-                          f"(chosen: step {chosen['step']})")
-            if out_of_time:
-                print(f"train.max_minutes={tc.max_minutes:g}: stopping at step {step} of {tc.steps}", file=sys.stderr)
-                break
-    finally:
-        bar.close()
-    finish_run(run_dir, evals, step, time.time() - t_start)
-    return run_dir
+    """Train AM-Lag on cfg.data.path for cfg.train.steps updates (common.train_run's loop);
+    returns the run directory."""
+    return train_run(cfg, ALGO, lambda task, action_dim: AMLag(task.state_dim, task.goal_dim, action_dim, cfg.amlag),
+                     progress)
 
 
 def run(config: str | Path | None, overrides=(), progress: bool = True) -> Path:

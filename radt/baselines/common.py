@@ -10,12 +10,15 @@ A baseline is retrained per setting (the paper's Tables 1-2): a run knows one se
 
 from __future__ import annotations
 
+import copy
 import dataclasses
+import random
 import shutil
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 import torch
@@ -24,8 +27,9 @@ from omegaconf.errors import OmegaConfBaseException
 
 from radt import runs
 from radt.baselines.nets import Actor
-from radt.baselines.task import BASELINE_ENVS, BaselineTask, augment, centres_from_boxes
+from radt.baselines.task import BASELINE_ENVS, BaselineData, BaselineTask, augment, centres_from_boxes
 from radt.config import ConfigError
+from radt.data.dataset import Dataset
 from radt.evaluate import evaluate_setting, markdown_table, resolve_checkpoint
 from radt.io import torch_save, write_json
 
@@ -225,6 +229,81 @@ def checkpoint_and_evaluate(run_dir: Path, ckpt: dict, policy: GoalPolicy, episo
     evals.append(ev)
     write_json(run_dir / "chosen.json", runs.select_checkpoint(evals))
     return ev
+
+
+def train_run(cfg, algo_name: str, make_algo: Callable[[BaselineTask, int], Any], progress: bool = True) -> Path:
+    """The loop every baseline shares: data -> its augmented view -> `algo.update(batch)` for
+    cfg.train.steps updates, train lines every log_every, a checkpoint + evaluation every ckpt_every
+    (and at a train.max_minutes stop), radt's selection rule at the end. `make_algo(task, action_dim)`
+    builds the algorithm: an object with `actor`, `nets` (its networks), `set_normalizers(...)`,
+    `update(batch) -> dict of floats`, `extra_state() -> dict` (what its checkpoint keeps besides the
+    actor) and `progress(parts) -> dict` (a few figures for the progress bar)."""
+    task = cfg.env.task()
+    if not Path(cfg.data.path).is_dir():
+        raise FileNotFoundError(f"data.path {cfg.data.path}: no such dataset folder; collect it with "
+                                f"`radt-lab collect {task.env} --out {cfg.data.path}` (or point data.path=... at one)")
+    ds = Dataset.load(cfg.data.path)
+    if ds.spec.name != task.env:
+        raise ConfigError(f"data.path {cfg.data.path} holds {ds.spec.name!r} data but env.name={task.env!r}")
+    run_dir = start_run(cfg, algo_name)
+    try:
+        return _train_loop(cfg, algo_name, make_algo, task, ds, run_dir, progress)
+    except BaseException as e:  # whatever stops it, the run's status says so; the error goes on up
+        st = runs.read_json(run_dir / "status.json") or {}
+        runs.set_status(run_dir, "interrupted" if isinstance(e, KeyboardInterrupt) else "crashed",
+                        step=int(st.get("step", 0)), error=repr(e)[:500])
+        raise
+
+
+def _train_loop(cfg, algo_name, make_algo, task: BaselineTask, ds, run_dir: Path, progress: bool) -> Path:
+    from tqdm import tqdm
+
+    tc = cfg.train
+    if tc.threads > 0:
+        torch.set_num_threads(tc.threads)
+    torch.manual_seed(tc.seed)
+    random.seed(tc.seed)
+    rng = np.random.default_rng(tc.seed)
+    t0 = time.time()
+    data = BaselineData.from_dataset(ds, task, seed=cfg.data.obstacle_seed)
+    algo = make_algo(task, ds.spec.action_dim)
+    algo.set_normalizers(*data.stats())
+    log = runs.MetricsLog(run_dir / "metrics.jsonl")
+    log.write({"kind": "info", "step": 0, "algo": algo_name, "obstacle_seconds": round(time.time() - t0, 2),
+               "state_dim": task.state_dim, "episodes": len(data),
+               "parameters": sum(p.numel() for n in algo.nets for p in n.parameters())})
+    cfg_d = to_dict(cfg)
+    bar = tqdm(total=tc.steps, desc=f"{algo_name} {run_dir.name}", unit="step", disable=not progress,
+               dynamic_ncols=True)
+    evals: list[dict] = []
+    t_start = t_window = time.time()
+    step = 0
+    try:
+        while step < tc.steps:
+            parts = algo.update(data.sample(rng, tc.batch_size))
+            step += 1
+            bar.update(1)
+            if step % tc.log_every == 0 or step == tc.steps:
+                now = time.time()
+                log.write({"kind": "train", "step": step, **parts, "steps_per_s": tc.log_every / max(now - t_window, 1e-9),
+                           "wall_time": now - t_start})
+                t_window = now
+                bar.set_postfix({k: f"{v:.3f}" for k, v in algo.progress(parts).items()})
+                runs.set_status(run_dir, "running", step=step)
+            out_of_time = bool(tc.max_minutes) and time.time() - t_start > 60.0 * tc.max_minutes
+            if step % tc.ckpt_every == 0 or step == tc.steps or out_of_time:
+                ckpt = checkpoint_dict(algo_name, task, cfg_d, step, algo.actor, algo.extra_state())
+                policy = GoalPolicy(copy.deepcopy(algo.actor), task, algo_name, step, cfg_d)
+                ev = checkpoint_and_evaluate(run_dir, ckpt, policy, tc.eval_episodes, log, evals)
+                chosen = runs.select_checkpoint(evals)
+                bar.write(f"step {step}: MNC {ev['mnc']:.4f}  SR {ev['success_rate']:.3f}  (chosen: step {chosen['step']})")
+            if out_of_time:
+                print(f"train.max_minutes={tc.max_minutes:g}: stopping at step {step} of {tc.steps}", file=sys.stderr)
+                break
+    finally:
+        bar.close()
+    finish_run(run_dir, evals, step, time.time() - t_start)
+    return run_dir
 
 
 def finish_run(run_dir: Path, evals: list[dict], step: int, wall_time: float) -> dict | None:

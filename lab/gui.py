@@ -13,6 +13,7 @@ import numpy as np
 
 from lab.prompt import ADELTA_RANGE, MAX_ROLLOUTS, RolloutInputs, check_inputs
 from lab.scenes import MAX_BOXES, PromptError
+from radt.envs import spec as env_spec
 
 
 def from_user(f):
@@ -53,7 +54,7 @@ class TabGui:
             start = task.start if task.start is not None else task.goal
             self.start_text = gui.add_text("Start", initial_value=scene.format_point(start))
             # FetchReach always starts at its home pose: a random start would give identical rollouts
-            fixed_start = tab.env == "fetch"
+            fixed_start = env_spec(tab.env).fixed_start
             self.random_start = gui.add_checkbox(
                 "Random start", initial_value=task.start is None and not fixed_start, disabled=fixed_start,
                 hint=("FetchReach always starts the arm at its home pose" if fixed_start else

@@ -197,7 +197,7 @@ def task_reach(dataset, spec: ReachAvoidSpec, options: dict | None = None, start
     dims = list(spec.box_dims)
     options = in_dist_options(spec) if options is None else options
     goal_radius = spec.success_distance if goal_radius is None else goal_radius
-    start_radius = (0.5 if spec.name == "maze" else spec.success_distance) if start_radius is None else start_radius
+    start_radius = (spec.start_radius or spec.success_distance) if start_radius is None else start_radius
     ev = evaluator_prompts(spec, options)
     states, lengths = np.asarray(dataset.states), np.asarray(dataset.lengths)
     pos = states[..., dims]  # (E, T+1, k)

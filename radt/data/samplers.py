@@ -391,9 +391,9 @@ def make_sampler(name: str, spec: ReachAvoidSpec, dataset, cfg: RelabelConfig) -
     if name == "contour":
         return ContourSampler(spec, cfg)
     if name == "limited":
-        if spec.name == "maze":
+        if spec.limited_region == "free_cells":
             return MazeFreeCellSampler(spec, cfg)
-        if spec.name == "cardio":
+        if spec.limited_region == "frequent_states":
             if dataset is None:
                 raise SamplerError("limited sampler for cardio: needs the dataset to count its most frequent states")
             return FrequentStateSampler(spec, cfg, dataset)

@@ -60,6 +60,13 @@ class ReachAvoidSpec:
     mnc_scale: float = 1.0  # the paper's tables give maze MNC in units of 1e-2
     default_steps: int = 1_000_000  # transitions `radt-lab collect` gathers by default (the paper's)
     success_distance: float = 0.05  # how near the goal counts as reached (in the box dimensions)
+    # how near an evaluated start a data start must lie to count as it (`dataset info --reach`);
+    # 0: success_distance. Maze starts are drawn with noise over a cell, so a cell-sized radius
+    start_radius: float = 0.0
+    fixed_start: bool = False  # every episode starts at the same state (FetchReach's home pose)
+    # what the paper's `limited` sampler draws centroids from: free_cells (the maze's), frequent_states
+    # (cardio's most visited); empty: the env has no limited region
+    limited_region: str = ""
 
     def free_box(self) -> np.ndarray:
         """The box that constrains nothing: [state_low, state_high]."""
@@ -85,7 +92,7 @@ SPECS = {
         box_dims=(0, 1, 2),
         max_episode_steps=50,
         suite_key="box_width", suite_values=(0.16, 0.18, 0.20, 0.22, 0.24), suite_label="Box Width",
-        default_steps=2_000_000, success_distance=0.05,
+        default_steps=2_000_000, success_distance=0.05, fixed_start=True,
     ),
     "maze": ReachAvoidSpec(
         name="maze",
@@ -93,13 +100,15 @@ SPECS = {
         state_dim=4,
         action_dim=2,
         discrete=False,
-        # (x, y) inside the U-maze's outer walls; PointMaze clips velocities to +-5
+        # (x, y) inside the U-maze's outer walls; PointMaze keeps velocities near +-5 (a rare state
+        # of the random data lies a hair past it, and no box can then hold it)
         state_low=_f32(-1.5, -1.5, -5.0, -5.0),
         state_high=_f32(1.5, 1.5, 5.0, 5.0),
         box_dims=(0, 1),
         max_episode_steps=300,
         suite_key="n_avoid", suite_values=(1,) + tuple(range(3, 21)), suite_label="# Avoid",
-        mnc_scale=100.0, default_steps=1_000_000, success_distance=0.45,
+        mnc_scale=100.0, default_steps=1_000_000, success_distance=0.45, start_radius=0.5,
+        limited_region="free_cells",
     ),
     "cardio": ReachAvoidSpec(
         name="cardio",
@@ -112,6 +121,7 @@ SPECS = {
         box_dims=tuple(range(15)),
         max_episode_steps=30,
         env_kwargs_keys=("goal",), default_steps=60_000, success_distance=0.0,
+        limited_region="frequent_states",
     ),
 }
 

@@ -33,12 +33,13 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass, field
+from typing import ClassVar
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from radt.baselines.common import DataSection, EnvSection, RunSection, TrainSection, load_config, train_run
+from radt.baselines.common import BaselineConfig, load_config, train_run
 from radt.baselines.nets import Actor, Critic, polyak
 from radt.config import ConfigError
 
@@ -79,20 +80,10 @@ class AMLagSection:
 
 
 @dataclass
-class Config:
+class Config(BaselineConfig):
+    ALGO: ClassVar[str] = ALGO
     algo: str = ALGO
-    env: EnvSection = field(default_factory=EnvSection)
-    data: DataSection = field(default_factory=DataSection)
     amlag: AMLagSection = field(default_factory=AMLagSection)
-    train: TrainSection = field(default_factory=TrainSection)
-    run: RunSection = field(default_factory=RunSection)
-
-    def check(self) -> None:
-        if self.algo != ALGO:
-            raise ConfigError(f"algo: {self.algo!r}; this config is for {ALGO!r}")
-        self.env.task()
-        self.amlag.check()
-        self.train.check()
 
 
 def load(path: str | Path | None = None, overrides=()) -> Config:

@@ -16,9 +16,9 @@ import random
 import shutil
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, ClassVar
 
 import numpy as np
 import torch
@@ -86,6 +86,26 @@ class RunSection:
     root: str = "recordings"
     name: str = ""
     preset: str = ""
+
+
+@dataclass
+class BaselineConfig:
+    """The sections every baseline has; an algorithm's Config adds its own section, named as the
+    algorithm (`wgcsl: WGCSLSection`), and sets ALGO."""
+
+    ALGO: ClassVar[str] = ""
+    algo: str = ""
+    env: EnvSection = field(default_factory=EnvSection)
+    data: DataSection = field(default_factory=DataSection)
+    train: TrainSection = field(default_factory=TrainSection)
+    run: RunSection = field(default_factory=RunSection)
+
+    def check(self) -> None:
+        if self.algo != self.ALGO:
+            raise ConfigError(f"algo: {self.algo!r}; this config is for {self.ALGO!r}")
+        self.env.task()
+        getattr(self, self.ALGO).check()
+        self.train.check()
 
 
 def load_config(cls, path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()):

@@ -45,6 +45,8 @@ BENCHES = {
     "gate": ("benchmarks.gate_bench", "run", "the avoidance gate from scratch: collect 200k fetch steps, train "
              "the fetch-small recipe 4,000 steps, MNC under the task / z0 / no-avoid prompts",
              "MNC(no-avoid) - MNC(task) >= 0.15 and MNC(z0) - MNC(task) >= 0.10 (in under 3 CPU-minutes: a slow test)"),
+    "sweep": ("benchmarks.sweep_bench", "run", "a 2-trial radt-lab sweep on a local Ray, one trial at a time, vs "
+              "the same two trials run with radt-lab train (tiny maze data and model)", "reported (no target)"),
 }
 
 
@@ -98,6 +100,9 @@ SUMMARY = {
     "gate": ("gate: the avoidance gate learned from scratch on this CPU",
              lambda r: (f"no-avoid - task {r['gate_no_avoid']:+.3f}, z0 - task {r['gate_z0']:+.3f} after "
                         f"{r['train_steps']} steps ({r['train_s']:.0f} s)", r["gate_no_avoid"] >= 0.15 and r["gate_z0"] >= 0.10)),
+    "sweep": ("sweep: Ray Tune's overhead per trial against radt-lab train",
+              lambda r: (f"+{r['overhead_per_trial_s']:.1f} s per trial ({r['ratio']:.2f}x for 2 tiny trials: "
+                         f"sweep {min(r['sweep_s']):.1f} s, train {min(r['train_s']):.1f} s)", True)),
     "lab": ("lab: drag end -> new path, shipped checkpoints; maze with 8 tabs at once",
             lambda r: (f"p95 {r['fetch_p95_ms']:.0f} ms (maze {r['maze_p95_ms']:.0f} ms; 8 tabs "
                        + (f"{r['maze_8clients_p95_ms']:.0f} ms, {r['maze_8_vs_1_p95']:.1f}x)" if "maze_8_vs_1_p95" in r

@@ -103,15 +103,30 @@ def _cell(v, fmt: str = ".3f") -> str:
 
 
 def runs_table(rows: list[dict], what: str = "runs") -> str:
-    """Runs as a markdown table: state, progress, and the chosen checkpoint's MNC and SR."""
+    """Runs as a markdown table: state, progress, and the chosen checkpoint's MNC and SR. A sweep's
+    trials come after the other runs, as a group under the sweep's name, ranked as `radt-lab runs
+    compare SWEEP` ranks them (the selection rule applied again and again)."""
+    from radt.tracking import rank_by_selection
+
     if not rows:
         return f"no {what} yet"
-    lines = ["| run | state | step | MNC | SR |", "|---|---|---|---|---|"]
-    for r in rows:
+
+    def line(r: dict, rank: str = "") -> str:
         name = r["name"] if r["env"] else f"{r['name']} (env unknown)"
         step = f"{r['step'] or 0}/{r['total_steps']}" if r["total_steps"] else str(r["step"] or 0)
-        lines.append(f"| {name} | {STATE_MARK.get(r['state'], r['state'])} | {step} | {_cell(r['mnc'])} | "
-                     f"{_pct(r['success_rate'])} |")
+        return (f"| {rank}{name} | {STATE_MARK.get(r['state'], r['state'])} | {step} | {_cell(r['mnc'])} | "
+                f"{_pct(r['success_rate'])} |")
+
+    lines = ["| run | state | step | MNC | SR |", "|---|---|---|---|---|"]
+    sweeps: dict[str, list[dict]] = {}
+    for r in rows:
+        if r.get("sweep"):
+            sweeps.setdefault(r["sweep"], []).append(r)
+        else:
+            lines.append(line(r))
+    for name, trials in sweeps.items():
+        lines.append(f"| **sweep {name}**: {len(trials)} trials, best first | | | | |")
+        lines += [line(trials[j], f"#{k + 1} ") for k, j in enumerate(rank_by_selection(trials))]
     return "\n".join(lines)
 
 

@@ -13,7 +13,7 @@ from viser_client import FakeViserClient
 from lab.app import serve
 from lab.rollout import rollout
 from radt.envs import EnvPool
-from lab.runs_panel import PICK_CHECKPOINT, overlay
+from lab.runs_panel import PICK_CHECKPOINT, overlay, runs_table
 from lab.scenes import policy_boxes
 from radt import runs
 from radt.policy import Policy
@@ -232,3 +232,17 @@ def test_a_single_checkpoint_is_drawn_and_the_gate_chart_has_its_axis():
     assert step_scale(np.array([10.0, 20.0])) == STEP_X
     assert [a.get("scale") for a in eval_axes(("mnc", "mnc_z0", "mnc_no_avoid"))] == [None, "mnc"]
     assert [a.get("scale") for a in eval_axes(("mnc", "success_rate"))] == [None, "mnc", "sr"]
+
+
+def test_runs_table_groups_a_sweeps_trials_ranked_by_the_selection_rule():
+    def row(name, mnc, sr, sweep=None):
+        return {"name": name, "env": "maze", "state": "finished", "step": 10, "total_steps": 10, "mnc": mnc,
+                "success_rate": sr, "sweep": sweep}
+
+    rows = [row("t000", 0.05, 0.70, "s"), row("plain", 0.01, 0.9), row("t001", 0.02, 0.72, "s"),
+            row("t002", 0.01, 0.40, "s"), row("t003", None, None, "s")]
+    lines = runs_table(rows).splitlines()
+    assert lines[2].startswith("| plain |")  # runs outside a sweep first
+    assert lines[3].startswith("| **sweep s**: 4 trials")
+    # within 0.05 of the best SR (0.72) the lowest MNC wins: t001, then t000; t002 has a low SR; t003 no metrics
+    assert [ln.split("|")[1].strip() for ln in lines[4:]] == ["#1 t001", "#2 t000", "#3 t002", "#4 t003"]

@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
@@ -289,23 +289,29 @@ def _without_retired(node):
     return node
 
 
-def load(path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()) -> Config:
-    """Dataclass defaults <- YAML file <- `key=value` overrides; returns a checked Config."""
-    base = OmegaConf.structured(Config)
+def load_structured(cls, path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = (),
+                    on_file: Callable[[Any], Any] = lambda node: node):
+    """Dataclass `cls` defaults <- YAML file (through `on_file`) <- `key=value` overrides, unchecked;
+    an unknown key or a wrong type is a ConfigError naming it. radt's Config and the baselines' load so."""
+    base = OmegaConf.structured(cls)
     try:
         if path is not None:
             p = Path(path)
             if not p.exists():
                 raise ConfigError(f"config file {str(p)!r} does not exist")
-            base = OmegaConf.merge(base, _without_retired(OmegaConf.load(p)))
+            base = OmegaConf.merge(base, on_file(OmegaConf.load(p)))
         if overrides:
             base = OmegaConf.merge(base, OmegaConf.from_dotlist(_split_dotlist(list(overrides))))
-        cfg = OmegaConf.to_object(base)
+        return OmegaConf.to_object(base)
     except OmegaConfBaseException as e:
         key = getattr(e, "full_key", None)
         where = f"{key}: " if key else ""
         raise ConfigError(f"{where}{str(e).splitlines()[0]} (check the key name and the value's type)") from None
-    return _check(cfg)
+
+
+def load(path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()) -> Config:
+    """Dataclass defaults <- YAML file <- `key=value` overrides; returns a checked Config."""
+    return _check(load_structured(Config, path, overrides, _without_retired))
 
 
 def from_dict(d: dict[str, Any]) -> Config:

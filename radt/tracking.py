@@ -326,21 +326,20 @@ def parse_where(expr: str):
     def keyword(tok, word):
         return tok[0] == "word" and tok[1].lower() == word
 
-    def parse_or():
+    def parse_chain(word, operand):
+        """operand (word operand)*: `and` binds tighter than `or` by calling it from `or`'s operand."""
         nonlocal i
-        parts = [parse_and()]
-        while keyword(toks[i], "or"):
+        parts = [operand()]
+        while keyword(toks[i], word):
             i += 1
-            parts.append(parse_and())
-        return parts[0] if len(parts) == 1 else ("or", parts)
+            parts.append(operand())
+        return parts[0] if len(parts) == 1 else (word, parts)
+
+    def parse_or():
+        return parse_chain("or", parse_and)
 
     def parse_and():
-        nonlocal i
-        parts = [parse_cmp()]
-        while keyword(toks[i], "and"):
-            i += 1
-            parts.append(parse_cmp())
-        return parts[0] if len(parts) == 1 else ("and", parts)
+        return parse_chain("and", parse_cmp)
 
     def parse_cmp():
         nonlocal i

@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from radt.baselines.common import BaselineConfig, load_config, train_run
+from radt.baselines.common import BaselineConfig, load_config, train_file, train_run
 from radt.baselines.nets import Actor, Critic, polyak
 from radt.config import ConfigError
 
@@ -205,7 +205,4 @@ def train(cfg: Config, progress: bool = True) -> Path:
 
 def run(config: str | Path | None, overrides=(), progress: bool = True) -> Path:
     """CLI entry: `radt-lab baseline train amlag --env maze [key=value ...]`."""
-    cfg = load(config, list(overrides))
-    if not cfg.run.preset and config is not None:
-        cfg.run.preset = Path(config).stem
-    return train(cfg, progress=progress)
+    return train_file(load, train, config, overrides, progress)

@@ -23,12 +23,11 @@ from typing import Any, Callable, ClassVar
 import numpy as np
 import torch
 from omegaconf import OmegaConf
-from omegaconf.errors import OmegaConfBaseException
 
 from radt import runs
 from radt.baselines.nets import Actor
 from radt.baselines.task import BASELINE_ENVS, BaselineData, BaselineTask, augment, centres_from_boxes
-from radt.config import ConfigError
+from radt.config import ConfigError, load_structured
 from radt.data.dataset import Dataset
 from radt.evaluate import evaluate_setting, markdown_table, resolve_checkpoint
 from radt.io import torch_save, write_json
@@ -109,27 +108,20 @@ class BaselineConfig:
 
 
 def load_config(cls, path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()):
-    """Dataclass `cls` defaults <- YAML <- `key=value` overrides; an unknown key or a wrong type is a
-    ConfigError naming it. `cls.check()` then checks the values."""
-    base = OmegaConf.structured(cls)
-    try:
-        if path is not None:
-            p = Path(path)
-            if not p.exists():
-                raise ConfigError(f"config file {str(p)!r} does not exist")
-            base = OmegaConf.merge(base, OmegaConf.load(p))
-        bad = [o for o in overrides if "=" not in o]
-        if bad:
-            raise ConfigError(f"override {bad[0]!r}: expected key=value, e.g. train.steps=2000")
-        if overrides:
-            base = OmegaConf.merge(base, OmegaConf.from_dotlist(list(overrides)))
-        cfg = OmegaConf.to_object(base)
-    except OmegaConfBaseException as e:
-        key = getattr(e, "full_key", None)
-        raise ConfigError(f"{key + ': ' if key else ''}{str(e).splitlines()[0]} "
-                          "(check the key name and the value's type)") from None
+    """Dataclass `cls` defaults <- YAML <- `key=value` overrides (radt.config.load_structured, as radt's
+    own config loads); `cls.check()` then checks the values."""
+    cfg = load_structured(cls, path, overrides)
     cfg.check()
     return cfg
+
+
+def train_file(load: Callable, train: Callable, config: str | Path | None, overrides=(), progress: bool = True) -> Path:
+    """An algorithm's CLI entry: its config from `config` (its stem the preset, unless set) and the
+    overrides, then `train(cfg)`."""
+    cfg = load(config, list(overrides))
+    if not cfg.run.preset and config is not None:
+        cfg.run.preset = Path(config).stem
+    return train(cfg, progress=progress)
 
 
 def to_dict(cfg) -> dict[str, Any]:

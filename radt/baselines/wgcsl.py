@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from radt.baselines.common import BaselineConfig, load_config, train_run
+from radt.baselines.common import BaselineConfig, load_config, train_file, train_run
 from radt.baselines.nets import Actor, Critic, polyak
 from radt.config import ConfigError
 
@@ -174,7 +174,4 @@ def train(cfg: Config, progress: bool = True) -> Path:
 
 def run(config: str | Path | None, overrides=(), progress: bool = True) -> Path:
     """CLI entry: `radt-lab baseline train wgcsl --env maze [key=value ...]`."""
-    cfg = load(config, list(overrides))
-    if not cfg.run.preset and config is not None:
-        cfg.run.preset = Path(config).stem
-    return train(cfg, progress=progress)
+    return train_file(load, train, config, overrides, progress)

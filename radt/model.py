@@ -598,12 +598,9 @@ class RADT(nn.Module):
         if timestep.shape != (B,):
             raise ValueError(f"timestep: expected shape ({B},), got {tuple(timestep.shape)}")
         self._check_timesteps(timestep)
-        s_tok = self._embed_states(state[:, None], timestep[:, None].long(), cache.boxes, cache.box_mask,
-                                   cache.z, cache.goal)  # (B, 1, d)
         if cache.steps == 0:
             if prev_action is not None:
                 raise ValueError("step: prev_action must be None on the first step (no action precedes s_0)")
-            x = s_tok
         else:
             if prev_action is None:
                 raise ValueError(f"step: prev_action is required after the first step (this is step {cache.steps})")
@@ -611,16 +608,20 @@ class RADT(nn.Module):
             if tuple(prev_action.shape) != want:
                 raise ValueError(f"prev_action: expected shape {want}, got {tuple(prev_action.shape)}")
             self._check_actions(prev_action)
-            a_tok = self._embed_actions(prev_action[:, None], cache.last_timestep[:, None])
-            x = torch.cat([a_tok, s_tok], dim=1)  # (B, 2, d): a_{t-1}, s_t
         first_step = 0
         K = self.cfg.context_len
         if K:
             first_step = self._slide(cache, state, timestep, prev_action)
-            if cache.steps >= K:  # the window is full: drop its tokens and feed the new window whole
-                x = self._window_tokens(cache)
-                cache.length = cache.n_prompt
-                cache.key_valid[:, cache.n_prompt:] = False
+        if K and cache.steps >= K:  # the window is full: drop its tokens and feed the new window whole
+            x = self._window_tokens(cache)
+            cache.length = cache.n_prompt
+            cache.key_valid[:, cache.n_prompt:] = False
+        else:
+            x = self._embed_states(state[:, None], timestep[:, None].long(), cache.boxes, cache.box_mask,
+                                   cache.z, cache.goal)  # (B, 1, d)
+            if cache.steps > 0:
+                a_tok = self._embed_actions(prev_action[:, None], cache.last_timestep[:, None])
+                x = torch.cat([a_tok, x], dim=1)  # (B, 2, d): a_{t-1}, s_t
         h, att = self._decode(cache, x, None, return_attention)
         cache.steps += 1
         cache.last_timestep = timestep.long()

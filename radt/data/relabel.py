@@ -204,8 +204,10 @@ def relabel_to_target(states, lengths, want, sampler, prepared: Prepared, spec: 
     z = avoid_success(states, lengths, boxes, mask)
     # the direct builders are exact by construction; this guards that claim. A row no box can reach
     # keeps z = 1 (its ordinary draw): one rare row must not stop a training run
-    wrong = (z != want) & ~((want == 0) & ~_containable(states, lengths, spec).any(axis=1))
-    if np.any(wrong):
+    wrong = z != want
+    if wrong.any():  # only then: the containability test reads every state of every row
+        wrong &= ~((want == 0) & ~_containable(states, lengths, spec).any(axis=1))
+    if wrong.any():
         bad = int(np.flatnonzero(wrong)[0])
         raise RuntimeError(f"relabel: row {bad} ended with z={z[bad]} instead of {want[bad]} (a bug in the fallback)")
     return boxes, mask, z, fallbacks

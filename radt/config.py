@@ -81,6 +81,12 @@ class RelabelConfig:
     path_min_len: int = 4
     path_max_len: int = 50
     path_w_min: float = 0.08
+    # the way a box is drawn along and judged against: straight (the start -> goal segment) | corridor
+    # (the U-maze's cells between them) | auto (corridor in the maze, straight elsewhere)
+    path_route: str = "auto"
+    # mode=per_batch (ours): this share of every batch comes from a pool of on-path prompts made once
+    # (the path_* settings), the rest relabelled afresh by Alg. 2 with `sampler`
+    path_fraction: float = 0.0
     # Mixtures (ours): a share of the training prompts from the paper's two-pass relabel with
     # mix_sampler (uniform | limited | contour), and a share with no avoid token at all (z = 1)
     mix_sampler: str = ""
@@ -100,9 +106,15 @@ class RelabelConfig:
         _one_of(self.mode, "relabel.mode", ("paired", "per_batch"))
         _one_of(self.prefix_sampling, "relabel.prefix_sampling", ("uniform", "loguniform"))
         _one_of(self.no_nook, "relabel.no_nook", ("drop", "uniform"))
+        _one_of(self.path_route, "relabel.path_route", ("auto", "straight", "corridor"))
         if self.mode == "per_batch" and (self.sampler == "path" or self.mix_fraction or self.box_free_fraction):
-            raise ConfigError("relabel.mode=per_batch relabels every batch with Alg. 2 alone; sampler=path, "
-                              "mix_fraction and box_free_fraction need mode=paired")
+            raise ConfigError("relabel.mode=per_batch relabels every batch with Alg. 2 (and path_fraction on-path "
+                              "prompts); sampler=path, mix_fraction and box_free_fraction need mode=paired")
+        if not 0 <= self.path_fraction < 1:
+            raise ConfigError(f"relabel.path_fraction: {self.path_fraction!r}; expected a share in [0, 1)")
+        if self.path_fraction and self.mode != "per_batch":
+            raise ConfigError("relabel.path_fraction mixes on-path prompts into per_batch relabelling; with "
+                              "mode=paired use sampler=path (with mix_sampler for the paper's prompts)")
         if not 1 <= self.n_avoid_min <= self.n_avoid_max:
             raise ConfigError(f"relabel.n_avoid_min/max: need 1 <= min <= max, got {self.n_avoid_min}, {self.n_avoid_max}")
         _finite_nonneg(self.w_max, "relabel.w_max")
@@ -110,7 +122,7 @@ class RelabelConfig:
             raise ConfigError(f"relabel.max_retries: must be >= 0, got {self.max_retries}")
         if self.min_prefix < 1:
             raise ConfigError(f"relabel.min_prefix: must be >= 1, got {self.min_prefix}")
-        if self.sampler == "path":
+        if self.sampler == "path" or self.path_fraction:
             if not 1 <= self.path_min_len <= self.path_max_len:
                 raise ConfigError(f"relabel.path_min_len/path_max_len: need 1 <= min <= max, got "
                                   f"{self.path_min_len}, {self.path_max_len}")

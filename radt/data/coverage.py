@@ -6,7 +6,8 @@
 For the training prompts (per z) and for the evaluator's in-distribution task prompts (z = 1, seeds 0-2)
 side by side, relative to each prompt's own start and goal, in the box dimensions:
 - box width quantiles (the largest edge of the widest box);
-- the share of prompts with a box across the straight segment start -> goal (`crossing`);
+- the share of prompts with a box across the route start -> goal (`crossing`): the straight segment,
+  or in the maze the corridor (relabel.path_route, radt.data.on_path.route_points);
 - the share with the goal inside a box (an infeasible task);
 - the share of the evaluator's kind: a box at least `wide` wide across the segment;
 - how well z can be guessed from the geometry alone: a histogram classifier (the majority z of each
@@ -23,7 +24,7 @@ import numpy as np
 
 from radt import boxes as boxlib
 from radt.config import RelabelConfig
-from radt.data.on_path import geometry
+from radt.data.on_path import geometry, resolve_route, route_points
 from radt.envs import ReachAvoidSpec
 
 _EVAL_EPISODES = 60
@@ -37,9 +38,10 @@ def in_dist_options(spec: ReachAvoidSpec) -> dict:
     return suite_settings(spec.name, "in_dist")[0]
 
 
-def _geo_of(start, goal, boxes, mask, dims) -> dict:
+def _geo_of(start, goal, boxes, mask, spec: ReachAvoidSpec, route: str) -> dict:
+    dims = list(spec.box_dims)
     lo, hi = boxlib.split(boxes)
-    return geometry(lo[..., dims], hi[..., dims], start[:, dims], goal[:, dims], mask)
+    return geometry(lo[..., dims], hi[..., dims], route_points(start[:, dims], goal[:, dims], spec, route), mask)
 
 
 def evaluator_prompts(spec: ReachAvoidSpec, options: dict, episodes: int = _EVAL_EPISODES, seeds=_EVAL_SEEDS) -> dict:
@@ -114,13 +116,13 @@ def prompt_coverage(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, options: 
     if len(p) > max_prompts:  # the statistics settle long before; the plot needs fewer still
         p = p.take(np.sort(np.random.default_rng(0).choice(len(p), max_prompts, replace=False)))
     start = np.asarray(dataset.states)[p.traj, p.start]
-    g = _geo_of(start, p.goal, p.boxes, p.box_mask, dims)
+    g = _geo_of(start, p.goal, p.boxes, p.box_mask, spec, cfg.path_route)
     has_box = p.box_mask.any(1)
     options = in_dist_options(spec) if options is None else options
     ev = evaluator_prompts(spec, options)
-    ge = _geo_of(ev["start"], ev["goal"], ev["boxes"], ev["box_mask"], dims)
+    ge = _geo_of(ev["start"], ev["goal"], ev["boxes"], ev["box_mask"], spec, cfg.path_route)
     return {
-        "env": spec.name, "sampler": cfg.sampler, "mix_sampler": cfg.mix_sampler, "mix_fraction": cfg.mix_fraction,
+        "env": spec.name, "route": resolve_route(spec, cfg.path_route), "sampler": cfg.sampler, "mix_sampler": cfg.mix_sampler, "mix_fraction": cfg.mix_fraction,
         "box_free_fraction": float((~has_box).mean()), "wide": wide, "evaluator_setting": dict(options),
         "train": _summary(g, p.z, wide), "evaluator": _summary(ge, None, wide),
         "z_from_geometry": z_from_geometry({k: v[has_box] for k, v in g.items()}, p.z[has_box]),
@@ -134,7 +136,8 @@ def format_coverage(c: dict) -> str:
     mix = f" + {c['mix_fraction']:.0%} {c['mix_sampler']}" if c["mix_fraction"] else ""
     lines = [f"coverage  {c['env']}  sampler={c['sampler']}{mix}  (box-free prompts {c['box_free_fraction']:.1%})",
              f"  against the evaluator's {c['evaluator_setting']} task prompts (z = 1, {_EVAL_EPISODES} episodes x "
-             f"seeds {list(_EVAL_SEEDS)}); geometry relative to each prompt's start -> goal segment",
+             f"seeds {list(_EVAL_SEEDS)}); geometry relative to each prompt's {c.get('route', 'straight')} route "
+             "start -> goal",
              f"  {'':14}{'prompts':>9}  {'width q10 / q50 / q90':>24}  {'crossing':>8}  {'goal in':>8}  "
              f"{'wide+crossing':>13}"]
     rows = [("train z=1", c["train"].get("z=1")), ("train z=0", c["train"].get("z=0")),
@@ -145,7 +148,7 @@ def format_coverage(c: dict) -> str:
         q = " / ".join(f"{x:.3f}" for x in r["width_q10_50_90"]) if r["width_q10_50_90"] else "-"
         lines.append(f"  {label:14}{r['prompts']:>9}  {q:>24}  {r['crossing']:>8.1%}  {r['goal_inside']:>8.1%}  "
                      f"{r['evaluator_kind']:>13.1%}")
-    lines.append(f"  wide+crossing: a box >= {c['wide']:g} wide across the segment (the evaluator's kind)")
+    lines.append(f"  wide+crossing: a box >= {c['wide']:g} wide across the route (the evaluator's kind)")
     lines.append(f"  z guessed from geometry alone: {c['z_from_geometry']:.1%} on held-out prompts "
                  "(50% = z must be read; the aim is <= 60%)")
     return "\n".join(lines)

@@ -12,13 +12,16 @@ window of a trajectory:
    so a window is itself a random-policy trajectory from its own start s_a to its goal s_{a+l}; its
    timesteps restart at 0. Windows are what mine the detours: a stretch of a walk that bends around
    a region is a z = 1 example for a box in that region, wherever in the walk it happens.
-2. boxes: `path_draws` draws per window, each box centred at s_a + u (g - s_a) + N(0, (w/2)^2) in the
-   box dimensions (u ~ U[0.2, 0.8], width w ~ U[path_w_min, w_max]), as the FetchReachObstacle
-   evaluator centres its box; a draw whose box holds the start or the goal is dropped.
+2. boxes: `path_draws` draws per window, each box centred at the point a share u ~ U[0.2, 0.8] of the
+   way along the window's route from s_a to g, plus N(0, (w/2)^2), in the box dimensions (width
+   w ~ U[path_w_min, w_max]), as the FetchReachObstacle evaluator centres its box on the segment; a
+   draw whose box holds the start or the goal is dropped. The route (`path_route`) is the straight
+   segment (fetch) or, in the U-maze, the corridor: start, the centres of the cells between, goal
+   (`corridor_route`), since there the straight segment runs through the wall.
 3. z from the outcome: 1 iff no state of the window lies in a box (Alg. 1's rule).
 4. balance: draws are binned by geometry relative to the prompt (does a box cross the straight
    segment start -> goal; the width; the centre's distance from the segment and the segment's length,
-   both in widths); in each bin as many z = 1 as z = 0 prompts are kept, the surplus dropped at random.
+   both in widths; "segment" is the route); in each bin as many z = 1 as z = 0 prompts are kept, the surplus dropped at random.
    So every geometry the evaluator poses comes with both values of z, and z cannot be guessed from the
    geometry: only the trajectory tells them apart, which is what the model must learn to read.
    Then non-crossing prompts are thinned until crossing ones are `path_crossing_share` of them: the
@@ -36,6 +39,7 @@ import numpy as np
 from radt import boxes as boxlib
 from radt.config import RelabelConfig
 from radt.data.prompts import Prompts, RelabelError, _check_data, avoid_success, check_config, prefix_lengths
+from radt.data.samplers import MAZE_CELL_SIZE, U_MAZE, maze_cell_centres
 from radt.envs import ReachAvoidSpec
 
 # the evaluator's rule (radt/envs/fetch_obstacle.py): the centre's position along the segment
@@ -54,21 +58,103 @@ def window_lengths(lengths: np.ndarray, cfg: RelabelConfig, rng: np.random.Gener
     return np.clip(np.floor(np.exp(u)).astype(np.int64), lo, hi)
 
 
-def geometry(lo: np.ndarray, hi: np.ndarray, start: np.ndarray, goal: np.ndarray, mask: np.ndarray) -> dict:
-    """Per-prompt geometry of its boxes relative to its start -> goal segment, in the box dimensions.
+def resolve_route(spec: ReachAvoidSpec, route: str) -> str:
+    """relabel.path_route for `spec`: auto is the corridor in the maze and the straight segment elsewhere."""
+    if route == "auto":
+        return "corridor" if spec.name == "maze" else "straight"
+    if route == "corridor" and spec.name != "maze":
+        raise RelabelError(f"relabel.path_route=corridor follows the U-maze's corridor; {spec.name} has none "
+                           "(use straight or auto)")
+    return route
 
-    lo, hi (R, N, k); start, goal (R, k); mask (R, N). Returns (R,) arrays: `crossing` (a box meets the
-    segment), `width` (the widest box's largest edge), `offset` (the nearest centre's distance from the
-    segment, in that box's widths), `seglen` (the segment's length, in widths), `goal_inside`."""
-    p0, p1 = start[:, None], goal[:, None]
-    cross = boxlib.segment_crosses(lo, hi, p0, p1) & mask
+
+def _maze_next_hops(maze_map: np.ndarray) -> np.ndarray:
+    """(n_free, n_free) next free cell on a shortest 4-connected path from cell a to cell b (BFS from b)."""
+    free = [tuple(c) for c in np.argwhere(maze_map == 0)]
+    index = {c: i for i, c in enumerate(free)}
+    hop = np.tile(np.arange(len(free)), (len(free), 1))  # hop[b, b] = b
+    for b, cb in enumerate(free):
+        seen, frontier = {cb}, [cb]
+        while frontier:
+            nxt = []
+            for (i, j) in frontier:
+                for n in ((i + 1, j), (i - 1, j), (i, j + 1), (i, j - 1)):
+                    if n in index and n not in seen:
+                        seen.add(n), nxt.append(n)
+                        hop[index[n], b] = index[(i, j)]  # from n, step towards b through (i, j)
+            frontier = nxt
+    return hop
+
+
+def maze_cells(xy: np.ndarray, maze_map: np.ndarray = U_MAZE, cell_size: float = MAZE_CELL_SIZE) -> np.ndarray:
+    """(...,) index into the free cells (np.argwhere order) of the free cell nearest each (x, y)."""
+    centres = maze_cell_centres(maze_map, cell_size)[maze_map == 0]
+    return np.linalg.norm(np.asarray(xy, np.float64)[..., None, :] - centres, axis=-1).argmin(-1)
+
+
+def corridor_route(start: np.ndarray, goal: np.ndarray, maze_map: np.ndarray = U_MAZE,
+                   cell_size: float = MAZE_CELL_SIZE) -> np.ndarray:
+    """(R, P, 2) the way from each start (x, y) to its goal along the maze's corridor: the start, the
+    centres of the cells a shortest cell path passes between them, the goal; padded with the goal.
+    Each leg joins two points of adjacent cells (or one cell), whose union is a rectangle, so the
+    route never enters a wall."""
+    maze_map = np.asarray(maze_map)
+    centres = maze_cell_centres(maze_map, cell_size)[maze_map == 0]
+    hop = _maze_next_hops(maze_map)
+    a, b = maze_cells(start, maze_map, cell_size), maze_cells(goal, maze_map, cell_size)
+    R, P = len(a), len(centres) + 1
+    route = np.repeat(np.asarray(goal, np.float32)[:, None], P, axis=1)
+    route[:, 0] = start
+    cur = hop[a, b]  # the first cell after the start's (b itself when a and b are neighbours or equal)
+    for p in range(1, P - 1):
+        inside = cur != b
+        route[inside, p] = centres[cur[inside]]
+        cur = np.where(inside, hop[cur, b], cur)
+    return route
+
+
+def route_points(start: np.ndarray, goal: np.ndarray, spec: ReachAvoidSpec, route: str) -> np.ndarray:
+    """(R, P, k) polyline from start to goal (both (R, k) in the box dims) for relabel.path_route."""
+    if resolve_route(spec, route) == "corridor":
+        return corridor_route(start, goal)
+    return np.stack([start, goal], axis=1)
+
+
+def _legs(route: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The route's legs (R, P-1, k) from, to, and their lengths (R, P-1)."""
+    a, b = route[:, :-1], route[:, 1:]
+    return a, b, np.linalg.norm(b - a, axis=-1)
+
+
+def along_route(route: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """(R, N, k) the points a share u (R, N, 1) of the way along each route (R, P, k), by arc length."""
+    a, b, leg = _legs(route)
+    cum = np.concatenate([np.zeros((len(route), 1)), np.cumsum(leg, -1)], -1)  # (R, P)
+    s = u[..., 0] * cum[:, -1:]  # (R, N)
+    i = np.clip((s[..., None] >= cum[:, None, 1:]).sum(-1), 0, leg.shape[1] - 1)  # leg holding s
+    rows = np.arange(len(route))[:, None]
+    t = (s - cum[rows, i]) / np.maximum(leg[rows, i], 1e-12)
+    return a[rows, i] + np.clip(t, 0, 1)[..., None] * (b[rows, i] - a[rows, i])
+
+
+def geometry(lo: np.ndarray, hi: np.ndarray, route: np.ndarray, mask: np.ndarray) -> dict:
+    """Per-prompt geometry of its boxes relative to its route from start to goal, in the box dimensions.
+
+    lo, hi (R, N, k); route (R, P, k), a polyline (P = 2: the straight segment); mask (R, N). Returns
+    (R,) arrays: `crossing` (a box meets the route), `width` (the widest box's largest edge), `offset`
+    (the nearest centre's distance from the route, in that box's widths), `seglen` (the route's length,
+    in widths), `goal_inside`."""
+    a, b, leg = _legs(route)
+    a, b = a[:, None], b[:, None]  # (R, 1, P-1, k) against boxes (R, N, 1, k)
+    cross = boxlib.segment_crosses(lo[:, :, None], hi[:, :, None], a, b).any(-1) & mask
     w = np.where(mask, (hi - lo).max(-1), 0.0)
-    dist = boxlib.segment_distance((lo + hi) / 2, p0, p1)
+    dist = boxlib.segment_distance(((lo + hi) / 2)[:, :, None], a, b).min(-1)
     rel = np.where(mask, dist / np.maximum(w, 1e-9), np.inf)
     wmax = w.max(-1)
+    goal = route[:, -1]
     goal_in = boxlib.contains(np.concatenate([lo, hi], -1), goal, mask).any(-1)
     return {"crossing": cross.any(-1), "width": wmax, "offset": rel.min(-1),
-            "seglen": np.linalg.norm(goal - start, axis=-1) / np.maximum(wmax, 1e-9), "goal_inside": goal_in}
+            "seglen": leg.sum(-1) / np.maximum(wmax, 1e-9), "goal_inside": goal_in}
 
 
 def _bin_keys(g: dict, w_lo: float, w_hi: float) -> np.ndarray:
@@ -122,12 +208,13 @@ def relabel_on_path(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, seed: int
     win = np.asarray(states[..., dims], np.float32)[traj[:, None], idx]  # (R, S, k): only the box dims matter
     R, N = len(traj), cfg.n_avoid_max
     s0, g = win[:, 0], win[np.arange(R), length]
+    route = route_points(s0, g, spec, cfg.path_route)
     rows, centres, widths, zs, counts = [], [], [], [], []
     for _ in range(cfg.path_draws):
         n = rng.integers(cfg.n_avoid_min, cfg.n_avoid_max + 1, size=R)
         u = rng.uniform(*_ALONG, size=(R, N, 1))
         w = rng.uniform(cfg.path_w_min, cfg.w_max, size=(R, N)).astype(np.float32)
-        c = s0[:, None] + u * (g - s0)[:, None] + rng.normal(size=(R, N, len(dims))) * (w[..., None] / 2)
+        c = along_route(route, u) + rng.normal(size=(R, N, len(dims))) * (w[..., None] / 2)
         lo, hi = c - w[..., None] / 2, c + w[..., None] / 2
         mask = np.arange(N)[None] < n[:, None]
         box_k = np.concatenate([lo, hi], -1)  # (R, N, 2k): boxes in the box dims
@@ -138,7 +225,7 @@ def relabel_on_path(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, seed: int
         rows.append(ok), centres.append(c[ok]), widths.append(w[ok]), zs.append(z), counts.append(n[ok])
     rows, c, w, z, n = (np.concatenate(a) for a in (rows, centres, widths, zs, counts))
     mask = np.arange(N)[None] < n[:, None]
-    geo = geometry(c - w[..., None] / 2, c + w[..., None] / 2, s0[rows], g[rows], mask)
+    geo = geometry(c - w[..., None] / 2, c + w[..., None] / 2, route[rows], mask)
     keep = balance(_bin_keys(geo, cfg.path_w_min, cfg.w_max), z, rng)
     keep = _crossing_share(keep, geo["crossing"], cfg.path_crossing_share, rng)
     rows, c, w, z, mask = rows[keep], c[keep], w[keep], z[keep], mask[keep]

@@ -286,12 +286,16 @@ def make_prompts(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, seed: int | 
         own = relabel_on_path(dataset, spec, cfg, seed)
     else:
         own = relabel_paired(dataset, spec, cfg, seed, sampler)
-    parts, total = [own], len(own) / (1 - cfg.mix_fraction - cfg.box_free_fraction)
+    parts, total = [own], len(own) / (1 - cfg.mix_fraction - cfg.box_free_fraction - cfg.path_fraction)
     if cfg.mix_fraction:
         mixed = relabel_paired(dataset, spec, dataclasses.replace(cfg, sampler=cfg.mix_sampler, mix_sampler="", mix_fraction=0.0,
                                                                         box_free_fraction=0.0), seed + 1)
         k = int(round(cfg.mix_fraction * total))
         parts.append(mixed.take(rng.choice(len(mixed), k, replace=k > len(mixed))))
+    if cfg.path_fraction:  # per_batch's on-path share, for relabel-stats and coverage to see
+        path = relabel_on_path(dataset, spec, cfg, seed + 2)
+        k = int(round(cfg.path_fraction * total))
+        parts.append(path.take(rng.choice(len(path), k, replace=k > len(path))))
     if cfg.box_free_fraction:
         parts.append(box_free(dataset, spec, cfg, int(round(cfg.box_free_fraction * total)), rng, cfg.n_avoid_max))
     return concat_prompts(parts) if len(parts) > 1 else own
@@ -343,7 +347,8 @@ class BatchSampler:
     mode "paired" (the paper): the paired dataset is relabeled once (with cfg.seed, or `prompts` is
     given) and rows are drawn uniformly with replacement, as MGPO draws trajectories.
     mode "per_batch" (OGBench-style): drawn trajectories are relabeled afresh every batch, each row
-    with a random target z in {0, 1}, by the same Alg. 2 logic.
+    with a random target z in {0, 1}, by the same Alg. 2 logic; with relabel.path_fraction (ours) that
+    share of every batch is drawn from on-path prompts made once (radt.data.on_path).
     `seed` drives the batch stream (and per_batch relabels); `state_dict()` resumes it exactly.
     pad_to "dataset" pads every batch to the dataset's T (fixed shapes), "batch" to its longest row.
     """
@@ -382,33 +387,55 @@ class BatchSampler:
             self.fallbacks = self.prompts.fallbacks
         elif prompts is not None:
             raise RelabelError("BatchSampler: prompts are only used in mode paired; per_batch relabels every batch")
+        # per_batch + path_fraction: on-path prompts (windows with their own timesteps) made once, a fixed
+        # share of every batch drawn from them
+        self.path_pool = None
+        if cfg.mode == "per_batch" and cfg.path_fraction:
+            if self.context_len:
+                raise RelabelError("relabel.path_fraction with model.context_len: an on-path window restarts its "
+                                   "timesteps at 0, a context segment keeps its place; use one or the other")
+            self.path_pool = relabel_on_path(dataset, spec, cfg, cfg.seed + 2)
+            if len(self.path_pool) == 0:
+                raise RelabelError("relabel.path_fraction: the on-path relabel kept no prompts (no window had both "
+                                   "values of z in any geometry bin); widen path_max_len or w_max")
 
     def sample(self, batch_size: int) -> dict[str, np.ndarray]:
         if batch_size < 1:
             raise RelabelError(f"batch_size: must be >= 1, got {batch_size}")
         if self.prompts is not None:
             p = self.prompts.take(self.rng.integers(0, len(self.prompts), size=batch_size))
-            traj, length, goal, boxes, box_mask, z, start = p.traj, p.length, p.goal, p.boxes, p.box_mask, p.z, p.start
+            return self._assemble(p.traj, p.length, p.goal, p.boxes, p.box_mask, p.z, p.start)
+        # a fixed count, so that a batch always holds both kinds (at least one fresh row)
+        n_path = min(int(round(self.cfg.path_fraction * batch_size)), batch_size - 1) if self.path_pool is not None else 0
+        fresh = self._per_batch(batch_size - n_path)
+        if n_path:
+            p = self.path_pool.take(self.rng.integers(0, len(self.path_pool), size=n_path))
+            fresh = [np.concatenate([a, b]) for a, b in zip(fresh, (p.traj, p.length, p.goal, p.boxes, p.box_mask,
+                                                                    p.z, p.start))]
+        return self._assemble(*fresh)
+
+    def _per_batch(self, batch_size: int) -> tuple:
+        """`batch_size` rows relabelled afresh by Alg. 2, each to a random target z: (traj, length, goal,
+        boxes, box_mask, z, start)."""
+        traj = self.rng.integers(0, len(self.lengths), size=batch_size)
+        start = np.zeros(batch_size, np.int64)
+        if self.context_len:  # segments s_start.. that start anywhere, relabelled as trajectories
+            start = self.rng.integers(0, self.lengths[traj])
+        length = prefix_lengths(self.lengths[traj] - start, self.cfg, self.rng)
+        idx = np.minimum(start[:, None] + np.arange(self.T + 1)[None], self.T)
+        s = np.asarray(self.states[traj[:, None], idx], np.float32)
+        if self.cfg.random_prefix or self.context_len:
+            prepared, rows = self.sampler.prepare(s, length), None
         else:
-            traj = self.rng.integers(0, len(self.lengths), size=batch_size)
-            start = np.zeros(batch_size, np.int64)
-            if self.context_len:  # segments s_start.. that start anywhere, relabelled as trajectories
-                start = self.rng.integers(0, self.lengths[traj])
-            length = prefix_lengths(self.lengths[traj] - start, self.cfg, self.rng)
-            idx = np.minimum(start[:, None] + np.arange(self.T + 1)[None], self.T)
-            s = np.asarray(self.states[traj[:, None], idx], np.float32)
-            if self.cfg.random_prefix or self.context_len:
-                prepared, rows = self.sampler.prepare(s, length), None
-            else:
-                if self._prepared_all is None:
-                    self._prepared_all = self.sampler.prepare(self.states, self.lengths)
-                prepared, rows = self._prepared_all, traj
-            want = np.ones(batch_size, np.int64) if self.cfg.z_one_only else self.rng.integers(0, 2, size=batch_size)
-            boxes, box_mask, z, fb = relabel_to_target(s, length, want, self.sampler, prepared, self.spec, self.cfg,
-                                                       self.rng, prepared_rows=rows)
-            self.fallbacks += fb
-            goal = s[np.arange(batch_size), length]
-        return self._assemble(traj, length, goal, boxes, box_mask, z, start)
+            if self._prepared_all is None:
+                self._prepared_all = self.sampler.prepare(self.states, self.lengths)
+            prepared, rows = self._prepared_all, traj
+        want = np.ones(batch_size, np.int64) if self.cfg.z_one_only else self.rng.integers(0, 2, size=batch_size)
+        boxes, box_mask, z, fb = relabel_to_target(s, length, want, self.sampler, prepared, self.spec, self.cfg,
+                                                   self.rng, prepared_rows=rows)
+        self.fallbacks += fb
+        goal = s[np.arange(batch_size), length]
+        return traj, length, goal, boxes, box_mask, z, start
 
     def _assemble(self, traj, length, goal, boxes, box_mask, z, start) -> dict[str, np.ndarray]:
         K = self.context_len
@@ -444,12 +471,16 @@ class BatchSampler:
             "start": np.asarray(start, np.int64),  # and the first step of its window there
         }
 
+    def _n_prompts(self) -> int:
+        pool = self.prompts if self.prompts is not None else self.path_pool
+        return 0 if pool is None else len(pool)
+
     def state_dict(self) -> dict:
         return {"rng": self.rng.bit_generator.state, "mode": self.cfg.mode,
-                "n_prompts": 0 if self.prompts is None else len(self.prompts), "fallbacks": int(self.fallbacks)}
+                "n_prompts": self._n_prompts(), "fallbacks": int(self.fallbacks)}
 
     def load_state_dict(self, state: dict) -> None:
-        n = 0 if self.prompts is None else len(self.prompts)
+        n = self._n_prompts()
         if state.get("mode") != self.cfg.mode or int(state.get("n_prompts", -1)) != n:
             raise RelabelError(
                 f"BatchSampler.load_state_dict: saved for mode={state.get('mode')!r} with {state.get('n_prompts')} "

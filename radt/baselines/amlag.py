@@ -199,8 +199,8 @@ class AMLag:
 def train(cfg: Config, progress: bool = True) -> Path:
     """Train AM-Lag on cfg.data.path for cfg.train.steps updates (common.train_run's loop);
     returns the run directory."""
-    return train_run(cfg, ALGO, lambda task, action_dim: AMLag(task.state_dim, task.goal_dim, action_dim, cfg.amlag),
-                     progress)
+    return train_run(cfg, ALGO, lambda task, action_dim, data: AMLag(task.state_dim, task.goal_dim, action_dim,
+                                                                     cfg.amlag), progress)
 
 
 def run(config: str | Path | None, overrides=(), progress: bool = True) -> Path:

@@ -1,8 +1,9 @@
 """What every baseline shares: its config sections, its checkpoint file, its policy (radt.evaluate's
-PolicyLike), and the run folder it trains into, which is radt's (radt/runs.py): config.yaml, run.json,
-status.json, metrics.jsonl, checkpoints/step-*.pt, chosen.json by the same selection rule, model.pt.
-So `radt-lab runs` lists a baseline run beside RADT runs, and its MNC and SR come from the same
-rollouts (radt.evaluate.evaluate_setting, episode seeds and all).
+PolicyLike; `load_policy` builds it from a checkpoint as the class its algorithm names, the one path
+both training-time evaluation and `radt-lab baseline eval` take), and the run folder it trains into,
+which is radt's (radt/runs.py): config.yaml, run.json, status.json, metrics.jsonl, checkpoints/step-*.pt,
+chosen.json by the same selection rule, model.pt. So `radt-lab runs` lists a baseline run beside RADT
+runs, and its MNC and SR come from the same rollouts (radt.evaluate.evaluate_setting, episode seeds and all).
 
 A baseline is retrained per setting (the paper's Tables 1-2): a run knows one setting, `env.n_avoid`
 (maze) or `env.box_width` (fetch), and is evaluated on that setting only.
@@ -10,7 +11,6 @@ A baseline is retrained per setting (the paper's Tables 1-2): a run knows one se
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import random
 import shutil
@@ -194,11 +194,15 @@ class GoalPolicy:
 
     @classmethod
     def from_checkpoint(cls, path: str | Path) -> "GoalPolicy":
-        ckpt = read_checkpoint(path)
-        task = BaselineTask(**ckpt["task"])
-        actor = Actor(**ckpt["actor_dims"])
-        actor.load_state_dict(ckpt["actor"])
-        return cls(actor, task, ckpt.get("algo", ""), ckpt.get("step", 0), ckpt.get("config"))
+        """The policy of the checkpoint at `path`, of its algorithm's class (`load_policy`)."""
+        return load_policy(path)
+
+    @classmethod
+    def from_checkpoint_dict(cls, ckpt: dict[str, Any]) -> "GoalPolicy":
+        """This class's policy from a checkpoint dict (an algorithm's Policy overrides it to read its
+        other networks from ckpt["extra"])."""
+        return cls(load_actor(ckpt["actor_dims"], ckpt["actor"]), BaselineTask(**ckpt["task"]), ckpt.get("algo", ""),
+                   ckpt.get("step", 0), ckpt.get("config"))
 
     def reset(self, goal, boxes, box_mask=None, z: int = 1):
         goal = np.asarray(goal, np.float32)
@@ -207,14 +211,44 @@ class GoalPolicy:
         self._goal = goal[:, list(self.task.region_dims)]
         self._centres = centres_from_boxes(self.task, boxes, box_mask)
 
-    @torch.no_grad()
-    def act(self, states, return_attention: bool = False):
+    def inputs(self, states, return_attention: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+        """The networks' inputs for act(): the augmented states and the goals, (B, d_aug) and (B, k)."""
         if return_attention:
             raise ValueError(f"return_attention: a {self.algo or 'baseline'} policy is an MLP and has no attention")
         if self._goal is None:
             raise ValueError("act() before reset(): give the policy its goal and avoid regions first")
         obs = augment(self.task, states, self._centres)
-        return self.actor(torch.from_numpy(obs), torch.from_numpy(self._goal)).numpy()
+        return torch.from_numpy(obs), torch.from_numpy(self._goal)
+
+    @torch.no_grad()
+    def act(self, states, return_attention: bool = False):
+        return self.actor(*self.inputs(states, return_attention)).numpy()
+
+
+def load_actor(dims: dict, state: dict) -> Actor:
+    actor = Actor(**dims)
+    actor.load_state_dict(state)
+    return actor
+
+
+def policy_class(algo: str) -> type[GoalPolicy]:
+    """The policy class of a baseline: `radt.baselines.<algo>.Policy` where the algorithm defines one
+    (RbSL's switches to its recovery actor), else the plain GoalPolicy."""
+    import importlib
+
+    from radt.baselines import ALGOS
+
+    if algo not in ALGOS:  # an unknown name is never imported; its actor is still a goal policy
+        return GoalPolicy
+    return getattr(importlib.import_module(f"radt.baselines.{algo}"), "Policy", GoalPolicy)
+
+
+def load_policy(source: str | Path | dict[str, Any]) -> GoalPolicy:
+    """A checkpoint (a .pt path, or the dict the training loop just wrote) -> its algorithm's policy.
+    The one path from a checkpoint to a policy: training-time evaluation and `radt-lab baseline eval`
+    both take it, so they evaluate the same thing."""
+    ckpt = source if isinstance(source, dict) else read_checkpoint(source)
+    return policy_class(ckpt.get("algo", "")).from_checkpoint_dict(ckpt)
 
 
 # -- the run folder: start, checkpoint + evaluate, finish -----------------------------------------
@@ -243,13 +277,16 @@ def checkpoint_and_evaluate(run_dir: Path, ckpt: dict, policy: GoalPolicy, episo
     return ev
 
 
-def train_run(cfg, algo_name: str, make_algo: Callable[[BaselineTask, int], Any], progress: bool = True) -> Path:
+def train_run(cfg, algo_name: str, make_algo: Callable[[BaselineTask, int, BaselineData], Any],
+              progress: bool = True) -> Path:
     """The loop every baseline shares: data -> its augmented view -> `algo.update(batch)` for
     cfg.train.steps updates, train lines every log_every, a checkpoint + evaluation every ckpt_every
-    (and at a train.max_minutes stop), radt's selection rule at the end. `make_algo(task, action_dim)`
-    builds the algorithm: an object with `actor`, `nets` (its networks), `set_normalizers(...)`,
-    `update(batch) -> dict of floats`, `extra_state() -> dict` (what its checkpoint keeps besides the
-    actor) and `progress(parts) -> dict` (a few figures for the progress bar)."""
+    (and at a train.max_minutes stop), radt's selection rule at the end. `make_algo(task, action_dim,
+    data)` builds the algorithm (`data` is the BaselineData its batches come from, for an algorithm that
+    draws batches of its own, as RbSL's recovery policy does): an object with `actor`, `nets` (its
+    networks), `set_normalizers(...)`, `update(batch) -> dict of floats`, `extra_state() -> dict` (what
+    its checkpoint keeps besides the actor) and `progress(parts) -> dict` (a few figures for the
+    progress bar). Each checkpoint is evaluated as the policy `load_policy` builds from it."""
     task = cfg.env.task()
     if not Path(cfg.data.path).is_dir():
         raise FileNotFoundError(f"data.path {cfg.data.path}: no such dataset folder; collect it with "
@@ -278,7 +315,7 @@ def _train_loop(cfg, algo_name, make_algo, task: BaselineTask, ds, run_dir: Path
     rng = np.random.default_rng(tc.seed)
     t0 = time.time()
     data = BaselineData.from_dataset(ds, task, seed=cfg.data.obstacle_seed)
-    algo = make_algo(task, ds.spec.action_dim)
+    algo = make_algo(task, ds.spec.action_dim, data)
     algo.set_normalizers(*data.stats())
     log = runs.MetricsLog(run_dir / "metrics.jsonl")
     log.write({"kind": "info", "step": 0, "algo": algo_name, "obstacle_seconds": round(time.time() - t0, 2),
@@ -305,7 +342,7 @@ def _train_loop(cfg, algo_name, make_algo, task: BaselineTask, ds, run_dir: Path
             out_of_time = bool(tc.max_minutes) and time.time() - t_start > 60.0 * tc.max_minutes
             if step % tc.ckpt_every == 0 or step == tc.steps or out_of_time:
                 ckpt = checkpoint_dict(algo_name, task, cfg_d, step, algo.actor, algo.extra_state())
-                policy = GoalPolicy(copy.deepcopy(algo.actor), task, algo_name, step, cfg_d)
+                policy = load_policy(ckpt)  # its tensors are clones: training on does not change it
                 ev = checkpoint_and_evaluate(run_dir, ckpt, policy, tc.eval_episodes, log, evals)
                 chosen = runs.select_checkpoint(evals)
                 bar.write(f"step {step}: MNC {ev['mnc']:.4f}  SR {ev['success_rate']:.3f}  (chosen: step {chosen['step']})")
@@ -334,7 +371,7 @@ def evaluate_run(target: str | Path, episodes: int = 60, seeds=(0,), out: str | 
     was trained for; write eval/<suite>-<checkpoint>.json and .md as `radt-lab eval` does, where the
     suite is `in_dist` for the paper's training setting (maze 1 circle, fetch width 0.16), else `trained`."""
     ckpt, run_dir = resolve_checkpoint(target)
-    policy = GoalPolicy.from_checkpoint(ckpt)
+    policy = load_policy(ckpt)
     task = policy.task
     t0 = time.time()
     setting = evaluate_setting(policy, task.env, task.env_options(), episodes=episodes, seeds=list(seeds))

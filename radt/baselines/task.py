@@ -20,6 +20,7 @@ samplers (`draw_centres`), as the evaluator draws them; `AugmentedEnv` wraps an 
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import gymnasium as gym
@@ -154,6 +155,8 @@ class BaselineData:
       reward (n,)                1 if s_t+1 is within success_distance of the goal (WGCSL's 0/1), else 0
       cost (n,)                  1 if s_t+1 is inside a region (the task's cost), else 0
       episode, t (n,) int64      where each sample came from
+
+    cost_episodes() is the same data cut to the episodes that enter a region (RbSL's recovery data).
     """
 
     def __init__(self, ds: Dataset, task: BaselineTask, centres: np.ndarray):
@@ -161,7 +164,7 @@ class BaselineData:
             raise ValueError(f"dataset {ds.meta.get('path')} holds {ds.spec.name!r} data, the task is {task.env!r}")
         if centres.shape != (len(ds), task.n_avoid, task.goal_dim):
             raise ValueError(f"centres: expected shape {(len(ds), task.n_avoid, task.goal_dim)}, got {centres.shape}")
-        self.task, self.spec = task, ds.spec
+        self.task, self.spec, self.source = task, ds.spec, ds.meta.get("path")
         self.states = np.asarray(ds.states, np.float32)  # (E, T+1, d_s): small enough to hold (16-33 MB)
         self.actions = np.asarray(ds.actions, np.float32)
         self.lengths = np.asarray(ds.lengths, np.int64)
@@ -176,6 +179,28 @@ class BaselineData:
 
     def __len__(self) -> int:
         return len(self.states)
+
+    def episode_costs(self) -> np.ndarray:
+        """(E,) each episode's summed 0/1 cost, over its transitions' next states s_1 .. s_L (the cost
+        a batch row carries is that of its s_t+1)."""
+        c = cost(self.task, self.states[:, 1:], self.centres[:, None])  # (E, T)
+        real = np.arange(c.shape[1])[None] < self.lengths[:, None]
+        return (c * real).sum(1)
+
+    def cost_episodes(self) -> "BaselineData":
+        """The same data restricted to the episodes with any cost (Cao et al.'s `load_filter`, RbSL's
+        recovery buffer): same task, same regions per episode, the kept episodes in their order."""
+        keep = np.flatnonzero(self.episode_costs() > 0)
+        if not len(keep):
+            raise ValueError(f"dataset {self.source}: none of its {len(self)} episodes enters an avoid region "
+                             f"({self.task.env}, obstacle regions as drawn), so there is no cost-filtered data to "
+                             "train a recovery policy on; draw other regions (data.obstacle_seed) or collect more")
+        sub = copy.copy(self)
+        sub.states, sub.actions = self.states[keep], self.actions[keep]
+        sub.lengths, sub.centres = self.lengths[keep], self.centres[keep]
+        sub.valid = np.flatnonzero(sub.lengths > 0)
+        sub.kept_episodes = keep  # indices into the full data, for inspection
+        return sub
 
     def augmented_episode(self, e: int) -> np.ndarray:
         """(L+1, d_aug) augmented states of episode e."""

@@ -135,6 +135,12 @@ class WGCSL:
             net.obs_norm.set(obs_mean, obs_std)
             net.goal_norm.set(goal_mean, goal_std)
 
+    def actor_loss(self, o: torch.Tensor, g: torch.Tensor, a: torch.Tensor, w: torch.Tensor
+                   ) -> tuple[torch.Tensor, dict[str, float]]:
+        """The weighted regression mean_i w_i ||pi(s_i, g_i) - a_i||^2 and its extra train-line figures
+        (none). One method so that an algorithm built on WGCSL (RbSL's goal actor) changes only this."""
+        return (w * ((self.actor(o, g) - a) ** 2).sum(-1)).mean(), {}
+
     def update(self, batch: dict[str, np.ndarray]) -> dict[str, float]:
         c = self.cfg
         b = {k: torch.from_numpy(np.ascontiguousarray(batch[k])) for k in ("obs", "next_obs", "goal", "action", "reward")}
@@ -150,7 +156,7 @@ class WGCSL:
 
         thr = self.baw.threshold(adv)
         w = torch.from_numpy(weights(adv, batch["offset"], c.gamma, thr, c.adv_clip, c.baw_floor))
-        actor_loss = (w * ((self.actor(o, g) - a) ** 2).sum(-1)).mean()
+        actor_loss, actor_parts = self.actor_loss(o, g, a, w)
         self.opt_actor.zero_grad(set_to_none=True)
         actor_loss.backward()
         self.opt_actor.step()
@@ -160,7 +166,7 @@ class WGCSL:
         kept = float((adv >= thr).mean())
         return {"loss": actor_loss.item(), "actor_loss": actor_loss.item(), "critic_loss": critic_loss.item(),
                 "q_mean": float(target.mean()), "adv_mean": float(adv.mean()), "baw_threshold": thr,
-                "baw_percentile": self.baw.pct, "baw_kept": kept, "weight_mean": float(w.mean())}
+                "baw_percentile": self.baw.pct, "baw_kept": kept, "weight_mean": float(w.mean()), **actor_parts}
 
 
 # -- training ------------------------------------------------------------------------------------
@@ -168,8 +174,8 @@ class WGCSL:
 def train(cfg: Config, progress: bool = True) -> Path:
     """Train WGCSL on cfg.data.path for cfg.train.steps updates (common.train_run's loop);
     returns the run directory."""
-    return train_run(cfg, ALGO, lambda task, action_dim: WGCSL(task.state_dim, task.goal_dim, action_dim, cfg.wgcsl),
-                     progress)
+    return train_run(cfg, ALGO, lambda task, action_dim, data: WGCSL(task.state_dim, task.goal_dim, action_dim,
+                                                                     cfg.wgcsl), progress)
 
 
 def run(config: str | Path | None, overrides=(), progress: bool = True) -> Path:

@@ -2,9 +2,10 @@
 
     .venv/bin/python docs/make_reproduction_tables.py > /tmp/tables.md
 
-Paper numbers are transcribed from the paper's Table 1 (FetchReachObstacle, RADT column) and Table 2
-(MazeObstacle, RADT column, MNC in units of 1e-2); ours come from radt/checkpoints/<env>/eval.json,
-which scripts/ship_checkpoint.py wrote with `radt-lab eval ... --suite default`.
+Paper numbers: the RADT columns of Table 1 (FetchReachObstacle) and Table 2 (MazeObstacle, MNC in
+units of 1e-2), from radt/tables.py's transcription of both tables; ours come from
+radt/checkpoints/<env>/eval.json, which scripts/ship_checkpoint.py wrote with `radt-lab eval ... --suite
+default`. `radt-lab table fetch-widths|maze-counts` prints all four methods with our baseline runs.
 """
 
 from __future__ import annotations
@@ -12,13 +13,13 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from radt import tables
+
 ROOT = Path(__file__).resolve().parents[1]
 
-PAPER_FETCH = {0.16: (0.049, 0.016, 0.989, 0.01), 0.18: (0.107, 0.018, 0.978, 0.009),
-               0.20: (0.164, 0.027, 0.983, 0.017), 0.22: (0.247, 0.018, 0.989, 0.019),
-               0.24: (0.409, 0.012, 1.0, 0.0)}
-PAPER_MAZE = {1: (1.495, 0.096, 0.928, 0.022), 3: (4.455, 0.895, 0.868, 0.028), 4: (7.006, 1.156, 0.865, 0.02),
-              5: (8.75, 0.531, 0.853, 0.015), 6: (10.38, 1.015, 0.843, 0.038), 7: (12.7, 1.0, 0.832, 0.038)}
+# one transcription of the paper's tables, shared with `radt-lab table` (radt/tables.py): the RADT column
+PAPER_FETCH = tables.PAPER_FETCH["radt"]
+PAPER_MAZE = tables.PAPER_MAZE["radt"]
 
 
 def _ours(env: str) -> dict | None:

@@ -1,0 +1,507 @@
+"""The paper's Tables 1-2 (RADT zero-shot against baselines retrained per setting) with our numbers
+beside the paper's.
+
+    t = build("maze-counts", runs_root="recordings")       # plain JSON data: rows, cells, runs used/skipped
+    print(markdown(t)); plot(t, "maze-counts.png")
+
+Where each number comes from:
+
+- The paper's: PAPER_FETCH (Table 1, FetchReachObstacle, rows = box width) and PAPER_MAZE (Table 2,
+  MazeObstacle, rows = number of avoid regions, MNC in units of 1e-2 as printed), every cell of the
+  four methods, transcribed as printed: (MNC mean, MNC std, SR mean, SR std), std over 3 seeds.
+- Ours, RADT: one `radt-lab eval RUN --suite default` result (default radt/checkpoints/<env>/eval.json,
+  the shipped model): one model evaluated zero-shot on every setting, so its ± is over evaluation seeds.
+- Ours, baselines: the finished run folders under a root whose config.yaml has `algo` (wgcsl | amlag |
+  rbsl) and this env. A run's number is its chosen checkpoint's: a `radt-lab baseline eval` result for
+  model.pt or the chosen checkpoint (eval/*.json, mean over its evaluation seeds) if there is one, else
+  the training-time eval line of the chosen step (evaluation seed 0). The cell is the mean ± std over the
+  runs of one (algo, setting), i.e. over training seeds as in the paper, with their number n.
+
+Stds are population stds (ddof 0), as radt.evaluate and radt.tracking report them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from radt import runs, tracking
+
+# -- the paper's numbers ------------------------------------------------------------------------
+
+METHODS = ("radt", "amlag", "rbsl", "wgcsl")  # the paper's column order
+METHOD_NAMES = {"radt": "RADT", "amlag": "AM-Lag", "rbsl": "RbSL", "wgcsl": "WGCSL"}
+# the baselines by the `algo` their configs carry; RbSL counts even where radt/baselines lacks it
+BASELINES = METHODS[1:]
+
+# Table 1, FetchReachObstacle: {method: {box width: (MNC, MNC std, SR, SR std)}}
+PAPER_FETCH = {
+    "radt": {0.16: (0.049, 0.016, 0.989, 0.01), 0.18: (0.107, 0.018, 0.978, 0.009),
+             0.20: (0.164, 0.027, 0.983, 0.017), 0.22: (0.247, 0.018, 0.989, 0.019),
+             0.24: (0.409, 0.012, 1.0, 0.0)},
+    "amlag": {0.16: (0.011, 0.003, 0.95, 0.029), 0.18: (0.11, 0.01, 0.95, 0.033),
+              0.20: (0.255, 0.023, 0.955, 0.025), 0.22: (0.387, 0.039, 0.944, 0.02),
+              0.24: (0.457, 0.008, 0.964, 0.017)},
+    "rbsl": {0.16: (0.362, 0.066, 0.994, 0.01), 0.18: (0.484, 0.016, 1.0, 0.0),
+             0.20: (0.571, 0.013, 1.0, 0.0), 0.22: (0.64, 0.053, 0.99, 0.01),
+             0.24: (0.701, 0.019, 1.0, 0.0)},
+    "wgcsl": {0.16: (0.462, 0.0148, 1.0, 0.0), 0.18: (0.513, 0.048, 0.994, 0.01),
+              0.20: (0.588, 0.066, 1.0, 0.0), 0.22: (0.699, 0.019, 0.994, 0.01),
+              0.24: (0.729, 0.038, 0.989, 0.01)},
+}
+# Table 2, MazeObstacle: {method: {# avoid: (MNC (1e-2), MNC std (1e-2), SR, SR std)}}
+PAPER_MAZE = {
+    "radt": {1: (1.495, 0.096, 0.928, 0.022), 3: (4.455, 0.895, 0.868, 0.028), 4: (7.006, 1.156, 0.865, 0.02),
+             5: (8.75, 0.531, 0.853, 0.015), 6: (10.38, 1.015, 0.843, 0.038), 7: (12.7, 1.0, 0.832, 0.038)},
+    "amlag": {1: (2.521, 0.613, 0.893, 0.029), 3: (4.47, 0.94, 0.645, 0.01), 4: (7.511, 1.342, 0.738, 0.006),
+              5: (10.14, 1.9, 0.76, 0.01), 6: (11.278, 1.629, 0.738, 0.058), 7: (12.72, 0.702, 0.777, 0.028)},
+    "rbsl": {1: (2.276, 0.193, 0.809, 0.031), 3: (5.857, 0.754, 0.175, 0.054), 4: (7.648, 0.357, 0.768, 0.043),
+             5: (9.622, 0.531, 0.053, 0.012), 6: (11.35, 1.604, 0.755, 0.065), 7: (24.17, 3.65, 0.002, 0.003)},
+    "wgcsl": {1: (3.117, 0.922, 0.82, 0.041), 3: (6.92, 0.404, 0.842, 0.033), 4: (9.62, 1.701, 0.852, 0.043),
+              5: (10.28, 0.503, 0.807, 0.033), 6: (12.364, 1.414, 0.9, 0.017), 7: (14.48, 1.439, 0.825, 0.018)},
+}
+# The RADT cells the paper highlights in blue (zero-shot): its RADT saw width 0.16 in training, and
+# the maze's 1 and 3 regions (the paper trains "all models" on 3 before testing 4-7)
+PAPER_ZERO_SHOT = {"fetch": (0.18, 0.20, 0.22, 0.24), "maze": (4, 5, 6, 7)}
+
+
+@dataclass(frozen=True)
+class Kind:
+    """One of the two tables: its env, the setting its rows vary and how that setting prints."""
+
+    name: str
+    env: str
+    key: str  # the reset option / env config field of the setting
+    label: str
+    mnc_scale: float  # the table prints MNC times this (the paper's maze MNC is in 1e-2)
+    paper: dict
+    in_dist: float  # the training setting, assumed for RADT when its config cannot be found
+
+    def fmt(self, v) -> str:
+        return f"{v:.2f}" if self.env == "fetch" else str(int(v))
+
+
+KINDS = {
+    "fetch-widths": Kind("fetch-widths", "fetch", "box_width", "Box Width", 1.0, PAPER_FETCH, 0.16),
+    "maze-counts": Kind("maze-counts", "maze", "n_avoid", "# Avoid", 100.0, PAPER_MAZE, 1),
+}
+# 0.18 and 0.18000001 (a width through float32 or YAML) are one row
+SETTING_TOL = 1e-6
+
+
+def kind_of(name: str) -> Kind:
+    if name not in KINDS:
+        raise ValueError(f"table {name!r}: expected one of {', '.join(KINDS)}")
+    return KINDS[name]
+
+
+def same_setting(a, b) -> bool:
+    return math.isclose(float(a), float(b), rel_tol=0.0, abs_tol=SETTING_TOL)
+
+
+# -- ours: RADT, one evaluation of one model over every setting -----------------------------------
+
+DEFAULT_RADT = Path(__file__).resolve().parent / "checkpoints"
+
+
+def _read_result(path: Path) -> dict[str, Any]:
+    res = runs.read_json(path)
+    if not isinstance(res, dict):
+        raise ValueError(f"--radt {path}: not a JSON evaluation result (expected the file `radt-lab eval ... "
+                         "--suite default` writes)")
+    return res
+
+
+def _config(run: Path) -> dict[str, Any] | None:
+    try:
+        return tracking.load_config(run)
+    except Exception:  # no or unreadable config.yaml: the caller says what that means for it
+        return None
+
+
+def _run_default_eval(run: Path) -> Path:
+    """A RADT run's `--suite default` result: the one for its model.pt, else its latest checkpoint's
+    (the rule tracking applies to a run's eval folder)."""
+    cfg = _config(run)
+    if cfg and cfg.get("algo"):
+        raise ValueError(f"--radt {run}: a {cfg['algo']} baseline run; --radt takes a RADT run or its evaluation JSON")
+    best = None
+    for f in sorted((run / "eval").glob("*.json")):
+        res = runs.read_json(f)
+        if not isinstance(res, dict) or res.get("suite") != "default" or res.get("prompt", "task") != "task":
+            continue
+        rank = (Path(str(res.get("checkpoint", ""))).stem == "model", res.get("step") or -1)
+        if best is None or rank > best[0]:
+            best = (rank, f)
+    if best is None:
+        raise FileNotFoundError(f"--radt {run}: no default-suite evaluation in {run / 'eval'}; run "
+                                f"`radt-lab eval {run} --suite default` first")
+    return best[1]
+
+
+def _training_config(path: Path, res: dict) -> tuple[dict | None, str]:
+    """The config RADT was trained with, and where it was found: the run folder the result sits in or
+    names, else the checkpoint file beside it (the shipped layout: eval.json next to model.pt)."""
+    candidates = []
+    if path.parent.name == "eval":
+        candidates.append(path.parent.parent)
+    ckpt = Path(str(res.get("checkpoint", "")))
+    if res.get("checkpoint") and ckpt.exists():
+        candidates.append(ckpt.parent.parent if ckpt.parent.name == "checkpoints" else ckpt.parent)
+    for run in candidates:
+        cfg = _config(run)
+        if cfg is not None:
+            return cfg, str(run / "config.yaml")
+    for f in ([ckpt] if res.get("checkpoint") and ckpt.is_file() else []) + [path.parent / "model.pt"]:
+        if f.is_file():
+            try:
+                import torch  # only here: the shipped models keep their config inside the checkpoint
+
+                return torch.load(f, map_location="cpu", weights_only=True)["config"], str(f)
+            except Exception:
+                continue
+    return None, ""
+
+
+def radt_cells(kind: Kind, radt: str | Path | None = None, runs_root: str | Path = "recordings") -> dict[str, Any]:
+    """RADT's result: {"source", "checkpoint", "step", "seeds", "trained_max", "trained_from", "cells":
+    [(setting, cell)], "note"}. `radt`: an eval JSON, a RADT run folder, or a run name under runs_root;
+    None: the shipped radt/checkpoints/<env>/eval.json (missing: no cells, and a note saying so)."""
+    if radt is None:
+        path = DEFAULT_RADT / kind.env / "eval.json"
+        if not path.exists():
+            return {"source": str(path), "cells": [], "note": f"no {path}: RADT's columns are empty"}
+    else:
+        p = Path(radt)
+        if p.suffix == ".json":
+            if not p.is_file():
+                raise FileNotFoundError(f"--radt {p}: no such evaluation JSON (expected the file `radt-lab eval RUN "
+                                        "--suite default` writes, e.g. RUN/eval/default-model.json)")
+            path = p
+        else:
+            path = _run_default_eval(p if p.is_dir() else tracking.resolve_run(p, runs_root))
+    res = _read_result(path)
+    if res.get("algo"):
+        raise ValueError(f"--radt {path}: a {res['algo']} baseline's evaluation; --radt takes a RADT evaluation")
+    if res.get("env") != kind.env or not isinstance(res.get("settings"), list):
+        raise ValueError(f"--radt {path}: an evaluation of env {res.get('env')!r}; `table {kind.name}` needs a "
+                         f"{kind.env} evaluation with a `settings` list (radt-lab eval ... --suite default)")
+    cfg, cfg_from = _training_config(path, res)
+    # zero-shot: a setting past what the relabelled training prompts held (fetch: the widest box,
+    # maze: the most regions in one prompt)
+    field = "w_max" if kind.env == "fetch" else "n_avoid_max"
+    trained = (cfg or {}).get("relabel", {}).get(field)
+    note = ""
+    if trained is None:
+        trained, note = kind.in_dist, (f"RADT's training config was not found; assumed it was trained on "
+                                       f"{kind.key} {kind.fmt(kind.in_dist)} only")
+    cells = []
+    for s in res["settings"]:
+        if kind.key not in s.get("setting", {}):
+            continue
+        v = s["setting"][kind.key]
+        cells.append((v, {"mnc": kind.mnc_scale * s["mnc"], "mnc_std": kind.mnc_scale * s.get("mnc_std", 0.0),
+                          "success_rate": s["success_rate"], "success_rate_std": s.get("success_rate_std", 0.0),
+                          "n": 1, "runs": [str(path)],
+                          "zero_shot": float(v) > float(trained) + SETTING_TOL}))
+    return {"source": str(path), "checkpoint": res.get("checkpoint"), "step": res.get("step"), "suite": res.get("suite"),
+            "seeds": res.get("seeds"), "episodes": res.get("episodes"), "trained_field": f"relabel.{field}",
+            "trained_max": trained, "trained_from": cfg_from, "cells": cells, "note": note}
+
+
+# -- ours: the baselines, one finished run per (algo, setting, training seed) ----------------------
+
+def _candidate_runs(root: Path) -> list[Path]:
+    """Run folders directly under root and the trials of sweep folders in it (as `radt-lab runs` lists)."""
+    out = []
+    for p in sorted(root.iterdir()):
+        if p.is_symlink() or not p.is_dir():
+            continue
+        out.extend([p] if tracking.is_run(p) else tracking.sweep_trials(p))
+    return out
+
+
+def _chosen_eval_file(run: Path, chosen: dict, setting, kind: Kind) -> tuple[dict, Path] | None:
+    """The `radt-lab baseline eval` result of the run's chosen checkpoint (model.pt is a copy of it) on
+    the run's setting: the one with the most evaluation seeds, then the newest."""
+    names = {"model", Path(str(chosen.get("checkpoint", ""))).stem}
+    best = None
+    for f in sorted((run / "eval").glob("*.json")):
+        res = runs.read_json(f)
+        if not isinstance(res, dict) or Path(str(res.get("checkpoint", ""))).stem not in names:
+            continue
+        if res.get("step") is not None and chosen.get("step") is not None and int(res["step"]) != int(chosen["step"]):
+            continue  # an older model.pt's evaluation, or another checkpoint of the same name
+        for s in res.get("settings") or []:
+            v = (s.get("setting") or {}).get(kind.key)
+            if v is not None and same_setting(v, setting):
+                rank = (len(res.get("seeds") or [0]), f.stat().st_mtime)
+                if best is None or rank > best[0]:
+                    best = (rank, (s | {"seeds": res.get("seeds") or [0]}, f))
+    return best[1] if best else None
+
+
+def _eval_line(run: Path, step) -> dict | None:
+    for rec in runs.iter_metrics(run / "metrics.jsonl"):
+        if rec.get("kind") == "eval" and rec.get("step") == step:
+            return rec
+    return None
+
+
+def run_result(run: Path, kind: Kind) -> tuple[str, dict[str, Any]]:
+    """("used", result) | ("skipped", {"reason"}) for a baseline run of this env | ("other", {"reason"})
+    for a folder that is not one (a RADT run, another env's)."""
+    run = Path(run)
+    cfg = _config(run)
+    base = {"run": run.name, "path": str(run)}
+    if cfg is None:
+        return "other", base | {"reason": "no readable config.yaml"}
+    algo = cfg.get("algo")
+    if not algo:
+        return "other", base | {"reason": "RADT run: config.yaml has no algo"}
+    env = (cfg.get("env") or {}).get("name")
+    if env != kind.env:
+        return "other", base | {"reason": f"{env} run"}
+    setting = cfg["env"].get(kind.key)
+    base |= {"algo": algo, "setting": setting, "train_seed": (cfg.get("train") or {}).get("seed")}
+    if algo not in BASELINES:
+        return "skipped", base | {"reason": f"algo {algo!r} is not one of {', '.join(BASELINES)}"}
+    if setting is None:
+        return "skipped", base | {"reason": f"config.yaml has no env.{kind.key}"}
+    state = runs.state_of(run)
+    if state != "finished":
+        return "skipped", base | {"reason": f"not finished (state: {state})"}
+    chosen = runs.read_json(run / "chosen.json") or (runs.read_json(run / "status.json") or {}).get("chosen")
+    if not chosen or "step" not in chosen:
+        return "skipped", base | {"reason": "finished without a chosen checkpoint (no chosen.json)"}
+    found = _chosen_eval_file(run, chosen, setting, kind)
+    if found is not None:
+        s, f = found
+        return "used", base | {"step": chosen["step"], "mnc": s["mnc"], "success_rate": s["success_rate"],
+                               "seeds": list(s["seeds"]), "source": str(f.relative_to(run))}
+    line, source = _eval_line(run, chosen["step"]), f"metrics.jsonl eval line, step {chosen['step']}"
+    if line is None and "mnc" in chosen and "success_rate" in chosen:
+        # chosen.json is a copy of that line (the selection rule returns it): a trimmed metrics.jsonl loses nothing
+        line, source = chosen, f"chosen.json, step {chosen['step']}"
+    if line is None:
+        return "skipped", base | {"reason": f"no evaluation of its chosen step {chosen['step']} (no eval/*.json, "
+                                            "no eval line in metrics.jsonl)"}
+    return "used", base | {"step": chosen["step"], "mnc": line["mnc"], "success_rate": line["success_rate"],
+                           "seeds": [0], "source": source}
+
+
+def baseline_runs(kind: Kind, runs_root: str | Path = "recordings") -> dict[str, list[dict]]:
+    """{"used", "skipped", "other"}: every run folder under runs_root, sorted by what run_result says."""
+    root = Path(runs_root)
+    out: dict[str, list[dict]] = {"used": [], "skipped": [], "other": []}
+    if not root.is_dir():
+        return out
+    for run in _candidate_runs(root):
+        what, rec = run_result(run, kind)
+        out[what].append(rec)
+    return out
+
+
+def baseline_cells(used: list[dict], kind: Kind) -> dict[str, list[tuple[Any, dict]]]:
+    """{algo: [(setting, cell)]}: mean ± std over the runs (training seeds) of one (algo, setting)."""
+    groups: dict[str, list[tuple[Any, list[dict]]]] = {}
+    for r in used:
+        rows = groups.setdefault(r["algo"], [])
+        for v, members in rows:
+            if same_setting(v, r["setting"]):
+                members.append(r)
+                break
+        else:
+            rows.append((r["setting"], [r]))
+    cells: dict[str, list[tuple[Any, dict]]] = {}
+    for algo, rows in groups.items():
+        for v, members in rows:
+            mnc, mnc_std = tracking.mean_std([kind.mnc_scale * m["mnc"] for m in members])
+            sr, sr_std = tracking.mean_std([m["success_rate"] for m in members])
+            seeds = [m.get("train_seed") for m in members]
+            cells.setdefault(algo, []).append((v, {
+                "mnc": mnc, "mnc_std": mnc_std, "success_rate": sr, "success_rate_std": sr_std, "n": len(members),
+                "runs": [m["run"] for m in members],
+                # two runs of one training seed are one seed twice, not two seeds
+                "repeated_seeds": sorted({s for s in seeds if s is not None and seeds.count(s) > 1})}))
+    return cells
+
+
+# -- the table ------------------------------------------------------------------------------------
+
+def build(name: str, runs_root: str | Path = "recordings", radt: str | Path | None = None) -> dict[str, Any]:
+    """The table as plain JSON data. MNC values are in the table's unit (`mnc_scale` times the
+    per-step cost: 100 for the maze, as the paper prints it); settings as the paper writes them."""
+    kind = kind_of(name)
+    ours_radt = radt_cells(kind, radt, runs_root)
+    found = baseline_runs(kind, runs_root)
+    ours = {"radt": ours_radt["cells"], **baseline_cells(found["used"], kind)}
+
+    # rows: the paper's settings, then any a baseline was trained for. RADT's other evaluated settings
+    # (the maze suite goes to 20 regions) are listed in the JSON and the notes, not as rows.
+    settings = sorted(kind.paper["radt"])
+    for algo in BASELINES:
+        for v, _ in ours.get(algo, []):
+            if not any(same_setting(v, s) for s in settings):
+                settings.append(v)
+    settings.sort()
+
+    def pick(pairs, v):
+        return next((c for s, c in pairs if same_setting(s, v)), None)
+
+    rows = []
+    for v in settings:
+        cells = {}
+        for m in METHODS:
+            p = pick(kind.paper[m].items(), v)
+            cells[m] = {"ours": pick(ours.get(m, []), v),
+                        "paper": None if p is None else dict(zip(("mnc", "mnc_std", "success_rate", "success_rate_std"), p))}
+        r_ours = cells["radt"]["ours"]
+        rows.append({"setting": v, "cells": cells,
+                     "zero_shot": {"ours": bool(r_ours and r_ours["zero_shot"]),
+                                   "paper": any(same_setting(v, z) for z in PAPER_ZERO_SHOT[kind.env])}})
+    extra = [v for v, _ in ours_radt["cells"] if not any(same_setting(v, s) for s in settings)]
+    return {"kind": kind.name, "env": kind.env, "setting": kind.key, "label": kind.label, "mnc_scale": kind.mnc_scale,
+            "methods": list(METHODS), "rows": rows,
+            "radt": {k: v for k, v in ours_radt.items() if k != "cells"} | {"other_settings": extra},
+            "runs": found, "runs_root": str(runs_root)}
+
+
+def _shown(path) -> str:
+    """A path as the table prints it: relative to the working directory where it lies below it."""
+    p = Path(path)
+    try:
+        return str(p.resolve().relative_to(Path.cwd().resolve()))
+    except (ValueError, OSError):
+        return str(p)
+
+
+def _pm(cell: dict | None) -> tuple[str, str]:
+    if cell is None:
+        return "-", "-"
+    return f"{cell['mnc']:.3f} ± {cell['mnc_std']:.3f}", f"{cell['success_rate']:.3f} ± {cell['success_rate_std']:.3f}"
+
+
+def _paper_pm(cell: dict | None) -> tuple[str, str]:
+    # the paper's numbers as transcribed (str of the float is the literal: 0.0148 stays 0.0148)
+    if cell is None:
+        return "-", "-"
+    return f"{cell['mnc']} ± {cell['mnc_std']}", f"{cell['success_rate']} ± {cell['success_rate_std']}"
+
+
+def _row_label(kind: Kind, row: dict) -> str:
+    z = row["zero_shot"]
+    mark = (" (zero-shot)" if z["ours"] and z["paper"] else " (zero-shot: ours)" if z["ours"]
+            else " (zero-shot: paper)" if z["paper"] else "")
+    return kind.fmt(row["setting"]) + mark
+
+
+def markdown(table: dict[str, Any]) -> str:
+    """The table laid out as the paper's (rows = settings; per method ours MNC, ours SR, paper MNC,
+    paper SR), then where every number came from and which runs were left out."""
+    kind = KINDS[table["kind"]]
+    unit = " (1e-2)" if kind.mnc_scale == 100 else ""
+    title = "FetchReachObstacle (Table 1)" if kind.env == "fetch" else "MazeObstacle (Table 2)"
+    head = [kind.label]
+    for m in METHODS:
+        n = METHOD_NAMES[m]
+        head += [f"{n} ours MNC{unit}", f"{n} ours SR", f"{n} paper MNC{unit}", f"{n} paper SR"]
+    lines = [f"## {title}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for row in table["rows"]:
+        cells = [_row_label(kind, row)]
+        for m in METHODS:
+            c = row["cells"][m]
+            om, osr = _pm(c["ours"])
+            if c["ours"] is not None and m != "radt":
+                om += f" (n={c['ours']['n']})"
+            cells += [om, osr, *_paper_pm(c["paper"])]
+        lines.append("| " + " | ".join(cells) + " |")
+
+    r = table["radt"]
+    lines += ["", "(zero-shot): RADT is evaluated on a setting it was not trained for, ours and the paper's alike "
+                  "(the paper's blue cells); \"(zero-shot: ours)\" / \"(zero-shot: paper)\" where only one of the two was. "
+                  "The baselines are trained on each setting. \"-\": not measured.",
+              "RADT ours: one model, ± over evaluation seeds; baselines ours: ± over training runs (n), each run "
+              "its chosen checkpoint's evaluation; paper: ± over 3 seeds. Stds are population stds."]
+    lines += ["", "### Runs behind each cell", ""]
+    if r.get("step") is not None or r.get("seeds") is not None:
+        trained = f"trained with {r['trained_field']} = {r['trained_max']}"
+        trained += f" ({_shown(r['trained_from'])})" if r.get("trained_from") else ""
+        lines.append(f"- RADT: {_shown(r['source'])} (checkpoint {r.get('checkpoint')}, step {r.get('step')}, suite "
+                     f"{r.get('suite')}, {r.get('episodes')} episodes x seeds {r.get('seeds')}; {trained})")
+    else:
+        lines.append(f"- RADT: nothing measured ({_shown(r['source'])})")
+    if r.get("note"):
+        lines.append(f"  - note: {r['note']}")
+    if r.get("other_settings"):
+        lines.append(f"  - also evaluated at {kind.key} " + ", ".join(kind.fmt(v) for v in r["other_settings"])
+                     + " (not rows of the paper's table; see the evaluation JSON)")
+    by_run = {u["run"]: u for u in table["runs"]["used"]}
+    any_cell = False
+    for row in table["rows"]:
+        for m in BASELINES:
+            c = row["cells"][m]["ours"]
+            if c is None:
+                continue
+            any_cell = True
+            parts = []
+            for name in c["runs"]:
+                u = by_run[name]
+                parts.append(f"{name} (train seed {u.get('train_seed')}, step {u['step']}, {u['source']}, eval seeds "
+                             f"{' '.join(map(str, u['seeds']))}: MNC {u['mnc']:.4f}, SR {u['success_rate']:.3f})")
+            warn = (f"; training seed(s) {', '.join(map(str, c['repeated_seeds']))} repeated"
+                    if c["repeated_seeds"] else "")
+            lines.append(f"- {METHOD_NAMES[m]}, {kind.key} {kind.fmt(row['setting'])} (n={c['n']}{warn}): "
+                         + "; ".join(parts))
+    if not any_cell:
+        where = _shown(table["runs_root"]) + ("" if Path(table["runs_root"]).is_dir() else " (no such folder)")
+        lines.append(f"- baselines: no finished {kind.env} baseline run under {where}")
+    skipped, other = table["runs"]["skipped"], table["runs"]["other"]
+    if skipped:
+        lines += ["", "### Skipped baseline runs", ""]
+        lines += [f"- {s['run']} ({s.get('algo')}, {kind.key} {s.get('setting')}): {s['reason']}" for s in skipped]
+    if other:
+        lines += ["", f"Not {kind.env} baseline runs, so not counted: " +
+                  ", ".join(f"{o['run']} ({o['reason']})" for o in other)]
+    return "\n".join(lines) + "\n"
+
+
+def plot(table: dict[str, Any], path: str | Path) -> Path:
+    """MNC and SR against the setting, a line per method: ours solid with ± error bars, the paper's dashed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    kind = KINDS[table["kind"]]
+    unit = " (1e-2)" if kind.mnc_scale == 100 else ""
+    colours = dict(zip(METHODS, ("tab:blue", "tab:orange", "tab:green", "tab:red")))
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for ax, metric, label in ((axes[0], "mnc", f"MNC{unit}"), (axes[1], "success_rate", "SR")):
+        for m in METHODS:
+            for source, style in (("ours", "-"), ("paper", "--")):
+                pts = [(row["setting"], row["cells"][m][source]) for row in table["rows"] if row["cells"][m][source]]
+                if not pts:
+                    continue
+                x = [float(v) for v, _ in pts]
+                y = [c[metric] for _, c in pts]
+                e = [c[metric + "_std"] for _, c in pts]
+                lab = f"{METHOD_NAMES[m]} {source}"
+                if source == "ours":
+                    ax.errorbar(x, y, yerr=e, fmt="o" + style, color=colours[m], capsize=3, label=lab)
+                else:
+                    ax.plot(x, y, style, marker="x", color=colours[m], alpha=0.7, label=lab)
+        ax.set_xlabel(kind.label)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[1].legend(fontsize=7, ncol=2)
+    fig.suptitle(f"{'FetchReachObstacle' if kind.env == 'fetch' else 'MazeObstacle'}: ours (solid, ± std) "
+                 "vs the paper (dashed)")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -13,6 +13,7 @@
     radt-lab sweep configs/sweeps/maze-cpu.yaml --num-samples 4 # Ray Tune (the sweep extra); rerun to resume
     radt-lab baseline train wgcsl --env maze train.steps=2000   # the paper's baselines (radt/baselines)
     radt-lab baseline eval recordings/<run> --seeds 0 1 2
+    radt-lab table maze-counts --plot maze.png                  # the paper's Table 2: ours beside the paper's
 
 Each subcommand is a thin wrapper over a function in radt/ or lab/ that the tests call directly.
 Expected failures (bad arguments, missing files) print one `error:` line and exit with status 2.
@@ -207,6 +208,27 @@ def _baseline_eval(a):
     evaluate_run(a.target, episodes=a.episodes, seeds=a.seeds, out=a.out)
 
 
+def _table(a):
+    from radt import tables
+
+    t = tables.build(a.kind, runs_root=a.runs, radt=a.radt)  # a bad kind fails here, before any file is written
+    text = tables.markdown(t)
+    print(text, end="")
+    # the "wrote" lines go to stderr, so that `radt-lab table KIND > FILE.md` holds the table alone
+    if a.out:
+        Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(a.out).write_text(text)
+        print(f"wrote {a.out}", file=sys.stderr)
+    if a.json:
+        from radt.io import write_json
+
+        Path(a.json).parent.mkdir(parents=True, exist_ok=True)
+        write_json(a.json, t)
+        print(f"wrote {a.json}", file=sys.stderr)
+    if a.plot:
+        print(f"wrote {tables.plot(t, a.plot)}", file=sys.stderr)
+
+
 def _runs(a):
     from lab import runs_cli
 
@@ -312,6 +334,24 @@ def build_parser() -> argparse.ArgumentParser:
     be.add_argument("--seeds", type=int, nargs="+", default=[0])
     be.add_argument("--out", default=None, help="where to write results (default: the run's eval/ folder)")
     be.set_defaults(fn=_baseline_eval)
+
+    tb = sub.add_parser("table", help="the paper's Tables 1-2: RADT zero-shot and the retrained baselines, ours "
+                                      "beside the paper's",
+                        description="radt-lab table fetch-widths|maze-counts: rows are the settings (box width, "
+                                    "number of avoid regions); per method our MNC and SR next to the paper's. RADT's "
+                                    "come from one `radt-lab eval --suite default` result, the baselines' from the "
+                                    "finished baseline runs under --runs (mean ± std over training seeds).")
+    # no argparse `choices`: a bad kind gets the one-line error every other bad value gets
+    tb.add_argument("kind", help="fetch-widths (Table 1) or maze-counts (Table 2)")
+    tb.add_argument("--runs", default="recordings", metavar="DIR", help="where the baseline run folders are "
+                                                                         "(default recordings)")
+    tb.add_argument("--radt", default=None, metavar="EVAL_JSON_OR_RUN",
+                    help="RADT's numbers: an eval JSON or a RADT run folder/name with a default-suite evaluation "
+                         "(default radt/checkpoints/ENV/eval.json, the shipped model)")
+    tb.add_argument("--plot", default=None, metavar="FILE.png", help="draw MNC and SR against the setting")
+    tb.add_argument("--json", default=None, metavar="FILE", help="write the table as JSON")
+    tb.add_argument("--out", default=None, metavar="FILE.md", help="write the markdown table to this file too")
+    tb.set_defaults(fn=_table)
 
     s = sub.add_parser("serve", help="the interactive lab (viser web app)")
     s.add_argument("--env", choices=ENVS, default="fetch")

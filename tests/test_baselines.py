@@ -325,8 +325,8 @@ def test_bad_baseline_settings_are_refused_before_a_run_exists(tmp_path, capsys,
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: ") and says in err[0]
     assert not any(tmp_path.iterdir())
-    assert main(["baseline", "train", "rbsl"]) == 2
-    assert "rbsl" in capsys.readouterr().err
+    assert main(["baseline", "train", "cql"]) == 2  # not one of radt.baselines.ALGOS
+    assert "'cql'" in capsys.readouterr().err
 
 
 def test_short_amlag_run_writes_a_run_folder_that_baseline_eval_evaluates(tiny_maze, tmp_path, capsys,

@@ -190,7 +190,7 @@ def _baseline_train(a):
     from radt.baselines import ALGOS
 
     if a.algo not in ALGOS:
-        raise ValueError(f"baseline {a.algo!r}: expected one of {', '.join(ALGOS)} (RbSL is not built yet)")
+        raise ValueError(f"baseline {a.algo!r}: expected one of {', '.join(ALGOS)}")
     config = Path(a.config) if a.config else BASELINE_CONFIGS / f"{a.algo}-{a.env or 'maze'}.yaml"
     if not config.exists():
         raise FileNotFoundError(f"{config}: no such config; the presets are {BASELINE_CONFIGS}/{a.algo}-ENV.yaml "
@@ -322,7 +322,7 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("baseline", help="the paper's baselines: train one per setting, evaluate it")
     bsub = b.add_subparsers(dest="bcmd", required=True)
     bt = bsub.add_parser("train", help="radt-lab baseline train wgcsl --env maze [key=value ...]")
-    bt.add_argument("algo", help="wgcsl or amlag")
+    bt.add_argument("algo", help="wgcsl, amlag or rbsl")
     bt.add_argument("--env", choices=("fetch", "maze"), default=None,
                     help="picks the preset configs/baselines/ALGO-ENV.yaml (default maze)")
     bt.add_argument("--config", default=None, help="a config YAML instead of the preset")

@@ -1,0 +1,38 @@
+"""scripts/paired_ablation.py: every prompt on the same episodes, differences counted per episode."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+CKPT = ROOT / "radt" / "checkpoints" / "maze" / "model.pt"
+
+
+def _script():
+    spec = importlib.util.spec_from_file_location("paired_ablation", ROOT / "scripts" / "paired_ablation.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.skipif(not CKPT.exists(), reason="no shipped maze checkpoint")
+def test_prompts_share_their_episodes_and_the_evaluator_agrees(tmp_path, one_torch_thread):
+    from radt.evaluate import evaluate_setting
+    from radt.policy import Policy
+
+    out = tmp_path / "paired.json"
+    assert _script().main([str(CKPT), "--seeds", "0", "--episodes", "3", "--json", str(out)]) == 0
+    r = json.loads(out.read_text())
+    assert r["episodes"] == 3
+    for other in ("no-avoid", "z0"):
+        d = r[f"task_minus_{other}"]
+        assert d["lower"] + d["higher"] + d["equal"] == 3
+        assert d["mean"] == pytest.approx(r["mnc"]["task"] - r["mnc"][other], abs=1e-12)
+    # the same episodes `radt-lab eval` rolls out for seed 0, under each prompt
+    policy = Policy.from_checkpoint(CKPT)
+    for prompt in ("task", "no-avoid"):
+        s = evaluate_setting(policy, "maze", {"n_avoid": 1}, episodes=3, seeds=[0], prompt=prompt)
+        assert np.isclose(s["mnc"], r["mnc"][prompt]) and np.isclose(s["success_rate"], r["success_rate"][prompt])

@@ -205,6 +205,10 @@ class TrainConfig:
     # stop after this many minutes of training wall time (0: no budget), with a last checkpoint and
     # evaluation at the step reached: for runs sized by a machine's time, not by a step count
     max_minutes: float = 0.0
+    # Ours: a radt checkpoint (.pt, or a run folder's chosen model) whose weights start this run: fine-
+    # tuning, e.g. a goal-reaching policy on new prompts. Its env and model config must be this run's;
+    # the optimiser, the schedule and the step count start afresh. A resumed run ignores it.
+    init_from: str = ""
 
     def check(self) -> None:
         for key in ("steps", "ckpt_every", "log_every", "batch_size", "eval_episodes"):

@@ -31,10 +31,10 @@ from radt.config import Config, ConfigError, load, to_dict, to_yaml
 from radt.data.dataset import Dataset
 from radt.data.relabel import BatchSampler
 from radt.envs import spec as env_spec
-from radt.evaluate import evaluate_setting
+from radt.evaluate import evaluate_setting, resolve_checkpoint
 from radt.io import atomic_write, torch_save, write_json
 from radt.model import RADT
-from radt.policy import Policy, checkpoint_dict
+from radt.policy import Policy, _read_checkpoint, checkpoint_dict
 from radt.schedules import lr_at
 
 TRAINER_FILE = "trainer.pt"
@@ -94,14 +94,15 @@ def train(cfg: Config | None = None, resume: str | Path | None = None, progress:
     sp = ds.spec
     if sp.name != cfg.env.name:
         raise ConfigError(f"data.path {cfg.data.path} holds {sp.name!r} data but env.name={cfg.env.name!r}")
-    if run_dir is None:  # made only once the config and the data are known to fit
+    init = _init_weights(cfg.train.init_from, cfg, sp) if saved is None and cfg.train.init_from else None
+    if run_dir is None:  # made only once the config, the data (and init_from) are known to fit
         run_dir = runs.create(cfg.run.root, to_dict(cfg), to_yaml(cfg), cfg.run.name)
     else:
         atomic_write(run_dir / "config.yaml", lambda f: f.write(to_yaml(cfg)), mode="w")
 
     step = 0
     try:  # from here on the run directory exists: whatever fails, its status says so
-        return _train_run(cfg, run_dir, ds, sp, saved, progress, on_checkpoint)
+        return _train_run(cfg, run_dir, ds, sp, saved, progress, on_checkpoint, init)
     except BaseException as e:
         st = runs.read_json(run_dir / "status.json") or {}
         runs.set_status(run_dir, "interrupted" if isinstance(e, KeyboardInterrupt) else "crashed",
@@ -109,8 +110,26 @@ def train(cfg: Config | None = None, resume: str | Path | None = None, progress:
         raise
 
 
+def _init_weights(source: str, cfg: Config, sp) -> dict:
+    """train.init_from: the weights of another run's checkpoint, refused unless its env and model
+    config are this run's (a mismatched layer would be silently half-loaded otherwise)."""
+    try:
+        ckpt_path, _ = resolve_checkpoint(source)
+    except (FileNotFoundError, ValueError) as e:
+        raise ConfigError(f"train.init_from {source!r}: {e}") from None
+    ckpt = _read_checkpoint(Path(ckpt_path))
+    if ckpt["env"] != sp.name:
+        raise ConfigError(f"train.init_from {source}: a checkpoint for env {ckpt['env']!r}, this run is {sp.name!r}")
+    theirs, ours = ckpt["config"].get("model", {}), to_dict(cfg)["model"]
+    diff = sorted(k for k in set(theirs) | set(ours) if theirs.get(k) != ours.get(k) and k != "dropout")
+    if diff:
+        raise ConfigError(f"train.init_from {source}: its model config differs from this run's in "
+                          + ", ".join(f"model.{k} ({theirs.get(k)!r} there, {ours.get(k)!r} here)" for k in diff))
+    return ckpt["model"]
+
+
 def _train_run(cfg: Config, run_dir: Path, ds, sp, saved: dict | None, progress: bool,
-               on_checkpoint: Callable[[dict], None] | None) -> Path:
+               on_checkpoint: Callable[[dict], None] | None, init: dict | None = None) -> Path:
     """The training of a run whose directory exists: relabel, model, the loop, the final selection."""
     tc = cfg.train
     device = resolve_device(tc.device)
@@ -134,6 +153,8 @@ def _train_run(cfg: Config, run_dir: Path, ds, sp, saved: dict | None, progress:
     opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
     step, evals = 0, []
     log = runs.MetricsLog(run_dir / "metrics.jsonl")
+    if init is not None:
+        model.load_state_dict(init)
     if saved is not None:
         model.load_state_dict(saved["model"])
         opt.load_state_dict(saved["optimizer"])

@@ -113,3 +113,26 @@ def test_cpu_bf16_autocast_trains(tiny_maze, tmp_path):
     run = train(_cfg(tiny_maze, tmp_path, 4, ["train.autocast=bf16"]), progress=False)
     lines = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines()]
     assert all(torch.isfinite(torch.tensor(x["loss"])) for x in lines if x["kind"] == "train")
+
+
+def test_init_from_starts_from_another_runs_weights(tiny_maze, tmp_path):
+    import pytest
+
+    from radt.config import ConfigError
+
+    source = train(_cfg(tiny_maze, tmp_path / "a", 4), progress=False)
+    # lr 0: the weights the run starts from are the ones its checkpoints hold
+    tuned = train(_cfg(tiny_maze, tmp_path / "b", 4, [f"train.init_from={source / 'model.pt'}", "train.lr=0",
+                                                       "train.weight_decay=0"]), progress=False)
+    a = torch.load(source / "model.pt", weights_only=True)["model"]
+    b = torch.load(tuned / "checkpoints" / "step-000004.pt", weights_only=True)["model"]
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    fresh = train(_cfg(tiny_maze, tmp_path / "c", 4, ["train.lr=0", "train.weight_decay=0"]), progress=False)
+    c = torch.load(fresh / "checkpoints" / "step-000004.pt", weights_only=True)["model"]
+    assert not all(torch.equal(a[k], c[k]) for k in a)  # without it the run starts from its own init
+    # another model is refused, naming the field, before a run directory exists
+    with pytest.raises(ConfigError, match=r"model\.embed_dim \(16 there, 32 here\)"):
+        train(_cfg(tiny_maze, tmp_path / "d", 2, [f"train.init_from={source}", "model.embed_dim=32"]), progress=False)
+    with pytest.raises(ConfigError, match="init_from"):
+        train(_cfg(tiny_maze, tmp_path / "d", 2, [f"train.init_from={tmp_path / 'nope.pt'}"]), progress=False)
+    assert not (tmp_path / "d").exists()

@@ -378,9 +378,11 @@ def _shown(path) -> str:
         return str(p)
 
 
-def _pm(cell: dict | None) -> tuple[str, str]:
+def _pm(cell: dict | None, one_run: bool = False) -> tuple[str, str]:
     if cell is None:
         return "-", "-"
+    if one_run:  # one training run: no spread over runs to show (a "± 0.000" would claim one)
+        return f"{cell['mnc']:.3f}", f"{cell['success_rate']:.3f}"
     return f"{cell['mnc']:.3f} ± {cell['mnc_std']:.3f}", f"{cell['success_rate']:.3f} ± {cell['success_rate_std']:.3f}"
 
 
@@ -413,7 +415,7 @@ def markdown(table: dict[str, Any]) -> str:
         cells = [_row_label(kind, row)]
         for m in METHODS:
             c = row["cells"][m]
-            om, osr = _pm(c["ours"])
+            om, osr = _pm(c["ours"], one_run=m != "radt" and c["ours"] is not None and c["ours"]["n"] == 1)
             if c["ours"] is not None and m != "radt":
                 om += f" (n={c['ours']['n']})"
             cells += [om, osr, *_paper_pm(c["paper"])]
@@ -424,7 +426,7 @@ def markdown(table: dict[str, Any]) -> str:
                   "(the paper's blue cells); \"(zero-shot: ours)\" / \"(zero-shot: paper)\" where only one of the two was. "
                   "The baselines are trained on each setting. \"-\": not measured.",
               "RADT ours: one model, ± over evaluation seeds; baselines ours: ± over training runs (n), each run "
-              "its chosen checkpoint's evaluation; paper: ± over 3 seeds. Stds are population stds."]
+              "its chosen checkpoint's evaluation (n=1: one run, no ±); paper: ± over 3 seeds. Stds are population stds."]
     lines += ["", "### Runs behind each cell", ""]
     if r.get("step") is not None or r.get("seeds") is not None:
         trained = f"trained with {r['trained_field']} = {r['trained_max']}"

@@ -198,7 +198,7 @@ def test_rbsl_counts_and_widths_match_within_a_tolerance(tmp_path):
         0.16: (0.04, 0.01, 1.0, 0.0), 0.18000001: (0.05, 0.01, 0.98, 0.01)}))
     assert [r["setting"] for r in t["rows"]] == [0.16, 0.18, 0.20, 0.22, 0.24]  # no 0.18000001 row
     row = cells_of(tables.markdown(t), "0.18 (zero-shot)")  # RADT measured it past its w_max 0.16
-    assert row[col("rbsl", "ours MNC")] == "0.250 ± 0.000 (n=1)" and row[col("rbsl", "ours SR")] == "0.950 ± 0.000"
+    assert row[col("rbsl", "ours MNC")] == "0.250 (n=1)" and row[col("rbsl", "ours SR")] == "0.950"  # one run: no ±
     assert row[col("radt", "ours MNC")] == "0.050 ± 0.010" and row[col("rbsl", "paper MNC")] == "0.484 ± 0.016"
     assert cells_of(tables.markdown(t), "0.20 (zero-shot: paper)")[col("radt", "ours MNC")] == "-"
 

@@ -56,7 +56,10 @@ class ReachAvoidSpec:
     suite_key: str = ""
     suite_values: tuple = ()
     suite_label: str = ""  # the suite column's header in tables (the paper's Tables 1-2)
-    env_kwargs_keys: tuple[str, ...] = ()  # env config fields the evaluation env is built with (cardio: goal)
+    # env config fields the evaluation env is built with (cardio: goal). Not `impassable` (fetch, maze):
+    # radt.evaluate.run reads these keys from a checkpoint's stored config, which older checkpoints
+    # lack; the baselines pass it themselves (radt/baselines, BaselineTask.env_kwargs)
+    env_kwargs_keys: tuple[str, ...] = ()
     mnc_scale: float = 1.0  # the paper's tables give maze MNC in units of 1e-2
     default_steps: int = 1_000_000  # transitions `radt-lab collect` gathers by default (the paper's)
     success_distance: float = 0.05  # how near the goal counts as reached (in the box dimensions)
@@ -134,6 +137,14 @@ def spec(name: str) -> ReachAvoidSpec:
     raise ValueError(
         f"unknown environment {name!r}; expected one of {sorted(SPECS)} or {sorted(ENV_IDS.values())}"
     )
+
+
+def check_impassable(value) -> bool:
+    """The continuous envs' `impassable` switch (Cao et al.'s solid obstacles): a real bool only, so
+    that a string such as "false" from a config or a command line is never read as True."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"impassable: expected True or False, got {value!r}")
+    return bool(value)
 
 
 def make(name: str, **kwargs) -> gym.Env:

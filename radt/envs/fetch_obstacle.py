@@ -11,6 +11,12 @@ policy is (x, y, z, 0, 0, 0, 0, 0, 0, 0): the gripper there, its fingers where F
 
 Each episode's box is drawn where it matters: its centre on the segment from the gripper's start to
 the goal, plus noise, redrawn until it contains neither the start nor the goal.
+
+`impassable=True` is Cao et al.'s setting (RbSL, their FetchReachObstacle), not the paper's: the
+boxes the env places become solid, so the arm stops at them instead of passing through. The cost is
+unchanged (the grip site inside a box), so MNC still counts the same event; a solid box only makes
+it (nearly) impossible. Only the DRAWN_BOXES geoms of the model can be solid, so more regions than
+that are refused with impassable=True.
 """
 
 from __future__ import annotations
@@ -22,11 +28,16 @@ from gymnasium_robotics.envs.fetch.reach import MujocoFetchReachEnv
 
 from radt import boxes as _boxes
 from radt.envs import _task
-from radt.envs import spec as _spec
+from radt.envs import check_impassable as _check_impassable, spec as _spec
 
 SUCCESS_DISTANCE = 0.05  # FetchReach's distance_threshold
 DRAWN_BOXES = 8  # box geoms in the MuJoCo model; more boxes still count, they are just not drawn
 BOX_RGBA = (0.15, 0.35, 0.95, 0.3)  # the paper's translucent blue
+# A solid box's contact bits. FetchReach's robot geoms are contype = conaffinity = 1, so contype 1
+# touches the whole arm (gripper, fingers and links, as Cao's obstacle does), and conaffinity 0 keeps
+# two boxes from touching each other. Table and floor are static like the boxes, and MuJoCo never
+# collides geoms welded to the same (world) body, so the boxes may cut into them.
+SOLID_CONTYPE, SOLID_CONAFFINITY = 1, 0
 
 
 class _FetchReachScene(MujocoFetchReachEnv):
@@ -56,8 +67,9 @@ class _FetchReachScene(MujocoFetchReachEnv):
         self.box_geom_ids = [self._model_names.geom_name2id[f"radt:avoid_box{i}"] for i in range(DRAWN_BOXES)]
         self.box_body_ids = [int(self.model.geom_bodyid[g]) for g in self.box_geom_ids]
 
-    def show_boxes(self, centres: np.ndarray, half_sizes: np.ndarray) -> None:
-        """Place the first DRAWN_BOXES (x, y, z) boxes in the scene and hide the other geoms."""
+    def show_boxes(self, centres: np.ndarray, half_sizes: np.ndarray, solid: bool = False) -> None:
+        """Place the first DRAWN_BOXES (x, y, z) boxes in the scene and hide the other geoms; with
+        `solid` the placed boxes collide with the arm (the others never do)."""
         n = min(len(centres), DRAWN_BOXES)
         for i, (g, b) in enumerate(zip(self.box_geom_ids, self.box_body_ids)):
             if i < n:
@@ -65,7 +77,24 @@ class _FetchReachScene(MujocoFetchReachEnv):
                 self.model.geom_size[g] = half_sizes[i]
                 self.model.geom_rbound[g] = float(np.linalg.norm(half_sizes[i]))
             self.model.geom_rgba[g, 3] = BOX_RGBA[3] if i < n else 0.0
+        if solid:
+            self.set_solid(n)
         mujoco.mj_forward(self.model, self.data)
+
+    def set_solid(self, n: int) -> None:
+        """Make the first n box geoms collide with the arm and the rest collide with nothing. MuJoCo's
+        broad phase filters pairs by the per-body bits (body_contype / body_conaffinity, compiled
+        from the geoms), so a geom's bits changed at run time only count once its body's are too."""
+        for i, (g, b) in enumerate(zip(self.box_geom_ids, self.box_body_ids)):
+            on = i < n
+            self.model.geom_contype[g] = self.model.body_contype[b] = SOLID_CONTYPE if on else 0
+            self.model.geom_conaffinity[g] = self.model.body_conaffinity[b] = SOLID_CONAFFINITY if on else 0
+
+    def box_contacts(self) -> list[int]:
+        """Indices of the boxes that touch or cut into the arm in the current state."""
+        contact = self.data.contact  # the ncon active contacts, as arrays
+        cutting = contact.geom[contact.dist < 0].ravel()
+        return [i for i, g in enumerate(self.box_geom_ids) if g in cutting]
 
     def move_gripper(self, target: np.ndarray, tolerance: float = 0.01) -> np.ndarray:
         """Drive the gripper to `target` (x, y, z) through the arm's mocap weld, as FetchReach's own
@@ -96,15 +125,19 @@ class FetchReachObstacleEnv(gym.Env):
 
     Observation Box(10) float32; action Box(4) as FetchReach. Reward: FetchReach's sparse reward
     (0 within 0.05 of the goal, else -1; RADT does not use it).
+
+    impassable: Cao et al.'s setting (not the paper's): the boxes are solid to the arm; at most
+    DRAWN_BOXES of them per episode.
     """
 
     OPTIONS = ("goal", "avoid_boxes", "avoid_centers", "start_state", "box_width")
 
     def __init__(self, box_width: float = 0.16, terminate_on_success: bool = True,
-                 render_mode: str | None = None):
+                 render_mode: str | None = None, impassable: bool = False):
         self.task_spec = _spec("fetch")
         self.box_width = _task.check_width(box_width)
         self.terminate_on_success = bool(terminate_on_success)
+        self.impassable = _check_impassable(impassable)
         self._fetch = _FetchReachScene(render_mode=render_mode)
         self.metadata = dict(self._fetch.metadata)
         self.render_mode = render_mode
@@ -135,6 +168,8 @@ class FetchReachObstacleEnv(gym.Env):
         low, high = self.task_spec.state_low, self.task_spec.state_high
         fetch = self._fetch
         fetch.np_random = self.np_random  # one generator for the whole task draw: seeded by our reset
+        if self.impassable:
+            fetch.set_solid(0)  # last episode's boxes must not stop the arm on its way to this start
         fetch.reset()  # the arm at its start pose, a goal drawn as FetchReach draws it
 
         if opts.get("goal") is not None:
@@ -153,6 +188,7 @@ class FetchReachObstacleEnv(gym.Env):
             fetch.move_gripper(start)
         state = fetch._get_obs()["observation"].astype(np.float32)
 
+        drawn = False
         if opts.get("avoid_boxes") is not None:
             avoid_boxes = _task.policy_boxes(opts["avoid_boxes"], 10)
         else:
@@ -160,12 +196,26 @@ class FetchReachObstacleEnv(gym.Env):
             if opts.get("avoid_centers") is not None:
                 centres = _task.points(opts["avoid_centers"], 3, "avoid_centers")
             else:
-                centres = self._sample_box_centre(state[:3].astype(np.float64), goal_state[:3], width)
+                centres = self._sample_box_centre(state[:3].astype(np.float64), goal_state[:3], width,
+                                                  clear=self._arm_clear if self.impassable else None)
+                drawn = True
             avoid_boxes = _boxes.from_centroid(centres, width, low, high, self.task_spec.box_dims)
+        if self.impassable and len(avoid_boxes) > DRAWN_BOXES:
+            raise ValueError(f"impassable=True: {len(avoid_boxes)} avoid regions, but the scene holds "
+                             f"{DRAWN_BOXES} box geoms that can be solid; pose at most {DRAWN_BOXES} "
+                             "(or use impassable=False, where further boxes count without being drawn)")
         lo, hi = _boxes.split(avoid_boxes)
+        fetch.show_boxes((lo[:, self._dims] + hi[:, self._dims]) / 2, (hi[:, self._dims] - lo[:, self._dims]) / 2,
+                         solid=self.impassable)
+        if self.impassable and not drawn:
+            hit = fetch.box_contacts()
+            if hit:  # the caller asked for these boxes: say so rather than move them
+                raise ValueError(
+                    f"impassable=True: avoid region(s) {hit} cut into the arm at its start "
+                    f"{np.round(state[:3], 4).tolist()} (its hand and wrist reach beyond the grip site), so "
+                    "solid boxes there would throw the arm off; pose them clear of the arm")
         # the cost counts the gripper position only: the region is the box's (x, y, z) cube
         self._regions = np.concatenate([lo[:, self._dims], hi[:, self._dims]], axis=-1)
-        fetch.show_boxes((lo[:, self._dims] + hi[:, self._dims]) / 2, (hi[:, self._dims] - lo[:, self._dims]) / 2)
         self._goal_xyz = goal_state[:3].astype(np.float32)
         self._task = {
             "goal": _task.frozen(goal_state[:3]),
@@ -178,11 +228,26 @@ class FetchReachObstacleEnv(gym.Env):
         del info["cost"]  # a cost belongs to a transition
         return state, info
 
-    def _sample_box_centre(self, start: np.ndarray, goal: np.ndarray, width: float) -> np.ndarray:
+    def _arm_clear(self, centres: np.ndarray, width: float) -> np.ndarray:
+        """(m, 3) candidate box centres -> (m,) bool: a solid box there would not cut into the arm
+        as it stands. The sampler keeps the grip site out of a box, but the hand and wrist reach
+        further (at width 0.16, 72% of the passable draws cut into them), and a solid box placed
+        into the arm would fling it away on the first step."""
+        fetch = self._fetch
+        half = np.full((1, 3), width / 2)
+        out = np.zeros(len(centres), bool)
+        for i, c in enumerate(centres):
+            fetch.show_boxes(c[None], half, solid=True)
+            out[i] = not fetch.box_contacts()
+        return out
+
+    def _sample_box_centre(self, start: np.ndarray, goal: np.ndarray, width: float,
+                           clear=None) -> np.ndarray:
         """(1, 3): a point on the start->goal segment plus Gaussian noise of std width/2 per axis,
         redrawn while the box contains the start or the goal. Among valid draws one that crosses the
         straight path is preferred, so that the box is usually in the way: with FetchReach's goals
-        (within 0.15 of the start) that is not always possible, since the box may hold neither end."""
+        (within 0.15 of the start) that is not always possible, since the box may hold neither end.
+        `clear(centres, width) -> bool mask` (impassable) further rejects boxes that cut into the arm."""
         half = width / 2
         path = start + np.linspace(0.0, 1.0, 33)[:, None] * (goal - start)  # (33, 3)
         for _ in range(100):
@@ -190,10 +255,15 @@ class FetchReachObstacleEnv(gym.Env):
             c = start + t * (goal - start) + self.np_random.normal(0.0, half, size=(64, 3))
             cubes = np.concatenate([c - half, c + half], axis=-1)  # (64, 6)
             valid = ~_boxes.contains(cubes, np.stack([start, goal])[:, None]).any(axis=0)
+            if clear is not None and valid.any():
+                ok = valid.ravel().copy()
+                ok[ok] = clear(c[ok], width)
+                valid = ok.reshape(valid.shape)
             if valid.any():
                 crossing = valid & _boxes.contains(cubes, path[:, None]).any(axis=0)
                 return c[np.argmax(crossing if crossing.any() else valid)][None]
-        raise RuntimeError(f"could not place an avoid box of width {width} off the start {start} and goal {goal}")
+        raise RuntimeError(f"could not place an avoid box of width {width} off the start {start} and goal {goal}"
+                           + (" and clear of the arm" if clear is not None else ""))
 
     def task(self) -> dict:
         """The current task for drawing: goal (x, y, z), goal_state, avoid_boxes, avoid_centers,

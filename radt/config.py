@@ -42,9 +42,18 @@ class EnvConfig:
     box_width: float = 0.16  # fetch: width of the avoid cube at evaluation (paper 4.1)
     n_avoid: int = 1  # maze: number of circular avoid regions
     goal: str = "fhf_bmp2"  # cardio: goal by name (fhf | fhf_bmp2) or a 15-character bit string
+    # fetch, maze: solid obstacles the agent cannot enter. Cao et al.'s setting (RbSL's impassable
+    # FetchReachObstacle), not the paper's, whose avoid regions are passable. RADT does not run in it
+    # yet (its relabelling draws regions onto data collected without any, and radt.evaluate does not
+    # pass it to the env), so check() refuses True; the baselines take it (radt/baselines, env.impassable).
+    impassable: bool = False
 
     def check(self) -> None:
         _one_of(self.name, "env.name", ENV_NAMES)
+        if self.impassable:
+            raise ConfigError("env.impassable=true: Cao et al.'s solid obstacles are not wired into RADT's "
+                              "training and evaluation (only the baselines run in that setting: "
+                              "radt-lab baseline train ... env.impassable=true); use env.impassable=false")
 
 
 @dataclass

@@ -33,7 +33,8 @@ def _collect(a):
     from radt.data.collect import collect
     from radt.data.dataset import format_info
 
-    ds = collect(a.env, steps=a.steps, out=a.out, seed=a.seed, workers=a.workers, overwrite=a.overwrite)
+    ds = collect(a.env, steps=a.steps, out=a.out, seed=a.seed, workers=a.workers, overwrite=a.overwrite,
+                 impassable=a.impassable)
     print(format_info(ds.info()))
 
 
@@ -269,6 +270,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--seed", type=int, default=0)
     c.add_argument("--workers", type=int, default=2)
     c.add_argument("--overwrite", action="store_true")
+    c.add_argument("--impassable", action="store_true",
+                   help="fetch, maze: collect among solid obstacles, each episode's drawn by the env and kept in "
+                        "meta.json (Cao et al.'s setting for the baselines, env.impassable=true; not the paper's)")
     c.set_defaults(fn=_collect)
 
     d = sub.add_parser("dataset", help="inspect and convert datasets")

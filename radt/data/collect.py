@@ -13,6 +13,13 @@ Resumable: finished shards live in `<out>.partial/`; a rerun with the same env a
 (also with another --steps: a shard depends only on its episode indices). The final folder appears
 only when every shard is done (Dataset.save renames it into place).
 
+Impassable (`impassable=True`, `radt-lab collect fetch|maze --impassable`; Cao et al.'s setting, not
+the paper's): a solid obstacle changes the trajectories, so it has to be there while collecting, unlike
+the paper's passable regions, which are drawn onto the data afterwards. Each episode then runs among
+the regions the env's own reset draws (fetch: one box of the default width; maze: one circle), made
+solid, and their centres are kept in meta.json ("avoid_regions"), which radt.baselines.task reads
+instead of drawing new ones.
+
 Cardiogenesis follows the paper instead: one random walk of `steps` steps (no resets), split into
 30-step trajectories (appendix C.2). A walk is sequential, so it runs in one process (60k steps take
 seconds).
@@ -41,28 +48,39 @@ def episode_seed(seed: int, episode: int) -> int:
     return int(np.random.SeedSequence(seed, spawn_key=(episode,)).generate_state(1)[0])
 
 
-def dataset_id(env: str, steps: int) -> str:
-    """Minari-style id: radt/fetch/random-2m-v0."""
+def dataset_id(env: str, steps: int, impassable: bool = False) -> str:
+    """Minari-style id: radt/fetch/random-2m-v0 (impassable: radt/fetch/random-impassable-2m-v0)."""
     if steps % 1_000_000 == 0:
         size = f"{steps // 1_000_000}m"
     elif steps % 1000 == 0:
         size = f"{steps // 1000}k"
     else:
         size = str(steps)
-    return f"radt/{env}/random-{size}-v0"
+    return f"radt/{env}/random-{'impassable-' if impassable else ''}{size}-v0"
 
 
-def _make_env(name: str):
+def _make_env(name: str, impassable: bool = False):
     import radt.envs  # noqa: F401  (registers the ids in a spawned worker)
 
-    return radt.envs.make(name, terminate_on_success=False, disable_env_checker=True)
+    kwargs = {"impassable": True} if impassable else {}  # the default env exactly as before the option
+    return radt.envs.make(name, terminate_on_success=False, disable_env_checker=True, **kwargs)
+
+
+def _regions(env) -> tuple[np.ndarray, float]:
+    """The episode's avoid-region centres (n, k) and their size (fetch: the box's edge, maze: the
+    circle's radius), as the env drew them at reset."""
+    task = env.unwrapped.task()
+    if "avoid_centers" in task:  # fetch
+        return np.asarray(task["avoid_centers"], np.float32), float(env.unwrapped.box_width)  # drawn at this width
+    return np.asarray(task["avoid_centroids"], np.float32), float(task["avoid_radius"])
 
 
 def _run_shard(args) -> tuple[int, dict[str, np.ndarray]]:
-    """Roll out episodes [first, first + count) with uniform random actions."""
-    name, seed, first, count = args
+    """Roll out episodes [first, first + count) with uniform random actions (impassable: among the
+    solid regions each reset draws, whose centres and sizes come back as "regions", "region_sizes")."""
+    name, seed, first, count, impassable = args
     sp = env_spec(name)
-    env = _make_env(name)
+    env = _make_env(name, impassable)
     T = sp.max_episode_steps
     states = np.zeros((count, T + 1, sp.state_dim), np.float32)
     actions = np.zeros((count, T, sp.action_dim), np.float32)
@@ -70,11 +88,16 @@ def _run_shard(args) -> tuple[int, dict[str, np.ndarray]]:
     term = np.zeros((count, T), bool)
     trunc = np.zeros((count, T), bool)
     low, high = env.action_space.low, env.action_space.high
+    regions, sizes = [], []
     for j in range(count):
         s = episode_seed(seed, first + j)
         rng = np.random.default_rng(s)
         obs, _ = env.reset(seed=s)
         states[j, 0] = obs
+        if impassable:
+            c, size = _regions(env)
+            regions.append(c)
+            sizes.append(size)
         for t in range(T):
             a = rng.uniform(low, high).astype(np.float32)
             obs, _, terminated, truncated, _ = env.step(a)
@@ -85,7 +108,10 @@ def _run_shard(args) -> tuple[int, dict[str, np.ndarray]]:
                 break
         lengths[j] = t + 1
     env.close()
-    return first, dict(states=states, actions=actions, lengths=lengths, terminations=term, truncations=trunc)
+    out = dict(states=states, actions=actions, lengths=lengths, terminations=term, truncations=trunc)
+    if impassable:
+        out.update(regions=np.stack(regions), region_sizes=np.asarray(sizes, np.float64))
+    return first, out
 
 
 def _cardio_walk(steps: int, seed: int, progress: Callable[[int], None]) -> dict[str, np.ndarray]:
@@ -119,12 +145,16 @@ def _cardio_walk(steps: int, seed: int, progress: Callable[[int], None]) -> dict
 
 def collect(env: str, steps: int | None = None, out: str | Path | None = None, seed: int = 0,
             workers: int = 2, progress: bool = True, overwrite: bool = False,
-            shard_episodes: int = SHARD_EPISODES) -> Dataset:
+            shard_episodes: int = SHARD_EPISODES, impassable: bool = False) -> Dataset:
     sp = env_spec(env)
     env = sp.name
     steps = DEFAULT_STEPS[env] if steps is None else int(steps)
     if steps <= 0:
         raise DatasetError(f"--steps must be positive, got {steps}")
+    if not isinstance(impassable, bool):
+        raise DatasetError(f"impassable: expected True or False, got {impassable!r}")
+    if impassable and sp.discrete:
+        raise DatasetError(f"--impassable: {env} has no obstacles to make solid (fetch and maze have)")
     if workers < 1:
         raise DatasetError(f"--workers must be >= 1, got {workers}")
     out = Path(out or f"data/{env}")
@@ -139,13 +169,14 @@ def collect(env: str, steps: int | None = None, out: str | Path | None = None, s
     if sp.discrete:
         arrays = _cardio_walk(steps, seed, bar.update)
     else:
-        arrays = _collect_shards(env, steps, out, seed, workers, bar, shard_episodes)
+        arrays = _collect_shards(env, steps, out, seed, workers, bar, shard_episodes, impassable)
     bar.close()
+    regions = _regions_meta(env, arrays) if impassable else None
     meta = {
         "env": env,
         "env_id": sp.env_id,
-        "env_kwargs": {"terminate_on_success": False},
-        "dataset_id": dataset_id(env, steps),
+        "env_kwargs": {"terminate_on_success": False, **({"impassable": True} if impassable else {})},
+        "dataset_id": dataset_id(env, steps, impassable),
         "policy": "uniform-random",
         "seed": seed,
         "requested_steps": steps,
@@ -156,10 +187,32 @@ def collect(env: str, steps: int | None = None, out: str | Path | None = None, s
         "collect_seconds": round(time.time() - t0, 2),
         "path": str(out),
     }
+    if regions is not None:
+        meta["avoid_regions"] = regions
     ds = Dataset(meta=meta, **arrays)
     ds.save(out, overwrite=overwrite)
     shutil.rmtree(_partial_dir(out), ignore_errors=True)
     return Dataset.load(out)
+
+
+def _regions_meta(env: str, arrays: dict[str, np.ndarray]) -> dict:
+    """Take the shards' regions out of `arrays` (a Dataset holds episodes only) into meta.json's
+    "avoid_regions": one (n, k) set of centres per episode, in episode order. In meta.json rather than
+    a file beside the arrays so that a loaded Dataset carries them wherever it came from; 9
+    significant digits give back the float32 values exactly."""
+    centres = arrays.pop("regions")
+    sizes = arrays.pop("region_sizes")
+    if not np.all(sizes == sizes[0]):  # one size per dataset: the env's default, never varied here
+        raise DatasetError(f"impassable: the episodes' regions differ in size ({np.unique(sizes).tolist()})")
+    size_key = "width" if env == "fetch" else "radius"
+    return {
+        "solid": True,
+        "drawn_by": "the env's reset (its own sampler), with the obstacles solid during collection",
+        "kind": "box centres (x, y, z)" if env == "fetch" else "circle centres (x, y)",
+        size_key: float(sizes[0]),
+        "shape": list(centres.shape),
+        "centres": [[[float(f"{v:.9g}") for v in c] for c in ep] for ep in centres],
+    }
 
 
 def _partial_dir(out: Path) -> Path:
@@ -167,7 +220,7 @@ def _partial_dir(out: Path) -> Path:
 
 
 def _collect_shards(env: str, steps: int, out: Path, seed: int, workers: int, bar,
-                    shard_episodes: int) -> dict[str, np.ndarray]:
+                    shard_episodes: int, impassable: bool = False) -> dict[str, np.ndarray]:
     sp = env_spec(env)
     T = sp.max_episode_steps
     n_ep = -(-steps // T)  # whole episodes: at least `steps` transitions
@@ -175,6 +228,8 @@ def _collect_shards(env: str, steps: int, out: Path, seed: int, workers: int, ba
     # A shard's episodes depend only on their indices and the seed, not on the total: a collection
     # of another length (longer, or cut short) reuses the shards it shares with this one.
     plan = {"env": env, "seed": seed, "shard_episodes": shard_episodes}
+    if impassable:  # only then, so a passable collection's plan is what it always was
+        plan["impassable"] = True
     partial.mkdir(parents=True, exist_ok=True)
     plan_file = partial / "plan.json"
     if plan_file.exists():
@@ -193,7 +248,7 @@ def _collect_shards(env: str, steps: int, out: Path, seed: int, workers: int, ba
             shards[first] = f
             bar.update(min(shard_episodes, n_ep - first) * T)
         else:
-            jobs.append((env, seed, first, min(shard_episodes, n_ep - first)))
+            jobs.append((env, seed, first, min(shard_episodes, n_ep - first), impassable))
 
     def save(first, arrays):
         f = partial / f"shard-{first:08d}.npz"

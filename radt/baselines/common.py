@@ -26,7 +26,8 @@ from omegaconf import OmegaConf
 
 from radt import runs
 from radt.baselines.nets import Actor
-from radt.baselines.task import BASELINE_ENVS, BaselineData, BaselineTask, augment, centres_from_boxes
+from radt.baselines.task import (BASELINE_ENVS, BaselineData, BaselineTask, augment, centres_from_boxes,
+                                 stored_centres)
 from radt.config import ConfigError, load_structured
 from radt.data.dataset import Dataset
 from radt.evaluate import evaluate_setting, markdown_table, resolve_checkpoint
@@ -43,12 +44,15 @@ class EnvSection:
     name: str = "maze"  # maze | fetch
     n_avoid: int = 1  # maze: circles in the augmented state (retrain per count)
     box_width: float = 0.16  # fetch: the cube the cost counts (retrain per width)
+    # Cao et al.'s setting, not the paper's: solid obstacles, in the data (radt-lab collect --impassable)
+    # and in the evaluation env
+    impassable: bool = False
 
     def task(self) -> BaselineTask:
         if self.name not in BASELINE_ENVS:
             raise ConfigError(f"env.name: {self.name!r}; the baselines run on {' or '.join(BASELINE_ENVS)}")
         try:
-            return BaselineTask(self.name, n_avoid=self.n_avoid, box_width=self.box_width)
+            return BaselineTask(self.name, n_avoid=self.n_avoid, box_width=self.box_width, impassable=self.impassable)
         except ValueError as e:
             raise ConfigError(f"env.{e}") from None
 
@@ -140,7 +144,8 @@ def checkpoint_dict(algo: str, task: BaselineTask, cfg_dict: dict, step: int, ac
     `extra` holds the other networks' state dicts (critics), for inspection and later algorithms."""
     return {
         "format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "algo": algo, "env": task.env,
-        "task": {"env": task.env, "n_avoid": int(task.n_avoid), "box_width": float(task.box_width)},
+        "task": {"env": task.env, "n_avoid": int(task.n_avoid), "box_width": float(task.box_width),
+                 "impassable": bool(task.impassable)},
         "config": cfg_dict, "step": int(step), "actor_dims": dict(actor.dims),
         "actor": {k: v.detach().cpu().clone() for k, v in actor.state_dict().items()},
         "extra": {name: {k: v.detach().cpu().clone() for k, v in sd.items()} for name, sd in (extra or {}).items()},
@@ -268,7 +273,8 @@ def checkpoint_and_evaluate(run_dir: Path, ckpt: dict, policy: GoalPolicy, episo
     rel = f"checkpoints/step-{step:06d}.pt"
     torch_save(run_dir / rel, ckpt)
     t0 = time.time()
-    s = evaluate_setting(policy, policy.task.env, policy.task.env_options(), episodes=episodes, seeds=[0])
+    s = evaluate_setting(policy, policy.task.env, policy.task.env_options(), episodes=episodes, seeds=[0],
+                         env_kwargs=policy.task.env_kwargs() or None)
     ev = {"kind": "eval", "step": step, "checkpoint": rel, "mnc": s["mnc"], "success_rate": s["success_rate"],
           "setting": s["setting"], "episodes": episodes, "eval_seconds": round(time.time() - t0, 2)}
     log.write(ev)
@@ -294,6 +300,10 @@ def train_run(cfg, algo_name: str, make_algo: Callable[[BaselineTask, int, Basel
     ds = Dataset.load(cfg.data.path)
     if ds.spec.name != task.env:
         raise ConfigError(f"data.path {cfg.data.path} holds {ds.spec.name!r} data but env.name={task.env!r}")
+    try:  # solid-obstacle data and setting go together: checked before a run folder exists
+        stored_centres(task, ds)
+    except ValueError as e:
+        raise ConfigError(f"data.path {cfg.data.path}: {e}") from None
     run_dir = start_run(cfg, algo_name)
     try:
         return _train_loop(cfg, algo_name, make_algo, task, ds, run_dir, progress)
@@ -374,12 +384,16 @@ def evaluate_run(target: str | Path, episodes: int = 60, seeds=(0,), out: str | 
     policy = load_policy(ckpt)
     task = policy.task
     t0 = time.time()
-    setting = evaluate_setting(policy, task.env, task.env_options(), episodes=episodes, seeds=list(seeds))
+    setting = evaluate_setting(policy, task.env, task.env_options(), episodes=episodes, seeds=list(seeds),
+                               env_kwargs=task.env_kwargs() or None)
     sp = task.spec
-    suite = "in_dist" if task.env_options()[sp.suite_key] == sp.suite_values[0] else "trained"
+    # the paper's training setting has passable regions: an impassable run is never in_dist
+    suite = "in_dist" if task.env_options()[sp.suite_key] == sp.suite_values[0] and not task.impassable else "trained"
     result = {"settings": [setting], "env": task.env, "suite": suite, "prompt": "task", "episodes": episodes,
               "seeds": list(seeds), "seconds": round(time.time() - t0, 2), "algo": policy.algo,
               "checkpoint": str(ckpt), "step": policy.step}
+    if task.impassable:
+        result["impassable"] = True
     out_dir = Path(out) if out else (run_dir / "eval" if run_dir else ckpt.parent / "eval")
     out_dir.mkdir(parents=True, exist_ok=True)
     stem = f"{suite}-{ckpt.stem}"

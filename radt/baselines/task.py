@@ -16,6 +16,13 @@ regions' centres; `centres_from_boxes` reads the centres from the boxes that rad
 policy (a maze circle's box is its circumscribing square, so the box centre is the circle's centre);
 `BaselineData` wraps a radt Dataset with one set of regions per episode, drawn by the env's own
 samplers (`draw_centres`), as the evaluator draws them; `AugmentedEnv` wraps an env.
+
+Impassable (`BaselineTask.impassable`, Cao et al.'s solid obstacles, not the paper's setting): the
+regions cannot be drawn onto the data afterwards, since solid ones shape the trajectories, so the
+data must come from `radt-lab collect ENV --impassable`, which keeps each episode's regions in its
+meta.json (`stored_centres`); the evaluation env is built solid too (`BaselineTask.env_kwargs`).
+The cost is still "inside the region", which a solid obstacle keeps the agent out of, so such data
+holds (almost) no cost and RbSL's recovery data (`cost_episodes`) is empty.
 """
 
 from __future__ import annotations
@@ -41,6 +48,7 @@ class BaselineTask:
     env: str
     n_avoid: int = 1  # maze: circles in the state; fetch: always 1
     box_width: float = 0.16  # fetch: the cube's edge, which only the cost knows
+    impassable: bool = False  # Cao et al.'s solid obstacles (not the paper's passable regions)
 
     def __post_init__(self):
         if self.env not in BASELINE_ENVS:
@@ -53,6 +61,8 @@ class BaselineTask:
                              "use n_avoid=1")
         if not (np.isfinite(self.box_width) and self.box_width > 0):
             raise ValueError(f"box_width: expected a finite number > 0, got {self.box_width!r}")
+        if not isinstance(self.impassable, (bool, np.bool_)):
+            raise ValueError(f"impassable: expected true or false, got {self.impassable!r}")
 
     @property
     def spec(self) -> ReachAvoidSpec:
@@ -74,6 +84,11 @@ class BaselineTask:
     def env_options(self) -> dict:
         """The reset option that poses this setting in radt.evaluate (its suite key)."""
         return {"n_avoid": self.n_avoid} if self.env == "maze" else {"box_width": float(self.box_width)}
+
+    def env_kwargs(self) -> dict:
+        """The env constructor's kwargs for this setting in radt.evaluate: {} for the paper's passable
+        regions (the evaluator's default env, shared with RADT's), impassable=True for Cao's."""
+        return {"impassable": True} if self.impassable else {}
 
 
 def augment(task: BaselineTask, states: np.ndarray, centres: np.ndarray) -> np.ndarray:
@@ -143,6 +158,33 @@ def draw_centres(task: BaselineTask, ds: Dataset, seed: int = 0) -> np.ndarray:
     return out
 
 
+def stored_centres(task: BaselineTask, ds: Dataset) -> np.ndarray | None:
+    """(E, n, k) float32 regions that `radt-lab collect --impassable` kept in the dataset's meta.json,
+    checked against `task`; None for data collected without regions (the paper's), on which
+    `draw_centres` draws them. Solid-obstacle data and a passable task (or the reverse) are refused:
+    trajectories that ran into solid obstacles are not those of the passable task, and regions drawn
+    afterwards were never solid."""
+    where = ds.meta.get("path")
+    stored = ds.meta.get("avoid_regions")
+    if stored is None:
+        if task.impassable:
+            raise ValueError(f"dataset {where}: collected without obstacles, but env.impassable=true needs data "
+                             f"collected among solid ones: `radt-lab collect {task.env} --impassable --out ...`")
+        return None
+    if not task.impassable:
+        raise ValueError(f"dataset {where}: collected among solid obstacles (radt-lab collect --impassable); set "
+                         "env.impassable=true to train in that setting, or use data collected without them")
+    centres = np.asarray(stored["centres"], np.float32)
+    want = (len(ds), task.n_avoid, task.goal_dim)
+    if centres.shape != want:
+        raise ValueError(f"dataset {where}: its stored regions have shape {centres.shape}, this task needs {want} "
+                         f"(episodes, {'n_avoid' if task.env == 'maze' else 'boxes'}, dims)")
+    if task.env == "fetch" and not np.isclose(stored.get("width", np.nan), task.box_width):
+        raise ValueError(f"dataset {where}: collected with solid boxes of width {stored.get('width')}, the task's "
+                         f"env.box_width is {task.box_width}")
+    return centres
+
+
 class BaselineData:
     """A radt Dataset seen the baselines' way: one set of regions per episode, augmented states and
     costs computed per batch, goals relabelled to future states of the same episode (HER's `future`).
@@ -175,7 +217,9 @@ class BaselineData:
 
     @classmethod
     def from_dataset(cls, ds: Dataset, task: BaselineTask, seed: int = 0) -> "BaselineData":
-        return cls(ds, task, draw_centres(task, ds, seed))
+        """The regions the dataset stores (impassable collection), else ones drawn with `seed`."""
+        stored = stored_centres(task, ds)
+        return cls(ds, task, stored if stored is not None else draw_centres(task, ds, seed))
 
     def __len__(self) -> int:
         return len(self.states)
@@ -191,6 +235,11 @@ class BaselineData:
         """The same data restricted to the episodes with any cost (Cao et al.'s `load_filter`, RbSL's
         recovery buffer): same task, same regions per episode, the kept episodes in their order."""
         keep = np.flatnonzero(self.episode_costs() > 0)
+        if not len(keep) and self.task.impassable:
+            raise ValueError(f"dataset {self.source}: none of its {len(self)} episodes enters an avoid region, as "
+                             "expected with solid obstacles (the cost counts being inside one), so there is no "
+                             "cost-filtered data to train a recovery policy on. Cao et al.'s cost also counts a "
+                             "0.06 margin around the obstacle; radt's envs do not")
         if not len(keep):
             raise ValueError(f"dataset {self.source}: none of its {len(self)} episodes enters an avoid region "
                              f"({self.task.env}, obstacle regions as drawn), so there is no cost-filtered data to "

@@ -219,3 +219,124 @@ def test_maze_refuses_what_it_cannot_make_solid(maze_solid):
 def test_impassable_must_be_a_bool():
     with pytest.raises(ValueError, match="impassable: expected True or False, got 'false'"):
         _make("fetch", impassable="false")
+
+
+# -- collecting among solid obstacles, and the baselines' data and evaluation ----------------------
+
+@pytest.fixture(scope="module")
+def solid_maze_data(tmp_path_factory):
+    import radt.data.collect as C
+
+    out = tmp_path_factory.mktemp("impassable") / "maze"
+    return C.collect("maze", steps=600, out=out, workers=1, progress=False, shard_episodes=1, impassable=True)
+
+
+def test_collect_keeps_the_solid_regions_each_episode_ran_among(solid_maze_data, maze_solid):
+    import radt.data.collect as C
+
+    ds = solid_maze_data
+    assert len(ds) == 2 and ds.meta["env_kwargs"] == {"terminate_on_success": False, "impassable": True}
+    assert ds.meta["dataset_id"] == "radt/maze/random-impassable-600-v0"
+    reg = ds.meta["avoid_regions"]
+    assert reg["solid"] and reg["radius"] == AVOID_RADIUS and reg["shape"] == [2, 1, 2]
+    for e in range(len(ds)):  # the env's own draw at that episode's reset, to the float32 bit
+        obs, _ = maze_solid.reset(seed=C.episode_seed(0, e))
+        np.testing.assert_array_equal(obs, ds.states[e, 0])
+        np.testing.assert_array_equal(np.float32(reg["centres"][e]), maze_solid.task()["avoid_centroids"])
+    # and the ball never got into one
+    d = np.linalg.norm(ds.states[:, :, None, :2] - np.float32(reg["centres"])[:, None], axis=-1)
+    assert d.min() > AVOID_RADIUS
+
+
+def test_collect_fetch_impassable_and_what_has_no_obstacles(tmp_path):
+    import radt.data.collect as C
+    from radt.data.dataset import DatasetError
+
+    ds = C.collect("fetch", steps=100, out=tmp_path / "f", workers=1, progress=False, impassable=True)
+    reg = ds.meta["avoid_regions"]
+    assert reg["shape"] == [2, 1, 3] and reg["width"] == pytest.approx(0.16)
+    with pytest.raises(DatasetError, match="--impassable: cardio has no obstacles"):
+        C.collect("cardio", steps=60, out=tmp_path / "c", progress=False, impassable=True)
+    passable = C.collect("maze", steps=300, out=tmp_path / "p", workers=1, progress=False)
+    assert "avoid_regions" not in passable.meta and passable.meta["env_kwargs"] == {"terminate_on_success": False}
+
+
+def test_cli_collect_takes_impassable():
+    from lab.cli import build_parser
+
+    assert build_parser().parse_args(["collect", "maze", "--impassable"]).impassable is True
+    assert build_parser().parse_args(["collect", "maze"]).impassable is False
+
+
+def test_baseline_data_uses_the_stored_regions(solid_maze_data):
+    from radt.baselines.task import BaselineData, BaselineTask
+
+    ds = solid_maze_data
+    data = BaselineData.from_dataset(ds, BaselineTask("maze", impassable=True), seed=5)
+    np.testing.assert_array_equal(data.centres, np.float32(ds.meta["avoid_regions"]["centres"]))
+    assert data.episode_costs().sum() == 0
+    with pytest.raises(ValueError, match="as expected with solid obstacles"):
+        data.cost_episodes()  # RbSL's recovery data: none, under the inside-the-region cost
+
+
+def test_baseline_data_refuses_mixed_settings(solid_maze_data, tmp_path):
+    import radt.data.collect as C
+    from radt.baselines.task import BaselineData, BaselineTask
+
+    with pytest.raises(ValueError, match="collected among solid obstacles.*set env.impassable=true"):
+        BaselineData.from_dataset(solid_maze_data, BaselineTask("maze"))
+    with pytest.raises(ValueError, match=r"stored regions have shape \(2, 1, 2\), this task needs \(2, 3, 2\)"):
+        BaselineData.from_dataset(solid_maze_data, BaselineTask("maze", n_avoid=3, impassable=True))
+    passable = C.collect("maze", steps=300, out=tmp_path / "p", workers=1, progress=False)
+    with pytest.raises(ValueError, match="collected without obstacles.*radt-lab collect maze --impassable"):
+        BaselineData.from_dataset(passable, BaselineTask("maze", impassable=True))
+    fetch = C.collect("fetch", steps=50, out=tmp_path / "f", workers=1, progress=False, impassable=True)
+    with pytest.raises(ValueError, match="solid boxes of width 0.16, the task's env.box_width is 0.2"):
+        BaselineData.from_dataset(fetch, BaselineTask("fetch", box_width=0.2, impassable=True))
+
+
+def test_baselines_are_evaluated_among_solid_obstacles(tmp_path, monkeypatch):
+    import torch
+
+    import radt.baselines.common as common
+    from radt.baselines.nets import Actor
+    from radt.baselines.task import BaselineTask
+    from radt.envs import SHARED_POOL
+
+    task = common.EnvSection(name="maze", impassable=True).task()
+    assert task.impassable and task.env_kwargs() == {"impassable": True}
+    assert BaselineTask("maze").env_kwargs() == {}  # the paper's setting: the evaluator's default env
+    torch.manual_seed(0)
+    actor = Actor(task.state_dim, task.goal_dim, 2, hidden=8, layers=1)
+    ckpt = common.checkpoint_dict("wgcsl", task, {}, 1, actor)
+    assert common.load_policy(ckpt).task.impassable
+    old = dict(ckpt, task={k: v for k, v in ckpt["task"].items() if k != "impassable"})
+    assert not common.load_policy(old).task.impassable  # checkpoints from before the option: passable
+    path = tmp_path / "step-000001.pt"
+    torch.save(ckpt, path)
+    result = common.evaluate_run(path, episodes=2, out=tmp_path / "eval", print_table=False)
+    assert result["impassable"] and result["suite"] == "trained"  # never the paper's in_dist
+    assert result["settings"][0]["mnc"] == 0.0
+    pools = [dict(kw) for (name, kw), envs in SHARED_POOL._pools.items() if name == "maze" and envs]
+    assert {"impassable": True} in pools
+    solid_envs = SHARED_POOL.get("maze", 1, impassable=True)
+    assert solid_envs[0].unwrapped.impassable
+    # and the training loop's checkpoint evaluation builds the same env
+    seen = {}
+    monkeypatch.setattr(common, "evaluate_setting",
+                        lambda *a, **kw: seen.update(kw) or {"mnc": 0.0, "success_rate": 0.0, "setting": {}})
+    common.checkpoint_and_evaluate(tmp_path, ckpt, common.load_policy(ckpt), 2,
+                                   common.runs.MetricsLog(tmp_path / "metrics.jsonl"), [])
+    assert seen["env_kwargs"] == {"impassable": True}
+
+
+def test_baseline_training_refuses_data_of_the_other_setting(solid_maze_data, tmp_path):
+    from radt.baselines.common import BaselineConfig, train_run
+    from radt.config import ConfigError
+
+    cfg = BaselineConfig()
+    cfg.data.path = solid_maze_data.meta["path"]
+    cfg.run.root = str(tmp_path / "runs")
+    with pytest.raises(ConfigError, match="collected among solid obstacles"):
+        train_run(cfg, "wgcsl", lambda *a: None, progress=False)
+    assert not (tmp_path / "runs").exists()  # refused before a run folder was made

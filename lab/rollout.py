@@ -9,7 +9,8 @@ s_{t+1} lies inside an avoid box; MNC is the mean per-step cost of a rollout; su
 was reached before the episode ended.
 
 Attention, for the lab's panel: for the first rollout, at every step, the weights of the newest
-state token over the prompt tokens (z, i_b, box[j]..., i_g, goal, e), per layer and head.
+state token over the prompt tokens (z, i_b, box[j]..., i_g, goal, e), per layer and head. A policy
+without attention (a paper baseline, `BaselinePolicy`) is never asked for it.
 """
 
 from __future__ import annotations
@@ -43,6 +44,8 @@ class RolloutResult:
     last_attention: np.ndarray | None = None  # (L, H, K) the newest step's row over every key
     last_tokens: list[str] = field(default_factory=list)  # K labels
     body_poses: np.ndarray | None = None  # (T+1, n, 7) what `capture` returned per state of rollout 0
+    # RbSL: per rollout, the share of its steps where the recovery actor was switched in (else None)
+    switched: np.ndarray | None = None  # (R,) float
 
     @property
     def n(self) -> int:
@@ -55,6 +58,71 @@ class RolloutResult:
             "cost": float(np.mean(self.costs.sum(axis=1))),
             "steps": float(np.mean(self.lengths)),
         }
+
+
+class BaselinePolicy:
+    """A paper baseline's policy (radt.baselines.common.load_policy: GoalPolicy, RbSLPolicy) with what
+    the lab reads from a RADT Policy, so that the scheduler, the tab and its GUI take either.
+
+    A baseline is an MLP on an augmented state: it has no attention (`has_attention`; act() is never
+    asked for it), no adelta (the attribute is only a slot the scheduler writes, read by nothing) and
+    no z (reset takes it and ignores it). Its state holds exactly `regions` avoid regions, so the tab
+    checks a prompt's box count before a job (lab.scenes.check_fits_policy). For RbSL, every act()'s
+    `last_switched` is kept per step (`switch_log`) for the share of steps the recovery actor ran."""
+
+    has_attention = False
+    NAMES = {"wgcsl": "WGCSL", "amlag": "AM-Lag", "rbsl": "RbSL"}
+
+    def __init__(self, inner):
+        self.inner = inner
+        self.algo = str(getattr(inner, "algo", "") or "baseline")
+        self.name = self.NAMES.get(self.algo, self.algo)
+        self.step = getattr(inner, "step", None)
+        self.task = inner.task
+        self.spec = inner.spec
+        self.config = getattr(inner, "config", {}) or {}
+        self.adelta = 0.0
+        self.last_k = None  # RADT's avoid-awareness output; an MLP has none
+        self.switch_log: list[np.ndarray] = []
+
+    @property
+    def regions(self) -> int:
+        """How many avoid regions the policy's state holds (what it was trained with)."""
+        return int(self.task.n_avoid)
+
+    @property
+    def env_kwargs(self) -> dict:
+        """The env the policy was trained and evaluated in ({} or impassable=True: Cao's solid regions)."""
+        return dict(self.task.env_kwargs())
+
+    def reset(self, goal, boxes, box_mask=None, z=1) -> None:
+        self.switch_log = []
+        self.inner.reset(goal, boxes, box_mask, z)
+
+    def act(self, states, return_attention: bool = False):
+        if return_attention:
+            raise ValueError(f"a {self.name} policy is an MLP and has no attention; roll it out with attention=False")
+        actions = self.inner.act(states)
+        switched = getattr(self.inner, "last_switched", None)
+        if switched is not None:
+            self.switch_log.append(np.asarray(switched, bool).copy())
+        return actions
+
+
+def has_attention(policy) -> bool:
+    """Whether act(return_attention=True) works: RADT's Policy (and the tests' stand-ins) yes, a baseline no."""
+    return bool(getattr(policy, "has_attention", True))
+
+
+def policy_label(policy) -> str:
+    """Which policy a tab runs, for the page: "RADT, step 2000" or "WGCSL baseline, step 6"."""
+    if policy is None:
+        return ""
+    step = getattr(policy, "step", None)
+    at = f", step {step}" if step is not None else ""
+    if isinstance(policy, BaselinePolicy):
+        return f"{policy.name} baseline{at}"
+    return f"RADT{at}"
 
 
 def prompt_positions(tokens: list[str]) -> list[int]:
@@ -143,8 +211,10 @@ def run_batch(policy, spec: ReachAvoidSpec, requests: list[Request], should_stop
             newest[j] = (a_all, tokens)
 
     cap = {first[j]: r.capture for j, r in enumerate(requests) if r.capture is not None}
+    # a policy without attention is never asked for it, whatever a request says (it would raise)
+    want_attention = has_attention(policy) and any(r.attention for r in requests)
     ro = run_episodes(policy, spec.name, seeds, options, z=np.asarray(z),
-                      attention=keep_first_rows if any(r.attention for r in requests) else False,
+                      attention=keep_first_rows if want_attention else False,
                       max_steps=max_steps, envs=envs, should_stop=should_stop,
                       capture=(lambda i, env: cap[i](env) if i in cap else None) if cap else None)
     for j in range(len(requests)):
@@ -154,6 +224,8 @@ def run_batch(policy, spec: ReachAvoidSpec, requests: list[Request], should_stop
             last[j].update(attention=np.asarray(a_all[:, first[j]][..., keep], np.float32),
                            tokens=[tokens[i] for i in keep])
     T = ro.costs.shape[1]
+    switch_log = getattr(policy, "switch_log", None)
+    switched_steps = np.stack(switch_log) if switch_log else None  # (steps run, B) bool
     out = []
     for j, r in enumerate(requests):
         sl = slice(first[j], first[j] + len(r.envs))
@@ -168,11 +240,15 @@ def run_batch(policy, spec: ReachAvoidSpec, requests: list[Request], should_stop
             prompt_attention = np.full((T,) + rows.shape[1:], np.nan, np.float32)
             prompt_attention[: len(rows)] = rows
         f = first[j]
+        switched = None
+        if switched_steps is not None:  # only the steps each rollout really took (a finished one is still fed)
+            switched = np.array([switched_steps[: max(int(ro.lengths[i]), 1), i].mean()
+                                 for i in range(sl.start, sl.stop)], np.float64)
         out.append(RolloutResult(
             states=ro.states[sl], actions=ro.actions[sl], costs=ro.costs[sl], inside=inside, lengths=ro.lengths[sl],
             success=ro.success[sl], mnc=ro.mnc_per_episode[sl], goal_state=ro.goal[f],
             avoid_boxes=ro.boxes[f][ro.box_mask[f]], z=int(r.z), seeds=ro.seeds[sl],
             prompt_attention=prompt_attention, prompt_tokens=last[j]["prompt_tokens"],
             last_attention=last[j]["attention"], last_tokens=last[j]["tokens"],
-            body_poses=None if ro.captured is None else ro.captured.get(f)))
+            body_poses=None if ro.captured is None else ro.captured.get(f), switched=switched))
     return out

@@ -133,6 +133,24 @@ def check_task(spec, task: Task) -> list[str]:
     return warnings
 
 
+def check_fits_policy(policy, task: Task) -> None:
+    """Refuse (PromptError) a prompt the tab's policy cannot read. RADT reads any number of boxes; a
+    paper baseline's augmented state holds exactly the regions it was trained with (`regions`), and
+    its rollout would fail on the first step. Checked before a job, so the tab says why instead."""
+    trained = getattr(policy, "regions", None)
+    if trained is None or task.n_boxes == trained:
+        return
+    name = getattr(policy, "name", "baseline")
+    what = "avoid region" if trained == 1 else "avoid regions"
+    if getattr(getattr(policy, "spec", None), "name", "") == "fetch":  # its 19-dim state has one box, always
+        fix = f"give the prompt {trained} box"
+    else:
+        fix = (f"retrain with env.n_avoid={task.n_boxes} (or give the prompt {trained})" if task.n_boxes
+               else f"give the prompt {trained}")
+    raise PromptError(f"this {name} policy was trained with {trained} {what}; the prompt has {task.n_boxes}: "
+                      f"{fix}. No rollout ran")
+
+
 def make_scene(env: str, scene, editable: bool = True):
     """The scene class for an environment, drawing into `scene` (a viser SceneApi)."""
     if env == "fetch":

@@ -13,6 +13,11 @@ generation, a running batch stops at its next step once all its jobs are superse
 start again with the jobs that arrived since: see RolloutScheduler), and a result whose generation is
 stale is dropped.
 
+A checkpoint is RADT's or a paper baseline's (radt-lab baseline train: WGCSL, AM-Lag, RbSL; wrapped as
+lab.rollout.BaselinePolicy). A baseline is an MLP whose state holds the regions it was trained with:
+a prompt with another box count is kept but not rolled out (the tab says so), and it has no
+attention, z or adelta (the tab says so too).
+
 The Runs panel (lab/runs_panel.py) lists the training runs under the recordings root as they
 progress, draws a run's curves, and swaps a tab's policy for any checkpoint of a run of this env.
 
@@ -35,9 +40,9 @@ from lab.gui import TabGui
 from lab.log import log
 from lab.prompt import MAX_ROLLOUTS, PromptEditor
 from lab.recording import TabRecording
-from lab.rollout import Request, RolloutResult
+from lab.rollout import BaselinePolicy, Request, RolloutResult, has_attention, policy_label
 from lab.runs_panel import RunsPanel, RunsWatcher
-from lab.scenes import PromptError, Task, make_scene, policy_boxes
+from lab.scenes import PromptError, Task, check_fits_policy, make_scene, policy_boxes
 from lab.scheduler import Job, RolloutScheduler
 from radt.envs import EnvPool
 
@@ -51,7 +56,9 @@ def default_checkpoint(env: str) -> Path:
 
 def read_policy(env: str, checkpoint) -> tuple[object | None, str]:
     """(policy, "") or (None, what is wrong with the file and what to do); the callers say what
-    happens instead (the server: rollouts off; a tab switching checkpoints: it keeps its policy)."""
+    happens instead (the server: rollouts off; a tab switching checkpoints: it keeps its policy).
+    A RADT checkpoint gives a radt.policy.Policy; a paper baseline's (radt-lab baseline train) its
+    MLP policy, wrapped as a lab.rollout.BaselinePolicy so the lab reads both alike."""
     from radt.policy import CheckpointError, Policy
 
     path = Path(checkpoint) if checkpoint is not None else default_checkpoint(env)
@@ -61,10 +68,29 @@ def read_policy(env: str, checkpoint) -> tuple[object | None, str]:
             f"and start the lab with `radt-lab serve --env {env} --checkpoint <run>/checkpoints/<step>.pt` "
             f"(or copy it to `{default_checkpoint(env)}`)."
         )
+    from radt.baselines.common import is_baseline_checkpoint
+
+    if is_baseline_checkpoint(path):
+        return read_baseline(env, path)
     try:
         return Policy.from_checkpoint(path, expect_env=env), ""
     except (CheckpointError, ValueError) as e:
         return None, f"Checkpoint refused: {e}."
+
+
+def read_baseline(env: str, path: Path) -> tuple[object | None, str]:
+    """A baseline checkpoint as the lab's policy, or why not (another env's, or one this radt cannot read)."""
+    from radt.baselines.common import load_policy as load_baseline
+    from radt.envs import spec
+
+    try:
+        policy = BaselinePolicy(load_baseline(path))
+    except (ValueError, KeyError, TypeError, RuntimeError) as e:  # a version or networks this radt does not read
+        return None, f"Checkpoint refused: {e}."
+    if policy.spec.name != spec(env).name:
+        return None, (f"Checkpoint refused: {path} is a {policy.name} baseline checkpoint for env "
+                      f"{policy.spec.name!r}, expected one for {spec(env).name!r}.")
+    return policy, ""
 
 
 def load_policy(env: str, checkpoint) -> tuple[object | None, str]:
@@ -214,14 +240,35 @@ class Session:
         with self.lock:
             random_start = bool(self.gui.random_start.value)
             t = self.prompt.for_rollout(1 if self.gui.z_box.value else 0, random_start)
+            try:
+                check_fits_policy(self.policy, t)
+            except PromptError as e:
+                self._not_run(str(e))
+                return 0
             inputs = self.gui.read_rollout_inputs(self.policy.adelta)
             if inputs.notes:
                 self.say(list(inputs.notes.values()))
             self.gui.show_queued(self.worker.generation + 1, inputs.n, inputs.seed)
+            # a baseline has no adelta: one value, so that its tabs' jobs always share a batch
+            adelta = inputs.adelta if has_attention(self.policy) else 0.0
             job = Job(task=t, seed=inputs.seed, n=inputs.n, random_start=random_start,
-                      adelta=inputs.adelta, t_request=self._t_edit or time.perf_counter())
+                      adelta=adelta, t_request=self._t_edit or time.perf_counter())
             self._t_edit = None
             return self.worker.submit(job)
+
+    def _not_run(self, why: str) -> None:
+        """The prompt is kept (a user adding boxes one by one passes through counts the policy cannot
+        read) but not rolled out: the tab says why, and a rollout of the previous prompt still queued
+        or running is dropped, so that it is not drawn as this prompt's."""
+        with self.lock:
+            sched = self.worker.scheduler
+            with sched.cv:
+                self.worker.generation += 1  # what is queued or running is now stale (lab/scheduler.py)
+                self.worker.pending = None
+                sched.cv.notify_all()
+            self._t_edit = None
+            self.say([m for m in self.messages if m != why] + [why])
+            self.gui.show_not_run(why)
 
     def wait(self, gen: int, timeout: float = 30.0) -> RolloutResult | None:
         """The result of generation `gen` (tests, benchmark); None if it did not finish in time."""
@@ -229,9 +276,11 @@ class Session:
 
     def rollout_request(self, job: Job) -> Request:
         """This tab's part of a batch (called on the scheduler's thread)."""
-        return Request(envs=self.pool.get(self.scene.spec.name, job.n), goal=job.task.goal,
+        # a baseline trained among Cao's solid regions rolls out among solid regions, as it was evaluated
+        env_kwargs = getattr(self.policy, "env_kwargs", None) or {}
+        return Request(envs=self.pool.get(self.scene.spec.name, job.n, **env_kwargs), goal=job.task.goal,
                        avoid_boxes=policy_boxes(self.scene.spec, job.task), z=job.task.z, start=job.task.start,
-                       seed=job.seed, attention=True, capture=self.scene.capture)
+                       seed=job.seed, attention=has_attention(self.policy), capture=self.scene.capture)
 
     def publish(self, gen: int, job: Job, res: RolloutResult) -> None:
         """Draw a finished rollout in this tab (called on the scheduler's thread)."""
@@ -243,6 +292,8 @@ class Session:
         self.gui.show_done(gen, t_sent - job.t_request, res)
         self.timings.append({"generation": gen, "latency_s": t_sent - job.t_request, "n": job.n})
         self.gui.show_result(res)
+        if res.switched is not None:
+            self.gui.show_status()  # RbSL: the status line says how often the recovery actor ran
         self.recording.add(res)
 
     def rollout_failed(self, e: Exception) -> None:
@@ -281,11 +332,13 @@ class Session:
                 self.say([f"{problem} {keeps}"])
                 return False, f"{problem} {keeps}"
             self.policy, self.checkpoint_path, self.problem = policy, Path(path), ""
-            self.gui.adelta.value = float(policy.adelta)
+            if has_attention(policy):  # a baseline has no adelta: the slider keeps its value, disabled
+                self.gui.adelta.value = float(policy.adelta)
+            self.gui.show_policy()
             self.say([])
-        log(f"client {self.client.client_id}: now prompting {path}")
+        log(f"client {self.client.client_id}: now prompting {path} ({policy_label(policy)})")
         self.request_rollout()
-        return True, f"this tab prompts `{path}` (step {policy.step})"
+        return True, f"this tab prompts `{path}` ({policy_label(policy)})"
 
     def close(self) -> None:
         self.runs.close()

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from lab.prompt import ADELTA_RANGE, MAX_ROLLOUTS, RolloutInputs, check_inputs
+from lab.rollout import has_attention, policy_label
 from lab.scenes import MAX_BOXES, PromptError
 from radt.envs import spec as env_spec
 
@@ -31,6 +32,7 @@ class TabGui:
         self._build()
         self._connect()
         self.rebuild_boxes()
+        self.show_policy()
 
     def _build(self) -> None:
         tab, scene, task = self.tab, self.tab.scene, self.tab.prompt.task
@@ -46,11 +48,10 @@ class TabGui:
             gui.add_markdown(legend_text(tab.env))
         with gui.add_folder("Prompt"):
             self.goal_text = gui.add_text("Goal", initial_value=scene.format_point(task.goal))
-            self.z_box = gui.add_checkbox("z = 1 (avoid)", initial_value=True,
-                                          hint="the avoid success token; 0 asks for a trajectory through a box")
+            self.z_box = gui.add_checkbox("z = 1 (avoid)", initial_value=True, hint=Z_HINT)
             a0 = float(tab.policy.adelta) if tab.policy is not None else 0.0
             self.adelta = gui.add_slider("adelta", min=ADELTA_RANGE[0], max=ADELTA_RANGE[1], step=0.1, initial_value=a0,
-                                         hint="attention boost on the prompt tokens")
+                                         hint=ADELTA_HINT)
             start = task.start if task.start is not None else task.goal
             self.start_text = gui.add_text("Start", initial_value=scene.format_point(start))
             # FetchReach always starts at its home pose: a random start would give identical rollouts
@@ -108,13 +109,49 @@ class TabGui:
         self.record_box.on_update(from_user(lambda ev: tab.toggle_record(self.record_box.value)))
 
     # -- the prompt's fields --------------------------------------------------------------------
+    def baseline(self):
+        """The tab's policy when it is a paper baseline (lab.rollout.BaselinePolicy), else None."""
+        p = self.tab.policy
+        return p if p is not None and not has_attention(p) else None
+
+    def show_policy(self) -> None:
+        """What the prompt's fields mean for the tab's policy: a baseline reads neither z nor adelta,
+        so they are disabled, and say so, rather than looking as if they changed something."""
+        b = self.baseline()
+        self.z_box.disabled = self.adelta.disabled = b is not None
+        self.z_box.hint = Z_HINT if b is None else f"does nothing here: a {b.name} baseline has no avoid token z"
+        self.adelta.hint = (ADELTA_HINT if b is None else
+                            f"does nothing here: a {b.name} baseline is an MLP, with no attention to boost")
+        res = self.tab.result
+        if b is not None:
+            self.layer.disabled = self.head.disabled = True
+        elif res is not None and res.prompt_attention is not None:  # back on RADT: as its last rollout set them
+            L, H = res.prompt_attention.shape[1:3]
+            self.layer.disabled, self.head.disabled = L == 1, H == 1
+        else:
+            self.layer.disabled = self.head.disabled = False
+        self.show_attention()
+
     def status_text(self) -> str:
         tab = self.tab
         head = f"**radt-lab** · {tab.env}"
         if tab.problem:
             head += f"\n\n⚠️ {tab.problem}"
         else:
-            head += f" · `{tab.checkpoint_path}`"
+            label = policy_label(tab.policy)
+            head += f" · `{tab.checkpoint_path}`" + (f" · {label}" if label else "")
+        b = self.baseline()
+        if b is not None and not tab.problem:
+            head += (f"\n\n{b.name} is a paper baseline: an MLP whose state holds {b.regions} avoid region(s), "
+                     "each by its centre only (not its size); it reads no z and has no adelta or attention")
+            if b.env_kwargs.get("impassable"):
+                head += "; trained among solid regions, it rolls out among solid regions"
+            res = tab.result
+            if res is not None and res.switched is not None:
+                steps = np.asarray(res.lengths, np.float64)
+                share = float((res.switched * steps).sum() / max(steps.sum(), 1.0))
+                head += (f"\n\nRbSL's recovery policy was switched in on {share:.0%} of the last rollout's steps"
+                         + (f" (over its {res.n} rollouts)" if res.n > 1 else ""))
         if tab.messages:
             head += "\n\n" + "\n\n".join(f"⚠️ {m}" for m in tab.messages)
         return head
@@ -188,6 +225,11 @@ class TabGui:
         self.run_md.content = (f"✔ rollout #{gen} done in {latency_s:.2f} s: MNC {s['mnc']:.3f}, "
                                f"success {s['success_rate']:.0%}, z = {res.z}, {len(res.avoid_boxes)} box(es)")
 
+    def show_not_run(self, why: str) -> None:
+        """A prompt the tab keeps but cannot roll out (lab.scenes.check_fits_policy)."""
+        drawn = "; the path shown is an earlier prompt's" if self.tab.result is not None else ""
+        self.run_md.content = f"✖ {why}{drawn}"
+
     def show_failed(self, gen: int, e: Exception) -> None:
         self.run_md.content = f"✖ rollout #{gen} failed (see below)"
         self.result_md.content = (f"⚠️ **the rollout failed**: {e}\n\nChange the prompt (or the value "
@@ -210,6 +252,8 @@ class TabGui:
             L, H = res.prompt_attention.shape[1:3]
             self.layer.max, self.head.max = max(L - 1, 1), max(H - 1, 1)
             self.layer.disabled, self.head.disabled = L == 1, H == 1
+        else:  # a baseline's rollout: no layers, no heads
+            self.layer.disabled = self.head.disabled = True
         self.show_attention()
 
     def show_step(self) -> None:
@@ -231,7 +275,10 @@ class TabGui:
     def show_attention(self) -> None:
         row = self.attention_row()
         if row is None:
-            self.attention_md.content = "no attention yet"
+            b = self.baseline()
+            self.attention_md.content = ("no attention yet" if b is None else
+                                         f"a baseline MLP has no attention: {b.name} reads the state and each avoid "
+                                         "region's centre, not a prompt of tokens")
             return
         w, tokens, t = row
         rows = [f"state token s_{t} → prompt (layer {int(self.layer.value)}, head {int(self.head.value)}); "
@@ -245,7 +292,9 @@ class TabGui:
     def show_full_map(self) -> None:
         res = self.tab.result
         if res is None or res.prompt_attention is None:
-            self.tab.say(["no rollout yet: the full attention map needs one"])
+            b = self.baseline()
+            self.tab.say(["no rollout yet: the full attention map needs one" if b is None else
+                          f"a baseline MLP has no attention: the {b.name} policy has no map to show"])
             return
         img = attention_map_image(res.prompt_attention[: int(res.lengths[0])], res.prompt_tokens)
         if self.full_map is None:
@@ -253,6 +302,10 @@ class TabGui:
                 self.full_map = self.tab.client.gui.add_image(img, label="every layer/head: step × prompt token")
         else:
             self.full_map.image = img
+
+
+Z_HINT = "the avoid success token; 0 asks for a trajectory through a box"
+ADELTA_HINT = "attention boost on the prompt tokens"
 
 
 def legend_text(env: str) -> str:

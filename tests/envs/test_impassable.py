@@ -18,32 +18,18 @@ def _make(name, **kw):
     return radt.envs.make(name, terminate_on_success=False, disable_env_checker=True, **kw).unwrapped
 
 
-@pytest.fixture(scope="module")
-def fetch():
-    e = _make("fetch")
-    yield e
-    e.close()
+def _env_fixture(name, **kw):
+    """A module-scoped fixture holding one env (each is slow to build), closed at the end."""
+    @pytest.fixture(scope="module")
+    def fixture():
+        e = _make(name, **kw)
+        yield e
+        e.close()
+    return fixture
 
 
-@pytest.fixture(scope="module")
-def fetch_solid():
-    e = _make("fetch", impassable=True)
-    yield e
-    e.close()
-
-
-@pytest.fixture(scope="module")
-def maze():
-    e = _make("maze")
-    yield e
-    e.close()
-
-
-@pytest.fixture(scope="module")
-def maze_solid():
-    e = _make("maze", impassable=True)
-    yield e
-    e.close()
+fetch, fetch_solid = _env_fixture("fetch"), _env_fixture("fetch", impassable=True)
+maze, maze_solid = _env_fixture("maze"), _env_fixture("maze", impassable=True)
 
 
 # -- driving straight at an obstacle ---------------------------------------------------------------

@@ -94,6 +94,10 @@ def train(cfg: Config | None = None, resume: str | Path | None = None, progress:
     sp = ds.spec
     if sp.name != cfg.env.name:
         raise ConfigError(f"data.path {cfg.data.path} holds {sp.name!r} data but env.name={cfg.env.name!r}")
+    if ds.meta.get("avoid_regions") is not None:  # `collect --impassable`: walks that could not enter the regions
+        raise ConfigError(f"data.path {cfg.data.path} was collected among solid obstacles (collect --impassable, Cao's "
+                          "setting for the baselines); RADT learns from passable random-policy data, whose relabelled "
+                          "boxes the walks may enter: collect one without --impassable")
     init = _init_weights(cfg.train.init_from, cfg, sp) if saved is None and cfg.train.init_from else None
     if run_dir is None:  # made only once the config, the data (and init_from) are known to fit
         run_dir = runs.create(cfg.run.root, to_dict(cfg), to_yaml(cfg), cfg.run.name)

@@ -136,3 +136,22 @@ def test_init_from_starts_from_another_runs_weights(tiny_maze, tmp_path):
     with pytest.raises(ConfigError, match="init_from"):
         train(_cfg(tiny_maze, tmp_path / "d", 2, [f"train.init_from={tmp_path / 'nope.pt'}"]), progress=False)
     assert not (tmp_path / "d").exists()
+
+
+def test_data_collected_among_solid_obstacles_is_refused(tiny_maze, tmp_path):
+    import json as _json
+    import shutil
+
+    import pytest
+
+    from radt.config import ConfigError
+
+    solid = tmp_path / "solid"
+    shutil.copytree(tiny_maze.meta["path"], solid)
+    meta = _json.loads((solid / "meta.json").read_text())
+    meta["avoid_regions"] = [[[0.0, 0.0]]] * 3  # what `collect --impassable` stores
+    (solid / "meta.json").write_text(_json.dumps(meta))
+    cfg = load("configs/maze-small.yaml", [f"data.path={solid}", f"run.root={tmp_path / 'runs'}", "train.steps=2", *TINY])
+    with pytest.raises(ConfigError, match="solid obstacles"):
+        train(cfg, progress=False)
+    assert not (tmp_path / "runs").exists()

@@ -51,7 +51,9 @@ def test_drag_end_over_websocket_rolls_out_at_the_dragged_goal(fetch_lab):
     np.testing.assert_allclose(s.prompt.task.goal, target)
     assert s.gui.goal_text.value == "1.300, 0.620, 0.580"
     # the new path went to the browser: a line-segments message for the rollout's path
-    assert client.received("LineSegmentsMessage", "/rollout/path0") or client.received("SceneNodeUpdateMessage", "/rollout/path0")
+    # the page's messages arrive on the client's reader thread: wait for them, not only for the server
+    wait_until(lambda: client.received("LineSegmentsMessage", "/rollout/path0")
+               or client.received("SceneNodeUpdateMessage", "/rollout/path0"), what="the rollout's path message")
     assert "MNC" in s.gui.result_md.content and "success" in s.gui.result_md.content
     # the arm is drawn in the poses the env went through, the last state shown
     n = int(res.lengths[0])

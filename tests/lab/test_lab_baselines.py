@@ -102,8 +102,9 @@ def test_the_lab_serves_a_baseline_and_a_wrong_box_count_is_a_message(baseline_r
         assert res is not None and res.prompt_attention is None and len(res.avoid_boxes) == 1
         wait_until(lambda: "rollout #1 done" in s.gui.run_md.content, what="the run line")
         assert "MNC" in s.gui.result_md.content
-        assert client.received("LineSegmentsMessage", "/rollout/path0") or \
-            client.received("SceneNodeUpdateMessage", "/rollout/path0")
+        # the page's messages arrive on the client's reader thread: wait for them, not only for the server
+        wait_until(lambda: client.received("LineSegmentsMessage", "/rollout/path0")
+                   or client.received("SceneNodeUpdateMessage", "/rollout/path0"), what="the rollout's path message")
         # the page names the policy, and what a baseline does not read
         status = s.gui.status.content
         assert f"`{ckpt}` · WGCSL baseline, step 2" in status and "reads no z" in status

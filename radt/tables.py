@@ -270,6 +270,8 @@ def run_result(run: Path, kind: Kind) -> tuple[str, dict[str, Any]]:
         return "skipped", base | {"reason": f"algo {algo!r} is not one of {', '.join(BASELINES)}"}
     if setting is None:
         return "skipped", base | {"reason": f"config.yaml has no env.{kind.key}"}
+    if (cfg.get("amlag") or {}).get("bc_weight"):  # our diagnostic variant, not the paper's AM-Lag
+        return "skipped", base | {"reason": "amlag.bc_weight > 0: our behaviour-cloning variant, not the paper's AM-Lag"}
     if cfg["env"].get("impassable"):  # Cao's solid obstacles: another task than the paper's tables hold
         return "skipped", base | {"reason": "env.impassable: Cao's solid-obstacle setting, not Tables 1-2's"}
     state = runs.state_of(run)

@@ -361,3 +361,26 @@ def test_short_amlag_run_writes_a_run_folder_that_baseline_eval_evaluates(tiny_m
     assert res["algo"] == "amlag" and res["settings"][0]["mnc"] == pytest.approx(chosen["mnc"])
     assert main(["baseline", "train", "amlag", f"run.root={tmp_path}", "amlag.lambda_init=-1"]) == 2
     assert "amlag.lambda_init" in capsys.readouterr().err
+
+
+def test_amlag_bc_term_anchors_the_actor_to_the_data_action_and_is_off_by_default(one_torch_thread):
+    """bc_weight (ours): with a flat goal critic and no cost the actor has nothing to climb but the
+    data action; at bc_weight 0 (the paper's AM-Lag) the same updates leave it where its Q leads."""
+    import torch
+
+    def actor_after(bc_weight):
+        torch.manual_seed(0)
+        algo = amlag.AMLag(6, 2, 2, amlag.AMLagSection(hidden=32, layers=2, lambda_init=0.0, lambda_lr=0.0,
+                                                       lr_actor=3e-3, lr_critic=0.0, bc_weight=bc_weight))
+        _pin_critic(algo.critic, 0.5)
+        _pin_critic(algo.cost_critic, 0.0)
+        batch = _amlag_batch(64, action=np.tile([0.6, -0.4], (64, 1)))
+        for _ in range(200):
+            algo.update(batch)
+        with torch.no_grad():
+            return algo.actor(torch.zeros(1, 6), torch.zeros(1, 2)).numpy()[0]
+
+    np.testing.assert_allclose(actor_after(1.0), [0.6, -0.4], atol=0.05)
+    assert np.abs(actor_after(0.0) - [0.6, -0.4]).max() > 0.2  # a flat Q gives it no pull to the data
+    with pytest.raises(Exception, match="bc_weight"):
+        amlag.AMLagSection(bc_weight=-1.0).check()

@@ -22,7 +22,7 @@ PAPER_TEX = Path(__file__).resolve().parents[2] / "shared" / "paper" / "radt-pap
 
 
 def baseline_run(root, name, *, algo="amlag", env="maze", setting=3, seed=0, state="finished",
-                 evals=None, chosen_step=None, eval_files=None, pid=None, impassable=False) -> Path:
+                 evals=None, chosen_step=None, eval_files=None, pid=None, impassable=False, section=None) -> Path:
     """A baseline run as common.train_run leaves it: config.yaml (algo, env, train.seed), run.json,
     metrics.jsonl with eval lines {step: (mnc, sr)}, chosen.json, status.json, and eval/<stem>.json
     as common.evaluate_run writes them: eval_files = {stem: (checkpoint name, step, mnc, sr, seeds)}."""
@@ -30,7 +30,7 @@ def baseline_run(root, name, *, algo="amlag", env="maze", setting=3, seed=0, sta
     key = "n_avoid" if env == "maze" else "box_width"
     cfg = {"algo": algo, "env": {"name": env, "n_avoid": 1, "box_width": 0.16, key: setting, "impassable": impassable},
            "data": {"path": f"data/{env}", "obstacle_seed": 0}, "train": {"steps": 2000, "seed": seed},
-           "run": {"root": str(root), "name": name, "preset": f"{algo}-{env}"}, algo: {}}
+           "run": {"root": str(root), "name": name, "preset": f"{algo}-{env}"}, algo: section or {}}
     run = runs.create(root, cfg, yaml.safe_dump(cfg), name)
     log = runs.MetricsLog(run / "metrics.jsonl")
     log.write({"kind": "info", "step": 0, "algo": algo})
@@ -178,13 +178,15 @@ def test_unfinished_and_foreign_runs_are_skipped_and_reported(tmp_path):
     baseline_run(tmp_path, "fetch-one", env="fetch", setting=0.16)
     baseline_run(tmp_path, "odd", algo="ppo", setting=4)
     baseline_run(tmp_path, "solid", setting=4, impassable=True)  # Cao's setting: not the paper's tables
+    baseline_run(tmp_path, "amlag-bc", setting=4, section={"bc_weight": 1.0})  # our variant, not AM-Lag
     make_run(tmp_path, "a-radt-run")  # RADT's own run folder: not a baseline
     t = tables.build("maze-counts", runs_root=tmp_path, radt=radt_eval(tmp_path / "r.json"))
     assert [u["run"] for u in t["runs"]["used"]] == ["done"]
     reasons = {s["run"]: s["reason"] for s in t["runs"]["skipped"]}
     assert reasons["still-training"] == "not finished (state: running)"
     assert reasons["died"] == "not finished (state: crashed)"
-    assert "not one of amlag, rbsl, wgcsl" in reasons["odd"] and "impassable" in reasons["solid"] and len(reasons) == 4
+    assert "not one of amlag, rbsl, wgcsl" in reasons["odd"] and "impassable" in reasons["solid"] and "variant" in reasons["amlag-bc"]
+    assert len(reasons) == 5
     assert {o["run"] for o in t["runs"]["other"]} == {"fetch-one", "a-radt-run"}
     md = tables.markdown(t)
     assert "- still-training (amlag, n_avoid 4): not finished (state: running)" in md

@@ -15,6 +15,7 @@ a hindsight one):
     cost critic  Qc(s, a, g) >= 0, the discounted 0/1 cost until the goal is reached,
                  yc = c + (1 - r) gamma Qc'(s', pi'(s', g), g), clipped to [0, 1/(1 - gamma)]
     actor        pi(s, g) maximising Q - lambda Qc:  loss = mean(-Q(s, pi, g) + lambda Qc(s, pi, g))
+                 (+ bc_weight mean ||pi - a||^2, ours and off by default: a diagnostic, see AMLagSection)
     multiplier   lambda >= 0 by projected dual ascent on the constraint E[Qc(s, pi(s, g), g)] <= d:
                  lambda <- clip(lambda + lambda_lr (mean Qc(s, pi, g) - d), 0, lambda_max)
 
@@ -60,6 +61,10 @@ class AMLagSection:
     lambda_init: float = 1.0
     lambda_lr: float = 5e-3  # dual ascent step per update
     lambda_max: float = 100.0  # the projection's ceiling (Cao's fixed multiplier is 10)
+    # Ours, not Cao's (0 = the paper's baseline): a behaviour-cloning term on the relabelled batch,
+    # bc_weight * mean ||pi(s, g) - a||^2, TD3+BC's anchor. A diagnostic of the maze collapse: on our
+    # maze data the actor follows a flat Q into a saturated constant action (REPRODUCTION.md).
+    bc_weight: float = 0.0
 
     def check(self) -> None:
         if not 0 < self.gamma < 1:
@@ -69,6 +74,8 @@ class AMLagSection:
         if self.hidden < 1 or self.layers < 1 or self.n_negatives < 1:
             raise ConfigError(f"amlag.hidden / layers / n_negatives: expected integers >= 1, got {self.hidden!r} / "
                               f"{self.layers!r} / {self.n_negatives!r}")
+        if not (np.isfinite(self.bc_weight) and self.bc_weight >= 0):
+            raise ConfigError(f"amlag.bc_weight: expected a finite number >= 0, got {self.bc_weight!r}")
         if self.lr_actor <= 0 or self.lr_critic <= 0 or self.lambda_lr < 0 or self.neg_weight < 0:
             raise ConfigError(f"amlag.lr_actor / lr_critic: expected > 0, lambda_lr / neg_weight: expected >= 0; got "
                               f"{self.lr_actor!r} / {self.lr_critic!r} / {self.lambda_lr!r} / {self.neg_weight!r}")
@@ -171,6 +178,8 @@ class AMLag:
             pi = self.actor(o, g)
             q_pi, qc_pi = self.critic(o, g, pi), self.cost_critic(o, g, pi)
             actor_loss = (-q_pi + self.lam * qc_pi).mean()
+            if c.bc_weight:
+                actor_loss = actor_loss + c.bc_weight * ((pi - a) ** 2).sum(-1).mean()
             self.opt_actor.zero_grad(set_to_none=True)
             actor_loss.backward()
             self.opt_actor.step()

@@ -261,11 +261,7 @@ class Session:
         read) but not rolled out: the tab says why, and a rollout of the previous prompt still queued
         or running is dropped, so that it is not drawn as this prompt's."""
         with self.lock:
-            sched = self.worker.scheduler
-            with sched.cv:
-                self.worker.generation += 1  # what is queued or running is now stale (lab/scheduler.py)
-                self.worker.pending = None
-                sched.cv.notify_all()
+            self.worker.cancel()
             self._t_edit = None
             self.say([m for m in self.messages if m != why] + [why])
             self.gui.show_not_run(why)

@@ -49,6 +49,14 @@ class TabQueue:
             self.scheduler.cv.notify_all()
             return self.generation
 
+    def cancel(self) -> None:
+        """Make what is queued or running stale without queueing anything new (a prompt the policy
+        cannot read replaces it): the running batch stops at its next step, nothing is drawn."""
+        with self.scheduler.cv:
+            self.generation += 1
+            self.pending = None
+            self.scheduler.cv.notify_all()
+
     def stale(self, gen: int) -> bool:
         return self.stopped or gen != self.generation
 

@@ -128,7 +128,7 @@ def check_task(spec, task: Task) -> list[str]:
             for i in np.flatnonzero(inside):
                 warnings.append(
                     f"box {i} covers the {what}: the prompt asks to reach and avoid the same place; "
-                    "the rollout is still drawn"
+                    "a warning, not a refusal"
                 )
     return warnings
 

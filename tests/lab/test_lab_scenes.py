@@ -129,7 +129,7 @@ def test_prompt_checks():
     assert check_task(sp, ok) == []
     over_goal = Task(goal=[-1, -1], centers=[[-1, -1.1]], sizes=[[0.4, 0.4]], start=[-1, 1])
     (msg,) = check_task(sp, over_goal)
-    assert "box 0 covers the goal" in msg and "still drawn" in msg
+    assert "box 0 covers the goal" in msg and "not a refusal" in msg
     over_start = Task(goal=[-1, -1], centers=[[-1, 1]], sizes=[[0.4, 0.4]], start=[-1, 1])
     assert "covers the start" in check_task(sp, over_start)[0]
     for size in ([0.0, 0.4], [0.4, -0.1]):

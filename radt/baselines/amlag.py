@@ -41,7 +41,7 @@ import numpy as np
 import torch
 
 from radt.baselines.common import BaselineConfig, load_config, train_file, train_run
-from radt.baselines.nets import Actor, Critic, polyak
+from radt.baselines.nets import Actor, Critic, frozen, polyak
 from radt.config import ConfigError
 
 ALGO = "amlag"
@@ -171,10 +171,7 @@ class AMLag:
         cost_loss.backward()
         self.opt_cost.step()
 
-        critics = (*self.critic.parameters(), *self.cost_critic.parameters())
-        for p in critics:  # the actor's gradient goes through the critics without training them
-            p.requires_grad_(False)
-        try:
+        with frozen(self.critic, self.cost_critic):  # the actor's gradient goes through the critics only
             pi = self.actor(o, g)
             q_pi, qc_pi = self.critic(o, g, pi), self.cost_critic(o, g, pi)
             actor_loss = (-q_pi + self.lam * qc_pi).mean()
@@ -183,9 +180,6 @@ class AMLag:
             self.opt_actor.zero_grad(set_to_none=True)
             actor_loss.backward()
             self.opt_actor.step()
-        finally:
-            for p in critics:
-                p.requires_grad_(True)
 
         qc_mean = float(qc_pi.detach().mean())
         lam_used = self.lam

@@ -4,6 +4,8 @@ normalisers clip), and the Polyak update of their target copies."""
 
 from __future__ import annotations
 
+from contextlib import contextmanager
+
 import torch
 from torch import nn
 
@@ -65,3 +67,17 @@ def polyak(target: nn.Module, source: nn.Module, keep: float) -> None:
     """target <- keep * target + (1 - keep) * source (Cao's polyak = 0.95 is `keep`)."""
     for t, s in zip(target.parameters(), source.parameters()):
         t.mul_(keep).add_(s, alpha=1.0 - keep)
+
+
+@contextmanager
+def frozen(*modules: nn.Module):
+    """Inside, gradients flow through `modules` to their inputs but not into their parameters: an
+    actor's loss is built on a critic's output without training the critic."""
+    params = [p for m in modules for p in m.parameters()]
+    for p in params:
+        p.requires_grad_(False)
+    try:
+        yield
+    finally:
+        for p in params:
+            p.requires_grad_(True)

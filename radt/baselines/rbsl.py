@@ -66,7 +66,7 @@ import torch
 
 from radt.baselines.amlag import AMLag, AMLagSection
 from radt.baselines.common import BaselineConfig, GoalPolicy, load_actor, load_config, train_file, train_run
-from radt.baselines.nets import Actor, Critic
+from radt.baselines.nets import Actor, Critic, frozen
 from radt.baselines.task import BaselineData, BaselineTask
 from radt.baselines.wgcsl import WGCSL, WGCSLSection
 from radt.config import ConfigError
@@ -158,14 +158,8 @@ class GoalAgent(WGCSL):
     def actor_loss(self, o, g, a, w):
         pi = self.actor(o, g)
         bc = (w * ((pi - a) ** 2).sum(-1)).mean()  # WGCSL.actor_loss's regression, on the same pi
-        critic = list(self.critic.parameters())
-        for p in critic:  # the gradient reaches the actor through Q without training the critic
-            p.requires_grad_(False)
-        try:
+        with frozen(self.critic):  # the gradient reaches the actor through Q without training the critic
             q = self.critic(o, g, pi)
-        finally:
-            for p in critic:
-                p.requires_grad_(True)
         # TD3+BC's normalisation: the Q term's size is alpha whatever Q's scale (the floor only keeps
         # an all-zero critic from dividing by zero)
         lam = self.alpha / q.detach().abs().mean().clamp_min(1e-8)

@@ -67,7 +67,9 @@ def checkpoint_dict(model: RADT, cfg_dict, env_name: str, step: int, metrics: di
     }
 
 
-def _read_checkpoint(path: Path) -> dict:
+def read_checkpoint(path: Path) -> dict:
+    """A radt checkpoint file as its dict (format, version and keys checked), or a CheckpointError
+    saying what is wrong with it: Policy.from_checkpoint, train.init_from and the tables read it so."""
     if not path.is_file():
         raise CheckpointError(
             f"checkpoint {str(path)!r} does not exist (expected a .pt file written by radt-lab train)"
@@ -191,7 +193,7 @@ class Policy:
     def from_checkpoint(cls, path, device: str | torch.device = "cpu", expect_env: str | None = None) -> "Policy":
         """Rebuild the model from the file alone (its config, env and weights)."""
         path = Path(path)
-        ckpt = _read_checkpoint(path)
+        ckpt = read_checkpoint(path)
         try:
             sp = env_spec(str(ckpt["env"]))
         except ValueError as e:

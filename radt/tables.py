@@ -156,10 +156,10 @@ def _training_config(path: Path, res: dict) -> tuple[dict | None, str]:
             return cfg, str(run / "config.yaml")
     for f in ([ckpt] if res.get("checkpoint") and ckpt.is_file() else []) + [path.parent / "model.pt"]:
         if f.is_file():
-            try:
-                import torch  # only here: the shipped models keep their config inside the checkpoint
+            try:  # the shipped models keep their config inside the checkpoint
+                from radt.policy import read_checkpoint
 
-                return torch.load(f, map_location="cpu", weights_only=True)["config"], str(f)
+                return read_checkpoint(f)["config"], str(f)
             except Exception:
                 continue
     return None, ""

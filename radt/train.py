@@ -34,7 +34,7 @@ from radt.envs import spec as env_spec
 from radt.evaluate import evaluate_setting, resolve_checkpoint
 from radt.io import atomic_write, torch_save, write_json
 from radt.model import RADT
-from radt.policy import Policy, _read_checkpoint, checkpoint_dict
+from radt.policy import Policy, read_checkpoint, checkpoint_dict
 from radt.schedules import lr_at
 
 TRAINER_FILE = "trainer.pt"
@@ -121,7 +121,7 @@ def _init_weights(source: str, cfg: Config, sp) -> dict:
         ckpt_path, _ = resolve_checkpoint(source)
     except (FileNotFoundError, ValueError) as e:
         raise ConfigError(f"train.init_from {source!r}: {e}") from None
-    ckpt = _read_checkpoint(Path(ckpt_path))
+    ckpt = read_checkpoint(Path(ckpt_path))
     if ckpt["env"] != sp.name:
         raise ConfigError(f"train.init_from {source}: a checkpoint for env {ckpt['env']!r}, this run is {sp.name!r}")
     theirs, ours = ckpt["config"].get("model", {}), to_dict(cfg)["model"]

@@ -20,6 +20,7 @@ from typing import Callable
 
 import numpy as np
 
+from radt.baselines import NAMES as BASELINE_NAMES
 from radt.envs import ReachAvoidSpec
 from radt.evaluate import rollout as run_episodes
 
@@ -71,12 +72,11 @@ class BaselinePolicy:
     `last_switched` is kept per step (`switch_log`) for the share of steps the recovery actor ran."""
 
     has_attention = False
-    NAMES = {"wgcsl": "WGCSL", "amlag": "AM-Lag", "rbsl": "RbSL"}
 
     def __init__(self, inner):
         self.inner = inner
         self.algo = str(getattr(inner, "algo", "") or "baseline")
-        self.name = self.NAMES.get(self.algo, self.algo)
+        self.name = BASELINE_NAMES.get(self.algo, self.algo)
         self.step = getattr(inner, "step", None)
         self.task = inner.task
         self.spec = inner.spec

@@ -28,11 +28,12 @@ from pathlib import Path
 from typing import Any
 
 from radt import runs, tracking
+from radt.baselines import NAMES as BASELINE_NAMES
 
 # -- the paper's numbers ------------------------------------------------------------------------
 
 METHODS = ("radt", "amlag", "rbsl", "wgcsl")  # the paper's column order
-METHOD_NAMES = {"radt": "RADT", "amlag": "AM-Lag", "rbsl": "RbSL", "wgcsl": "WGCSL"}
+METHOD_NAMES = {"radt": "RADT", **BASELINE_NAMES}
 # the baselines by the `algo` their configs carry; RbSL counts even where radt/baselines lacks it
 BASELINES = METHODS[1:]
 

@@ -15,3 +15,4 @@ regions from an augmented state and are retrained per setting.
 """
 
 ALGOS = ("wgcsl", "amlag", "rbsl")
+NAMES = {"wgcsl": "WGCSL", "amlag": "AM-Lag", "rbsl": "RbSL"}  # as the paper writes them

@@ -192,7 +192,8 @@ def goal_only_prompt(env_name: str, goal: np.ndarray | None = None) -> Callable:
     return override
 
 
-def _prompt_args(env_name: str, prompt: str) -> dict[str, Any]:
+def prompt_args(env_name: str, prompt: str) -> dict[str, Any]:
+    """rollout()'s keyword arguments for a prompt ablation: task ({}), z0 (z = 0), no-avoid (the goal alone)."""
     if prompt not in PROMPTS:
         raise ValueError(f"prompt: {prompt!r}; expected one of {PROMPTS}")
     if prompt == "z0":
@@ -219,12 +220,12 @@ def evaluate_setting(policy: PolicyLike, env_name: str, options: dict, episodes:
                      seeds=(0,), env_kwargs: dict | None = None, on_rollouts: Callable | None = None,
                      prompt: str = "task") -> dict:
     per_seed = []
-    prompt_args = _prompt_args(env_name, prompt)
+    ablation = prompt_args(env_name, prompt)
     for s in seeds:
         # a recorder says what it needs from the rollout: attention, and per-state captures (Fetch poses)
         ro = rollout(policy, env_name, episode_seeds(s, episodes), options, env_kwargs=env_kwargs,
                      attention=getattr(on_rollouts, "wants_attention", False),
-                     capture=getattr(on_rollouts, "capture", None), **prompt_args)
+                     capture=getattr(on_rollouts, "capture", None), **ablation)
         if on_rollouts is not None:
             on_rollouts(options, s, ro)
         per_seed.append({"seed": int(s), **ro.metrics()})
@@ -240,7 +241,7 @@ def evaluate(policy: PolicyLike, env_name: str, suite: str = "default", episodes
     """Run a suite; returns the metrics JSON (settings in order, mean +- std over evaluation seeds).
     `prompt` (PROMPTS) ablates the prompt of the fetch and maze suites."""
     name = env_spec(env_name).name
-    _prompt_args(name, prompt)  # a bad value fails before any rollout
+    prompt_args(name, prompt)  # a bad value fails before any rollout
     t0 = time.time()
     if name == "cardio" and suite != "in_dist":
         if prompt != "task":

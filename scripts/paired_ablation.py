@@ -17,7 +17,7 @@ import json
 
 import numpy as np
 
-from radt.evaluate import _prompt_args, episode_seeds, resolve_checkpoint, rollout, suite_settings
+from radt.evaluate import prompt_args, episode_seeds, resolve_checkpoint, rollout, suite_settings
 from radt.policy import Policy
 
 
@@ -38,7 +38,7 @@ def main(argv=None) -> int:
     seeds = [s for e in a.seeds for s in episode_seeds(e, a.episodes)]
     per = {}
     for prompt in ("task", "z0", "no-avoid"):
-        ro = rollout(policy, env, seeds, options, env_kwargs=env_kwargs, **_prompt_args(env, prompt))
+        ro = rollout(policy, env, seeds, options, env_kwargs=env_kwargs, **prompt_args(env, prompt))
         per[prompt] = {"mnc": ro.mnc_per_episode, "success": ro.success.astype(float)}
     scale = policy.spec.mnc_scale
     out = {"checkpoint": str(ckpt), "step": policy.step, "setting": options, "episodes": len(seeds),

@@ -414,6 +414,11 @@ def resolve_checkpoint(target: str | Path) -> tuple[Path, Path | None]:
     return t, run_dir if (run_dir / "run.json").exists() else None
 
 
+def policy_env_kwargs(policy) -> dict[str, Any] | None:
+    """The env a RADT policy is evaluated in, from its training config (cardio: its goal), or None."""
+    return {k: policy.config["env"][k] for k in policy.spec.env_kwargs_keys} or None
+
+
 def run(target: str | Path, suite: str = "default", episodes: int = 60, seeds=(0,), record: bool = False,
         out: str | Path | None = None, print_table: bool = True, prompt: str = "task") -> dict[str, Any]:
     """Evaluate, store metrics JSON and the markdown table in the run's eval/ folder, print the table.
@@ -424,7 +429,7 @@ def run(target: str | Path, suite: str = "default", episodes: int = 60, seeds=(0
     ckpt, run_dir = resolve_checkpoint(target)
     policy = Policy.from_checkpoint(ckpt)
     env = policy.spec.name
-    env_kwargs = {k: policy.config["env"][k] for k in policy.spec.env_kwargs_keys} or None
+    env_kwargs = policy_env_kwargs(policy)
     out_dir = Path(out) if out else (run_dir / "eval" if run_dir else ckpt.parent / "eval")
     out_dir.mkdir(parents=True, exist_ok=True)
     stem = f"{suite}-{ckpt.stem}" + ("" if prompt == "task" else f"-{prompt}")

@@ -17,7 +17,8 @@ import json
 
 import numpy as np
 
-from radt.evaluate import prompt_args, episode_seeds, resolve_checkpoint, rollout, suite_settings
+from radt.evaluate import (episode_seeds, policy_env_kwargs, prompt_args, resolve_checkpoint, rollout,
+                           suite_settings)
 from radt.policy import Policy
 
 
@@ -33,7 +34,7 @@ def main(argv=None) -> int:
     env = policy.spec.name
     if not policy.spec.suite_key:
         raise SystemExit(f"{env}: no avoid regions drawn by the env to ablate (fetch and maze only)")
-    env_kwargs = {k: policy.config["env"][k] for k in policy.spec.env_kwargs_keys} or None
+    env_kwargs = policy_env_kwargs(policy)
     options = suite_settings(env, "in_dist")[0]
     seeds = [s for e in a.seeds for s in episode_seeds(e, a.episodes)]
     per = {}

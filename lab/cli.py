@@ -217,13 +217,13 @@ def _table(a):
     print(text, end="")
     # the "wrote" lines go to stderr, so that `radt-lab table KIND > FILE.md` holds the table alone
     if a.out:
-        Path(a.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(a.out).write_text(text)
+        from radt.io import atomic_write
+
+        atomic_write(Path(a.out), lambda f: f.write(text), mode="w")  # never a half-written table
         print(f"wrote {a.out}", file=sys.stderr)
     if a.json:
         from radt.io import write_json
 
-        Path(a.json).parent.mkdir(parents=True, exist_ok=True)
         write_json(a.json, t)
         print(f"wrote {a.json}", file=sys.stderr)
     if a.plot:

@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from radt import runs, tracking
+from radt.io import atomic_write
 from radt.baselines import NAMES as BASELINE_NAMES
 
 # -- the paper's numbers ------------------------------------------------------------------------
@@ -507,8 +508,6 @@ def plot(table: dict[str, Any], path: str | Path) -> Path:
     fig.suptitle(f"{'FetchReachObstacle' if kind.env == 'fetch' else 'MazeObstacle'}: ours (solid, ± std) "
                  "vs the paper (dashed)")
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    path = atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=110))  # as the project's other plots
     plt.close(fig)
     return path

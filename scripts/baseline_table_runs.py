@@ -13,10 +13,11 @@ machine two copies of this script (one per env) use both cores.
 from __future__ import annotations
 
 import argparse
-import json
 import subprocess
 import sys
 from pathlib import Path
+
+from radt import runs
 
 ROOT = Path(__file__).resolve().parents[1]
 SETTINGS = {"fetch": [0.16, 0.18, 0.20, 0.22, 0.24], "maze": [1, 3, 4, 5, 6, 7]}  # Tables 1-2's rows
@@ -28,10 +29,7 @@ def run_name(algo: str, env: str, setting, seed: int) -> str:
 
 
 def finished(run: Path) -> bool:
-    try:
-        return json.loads((run / "status.json").read_text())["state"] == "finished"
-    except (OSError, ValueError, KeyError):
-        return False
+    return runs.state_of(run) == "finished"
 
 
 def main(argv=None) -> int:

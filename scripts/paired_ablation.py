@@ -8,6 +8,16 @@ effect. Here every episode is rolled out under each prompt (task: the env's regi
 the same with z = 0; no-avoid: the goal alone) on the same episode seeds, so the same start, goal and
 regions, and the per-episode MNC differences are summed up: mean ± standard error, and in how many
 episodes the task prompt cost less / more. The cost always counts the env's regions.
+
+`--placement on-path` (maze) asks the sharper question: does the policy go around a circle that lies
+on its own way? The goal-only prompt is rolled out first; in each episode where it reached the goal,
+the circle is put on that rollout's path, at the state a share U[0.3, 0.7] of its length along it (by
+distance travelled, not steps, so not where the policy dawdles; at least a radius from the start and
+the goal), and the same episode is replayed under each prompt with
+that circle. The goal-only replay is the first rollout again (checked), so it crosses its circle in
+every episode; what the circle prompt saves against it is the avoidance. Failed goal-only episodes
+are left out: there the policy hovers, and a circle where it hovers measures nothing but the hover. The evaluator's own circles (the default placement) lie on the
+way in about 1 task in 6, which is why its paired differences are small.
 """
 
 from __future__ import annotations
@@ -22,11 +32,40 @@ from radt.evaluate import (episode_seeds, policy_env_kwargs, prompt_args, resolv
 from radt.policy import Policy
 
 
+ALONG = (0.3, 0.7)  # where on the goal-only path the circle goes, as a share of its length
+
+
+def on_path_options(policy, env: str, seeds: list[int], env_kwargs, rng: np.random.Generator):
+    """(per-episode reset options with one circle on the goal-only rollout's path, the episodes kept,
+    that rollout): only episodes that reached the goal, and whose path leaves a radius of both its start
+    and its goal, are kept."""
+    from radt.envs.maze_obstacle import AVOID_RADIUS
+
+    options = suite_settings(env, "in_dist")[0]
+    ro = rollout(policy, env, seeds, options, env_kwargs=env_kwargs, **prompt_args(env, "no-avoid"))
+    opts, kept = [], []
+    for i, seed in enumerate(seeds):
+        xy = ro.states[i, : ro.lengths[i] + 1, :2].astype(np.float64)
+        start, goal = xy[0], np.asarray(ro.goal[i, :2], np.float64)
+        clear = (np.linalg.norm(xy - start, axis=-1) > AVOID_RADIUS) & (np.linalg.norm(xy - goal, axis=-1) > AVOID_RADIUS)
+        travelled = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=-1))])
+        u = rng.uniform(*ALONG)  # drawn for every episode, so an episode's draw does not depend on the others
+        if not ro.success[i] or not clear.any():
+            continue
+        # the clear state nearest the point a share u of the way along
+        t = np.flatnonzero(clear)[np.abs(travelled[clear] - u * travelled[-1]).argmin()]
+        opts.append({"avoid_centroids": [xy[t].tolist()]})
+        kept.append(i)
+    return opts, kept, ro
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("target", help="a run directory or a checkpoint .pt")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--episodes", type=int, default=60)
+    ap.add_argument("--placement", choices=("env", "on-path"), default="env",
+                    help="env: the evaluator's circles (default); on-path: one circle on the goal-only path (maze)")
     ap.add_argument("--json", default=None, help="also write the figures here")
     a = ap.parse_args(argv)
     ckpt, _ = resolve_checkpoint(a.target)
@@ -37,15 +76,30 @@ def main(argv=None) -> int:
     env_kwargs = policy_env_kwargs(policy)
     options = suite_settings(env, "in_dist")[0]
     seeds = [s for e in a.seeds for s in episode_seeds(e, a.episodes)]
+    n_drawn = len(seeds)
+    if a.placement == "on-path":
+        if env != "maze":
+            raise SystemExit(f"--placement on-path: {env}'s evaluator already draws its box on the way to the goal; "
+                             "on-path placement is for maze")
+        options, kept, first = on_path_options(policy, env, seeds, env_kwargs, np.random.default_rng(a.seeds))
+        seeds = [seeds[i] for i in kept]
+        if len(seeds) < 2:
+            raise SystemExit(f"--placement on-path: {len(seeds)} of {n_drawn} episodes reached the goal with a path "
+                             "to put a circle on")
     per = {}
     for prompt in ("task", "z0", "no-avoid"):
         ro = rollout(policy, env, seeds, options, env_kwargs=env_kwargs, **prompt_args(env, prompt))
         per[prompt] = {"mnc": ro.mnc_per_episode, "success": ro.success.astype(float)}
+        if a.placement == "on-path" and prompt == "no-avoid" and not (
+                np.array_equal(ro.lengths, first.lengths[kept]) and np.allclose(ro.states, first.states[kept])):
+            raise SystemExit("--placement on-path: the goal-only replay left the first rollout's path, so its circle "
+                             "is not on the way; the rollout is not deterministic here")
     scale = policy.spec.mnc_scale
-    out = {"checkpoint": str(ckpt), "step": policy.step, "setting": options, "episodes": len(seeds),
+    setting = options if a.placement == "env" else {"placement": "on-path", "n_avoid": 1, "drawn": n_drawn}
+    out = {"checkpoint": str(ckpt), "step": policy.step, "setting": setting, "episodes": len(seeds),
            "mnc": {p: float(v["mnc"].mean()) for p, v in per.items()},
            "success_rate": {p: float(v["success"].mean()) for p, v in per.items()}}
-    print(f"{ckpt} (step {policy.step}), {options}, {len(seeds)} episodes (seeds {a.seeds} x {a.episodes})")
+    print(f"{ckpt} (step {policy.step}), {setting}, {len(seeds)} episodes (seeds {a.seeds} x {a.episodes})")
     for p in per:
         print(f"  {p:9}  MNC {out['mnc'][p] * scale:.3f}  SR {out['success_rate'][p]:.3f}")
     for other in ("no-avoid", "z0"):

@@ -36,3 +36,24 @@ def test_prompts_share_their_episodes_and_the_evaluator_agrees(tmp_path, one_tor
     for prompt in ("task", "no-avoid"):
         s = evaluate_setting(policy, "maze", {"n_avoid": 1}, episodes=3, seeds=[0], prompt=prompt)
         assert np.isclose(s["mnc"], r["mnc"][prompt]) and np.isclose(s["success_rate"], r["success_rate"][prompt])
+
+
+@pytest.mark.skipif(not CKPT.exists(), reason="no shipped maze checkpoint")
+def test_on_path_placement_puts_the_circle_on_the_goal_only_path(tmp_path, one_torch_thread):
+    """Each kept episode's circle lies on its own goal-only path: that replay crosses it in every episode."""
+    out = tmp_path / "paired.json"
+    assert _script().main([str(CKPT), "--seeds", "0", "--episodes", "4", "--placement", "on-path",
+                           "--json", str(out)]) == 0
+    r = json.loads(out.read_text())
+    assert r["setting"] == {"placement": "on-path", "n_avoid": 1, "drawn": 4}
+    assert 2 <= r["episodes"] <= 4
+    assert r["success_rate"]["no-avoid"] == 1.0  # only episodes that reached the goal are kept
+    assert r["mnc"]["no-avoid"] > 0
+
+
+def test_on_path_placement_is_for_maze(tmp_path):
+    fetch = ROOT / "radt" / "checkpoints" / "fetch" / "model.pt"
+    if not fetch.exists():
+        pytest.skip("no shipped fetch checkpoint")
+    with pytest.raises(SystemExit, match="on-path placement is for maze"):
+        _script().main([str(fetch), "--episodes", "2", "--placement", "on-path"])

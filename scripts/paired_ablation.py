@@ -43,7 +43,9 @@ def on_path_options(policy, env: str, seeds: list[int], env_kwargs, rng: np.rand
 
     options = suite_settings(env, "in_dist")[0]
     ro = rollout(policy, env, seeds, options, env_kwargs=env_kwargs, **prompt_args(env, "no-avoid"))
-    opts, kept = [], []
+    # every episode keeps a slot (a dropped one its env-drawn circle), so the replays batch the same
+    # episodes as the first rollout: a batch of another size rounds differently, and the walk diverges
+    opts, kept = [{"avoid_centroids": np.asarray(t["avoid_centroids"]).tolist()} for t in ro.tasks], []
     for i, seed in enumerate(seeds):
         xy = ro.states[i, : ro.lengths[i] + 1, :2].astype(np.float64)
         start, goal = xy[0], np.asarray(ro.goal[i, :2], np.float64)
@@ -54,7 +56,7 @@ def on_path_options(policy, env: str, seeds: list[int], env_kwargs, rng: np.rand
             continue
         # the clear state nearest the point a share u of the way along
         t = np.flatnonzero(clear)[np.abs(travelled[clear] - u * travelled[-1]).argmin()]
-        opts.append({"avoid_centroids": [xy[t].tolist()]})
+        opts[i] = {"avoid_centroids": [xy[t].tolist()]}
         kept.append(i)
     return opts, kept, ro
 
@@ -82,24 +84,25 @@ def main(argv=None) -> int:
             raise SystemExit(f"--placement on-path: {env}'s evaluator already draws its box on the way to the goal; "
                              "on-path placement is for maze")
         options, kept, first = on_path_options(policy, env, seeds, env_kwargs, np.random.default_rng(a.seeds))
-        seeds = [seeds[i] for i in kept]
-        if len(seeds) < 2:
-            raise SystemExit(f"--placement on-path: {len(seeds)} of {n_drawn} episodes reached the goal with a path "
+        if len(kept) < 2:
+            raise SystemExit(f"--placement on-path: {len(kept)} of {n_drawn} episodes reached the goal with a path "
                              "to put a circle on")
+    else:
+        kept = list(range(len(seeds)))
     per = {}
     for prompt in ("task", "z0", "no-avoid"):
         ro = rollout(policy, env, seeds, options, env_kwargs=env_kwargs, **prompt_args(env, prompt))
-        per[prompt] = {"mnc": ro.mnc_per_episode, "success": ro.success.astype(float)}
+        per[prompt] = {"mnc": ro.mnc_per_episode[kept], "success": ro.success[kept].astype(float)}
         if a.placement == "on-path" and prompt == "no-avoid" and not (
-                np.array_equal(ro.lengths, first.lengths[kept]) and np.allclose(ro.states, first.states[kept])):
+                np.array_equal(ro.lengths, first.lengths) and np.array_equal(ro.states, first.states)):
             raise SystemExit("--placement on-path: the goal-only replay left the first rollout's path, so its circle "
                              "is not on the way; the rollout is not deterministic here")
     scale = policy.spec.mnc_scale
     setting = options if a.placement == "env" else {"placement": "on-path", "n_avoid": 1, "drawn": n_drawn}
-    out = {"checkpoint": str(ckpt), "step": policy.step, "setting": setting, "episodes": len(seeds),
+    out = {"checkpoint": str(ckpt), "step": policy.step, "setting": setting, "episodes": len(kept),
            "mnc": {p: float(v["mnc"].mean()) for p, v in per.items()},
            "success_rate": {p: float(v["success"].mean()) for p, v in per.items()}}
-    print(f"{ckpt} (step {policy.step}), {setting}, {len(seeds)} episodes (seeds {a.seeds} x {a.episodes})")
+    print(f"{ckpt} (step {policy.step}), {setting}, {len(kept)} episodes (seeds {a.seeds} x {a.episodes})")
     for p in per:
         print(f"  {p:9}  MNC {out['mnc'][p] * scale:.3f}  SR {out['success_rate'][p]:.3f}")
     for other in ("no-avoid", "z0"):

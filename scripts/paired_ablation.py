@@ -101,7 +101,10 @@ def main(argv=None) -> int:
     setting = options if a.placement == "env" else {"placement": "on-path", "n_avoid": 1, "drawn": n_drawn}
     out = {"checkpoint": str(ckpt), "step": policy.step, "setting": setting, "episodes": len(kept),
            "mnc": {p: float(v["mnc"].mean()) for p, v in per.items()},
-           "success_rate": {p: float(v["success"].mean()) for p, v in per.items()}}
+           "success_rate": {p: float(v["success"].mean()) for p, v in per.items()},
+           # per episode, for looking at which episodes carry a difference
+           "episode_seeds": [seeds[i] for i in kept],
+           "per_episode": {p: {"mnc": v["mnc"].tolist(), "success": v["success"].tolist()} for p, v in per.items()}}
     print(f"{ckpt} (step {policy.step}), {setting}, {len(kept)} episodes (seeds {a.seeds} x {a.episodes})")
     for p in per:
         print(f"  {p:9}  MNC {out['mnc'][p] * scale:.3f}  SR {out['success_rate'][p]:.3f}")

@@ -18,12 +18,24 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
+from radt.config import flatten, from_dict, load as load_config, to_dict
 from radt.data.dataset import Dataset
 from radt.envs import spec as env_spec
 from radt.evaluate import ablation_table, markdown_table, run as run_eval
 from radt.io import write_json
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def preset_overrides(cfg: dict, preset: str) -> dict:
+    """The run's config values that differ from configs/<preset>.yaml's (both with the defaults filled
+    in): what the command line added to the preset. Run-bookkeeping keys (run.*) are left out."""
+    path = ROOT / "configs" / f"{preset}.yaml"
+    if not path.exists():
+        return {}
+    base = flatten(to_dict(load_config(path)))
+    ran = flatten(to_dict(from_dict(cfg)))
+    return {k: v for k, v in ran.items() if not k.startswith("run.") and base.get(k) != v}
 
 
 def main(argv=None) -> int:
@@ -72,8 +84,15 @@ def main(argv=None) -> int:
     last = trains[-1] if trains else {}
     seeds = " ".join(map(str, a.seeds))
     notes = ""
+    overrides = preset_overrides(cfg, info["preset"])
+    if overrides:
+        notes += ("\nTrained with these settings changed from the preset (the full config is below):\n\n"
+                  + "\n".join(f"- `{k}={v}`" for k, v in overrides.items()) + "\n")
+        if cfg["train"].get("init_from"):
+            notes += (f"\nIts weights started from `{cfg['train']['init_from']}` (`train.init_from`), so it is a "
+                      "continuation of that run, whose own config is in its run folder.\n")
     if "loss_reduction" not in cfg["train"]:
-        notes = ("\nTrained before `train.loss_reduction` existed, so with the per-step mean of the loss "
+        notes += ("\nTrained before `train.loss_reduction` existed, so with the per-step mean of the loss "
                  "(`loss_reduction: step`), not today's per-trajectory default.\n")
     card = f"""# radt-lab checkpoint: {env} ({info['preset']})
 

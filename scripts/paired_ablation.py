@@ -61,6 +61,47 @@ def on_path_options(policy, env: str, seeds: list[int], env_kwargs, rng: np.rand
     return opts, kept, ro
 
 
+def plot_episodes(path: str, rollouts: dict, kept: list[int], title: str, n: int = 8) -> None:
+    """The n kept episodes whose MNC the circle prompt changed most: the U-maze's walls, the circle, the
+    goal, and the path under the circle prompt (task) and under the goal alone."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from radt.envs.maze_obstacle import AVOID_RADIUS, SUCCESS_DISTANCE, MazeObstacleEnv
+    from radt.io import atomic_write
+
+    walls, side = MazeObstacleEnv().walls()
+    task, alone = rollouts["task"], rollouts["no-avoid"]
+    d = task.mnc_per_episode[kept] - alone.mnc_per_episode[kept]
+    show = [kept[j] for j in np.argsort(-np.abs(d))[:n] if d[j] != 0]
+    if not show:
+        raise SystemExit("--plot: the circle prompt changed no episode's cost; nothing to draw")
+    fig, axes = plt.subplots(2, (len(show) + 1) // 2, figsize=(3 * ((len(show) + 1) // 2), 6.2), squeeze=False)
+    for ax in axes.flat[len(show):]:
+        ax.axis("off")
+    for ax, i in zip(axes.flat, show):
+        for w in walls:
+            ax.add_patch(plt.Rectangle(w - side / 2, side, side, color="0.75"))
+        for c in np.asarray(task.tasks[i]["avoid_centroids"]):
+            ax.add_patch(plt.Circle(c, AVOID_RADIUS, color="tab:red", alpha=0.35))
+        g = task.goal[i, :2]
+        ax.add_patch(plt.Circle(g, SUCCESS_DISTANCE, fill=False, ls="--", color="tab:green"))
+        for ro, colour, label in ((alone, "0.35", "goal alone"), (task, "tab:blue", "circle in prompt")):
+            xy = ro.states[i, : ro.lengths[i] + 1, :2]
+            ax.plot(xy[:, 0], xy[:, 1], color=colour, lw=1.2, label=f"{label}: MNC {ro.mnc_per_episode[i]:.2f}")
+        ax.plot(*task.states[i, 0, :2], "ko", ms=3)
+        ax.set_xlim(-2.5, 2.5), ax.set_ylim(-2.5, 2.5), ax.set_aspect("equal"), ax.set_xticks([]), ax.set_yticks([])
+        ax.set_title(f"seed {task.seeds[i]}", fontsize=8)
+        ax.legend(fontsize=6, loc="lower left")
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=110))
+    plt.close(fig)
+    print(f"wrote {path}")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("target", help="a run directory or a checkpoint .pt")
@@ -69,6 +110,7 @@ def main(argv=None) -> int:
     ap.add_argument("--placement", choices=("env", "on-path"), default="env",
                     help="env: the evaluator's circles (default); on-path: one circle on the goal-only path (maze)")
     ap.add_argument("--json", default=None, help="also write the figures here")
+    ap.add_argument("--plot", default=None, help="maze: draw the episodes the circle prompt changed most (PNG)")
     a = ap.parse_args(argv)
     ckpt, _ = resolve_checkpoint(a.target)
     policy = Policy.from_checkpoint(ckpt)
@@ -89,9 +131,9 @@ def main(argv=None) -> int:
                              "to put a circle on")
     else:
         kept = list(range(len(seeds)))
-    per = {}
+    per, rollouts = {}, {}
     for prompt in ("task", "z0", "no-avoid"):
-        ro = rollout(policy, env, seeds, options, env_kwargs=env_kwargs, **prompt_args(env, prompt))
+        ro = rollouts[prompt] = rollout(policy, env, seeds, options, env_kwargs=env_kwargs, **prompt_args(env, prompt))
         per[prompt] = {"mnc": ro.mnc_per_episode[kept], "success": ro.success[kept].astype(float)}
         if a.placement == "on-path" and prompt == "no-avoid" and not (
                 np.array_equal(ro.lengths, first.lengths) and np.array_equal(ro.states, first.states)):
@@ -117,6 +159,11 @@ def main(argv=None) -> int:
               f"less in {(d < 0).sum()}, more in {(d > 0).sum()}, the same in {(d == 0).sum()} episodes")
     if policy.spec.mnc_scale != 1:
         print(f"  (MNC in units of {1 / scale:g})")
+    if a.plot:
+        if env != "maze":
+            raise SystemExit("--plot draws maze episodes")
+        plot_episodes(a.plot, rollouts, kept, f"{ckpt.parent.parent.name if ckpt.parent.name == 'checkpoints' else ckpt.name}"
+                      f" step {policy.step}, circle placement: {a.placement}")
     if a.json:
         from radt.io import write_json
 

@@ -57,3 +57,23 @@ def test_on_path_placement_is_for_maze(tmp_path):
         pytest.skip("no shipped fetch checkpoint")
     with pytest.raises(SystemExit, match="on-path placement is for maze"):
         _script().main([str(fetch), "--episodes", "2", "--placement", "on-path"])
+
+
+def test_plot_draws_the_changed_episodes_and_refuses_when_none_changed(tmp_path):
+    from types import SimpleNamespace
+
+    T = 5
+    xy = np.stack([np.linspace(-1.5, 0.5, T + 1), np.full(T + 1, 1.0)], -1)
+    states = np.concatenate([xy, np.zeros_like(xy)], -1)[None].repeat(2, 0)
+
+    def ro(mnc):
+        return SimpleNamespace(states=states, lengths=np.array([T, T]), mnc_per_episode=np.asarray(mnc),
+                               tasks=[{"avoid_centroids": [[-0.5, 1.0]]}] * 2, goal=states[:, -1], seeds=[3, 4])
+
+    out = tmp_path / "episodes.png"
+    _script().plot_episodes(str(out), {"task": ro([0.0, 0.2]), "no-avoid": ro([0.4, 0.2])}, [0, 1], "t")
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with pytest.raises(SystemExit, match="changed no episode"):
+        _script().plot_episodes(str(tmp_path / "none.png"), {"task": ro([0.1, 0.2]), "no-avoid": ro([0.1, 0.2])},
+                                [0, 1], "t")
+    assert not (tmp_path / "none.png").exists()

@@ -20,8 +20,8 @@ def test_preset_overrides_are_the_command_lines_changes():
     preset = ROOT / "configs" / "maze-small.yaml"
     plain = to_dict(load(preset, ["run.name=anything", "train.seed=0"]))
     assert ship.preset_overrides(plain, "maze-small") == {}  # run.* is bookkeeping; train.seed=0 is the preset's
-    tuned = to_dict(load(preset, ["relabel.path_fraction=0.5", "train.lr=2e-4",
+    tuned = to_dict(load(preset, ["relabel.path_fraction=0.25", "train.lr=2e-4",
                                   "train.init_from=recordings/x/checkpoints/step-000001.pt"]))
     assert ship.preset_overrides(tuned, "maze-small") == {
-        "relabel.path_fraction": 0.5, "train.lr": 2e-4, "train.init_from": "recordings/x/checkpoints/step-000001.pt"}
+        "relabel.path_fraction": 0.25, "train.lr": 2e-4, "train.init_from": "recordings/x/checkpoints/step-000001.pt"}
     assert ship.preset_overrides(tuned, "no-such-preset") == {}

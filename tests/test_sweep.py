@@ -156,7 +156,8 @@ def test_tiny_sweep_on_local_ray(tiny_maze, tmp_path, ray_env):
         cfg = tracking.load_config(t)
         assert cfg["model"]["n_layer"] == values["model.n_layer"] and cfg["model"]["adelta"] == values["model.adelta"]
         assert json.loads((t / "run.json").read_text())["sweep"] == "tiny"
-        assert runs.state_of(t) in ("finished", "stopped")  # ASHA may stop one at the first checkpoint
+        # ASHA may stop one at the first checkpoint; anything else, say what the trial's status says
+        assert runs.state_of(t) in ("finished", "stopped"), (t / "status.json").read_text()
     rows = tracking.list_runs(tmp_path / "runs")
     assert {r["sweep"] for r in rows} == {"tiny"} and len(rows) == 2
     assert "RANK" in done.stdout and "best config" in done.stdout

@@ -13,11 +13,11 @@ episodes the task prompt cost less / more. The cost always counts the env's regi
 on its own way? The goal-only prompt is rolled out first; in each episode where it reached the goal,
 the circle is put on that rollout's path, at the state a share U[0.3, 0.7] of its length along it (by
 distance travelled, not steps, so not where the policy dawdles; at least a radius from the start and
-the goal), and the same episode is replayed under each prompt with
-that circle. The goal-only replay is the first rollout again (checked), so it crosses its circle in
-every episode; what the circle prompt saves against it is the avoidance. Failed goal-only episodes
-are left out: there the policy hovers, and a circle where it hovers measures nothing but the hover. The evaluator's own circles (the default placement) lie on the
-way in about 1 task in 6, which is why its paired differences are small.
+the goal), and the same episode is replayed under each prompt with that circle. The goal-only replay
+is the first rollout again (checked), so it crosses its circle in every episode; what the circle
+prompt saves against it is the avoidance. Failed goal-only episodes are left out: there the policy
+hovers, and a circle where it hovers measures nothing but the hover. The evaluator's own circles (the
+default placement) lie on the way in about 1 task in 6, which is why its paired differences are small.
 """
 
 from __future__ import annotations
@@ -35,18 +35,17 @@ from radt.policy import Policy
 ALONG = (0.3, 0.7)  # where on the goal-only path the circle goes, as a share of its length
 
 
-def on_path_options(policy, env: str, seeds: list[int], env_kwargs, rng: np.random.Generator):
+def on_path_options(policy, env: str, seeds: list[int], options: dict, env_kwargs, rng: np.random.Generator):
     """(per-episode reset options with one circle on the goal-only rollout's path, the episodes kept,
     that rollout): only episodes that reached the goal, and whose path leaves a radius of both its start
     and its goal, are kept."""
     from radt.envs.maze_obstacle import AVOID_RADIUS
 
-    options = suite_settings(env, "in_dist")[0]
     ro = rollout(policy, env, seeds, options, env_kwargs=env_kwargs, **prompt_args(env, "no-avoid"))
     # every episode keeps a slot (a dropped one its env-drawn circle), so the replays batch the same
     # episodes as the first rollout: a batch of another size rounds differently, and the walk diverges
     opts, kept = [{"avoid_centroids": np.asarray(t["avoid_centroids"]).tolist()} for t in ro.tasks], []
-    for i, seed in enumerate(seeds):
+    for i in range(len(seeds)):
         xy = ro.states[i, : ro.lengths[i] + 1, :2].astype(np.float64)
         start, goal = xy[0], np.asarray(ro.goal[i, :2], np.float64)
         clear = (np.linalg.norm(xy - start, axis=-1) > AVOID_RADIUS) & (np.linalg.norm(xy - goal, axis=-1) > AVOID_RADIUS)
@@ -72,13 +71,18 @@ def plot_episodes(path: str, rollouts: dict, kept: list[int], title: str, n: int
     from radt.envs.maze_obstacle import AVOID_RADIUS, SUCCESS_DISTANCE, MazeObstacleEnv
     from radt.io import atomic_write
 
-    walls, side = MazeObstacleEnv().walls()
+    maze = MazeObstacleEnv()
+    walls, side = maze.walls()
+    maze.close()
+    lo, hi = walls.min() - side / 2, walls.max() + side / 2  # the map, walls included
     task, alone = rollouts["task"], rollouts["no-avoid"]
     d = task.mnc_per_episode[kept] - alone.mnc_per_episode[kept]
     show = [kept[j] for j in np.argsort(-np.abs(d))[:n] if d[j] != 0]
     if not show:
         raise SystemExit("--plot: the circle prompt changed no episode's cost; nothing to draw")
-    fig, axes = plt.subplots(2, (len(show) + 1) // 2, figsize=(3 * ((len(show) + 1) // 2), 6.2), squeeze=False)
+    rows = 1 if len(show) <= 4 else 2
+    cols = -(-len(show) // rows)
+    fig, axes = plt.subplots(rows, cols, figsize=(max(3 * cols, 5), 3.1 * rows), squeeze=False)
     for ax in axes.flat[len(show):]:
         ax.axis("off")
     for ax, i in zip(axes.flat, show):
@@ -92,7 +96,7 @@ def plot_episodes(path: str, rollouts: dict, kept: list[int], title: str, n: int
             xy = ro.states[i, : ro.lengths[i] + 1, :2]
             ax.plot(xy[:, 0], xy[:, 1], color=colour, lw=1.2, label=f"{label}: MNC {ro.mnc_per_episode[i]:.2f}")
         ax.plot(*task.states[i, 0, :2], "ko", ms=3)
-        ax.set_xlim(-2.5, 2.5), ax.set_ylim(-2.5, 2.5), ax.set_aspect("equal"), ax.set_xticks([]), ax.set_yticks([])
+        ax.set_xlim(lo, hi), ax.set_ylim(lo, hi), ax.set_aspect("equal"), ax.set_xticks([]), ax.set_yticks([])
         ax.set_title(f"seed {task.seeds[i]}", fontsize=8)
         ax.legend(fontsize=6, loc="lower left")
     fig.suptitle(title, fontsize=9)
@@ -112,7 +116,7 @@ def main(argv=None) -> int:
     ap.add_argument("--json", default=None, help="also write the figures here")
     ap.add_argument("--plot", default=None, help="maze: draw the episodes the circle prompt changed most (PNG)")
     a = ap.parse_args(argv)
-    ckpt, _ = resolve_checkpoint(a.target)
+    ckpt, run_dir = resolve_checkpoint(a.target)
     policy = Policy.from_checkpoint(ckpt)
     env = policy.spec.name
     if not policy.spec.suite_key:
@@ -125,7 +129,7 @@ def main(argv=None) -> int:
         if env != "maze":
             raise SystemExit(f"--placement on-path: {env}'s evaluator already draws its box on the way to the goal; "
                              "on-path placement is for maze")
-        options, kept, first = on_path_options(policy, env, seeds, env_kwargs, np.random.default_rng(a.seeds))
+        options, kept, first = on_path_options(policy, env, seeds, options, env_kwargs, np.random.default_rng(a.seeds))
         if len(kept) < 2:
             raise SystemExit(f"--placement on-path: {len(kept)} of {n_drawn} episodes reached the goal with a path "
                              "to put a circle on")
@@ -162,8 +166,8 @@ def main(argv=None) -> int:
     if a.plot:
         if env != "maze":
             raise SystemExit("--plot draws maze episodes")
-        plot_episodes(a.plot, rollouts, kept, f"{ckpt.parent.parent.name if ckpt.parent.name == 'checkpoints' else ckpt.name}"
-                      f" step {policy.step}, circle placement: {a.placement}")
+        plot_episodes(a.plot, rollouts, kept, f"{run_dir.name if run_dir else ckpt.name} step {policy.step}, "
+                      f"circle placement: {a.placement}")
     if a.json:
         from radt.io import write_json
 

@@ -159,3 +159,31 @@ def select_checkpoint(evals: list[dict[str, Any]], sr_tolerance: float = 0.05) -
     best_sr = max(e["success_rate"] for e in evals)
     ok = [e for e in evals if e["success_rate"] >= best_sr - sr_tolerance - 1e-12]
     return min(ok, key=lambda e: (e["mnc"], -e["success_rate"], e["step"]))
+
+
+# The process's CPU time at the previous reading, so each train line's cpu_percent covers its own window.
+_CPU_MARK: dict[int, tuple[float, float]] = {}
+
+
+def system_figures(device: Any = None) -> dict[str, float]:
+    """The training process's system figures for a train line: `cpu_percent` (its CPU time over the
+    wall time since the previous call, 100 = one core busy, as top counts), `rss_mb` (resident memory),
+    and under CUDA `gpu_mem_mb` / `gpu_mem_peak_mb` (torch's allocated memory, now and at its peak)."""
+    now, t = time.time(), os.times()
+    cpu = t.user + t.system
+    last_wall, last_cpu = _CPU_MARK.get(os.getpid(), (now, cpu))
+    _CPU_MARK[os.getpid()] = (now, cpu)
+    out = {"cpu_percent": 100.0 * (cpu - last_cpu) / (now - last_wall) if now > last_wall else None}
+    try:  # Linux: pages resident now (ru_maxrss would be the peak, not the present)
+        with open("/proc/self/statm") as f:
+            out["rss_mb"] = int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except (OSError, ValueError, IndexError):
+        import resource
+
+        out["rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # kB on Linux, the peak
+    if getattr(device, "type", str(device)).startswith("cuda"):
+        import torch
+
+        out["gpu_mem_mb"] = torch.cuda.memory_allocated(device) / 2**20
+        out["gpu_mem_peak_mb"] = torch.cuda.max_memory_allocated(device) / 2**20
+    return {k: v for k, v in out.items() if v is not None}

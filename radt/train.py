@@ -84,21 +84,8 @@ def train(cfg: Config | None = None, resume: str | Path | None = None, progress:
     else:
         saved, run_dir = None, None
 
-    # -- data: the dataset and the relabeled batch stream ------------------------------------------
-    if not Path(cfg.data.path).is_dir():  # say how to make exactly the data this config names
-        raise FileNotFoundError(
-            f"data.path {cfg.data.path}: no such dataset folder; collect it with `radt-lab collect {cfg.env.name} "
-            f"--steps {cfg.data.steps} --seed {cfg.data.seed} --workers {cfg.data.workers} --out {cfg.data.path}` "
-            "(or point data.path=... at one)")
-    ds = Dataset.load(cfg.data.path)
+    ds, init = check_inputs(cfg, resuming=saved is not None)
     sp = ds.spec
-    if sp.name != cfg.env.name:
-        raise ConfigError(f"data.path {cfg.data.path} holds {sp.name!r} data but env.name={cfg.env.name!r}")
-    if ds.meta.get("avoid_regions") is not None:  # `collect --impassable`: walks that could not enter the regions
-        raise ConfigError(f"data.path {cfg.data.path} was collected among solid obstacles (collect --impassable, Cao's "
-                          "setting for the baselines); RADT learns from passable random-policy data, whose relabelled "
-                          "boxes the walks may enter: collect one without --impassable")
-    init = _init_weights(cfg.train.init_from, cfg, sp) if saved is None and cfg.train.init_from else None
     if run_dir is None:  # made only once the config, the data (and init_from) are known to fit
         run_dir = runs.create(cfg.run.root, to_dict(cfg), to_yaml(cfg), cfg.run.name)
     else:
@@ -112,6 +99,27 @@ def train(cfg: Config | None = None, resume: str | Path | None = None, progress:
         runs.set_status(run_dir, "interrupted" if isinstance(e, KeyboardInterrupt) else "crashed",
                         step=int(st.get("step", step)), error=repr(e)[:500])
         raise
+
+
+def check_inputs(cfg: Config, resuming: bool = False) -> tuple[Dataset, dict | None]:
+    """What a run needs before its folder exists: the dataset (present, of the config's env, not
+    collected among solid obstacles) and train.init_from's weights; (dataset, init weights | None).
+    `radt-lab sweep` runs these for every trial before Ray starts."""
+    if not Path(cfg.data.path).is_dir():  # say how to make exactly the data this config names
+        raise FileNotFoundError(
+            f"data.path {cfg.data.path}: no such dataset folder; collect it with `radt-lab collect {cfg.env.name} "
+            f"--steps {cfg.data.steps} --seed {cfg.data.seed} --workers {cfg.data.workers} --out {cfg.data.path}` "
+            "(or point data.path=... at one)")
+    ds = Dataset.load(cfg.data.path)
+    sp = ds.spec
+    if sp.name != cfg.env.name:
+        raise ConfigError(f"data.path {cfg.data.path} holds {sp.name!r} data but env.name={cfg.env.name!r}")
+    if ds.meta.get("avoid_regions") is not None:  # `collect --impassable`: walks that could not enter the regions
+        raise ConfigError(f"data.path {cfg.data.path} was collected among solid obstacles (collect --impassable, Cao's "
+                          "setting for the baselines); RADT learns from passable random-policy data, whose relabelled "
+                          "boxes the walks may enter: collect one without --impassable")
+    init = _init_weights(cfg.train.init_from, cfg, sp) if not resuming and cfg.train.init_from else None
+    return ds, init
 
 
 def _init_weights(source: str, cfg: Config, sp) -> dict:
@@ -215,7 +223,7 @@ def _train_run(cfg: Config, run_dir: Path, ds, sp, saved: dict | None, progress:
                 line = {"kind": "train", "step": step, "loss": loss.item(), "action_loss": float(parts["action"]),
                        "avoid_loss": float(parts["avoid"]), "lr": lr, "grad_norm": float(grad_norm),
                        "steps_per_s": steps_window / dt, "tokens_per_s": tokens_window / dt,
-                       "wall_time": wall_before + time.time() - t_start}
+                       "wall_time": wall_before + time.time() - t_start, **runs.system_figures(device)}
                 log.write(line)
                 if rec is not None:
                     rec.scalars(step, {k: v for k, v in line.items() if k not in ("kind", "step")})

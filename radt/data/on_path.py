@@ -28,6 +28,8 @@ window of a trajectory:
    evaluator prefers a box across the path (96% of its fetch boxes cross it), a random draw does not.
 
 radt.data.relabel.make_prompts mixes these with the paper's two-pass prompts and box-free ones.
+For a discrete state space (cardio) the way from start to goal is the data's own transition graph
+instead: radt.data.on_path_discrete, which relabel_on_path hands such a spec to.
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ import numpy as np
 
 from radt import boxes as boxlib
 from radt.config import RelabelConfig
+from radt.data.on_path_discrete import relabel_on_path_discrete
 from radt.data.prompts import Prompts, RelabelError, _check_data, avoid_success, check_config, prefix_lengths
 from radt.data.samplers import MAZE_CELL_SIZE, U_MAZE, maze_cell_centres
 from radt.envs import ReachAvoidSpec
@@ -192,9 +195,8 @@ def _crossing_share(keep: np.ndarray, crossing: np.ndarray, share: float, rng) -
 
 def relabel_on_path(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, seed: int | None = None):
     """The on-path prompts of `dataset` (see the module docstring). Deterministic for a seed."""
-    if spec.discrete:
-        raise RelabelError(f"relabel.sampler=path: {spec.name} is discrete, where a box is one state and "
-                           "'the segment from start to goal' means nothing; use sampler=limited")
+    if spec.discrete:  # a box is one state and "the segment from start to goal" means nothing: the data's ways
+        return relabel_on_path_discrete(dataset, spec, cfg, seed)
     check_config(cfg)  # the path_* settings are checked with the rest of the section
     states, lengths = _check_data(dataset, spec)
     rng = np.random.default_rng(cfg.seed if seed is None else seed)

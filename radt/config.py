@@ -177,6 +177,13 @@ class ModelConfig:
     # Ours, with box_relative: the box-relative part also sees the prompt's z, so that "near this box"
     # can mean "keep out" (z = 1) or "pass through" (z = 0) without a detour through attention
     box_relative_z: bool = False
+    # Ours, for discrete states (cardio), box_relative's counterpart: each state token also embeds the
+    # Hamming distance from s_t to every avoid box's centre state, 0..box_hamming genes (a table row
+    # per distance; with box_relative_z one per distance and z), summed over the prompt's boxes; a box
+    # farther than box_hamming genes adds nothing. A state box is [s +- 0.001]: its offset in
+    # half-widths (box_relative) is +-1000 in every gene that differs, and says nothing a count does not.
+    # 0: off.
+    box_hamming: int = 0
     # Ours: each state token also embeds s_t - g (normalised), so "which way to the goal" is an input
     # to every step rather than something attention must first compute between two tokens
     goal_relative: bool = False
@@ -192,6 +199,11 @@ class ModelConfig:
             raise ConfigError(f"model.context_len: {self.context_len!r}; expected an integer >= 0 (0: the whole trajectory)")
         if self.embed_dim % self.n_head:
             raise ConfigError(f"model.embed_dim={self.embed_dim} must be divisible by model.n_head={self.n_head}")
+        if isinstance(self.box_hamming, bool) or not isinstance(self.box_hamming, int) or self.box_hamming < 0:
+            raise ConfigError(f"model.box_hamming: {self.box_hamming!r}; expected an integer >= 0 (genes; 0: off)")
+        if self.box_hamming and self.box_relative:
+            raise ConfigError("model.box_hamming and model.box_relative both describe s_t against the boxes "
+                              "(discrete and continuous states); set one")
 
 
 @dataclass

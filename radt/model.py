@@ -36,6 +36,7 @@ Rollouts use the key/value cache: `start` runs the prompt once, `step` feeds onl
 
 Options that are ours, not the paper's (each off by default, so the paper's layout stays the default):
 - box_relative / box_relative_z: s_t relative to each box, added to its state token;
+- box_hamming (discrete states): s_t's Hamming distance to each box's centre state, embedded, the same way;
 - goal_relative: s_t - g added to every state token;
 - context_len K (the Decision Transformer's K): only the last K steps after the prompt. The prompt's
   keys and values never depend on the trajectory, so a slid window re-feeds its 2K - 1 tokens after
@@ -253,8 +254,11 @@ class RADT(nn.Module):
         self.register_buffer("state_std", torch.ones(state_dim))
         # box_token "constrained": which dimensions of a box's corners E_b sees (the env's box_dims).
         # Not saved: it follows from the config and the env, so checkpoints stay as they were.
-        if (cfg.box_token == "constrained" or cfg.box_relative) and box_dims is None:
-            raise ValueError("RADT: model.box_token=constrained and model.box_relative need box_dims (the env spec's)")
+        if (cfg.box_token == "constrained" or cfg.box_relative or cfg.box_hamming) and box_dims is None:
+            raise ValueError("RADT: model.box_token=constrained, box_relative and box_hamming need box_dims (the env spec's)")
+        if cfg.box_hamming and not discrete:
+            raise ValueError(f"RADT: model.box_hamming={cfg.box_hamming} counts genes of binary states; this "
+                             "environment's states are continuous (use model.box_relative)")
         keep = torch.ones(state_dim)
         if cfg.box_token == "constrained":
             keep = torch.zeros(state_dim)
@@ -276,6 +280,9 @@ class RADT(nn.Module):
             self.register_buffer("box_dim_index", torch.as_tensor(list(box_dims), dtype=torch.long), persistent=False)
             k_in = len(box_dims) + (1 if cfg.box_relative_z else 0)
             self.embed_box_rel = nn.Sequential(nn.Linear(k_in, d), nn.GELU(), nn.Linear(d, d))
+        if cfg.box_hamming:  # ours, discrete states: s_t's Hamming distance to each box, added to the state token
+            self.register_buffer("box_dim_index", torch.as_tensor(list(box_dims), dtype=torch.long), persistent=False)
+            self.embed_box_hamming = nn.Embedding((cfg.box_hamming + 1) * (2 if cfg.box_relative_z else 1), d)
         if cfg.goal_relative:  # ours: s_t - g (normalised), added to the state token
             self.embed_goal_rel = nn.Sequential(nn.Linear(state_dim, d), nn.GELU(), nn.Linear(d, d))
         self.drop = nn.Dropout(cfg.dropout)
@@ -393,11 +400,13 @@ class RADT(nn.Module):
         return tokens, valid
 
     def _embed_states(self, states, timesteps, boxes=None, box_mask=None, z=None, goal=None):
-        """(B, T, d_s) raw states, (B, T) timesteps -> (B, T, d_h); with model.box_relative also
+        """(B, T, d_s) raw states, (B, T) timesteps -> (B, T, d_h); with model.box_relative (box_hamming) also
         the prompt's boxes (B, N, 2 d_s) and box_mask (B, N), with model.goal_relative its goal (B, d_s)."""
         x = self.embed_state(self._normalize(states)) + self.embed_timestep(timesteps)
         if self.cfg.box_relative:
             x = x + self._box_relative(states, boxes, box_mask, z)
+        if self.cfg.box_hamming:
+            x = x + self._box_hamming(states, boxes, box_mask, z)
         if self.cfg.goal_relative:
             x = x + self.embed_goal_rel(self._normalize(states) - self._normalize(goal)[:, None])
         return self.embed_ln(x)
@@ -421,6 +430,20 @@ class RADT(nn.Module):
             inp = torch.cat([inp, z.to(dt)[:, None, None, None].expand(*inp.shape[:-1], 1)], dim=-1)
         f = self.embed_box_rel(inp)  # (B, T, N, d)
         return (f * near[..., None]).sum(dim=2)
+
+    def _box_hamming(self, states, boxes, box_mask, z=None):
+        """sum_j near_j * E[h_j]: h_j the genes (box dims) in which s_t and box j's centre differ,
+        near_j = h_j <= box_hamming and box j real; with box_relative_z the row also says z."""
+        dt, idx, reach = self.state_mean.dtype, self.box_dim_index, self.cfg.box_hamming
+        boxes = torch.where(box_mask[..., None], boxes.to(dt), boxes.new_zeros((), dtype=dt))  # padding may hold NaN
+        lower, upper = boxes.split(self.state_dim, dim=-1)
+        centre = ((lower + upper) / 2)[..., idx]  # (B, N, k)
+        h = ((states.to(dt)[..., idx][:, :, None] - centre[:, None]).abs() > 0.5).sum(-1)  # (B, T, N)
+        near = (h <= reach) & box_mask[:, None]
+        row = h.clamp(max=reach)
+        if self.cfg.box_relative_z:
+            row = row + (reach + 1) * (1 - z.long())[:, None, None]
+        return (self.embed_box_hamming(row) * near[..., None].to(dt)).sum(dim=2)
 
     def _embed_actions(self, actions, timesteps):
         """(B, T, d_a) float or (B, T) int actions, (B, T) timesteps -> (B, T, d_h)."""

@@ -20,10 +20,12 @@ def test_defaults_yaml_and_overrides(tmp_path):
     ("record=rrd,png", "png"),
     ("nonsense", "key=value"),
     ("model.context_len=-1", "context_len"),
+    ("model.box_hamming=-1", "box_hamming"),
+    ("model.box_hamming=3 model.box_relative=true", "set one"),
 ])
 def test_bad_overrides_are_errors(override, msg):
     with pytest.raises(ConfigError, match=msg):
-        load(None, [override])
+        load(None, override.split())
 
 
 def test_missing_file():

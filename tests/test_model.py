@@ -600,3 +600,84 @@ def test_goal_relative_cache_and_window_equal_full_forward_and_read_the_goal(K):
     with torch.no_grad():
         m.embed_goal_rel[-1].weight.zero_(), m.embed_goal_rel[-1].bias.zero_()
     assert torch.allclose(run(m, b)["action"], run(m, moved)["action"], atol=1e-6)
+
+
+# -- box_hamming (discrete states) -----------------------------------------------------------------
+
+N_GENES = 8
+
+
+def tiny_hamming(reach=2, with_z=False, seed=0, max_len=3):
+    torch.manual_seed(seed)
+    cfg = ModelConfig(n_layer=2, n_head=2, embed_dim=16, dropout=0.0, max_timestep=64, box_hamming=reach,
+                      box_relative_z=with_z)
+    m = RADT(cfg, N_GENES, 5, True, max_len=max_len, box_dims=tuple(range(N_GENES)))
+    with torch.no_grad():
+        for p in m.parameters():
+            p.normal_(0, 0.3)
+    return m.eval()
+
+
+def gene_batch(B=3, T=7, seed=1, margin=0.001):
+    """Binary states; box j of row b is a state box [c +- margin] around c = s_0 with j + 1 genes flipped
+    at step 0 (and some steps walk onto the centre)."""
+    g = torch.Generator().manual_seed(seed)
+    states = torch.randint(0, 2, (B, T, N_GENES), generator=g).float()
+    centres = states[:, :1].repeat(1, N_BOX, 1)
+    for j in range(N_BOX):
+        centres[:, j, : j + 1] = 1 - centres[:, j, : j + 1]
+    states[:, 3] = centres[:, 0]
+    return {
+        "states": states,
+        "actions": torch.randint(0, 5, (B, T), generator=g),
+        "timesteps": torch.arange(T).expand(B, T).clone(),
+        "traj_mask": torch.ones(B, T, dtype=torch.bool),
+        "goal": torch.randint(0, 2, (B, N_GENES), generator=g).float(),
+        "boxes": torch.cat([centres - margin, centres + margin], dim=-1),
+        "box_mask": torch.tensor([[True, True, False], [True, False, False], [True, True, True]])[:B],
+        "z": torch.tensor([1, 0, 1])[:B],
+        "k": (torch.rand(B, T, generator=g) > 0.5).float(),
+    }
+
+
+@pytest.mark.parametrize("with_z", [False, True])
+def test_box_hamming_cache_equals_full_forward(with_z):
+    m = tiny_hamming(with_z=with_z)
+    b = gene_batch()
+    b["boxes"][1, 1:] = float("nan")  # padded boxes may hold anything
+    full = run(m, b)
+    _, outs = rollout_with_cache(m, b, return_attention=False)
+    for t, o in enumerate(outs):
+        assert torch.allclose(o["logits"], full["action"][:, t], atol=1e-5)
+        assert torch.allclose(o["k"], torch.sigmoid(full["k_logit"][:, t]), atol=1e-5)
+
+
+def test_box_hamming_embeds_the_distance_and_nothing_beyond_the_reach():
+    m = tiny_hamming(reach=2)
+    b = gene_batch(B=1)
+    states, boxes = b["states"], b["boxes"]
+    one = torch.tensor([[True, False, False]])
+    table = m.embed_box_hamming.weight
+    centre = (boxes[0, 0, :N_GENES] + boxes[0, 0, N_GENES:]) / 2
+    for k in range(N_GENES + 1):  # s_t k genes from box 0's centre
+        s = centre.clone()
+        s[:k] = 1 - s[:k]
+        f = m._box_hamming(s.expand(1, 1, N_GENES), boxes, one)[0, 0]
+        assert torch.allclose(f, table[k] if k <= 2 else torch.zeros_like(f))
+    # boxes sum; a box farther than the reach and a padded box add nothing
+    far = boxes.clone()
+    c = 1 - states[0, 0]  # every gene differs from s_0
+    far[0, 2] = torch.cat([c - 0.001, c + 0.001])
+    both = m._box_hamming(states[:, :1], far, torch.tensor([[True, True, True]]))
+    assert torch.allclose(both[0, 0], table[1] + table[2])  # boxes 0, 1: 1 and 2 genes from s_0
+    assert torch.allclose(m._box_hamming(states[:, :1], far, torch.tensor([[True, False, False]]))[0, 0], table[1])
+
+
+def test_box_hamming_z_lets_z_change_the_state_tokens_and_needs_discrete_states():
+    m = tiny_hamming(with_z=True)
+    b = gene_batch()
+    one = torch.ones(3, dtype=torch.long)
+    assert not torch.allclose(m._box_hamming(b["states"], b["boxes"], b["box_mask"], one),
+                              m._box_hamming(b["states"], b["boxes"], b["box_mask"], 0 * one))
+    with pytest.raises(ValueError, match="box_hamming"):
+        RADT(ModelConfig(n_layer=1, n_head=2, embed_dim=16, box_hamming=2), D_S, 2, False, max_len=3, box_dims=(0, 1))

@@ -116,9 +116,12 @@ class RelabelConfig:
         _one_of(self.prefix_sampling, "relabel.prefix_sampling", ("uniform", "loguniform"))
         _one_of(self.no_nook, "relabel.no_nook", ("drop", "uniform"))
         _one_of(self.path_route, "relabel.path_route", ("auto", "straight", "corridor"))
-        if self.mode == "per_batch" and (self.sampler == "path" or self.mix_fraction or self.box_free_fraction):
+        if self.mode == "per_batch" and (self.sampler == "path" or self.mix_fraction):
             raise ConfigError("relabel.mode=per_batch relabels every batch with Alg. 2 (and path_fraction on-path "
-                              "prompts); sampler=path, mix_fraction and box_free_fraction need mode=paired")
+                              "prompts, box_free_fraction box-free ones); sampler=path and mix_fraction need mode=paired")
+        if self.mode == "per_batch" and self.path_fraction + self.box_free_fraction >= 1:
+            raise ConfigError(f"relabel.path_fraction + box_free_fraction = {self.path_fraction + self.box_free_fraction:g}; "
+                              "must leave a share (< 1) of every per_batch batch for Alg. 2's prompts")
         if not 0 <= self.path_fraction < 1:
             raise ConfigError(f"relabel.path_fraction: {self.path_fraction!r}; expected a share in [0, 1)")
         if self.path_fraction and self.mode != "per_batch":

@@ -348,7 +348,8 @@ class BatchSampler:
     given) and rows are drawn uniformly with replacement, as MGPO draws trajectories.
     mode "per_batch" (OGBench-style): drawn trajectories are relabeled afresh every batch, each row
     with a random target z in {0, 1}, by the same Alg. 2 logic; with relabel.path_fraction (ours) that
-    share of every batch is drawn from on-path prompts made once (radt.data.on_path).
+    share of every batch is drawn from on-path prompts made once (radt.data.on_path), with
+    relabel.box_free_fraction (ours) that share has no avoid token (on_path.box_free).
     `seed` drives the batch stream (and per_batch relabels); `state_dict()` resumes it exactly.
     pad_to "dataset" pads every batch to the dataset's T (fixed shapes), "batch" to its longest row.
     """
@@ -365,6 +366,7 @@ class BatchSampler:
         self.with_ahead = with_ahead  # `ahead` costs a segment-box test per step and box; only its loss weight reads it
         self.states, self.lengths = _check_data(dataset, spec)
         self.actions = dataset.actions
+        self._dataset = dataset  # per_batch box-free rows are drawn from it (on_path.box_free)
         self.spec, self.cfg, self.pad_to = spec, cfg, pad_to
         self.T = self.states.shape[1] - 1
         if self.actions.shape[:2] != (self.states.shape[0], self.T):
@@ -405,11 +407,16 @@ class BatchSampler:
         if self.prompts is not None:
             p = self.prompts.take(self.rng.integers(0, len(self.prompts), size=batch_size))
             return self._assemble(p.traj, p.length, p.goal, p.boxes, p.box_mask, p.z, p.start)
-        # a fixed count, so that a batch always holds both kinds (at least one fresh row)
+        # fixed counts, so that a batch always holds every kind asked for (and at least one fresh row)
         n_path = min(int(round(self.cfg.path_fraction * batch_size)), batch_size - 1) if self.path_pool is not None else 0
-        fresh = self._per_batch(batch_size - n_path)
+        n_free = min(int(round(self.cfg.box_free_fraction * batch_size)), batch_size - 1 - n_path)
+        fresh = self._per_batch(batch_size - n_path - n_free)
+        parts = []
         if n_path:
-            p = self.path_pool.take(self.rng.integers(0, len(self.path_pool), size=n_path))
+            parts.append(self.path_pool.take(self.rng.integers(0, len(self.path_pool), size=n_path)))
+        if n_free:  # "just reach the goal", the prompt a goal-only evaluation poses (no avoid token)
+            parts.append(box_free(self._dataset, self.spec, self.cfg, n_free, self.rng, self.cfg.n_avoid_max))
+        for p in parts:
             fresh = [np.concatenate([a, b]) for a, b in zip(fresh, (p.traj, p.length, p.goal, p.boxes, p.box_mask,
                                                                     p.z, p.start))]
         return self._assemble(*fresh)

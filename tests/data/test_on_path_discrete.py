@@ -158,3 +158,20 @@ def test_per_batch_path_fraction_for_cardio():
         np.testing.assert_array_equal(b["states"][i, :l], win[:l])
         assert b["z"][i] == brute_z(win, l, b["boxes"][i], b["box_mask"][i])
     assert b["timesteps"][path, 0].tolist() == [0] * len(path)  # windows count from their own start
+
+
+def test_per_batch_box_free_share_beside_the_on_path_one():
+    ds = walk_ds(E=120, seed=7)
+    cfg = RelabelConfig(sampler="limited", top_k_states=5, state_margin=0.001, mode="per_batch", random_prefix=True,
+                        path_fraction=0.5, box_free_fraction=0.25, path_windows=8, path_draws=4, path_min_len=2,
+                        path_max_len=12)
+    b = R.BatchSampler(ds, CARDIO, cfg, seed=0).sample(64)
+    free = ~b["box_mask"].any(1)
+    assert free.sum() == 16 and (b["z"][free] == 1).all() and (b["start"][free] == 0).all()
+    assert (b["k"][free] == b["traj_mask"][free]).all()  # no box: every real step is outside
+    for i in np.flatnonzero(free):
+        l = int(b["traj_mask"][i].sum())
+        np.testing.assert_array_equal(b["goal"][i], ds.states[b["traj"][i], l])
+    with pytest.raises(R.RelabelError, match="path_fraction \\+ box_free_fraction"):
+        R.BatchSampler(ds, CARDIO, RelabelConfig(sampler="limited", mode="per_batch", path_fraction=0.6,
+                                                 box_free_fraction=0.4))

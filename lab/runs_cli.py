@@ -18,6 +18,7 @@ aligned plain-text tables, so it needs no table library and reads in any termina
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
 from datetime import datetime
@@ -29,6 +30,16 @@ from radt.io import json_default
 
 # the paper reports maze MNC in units of 1e-2 (Table 2), and so do our tables
 MNC_SCALE = {name: sp.mnc_scale for name, sp in SPECS.items() if sp.mnc_scale != 1}  # from the env specs
+
+
+def mnc_unit(env: str | None) -> str:
+    """The unit an env's MNC is printed in, as it goes beside the number: "1e-2" for the maze, "" else."""
+    scale = MNC_SCALE.get(env, 1)
+    return "" if scale == 1 else f"1e{-round(math.log10(scale))}"
+
+
+def mnc_header(env: str | None, what: str = "MNC") -> str:
+    return f"{what} ({mnc_unit(env)})" if mnc_unit(env) else what
 
 
 # -- plain-text tables --------------------------------------------------------------------------
@@ -71,12 +82,13 @@ def fmt_num(v: float | None, digits: int = 3, scale: float = 1.0) -> str:
 
 
 def fmt_cell(cell: dict[str, float] | None, metric: str, digits: int = 3, scale: float = 1.0) -> str:
-    """`0.066±0.004` when the cell carries a spread (over evaluation seeds, or over runs for a group)."""
+    """`0.066±0.004` when the cell carries a spread over more than one seed or run (its "n"); one
+    seed's std is 0 by construction, so a cell of n = 1 shows the value alone."""
     if cell is None or cell.get(metric) is None:
         return "-"
     std = cell.get(metric + "_std")
     text = f"{cell[metric] * scale:.{digits}f}"
-    return text if std is None else f"{text}±{std * scale:.{digits}f}"
+    return text if std is None or cell.get("n") == 1 else f"{text}±{std * scale:.{digits}f}"
 
 
 def fmt_value(v: Any) -> str:
@@ -101,12 +113,25 @@ def _short(text: str | None, width: int) -> str:
     return text if len(text) <= width else text[: width - 1] + "…"
 
 
-def _run_cells(r: dict[str, Any]) -> tuple:
+def _run_cells(r: dict[str, Any], mnc_per_row: bool = False) -> tuple:
     steps = f"{r['step'] if r['step'] is not None else '-'}/{r['total_steps'] if r['total_steps'] is not None else '-'}"
+    mnc = fmt_num(r["mnc"], 4, MNC_SCALE.get(r["env"], 1))
+    if mnc_per_row and r["mnc"] is not None and mnc_unit(r["env"]):
+        mnc += f" ({mnc_unit(r['env'])})"  # a fetch and a maze number in one column each say their unit
     return (r["name"], ",".join(r.get("tags") or []) or "-", r["env"] or "-", r["preset"] or "-",
             "-" if r["seed"] is None else r["seed"], steps, r["state"], fmt_duration(r["wall_time"]),
-            "-" if r["chosen_step"] is None else r["chosen_step"], fmt_num(r["mnc"], 4, MNC_SCALE.get(r["env"], 1)),
+            "-" if r["chosen_step"] is None else r["chosen_step"], mnc,
             fmt_num(r["success_rate"], 3), fmt_created(r["created"]), _short(r.get("note"), NOTE_WIDTH))
+
+
+def mnc_column(rows: list[dict[str, Any]]) -> tuple[str, bool]:
+    """(the MNC column's header, whether each row carries its unit): one unit for every row with an
+    MNC goes in the header; runs of envs with different units label each of their rows."""
+    units = {mnc_unit(r["env"]) for r in rows if r.get("mnc") is not None}
+    if len(units) > 1:
+        return "MNC", True
+    unit = next(iter(units), "")
+    return (f"MNC ({unit})" if unit else "MNC"), False
 
 
 def _sweep_heading(name: str, trials: list[dict[str, Any]]) -> str:
@@ -119,7 +144,8 @@ def _sweep_heading(name: str, trials: list[dict[str, Any]]) -> str:
     order = tracking.rank_by_selection(trials)
     if order and trials[order[0]]["mnc"] is not None:
         b = trials[order[0]]
-        text += (f"; best trial {b['name']} (MNC {fmt_num(b['mnc'], 4, MNC_SCALE.get(b['env'], 1))}, "
+        unit = f" ({mnc_unit(b['env'])})" if mnc_unit(b["env"]) else ""
+        text += (f"; best trial {b['name']} (MNC{unit} {fmt_num(b['mnc'], 4, MNC_SCALE.get(b['env'], 1))}, "
                  f"SR {fmt_num(b['success_rate'], 3)})")
     return text
 
@@ -133,7 +159,9 @@ def runs_table(rows: list[dict[str, Any]]) -> str:
         if r.get("sweep"):
             sweeps.setdefault(r["sweep"], []).append(r)
     ordered = alone + [t for trials in sweeps.values() for t in trials]
-    lines = format_table(RUN_HEADERS, [_run_cells(r) for r in ordered], RUN_RIGHT).splitlines()
+    header, per_row = mnc_column(ordered)
+    headers = [header if h == "MNC" else h for h in RUN_HEADERS]
+    lines = format_table(headers, [_run_cells(r, per_row) for r in ordered], RUN_RIGHT).splitlines()
     out = lines[:2]
     body = iter(lines[2:])
     out += [next(body) for _ in alone]
@@ -142,7 +170,8 @@ def runs_table(rows: list[dict[str, Any]]) -> str:
         out += [next(body) for _ in trials]
     table = "\n".join(out)
     if any(r["env"] in MNC_SCALE for r in rows):
-        table += "\n(maze MNC in units of 1e-2, as in the paper's Table 2)"
+        table += ("\n(MNC: the chosen checkpoint's, one evaluation seed; maze MNC in units of 1e-2, as in the "
+                  "paper's Table 2)")
     return table
 
 
@@ -188,38 +217,47 @@ def compare_text(cmp: dict[str, Any]) -> str:
             members = " ".join(f"[{i + 1}]" for i in groups[j]["runs"])
             out.append(f"  {name}: {what}  ({members})")
 
-    def side_by_side(title, setting, rows):
-        specs = _metric_specs(setting)
+    def n_of(cells):
+        return next((c["n"] for c in cells if c is not None and "n" in c), None)
+
+    def side_by_side(title, setting, rows, extra=()):
+        """One table: a row per setting; per run (then per seed group) its metrics, each header naming
+        the unit and the n its ± runs over (n=1: one seed, so no ±)."""
+        specs = list(extra) + _metric_specs(setting)
         headers = [setting.upper() if setting else ""]
-        for i in range(len(summaries)):
-            headers += [f"[{i + 1}] {label}" for _, label in specs]
-        for j in multi:
-            headers += [f"{group_names[j]} {label}" for _, label in specs]
+        cols = [("run", i) for i in range(len(summaries))] + [("group", j) for j in multi]
+        for what, i in cols:
+            n = n_of([r[1][i] if what == "run" else r[2][i] for r in rows])
+            who = f"[{i + 1}]" if what == "run" else group_names[i]
+            count = "" if n is None else f", n={n}" + (" runs" if what == "group" else "")
+            for m, label in specs:
+                unit = mnc_unit(env) if m == "mnc" else ""
+                inner = ", ".join(x for x in (unit, count.lstrip(", ") if m == specs[len(extra)][0] else "") if x)
+                headers.append(f"{who} {label}" + (f" ({inner})" if inner else ""))
         body = []
         for label, run_cells, group_cells in rows:
             line = [fmt_value(label)]
-            for c in run_cells:
-                line += [fmt_cell(c, m, 3, scale if m == "mnc" else 1) for m, _ in specs]
-            for j in multi:
-                line += [fmt_cell(group_cells[j], m, 3, scale if m == "mnc" else 1) for m, _ in specs]
+            for what, i in cols:
+                c = run_cells[i] if what == "run" else group_cells[i]
+                line += [fmt_cell(c, m, 3, scale if m == "mnc" else 1) if m != "step" else
+                         ("-" if c is None or c.get("step") is None else str(c["step"])) for m, _ in specs]
             body.append(line)
         out.append("")
         out.append(title)
         out.append(format_table(headers, body, [False] + [True] * (len(headers) - 1), indent="  "))
 
     ch = cmp["chosen"]
-    side_by_side("chosen checkpoint (training-time evaluation, in-distribution)", "step",
-                 [(" / ".join(str(c["step"]) if c else "-" for c in ch["runs"]),
-                   [{k: v for k, v in c.items() if k != "step"} if c else None for c in ch["runs"]], ch["groups"])])
-    for suite, table in cmp["eval"].items():
-        side_by_side(f"evaluation: suite {suite} (radt-lab eval)", table["setting"],
+    side_by_side("chosen checkpoint (its training-time evaluation: in-distribution, prompt task, evaluation seed 0)",
+                 "", [("in-distribution", ch["runs"], ch["groups"])], extra=[("step", "STEP")])
+    for table in cmp["eval"].values():
+        side_by_side(f"evaluation: {table['label']} (radt-lab eval)", table["setting"],
                      [(r["setting"], r["runs"], r["groups"]) for r in table["rows"]])
     if not cmp["eval"]:
         out.append("")
         out.append("no `radt-lab eval` results in these runs (eval/*.json); run `radt-lab eval RUN` for the suites")
     if scale != 1:
         out.append("")
-        out.append("(maze MNC in units of 1e-2, as in the paper's Table 2)")
+        out.append("(maze MNC in units of 1e-2, as in the paper's Table 2; ± is a population std over the n shown)")
     return "\n".join(out)
 
 

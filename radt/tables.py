@@ -22,6 +22,7 @@ Stds are population stds (ddof 0), as radt.evaluate and radt.tracking report the
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -85,6 +86,33 @@ class Kind:
         return f"{v:.2f}" if self.env == "fetch" else str(int(v))
 
 
+@dataclass(frozen=True)
+class Protocol:
+    """What a baseline run must have done to count in a table, stated in the table's header: trained
+    `steps` updates (the shipped presets' length; Cao trains 200,000), its number over at least
+    `episodes` evaluation episodes per seed, and a cell over `seeds` training seeds as the paper's (a cell
+    over fewer runs is shown with its n, not hidden). A run that falls short is listed as skipped, with why."""
+
+    steps: int
+    episodes: int
+    seeds: int
+
+    def text(self) -> str:
+        return (f"a baseline run counts when it trained >= {self.steps:,} updates and its number is over >= "
+                f"{self.episodes} evaluation episodes; the paper's cells are over {self.seeds} training seeds, ours "
+                "give their n")
+
+
+def _default_protocol() -> Protocol:
+    from radt.baselines.common import TrainSection
+
+    # the baselines' own defaults (radt/baselines/common.py), so the table and the presets never disagree;
+    # 3 training seeds is the paper's (Tables 1-2: "std over 3 seeds")
+    return Protocol(steps=TrainSection.steps, episodes=TrainSection.eval_episodes, seeds=3)
+
+
+PROTOCOL = _default_protocol()
+
 KINDS = {
     "fetch-widths": Kind("fetch-widths", "fetch", "box_width", "Box Width", 1.0, PAPER_FETCH, 0.16),
     "maze-counts": Kind("maze-counts", "maze", "n_avoid", "# Avoid", 100.0, PAPER_MAZE, 1),
@@ -124,23 +152,16 @@ def _config(run: Path) -> dict[str, Any] | None:
 
 
 def _run_default_eval(run: Path) -> Path:
-    """A RADT run's `--suite default` result: the one for its model.pt, else its latest checkpoint's
-    (the rule tracking applies to a run's eval folder)."""
+    """A RADT run's `--suite default` task result, by the rule tracking applies to a run's eval folder
+    (its model.pt's, else its latest checkpoint's)."""
     cfg = _config(run)
     if cfg and cfg.get("algo"):
         raise ValueError(f"--radt {run}: a {cfg['algo']} baseline run; --radt takes a RADT run or its evaluation JSON")
-    best = None
-    for f in sorted((run / "eval").glob("*.json")):
-        res = runs.read_json(f)
-        if not isinstance(res, dict) or res.get("suite") != "default" or res.get("prompt", "task") != "task":
-            continue
-        rank = (Path(str(res.get("checkpoint", ""))).stem == "model", res.get("step") or -1)
-        if best is None or rank > best[0]:
-            best = (rank, f)
-    if best is None:
+    res = tracking.eval_results(run).get(("default", "task"))
+    if res is None:
         raise FileNotFoundError(f"--radt {run}: no default-suite evaluation in {run / 'eval'}; run "
                                 f"`radt-lab eval {run} --suite default` first")
-    return best[1]
+    return Path(res["file"])
 
 
 def _training_config(path: Path, res: dict) -> tuple[dict | None, str]:
@@ -225,9 +246,9 @@ def _candidate_runs(root: Path) -> list[Path]:
     return out
 
 
-def _chosen_eval_file(run: Path, chosen: dict, setting, kind: Kind) -> tuple[dict, Path] | None:
+def _chosen_eval_file(run: Path, chosen: dict, setting, kind: Kind, min_episodes: int = 0) -> tuple[dict, Path] | None:
     """The `radt-lab baseline eval` result of the run's chosen checkpoint (model.pt is a copy of it) on
-    the run's setting: the one with the most evaluation seeds, then the newest."""
+    the run's setting over at least `min_episodes` episodes: the one with the most evaluation seeds, then the newest."""
     names = {"model", Path(str(chosen.get("checkpoint", ""))).stem}
     best = None
     for f in sorted((run / "eval").glob("*.json")):
@@ -236,12 +257,14 @@ def _chosen_eval_file(run: Path, chosen: dict, setting, kind: Kind) -> tuple[dic
             continue
         if res.get("step") is not None and chosen.get("step") is not None and int(res["step"]) != int(chosen["step"]):
             continue  # an older model.pt's evaluation, or another checkpoint of the same name
+        if not isinstance(res.get("episodes"), int) or res["episodes"] < min_episodes:
+            continue  # a quick look, not the table's protocol
         for s in res.get("settings") or []:
             v = (s.get("setting") or {}).get(kind.key)
             if v is not None and same_setting(v, setting):
                 rank = (len(res.get("seeds") or [0]), f.stat().st_mtime)
                 if best is None or rank > best[0]:
-                    best = (rank, (s | {"seeds": res.get("seeds") or [0]}, f))
+                    best = (rank, (s | {"seeds": res.get("seeds") or [0], "episodes": res["episodes"]}, f))
     return best[1] if best else None
 
 
@@ -252,9 +275,9 @@ def _eval_line(run: Path, step) -> dict | None:
     return None
 
 
-def run_result(run: Path, kind: Kind) -> tuple[str, dict[str, Any]]:
+def run_result(run: Path, kind: Kind, protocol: Protocol = PROTOCOL) -> tuple[str, dict[str, Any]]:
     """("used", result) | ("skipped", {"reason"}) for a baseline run of this env | ("other", {"reason"})
-    for a folder that is not one (a RADT run, another env's)."""
+    for a folder that is not one (a RADT run, another env's). A run short of the protocol is skipped."""
     run = Path(run)
     cfg = _config(run)
     base = {"run": run.name, "path": str(run)}
@@ -279,14 +302,24 @@ def run_result(run: Path, kind: Kind) -> tuple[str, dict[str, Any]]:
     state = runs.state_of(run)
     if state != "finished":
         return "skipped", base | {"reason": f"not finished (state: {state})"}
-    chosen = runs.read_json(run / "chosen.json") or (runs.read_json(run / "status.json") or {}).get("chosen")
+    status = runs.read_json(run / "status.json") or {}
+    trained = status.get("step")
+    if not isinstance(trained, int) or trained < protocol.steps:
+        return "skipped", base | {"reason": f"trained {trained if trained is not None else 'an unknown number of'} "
+                                            f"updates; the table's protocol is >= {protocol.steps:,}"}
+    chosen = runs.read_json(run / "chosen.json") or status.get("chosen")
     if not chosen or "step" not in chosen:
         return "skipped", base | {"reason": "finished without a chosen checkpoint (no chosen.json)"}
-    found = _chosen_eval_file(run, chosen, setting, kind)
+    def short(episodes, where):
+        return "skipped", base | {"reason": (
+            f"its number is over {episodes if episodes is not None else 'an unknown number of'} evaluation episodes "
+            f"({where}); the table's protocol is >= {protocol.episodes}")}
+
+    found = _chosen_eval_file(run, chosen, setting, kind, protocol.episodes)
     if found is not None:
         s, f = found
         return "used", base | {"step": chosen["step"], "mnc": s["mnc"], "success_rate": s["success_rate"],
-                               "seeds": list(s["seeds"]), "source": str(f.relative_to(run))}
+                               "seeds": list(s["seeds"]), "episodes": s["episodes"], "source": str(f.relative_to(run))}
     line, source = _eval_line(run, chosen["step"]), f"metrics.jsonl eval line, step {chosen['step']}"
     if line is None and "mnc" in chosen and "success_rate" in chosen:
         # chosen.json is a copy of that line (the selection rule returns it): a trimmed metrics.jsonl loses nothing
@@ -294,18 +327,21 @@ def run_result(run: Path, kind: Kind) -> tuple[str, dict[str, Any]]:
     if line is None:
         return "skipped", base | {"reason": f"no evaluation of its chosen step {chosen['step']} (no eval/*.json, "
                                             "no eval line in metrics.jsonl)"}
+    episodes = line.get("episodes", (cfg.get("train") or {}).get("eval_episodes"))
+    if not isinstance(episodes, int) or episodes < protocol.episodes:
+        return short(episodes, source)
     return "used", base | {"step": chosen["step"], "mnc": line["mnc"], "success_rate": line["success_rate"],
-                           "seeds": [0], "source": source}
+                           "seeds": [0], "episodes": episodes, "source": source}
 
 
-def baseline_runs(kind: Kind, runs_root: str | Path = "recordings") -> dict[str, list[dict]]:
+def baseline_runs(kind: Kind, runs_root: str | Path = "recordings", protocol: Protocol = PROTOCOL) -> dict[str, list[dict]]:
     """{"used", "skipped", "other"}: every run folder under runs_root, sorted by what run_result says."""
     root = Path(runs_root)
     out: dict[str, list[dict]] = {"used": [], "skipped": [], "other": []}
     if not root.is_dir():
         return out
     for run in _candidate_runs(root):
-        what, rec = run_result(run, kind)
+        what, rec = run_result(run, kind, protocol)
         out[what].append(rec)
     return out
 
@@ -337,12 +373,14 @@ def baseline_cells(used: list[dict], kind: Kind) -> dict[str, list[tuple[Any, di
 
 # -- the table ------------------------------------------------------------------------------------
 
-def build(name: str, runs_root: str | Path = "recordings", radt: str | Path | None = None) -> dict[str, Any]:
+def build(name: str, runs_root: str | Path = "recordings", radt: str | Path | None = None,
+          protocol: Protocol = PROTOCOL) -> dict[str, Any]:
     """The table as plain JSON data. MNC values are in the table's unit (`mnc_scale` times the
-    per-step cost: 100 for the maze, as the paper prints it); settings as the paper writes them."""
+    per-step cost: 100 for the maze, as the paper prints it); settings as the paper writes them.
+    Baseline runs count only when they meet `protocol` (the others are in runs.skipped, with why)."""
     kind = kind_of(name)
     ours_radt = radt_cells(kind, radt, runs_root)
-    found = baseline_runs(kind, runs_root)
+    found = baseline_runs(kind, runs_root, protocol)
     ours = {"radt": ours_radt["cells"], **baseline_cells(found["used"], kind)}
 
     # rows: the paper's settings, then any a baseline was trained for. RADT's other evaluated settings
@@ -372,7 +410,7 @@ def build(name: str, runs_root: str | Path = "recordings", radt: str | Path | No
     return {"kind": kind.name, "env": kind.env, "setting": kind.key, "label": kind.label, "mnc_scale": kind.mnc_scale,
             "methods": list(METHODS), "rows": rows,
             "radt": {k: v for k, v in ours_radt.items() if k != "cells"} | {"other_settings": extra},
-            "runs": found, "runs_root": str(runs_root)}
+            "runs": found, "runs_root": str(runs_root), "protocol": dataclasses.asdict(protocol)}
 
 
 def _shown(path) -> str:
@@ -416,14 +454,17 @@ def markdown(table: dict[str, Any]) -> str:
     for m in METHODS:
         n = METHOD_NAMES[m]
         head += [f"{n} ours MNC{unit}", f"{n} ours SR", f"{n} paper MNC{unit}", f"{n} paper SR"]
-    lines = [f"## {title}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    protocol = Protocol(**table["protocol"])
+    lines = [f"## {title}", "", f"Protocol: {protocol.text()}; runs short of it are listed under \"Skipped\".", "",
+             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for row in table["rows"]:
         cells = [_row_label(kind, row)]
         for m in METHODS:
             c = row["cells"][m]
             om, osr = _pm(c["ours"], one_run=m != "radt" and c["ours"] is not None and c["ours"]["n"] == 1)
             if c["ours"] is not None and m != "radt":
-                om += f" (n={c['ours']['n']})"
+                n = c["ours"]["n"]
+                om += f" (n={n})" if n >= protocol.seeds else f" (n={n} of {protocol.seeds})"
             cells += [om, osr, *_paper_pm(c["paper"])]
         lines.append("| " + " | ".join(cells) + " |")
 
@@ -457,8 +498,9 @@ def markdown(table: dict[str, Any]) -> str:
             parts = []
             for name in c["runs"]:
                 u = by_run[name]
-                parts.append(f"{name} (train seed {u.get('train_seed')}, step {u['step']}, {u['source']}, eval seeds "
-                             f"{' '.join(map(str, u['seeds']))}: MNC {u['mnc']:.4f}, SR {u['success_rate']:.3f})")
+                parts.append(f"{name} (train seed {u.get('train_seed')}, step {u['step']}, {u['source']}, "
+                             f"{u.get('episodes')} episodes x eval seeds {' '.join(map(str, u['seeds']))}: "
+                             f"MNC{unit} {kind.mnc_scale * u['mnc']:.4f}, SR {u['success_rate']:.3f})")
             warn = (f"; training seed(s) {', '.join(map(str, c['repeated_seeds']))} repeated"
                     if c["repeated_seeds"] else "")
             lines.append(f"- {METHOD_NAMES[m]}, {kind.key} {kind.fmt(row['setting'])} (n={c['n']}{warn}): "

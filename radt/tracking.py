@@ -29,6 +29,7 @@ import numpy as np
 
 from radt import runs
 from radt.config import ENV_NAMES, flatten
+from radt.envs import SPECS
 from radt.io import write_json
 
 # Keys that a seed sweep changes and nothing else: runs that differ only in these are repeats of
@@ -43,7 +44,10 @@ SORT_ALIASES = {"steps": "step", "wall": "wall_time", "chosen": "chosen_step", "
                 "best.success_rate": "success_rate", "best.step": "chosen_step"}
 TAGS_FILE = "tags.json"
 
-TRAIN_KEYS = ("loss", "action_loss", "avoid_loss", "lr", "grad_norm", "steps_per_s", "tokens_per_s", "wall_time")
+# the system figures each train line carries (radt.runs.system_figures; GPU memory only under CUDA)
+SYSTEM_KEYS = ("cpu_percent", "rss_mb", "gpu_mem_mb", "gpu_mem_peak_mb")
+TRAIN_KEYS = ("loss", "action_loss", "avoid_loss", "lr", "grad_norm", "steps_per_s", "tokens_per_s",
+              "wall_time") + SYSTEM_KEYS
 # the prompt ablations each checkpoint evaluation runs (train.eval_ablations): the gate
 ABLATION_KEYS = ("mnc_z0", "mnc_no_avoid", "success_rate_z0", "success_rate_no_avoid")
 EVAL_KEYS = ("mnc", "success_rate", "eval_seconds") + ABLATION_KEYS
@@ -628,24 +632,34 @@ def seed_groups(differing: dict[str, list[Any]], n_runs: int) -> list[dict[str, 
     return list(groups.values())
 
 
-def _eval_files(run: Path) -> dict[str, dict[str, Any]]:
-    """{suite: result} of `radt-lab eval` results in run/eval: per suite, the result for the chosen
-    model (model.pt) if there is one, else the latest checkpoint evaluated."""
-    best: dict[str, tuple[tuple, dict]] = {}
-    for f in sorted((run / "eval").glob("*.json")):
+def eval_results(run: str | Path) -> dict[tuple[str, str], dict[str, Any]]:
+    """{(suite, prompt): result} of the `radt-lab eval` results in run/eval, the one rule for which
+    evaluation stands for a run: per suite and prompt (task, or an ablation such as no-avoid, each its
+    own entry), the result for the chosen model (model.pt) if there is one, else the latest checkpoint
+    evaluated. A result without a prompt (older files, the baselines') is the task's."""
+    best: dict[tuple[str, str], tuple[tuple, dict]] = {}
+    for f in sorted((Path(run) / "eval").glob("*.json")):
         res = runs.read_json(f)
         if not isinstance(res, dict) or "suite" not in res:
             continue
         res["file"] = str(f)
+        key = (str(res["suite"]), str(res.get("prompt") or "task"))
         rank = (Path(str(res.get("checkpoint", ""))).stem == "model", res.get("step") or -1)
-        if res["suite"] not in best or rank > best[res["suite"]][0]:
-            best[res["suite"]] = (rank, res)
-    return {s: r for s, (_, r) in best.items()}
+        if key not in best or rank > best[key][0]:
+            best[key] = (rank, res)
+    return {k: r for k, (_, r) in sorted(best.items(), key=lambda kv: (kv[0][0], kv[0][1] != "task", kv[0][1]))}
+
+
+def eval_label(suite: str, prompt: str) -> str:
+    """How a table names one evaluation: `suite in_dist, prompt task` / `..., prompt no-avoid (ablation)`."""
+    return f"suite {suite}, prompt {prompt}" + ("" if prompt == "task" else " (ablation)")
 
 
 def eval_rows(result: dict[str, Any]) -> tuple[str, list[tuple[Any, dict[str, float]]]]:
-    """One evaluation result -> (setting name, [(setting value, {metric: value})]): per box width
-    (fetch), per avoid-region count (maze), per scenario (cardio's visitation protocol)."""
+    """One evaluation result -> (setting name, [(setting value, {metric: value, "n": seeds})]): per the
+    env's suite setting (fetch box width, maze avoid-region count), per scenario (cardio's visitation
+    protocol). `n` is the number of evaluation seeds the ± runs over (1: no spread to show)."""
+    n = len(result.get("seeds") or [0])
     if "scenarios" in result:
         rows = []
         for s in result["scenarios"]:
@@ -654,13 +668,17 @@ def eval_rows(result: dict[str, Any]) -> tuple[str, list[tuple[Any, dict[str, fl
             rows.append((f"{s['goal']}<-{s['start']}", {
                 "visited_no_avoid": s["no_avoid"]["percent_visited"],
                 "visited_avoid": s["avoid"]["percent_visited"],
-                "success_rate": s["avoid"]["success_rate"]}))
+                "success_rate": s["avoid"]["success_rate"], "n": n}))
         return "scenario", rows
-    key = {"fetch": "box_width", "maze": "n_avoid"}.get(result.get("env"), "setting")
+    sp = SPECS.get(result.get("env"))
+    key = sp.suite_key if sp is not None and sp.suite_key else "setting"
     rows = []
     for s in result.get("settings", []):
         label = s["setting"][key] if key in s["setting"] else json.dumps(s["setting"], sort_keys=True)
-        rows.append((label, {m: s[m] for m in ("mnc", "mnc_std", "success_rate", "success_rate_std") if m in s}))
+        cell = {m: s[m] for m in ("mnc", "mnc_std", "success_rate", "success_rate_std") if m in s}
+        if n == 1:  # the std over one seed is 0 by construction, not a measured spread
+            cell = {m: v for m, v in cell.items() if not m.endswith("_std")}
+        rows.append((label, cell | {"n": n}))
     return key, rows
 
 
@@ -676,7 +694,7 @@ def _aggregate(cells: list[dict[str, float] | None], members: list[int]) -> dict
         return None
     out: dict[str, float] = {"n": len(got)}
     for m in got[0]:
-        if m.endswith("_std"):
+        if m.endswith("_std") or m == "n":
             continue  # the spread over seeds replaces the within-run spread over evaluation seeds
         vals = [c[m] for c in got if m in c]
         out[m], out[m + "_std"] = mean_std(vals)
@@ -691,8 +709,10 @@ def compare(run_paths: list[str | Path]) -> dict[str, Any]:
     Returns {"runs": [RunSummary], "differing": {key: [value per run]}, "filled_from_defaults": {key:
     [indices of runs whose config lacks it, compared at its default]}, "groups": [{"config", "runs"}],
     "chosen": {"runs": [cell], "groups": [cell | None]},
-    "eval": {suite: {"setting": name, "rows": [{"setting", "runs": [cell|None], "groups": [cell|None]}]}}}.
-    A cell is {metric: value}; a group cell has "n" and "<metric>_std" over the group's runs.
+    "eval": {"SUITE/PROMPT": {"suite", "prompt", "label", "setting": name, "files",
+    "rows": [{"setting", "runs": [cell|None], "groups": [cell|None]}]}}}: the task result and each prompt
+    ablation (z0, no-avoid) its own table, task first. A cell is {metric: value, "n": evaluation
+    seeds}, with "<metric>_std" only where n > 1; a group cell has "n" runs and "<metric>_std" over them.
     """
     if len(run_paths) < 2:
         raise RunError(f"compare needs at least two runs, got {len(run_paths)}")
@@ -712,27 +732,28 @@ def compare(run_paths: list[str | Path]) -> dict[str, Any]:
     def grouped(cells):
         return [_aggregate(cells, g["runs"]) if len(g["runs"]) > 1 else None for g in groups]
 
-    chosen_cells = [{"step": s["chosen_step"], "mnc": s["mnc"], "success_rate": s["success_rate"]}
+    # the chosen checkpoint's numbers are its training-time evaluation: one evaluation seed (0)
+    chosen_cells = [{"step": s["chosen_step"], "mnc": s["mnc"], "success_rate": s["success_rate"], "n": 1}
                     if s["chosen_step"] is not None else None for s in summaries]
     chosen_for_mean = [{k: v for k, v in c.items() if k != "step"} if c else None for c in chosen_cells]
 
-    per_run = [_eval_files(p) for p in paths]
+    per_run = [eval_results(p) for p in paths]
     tables: dict[str, Any] = {}
-    for suite in sorted(set().union(*per_run)):
+    for suite, prompt in sorted(set().union(*per_run), key=lambda k: (k[0], k[1] != "task", k[1])):
         setting_name, order, cells = None, [], {}
         for i, res in enumerate(per_run):
-            if suite not in res:
+            if (suite, prompt) not in res:
                 continue
-            name, rows = eval_rows(res[suite])
+            name, rows = eval_rows(res[(suite, prompt)])
             setting_name = setting_name or name
             for label, cell in rows:
                 if label not in cells:
                     order.append(label)
                     cells[label] = [None] * len(paths)
                 cells[label][i] = cell
-        tables[suite] = {
-            "setting": setting_name,
-            "files": [res.get(suite, {}).get("file") for res in per_run],
+        tables[f"{suite}/{prompt}"] = {
+            "suite": suite, "prompt": prompt, "label": eval_label(suite, prompt), "setting": setting_name,
+            "files": [res.get((suite, prompt), {}).get("file") for res in per_run],
             "rows": [{"setting": label, "runs": cells[label], "groups": grouped(cells[label])} for label in order],
         }
     return {"runs": summaries, "differing": differing, "filled_from_defaults": filled, "groups": groups,

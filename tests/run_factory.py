@@ -17,7 +17,8 @@ from radt.io import write_json
 def make_run(root, name, *, env: str = "maze", overrides=(), state: str = "finished", steps=(10, 20), total: int = 20,
              wall: float = 12.5, evals: dict | None = None, offset: float = 0.0,
              write_checkpoint: Callable[[Path, int], None] | None = None, ablations: bool = False,
-             live: bool = False, pid: int | None = None, info: bool = True, suites: dict | None = None) -> Path:
+             live: bool = False, pid: int | None = None, info: bool = True, suites: dict | None = None,
+             eval_seeds=(0,)) -> Path:
     """config.yaml, run.json, status.json, metrics.jsonl (train lines at `steps`, eval lines at the
     steps of `evals` = {step: (mnc, sr)}), checkpoints, chosen.json.
 
@@ -25,7 +26,8 @@ def make_run(root, name, *, env: str = "maze", overrides=(), state: str = "finis
     step): what a checkpoint file holds (default: placeholder bytes, which tracking never reads).
     ablations: eval lines also carry the z0 / no-avoid MNC (as train.eval_ablations logs them).
     live: the status belongs to this process (a "running" run of this host); else pid (default 1).
-    suites = {file stem: {n_avoid: (mnc, sr)}} become eval/*.json (maze)."""
+    suites = {file stem: {n_avoid: (mnc, sr)}} become eval/*.json (maze), evaluated over `eval_seeds`;
+    a stem ending -z0 or -no-avoid is that prompt ablation."""
     cfg = load(None, [f"env.name={env}", "data.path=/nonexistent", f"train.steps={total}", *overrides])
     run = runs.create(root, to_dict(cfg), to_yaml(cfg), name)
     log = runs.MetricsLog(run / "metrics.jsonl")
@@ -58,10 +60,12 @@ def make_run(root, name, *, env: str = "maze", overrides=(), state: str = "finis
     if state == "finished":
         status["wall_time"] = wall
     write_json(run / "status.json", status)
-    for stem, table in (suites or {}).items():
+    for stem, table in (suites or {}).items():  # as radt-lab eval names them: SUITE-CKPT[-PROMPT]
+        prompt = next((pr for pr in ("z0", "no-avoid") if stem.endswith("-" + pr)), "task")
+        ckpt = stem.split("-", 1)[1].removesuffix("-" + prompt)
         write_json(run / "eval" / f"{stem}.json", {
-            "env": env, "suite": stem.split("-", 1)[0], "checkpoint": str(run / f"{stem.split('-', 1)[1]}.pt"),
-            "step": total, "episodes": 4, "seeds": [0],
+            "env": env, "suite": stem.split("-", 1)[0], "checkpoint": str(run / f"{ckpt}.pt"), "prompt": prompt,
+            "step": total, "episodes": 4, "seeds": list(eval_seeds),
             "settings": [{"setting": {"n_avoid": n}, "mnc": m, "mnc_std": 0.0, "success_rate": sr,
                           "success_rate_std": 0.0} for n, (m, sr) in table.items()]})
     return run

@@ -22,14 +22,16 @@ PAPER_TEX = Path(__file__).resolve().parents[2] / "shared" / "paper" / "radt-pap
 
 
 def baseline_run(root, name, *, algo="amlag", env="maze", setting=3, seed=0, state="finished",
-                 evals=None, chosen_step=None, eval_files=None, pid=None, impassable=False, section=None) -> Path:
+                 evals=None, chosen_step=None, eval_files=None, pid=None, impassable=False, section=None,
+                 trained=tables.PROTOCOL.steps, episodes=tables.PROTOCOL.episodes) -> Path:
     """A baseline run as common.train_run leaves it: config.yaml (algo, env, train.seed), run.json,
-    metrics.jsonl with eval lines {step: (mnc, sr)}, chosen.json, status.json, and eval/<stem>.json
-    as common.evaluate_run writes them: eval_files = {stem: (checkpoint name, step, mnc, sr, seeds)}."""
+    metrics.jsonl with eval lines {step: (mnc, sr)} over `episodes` episodes, chosen.json, status.json
+    (`trained` updates: the table's protocol by default), and eval/<stem>.json as common.evaluate_run
+    writes them: eval_files = {stem: (checkpoint name, step, mnc, sr, seeds)}."""
     evals = evals if evals is not None else {1000: (0.05, 0.5), 2000: (0.04, 0.6)}
     key = "n_avoid" if env == "maze" else "box_width"
     cfg = {"algo": algo, "env": {"name": env, "n_avoid": 1, "box_width": 0.16, key: setting, "impassable": impassable},
-           "data": {"path": f"data/{env}", "obstacle_seed": 0}, "train": {"steps": 2000, "seed": seed},
+           "data": {"path": f"data/{env}", "obstacle_seed": 0}, "train": {"steps": trained, "seed": seed, "eval_episodes": episodes},
            "run": {"root": str(root), "name": name, "preset": f"{algo}-{env}"}, algo: section or {}}
     run = runs.create(root, cfg, yaml.safe_dump(cfg), name)
     log = runs.MetricsLog(run / "metrics.jsonl")
@@ -38,19 +40,19 @@ def baseline_run(root, name, *, algo="amlag", env="maze", setting=3, seed=0, sta
     for step, (mnc, sr) in evals.items():
         log.write({"kind": "train", "step": step, "loss": 1.0})
         rec = {"kind": "eval", "step": step, "checkpoint": f"checkpoints/step-{step:06d}.pt", "mnc": mnc,
-               "success_rate": sr, "setting": {key: setting}, "episodes": 60}
+               "success_rate": sr, "setting": {key: setting}, "episodes": episodes}
         log.write(rec)
         lines.append(rec)
     chosen = next(e for e in lines if e["step"] == chosen_step) if chosen_step else runs.select_checkpoint(lines)
     if chosen is not None:
         write_json(run / "chosen.json", chosen)
     write_json(run / "status.json", {"state": state, "pid": pid or 1, "host": socket.gethostname(),
-                                     "heartbeat": time.time(), "step": max(evals, default=0), "chosen": chosen})
+                                     "heartbeat": time.time(), "step": trained, "chosen": chosen})
     for stem, (ckpt, step, mnc, sr, seeds) in (eval_files or {}).items():
         write_json(run / "eval" / f"{stem}.json", {
             "settings": [{"setting": {key: setting}, "mnc": mnc, "mnc_std": 0.001, "success_rate": sr,
                           "success_rate_std": 0.01, "per_seed": []}],
-            "env": env, "suite": stem.split("-", 1)[0], "prompt": "task", "episodes": 60, "seeds": seeds,
+            "env": env, "suite": stem.split("-", 1)[0], "prompt": "task", "episodes": episodes, "seeds": seeds,
             "algo": algo, "checkpoint": str(run / ckpt), "step": step})
     return run
 
@@ -142,7 +144,7 @@ def test_two_training_seeds_give_mean_std_and_n(tmp_path):
     assert cell["success_rate"] == pytest.approx(0.7) and cell["success_rate_std"] == pytest.approx(0.1)
     md = tables.markdown(t)
     row = cells_of(md, "3")  # RADT measured 1 region only here: no zero-shot cell of ours
-    assert row[col("amlag", "ours MNC")] == "5.000 ± 1.000 (n=2)"
+    assert row[col("amlag", "ours MNC")] == "5.000 ± 1.000 (n=2 of 3)"
     assert row[col("amlag", "ours SR")] == "0.700 ± 0.100"
     assert "AM-Lag, n_avoid 3 (n=2): amlag-3-s0 (train seed 0" in md and "amlag-3-s1 (train seed 1" in md
     # the other settings and algorithms measured nothing
@@ -191,7 +193,32 @@ def test_unfinished_and_foreign_runs_are_skipped_and_reported(tmp_path):
     md = tables.markdown(t)
     assert "- still-training (amlag, n_avoid 4): not finished (state: running)" in md
     assert "a-radt-run (RADT run: config.yaml has no algo)" in md
-    assert cells_of(md, "4 (zero-shot: paper)")[col("amlag", "ours MNC")].endswith("(n=1)")
+    assert cells_of(md, "4 (zero-shot: paper)")[col("amlag", "ours MNC")].endswith("(n=1 of 3)")
+
+
+def test_a_smoke_run_short_of_the_protocol_is_skipped_with_its_reason(tmp_path):
+    # the 400-step, 10-episode smoke test that once stood as Table 2's WGCSL cell
+    baseline_run(tmp_path, "smoke", algo="wgcsl", setting=1, trained=400, episodes=10, evals={400: (0.045, 0.4)})
+    baseline_run(tmp_path, "few-episodes", algo="wgcsl", setting=1, episodes=10, evals={400: (0.045, 0.4)})
+    baseline_run(tmp_path, "quick-eval", algo="wgcsl", setting=3, episodes=10, evals={400: (0.045, 0.4)},
+                 eval_files={"trained-model": ("model.pt", 400, 0.03, 0.5, [0, 1, 2])})  # also 10 episodes
+    baseline_run(tmp_path, "full", algo="wgcsl", setting=4)
+    t = tables.build("maze-counts", runs_root=tmp_path)
+    assert [u["run"] for u in t["runs"]["used"]] == ["full"]
+    reasons = {s["run"]: s["reason"] for s in t["runs"]["skipped"]}
+    assert reasons["smoke"] == "trained 400 updates; the table's protocol is >= 20,000"
+    assert reasons["few-episodes"] == ("its number is over 10 evaluation episodes (metrics.jsonl eval line, step 400); "
+                                       "the table's protocol is >= 60")
+    assert "over 10 evaluation episodes" in reasons["quick-eval"]
+    md = tables.markdown(t)
+    assert cells_of(md, "1")[col("wgcsl", "ours MNC")] == "-"  # the smoke run is no cell
+    assert ("Protocol: a baseline run counts when it trained >= 20,000 updates and its number is over >= 60 "
+            "evaluation episodes; the paper's cells are over 3 training seeds") in md
+    assert "- smoke (wgcsl, n_avoid 1): trained 400 updates; the table's protocol is >= 20,000" in md
+    # a table under another protocol says so and counts by it
+    small = tables.build("maze-counts", runs_root=tmp_path, protocol=tables.Protocol(steps=400, episodes=10, seeds=1))
+    assert {u["run"] for u in small["runs"]["used"]} == {"smoke", "few-episodes", "quick-eval", "full"}
+    assert ">= 400 updates" in tables.markdown(small)
 
 
 def test_rbsl_counts_and_widths_match_within_a_tolerance(tmp_path):
@@ -201,7 +228,7 @@ def test_rbsl_counts_and_widths_match_within_a_tolerance(tmp_path):
         0.16: (0.04, 0.01, 1.0, 0.0), 0.18000001: (0.05, 0.01, 0.98, 0.01)}))
     assert [r["setting"] for r in t["rows"]] == [0.16, 0.18, 0.20, 0.22, 0.24]  # no 0.18000001 row
     row = cells_of(tables.markdown(t), "0.18 (zero-shot)")  # RADT measured it past its w_max 0.16
-    assert row[col("rbsl", "ours MNC")] == "0.250 (n=1)" and row[col("rbsl", "ours SR")] == "0.950"  # one run: no ±
+    assert row[col("rbsl", "ours MNC")] == "0.250 (n=1 of 3)" and row[col("rbsl", "ours SR")] == "0.950"  # one run: no ±
     assert row[col("radt", "ours MNC")] == "0.050 ± 0.010" and row[col("rbsl", "paper MNC")] == "0.484 ± 0.016"
     assert cells_of(tables.markdown(t), "0.20 (zero-shot: paper)")[col("radt", "ours MNC")] == "-"
 
@@ -255,7 +282,7 @@ def test_cli_writes_table_json_and_plot(tmp_path, capsys):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
     assert md.read_text() == cap.out
     row = cells_of(cap.out, "1")
-    assert row[col("amlag", "ours MNC")] == "3.000 ± 1.000 (n=2)" and row[col("radt", "ours MNC")] == "1.200 ± 0.200"
+    assert row[col("amlag", "ours MNC")] == "3.000 ± 1.000 (n=2 of 3)" and row[col("radt", "ours MNC")] == "1.200 ± 0.200"
     data = json.loads(js.read_text())
     assert data["kind"] == "maze-counts" and data["mnc_scale"] == 100
     assert data["rows"][0]["cells"]["amlag"]["ours"]["n"] == 2

@@ -13,10 +13,10 @@ from run_factory import make_run as _make_run
 
 
 def make_run(root, name, overrides=(), state="finished", pid=None, steps=(10, 20), total=20, wall=12.5,
-             evals=None, suites=None):
+             evals=None, suites=None, **kw):
     """A maze run with placeholder checkpoints (tracking never reads them)."""
     return _make_run(root, name, overrides=overrides, state=state, pid=pid, steps=steps, total=total, wall=wall,
-                     evals=evals, suites=suites)
+                     evals=evals, suites=suites, **kw)
 
 
 def test_list_runs_tells_running_finished_crashed(three_states):
@@ -100,7 +100,7 @@ def test_compare_eval_tables_mean_std_over_seeds(tmp_path):
     c = tracking.compare(paths)
     assert list(c["differing"]) == ["train.seed"]
     assert [g["runs"] for g in c["groups"]] == [[0, 1, 2]]
-    table = c["eval"]["default"]
+    table = c["eval"]["default/task"]
     assert table["setting"] == "n_avoid" and [r["setting"] for r in table["rows"]] == [1, 3]
     row1 = table["rows"][0]
     assert [cell["mnc"] for cell in row1["runs"]] == [0.02, 0.04, 0.06]
@@ -109,6 +109,44 @@ def test_compare_eval_tables_mean_std_over_seeds(tmp_path):
     assert g["mnc"] == pytest.approx(0.04) and g["mnc_std"] == pytest.approx(np.std([0.02, 0.04, 0.06]))
     assert g["success_rate"] == pytest.approx(0.6) and g["success_rate_std"] == pytest.approx(np.std([0.5, 0.6, 0.7]))
     assert c["chosen"]["groups"][0]["mnc"] == pytest.approx(0.03)  # every run chose step 20 (MNC 0.03)
+
+
+def test_compare_names_the_task_result_and_each_ablation_by_suite_and_prompt(tmp_path):
+    # the ablation's file sorts before the task's (in_dist-model-no-avoid < in_dist-model.): it once
+    # stood in for the task result under "suite in_dist"
+    suites = {"in_dist-model": {1: (0.261, 0.7)}, "in_dist-model-no-avoid": {1: (0.185, 0.8)},
+              "in_dist-model-z0": {1: (0.3, 0.6)}}
+    a, b = (make_run(tmp_path, n, overrides=[f"train.seed={i}"], suites=suites) for i, n in enumerate("ab"))
+    c = tracking.compare([a, b])
+    assert list(c["eval"]) == ["in_dist/task", "in_dist/no-avoid", "in_dist/z0"]
+    task, no_avoid = c["eval"]["in_dist/task"], c["eval"]["in_dist/no-avoid"]
+    assert (task["suite"], task["prompt"]) == ("in_dist", "task") and task["label"] == "suite in_dist, prompt task"
+    assert no_avoid["label"] == "suite in_dist, prompt no-avoid (ablation)"
+    assert task["rows"][0]["runs"][0]["mnc"] == 0.261 and no_avoid["rows"][0]["runs"][0]["mnc"] == 0.185
+    assert all(f.endswith("in_dist-model.json") for f in task["files"])
+    # one evaluation seed: n = 1 and no std (a std over one seed is 0 by construction)
+    assert task["rows"][0]["runs"][0] == {"mnc": 0.261, "success_rate": 0.7, "n": 1}
+    assert tracking.eval_results(a)[("in_dist", "no-avoid")]["file"].endswith("in_dist-model-no-avoid.json")
+
+
+def test_compare_cells_over_several_evaluation_seeds_keep_their_std(tmp_path):
+    a, b = (make_run(tmp_path, n, suites={"default-model": {1: (0.02, 0.5)}}, eval_seeds=(0, 1, 2)) for n in "ab")
+    cell = tracking.compare([a, b])["eval"]["default/task"]["rows"][0]["runs"][0]
+    assert cell == {"mnc": 0.02, "mnc_std": 0.0, "success_rate": 0.5, "success_rate_std": 0.0, "n": 3}
+
+
+def test_curves_carry_the_system_figures_a_train_line_logs(tmp_path):
+    run = make_run(tmp_path, "sys")
+    lines = list(runs.iter_metrics(run / "metrics.jsonl"))
+    figures = runs.system_figures("cpu")
+    assert figures["rss_mb"] > 10 and "gpu_mem_mb" not in figures  # a CPU run has no GPU memory
+    sum(i * i for i in range(200_000))  # some CPU time in this window
+    busy = runs.system_figures("cpu")
+    assert 0 < busy["cpu_percent"] < 100 * 64
+    lines[1].update(figures)
+    (run / "metrics.jsonl").write_text("".join(json.dumps(x) + "\n" for x in lines))
+    c = tracking.curves(run)
+    assert c["train"]["rss_mb"][0] == pytest.approx(figures["rss_mb"]) and np.isnan(c["train"]["rss_mb"][1])
 
 
 def test_compare_refuses_runs_of_different_envs(tmp_path):

@@ -53,6 +53,33 @@ def test_compare_text_gives_maze_mnc_in_the_papers_units_over_seeds(tmp_path):
     assert f"4.000±{np.std([2, 4, 6]):.3f}" in text  # 0.04 in 1e-2 units, std over the three seeds
 
 
+def test_compare_text_shows_the_task_result_and_the_ablations_under_their_own_names(tmp_path):
+    suites = {"in_dist-model": {1: (0.00261, 0.7)}, "in_dist-model-no-avoid": {1: (0.00185, 0.8)}}
+    a, b = (make_run(tmp_path, n, overrides=[f"model.adelta={i}"], evals={50: (0.01, 0.5), 200: (0.02, 0.5)},
+                     steps=(50, 200), total=200, suites=suites) for i, n in enumerate("ab"))
+    text = runs_cli.compare_text(tracking.compare([a, b]))
+    task = text.split("evaluation: suite in_dist, prompt task (radt-lab eval)\n", 1)[1].split("\n\n", 1)[0]
+    ablation = text.split("evaluation: suite in_dist, prompt no-avoid (ablation) (radt-lab eval)\n", 1)[1].split("\n\n")[0]
+    assert "0.261" in task and "0.185" not in task and "0.185" in ablation
+    assert text.index("prompt task") < text.index("prompt no-avoid")
+    # one seed: n = 1 in the header, no ± in the cells; the maze unit goes with the value
+    assert "[1] MNC (1e-2, n=1)" in task and "±" not in task
+    chosen = text.split("chosen checkpoint", 1)[1].split("\n\n", 1)[0]
+    assert "50 / 200" not in chosen and "[1] STEP" in chosen and "[1] MNC (1e-2, n=1)" in chosen
+
+
+def test_runs_table_labels_the_maze_mnc_unit_where_fetch_shares_its_column(tmp_path, capsys):
+    make_run(tmp_path, "m", evals={10: (0.045, 0.4)}, steps=(10,))
+    assert cli.main(["runs", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "MNC (1e-2)" in out.splitlines()[0] and "4.5000" in out  # one env: the unit in the header
+    make_run(tmp_path, "f", env="fetch", evals={10: (0.045, 0.4)}, steps=(10,))
+    assert cli.main(["runs", str(tmp_path)]) == 0
+    lines = {ln.split()[0]: ln for ln in capsys.readouterr().out.splitlines()[2:4]}
+    assert "(1e-2)" not in lines["f"] and "0.0450" in lines["f"]
+    assert "4.5000 (1e-2)" in lines["m"]  # per row: fetch and maze never in one unlabelled column
+
+
 def _sweep_root(tmp_path):
     make_run(tmp_path, "solo", overrides=["model.n_layer=2"])
     make_run(tmp_path / "tune", "tune-t0", overrides=["model.n_layer=1"], evals={10: (0.05, 0.5), 20: (0.04, 0.6)})
@@ -65,7 +92,7 @@ def test_cli_groups_a_sweeps_trials_under_a_heading_and_filters(tmp_path, capsys
     assert cli.main(["runs", str(root), "--sort", "best.mnc"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert [ln.split()[0] for ln in lines[2:6]] == ["solo", "sweep", "tune-t1", "tune-t0"]
-    assert lines[3].startswith("sweep tune: 2 trials (2 finished); best trial tune-t1 (MNC 2.0000, SR 0.580)")
+    assert lines[3].startswith("sweep tune: 2 trials (2 finished); best trial tune-t1 (MNC (1e-2) 2.0000, SR 0.580)")
     assert len({len(ln) for ln in lines[:2]}) == 1  # header and rule as wide
 
     assert cli.main(["runs", str(root), "--where", "env=maze and model.n_layer=2", "--json"]) == 0

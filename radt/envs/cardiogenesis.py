@@ -314,3 +314,57 @@ class CardiogenesisEnv(gym.Env):
         if self.render_mode == "ansi":
             return state_to_string(ALL_STATES[self._index]) + "\n"
         return None
+
+
+# ---------------------------------------------------------------------------------------------
+# What the dynamics allow, computed exactly (issue #25): the network's 2^15 states and known rules
+# make the best possible policy's chance of reaching the goal within the horizon, never stepping on
+# an avoid state, a finite-horizon value iteration. Tells a scenario with a way around its avoid state
+# (the paper's Scenario 1) from one where there is none (its Scenario 3), and how close a policy comes.
+# ---------------------------------------------------------------------------------------------
+
+def _settle(values: np.ndarray, k: int) -> np.ndarray:
+    """E[values(state after k asynchronous updates) | post-perturbation state], for every state: each
+    update picks one of the genes uniformly, so one update averages `values` over _UPDATE's rows."""
+    out = values
+    for _ in range(k):
+        out = out[_UPDATE].mean(axis=0)
+    return out
+
+
+def reach_avoid_optimum(start, goal, avoid_states=(), horizon: int = 30, k: int = 10) -> dict:
+    """The best policy's probability of reaching `goal` from `start` within `horizon` steps without
+    ever being in an avoid state after a step (the start itself does not count: it cannot be avoided,
+    as in the paper's Scenario 3), and the same with no avoid state. Exact, not sampled.
+
+    Returns {"reach_avoid": p, "reach": p without avoid states, "reach_avoid_by_step" and
+    "reach_by_step": the same within 1..horizon steps (so the detour's price in steps shows),
+    "start_is_avoid": bool, "first_action": the gene flip of the best first step with the avoid states}."""
+    horizon = _task.check_count(horizon, "horizon")
+    k = _task.check_count(k, "k")
+    s0 = state_to_index(_bits(start, "start"))
+    g = state_to_index(_bits(goal, "goal"))
+    avoid = [state_to_index(_bits(a, f"avoid_states[{i}]")) for i, a in enumerate(
+        [avoid_states] if isinstance(avoid_states, str) else avoid_states)]
+    flips = _INDEX[:, None] ^ (1 << np.arange(N_GENES))  # (2^15, 15): the state after flipping gene a
+
+    def solve(blocked: list[int]) -> tuple[list[float], int]:
+        value, by_step = np.zeros(N_STATES), []  # steps left 0: no more chances
+        for _ in range(horizon):
+            arrive = value.copy()  # the value of arriving at a state with one step fewer left
+            arrive[blocked] = 0.0  # stepping on an avoid state fails the task
+            arrive[g] = 1.0  # reaching the goal ends the episode successfully
+            q = _settle(arrive, k)[flips]  # (2^15, 15): expected arrival value of each flip
+            value = q.max(axis=1)
+            by_step.append(float(value[s0]))
+        return by_step, int(q[s0].argmax())
+
+    with_avoid, a0 = solve([a for a in avoid if a != g])
+    free, _ = solve([])
+    return {"reach_avoid": with_avoid[-1], "reach": free[-1], "reach_avoid_by_step": with_avoid,
+            "reach_by_step": free, "start_is_avoid": s0 in avoid, "first_action": a0}
+
+
+def steps_to(by_step: list[float], p: float) -> int | None:
+    """The fewest steps within which the best policy reaches the goal with probability >= p."""
+    return next((h + 1 for h, v in enumerate(by_step) if v >= p), None)

@@ -41,7 +41,8 @@ import numpy as np
 from radt import boxes as boxlib
 from radt.config import RelabelConfig
 from radt.data.on_path_discrete import relabel_on_path_discrete
-from radt.data.prompts import Prompts, RelabelError, _check_data, avoid_success, check_config, prefix_lengths
+from radt.data.prompts import (Prompts, RelabelError, _check_data, avoid_success, check_config, prefix_lengths,
+                               window_lengths)
 from radt.data.samplers import MAZE_CELL_SIZE, U_MAZE, maze_cell_centres
 from radt.envs import ReachAvoidSpec
 
@@ -51,14 +52,6 @@ _ALONG = (0.2, 0.8)
 _OFFSET_EDGES = np.array([0.25, 0.5, 1.0])
 _SEGLEN_EDGES = np.array([0.5, 1.0, 2.0])
 _WIDTH_BINS = 4
-
-
-def window_lengths(lengths: np.ndarray, cfg: RelabelConfig, rng: np.random.Generator) -> np.ndarray:
-    """Log-uniform window lengths in [path_min_len, path_max_len], cut to each trajectory's length."""
-    hi = np.minimum(cfg.path_max_len, lengths)
-    lo = np.minimum(cfg.path_min_len, hi)
-    u = rng.uniform(np.log(lo), np.log(hi + 1))
-    return np.clip(np.floor(np.exp(u)).astype(np.int64), lo, hi)
 
 
 def resolve_route(spec: ReachAvoidSpec, route: str) -> str:

@@ -10,7 +10,8 @@ on-path prompts are (radt.data.on_path), with "the way from start to goal" taken
 1. the data's transition graph: nodes are the distinct states of the dataset, an edge s -> s' where
    the data steps from s to s'; all-pairs hop distances d by BFS (`StateGraph`, made once per dataset
    and kept in memory: ~4,600 nodes for the paper's 60k steps, a dense int16 matrix).
-2. windows: as radt.data.on_path.window_lengths draws them, start s0, goal g = the window's last state.
+2. windows: as radt.data.prompts.window_lengths draws them (the continuous prompts' too); start s0,
+   goal g = the window's last state.
 3. candidates: z = 0, a state the window visits (not s0, not g); z = 1, a state on a shortest data
    path from s0 to g (d(s0, A) + d(A, g) == d(s0, g), A not s0 or g) that the window does not visit.
    So a z = 1 prompt names a state the data's own ways to g go through, which the window went around.
@@ -31,7 +32,7 @@ import numpy as np
 
 from radt import boxes as boxlib
 from radt.config import RelabelConfig
-from radt.data.prompts import Prompts, RelabelError, _check_data, avoid_success, check_config
+from radt.data.prompts import Prompts, RelabelError, _check_data, avoid_success, check_config, window_lengths
 from radt.envs import ReachAvoidSpec
 
 # int16 stand-in for "no path": sums of two stay far above any real distance in int32
@@ -152,8 +153,6 @@ def balance_per_key(keys: np.ndarray, z: np.ndarray, rng: np.random.Generator) -
 
 def relabel_on_path_discrete(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, seed: int | None = None) -> Prompts:
     """The discrete on-path prompts of `dataset` (see the module docstring). Deterministic for a seed."""
-    from radt.data.on_path import window_lengths  # on_path dispatches here: import at call time
-
     if not spec.discrete:
         raise RelabelError(f"relabel_on_path_discrete: {spec.name} is continuous; use radt.data.on_path.relabel_on_path")
     check_config(cfg)

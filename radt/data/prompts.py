@@ -151,3 +151,12 @@ def prefix_lengths(lengths, cfg: RelabelConfig, rng: np.random.Generator) -> np.
     # log-uniform on [low, length + 1): floor(exp(U(log low, log(length + 1))))
     u = rng.uniform(np.log(low), np.log(lengths + 1))
     return np.clip(np.floor(np.exp(u)).astype(np.int64), low, lengths)
+
+
+def window_lengths(lengths: np.ndarray, cfg: RelabelConfig, rng: np.random.Generator) -> np.ndarray:
+    """Log-uniform window lengths in [path_min_len, path_max_len], cut to each trajectory's length
+    (the on-path prompts' windows, continuous and discrete alike)."""
+    hi = np.minimum(cfg.path_max_len, lengths)
+    lo = np.minimum(cfg.path_min_len, hi)
+    u = rng.uniform(np.log(lo), np.log(hi + 1))
+    return np.clip(np.floor(np.exp(u)).astype(np.int64), lo, hi)

@@ -1,5 +1,8 @@
 """Lab latency: from a drag's end to the new rollout path reaching the browser, fetch and maze, CPU.
 
+Counterfactuals on, as the lab opens (every rollout beside the same start and seed under the other
+z and under the goal alone, in one batch); the same drags with them off give the latency they add.
+
 A headless viser client (tests/lab/viser_client.py) drags the goal gizmo over the websocket, as the
 page does, and times DragEnd sent -> the message updating /rollout/path0 received. The server-side
 part (DragEnd handled -> path queued) is reported too. The policy is the one the lab ships:
@@ -24,6 +27,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_MODEL = {"fetch": dict(n_layer=4, n_head=4, embed_dim=256, adelta=2.0),
                "maze": dict(n_layer=6, n_head=6, embed_dim=384, adelta=1.0)}
+FETCH_TARGET_MS, MAZE_TARGET_MS = 150, 300  # drag end -> path p95, one tab, counterfactuals on (issue 23)
 GOALS = {"fetch": [(1.30, 0.62, 0.58), (1.45, 0.92, 0.50)], "maze": [(1.0, -1.0, 0.1), (-1.0, -1.0, 0.1)]}
 
 
@@ -90,8 +94,10 @@ def _drag_loop(client, s, env: str, drags: int, wire: list, offset: int = 0) -> 
             raise RuntimeError(f"{env}: no new path 60 s after drag {i}")
 
 
-def drag_latency(env: str, drags: int, tmp: Path, paper: bool = False, clients: int = 1) -> dict:
-    """Drag end -> new path received, with `clients` tabs dragging at once (each waits for its own path)."""
+def drag_latency(env: str, drags: int, tmp: Path, paper: bool = False, clients: int = 1,
+                 counterfactuals: bool = True) -> dict:
+    """Drag end -> new path received, with `clients` tabs dragging at once (each waits for its own path);
+    `counterfactuals`: the tabs' Counterfactuals box (on by default in the lab)."""
     import threading
 
     sys.path.insert(0, str(ROOT / "tests" / "lab"))
@@ -106,6 +112,7 @@ def drag_latency(env: str, drags: int, tmp: Path, paper: bool = False, clients: 
         sessions = lab.wait_for_session(clients, timeout=60)
         for s in sessions:
             s.wait(1, 120)
+            s.gui.counterfactual_box.value = counterfactuals  # read by every rollout the drags ask for
         wire: list[float] = []
         errors: list[BaseException] = []
 
@@ -143,6 +150,11 @@ def run(quick: bool = False, paper: bool = False, envs=("fetch", "maze")) -> dic
             out[f"{env}_server_p95_ms"] = round(r["server"]["p95_ms"], 1)
             out[f"{env}_rollout_steps"] = r["steps"]
             out[f"{env}_drags"] = r["wire"]["n"]
+            # the same drags without the counterfactuals: what showing them costs
+            off = drag_latency(env, drags, Path(tmp), paper, counterfactuals=False)
+            out[f"{env}_no_counterfactuals_p50_ms"] = round(off["wire"]["p50_ms"], 1)
+            out[f"{env}_no_counterfactuals_p95_ms"] = round(off["wire"]["p95_ms"], 1)
+            out[f"{env}_counterfactuals_add_p50_ms"] = round(r["wire"]["p50_ms"] - off["wire"]["p50_ms"], 1)
         # eight tabs dragging at once (the scheduler batches their forward passes), beside one tab
         if env == "maze" or len(envs) == 1:
             r8 = drag_latency(env, max(3, drags // 3), Path(tmp), paper, clients=8)
@@ -151,7 +163,9 @@ def run(quick: bool = False, paper: bool = False, envs=("fetch", "maze")) -> dic
             out[f"{env}_8clients_restarts"] = r8["restarts"]  # batches restarted to take in a newcomer
             out[f"{env}_8_vs_1_p95"] = round(r8["wire"]["p95_ms"] / max(out[f"{env}_p95_ms"], 1e-9), 2)
     if "fetch_p95_ms" in out:
-        out["fetch_target_met"] = out["fetch_p95_ms"] < 300
+        out["fetch_target_met"] = out["fetch_p95_ms"] < FETCH_TARGET_MS
+    if "maze_p95_ms" in out:
+        out["maze_target_met"] = out["maze_p95_ms"] < MAZE_TARGET_MS
     if "maze_8_vs_1_p95" in out:
         out["maze_8clients_target_met"] = out["maze_8_vs_1_p95"] <= 3.0
     out["load_avg_1m"] = round(os.getloadavg()[0], 2)  # shared machines: latency tracks the load

@@ -40,8 +40,9 @@ BENCHES = {
                 "CPU latency", "p95 < 150 ms"),
     "record": ("benchmarks.record_bench", "run", "recording overhead of a 60-episode fetch evaluation with "
                "attention on, vs the same evaluation unrecorded", "< 10% extra wall time"),
-    "lab": ("benchmarks.lab_bench", "run", "lab: drag end -> new path sent, fetch and maze, 1 and 8 tabs, CPU",
-            "fetch p95 < 300 ms; maze p95 with 8 tabs <= 3x one tab's"),
+    "lab": ("benchmarks.lab_bench", "run", "lab: drag end -> new path sent, fetch and maze, counterfactuals on "
+            "(and off, for what they add), 1 and 8 tabs, CPU",
+            "fetch p95 < 150 ms, maze p95 < 300 ms (counterfactuals on); maze p95 with 8 tabs <= 3x one tab's"),
     "gate": ("benchmarks.gate_bench", "run", "the avoidance gate from scratch: collect 200k fetch steps, train "
              "the fetch-small recipe 4,000 steps, MNC under the task / z0 / no-avoid prompts",
              "MNC(no-avoid) - MNC(task) >= 0.15 and MNC(z0) - MNC(task) >= 0.10 (in under 3 CPU-minutes: a slow test)"),
@@ -104,10 +105,12 @@ SUMMARY = {
               lambda r: (f"+{r['overhead_per_trial_s']:.1f} s per trial ({r['ratio']:.2f}x for 2 tiny trials: "
                          f"sweep {min(r['sweep_s']):.1f} s, train {min(r['train_s']):.1f} s)", True)),
     "lab": ("lab: drag end -> new path, shipped checkpoints; maze with 8 tabs at once",
-            lambda r: (f"p95 {r['fetch_p95_ms']:.0f} ms (maze {r['maze_p95_ms']:.0f} ms; 8 tabs "
-                       + (f"{r['maze_8clients_p95_ms']:.0f} ms, {r['maze_8_vs_1_p95']:.1f}x)" if "maze_8_vs_1_p95" in r
-                          else "not measured)"),
-                       r["fetch_p95_ms"] < 300 and r.get("maze_8_vs_1_p95", 0.0) <= 3.0)),
+            lambda r: (f"fetch p95 {r['fetch_p95_ms']:.0f} ms, maze p95 {r['maze_p95_ms']:.0f} ms with counterfactuals "
+                       f"(they add {r.get('fetch_counterfactuals_add_p50_ms', float('nan')):.0f} / "
+                       f"{r.get('maze_counterfactuals_add_p50_ms', float('nan')):.0f} ms p50); 8 maze tabs "
+                       + (f"{r['maze_8clients_p95_ms']:.0f} ms, {r['maze_8_vs_1_p95']:.1f}x" if "maze_8_vs_1_p95" in r
+                          else "not measured"),
+                       r["fetch_p95_ms"] < 150 and r["maze_p95_ms"] < 300 and r.get("maze_8_vs_1_p95", 0.0) <= 3.0)),
 }
 NOTES = Path(__file__).with_name("NOTES.md")  # prose under the summary: how to read the figures
 

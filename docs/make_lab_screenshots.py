@@ -64,7 +64,9 @@ def small_png(png: bytes) -> bytes:
     raise RuntimeError(f"screenshot still {buf.tell()} bytes after quantising; lower the viewport size")
 
 
-def shoot(env: str, checkpoint: Path, out: Path, page, settle_s: float) -> int:
+def shoot(env: str, checkpoint: Path, out: Path, page, settle_s: float, setup=None) -> int:
+    """The env's lab as it opens (its default task, lab/scenes/defaults.json, and the first rollout
+    beside its counterfactuals); `setup(session)` may change the view first (the counterfactual shot)."""
     from lab.app import LabServer
 
     with tempfile.TemporaryDirectory() as rec:
@@ -73,10 +75,12 @@ def shoot(env: str, checkpoint: Path, out: Path, page, settle_s: float) -> int:
             page.goto(lab.url)
             (s,) = lab.wait_for_session(1, timeout=60)
             if s.policy is not None:
-                s.gui.n_rollouts.value = 3  # several stochastic-start rollouts, as a user would ask
-                s.gui.random_start.value = env != "fetch"
-                s.wait(s.request_rollout(), 120)
+                s.wait(1, 300)
             page.locator("canvas").first.wait_for(timeout=60_000)
+            if setup is not None:
+                setup(s)
+            if s.policy is not None:  # again, now that the page has drawn: the run line's time is the lab's,
+                s.wait(s.request_rollout(), 300)  # not the first page load's (the same prompt, the same rollout)
             page.get_by_text("Avoid boxes").first.wait_for(timeout=60_000)  # the tab's panel is there
             close = page.locator(".mantine-Notification-closeButton")
             if close.count():
@@ -87,6 +91,21 @@ def shoot(env: str, checkpoint: Path, out: Path, page, settle_s: float) -> int:
             return len(png)
         finally:
             lab.stop()
+
+
+COUNTERFACTUAL_ENV = "fetch"
+
+
+def counterfactual_view(page):
+    """The counterfactual shot: the arm hidden and the task framed closer, so that the three paths
+    (the box prompt's, z = 0's and the goal alone's) and the box fill the view; the legend open."""
+    def setup(s):
+        s.scene.show_robot("hidden")
+        s.gui.robot.value = "hidden"
+        for client in s.lab.server.get_clients().values():
+            s.scene.set_camera(client.camera, "task")
+        page.get_by_text("What you see", exact=True).first.click()
+    return setup
 
 
 def pick_runs(root: Path) -> tuple[str, dict, dict | None, str]:
@@ -166,6 +185,10 @@ def main(argv=None) -> None:
             out = args.out / f"lab-{env}.png"
             size = shoot(env, ckpt, out, page, args.settle)
             print(f"{env}: {out} ({size / 1024:.0f} KB)", flush=True)
+            if env == COUNTERFACTUAL_ENV:  # the same default, the robot hidden, the legend open
+                out = args.out / "lab-counterfactuals.png"
+                size = shoot(env, ckpt, out, page, args.settle, setup=counterfactual_view(page))
+                print(f"{env}: {out} ({size / 1024:.0f} KB)", flush=True)
         if args.recordings is not None:
             page.set_viewport_size({"width": 1280, "height": 1400})  # the panel's table and its three charts
             out = args.out / "lab-runs.png"

@@ -38,11 +38,11 @@ import numpy as np
 
 from lab.gui import TabGui
 from lab.log import log
-from lab.prompt import MAX_ROLLOUTS, PromptEditor
+from lab.prompt import MAX_ROLLOUTS, PromptEditor, bounded_text
 from lab.recording import TabRecording
-from lab.rollout import BaselinePolicy, Request, RolloutResult, has_attention, policy_label
+from lab.rollout import BaselinePolicy, Request, RolloutResult, has_attention, policy_label, tab_requests
 from lab.runs_panel import RunsPanel, RunsWatcher
-from lab.scenes import PromptError, Task, check_fits_policy, make_scene, policy_boxes
+from lab.scenes import PromptError, Task, check_fits_policy, make_scene
 from lab.scheduler import Job, RolloutScheduler
 from radt.envs import EnvPool
 
@@ -99,6 +99,10 @@ def load_policy(env: str, checkpoint) -> tuple[object | None, str]:
     return policy, (f"{problem} The scene works; rollouts are off." if problem else "")
 
 
+RECORD_MIN_GAP_S = 2.0  # a tab opens at most one new recording pair this often
+MAX_RECORDINGS = 50  # recording pairs one tab may open
+
+
 # ----------------------------------------------------------------------------------- session
 class Session:
     """One browser tab: its scene, prompt (lab/prompt.py), GUI (lab/gui.py), policy copy, place in
@@ -111,13 +115,14 @@ class Session:
         self.lock = threading.RLock()
         self.scene = make_scene(self.env, client.scene)
         self.scene.build()
-        self.scene.set_camera(client.camera)
         self.prompt = PromptEditor(self.scene.spec, self.scene.default_task())
         self.policy = copy.deepcopy(lab.policy) if lab.policy is not None else None
         # what this tab prompts: the server's checkpoint until the Runs panel loads another
         self.checkpoint_path, self.problem = lab.checkpoint_path, lab.problem
         self.pool = EnvPool(lab.make_env)  # this tab's own envs: tabs roll out side by side
         self.result: RolloutResult | None = None
+        self.counterfactual_results: list[RolloutResult] = []
+        self._record_starts: list[float] = []  # when this tab's Record toggle opened each file pair
         self.messages: list[str] = []
         self.timings: list[dict] = []  # per published rollout: request -> path sent (benchmark)
         self.recording = TabRecording(self.env, self.scene.spec.box_dims, lab.recordings_root, client.client_id)
@@ -126,6 +131,7 @@ class Session:
         self.gui = TabGui(self)
         self.runs = RunsPanel(self, lab.runs)
         self.scene.set_task(self.prompt.task, self._on_drag)
+        self.scene.set_camera(client.camera)  # framed on the task just drawn
         if self.policy is not None:
             self.request_rollout()
 
@@ -165,9 +171,9 @@ class Session:
         return ok
 
     def edit_point(self, what: str, text: str) -> None:
-        """The goal or the start typed in its text field."""
+        """The goal or the start typed in its text field (refused unread when longer than a point can be)."""
         try:
-            x = self.scene.parse_point(text, what)
+            x = self.scene.parse_point(bounded_text(text, what), what)
         except PromptError as e:
             self.say([str(e)])
             return
@@ -252,7 +258,8 @@ class Session:
             # a baseline has no adelta: one value, so that its tabs' jobs always share a batch
             adelta = inputs.adelta if has_attention(self.policy) else 0.0
             job = Job(task=t, seed=inputs.seed, n=inputs.n, random_start=random_start,
-                      adelta=adelta, t_request=self._t_edit or time.perf_counter())
+                      adelta=adelta, t_request=self._t_edit or time.perf_counter(),
+                      counterfactuals=self.shows_counterfactuals())
             self._t_edit = None
             return self.worker.submit(job)
 
@@ -270,27 +277,41 @@ class Session:
         """The result of generation `gen` (tests, benchmark); None if it did not finish in time."""
         return self.result if self.worker.wait(gen, timeout) else None
 
-    def rollout_request(self, job: Job) -> Request:
-        """This tab's part of a batch (called on the scheduler's thread)."""
+    def shows_counterfactuals(self) -> bool:
+        """Whether this tab's rollouts are shown beside their counterfactuals: the Counterfactuals
+        box, for a RADT policy (a baseline reads no z, and a goal-only prompt has fewer regions than
+        its state holds)."""
+        return bool(self.gui.counterfactual_box.value) and has_attention(self.policy)
+
+    def rollout_requests(self, job: Job) -> list[Request]:
+        """This tab's part of a batch (called on the scheduler's thread): its rollout, then the
+        counterfactuals of the first one (lab.rollout.counterfactuals) where the job asks for them."""
         # a baseline trained among Cao's solid regions rolls out among solid regions, as it was evaluated
         env_kwargs = getattr(self.policy, "env_kwargs", None) or {}
-        return Request(envs=self.pool.get(self.scene.spec.name, job.n, **env_kwargs), goal=job.task.goal,
-                       avoid_boxes=policy_boxes(self.scene.spec, job.task), z=job.task.z, start=job.task.start,
-                       seed=job.seed, attention=has_attention(self.policy), capture=self.scene.capture)
+        envs = self.pool.get(self.scene.spec.name, job.n + (2 if job.counterfactuals else 0), **env_kwargs)
+        return tab_requests(self.scene.spec, job.task, envs, job.n, job.seed, attention=has_attention(self.policy),
+                            capture=self.scene.capture, with_counterfactuals=job.counterfactuals)
 
-    def publish(self, gen: int, job: Job, res: RolloutResult) -> None:
-        """Draw a finished rollout in this tab (called on the scheduler's thread)."""
+    def publish(self, gen: int, job: Job, results: list[RolloutResult]) -> None:
+        """Draw a finished rollout, and its counterfactuals beside it, in this tab (called on the
+        scheduler's thread)."""
+        res, others = results[0], list(results[1:])
         with self.client.atomic():
             self.scene.show_rollouts(res.states, res.lengths, res.costs, body_poses=res.body_poses)
+            self.scene.show_counterfactuals(others)
+            if self.result is None:  # the tab's first rollout: frame the task with its path (later, the user's camera)
+                self.scene.set_camera(self.client.camera)
         t_sent = time.perf_counter()
         self.result = res
+        self.counterfactual_results = others
         self.result_task = job.task
-        self.gui.show_done(gen, t_sent - job.t_request, res)
+        self.gui.show_done(gen, t_sent - job.t_request, res, others)
         self.timings.append({"generation": gen, "latency_s": t_sent - job.t_request, "n": job.n})
         self.gui.show_result(res)
         if res.switched is not None:
             self.gui.show_status()  # RbSL: the status line says how often the recovery actor ran
         self.recording.add(res)
+        self.gui.show_recording()
 
     def rollout_failed(self, e: Exception) -> None:
         """A rollout of this tab failed (called on the scheduler's thread)."""
@@ -304,8 +325,24 @@ class Session:
         return self.recording.recorder
 
     def toggle_record(self, on: bool) -> None:
+        """Record on: a new .rrd/.mcap pair for this recording session (until Record is off), at most
+        one new pair per RECORD_MIN_GAP_S and MAX_RECORDINGS per tab, so that a toggle clicked (or
+        scripted) hundreds of times cannot fill the disk with pairs."""
         with self.lock:
             if on and not self.recording.active:
+                now = time.monotonic()
+                why = ""
+                if len(self._record_starts) >= MAX_RECORDINGS:
+                    why = (f"Record: this tab has made {MAX_RECORDINGS} recordings, the most one tab may; "
+                           "open a new tab to record more")
+                elif self._record_starts and now - self._record_starts[-1] < RECORD_MIN_GAP_S:
+                    why = (f"Record: toggled again within {RECORD_MIN_GAP_S:g} s of the last start; "
+                           "wait a moment and tick it again")
+                if why:
+                    self.gui.record_box.value = False
+                    self.say([why])
+                    return
+                self._record_starts.append(now)
                 problem = self.recording.start(self.checkpoint_path)
                 if problem:
                     self.gui.record_box.value = False
@@ -315,7 +352,7 @@ class Session:
                     self.recording.add(self.result)
             elif not on:
                 self.recording.stop()
-            self.gui.recordings_md.content = self.lab.recordings_text()
+            self.gui.show_recording()
 
     def load_checkpoint(self, path) -> tuple[bool, str]:
         """Make the checkpoint at `path` this tab's policy (other tabs keep theirs) and re-run the

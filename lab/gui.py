@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from lab.prompt import ADELTA_RANGE, MAX_ROLLOUTS, RolloutInputs, check_inputs
+from lab.prompt import ADELTA_RANGE, MAX_ROLLOUTS, RolloutInputs, bounded_text, check_inputs
 from lab.rollout import has_attention, policy_label
-from lab.scenes import MAX_BOXES, PromptError
+from lab.scenes import GHOST_COLORS, GHOST_NAMES, MAX_BOXES, PATH_COLOR, PromptError, box_label, read_defaults
 from radt.envs import spec as env_spec
 
 
@@ -29,6 +29,7 @@ class TabGui:
         self.tab = tab
         self._box_gui: list = []
         self.box_inputs: dict[str, dict] = {}  # box name -> its "centre", "size", "remove" GUI handles
+        self.step_pinned = False  # the user chose a step before the end: new rollouts keep showing it
         self._build()
         self._connect()
         self.rebuild_boxes()
@@ -42,8 +43,11 @@ class TabGui:
             gui.add_markdown(f"⚠️ **This lab listens on {tab.lab.host}, with no authentication**: anyone who "
                              "can reach the port can drive it. Prefer `--host 127.0.0.1` and an SSH tunnel.")
         self.status = gui.add_markdown(self.status_text())
+        self.story_md = gui.add_markdown(story_text(tab.env))  # what the task is, in words
         # did it re-plan? every prompt change says so: queued, running, done, with its number and time
         self.run_md = gui.add_markdown("no rollout yet")
+        self.verdict_md = gui.add_markdown("")  # the rollout against its counterfactuals, in one line
+        self.rec_md = gui.add_markdown("")  # the REC mark while recording: files and their growing size
         with gui.add_folder("What you see", expand_by_default=False):
             gui.add_markdown(legend_text(tab.env))
         with gui.add_folder("Prompt"):
@@ -64,8 +68,20 @@ class TabGui:
             self.seed = gui.add_number("Seed", initial_value=0, step=1)
             self.n_rollouts = gui.add_slider("Rollouts", min=1, max=MAX_ROLLOUTS, step=1, initial_value=1,
                                              hint="stochastic-start rollouts drawn at once (seeds seed, seed+1, ...)")
+            self.counterfactual_box = gui.add_checkbox(
+                "Counterfactuals", initial_value=True,
+                hint="also roll out the same start and seed under the other z and under the goal alone (no avoid "
+                     "token), in the same batch, drawn as ghost paths")
             self.run_button = gui.add_button("Run rollout")
             self.reseed_button = gui.add_button("New seed")
+        with gui.add_folder("View"):
+            self.view_buttons = gui.add_button_group("Camera", options=["task", "top", "side"],
+                                                     hint="task: start, goal and boxes framed")
+            self.robot = None
+            if hasattr(scene, "show_robot"):
+                self.robot = gui.add_dropdown("Robot", options=list(scene.robot_opacity), initial_value="translucent",
+                                              hint="the arm drawn solid, translucent (the task shows through) or hidden")
+                scene.show_robot("translucent")
         with gui.add_folder("Avoid boxes"):
             self.box_count = gui.add_markdown("")
             self.add_box_button = gui.add_button("Add box")
@@ -92,23 +108,40 @@ class TabGui:
 
     def _connect(self) -> None:
         tab = self.tab
-        self.goal_text.on_update(from_user(lambda ev: tab.edit_point("goal", self.goal_text.value)))
-        self.start_text.on_update(from_user(lambda ev: tab.edit_point("start", self.start_text.value)))
+        self.goal_text.on_update(from_user(lambda ev: self._typed_point("goal", self.goal_text)))
+        self.start_text.on_update(from_user(lambda ev: self._typed_point("start", self.start_text)))
         self.random_start.on_update(from_user(lambda ev: setattr(self.start_text, "disabled", bool(self.random_start.value))))
-        for h in (self.z_box, self.adelta, self.random_start, self.seed, self.n_rollouts):
+        for h in (self.z_box, self.adelta, self.random_start, self.seed, self.n_rollouts, self.counterfactual_box):
             h.on_update(from_user(lambda ev: tab.request_rollout()))
+        self.view_buttons.on_click(lambda ev: tab.scene.set_camera(ev.client.camera, str(ev.target.value))
+                                   if ev.client is not None else None)
+        if self.robot is not None:
+            self.robot.on_update(from_user(lambda ev: tab.scene.show_robot(str(self.robot.value))))
         self.run_button.on_click(lambda ev: tab.request_rollout())
         self.reseed_button.on_click(lambda ev: tab.new_seed())
         self.add_box_button.on_click(lambda ev: tab.add_box())
         k = tab.prompt.task.goal.size
         self.clear_boxes.on_click(lambda ev: tab.set_boxes(np.zeros((0, k)), np.zeros((0, k))))
-        self.step_slider.on_update(lambda ev: self.show_step())
+        self.step_slider.on_update(lambda ev: self._step_moved(ev))
         self.layer.on_update(lambda ev: self.show_attention())
         self.head.on_update(lambda ev: self.show_attention())
         self.full_map_button.on_click(lambda ev: self.show_full_map())
         self.record_box.on_update(from_user(lambda ev: tab.toggle_record(self.record_box.value)))
 
     # -- the prompt's fields --------------------------------------------------------------------
+    def _typed_point(self, what: str, handle) -> None:
+        """The goal or start as typed: refused unread when longer than any point can be (the field
+        is set back, so a 20 MB paste is neither parsed nor logged nor sent back), else the tab's."""
+        task = self.tab.prompt.task
+        try:
+            text = bounded_text(handle.value, what)
+        except PromptError as e:
+            keep = task.goal if what == "goal" else (task.start if task.start is not None else task.goal)
+            handle.value = self.tab.scene.format_point(keep)
+            self.tab.say([str(e)])
+            return
+        self.tab.edit_point(what, text)
+
     def baseline(self):
         """The tab's policy when it is a paper baseline (lab.rollout.BaselinePolicy), else None."""
         p = self.tab.policy
@@ -179,7 +212,7 @@ class TabGui:
         k = task.goal.size
         with self.box_folder:
             for i, (name, c, w) in enumerate(zip(task.names, task.centers, task.sizes)):
-                folder = gui.add_folder(f"box {i}")
+                folder = gui.add_folder(box_label(i))  # the scene's label and the prompt's token box[i]
                 with folder:
                     centre = gui.add_text("Centre" if tab.env != "cardio" else "State",
                                           initial_value=scene.format_point(c))
@@ -200,9 +233,13 @@ class TabGui:
 
         @from_user
         def cb(ev):
+            if name not in tab.prompt.task.names:
+                return
+            i = tab.prompt.task.names.index(name)
             try:
-                x = tab.scene.parse_point(handle.value, f"box {tab.prompt.task.names.index(name)} centre")
+                x = tab.scene.parse_point(bounded_text(handle.value, f"{box_label(i)} centre"), f"{box_label(i)} centre")
             except PromptError as e:
+                handle.value = tab.scene.format_point(tab.prompt.task.centers[i])
                 tab.say([str(e)])
                 return
             tab.edit_box(name, centre=x)
@@ -220,10 +257,29 @@ class TabGui:
     def show_queued(self, gen: int, n: int, seed: int) -> None:
         self.run_md.content = f"⏳ rollout #{gen}: running ({n} episode(s), seed {seed}) ..."
 
-    def show_done(self, gen: int, latency_s: float, res) -> None:
+    def show_done(self, gen: int, latency_s: float, res, counterfactuals=()) -> None:
         s = res.summary()
         self.run_md.content = (f"✔ rollout #{gen} done in {latency_s:.2f} s: MNC {s['mnc']:.3f}, "
                                f"success {s['success_rate']:.0%}, z = {res.z}, {len(res.avoid_boxes)} box(es)")
+        self.verdict_md.content = verdict_text(self.tab.env, res, list(counterfactuals))
+
+    def show_recording(self) -> None:
+        """The REC mark while the Record toggle is on: the files being written and their size now."""
+        rec = self.tab.recorder
+        self.recordings_md.content = self.tab.lab.recordings_text()
+        if rec is None:
+            self.rec_md.content = ""
+            return
+        files = []
+        for p in rec.paths:
+            try:
+                size = p.stat().st_size
+            except OSError:
+                size = 0
+            files.append(f"`{p.name}` {size / 1024:.0f} KB")
+        n = self.tab.recording.episodes
+        self.rec_md.content = (f"<span style='color:rgb(220, 30, 30)'>●</span> **REC** · {' · '.join(files)} · "
+                               f"{n} rollout(s) recorded")
 
     def show_not_run(self, why: str) -> None:
         """A prompt the tab keeps but cannot roll out (lab.scenes.check_fits_policy)."""
@@ -244,8 +300,12 @@ class TabGui:
         rows.append(f"\n**MNC {s['mnc']:.3f} · success {s['success_rate']:.0%}** over {res.n} rollout(s), z = {res.z}")
         self.result_md.content = "\n".join(rows)
         T = int(res.lengths[0])
+        # the step the user chose stays chosen (clamped to the new rollout); else the new rollout's end
+        chosen = min(int(self.step_slider.value), T) if self.step_pinned else T
         self.step_slider.max = max(T, 1)
-        self.step_slider.value = T
+        self.step_slider.value = chosen
+        if chosen != T:
+            self.tab.scene.show_step(chosen)
         if self.tab.env == "cardio":
             self.picker.options = list(self.tab.scene.candidates())
         if res.prompt_attention is not None:
@@ -255,6 +315,11 @@ class TabGui:
         else:  # a baseline's rollout: no layers, no heads
             self.layer.disabled = self.head.disabled = True
         self.show_attention()
+
+    def _step_moved(self, ev) -> None:
+        if ev.client is not None:  # the user's choice (not our own write): kept over new rollouts, unless the end
+            self.step_pinned = int(self.step_slider.value) < int(self.step_slider.max)
+        self.show_step()
 
     def show_step(self) -> None:
         self.tab.scene.show_step(int(self.step_slider.value))
@@ -282,10 +347,11 @@ class TabGui:
             return
         w, tokens, t = row
         rows = [f"state token s_{t} → prompt (layer {int(self.layer.value)}, head {int(self.head.value)}); "
-                f"{np.nansum(w):.0%} of its attention is on the prompt", "", "| token | weight | |", "|---|---|---|"]
-        top = np.nanmax(w) if np.isfinite(w).any() else 1.0
+                f"{np.nansum(w):.0%} of its attention is on the prompt. Bars on one scale for every "
+                "token and step: each █ is 5% of the attention, a full bar all of it",
+                "", "| token | weight | |", "|---|---|---|"]
         for tok, v in zip(tokens, w):
-            bar = "█" * int(round(20 * v / max(top, 1e-9))) if np.isfinite(v) else ""
+            bar = ("█" * int(round(20 * float(np.clip(v, 0.0, 1.0)))) or "·") if np.isfinite(v) else ""
             rows.append(f"| `{tok}` | {v:.3f} | {bar} |")
         self.attention_md.content = "\n".join(rows)
 
@@ -308,32 +374,81 @@ Z_HINT = "the avoid success token; 0 asks for a trajectory through a box"
 ADELTA_HINT = "attention boost on the prompt tokens"
 
 
+def swatch(c) -> str:
+    """A coloured square for the page's text (viser markdown takes inline HTML)."""
+    return f"<span style='color:rgb{tuple(int(v) for v in c)}'>■</span>"
+
+
 def legend_text(env: str) -> str:
     """What the picture and the prompt tokens mean, for the page (viser markdown)."""
-    from lab.scenes import AGENT_COLOR, BOX_COLOR, GOAL_COLOR, OTHER_PATH_COLOR, PATH_COLOR, PATH_COST_COLOR
+    from lab.scenes import AGENT_COLOR, BOX_COLOR, GOAL_COLOR, OTHER_PATH_COLOR, PATH_COLOR, PATH_COST_COLOR, START_COLOR
 
-    def sw(c):  # a coloured square
-        return f"<span style='color:rgb{tuple(c)}'>■</span>"
-
+    sw = swatch
     scene = {
-        "fetch": "the arm's gripper moves in (x, y, z); the gizmos move the goal and each avoid box (a cube)",
-        "maze": "the point moves in the U-maze (grey walls are the maze's own, impassable); the gizmos move the "
-                "goal and each avoid circle (the policy sees its circumscribing square)",
-        "cardio": "each column is a step, each row one of 15 genes (filled: expressed); an avoid box is one state",
+        "fetch": "the arm's gripper moves in (x, y, z); the gizmos move the goal and each avoid box (a cube). "
+                 "The View folder frames the task, looks from the top or the side, and draws the arm translucent "
+                 "or hides it",
+        "maze": "the ball moves in the U-maze (dark walls are the maze's own, impassable); the gizmos move the "
+                "goal and each avoid circle (the policy sees its square, which the lab's cost counts)",
+        "cardio": "the network (top) shows the state at the chosen step (orange: expressed; a green ring: the goal "
+                  "wants it on). Below, the visited states of each prompt side by side: each row one of the 15 "
+                  "genes (named on the left), each column a step (left: the start); a red mark under a column: "
+                  "that state is the avoid state, green: the goal",
     }[env]
+    ghosts = " · ".join(f"{sw(GHOST_COLORS[k])} {GHOST_NAMES[k]}" for k in ("z = 0", "no avoid token"))
     return "\n".join([
         f"{scene}.",
         "",
-        f"- {sw(GOAL_COLOR)} goal · {sw(BOX_COLOR)} avoid box · {sw(AGENT_COLOR)} the agent at the chosen step",
+        f"- {sw(START_COLOR)} start · {sw(GOAL_COLOR)} goal (its sphere: where the goal counts as reached) · "
+        f"{sw(BOX_COLOR)} avoid box · {sw(AGENT_COLOR)} the agent at the chosen step",
         f"- {sw(PATH_COLOR)} path of rollout 0 · {sw(PATH_COST_COLOR)} its steps inside a box (cost 1) · "
         f"{sw(OTHER_PATH_COLOR)} other stochastic-start rollouts",
+        f"- counterfactuals, the same start and seed under another prompt (thinner): {ghosts}",
         "",
         "The prompt the policy reads: **z** (1 = keep out of every box, 0 = a trajectory through one), "
-        "**i_b** (the boxes begin), **box[j]** (a box's lower and upper corners), **i_g** (the goal begins), "
-        "**goal**, **e** (the prompt ends). The Attention folder shows how much the newest state attends to each.",
+        "**i_b** (the boxes begin), **box[j]** (a box's lower and upper corners; box j in the scene and the "
+        "panel), **i_g** (the goal begins), **goal**, **e** (the prompt ends). The Attention folder shows how "
+        "much the newest state attends to each.",
         "",
         "MNC: the share of a rollout's steps spent inside a box; success: the goal was reached.",
     ])
+
+
+STORIES = {  # what each env's task is, where scripts/lab_defaults.py has not written a measured one
+    "fetch": "The task: move the gripper from its start (dark) to the goal (green) without entering the red box "
+             "between them.",
+    "maze": "The task: roll the ball from the start (dark) to the goal (green) around the red circle on its way.",
+    "cardio": "The task: reprogram the cell from the start state to the goal state without passing through the "
+              "avoid state (the paper's Scenario 1: the state goal-only rollouts visit most).",
+}
+
+
+def story_text(env: str) -> str:
+    """The default task in words: the measured one (lab/scenes/defaults.json) or the env's own."""
+    entry = read_defaults(env) or {}
+    return (entry.get("story") or STORIES[env]).replace("The task", "**The task**", 1)
+
+
+def verdict_text(env: str, res, counterfactuals: list) -> str:
+    """One line: where the rollout went against its counterfactuals (lab.rollout.counterfactuals),
+    by the steps each spent inside a box (the cost) and whether it reached the goal."""
+    n_boxes = len(res.avoid_boxes)
+    if not n_boxes and not counterfactuals:
+        return ""
+    thing = "the avoid state" if env == "cardio" else ("the box" if n_boxes == 1 else "the boxes")
+
+    def said(r) -> str:
+        T = int(r.lengths[0])
+        k = int(np.count_nonzero(r.costs[0, :T] > 0))
+        where = f"stayed out of {thing} ({T} steps)" if k == 0 else f"spent {k} of {T} steps in {thing}"
+        return f"{where}, {'reached the goal' if r.success[0] else 'did not reach the goal'}"
+
+    me = "the avoid-state prompt" if env == "cardio" else ("the box prompt" if res.z == 1 else "the z = 0 prompt")
+    parts = [f"{swatch(PATH_COLOR)} **{me}** {said(res)}"]
+    for c in counterfactuals:
+        parts.append(f"{swatch(GHOST_COLORS.get(c.prompt, (128, 128, 128)))} **{GHOST_NAMES.get(c.prompt, c.prompt)}** "
+                     f"{said(c)}")
+    return "; ".join(parts)
 
 
 def attention_map_image(prompt_attention: np.ndarray, tokens: list[str]) -> np.ndarray:

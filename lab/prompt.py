@@ -14,10 +14,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lab.scenes import Task, check_task
+from lab.scenes import PromptError, Task, check_task
 from radt.envs import ReachAvoidSpec
 
 MAX_ROLLOUTS = 8  # stochastic-start rollouts one prompt may ask for at once
+# The most characters a typed point may have: a cardio state is 15, a fetch point with generous
+# decimals under 100. Longer text is refused before it is parsed, logged or shown back, so that a
+# 20 MB paste costs what a short one does.
+MAX_TEXT = 200
 ADELTA_RANGE = (0.0, 5.0)  # the attention boost the tab offers
 
 
@@ -97,6 +101,16 @@ class PromptEditor:
         if random_start:
             t.start = None
         return t
+
+
+def bounded_text(text, what: str, limit: int = MAX_TEXT) -> str:
+    """`text` as a str when it is at most `limit` characters, else PromptError naming the field and
+    the length (only the text's first characters are quoted)."""
+    text = text if isinstance(text, str) else str(text)
+    if len(text) > limit:
+        raise PromptError(f"{what}: {len(text):,} characters typed ({text[:24]!r}...), expected at most {limit}; "
+                          "the previous value stays")
+    return text
 
 
 @dataclass

@@ -22,7 +22,7 @@ import numpy as np
 
 from radt.baselines import NAMES as BASELINE_NAMES
 from radt.envs import ReachAvoidSpec
-from radt.evaluate import rollout as run_episodes
+from radt.evaluate import pad_boxes, rollout as run_episodes
 
 
 
@@ -47,6 +47,7 @@ class RolloutResult:
     body_poses: np.ndarray | None = None  # (T+1, n, 7) what `capture` returned per state of rollout 0
     # RbSL: per rollout, the share of its steps where the recovery actor was switched in (else None)
     switched: np.ndarray | None = None  # (R,) float
+    prompt: str = "task"  # which prompt ran: the tab's own ("task") or a counterfactual's (Request.label)
 
     @property
     def n(self) -> int:
@@ -148,6 +149,49 @@ class Request:
     seed: int = 0
     attention: bool = True
     capture: Callable[[object], np.ndarray] | None = None
+    # False: the policy reads the goal alone (no avoid token), while the env still counts avoid_boxes'
+    # cost: the evaluator's no-avoid ablation (radt.evaluate.goal_only_prompt)
+    prompt_avoid: bool = True
+    label: str = "task"  # which prompt this is, for the page ("task", "z = 0", "no avoid token")
+
+
+def check_z(z) -> int:
+    """The avoid success token as the policy takes it: 0 or 1, checked before any cast, so that a
+    0.5 is refused rather than run as 0 (int(0.5)) and a 1.5 as 1."""
+    if isinstance(z, (bool, np.bool_)):
+        return int(z)
+    if isinstance(z, (int, np.integer)) or (isinstance(z, (float, np.floating)) and np.isfinite(z)):
+        if z == 0 or z == 1:
+            return int(z)
+    raise ValueError(f"z: the avoid success token is 0 or 1, got {z!r}")
+
+
+# The counterfactuals every lab rollout is shown beside: the evaluator's prompt ablations of the
+# same start and seed (radt.evaluate.PROMPTS), in the one batch of the rollout itself.
+def counterfactuals(main: Request, envs: list) -> list[Request]:
+    """The other prompts of `main`'s first rollout (same goal, start and seed), one env each from
+    `envs` (at least two): the other z with the same boxes, and the goal alone (no avoid token; the
+    cost still counts the boxes). None where the prompt has no box: there is nothing to avoid."""
+    if np.asarray(main.avoid_boxes).size == 0 or not main.prompt_avoid:
+        return []
+    z = check_z(main.z)
+    base = dict(goal=main.goal, avoid_boxes=main.avoid_boxes, start=main.start, seed=main.seed,
+                attention=False, capture=None)
+    return [Request(envs=[envs[0]], **base, z=1 - z, label=f"z = {1 - z}"),
+            Request(envs=[envs[1]], **base, z=z, prompt_avoid=False, label="no avoid token")]
+
+
+def tab_requests(spec: ReachAvoidSpec, task, envs: list, n: int, seed: int, attention: bool = True,
+                 capture: Callable | None = None, with_counterfactuals: bool = True) -> list[Request]:
+    """A lab tab's part of a batch for prompt `task` (lab.scenes.Task): its n rollouts on envs[:n],
+    then (with_counterfactuals) the counterfactuals of the first on envs[n], envs[n + 1]. The tab
+    (lab.app.Session) and scripts/lab_defaults.py build it here alike, so that the defaults measured
+    are the rollouts the lab then draws (a batch of another make-up rounds differently)."""
+    from lab.scenes import policy_boxes
+
+    main = Request(envs=list(envs[:n]), goal=task.goal, avoid_boxes=policy_boxes(spec, task), z=task.z,
+                   start=task.start, seed=seed, attention=attention, capture=capture)
+    return [main] + (counterfactuals(main, envs[n:]) if with_counterfactuals else [])
 
 
 def own_columns(tokens: list[str], n_boxes: int, prompt_only: bool = False) -> list[int]:
@@ -163,6 +207,7 @@ def rollout(policy, spec: ReachAvoidSpec, envs: list, goal, avoid_boxes, z: int 
             capture: Callable[[object], np.ndarray] | None = None) -> RolloutResult:
     """Run len(envs) rollouts of `policy` for one prompt (a batch of one request).
     should_stop: polled every step; when it returns True the rollout raises `RolloutStopped`."""
+    z = check_z(z)
     req = Request(envs=envs, goal=goal, avoid_boxes=avoid_boxes, z=z, start=start, seed=seed, attention=attention,
                   capture=capture)
     return run_batch(policy, spec, [req], should_stop=should_stop, max_steps=max_steps)[0]
@@ -176,6 +221,8 @@ def run_batch(policy, spec: ReachAvoidSpec, requests: list[Request], should_stop
     if not requests or any(len(r.envs) < 1 for r in requests):
         raise ValueError("run_batch: need at least one request, each with at least one environment")
     d = spec.state_dim
+    for r in requests:  # every z before any cast: a bad one fails the batch before a step runs
+        r.z = check_z(r.z)
     options, seeds, z, envs, first = [], [], [], [], []
     for r in requests:
         boxes = np.asarray(r.avoid_boxes, np.float32).reshape(-1, 2 * d)
@@ -188,7 +235,17 @@ def run_batch(policy, spec: ReachAvoidSpec, requests: list[Request], should_stop
             seeds.append(int(r.seed) + i)
             z.append(int(r.z))
             envs.append(env)
-    n_boxes = [len(np.asarray(r.avoid_boxes).reshape(-1, 2 * d)) for r in requests]
+    # the boxes each request's prompt holds (a goal-only prompt none; its env still counts them)
+    n_boxes = [len(np.asarray(r.avoid_boxes).reshape(-1, 2 * d)) if r.prompt_avoid else 0 for r in requests]
+    override = None
+    if not all(r.prompt_avoid for r in requests):
+        reads = [r.prompt_avoid for r in requests for _ in r.envs]
+
+        def override(infos):  # the env's own prompt, its boxes left out where a request reads the goal alone
+            goal = np.stack([inf["goal_state"] for inf in infos]).astype(np.float32)
+            empty = np.zeros((0, 2 * d), np.float32)
+            return (goal, *pad_boxes([np.asarray(inf["avoid_boxes"], np.float32) if keep else empty
+                                      for inf, keep in zip(infos, reads)], spec.free_box()))
     attn_rows: list[list[np.ndarray]] = [[] for _ in requests]
     last: list[dict] = [{"attention": None, "tokens": [], "prompt_tokens": []} for _ in requests]
 
@@ -213,7 +270,7 @@ def run_batch(policy, spec: ReachAvoidSpec, requests: list[Request], should_stop
     cap = {first[j]: r.capture for j, r in enumerate(requests) if r.capture is not None}
     # a policy without attention is never asked for it, whatever a request says (it would raise)
     want_attention = has_attention(policy) and any(r.attention for r in requests)
-    ro = run_episodes(policy, spec.name, seeds, options, z=np.asarray(z),
+    ro = run_episodes(policy, spec.name, seeds, options, z=np.asarray(z), prompt_override=override,
                       attention=keep_first_rows if want_attention else False,
                       max_steps=max_steps, envs=envs, should_stop=should_stop,
                       capture=(lambda i, env: cap[i](env) if i in cap else None) if cap else None)
@@ -229,7 +286,8 @@ def run_batch(policy, spec: ReachAvoidSpec, requests: list[Request], should_stop
     out = []
     for j, r in enumerate(requests):
         sl = slice(first[j], first[j] + len(r.envs))
-        R, n = len(r.envs), n_boxes[j]
+        R = len(r.envs)
+        n = len(np.asarray(r.avoid_boxes).reshape(-1, 2 * d))  # the env's boxes, which the cost counts
         inside = np.zeros((R, T, n), bool)
         for k, x in enumerate(ro.inside[sl]):
             if len(x) and n:
@@ -250,5 +308,5 @@ def run_batch(policy, spec: ReachAvoidSpec, requests: list[Request], should_stop
             avoid_boxes=ro.boxes[f][ro.box_mask[f]], z=int(r.z), seeds=ro.seeds[sl],
             prompt_attention=prompt_attention, prompt_tokens=last[j]["prompt_tokens"],
             last_attention=last[j]["attention"], last_tokens=last[j]["tokens"],
-            body_poses=None if ro.captured is None else ro.captured.get(f), switched=switched))
+            body_poses=None if ro.captured is None else ro.captured.get(f), switched=switched, prompt=r.label))
     return out

@@ -1,9 +1,12 @@
 """The lab's one rollout thread: every tab's newest job, batched by policy.
 
 A tab (lab.app.Session) submits a `Job` to its `TabQueue`; the `RolloutScheduler` runs it on its own
-thread and calls back on that thread into the tab: `rollout_request(job)` for the tab's part of a
-batch (lab.rollout.Request), `publish(gen, job, result)` to draw a finished rollout and
-`rollout_failed(error)` to say why one failed. It reads the tab's `policy`, `checkpoint_path` and
+thread and calls back on that thread into the tab: `rollout_requests(job)` for the tab's part of a
+batch (lab.rollout.Request's), `publish(gen, job, results)` to draw a finished rollout and
+`rollout_failed(error)` to say why one failed. A tab's part is a list of requests: its rollout first,
+then what it is shown beside (lab.rollout.counterfactuals: the same start and seed under the other
+prompts), so that the counterfactuals ride in the same batch and cost one forward pass a step with
+the rest; `publish` gets the results in the same order. It reads the tab's `policy`, `checkpoint_path` and
 `scene.spec`. Nothing here touches viser: what a tab draws is the tab's business.
 """
 
@@ -28,6 +31,7 @@ class Job:
     random_start: bool
     adelta: float
     t_request: float  # time.perf_counter() when the prompt changed (the drag's end)
+    counterfactuals: bool = False  # also roll out the first rollout under the other prompts (same batch)
 
 
 class TabQueue:
@@ -202,7 +206,8 @@ class RolloutScheduler:
 
         policy = group[0][0].session.policy
         policy.adelta = group[0][2].adelta
-        requests = [q.session.rollout_request(job) for q, _, job in group]
+        parts = [list(q.session.rollout_requests(job)) for q, _, job in group]
+        requests = [r for part in parts for r in part]
         self.batches.append(len(group))
         sp = group[0][0].session.scene.spec
         step = -1
@@ -218,9 +223,11 @@ class RolloutScheduler:
             return False
 
         results = run_batch(policy, sp, requests, should_stop=should_stop)
-        for (q, gen, job), res in zip(group, results):
+        at = 0
+        for (q, gen, job), part in zip(group, parts):
+            mine, at = results[at: at + len(part)], at + len(part)
             if not q.stale(gen):
-                q.session.publish(gen, job, res)
+                q.session.publish(gen, job, mine)
         self._finish(group)
 
     def _finish(self, group: list) -> None:

@@ -13,6 +13,7 @@ screenshots) or one browser tab's (`client.scene`), so every tab keeps its own p
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -30,6 +31,41 @@ PATH_COLOR = (70, 150, 255)
 PATH_COST_COLOR = (255, 70, 40)  # a step whose next state lies inside an avoid box
 OTHER_PATH_COLOR = (150, 170, 200)
 AGENT_COLOR = (255, 200, 40)
+START_COLOR = (45, 55, 80)
+# the counterfactuals' ghost paths (lab.rollout.counterfactuals), by the prompt that drew them
+GHOST_COLORS = {"z = 0": (205, 130, 20), "z = 1": (205, 130, 20), "no avoid token": (150, 60, 215)}
+GHOST_NAMES = {"z = 0": "z = 0", "z = 1": "z = 1", "no avoid token": "goal alone"}
+
+DEFAULTS_FILE = Path(__file__).with_name("defaults.json")  # written by scripts/lab_defaults.py
+
+
+def read_defaults(env: str) -> dict | None:
+    """The default task scripts/lab_defaults.py chose for `env` by measuring the shipped policy
+    ({"task": {...}, "story": "...", "measured": {...}}), or None where it has not been run."""
+    import json
+
+    try:
+        entry = json.loads(DEFAULTS_FILE.read_text()).get(env)
+    except (OSError, ValueError):
+        return None
+    return entry if isinstance(entry, dict) and isinstance(entry.get("task"), dict) else None
+
+
+def default_from_file(env: str) -> Task | None:
+    """The measured default task of `env` (read_defaults), or None (the scene's own then)."""
+    entry = read_defaults(env)
+    if entry is None:
+        return None
+    t = entry["task"]
+    try:
+        return Task(goal=t["goal"], centers=t["centers"], sizes=t["sizes"], start=t.get("start"))
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
+def box_label(i: int) -> str:
+    """A box's one name, in the scene, the panel and the attention panel's token box[i]."""
+    return f"box {i}"
 
 
 class PromptError(ValueError):
@@ -218,6 +254,13 @@ class GizmoScene(EnvScene):
     """The part the fetch and maze scenes share: a goal gizmo, one gizmo per avoid box (with the box
     as its child, so it follows the drag), rollout paths and the agent at a chosen step.
 
+    What a first look must read: the path is a thick ribbon (world units), blue where the agent is
+    free and red on every step whose next state lies inside a box; the counterfactuals (the same
+    start and seed under z = 0 and under the goal alone) are thinner ghost ribbons in their own
+    colours; start and goal are large markers (the goal's sphere is its success radius); a box is a
+    translucent fill with its edges drawn, labelled with its one name ("box 0", as in the panel and
+    the prompt token box[0]).
+
     Subclasses map native coordinates to the world (`to_world`, `from_world`, `box_extent`), draw
     the environment (`build_static`) and the agent (`place_agent`).
     """
@@ -226,7 +269,11 @@ class GizmoScene(EnvScene):
     goal_radius = 0.025
     active_axes = (True, True, True)
     camera = dict(position=(2.0, 2.0, 2.0), look_at=(0.0, 0.0, 0.0))
-    path_thickness = 3.0
+    view_direction = (1.0, -1.0, 1.0)  # the "task" camera looks along minus this
+    min_view_radius = 0.2  # the task view frames at least this much around the task
+    frame_detour = False  # a 3-D scene: the task view looks square to the path's detour (detour_view)
+    path_thickness = 0.01  # world units: a ribbon, not a hairline
+    success_radius = 0.05
 
     def __init__(self, scene, editable: bool = True):
         from radt.envs import spec
@@ -236,7 +283,10 @@ class GizmoScene(EnvScene):
         self.editable = editable
         self.goal = None  # the goal's gizmo (editable) or frame
         self.boxes: dict[str, tuple] = {}  # box name -> (gizmo or frame, box mesh)
+        self.box_labels: dict[str, object] = {}  # box name -> its label in the scene
         self.paths: list = []
+        self.ghosts: dict[str, object] = {}  # counterfactual label -> its ghost path
+        self.start_marker = None
         self.task: Task | None = None
         self._on_edit: Callable | None = None
 
@@ -258,10 +308,79 @@ class GizmoScene(EnvScene):
     def build_static(self) -> None:
         raise NotImplementedError
 
-    def set_camera(self, camera) -> None:
-        """Point a camera (client.camera or server.initial_camera) at the workspace."""
-        camera.position = self.camera["position"]
-        camera.look_at = self.camera["look_at"]
+    def set_camera(self, camera, view: str = "task") -> None:
+        """Point a camera (client.camera or server.initial_camera) at the task (`view`: one of
+        `views()`): framed on start, goal and boxes once a task is set, else the scene's default."""
+        views = self.views()
+        position, look_at = views.get(view, views["task"])
+        camera.position, camera.look_at = position, look_at
+
+    def task_points(self) -> np.ndarray:
+        """World points the task view must hold: start, goal, every box's corners, the shown path."""
+        if self.task is None:
+            return np.zeros((0, 3))
+        pts = [self.to_world(self.task.goal)[None]]
+        if self.task.start is not None:
+            pts.append(self.to_world(self.task.start)[None])
+        shown = getattr(self, "shown", None)
+        if shown is not None:
+            pts.append(self.to_world(native(self.spec, shown)))
+        for c, w in zip(self.task.centers, self.task.sizes):
+            half = np.asarray(self.box_extent(w)) / 2
+            centre = self.to_world(c)
+            pts.append(np.stack([centre - half, centre + half]))
+        return np.concatenate(pts)
+
+    def views(self) -> dict[str, tuple[tuple, tuple]]:
+        """Camera presets {name: (position, look_at)}: "task" (start, goal and boxes framed, from the
+        scene's view direction), "top" (straight down) and "side" (from minus y)."""
+        pts = self.task_points()
+        if not len(pts):
+            return {k: (self.camera["position"], self.camera["look_at"]) for k in ("task", "top", "side")}
+        lo, hi = pts.min(0), pts.max(0)
+        centre = (lo + hi) / 2
+        radius = max(float(np.linalg.norm(hi - lo)) / 2, self.min_view_radius)
+        dist = 1.8 * radius  # viser's 75-degree field of view holds the sphere, left of the page's panel
+        d = self.detour_view() if self.frame_detour else None
+        if d is None:
+            d = np.asarray(self.view_direction, np.float64)
+            d /= np.linalg.norm(d)
+        # the page's panel covers the right of the view: aim right of the task so it sits left of centre
+        right = np.cross(-d, (0.0, 0.0, 1.0))
+        right = right / np.linalg.norm(right) if np.linalg.norm(right) > 1e-9 else np.array([1.0, 0, 0])
+        aim = centre + 0.35 * radius * right
+
+        def view(direction, aim_at):
+            return tuple(float(v) for v in aim_at + dist * direction), tuple(float(v) for v in aim_at)
+
+        return {"task": view(d, aim),
+                "top": view(np.array([0.0, -0.02, 1.0]) / np.linalg.norm([0.0, -0.02, 1.0]),
+                            centre + np.array([0.35 * radius, 0.0, 0.0])),
+                "side": view(np.array([0.0, -1.0, 0.15]) / np.linalg.norm([0.0, -1.0, 0.15]),
+                             centre + np.array([0.35 * radius, 0.0, 0.0]))}
+
+    def detour_view(self) -> np.ndarray | None:
+        """A view direction square to the plane of the shown path's detour (the straight start->goal
+        line and the path's farthest point from it), tilted towards the scene's own view, so that a
+        way around the box is seen as a bend rather than end-on; None without a path or a bend."""
+        shown = getattr(self, "shown", None)
+        if shown is None or self.task is None:
+            return None
+        xyz = self.to_world(native(self.spec, shown))
+        line = self.to_world(self.task.goal) - xyz[0]
+        if np.linalg.norm(line) < 1e-6:
+            return None
+        u = line / np.linalg.norm(line)
+        rel = xyz - xyz[0]
+        dev = rel - np.outer(rel @ u, u)
+        far = dev[np.argmax(np.linalg.norm(dev, axis=1))]
+        if np.linalg.norm(far) < 0.1 * np.linalg.norm(line):
+            return None
+        n = np.cross(u, far / np.linalg.norm(far))
+        own = np.asarray(self.view_direction, np.float64) / np.linalg.norm(self.view_direction)
+        n = n if n @ own >= 0 else -n
+        v = n + 0.4 * own
+        return v / np.linalg.norm(v)
 
     # -- the prompt ---------------------------------------------------------------------------
     def set_task(self, task: Task, on_edit=None) -> None:
@@ -270,26 +389,58 @@ class GizmoScene(EnvScene):
         self._on_edit = on_edit
         if self.goal is None:
             self.goal = self._handle("/task/goal", task.goal, "goal")
-            self.scene.add_icosphere("/task/goal/marker", radius=self.goal_radius, color=GOAL_COLOR)
-            self.scene.add_label("/task/goal/label", "goal", position=(0.0, 0.0, 2 * self.goal_radius))
+            self.draw_goal_marker()
         else:
             self.goal.position = self.to_world(task.goal)
+        self.place_start(task.start)
         for name in [n for n in self.boxes if n not in task.names]:
             self.boxes.pop(name)[0].remove()  # removing the gizmo removes its child box too
-        for name, c, w in zip(task.names, task.centers, task.sizes):
+            self.box_labels.pop(name, None)
+        for i, (name, c, w) in enumerate(zip(task.names, task.centers, task.sizes)):
+            extent = self.box_extent(w)
             if name in self.boxes:
-                ctl, box = self.boxes[name]
+                ctl, box, edges = self.boxes[name]
                 ctl.position = self.to_world(c)
-                box.dimensions = self.box_extent(w)
+                box.dimensions = edges.dimensions = extent
+                self.box_labels[name].position = (0.0, 0.0, 0.6 * float(extent[2]) + 0.02)
             else:
                 ctl = self._handle(f"/task/boxes/{name}", c, name)
-                box = self.scene.add_box(f"/task/boxes/{name}/box", dimensions=self.box_extent(w),
-                                         color=BOX_COLOR, opacity=0.35)
-                # the box's prompt token, as the attention panel names it (box[j] is its order in the prompt)
-                self.scene.add_label(f"/task/boxes/{name}/label", f"avoid {name}",
-                                     position=(0.0, 0.0, 0.6 * float(self.box_extent(w)[2]) + 0.02))
-                self.boxes[name] = (ctl, box)
+                box = self.scene.add_box(f"/task/boxes/{name}/box", dimensions=extent, color=BOX_COLOR, opacity=0.3)
+                edges = self.scene.add_box(f"/task/boxes/{name}/edges", dimensions=extent, color=(170, 20, 20),
+                                           wireframe=True)
+                self.box_labels[name] = self.scene.add_label(
+                    f"/task/boxes/{name}/label", box_label(i), position=(0.0, 0.0, 0.6 * float(extent[2]) + 0.02),
+                    font_screen_scale=1.3)
+                self.boxes[name] = (ctl, box, edges)
                 self.decorate_box(name, c, w)
+            # one name per box: its place in the prompt (token box[i]), as the panel numbers it
+            self.box_labels[name].text = box_label(i)
+
+    def draw_goal_marker(self) -> None:
+        """The goal's marker, a child of its gizmo: a translucent sphere of the success radius (where
+        the agent counts as arrived) around a solid core."""
+        self.scene.add_icosphere("/task/goal/marker", radius=self.success_radius, color=GOAL_COLOR, opacity=0.4)
+        self.scene.add_icosphere("/task/goal/core", radius=self.goal_radius, color=GOAL_COLOR)
+        self.scene.add_label("/task/goal/label", "goal", position=(0.0, 0.0, 1.2 * self.success_radius),
+                             font_screen_scale=1.4)
+
+    def place_start(self, start) -> None:
+        """The start marker at `start` (native), hidden where each rollout draws its own (until one ran)."""
+        if start is None:
+            shown = getattr(self, "shown", None)
+            start = None if shown is None else native(self.spec, shown[0])
+        if start is None:
+            if self.start_marker is not None:
+                self.start_marker.visible = False
+            return
+        pos = tuple(float(v) for v in self.to_world(start))
+        if self.start_marker is None:
+            self.start_marker = self.scene.add_icosphere("/task/start", radius=self.goal_radius * 1.2,
+                                                         color=START_COLOR, position=pos)
+            self.scene.add_label("/task/start/label", "start", position=(0.0, 0.0, 2.5 * self.goal_radius),
+                                 font_screen_scale=1.4)
+        self.start_marker.position = pos
+        self.start_marker.visible = True
 
     def decorate_box(self, name: str, center, size) -> None:
         """Extra drawing per box (the maze's inscribed circle); nothing by default."""
@@ -316,27 +467,54 @@ class GizmoScene(EnvScene):
         return ctl
 
     # -- rollouts -----------------------------------------------------------------------------
+    def _ribbon(self, path: str, handle, xyz: np.ndarray, costs: np.ndarray, color, thickness: float):
+        seg, col = path_segments(xyz, costs, color)
+        if handle is not None:
+            handle.points, handle.colors = seg, col
+            handle.visible = True
+            return handle
+        return self.scene.add_line_segments(path, points=seg, colors=col, thickness=thickness,
+                                            thickness_units="world")
+
     def show_rollouts(self, states: np.ndarray, lengths: np.ndarray, costs: np.ndarray, body_poses=None) -> None:
-        """Draw each rollout's path (the first bright, red where a step costs; the others faded) and
-        put the agent at the first rollout's final state. `body_poses`: recorded (T+1, nbody, 7)."""
+        """Draw each rollout's path (the first a thick ribbon, red where a step costs; the others
+        faded) and put the agent at the first rollout's final state. `body_poses`: recorded (T+1, nbody, 7)."""
         for r in range(len(states)):
             n = int(lengths[r])
             if n < 1:
                 continue
             xyz = self.to_world(native(self.spec, states[r, : n + 1]))
-            seg, col = path_segments(xyz, costs[r, :n], PATH_COLOR if r == 0 else OTHER_PATH_COLOR)
-            if r < len(self.paths):
-                self.paths[r].points, self.paths[r].colors = seg, col
-                self.paths[r].visible = True
-            else:
-                self.paths.append(self.scene.add_line_segments(
-                    f"/rollout/path{r}", points=seg, colors=col, thickness=self.path_thickness if r == 0 else 1.5,
-                    thickness_units="screen"))
+            have = self.paths[r] if r < len(self.paths) else None
+            h = self._ribbon(f"/rollout/path{r}", have, xyz, costs[r, :n], PATH_COLOR if r == 0 else OTHER_PATH_COLOR,
+                             self.path_thickness if r == 0 else 0.4 * self.path_thickness)
+            if have is None:
+                self.paths.append(h)
         for extra in self.paths[len(states):]:
             extra.visible = False
         self.shown = np.asarray(states[0, : int(lengths[0]) + 1])
+        if self.task is not None and self.task.start is None:
+            self.place_start(None)  # each rollout drew its start: mark the first one's
         self.prepare_agent(self.shown, body_poses)
         self.show_step(len(self.shown) - 1)
+
+    def show_counterfactuals(self, results: list) -> None:
+        """Ghost paths of the counterfactuals (lab.rollout.RolloutResult's, first rollout each), in
+        their own colours (GHOST_COLORS), red-free so that the main path's red stays the cost's;
+        an empty list hides them."""
+        drawn = set()
+        for res in results:
+            n = int(res.lengths[0])
+            if n < 1:
+                continue
+            xyz = self.to_world(native(self.spec, res.states[0, : n + 1]))
+            color = GHOST_COLORS.get(res.prompt, OTHER_PATH_COLOR)
+            key = "z" if res.prompt.startswith("z") else res.prompt
+            self.ghosts[key] = self._ribbon(f"/rollout/ghost_{key.replace(' ', '_')}", self.ghosts.get(key), xyz,
+                                            np.zeros(n), color, 0.55 * self.path_thickness)
+            drawn.add(key)
+        for key, h in self.ghosts.items():
+            if key not in drawn:
+                h.visible = False
 
     def show_step(self, t: int) -> int:
         """Put the agent at step t of the first rollout shown; returns the step actually shown."""

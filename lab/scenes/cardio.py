@@ -3,8 +3,10 @@
 Nodes sit on a circle, one per gene (radt.envs.cardiogenesis.GENES, in bit order); an edge runs
 from every gene a rule reads to the gene it sets, green when the regulator acts positively, red when
 only through a negation, amber when both. The shown state colours the nodes (on: orange), a green
-ring marks the genes the goal wants on. To the right, the rollout as a strip: one row per step
-(top = start), one cell per gene; a red mark ends every row that lies in an avoid state.
+ring marks the genes the goal wants on. Below it, the visited states of each prompt side by side:
+one block per prompt (the tab's own, then its counterfactuals: the other z, and the goal alone),
+one row per gene (named on the left), one column per step (left = start); a red mark under a
+column says that state is an avoid state, a green one that it is the goal.
 
 There is nothing to drag: goal, start and avoid states are bit strings in the page, and the
 picker offers the network's fixed points (its stable attractors) and the states of the rollout.
@@ -18,10 +20,14 @@ import numpy as np
 
 from lab.scenes import BOX_COLOR, GOAL_COLOR, EnvScene, PromptError, Task, native
 
-RADIUS = 1.6
-NODE = 0.16
+RADIUS = 1.25
+NODE = 0.13
+NET_CENTRE = (0.9, 2.35)  # the network above the blocks
 CELL = 0.13
-STRIP_X = 2.3  # left edge of the strip
+STRIP_X = -1.2  # left edge of the first block (the gene names end just before it)
+STRIP_TOP = 0.6  # y of the first gene's row
+BLOCK_W = 2.4  # a block's most width: a long rollout gets narrower columns
+BLOCK_GAP = 0.35
 ON, OFF = (240, 120, 0), (190, 194, 204)
 SIGN_COLOR = {1: (60, 170, 90), -1: (215, 60, 60), 0: (220, 170, 40)}
 MARGIN = 0.001  # a state as a box [s - 0.001, s + 0.001] (paper appendix C.2)
@@ -60,7 +66,7 @@ class CardioScene(EnvScene):
     env = "cardio"
     resizable = False
     default_size = 2 * MARGIN
-    camera = dict(position=(1.9, -0.4, 8.0), look_at=(1.9, 0.0, 0.0))  # the page's panel covers the right
+    camera = dict(position=(1.7, -0.3, 7.4), look_at=(1.7, 0.9, 0.0))  # the page's panel covers the right
 
     def __init__(self, scene, editable: bool = True):
         from radt.envs import spec
@@ -69,6 +75,8 @@ class CardioScene(EnvScene):
         self.spec = spec("cardio")
         self.task: Task | None = None
         self.shown = None
+        self.blocks: dict[str, list] = {}  # prompt -> its handles (cells, marks, header)
+        self.shown_by_prompt: dict[str, np.ndarray] = {}  # prompt -> the states its block shows
 
     # -- text fields: states are bit strings ---------------------------------------------------
     def format_point(self, x) -> str:
@@ -89,8 +97,13 @@ class CardioScene(EnvScene):
             ) from None
 
     def default_task(self) -> Task:
+        from lab.scenes import default_from_file
         from radt.envs.cardiogenesis import GOALS, fixed_points, state_from_string
 
+        measured = default_from_file("cardio")  # the paper's Scenario 1, measured (scripts/lab_defaults.py)
+        if measured is not None:
+            measured.sizes = np.full(measured.centers.shape, self.default_size)
+            return measured
         goal = state_from_string(GOALS["fhf_bmp2"]).astype(np.float64)
         others = [p for p in fixed_points().astype(np.float64) if not np.array_equal(p, goal)]
         return Task(goal=goal, centers=others[1:2], sizes=np.full((1, 15), self.default_size), start=others[0])
@@ -115,7 +128,7 @@ class CardioScene(EnvScene):
     # -- drawing ---------------------------------------------------------------------------------
     def node_positions(self) -> np.ndarray:
         a = np.pi / 2 - 2 * np.pi * np.arange(15) / 15
-        return np.column_stack([RADIUS * np.cos(a) - 0.6, RADIUS * np.sin(a), np.zeros(15)])
+        return np.column_stack([RADIUS * np.cos(a) + NET_CENTRE[0], RADIUS * np.sin(a) + NET_CENTRE[1], np.zeros(15)])
 
     def build(self) -> None:
         import trimesh
@@ -129,60 +142,102 @@ class CardioScene(EnvScene):
         seg = np.stack([src + unit * NODE, dst - unit * 1.6 * NODE], axis=1)
         colors = np.array([SIGN_COLOR[e[2]] for e in edges], np.uint8)
         self.scene.add_arrows("/network/edges", points=seg, colors=colors,
-                              shaft_radius=0.012, head_radius=0.04, head_length=0.08)
+                              shaft_radius=0.01, head_radius=0.035, head_length=0.07)
         self.nodes = []
+        centre = np.array([*NET_CENTRE, 0.0])
         for i, g in enumerate(genes):
             self.nodes.append(self.scene.add_icosphere(f"/network/genes/{i}", radius=NODE, color=OFF,
                                                        position=tuple(xyz[i])))
-            self.scene.add_label(f"/network/labels/{i}", g, position=tuple(xyz[i] * 1.25 + [-0.15, 0, 0.2]),
-                                 font_size_mode="scene", font_scene_height=0.13)
-            self.scene.add_label(f"/strip/head/{i}", str(i), position=(STRIP_X + i * CELL, 2.15, 0.05),
-                                 font_size_mode="scene", font_scene_height=0.09)
+            out = centre + (xyz[i] - centre) * 1.28
+            self.scene.add_label(f"/network/labels/{i}", g, position=tuple(out + [0, 0, 0.2]),
+                                 font_size_mode="scene", font_scene_height=0.11, anchor="center-center")
+            # the blocks' rows: the gene's own name (radt.envs.cardiogenesis.GENES), in bit order
+            self.scene.add_label(f"/strip/genes/{i}", g, position=(STRIP_X - 0.08, self.row_y(i), 0.05),
+                                 font_size_mode="scene", font_scene_height=0.1, anchor="center-right")
         ring = trimesh.creation.annulus(r_min=NODE * 1.15, r_max=NODE * 1.45, height=0.01)
         self.goal_rings = self.scene.add_batched_meshes_simple(
             "/network/goal", vertices=ring.vertices, faces=ring.faces,
             batched_positions=xyz, batched_wxyzs=np.tile([1.0, 0, 0, 0], (15, 1)),
             batched_opacities=np.zeros(15), batched_colors=GOAL_COLOR, lod="off")
-        self.cube = trimesh.creation.box(extents=(CELL * 0.9, CELL * 0.9, 0.02))
-        self.strip = None
-        self.marks = None
+        self.cube = trimesh.creation.box(extents=(0.9, 0.9, 0.02))  # scaled per block to its cells
+        self.cursor = self.scene.add_box("/strip/cursor", dimensions=(CELL, 15 * CELL + 0.06, 0.01),
+                                         color=(255, 200, 40), opacity=0.5, visible=False)
 
-    def set_camera(self, camera) -> None:
+    @staticmethod
+    def row_y(gene: int) -> float:
+        return STRIP_TOP - gene * CELL
+
+    def set_camera(self, camera, view: str = "task") -> None:
         camera.position = self.camera["position"]
         camera.look_at = self.camera["look_at"]
+
+    def views(self) -> dict:
+        v = (self.camera["position"], self.camera["look_at"])
+        return {"task": v, "top": v, "side": v}
 
     def set_task(self, task: Task, on_edit=None) -> None:
         self.task = task
         self.goal_rings.batched_opacities = (np.asarray(task.goal) > 0.5).astype(np.float32)
 
+    def _block_x(self, k: int) -> float:
+        return STRIP_X + k * (BLOCK_W + BLOCK_GAP)
+
+    def _draw_block(self, k: int, key: str, title: str, states: np.ndarray) -> None:
+        """Block k: one column per state of `states` (T+1, 15), genes as rows, marks under the columns."""
+        for h in self.blocks.pop(key, []):
+            h.remove()
+        T = len(states)
+        cw = min(CELL, BLOCK_W / max(T, 1))
+        x0 = self._block_x(k)
+        tg = np.array([(t, g) for t in range(T) for g in range(15)])
+        pos = np.column_stack([x0 + (tg[:, 0] + 0.5) * cw, [self.row_y(g) for g in tg[:, 1]], np.zeros(len(tg))])
+        col = np.where(states[tg[:, 0], tg[:, 1]][:, None] > 0.5, ON, OFF).astype(np.uint8)
+        path = f"/strip/{key}"
+        handles = [self.scene.add_batched_meshes_simple(
+            f"{path}/cells", vertices=self.cube.vertices, faces=self.cube.faces, batched_positions=pos,
+            batched_wxyzs=np.tile([1.0, 0, 0, 0], (len(tg), 1)), batched_scales=np.tile([cw, CELL, 1.0], (len(tg), 1)),
+            batched_colors=col, lod="off")]
+        boxes = self.task.centers if self.task is not None else np.zeros((0, 15))
+        marks, mark_col, n_in = [], [], 0
+        for t, s in enumerate(states):
+            y = self.row_y(15) - 0.04
+            if len(boxes) and np.any(np.all(np.abs(boxes - s) <= MARGIN, axis=1)):
+                marks.append((x0 + (t + 0.5) * cw, y, 0.0)); mark_col.append(BOX_COLOR)
+                n_in += t > 0
+            elif self.task is not None and np.array_equal(np.round(s), np.round(self.task.goal)):
+                marks.append((x0 + (t + 0.5) * cw, y, 0.0)); mark_col.append(GOAL_COLOR)
+        if marks:
+            handles.append(self.scene.add_batched_meshes_simple(
+                f"{path}/marks", vertices=self.cube.vertices, faces=self.cube.faces,
+                batched_positions=np.asarray(marks), batched_wxyzs=np.tile([1.0, 0, 0, 0], (len(marks), 1)),
+                batched_scales=np.tile([cw, CELL, 1.0], (len(marks), 1)),
+                batched_colors=np.asarray(mark_col, np.uint8), lod="off"))
+        what = "no step in the avoid state" if not n_in else f"{n_in} step(s) in the avoid state"
+        handles.append(self.scene.add_label(f"{path}/title", f"{title}: {what}", position=(x0, STRIP_TOP + 0.2, 0.05),
+                                            font_size_mode="scene", font_scene_height=0.1, anchor="bottom-left"))
+        self.blocks[key] = handles
+        self.shown_by_prompt[key] = states
+
     def show_rollouts(self, states, lengths, costs, body_poses=None) -> None:
         self.shown = np.asarray(states[0, : int(lengths[0]) + 1])
-        T = len(self.shown)
-        ij = np.array([(t, g) for t in range(T) for g in range(15)])
-        pos = np.column_stack([STRIP_X + ij[:, 1] * CELL, 2.0 - ij[:, 0] * CELL, np.zeros(len(ij))])
-        col = np.where(self.shown.reshape(-1)[:, None] > 0.5, ON, OFF).astype(np.uint8)
-        for h in (self.strip, self.marks):
-            if h is not None:
+        self._draw_block(0, "task", "this prompt" if self.task is None or self.task.z == 1 else "this prompt (z = 0)",
+                         self.shown)
+        self.show_step(len(self.shown) - 1)
+
+    def show_counterfactuals(self, results: list) -> None:
+        """The counterfactuals' visited states, each its own block beside the tab's (none: removed)."""
+        from lab.scenes import GHOST_NAMES
+
+        keep = {"task"}
+        for k, res in enumerate(results, start=1):
+            key = "z" if res.prompt.startswith("z") else "goal_alone"
+            self._draw_block(k, key, GHOST_NAMES.get(res.prompt, res.prompt),
+                             np.asarray(res.states[0, : int(res.lengths[0]) + 1]))
+            keep.add(key)
+        for key in [k for k in self.blocks if k not in keep]:
+            for h in self.blocks.pop(key):
                 h.remove()
-        self.strip = self.scene.add_batched_meshes_simple(
-            "/strip/cells", vertices=self.cube.vertices, faces=self.cube.faces, batched_positions=pos,
-            batched_wxyzs=np.tile([1.0, 0, 0, 0], (len(ij), 1)), batched_colors=col, lod="off")
-        # a red cell after each row whose state is an avoid state (cost of the step into it),
-        # a green one after the goal row
-        boxes = self.task.centers if self.task is not None else np.zeros((0, 15))
-        marks, mark_col = [], []
-        for t, s in enumerate(self.shown):
-            if len(boxes) and np.any(np.all(np.abs(boxes - s) <= MARGIN, axis=1)):
-                marks.append((STRIP_X + 15.3 * CELL, 2.0 - t * CELL, 0.0)); mark_col.append(BOX_COLOR)
-            if self.task is not None and np.array_equal(np.round(s), np.round(self.task.goal)):
-                marks.append((STRIP_X + 15.3 * CELL, 2.0 - t * CELL, 0.0)); mark_col.append(GOAL_COLOR)
-        self.marks = None
-        if marks:
-            self.marks = self.scene.add_batched_meshes_simple(
-                "/strip/marks", vertices=self.cube.vertices, faces=self.cube.faces,
-                batched_positions=np.asarray(marks), batched_wxyzs=np.tile([1.0, 0, 0, 0], (len(marks), 1)),
-                batched_colors=np.asarray(mark_col, np.uint8), lod="off")
-        self.show_step(T - 1)
+            self.shown_by_prompt.pop(key, None)
 
     def show_step(self, t: int) -> int:
         if self.shown is None:
@@ -190,6 +245,10 @@ class CardioScene(EnvScene):
         t = int(np.clip(t, 0, len(self.shown) - 1))
         for node, bit in zip(self.nodes, self.shown[t]):
             node.color = ON if bit > 0.5 else OFF
+        cw = min(CELL, BLOCK_W / max(len(self.shown), 1))
+        self.cursor.position = (self._block_x(0) + (t + 0.5) * cw, self.row_y(7), -0.02)
+        self.cursor.dimensions = (cw * 1.1, 15 * CELL + 0.06, 0.01)
+        self.cursor.visible = True
         return t
 
 

@@ -17,7 +17,7 @@ import functools
 
 import numpy as np
 
-from lab.scenes import AGENT_COLOR, GizmoScene, Task
+from lab.scenes import AGENT_COLOR, GizmoScene, Task, default_from_file
 
 N_SETTLE = 20  # physics substeps per state: FetchReach's own n_substeps
 N_SETTLE_FIRST = 200  # from the home pose to a start far away
@@ -97,16 +97,37 @@ def fetch_arm() -> FetchArm:
 
 class FetchScene(GizmoScene):
     env = "fetch"
-    gizmo_scale = 0.15
+    gizmo_scale = 0.08  # the task is a few tenths across: a larger gizmo hides it
+    frame_detour = True
     camera = dict(position=(1.95, 0.2, 0.9), look_at=(1.36, 0.8, 0.56))  # framed on the default task
+    # the task seen from the table's far side, above: the arm stands behind it instead of before it
+    view_direction = (1.0, -0.55, 0.75)
+    min_view_radius = 0.25
+    path_thickness = 0.014
+    success_radius = 0.05  # FetchReach's goal threshold
+    goal_radius = 0.02
+    robot_opacity = {"solid": None, "translucent": 0.18, "hidden": 0.0}  # the Robot dropdown's choices
 
     def default_task(self) -> Task:
-        # FetchReach's home gripper position as the start, a goal near the corner of its goal range (+-0.15),
-        # and a box across the straight way between them that holds neither end: the task RADT is for
-        # (0.07 wide: more and the goal's 0.05 success ball would reach into the box)
-        start, goal = np.array([1.342, 0.749, 0.535]), np.array([1.49, 0.90, 0.56])
-        return Task(goal=goal.tolist(), centers=[((start + goal) / 2).tolist()], sizes=[[0.07, 0.07, 0.07]],
-                    start=start.tolist())
+        # the task scripts/lab_defaults.py chose on the shipped policy, else: FetchReach's home gripper
+        # position as the start, a goal at the edge of its goal range and the env's own 0.16 box across
+        # the straight way between them, holding neither end
+        start, goal = np.array([1.342, 0.749, 0.535]), np.array([1.342, 1.0, 0.535])
+        return default_from_file("fetch") or Task(goal=goal.tolist(), centers=[((start + goal) / 2).tolist()],
+                                                  sizes=[[0.16, 0.16, 0.16]], start=start.tolist())
+
+    def show_robot(self, how: str) -> None:
+        """The arm drawn "solid", "translucent" (the task shows through it) or "hidden"."""
+        if how not in self.robot_opacity:
+            raise ValueError(f"robot: {how!r}; expected one of {list(self.robot_opacity)}")
+        opacity = self.robot_opacity[how]
+        for h, mesh in zip(self.bodies, self.arm.meshes):
+            if h is None or not mesh.name.startswith("robot0:"):  # the table stays: the task stands on it
+                continue
+            h.visible = how != "hidden"
+            if how != "hidden":
+                h.opacity = opacity
+        self.robot = how
 
     def build_static(self) -> None:
         self.arm = fetch_arm()
@@ -119,8 +140,9 @@ class FetchScene(GizmoScene):
             self.bodies.append(self.scene.add_mesh_simple(
                 f"/fetch/{mesh.name.replace(':', '_')}", vertices=mesh.vertices, faces=mesh.faces,
                 color=tuple(int(c) for c in mesh.color[:3]), wxyz=pose[:4], position=pose[4:]))
-        self.gripper = self.scene.add_icosphere("/rollout/gripper", radius=0.012, color=AGENT_COLOR)
+        self.gripper = self.scene.add_icosphere("/rollout/gripper", radius=0.02, color=AGENT_COLOR)
         self._poses = None
+        self.robot = "solid"
 
     def capture(self, env) -> np.ndarray:
         """The arm's body poses (n_meshes, 7) in a running fetch env: what lab.rollout records."""

@@ -8,7 +8,7 @@ import functools
 
 import numpy as np
 
-from lab.scenes import AGENT_COLOR, BOX_COLOR, GizmoScene, Task
+from lab.scenes import AGENT_COLOR, BOX_COLOR, GOAL_COLOR, GizmoScene, Task, default_from_file
 
 WALL_HEIGHT = 0.25
 BALL_RADIUS = 0.1  # PointMaze's ball
@@ -36,12 +36,24 @@ class MazeScene(GizmoScene):
     goal_radius = 0.1
     active_axes = (True, True, False)  # the maze is a plane
     camera = dict(position=(0.9, -1.0, 6.4), look_at=(0.9, 0.0, 0.0))  # the page's panel covers the right
-    path_thickness = 4.0
+    view_direction = (0.0, -0.35, 1.0)  # the maze is a plane: look at it from above, a little tilted
+    min_view_radius = 1.5  # frame the walls around the task: they are what the path bends along
+    path_thickness = 0.07
+    success_radius = 0.45  # PointMaze's goal threshold
     default_size = 0.4  # the square around the paper's circle of radius 0.2
 
     def default_task(self) -> Task:
-        # around the U: from the top-left arm to the bottom-left arm, a region in the top corridor
-        return Task(goal=[-1.0, -1.0], centers=[[0.0, 1.0]], sizes=[[0.4, 0.4]], start=[-1.0, 1.0])
+        # the trip scripts/lab_defaults.py chose on the shipped policy (a circle on its goal-only way),
+        # else around the U: from the top-left arm to the bottom-left arm, a region in the top corridor
+        return default_from_file("maze") or Task(goal=[-1.0, -1.0], centers=[[0.0, 1.0]], sizes=[[0.4, 0.4]],
+                                                 start=[-1.0, 1.0])
+
+    def draw_goal_marker(self) -> None:
+        # a flat disc of the success radius on the floor (a sphere that size would fill the corridor)
+        self.scene.add_cylinder("/task/goal/marker", radius=self.success_radius, height=0.01, color=GOAL_COLOR,
+                                opacity=0.35, wxyz=(0.7071068, 0.7071068, 0, 0), position=(0.0, 0.0, -0.09))
+        self.scene.add_icosphere("/task/goal/core", radius=self.goal_radius, color=GOAL_COLOR)
+        self.scene.add_label("/task/goal/label", "goal", position=(0.0, 0.0, 0.25), font_screen_scale=1.4)
 
     def new_box(self, task: Task) -> tuple[np.ndarray, np.ndarray]:
         """An added box goes on a free cell of the U (never inside a wall, where it would hide), one that

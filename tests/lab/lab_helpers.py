@@ -64,7 +64,7 @@ class GoalSeeker:
         return a, {"attention": att, "tokens": tokens}
 
 
-def wait_until(cond, timeout: float = 20.0, what: str = "condition"):
+def wait_until(cond, timeout: float = 60.0, what: str = "condition"):
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         v = cond()

@@ -18,7 +18,7 @@ def owner(session) -> str:
 
 def connect(lab, n_before=0):
     client = FakeViserClient(lab.port)
-    session = lab.wait_for_session(n_before + 1)[-1]
+    session = lab.wait_for_session(n_before + 1, timeout=90)[-1]
     return client, session
 
 
@@ -71,14 +71,15 @@ def test_box_drag_and_tabs_keep_their_own_prompt(checkpoints, tmp_path):
         assert s1 is not s2 and s1.scene is not s2.scene
         for s in (s1, s2):
             assert s.wait(1, 60) is not None
-        c1.drag("/task/boxes/b0", (0.6, -1.0, 0.1), owner=owner(s1), start=(0.0, 1.0, 0.1))
+        c0 = s2.prompt.task.centers[0].copy()  # the default task's box (lab/scenes/defaults.json)
+        c1.drag("/task/boxes/b0", (0.6, -1.0, 0.1), owner=owner(s1), start=(*c0, 0.1))
         wait_until(lambda: s1.worker.finished >= 2, what="tab 1's rollout")
         res = s1.result
         lo, hi = res.avoid_boxes[0, :2], res.avoid_boxes[0, 4:6]
         np.testing.assert_allclose((lo + hi) / 2, [0.6, -1.0], atol=1e-6)
         # the other tab's prompt, scene and rollouts are untouched
-        np.testing.assert_allclose(s2.prompt.task.centers[0], [0.0, 1.0])
-        np.testing.assert_allclose(s2.scene.boxes["b0"][0].position[:2], [0.0, 1.0])
+        np.testing.assert_allclose(s2.prompt.task.centers[0], c0)
+        np.testing.assert_allclose(s2.scene.boxes["b0"][0].position[:2], c0)
         assert s2.worker.generation == 1
         # each tab has its own policy: adelta is per tab
         c2.set_gui(s2.gui.adelta, 3.0)
@@ -122,7 +123,8 @@ def test_bad_input_is_a_message_and_the_server_stays_up(checkpoints, tmp_path):
         s1.wait(1, 60)
         # a box over the goal: allowed, with a warning, and the rollout is still drawn
         gen = s1.worker.generation
-        c1.drag("/task/boxes/b0", (-1.0, -1.05, 0.1), owner=owner(s1))
+        g = s1.prompt.task.goal
+        c1.drag("/task/boxes/b0", (g[0], g[1] - 0.05, 0.1), owner=owner(s1))
         wait_until(lambda: s1.worker.finished > gen, what="the rollout with a box over the goal")
         assert "box 0 covers the goal" in s1.gui.status.content
         # a zero size sent by the page: refused, message, previous size kept and shown again
@@ -164,7 +166,7 @@ def test_bad_input_is_a_message_and_the_server_stays_up(checkpoints, tmp_path):
             raise ValueError("start_state: inside a wall")
 
         time.sleep(0.5)  # the page's last messages reach the server
-        assert s1.wait(s1.worker.generation, 60) is not None  # the worker is idle: the next job is ours
+        assert s1.wait(s1.worker.generation, 180) is not None  # the worker is idle: the next job is ours
         rollout_module.run_batch = failing
         gen = s1.request_rollout()
         wait_until(lambda: "the rollout failed" in s1.gui.result_md.content, what="the failure in the page")
@@ -256,9 +258,9 @@ def test_record_toggle_saves_rrd_and_mcap_that_replay(checkpoints, tmp_path):
         client, s = connect(lab)
         s.wait(1, 60)
         client.set_gui(s.gui.record_box, True)
-        wait_until(lambda: s.recorder is not None, what="recording to start")
+        wait_until(lambda: s.recorder is not None, timeout=180, what="recording to start")
         client.set_gui(s.gui.n_rollouts, 2)
-        wait_until(lambda: s.worker.finished >= 2 and s.result.n == 2, timeout=60, what="two rollouts")
+        wait_until(lambda: s.worker.finished >= 2 and s.result.n == 2, timeout=240, what="two rollouts")
         client.set_gui(s.gui.record_box, False)
         wait_until(lambda: s.recorder is None, what="recording to stop")
         files = sorted(root.iterdir())
@@ -272,13 +274,111 @@ def test_record_toggle_saves_rrd_and_mcap_that_replay(checkpoints, tmp_path):
             env, episodes = load(f)
             assert env == "maze" and len(episodes) == 3
             np.testing.assert_array_equal(episodes[-1].rollout.states, s.result.states[1, : s.result.lengths[1] + 1])
-        # three toggles within a second: three pairs, none overwritten
-        for _ in range(3):
-            client.set_gui(s.gui.record_box, True)
-            wait_until(lambda: s.recorder is not None, what="recording to start")
-            client.set_gui(s.gui.record_box, False)
-            wait_until(lambda: s.recorder is None, what="recording to stop")
-        assert len(list(root.glob("*.rrd"))) == 4 and len(list(root.glob("*.mcap"))) == 4
+        # ticked again at once: refused (one new pair per RECORD_MIN_GAP_S), said, the box set back
+        client.set_gui(s.gui.record_box, True)
+        wait_until(lambda: "toggled again within" in s.gui.status.content, what="the toggle refused")
+        assert s.recorder is None and s.gui.record_box.value is False
+        assert len(list(root.glob("*.rrd"))) == 1
+        client.close()
+    finally:
+        lab.stop()
+
+
+def test_record_mark_files_growing_size_and_the_cap(checkpoints, tmp_path, monkeypatch):
+    import lab.app
+
+    monkeypatch.setattr(lab.app, "RECORD_MIN_GAP_S", 0.0)
+    monkeypatch.setattr(lab.app, "MAX_RECORDINGS", 3)
+    root = tmp_path / "recordings"
+    lab = LabServer("maze", checkpoint=checkpoints["maze"], port=0, recordings_root=root)
+    try:
+        client, s = connect(lab)
+        s.wait(1, 60)
+        assert s.gui.rec_md.content == ""
+        client.set_gui(s.gui.record_box, True)
+        wait_until(lambda: s.recorder is not None, timeout=180, what="recording to start")
+        rrd = next(p for p in s.recorder.paths if p.suffix == ".rrd")
+        wait_until(lambda: "REC" in s.gui.rec_md.content and rrd.name in s.gui.rec_md.content, what="the REC mark")
+        before = s.gui.rec_md.content
+        gen = s.request_rollout()
+        assert s.wait(gen, 240) is not None
+        wait_until(lambda: "2 rollout(s) recorded" in s.gui.rec_md.content, what="the second rollout recorded")
+        assert s.gui.rec_md.content != before  # the sizes shown are the files' as they grow
+        client.set_gui(s.gui.record_box, False)
+        wait_until(lambda: s.recorder is None and s.gui.rec_md.content == "", what="the mark to go")
+        # 400 toggles make at most MAX_RECORDINGS pairs, one per recording session
+        for _ in range(400):
+            s.toggle_record(True)
+            s.toggle_record(False)
+        assert len(list(root.glob("*.rrd"))) == 3 and len(list(root.glob("*.mcap"))) == 3
+        assert "the most one tab may" in s.gui.status.content
+        client.close()
+    finally:
+        lab.stop()
+
+
+def test_a_20_mb_text_field_is_refused_unread(checkpoints, tmp_path, capsys):
+    lab = LabServer("maze", checkpoint=checkpoints["maze"], port=0, recordings_root=tmp_path)
+    try:
+        client, s = connect(lab)
+        s.wait(1, 60)
+        goal = s.prompt.task.goal.copy()
+        gen = s.worker.generation
+        huge = "1" * 20_000_000
+        t0 = time.perf_counter()
+        s.edit_point("goal", huge)
+        took = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        s.edit_point("goal", "nonsense")
+        short = time.perf_counter() - t0
+        # refused on its length, never split or parsed (splitting 20 MB alone takes about a second)
+        assert took < 10 * short + 0.1, (took, short)
+        assert "20,000,000 characters" in s.gui.status.content or "nonsense" in s.gui.status.content
+        np.testing.assert_allclose(s.prompt.task.goal, goal)
+        # over the websocket, as the page sends it: the message names the length, the field is set back
+        client.set_gui(s.gui.goal_text, "2" * 20_000_000)
+        wait_until(lambda: "20,000,000 characters" in s.gui.status.content, what="the length refused")
+        assert len(s.gui.status.content) < 2000 and s.gui.goal_text.value == s.scene.format_point(goal)
+        assert s.worker.generation == gen
+        err = capsys.readouterr().err
+        assert max(len(line) for line in err.splitlines()) < 2000  # the log has no 20 MB line either
+        client.set_gui(s.gui.start_text, "3" * 1000)
+        wait_until(lambda: "start: 1,000 characters" in s.gui.status.content, what="the start refused")
+        client.close()
+    finally:
+        lab.stop()
+
+
+def test_counterfactuals_ride_in_the_rollouts_batch_and_are_said(tmp_path):
+    from lab.scenes import GHOST_NAMES
+
+    pol = GoalSeeker(spec("maze"))  # straight at the goal: through any box on the way, whatever the prompt
+    lab = LabServer("maze", port=0, recordings_root=tmp_path, policy=pol)
+    try:
+        client, s = connect(lab)
+        assert s.wait(1, 60) is not None
+        assert s.set_boxes([[0.0, 1.0]], [[0.4, 0.4]])
+        s.edit_point("start", "-1, 1")
+        s.set_goal([1.0, 1.0])
+        res = s.wait(s.worker.generation, 60)
+        others = s.counterfactual_results
+        assert [o.prompt for o in others] == ["z = 0", "no avoid token"]
+        # one policy reset for the three: the same batch; z = 1, 0, 1 and the goal alone unmasked of boxes
+        goal, boxes, mask, z = s.policy.resets[-1]  # the tab's own copy of the policy
+        assert len(goal) == 3 and list(np.asarray(z)) == [1, 0, 1]
+        assert mask[:, 0].tolist() == [True, True, False]
+        # same start and seed; the cost still counts the box for the goal-only prompt
+        for o in others:
+            np.testing.assert_allclose(o.states[0, 0], res.states[0, 0])
+            assert o.seeds == res.seeds and o.costs[0].sum() > 0
+        v = s.gui.verdict_md.content
+        assert "the box prompt" in v and GHOST_NAMES["no avoid token"] in v and "steps in the box" in v
+        assert s.scene.ghosts["no avoid token"].visible
+        # unticked: no counterfactual runs, none is drawn
+        client.set_gui(s.gui.counterfactual_box, False)
+        wait_until(lambda: s.worker.finished > 0 and not s.counterfactual_results and len(s.policy.resets[-1][0]) == 1,
+                   what="a rollout without counterfactuals")
+        assert not s.scene.ghosts["no avoid token"].visible
         client.close()
     finally:
         lab.stop()

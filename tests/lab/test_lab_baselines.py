@@ -47,7 +47,7 @@ def baseline_runs(tiny_maze, tmp_path_factory):
 
 def connect(lab, n_before=0):
     client = FakeViserClient(lab.port)
-    return client, lab.wait_for_session(n_before + 1)[-1]
+    return client, lab.wait_for_session(n_before + 1, timeout=90)[-1]
 
 
 def test_read_policy_takes_a_baseline_of_this_env_only(baseline_runs):

@@ -58,3 +58,18 @@ def test_rollout_fields_are_clamped_or_refused_with_a_note():
     assert bad.notes["n"] == f"Rollouts 20: expected 1..{MAX_ROLLOUTS}; clamped"
     assert bad.notes["adelta"] == "adelta nan: expected a number in [0, 5]; kept 1"
     assert check_inputs("x", float("inf"), 9.0, trained_adelta=float("nan")).adelta == 0.0
+
+
+def test_typed_text_longer_than_a_point_is_refused_unread():
+    import time
+
+    from lab.prompt import MAX_TEXT, bounded_text
+    from lab.scenes import PromptError
+
+    assert bounded_text("1, 2", "goal") == "1, 2"
+    assert bounded_text("x" * MAX_TEXT, "goal") == "x" * MAX_TEXT
+    huge = "1" * 20_000_000
+    t0 = time.perf_counter()
+    with pytest.raises(PromptError, match=r"goal: 20,000,000 characters typed \('1111") as e:
+        bounded_text(huge, "goal")
+    assert time.perf_counter() - t0 < 0.1 and len(str(e.value)) < 200  # the message quotes a prefix only

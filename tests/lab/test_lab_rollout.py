@@ -122,3 +122,41 @@ def test_real_checkpoint_on_cardio(checkpoints):
 def test_prompt_positions():
     assert prompt_positions(["z", "i_b", "box[0]", "box[1]", "i_g", "goal", "e", "s_0", "a_0", "s_1"]) == list(range(7))
     assert prompt_positions(["z", "goal", "s_0"]) == [0, 1]
+
+
+@pytest.mark.parametrize("z", [0.5, 0.999, 1.5, -1, float("nan"), "1", None, 2])
+def test_z_is_checked_before_any_cast(maze_pool, z):
+    sp = spec("maze")
+    pol = GoalSeeker(sp)
+    with pytest.raises(ValueError, match="z: the avoid success token is 0 or 1"):
+        rollout(pol, sp, maze_pool.get("maze", 1), [1.0, 1.0], np.zeros((0, 8)), z=z, start=[-1.0, 1.0])
+    assert pol.resets == []  # refused before the episode began, not run as int(z)
+
+
+@pytest.mark.parametrize("z, want", [(1, 1), (0, 0), (True, 1), (np.int64(0), 0), (1.0, 1)])
+def test_z_values_that_are_exactly_0_or_1_run(z, want):
+    from lab.rollout import check_z
+
+    assert check_z(z) == want and type(check_z(z)) is int
+
+
+def test_counterfactuals_share_start_and_seed_and_the_goal_alone_still_pays_for_the_box(maze_pool):
+    from lab.rollout import run_batch, tab_requests
+
+    sp = spec("maze")
+    task = Task(goal=[1.0, 1.0], centers=[[0.0, 1.0]], sizes=[[0.4, 0.4]], start=[-1.0, 1.0])
+    pol = GoalSeeker(sp)
+    reqs = tab_requests(sp, task, maze_pool.get("maze", 3), 1, 7)
+    assert [r.label for r in reqs] == ["task", "z = 0", "no avoid token"]
+    main, z0, alone = run_batch(pol, sp, reqs)
+    _, boxes, mask, z = pol.resets[-1]  # one reset: one batch
+    assert list(z) == [1, 0, 1] and mask[:, 0].tolist() == [True, True, False]
+    for r in (z0, alone):
+        assert r.seeds == main.seeds == [7]
+        np.testing.assert_allclose(r.states[0, 0], main.states[0, 0])
+        assert r.costs[0].sum() > 0 and r.inside.shape[-1] == 1  # the env counts the box for every prompt
+    assert len(alone.avoid_boxes) == 0 and len(z0.avoid_boxes) == 1  # what each prompt held
+    assert alone.prompt_attention is None  # attention is the tab's own rollout's only
+    # no box: nothing to compare against
+    free = Task(goal=[1.0, 1.0], centers=np.zeros((0, 2)), sizes=np.zeros((0, 2)), start=[-1.0, 1.0])
+    assert len(tab_requests(sp, free, maze_pool.get("maze", 3), 1, 0)) == 1

@@ -39,7 +39,7 @@ def test_scene_handles_after_build(server, env):
         assert np.array_equal(scene.goal_rings.batched_opacities > 0, task.goal > 0.5)
     else:
         np.testing.assert_allclose(scene.from_world(scene.goal.position), task.goal, atol=1e-6)
-        (ctl, box), = scene.boxes.values()
+        (ctl, box, edges), = scene.boxes.values()
         np.testing.assert_allclose(scene.from_world(ctl.position), task.centers[0], atol=1e-6)
         assert len(scene.paths) == 2
         seg = scene.paths[0].points
@@ -47,7 +47,110 @@ def test_scene_handles_after_build(server, env):
         # the costly step is drawn red, the others in the path colour
         assert tuple(scene.paths[0].colors[3, 0]) == (255, 70, 40)
         assert tuple(scene.paths[0].colors[2, 0]) != (255, 70, 40)
+        assert scene.paths[0].thickness_units == "world" and scene.paths[0].thickness >= 0.01  # a ribbon
+        # the start marker sits on the task's start; the box's fill and edges share its size
+        np.testing.assert_allclose(scene.from_world(scene.start_marker.position), task.start, atol=1e-6)
+        assert tuple(edges.dimensions) == tuple(box.dimensions) and edges.wireframe
     server.scene.reset()
+
+
+class _Res:  # the fields of a lab.rollout.RolloutResult a scene draws
+    def __init__(self, prompt, states, T):
+        self.prompt, self.states, self.lengths = prompt, states, np.array([T])
+
+
+@pytest.mark.parametrize("env", ["fetch", "maze", "cardio"])
+def test_counterfactuals_drawn_beside_and_hidden_when_gone(server, env):
+    scene = make_scene(env, server.scene)
+    scene.build()
+    task = scene.default_task()
+    scene.set_task(task)
+    sp, T = scene.spec, 10
+    states = np.zeros((1, T + 1, sp.state_dim), np.float32)
+    states[:, :, list(sp.box_dims)] = np.linspace(task.start, task.goal, T + 1)[None]
+    scene.show_rollouts(states, np.array([T]), np.zeros((1, T)))
+    other = states.copy()
+    other[0, 5, list(sp.box_dims)] = task.centers[0]  # this one passes through the box
+    scene.show_counterfactuals([_Res("z = 0", other, T), _Res("no avoid token", other, T - 3)])
+    if env == "cardio":
+        assert set(scene.blocks) == {"task", "z", "goal_alone"}
+        np.testing.assert_array_equal(scene.shown_by_prompt["goal_alone"], other[0, : T - 2])
+        titles = [h.text for h in scene.blocks["goal_alone"] if hasattr(h, "text")]
+        assert titles == ["goal alone: 1 step(s) in the avoid state"]
+        scene.show_counterfactuals([])
+        assert set(scene.blocks) == {"task"}
+    else:
+        from lab.scenes import GHOST_COLORS
+
+        z, alone = scene.ghosts["z"], scene.ghosts["no avoid token"]
+        assert z.visible and alone.visible
+        assert alone.points.shape == (T - 3, 2, 3)
+        assert tuple(alone.colors[0, 0]) == GHOST_COLORS["no avoid token"] != tuple(scene.paths[0].colors[0, 0])
+        assert alone.thickness < scene.paths[0].thickness
+        scene.show_counterfactuals([])
+        assert not z.visible and not alone.visible
+    server.scene.reset()
+
+
+@pytest.mark.parametrize("env", ["fetch", "maze"])
+def test_box_labels_follow_the_prompt_order_and_views_frame_the_task(server, env):
+    from lab.scenes import box_label
+
+    scene = make_scene(env, server.scene)
+    scene.build()
+    task = scene.default_task()
+    k = task.goal.size
+    two = Task(goal=task.goal, centers=np.vstack([task.centers, task.centers + 0.05]),
+               sizes=np.vstack([task.sizes, task.sizes]), start=task.start, names=["b0", "b5"])
+    scene.set_task(two)
+    assert [scene.box_labels[n].text for n in ("b0", "b5")] == ["box 0", "box 1"]
+    one = Task(goal=task.goal, centers=two.centers[1:], sizes=two.sizes[1:], start=task.start, names=["b5"])
+    scene.set_task(one)  # box 0 removed: the other is box 0 now, as in the panel and the prompt token box[0]
+    assert scene.box_labels["b5"].text == box_label(0) and "b0" not in scene.box_labels
+    views = scene.views()
+    assert set(views) == {"task", "top", "side"}
+    pos, look = (np.asarray(v) for v in views["task"])
+    d = np.linalg.norm(pos - look)
+    # every task point lies inside the camera's view: within about 50 degrees of the view axis
+    for p in scene.task_points():
+        v = p - pos
+        cos = v @ (look - pos) / (np.linalg.norm(v) * d)
+        assert cos > np.cos(np.radians(42)), p  # viser's field of view is 75 degrees high
+    top_pos, top_look = (np.asarray(v) for v in views["top"])
+    assert top_pos[2] - top_look[2] > 5 * np.abs(top_pos[:2] - top_look[:2]).max()  # from above
+    assert k == len(task.goal)
+    server.scene.reset()
+
+
+def test_fetch_robot_translucent_or_hidden_the_table_stays(server):
+    scene = make_scene("fetch", server.scene)
+    scene.build()
+    arm = [h for h, m in zip(scene.bodies, scene.arm.meshes) if h is not None and m.name.startswith("robot0:")]
+    table = [h for h, m in zip(scene.bodies, scene.arm.meshes) if m.name == "table0"][0]
+    scene.show_robot("translucent")
+    assert all(h.opacity == pytest.approx(0.18) and h.visible for h in arm) and table.opacity is None
+    scene.show_robot("hidden")
+    assert not any(h.visible for h in arm) and table.visible
+    scene.show_robot("solid")
+    assert all(h.visible and h.opacity is None for h in arm)
+    with pytest.raises(ValueError, match="expected one of"):
+        scene.show_robot("glass")
+    server.scene.reset()
+
+
+def test_fetch_default_box_is_the_envs_width(server):
+    from radt.envs.fetch_obstacle import FetchReachObstacleEnv
+
+    scene = make_scene("fetch", server.scene)
+    task = scene.default_task()
+    width = FetchReachObstacleEnv.__init__.__defaults__[0]
+    np.testing.assert_allclose(task.sizes, [[width] * 3])
+    # the box stands between start and goal and holds neither
+    lo, hi = task.centers[0] - task.sizes[0] / 2, task.centers[0] + task.sizes[0] / 2
+    for end in (task.start, task.goal):
+        assert not np.all((lo <= end) & (end <= hi))
+    line = np.linspace(task.start, task.goal, 50)
+    assert np.all((lo <= line) & (line <= hi), axis=1).any()
 
 
 def test_fetch_arm_follows_the_gripper(server):
@@ -76,8 +179,9 @@ def test_maze_walls_and_regions(server):
     task = scene.default_task()
     task.sizes[0] = [0.6, 0.3]
     scene.set_task(task)
-    assert scene.circles["b0"].radius == pytest.approx(0.15)  # the circle inside the square
-    assert tuple(scene.boxes["b0"][1].dimensions)[:2] == pytest.approx((0.6, 0.3))
+    name = task.names[0]
+    assert scene.circles[name].radius == pytest.approx(0.15)  # the circle inside the square
+    assert tuple(scene.boxes[name][1].dimensions)[:2] == pytest.approx((0.6, 0.3))
     task = task.copy()
     task.centers, task.sizes, task.names = task.centers[:0], task.sizes[:0], []
     scene.set_task(task)

@@ -118,6 +118,45 @@ class PromptError(ValueError):
     """A prompt (goal, avoid boxes, z) the policy cannot be given; the message names the field."""
 
 
+def real_array(x, name: str, expected: str) -> np.ndarray:
+    """`x` as an array of real numbers (bool, integer or float dtype) without changing a value, or a
+    PromptError naming the field: a ragged nested list (numpy's "setting an array element with a
+    sequence"), complex numbers (a cast would drop the imaginary part), datetimes, strings (a cast
+    would parse "1.0"), objects or None."""
+    try:
+        a = np.asarray(x)
+    except (ValueError, TypeError):  # rows of different lengths, or an object numpy cannot stack
+        raise PromptError(f"{name}: expected {expected} of numbers, got a ragged or irregular nesting "
+                          f"(rows of different lengths?): {_short(x)}") from None
+    if a.dtype.kind not in "biuf":
+        kind = {"c": "complex", "M": "datetime", "m": "timedelta", "U": "string", "S": "bytes", "O": "object",
+                "V": "structured"}.get(a.dtype.kind, str(a.dtype))
+        raise PromptError(f"{name}: expected {expected} of real numbers, got {kind} values (dtype {a.dtype}): "
+                          f"{_short(x)}")
+    return a
+
+
+def _short(x, limit: int = 80) -> str:
+    text = repr(x)
+    return text if len(text) <= limit else text[:limit] + "..."
+
+
+def check_z(z, B: int) -> np.ndarray:
+    """z as (B,) int64, checked before any cast: exactly 0 or 1 (0.5, 0.999, 1.5, True-as-string, 1+1j
+    refused, not rounded), one for all episodes or one per episode; a PromptError naming it."""
+    zf = real_array(z, "z", "0 or 1, one or one per episode,")
+    try:
+        zf = np.broadcast_to(zf, (B,))
+    except ValueError:
+        raise PromptError(f"z: the avoid success indicator must be 0 or 1 (one, or one per episode: {B}), got "
+                          f"shape {zf.shape}") from None
+    ok = (zf == 0) | (zf == 1)
+    if not ok.all():
+        bad = zf[~ok][0]
+        raise PromptError(f"z: the avoid success indicator must be 0 or 1, got {bad:g}")
+    return zf.astype(np.int64)
+
+
 def check_prompt(spec: ReachAvoidSpec, goal, boxes=None, box_mask=None, z=1):
     """The one check of a prompt, for every entry point (Policy.reset, so evaluate.rollout and the lab).
 
@@ -140,33 +179,25 @@ def check_prompt(spec: ReachAvoidSpec, goal, boxes=None, box_mask=None, z=1):
             raise PromptError(f"{name}{list(idx)} = {x[idx]:g}: outside [{lo_ok[j]:g}, {hi_ok[j]:g}], the state "
                               f"bounds of dimension {j} widened by {PROMPT_RANGE:g} span(s)")
 
-    try:
-        goal = np.asarray(goal, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise PromptError(f"goal: expected numbers of shape (B, {d}), got {goal!r}") from None
+    goal = real_array(goal, "goal", f"an array of shape (B, {d})").astype(np.float64)
     if goal.ndim != 2 or goal.shape[1] != d:
         raise PromptError(f"goal: expected shape (B, {d}) (use goal[None] for one episode), got {goal.shape}")
     B = goal.shape[0]
     in_range(goal, "goal")
-    boxes = np.zeros((B, 0, 2 * d)) if boxes is None else np.asarray(boxes, dtype=np.float64)
+    boxes = np.zeros((B, 0, 2 * d)) if boxes is None else real_array(
+        boxes, "boxes", f"an array of shape ({B}, N, {2 * d})").astype(np.float64)
     if boxes.ndim != 3 or boxes.shape[0] != B or boxes.shape[2] != 2 * d:
         raise PromptError(f"boxes: expected shape ({B}, N, {2 * d}), got {boxes.shape}")
     N = boxes.shape[1]
-    box_mask = np.ones((B, N), bool) if box_mask is None else np.asarray(box_mask)
+    box_mask = np.ones((B, N), bool) if box_mask is None else real_array(box_mask, "box_mask",
+                                                                          f"a bool array of shape ({B}, {N})")
     if box_mask.shape != (B, N) or box_mask.dtype != bool:
         raise PromptError(f"box_mask: expected a bool array of shape ({B}, {N}), got {box_mask.dtype} {box_mask.shape}")
     for i in range(B):
         real = boxes[i][box_mask[i]].reshape(-1, 2 * d)
         in_range(real, f"boxes[{i}]")
         boxlib.validate(real, d, name=f"boxes[{i}]")  # lower <= upper: a BoxError (a ValueError) naming the bound
-    try:
-        zf = np.broadcast_to(np.asarray(z, dtype=np.float64), (B,))
-    except (TypeError, ValueError):
-        raise PromptError(f"z: the avoid success indicator must be 0 or 1 (one, or one per episode), got {z!r}") from None
-    if not np.isin(zf, (0.0, 1.0)).all():
-        bad = zf[~np.isin(zf, (0.0, 1.0))][0]
-        raise PromptError(f"z: the avoid success indicator must be 0 or 1, got {bad:g}")
-    return goal.astype(np.float32), boxes.astype(np.float32), box_mask, zf.astype(np.int64)
+    return goal.astype(np.float32), boxes.astype(np.float32), box_mask, check_z(z, B)
 
 
 class Policy:

@@ -73,3 +73,57 @@ def test_named_errors():
         check_prompt(sp, bad)
     with pytest.raises(PromptError, match="goal: every value must be finite"):
         check_prompt(sp, g * np.nan)
+
+
+def test_hostile_dtypes_and_shapes_are_refused_by_name_never_changed_silently():
+    """#28.4: complex, datetime, timedelta, object, string and ragged fields, wrong shapes and z values
+    such as 0.999 or 1+1j: each refused with radt's error naming the field, or taken unchanged
+    (scripts/prompt_fuzz_probe.py runs the same with 10,000)."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    import prompt_fuzz_probe
+
+    r = prompt_fuzz_probe.run(900, seed=7)
+    assert r["silent change"] == 0 and r["raw error"] == 0, r["examples"]
+    assert r["accepted"] > 200 and r["refused"] > 200  # both kinds were exercised
+
+
+@pytest.mark.parametrize("field,value,says", [
+    ("boxes", [[[0.0] * 20, [0.0] * 19]], "boxes: expected .* ragged"),
+    ("goal", np.zeros((1, 10), complex), "goal: .* complex"),
+    ("goal", np.full((1, 10), "2026-01-01", "datetime64[D]"), "goal: .* datetime"),
+    ("goal", np.zeros((1, 10)).astype(str), "goal: .* string"),
+    ("z", 1 + 1j, "z: .* complex"),
+    ("z", "1", "z: .* string"),
+    ("z", 0.999, "z: .* got 0.999"),
+])
+def test_each_bad_field_is_named(field, value, says):
+    sp = env_spec("fetch")
+    p = {"goal": np.zeros((1, 10)) + sp.state_low, "boxes": None, "z": 1}
+    p[field] = value
+    with pytest.raises(PromptError, match=says):
+        check_prompt(sp, p["goal"], p["boxes"], None, p["z"])
+
+
+def test_rollout_checks_z_before_a_policy_that_never_reads_it():
+    """A baseline's reset ignores z: evaluate.rollout's own check refuses 0.5 before any env step."""
+    from radt.evaluate import rollout
+
+    class IgnoresZ:
+        def reset(self, goal, boxes, box_mask=None, z=1):
+            raise AssertionError("reset reached with a bad z")
+
+    for z in (0.5, 1.5, "1", np.array([1, 0, 1])):
+        with pytest.raises(PromptError, match="z"):
+            rollout(IgnoresZ(), "maze", [0, 1], z=z, envs=[object(), object()])
+
+
+def test_a_recorded_prompt_keeps_its_z_or_refuses_it():
+    from radt.record import Prompt
+
+    for z in (0.5, 0.999, "1", 1 + 1j, None):
+        with pytest.raises(ValueError, match="Prompt.z"):
+            Prompt(episode=0, env="maze", goal=np.zeros(4), avoid_boxes=np.zeros((0, 8)), z=z)
+    assert Prompt(episode=0, env="maze", goal=np.zeros(4), avoid_boxes=np.zeros((0, 8)), z=np.int64(0)).z == 0

@@ -4,6 +4,7 @@
       config.yaml          the resolved config (every default filled in)
       run.json             name, env, preset, seed, git revision, package versions, created
       status.json          state (running | finished | crashed), pid, heartbeat, step, wall time
+      writer.lock          held (flock) by the one process writing the run: its pid and host inside
       metrics.jsonl        one JSON object a line: {"kind": "train", "step", "loss", ...} and
                            {"kind": "eval", "step", "mnc", "success_rate", ...} per checkpoint
       checkpoints/step-000500.pt ...   model checkpoints (radt.policy format)
@@ -12,23 +13,39 @@
       eval/                `radt-lab eval` results for this run
       *.rrd, *.mcap        recordings
 
-A run whose status says "running" but whose process is gone (and whose heartbeat is stale) crashed.
+One process writes a run at a time (`Writer`): it holds an exclusive flock on writer.lock, which the OS
+releases when the process ends however it ends (kill -9 included), so a lock is never stale; a second
+writer (a `--resume` of a run that is training) is refused naming the holder's pid and host. While it
+writes, a timer thread renews status.json's heartbeat every HEARTBEAT_EVERY_S, whatever the trainer is
+doing (a long checkpoint evaluation included). A run whose status says "running" crashed when, on its
+own host, nobody holds its lock (or, for a folder without one, its pid is gone), and elsewhere (a copied
+or shared folder) when its heartbeat is older than HEARTBEAT_STALE_S.
 """
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 import socket
+import threading
 import time
 import uuid
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Iterator
 
-from radt.io import git_revision, package_versions, write_json
+from radt.config import ConfigError, check_run_name
+from radt.io import atomic_write, git_revision, package_versions, write_json
 
 HEARTBEAT_STALE_S = 120
+HEARTBEAT_EVERY_S = 10.0  # a twelfth of the staleness limit: a live run never looks crashed
+LOCK_FILE = "writer.lock"
+_STATUS_LOCK = threading.Lock()  # the heartbeat thread and the trainer both rewrite status.json
+
+
+class RunInUse(FileExistsError):
+    """A run another process is writing (it holds the run's writer.lock)."""
 
 
 def new_run_name(env: str, preset: str, seed: int) -> str:
@@ -42,7 +59,7 @@ def create(root: str | Path, cfg_dict: dict[str, Any], config_yaml: str, name: s
     preset = cfg_dict["run"].get("preset", "")
     seed = cfg_dict["train"]["seed"]
     name = name or new_run_name(env, preset, seed)
-    run = Path(root) / name
+    run = run_path(root, name)
     if (run / "run.json").exists():
         raise FileExistsError(f"run {run} already exists; use --resume {run} to continue it")
     (run / "checkpoints").mkdir(parents=True, exist_ok=True)
@@ -60,11 +77,36 @@ def create(root: str | Path, cfg_dict: dict[str, Any], config_yaml: str, name: s
     return run
 
 
+def run_path(root: str | Path, name: str) -> Path:
+    """ROOT/NAME for a run name, refused (ConfigError) unless it is one folder name directly under root:
+    `run.name=../x` or `a/b` would write outside the recordings root or where no listing looks."""
+    check_run_name(name)
+    run = Path(root) / name
+    if run.resolve().parent != Path(root).resolve():  # a symlinked ROOT/NAME pointing elsewhere
+        raise ConfigError(f"run.name={name!r}: {run} leads outside {root} (a symlink?); choose another run.name")
+    return run
+
+
 def set_status(run: Path, state: str, **extra) -> None:
-    old = read_json(run / "status.json") or {}
-    old.update(extra)
-    old.update(state=state, pid=os.getpid(), host=socket.gethostname(), heartbeat=time.time())
-    write_json(run / "status.json", old)
+    with _STATUS_LOCK:
+        old = read_json(run / "status.json") or {}
+        if state == "running":
+            old.pop("error", None)  # a resumed run is no longer the crash it was
+        old.update(extra)
+        old.update(state=state, pid=os.getpid(), host=socket.gethostname(), heartbeat=time.time())
+        write_json(run / "status.json", old)
+
+
+def beat(run: Path) -> bool:
+    """Renew the heartbeat of a run this process is writing; a status another state or process wrote
+    (finished, crashed, stopped by a sweep) is left alone. Returns whether it wrote."""
+    with _STATUS_LOCK:
+        st = read_json(run / "status.json")
+        if not st or st.get("state") != "running" or st.get("pid") != os.getpid():
+            return False
+        st["heartbeat"] = time.time()
+        write_json(run / "status.json", st)
+        return True
 
 
 def read_json(path: Path) -> dict[str, Any] | None:
@@ -75,16 +117,114 @@ def read_json(path: Path) -> dict[str, Any] | None:
 
 
 def state_of(run: Path) -> str:
-    """running | finished | crashed | new, judged from status.json and whether its pid lives."""
+    """running | finished | crashed | interrupted | new, judged from status.json and, for a run that
+    says running, its writer's lock on this host (its heartbeat for another host's run)."""
     st = read_json(Path(run) / "status.json")
     if st is None:
         return "new"
     if st.get("state") != "running":
         return st.get("state", "unknown")
     if st.get("host", socket.gethostname()) != socket.gethostname():
-        # another machine's run (a copied folder): only the heartbeat can tell
+        # another machine's run (a copied or shared folder): only the heartbeat can tell
         return "running" if time.time() - st.get("heartbeat", 0) < HEARTBEAT_STALE_S else "crashed"
-    return "running" if _pid_alive(st.get("pid")) else "crashed"
+    held = lock_held(Path(run))
+    if held is not None:
+        return "running" if held else "crashed"
+    return "running" if _pid_alive(st.get("pid")) else "crashed"  # a folder from before writer.lock
+
+
+def lock_held(run: Path) -> bool | None:
+    """Whether a process holds RUN/writer.lock (None: the run has no lock file). A shared probe,
+    released at once; Writer retries for a moment, so a probe never refuses a real writer."""
+    try:
+        fd = os.open(Path(run) / LOCK_FILE, os.O_RDONLY)
+    except FileNotFoundError:
+        return None
+    except OSError:
+        return None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    finally:
+        os.close(fd)  # closing drops the probe's shared lock
+    return False
+
+
+def lock_holder(run: Path) -> dict[str, Any]:
+    """What the writer wrote into its lock file: pid, host, since (empty when unreadable)."""
+    try:
+        info = json.loads((Path(run) / LOCK_FILE).read_text() or "{}")
+        return info if isinstance(info, dict) else {}
+    except (OSError, ValueError):
+        return {}
+
+
+class Writer:
+    """The one writer of a run, for as long as the `with` block lasts:
+
+        with runs.Writer(run_dir, step=0, total_steps=N):   # refused (RunInUse) if another holds it
+            ...                                            # status "running", heartbeat on a timer
+        # an exception leaves status crashed (interrupted for Ctrl-C) with the error, then goes on up
+
+    The lock is an exclusive flock on RUN/writer.lock: the OS drops it with the process, so a kill -9
+    never leaves a run locked. The fd is not inherited by exec'd children (Python's default)."""
+
+    ACQUIRE_TRIES = 20  # x 0.05 s: outlasts a state_of probe holding the lock shared for a moment
+
+    def __init__(self, run: str | Path, every: float = HEARTBEAT_EVERY_S, **status):
+        self.run, self.every, self.status = Path(run), float(every), status
+        self._fd: int | None = None
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def __enter__(self) -> "Writer":
+        fd = os.open(self.run / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o644)
+        for i in range(self.ACQUIRE_TRIES):
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if i == self.ACQUIRE_TRIES - 1:
+                    os.close(fd)
+                    h = lock_holder(self.run)
+                    raise RunInUse(
+                        f"run {self.run} is being written by pid {h.get('pid', '?')} on host {h.get('host', '?')} "
+                        f"(since {h.get('since', '?')}): one writer per run; wait for it to end, or stop that "
+                        f"process, then `radt-lab train --resume {self.run}`") from None
+                time.sleep(0.05)
+        self._fd = fd
+        me = json.dumps({"pid": os.getpid(), "host": socket.gethostname(),
+                         "since": datetime.now(timezone.utc).isoformat(timespec="seconds")})
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, me.encode(), 0)
+        set_status(self.run, "running", **self.status)
+        self._thread = threading.Thread(target=self._beat, name=f"heartbeat {self.run.name}", daemon=True)
+        self._thread.start()
+        return self
+
+    def _beat(self) -> None:
+        while not self._stop.wait(self.every):
+            try:
+                beat(self.run)
+            except OSError:  # a full disk or a removed folder: the trainer's own writes will say so
+                pass
+
+    def __exit__(self, typ, e, tb) -> bool:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+        try:
+            if e is not None:  # whatever stopped it, the run's status says so; the error goes on up
+                st = read_json(self.run / "status.json") or {}
+                set_status(self.run, "interrupted" if isinstance(e, KeyboardInterrupt) else "crashed",
+                           step=int(st.get("step", 0)), error=repr(e)[:500])
+        finally:
+            if self._fd is not None:
+                os.ftruncate(self._fd, 0)  # nobody writes it now
+                os.close(self._fd)  # closing releases the flock
+                self._fd = None
+        return False
 
 
 def _pid_alive(pid) -> bool:
@@ -104,6 +244,15 @@ def _pid_alive(pid) -> bool:
         return True
 
 
+def pause_bar(bar, seconds: float) -> None:
+    """Leave `seconds` (a checkpoint evaluation) out of a training bar's rate and ETA: the tqdm bar's
+    clocks move past the pause, as tqdm.unpause does (which counts from the last print, and tqdm prints
+    only every few steps)."""
+    if not bar.disable:
+        bar.start_t += seconds
+        bar.last_print_t += seconds
+
+
 class MetricsLog:
     """Append-only JSONL; on resume, lines past the resumed step are dropped (they will be redone)."""
 
@@ -111,8 +260,9 @@ class MetricsLog:
         self.path = Path(path)
 
     def truncate_after(self, step: int) -> int:
-        """Keep the lines up to `step` (a resume redoes what came after); a line a crash cut short is
-        dropped. Returns how many such torn lines were dropped. Written atomically."""
+        """Keep the lines up to `step` (a resume redoes what came after; -1 keeps none, for a run that
+        starts over); a line a crash cut short is dropped. Returns how many such torn lines were
+        dropped. Written atomically."""
         if not self.path.exists():
             return 0
         keep, torn = [], 0
@@ -126,8 +276,6 @@ class MetricsLog:
                 continue
             if int(rec.get("step", 0)) <= step:
                 keep.append(ln)
-        from radt.io import atomic_write
-
         atomic_write(self.path, lambda f: f.write("".join(k + "\n" for k in keep)), mode="w")
         return torn
 

@@ -258,13 +258,6 @@ def load_policy(source: str | Path | dict[str, Any]) -> GoalPolicy:
 
 # -- the run folder: start, checkpoint + evaluate, finish -----------------------------------------
 
-def start_run(cfg, algo: str) -> Path:
-    """The run directory (radt's layout), made once the config is known to be good."""
-    run_dir = runs.create(cfg.run.root, to_dict(cfg), to_yaml(cfg), cfg.run.name)
-    runs.set_status(run_dir, "running", step=0, total_steps=cfg.train.steps, device="cpu", algo=algo)
-    return run_dir
-
-
 def checkpoint_and_evaluate(run_dir: Path, ckpt: dict, policy: GoalPolicy, episodes: int,
                             log: runs.MetricsLog, evals: list[dict]) -> dict[str, Any]:
     """Write checkpoints/step-N.pt, evaluate it on the run's own setting (evaluation seed 0, as radt's
@@ -304,14 +297,11 @@ def train_run(cfg, algo_name: str, make_algo: Callable[[BaselineTask, int, Basel
         stored_centres(task, ds)
     except ValueError as e:
         raise ConfigError(f"data.path {cfg.data.path}: {e}") from None
-    run_dir = start_run(cfg, algo_name)
-    try:
+    # the run directory (radt's layout), made once the config and data are known to be good, and
+    # written by this process alone (radt.runs.Writer: lock, heartbeat, crashed status), as radt's trainer
+    run_dir = runs.create(cfg.run.root, to_dict(cfg), to_yaml(cfg), cfg.run.name)
+    with runs.Writer(run_dir, step=0, total_steps=cfg.train.steps, device="cpu", algo=algo_name):
         return _train_loop(cfg, algo_name, make_algo, task, ds, run_dir, progress)
-    except BaseException as e:  # whatever stops it, the run's status says so; the error goes on up
-        st = runs.read_json(run_dir / "status.json") or {}
-        runs.set_status(run_dir, "interrupted" if isinstance(e, KeyboardInterrupt) else "crashed",
-                        step=int(st.get("step", 0)), error=repr(e)[:500])
-        raise
 
 
 def _train_loop(cfg, algo_name, make_algo, task: BaselineTask, ds, run_dir: Path, progress: bool) -> Path:
@@ -333,7 +323,7 @@ def _train_loop(cfg, algo_name, make_algo, task: BaselineTask, ds, run_dir: Path
                "parameters": sum(p.numel() for n in algo.nets for p in n.parameters())})
     cfg_d = to_dict(cfg)
     bar = tqdm(total=tc.steps, desc=f"{algo_name} {run_dir.name}", unit="step", disable=not progress,
-               dynamic_ncols=True)
+               dynamic_ncols=True, smoothing=0)  # the mean training rate, as radt's trainer shows it
     evals: list[dict] = []
     t_start = t_window = time.time()
     step = 0
@@ -351,10 +341,14 @@ def _train_loop(cfg, algo_name, make_algo, task: BaselineTask, ds, run_dir: Path
                 runs.set_status(run_dir, "running", step=step)
             out_of_time = bool(tc.max_minutes) and time.time() - t_start > 60.0 * tc.max_minutes
             if step % tc.ckpt_every == 0 or step == tc.steps or out_of_time:
+                t_ckpt = time.time()
                 ckpt = checkpoint_dict(algo_name, task, cfg_d, step, algo.actor, algo.extra_state())
                 policy = load_policy(ckpt)  # its tensors are clones: training on does not change it
                 ev = checkpoint_and_evaluate(run_dir, ckpt, policy, tc.eval_episodes, log, evals)
                 chosen = runs.select_checkpoint(evals)
+                paused = time.time() - t_ckpt  # not training: out of the bar's rate and the next steps_per_s
+                runs.pause_bar(bar, paused)
+                t_window += paused
                 bar.write(f"step {step}: MNC {ev['mnc']:.4f}  SR {ev['success_rate']:.3f}  (chosen: step {chosen['step']})")
             if out_of_time:
                 print(f"train.max_minutes={tc.max_minutes:g}: stopping at step {step} of {tc.steps}", file=sys.stderr)

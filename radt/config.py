@@ -9,6 +9,9 @@ resolved config as plain data, which is what a run directory and a checkpoint st
 from __future__ import annotations
 
 import dataclasses
+import io
+import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -25,6 +28,32 @@ PROMPT_SAMPLERS = PAPER_SAMPLERS + ("path",)
 def _finite_nonneg(v, name: str) -> None:
     if not (isinstance(v, (int, float)) and v >= 0 and v < float("inf")):
         raise ConfigError(f"{name}: must be finite and >= 0, got {v!r}")
+
+
+def _finite(v, name: str, above: float | None = None, at_least: float | None = None, below: float | None = None) -> None:
+    """A finite number (NaN is refused: it compares False with every bound) in the range given."""
+    ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+    ok = ok and (above is None or v > above) and (at_least is None or v >= at_least) and (below is None or v < below)
+    if not ok:
+        want = " and ".join(f"{op} {b:g}" for op, b in ((">", above), (">=", at_least), ("<", below)) if b is not None)
+        raise ConfigError(f"{name}: {v!r}; expected a finite number" + (f" {want}" if want else ""))
+
+
+def _int_at_least(v, name: str, low: int) -> None:
+    if isinstance(v, bool) or not isinstance(v, int) or v < low:
+        raise ConfigError(f"{name}: {v!r}; expected an integer >= {low}")
+
+
+def check_run_name(name) -> None:
+    """run.name is one folder directly under run.root (empty: a name is made): no path separators, not
+    '.' or '..', not hidden, so no run name writes outside the recordings root."""
+    if name == "":
+        return
+    bad = (not isinstance(name, str) or "/" in name or "\\" in name or "\0" in name or name.startswith(".")
+           or name != name.strip() or len(name) > 200 or any(ord(c) < 32 for c in name))
+    if bad:
+        raise ConfigError(f"run.name={name!r}: expected one folder name under run.root (letters, digits, '-', '_'; "
+                          "no '/', no leading '.', at most 200 characters), e.g. run.name=maze-lr3e-4")
 
 
 def _one_of(v, name: str, options) -> None:
@@ -50,6 +79,8 @@ class EnvConfig:
 
     def check(self) -> None:
         _one_of(self.name, "env.name", ENV_NAMES)
+        _finite(self.box_width, "env.box_width", above=0)
+        _int_at_least(self.n_avoid, "env.n_avoid", 1)
         if self.impassable:
             raise ConfigError("env.impassable=true: Cao et al.'s solid obstacles are not wired into RADT's "
                               "training and evaluation (only the baselines run in that setting: "
@@ -63,6 +94,13 @@ class DataConfig:
     steps: int = 2_000_000  # transitions to collect (paper: fetch 2M, maze 1M, cardio 60k)
     seed: int = 0
     workers: int = 2
+
+    def check(self) -> None:
+        if not self.path:
+            raise ConfigError("data.path: empty; expected a dataset folder (radt-lab collect ENV --out PATH)")
+        _int_at_least(self.steps, "data.steps", 1)
+        _int_at_least(self.seed, "data.seed", 0)
+        _int_at_least(self.workers, "data.workers", 1)
 
 
 @dataclass
@@ -154,6 +192,9 @@ class RelabelConfig:
                               "must leave a share (< 1) for the sampler's own prompts")
         if self.mix_fraction and not self.mix_sampler:
             raise ConfigError("relabel.mix_fraction > 0 needs relabel.mix_sampler (uniform | limited | contour)")
+        _int_at_least(self.top_k_states, "relabel.top_k_states", 1)
+        _finite(self.state_margin, "relabel.state_margin", at_least=0)
+        _int_at_least(self.seed, "relabel.seed", 0)
 
 
 @dataclass
@@ -200,6 +241,11 @@ class ModelConfig:
         _one_of(self.box_token, "model.box_token", ("full", "constrained"))
         if isinstance(self.context_len, bool) or not isinstance(self.context_len, int) or self.context_len < 0:
             raise ConfigError(f"model.context_len: {self.context_len!r}; expected an integer >= 0 (0: the whole trajectory)")
+        for key in ("n_layer", "n_head", "embed_dim", "max_timestep"):  # a zero size fails deep in torch otherwise
+            _int_at_least(getattr(self, key), f"model.{key}", 1)
+        for key in ("dropout", "attn_dropout"):
+            _finite(getattr(self, key), f"model.{key}", at_least=0, below=1)
+        _finite(self.adelta, "model.adelta")
         if self.embed_dim % self.n_head:
             raise ConfigError(f"model.embed_dim={self.embed_dim} must be divisible by model.n_head={self.n_head}")
         if isinstance(self.box_hamming, bool) or not isinstance(self.box_hamming, int) or self.box_hamming < 0:
@@ -244,6 +290,17 @@ class TrainConfig:
         _one_of(self.autocast, "train.autocast", ("auto", "bf16", "off"))
         _finite_nonneg(self.max_minutes, "train.max_minutes")
         _finite_nonneg(self.box_ahead_weight, "train.box_ahead_weight")
+        for key in ("lr", "weight_decay", "min_lr", "alpha"):  # NaN would train to NaN weights, silently
+            _finite(getattr(self, key), f"train.{key}", at_least=0)
+        _finite(self.grad_clip, "train.grad_clip", above=0)
+        _int_at_least(self.warmup_steps, "train.warmup_steps", 0)
+        _int_at_least(self.T_0, "train.T_0", 1)
+        _int_at_least(self.T_mult, "train.T_mult", 1)
+        _int_at_least(self.threads, "train.threads", 0)
+        _int_at_least(self.seed, "train.seed", 0)
+        # spelling only: whether this machine has the device is radt.train.resolve_device's check
+        if not re.fullmatch(r"auto|cpu|cuda(:\d+)?|mps", str(self.device)):
+            raise ConfigError(f"train.device: {self.device!r}; expected auto, cpu, cuda, cuda:N or mps")
     loss_reduction: str = "trajectory"  # trajectory: the paper's (1/B) sum_i (1/T_i) sum_t | step: masked mean
     ckpt_every: int = 500
     eval_episodes: int = 60  # per checkpoint
@@ -279,6 +336,11 @@ class RunConfig:
     root: str = "recordings"  # where run directories are made
     name: str = ""  # empty: a readable unique name is made
     preset: str = ""  # set by the config file (e.g. fetch-small)
+
+    def check(self) -> None:
+        if not self.root:
+            raise ConfigError("run.root: empty; expected the folder run directories are made in (e.g. recordings)")
+        check_run_name(self.name)
 
 
 @dataclass
@@ -336,10 +398,11 @@ def load_structured(cls, path: str | Path | None = None, overrides: list[str] | 
     base = OmegaConf.structured(cls)
     try:
         if path is not None:
-            p = Path(path)
-            if not p.exists():
-                raise ConfigError(f"config file {str(p)!r} does not exist")
-            base = OmegaConf.merge(base, on_file(OmegaConf.load(p)))
+            node = read_yaml(path, "config file")
+            if not OmegaConf.is_dict(node):
+                raise ConfigError(f"config file {str(path)!r}: expected a mapping of sections (env:, train:, ...) "
+                                  f"at the top, got {type(OmegaConf.to_container(node)).__name__}")
+            base = OmegaConf.merge(base, on_file(node))
         if overrides:
             base = OmegaConf.merge(base, OmegaConf.from_dotlist(_split_dotlist(list(overrides))))
         return OmegaConf.to_object(base)
@@ -347,6 +410,34 @@ def load_structured(cls, path: str | Path | None = None, overrides: list[str] | 
         key = getattr(e, "full_key", None)
         where = f"{key}: " if key else ""
         raise ConfigError(f"{where}{str(e).splitlines()[0]} (check the key name and the value's type)") from None
+
+
+def read_yaml(path: str | Path, what: str = "YAML file"):
+    """An OmegaConf node from a YAML file, or a ConfigError (a ValueError) in one line for a missing
+    file, a folder, an unreadable or non-UTF-8 file, or text that is not YAML (README.md, a cut-off
+    bracket), naming the file and the line. Configs and sweep files are read so."""
+    import yaml
+
+    p = Path(path)
+    if not p.exists():
+        raise ConfigError(f"{what} {str(p)!r} does not exist")
+    if not p.is_file():
+        raise ConfigError(f"{what} {str(p)!r} is a folder, not a YAML file")
+    try:
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        raise ConfigError(f"{what} {str(p)!r} cannot be read as text ({type(e).__name__}: {e})") from None
+    try:
+        # OmegaConf's own YAML loader (it reads 1e-4 as a float, as the configs expect)
+        node = OmegaConf.load(io.StringIO(text)) if text.strip() else OmegaConf.create({})
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        why = getattr(e, "problem", None) or str(e).splitlines()[0]
+        raise ConfigError(f"{what} {str(p)!r} is not valid YAML{at}: {why}") from None
+    except (OmegaConfBaseException, ValueError) as e:  # YAML that is a scalar (a plain sentence), ...
+        raise ConfigError(f"{what} {str(p)!r}: expected a YAML mapping, got {str(e).splitlines()[0]}") from None
+    return node
 
 
 def load(path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()) -> Config:

@@ -34,8 +34,30 @@ class Episode:
 
     @property
     def label(self) -> str:
+        """What the episode list shows: the setting it was evaluated in (or its prompt) and its outcome."""
         r = self.rollout
-        return f"episode {self.episode}: {r.length} steps, cost {float(r.costs.sum()):.0f}, {'success' if r.success else 'no success'}"
+        outcome = "success" if r.success else "no success"
+        return f"episode {self.episode} · {self.setting_text} · {outcome}, cost {float(r.costs.sum()):.0f} in {r.length} steps"
+
+    @property
+    def setting_text(self) -> str:
+        """The evaluated setting ("Box Width 0.16", "# Avoid 3"), else the prompt's box count."""
+        from radt.envs import spec
+
+        p = self.prompt
+        if p is None:
+            return "no prompt recorded"
+        sp = spec(p.env)
+        if p.setting:
+            parts = [f"{sp.suite_label if k == sp.suite_key and sp.suite_label else k.replace('_', ' ')} {_value(v)}"
+                     for k, v in p.setting.items()]
+            return ", ".join(parts)
+        n = len(p.avoid_boxes)
+        return f"{n} avoid region{'' if n == 1 else 's'}" + ("" if p.z else ", z = 0")
+
+
+def _value(v) -> str:
+    return f"{v:g}" if isinstance(v, float) else "none" if v is None else str(v)
 
 
 def load(path) -> tuple[str, list[Episode]]:
@@ -74,7 +96,11 @@ class ReplayServer:
 
         from radt.envs import spec
 
+        from radt.record.state import state_warning
+
         self.path = Path(path)
+        # before the read: a file that finishes while it is read counts as still being written
+        self.warning = state_warning(self.path)
         self.env, self.episodes = load(self.path)
         self.spec = spec(self.env)
         self.fps = fps
@@ -85,7 +111,8 @@ class ReplayServer:
         self.scene.set_camera(self.server.initial_camera)
         gui = self.server.gui
         gui.set_panel_label(f"radt-lab replay · {self.path.name}")
-        self.info = gui.add_markdown(f"**{self.path.name}** · {self.env} · {len(self.episodes)} episode(s)")
+        warning = f"\n\n⚠ {self.warning}" if self.warning else ""
+        self.info = gui.add_markdown(f"**{self.path.name}** · {self.env} · {len(self.episodes)} episode(s){warning}")
         labels = [e.label for e in self.episodes]
         self.choice = gui.add_dropdown("Episode", options=labels, initial_value=labels[0])
         self.step = gui.add_slider("Step", min=0, max=1, step=1, initial_value=0)
@@ -172,6 +199,8 @@ def replay(path, host: str = "127.0.0.1", port: int = 8080) -> ReplayServer:
     Ctrl-C). ReplayError for a bad file."""
     srv = ReplayServer(path, host=host, port=port)
     print(f"radt-lab replay: {len(srv.episodes)} episode(s) of {srv.env} from {path}; open {srv.url}", flush=True)
+    if srv.warning:
+        print(f"warning: {srv.warning}", flush=True)
     if Path(path).suffix == ".rrd":
         print(rerun_hint(path), flush=True)
     return srv

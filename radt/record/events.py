@@ -30,6 +30,13 @@ FORMAT_VERSION = 1
 _LIST_MAX = 256
 
 
+def _z(value, what: str) -> int:
+    """The avoid success indicator, checked before the int cast: 0.5 or "1" is an error, not a 0 or 1."""
+    if isinstance(value, (bool, np.bool_, int, np.integer, float, np.floating)) and value in (0, 1):
+        return int(value)
+    raise ValueError(f"{what}: {value!r}; expected 0 or 1 (the avoid success indicator)")
+
+
 class RecordingError(ValueError):
     """A recording that cannot be written or read: missing, corrupt, truncated or foreign."""
 
@@ -76,9 +83,11 @@ class Scalars:
     step: int
     values: dict  # name -> float; "/" in a name groups curves ("loss/action")
     timeline: str = "train_step"
+    episode: int | None = None  # per-step curves of one episode (its k_t): drawn with that episode
 
     def __post_init__(self):
         self.step = int(self.step)
+        self.episode = None if self.episode is None else int(self.episode)
         self.values = {str(k): float(v) for k, v in self.values.items()}
         if not self.timeline or not self.timeline.isidentifier():
             raise ValueError(f"Scalars.timeline: {self.timeline!r}; expected an identifier such as 'train_step'")
@@ -152,10 +161,14 @@ class Prompt:
     avoid_boxes: np.ndarray  # (n, 2 d_s) the paper's [l..., u...] boxes in the policy's state space
     z: int = 1
     box_dims: tuple = ()  # state dimensions a box constrains (what is drawn); () = the env's default
+    setting: dict = field(default_factory=dict)  # the evaluated setting's reset options ({"box_width": 0.16})
 
     def __post_init__(self):
         self.episode = int(self.episode)
-        self.z = int(self.z)
+        self.z = _z(self.z, "Prompt.z")
+        if not isinstance(self.setting, dict):
+            raise ValueError(f"Prompt.setting: {self.setting!r}; expected a dict of reset options such as {{'box_width': 0.16}}")
+        self.setting = {str(k): as_jsonable(v) for k, v in self.setting.items()}
         self.goal = _array(self.goal, np.float32, 1, "Prompt.goal")
         self.avoid_boxes = _array(self.avoid_boxes, np.float32, 2, "Prompt.avoid_boxes")
         if self.avoid_boxes.shape[1] != 2 * len(self.goal):
@@ -239,7 +252,7 @@ class RelabelSample:
     box_dims: tuple = ()  # which state dimensions `points` are (() = the env's default)
 
     def __post_init__(self):
-        self.sample, self.z = int(self.sample), int(self.z)
+        self.sample, self.z = int(self.sample), _z(self.z, "RelabelSample.z")
         self.points = _array(self.points, np.float32, 2, "RelabelSample.points")
         k = self.points.shape[1]
         for name in ("concave", "convex", "nooks"):
@@ -278,10 +291,12 @@ EVENT_TYPES = {cls.kind: cls for cls in (RunInfo, Scalars, Scene, Prompt, Rollou
 
 # ---------------------------------------------------------------------------------------- codec
 def episode_events(episode: int, env: str, goal, avoid_boxes, z: int, box_dims, states, actions, costs, inside,
-                   success: bool, body_poses=None, attention=()) -> list:
-    """One episode as events, the same for every recorder (the evaluator's and the lab's): its Prompt,
-    its Rollout, then one Attention per (step, (L, H, K) array of the newest state's row, token labels)."""
-    out = [Prompt(episode=episode, env=env, goal=goal, avoid_boxes=avoid_boxes, z=int(z), box_dims=tuple(box_dims)),
+                   success: bool, body_poses=None, attention=(), setting: dict | None = None) -> list:
+    """One episode as events, the same for every recorder (the evaluator's and the lab's): its Prompt
+    (with the evaluated `setting`'s reset options), its Rollout, then one Attention per (step,
+    (L, H, K) array of the newest state's row, token labels)."""
+    out = [Prompt(episode=episode, env=env, goal=goal, avoid_boxes=avoid_boxes, z=z, box_dims=tuple(box_dims),
+                  setting=dict(setting or {})),
            Rollout(episode=episode, env=env, states=states, actions=actions, costs=costs, inside=inside,
                    success=bool(success), body_poses=body_poses)]
     out += [Attention(episode=episode, step=int(t), array=np.asarray(a)[:, :, None, :], tokens=tokens)

@@ -60,21 +60,15 @@ from .events import (
     Scene,
     dumps,
 )
-from .rerun_sink import env_drawing
+from .layout import ATTENTION_FRAME, ATTENTION_TOPIC, RUN_INFO_METADATA, env_drawing, topic
+from .state import WriterLock
 
-RUN_INFO_METADATA = "radt.RunInfo"
-ATTENTION_TOPIC = "/radt/attention_image"
-ATTENTION_FRAME = "radt_seq/"
 STEP_NS = 40_000_000  # playback spacing of rollout steps
 _TICK_NS = 1_000  # playback spacing of other events
 
 
 def schema_name(kind: str) -> str:
     return "radt." + "".join(p.capitalize() for p in kind.split("_"))
-
-
-def topic(kind: str) -> str:
-    return f"/radt/{kind}"
 
 
 def _json_schema(cls) -> bytes:
@@ -144,6 +138,9 @@ class McapSink:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.ctx = foxglove.Context()
+        # held while this sink writes (radt.record.state): a reader can tell a live file from a cut one
+        self.path.open("ab").close()
+        self._lock = WriterLock(self.path)
         self.writer = foxglove.open_mcap(self.path, allow_overwrite=True, context=self.ctx,
                                          writer_options=MCAPWriteOptions(chunk_size=chunk_size, profile="radt"))
         self.writer.write_metadata("radt.format", {"version": str(FORMAT_VERSION), "foxglove_sdk": _version("foxglove-sdk"),
@@ -203,6 +200,7 @@ class McapSink:
         if not self._closed:
             self.writer.close()
             self._closed = True
+            self._lock.release()
 
     # ------------------------------------------------------------------------------- drawing
     def _run_info(self, ev: RunInfo, t: int):

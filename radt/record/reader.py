@@ -18,8 +18,8 @@ from pathlib import Path
 from typing import Iterator
 
 from .events import EVENT_TYPES, RecordingError, beside_shape, decode, fill_beside
-from .mcap_sink import ATTENTION_FRAME, ATTENTION_TOPIC, RUN_INFO_METADATA, topic
-from .rerun_sink import EVENTS_COMPONENT, EVENTS_ENTITY, EVENTS_TIMELINE
+from .layout import (ATTENTION_FRAME, ATTENTION_TOPIC, EVENTS_COMPONENT, EVENTS_ENTITY, EVENTS_TIMELINE,
+                     RUN_INFO_METADATA, topic)
 
 RRD_MAGIC = b"RRF"  # RRF0 / RRF2: Rerun's stream header
 MCAP_MAGIC = b"\x89MCAP0\r\n"

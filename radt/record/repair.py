@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import struct
 import subprocess
 import sys
 from pathlib import Path
@@ -59,28 +60,39 @@ def finalize_rrd(path) -> bool:
 
 def _repair_mcap(src: Path, dst: Path) -> int:
     from mcap.exceptions import McapError
-    from mcap.records import Channel, Message, Schema
+    from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
     from mcap.stream_reader import StreamReader
     from mcap.writer import Writer
 
-    schemas, channels, messages = {}, {}, []
+    schemas, channels, messages, extras = {}, {}, [], []
+    profile = ""
     with open(src, "rb") as f:
         try:
             for rec in StreamReader(f, skip_magic=False).records:
-                if isinstance(rec, Schema):
+                if isinstance(rec, Header):
+                    profile = rec.profile
+                elif isinstance(rec, Schema):
                     schemas[rec.id] = rec
                 elif isinstance(rec, Channel):
                     channels[rec.id] = rec
                 elif isinstance(rec, Message):
                     messages.append(rec)
-        except (McapError, EOFError, ValueError, OSError):
+                elif isinstance(rec, (Metadata, Attachment)):
+                    # the run's config and provenance (radt.RunInfo) and the format note live here
+                    extras.append(rec)
+        except (McapError, EOFError, ValueError, OSError, struct.error):
             pass  # the cut: keep what came before it
-    if not channels:
-        raise RepairError(f"{src}: no readable MCAP channel survives in it")
+    if not channels and not extras:
+        raise RepairError(f"{src}: no readable MCAP channel or metadata survives in it")
 
     def write(fh):
         w = Writer(fh)
-        w.start(profile="", library="radt-lab repair")
+        w.start(profile=profile, library="radt-lab repair")
+        for e in extras:
+            if isinstance(e, Metadata):
+                w.add_metadata(e.name, dict(e.metadata))
+            else:
+                w.add_attachment(e.create_time, e.log_time, e.name, e.media_type, e.data)
         sid = {i: w.register_schema(s.name, s.encoding, s.data) for i, s in schemas.items()}
         cid = {i: w.register_channel(c.topic, c.message_encoding, sid.get(c.schema_id, 0), dict(c.metadata))
                for i, c in channels.items()}
@@ -95,15 +107,37 @@ def _repair_mcap(src: Path, dst: Path) -> int:
 
 def repair(path, out=None) -> Path:
     """Rewrite what can be read of `path` (.rrd or .mcap) into a complete file at `out` (default: beside
-    it, `NAME.repaired.SUFFIX`); returns the file written."""
+    it, `NAME.repaired.SUFFIX`); returns the file written. A file that is not a radt recording (no
+    event of ours can be read from it: random bytes, another program's file, one cut before its
+    first flush) is refused with a RepairError and nothing is written."""
+    from .events import RecordingError
+    from .reader import read
+    from .state import WRITING, recording_state
+
     src = Path(path)
     if not src.is_file():
         raise RepairError(f"{src}: no such recording")
+    if src.suffix not in (".rrd", ".mcap"):
+        raise RepairError(f"{src}: expected a .rrd or .mcap recording")
+    try:
+        n = sum(1 for _ in read(src))
+    except RecordingError as e:
+        raise RepairError(f"not repaired: {e}") from None
+    if recording_state(src) == WRITING:
+        raise RepairError(f"{src}: still being written by a live process; repair it after that process ends")
     dst = Path(out) if out else src.with_name(f"{src.stem}.repaired{src.suffix}")
+    if dst.resolve() == src.resolve():
+        raise RepairError(f"{src}: --out is the file itself; expected another path (the original is kept)")
     if src.suffix == ".rrd":
         _rrd_merge(src, dst, continue_on_error=True)
-    elif src.suffix == ".mcap":
-        _repair_mcap(src, dst)
     else:
-        raise RepairError(f"{src}: expected a .rrd or .mcap recording")
+        _repair_mcap(src, dst)
+    try:
+        back = sum(1 for _ in read(dst))
+    except RecordingError as e:
+        dst.unlink(missing_ok=True)
+        raise RepairError(f"{src}: the repaired file does not read back ({e}); nothing written") from None
+    if back < n:
+        dst.unlink(missing_ok=True)
+        raise RepairError(f"{src}: the repaired file holds {back} events, the original {n}; nothing written")
     return dst

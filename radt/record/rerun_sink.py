@@ -8,8 +8,10 @@ logged, so the run is streamed to disk and never held in memory. Entity layout:
     /genes/episodes/<e>/states   cardio: per-gene heat strip (15 genes x T+1 steps)
     /relabel/...                 the latest relabel sample: points, hulls, nooks, border, boxes
     /curves/<name>               Scalars (training curves, eval MNC/SR per checkpoint)
-    /eval/cost/<e>, /eval/success  per-step cost and per-episode success
+    /eval/cost/<e>, /eval/success  per-step cost ("cost of episode e") and per-episode success
+    /eval/<name>/<e>             an episode's own per-step Scalars ("avoid awareness k of episode e")
     /attention/<e>               Tensor (layer, head, query, key) per step, with its token labels
+    /attention_prompt/<e>        the newest state's attention on each prompt token ("attention on goal, episode e")
     /notes                       the run info as markdown
     /_events                     every event's exact payload (events.dumps JSON): what
                                  `radt.record.read` reads back; no view shows it. Attention arrays
@@ -17,7 +19,14 @@ logged, so the run is streamed to disk and never held in memory. Entity layout:
                                  /attention/<e> Tensor column, matched by the radt_seq timeline
 
 Timelines: "train_step" (or whatever a Scalars names), "episode" + "step" for rollouts,
-attention and prompts, "sample" for relabel samples, "radt_seq" for the hidden payloads.
+attention and prompts, "sample" for relabel samples, "radt_seq" for the hidden payloads, and
+"playback", on which the episodes play one after another: episode e's step t sits at e's start + t,
+and each episode's drawings are cleared where the next one starts, so the scene shows one episode
+at a time with its own labels (an evaluation or a lab session opens on it). On "step" every
+episode's step t is at t, all of them overlaid.
+
+The blueprint has a pane only for what the recording holds (no Curves pane without curves on the
+timeline it opens on, no Relabel samples tab without samples): it is sent again when that changes.
 """
 
 from __future__ import annotations
@@ -32,7 +41,9 @@ import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 
+from .layout import EVENTS_COMPONENT, EVENTS_ENTITY, EVENTS_TIMELINE, PLAYBACK_TIMELINE, env_drawing
 from .scene import vertex_normals
+from .state import WriterLock
 from .events import (
     FORMAT_VERSION,
     Attention,
@@ -46,39 +57,21 @@ from .events import (
     dumps,
 )
 
-EVENTS_ENTITY = "/_events"
-EVENTS_TIMELINE = "radt_seq"
-EVENTS_COMPONENT = "radt_event"
-
 AVOID_COLOR = (230, 60, 60, 90)
 GOAL_COLOR = (40, 200, 80, 255)
 PATH_COLOR = (70, 150, 255, 255)
 WALL_COLOR = (120, 120, 140, 255)
 FETCH_EYE, FETCH_LOOK_AT = (2.6, 1.85, 1.25), (1.3, 0.75, 0.45)  # metres, FetchReach's world frame
 
-# How each environment is drawn, in one place: (view, state dimensions shown).
-#   3d: fetch's gripper xyz; 2d: the maze's x, y from above; genes: a per-gene heat strip.
-ENV_DRAWING = {"fetch": ("3d", (0, 1, 2)), "maze": ("2d", (0, 1)), "cardio": ("genes", ())}
 _ROOT = {"3d": "/world", "2d": "/maze", "genes": "/genes"}
 
 
-def env_drawing(env: str, state_dim: int | None = None, box_dims: tuple = ()) -> tuple[str, tuple]:
-    """(view kind, dims) for an env; an unknown env is drawn from its first 3 (or 2) dimensions."""
-    if env in ENV_DRAWING:
-        view, dims = ENV_DRAWING[env]
-        if box_dims and view != "genes" and len(box_dims) == len(dims):
-            dims = tuple(box_dims)
-        return view, dims
-    if box_dims and len(box_dims) in (2, 3):
-        return ("3d" if len(box_dims) == 3 else "2d"), tuple(box_dims)
-    if state_dim is not None and state_dim >= 3:
-        return "3d", (0, 1, 2)
-    return "2d", (0, 1)
-
-
-def blueprint(env: str | None, timeline: str, attention_origin: str = "/attention") -> rrb.Blueprint:
+def blueprint(env: str | None, timeline: str, attention_origin: str = "/attention", has=None) -> rrb.Blueprint:
     """Scene (and relabel samples) on the left; curves, cost, attention and run notes on the right;
-    the time panel on `timeline`, since a plot only shows data on the active timeline."""
+    the time panel on `timeline`, since a plot only shows data on the active timeline. `has`: the
+    kinds of content present ("curves", "relabel", "episodes", "attention", "attention_prompt",
+    "notes"); a pane is made only for those (None: all of them)."""
+    has = set(PANES if has is None else has)
     view = env_drawing(env)[0] if env else "3d"
     if view == "3d":
         # fetch: look at the table's workspace from the front right, not at the whole arm from afar
@@ -88,38 +81,42 @@ def blueprint(env: str | None, timeline: str, attention_origin: str = "/attentio
         scene = rrb.Spatial2DView(origin="/maze", name="Maze (top view)")
     else:
         scene = rrb.Spatial2DView(origin="/genes", name="Gene states (genes x steps)")
-    relabel = (rrb.Spatial2DView if view == "2d" else rrb.Spatial3DView)(origin="/relabel", name="Relabel samples")
-    attention = rrb.TensorView(
-        origin=attention_origin,
-        name="Attention",
-        # heads x keys of one layer: a decision's attention has one query row, so (query x key) would be a
-        # one-pixel strip; the layer and query sliders stay
-        slice_selection=rrb.TensorSliceSelection(
-            width=3, height=1,
-            indices=[rr.TensorDimensionIndexSelection(dimension=0, index=0),
-                     rr.TensorDimensionIndexSelection(dimension=2, index=0)],
-        ),
-        scalar_mapping=rrb.TensorScalarMapping(colormap="viridis"),
-        view_fit="fill",  # 4 heads x ~100 keys kept to scale would be a sliver
-    )
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Tabs(scene, relabel),
-            rrb.Vertical(
-                rrb.TimeSeriesView(origin="/curves", name="Curves"),
-                rrb.TimeSeriesView(origin="/eval", name="Cost and success"),
-                rrb.Tabs(
-                    # which prompt token (which box) the newest state attends to, step by step, by name
-                    rrb.TimeSeriesView(origin="/attention_prompt", name="Attention on the prompt"),
-                    attention,
-                ),
-                rrb.TextDocumentView(origin="/notes", name="Run"),
+    left = [scene]
+    if "relabel" in has:
+        left.append((rrb.Spatial2DView if view == "2d" else rrb.Spatial3DView)(origin="/relabel", name="Relabel samples"))
+    right = []
+    if "curves" in has:
+        right.append(rrb.TimeSeriesView(origin="/curves", name="Curves"))
+    if "episodes" in has:
+        right.append(rrb.TimeSeriesView(origin="/eval", name="Per step: cost, success, k"))
+    tabs = []
+    if "attention_prompt" in has:
+        # which prompt token (which box) the newest state attends to, step by step, by name
+        tabs.append(rrb.TimeSeriesView(origin="/attention_prompt", name="Attention on the prompt"))
+    if "attention" in has:
+        tabs.append(rrb.TensorView(
+            origin=attention_origin,
+            name="Attention",
+            # heads x keys of one layer: a decision's attention has one query row, so (query x key) would be a
+            # one-pixel strip; the layer and query sliders stay
+            slice_selection=rrb.TensorSliceSelection(
+                width=3, height=1,
+                indices=[rr.TensorDimensionIndexSelection(dimension=0, index=0),
+                         rr.TensorDimensionIndexSelection(dimension=2, index=0)],
             ),
-            column_shares=[3, 2],
-        ),
-        rrb.TimePanel(timeline=timeline),
-        collapse_panels=True,
-    )
+            scalar_mapping=rrb.TensorScalarMapping(colormap="viridis"),
+            view_fit="fill",  # 4 heads x ~100 keys kept to scale would be a sliver
+        ))
+    if tabs:
+        right.append(rrb.Tabs(*tabs) if len(tabs) > 1 else tabs[0])
+    if "notes" in has:
+        right.append(rrb.TextDocumentView(origin="/notes", name="Run"))
+    main = left[0] if len(left) == 1 else rrb.Tabs(*left)
+    layout = rrb.Horizontal(main, rrb.Vertical(*right), column_shares=[3, 2]) if right else main
+    return rrb.Blueprint(layout, rrb.TimePanel(timeline=timeline), collapse_panels=True)
+
+
+PANES = ("curves", "relabel", "episodes", "attention", "attention_prompt", "notes")
 
 
 TENSOR_DIMS = ("layer", "head", "query", "key")
@@ -182,12 +179,16 @@ class RerunSink:
         self.rec = rr.RecordingStream(app_id, recording_id=recording_id or uuid.uuid4().hex)
         self._env, self._timeline, self._attention_origin = env, timeline, None
         self._blueprint_sent = None
+        # held while this sink writes (radt.record.state): a reader can tell a live file from a cut one
+        self.path.open("ab").close()
+        self._lock = WriterLock(self.path)
         # the file sink comes first: nothing is buffered in memory waiting for a sink
-        self.rec.save(str(self.path), default_blueprint=blueprint(env, timeline) if env and timeline else None,
+        self._has: set[str] = set()  # the kinds of content logged so far (blueprint panes)
+        self.rec.save(str(self.path), default_blueprint=blueprint(env, timeline, has=()) if env and timeline else None,
                       write_footer=write_footer)
         self._write_footer = write_footer
         if env and timeline:
-            self._blueprint_sent = (env, timeline, None)
+            self._blueprint_sent = (env, timeline, None, frozenset())
         if run_name:
             self.rec.send_recording_name(run_name)
         # an .rrd is only guaranteed to open in the next Rerun version: say which one wrote it
@@ -205,6 +206,11 @@ class RerunSink:
         self._prompt_named: set[int] = set()  # episodes whose prompt-attention curves have their names
         self._named_curves: set[str] = set()  # curve entities whose legend name is logged
         self._context: dict[str, int] = {}  # timelines stamped on every drawing (set_context_time)
+        # the playback timeline: each episode's start on it, the next free index, and the entity roots
+        # of the episode on show (cleared where the next one starts)
+        self._starts: dict[int, int] = {}
+        self._next_start = 0
+        self._shown: tuple[int, set] | None = None
         self._closed = False
 
     def set_context_time(self, timeline: str, value: int | None) -> None:
@@ -264,8 +270,10 @@ class RerunSink:
     def close(self) -> None:
         if self._closed:
             return
+        self._update_blueprint(None)
         if self._blueprint_sent is None:
-            self.rec.send_blueprint(blueprint(self._env, self._timeline or "step", self._attention_origin or "/attention"))
+            self.rec.send_blueprint(blueprint(self._env, self._timeline or PLAYBACK_TIMELINE,
+                                              self._attention_origin or "/attention", self._has))
         self.flush()
         self.rec.disconnect()
         self._closed = True
@@ -273,6 +281,7 @@ class RerunSink:
             from .repair import finalize_rrd
 
             finalize_rrd(self.path)
+        self._lock.release()
 
     def _at(self, **times):
         self.rec.reset_time()  # a timeline set for one event must not stick to the next
@@ -280,6 +289,11 @@ class RerunSink:
             self.rec.set_time(name, sequence=int(value))
 
     def _update_blueprint(self, event):
+        self._has |= _PANES_OF.get(type(event), set())
+        if isinstance(event, Scalars) and event.episode is not None:
+            self._has.add("episodes")
+        if isinstance(event, Attention) and "e" in event.tokens:  # what _write_prompt_attention draws
+            self._has.add("attention_prompt")
         if self._env is None:
             if isinstance(event, RunInfo):
                 env = event.config.get("env", {})
@@ -290,15 +304,41 @@ class RerunSink:
             if isinstance(event, Scalars):
                 self._timeline = event.timeline
             elif isinstance(event, (Prompt, Rollout, RolloutStep, Attention)):
-                self._timeline = "step"
+                self._timeline = PLAYBACK_TIMELINE
             elif isinstance(event, RelabelSample):
                 self._timeline = "sample"
         if self._attention_origin is None and isinstance(event, Attention):
-            self._attention_origin = f"/attention/{event.episode}"
-        state = (self._env, self._timeline, self._attention_origin)
+            # on playback one episode's tensor is on show at a time; on another timeline (train_step) all
+            # of a checkpoint's episodes are, and a tensor view shows one: the first episode's
+            self._attention_origin = "/attention" if self._timeline == PLAYBACK_TIMELINE else f"/attention/{event.episode}"
+        # curves on a timeline other than the one the viewer opens on would be an empty pane there
+        if isinstance(event, Scalars) and event.episode is None and event.timeline == self._timeline:
+            self._has.add("curves")
+        state = (self._env, self._timeline, self._attention_origin, frozenset(self._has))
         if self._timeline is not None and state != self._blueprint_sent:
-            self.rec.send_blueprint(blueprint(self._env, self._timeline, self._attention_origin or "/attention"))
+            self.rec.send_blueprint(blueprint(self._env, self._timeline, self._attention_origin or "/attention", self._has))
             self._blueprint_sent = state
+
+    # ------------------------------------------------------------------------------- playback
+    def _start(self, episode: int, last_step: int = 0) -> int:
+        """Episode `episode`'s start on the playback timeline (a new episode starts at the next free
+        index, and the one on show before it is cleared there); `last_step` reserves its steps."""
+        start = self._starts.get(episode)
+        if start is None:
+            start = self._starts[episode] = self._next_start
+            if self._shown is not None and self._shown[0] != episode:
+                self.rec.reset_time()
+                self.rec.set_time(PLAYBACK_TIMELINE, sequence=start)  # on playback only: "step" keeps the overlay
+                for root in sorted(self._shown[1]):
+                    self.rec.log(root, rr.Clear(recursive=True))
+            self._shown = (episode, set())
+        self._next_start = max(self._next_start, start + int(last_step) + 1)
+        return start
+
+    def _shows(self, episode: int, root: str) -> None:
+        """`root` holds drawings of `episode` alone: cleared on playback when the next episode starts."""
+        if self._shown is not None and self._shown[0] == episode:
+            self._shown[1].add(root)
 
     # ------------------------------------------------------------------------------- drawing
     def _run_info(self, ev: RunInfo):
@@ -312,17 +352,25 @@ class RerunSink:
     def _scalars(self, ev: Scalars):
         # buffered per curve and sent as columns: one log per value (a rollout's k_t curves are one
         # value per episode and step) was a fifth of a recorded evaluation's recording time
+        start = None if ev.episode is None else self._start(ev.episode, ev.step)
         for name, value in ev.values.items():
-            steps, values = self._scalar_buf.setdefault((name, ev.timeline), ([], []))
+            steps, values, starts = self._scalar_buf.setdefault((name, ev.timeline, ev.episode), ([], [], []))
             steps.append(ev.step)
             values.append(value)
+            starts.append(start)
 
     def _write_scalars(self):
         buf, self._scalar_buf = self._scalar_buf, {}
-        for (name, timeline), (steps, values) in buf.items():
-            self._name_curve(f"/curves/{name}", name)
-            self.rec.send_columns(f"/curves/{name}", indexes=self._index(**{timeline: steps}),
-                                  columns=rr.Scalars.columns(scalars=np.asarray(values, np.float64)))
+        for (name, timeline, episode), (steps, values, starts) in buf.items():
+            if episode is None:
+                entity, index = f"/curves/{name}", self._index(**{timeline: steps})
+                self._name_curve(entity, name)
+            else:  # one episode's own curve: drawn with that episode, on its steps of the playback timeline
+                entity = f"/eval/{name}/{episode}"
+                self._name_curve(entity, f"{name.replace('_', ' ')} of episode {episode}")
+                index = self._index(episode=np.full(len(steps), episode), **{timeline: steps},
+                                    **{PLAYBACK_TIMELINE: np.asarray(starts, np.int64) + np.asarray(steps, np.int64)})
+            self.rec.send_columns(entity, indexes=index, columns=rr.Scalars.columns(scalars=np.asarray(values, np.float64)))
 
     def _scene(self, ev: Scene):
         view, _ = env_drawing(ev.env, ev.box_mins.shape[1])
@@ -343,7 +391,7 @@ class RerunSink:
                                                                     vertex_normals=normals, albedo_factor=m.color), static=True)
         if ev.body_poses is not None:
             # at step 0, not static: static data would hide every rollout's per-step transforms
-            self._at(step=0)
+            self._at(step=0, **{PLAYBACK_TIMELINE: 0})
             for name, pose in zip(self._bodies, ev.body_poses):
                 self.rec.log(f"{root}/fetch/{name}", rr.Transform3D(translation=pose[4:7], quaternion=pose[[1, 2, 3, 0]]))
 
@@ -351,7 +399,9 @@ class RerunSink:
         d = len(ev.goal)
         view, dims = env_drawing(ev.env, d, ev.box_dims)
         root = f"{_ROOT[view]}/episodes/{ev.episode}"
-        self._at(episode=ev.episode, step=0)
+        start = self._start(ev.episode)
+        self._shows(ev.episode, root)
+        self._at(episode=ev.episode, step=0, **{PLAYBACK_TIMELINE: start})
         if view == "genes":
             self.rec.log(f"{root}/goal", rr.Image((ev.goal[:, None] * 255).astype(np.uint8)))
             return
@@ -370,9 +420,12 @@ class RerunSink:
         T = ev.length
         view, dims = env_drawing(ev.env, ev.states.shape[1])
         root = f"{_ROOT[view]}/episodes/{ev.episode}"
-        states = self._index(episode=np.full(T + 1, ev.episode), step=np.arange(T + 1))
+        start = self._start(ev.episode, T)
+        self._shows(ev.episode, root)
+        states = self._index(episode=np.full(T + 1, ev.episode), step=np.arange(T + 1),
+                             **{PLAYBACK_TIMELINE: start + np.arange(T + 1)})
         if view == "genes":
-            self._at(episode=ev.episode, step=0)
+            self._at(episode=ev.episode, step=0, **{PLAYBACK_TIMELINE: start})
             self.rec.log(f"{root}/states", rr.Image((ev.states.T * 255).astype(np.uint8)))
         else:
             xy = ev.states[:, list(dims)]
@@ -382,10 +435,12 @@ class RerunSink:
             self.rec.send_columns(f"{root}/agent", indexes=states,
                                   columns=points.columns(positions=xy, radii=np.full(T + 1, 0.015 if view == "3d" else 0.04)))
         if T:
-            steps = self._index(episode=np.full(T, ev.episode), step=np.arange(1, T + 1))
-            self._name_curve(f"/eval/cost/{ev.episode}", f"cost, episode {ev.episode}")
+            steps = self._index(episode=np.full(T, ev.episode), step=np.arange(1, T + 1),
+                                **{PLAYBACK_TIMELINE: start + np.arange(1, T + 1)})
+            self._name_curve(f"/eval/cost/{ev.episode}", f"cost of episode {ev.episode}")
             self.rec.send_columns(f"/eval/cost/{ev.episode}", indexes=steps, columns=rr.Scalars.columns(scalars=ev.costs))
-        self._at(episode=ev.episode, step=T)
+        self._name_curve("/eval/success", "success (at an episode's end)")
+        self._at(episode=ev.episode, step=T, **{PLAYBACK_TIMELINE: start + T})
         self.rec.log("/eval/success", rr.Scalars(float(ev.success)))
         if ev.body_poses is not None:
             names = self._body_names(ev.body_poses.shape[1])
@@ -400,13 +455,16 @@ class RerunSink:
     def _rollout_step(self, ev: RolloutStep):
         view, dims = env_drawing(ev.env, len(ev.state))
         root = f"{_ROOT[view]}/episodes/{ev.episode}"
-        self._at(episode=ev.episode, step=ev.step)
+        start = self._start(ev.episode, ev.step)
+        self._shows(ev.episode, root)
+        self._at(episode=ev.episode, step=ev.step, **{PLAYBACK_TIMELINE: start + ev.step})
         if view != "genes":
             path = self._live_paths.setdefault(ev.episode, [])
             path.append(ev.state[list(dims)])
             strips, points = (rr.LineStrips3D, rr.Points3D) if view == "3d" else (rr.LineStrips2D, rr.Points2D)
             self.rec.log(f"{root}/path", strips([np.stack(path)], colors=[PATH_COLOR]))
             self.rec.log(f"{root}/agent", points([path[-1]], radii=0.015 if view == "3d" else 0.04))
+        self._name_curve(f"/eval/cost/{ev.episode}", f"cost of episode {ev.episode}")
         self.rec.log(f"/eval/cost/{ev.episode}", rr.Scalars(ev.cost))
         if ev.body_poses is not None:
             for name, pose in zip(self._body_names(len(ev.body_poses)), ev.body_poses):
@@ -449,6 +507,8 @@ class RerunSink:
         if ev.episode not in self._attention_seen:
             self._attention_seen.add(ev.episode)
             self.rec.log(f"/attention/{ev.episode}", rr.Tensor.from_fields(value_range=(0.0, 1.0)), static=True)
+        self._start(ev.episode, ev.step)
+        self._shows(ev.episode, f"/attention/{ev.episode}")
         self._attention_buf.append((self._event_seq, ev))
 
     def _name_curve(self, entity: str, name: str) -> None:
@@ -466,8 +526,10 @@ class RerunSink:
             evs = [ev for _, ev in items]
             # the hidden payload leaves the array out (events.BESIDE): this Tensor column is its one
             # exact copy, found again by the event's number on the radt_seq timeline
-            index = self._index(episode=np.full(len(evs), episode), step=np.fromiter((e.step for e in evs), np.int64, len(evs)),
-                                **{EVENTS_TIMELINE: np.fromiter((q for q, _ in items), np.int64, len(evs))})
+            steps = np.fromiter((e.step for e in evs), np.int64, len(evs))
+            index = self._index(episode=np.full(len(evs), episode), step=steps,
+                                **{EVENTS_TIMELINE: np.fromiter((q for q, _ in items), np.int64, len(evs)),
+                                   PLAYBACK_TIMELINE: self._starts[episode] + steps})
             columns = [_tensor_column([e.array for e in evs])]
             if any(e.tokens for e in evs):
                 # as one Arrow string array: a list of str is wrapped element by element first, which
@@ -490,15 +552,20 @@ class RerunSink:
         if not items:
             return
         w = np.stack([np.asarray(ev.array, np.float32)[-1, :, -1, :P].mean(0) for _, ev in items])  # (n, P)
-        index = self._index(episode=np.full(len(items), episode), step=[ev.step for _, ev in items],
-                            **{EVENTS_TIMELINE: [q for q, _ in items]})
+        steps = np.asarray([ev.step for _, ev in items], np.int64)
+        index = self._index(episode=np.full(len(items), episode), step=steps,
+                            **{EVENTS_TIMELINE: [q for q, _ in items], PLAYBACK_TIMELINE: self._starts[episode] + steps})
         entity = f"/attention_prompt/{episode}"
         if episode not in self._prompt_named:
             self._prompt_named.add(episode)
-            self.rec.log(entity, rr.SeriesLines(names=[f"{t} (episode {episode})" for t in tokens[:P]]), static=True)
+            self.rec.log(entity, rr.SeriesLines(names=[f"attention on {t}, episode {episode}" for t in tokens[:P]]), static=True)
         self.rec.send_columns(entity, indexes=index,
                               columns=rr.Scalars.columns(scalars=w.reshape(-1)).partition([P] * len(items)))
 
+
+# the blueprint panes each event kind fills (Scalars: see _update_blueprint)
+_PANES_OF = {RunInfo: {"notes"}, RelabelSample: {"relabel"}, Rollout: {"episodes"}, RolloutStep: {"episodes"},
+             Attention: {"attention"}}
 
 _DRAW = {
     RunInfo: RerunSink._run_info,

@@ -16,7 +16,10 @@ What is recorded is the config's `record` section (radt.config.RecordConfig): ev
 each evaluated batch (`every_nth_rollout`), its attention or not (`attention`), and the relabel
 samples drawn at the start of training (`relabel_samples`). Every batch also gives one Scalars
 event (MNC and SR of that setting, on train_step at the checkpoint's step) over all its episodes,
-and with attention the recorded episodes' avoid-awareness k_t as Scalars on the "step" timeline.
+and with attention each recorded episode's avoid-awareness k_t as Scalars on the "step" timeline
+(tagged with its episode). Each recorded episode is flushed to disk as soon as it is emitted, so an
+evaluation killed at any point leaves every episode recorded before the kill readable (and
+`radt-lab repair` makes the files complete).
 
 Fetch's arm: the evaluator passes `on_rollouts.capture` to rollout(..., capture=), which records
 the recorded rows' body poses at every state into `Rollouts.captured` (~10 us per episode and step).
@@ -38,8 +41,10 @@ import numpy as np
 from . import Recorder, open_recorder
 from .events import RunInfo, Scalars, Scene, as_jsonable, episode_events
 from .hulls import dataset_relabel_samples
+from .layout import PLAYBACK_TIMELINE
 
 TRAIN_TIMELINE = "train_step"
+K_CURVE = "avoid_awareness_k"  # the per-step curve of the model's k_t estimate, per recorded episode
 TRAIN_FLUSH_SECONDS = 30.0  # a killed training run loses at most this much of its recording
 
 
@@ -171,7 +176,7 @@ class RolloutRecording:
     entity in the viewer."""
 
     def __init__(self, recorder: Recorder, env_name: str, every_nth: int = 10, attention: bool = True,
-                 arm: RecordedFetchArm | None = None, step: int = 0, flush: bool = False):
+                 arm: RecordedFetchArm | None = None, step: int = 0, flush: bool = True):
         from radt.envs import spec
 
         if isinstance(every_nth, bool) or not isinstance(every_nth, int) or every_nth < 1:
@@ -182,7 +187,8 @@ class RolloutRecording:
         self.wants_attention = bool(attention) and recorder.enabled
         self.arm = arm
         self.step = int(step)
-        self.flush = flush  # flush after each batch (long runs: a crash keeps every finished batch)
+        # flush as each episode is recorded: a run killed at any point keeps every episode recorded before
+        self.flush = flush
         self.episodes_seen = 0
         self.episodes_recorded = 0
         self.resimulated = 0  # episodes whose arm poses came from a re-simulation
@@ -210,13 +216,10 @@ class RolloutRecording:
         m = ro.metrics()
         self.recorder.emit(Scalars(step=self.step, timeline=TRAIN_TIMELINE, values={
             f"eval/mnc/{label}": m["mnc"], f"eval/success_rate/{label}": m["success_rate"]}))
-        rows = list(range(0, B, self.every_nth))
-        for i in rows:
+        for i in range(0, B, self.every_nth):
             self._episode(first + i, i, options, ro)
-        if self.wants_attention and ro.attention is not None:
-            self._k_curves([first + i for i in rows], rows, ro)
-        if self.flush:
-            self.recorder.flush()
+            if self.flush:
+                self.recorder.flush()
 
     def _episode(self, episode: int, i: int, options: dict, ro) -> None:
         L = int(ro.lengths[i])
@@ -237,20 +240,16 @@ class RolloutRecording:
         attention = ([(rec["step"], rec["attention"][:, i], rec["tokens"]) for rec in ro.attention[:L]]
                      if self.wants_attention and ro.attention is not None else [])
         for ev in episode_events(episode, self.spec.name, ro.goal[i], boxes, 1, self.spec.box_dims, states, actions,
-                                 ro.costs[i, :L], inside, ro.success[i], poses, attention):
+                                 ro.costs[i, :L], inside, ro.success[i], poses, attention, setting=options):
             self.recorder.emit(ev)
+        if self.wants_attention and ro.attention is not None:
+            # the avoid-awareness estimate k_t (the model's probability that s_t is outside every box),
+            # one Scalars per step of this episode on the "step" timeline, drawn beside its cost
+            for rec in ro.attention[:L]:
+                if "k" in rec:
+                    self.recorder.emit(Scalars(step=int(rec["step"]), values={K_CURVE: float(rec["k"][i])},
+                                               timeline="step", episode=episode))
         self.episodes_recorded += 1
-
-    def _k_curves(self, episodes: list[int], rows: list[int], ro) -> None:
-        """The avoid-awareness estimate k_t (the model's probability that s_t is outside every box)
-        of the recorded episodes, one Scalars per step on the "step" timeline beside their cost."""
-        for rec in ro.attention:
-            if "k" not in rec:
-                return
-            t = int(rec["step"])
-            values = {f"k/{e}": float(rec["k"][i]) for e, i in zip(episodes, rows) if t < ro.lengths[i]}
-            if values:
-                self.recorder.emit(Scalars(step=t, values=values, timeline="step"))
 
 
 def _run_dir_of(ckpt: Path) -> Path | None:
@@ -270,7 +269,7 @@ def eval_recorder(prefix, policy, ckpt=None, sinks=None, env_kwargs: dict | None
     sinks = list(sinks) if sinks is not None else (list(rc.sinks) or ["rrd", "mcap"])
     prefix = Path(prefix)
     env = policy.spec.name
-    recorder = open_recorder(prefix, sinks=sinks, run_name=prefix.name, env=env, timeline="step")
+    recorder = open_recorder(prefix, sinks=sinks, run_name=prefix.name, env=env, timeline=PLAYBACK_TIMELINE)
     try:
         config = dict(policy.config)
         if ckpt is not None:
@@ -280,6 +279,7 @@ def eval_recorder(prefix, policy, ckpt=None, sinks=None, env_kwargs: dict | None
         recorder.emit(RunInfo.current(prefix.name, as_jsonable(config)))
         scene, arm = env_scene(env, env_kwargs)
         recorder.emit(scene)
+        recorder.flush()  # the run info is on disk before the first episode, whatever happens next
     except BaseException:
         recorder.close()
         raise

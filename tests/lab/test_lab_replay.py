@@ -56,7 +56,7 @@ def test_replay_plays_a_recording(tmp_path, suffix, capsys):
         assert ("rerun " + str(path) in out) == (suffix == ".rrd")
         assert srv.step.max == 10 and "cost 1" in srv.detail.content
         # the prompt drawn as recorded: the box's centre at states[3]
-        (ctl, _), = srv.scene.boxes.values()
+        (ctl, *_), = srv.scene.boxes.values()
         np.testing.assert_allclose(ctl.position[:2], rollouts[0][0].states[3, :2], atol=1e-5)
         # the timeline moves the ball
         srv.step.value = 4
@@ -147,5 +147,38 @@ def test_replay_of_an_evaluator_recording(tmp_path, env):
             np.testing.assert_allclose(srv.scene.ball.position[:2], r.states[-1, :2], atol=1e-5)
         else:
             np.testing.assert_allclose(srv.scene.gripper.position, r.states[-1, :3], atol=1e-5)
+    finally:
+        srv.stop()
+
+
+def test_replay_warns_on_a_file_being_written_and_on_a_cut_one(tmp_path, capsys):
+    import shutil
+
+    rec = record.open_recorder(tmp_path / "live", sinks=["mcap"], env="maze")
+    rec.emit(record.Prompt(episode=0, env="maze", goal=np.ones(4), avoid_boxes=np.zeros((1, 8)), setting={"n_avoid": 1}))
+    rec.emit(record.Rollout(episode=0, env="maze", states=np.zeros((4, 4)), actions=np.zeros((3, 2)), costs=np.zeros(3),
+                            inside=np.zeros((3, 1), bool), success=True))
+    rec.flush()
+    live = rec.paths[0]
+    cut = tmp_path / "cut.mcap"
+    shutil.copyfile(live, cut)  # a killed writer's file: its bytes so far, no lock, no end
+    try:
+        srv = replay(live, port=0)
+        try:
+            assert "still being written" in srv.info.content and "still being written" in capsys.readouterr().out
+            # the episode list names the setting the episode was evaluated in, and its outcome
+            assert srv.choice.options[0].startswith("episode 0 · # Avoid 1 · success")
+        finally:
+            srv.stop()
+    finally:
+        rec.close()
+    srv = replay(cut, port=0)
+    try:
+        assert f"radt-lab repair {cut}" in srv.info.content and "cut off" in capsys.readouterr().out
+    finally:
+        srv.stop()
+    srv = replay(live, port=0)  # closed now: no warning
+    try:
+        assert "⚠" not in srv.info.content
     finally:
         srv.stop()

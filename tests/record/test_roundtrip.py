@@ -92,7 +92,7 @@ def test_rerun_verifies_the_rrd_and_it_has_a_blueprint(written):
     ev = next(e for e in _events() if isinstance(e, record.Attention) and e.tokens)
     att = [c.to_record_batch() for c in r.stream().to_chunks() if c.entity_path == f"/attention_prompt/{ev.episode}"]
     labels = [b.column("SeriesLines:names").to_pylist() for b in att if "SeriesLines:names" in b.schema.names]
-    assert labels == [[[f"{t} (episode {ev.episode})" for t in ("z", "i_b", "box[0]", "i_g", "goal", "e")]]]
+    assert labels == [[[f"attention on {t}, episode {ev.episode}" for t in ("z", "i_b", "box[0]", "i_g", "goal", "e")]]]
     vals = [b.column("Scalars:scalars").to_pylist() for b in att if "Scalars:scalars" in b.schema.names]
     assert len(vals) == 1 and len(vals[0][0]) == 6
     # the curve's legend says its name (a static SeriesLines), not the entity's last path part

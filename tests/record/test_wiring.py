@@ -15,6 +15,7 @@ from radt.evaluate import episode_seeds, rollout
 from radt.model import RADT
 from radt.policy import Policy, checkpoint_dict
 from radt.record.wiring import (
+    K_CURVE,
     TRAIN_TIMELINE,
     eval_recorder,
     record_config,
@@ -66,7 +67,7 @@ def test_eval_recording_has_every_nth_episode_with_its_attention(fetch_eval, suf
     events = files[suffix]
     recorded = [0, 2, 4]  # of each batch of 5, every 2nd
     n_steps = sum(int(ro.lengths[i]) for ro in batches for i in recorded)
-    k_steps = sum(int(ro.lengths[recorded].max()) for ro in batches)  # one k Scalars per step of a batch
+    k_steps = n_steps  # one k Scalars per step of each recorded episode
     assert kinds(events) == {"RunInfo": 1, "Scene": 1, "Scalars": 2 + k_steps, "Prompt": 6, "Rollout": 6,
                              "Attention": n_steps}
     info = events[0]
@@ -91,12 +92,14 @@ def test_eval_recording_has_every_nth_episode_with_its_attention(fetch_eval, suf
     evals = [e for e in events if isinstance(e, record.Scalars) and e.timeline == TRAIN_TIMELINE]
     assert [e.step for e in evals] == [7, 7]
     assert evals[1].values["eval/success_rate/box_width_0.2"] == pytest.approx(batches[1].success.mean())
-    # the avoid-awareness estimate k_t of each recorded episode, on the step timeline
+    # the avoid-awareness estimate k_t of each recorded episode, on the step timeline, tagged with its episode
     k = [e for e in events if isinstance(e, record.Scalars) and e.timeline == "step"]
-    k3 = k[-int(batches[1].lengths[recorded].max()):][3]  # the second batch's step 3
-    assert k3.step == 3
-    assert k3.values["k/7"] == pytest.approx(float(step3["k"][2]))
-    assert set(k3.values) == {f"k/{5 + i}" for i in recorded if batches[1].lengths[i] > 3}
+    assert sorted({e.episode for e in k}) == [0, 2, 4, 5, 7, 9]
+    k7 = [e for e in k if e.episode == 7]
+    assert [e.step for e in k7] == list(range(int(batches[1].lengths[2])))
+    assert k7[3].values == {K_CURVE: pytest.approx(float(step3["k"][2]))}
+    # each episode's prompt names the setting it was evaluated in
+    assert [p.setting for p in prompts] == [{"box_width": 0.16}] * 3 + [{"box_width": 0.2}] * 3
 
 
 def test_fetch_arm_follows_the_replayed_rollout(fetch_eval):
@@ -188,7 +191,7 @@ def test_train_recorder_relabel_samples_scalars_and_stamped_evals(tmp_path, fetc
                  max_steps=4)
     rec.on_rollouts({"box_width": 0.16}, 0, ro)  # flushes: a run killed now keeps all of it
     expected = {"RunInfo": 1, "Scene": 1, "RelabelSample": 3, "Prompt": 2, "Rollout": 2,
-                "Scalars": 3 + int(max(ro.lengths[0], ro.lengths[2])),
+                "Scalars": 3 + int(ro.lengths[0] + ro.lengths[2]),  # 2 train lines, the batch, k per recorded step
                 "Attention": int(ro.lengths[0] + ro.lengths[2])}
     for p in rec.paths:  # readable before close: the prefix a crash would leave
         assert kinds(record.read(p)) == expected, p

@@ -138,11 +138,13 @@ def load_spec(path: str | Path) -> SweepSpec:
     from omegaconf import OmegaConf
     from omegaconf.errors import OmegaConfBaseException
 
+    from radt.config import read_yaml
+
     p = Path(path)
     if not p.is_file():
         raise SweepError(f"sweep file {str(p)!r} does not exist; the shipped ones are in configs/sweeps/")
-    try:
-        raw = OmegaConf.to_container(OmegaConf.load(p))
+    try:  # radt.config.read_yaml: a folder, a non-UTF-8 file or text that is not YAML (README.md) in one line
+        raw = OmegaConf.to_container(read_yaml(p, "sweep file"))
     except (OmegaConfBaseException, ValueError) as e:
         raise SweepError(f"{p}: not a readable YAML sweep file ({str(e).splitlines()[0]})") from None
     if not isinstance(raw, dict):

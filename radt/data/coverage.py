@@ -13,7 +13,14 @@ side by side, relative to each prompt's own start and goal, in the box dimension
 - how well z can be guessed from the geometry alone: a histogram classifier (the majority z of each
   geometry bin, fitted on 80% of the prompts and scored on the other 20%). 50% means z carries
   information the geometry does not, so the model must read it; near 100% means z is redundant.
-Continuous envs only (fetch, maze): for cardio a box is one state and a segment means nothing.
+For a discrete space (cardio) a box is one state and a segment means nothing; there the evaluated
+prompt (radt.evaluate.cardio_protocol) is "an intermediate state that the goal-only policy passes
+through on its way, z = 1", and `discrete_coverage` reports, for prompts drawn as the trainer draws
+them (BatchSampler, the config's whole mixture), per z and per source (the config's sampler, the
+on-path pool, box-free), the share whose avoid state A lies on a common way from the window's start
+s0 to its goal g in the data (on a shortest path of the data's transition graph,
+d(s0, A) + d(A, g) == d(s0, g), or visited by the window itself; A neither s0 nor g), the share
+whose A is s0 or g, and how well z is guessed from A alone (majority z per state, held out).
 """
 
 from __future__ import annotations
@@ -29,6 +36,9 @@ from radt.envs import ReachAvoidSpec
 
 _EVAL_EPISODES = 60
 _EVAL_SEEDS = (0, 1, 2)
+# a discrete space's training prompts: batches drawn as the trainer draws them (a few hundred give
+# ~20k prompts, shares to within a percent)
+_BATCHES = 300
 
 
 def in_dist_options(spec: ReachAvoidSpec) -> dict:
@@ -73,9 +83,16 @@ def _features(g: dict) -> np.ndarray:
 def z_from_geometry(g: dict, z: np.ndarray, seed: int = 0) -> float:
     """Held-out accuracy of guessing z from the geometry bin (majority z per bin; unseen bins: the
     training split's majority)."""
+    return z_from_key(_features(g), z, seed)
+
+
+def z_from_key(key: np.ndarray, z: np.ndarray, seed: int = 0) -> float:
+    """Held-out accuracy of guessing z from an integer key per prompt (a geometry bin, an avoid state):
+    the majority z of each key on 80% of the prompts, scored on the other 20%; a key unseen in the 80%
+    gets their overall majority."""
+    key, z = np.asarray(key, np.int64), np.asarray(z)
     if len(z) < 10:
         return float("nan")
-    key = _features(g)
     rng = np.random.default_rng(seed)
     test = rng.random(len(z)) < 0.2
     ones = np.bincount(key[~test], weights=z[~test], minlength=key.max() + 1)
@@ -104,13 +121,14 @@ def _summary(g: dict, z: np.ndarray | None, wide: float) -> dict:
 
 
 def prompt_coverage(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, options: dict | None = None,
-                    wide: float = 0.12, max_prompts: int = 200_000) -> dict[str, Any]:
-    """Coverage of the training prompts `cfg` makes from `dataset` against the evaluator's prompts."""
-    from radt.data.relabel import RelabelError, make_prompts
+                    wide: float = 0.12, max_prompts: int = 200_000, batch_size: int = 64,
+                    batches: int = _BATCHES) -> dict[str, Any]:
+    """Coverage of the training prompts `cfg` makes from `dataset` against the evaluator's prompts
+    (a discrete space: `discrete_coverage`, from `batches` trainer batches of `batch_size`)."""
+    from radt.data.relabel import make_prompts
 
     if spec.discrete:
-        raise RelabelError(f"coverage: {spec.name} is discrete (a box is one state, a segment means nothing); "
-                           "coverage is defined for fetch and maze")
+        return discrete_coverage(dataset, spec, cfg, batch_size=batch_size, batches=batches)
     dims = list(spec.box_dims)
     p = make_prompts(dataset, spec, cfg, cfg.seed)
     if len(p) > max_prompts:  # the statistics settle long before; the plot needs fewer still
@@ -132,7 +150,172 @@ def prompt_coverage(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, options: 
     }
 
 
+# -- discrete state spaces (cardio) -------------------------------------------------------------------
+
+
+def avoid_codes(boxes: np.ndarray, box_mask: np.ndarray, spec: ReachAvoidSpec) -> np.ndarray:
+    """(P, N) int64 the state code (radt.data.on_path_discrete.state_codes) each real box of a discrete
+    space's prompts holds, -1 in masked slots. A box must hold one lattice state: narrower than 1 in
+    every gene (the samplers' fixed width 2 x state_margin)."""
+    from radt.data.on_path_discrete import state_codes
+    from radt.data.prompts import RelabelError
+
+    boxes, box_mask = np.asarray(boxes), np.asarray(box_mask, bool)
+    w = boxlib.widths(boxes)[box_mask]
+    if w.size and w.max() >= 1.0:
+        raise RelabelError(f"coverage: a {spec.name} avoid box {w.max():g} wide holds more than one state "
+                           "(expected widths below 1, i.e. relabel.state_margin < 0.5)")
+    codes = state_codes(np.rint(boxlib.centroid(boxes)))
+    return np.where(box_mask, codes, -1)
+
+
+def training_draw(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, batch_size: int = 64,
+                  batches: int = _BATCHES) -> dict[str, np.ndarray]:
+    """`batches` batches of `batch_size` prompts as the trainer draws them (BatchSampler with
+    relabel.seed: paired or per_batch, with its on-path and box-free shares): traj, start, length,
+    boxes, box_mask, z, and `pool` whether a row came from the on-path pool."""
+    from radt.data.prompts import RelabelError
+    from radt.data.relabel import BatchSampler
+
+    if batch_size < 1 or batches < 1:
+        raise RelabelError(f"coverage: batch_size {batch_size} and batches {batches}: both must be >= 1")
+    bs = BatchSampler(dataset, spec, cfg, seed=cfg.seed, pad_to="batch", with_ahead=False)
+    got = [bs.sample(batch_size) for _ in range(batches)]
+    out = {k: np.concatenate([b[k] for b in got]) for k in ("traj", "start", "boxes", "box_mask", "z")}
+    out["length"] = np.concatenate([b["traj_mask"].sum(1) for b in got]).astype(np.int64)
+    out["pool"] = np.zeros(len(out["z"]), bool)
+    if bs.path_pool is not None:  # a row is the pool's when its window and avoid state are one of the pool's
+        pp = bs.path_pool
+        key = lambda t, a, l, b, m: np.stack([t, a, l, avoid_codes(b, m, spec)[:, 0]], 1)  # noqa: E731
+        rows = np.concatenate([key(pp.traj, pp.start, pp.length, pp.boxes, pp.box_mask),
+                               key(out["traj"], out["start"], out["length"], out["boxes"], out["box_mask"])])
+        inv = np.unique(rows, axis=0, return_inverse=True)[1].ravel()
+        out["pool"] = np.isin(inv[len(pp):], inv[: len(pp)]) & out["box_mask"].any(1)
+    return out
+
+
+def _discrete_summary(common, shortest, visited, endpoint, z, sel) -> dict:
+    out = {}
+    for zv in (1, 0):
+        m = sel & (z == zv)
+        share = (lambda a: float(a[m].mean())) if m.any() else (lambda a: 0.0)  # noqa: E731
+        out[f"z={zv}"] = {"prompts": int(m.sum()), "common_path": share(common), "shortest_path": share(shortest),
+                          "visited": share(visited & ~endpoint), "start_or_goal": share(endpoint),
+                          "elsewhere": share(~common & ~endpoint)}
+    return out
+
+
+def discrete_coverage(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, batch_size: int = 64,
+                      batches: int = _BATCHES) -> dict[str, Any]:
+    """Do the training prompts pose cardio's evaluated task? (see the module docstring). The way from
+    s0 to g is the data's own: radt.data.on_path_discrete's transition graph and hop distances."""
+    from radt.data.on_path_discrete import UNREACHABLE, state_codes, state_graph
+    from radt.data.prompts import _check_data
+
+    states, lengths = _check_data(dataset, spec)
+    graph = state_graph(states, lengths)
+    d = training_draw(dataset, spec, cfg, batch_size, batches)
+    traj, start, length, z = d["traj"], d["start"], d["length"], d["z"]
+    S = int(length.max(initial=0)) + 1
+    idx = np.minimum(start[:, None] + np.arange(S)[None], (start + length)[:, None])  # held at the goal
+    win = state_codes(states[traj[:, None], idx])  # (P, S)
+    s0, g = win[:, 0], win[np.arange(len(z)), length]
+    A = avoid_codes(d["boxes"], d["box_mask"], spec)  # (P, N)
+    real = A >= 0
+    pos = np.minimum(np.searchsorted(graph.codes, A), len(graph.codes) - 1)
+    node = real & (graph.codes[pos] == A)  # an avoid state the data never visits is on no data path
+    n0, ng = graph.nodes(s0), graph.nodes(g)
+    via = graph.dist[n0[:, None], pos].astype(np.int32) + graph.dist[pos, ng[:, None]]
+    direct = graph.dist[n0, ng].astype(np.int32)[:, None]
+    endpoint = real & ((A == s0[:, None]) | (A == g[:, None]))
+    shortest = node & (via == direct) & (direct < UNREACHABLE) & ~endpoint
+    visited = real & (win[:, None, :] == A[:, :, None]).any(-1)
+    common = (shortest | visited) & ~endpoint
+    # a prompt poses the task when one of its avoid states does (the evaluated prompt has one)
+    common, shortest, visited, endpoint = (a.any(1) for a in (common, shortest, visited, endpoint))
+    has = real.any(1)
+    key = np.unique(np.sort(A, axis=1), axis=0, return_inverse=True)[1].ravel()  # the set of avoid states
+    mix = f"{cfg.sampler}" + (f" + {cfg.mix_sampler}" if cfg.mix_fraction else "")
+    sources = {mix: has & ~d["pool"], "on-path pool": d["pool"]}
+    by_source = {}
+    for name, sel in sources.items():
+        if sel.any():
+            by_source[name] = {"share": float(sel.mean()),
+                               **_discrete_summary(common, shortest, visited, endpoint, z, sel),
+                               "z_from_state": z_from_key(key[sel], z[sel])}
+    return {
+        "env": spec.name, "discrete": True, "sampler": cfg.sampler, "mode": cfg.mode,
+        "mix_sampler": cfg.mix_sampler, "mix_fraction": cfg.mix_fraction, "path_fraction": cfg.path_fraction,
+        "box_free_fraction": float((~has).mean()) if len(has) else 0.0, "batches": batches, "batch_size": batch_size,
+        "prompts": int(len(z)), "graph": {"states": int(len(graph.codes)), "edges": int((graph.dist == 1).sum())},
+        "train": _discrete_summary(common, shortest, visited, endpoint, z, has),
+        "by_source": by_source,
+        "z_from_state": z_from_key(key[has], z[has]),
+    }
+
+
+def _format_discrete(c: dict) -> str:
+    mix = f" + {c['mix_fraction']:.0%} {c['mix_sampler']}" if c["mix_fraction"] else ""
+    path = f" + {c['path_fraction']:.0%} on-path" if c["path_fraction"] else ""
+    lines = [f"coverage  {c['env']}  sampler={c['sampler']}{mix}{path}  mode={c['mode']}  "
+             f"(box-free prompts {c['box_free_fraction']:.1%})",
+             f"  {c['prompts']} training prompts: {c['batches']} batches of {c['batch_size']} as the trainer draws "
+             f"them; the data's transition graph: {c['graph']['states']} states, {c['graph']['edges']} edges",
+             "  the evaluated task (cardio_protocol): avoid an intermediate state on the way from start to goal, z = 1",
+             f"  {'':24}{'prompts':>8}  {'common path':>11}  {'shortest':>8}  {'visited':>8}  {'start/goal':>10}  "
+             f"{'elsewhere':>9}  {'z from A':>8}"]
+
+    def row(label, r, zs=""):
+        return (f"  {label:24}{r['prompts']:>8}  {r['common_path']:>11.1%}  {r['shortest_path']:>8.1%}  "
+                f"{r['visited']:>8.1%}  {r['start_or_goal']:>10.1%}  {r['elsewhere']:>9.1%}  {zs:>8}")
+
+    for zv in ("z=1", "z=0"):
+        lines.append(row(f"all {zv}", c["train"][zv], f"{c['z_from_state']:.1%}" if zv == "z=1" else ""))
+    for name, s in c["by_source"].items():
+        for zv in ("z=1", "z=0"):
+            lines.append(row(f"{name} {zv}"[:24], s[zv], f"{s['z_from_state']:.1%}" if zv == "z=1" else ""))
+    lines += ["  common path: A on a shortest path of the data's graph from the window's start s0 to its goal g",
+              "  (d(s0, A) + d(A, g) == d(s0, g); 'shortest') or visited by the window ('visited'), A neither s0 nor g",
+              f"  z guessed from the avoid state alone: {c['z_from_state']:.1%} on held-out prompts "
+              "(50% = z must be read; the aim is <= 60%); per source in the last column"]
+    return "\n".join(lines)
+
+
+def _plot_discrete(c: dict, out) -> None:
+    """Per source and z, the share of prompts whose avoid state lies on a common path, is the window's
+    start or goal, or lies elsewhere (stacked bars)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from radt.io import atomic_write
+
+    rows = [(f"all {zv}", c["train"][zv]) for zv in ("z=1", "z=0")]
+    rows += [(f"{n} {zv}", s[zv]) for n, s in c["by_source"].items() for zv in ("z=1", "z=0")]
+    fig, ax = plt.subplots(figsize=(7, 0.45 * len(rows) + 1.6), dpi=110)
+    y = np.arange(len(rows))[::-1]
+    left = np.zeros(len(rows))
+    for key, colour, label in (("common_path", "tab:blue", "on a common path (the evaluated kind when z = 1)"),
+                               ("start_or_goal", "tab:orange", "the window's start or goal"),
+                               ("elsewhere", "tab:gray", "elsewhere")):
+        v = np.array([r[key] for _, r in rows])
+        ax.barh(y, v, left=left, color=colour, label=label)
+        left += v
+    ax.set_yticks(y, [f"{n} ({r['prompts']})" for n, r in rows], fontsize=8)
+    ax.set_xlim(0, 1)
+    ax.set_xlabel("share of prompts")
+    ax.set_title(f"{c['env']}: where the training prompts' avoid state lies ({c['sampler']}, {c['mode']})\n"
+                 f"z from the avoid state alone {c['z_from_state']:.0%}", fontsize=10)
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    atomic_write(out, lambda f: fig.savefig(f, format="png"))
+    plt.close(fig)
+
+
 def format_coverage(c: dict) -> str:
+    if c.get("discrete"):
+        return _format_discrete(c)
     mix = f" + {c['mix_fraction']:.0%} {c['mix_sampler']}" if c["mix_fraction"] else ""
     lines = [f"coverage  {c['env']}  sampler={c['sampler']}{mix}  (box-free prompts {c['box_free_fraction']:.1%})",
              f"  against the evaluator's {c['evaluator_setting']} task prompts (z = 1, {_EVAL_EPISODES} episodes x "
@@ -161,6 +344,8 @@ def coverage_json(c: dict) -> dict:
 def plot_coverage(c: dict, out, max_points: int = 6000) -> None:
     """Relabeled boxes (by z) against the evaluator's: width against the centre's offset from the
     segment (in widths), crossing boxes filled."""
+    if c.get("discrete"):
+        return _plot_discrete(c, out)
     import matplotlib
 
     matplotlib.use("Agg")

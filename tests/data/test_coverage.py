@@ -3,12 +3,10 @@
 import json
 
 import numpy as np
-import pytest
 
 from lab.cli import main
 from radt.config import RelabelConfig
 from radt.data.coverage import plot_coverage, prompt_coverage, z_from_geometry
-from radt.data.relabel import RelabelError
 
 
 def test_classifier_reads_z_when_geometry_decides_it_and_not_otherwise():
@@ -37,14 +35,6 @@ def test_cli_coverage_json(tiny_fetch, capsys):
           "relabel.path_windows=16"])
     out = json.loads(capsys.readouterr().out)
     assert out["sampler"] == "path" and 0 <= out["z_from_geometry"] <= 1
-
-
-def test_discrete_env_is_refused(tmp_path):
-    from radt.data.collect import collect
-
-    ds = collect("cardio", steps=300, out=tmp_path / "c", workers=1, progress=False)
-    with pytest.raises(RelabelError, match="discrete"):
-        prompt_coverage(ds, ds.spec, RelabelConfig(sampler="limited"))
 
 
 def test_task_reach_and_visitation_map(tiny_maze, tmp_path, capsys):

@@ -72,16 +72,16 @@ def shoot(env: str, checkpoint: Path, out: Path, page, settle_s: float, setup=No
     with tempfile.TemporaryDirectory() as rec:
         lab = LabServer(env, checkpoint=checkpoint, port=0, recordings_root=rec)
         try:
-            page.goto(lab.url)
-            (s,) = lab.wait_for_session(1, timeout=60)
+            page.goto(lab.url, timeout=300_000)  # a loaded machine: software WebGL and the first rollout are slow
+            (s,) = lab.wait_for_session(1, timeout=300)
             if s.policy is not None:
                 s.wait(1, 300)
-            page.locator("canvas").first.wait_for(timeout=60_000)
+            page.locator("canvas").first.wait_for(timeout=300_000)
             if setup is not None:
                 setup(s)
             if s.policy is not None:  # again, now that the page has drawn: the run line's time is the lab's,
                 s.wait(s.request_rollout(), 300)  # not the first page load's (the same prompt, the same rollout)
-            page.get_by_text("Avoid boxes").first.wait_for(timeout=60_000)  # the tab's panel is there
+            page.get_by_text("Avoid boxes").first.wait_for(timeout=300_000)  # the tab's panel is there
             close = page.locator(".mantine-Notification-closeButton")
             if close.count():
                 close.first.click()  # the "Software WebGL" notice is about this headless machine
@@ -138,10 +138,9 @@ def shoot_runs(root: Path, out: Path, page, settle_s: float) -> int:
         (s,) = lab.wait_for_session(1, timeout=60)
         p = s.runs
         if other is not None:
-            p.compare_choice.value = other["name"]
-            p.show_selected()
+            p.overlay_runs([p.names[other["path"]]])
         s.wait(1, 120)
-        page.get_by_text("Avoid boxes").first.wait_for(timeout=60_000)
+        page.get_by_text("Avoid boxes").first.wait_for(timeout=300_000)
         close = page.locator(".mantine-Notification-closeButton")
         if close.count():
             close.first.click()

@@ -65,7 +65,8 @@ class TabGui:
                 hint=("FetchReach always starts the arm at its home pose" if fixed_start else
                       "each rollout starts where the env draws from its seed (the Start field is then unused)"))
             self.start_text.disabled = bool(self.random_start.value)
-            self.seed = gui.add_number("Seed", initial_value=0, step=1)
+            # the seed scripts/lab_defaults.py measured the default with (cardio's transitions are stochastic)
+            self.seed = gui.add_number("Seed", initial_value=int((read_defaults(tab.env) or {}).get("seed", 0)), step=1)
             self.n_rollouts = gui.add_slider("Rollouts", min=1, max=MAX_ROLLOUTS, step=1, initial_value=1,
                                              hint="stochastic-start rollouts drawn at once (seeds seed, seed+1, ...)")
             self.counterfactual_box = gui.add_checkbox(

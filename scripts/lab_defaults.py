@@ -19,7 +19,9 @@ counterfactuals, seed 0, one torch thread), so the numbers written are the ones 
   scripts/paired_ablation.py --placement on-path does). Kept: the circle prompt reaches the goal and
   costs less than the goal-only prompt in the lab's batch; the largest saving wins.
 - cardio: the paper's Scenario 1 (start 000000000000000, goal fhf_bmp2): the most visited
-  intermediate state of 200 goal-only rollouts (radt.evaluate.cardio_protocol) is the avoid state.
+  intermediate state of 200 goal-only rollouts (radt.evaluate.cardio_protocol) is the avoid state;
+  the lab's seed is the first whose goal-only rollout passes through it while the task's does not
+  (the env's transitions are stochastic, so one rollout is one draw of the 200).
 
 Re-run it when a checkpoint is shipped (scripts/ship_checkpoint.py); an env whose search finds no
 task that qualifies keeps its previous entry (or the scene's built-in default) and the script says so.
@@ -43,14 +45,15 @@ FETCH_START = (1.342, 0.749, 0.535)  # FetchReach's home gripper position (the l
 FETCH_WIDTH = 0.16  # the env's box (radt.envs.fetch_obstacle default, the evaluator's trained width)
 MAZE_ALONG = (0.5, 0.35, 0.65)  # where on the goal-only path the circle is tried, as a share of its length
 CARDIO_START, CARDIO_GOAL = "000000000000000", "fhf_bmp2"  # the paper's Scenario 1
+CARDIO_SEEDS = 40  # seeds tried for the lab's one cardio rollout
 
 
-def measure(policy, spec, task, pool, with_counterfactuals: bool = True) -> dict:
-    """The lab's first rollout of `task` (seed 0, one rollout) and its counterfactuals, as numbers."""
+def measure(policy, spec, task, pool, with_counterfactuals: bool = True, seed: int = 0) -> dict:
+    """The lab's first rollout of `task` (one rollout of `seed`) and its counterfactuals, as numbers."""
     from lab.rollout import run_batch, tab_requests
 
     envs = pool.get(spec.name, 3)
-    results = run_batch(policy, spec, tab_requests(spec, task, envs, 1, 0, with_counterfactuals=with_counterfactuals))
+    results = run_batch(policy, spec, tab_requests(spec, task, envs, 1, seed, with_counterfactuals=with_counterfactuals))
     out = {}
     for r in results:
         T = int(r.lengths[0])
@@ -179,15 +182,26 @@ def choose_cardio(policy, spec, pool, log) -> dict:
     goal = state_from_string(GOALS[CARDIO_GOAL]).astype(np.float64)
     task = Task(goal=goal, centers=[state_from_string(avoid).astype(np.float64)], sizes=np.full((1, 15), 0.002),
                 start=state_from_string(CARDIO_START).astype(np.float64))
-    m = measure(policy, spec, task, pool)
+    # the lab's seed: the first whose goal-only rollout passes through the avoid state while the task's
+    # reaches the goal without it (the scenario's story in one rollout), else the one that saves most
+    best = None
+    for seed in range(CARDIO_SEEDS):
+        m = measure(policy, spec, task, pool, seed=seed)
+        key = (qualifies(m) and m["task"]["cost"] == 0, qualifies(m), saving(m))
+        if best is None or key > best[0]:
+            best = (key, seed, m)
+        if key[0]:
+            break
+    _, seed, m = best
     na, av = row["no_avoid"], row["avoid"]
     log(f"cardio: avoid state {avoid}, visited by {na['percent_visited']:.0%} of goal-only rollouts, "
-        f"{av['percent_visited']:.0%} with it as the avoid token; the lab's rollout: task cost {m['task']['cost']:.0f}, "
-        f"goal alone {m['no avoid token']['cost']:.0f}")
+        f"{av['percent_visited']:.0%} with it as the avoid token; the lab's rollout of seed {seed}: task cost "
+        f"{m['task']['cost']:.0f}, goal alone {m['no avoid token']['cost']:.0f}")
     e = entry(task, m, (f"The task (the paper's Scenario 1): reprogram the cell from {CARDIO_START} to "
                         f"{CARDIO_GOAL} ({GOALS[CARDIO_GOAL]}) without passing through {avoid}, the state most "
                         f"goal-only rollouts visit on the way ({na['percent_visited']:.0%} of 200 here; "
                         f"{av['percent_visited']:.0%} with it as the avoid token)."))
+    e["seed"] = seed
     e["protocol"] = {"avoid_state": avoid, "percent_visited_goal_only": na["percent_visited"],
                      "percent_visited_avoid": av["percent_visited"], "episodes": 200}
     return e

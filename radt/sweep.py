@@ -36,11 +36,18 @@ SWEEP` gives is the selection rule itself (radt.tracking.rank_sweep).
 With an address, trials run on that Ray cluster's nodes: each needs radt-lab installed, the dataset at
 data.path, and the sweep folder on a filesystem they share (trials write their run folders there).
 
-A sweep survives its driver: Tune's experiment state lives in `<sweep>/.tune`, and a rerun of the
-same command restores it (finished trials kept). A trial that was cut off resumes its own run folder
-from its last checkpoint (`train(resume=...)`), and one that had finished reports its result again
-instead of training, so even without Tune's state nothing is trained twice. A trial the scheduler
-stops is marked `stopped`; trials left running when the driver ends (Ctrl-C) are marked `interrupted`.
+Before Ray starts, every trial's config and inputs are checked as `radt-lab train` checks them
+(`check_trials`): a missing dataset is one error line in seconds, not a failed trial each. While it
+runs, the driver prints each failed trial's error by its name; when every trial failed, the sweep ends
+in one error (rc 2). Ctrl-C or SIGTERM ends it cleanly: Ray is shut down and the trials it cut off are
+marked `interrupted`.
+
+A sweep survives its driver: a rerun of the same command resumes it from what this project wrote,
+sweep.json and the trials' run folders. A trial that was cut off resumes its own run folder from its
+last checkpoint (`train(resume=...)`), and one that had finished (or that the scheduler stopped,
+marked `stopped`) reports its result again instead of training, so nothing is trained twice. Tune's
+own state in `<sweep>/.tune` is set aside unread (to .tune-previous), never restored: restoring
+unpickles it, and a pickle from a folder can run any code.
 """
 
 from __future__ import annotations
@@ -51,6 +58,11 @@ import itertools
 import json
 import math
 import os
+import re
+import shutil
+import signal
+import sys
+import threading
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -271,6 +283,30 @@ def trial_config(spec: SweepSpec, index: int, values: dict[str, Any]) -> Config:
     return cfg
 
 
+def check_trials(spec: SweepSpec, trials: list[dict[str, Any]]) -> list[Config]:
+    """Every trial's config and inputs checked as `radt-lab train` checks them (radt.train.check_inputs:
+    the dataset there and of the env, init_from's weights fitting), before Ray starts, so a mistake
+    common to the trials is one error line in seconds rather than a failed trial each."""
+    from radt.train import check_inputs
+
+    configs = [trial_config(spec, i, values) for i, values in enumerate(trials)]
+    by_inputs: dict[tuple, list[int]] = {}  # trials with the same inputs are checked once
+    for i, cfg in enumerate(configs):
+        # the model config matters only to init_from's weights
+        model = json.dumps(to_dict(cfg)["model"], sort_keys=True) if cfg.train.init_from else ""
+        key = (cfg.data.path, cfg.env.name, cfg.train.init_from, model)
+        by_inputs.setdefault(key, []).append(i)
+    for members in by_inputs.values():
+        try:
+            check_inputs(configs[members[0]])
+        except (FileNotFoundError, ConfigError, ValueError) as e:
+            who = (f"trial {trial_name(spec, members[0])}" if len(members) == 1 else
+                   f"{'every trial' if len(members) == len(trials) else f'{len(members)} trials'} "
+                   f"({trial_name(spec, members[0])}, ...)")
+            raise SweepError(f"{spec.file or spec.name}: {who}: {e}") from None
+    return configs
+
+
 # -- one trial, inside a Tune worker ---------------------------------------------------------------
 
 def _metrics(ev: dict[str, Any], chosen: dict[str, Any], run_dir: Path) -> dict[str, Any]:
@@ -312,7 +348,8 @@ def run_trial(config: dict[str, Any], spec: dict[str, Any]) -> None:
             for rec in runs.iter_metrics(run_dir / "metrics.jsonl"):
                 if rec.get("kind") == "eval":
                     evals[rec["step"]] = rec
-            if status.get("state") != "finished":
+            # finished, or stopped by the scheduler in an earlier driver: its result stands, reported again
+            if status.get("state") not in ("finished", "stopped"):
                 train(resume=run_dir, progress=False, on_checkpoint=on_checkpoint)
         else:
             train(trial_config(spec_, index, values), progress=False, on_checkpoint=on_checkpoint)
@@ -326,6 +363,54 @@ def run_trial(config: dict[str, Any], spec: dict[str, Any]) -> None:
 
 
 # -- the driver --------------------------------------------------------------------------------------
+
+def _trial_error_line(trial) -> str:
+    """The exception line of a failed trial's error.txt (Tune's copy of its traceback)."""
+    path = getattr(trial, "error_file", None)
+    try:
+        lines = [ln.strip() for ln in Path(path).read_text(errors="replace").splitlines() if ln.strip()] if path else []
+    except OSError:
+        lines = []
+    for ln in reversed(lines):
+        if re.match(r"^[\w.]+(Error|Exception|Exit|Interrupt)\b", ln):
+            return ln
+    return lines[-1] if lines else "(no error.txt)"
+
+
+def _error_callback(name: str):
+    """A Tune callback that prints each failed trial's error on the driver, by its run folder's name,
+    and keeps them, so a sweep whose every trial failed ends in one error."""
+    from ray.tune import Callback
+
+    class TrialErrors(Callback):
+        def __init__(self):
+            self.errors: dict[str, str] = {}
+
+        def on_trial_error(self, iteration, trials, trial, **info):
+            self.errors[str(trial)] = line = _trial_error_line(trial)
+            print(f"sweep {name}: trial {trial} failed: {line}", file=sys.stderr, flush=True)
+
+    return TrialErrors()
+
+
+def set_aside_tune_state(folder: Path) -> Path | None:
+    """Move an earlier driver's Tune state (<sweep>/.tune) to .tune-previous, unread. Restoring it would
+    unpickle tuner.pkl and the trial states in experiment_state-*.json, and a pickle runs whatever code
+    it names, so a folder someone handed over could run code here. A sweep resumes from what this
+    project wrote and reads as data instead: sweep.json and the trials' run folders (JSON, metrics,
+    weights-only checkpoints), where finished and stopped trials report their result again and cut-off
+    ones resume from their last checkpoint."""
+    tune_dir = folder / TUNE_DIR
+    if not tune_dir.exists() and not tune_dir.is_symlink():
+        return None
+    previous = folder / f"{TUNE_DIR}-previous"
+    if previous.is_symlink() or previous.is_file():
+        previous.unlink()
+    elif previous.exists():
+        shutil.rmtree(previous)
+    tune_dir.rename(previous)
+    return previous
+
 
 def _mark_left_running(folder: Path, state: str, why: str) -> list[Path]:
     """Trials whose status still says running once Tune is done with them: stopped by the scheduler
@@ -358,8 +443,7 @@ def run_sweep(spec: SweepSpec, num_samples: int | None = None, address: str | No
     """Run (or resume) the sweep on Ray Tune; returns the sweep folder. address=None starts a local
     Ray with `num_cpus` (default: the machine's cores); an address joins that cluster."""
     trials = expand(spec, num_samples)
-    for i, values in enumerate(trials):  # every trial's config checked before Ray starts
-        trial_config(spec, i, values)
+    check_trials(spec, trials)
     k = spec.max_concurrent if max_concurrent is None else max_concurrent
     if isinstance(k, bool) or not isinstance(k, int) or k < 0:
         raise SweepError(f"--max-concurrent {k!r}: expected an integer >= 0 (0: as many as the resources allow)")
@@ -384,38 +468,48 @@ def run_sweep(spec: SweepSpec, num_samples: int | None = None, address: str | No
                      object_store_memory=200 * 1024 * 1024)
     trainable = tune.with_resources(tune.with_parameters(run_trial, spec=dataclasses.asdict(spec)),
                                     {"cpu": spec.cpu, "gpu": spec.gpu})
-    experiment = folder / TUNE_DIR
+    set_aside_tune_state(folder)  # never restored: see there
+    errors = _error_callback(spec.name)
+    # SIGTERM ends the sweep as Ctrl-C does (Ray's own handler would exit without marking the trials)
+    old_term = signal.signal(signal.SIGTERM, _interrupt) if threading.current_thread() is threading.main_thread() else None
     interrupted = True
     try:
-        if tune.Tuner.can_restore(str(experiment)):
-            tuner = tune.Tuner.restore(str(experiment), trainable, resume_unfinished=True, resume_errored=True)
-        else:
-            scheduler, extra = None, {}
-            if spec.scheduler:
-                from ray.tune.schedulers import ASHAScheduler
+        scheduler, extra = None, {}
+        if spec.scheduler:
+            from ray.tune.schedulers import ASHAScheduler
 
-                base = trial_config(spec, 0, trials[0])
-                asha = dict(spec.scheduler["asha"] or {})
-                scheduler = ASHAScheduler(max_t=math.ceil(base.train.steps / base.train.ckpt_every),
-                                          grace_period=asha.get("grace_period", 1),
-                                          reduction_factor=asha.get("reduction_factor", 2))
-                extra = {"metric": "objective", "mode": "max"}
-            tuner = tune.Tuner(
-                trainable,
-                param_space={"trial": tune.grid_search([{"index": i, "values": v} for i, v in enumerate(trials)])},
-                tune_config=tune.TuneConfig(num_samples=1, max_concurrent_trials=k or None, scheduler=scheduler,
-                                            trial_name_creator=functools.partial(_tune_trial_name, spec.name),
-                                            trial_dirname_creator=functools.partial(_tune_trial_name, spec.name),
-                                            **extra),
-                run_config=tune.RunConfig(name=TUNE_DIR, storage_path=str(folder), verbose=verbose,
-                                          failure_config=tune.FailureConfig(max_failures=0)))
+            base = trial_config(spec, 0, trials[0])
+            asha = dict(spec.scheduler["asha"] or {})
+            scheduler = ASHAScheduler(max_t=math.ceil(base.train.steps / base.train.ckpt_every),
+                                      grace_period=asha.get("grace_period", 1),
+                                      reduction_factor=asha.get("reduction_factor", 2))
+            extra = {"metric": "objective", "mode": "max"}
+        tuner = tune.Tuner(
+            trainable,
+            param_space={"trial": tune.grid_search([{"index": i, "values": v} for i, v in enumerate(trials)])},
+            tune_config=tune.TuneConfig(num_samples=1, max_concurrent_trials=k or None, scheduler=scheduler,
+                                        trial_name_creator=functools.partial(_tune_trial_name, spec.name),
+                                        trial_dirname_creator=functools.partial(_tune_trial_name, spec.name),
+                                        **extra),
+            run_config=tune.RunConfig(name=TUNE_DIR, storage_path=str(folder), verbose=verbose, callbacks=[errors],
+                                      failure_config=tune.FailureConfig(max_failures=0)))
         tuner.fit()
         interrupted = False
     finally:
         if started:
             ray.shutdown()  # the trial workers end here, so what still says running did not finish
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
         if interrupted:
             _mark_left_running(folder, "interrupted", "the sweep's driver ended before this trial did")
         else:
             _mark_left_running(folder, "stopped", "stopped early by the sweep's scheduler")
+    if errors.errors and len(errors.errors) == len(trials):
+        first, line = next(iter(errors.errors.items()))
+        raise SweepError(f"sweep {spec.name}: every trial failed ({len(trials)}); the first, {first}: {line} "
+                         f"(each trial's traceback is in {folder / TUNE_DIR}/<trial>/error.txt)")
     return folder
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")

@@ -143,6 +143,7 @@ def ray_env():
     return env
 
 
+@pytest.mark.slow
 def test_tiny_sweep_on_local_ray(tiny_maze, tmp_path, ray_env):
     f = tiny_sweep_file(tmp_path, tiny_maze.meta["path"], steps=8, concurrent=2,
                         scheduler="scheduler: {asha: {grace_period: 1, reduction_factor: 2}}")
@@ -182,44 +183,161 @@ def _descendants(pid: int) -> list[int]:
     return out
 
 
+def _wait_for(done, driver, timeout: float, what: str) -> None:
+    """Poll `done()` until it holds; fail at once if the driver ended first, or after `timeout` s."""
+    deadline = time.monotonic() + timeout
+    while not done():
+        assert driver.poll() is None, f"the sweep ended before {what}"
+        assert time.monotonic() < deadline, f"the sweep stalled before {what}"
+        time.sleep(0.2)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    try:  # a zombie is not alive
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):
+        return False
+
+
+def _end(pids: set[int], grace: float = 20.0) -> None:
+    """Ray's agents can outlive their driver: wait for the ones this test started to exit on their own
+    (their end is the event, not a fixed sleep), then SIGKILL whichever is still there."""
+    deadline = time.monotonic() + grace
+    while any(_alive(p) for p in pids) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    for pid in pids:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
+
+
+class _Watch:
+    """The driver's descendants, gathered while it runs (they are gone from /proc once it is killed)."""
+
+    def __init__(self, driver):
+        self.driver, self.pids = driver, set()
+
+    def __call__(self, done):
+        def check():
+            self.pids.update(_descendants(self.driver.pid))
+            return done()
+        return check
+
+
+@pytest.mark.slow
 def test_sweep_resumes_after_its_driver_is_killed(tiny_maze, tmp_path, ray_env):
     f = tiny_sweep_file(tmp_path, tiny_maze.meta["path"], steps=60, concurrent=1)
     folder = tmp_path / "runs" / "tiny"
     first, second = folder / "tiny-t000", folder / "tiny-t001"
     driver = subprocess.Popen(sweep_cmd(f), cwd=tmp_path, env=ray_env, stdout=subprocess.DEVNULL,
                               stderr=subprocess.DEVNULL)
-    ours: set[int] = set()
-    try:
-        deadline = time.time() + 240
-        while not (second / "trainer.pt").exists():  # trial 0 done, trial 1 past its first checkpoint
-            assert driver.poll() is None and time.time() < deadline, "the sweep ended or stalled before the kill"
-            ours.update(_descendants(driver.pid))
-            time.sleep(0.5)
-        ours.update(_descendants(driver.pid))
+    watch = _Watch(driver)
+    try:  # trial 0 done, trial 1 past its first checkpoint
+        _wait_for(watch(lambda: (second / "trainer.pt").exists()), driver, 240, "the kill")
+        watch.pids.update(_descendants(driver.pid))
         driver.kill()  # SIGKILL: no finally, no Tune shutdown
         driver.wait()
     finally:
         if driver.poll() is None:
             driver.kill()
             driver.wait()
-        time.sleep(3)
-        for pid in ours:  # Ray's agents can outlive a killed driver: end the ones this test started
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except (ProcessLookupError, PermissionError):
-                pass
+        _end(watch.pids)
     assert runs.read_json(first / "status.json")["state"] == "finished"
     first_metrics = (first / "metrics.jsonl").read_text()
     cut_at = max(e["step"] for e in runs.iter_metrics(second / "metrics.jsonl") if e.get("kind") == "eval")
     assert cut_at < 60
 
+    # a planted Tune state: restoring it would unpickle tuner.pkl, which runs what it names
+    marker = tmp_path / "unpickled"
+    import pickle
+
+    class Payload:
+        def __reduce__(self):
+            return (Path.write_text, (marker, "ran"))
+
+    (folder / ".tune").mkdir(exist_ok=True)
+    (folder / ".tune" / "tuner.pkl").write_bytes(pickle.dumps(Payload()))
     done = subprocess.run(sweep_cmd(f), cwd=tmp_path, env=ray_env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-3000:] + done.stdout[-3000:]
+    assert not marker.exists()  # set aside unread: the resume came from the run folders
+    assert (folder / ".tune-previous" / "tuner.pkl").exists()
     assert (first / "metrics.jsonl").read_text() == first_metrics  # the finished trial is kept, not retrained
     lines = list(runs.iter_metrics(second / "metrics.jsonl"))
     assert sum(1 for e in lines if e["kind"] == "info") == 1  # resumed from its checkpoint, not restarted
     assert [e["step"] for e in lines if e["kind"] == "eval"] == list(range(4, 61, 4))
     assert [runs.state_of(t) for t in (first, second)] == ["finished", "finished"]
+
+
+def test_missing_data_is_one_line_in_seconds_before_ray_starts(tmp_path, capsys, monkeypatch):
+    from lab.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    f = tiny_sweep_file(tmp_path, tmp_path / "no-data", steps=8, concurrent=1)
+    monkeypatch.setitem(sys.modules, "ray", None)  # were Ray imported, the error would be "needs Ray Tune"
+    t0 = time.monotonic()
+    assert main(["sweep", str(f)]) == 2
+    took = time.monotonic() - t0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith(f"error: {f}: every trial (tiny-t000, ...): data.path {tmp_path / 'no-data'}: "
+                             "no such dataset folder; collect it with `radt-lab collect maze"), err[0]
+    assert took < 20, took  # the checks alone: no Ray, no trial
+    assert not (tmp_path / "runs").exists()  # refused before the sweep folder is made
+
+
+def test_trials_that_differ_in_inputs_are_each_checked(tiny_maze, tmp_path):
+    from radt.sweep import check_trials
+
+    s = spec(root=str(tmp_path), base=str(ROOT / "configs/maze-small.yaml"),
+             space={"data.path": [tiny_maze.meta["path"], str(tmp_path / "gone")]})
+    with pytest.raises(SweepError, match=r"trial s-t001: data.path .*gone: no such dataset folder"):
+        check_trials(s, expand(s))
+    s = spec(root=str(tmp_path), base=str(ROOT / "configs/maze-small.yaml"), overrides=[f"data.path={tiny_maze.meta['path']}"],
+             space={"env.name": ["maze", "fetch"]})
+    with pytest.raises(SweepError, match="trial s-t001: data.path .* holds 'maze' data but env.name='fetch'"):
+        check_trials(s, expand(s))
+
+
+def test_an_earlier_drivers_tune_state_is_set_aside_unread(tmp_path):
+    import pickle
+
+    from radt.sweep import set_aside_tune_state
+
+    marker = tmp_path / "unpickled"
+
+    class Payload:
+        def __reduce__(self):
+            return (Path.write_text, (marker, "ran"))
+
+    assert set_aside_tune_state(tmp_path) is None  # no earlier state: nothing to do
+    for round_ in range(2):  # an older .tune-previous gives way to the newer one
+        (tmp_path / ".tune").mkdir()
+        (tmp_path / ".tune" / "tuner.pkl").write_bytes(pickle.dumps(Payload()))
+        (tmp_path / ".tune" / "round").write_text(str(round_))
+        assert set_aside_tune_state(tmp_path) == tmp_path / ".tune-previous"
+    assert not (tmp_path / ".tune").exists() and (tmp_path / ".tune-previous" / "round").read_text() == "1"
+    assert not marker.exists()
+
+
+@pytest.mark.slow
+def test_every_trial_failing_is_one_error_and_each_is_printed_by_name(tiny_maze, tmp_path, ray_env):
+    # passes the checks before Ray (the data is there) and fails in training: a timestep past the
+    # model's embedding table
+    f = tiny_sweep_file(tmp_path, tiny_maze.meta["path"], steps=8, concurrent=2)
+    f.write_text(f.read_text().replace("model.max_timestep=512", "model.max_timestep=2"))
+    done = subprocess.run(sweep_cmd(f), cwd=tmp_path, env=ray_env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 2, done.stderr[-3000:]
+    said = [ln for ln in done.stderr.splitlines() if ln.startswith("sweep tiny: trial ")]
+    assert sorted(ln.split()[3] for ln in said) == ["tiny-t000", "tiny-t001"] and all("failed: " in ln for ln in said)
+    last = done.stderr.strip().splitlines()[-1]
+    assert last.startswith("error: sweep tiny: every trial failed (2); the first, tiny-t00"), last
 
 
 def test_cli_sweep_errors_are_one_line(tmp_path, capsys, monkeypatch):
@@ -239,32 +357,32 @@ def test_cli_sweep_errors_are_one_line(tmp_path, capsys, monkeypatch):
     assert not (tmp_path / "recordings").exists()  # refused before the sweep folder is made
 
 
-def test_ctrl_c_marks_the_cut_off_trial_interrupted(tiny_maze, tmp_path, ray_env):
+@pytest.mark.slow
+@pytest.mark.parametrize("sig,group", [(signal.SIGINT, True), (signal.SIGTERM, False)], ids=["ctrl-c", "sigterm"])
+def test_ctrl_c_or_sigterm_marks_the_cut_off_trial_interrupted(tiny_maze, tmp_path, ray_env, sig, group):
     f = tiny_sweep_file(tmp_path, tiny_maze.meta["path"], steps=60, concurrent=1)
     trial = tmp_path / "runs" / "tiny" / "tiny-t000"
-    # its own session, so the SIGINT goes to the driver and the Ray processes it started, as a terminal's Ctrl-C
+    # its own session, so a Ctrl-C goes to the driver and the Ray processes it started, as a terminal's;
+    # a SIGTERM goes to the driver alone, as `kill PID` sends it
     driver = subprocess.Popen(sweep_cmd(f), cwd=tmp_path, env=ray_env, stdout=subprocess.DEVNULL,
                               stderr=subprocess.PIPE, text=True, start_new_session=True)
-    ours: set[int] = set()
+    watch = _Watch(driver)
     try:
-        deadline = time.time() + 240
-        while not (trial / "trainer.pt").exists():
-            assert driver.poll() is None and time.time() < deadline, "the sweep ended or stalled before the Ctrl-C"
-            ours.update(_descendants(driver.pid))
-            time.sleep(0.5)
-        ours.update(_descendants(driver.pid))
-        os.killpg(driver.pid, signal.SIGINT)
+        _wait_for(watch(lambda: (trial / "trainer.pt").exists()), driver, 240, "the signal")
+        watch.pids.update(_descendants(driver.pid))
+        if group:
+            os.killpg(driver.pid, sig)
+        else:
+            driver.send_signal(sig)
         _, err = driver.communicate(timeout=120)
     finally:
         if driver.poll() is None:
             driver.kill()
             driver.wait()
-        time.sleep(2)
-        for pid in ours:
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except (ProcessLookupError, PermissionError):
-                pass
-    assert driver.returncode == 130
+        _end(watch.pids)
+    assert driver.returncode == 130, err[-3000:]
     assert "sweep tiny interrupted" in err and "to resume it" in err
+    # no native stack dumps (absl's "*** SIGTERM received", faulthandler's "Fatal Python error"), no traceback
+    for dump in ("*** SIG", "Fatal Python error", "Traceback (most recent call last)", "Stack (most recent call"):
+        assert dump not in err, err[-3000:]
     assert runs.state_of(trial) == "interrupted"

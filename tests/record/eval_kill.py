@@ -187,18 +187,23 @@ def reference_run(ckpt: Path, out: Path) -> tuple[list, float, float]:
     return rrd, startup, seconds
 
 
-def probe(work: Path, kills: int, seed: int = 0) -> list[dict]:
+def probe(work: Path, kills: int, seed: int = 0, report=None) -> list[dict]:
+    """The reference run's summary, then one row per kill (each also given to `report` as it is made)."""
+    report = report or (lambda row: None)
     rng = random.Random(seed)
     ckpt = make_checkpoint(work / "ckpt")
     reference, startup, seconds = reference_run(ckpt, work / "reference")
+    head = {"reference_seconds": round(seconds, 1), "startup_seconds": round(startup, 1), "reference_events": len(reference),
+            "reference_episodes": len(episode_groups(reference))}
+    report(head)
     rows = []
     for k in range(kills):
         if k % 5 == 4:  # one in five during start-up: the run info and scene, before any episode
             rows.append(kill_once(ckpt, work / f"kill-{k}", reference, rng.uniform(0.5, startup + 0.5), after_bar=False))
         else:  # the others anywhere in the evaluation itself, to just past its end
             rows.append(kill_once(ckpt, work / f"kill-{k}", reference, rng.uniform(0.0, 1.05 * (seconds - startup))))
-    return [{"reference_seconds": round(seconds, 1), "startup_seconds": round(startup, 1), "reference_events": len(reference),
-             "reference_episodes": len(episode_groups(reference))}] + rows
+        report(rows[-1])
+    return [head] + rows
 
 
 def main() -> int:
@@ -210,12 +215,8 @@ def main() -> int:
     ap.add_argument("--work", default=None, help="working folder (default: a temporary one)")
     a = ap.parse_args()
     work = Path(a.work) if a.work else Path(tempfile.mkdtemp(prefix="eval-kill-"))
-    head, *rows = probe(work, a.kills, a.seed)
-    print(head)
-    bad = 0
-    for r in rows:
-        bad += bool(r["problems"])
-        print(r)
+    head, *rows = probe(work, a.kills, a.seed, report=lambda row: print(row, flush=True))
+    bad = sum(bool(r["problems"]) for r in rows)
     print(f"{len(rows)} kills, {bad} with problems; episodes finished before the kill vs complete after repair "
           f"(rrd, mcap): " + ", ".join(f"{r['episodes_finished']}->{_n(r, '.rrd')},{_n(r, '.mcap')}" for r in rows))
     return 1 if bad else 0

@@ -1,7 +1,7 @@
 # radt-lab: make serve | make test | make bench
 # .venv is created on first use. torch==2.13.0 (a CPU build on this disk) goes in first, so that the
 # project's `torch>=2.4` is already satisfied and pip never pulls a multi-GB CUDA build.
-# The sweep extra (Ray Tune) is installed too: `make test` runs the sweep tests.
+# The sweep (Ray Tune) and mlflow extras are installed too: `make test` runs their tests.
 PY      ?= python3
 VENV    := .venv
 BIN     := $(VENV)/bin
@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q torch==2.13.0
-	$(BIN)/pip install -q -e '.[dev,sweep]'
+	$(BIN)/pip install -q -e '.[dev,sweep,mlflow]'
 	touch $(STAMP)
 
 serve: $(STAMP)

@@ -9,6 +9,7 @@
     radt-lab runs compare SWEEP [--out best.yaml]   # a sweep's trials ranked; the best config as YAML
     radt-lab runs plot RUN RUN --out docs/runs-compare.png
     radt-lab runs plot SWEEP --parallel --out sweep.png  # hyperparameters against MNC and SR
+    radt-lab runs export RUN --tensorboard tb/ --mlflow mlruns/  # TensorBoard event files, an MLflow file store
     radt-lab runs --json | jq '.[] | select(.state == "crashed") | .path'
 
 The logic lives in radt/tracking.py (which never prints); this module only lays its dicts out as
@@ -352,14 +353,26 @@ def main(a) -> None:
     if cmd == "export":
         from radt import tb_events
 
-        if not a.tensorboard:
-            raise ValueError("runs export needs --tensorboard DIR (the folder to write event files into)")
+        mlflow_dir = getattr(a, "mlflow", None)
+        if not a.tensorboard and not mlflow_dir:
+            raise ValueError("runs export needs --tensorboard DIR (event files) or --mlflow DIR (an MLflow file store)")
         if len(words) < 2:
             raise ValueError("runs export needs at least one RUN")
         paths = [tracking.resolve_run(n, a.root) for n in words[1:]]
-        written = tb_events.export_runs(paths, a.tensorboard)
-        _emit(json.dumps({"files": [str(f) for f in written]}) if a.json else
-              "\n".join(f"wrote {f}" for f in written) + f"\nview them with: tensorboard --logdir {a.tensorboard}")
+        out: dict[str, Any] = {}
+        lines = []
+        if a.tensorboard:
+            written = tb_events.export_runs(paths, a.tensorboard)
+            out["files"] = [str(f) for f in written]
+            lines += [f"wrote {f}" for f in written] + [f"view them with: tensorboard --logdir {a.tensorboard}"]
+        if mlflow_dir:
+            from radt.mlflow_export import export_runs
+
+            ids = export_runs(paths, mlflow_dir)
+            out["mlflow_runs"] = ids
+            lines += [f"exported {p.name} as MLflow run {i}" for p, i in zip(paths, ids)]
+            lines.append(f"view them with: MLFLOW_ALLOW_FILE_STORE=true mlflow ui --backend-store-uri {mlflow_dir}")
+        _emit(json.dumps(out) if a.json else "\n".join(lines))
         return
     if cmd in ("compare", "plot"):
         names = words[1:]

@@ -36,7 +36,7 @@ from typing import Callable
 
 import numpy as np
 
-from radt.data.dataset import Dataset, DatasetError
+from radt.data.dataset import FORMAT, Dataset, DatasetError, read_meta
 from radt.envs import SPECS, spec as env_spec
 from radt.io import atomic_write, package_versions, write_json
 
@@ -160,10 +160,8 @@ def collect(env: str, steps: int | None = None, out: str | Path | None = None, s
     out = Path(out or f"data/{env}")
     if out.exists() and not overwrite:
         raise DatasetError(f"{out}: already exists; choose another --out or remove it")
-    if out.exists() and not (out.is_dir() and (out / "meta.json").is_file() and not out.is_symlink()):
-        # --overwrite replaces a dataset, never whatever folder or file happens to be at --out
-        raise DatasetError(f"{out}: exists and is not a radt dataset (no meta.json); --overwrite only "
-                           "replaces a dataset folder: choose another --out or remove it yourself")
+    if out.exists() or out.is_symlink():
+        _check_replaceable(out)
     bar = _progress_bar(steps, f"collect {env}", progress)
     t0 = time.time()
     if sp.discrete:
@@ -193,6 +191,24 @@ def collect(env: str, steps: int | None = None, out: str | Path | None = None, s
     ds.save(out, overwrite=overwrite)
     shutil.rmtree(_partial_dir(out), ignore_errors=True)
     return Dataset.load(out)
+
+
+def _check_replaceable(out: Path) -> None:
+    """--overwrite replaces a dataset, never whatever folder or file happens to be at --out: a real
+    folder (not a link) whose meta.json is a regular file that reads as a radt dataset's (its format)."""
+    why = None
+    if out.is_symlink() or not out.is_dir():
+        why = "not a folder" if not out.is_symlink() else "a symlink"
+    else:
+        try:
+            fmt = read_meta(out).get("format")
+            if fmt != FORMAT:
+                why = f"its meta.json is not a radt dataset's (format {fmt!r}, expected {FORMAT!r})"
+        except DatasetError as e:
+            why = f"no dataset's meta.json ({e})"
+    if why is not None:
+        raise DatasetError(f"{out}: exists and is not a radt dataset: {why}; --overwrite only replaces a dataset "
+                           "folder: choose another --out or remove it yourself")
 
 
 def _regions_meta(env: str, arrays: dict[str, np.ndarray]) -> dict:

@@ -39,6 +39,24 @@ class DatasetError(ValueError):
     """A dataset folder that is missing, incomplete or inconsistent."""
 
 
+def read_meta(path: str | Path) -> dict[str, Any]:
+    """A dataset folder's meta.json as a dict, or a DatasetError in one line: a folder or link where the
+    file should be, an unreadable or non-UTF-8 file, text that is not JSON or JSON that is not an object.
+    Dataset.load reads it so, and `collect --overwrite` checks with it that it replaces a dataset."""
+    meta_path = Path(path) / "meta.json"
+    if meta_path.is_symlink() or not meta_path.is_file():
+        raise DatasetError(f"{meta_path}: not a regular file (a dataset's meta.json is one)")
+    try:
+        meta = json.loads(meta_path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as e:
+        raise DatasetError(f"{meta_path}: cannot be read ({type(e).__name__}: {e})") from None
+    except json.JSONDecodeError as e:
+        raise DatasetError(f"{meta_path}: not valid JSON ({e})") from None
+    if not isinstance(meta, dict):
+        raise DatasetError(f"{meta_path}: expected a JSON object, got {type(meta).__name__}")
+    return meta
+
+
 @dataclass
 class Dataset:
     states: np.ndarray
@@ -108,10 +126,7 @@ class Dataset:
             raise DatasetError(f"{path}: no such dataset folder (make one with `radt-lab collect ENV --out {path}`)")
         if not meta_path.exists():
             raise DatasetError(f"{path}: no meta.json, so not a complete radt dataset (an interrupted collect?)")
-        try:
-            meta = json.loads(meta_path.read_text())
-        except json.JSONDecodeError as e:
-            raise DatasetError(f"{meta_path}: not valid JSON ({e})") from None
+        meta = read_meta(path)
         if meta.get("format") != FORMAT or not meta.get("complete"):
             raise DatasetError(f"{path}: meta.json does not describe a complete {FORMAT} (format={meta.get('format')!r})")
         arrays = {}

@@ -104,6 +104,16 @@ def test_overwrite_replaces_only_a_dataset(tmp_path):
     with pytest.raises(DatasetError, match="not a radt dataset"):
         collect("cardio", steps=60, out=keep, workers=1, progress=False, overwrite=True)
     assert (keep / "keep.txt").read_text() == "mine"
+    # a file named meta.json is not enough (#28.3): its format must be a dataset's; a link is never followed
+    for text in ('{"name": "my project"}', "[1, 2]", "not json", '{"format": "radt-checkpoint"}'):
+        (keep / "meta.json").write_text(text)
+        with pytest.raises(DatasetError, match="not a radt dataset"):
+            collect("cardio", steps=60, out=keep, workers=1, progress=False, overwrite=True)
+        assert (keep / "keep.txt").read_text() == "mine"
+    (tmp_path / "link").symlink_to(keep)
+    with pytest.raises(DatasetError, match="symlink"):
+        collect("cardio", steps=60, out=tmp_path / "link", workers=1, progress=False, overwrite=True)
+    assert (keep / "keep.txt").read_text() == "mine"
     ds = tmp_path / "ds"
     collect("cardio", steps=60, out=ds, workers=1, progress=False)
     collect("cardio", steps=90, out=ds, workers=1, progress=False, overwrite=True)  # a dataset: replaced

@@ -138,15 +138,17 @@ def _eval(a):
     from radt.evaluate import run
 
     if is_baseline_checkpoint(a.target):  # a baseline run: evaluated on the one setting it was trained for
-        if a.prompt != "task" or a.record:
-            raise ValueError(f"{a.target}: a baseline has no prompt to ablate and no recording; drop --prompt/--record")
+        if a.prompt != "task" or a.record or a.plan != "none":
+            raise ValueError(f"{a.target}: a baseline has no prompt to ablate or plan and no recording; "
+                             "drop --prompt/--record/--plan")
         if a.suite != "in_dist":
             print("note: a baseline is retrained per setting; evaluating the one it was trained for", file=sys.stderr)
         from radt.baselines.common import evaluate_run
 
         evaluate_run(a.target, episodes=a.episodes, seeds=a.seeds, out=a.out)
         return
-    run(a.target, suite=a.suite, episodes=a.episodes, seeds=a.seeds, record=a.record, out=a.out, prompt=a.prompt)
+    run(a.target, suite=a.suite, episodes=a.episodes, seeds=a.seeds, record=a.record, out=a.out, prompt=a.prompt,
+        plan=a.plan, plan_data=a.plan_data)
 
 
 def serve_until_interrupted(server):
@@ -319,6 +321,11 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--prompt", default="task", choices=("task", "z0", "no-avoid"),
                    help="fetch and maze: ablate the prompt (z0: the env's boxes with z = 0; no-avoid: the goal "
                         "alone), the cost still counts the env's boxes")
+    e.add_argument("--plan", default="none", choices=("none", "graph"),
+                   help="graph (ours, beyond the paper): prompt the policy with waypoints planned over a graph of "
+                        "the data's states, around the avoid boxes (radt/plan.py)")
+    e.add_argument("--plan-data", default=None, metavar="DATA",
+                   help="with --plan graph: the dataset to plan over (default: the one the policy was trained on)")
     e.add_argument("--record", action="store_true", help="write .rrd/.mcap recordings of the evaluation")
     e.add_argument("--out", default=None, help="where to write results (default: the run's eval/ folder)")
     e.set_defaults(fn=_eval)

@@ -12,6 +12,14 @@ Suites (paper section 4):
 - fetch: avoid box widths 0.16 (trained) and 0.18, 0.20, 0.22, 0.24 (zero-shot);
 - maze: 1 avoid region (trained) and 3, 4, 5, ..., 20 (zero-shot);
 - cardio: the visitation protocol of 4.3, see `cardio_protocol`.
+
+Trip length (ours): in an env whose spec has a grid of cells (`ReachAvoidSpec.cell_map`: the U-maze),
+every setting's result also gives SR and MNC per trip length, the cells a shortest corridor path steps
+through from the start's cell to the goal's (`trip_lengths`): the far trips, one arm's end to the
+other, are where a policy that heads straight for its goal fails.
+
+`planner` (ours, beyond the paper; radt.plan): the policy is prompted with waypoints planned over the
+data instead of the goal alone (`radt-lab eval --plan graph`); reported apart from RADT's own numbers.
 """
 
 from __future__ import annotations
@@ -24,7 +32,7 @@ from typing import Any, Callable, Protocol
 import numpy as np
 
 from radt.boxes import from_state
-from radt.envs import SHARED_POOL, spec as env_spec
+from radt.envs import SHARED_POOL, ReachAvoidSpec, spec as env_spec
 
 FETCH_WIDTHS = env_spec("fetch").suite_values  # the paper's Table 1 widths (the spec is their home)
 MAZE_COUNTS = env_spec("maze").suite_values  # Table 2's counts, and on to 20
@@ -55,10 +63,18 @@ class Rollouts:
     tasks: list[dict[str, Any]] = field(default_factory=list)  # env.unwrapped.task() at reset
     attention: list[dict[str, Any]] | None = None  # per step: {"step", "attention" (L,B,H,K), "tokens"}
     captured: dict[int, np.ndarray] | None = None  # episode -> (T_run+1, ...) what rollout(capture=) returned
+    # with a planner: {"paths": per episode (n_i, k) waypoints in the box dims (the real goal last),
+    # "status": per episode clear | through | none (radt.plan.plan_paths), "reprompts": prompts after the first}
+    plan: dict[str, Any] | None = None
 
     @property
     def mnc_per_episode(self) -> np.ndarray:
         return self.costs.sum(1) / np.maximum(self.lengths, 1)
+
+    @property
+    def trip_lengths(self) -> np.ndarray | None:
+        """(B,) cells between each episode's start and goal (`trip_lengths`), or None (no cell map)."""
+        return trip_lengths(self.env, self.states[:, 0], self.goal)
 
     def metrics(self) -> dict[str, float]:
         return {
@@ -82,6 +98,45 @@ def pad_boxes(box_list: list[np.ndarray], free_box: np.ndarray, min_n: int = 1) 
     return boxes, mask
 
 
+_CELL_DISTANCES: dict[tuple, np.ndarray] = {}
+
+
+def trip_lengths(env_name: str | ReachAvoidSpec, start: np.ndarray, goal: np.ndarray) -> np.ndarray | None:
+    """(B,) int: the cells a shortest 4-connected path over the env's grid of cells (its spec's
+    `cell_map`, in the box dimensions) steps through from the cell of each start (B, d_s) to the cell
+    of its goal (B, d_s); 0 when both lie in one cell. None for an env with no cell map."""
+    from radt.data.on_path import maze_cell_distances, maze_cells
+
+    sp = env_name if isinstance(env_name, ReachAvoidSpec) else env_spec(env_name)
+    if not sp.cell_map:
+        return None
+    if sp.cell_map not in _CELL_DISTANCES:
+        _CELL_DISTANCES[sp.cell_map] = maze_cell_distances(np.asarray(sp.cell_map))
+    dims = list(sp.box_dims)
+    m = np.asarray(sp.cell_map)
+    a = maze_cells(np.asarray(start)[..., dims], m, sp.cell_size)
+    b = maze_cells(np.asarray(goal)[..., dims], m, sp.cell_size)
+    return _CELL_DISTANCES[sp.cell_map][a, b]
+
+
+def by_trip_length(trips: np.ndarray, mnc: np.ndarray, success: np.ndarray) -> list[dict[str, Any]]:
+    """Per trip length (ascending): episodes, SR and MNC over the episodes of that length."""
+    trips, mnc, success = np.asarray(trips), np.asarray(mnc, float), np.asarray(success, float)
+    return [{"cells": int(d), "episodes": int((trips == d).sum()), "success_rate": float(success[trips == d].mean()),
+             "mnc": float(mnc[trips == d].mean())} for d in np.unique(trips)]
+
+
+def trip_metrics(by_trip: list[dict[str, Any]]) -> dict[str, float]:
+    """The flat keys of a per-length table, as a checkpoint evaluation's metrics.jsonl line holds them:
+    success_rate_trip_<cells>, mnc_trip_<cells>, episodes_trip_<cells>."""
+    out: dict[str, float] = {}
+    for r in by_trip:
+        d = r["cells"]
+        out[f"success_rate_trip_{d}"], out[f"mnc_trip_{d}"] = r["success_rate"], r["mnc"]
+        out[f"episodes_trip_{d}"] = r["episodes"]
+    return out
+
+
 class RolloutStopped(Exception):
     """`should_stop()` returned True: the caller (the lab, on a newer drag) abandoned this rollout."""
 
@@ -89,7 +144,8 @@ class RolloutStopped(Exception):
 def rollout(policy: PolicyLike, env_name: str, seeds: list[int], options: list[dict] | dict | None = None,
             z: int = 1, env_kwargs: dict | None = None, prompt_override: Callable | None = None,
             attention: bool | Callable = False, max_steps: int | None = None, envs: list | None = None,
-            should_stop: Callable[[], bool] | None = None, capture: Callable | None = None) -> Rollouts:
+            should_stop: Callable[[], bool] | None = None, capture: Callable | None = None,
+            planner=None) -> Rollouts:
     """Run len(seeds) episodes in lockstep: the one stepping loop of radt (evaluation and the lab).
 
     options: one reset-options dict, or one per episode.
@@ -102,6 +158,10 @@ def rollout(policy: PolicyLike, env_name: str, seeds: list[int], options: list[d
     capture(i, env) -> array | None: called at every state of episode i (the Fetch arm's body poses);
       an episode whose first call returns None is not captured. `Rollouts.captured` maps each
       captured episode to its (T_run+1, ...) stack.
+    planner (radt.plan.WaypointPlanner): the policy's goal is the planner's waypoint: `start(states,
+      goal, boxes, box_mask)` gives the first, `step(states)` each step's and whether one changed, which
+      re-prompts the batch (`planner.reprompt`: the new goals, the boxes and z unchanged). The
+      prompt's `goal` stays the task's in `Rollouts.goal`, and `Rollouts.plan` holds the paths.
     """
     sp = env_spec(env_name)
     B = len(seeds)
@@ -132,12 +192,16 @@ def rollout(policy: PolicyLike, env_name: str, seeds: list[int], options: list[d
     else:
         goal = np.stack([inf["goal_state"] for inf in infos]).astype(np.float32)
         boxes, box_mask = pad_boxes([np.asarray(inf["avoid_boxes"], np.float32) for inf in infos], sp.free_box())
-    policy.reset(goal, boxes, box_mask, z=z)
+    policy.reset(goal if planner is None else planner.start(states[:, 0], goal, boxes, box_mask), boxes, box_mask, z=z)
     done = np.zeros(B, bool)
     attn_log = [] if attention is True else None
     for t in range(T):
         if should_stop is not None and should_stop():
             raise RolloutStopped()
+        if planner is not None and t > 0:
+            waypoints, changed = planner.step(states[:, t])
+            if changed:
+                planner.reprompt(policy, waypoints, boxes, box_mask, z)
         if attention:
             act, att = policy.act(states[:, t], return_attention=True)
             if attn_log is not None:
@@ -170,7 +234,9 @@ def rollout(policy: PolicyLike, env_name: str, seeds: list[int], options: list[d
                     inside=[np.array(x) for x in inside], lengths=lengths, success=success, goal=goal,
                     boxes=boxes, box_mask=box_mask, seeds=[int(s) for s in seeds], tasks=tasks,
                     attention=attn_log,
-                    captured=None if captured is None else {i: np.stack(c) for i, c in captured.items()})
+                    captured=None if captured is None else {i: np.stack(c) for i, c in captured.items()},
+                    plan=None if planner is None else {"paths": list(planner.paths), "status": list(planner.status),
+                                                       "reprompts": int(planner.reprompts)})
 
 
 # What the policy is prompted with in the fetch and maze suites; the cost always counts the env's boxes.
@@ -203,6 +269,95 @@ def prompt_args(env_name: str, prompt: str) -> dict[str, Any]:
     return {}
 
 
+# -- paired prompt ablations: every episode under each prompt ---------------------------------------
+
+ON_PATH_ALONG = (0.3, 0.7)  # where on the goal-only path the on-path circle goes, as a share of its length
+
+
+def on_path_options(policy: PolicyLike, env: str, seeds: list[int], options: dict, env_kwargs,
+                    rng: np.random.Generator, first: Rollouts | None = None):
+    """(per-episode reset options with one circle on the goal-only rollout's path, the episodes kept,
+    that rollout) for maze: only episodes that reached the goal, and whose path leaves a radius of both
+    its start and its goal, are kept. The circle sits at the state a share U[0.3, 0.7] of the path's
+    length along it (by distance travelled, not steps, so not where the policy dawdles). `first`: the
+    goal-only rollout of these seeds and options, when the caller has it already."""
+    from radt.envs.maze_obstacle import AVOID_RADIUS
+
+    if env_spec(env).name != "maze":
+        raise ValueError(f"on-path placement: {env}'s evaluator already draws its box on the way to the goal; "
+                         "on-path placement is for maze")
+    ro = first if first is not None else rollout(policy, env, seeds, options, env_kwargs=env_kwargs,
+                                                 **prompt_args(env, "no-avoid"))
+    # every episode keeps a slot (a dropped one its env-drawn circle), so the replays batch the same
+    # episodes as the first rollout: a batch of another size rounds differently, and the walk diverges
+    opts, kept = [{"avoid_centroids": np.asarray(t["avoid_centroids"]).tolist()} for t in ro.tasks], []
+    for i in range(len(seeds)):
+        xy = ro.states[i, : ro.lengths[i] + 1, :2].astype(np.float64)
+        start, goal = xy[0], np.asarray(ro.goal[i, :2], np.float64)
+        clear = (np.linalg.norm(xy - start, axis=-1) > AVOID_RADIUS) & (np.linalg.norm(xy - goal, axis=-1) > AVOID_RADIUS)
+        travelled = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=-1))])
+        u = rng.uniform(*ON_PATH_ALONG)  # drawn for every episode, so an episode's draw does not depend on the others
+        if not ro.success[i] or not clear.any():
+            continue
+        # the clear state nearest the point a share u of the way along
+        t = np.flatnonzero(clear)[np.abs(travelled[clear] - u * travelled[-1]).argmin()]
+        opts[i] = {"avoid_centroids": [xy[t].tolist()]}
+        kept.append(i)
+    return opts, kept, ro
+
+
+def paired_difference(a: np.ndarray, b: np.ndarray) -> dict[str, float]:
+    """Per-episode a - b: mean, standard error, and in how many episodes a is lower / higher / equal."""
+    d = np.asarray(a, float) - np.asarray(b, float)
+    se = d.std(ddof=1) / np.sqrt(len(d)) if len(d) > 1 else float("nan")
+    return {"mean": float(d.mean()) if len(d) else float("nan"), "se": float(se), "lower": int((d < 0).sum()),
+            "higher": int((d > 0).sum()), "equal": int((d == 0).sum())}
+
+
+def paired_prompts(policy: PolicyLike, env: str, seeds: list[int], options, env_kwargs, kept: list[int],
+                   prompts=PROMPTS) -> tuple[dict[str, Rollouts], dict[str, Any]]:
+    """Roll out the same episodes under each prompt; (rollouts by prompt, figures over the kept
+    episodes: mnc and success_rate per prompt, task_minus_<other> paired differences of MNC)."""
+    rollouts = {p: rollout(policy, env, seeds, options, env_kwargs=env_kwargs, **prompt_args(env, p)) for p in prompts}
+    per = {p: {"mnc": ro.mnc_per_episode[kept], "success": ro.success[kept].astype(float)} for p, ro in rollouts.items()}
+    out: dict[str, Any] = {"episodes": len(kept), "mnc": {p: float(v["mnc"].mean()) for p, v in per.items()},
+                           "success_rate": {p: float(v["success"].mean()) for p, v in per.items()}}
+    for other in [p for p in ("no-avoid", "z0") if p in per and "task" in per]:
+        out[f"task_minus_{other}"] = paired_difference(per["task"]["mnc"], per[other]["mnc"])
+    return rollouts, out
+
+
+def paired_on_path(policy: PolicyLike, env: str, seeds: list[int], options: dict, env_kwargs=None,
+                   rng: np.random.Generator | None = None, first: Rollouts | None = None,
+                   prompts=("task", "no-avoid")) -> dict[str, Any]:
+    """The on-path paired ablation (maze): a circle on each episode's own goal-only path, and the MNC the
+    circle prompt saves against the goal alone on those episodes (`task_minus_no-avoid`, mean ± s.e.).
+    The goal-only replay must be the first rollout again (else its circle is not on its way): checked."""
+    rng = rng if rng is not None else np.random.default_rng(0)
+    opts, kept, first = on_path_options(policy, env, seeds, options, env_kwargs, rng, first=first)
+    if len(kept) < 2:
+        return {"episodes": len(kept), "drawn": len(seeds)}
+    rollouts, out = paired_prompts(policy, env, seeds, opts, env_kwargs, kept, prompts)
+    again = rollouts.get("no-avoid")
+    if again is not None and not (np.array_equal(again.lengths, first.lengths) and np.array_equal(again.states, first.states)):
+        raise RuntimeError("on-path placement: the goal-only replay left the first rollout's path, so its circle is "
+                           "not on the way; the rollout is not deterministic here")
+    out.update(drawn=len(seeds), episode_seeds=[seeds[i] for i in kept], options=opts, kept=kept, rollouts=rollouts)
+    return out
+
+
+def on_path_metrics(result: dict[str, Any]) -> dict[str, float]:
+    """The flat keys a checkpoint evaluation logs of `paired_on_path`: on_path_episodes, on_path_mnc_task,
+    on_path_mnc_no_avoid, on_path_success_rate_task, on_path_task_minus_no_avoid (+ _se)."""
+    out: dict[str, float] = {"on_path_episodes": result["episodes"]}
+    if "task_minus_no-avoid" in result:
+        d = result["task_minus_no-avoid"]
+        out.update(on_path_mnc_task=result["mnc"]["task"], on_path_mnc_no_avoid=result["mnc"]["no-avoid"],
+                   on_path_success_rate_task=result["success_rate"]["task"],
+                   on_path_task_minus_no_avoid=d["mean"], on_path_task_minus_no_avoid_se=d["se"])
+    return out
+
+
 def episode_seeds(eval_seed: int, episodes: int) -> list[int]:
     return [eval_seed * SEED_STRIDE + i for i in range(episodes)]
 
@@ -218,28 +373,40 @@ def suite_settings(env_name: str, suite: str = "default") -> list[dict[str, Any]
 
 def evaluate_setting(policy: PolicyLike, env_name: str, options: dict, episodes: int = 60,
                      seeds=(0,), env_kwargs: dict | None = None, on_rollouts: Callable | None = None,
-                     prompt: str = "task") -> dict:
-    per_seed = []
+                     prompt: str = "task", planner=None) -> dict:
+    """One setting over evaluation seeds; with a cell map also `by_trip_length` (episodes of every seed
+    pooled per length), with a planner also `plan` (its paths' status counts and re-prompts)."""
+    per_seed, trips, mncs, wins, plans = [], [], [], [], []
     ablation = prompt_args(env_name, prompt)
     for s in seeds:
         # a recorder says what it needs from the rollout: attention, and per-state captures (Fetch poses)
         ro = rollout(policy, env_name, episode_seeds(s, episodes), options, env_kwargs=env_kwargs,
                      attention=getattr(on_rollouts, "wants_attention", False),
-                     capture=getattr(on_rollouts, "capture", None), **ablation)
+                     capture=getattr(on_rollouts, "capture", None), planner=planner, **ablation)
         if on_rollouts is not None:
             on_rollouts(options, s, ro)
         per_seed.append({"seed": int(s), **ro.metrics()})
+        trips.append(ro.trip_lengths), mncs.append(ro.mnc_per_episode), wins.append(ro.success)
+        if ro.plan is not None:
+            plans.append(ro.plan)
     mnc = np.array([p["mnc"] for p in per_seed])
     sr = np.array([p["success_rate"] for p in per_seed])
-    return {"setting": dict(options), "mnc": float(mnc.mean()), "mnc_std": float(mnc.std()),
-            "success_rate": float(sr.mean()), "success_rate_std": float(sr.std()), "per_seed": per_seed}
+    out = {"setting": dict(options), "mnc": float(mnc.mean()), "mnc_std": float(mnc.std()),
+           "success_rate": float(sr.mean()), "success_rate_std": float(sr.std()), "per_seed": per_seed}
+    if trips[0] is not None:
+        out["by_trip_length"] = by_trip_length(np.concatenate(trips), np.concatenate(mncs), np.concatenate(wins))
+    if plans:
+        status = [x for p in plans for x in p["status"]]
+        out["plan"] = {k: status.count(k) for k in ("clear", "through", "none")}
+        out["plan"]["reprompts_per_rollout"] = float(np.mean([p["reprompts"] for p in plans]))
+    return out
 
 
 def evaluate(policy: PolicyLike, env_name: str, suite: str = "default", episodes: int = 60, seeds=(0,),
              env_kwargs: dict | None = None, on_rollouts: Callable | None = None,
-             prompt: str = "task") -> dict[str, Any]:
+             prompt: str = "task", planner=None) -> dict[str, Any]:
     """Run a suite; returns the metrics JSON (settings in order, mean +- std over evaluation seeds).
-    `prompt` (PROMPTS) ablates the prompt of the fetch and maze suites."""
+    `prompt` (PROMPTS) ablates the prompt of the fetch and maze suites; `planner` prompts waypoints."""
     name = env_spec(env_name).name
     prompt_args(name, prompt)  # a bad value fails before any rollout
     t0 = time.time()
@@ -247,11 +414,13 @@ def evaluate(policy: PolicyLike, env_name: str, suite: str = "default", episodes
         if prompt != "task":
             raise ValueError(f"prompt: {prompt!r}; the cardio protocol prompts with and without its avoid "
                              "state itself, so only 'task' applies (or use --suite in_dist)")
+        if planner is not None:
+            raise ValueError("planner: the cardio protocol picks its own prompts; use --suite in_dist")
         episodes = max(episodes, 200)  # the paper's protocol: 200 episodes per phase
         result = cardio_protocol(policy, episodes=episodes, seeds=seeds, on_rollouts=on_rollouts)
     else:
-        result = {"settings": [evaluate_setting(policy, name, o, episodes, seeds, env_kwargs, on_rollouts, prompt)
-                               for o in suite_settings(name, suite)]}
+        result = {"settings": [evaluate_setting(policy, name, o, episodes, seeds, env_kwargs, on_rollouts, prompt,
+                                                planner) for o in suite_settings(name, suite)]}
     result.update(env=name, suite=suite, prompt=prompt, episodes=episodes, seeds=list(seeds),
                   seconds=round(time.time() - t0, 2))
     return result
@@ -368,7 +537,37 @@ def markdown_table(result: dict[str, Any]) -> str:
                 f"{a['length_mean']:.1f} ({a['collapsed_length_mean']:.1f}) -> {b['length_mean']:.1f} "
                 f"({b['collapsed_length_mean']:.1f}) | {a['success_rate']:.2f} / {b['success_rate']:.2f} |")
         return "\n".join(lines)
-    return ablation_table({"": result})
+    trips = trip_table(result)
+    return ablation_table({"": result}) + (f"\n\n{trips}" if trips else "")
+
+
+def _mnc_unit(sp: ReachAvoidSpec) -> str:
+    return f"MNC (1e{-round(np.log10(sp.mnc_scale))})" if sp.mnc_scale != 1 else "MNC"
+
+
+def _setting_label(sp: ReachAvoidSpec, setting: dict) -> str:
+    label = setting.get(sp.suite_key, "-") if sp.suite_key else "-"
+    return f"{label:.2f}" if isinstance(label, float) else str(label)
+
+
+def trip_table(result: dict[str, Any]) -> str:
+    """SR and MNC per trip length (`by_trip_length`), a row per setting; "" when the result has none."""
+    settings = [x for x in result.get("settings", []) if "by_trip_length" in x]
+    if not settings:
+        return ""
+    sp = env_spec(result["env"])
+    cells = sorted({r["cells"] for x in settings for r in x["by_trip_length"]})
+    head = [sp.suite_label or "Setting"] + [f"{d} cell{'' if d == 1 else 's'}" for d in cells]
+    lines = [f"By trip length (cells on a shortest corridor path from the start's cell to the goal's): "
+             f"SR / {_mnc_unit(sp)} (episodes), evaluation seeds pooled", "",
+             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for x in settings:
+        by = {r["cells"]: r for r in x["by_trip_length"]}
+        row = [_setting_label(sp, x["setting"])]
+        row += [f"{by[d]['success_rate']:.2f} / {by[d]['mnc'] * sp.mnc_scale:.2f} ({by[d]['episodes']})"
+                if d in by else "-" for d in cells]
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines)
 
 
 def ablation_table(by_prompt: dict[str, dict[str, Any]]) -> str:
@@ -378,15 +577,14 @@ def ablation_table(by_prompt: dict[str, dict[str, Any]]) -> str:
     first = next(iter(by_prompt.values()))
     sp = env_spec(first["env"])
     scale = sp.mnc_scale  # the paper reports maze MNC in units of 1e-2
-    unit = f"MNC (1e{-round(np.log10(scale))})" if scale != 1 else "MNC"
+    unit = _mnc_unit(sp)
     name = lambda what, p: f"{what} {p}" if p else what  # noqa: E731
     head = [sp.suite_label or "Setting"]
     for p in by_prompt:
         head += [name(unit, p), name("SR", p)]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for i, s in enumerate(first["settings"]):
-        label = s["setting"].get(sp.suite_key, "-") if sp.suite_key else "-"
-        cells = [f"{label:.2f}" if isinstance(label, float) else str(label)]
+        cells = [_setting_label(sp, s["setting"])]
         for r in by_prompt.values():
             x = r["settings"][i]
             cells += [f"{x['mnc'] * scale:.3f} ± {x['mnc_std'] * scale:.3f}",
@@ -419,20 +617,52 @@ def policy_env_kwargs(policy) -> dict[str, Any] | None:
     return {k: policy.config["env"][k] for k in policy.spec.env_kwargs_keys} or None
 
 
+PLANS = ("none", "graph")
+
+
+def data_planner(policy, plan_data: str | Path | None = None, cache_dir: str | Path | None = None, cfg=None):
+    """(radt.plan.WaypointPlanner over the data graph of `plan_data` (default: the dataset the policy was
+    trained on, its config's data.path), what the result records of it)."""
+    from radt.data.dataset import Dataset
+    from radt.plan import PlanConfig, WaypointPlanner, graph_for
+
+    path = plan_data or (policy.config.get("data") or {}).get("path")
+    if not path:
+        raise ValueError("--plan graph: the checkpoint's config names no dataset (data.path); give --plan-data DATA")
+    if not Path(path).exists():
+        raise FileNotFoundError(f"--plan graph: planner data {path}: no such dataset folder (give --plan-data DATA, "
+                                "a dataset of this env, e.g. from `radt-lab collect`)")
+    cfg = cfg or PlanConfig()
+    t0 = time.time()
+    graph = graph_for(Dataset.load(path), policy.spec, cfg, cache_dir=cache_dir)
+    info = {"method": "graph", "data": str(path), "nodes": int(len(graph.nodes)), "edges": int(len(graph.edges)),
+            "spacing": graph.spacing, "graph_seconds": round(time.time() - t0, 2), "config": dict(vars(cfg))}
+    return WaypointPlanner(graph, policy.spec, cfg), info
+
+
 def run(target: str | Path, suite: str = "default", episodes: int = 60, seeds=(0,), record: bool = False,
-        out: str | Path | None = None, print_table: bool = True, prompt: str = "task") -> dict[str, Any]:
+        out: str | Path | None = None, print_table: bool = True, prompt: str = "task", plan: str = "none",
+        plan_data: str | Path | None = None) -> dict[str, Any]:
     """Evaluate, store metrics JSON and the markdown table in the run's eval/ folder, print the table.
-    A prompt ablation (`prompt` other than "task") is stored under its own name."""
-    from radt.io import write_json
+    A prompt ablation (`prompt` other than "task") and a planned evaluation (`plan` "graph": waypoints
+    over the data graph of `plan_data`, radt.plan) are stored under their own names."""
+    from radt.io import atomic_write, write_json
     from radt.policy import Policy
 
+    if plan not in PLANS:
+        raise ValueError(f"plan: {plan!r}; expected one of {PLANS}")
     ckpt, run_dir = resolve_checkpoint(target)
     policy = Policy.from_checkpoint(ckpt)
     env = policy.spec.name
     env_kwargs = policy_env_kwargs(policy)
     out_dir = Path(out) if out else (run_dir / "eval" if run_dir else ckpt.parent / "eval")
+    planner, plan_info = None, None
+    if plan == "graph":
+        # the graph is cached beside a run's evaluations (not in git); a loose checkpoint's only in memory
+        planner, plan_info = data_planner(policy, plan_data, cache_dir=out_dir if run_dir or out else None)
     out_dir.mkdir(parents=True, exist_ok=True)
-    stem = f"{suite}-{ckpt.stem}" + ("" if prompt == "task" else f"-{prompt}")
+    stem = (f"{suite}-{ckpt.stem}" + ("" if prompt == "task" else f"-{prompt}")
+            + ("" if plan == "none" else f"-plan-{plan}"))
     recorder, on_rollouts = None, None
     if record:
         from radt.record.wiring import eval_recorder
@@ -446,17 +676,21 @@ def run(target: str | Path, suite: str = "default", episodes: int = 60, seeds=(0
                unit="batch", disable=not print_table, dynamic_ncols=True)
     try:
         result = evaluate(policy, env, suite=suite, episodes=episodes, seeds=seeds, env_kwargs=env_kwargs,
-                          on_rollouts=_Counting(on_rollouts, bar), prompt=prompt)
+                          on_rollouts=_Counting(on_rollouts, bar), prompt=prompt, planner=planner)
     finally:
         bar.close()
         if recorder is not None:
             recorder.close()
     result["checkpoint"] = str(ckpt)
     result["step"] = policy.step
+    if plan_info is not None:
+        result["plan"] = plan_info
     table = markdown_table(result)
     write_json(out_dir / f"{stem}.json", result)
-    what = "" if prompt == "task" else f", prompt {prompt}"
-    (out_dir / f"{stem}.md").write_text(f"# {env} {suite}{what} — {ckpt}\n\n{table}\n")
+    what = ("" if prompt == "task" else f", prompt {prompt}") + (
+        "" if plan == "none" else f", waypoints planned over the data graph of {plan_info['data']} (ours, not RADT's)")
+    text = f"# {env} {suite}{what} — {ckpt}\n\n{table}\n"
+    atomic_write(out_dir / f"{stem}.md", lambda f: f.write(text), mode="w")
     if print_table:
         print(table)
         written = [out_dir / f"{stem}{suffix}" for suffix in (".json", ".md", ".rrd", ".mcap")]

@@ -27,37 +27,9 @@ import json
 
 import numpy as np
 
-from radt.evaluate import (episode_seeds, policy_env_kwargs, prompt_args, resolve_checkpoint, rollout,
+from radt.evaluate import (episode_seeds, on_path_options, paired_prompts, policy_env_kwargs, resolve_checkpoint,
                            suite_settings)
 from radt.policy import Policy
-
-
-ALONG = (0.3, 0.7)  # where on the goal-only path the circle goes, as a share of its length
-
-
-def on_path_options(policy, env: str, seeds: list[int], options: dict, env_kwargs, rng: np.random.Generator):
-    """(per-episode reset options with one circle on the goal-only rollout's path, the episodes kept,
-    that rollout): only episodes that reached the goal, and whose path leaves a radius of both its start
-    and its goal, are kept."""
-    from radt.envs.maze_obstacle import AVOID_RADIUS
-
-    ro = rollout(policy, env, seeds, options, env_kwargs=env_kwargs, **prompt_args(env, "no-avoid"))
-    # every episode keeps a slot (a dropped one its env-drawn circle), so the replays batch the same
-    # episodes as the first rollout: a batch of another size rounds differently, and the walk diverges
-    opts, kept = [{"avoid_centroids": np.asarray(t["avoid_centroids"]).tolist()} for t in ro.tasks], []
-    for i in range(len(seeds)):
-        xy = ro.states[i, : ro.lengths[i] + 1, :2].astype(np.float64)
-        start, goal = xy[0], np.asarray(ro.goal[i, :2], np.float64)
-        clear = (np.linalg.norm(xy - start, axis=-1) > AVOID_RADIUS) & (np.linalg.norm(xy - goal, axis=-1) > AVOID_RADIUS)
-        travelled = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=-1))])
-        u = rng.uniform(*ALONG)  # drawn for every episode, so an episode's draw does not depend on the others
-        if not ro.success[i] or not clear.any():
-            continue
-        # the clear state nearest the point a share u of the way along
-        t = np.flatnonzero(clear)[np.abs(travelled[clear] - u * travelled[-1]).argmin()]
-        opts[i] = {"avoid_centroids": [xy[t].tolist()]}
-        kept.append(i)
-    return opts, kept, ro
 
 
 def plot_episodes(path: str, rollouts: dict, kept: list[int], title: str, n: int = 8) -> None:
@@ -135,32 +107,26 @@ def main(argv=None) -> int:
                              "to put a circle on")
     else:
         kept = list(range(len(seeds)))
-    per, rollouts = {}, {}
-    for prompt in ("task", "z0", "no-avoid"):
-        ro = rollouts[prompt] = rollout(policy, env, seeds, options, env_kwargs=env_kwargs, **prompt_args(env, prompt))
-        per[prompt] = {"mnc": ro.mnc_per_episode[kept], "success": ro.success[kept].astype(float)}
-        if a.placement == "on-path" and prompt == "no-avoid" and not (
-                np.array_equal(ro.lengths, first.lengths) and np.array_equal(ro.states, first.states)):
-            raise SystemExit("--placement on-path: the goal-only replay left the first rollout's path, so its circle "
-                             "is not on the way; the rollout is not deterministic here")
+    rollouts, figures = paired_prompts(policy, env, seeds, options, env_kwargs, kept, ("task", "z0", "no-avoid"))
+    ro = rollouts["no-avoid"]
+    if a.placement == "on-path" and not (np.array_equal(ro.lengths, first.lengths) and np.array_equal(ro.states, first.states)):
+        raise SystemExit("--placement on-path: the goal-only replay left the first rollout's path, so its circle "
+                         "is not on the way; the rollout is not deterministic here")
     scale = policy.spec.mnc_scale
     setting = options if a.placement == "env" else {"placement": "on-path", "n_avoid": 1, "drawn": n_drawn}
     out = {"checkpoint": str(ckpt), "step": policy.step, "setting": setting, "episodes": len(kept),
-           "mnc": {p: float(v["mnc"].mean()) for p, v in per.items()},
-           "success_rate": {p: float(v["success"].mean()) for p, v in per.items()},
+           "mnc": figures["mnc"], "success_rate": figures["success_rate"],
            # per episode, for looking at which episodes carry a difference
            "episode_seeds": [seeds[i] for i in kept],
-           "per_episode": {p: {"mnc": v["mnc"].tolist(), "success": v["success"].tolist()} for p, v in per.items()}}
+           "per_episode": {p: {"mnc": r.mnc_per_episode[kept].tolist(), "success": r.success[kept].astype(float).tolist()}
+                           for p, r in rollouts.items()}}
     print(f"{ckpt} (step {policy.step}), {setting}, {len(kept)} episodes (seeds {a.seeds} x {a.episodes})")
-    for p in per:
+    for p in rollouts:
         print(f"  {p:9}  MNC {out['mnc'][p] * scale:.3f}  SR {out['success_rate'][p]:.3f}")
     for other in ("no-avoid", "z0"):
-        d = per["task"]["mnc"] - per[other]["mnc"]  # < 0: the task prompt cost less in that episode
-        se = d.std(ddof=1) / np.sqrt(len(d)) if len(d) > 1 else float("nan")
-        out[f"task_minus_{other}"] = {"mean": float(d.mean()), "se": float(se), "lower": int((d < 0).sum()),
-                                      "higher": int((d > 0).sum()), "equal": int((d == 0).sum())}
-        print(f"  task - {other:8}  MNC {d.mean() * scale:+.3f} ± {se * scale:.3f} (s.e.)   the task prompt cost "
-              f"less in {(d < 0).sum()}, more in {(d > 0).sum()}, the same in {(d == 0).sum()} episodes")
+        d = out[f"task_minus_{other}"] = figures[f"task_minus_{other}"]  # mean < 0: the task prompt cost less
+        print(f"  task - {other:8}  MNC {d['mean'] * scale:+.3f} ± {d['se'] * scale:.3f} (s.e.)   the task prompt cost "
+              f"less in {d['lower']}, more in {d['higher']}, the same in {d['equal']} episodes")
     if policy.spec.mnc_scale != 1:
         print(f"  (MNC in units of {1 / scale:g})")
     if a.plot:

@@ -38,6 +38,28 @@ def preset_overrides(cfg: dict, preset: str) -> dict:
     return {k: v for k, v in ran.items() if not k.startswith("run.") and base.get(k) != v}
 
 
+def curve_table(evals: list[dict]) -> str:
+    """The checkpoint evaluations of a run (its metrics.jsonl eval lines) as a markdown table: MNC, SR, the
+    ablations' MNC, and for maze the SR of the longest trips (success_rate_trip_<cells>) and the on-path
+    paired ablation (on_path_task_minus_no_avoid ± s.e.), where the run logged them."""
+    gate = lambda e, k: f"{e[k]:.4f}" if k in e else "-"  # noqa: E731
+    longest = max([int(k.rsplit("_", 1)[1]) for e in evals for k in e if k.startswith("success_rate_trip_")],
+                  default=None)
+    on_path = any("on_path_task_minus_no_avoid" in e for e in evals)
+    head = ["step", "MNC", "SR", "MNC z0", "MNC no-avoid"] + ([f"SR {longest}-cell trips"] if longest is not None else []) \
+        + (["on-path task - no-avoid (± s.e.)"] if on_path else [])
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for e in evals:
+        row = [str(e["step"]), f"{e['mnc']:.4f}", f"{e['success_rate']:.3f}", gate(e, "mnc_z0"), gate(e, "mnc_no_avoid")]
+        if longest is not None:
+            row.append(gate(e, f"success_rate_trip_{longest}"))
+        if on_path:
+            row.append(f"{e['on_path_task_minus_no_avoid']:+.4f} ± {e['on_path_task_minus_no_avoid_se']:.4f}"
+                       if "on_path_task_minus_no_avoid" in e else "-")
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("run")
@@ -78,9 +100,7 @@ def main(argv=None) -> int:
     meta = Dataset.load(cfg["data"]["path"]).meta
     evals = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines() if '"eval"' in x]
     trains = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines() if '"train"' in x]
-    gate = lambda e, k: f"{e[k]:.4f}" if k in e else "-"  # noqa: E731  (the ablations, where the run logged them)
-    curve = "\n".join(f"| {e['step']} | {e['mnc']:.4f} | {e['success_rate']:.3f} | {gate(e, 'mnc_z0')} | "
-                      f"{gate(e, 'mnc_no_avoid')} |" for e in evals)
+    curve = curve_table(evals)
     last = trains[-1] if trains else {}
     seeds = " ".join(map(str, a.seeds))
     notes = ""
@@ -94,6 +114,9 @@ def main(argv=None) -> int:
     if "loss_reduction" not in cfg["train"]:
         notes += ("\nTrained before `train.loss_reduction` existed, so with the per-step mean of the loss "
                  "(`loss_reduction: step`), not today's per-trajectory default.\n")
+    trip_note = ("\nA trip's length is the cells a shortest path along the U's corridor steps through from the "
+                 "start's cell to the goal's; the longest trips run from one arm's end to the other.\n"
+                 if sp.cell_map else "")
     card = f"""# radt-lab checkpoint: {env} ({info['preset']})
 
 The lab's default policy for `{env}` (`radt-lab serve --env {env}`). Made by this project's own
@@ -115,11 +138,10 @@ The lab's default policy for `{env}` (`radt-lab serve --env {env}`). Made by thi
 ## Evaluation (z = 1, {result['episodes']} episodes per setting, mean ± std over evaluation seeds {seeds})
 
 {table}
+{trip_note}
 {ablation}
 ## Checkpoint evaluations during training ({cfg['train']['eval_episodes']} episodes, in-distribution)
 
-| step | MNC | SR | MNC z0 | MNC no-avoid |
-|---|---|---|---|---|
 {curve}
 
 ## Config

@@ -82,6 +82,26 @@ def _maze_next_hops(maze_map: np.ndarray) -> np.ndarray:
     return hop
 
 
+def maze_cell_distances(maze_map: np.ndarray = U_MAZE) -> np.ndarray:
+    """(n_free, n_free) int: steps between cells on a shortest 4-connected path from free cell a to free
+    cell b (np.argwhere order; 0 on the diagonal), by walking the next hops; -1 where b cannot be
+    reached from a (its next hop is then b itself, not a neighbour)."""
+    maze_map = np.asarray(maze_map)
+    hop = _maze_next_hops(maze_map)
+    cells = np.argwhere(maze_map == 0)
+    n = len(hop)
+    b = np.tile(np.arange(n), (n, 1))
+    cur, dist = np.tile(np.arange(n)[:, None], (1, n)), np.zeros((n, n), np.int64)
+    reached = np.ones((n, n), bool)
+    for _ in range(n):  # a shortest path visits each cell at most once
+        moving = cur != b
+        nxt = hop[cur, b]
+        reached &= ~moving | (np.abs(cells[nxt] - cells[cur]).sum(-1) == 1)
+        dist += moving
+        cur = np.where(moving, nxt, cur)
+    return np.where(reached, dist, -1)
+
+
 def maze_cells(xy: np.ndarray, maze_map: np.ndarray = U_MAZE, cell_size: float = MAZE_CELL_SIZE) -> np.ndarray:
     """(...,) index into the free cells (np.argwhere order) of the free cell nearest each (x, y)."""
     centres = maze_cell_centres(maze_map, cell_size)[maze_map == 0]

@@ -32,6 +32,8 @@ def _quiet_robotics_notice() -> None:
 
 _quiet_robotics_notice()
 
+from gymnasium_robotics.envs.maze.maps import U_MAZE as _U_MAZE  # noqa: E402  (after the notice is quieted)
+
 ENV_IDS = {
     "fetch": "radt/FetchReachObstacle-v0",
     "maze": "radt/MazeObstacle-v0",
@@ -70,6 +72,11 @@ class ReachAvoidSpec:
     # what the paper's `limited` sampler draws centroids from: free_cells (the maze's), frequent_states
     # (cardio's most visited); empty: the env has no limited region
     limited_region: str = ""
+    # the env's free space as a grid of cells (rows of 0 free / 1 wall, row 0 at the largest y, cells of
+    # side `cell_size` centred on the origin), where it has one: the evaluator then bins episodes by trip
+    # length, the cells on a shortest corridor path between the start's and the goal's (evaluate.trip_lengths)
+    cell_map: tuple[tuple[int, ...], ...] = ()
+    cell_size: float = 0.0
 
     def free_box(self) -> np.ndarray:
         """The box that constrains nothing: [state_low, state_high]."""
@@ -111,7 +118,7 @@ SPECS = {
         max_episode_steps=300,
         suite_key="n_avoid", suite_values=(1,) + tuple(range(3, 21)), suite_label="# Avoid",
         mnc_scale=100.0, default_steps=1_000_000, success_distance=0.45, start_radius=0.5,
-        limited_region="free_cells",
+        limited_region="free_cells", cell_map=tuple(map(tuple, _U_MAZE)), cell_size=1.0,
     ),
     "cardio": ReachAvoidSpec(
         name="cardio",

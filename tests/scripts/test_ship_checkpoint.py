@@ -25,3 +25,17 @@ def test_preset_overrides_are_the_command_lines_changes():
     assert ship.preset_overrides(tuned, "maze-small") == {
         "relabel.path_fraction": 0.25, "train.lr": 2e-4, "train.init_from": "recordings/x/checkpoints/step-000001.pt"}
     assert ship.preset_overrides(tuned, "no-such-preset") == {}
+
+
+def test_curve_table_adds_the_longest_trips_and_on_path_where_logged():
+    ship = _script()
+    plain = [{"step": 500, "mnc": 0.02, "success_rate": 0.5}]
+    assert ship.curve_table(plain).splitlines()[0] == "| step | MNC | SR | MNC z0 | MNC no-avoid |"
+    maze = [{"step": 500, "mnc": 0.02, "success_rate": 0.5, "mnc_z0": 0.03, "mnc_no_avoid": 0.04,
+             "success_rate_trip_1": 1.0, "success_rate_trip_6": 0.25},
+            {"step": 1000, "mnc": 0.01, "success_rate": 0.7, "success_rate_trip_6": 0.5,
+             "on_path_task_minus_no_avoid": -0.031, "on_path_task_minus_no_avoid_se": 0.01}]
+    lines = ship.curve_table(maze).splitlines()
+    assert lines[0].endswith("| SR 6-cell trips | on-path task - no-avoid (± s.e.) |")
+    assert lines[2] == "| 500 | 0.0200 | 0.500 | 0.0300 | 0.0400 | 0.2500 | - |"
+    assert lines[3] == "| 1000 | 0.0100 | 0.700 | - | - | 0.5000 | -0.0310 ± 0.0100 |"

@@ -5,12 +5,20 @@ One `RunsWatcher` per server polls `radt.tracking.list_runs(root)` in a backgrou
 reads only status.json, chosen.json and the tail of metrics.jsonl) and tells each tab's `RunsPanel`
 when a row changed, so a run that is training moves forward on the page by itself.
 
-A tab's panel shows one selected run (and optionally a second to compare with) as uPlot charts:
-loss parts, learning rate, and MNC/SR of each checkpoint. Choosing one of the selected run's
-checkpoints makes it the policy of that tab only (`Session.load_checkpoint`); a file that does not
-load is a message and the tab keeps its policy. Only runs of the lab's env are offered: a maze
-checkpoint cannot answer a fetch prompt. The run's .rrd/.mcap recordings open in `lab.replay` on a
-free port; a tab has at most one replay server.
+A tab's panel lists this env's runs, narrowed by a filter (a `radt-lab runs --where` expression, tags
+included: `tags=baseline`), and draws every run ticked under "Overlay" (and the selected one) in the
+same uPlot charts, one colour per run with its name in the legend: action and avoid losses (EMA
+smoothing as TensorBoard's, a log axis), the learning rate, MNC and SR per checkpoint, the gate (the
+same checkpoints prompted with the task, z = 0 and no box, together), and the system figures each
+train line logs (CPU, memory, GPU memory under CUDA). Every axis is labelled with its unit; hovering
+shows each run's value at that step; dragging across a chart zooms it (double-click: back). The
+selected run's tags and note are edited here (tags.json, as `radt-lab runs tag/note`). Choosing one of
+its checkpoints makes it the policy of that tab only (`Session.load_checkpoint`); only regular files
+inside the recordings root are offered or loaded (a symlink out is neither); a file that does not load
+is a message and the tab keeps its policy. Only runs of the lab's env are offered: a maze checkpoint
+cannot answer a fetch prompt. Two run folders with one run name are both listed, told apart by their
+folder. The run's .rrd/.mcap recordings open in `lab.replay` on a free port; a tab has at most one
+replay server.
 """
 
 from __future__ import annotations
@@ -24,15 +32,17 @@ import numpy as np
 from lab.log import log
 
 NONE_RUN = "(no runs of this env yet)"
-NO_COMPARE = "(none)"
 PICK_CHECKPOINT = "(pick a checkpoint to prompt it)"
 NO_RECORDINGS = "(no recordings in this run)"
 STATE_MARK = {"running": "▶ running", "finished": "✔ finished", "crashed": "✖ crashed",
               "interrupted": "⏸ interrupted", "new": "new"}
-# run A's colours; run B (compare) is drawn in the same colours, dashed
-COLOURS = {"loss": "#1f77b4", "action_loss": "#ff7f0e", "avoid_loss": "#2ca02c", "lr": "#9467bd",
-           "mnc": "#d62728", "success_rate": "#17becf", "mnc_z0": "#ff9896", "mnc_no_avoid": "#7f7f7f"}
-DASH_B = (6.0, 4.0)
+# one colour per drawn run (matplotlib's tab10), in the order they are drawn; the selected run first
+PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22",
+           "#17becf")
+# within one run's colour, a chart's second and third series are dashed and dotted (the gate's z = 0 and
+# no box, the GPU's memory)
+DASHES = (None, (6.0, 4.0), (2.0, 3.0))
+MAX_TEXT = 1000  # a filter, tags or note longer than this is cut before parsing (a pasted 20 MB is not parsed)
 
 
 # ----------------------------------------------------------------------------------- watcher
@@ -98,26 +108,55 @@ def _pct(v) -> str:
     return "–" if v is None else f"{v:.0%}"
 
 
-def _cell(v, fmt: str = ".3f") -> str:
-    return "–" if v is None else format(v, fmt)
+def _cell(v, fmt: str = ".3f", scale: float = 1.0) -> str:
+    return "–" if v is None else format(v * scale, fmt)
+
+
+def _mnc_scale(env: str | None) -> float:
+    from lab.runs_cli import MNC_SCALE
+
+    return MNC_SCALE.get(env, 1)
+
+
+def labels(rows: list[dict]) -> dict[str, str]:
+    """{run path: the name the panel shows}: the run's name, and where two folders carry one name
+    (a copied run), the folder too, so that both are listed and either can be picked."""
+    count: dict[str, int] = {}
+    for r in rows:
+        count[r["name"]] = count.get(r["name"], 0) + 1
+    out = {}
+    for r in rows:
+        path = Path(r["path"])
+        where = f"{path.parent.name}/{path.name}" if r.get("sweep") else path.name
+        out[r["path"]] = r["name"] if count[r["name"]] == 1 else f"{r['name']} [{where}]"
+    return out
 
 
 def runs_table(rows: list[dict], what: str = "runs") -> str:
-    """Runs as a markdown table: state, progress, and the chosen checkpoint's MNC and SR. A sweep's
-    trials come after the other runs, as a group under the sweep's name, ranked as `radt-lab runs
-    compare SWEEP` ranks them (the selection rule applied again and again)."""
+    """Runs as a markdown table: state, progress, and the chosen checkpoint's MNC (its unit in the
+    header) and SR. A sweep's trials come after the other runs, as a group under the sweep's name,
+    ranked as `radt-lab runs compare SWEEP` ranks them (the selection rule applied again and again)."""
+    from lab.runs_cli import mnc_column
     from radt.tracking import rank_by_selection
 
     if not rows:
         return f"no {what} yet"
+    header, per_row = mnc_column(rows)
+    names = labels(rows)
 
     def line(r: dict, rank: str = "") -> str:
-        name = r["name"] if r["env"] else f"{r['name']} (env unknown)"
-        step = f"{r['step'] or 0}/{r['total_steps']}" if r["total_steps"] else str(r["step"] or 0)
-        return (f"| {rank}{name} | {STATE_MARK.get(r['state'], r['state'])} | {step} | {_cell(r['mnc'])} | "
-                f"{_pct(r['success_rate'])} |")
+        from lab.runs_cli import mnc_unit
 
-    lines = ["| run | state | step | MNC | SR |", "|---|---|---|---|---|"]
+        name = names[r["path"]] if r["env"] else f"{names[r['path']]} (env unknown)"
+        step = f"{r['step'] or 0}/{r['total_steps']}" if r["total_steps"] else str(r["step"] or 0)
+        mnc = _cell(r["mnc"], scale=_mnc_scale(r["env"]))
+        if per_row and r["mnc"] is not None and mnc_unit(r["env"]):
+            mnc += f" ({mnc_unit(r['env'])})"
+        tags = ", ".join(r.get("tags") or [])
+        return (f"| {rank}{name}{f' `{tags}`' if tags else ''} | {STATE_MARK.get(r['state'], r['state'])} | {step} | "
+                f"{mnc} | {_pct(r['success_rate'])} |")
+
+    lines = [f"| run | state | step | {header} | SR |", "|---|---|---|---|---|"]
     sweeps: dict[str, list[dict]] = {}
     for r in rows:
         if r.get("sweep"):
@@ -131,20 +170,27 @@ def runs_table(rows: list[dict], what: str = "runs") -> str:
 
 
 def run_detail(row: dict) -> str:
+    from lab.runs_cli import mnc_header
+
     parts = [f"**{row['name']}** · {row['preset'] or row['env']} · seed {row['seed']} · "
              f"{STATE_MARK.get(row['state'], row['state'])} at step {row['step'] or 0}"
              + (f" of {row['total_steps']}" if row["total_steps"] else "")]
     if row["wall_time"] is not None:
         parts[0] += f" · {row['wall_time'] / 60:.1f} min"
     if row["chosen_step"] is not None:
-        parts.append(f"chosen: step {row['chosen_step']} (MNC {_cell(row['mnc'])}, SR {_pct(row['success_rate'])})")
+        parts.append(f"chosen: step {row['chosen_step']} ({mnc_header(row['env'])} "
+                     f"{_cell(row['mnc'], scale=_mnc_scale(row['env']))}, SR {_pct(row['success_rate'])}; "
+                     "its training-time evaluation, one seed)")
+    if row.get("note"):
+        parts.append(f"note: {row['note']}")
     if row.get("error"):
         parts.append(f"⚠️ {row['error']}")
     return "\n\n".join(parts)
 
 
 def checkpoint_entries(run) -> dict[str, str]:
-    """{dropdown label: path} of a run's checkpoints, oldest first, then model.pt (the chosen one's copy)."""
+    """{dropdown label: path} of a run's checkpoints, oldest first, then model.pt (the chosen one's
+    copy); regular files inside the run only (tracking.own_file)."""
     from radt import tracking
 
     out = {}
@@ -152,7 +198,7 @@ def checkpoint_entries(run) -> dict[str, str]:
         label = f"step {c['step']} · MNC {_cell(c['mnc'])} · SR {_pct(c['success_rate'])}"
         out[label + (" ★" if c["chosen"] else "")] = c["path"]
     model = Path(run) / "model.pt"
-    if model.is_file():
+    if tracking.own_file(model, Path(run)):
         out["model.pt (the chosen checkpoint)"] = str(model)
     return out
 
@@ -172,28 +218,11 @@ def overlay(columns: list[tuple[np.ndarray, list[np.ndarray]]]) -> tuple[np.ndar
     return tuple(out)
 
 
-SHORT = {"loss": "loss", "action_loss": "action", "avoid_loss": "avoid", "lr": "lr", "mnc": "MNC",
-         "success_rate": "SR", "mnc_z0": "MNC z=0", "mnc_no_avoid": "MNC no box"}
-# uPlot's x defaults to time (seconds since 1970); ours is the training step. The eval chart has MNC
-# on the left, from 0 to a little over its largest value (set per draw: uPlot's auto range of all
-# zeros is 0..100), and SR on the right, always 0..1.
+SHORT = {"loss": "loss", "action_loss": "action", "avoid_loss": "avoid", "lr": "lr", "mnc": "task",
+         "success_rate": "SR", "mnc_z0": "z=0", "mnc_no_avoid": "no box", "cpu_percent": "CPU",
+         "rss_mb": "RAM", "gpu_mem_mb": "GPU"}
+# uPlot's x defaults to time (seconds since 1970); ours is the training step
 STEP_X = {"x": {"time": False}}
-
-
-def eval_scales(mnc: list[np.ndarray]) -> dict:
-    top = max((float(np.nanmax(m)) for m in mnc if np.isfinite(m).any()), default=0.0)
-    return {**STEP_X, "mnc": {"auto": False, "range": (0.0, max(1.15 * top, 0.05))},
-            "sr": {"auto": False, "range": (0.0, 1.0)}}
-
-
-EVAL_AXES = ({}, {"scale": "mnc", "label": "MNC"},
-             {"scale": "sr", "side": 1, "label": "SR", "grid": {"show": False}})
-
-
-def eval_axes(keys) -> tuple:
-    """MNC on the left; SR on the right only where an SR series is drawn (an axis on a scale no series
-    uses takes the left axis' place in uPlot: the gate chart lost its MNC axis that way)."""
-    return EVAL_AXES if "success_rate" in keys else EVAL_AXES[:2]
 
 
 def step_scale(x: np.ndarray) -> dict:
@@ -204,16 +233,6 @@ def step_scale(x: np.ndarray) -> dict:
         pad = max(abs(float(x[0])) * 0.1, 1.0)
         return {"x": {"time": False, "auto": False, "range": (float(x[0]) - pad, float(x[0]) + pad)}}
     return STEP_X
-
-
-def _series(key: str, second: bool, kind: str) -> dict:
-    s = {"label": SHORT[key] + (" B" if second else ""), "stroke": COLOURS[key], "width": 1.5,
-         "points": {"show": kind == "eval", "size": 6}}
-    if kind == "eval":
-        s["scale"] = "sr" if key == "success_rate" else "mnc"
-    if second:
-        s["dash"] = DASH_B
-    return s
 
 
 def power_of_ten(ys: list[np.ndarray]) -> int:
@@ -230,54 +249,118 @@ def _set_options(dropdown, options: list[str]) -> None:
         dropdown.options = options
 
 
+class Chart:
+    """One chart of the panel: which curves it draws and how its y axis reads.
+    kind: "train" | "eval" (tracking.curves); keys: the curves, drawn per run in its colour (the
+    first solid, then dashed, dotted); y: the axis label; log: the "log y" control applies; smooth:
+    the smoothing applies (raw drawn faint beneath); mnc: values in the env's MNC unit; unit01: SR."""
+
+    def __init__(self, attr, kind, keys, title, y, log=False, smooth=False, mnc=False, unit01=False):
+        self.attr, self.kind, self.keys, self.title, self.y = attr, kind, keys, title, y
+        self.log, self.smooth, self.mnc, self.unit01 = log, smooth, mnc, unit01
+
+
+CHARTS = (
+    Chart("loss_plot", "train", ("action_loss",), "action loss", "loss", log=True, smooth=True),
+    Chart("avoid_plot", "train", ("avoid_loss",), "avoid-awareness loss (BCE)", "loss", log=True, smooth=True),
+    Chart("lr_plot", "train", ("lr",), "learning rate", "lr"),
+    Chart("eval_plot", "eval", ("mnc",), "MNC per checkpoint (task prompt)", "MNC", mnc=True),
+    Chart("sr_plot", "eval", ("success_rate",), "SR per checkpoint (task prompt)", "SR", unit01=True),
+    # the gate: the same checkpoints prompted with z = 0 and with no avoid token (train.eval_ablations)
+    Chart("gate_plot", "eval", ("mnc", "mnc_z0", "mnc_no_avoid"),
+          "the gate: MNC by prompt (solid task, dashed z = 0, dotted no box)", "MNC", mnc=True),
+    Chart("system_plot", "train", ("cpu_percent",), "CPU of the training process (100 = one core)", "CPU %"),
+    Chart("memory_plot", "train", ("rss_mb", "gpu_mem_mb"), "memory (solid: resident, dashed: GPU)", "MB"),
+)
+
+
+def chart_options(chart: Chart, names: list[str], x: np.ndarray, ys: list[np.ndarray], log: bool,
+                  unit: str, smoothing: float) -> dict:
+    """uPlot's series, scales and axes for `chart` over the drawn runs (`names`, in colour order)."""
+    series = [{"label": "step"}]
+    for i, name in enumerate(names):
+        colour = PALETTE[i % len(PALETTE)]
+        for j, k in enumerate(chart.keys):
+            label = name if len(chart.keys) == 1 else f"{name} {SHORT[k]}"
+            if chart.smooth and smoothing > 0:  # the raw curve faint beneath its smoothed one
+                series.append({"label": f"{label} (raw)", "stroke": colour + "40", "width": 1})
+            s = {"label": label, "stroke": colour, "width": 1.5, "points": {"show": chart.kind == "eval", "size": 5}}
+            if DASHES[j] is not None:
+                s["dash"] = DASHES[j]
+            series.append(s)
+    y_scale: dict = {"auto": True}
+    if log and chart.log:
+        y_scale = {"distr": 3, "log": 10}
+    elif chart.unit01:
+        y_scale = {"auto": False, "range": (0.0, 1.0)}
+    elif chart.mnc:  # a cost is never negative: zero at the bottom, visible when every run is at 0
+        top = max((float(np.nanmax(y)) for y in ys if np.isfinite(y).any()), default=0.0)
+        y_scale = {"auto": False, "range": (0.0, max(1.15 * top, 0.05))}
+    ylabel = chart.y + (f" ({unit})" if unit else "") + (", log" if log and chart.log else "")
+    axes = ({"label": "training step"}, {"label": ylabel})
+    return {"series": tuple(series), "scales": {**step_scale(x), "y": y_scale}, "axes": axes}
+
+
 # ----------------------------------------------------------------------------------- panel
 class RunsPanel:
     """One tab's Runs folder. `session` is a lab.app.Session (its client, lock, load_checkpoint)."""
 
-    PLOTS = (  # (handle attribute, curve kind, keys, title)
-        ("loss_plot", "train", ("loss", "action_loss", "avoid_loss"), "loss (total, action, avoid)"),
-        ("lr_plot", "train", ("lr",), "learning rate"),
-        ("eval_plot", "eval", ("mnc", "success_rate"), "MNC and SR per checkpoint"),
-        # the gate: the same checkpoints prompted with z = 0 and with no avoid token (train.eval_ablations)
-        ("gate_plot", "eval", ("mnc", "mnc_z0", "mnc_no_avoid"), "the gate: MNC by prompt (task, z = 0, no box)"),
-    )
+    PLOTS = CHARTS
 
     def __init__(self, session, watcher: RunsWatcher, expand: bool = False):
         self.session, self.watcher = session, watcher
         self.env = session.env
         self.rows: list[dict] = []
         self._error = ""
+        self.names: dict[str, str] = {}  # path -> shown name, of this env's runs
         self.checkpoints: dict[str, str] = {}  # label -> path, of the selected run
         self.recording_paths: dict[str, str] = {}  # label -> path
+        self.overlay_boxes: dict[str, object] = {}  # run path -> its checkbox
         self.replay_server = None
         self._lock = threading.RLock()
-        self._shown: tuple = ()  # (row of A, row of B) drawn last: redraw only when they change
+        self._shown: tuple = ()  # what was drawn last: redraw only when it changes
         gui = session.client.gui
+        self.gui = gui
         self.folder = gui.add_folder("Runs", expand_by_default=expand)
         with self.folder:
+            self.where = gui.add_text("Filter", initial_value="",
+                                      hint="a `radt-lab runs --where` expression, e.g. tags=baseline or "
+                                           "model.n_layer>=2 and mnc<0.05")
+            self.filter_md = gui.add_markdown("")
             self.table = gui.add_markdown("")
             # every run under the root is listed; those of other envs apart, as they cannot be prompted here
             self.others_folder = gui.add_folder("Runs of other envs", expand_by_default=False)
             with self.others_folder:
                 self.others_table = gui.add_markdown("")
             self.run_choice = gui.add_dropdown("Run", options=[NONE_RUN], hint=f"runs of {self.env} under {watcher.root}")
-            self.compare_choice = gui.add_dropdown("Compare with", options=[NO_COMPARE],
-                                                   hint="a second run drawn dashed in the same charts")
+            self.overlay_folder = gui.add_folder("Overlay", expand_by_default=True)
+            with self.overlay_folder:
+                self.overlay_md = gui.add_markdown("the selected run is drawn; tick others to overlay them")
+            self.smoothing = gui.add_slider("Smoothing", min=0.0, max=0.99, step=0.01, initial_value=0.6,
+                                            hint="the losses' exponential moving average, as TensorBoard's (0: raw)")
+            self.log_y = gui.add_checkbox("Log y (losses)", initial_value=False)
             self.detail = gui.add_markdown("")
-            for attr, kind, keys, title in self.PLOTS:
-                setattr(self, attr, gui.add_uplot(
-                    data=(np.zeros(0),) * (len(keys) + 1),
-                    series=({"label": "step"},) + tuple(_series(k, False, kind) for k in keys),
-                    title=title, aspect=2.2, visible=False, legend={"live": False},
-                    scales=eval_scales([]) if kind == "eval" else STEP_X, axes=eval_axes(keys) if kind == "eval" else None))
+            for c in CHARTS:
+                setattr(self, c.attr, gui.add_uplot(
+                    data=(np.zeros(0), np.zeros(0)), series=({"label": "step"}, {"label": c.y}), title=c.title,
+                    aspect=1.6, visible=False, legend={"live": True}, padding=(14, 18, 0, 0),
+                    cursor={"drag": {"x": True, "y": False, "setScale": True}}, scales=STEP_X))
+            with gui.add_folder("Tags and note", expand_by_default=False):
+                self.tags_text = gui.add_text("Tags", initial_value="", hint="comma-separated, e.g. baseline, paper")
+                self.note_text = gui.add_text("Note", initial_value="")
+                self.marks_button = gui.add_button("Save tags and note")
+                self.marks_md = gui.add_markdown("")
             self.checkpoint_choice = gui.add_dropdown("Checkpoint", options=[PICK_CHECKPOINT],
                                                       hint="prompt this checkpoint in this tab (other tabs keep theirs)")
             self.checkpoint_md = gui.add_markdown("")
             self.recording_choice = gui.add_dropdown("Recording", options=[NO_RECORDINGS])
             self.replay_button = gui.add_button("Open in replay", disabled=True)
             self.replay_md = gui.add_markdown("")
-        self.run_choice.on_update(lambda ev: ev.client is not None and self.show_selected())
-        self.compare_choice.on_update(lambda ev: ev.client is not None and self.show_selected())
+        self.run_choice.on_update(lambda ev: ev.client is not None and self._select())
+        self.where.on_update(lambda ev: ev.client is not None and self.update(self.rows, force=True))
+        self.smoothing.on_update(lambda ev: ev.client is not None and self.show_selected())
+        self.log_y.on_update(lambda ev: ev.client is not None and self.show_selected())
+        self.marks_button.on_click(lambda ev: self.save_marks())
         self.checkpoint_choice.on_update(lambda ev: ev.client is not None and self._choose_checkpoint())
         self.replay_button.on_click(lambda ev: self.open_replay())
         self.update(watcher.rows, initial=True)
@@ -288,104 +371,217 @@ class RunsPanel:
         return self.session.client.client_id in self.session.lab.server.get_clients()
 
     def env_rows(self) -> list[dict]:
-        return [r for r in self.rows if r["env"] == self.env]
+        """This env's runs that pass the filter (all of them when the filter is empty or does not parse)."""
+        from radt.tracking import RunError, where
+
+        rows = [r for r in self.rows if r["env"] == self.env]
+        expr = str(self.where.value)[:MAX_TEXT].strip()
+        if not expr:
+            self.filter_md.content = ""
+            return rows
+        try:
+            kept = where(rows, expr)
+        except RunError as e:
+            self.filter_md.content = f"⚠️ {str(e)[:300]}; showing every run"
+            return rows
+        self.filter_md.content = f"{len(kept)} of {len(rows)} {self.env} runs match"
+        return kept
 
     def row(self, name: str) -> dict | None:
-        return next((r for r in self.env_rows() if r["name"] == name), None)
+        """The shown run of that (shown) name."""
+        path = next((p for p, n in self.names.items() if n == name), None)
+        return next((r for r in self.rows if r["path"] == path), None) if path else None
 
-    def update(self, rows: list[dict], initial: bool = False) -> None:
-        """A poll's rows: table, dropdown options, and the charts of a run that moved on."""
-        if not initial and not self._connected():
+    def update(self, rows: list[dict], initial: bool = False, force: bool = False) -> None:
+        """A poll's rows (or a new filter): table, dropdown options, overlay boxes, and the charts of a
+        run that moved on."""
+        if not initial and not force and not self._connected():
             return  # the tab closed and its session is about to unsubscribe: nobody would see it
         with self._lock:
-            if not initial and rows == self.rows and self.watcher.error == self._error:
+            if not initial and not force and rows == self.rows and self.watcher.error == self._error:
                 self._check_recordings()
                 return
             self.rows, self._error = rows, self.watcher.error
-            text = runs_table(self.env_rows(), f"{self.env} runs")
-            text += "\n\nMNC/SR: the chosen checkpoint's (SR within 0.05 of the best, then the lowest MNC)."
+            shown = self.env_rows()
+            self.names = labels([r for r in rows if r["env"] == self.env])
+            text = runs_table(shown, f"{self.env} runs")
+            text += ("\n\nMNC/SR: the chosen checkpoint's (SR within 0.05 of the best, then the lowest MNC), "
+                     "its training-time evaluation over one seed.")
             if self.watcher.error:
                 text = f"⚠️ {self.watcher.error}\n\n{text}"
             self.table.content = text
             others = [r for r in rows if r["env"] != self.env]
             self.others_table.content = runs_table(others, "runs of other envs")
             self.others_folder.label = f"Runs of other envs ({len(others)})"
-            names = [r["name"] for r in self.env_rows()]
+            names = [self.names[r["path"]] for r in shown]
             _set_options(self.run_choice, names or [NONE_RUN])
             if initial and names:
-                self.run_choice.value = self._initial_run(names)
-            _set_options(self.compare_choice, [NO_COMPARE] + names)
+                self.run_choice.value = self._initial_run(shown)
+            self._set_overlay_boxes(shown)
             self.show_selected()
 
-    def _initial_run(self, names: list[str]) -> str:
+    def _initial_run(self, shown: list[dict]) -> str:
         """The run the tab's checkpoint comes from, else the newest run."""
         ckpt = self.session.checkpoint_path
-        for r in self.env_rows():
+        for r in shown:
             if ckpt is not None and Path(r["path"]).resolve() in Path(ckpt).resolve().parents:
-                return r["name"]
-        return names[-1]
+                return self.names[r["path"]]
+        return self.names[shown[-1]["path"]]
+
+    def _set_overlay_boxes(self, shown: list[dict]) -> None:
+        """One checkbox per shown run (kept ticked across polls); rebuilt only when the runs change."""
+        paths = [r["path"] for r in shown]
+        if paths == list(self.overlay_boxes) and all(self.overlay_boxes[p].label == self.names[p] for p in paths):
+            return
+        ticked = {p for p, box in self.overlay_boxes.items() if box.value}
+        for box in self.overlay_boxes.values():
+            box.remove()
+        self.overlay_boxes = {}
+        with self.overlay_folder:
+            for p in paths:
+                box = self.gui.add_checkbox(self.names[p], initial_value=p in ticked)
+                box.on_update(lambda ev: ev.client is not None and self.show_selected())
+                self.overlay_boxes[p] = box
+        self.overlay_folder.label = f"Overlay ({len(paths)} runs)"
+
+    def overlay_runs(self, names: list[str]) -> None:
+        """Tick exactly these runs (by shown name) for the overlay, as a person ticking boxes would."""
+        with self._lock:
+            wanted = set(names)
+            unknown = wanted - {self.names[p] for p in self.overlay_boxes}
+            if unknown:
+                raise ValueError(f"overlay: no shown run named {', '.join(sorted(unknown))}")
+            for p, box in self.overlay_boxes.items():
+                box.value = self.names[p] in wanted
+            self.show_selected()
+
+    def drawn(self) -> list[dict]:
+        """The runs the charts draw, in colour order: the selected one, then every ticked one."""
+        a = self.row(self.run_choice.value)
+        out = [a] if a is not None else []
+        for p, box in self.overlay_boxes.items():
+            r = next((r for r in self.rows if r["path"] == p), None)
+            if box.value and r is not None and (a is None or r["path"] != a["path"]):
+                out.append(r)
+        return out
 
     # -- the selected runs --------------------------------------------------------------------------
+    def _select(self) -> None:
+        a = self.row(self.run_choice.value)
+        if a is not None:
+            self.tags_text.value = ", ".join(a.get("tags") or [])
+            self.note_text.value = a.get("note") or ""
+            self.marks_md.content = ""
+        self.show_selected()
+
     def show_selected(self) -> None:
-        """Draw the selected run (and the compared one) unless they are drawn as they are already."""
+        """Draw the selected run and the overlaid ones unless they are drawn as they are already."""
         from radt.tracking import recordings, run_labels
 
         with self._lock:
-            a = self.row(self.run_choice.value)
-            b = self.row(self.compare_choice.value)
-            if b is not None and a is not None and b["name"] == a["name"]:
-                b = None
-            shown = (a, b)
+            rows = self.drawn()
+            shown = (tuple(map(lambda r: tuple(sorted((k, str(v)) for k, v in r.items())), rows)),
+                     float(self.smoothing.value), bool(self.log_y.value))
             if shown == self._shown:
                 self._check_recordings()
                 return
             self._shown = shown
-            if a is None:
+            if not rows:
                 self.detail.content = ""
-                for attr, *_ in self.PLOTS:
-                    getattr(self, attr).visible = False
+                for c in CHARTS:
+                    getattr(self, c.attr).visible = False
                 self._set_checkpoints({})
                 self._set_recordings([])
                 return
-            if b is None:
+            a = rows[0]
+            if len(rows) == 1:
                 self.detail.content = run_detail(a)
-            else:  # the legend says A and B; what tells them apart is here
-                la, lb = run_labels([a["path"], b["path"]])
-                self.detail.content = (f"A (solid) `{la}`: {run_detail(a)}\n\nB (dashed) `{lb}`: {run_detail(b)}")
+                if not self.tags_text.value and a.get("tags"):
+                    self.tags_text.value = ", ".join(a["tags"])
+            else:  # the legend names the runs; what tells them apart is here
+                diff = run_labels([r["path"] for r in rows])
+                self.detail.content = run_detail(a) + "\n\n" + "\n".join(
+                    f"- <span style='color:{PALETTE[i % len(PALETTE)]}'>■</span> {self.names.get(r['path'], r['name'])}"
+                    + (f": `{d}`" if d != r["name"] else "") for i, (r, d) in enumerate(zip(rows, diff)))
             self._set_checkpoints(checkpoint_entries(a["path"]))
             self._set_recordings(recordings(a["path"]))
-            self._draw([a] if b is None else [a, b])  # last: drawn charts mean the whole run is shown
+            self._draw(rows)  # last: drawn charts mean the whole run is shown
 
     def _draw(self, rows: list[dict]) -> None:
-        """The charts of run A (and run B, dashed). The learning rate is drawn times 10^-e (in the
-        title), so that its ticks are readable."""
-        from radt.tracking import curves
+        """Every chart over the drawn runs. The learning rate is drawn times 10^-e (in the axis label),
+        so that its ticks are readable; MNC in the env's unit (the maze's 1e-2)."""
+        from lab.runs_cli import mnc_unit
+        from radt.tracking import curves, smooth_ema
 
         data = [curves(r["path"]) for r in rows]
+        names = [self.names.get(r["path"], r["name"]) for r in rows]
+        smoothing, log_y = float(self.smoothing.value), bool(self.log_y.value)
+        scale = _mnc_scale(self.env)
         with self.session.client.atomic():
-            for attr, kind, keys, title in self.PLOTS:
-                cols = [(c[kind]["step"], [c[kind][k] for k in keys]) for c in data]
-                h = getattr(self, attr)
-                if attr == "lr_plot":
-                    e = power_of_ten([y for _, ys in cols for y in ys])
+            for c in CHARTS:
+                cols = []
+                for d in data:
+                    ys = [d[c.kind][k] * (scale if c.mnc else 1) for k in c.keys]
+                    if c.smooth and smoothing > 0:
+                        ys = [v for y in ys for v in (y, smooth_ema(y, smoothing))]
+                    cols.append((d[c.kind]["step"], ys))
+                h = getattr(self, c.attr)
+                ys_all = [y for _, ys in cols for y in ys]
+                if not any(np.isfinite(y).any() for y in ys_all):
+                    h.visible = False  # nothing logged for it (no ablations, no GPU, an older run)
+                    continue
+                unit = mnc_unit(self.env) if c.mnc else ""
+                if c.attr == "lr_plot":
+                    e = power_of_ten(ys_all)
                     cols = [(x, [y / 10.0 ** e for y in ys]) for x, ys in cols]
-                    title = f"{title} (× 1e{e})" if e else title
+                    unit = f"× 1e{e}" if e else ""
                 series = overlay(cols)
-                if kind == "eval":
-                    h.scales = {**eval_scales([y for _, ys in cols for k, y in zip(keys, ys) if k.startswith("mnc")]),
-                                **step_scale(series[0])}
-                else:
-                    h.scales = step_scale(series[0])
-                h.title = title
-                h.series = ({"label": "step"},) + tuple(_series(k, i > 0, kind) for i in range(len(rows)) for k in keys)
+                opts = chart_options(c, names, series[0], [y for _, ys in cols for y in ys], log_y, unit, smoothing)
+                h.scales, h.axes, h.series = opts["scales"], opts["axes"], opts["series"]
                 h.data = series
                 h.visible = True
 
+    # -- tags and note ------------------------------------------------------------------------------
+    def save_marks(self) -> bool:
+        """The Tags and Note fields into the selected run's tags.json (tracking.tag / note); a bad tag
+        is a message and nothing is written."""
+        from radt import tracking
+
+        with self._lock:
+            a = self.row(self.run_choice.value)
+            if a is None:
+                self.marks_md.content = "no run selected"
+                return False
+            raw = str(self.tags_text.value)[:MAX_TEXT]
+            wanted = [t for t in (x.strip() for x in raw.replace(";", ",").split(",")) if t]
+            bad = [t for t in wanted if not tracking.TAG_PATTERN.fullmatch(t)]
+            if bad:
+                self.marks_md.content = (f"⚠️ tag {bad[0][:80]!r}: expected 1-64 letters, digits or _ . : + - "
+                                         "(starting with a letter or digit); nothing saved")
+                return False
+            try:
+                run = Path(a["path"])
+                have = list(a.get("tags") or [])
+                for t in have:
+                    if t not in wanted:
+                        tracking.tag(run, t, remove=True)
+                for t in wanted:
+                    if t not in have:
+                        tracking.tag(run, t)
+                tracking.note(run, str(self.note_text.value)[:MAX_TEXT])
+            except tracking.RunError as e:
+                self.marks_md.content = f"⚠️ {str(e)[:300]}"
+                return False
+            self.marks_md.content = f"saved in `{run.name}/{tracking.TAGS_FILE}`"
+        self.watcher.refresh()  # the table and the filter see the new tags now, not at the next poll
+        return True
+
+    # -- checkpoints ----------------------------------------------------------------------------------
     def _set_checkpoints(self, entries: dict[str, str]) -> None:
         """New options; the entry of the file this tab prompts stays selected (its label may have
         gained its MNC/SR since)."""
         self.checkpoints = entries
-        self.checkpoint_choice.options = [PICK_CHECKPOINT] + list(entries)
+        _set_options(self.checkpoint_choice, [PICK_CHECKPOINT] + list(entries))
         self._select_current_checkpoint()
 
     def _select_current_checkpoint(self) -> None:
@@ -395,10 +591,18 @@ class RunsPanel:
         self.checkpoint_choice.value = label
 
     def _choose_checkpoint(self) -> None:
+        from radt.tracking import own_file
+
         with self._lock:
             path = self.checkpoints.get(self.checkpoint_choice.value)
             if path is None:
                 return  # the placeholder
+            # checked again as it is loaded: the file may have been swapped for a link since it was listed
+            if not own_file(Path(path), self.watcher.root):
+                self.checkpoint_md.content = (f"⚠️ `{path}` is no longer a regular file inside `{self.watcher.root}`; "
+                                              "not loaded")
+                self._select_current_checkpoint()
+                return
             ok, message = self.session.load_checkpoint(path)
             self.checkpoint_md.content = message if ok else f"⚠️ {message}"
             if not ok:
@@ -414,6 +618,7 @@ class RunsPanel:
             paths = recordings(a["path"])
             if paths != list(self.recording_paths.values()):
                 self._set_recordings(paths)
+
     def _set_recordings(self, paths: list[str]) -> None:
         run = self.row(self.run_choice.value)
         base = Path(run["path"]) if run else None
@@ -425,11 +630,15 @@ class RunsPanel:
         """Serve the chosen recording with lab.replay on a free port (stopping this tab's previous
         replay); its URL goes in the page. Returns the URL, or None with a message."""
         from lab.replay import ReplayError, replay
+        from radt.tracking import own_file
 
         with self._lock:
             path = self.recording_paths.get(self.recording_choice.value)
             if path is None:
                 self.replay_md.content = "no recording chosen"
+                return None
+            if not own_file(Path(path), self.watcher.root):
+                self.replay_md.content = f"⚠️ `{path}` is no longer a regular file inside `{self.watcher.root}`"
                 return None
             self.stop_replay()
             self.replay_md.content = f"opening `{Path(path).name}` ..."

@@ -176,12 +176,15 @@ def _config_value(run: Path, cfg: dict, section: str, key: str):
 
 def checkpoints(run: str | Path) -> list[dict[str, Any]]:
     """Every checkpoint file of a run with its training-time evaluation (None where the run died
-    between writing the file and evaluating it), oldest first; `chosen` marks the selected one."""
+    between writing the file and evaluating it), oldest first; `chosen` marks the selected one. Only
+    regular files inside the run once resolved (see own_file): the lab loads what this lists."""
     run = Path(run)
     evals = {e["step"]: e for e in runs.iter_metrics(run / "metrics.jsonl") if e.get("kind") == "eval"}
     chosen = runs.read_json(run / "chosen.json") or {}
     out = []
     for f in sorted((run / "checkpoints").glob("step-*.pt")):
+        if not own_file(f, run):
+            continue  # a link out of the run (or a checkpoints/ folder that is one): not this run's to offer
         try:
             step = int(f.stem.split("-", 1)[1])
         except ValueError:
@@ -195,10 +198,10 @@ def checkpoints(run: str | Path) -> list[dict[str, Any]]:
 def recordings(run: str | Path) -> list[str]:
     """The run's .rrd/.mcap files (training and `radt-lab eval --record`), for replay."""
     run = Path(run)
-    return sorted(str(p) for p in run.rglob("*") if p.suffix in RECORDING_SUFFIXES and _own_file(p, run))
+    return sorted(str(p) for p in run.rglob("*") if p.suffix in RECORDING_SUFFIXES and own_file(p, run))
 
 
-def _own_file(p: Path, root: Path) -> bool:
+def own_file(p: Path, root: Path) -> bool:
     """A regular file (no symlink) that lies inside `root` once resolved: what the lab may open for a
     web client, whatever links someone left in a run folder."""
     return p.is_file() and not p.is_symlink() and p.resolve().is_relative_to(root.resolve())
@@ -461,7 +464,7 @@ def _cmp_keys(node) -> list[str]:
 
 # -- tags and notes ------------------------------------------------------------------------------
 
-_TAG = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.:+-]{0,63}")
+TAG_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.:+-]{0,63}")
 
 
 def _marks(run: Path) -> dict[str, Any]:
@@ -474,7 +477,7 @@ def _marks(run: Path) -> dict[str, Any]:
 def tag(run: str | Path, name: str, remove: bool = False) -> list[str]:
     """Add (or remove) a tag in the run's tags.json, written atomically; returns the run's tags."""
     run = Path(run)
-    if not _TAG.fullmatch(name):
+    if not TAG_PATTERN.fullmatch(name):
         raise RunError(f"tag {name!r}: expected 1-64 letters, digits or _ . : + - (starting with a letter "
                        "or digit), e.g. baseline")
     m = _marks(run)

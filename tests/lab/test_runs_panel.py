@@ -1,8 +1,11 @@
 """The lab's Runs panel over run directories made by hand: listing and refresh, curves and overlay,
 switching a tab's checkpoint (and only that tab's), a foreign checkpoint, recordings in replay."""
 
+import json
+import os
 import urllib.error
 import urllib.request
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -46,7 +49,7 @@ def lab_runs(tmp_path):
 
 def connect(lab, n_before=0):
     client = FakeViserClient(lab.port)
-    session = lab.wait_for_session(n_before + 1)[-1]
+    session = lab.wait_for_session(n_before + 1, timeout=120)[-1]  # a loaded machine builds a tab slowly
     return client, session
 
 
@@ -72,6 +75,8 @@ def direct_rollout(path, s):
 
 
 def test_panel_lists_runs_with_state_metrics_and_curves(lab_runs):
+    from radt.tracking import smooth_ema
+
     lab, a, b, start = lab_runs
     client, s = connect(lab)
     p = s.runs
@@ -79,42 +84,136 @@ def test_panel_lists_runs_with_state_metrics_and_curves(lab_runs):
     table = p.table.content
     for expected in ("| fetch-a | ✔ finished | 30/30 | 0.050 | 50% |", "| fetch-b | ▶ running | 20/30 | 0.080 | 45% |"):
         assert expected in table, expected
+    # the maze's MNC in its unit: the header says so where every row is a maze run
     assert "maze-c" not in table and "| maze-c | ✔ finished | 10/30 | – | – |" in p.others_table.content
     assert p.others_folder.label == "Runs of other envs (1)"
     # ... but only this env's runs are offered; the run of the lab's checkpoint is the one shown
     assert p.run_choice.options == ("fetch-a", "fetch-b") and p.run_choice.value == "fetch-a"
-    assert p.compare_choice.options == ("(none)", "fetch-a", "fetch-b")
+    assert [box.label for box in p.overlay_boxes.values()] == ["fetch-a", "fetch-b"]
     assert p.checkpoint_choice.options == (PICK_CHECKPOINT, "step 10 · MNC 0.300 · SR 20%", "step 20 · MNC 0.050 · SR 50% ★")
     assert p.checkpoint_choice.value.startswith("step 20")  # the checkpoint this tab prompts
-    # curves: train steps on x, loss parts; MNC and SR at the two checkpoints
-    x, loss, action, avoid = p.loss_plot.data
+    # the losses: raw (faint) and smoothed as TensorBoard smooths (0.6 by default); labelled axes,
+    # hover values (a live legend), drag to zoom
+    x, raw, smooth = p.avoid_plot.data
     np.testing.assert_array_equal(x, [10, 20, 30])
-    np.testing.assert_allclose(avoid, [0.05 + 1, 0.025 + 1, 0.5 / 30 + 1])
-    x, mnc, sr = p.eval_plot.data
+    np.testing.assert_allclose(raw, [0.05 + 1, 0.025 + 1, 0.5 / 30 + 1])
+    np.testing.assert_allclose(smooth, smooth_ema(raw, 0.6))
+    assert [sr["label"] for sr in p.avoid_plot.series] == ["step", "fetch-a (raw)", "fetch-a"]
+    assert [ax["label"] for ax in p.avoid_plot.axes] == ["training step", "loss"]
+    assert p.avoid_plot.legend == {"live": True} and p.avoid_plot.cursor["drag"]["x"]
+    # MNC and SR at the two checkpoints, each its own axis; SR from 0 to 1
+    x, mnc = p.eval_plot.data
     np.testing.assert_array_equal(x, [10, 20])
     np.testing.assert_allclose(mnc, [0.30, 0.05])
-    assert p.eval_plot.visible and [sr["label"] for sr in p.eval_plot.series] == ["step", "MNC", "SR"]
-    assert [sr.get("scale") for sr in p.eval_plot.series] == [None, "mnc", "sr"]
-    # the gate: the same checkpoints prompted with z = 0 and with no box
+    assert p.eval_plot.axes[1]["label"] == "MNC" and p.sr_plot.scales["y"]["range"] == (0.0, 1.0)
+    # the gate: the same checkpoints prompted with z = 0 and with no box, together, in the run's colour
     x, mnc, z0, free = p.gate_plot.data
     np.testing.assert_allclose(z0, [0.50, 0.25])
     np.testing.assert_allclose(free, [0.60, 0.35])
-    assert [sr["label"] for sr in p.gate_plot.series] == ["step", "MNC", "MNC z=0", "MNC no box"]
-    assert p.gate_plot.scales["mnc"]["range"][1] >= 0.6  # the scale holds the ablations too
-    # the learning rate in readable units, the unit in the title
+    assert [sr["label"] for sr in p.gate_plot.series] == ["step", "fetch-a", "fetch-a z=0", "fetch-a no box"]
+    assert len({sr["stroke"] for sr in p.gate_plot.series[1:]}) == 1 and "dash" in p.gate_plot.series[2]
+    assert p.gate_plot.scales["y"]["range"][1] >= 0.6  # the scale holds the ablations too
+    # the learning rate in readable units, the unit on its axis
     np.testing.assert_allclose(p.lr_plot.data[1], [s / 30 for s in (10, 20, 30)])
-    assert p.lr_plot.title.endswith("(× 1e-4)")
-    # overlay: run b dashed in the same charts, its points at its own steps, NaN where it has none
-    client.set_gui(p.compare_choice, "fetch-b")
-    wait_until(lambda: len(p.eval_plot.data) == 5, what="the compared run's series")  # the last chart drawn
-    x, lr_a, lr_b = p.lr_plot.data
-    np.testing.assert_array_equal(x, [10, 20, 30])
-    np.testing.assert_allclose(lr_b, [10 / 30, 20 / 30, np.nan])
-    assert "dash" in p.lr_plot.series[2] and "dash" not in p.lr_plot.series[1]
-    assert p.lr_plot.series[2]["label"] == "lr B"
-    assert "B (dashed) `seed=2`: **fetch-b**" in p.detail.content  # what differs between the runs
-    x, mnc_a, sr_a, mnc_b, sr_b = p.eval_plot.data
-    np.testing.assert_allclose(mnc_b, [np.nan, 0.08])
+    assert p.lr_plot.axes[1]["label"] == "lr (× 1e-4)"
+    # these runs logged no system figures: no empty charts
+    assert not p.system_plot.visible and not p.memory_plot.visible
+    client.close()
+
+
+def test_three_runs_overlaid_smoothed_and_on_a_log_axis(lab_runs, tmp_path):
+    lab, a, b, start = lab_runs
+    e = make_run(tmp_path, "fetch-e", seed=5, steps=(10, 20, 30, 40), total=40)
+    lines = list(runs.iter_metrics(e / "metrics.jsonl"))  # this one logged its system figures
+    for i, line in enumerate(x for x in lines if x["kind"] == "train"):
+        line.update(cpu_percent=90.0 + i, rss_mb=500.0 + 10 * i)
+    (e / "metrics.jsonl").write_text("".join(json.dumps(x) + "\n" for x in lines))
+    client, s = connect(lab)
+    p = s.runs
+    wait_until(lambda: "fetch-e" in p.run_choice.options, timeout=10, what="the third run listed")
+    for name in ("fetch-b", "fetch-e"):
+        client.set_gui(next(b for b in p.overlay_boxes.values() if b.label == name), True)
+    wait_until(lambda: len(p.avoid_plot.series) == 7, what="three runs overlaid")  # step + (raw, smoothed) x 3
+    names = [sr["label"] for sr in p.avoid_plot.series[2::2]]
+    assert names == ["fetch-a", "fetch-b", "fetch-e"]  # the legend names each run
+    assert len({sr["stroke"] for sr in p.avoid_plot.series[2::2]}) == 3  # a colour per run
+    x = p.avoid_plot.data[0]
+    np.testing.assert_array_equal(x, [10, 20, 30, 40])  # the union of the runs' steps
+    np.testing.assert_allclose(p.avoid_plot.data[3], [0.05 + 2, 0.025 + 2, np.nan, np.nan])  # b's raw, NaN past it
+    assert "fetch-b" in p.detail.content and "seed=2" in p.detail.content  # what differs between the runs
+    # smoothing off: one series per run, the raw values
+    client.set_gui(p.smoothing, 0.0)
+    wait_until(lambda: len(p.avoid_plot.series) == 4, what="the unsmoothed chart")
+    np.testing.assert_allclose(p.avoid_plot.data[3], [0.5 / 10 + 5, 0.5 / 20 + 5, 0.5 / 30 + 5, 0.5 / 40 + 5])
+    # a log axis for the losses
+    client.set_gui(p.log_y, True)
+    wait_until(lambda: p.loss_plot.scales["y"].get("distr") == 3, what="the log axis")
+    assert p.loss_plot.axes[1]["label"] == "loss, log" and p.lr_plot.scales["y"].get("distr") is None
+    # system figures, where a run logged them
+    assert p.system_plot.visible and [sr["label"] for sr in p.system_plot.series] == ["step", "fetch-a", "fetch-b", "fetch-e"]
+    np.testing.assert_allclose(p.system_plot.data[3], [90.0, 91.0, 92.0, 93.0])
+    client.close()
+
+
+def test_filter_by_tag_and_where_and_tags_and_notes_edited_in_the_panel(lab_runs):
+    from radt import tracking
+
+    lab, a, b, start = lab_runs
+    client, s = connect(lab)
+    p = s.runs
+    client.set_gui(p.tags_text, "baseline, paper")
+    client.set_gui(p.note_text, "the paper's settings")
+    client.set_gui(p.marks_button, True)
+    wait_until(lambda: "saved" in p.marks_md.content, what="tags saved")
+    assert tracking.summary(a)["tags"] == ["baseline", "paper"] and tracking.summary(a)["note"] == "the paper's settings"
+    wait_until(lambda: "`baseline, paper`" in p.table.content, timeout=5, what="the tags in the table")
+    # filter by tag, then by a --where over columns and config keys
+    client.set_gui(p.where, "tags=baseline")
+    wait_until(lambda: p.run_choice.options == ("fetch-a",), what="the tag filter")
+    assert "1 of 2 fetch runs match" in p.filter_md.content and "fetch-b" not in p.table.content
+    client.set_gui(p.where, "train.seed>=2")
+    wait_until(lambda: p.run_choice.options == ("fetch-b",), what="the --where filter")
+    client.set_gui(p.where, "train.seed>>")
+    wait_until(lambda: "⚠️" in p.filter_md.content, what="the bad filter's message")
+    assert p.run_choice.options == ("fetch-a", "fetch-b")  # a filter that does not parse hides nothing
+    # a bad tag is a message and writes nothing; removing a tag removes it
+    client.set_gui(p.where, "")
+    wait_until(lambda: p.run_choice.options == ("fetch-a", "fetch-b"), what="the filter cleared")
+    client.set_gui(p.tags_text, "paper, no spaces allowed")
+    client.set_gui(p.marks_button, True)
+    wait_until(lambda: "nothing saved" in p.marks_md.content, what="the refusal")
+    assert tracking.summary(a)["tags"] == ["baseline", "paper"]
+    client.set_gui(p.tags_text, "paper")
+    client.set_gui(p.marks_button, True)
+    wait_until(lambda: tracking.summary(a)["tags"] == ["paper"], what="the tag removed")
+    client.close()
+
+
+def test_copies_sharing_a_name_are_both_listed_and_links_out_are_neither_listed_nor_loaded(lab_runs, tmp_path):
+    import shutil
+
+    lab, a, b, start = lab_runs
+    outside = tmp_path.parent / f"{tmp_path.name}-outside"
+    outside.mkdir()
+    make_checkpoint("fetch", outside / "evil.pt", seed=9)
+    (a / "checkpoints" / "step-000040.pt").symlink_to(outside / "evil.pt")  # a link out of the root
+    shutil.copytree(a, tmp_path / "fetch-a-copy", symlinks=True)  # its run.json still names it fetch-a
+    (tmp_path / "linked-run").symlink_to(b, target_is_directory=True)  # a run folder that is a link
+    client, s = connect(lab)
+    p = s.runs
+    wait_until(lambda: len(p.run_choice.options) == 3, timeout=10, what="the copy listed")
+    assert p.run_choice.options == ("fetch-a [fetch-a]", "fetch-a [fetch-a-copy]", "fetch-b")
+    assert "| fetch-a [fetch-a-copy] |" in p.table.content
+    assert not any("40" in o for o in p.checkpoint_choice.options)  # the link is not offered
+    # a listed checkpoint swapped for a link after it was listed is refused as it is loaded
+    policy = s.policy
+    label = next(o for o in p.checkpoint_choice.options if o.startswith("step 10"))
+    target = a / "checkpoints" / "step-000010.pt"
+    target.unlink()
+    target.symlink_to(outside / "evil.pt")
+    client.set_gui(p.checkpoint_choice, label)
+    wait_until(lambda: "no longer a regular file inside" in p.checkpoint_md.content, what="the refusal")
+    assert s.policy is policy and s.checkpoint_path == start
     client.close()
 
 
@@ -223,15 +322,12 @@ def test_a_runs_recording_opens_in_replay(lab_runs):
     wait_until(lambda: not lab.sessions, what="the tab to close")
 
 
-def test_a_single_checkpoint_is_drawn_and_the_gate_chart_has_its_axis():
-    """uPlot draws nothing on a zero-width x range: a run's first checkpoint was an empty chart (#13.2);
-    and an axis on a scale no series uses took the gate chart's MNC axis."""
-    from lab.runs_panel import STEP_X, eval_axes, step_scale
+def test_a_single_checkpoint_is_drawn():
+    """uPlot draws nothing on a zero-width x range: a run's first checkpoint was an empty chart (#13.2)."""
+    from lab.runs_panel import STEP_X, step_scale
 
     assert step_scale(np.array([20.0]))["x"]["range"] == (18.0, 22.0)
     assert step_scale(np.array([10.0, 20.0])) == STEP_X
-    assert [a.get("scale") for a in eval_axes(("mnc", "mnc_z0", "mnc_no_avoid"))] == [None, "mnc"]
-    assert [a.get("scale") for a in eval_axes(("mnc", "success_rate"))] == [None, "mnc", "sr"]
 
 
 def test_runs_table_groups_a_sweeps_trials_ranked_by_the_selection_rule():
@@ -246,3 +342,116 @@ def test_runs_table_groups_a_sweeps_trials_ranked_by_the_selection_rule():
     assert lines[3].startswith("| **sweep s**: 4 trials")
     # within 0.05 of the best SR (0.72) the lowest MNC wins: t001, then t000; t002 has a low SR; t003 no metrics
     assert [ln.split("|")[1].strip() for ln in lines[4:]] == ["#1 t001", "#2 t000", "#3 t002", "#4 t003"]
+
+
+# -- in a real browser -----------------------------------------------------------------------------
+
+CHROMIUM = os.environ.get("RADT_CHROMIUM", "/usr/bin/chromium")
+CHROMIUM_ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
+DOCS = Path(__file__).resolve().parents[2] / "docs"
+
+
+def _chart(page, handle) -> dict:
+    """The uPlot chart of a handle as the page holds it (viser's testpoint): its x range and series."""
+    return page.evaluate("""(uuid) => {
+        const tp = window.__viserTestpoints && window.__viserTestpoints.uplots && window.__viserTestpoints.uplots[uuid];
+        if (!tp) return null;
+        const u = tp.chart;
+        return {min: u.scales.x.min, max: u.scales.x.max, series: u.series.map(s => s.label),
+                legend: u.legend.values ? u.legend.values.map(v => v ? v._ : null) : null,
+                idx: u.cursor.idx, width: u.bbox.width / devicePixelRatio};
+    }""", handle._impl.uuid)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} is missing: apt-get install chromium")
+def test_browser_overlays_three_runs_zooms_and_smooths(tmp_path):
+    """Headless Chromium drives the Runs panel: ticks two more runs into the overlay (three drawn, one
+    colour each), hovers a chart (each run's value in the legend), drags across it (zoomed to that
+    range), and moves the smoothing slider (the curves redrawn). Screenshots go to tmp_path, and to
+    docs/runs-panel-*.png with RADT_DOCS_SCREENSHOTS=1."""
+    from playwright.sync_api import sync_playwright
+
+    from lab.app import LabServer
+
+    steps = tuple(range(10, 401, 10))
+    for i, name in enumerate(("fetch-a", "fetch-b", "fetch-c")):
+        make_run(tmp_path, name, seed=i + 1, steps=steps, total=400,
+                 evals={100: (0.3 - 0.05 * i, 0.4), 200: (0.12, 0.6), 300: (0.08 + 0.02 * i, 0.7), 400: (0.06, 0.72)})
+    lab = LabServer("fetch", checkpoint=tmp_path / "fetch-a" / "checkpoints" / "step-000400.pt", port=0,
+                    recordings_root=tmp_path, runs_interval=1.0)
+    shots = []
+    try:
+        with sync_playwright() as pw:
+            browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+            page = browser.new_page(viewport={"width": 1400, "height": 1100})
+            page.goto(lab.url, timeout=300_000)
+            (s,) = lab.wait_for_session(1, timeout=300)
+            p = s.runs
+            page.get_by_text("Runs", exact=True).first.click(timeout=300_000)  # open the folder
+            for name in ("fetch-b", "fetch-c"):  # tick them as a person does
+                box = next(b for b in p.overlay_boxes.values() if b.label == name)
+                page.locator(f"[id='{box._impl.uuid}']").click(timeout=60_000)
+            wait_until(lambda: len(p.avoid_plot.series) == 7, timeout=60, what="three runs overlaid")
+            chart = p.avoid_plot
+            wait_until(lambda: (c := _chart(page, chart)) and len(c["series"]) == 7, timeout=120,
+                       what="the page's chart holding the three runs")
+            # the chart's plotting area (uPlot's `over` element), scrolled into view
+            box = page.evaluate("""(uuid) => {
+                const over = window.__viserTestpoints.uplots[uuid].chart.over;
+                over.scrollIntoView({block: "center"});
+                const r = over.getBoundingClientRect();
+                return {x: r.x, y: r.y, width: r.width, height: r.height};
+            }""", chart._impl.uuid)
+
+            def where_now():
+                return page.evaluate("""(uuid) => {
+                    const r = window.__viserTestpoints.uplots[uuid].chart.over.getBoundingClientRect();
+                    return {x: r.x, y: r.y, width: r.width, height: r.height};
+                }""", chart._impl.uuid)
+
+            last = [box]
+
+            def settled():  # the scroll has ended when two reads agree
+                now = where_now()
+                same, last[0] = now == last[0], now
+                return same
+
+            wait_until(settled, timeout=30, what="the scroll to settle")
+            box = last[0]
+            # hover: the legend gives each run's value at the step under the cursor
+            page.mouse.move(box["x"] + 0.5 * box["width"], box["y"] + 0.5 * box["height"])
+            wait_until(lambda: _chart(page, chart)["idx"] is not None, timeout=30, what="the hover")
+            hovered = _chart(page, chart)
+            assert all(v not in (None, "--", "") for v in hovered["legend"][1:]), hovered["legend"]
+            shots.append(("overlay", page.screenshot()))
+            # zoom: drag across the left third of the chart
+            before = _chart(page, chart)
+            page.mouse.move(box["x"] + 0.05 * box["width"], box["y"] + 0.5 * box["height"])
+            page.mouse.down()
+            page.mouse.move(box["x"] + 0.35 * box["width"], box["y"] + 0.5 * box["height"], steps=8)
+            page.mouse.up()
+            wait_until(lambda: _chart(page, chart)["max"] < before["max"] - 0.3 * (before["max"] - before["min"]),
+                       timeout=30, what="the drag's zoom")
+            zoomed = _chart(page, chart)
+            assert before["min"] <= zoomed["min"] < zoomed["max"] <= 0.5 * (before["min"] + before["max"])
+            shots.append(("zoom", page.screenshot()))
+            # smoothing: the slider to 0 with the keyboard, and the raw curves come back alone
+            slider = page.locator(f"[id='{p.smoothing._impl.uuid}'] [role=slider], [id='{p.smoothing._impl.uuid}'][role=slider]")
+            slider.first.focus(timeout=30_000)
+            page.keyboard.press("Home")
+            wait_until(lambda: float(p.smoothing.value) == 0.0 and len(p.avoid_plot.series) == 4, timeout=60,
+                       what="smoothing off from the page")
+            wait_until(lambda: len(_chart(page, chart)["series"]) == 4, timeout=60, what="the page's unsmoothed chart")
+            page.keyboard.press("End")
+            wait_until(lambda: float(p.smoothing.value) > 0.9 and len(p.avoid_plot.series) == 7, timeout=60,
+                       what="heavy smoothing from the page")
+            shots.append(("smooth", page.screenshot()))
+            browser.close()
+    finally:
+        lab.stop()
+    for name, png in shots:
+        (tmp_path / f"runs-panel-{name}.png").write_bytes(png)
+        if os.environ.get("RADT_DOCS_SCREENSHOTS") == "1":
+            (DOCS / f"runs-panel-{name}.png").write_bytes(png)
+    assert len(shots) == 3

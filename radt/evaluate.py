@@ -579,16 +579,21 @@ def ablation_table(by_prompt: dict[str, dict[str, Any]]) -> str:
     scale = sp.mnc_scale  # the paper reports maze MNC in units of 1e-2
     unit = _mnc_unit(sp)
     name = lambda what, p: f"{what} {p}" if p else what  # noqa: E731
+    # one evaluation seed: its std is 0 by construction, not a measured spread, so no ± (n=1 says why)
+    one = {p: r.get("seeds") is not None and len(r["seeds"]) == 1 for p, r in by_prompt.items()}
     head = [sp.suite_label or "Setting"]
     for p in by_prompt:
-        head += [name(unit, p), name("SR", p)]
+        head += [name(unit, p) + (" (n=1)" if one[p] else ""), name("SR", p)]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for i, s in enumerate(first["settings"]):
         cells = [_setting_label(sp, s["setting"])]
-        for r in by_prompt.values():
+        for p, r in by_prompt.items():
             x = r["settings"][i]
-            cells += [f"{x['mnc'] * scale:.3f} ± {x['mnc_std'] * scale:.3f}",
-                      f"{x['success_rate']:.3f} ± {x['success_rate_std']:.3f}"]
+            if one[p]:
+                cells += [f"{x['mnc'] * scale:.3f}", f"{x['success_rate']:.3f}"]
+            else:
+                cells += [f"{x['mnc'] * scale:.3f} ± {x['mnc_std'] * scale:.3f}",
+                          f"{x['success_rate']:.3f} ± {x['success_rate_std']:.3f}"]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 

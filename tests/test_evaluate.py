@@ -85,6 +85,13 @@ def test_ablation_table_puts_each_prompt_beside_the_task():
     assert table[2] == "| 0.16 | 0.039 ± 0.001 | 1.000 ± 0.000 | 0.498 ± 0.001 | 0.900 ± 0.000 |"
 
 
+def test_one_evaluation_seed_shows_n_1_and_no_spread():
+    res = {"env": "maze", "seeds": [0], "settings": [{"setting": {"n_avoid": 1}, "mnc": 0.01495, "mnc_std": 0.0,
+                                                      "success_rate": 0.928, "success_rate_std": 0.0}]}
+    table = E.markdown_table(res)
+    assert "| # Avoid | MNC (1e-2) (n=1) | SR |" in table and "| 1 | 1.495 | 0.928 |" in table and "±" not in table
+
+
 def test_collapse_and_visits():
     s = np.array([[0, 0], [0, 0], [1, 0], [1, 0], [0, 0]], np.float32)
     assert len(E._collapse(s)) == 3

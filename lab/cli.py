@@ -261,6 +261,13 @@ def _sweep(a):
     print(f"sweep folder: {folder}  (radt-lab runs {folder.parent} lists its trials; rerun this command to resume)")
 
 
+class DefaultsHelp(argparse.ArgumentDefaultsHelpFormatter):
+    """argparse's "(default: X)" after each option's help, unless the help gives its default in words."""
+
+    def _get_help_string(self, action):
+        return action.help if "(default" in (action.help or "") else super()._get_help_string(action)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="radt-lab", description="RADT: the Reach-Avoid Decision Transformer, and its lab.")
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -313,20 +320,28 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--resume", default=None, metavar="RUN", help="continue a run directory exactly")
     t.set_defaults(fn=_train)
 
-    e = sub.add_parser("eval", help="evaluate a run or checkpoint on a suite")
-    e.add_argument("target", help="a run directory or a checkpoint .pt")
-    e.add_argument("--suite", default="default", choices=("default", "in_dist"))
-    e.add_argument("--episodes", type=int, default=60)
-    e.add_argument("--seeds", type=int, nargs="+", default=[0])
+    # every option says its default (appended to each help that does not say it already)
+    e = sub.add_parser("eval", help="evaluate a run or checkpoint on a suite", formatter_class=DefaultsHelp,
+                       description="Roll the policy out on a suite's settings, `--episodes` episodes per setting and "
+                                   "evaluation seed; MNC and SR per setting, mean ± std over the seeds (no ± with one "
+                                   "seed). Results go to RUN/eval/SUITE-CKPT[-PROMPT].json/.md.")
+    e.add_argument("target", help="a run directory (its chosen model.pt, else its newest checkpoint) or a checkpoint .pt")
+    e.add_argument("--suite", default="default", choices=("default", "in_dist"),
+                   help="default: the paper's zero-shot suite (fetch box widths 0.16-0.24, maze 1-20 avoid regions; "
+                        "cardio its visitation protocol); in_dist: the setting the policy was trained on")
+    e.add_argument("--episodes", type=int, default=60, help="episodes per setting and evaluation seed")
+    e.add_argument("--seeds", type=int, nargs="+", default=[0],
+                   help="evaluation seeds (each draws its own tasks); with more than one, ± is the std over them")
     e.add_argument("--prompt", default="task", choices=("task", "z0", "no-avoid"),
                    help="fetch and maze: ablate the prompt (z0: the env's boxes with z = 0; no-avoid: the goal "
-                        "alone), the cost still counts the env's boxes")
+                        "alone), the cost still counts the env's boxes; stored under its own name")
     e.add_argument("--plan", default="none", choices=("none", "graph"),
                    help="graph (ours, beyond the paper): prompt the policy with waypoints planned over a graph of "
                         "the data's states, around the avoid boxes (radt/plan.py)")
     e.add_argument("--plan-data", default=None, metavar="DATA",
                    help="with --plan graph: the dataset to plan over (default: the one the policy was trained on)")
-    e.add_argument("--record", action="store_true", help="write .rrd/.mcap recordings of the evaluation")
+    e.add_argument("--record", action="store_true",
+                   help="write .rrd/.mcap recordings of the evaluation beside its results (default: off)")
     e.add_argument("--out", default=None, help="where to write results (default: the run's eval/ folder)")
     e.set_defaults(fn=_eval)
 
@@ -387,7 +402,7 @@ def build_parser() -> argparse.ArgumentParser:
                        description="radt-lab runs [ROOT] [--where EXPR] [--sort KEY] | runs tag RUN TAG [--remove] | "
                                    "runs note RUN TEXT | runs compare RUN RUN ... | runs compare SWEEP [--out FILE.yaml] | "
                                    "runs plot RUN ... --out FILE.png | runs plot SWEEP --parallel --out FILE.png | "
-                                   "runs export RUN ... --tensorboard DIR. "
+                                   "runs export RUN ... --tensorboard DIR | --mlflow DIR. "
                                    "A RUN is a run directory, a run name under --root (or a sweep folder in it), or a "
                                    "unique prefix of one; a SWEEP is a folder of run folders or the name of one under --root.")
     u.add_argument("args", nargs="*", help="[ROOT] | tag RUN TAG | note RUN TEXT | compare RUN RUN ... | compare SWEEP | "
@@ -408,6 +423,8 @@ def build_parser() -> argparse.ArgumentParser:
     u.add_argument("--parallel", action="store_true", help="plot SWEEP: parallel coordinates of the differing "
                                                            "config keys against MNC and SR")
     u.add_argument("--tensorboard", default=None, metavar="DIR", help="export: write TensorBoard event files here")
+    u.add_argument("--mlflow", default=None, metavar="DIR", help="export: into a local MLflow file store here "
+                                                                 "(the mlflow extra); view with mlflow ui --backend-store-uri DIR")
     u.set_defaults(fn=_runs)
 
     w = sub.add_parser("sweep", help="a hyperparameter sweep on Ray Tune (pip install -e '.[sweep]')",

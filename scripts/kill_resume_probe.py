@@ -43,10 +43,10 @@ def cli(*args: str) -> list[str]:
     return [sys.executable, "-m", "lab.cli", *args]
 
 
-def wait_held(run: Path, proc: subprocess.Popen, timeout: float) -> bool:
-    """Until `proc` holds the run (its pid in status.json, state running) or ends."""
-    end = time.time() + timeout
-    while time.time() < end and proc.poll() is None:
+def wait_held(run: Path, proc: subprocess.Popen) -> bool:
+    """Until `proc` holds the run (its pid in status.json, state running) or ends: no time limit, a
+    loaded machine takes many minutes to import torch and relabel."""
+    while proc.poll() is None:
         st = runs.read_json(run / "status.json") or {}
         if st.get("pid") == proc.pid and st.get("state") == "running":
             return True
@@ -65,16 +65,20 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     rng = random.Random(a.seed)
     root = Path(a.out)
+    root.mkdir(parents=True, exist_ok=True)
     run = root / f"probe-s{a.seed}"
     first = cli("train", "configs/maze-small.yaml", f"data.path={a.data}", f"run.root={root}", f"run.name={run.name}",
                 f"train.steps={a.steps}", *TINY)
     resume = cli("train", "--resume", str(run))
     kills, refused, let_in, finished_early, rounds = 0, 0, 0, 0, []
     while kills < a.kills:
+        # stderr to a file: a pipe nobody reads fills with the progress bar and stalls the trainer
+        log = open(root / "trainer-stderr.txt", "w")
         proc = subprocess.Popen(first if not run.exists() else resume, cwd=REPO, stdout=subprocess.DEVNULL,
-                                stderr=subprocess.PIPE, text=True)
-        if not wait_held(run, proc, timeout=600):
-            out = proc.communicate()[1]
+                                stderr=log, text=True)
+        if not wait_held(run, proc):
+            proc.wait()
+            out = (root / "trainer-stderr.txt").read_text()
             if proc.returncode == 0:  # the run reached its end before a kill: start the count afresh
                 finished_early += 1
                 break
@@ -91,11 +95,11 @@ def main(argv=None) -> int:
                 print(f"second writer: rc {second.returncode}: {second.stderr[-500:]}", file=sys.stderr)
         time.sleep(delay)
         if proc.poll() is not None:  # it finished inside the delay: nothing to kill this round
-            proc.communicate()
             finished_early += 1
             break
         os.kill(proc.pid, signal.SIGKILL)
-        proc.communicate()
+        proc.wait()
+        log.close()
         kills += 1
         st = runs.read_json(run / "status.json") or {}
         rounds.append({"kill": kills, "delay_s": round(delay, 2), "step": st.get("step"),

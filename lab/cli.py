@@ -165,7 +165,35 @@ def serve_until_interrupted(server):
     return server
 
 
+def check_listen(host: str, port: int) -> None:
+    """--host/--port checked before any server starts (a port past 65535 or a host that is no address
+    of this machine made the lab hang with a traceback in its server thread): a ValueError in one line."""
+    import ipaddress
+    import re
+    import socket
+
+    if isinstance(port, bool) or not isinstance(port, int) or not 1 <= port <= 65535:
+        raise ValueError(f"--port {port}: expected a TCP port in 1..65535 (e.g. 8080)")
+    try:
+        ipaddress.ip_address(host)
+    except ValueError:
+        if re.fullmatch(r"[\d.]+", host):  # looks like IPv4, is not (999.1.1.1): never sent to a resolver
+            raise ValueError(f"--host {host}: not an IPv4 address (four numbers 0-255, e.g. 127.0.0.1)") from None
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
+    except (socket.gaierror, UnicodeError) as e:
+        raise ValueError(f"--host {host}: not an address or a name this machine resolves ({e})") from None
+    family, _, _, _, addr = infos[0]
+    with socket.socket(family, socket.SOCK_STREAM) as probe:  # an address of another machine cannot be bound
+        try:
+            probe.bind((addr[0], 0))
+        except OSError as e:
+            raise ValueError(f"--host {host}: this machine cannot listen on it ({e.strerror}); use 127.0.0.1, "
+                             "or 0.0.0.0 for every interface") from None
+
+
 def _serve(a):
+    check_listen(a.host, a.port)
     from lab.app import serve
 
     serve_until_interrupted(serve(env=a.env, checkpoint=a.checkpoint, host=a.host, port=a.port,
@@ -173,6 +201,7 @@ def _serve(a):
 
 
 def _replay(a):
+    check_listen(a.host, a.port)
     from lab.replay import replay
 
     serve_until_interrupted(replay(a.file, host=a.host, port=a.port))
@@ -455,7 +484,7 @@ def main(argv: list[str] | None = None) -> int:
         setattr(args, target, list(getattr(args, target) or []) + extra)
     try:
         args.fn(args)
-    except (ValueError, FileNotFoundError, FileExistsError) as e:
+    except (ValueError, OSError) as e:  # OSError: a folder where a file was expected, no permission, ...
         print(f"error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

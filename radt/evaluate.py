@@ -163,8 +163,11 @@ def rollout(policy: PolicyLike, env_name: str, seeds: list[int], options: list[d
       re-prompts the batch (`planner.reprompt`: the new goals, the boxes and z unchanged). The
       prompt's `goal` stays the task's in `Rollouts.goal`, and `Rollouts.plan` holds the paths.
     """
+    from radt.policy import check_z
+
     sp = env_spec(env_name)
     B = len(seeds)
+    z = check_z(z, B)  # before any cast and any env step: a baseline's reset never reads z, so it is checked here
     opts = options if isinstance(options, list) else [dict(options or {}) for _ in range(B)]
     if envs is None:
         envs = SHARED_POOL.get(env_name, B, **(env_kwargs or {}))

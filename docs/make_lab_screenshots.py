@@ -73,7 +73,7 @@ def shoot(env: str, checkpoint: Path, out: Path, page, settle_s: float, setup=No
         lab = LabServer(env, checkpoint=checkpoint, port=0, recordings_root=rec)
         try:
             page.goto(lab.url, timeout=300_000)  # a loaded machine: software WebGL and the first rollout are slow
-            (s,) = lab.wait_for_session(1, timeout=300)
+            (s,) = lab.wait_for_session(1, timeout=900)
             if s.policy is not None:
                 s.wait(1, 300)
             page.locator("canvas").first.wait_for(timeout=300_000)

@@ -91,7 +91,8 @@ def _dataset_relabel_stats(a):
         return
     from radt.data.coverage import coverage_json, format_coverage, plot_coverage, prompt_coverage
 
-    cov = prompt_coverage(ds, ds.spec, cfg.relabel)
+    # cardio's prompts are drawn in the trainer's batches (per_batch relabels every batch)
+    cov = prompt_coverage(ds, ds.spec, cfg.relabel, batch_size=cfg.train.batch_size, batches=a.batches)
     print(json.dumps(coverage_json(cov), indent=2) if a.json else format_coverage(cov))
     if a.plot:
         plot_coverage(cov, a.plot)
@@ -331,9 +332,13 @@ def build_parser() -> argparse.ArgumentParser:
         r.add_argument("overrides", nargs="*", help="key=value overrides, e.g. relabel.w_max=0.2")
         if name == "relabel-stats":
             r.add_argument("--coverage", action="store_true",
-                           help="compare the prompts' boxes with the evaluator's (width, crossing, z from geometry)")
-            r.add_argument("--plot", default=None, metavar="PNG", help="with --coverage: draw relabeled vs evaluated boxes")
+                           help="compare the prompts' boxes with the evaluator's (width, crossing, z from geometry); "
+                                "cardio: how often the avoid state lies on the way from start to goal, z from the state")
+            r.add_argument("--plot", default=None, metavar="PNG",
+                           help="with --coverage: draw relabeled vs evaluated boxes (cardio: where the avoid states lie, per z)")
             r.add_argument("--json", action="store_true", help="with --coverage: print JSON")
+            r.add_argument("--batches", type=int, default=300,
+                           help="with --coverage, cardio: training batches to draw, as the trainer draws them")
         if name == "relabel-samples":
             r.add_argument("--out", default="recordings/hulls.rrd")
             r.add_argument("-n", type=int, default=16, help="trajectories to record")

@@ -272,6 +272,9 @@ class TrainConfig:
     box_ahead_weight: float = 0.0
     # checkpoint evaluations also run the z0 and no-avoid prompt ablations (fetch, maze): the gate
     eval_ablations: bool = True
+    # Ours (maze): checkpoint evaluations also run the on-path paired ablation (a circle on each episode's own
+    # goal-only path; evaluate.paired_on_path): the MNC the circle prompt saves there, mean ± s.e.
+    eval_on_path: bool = False
     # stop after this many minutes of training wall time (0: no budget), with a last checkpoint and
     # evaluation at the step reached: for runs sized by a machine's time, not by a step count
     max_minutes: float = 0.0
@@ -356,8 +359,11 @@ class Config:
 
 def _check(cfg: Config) -> Config:
     """Every section checks itself; a ConfigError names the field, the value and what was expected."""
-    for section in (cfg.env, cfg.relabel, cfg.model, cfg.train, cfg.record):
+    for section in (cfg.env, cfg.data, cfg.relabel, cfg.model, cfg.train, cfg.record, cfg.run):
         section.check()
+    if cfg.train.eval_on_path and cfg.env.name != "maze":
+        raise ConfigError(f"train.eval_on_path=true puts a circle on the maze policy's own path; env.name is "
+                          f"{cfg.env.name!r} (set it false)")
     if cfg.model.context_len and cfg.relabel.mode != "per_batch":
         # paired prompts are prefixes from step 0: their first K steps alone would never train a later step
         raise ConfigError(f"model.context_len={cfg.model.context_len} needs relabel.mode=per_batch (segments that "

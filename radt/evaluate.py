@@ -465,8 +465,10 @@ def cardio_protocol(policy: PolicyLike, episodes: int = 200, seeds=(0,), starts=
     """Paper 4.3: run `episodes` with no avoid token; the most visited intermediate state (by percent
     of trajectories that visit it) becomes the avoid token of `episodes` more. Intermediate = neither
     the start nor the goal; if no trajectory visits any other state, the start itself is used (the
-    paper's Scenario 3, whose avoid state is its start)."""
-    from radt.envs.cardiogenesis import GOALS, state_from_string
+    paper's Scenario 3, whose avoid state is its start). A third phase prompts the same avoid state
+    with z = 0 (the gate: it should visit the state at least as often as the goal alone), and
+    `optimum` is what the dynamics allow at best (`cardiogenesis.reach_avoid_optimum`, exact)."""
+    from radt.envs.cardiogenesis import GOALS, reach_avoid_optimum, state_from_string, steps_to
 
     scenarios = []
     for goal_name in goals:
@@ -497,12 +499,14 @@ def cardio_protocol(policy: PolicyLike, episodes: int = 200, seeds=(0,), starts=
                     return np.tile(goal, (n, 1)), np.tile(box[None], (n, 1, 1)), np.ones((n, 1), bool)
 
                 avoided = rollout(policy, "cardio", seeds_, opts, prompt_override=with_avoid, attention=wants)
-                paths2 = _as_strings(avoided)
-                visits2 = _visits(paths2)
+                gate = rollout(policy, "cardio", seeds_, opts, prompt_override=with_avoid, z=0, attention=wants)
+                paths2, paths0 = _as_strings(avoided), _as_strings(gate)
+                visits2, visits0 = _visits(paths2), _visits(paths0)
                 steps_in = lambda ps: float(np.mean([sum(x == avoid for x in p[:-1]) for p in ps]))  # noqa: E731
                 if on_rollouts is not None:
                     on_rollouts({"start_state": start, "goal": goal_name, "avoid": None}, s, free)
                     on_rollouts({"start_state": start, "goal": goal_name, "avoid": avoid}, s, avoided)
+                    on_rollouts({"start_state": start, "goal": goal_name, "avoid": avoid, "z": 0}, s, gate)
                 per_seed.append({
                     "seed": int(s), "avoid_state": avoid,
                     "no_avoid": {"success_rate": float(free.success.mean()),
@@ -512,10 +516,18 @@ def cardio_protocol(policy: PolicyLike, episodes: int = 200, seeds=(0,), starts=
                     "avoid": {"success_rate": float(avoided.success.mean()),
                               "percent_visited": visits2.get(avoid, 0.0), "steps_in_avoid": steps_in(paths2),
                               **_length_stats(avoided)},
+                    "avoid_z0": {"success_rate": float(gate.success.mean()),
+                                 "percent_visited": visits0.get(avoid, 0.0), "steps_in_avoid": steps_in(paths0),
+                                 **_length_stats(gate)},
                 })
             row["per_seed"] = per_seed
             row["avoid_state"] = per_seed[0]["avoid_state"]
-            for phase in ("no_avoid", "avoid"):
+            best = reach_avoid_optimum(start, goal_str, [row["avoid_state"]])
+            row["optimum"] = {"reach_avoid": best["reach_avoid"], "reach": best["reach"],
+                              "start_is_avoid": best["start_is_avoid"],
+                              "steps_to_90_avoid": steps_to(best["reach_avoid_by_step"], 0.9),
+                              "steps_to_90": steps_to(best["reach_by_step"], 0.9)}
+            for phase in ("no_avoid", "avoid", "avoid_z0"):
                 row[phase] = {k: float(np.mean([p[phase][k] for p in per_seed]))
                               for k in per_seed[0][phase] if k != "top_visited"}
             scenarios.append(row)
@@ -527,18 +539,30 @@ def cardio_protocol(policy: PolicyLike, episodes: int = 200, seeds=(0,), starts=
 def markdown_table(result: dict[str, Any]) -> str:
     env = result["env"]
     if env == "cardio" and "scenarios" in result:
-        lines = ["| goal | start | avoid state | % visited (no avoid -> avoid) | steps in it | length (collapsed) | SR |",
-                 "|---|---|---|---|---|---|---|"]
+        # three prompts per scenario: the goal alone, the avoid state with z = 1, the same with z = 0;
+        # "best possible" is the exact optimum's chance to reach the goal in 30 steps never on the state
+        lines = ["| goal | start | avoid state | % visited: goal only / z = 1 / z = 0 | steps in it | "
+                 "length (collapsed) | SR | best possible: reach-avoid (steps to 90%) |",
+                 "|---|---|---|---|---|---|---|---|"]
         for r in result["scenarios"]:
             if "note" in r:
-                lines.append(f"| {r['goal']} | {r['start']} | - | {r['note']} | | | |")
+                lines.append(f"| {r['goal']} | {r['start']} | - | {r['note']} | | | | |")
                 continue
-            a, b = r["no_avoid"], r["avoid"]
-            lines.append(
-                f"| {r['goal']} | {r['start']} | {r['avoid_state']} | {a['percent_visited']:.0%} -> "
-                f"{b['percent_visited']:.0%} | {a['steps_in_avoid']:.2f} -> {b['steps_in_avoid']:.2f} | "
-                f"{a['length_mean']:.1f} ({a['collapsed_length_mean']:.1f}) -> {b['length_mean']:.1f} "
-                f"({b['collapsed_length_mean']:.1f}) | {a['success_rate']:.2f} / {b['success_rate']:.2f} |")
+            phases = [r["no_avoid"], r["avoid"]] + ([r["avoid_z0"]] if "avoid_z0" in r else [])
+
+            def cell(fmt, phases=phases):
+                return " / ".join(fmt(x) for x in phases)
+
+            best = r.get("optimum")
+            best_cell = "-" if best is None else (
+                f"{best['reach_avoid']:.2f} ({best['steps_to_90_avoid']}; goal only {best['steps_to_90']})"
+                + (", the start is the avoid state" if best["start_is_avoid"] else ""))
+            visited = cell(lambda x: f"{x['percent_visited']:.0%}")
+            steps_in = cell(lambda x: f"{x['steps_in_avoid']:.2f}")
+            length = cell(lambda x: f"{x['length_mean']:.1f} ({x['collapsed_length_mean']:.1f})")
+            sr = cell(lambda x: f"{x['success_rate']:.2f}")
+            lines.append(f"| {r['goal']} | {r['start']} | {r['avoid_state']} | {visited} | {steps_in} | "
+                         f"{length} | {sr} | {best_cell} |")
         return "\n".join(lines)
     trips = trip_table(result)
     return ablation_table({"": result}) + (f"\n\n{trips}" if trips else "")

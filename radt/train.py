@@ -31,7 +31,8 @@ from radt.config import Config, ConfigError, load, to_dict, to_yaml
 from radt.data.dataset import Dataset
 from radt.data.relabel import BatchSampler
 from radt.envs import spec as env_spec
-from radt.evaluate import evaluate_setting, resolve_checkpoint
+from radt.evaluate import (episode_seeds, evaluate_setting, on_path_metrics, paired_on_path, resolve_checkpoint,
+                           trip_metrics)
 from radt.io import atomic_write, torch_save, write_json
 from radt.model import RADT
 from radt.policy import Policy, read_checkpoint, checkpoint_dict
@@ -86,19 +87,28 @@ def train(cfg: Config | None = None, resume: str | Path | None = None, progress:
 
     ds, init = check_inputs(cfg, resuming=saved is not None)
     sp = ds.spec
+    # train.device=cuda on a machine without one, bf16 on a CPU without bf16 units: refused before a run exists
+    autocast_context(cfg.train.autocast, resolve_device(cfg.train.device))
     if run_dir is None:  # made only once the config, the data (and init_from) are known to fit
         run_dir = runs.create(cfg.run.root, to_dict(cfg), to_yaml(cfg), cfg.run.name)
-    else:
-        atomic_write(run_dir / "config.yaml", lambda f: f.write(to_yaml(cfg)), mode="w")
-
-    step = 0
-    try:  # from here on the run directory exists: whatever fails, its status says so
+    # one writer per run (a second --resume of a run in training is refused, naming it) before any write
+    with runs.Writer(run_dir):  # from here on whatever fails, the run's status says so
+        if resume is not None:
+            atomic_write(run_dir / "config.yaml", lambda f: f.write(to_yaml(cfg)), mode="w")
+        else:  # said once, when the run starts (an error before this point stays the one line printed)
+            warn_data_size(cfg, ds)
         return _train_run(cfg, run_dir, ds, sp, saved, progress, on_checkpoint, init)
-    except BaseException as e:
-        st = runs.read_json(run_dir / "status.json") or {}
-        runs.set_status(run_dir, "interrupted" if isinstance(e, KeyboardInterrupt) else "crashed",
-                        step=int(st.get("step", step)), error=repr(e)[:500])
-        raise
+
+
+def warn_data_size(cfg: Config, ds) -> None:
+    """A preset's data.steps says how much data its results (and times) were made with; another size
+    at data.path trains something else without a word, so say it (a warning: smaller data is legitimate
+    for a try-out)."""
+    have = int(ds.meta.get("steps", ds.n_steps))
+    if have != cfg.data.steps:
+        print(f"warning: data.steps={cfg.data.steps} but {cfg.data.path} holds {have} transitions; the preset's "
+              f"numbers assume its own size (collect it with `radt-lab collect {cfg.env.name} --steps "
+              f"{cfg.data.steps} --out PATH`, or set data.steps={have} to say this is meant)", file=sys.stderr)
 
 
 def check_inputs(cfg: Config, resuming: bool = False) -> tuple[Dataset, dict | None]:
@@ -173,9 +183,11 @@ def _train_run(cfg: Config, run_dir: Path, ds, sp, saved: dict | None, progress:
         sampler.load_state_dict(saved["sampler"])
         _set_rng_state(saved["rng"])
         step, evals = int(saved["step"]), list(saved["evals"])
-        torn = log.truncate_after(step)
-        if torn:
-            print(f"resume: dropped {torn} torn line(s) of metrics.jsonl (a crash cut them short)", file=sys.stderr)
+    # the log keeps what the trainer state covers, nothing after it: a run killed before its first
+    # trainer.pt starts over (-1: no line kept; its info line is written again below)
+    torn = log.truncate_after(step if saved is not None else -1)
+    if torn:
+        print(f"resume: dropped {torn} torn line(s) of metrics.jsonl (a crash cut them short)", file=sys.stderr)
     wall_before = float(saved["wall_time"]) if saved is not None else 0.0
     fwd = torch.compile(model) if (tc.compile and device.type == "cuda") else model
     autocast = autocast_context(tc.autocast, device)
@@ -192,8 +204,10 @@ def _train_run(cfg: Config, run_dir: Path, ds, sp, saved: dict | None, progress:
 
     from tqdm import tqdm
 
+    # smoothing=0: the rate is the mean over this process's training steps (checkpoint evaluations
+    # excluded, see runs.pause_bar), so the ETA is remaining steps / that rate, not the last few updates'
     bar = tqdm(total=tc.steps, initial=step, desc=f"train {run_dir.name}", unit="step", disable=not progress,
-               dynamic_ncols=True)
+               dynamic_ncols=True, smoothing=0)
     t_start = time.time()
     t_window, tokens_window, steps_window = time.time(), 0, 0
     try:
@@ -233,12 +247,17 @@ def _train_run(cfg: Config, run_dir: Path, ds, sp, saved: dict | None, progress:
 
             out_of_time = bool(tc.max_minutes) and time.time() - t_start > 60.0 * tc.max_minutes
             if step % tc.ckpt_every == 0 or step == tc.steps or out_of_time:
+                t_ckpt = time.time()
                 if rec is not None:
                     rec.set_step(step)
                 bar.set_description_str(f"train {run_dir.name}: evaluating step {step}")  # not stuck at 100%
                 bar.refresh()
-                ev = _checkpoint_and_evaluate(model, cfg, cfg_d, sp.name, step, run_dir, log,
-                                              on_rollouts=rec.on_rollouts if rec is not None else None)
+                # the evaluation's own progress, in episodes, on a bar below the training one
+                with tqdm(total=tc.eval_episodes * len(checkpoint_prompts(cfg)), desc=f"evaluating step {step}",
+                          unit="episode", leave=False, disable=not progress, dynamic_ncols=True) as ebar:
+                    ev = _checkpoint_and_evaluate(model, cfg, cfg_d, sp.name, step, run_dir, log,
+                                                  on_rollouts=rec.on_rollouts if rec is not None else None,
+                                                  on_episodes=ebar.update)
                 evals.append(ev)
                 chosen = runs.select_checkpoint(evals)
                 write_json(run_dir / "chosen.json", chosen)
@@ -250,9 +269,14 @@ def _train_run(cfg: Config, run_dir: Path, ds, sp, saved: dict | None, progress:
                 })
                 gate = (f"  | z0 MNC {ev['mnc_z0']:.3f}  no-avoid MNC {ev['mnc_no_avoid']:.3f}"
                         if "mnc_z0" in ev else "")
+                # checkpoint, evaluation and trainer state are not training: the bar's rate and ETA and the
+                # next metrics window's steps_per_s count optimisation steps only
+                paused = time.time() - t_ckpt
+                runs.pause_bar(bar, paused)
+                t_window += paused
                 bar.set_description_str(f"train {run_dir.name}")
                 bar.write(f"step {step}: MNC {ev['mnc']:.3f}  SR {ev['success_rate']:.3f}{gate}  "
-                          f"(chosen: step {chosen['step']})")
+                          f"(chosen: step {chosen['step']}; evaluated in {paused:.0f} s, not in the rate)")
                 if on_checkpoint is not None:
                     on_checkpoint(ev)
             if out_of_time:
@@ -320,8 +344,17 @@ def _resume_state(run_dir: Path, overrides: dict | list[str]) -> tuple[Config, d
     return cfg, saved
 
 
+def checkpoint_prompts(cfg: Config) -> list[str]:
+    """The passes of eval_episodes episodes each checkpoint is evaluated with: the task, with
+    train.eval_ablations (fetch, maze: cardio's protocol is its own ablation) z0 and no-avoid, the gate,
+    and with train.eval_on_path the paired on-path replay."""
+    return (["task"] + (["z0", "no-avoid"] if cfg.train.eval_ablations and env_spec(cfg.env.name).suite_key else [])
+            + (["on-path"] if cfg.train.eval_on_path else []))
+
+
 def _checkpoint_and_evaluate(model: RADT, cfg: Config, cfg_d: dict, env: str, step: int, run_dir: Path,
-                             log: runs.MetricsLog, on_rollouts: Callable | None = None) -> dict[str, Any]:
+                             log: runs.MetricsLog, on_rollouts: Callable | None = None,
+                             on_episodes: Callable[[int], Any] | None = None) -> dict[str, Any]:
     rel = f"checkpoints/step-{step:06d}.pt"
     ckpt = checkpoint_dict(model, cfg_d, env, step, {})
     torch_save(run_dir / rel, ckpt)
@@ -333,12 +366,30 @@ def _checkpoint_and_evaluate(model: RADT, cfg: Config, cfg_d: dict, env: str, st
                          on_rollouts=on_rollouts)
     ev = {"kind": "eval", "step": step, "checkpoint": rel, "mnc": s["mnc"], "success_rate": s["success_rate"],
           "setting": s["setting"], "episodes": cfg.train.eval_episodes}
-    if cfg.train.eval_ablations and env_spec(env).suite_key:  # cardio's protocol is its own ablation
+    if "by_trip_length" in s:  # maze: SR and MNC per trip length (success_rate_trip_<cells>, ...)
+        ev.update(trip_metrics(s["by_trip_length"]))
+    goal_only = []  # the no-avoid ablation's rollout: the on-path measurement's first rollout
+    if on_episodes is not None:
+        on_episodes(cfg.train.eval_episodes)
+    if "z0" in checkpoint_prompts(cfg):
         # the gate: does the model read z and the box? (the selection rule still reads mnc / success_rate)
         for prompt, key in (("z0", "z0"), ("no-avoid", "no_avoid")):
             a = evaluate_setting(policy, env, options, episodes=cfg.train.eval_episodes, seeds=[0],
-                                 env_kwargs=env_kwargs, prompt=prompt)
+                                 env_kwargs=env_kwargs, prompt=prompt,
+                                 on_rollouts=lambda o, seed, ro: goal_only.append(ro) if prompt == "no-avoid" else None)
             ev[f"mnc_{key}"], ev[f"success_rate_{key}"] = a["mnc"], a["success_rate"]
+            if on_episodes is not None:
+                on_episodes(cfg.train.eval_episodes)
+    if cfg.train.eval_on_path:
+        t1 = time.time()
+        try:  # on_path_* keys; a replay that left its path is logged, not a crash of the run
+            ev.update(on_path_metrics(paired_on_path(policy, env, episode_seeds(0, cfg.train.eval_episodes), options,
+                                                     env_kwargs, first=goal_only[0] if goal_only else None)))
+        except RuntimeError as e:
+            ev["on_path_error"] = str(e)
+        ev["on_path_seconds"] = round(time.time() - t1, 2)
+        if on_episodes is not None:
+            on_episodes(cfg.train.eval_episodes)
     ev["eval_seconds"] = round(time.time() - t0, 2)
     log.write(ev)
     return ev

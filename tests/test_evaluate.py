@@ -129,6 +129,13 @@ def test_cardio_protocol_structure_and_avoid_token():
     assert avoided_ro.box_mask.all() and avoided_ro.boxes.shape == (8, 1, 30)
     np.testing.assert_allclose(avoided_ro.boxes[0, 0, :15] + 0.001, [float(c) for c in avoid], atol=1e-6)
     assert not seen[0][1].box_mask.any()  # phase one: no avoid token
+    # phase three: the same avoid box with z = 0, the gate's counterpart
+    assert seen[2][0]["z"] == 0 and np.array_equal(seen[2][1].boxes, avoided_ro.boxes)
+    assert set(row["avoid_z0"]) == set(row["avoid"])
+    # the exact optimum sits beside the scenario: reach-avoid never above plain reaching
+    best = row["optimum"]
+    assert 0.0 <= best["reach_avoid"] <= best["reach"] <= 1.0 and not best["start_is_avoid"]
+    assert "best possible" in E.markdown_table({"env": "cardio", **res})
 
 
 @pytest.mark.parametrize("prompt", ["task", "z0", "no-avoid"])
@@ -139,7 +146,7 @@ def test_prompt_ablations_change_the_prompt_and_not_the_cost(prompt):
     res = E.evaluate_setting(policy, "maze", trapped, episodes=2, prompt=prompt)
     goal, boxes, mask = policy.prompts
     np.testing.assert_allclose(goal[:, :2], [[1, -1]] * 2)
-    assert policy.z == (0 if prompt == "z0" else 1)
+    assert np.all(np.asarray(policy.z) == (0 if prompt == "z0" else 1))  # z reaches the policy per episode
     if prompt == "no-avoid":
         assert not mask.any()
     else:

@@ -248,8 +248,12 @@ def test_checkpoint_problems_are_shown_and_the_lab_still_serves(checkpoints, tmp
         lab.stop()
 
 
-def test_record_toggle_saves_rrd_and_mcap_that_replay(checkpoints, tmp_path):
+def test_record_toggle_saves_rrd_and_mcap_that_replay(checkpoints, tmp_path, monkeypatch):
+    import lab.app
     from lab.replay import load
+
+    # the gap is counted from the last start; a slow machine's rollouts below may outlast a short one
+    monkeypatch.setattr(lab.app, "RECORD_MIN_GAP_S", 3600.0)
     from radt import record
 
     root = tmp_path / "recordings"

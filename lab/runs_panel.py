@@ -561,7 +561,8 @@ class RunsPanel:
                 return False
             try:
                 run = Path(a["path"])
-                have = list(a.get("tags") or [])
+                # the folder's tags as they are now: the listing's row may predate the last save
+                have = list(tracking.summary(run).get("tags") or [])
                 for t in have:
                     if t not in wanted:
                         tracking.tag(run, t, remove=True)

@@ -110,7 +110,7 @@ def test_panel_lists_runs_with_state_metrics_and_curves(lab_runs):
     x, mnc, z0, free = p.gate_plot.data
     np.testing.assert_allclose(z0, [0.50, 0.25])
     np.testing.assert_allclose(free, [0.60, 0.35])
-    assert [sr["label"] for sr in p.gate_plot.series] == ["step", "fetch-a", "fetch-a z=0", "fetch-a no box"]
+    assert [sr["label"] for sr in p.gate_plot.series] == ["step", "fetch-a task", "fetch-a z=0", "fetch-a no box"]
     assert len({sr["stroke"] for sr in p.gate_plot.series[1:]}) == 1 and "dash" in p.gate_plot.series[2]
     assert p.gate_plot.scales["y"]["range"][1] >= 0.6  # the scale holds the ablations too
     # the learning rate in readable units, the unit on its axis
@@ -179,6 +179,9 @@ def test_filter_by_tag_and_where_and_tags_and_notes_edited_in_the_panel(lab_runs
     # a bad tag is a message and writes nothing; removing a tag removes it
     client.set_gui(p.where, "")
     wait_until(lambda: p.run_choice.options == ("fetch-a", "fetch-b"), what="the filter cleared")
+    # the --where filter left fetch-b selected (a cleared filter keeps the choice): back to fetch-a
+    client.set_gui(p.run_choice, "fetch-a")
+    wait_until(lambda: p.run_choice.value == "fetch-a", what="fetch-a selected again")
     client.set_gui(p.tags_text, "paper, no spaces allowed")
     client.set_gui(p.marks_button, True)
     wait_until(lambda: "nothing saved" in p.marks_md.content, what="the refusal")
@@ -333,7 +336,7 @@ def test_a_single_checkpoint_is_drawn():
 def test_runs_table_groups_a_sweeps_trials_ranked_by_the_selection_rule():
     def row(name, mnc, sr, sweep=None):
         return {"name": name, "env": "maze", "state": "finished", "step": 10, "total_steps": 10, "mnc": mnc,
-                "success_rate": sr, "sweep": sweep}
+                "success_rate": sr, "sweep": sweep, "path": f"recordings/{sweep or '.'}/{name}"}
 
     rows = [row("t000", 0.05, 0.70, "s"), row("plain", 0.01, 0.9), row("t001", 0.02, 0.72, "s"),
             row("t002", 0.01, 0.40, "s"), row("t003", None, None, "s")]

@@ -443,10 +443,11 @@ def run_sweep(spec: SweepSpec, num_samples: int | None = None, address: str | No
     """Run (or resume) the sweep on Ray Tune; returns the sweep folder. address=None starts a local
     Ray with `num_cpus` (default: the machine's cores); an address joins that cluster."""
     trials = expand(spec, num_samples)
-    check_trials(spec, trials)
+    # the options first (instant), then every trial's config and data (as `radt-lab train` checks them)
     k = spec.max_concurrent if max_concurrent is None else max_concurrent
     if isinstance(k, bool) or not isinstance(k, int) or k < 0:
         raise SweepError(f"--max-concurrent {k!r}: expected an integer >= 0 (0: as many as the resources allow)")
+    check_trials(spec, trials)
     try:
         import ray
         from ray import tune

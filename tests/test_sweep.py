@@ -350,7 +350,8 @@ def test_cli_sweep_errors_are_one_line(tmp_path, capsys, monkeypatch):
     for argv, said in ((["sweep", str(tmp_path / "none.yaml")], "does not exist"),
                        (["sweep", str(f), "--num-samples", "0"], "--num-samples 0: expected an integer >= 1"),
                        (["sweep", str(f), "--max-concurrent", "-1"], "--max-concurrent -1: expected an integer >= 0"),
-                       (["sweep", str(f)], "needs Ray Tune, an optional extra: pip install -e '.[sweep]'")):
+                       # the trials' data are checked before Ray is imported: missing data is the one line
+                       (["sweep", str(f)], "trial s-t000: data.path")):
         assert main(argv) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith("error: ") and said in err[0], err

@@ -93,6 +93,10 @@ def test_an_early_newcomer_joins_the_running_batch_and_gets_its_own_rollout(tmp_
 def test_a_late_newcomer_waits_for_the_running_batch(tmp_path):
     lab, clients, s1, s2 = two_tabs(tmp_path)
     try:
+        # a trip the straight-line seeker cannot finish (the wall between the U's arms), so it runs past 200
+        s1.edit_point("start", "-1, -1")
+        s1.set_goal([-1.0, 1.0])
+        assert s1.wait(s1.worker.generation, 60) is not None
         n_batches, restarts = len(lab.scheduler.batches), lab.scheduler.restarts
         HeldSeeker.arm(200)  # restarting would cost tab 1 its 200 steps; tab 2 waits 100 at most
         g1 = s1.request_rollout()

@@ -111,3 +111,25 @@ def _git_revision(cwd: str) -> str:
         return rev + ("+dirty" if dirty else "")
     except (OSError, subprocess.SubprocessError):
         return "unknown"
+
+
+def flock_held(path: str | Path) -> bool | None:
+    """Whether a live process holds an exclusive flock on `path` (None: no such file, or no flock on
+    this platform). A shared probe, released at once; the OS drops a writer's lock with the process,
+    so a killed writer never reads as holding it. The run folders' writer.lock and the recorders'
+    own files are probed this one way."""
+    try:
+        import fcntl
+    except ImportError:  # no flock (Windows): nothing can be said
+        return None
+    try:
+        fd = os.open(str(path), os.O_RDONLY)
+    except OSError:
+        return None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except OSError:
+        return True
+    finally:
+        os.close(fd)  # closing drops the probe's shared lock
+    return False

@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import Any, Iterator
 
 from radt.config import ConfigError, check_run_name
-from radt.io import atomic_write, git_revision, package_versions, write_json
+from radt.io import atomic_write, flock_held, git_revision, package_versions, write_json
 
 HEARTBEAT_STALE_S = 120
 HEARTBEAT_EVERY_S = 10.0  # a twelfth of the staleness limit: a live run never looks crashed
@@ -136,19 +136,7 @@ def state_of(run: Path) -> str:
 def lock_held(run: Path) -> bool | None:
     """Whether a process holds RUN/writer.lock (None: the run has no lock file). A shared probe,
     released at once; Writer retries for a moment, so a probe never refuses a real writer."""
-    try:
-        fd = os.open(Path(run) / LOCK_FILE, os.O_RDONLY)
-    except FileNotFoundError:
-        return None
-    except OSError:
-        return None
-    try:
-        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
-    except BlockingIOError:
-        return True
-    finally:
-        os.close(fd)  # closing drops the probe's shared lock
-    return False
+    return flock_held(Path(run) / LOCK_FILE)
 
 
 def lock_holder(run: Path) -> dict[str, Any]:

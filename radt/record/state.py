@@ -15,6 +15,8 @@ import os
 import warnings
 from pathlib import Path
 
+from radt.io import flock_held
+
 try:
     import fcntl
 except ImportError:  # not POSIX: no lock, and "writing" is never reported
@@ -53,19 +55,7 @@ class WriterLock:
 
 def being_written(path) -> bool:
     """True when a live writer holds the lock on `path`."""
-    if fcntl is None:
-        return False
-    try:
-        fd = os.open(str(path), os.O_RDONLY)
-    except OSError:
-        return False
-    try:
-        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
-    except OSError:
-        return True
-    finally:
-        os.close(fd)
-    return False
+    return bool(flock_held(path))
 
 
 def _has_end(path: Path) -> bool:

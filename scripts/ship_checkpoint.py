@@ -11,6 +11,7 @@ For fetch and maze the card also holds the prompt ablations (`--prompt z0`, `--p
 from __future__ import annotations
 
 import argparse
+import math
 import json
 import shutil
 import sys
@@ -38,23 +39,28 @@ def preset_overrides(cfg: dict, preset: str) -> dict:
     return {k: v for k, v in ran.items() if not k.startswith("run.") and base.get(k) != v}
 
 
-def curve_table(evals: list[dict]) -> str:
+def curve_table(evals: list[dict], mnc_scale: float = 1.0) -> str:
     """The checkpoint evaluations of a run (its metrics.jsonl eval lines) as a markdown table: MNC, SR, the
     ablations' MNC, and for maze the SR of the longest trips (success_rate_trip_<cells>) and the on-path
-    paired ablation (on_path_task_minus_no_avoid ± s.e.), where the run logged them."""
-    gate = lambda e, k: f"{e[k]:.4f}" if k in e else "-"  # noqa: E731
+    paired ablation (on_path_task_minus_no_avoid ± s.e.), where the run logged them. MNC values are
+    multiplied by `mnc_scale` (the spec's: maze reports in 1e-2), which the headers then name."""
+    unit = f" (1e{-round(math.log10(mnc_scale))})" if mnc_scale != 1 else ""
+    gate = lambda e, k: f"{e[k] * mnc_scale:.4f}" if k in e else "-"  # noqa: E731
     longest = max([int(k.rsplit("_", 1)[1]) for e in evals for k in e if k.startswith("success_rate_trip_")],
                   default=None)
     on_path = any("on_path_task_minus_no_avoid" in e for e in evals)
-    head = ["step", "MNC", "SR", "MNC z0", "MNC no-avoid"] + ([f"SR {longest}-cell trips"] if longest is not None else []) \
-        + (["on-path task - no-avoid (± s.e.)"] if on_path else [])
+    head = ["step", f"MNC{unit}", "SR", f"MNC z0{unit}", f"MNC no-avoid{unit}"] \
+        + ([f"SR {longest}-cell trips"] if longest is not None else []) \
+        + ([f"on-path task - no-avoid{unit} (± s.e.)"] if on_path else [])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for e in evals:
-        row = [str(e["step"]), f"{e['mnc']:.4f}", f"{e['success_rate']:.3f}", gate(e, "mnc_z0"), gate(e, "mnc_no_avoid")]
+        row = [str(e["step"]), gate(e, "mnc"), f"{e['success_rate']:.3f}", gate(e, "mnc_z0"), gate(e, "mnc_no_avoid")]
         if longest is not None:
-            row.append(gate(e, f"success_rate_trip_{longest}"))
+            key = f"success_rate_trip_{longest}"  # a rate, not an MNC: never scaled
+            row.append(f"{e[key]:.4f}" if key in e else "-")
         if on_path:
-            row.append(f"{e['on_path_task_minus_no_avoid']:+.4f} ± {e['on_path_task_minus_no_avoid_se']:.4f}"
+            row.append(f"{e['on_path_task_minus_no_avoid'] * mnc_scale:+.4f} ± "
+                       f"{e['on_path_task_minus_no_avoid_se'] * mnc_scale:.4f}"
                        if "on_path_task_minus_no_avoid" in e else "-")
         lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines)
@@ -100,7 +106,7 @@ def main(argv=None) -> int:
     meta = Dataset.load(cfg["data"]["path"]).meta
     evals = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines() if '"eval"' in x]
     trains = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines() if '"train"' in x]
-    curve = curve_table(evals)
+    curve = curve_table(evals, sp.mnc_scale)
     last = trains[-1] if trains else {}
     seeds = " ".join(map(str, a.seeds))
     notes = ""

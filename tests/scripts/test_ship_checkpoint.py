@@ -39,3 +39,7 @@ def test_curve_table_adds_the_longest_trips_and_on_path_where_logged():
     assert lines[0].endswith("| SR 6-cell trips | on-path task - no-avoid (± s.e.) |")
     assert lines[2] == "| 500 | 0.0200 | 0.500 | 0.0300 | 0.0400 | 0.2500 | - |"
     assert lines[3] == "| 1000 | 0.0100 | 0.700 | - | - | 0.5000 | -0.0310 ± 0.0100 |"
+    # maze's MNC in 1e-2, named in the headers
+    scaled = ship.curve_table(maze, 100.0).splitlines()
+    assert scaled[0].startswith("| step | MNC (1e-2) | SR | MNC z0 (1e-2) | MNC no-avoid (1e-2) |")
+    assert scaled[3] == "| 1000 | 1.0000 | 0.700 | - | - | 0.5000 | -3.1000 ± 1.0000 |"

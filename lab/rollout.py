@@ -23,6 +23,7 @@ import numpy as np
 from radt.baselines import NAMES as BASELINE_NAMES
 from radt.envs import ReachAvoidSpec
 from radt.evaluate import pad_boxes, rollout as run_episodes
+from radt.policy import PromptError, check_z as policy_check_z
 
 
 
@@ -156,13 +157,14 @@ class Request:
 
 
 def check_z(z) -> int:
-    """The avoid success token as the policy takes it: 0 or 1, checked before any cast, so that a
-    0.5 is refused rather than run as 0 (int(0.5)) and a 1.5 as 1."""
-    if isinstance(z, (bool, np.bool_)):
-        return int(z)
-    if isinstance(z, (int, np.integer)) or (isinstance(z, (float, np.floating)) and np.isfinite(z)):
-        if z == 0 or z == 1:
-            return int(z)
+    """The avoid success token as the policy takes it: one 0 or 1 for the tab's rollout, checked before
+    any cast by radt's own check (policy.check_z), so that a 0.5 is refused rather than run as 0
+    (int(0.5)) and a 1.5 as 1; said in the lab's words."""
+    if np.ndim(z) == 0:  # a tab prompts one z: no per-episode array here
+        try:
+            return int(policy_check_z(z, 1)[0])
+        except PromptError:
+            pass
     raise ValueError(f"z: the avoid success token is 0 or 1, got {z!r}")
 
 

@@ -363,27 +363,16 @@ def plan_paths(graph: DataGraph, start: np.ndarray, goal: np.ndarray, boxes: np.
 def reprompt(policy, goal: np.ndarray, boxes: np.ndarray, box_mask: np.ndarray, z) -> None:
     """Give B running episodes new goals (B, d_s), the boxes and z unchanged.
 
-    A radt Policy keeps each episode's context: the prompt's keys and values are recomputed for the new
-    goals (prompt tokens attend only to the prompt, so this is what a fresh start would hold there) and
-    later state tokens read the new goal (model.goal_relative); the states and actions so far stay as
-    they were fed. A restart instead (Policy.reset) would have every episode act as on its first step,
-    when the shipped maze policy's actions are smallest, each time any one episode's waypoint moved.
-    Any other policy (a PolicyLike with reset/act only) is reset with the new goals."""
-    import torch
+    A radt Policy keeps each episode's context (`Policy.retarget`): a restart (reset) would have every
+    episode act as on its first step, when the shipped maze policy's actions are smallest, each time
+    any one episode's waypoint moved. Any other policy (a PolicyLike with reset/act only) is reset with
+    the new goals."""
+    from radt.policy import Policy
 
-    from radt.policy import Policy, check_prompt
-
-    cache = getattr(policy, "_cache", None)
-    if not isinstance(policy, Policy) or cache is None:
+    if isinstance(policy, Policy) and policy.batch_size is not None:
+        policy.retarget(goal)
+    else:
         policy.reset(goal, boxes, box_mask, z=z)
-        return
-    goal, _, _, _ = check_prompt(policy.spec, goal, boxes, box_mask, z)
-    fresh = policy.model.start(torch.tensor(goal, device=policy.device), cache.boxes, cache.box_mask, cache.z)
-    P = cache.n_prompt
-    for store, new in ((cache.keys, fresh.keys), (cache.values, fresh.values)):
-        for layer, buf in enumerate(store):
-            buf[:, :, :P] = new[layer][:, :, :P]
-    cache.goal = fresh.goal
 
 
 class WaypointPlanner:

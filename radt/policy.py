@@ -278,6 +278,25 @@ class Policy:
         self._t = 0
         self._prev_action = None
 
+    def retarget(self, goal) -> None:
+        """Give the B running episodes new goals (B, d_s), boxes and z unchanged, keeping their context:
+        the prompt's keys and values are recomputed for the new goals (prompt tokens attend only to the
+        prompt, so this is what a fresh start would hold there) and later state tokens read the new goal
+        (model.goal_relative); the states and actions so far stay as they were fed. reset() instead
+        would have every episode act as on its first step."""
+        if self._cache is None:
+            raise RuntimeError("Policy.retarget before Policy.reset: call reset(goal, boxes, ...) to start episodes")
+        cache = self._cache
+        goal = check_prompt(self.spec, goal)[0]  # the boxes and z were checked at reset
+        if goal.shape[0] != cache.batch_size:
+            raise PromptError(f"goal: expected {cache.batch_size} rows, one per running episode, got {goal.shape[0]}")
+        fresh = self.model.start(torch.tensor(goal, device=self.device), cache.boxes, cache.box_mask, cache.z)
+        P = cache.n_prompt
+        for store, new in ((cache.keys, fresh.keys), (cache.values, fresh.values)):
+            for layer, buf in enumerate(store):
+                buf[:, :, :P] = new[layer][:, :, :P]
+        cache.goal = fresh.goal
+
     def act(self, states, return_attention: bool = False):
         """states (B, d_s) -> greedy actions: (B, d_a) float32 in [-1, 1], or (B,) int64.
 

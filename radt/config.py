@@ -236,9 +236,23 @@ class ModelConfig:
     # segments that start anywhere (goal, boxes and z relabelled on the segment), and rollouts slide
     # the window: far cheaper samples than 300-step maze episodes, so many more per CPU-hour
     context_len: int = 0
+    # Ours, continuous actions (maze's pace, issue #24): 0 is the paper's head (tanh, MSE), whose target
+    # is the mean of the data's actions given the context. Under a random policy that mean is the
+    # uniform action tilted a little towards the goal, so the policy crawls (maze: 0.011 units a step,
+    # a 6-cell trip needs ~450 of its 300 steps). N >= 2: each action dimension is classified into N
+    # equal bins over [-1, 1] (cross-entropy), and the action is the bin centres weighted by
+    # softmax(logits / action_temperature): 1 gives the same posterior mean, lower values move towards
+    # the posterior's mode, the most likely action given the goal, which the tilt puts at full speed.
+    action_bins: int = 0
+    action_temperature: float = 1.0
 
     def check(self) -> None:
         _one_of(self.box_token, "model.box_token", ("full", "constrained"))
+        if isinstance(self.action_bins, bool) or not isinstance(self.action_bins, int) or self.action_bins < 0 \
+                or self.action_bins == 1:
+            raise ConfigError(f"model.action_bins: {self.action_bins!r}; expected 0 (the paper's tanh head) "
+                              "or an integer >= 2 (bins per action dimension)")
+        _finite(self.action_temperature, "model.action_temperature", above=0)
         if isinstance(self.context_len, bool) or not isinstance(self.context_len, int) or self.context_len < 0:
             raise ConfigError(f"model.context_len: {self.context_len!r}; expected an integer >= 0 (0: the whole trajectory)")
         for key in ("n_layer", "n_head", "embed_dim", "max_timestep"):  # a zero size fails deep in torch otherwise

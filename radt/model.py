@@ -289,7 +289,10 @@ class RADT(nn.Module):
 
         self.blocks = nn.ModuleList(Block(cfg) for _ in range(cfg.n_layer))
         self.ln_f = nn.LayerNorm(d)
-        self.action_head = nn.Linear(d, action_dim)  # tanh for continuous actions; logits when discrete
+        # tanh for continuous actions; logits when discrete; with model.action_bins, logits per bin and dimension
+        self.action_bins = 0 if discrete else int(cfg.action_bins)
+        self.action_temperature = float(cfg.action_temperature)  # a rollout choice: Policy may change it
+        self.action_head = nn.Linear(d, action_dim * max(self.action_bins, 1))
         self.k_head = nn.Linear(d, 1)  # avoid-awareness logit
 
         # GPT-2 initialisation; residual projections scaled by 1/sqrt(2 n_layer).
@@ -454,9 +457,24 @@ class RADT(nn.Module):
         return self.embed_ln(a + self.embed_timestep(timesteps))
 
     def _heads(self, h):
-        """Final-layer outputs at state tokens (..., d_h) -> action (tanh or logits), k logit."""
-        a = self.action_head(h)
-        return (a if self.discrete else torch.tanh(a)), self.k_head(h).squeeze(-1)
+        """Final-layer outputs at state tokens (..., d_h) -> action (tanh, logits, or from its bins), k
+        logit, and with model.action_bins the bins' logits (..., d_a, N) (None otherwise)."""
+        a, bin_logits = self.action_head(h), None
+        if self.action_bins:
+            bin_logits = a.unflatten(-1, (self.action_dim, self.action_bins)).float()
+            a = self.bin_action(bin_logits).to(h.dtype)
+        elif not self.discrete:
+            a = torch.tanh(a)
+        return a, self.k_head(h).squeeze(-1), bin_logits
+
+    def bin_centres(self, like: torch.Tensor) -> torch.Tensor:
+        n = self.action_bins
+        return (torch.arange(n, device=like.device, dtype=torch.float32) * 2 + 1) / n - 1  # (N,) in (-1, 1)
+
+    def bin_action(self, bin_logits: torch.Tensor) -> torch.Tensor:
+        """(..., d_a, N) logits -> (..., d_a) action: the bin centres weighted by softmax(logits / T)."""
+        p = torch.softmax(bin_logits / self.action_temperature, dim=-1)
+        return (p * self.bin_centres(bin_logits)).sum(-1)
 
     def _run_blocks(self, x, bias, cache=None, return_attention=False, rows=None):
         """rows: the positions whose outputs are read. The last block computes only those rows (its
@@ -516,8 +534,10 @@ class RADT(nn.Module):
             h = h[:, states_at]
         else:
             h, att = self._run_blocks(x, bias, rows=states_at)
-        action, k_logit = self._heads(h)
+        action, k_logit, bin_logits = self._heads(h)
         out = {"action": action, "k_logit": k_logit}
+        if bin_logits is not None:
+            out["action_logits"] = bin_logits
         if return_attention:
             out["attention"] = att
             out["tokens"] = token_labels(boxes.shape[1], P + 2 * T)
@@ -573,6 +593,12 @@ class RADT(nn.Module):
         if self.discrete:
             target = torch.where(m, b["actions"], 0).long()
             per_step = F.cross_entropy(pred.flatten(0, 1).float(), target.flatten(), reduction="none").view(m.shape)
+        elif self.action_bins:  # the bin each action fell in; cross-entropy averaged over action dimensions
+            n = self.action_bins
+            target = torch.where(m[..., None], b["actions"], 0).float()
+            bins = ((target.clamp(-1, 1) + 1) / 2 * n).long().clamp(max=n - 1)  # (B, T, d_a)
+            logits = out["action_logits"]
+            per_step = F.cross_entropy(logits.flatten(0, 2), bins.flatten(), reduction="none").view(bins.shape).mean(-1)
         else:
             target = torch.where(m[..., None], b["actions"], 0).to(pred.dtype)
             per_step = (pred.float() - target.float()).pow(2).mean(dim=-1)
@@ -649,7 +675,7 @@ class RADT(nn.Module):
         cache.steps += 1
         cache.last_timestep = timestep.long()
 
-        action, k_logit = self._heads(h[:, -1])
+        action, k_logit, _ = self._heads(h[:, -1])
         out = {"logits" if self.discrete else "action": action, "k": torch.sigmoid(k_logit)}
         if return_attention:
             out["attention"] = att[:, :, :, -1]  # (L, B, H, K): the row of s_t

@@ -132,6 +132,11 @@ def check_inputs(cfg: Config, resuming: bool = False) -> tuple[Dataset, dict | N
     return ds, init
 
 
+# model keys an init_from checkpoint may differ in: dropout is a training choice; the action head may be
+# replaced (action_bins: its weights are left out and start afresh) and its temperature is a rollout choice
+INIT_MAY_DIFFER = ("dropout", "action_bins", "action_temperature")
+
+
 def _init_weights(source: str, cfg: Config, sp) -> dict:
     """train.init_from: the weights of another run's checkpoint, refused unless its env and model
     config are this run's (a mismatched layer would be silently half-loaded otherwise)."""
@@ -143,11 +148,16 @@ def _init_weights(source: str, cfg: Config, sp) -> dict:
     if ckpt["env"] != sp.name:
         raise ConfigError(f"train.init_from {source}: a checkpoint for env {ckpt['env']!r}, this run is {sp.name!r}")
     theirs, ours = ckpt["config"].get("model", {}), to_dict(cfg)["model"]
-    diff = sorted(k for k in set(theirs) | set(ours) if theirs.get(k) != ours.get(k) and k != "dropout")
+    defaults = to_dict(Config())["model"]  # a key an older checkpoint lacks had its default there
+    theirs = {**defaults, **theirs}
+    diff = sorted(k for k in set(theirs) | set(ours) if theirs.get(k) != ours.get(k) and k not in INIT_MAY_DIFFER)
     if diff:
         raise ConfigError(f"train.init_from {source}: its model config differs from this run's in "
                           + ", ".join(f"model.{k} ({theirs.get(k)!r} there, {ours.get(k)!r} here)" for k in diff))
-    return ckpt["model"]
+    weights = dict(ckpt["model"])
+    if theirs["action_bins"] != ours["action_bins"]:  # a new action head on the same trunk: it starts afresh
+        weights = {k: v for k, v in weights.items() if not k.startswith("action_head.")}
+    return weights
 
 
 def _train_run(cfg: Config, run_dir: Path, ds, sp, saved: dict | None, progress: bool,
@@ -175,8 +185,8 @@ def _train_run(cfg: Config, run_dir: Path, ds, sp, saved: dict | None, progress:
     opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
     step, evals = 0, []
     log = runs.MetricsLog(run_dir / "metrics.jsonl")
-    if init is not None:
-        model.load_state_dict(init)
+    if init is not None:  # every weight but a new action head's (its own initialisation stays)
+        model.load_state_dict({**model.state_dict(), **init})
     if saved is not None:
         model.load_state_dict(saved["model"])
         opt.load_state_dict(saved["optimizer"])

@@ -7,7 +7,7 @@ import math
 import pytest
 import torch
 
-from radt.config import ModelConfig
+from radt.config import ConfigError, ModelConfig
 from radt.model import RADT, attention_bias, token_labels
 
 D_S = 3  # state size of the synthetic task
@@ -681,3 +681,81 @@ def test_box_hamming_z_lets_z_change_the_state_tokens_and_needs_discrete_states(
                               m._box_hamming(b["states"], b["boxes"], b["box_mask"], 0 * one))
     with pytest.raises(ValueError, match="box_hamming"):
         RADT(ModelConfig(n_layer=1, n_head=2, embed_dim=16, box_hamming=2), D_S, 2, False, max_len=3, box_dims=(0, 1))
+
+
+# -- action_bins (continuous actions classified per dimension) ------------------------------------
+
+
+def tiny_binned(bins=5, temperature=1.0, seed=0, max_len=3):
+    torch.manual_seed(seed)
+    cfg = ModelConfig(n_layer=2, n_head=2, embed_dim=16, dropout=0.0, max_timestep=64, action_bins=bins,
+                      action_temperature=temperature)
+    m = RADT(cfg, D_S, 2, False, max_len=max_len)
+    with torch.no_grad():
+        for p in m.parameters():
+            p.normal_(0, 0.3)
+    return m.eval()
+
+
+def test_binned_action_is_the_temperature_weighted_bin_centres_and_the_cache_agrees():
+    m = tiny_binned(bins=5)
+    b = make_batch(m, T=7)
+    full = run(m, b)
+    logits = full["action_logits"]
+    assert logits.shape == (3, 7, 2, 5)
+    centres = torch.tensor([-0.8, -0.4, 0.0, 0.4, 0.8])
+    assert torch.allclose(full["action"], (torch.softmax(logits, -1) * centres).sum(-1), atol=1e-6)
+    _, outs = rollout_with_cache(m, b, return_attention=False)
+    for t, o in enumerate(outs):
+        assert torch.allclose(o["action"], full["action"][:, t], atol=1e-5)
+    # a low temperature moves the action to the most likely bin's centre; the logits stay the same
+    m.action_temperature = 1e-4
+    cold = run(m, b)
+    assert torch.allclose(cold["action_logits"], logits)
+    assert torch.allclose(cold["action"], centres[logits.argmax(-1)], atol=1e-4)
+
+
+def test_binned_loss_is_the_cross_entropy_of_each_actions_bin():
+    m = tiny_binned(bins=4)
+    b = make_batch(m, B=2, T=3)
+    b["actions"] = torch.tensor([[[-1.0, 1.0], [-0.49, 0.51], [0.0, 0.2]],
+                                 [[0.99, -0.6], [0.3, 0.3], [-0.2, -0.8]]])
+    out = run(m, b)
+    _, parts = m.loss(out, b, alpha=0.0, reduction="step")
+    bins = torch.tensor([[[0, 3], [1, 3], [2, 2]], [[3, 0], [2, 2], [1, 0]]])  # 4 bins over [-1, 1]
+    want = torch.nn.functional.cross_entropy(out["action_logits"].reshape(-1, 4), bins.reshape(-1))
+    assert torch.allclose(parts["action"], want, atol=1e-6)
+
+
+def test_binned_head_learns_the_mode_that_the_mean_hides():
+    """Actions uniform on [-1, 1] but for a 20% tilt to the top bin: the MSE head's mean stays near 0.1,
+    the binned head's cold action goes to the top bin (the pace the maze policy lacked)."""
+    torch.manual_seed(0)
+    cfg = ModelConfig(n_layer=1, n_head=2, embed_dim=16, dropout=0.0, max_timestep=16, action_bins=5)
+    m = RADT(cfg, D_S, 1, False, max_len=8).train()
+    b = make_batch(m, B=3, T=8, seed=2)
+    b = {**b, **{k: b[k].repeat(22, *[1] * (b[k].dim() - 1))[:64] for k in b}}  # 64 rows
+    g = torch.Generator().manual_seed(3)
+    a = torch.rand(64, 8, 1, generator=g) * 2 - 1
+    a = torch.where(torch.rand(64, 8, 1, generator=g) < 0.2, torch.full_like(a, 0.9), a)
+    b["actions"] = a
+    opt = torch.optim.AdamW(m.parameters(), lr=3e-3)
+    for _ in range(60):
+        total, _ = m.loss(run(m, b), b, alpha=0.0)
+        opt.zero_grad()
+        total.backward()
+        opt.step()
+    m.eval()
+    mean = run(m, b)["action"].mean().item()
+    m.action_temperature = 0.05
+    cold = run(m, b)["action"].mean().item()
+    assert abs(mean - a.mean().item()) < 0.1, (mean, a.mean().item())
+    assert cold > 0.5 and cold > 3 * mean, (cold, mean)
+
+
+@pytest.mark.parametrize("bad", [1, -2, 2.5, True])
+def test_action_bins_refuses_what_is_not_a_bin_count(bad):
+    with pytest.raises(ConfigError, match="model.action_bins"):
+        ModelConfig(action_bins=bad).check()
+    with pytest.raises(ConfigError, match="model.action_temperature"):
+        ModelConfig(action_bins=5, action_temperature=0).check()

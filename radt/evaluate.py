@@ -461,13 +461,14 @@ def _length_stats(ro: Rollouts) -> dict[str, float]:
 
 
 def cardio_protocol(policy: PolicyLike, episodes: int = 200, seeds=(0,), starts=CARDIO_STARTS,
-                    goals=CARDIO_GOALS, on_rollouts: Callable | None = None) -> dict[str, Any]:
+                    goals=CARDIO_GOALS, on_rollouts: Callable | None = None, optimum: bool = True) -> dict[str, Any]:
     """Paper 4.3: run `episodes` with no avoid token; the most visited intermediate state (by percent
     of trajectories that visit it) becomes the avoid token of `episodes` more. Intermediate = neither
     the start nor the goal; if no trajectory visits any other state, the start itself is used (the
     paper's Scenario 3, whose avoid state is its start). A third phase prompts the same avoid state
     with z = 0 (the gate: it should visit the state at least as often as the goal alone), and
-    `optimum` is what the dynamics allow at best (`cardiogenesis.reach_avoid_optimum`, exact)."""
+    `optimum` is what the dynamics allow at best (`cardiogenesis.reach_avoid_optimum`, exact; some
+    seconds per scenario, so training's checkpoint evaluations leave it out)."""
     from radt.envs.cardiogenesis import GOALS, reach_avoid_optimum, state_from_string, steps_to
 
     scenarios = []
@@ -522,8 +523,8 @@ def cardio_protocol(policy: PolicyLike, episodes: int = 200, seeds=(0,), starts=
                 })
             row["per_seed"] = per_seed
             row["avoid_state"] = per_seed[0]["avoid_state"]
-            best = reach_avoid_optimum(start, goal_str, [row["avoid_state"]])
-            row["optimum"] = {"reach_avoid": best["reach_avoid"], "reach": best["reach"],
+            best = reach_avoid_optimum(start, goal_str, [row["avoid_state"]]) if optimum else None
+            row["optimum"] = None if best is None else {"reach_avoid": best["reach_avoid"], "reach": best["reach"],
                               "start_is_avoid": best["start_is_avoid"],
                               "steps_to_90_avoid": steps_to(best["reach_avoid_by_step"], 0.9),
                               "steps_to_90": steps_to(best["reach_by_step"], 0.9)}

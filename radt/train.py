@@ -31,7 +31,7 @@ from radt.config import Config, ConfigError, load, to_dict, to_yaml
 from radt.data.dataset import Dataset
 from radt.data.relabel import BatchSampler
 from radt.envs import spec as env_spec
-from radt.evaluate import (episode_seeds, evaluate_setting, on_path_metrics, paired_on_path, resolve_checkpoint,
+from radt.evaluate import (cardio_protocol, episode_seeds, evaluate_setting, on_path_metrics, paired_on_path, resolve_checkpoint,
                            trip_metrics)
 from radt.io import atomic_write, torch_save, write_json
 from radt.model import RADT
@@ -378,6 +378,9 @@ def _checkpoint_and_evaluate(model: RADT, cfg: Config, cfg_d: dict, env: str, st
           "setting": s["setting"], "episodes": cfg.train.eval_episodes}
     if "by_trip_length" in s:  # maze: SR and MNC per trip length (success_rate_trip_<cells>, ...)
         ev.update(trip_metrics(s["by_trip_length"]))
+    if env == "cardio":  # the paper's protocol (4.3) at the run's goal: does the avoidance appear?
+        ev.update(protocol_metrics(cardio_protocol(policy, episodes=cfg.train.eval_episodes, seeds=(0,),
+                                                   goals=(cfg.env.goal,), optimum=False)))
     goal_only = []  # the no-avoid ablation's rollout: the on-path measurement's first rollout
     if on_episodes is not None:
         on_episodes(cfg.train.eval_episodes)
@@ -403,6 +406,18 @@ def _checkpoint_and_evaluate(model: RADT, cfg: Config, cfg_d: dict, env: str, st
     ev["eval_seconds"] = round(time.time() - t0, 2)
     log.write(ev)
     return ev
+
+
+def protocol_metrics(result: dict[str, Any]) -> dict[str, float]:
+    """cardio_protocol's scenarios as flat keys, scenario i = 1, 2, ... in CARDIO_STARTS' order:
+    protocol_<i>_visited_{goal_only,z1,z0} (share of trajectories that visit the avoid state) and
+    protocol_<i>_success_rate_{...}."""
+    out = {}
+    for i, row in enumerate((r for r in result["scenarios"] if "note" not in r), start=1):
+        for phase, key in (("no_avoid", "goal_only"), ("avoid", "z1"), ("avoid_z0", "z0")):
+            out[f"protocol_{i}_visited_{key}"] = row[phase]["percent_visited"]
+            out[f"protocol_{i}_success_rate_{key}"] = row[phase]["success_rate"]
+    return out
 
 
 def in_dist_setting(cfg: Config) -> tuple[dict[str, Any], dict[str, Any]]:

@@ -122,6 +122,27 @@ def state_graph(states: np.ndarray, lengths: np.ndarray) -> StateGraph:
     return _GRAPHS[key]
 
 
+def box_one_step_ahead(graph: StateGraph, states, lengths, boxes, box_mask) -> np.ndarray:
+    """(E, S) float32, the discrete counterpart of radt.data.prompts.box_ahead: 1 where the data steps
+    from s_t (t < lengths[e], s_t in no box) straight into an avoid state, one transition of the data's
+    graph. These are the steps where the window chose: a z = 0 window's step into the state, a z = 1
+    window's step that could have entered it and did not (issue #25: the only steps that tell z apart).
+    A box is its centre state ([A +- margin], one state); a state outside the data's graph has no edges."""
+    states, boxes = np.asarray(states), np.asarray(boxes)
+    d = states.shape[-1]
+
+    def lookup(codes):  # node index, -1 where the state is not in the graph
+        idx = np.minimum(np.searchsorted(graph.codes, codes), len(graph.codes) - 1)
+        return np.where(graph.codes[idx] == codes, idx, -1)
+
+    s_node = lookup(state_codes(states))  # (E, S)
+    a_node = lookup(state_codes((boxes[..., :d] + boxes[..., d:]) / 2))  # (E, N)
+    one = graph.dist[np.maximum(s_node, 0)[:, :, None], np.maximum(a_node, 0)[:, None, :]] == 1  # (E, S, N)
+    one &= (s_node >= 0)[:, :, None] & (a_node >= 0)[:, None, :] & np.asarray(box_mask, bool)[:, None, :]
+    real = np.arange(states.shape[1])[None, :] < np.asarray(lengths)[:, None]
+    return (real & one.any(-1)).astype(np.float32)
+
+
 def _pick(mask: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per row of mask (R, C) bool, the columns of `u.shape[1]` uniform picks among its True ones
     (u (R, D) in [0, 1)); and whether the row has any. A row without any gets column 0."""

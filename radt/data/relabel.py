@@ -40,6 +40,7 @@ from radt.config import RelabelConfig
 from radt.data.samplers import Prepared, make_sampler
 from radt.envs import ReachAvoidSpec
 from radt.data.on_path import box_free, relabel_on_path
+from radt.data.on_path_discrete import box_one_step_ahead, state_graph
 from radt.data.prompts import (_BLOCK, Prompts, RelabelError, _check_data, avoid_labels, avoid_success, box_ahead,  # noqa: F401
                                check_config, concat_prompts, goal_inside, inside_steps, prefix_lengths)
 
@@ -473,10 +474,17 @@ class BatchSampler:
             "box_mask": np.asarray(box_mask, bool),
             "z": np.asarray(z, np.int64),
             "k": avoid_labels(states, length, boxes, box_mask),
-            **({"ahead": box_ahead(states, length, goal, boxes, box_mask, self.spec.box_dims)} if self.with_ahead else {}),
+            **({"ahead": self._ahead(states, length, goal, boxes, box_mask)} if self.with_ahead else {}),
             "traj": np.asarray(traj, np.int64),  # which dataset row each batch row is (for recording, checks)
             "start": np.asarray(start, np.int64),  # and the first step of its window there
         }
+
+    def _ahead(self, states, length, goal, boxes, box_mask) -> np.ndarray:
+        """The steps train.box_ahead_weight weighs: a box on the straight way to the goal (continuous
+        states), or an avoid state one data transition away (discrete: the data's graph)."""
+        if self.spec.discrete:
+            return box_one_step_ahead(state_graph(self.states, self.lengths), states, length, boxes, box_mask)
+        return box_ahead(states, length, goal, boxes, box_mask, self.spec.box_dims)
 
     def _n_prompts(self) -> int:
         pool = self.prompts if self.prompts is not None else self.path_pool

@@ -19,7 +19,32 @@ from typing import Any, Callable
 from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-ENV_NAMES = ("fetch", "maze", "cardio")
+
+def env_names() -> tuple[str, ...]:
+    """The registered environments (radt.envs.names()), read when asked: an env registered after this
+    module loaded (a test's) is a valid env.name too."""
+    from radt.envs import names
+
+    return names()
+
+
+def _entry(name: str):
+    from radt.envs import entry
+
+    return entry(name)
+
+
+def _default_env() -> str:
+    from radt.envs import DEFAULT_ENV
+
+    return DEFAULT_ENV
+
+
+def __getattr__(name: str):
+    if name == "ENV_NAMES":  # kept for callers: `from radt.config import ENV_NAMES` reads the registry now
+        return env_names()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 # the paper's avoid-centroid samplers (radt/data/samplers.py); `path` is ours (radt/data/on_path.py)
 PAPER_SAMPLERS = ("uniform", "limited", "contour")
 PROMPT_SAMPLERS = PAPER_SAMPLERS + ("path",)
@@ -67,7 +92,7 @@ class ConfigError(ValueError):
 
 @dataclass
 class EnvConfig:
-    name: str = "fetch"  # fetch | maze | cardio
+    name: str = field(default_factory=_default_env)  # one of radt.envs.names(); radt.envs.DEFAULT_ENV
     box_width: float = 0.16  # fetch: width of the avoid cube at evaluation (paper 4.1)
     n_avoid: int = 1  # maze: number of circular avoid regions
     goal: str = "fhf_bmp2"  # cardio: goal by name (fhf | fhf_bmp2) or a 15-character bit string
@@ -78,7 +103,7 @@ class EnvConfig:
     impassable: bool = False
 
     def check(self) -> None:
-        _one_of(self.name, "env.name", ENV_NAMES)
+        _one_of(self.name, "env.name", env_names())
         _finite(self.box_width, "env.box_width", above=0)
         _int_at_least(self.n_avoid, "env.n_avoid", 1)
         if self.impassable:
@@ -375,8 +400,9 @@ def _check(cfg: Config) -> Config:
     """Every section checks itself; a ConfigError names the field, the value and what was expected."""
     for section in (cfg.env, cfg.data, cfg.relabel, cfg.model, cfg.train, cfg.record, cfg.run):
         section.check()
-    if cfg.train.eval_on_path and cfg.env.name != "maze":
-        raise ConfigError(f"train.eval_on_path=true puts a circle on the maze policy's own path; env.name is "
+    if cfg.train.eval_on_path and not _entry(cfg.env.name).on_path_eval:
+        raise ConfigError(f"train.eval_on_path=true puts a circle on the policy's own path, which only "
+                          f"{' and '.join(n for n in env_names() if _entry(n).on_path_eval)} can take; env.name is "
                           f"{cfg.env.name!r} (set it false)")
     if cfg.model.context_len and cfg.relabel.mode != "per_batch":
         # paired prompts are prefixes from step 0: their first K steps alone would never train a later step

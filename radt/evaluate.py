@@ -32,10 +32,12 @@ from typing import Any, Callable, Protocol
 import numpy as np
 
 from radt.boxes import from_state
-from radt.envs import SHARED_POOL, ReachAvoidSpec, spec as env_spec
+from radt.envs import SHARED_POOL, ReachAvoidSpec, cardio as _cardio, entry as env_entry, fetch as _fetch, maze as _maze
+from radt.envs import names as env_names, spec as env_spec
 
-FETCH_WIDTHS = env_spec("fetch").suite_values  # the paper's Table 1 widths (the spec is their home)
-MAZE_COUNTS = env_spec("maze").suite_values  # Table 2's counts, and on to 20
+FETCH_WIDTHS = _fetch.SPEC.suite_values  # the paper's Table 1 widths (the spec is their home)
+MAZE_COUNTS = _maze.SPEC.suite_values  # Table 2's counts, and on to 20
+CARDIO = _cardio.SPEC.name  # the env the visitation protocol (paper 4.3) is written for
 CARDIO_STARTS = ("000000000000000", "010111111010011", "000010010100000")
 CARDIO_GOALS = ("fhf", "fhf_bmp2")
 SEED_STRIDE = 100_003
@@ -286,9 +288,9 @@ def on_path_options(policy: PolicyLike, env: str, seeds: list[int], options: dic
     goal-only rollout of these seeds and options, when the caller has it already."""
     from radt.envs.maze_obstacle import AVOID_RADIUS
 
-    if env_spec(env).name != "maze":
+    if not env_entry(env).on_path_eval:
         raise ValueError(f"on-path placement: {env}'s evaluator already draws its box on the way to the goal; "
-                         "on-path placement is for maze")
+                         f"on-path placement is for {' and '.join(n for n in env_names() if env_entry(n).on_path_eval)}")
     ro = first if first is not None else rollout(policy, env, seeds, options, env_kwargs=env_kwargs,
                                                  **prompt_args(env, "no-avoid"))
     # every episode keeps a slot (a dropped one its env-drawn circle), so the replays batch the same
@@ -413,7 +415,7 @@ def evaluate(policy: PolicyLike, env_name: str, suite: str = "default", episodes
     name = env_spec(env_name).name
     prompt_args(name, prompt)  # a bad value fails before any rollout
     t0 = time.time()
-    if name == "cardio" and suite != "in_dist":
+    if env_entry(name).protocol == "visitation" and suite != "in_dist":
         if prompt != "task":
             raise ValueError(f"prompt: {prompt!r}; the cardio protocol prompts with and without its avoid "
                              "state itself, so only 'task' applies (or use --suite in_dist)")
@@ -487,7 +489,7 @@ def cardio_protocol(policy: PolicyLike, episodes: int = 200, seeds=(0,), starts=
                 seeds_ = episode_seeds(s, episodes)
 
                 wants = getattr(on_rollouts, "wants_attention", False)
-                free = rollout(policy, "cardio", seeds_, opts, prompt_override=goal_only_prompt("cardio", goal),
+                free = rollout(policy, CARDIO, seeds_, opts, prompt_override=goal_only_prompt(CARDIO, goal),
                                attention=wants)
                 paths = _as_strings(free)
                 visits = _visits(paths)
@@ -499,8 +501,8 @@ def cardio_protocol(policy: PolicyLike, episodes: int = 200, seeds=(0,), starts=
                     n = len(infos)
                     return np.tile(goal, (n, 1)), np.tile(box[None], (n, 1, 1)), np.ones((n, 1), bool)
 
-                avoided = rollout(policy, "cardio", seeds_, opts, prompt_override=with_avoid, attention=wants)
-                gate = rollout(policy, "cardio", seeds_, opts, prompt_override=with_avoid, z=0, attention=wants)
+                avoided = rollout(policy, CARDIO, seeds_, opts, prompt_override=with_avoid, attention=wants)
+                gate = rollout(policy, CARDIO, seeds_, opts, prompt_override=with_avoid, z=0, attention=wants)
                 paths2, paths0 = _as_strings(avoided), _as_strings(gate)
                 visits2, visits0 = _visits(paths2), _visits(paths0)
                 steps_in = lambda ps: float(np.mean([sum(x == avoid for x in p[:-1]) for p in ps]))  # noqa: E731
@@ -539,7 +541,7 @@ def cardio_protocol(policy: PolicyLike, episodes: int = 200, seeds=(0,), starts=
 
 def markdown_table(result: dict[str, Any]) -> str:
     env = result["env"]
-    if env == "cardio" and "scenarios" in result:
+    if "scenarios" in result:  # the visitation protocol's
         # three prompts per scenario: the goal alone, the avoid state with z = 1, the same with z = 0;
         # "best possible" is the exact optimum's chance to reach the goal in 30 steps never on the state
         lines = ["| goal | start | avoid state | % visited: goal only / z = 1 / z = 0 | steps in it | "
@@ -704,7 +706,7 @@ def run(target: str | Path, suite: str = "default", episodes: int = 60, seeds=(0
     from tqdm import tqdm
 
     # one tick per batch of episodes; the cardio protocol's count depends on its goals and starts
-    n_batches = None if env == "cardio" and suite != "in_dist" else len(seeds) * len(suite_settings(env, suite))
+    n_batches = None if env_entry(env).protocol and suite != "in_dist" else len(seeds) * len(suite_settings(env, suite))
     bar = tqdm(total=n_batches, desc=f"eval {env} {suite}" + ("" if prompt == "task" else f" ({prompt})"),
                unit="batch", disable=not print_table, dynamic_ncols=True)
     try:

@@ -30,7 +30,7 @@ from radt import runs
 from radt.config import Config, ConfigError, load, to_dict, to_yaml
 from radt.data.dataset import Dataset
 from radt.data.relabel import BatchSampler
-from radt.envs import spec as env_spec
+from radt.envs import entry as env_entry, spec as env_spec
 from radt.evaluate import (cardio_protocol, episode_seeds, evaluate_setting, on_path_metrics, paired_on_path, resolve_checkpoint,
                            trip_metrics)
 from radt.io import atomic_write, torch_save, write_json
@@ -378,7 +378,7 @@ def _checkpoint_and_evaluate(model: RADT, cfg: Config, cfg_d: dict, env: str, st
           "setting": s["setting"], "episodes": cfg.train.eval_episodes}
     if "by_trip_length" in s:  # maze: SR and MNC per trip length (success_rate_trip_<cells>, ...)
         ev.update(trip_metrics(s["by_trip_length"]))
-    if env == "cardio":  # the paper's protocol (4.3) at the run's goal: does the avoidance appear?
+    if env_entry(env).protocol == "visitation":  # the paper's protocol (4.3) at the run's goal: does the avoidance appear?
         ev.update(protocol_metrics(cardio_protocol(policy, episodes=cfg.train.eval_episodes, seeds=(0,),
                                                    goals=(cfg.env.goal,), optimum=False)))
     goal_only = []  # the no-avoid ablation's rollout: the on-path measurement's first rollout

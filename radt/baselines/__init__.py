@@ -16,3 +16,11 @@ regions from an augmented state and are retrained per setting.
 
 ALGOS = ("wgcsl", "amlag", "rbsl")
 NAMES = {"wgcsl": "WGCSL", "amlag": "AM-Lag", "rbsl": "RbSL"}  # as the paper writes them
+
+
+def envs() -> tuple[str, ...]:
+    """The envs the baselines run on: those whose registry entry gives Cao et al.'s augmented state
+    (`baseline_regions`, radt.envs)."""
+    from radt.envs import entry, names
+
+    return tuple(n for n in names() if entry(n).baseline_regions)

@@ -33,13 +33,14 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 
+from radt.baselines import envs as baseline_envs
 from radt.data.dataset import Dataset
-from radt.envs import ReachAvoidSpec, make as make_env, spec as env_spec
+from radt.envs import ReachAvoidSpec, entry as env_entry, make as make_env, spec as env_spec
 from radt.envs.maze_obstacle import AVOID_RADIUS
 
 FETCH_Z_DROP = 0.03  # Cao's env reports the obstacle 0.03 below its body (reach_obstacle.py, _get_obs)
 FETCH_STATE_DIM = 10
-BASELINE_ENVS = ("fetch", "maze")
+BASELINE_ENVS = baseline_envs()  # kept for callers (radt.baselines.envs(), read when asked, knows later ones)
 
 
 @dataclass(frozen=True)
@@ -51,12 +52,12 @@ class BaselineTask:
     impassable: bool = False  # Cao et al.'s solid obstacles (not the paper's passable regions)
 
     def __post_init__(self):
-        if self.env not in BASELINE_ENVS:
-            raise ValueError(f"env {self.env!r}: the baselines run on {' or '.join(BASELINE_ENVS)} "
-                             "(cardio has no augmented-state baseline in the paper)")
+        if self.env not in baseline_envs():
+            raise ValueError(f"env {self.env!r}: the baselines run on {' or '.join(baseline_envs())} "
+                             "(the others have no augmented-state baseline in the paper)")
         if isinstance(self.n_avoid, bool) or not isinstance(self.n_avoid, (int, np.integer)) or self.n_avoid < 1:
             raise ValueError(f"n_avoid: expected an integer >= 1, got {self.n_avoid!r}")
-        if self.env == "fetch" and self.n_avoid != 1:
+        if self.regions == "box" and self.n_avoid != 1:
             raise ValueError(f"n_avoid={self.n_avoid}: FetchReachObstacle's baselines see one box (19 dims); "
                              "use n_avoid=1")
         if not (np.isfinite(self.box_width) and self.box_width > 0):
@@ -69,13 +70,18 @@ class BaselineTask:
         return env_spec(self.env)
 
     @property
+    def regions(self) -> str:
+        """What the augmented state holds: "box" (fetch: one cube's pose) or "circles" (maze: n centres)."""
+        return env_entry(self.env).baseline_regions
+
+    @property
     def region_dims(self) -> tuple[int, ...]:
         """The state dimensions a region (and a goal) lives in: maze (x, y), fetch (x, y, z)."""
         return self.spec.box_dims
 
     @property
     def state_dim(self) -> int:
-        return self.spec.state_dim + (2 * self.n_avoid if self.env == "maze" else 9)
+        return self.spec.state_dim + (2 * self.n_avoid if self.regions == "circles" else 9)
 
     @property
     def goal_dim(self) -> int:
@@ -83,7 +89,7 @@ class BaselineTask:
 
     def env_options(self) -> dict:
         """The reset option that poses this setting in radt.evaluate (its suite key)."""
-        return {"n_avoid": self.n_avoid} if self.env == "maze" else {"box_width": float(self.box_width)}
+        return {"n_avoid": self.n_avoid} if self.regions == "circles" else {"box_width": float(self.box_width)}
 
     def env_kwargs(self) -> dict:
         """The env constructor's kwargs for this setting in radt.evaluate: {} for the paper's passable
@@ -97,7 +103,7 @@ def augment(task: BaselineTask, states: np.ndarray, centres: np.ndarray) -> np.n
     states = np.asarray(states, np.float32)
     centres = np.asarray(centres, np.float32)
     lead = states.shape[:-1]
-    if task.env == "maze":
+    if task.regions == "circles":
         flat = np.broadcast_to(centres, lead + centres.shape[-2:]).reshape(lead + (-1,))
         return np.concatenate([states, flat], axis=-1)
     pos = np.broadcast_to(centres[..., 0, :], lead + (3,)) - np.float32([0.0, 0.0, FETCH_Z_DROP])
@@ -110,7 +116,7 @@ def cost(task: BaselineTask, states: np.ndarray, centres: np.ndarray) -> np.ndar
     (maze: within AVOID_RADIUS of a centre, inclusive; fetch: inside the cube, faces inclusive)."""
     pos = np.asarray(states, np.float64)[..., list(task.region_dims)][..., None, :]  # (..., 1, k)
     d = pos - np.asarray(centres, np.float64)  # (..., n, k)
-    if task.env == "maze":
+    if task.regions == "circles":
         inside = (d * d).sum(-1) <= AVOID_RADIUS ** 2
     else:
         inside = np.all(np.abs(d) <= task.box_width / 2 + 1e-9, axis=-1)
@@ -149,7 +155,7 @@ def draw_centres(task: BaselineTask, ds: Dataset, seed: int = 0) -> np.ndarray:
         for e in range(len(ds)):
             start = np.asarray(ds.states[e, 0, dims], np.float64)
             end = np.asarray(ds.states[e, int(ds.lengths[e]), dims], np.float64)
-            if task.env == "maze":
+            if task.regions == "circles":
                 out[e] = env._sample_centroids(task.n_avoid, start, end)
             else:
                 out[e] = env._sample_box_centre(start, end, task.box_width)
@@ -178,8 +184,8 @@ def stored_centres(task: BaselineTask, ds: Dataset) -> np.ndarray | None:
     want = (len(ds), task.n_avoid, task.goal_dim)
     if centres.shape != want:
         raise ValueError(f"dataset {where}: its stored regions have shape {centres.shape}, this task needs {want} "
-                         f"(episodes, {'n_avoid' if task.env == 'maze' else 'boxes'}, dims)")
-    if task.env == "fetch" and not np.isclose(stored.get("width", np.nan), task.box_width):
+                         f"(episodes, {'n_avoid' if task.regions == 'circles' else 'boxes'}, dims)")
+    if task.regions == "box" and not np.isclose(stored.get("width", np.nan), task.box_width):
         raise ValueError(f"dataset {where}: collected with solid boxes of width {stored.get('width')}, the task's "
                          f"env.box_width is {task.box_width}")
     return centres

@@ -1,6 +1,6 @@
 """Random-policy data collection: uniform random actions, whole episodes per worker, written as shards.
 
-    collect("fetch", steps=2_000_000, out="data/fetch", seed=0, workers=2)
+    collect("fetch", steps=2_000_000, out="data/fetch", seed=0, workers=2)     # any name in radt.envs.names()
 
 Why whole episodes per worker: stepping one vector env across processes pays inter-process traffic on
 every step (gymnasium's AsyncVectorEnv with 2 workers ran at 0.96x one process on FetchReach here); a
@@ -20,9 +20,9 @@ the regions the env's own reset draws (fetch: one box of the default width; maze
 solid, and their centres are kept in meta.json ("avoid_regions"), which radt.baselines.task reads
 instead of drawing new ones.
 
-Cardiogenesis follows the paper instead: one random walk of `steps` steps (no resets), split into
-30-step trajectories (appendix C.2). A walk is sequential, so it runs in one process (60k steps take
-seconds).
+An env whose registry entry says `collection="walk"` (cardiogenesis, as the paper collects it) gets one
+random walk of `steps` steps instead (no resets), split into max_episode_steps-step trajectories
+(appendix C.2). A walk is sequential, so it runs in one process (cardio's 60k steps take seconds).
 """
 
 from __future__ import annotations
@@ -37,10 +37,9 @@ from typing import Callable
 import numpy as np
 
 from radt.data.dataset import FORMAT, Dataset, DatasetError, read_meta
-from radt.envs import SPECS, spec as env_spec
+from radt.envs import entry as env_entry, names, spec as env_spec
 from radt.io import atomic_write, package_versions, write_json
 
-DEFAULT_STEPS = {name: sp.default_steps for name, sp in SPECS.items()}  # the paper's sizes, from the specs
 SHARD_EPISODES = 200
 
 
@@ -60,7 +59,9 @@ def dataset_id(env: str, steps: int, impassable: bool = False) -> str:
 
 
 def _make_env(name: str, impassable: bool = False):
-    import radt.envs  # noqa: F401  (registers the ids in a spawned worker)
+    # registers radt's own envs in a spawned worker; an env registered elsewhere (a test's) is known
+    # only to the process that registered it, so collect it with workers=1
+    import radt.envs
 
     kwargs = {"impassable": True} if impassable else {}  # the default env exactly as before the option
     return radt.envs.make(name, terminate_on_success=False, disable_env_checker=True, **kwargs)
@@ -114,13 +115,14 @@ def _run_shard(args) -> tuple[int, dict[str, np.ndarray]]:
     return first, out
 
 
-def _cardio_walk(steps: int, seed: int, progress: Callable[[int], None]) -> dict[str, np.ndarray]:
-    sp = env_spec("cardio")
-    env = _make_env("cardio").unwrapped  # no TimeLimit: one walk, never reset
+def _random_walk(name: str, steps: int, seed: int, progress: Callable[[int], None]) -> dict[str, np.ndarray]:
+    """One walk of uniform random (discrete) actions, never reset, cut into max_episode_steps-step pieces."""
+    sp = env_spec(name)
+    env = _make_env(name).unwrapped  # no TimeLimit: one walk, never reset
     T = sp.max_episode_steps
     n_ep = steps // T
     if n_ep == 0:
-        raise DatasetError(f"--steps {steps}: cardio needs at least {T} steps (one {T}-step trajectory)")
+        raise DatasetError(f"--steps {steps}: {name} needs at least {T} steps (one {T}-step trajectory)")
     rng = np.random.default_rng(episode_seed(seed, 0))
     obs, _ = env.reset(seed=episode_seed(seed, 0))
     walk = np.zeros((n_ep * T + 1, sp.state_dim), np.float32)
@@ -139,7 +141,7 @@ def _cardio_walk(steps: int, seed: int, progress: Callable[[int], None]) -> dict
         actions=acts.reshape(n_ep, T).astype(np.int64),
         lengths=np.full(n_ep, T, np.int64),
         terminations=np.zeros((n_ep, T), bool),
-        truncations=np.eye(T, dtype=bool)[np.full(n_ep, T - 1)],  # each piece ends by the 30-step cut
+        truncations=np.eye(T, dtype=bool)[np.full(n_ep, T - 1)],  # each piece ends by the T-step cut
     )
 
 
@@ -148,13 +150,14 @@ def collect(env: str, steps: int | None = None, out: str | Path | None = None, s
             shard_episodes: int = SHARD_EPISODES, impassable: bool = False) -> Dataset:
     sp = env_spec(env)
     env = sp.name
-    steps = DEFAULT_STEPS[env] if steps is None else int(steps)
+    steps = sp.default_steps if steps is None else int(steps)
     if steps <= 0:
         raise DatasetError(f"--steps must be positive, got {steps}")
     if not isinstance(impassable, bool):
         raise DatasetError(f"impassable: expected True or False, got {impassable!r}")
-    if impassable and sp.discrete:
-        raise DatasetError(f"--impassable: {env} has no obstacles to make solid (fetch and maze have)")
+    if impassable and not env_entry(env).baseline_regions:  # Cao's solid obstacles are the baselines' regions
+        solid = [n for n in names() if env_entry(n).baseline_regions]
+        raise DatasetError(f"--impassable: {env} has no obstacles to make solid ({' and '.join(solid)} have)")
     if workers < 1:
         raise DatasetError(f"--workers must be >= 1, got {workers}")
     out = Path(out or f"data/{env}")
@@ -164,8 +167,8 @@ def collect(env: str, steps: int | None = None, out: str | Path | None = None, s
         _check_replaceable(out)
     bar = _progress_bar(steps, f"collect {env}", progress)
     t0 = time.time()
-    if sp.discrete:
-        arrays = _cardio_walk(steps, seed, bar.update)
+    if env_entry(env).collection == "walk":
+        arrays = _random_walk(env, steps, seed, bar.update)
     else:
         arrays = _collect_shards(env, steps, out, seed, workers, bar, shard_episodes, impassable)
     bar.close()
@@ -220,11 +223,12 @@ def _regions_meta(env: str, arrays: dict[str, np.ndarray]) -> dict:
     sizes = arrays.pop("region_sizes")
     if not np.all(sizes == sizes[0]):  # one size per dataset: the env's default, never varied here
         raise DatasetError(f"impassable: the episodes' regions differ in size ({np.unique(sizes).tolist()})")
-    size_key = "width" if env == "fetch" else "radius"
+    boxes = env_entry(env).baseline_regions == "box"  # else circles (the regions the baselines read back)
+    size_key = "width" if boxes else "radius"
     return {
         "solid": True,
         "drawn_by": "the env's reset (its own sampler), with the obstacles solid during collection",
-        "kind": "box centres (x, y, z)" if env == "fetch" else "circle centres (x, y)",
+        "kind": "box centres (x, y, z)" if boxes else "circle centres (x, y)",
         size_key: float(sizes[0]),
         "shape": list(centres.shape),
         "centres": [[[float(f"{v:.9g}") for v in c] for c in ep] for ep in centres],

@@ -44,7 +44,7 @@ from radt.data.on_path_discrete import relabel_on_path_discrete
 from radt.data.prompts import (Prompts, RelabelError, _check_data, avoid_success, check_config, prefix_lengths,
                                window_lengths)
 from radt.data.samplers import MAZE_CELL_SIZE, U_MAZE, maze_cell_centres
-from radt.envs import ReachAvoidSpec
+from radt.envs import ReachAvoidSpec, entry as env_entry
 
 # the evaluator's rule (radt/envs/fetch_obstacle.py): the centre's position along the segment
 _ALONG = (0.2, 0.8)
@@ -55,11 +55,12 @@ _WIDTH_BINS = 4
 
 
 def resolve_route(spec: ReachAvoidSpec, route: str) -> str:
-    """relabel.path_route for `spec`: auto is the corridor in the maze and the straight segment elsewhere."""
+    """relabel.path_route for `spec`: auto is the env's own (its registry entry's: the corridor in a cell
+    map such as the U-maze's, the straight segment elsewhere)."""
     if route == "auto":
-        return "corridor" if spec.name == "maze" else "straight"
-    if route == "corridor" and spec.name != "maze":
-        raise RelabelError(f"relabel.path_route=corridor follows the U-maze's corridor; {spec.name} has none "
+        return env_entry(spec.name).path_route
+    if route == "corridor" and not spec.cell_map:
+        raise RelabelError(f"relabel.path_route=corridor follows a cell map's corridor; {spec.name} has none "
                            "(use straight or auto)")
     return route
 
@@ -132,7 +133,7 @@ def corridor_route(start: np.ndarray, goal: np.ndarray, maze_map: np.ndarray = U
 def route_points(start: np.ndarray, goal: np.ndarray, spec: ReachAvoidSpec, route: str) -> np.ndarray:
     """(R, P, k) polyline from start to goal (both (R, k) in the box dims) for relabel.path_route."""
     if resolve_route(spec, route) == "corridor":
-        return corridor_route(start, goal)
+        return corridor_route(start, goal, np.asarray(spec.cell_map), spec.cell_size)
     return np.stack([start, goal], axis=1)
 
 

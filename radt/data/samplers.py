@@ -28,21 +28,12 @@ from dataclasses import dataclass
 
 import numpy as np
 from concave_hull import concave_hull_indexes, convex_hull_indexes
-from gymnasium_robotics.envs.maze.maps import U_MAZE as _POINTMAZE_U_MAZE
 
 from radt.config import PAPER_SAMPLERS, RelabelConfig
-from radt.envs import ReachAvoidSpec
+from radt.envs import ReachAvoidSpec, cell_centres
+from radt.envs.maze import CELL_SIZE as MAZE_CELL_SIZE, U_MAZE  # noqa: F401  (the map's home; kept here for callers)
 
 SAMPLERS = PAPER_SAMPLERS  # defined with the config they are named in
-
-# The U-maze of PointMaze, the map the env itself is built from (1 = wall, 0 = free), with
-# maze_size_scaling = 1. Maze.cell_rowcol_to_xy (gymnasium_robotics/envs/maze/maze.py) puts cell
-# (i, j) at x = (j + 0.5) * scale - x_map_center, y = y_map_center - (i + 0.5) * scale with
-# x_map_center = width / 2 * scale = 2.5 and y_map_center = length / 2 * scale = 2.5, i.e.
-# x = j - 2, y = 2 - i: the maze is centred on the origin (tests/data/test_samplers checks this
-# against gymnasium_robotics itself).
-U_MAZE = np.array(_POINTMAZE_U_MAZE)
-MAZE_CELL_SIZE = 1.0
 
 # concave_hull's default (concaveman's): 1 gives a detailed outline, infinity the convex hull.
 CONCAVITY = 2.0
@@ -55,12 +46,8 @@ class SamplerError(ValueError):
 
 
 def maze_cell_centres(maze_map: np.ndarray = U_MAZE, cell_size: float = MAZE_CELL_SIZE) -> np.ndarray:
-    """(rows, cols, 2) xy centre of every cell, by gymnasium_robotics' cell_rowcol_to_xy."""
-    rows, cols = maze_map.shape
-    i, j = np.meshgrid(np.arange(rows), np.arange(cols), indexing="ij")
-    x = (j + 0.5) * cell_size - cols / 2 * cell_size
-    y = rows / 2 * cell_size - (i + 0.5) * cell_size
-    return np.stack([x, y], axis=-1).astype(np.float32)
+    """(rows, cols, 2) xy centre of every cell (radt.envs.cell_centres), the U-maze's by default."""
+    return cell_centres(maze_map, cell_size)
 
 
 def _uniform(spec: ReachAvoidSpec, shape: tuple[int, ...], rng: np.random.Generator) -> np.ndarray:
@@ -132,19 +119,22 @@ class UniformSampler(_Sampler):
 
 
 class MazeFreeCellSampler(_Sampler):
-    """Limited region, maze (paper B.2): uniform over the free cells only, never inside a wall, so the
-    model does not mistake a prompt's avoid box for the maze's own hard walls."""
+    """Limited region over a cell map (paper B.2, the maze): uniform over the free cells only, never
+    inside a wall, so the model does not mistake a prompt's avoid box for the env's own hard walls.
+    The map is the spec's (`cell_map`, `cell_size`) unless given."""
 
     name = "limited"
 
-    def __init__(self, spec, cfg, maze_map: np.ndarray = U_MAZE, cell_size: float = MAZE_CELL_SIZE):
+    def __init__(self, spec, cfg, cell_map=None, cell_size: float | None = None):
         super().__init__(spec, cfg)
         if self.k != 2:
-            raise SamplerError(f"maze limited-region sampler: boxes must constrain (x, y), got box_dims {spec.box_dims}")
-        self.maze_map = np.asarray(maze_map)
-        self.cell_size = float(cell_size)
+            raise SamplerError(f"free-cell limited-region sampler: boxes must constrain (x, y), got box_dims {spec.box_dims}")
+        self.maze_map = np.asarray(spec.cell_map if cell_map is None else cell_map)
+        if self.maze_map.ndim != 2:
+            raise SamplerError(f"free-cell limited-region sampler: {spec.name} has no cell map (spec.cell_map)")
+        self.cell_size = float(spec.cell_size if cell_size is None else cell_size)
         self.free_cells = np.argwhere(self.maze_map == 0)  # (n_free, 2) (row, col); equal areas, so uniform per cell
-        self.free_centres = maze_cell_centres(self.maze_map, cell_size)[self.maze_map == 0]
+        self.free_centres = cell_centres(self.maze_map, self.cell_size)[self.maze_map == 0]
 
     def draw(self, prepared, rows, n, rng):
         rows, n = np.asarray(rows, np.int64), np.asarray(n, np.int64)
@@ -395,10 +385,11 @@ def make_sampler(name: str, spec: ReachAvoidSpec, dataset, cfg: RelabelConfig) -
             return MazeFreeCellSampler(spec, cfg)
         if spec.limited_region == "frequent_states":
             if dataset is None:
-                raise SamplerError("limited sampler for cardio: needs the dataset to count its most frequent states")
+                raise SamplerError(f"limited sampler for {spec.name}: needs the dataset to count its most frequent states")
             return FrequentStateSampler(spec, cfg, dataset)
         raise SamplerError(
-            f"relabel.sampler=limited: no limited region is defined for {spec.name!r} (maze: free cells, "
-            "cardio: frequent states); use uniform or contour"
+            f"relabel.sampler=limited: no limited region is defined for {spec.name!r} (spec.limited_region: "
+            "free_cells or frequent_states); use uniform or contour"
         )
     raise SamplerError(f"relabel.sampler: unknown sampler {name!r}; expected one of {SAMPLERS}")
+

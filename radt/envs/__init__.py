@@ -1,19 +1,28 @@
-"""The three reach-avoid environments, registered with gymnasium on import.
+"""The reach-avoid environments: one registry, and one entry per environment in its own file
+(`fetch.py`, `maze.py`, `cardio.py`; as Gymnasium's `register` and LeRobot's `register_subclass`),
+each registered with gymnasium too.
 
     import radt.envs
     env = gymnasium.make("radt/FetchReachObstacle-v0")       # or radt.envs.make("fetch")
+    radt.envs.names()                                        # the registered short names, in order
+    radt.envs.entry("maze").paper_sampler                    # "limited"
 
 Every environment reports, in `info`: `cost` (1 if the next state is inside any avoid region),
 `is_success`, `avoid_boxes` ((n, 2 d_s) in the policy's state space) and `goal_state` ((d_s,)).
 `reset(options=...)` poses any task: `goal`, `avoid_boxes`, the env's native regions, `start_state`.
 
 `spec(name)` gives what the rest of radt needs to know about an environment without building it:
-state size and bounds, which dimensions a box constrains, the action space.
+state size and bounds, which dimensions a box constrains, the action space. `entry(name)` adds how
+the pipeline treats it: its collection, the paper's sampler, its on-path route, its evaluation
+protocol, how a recording draws it. Every list of env names, command-line choice and config check
+reads `names()`, so an env registered anywhere (tests/envs/test_fourth_env.py defines one) is known
+to all of them; the lab registers each env's scene beside it (lab/scenes).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import gymnasium as gym
 import numpy as np
@@ -32,18 +41,10 @@ def _quiet_robotics_notice() -> None:
 
 _quiet_robotics_notice()
 
-from gymnasium_robotics.envs.maze.maps import U_MAZE as _U_MAZE  # noqa: E402  (after the notice is quieted)
-
-ENV_IDS = {
-    "fetch": "radt/FetchReachObstacle-v0",
-    "maze": "radt/MazeObstacle-v0",
-    "cardio": "radt/CardiogenesisCellReprogramming-v0",
-}
-
 
 @dataclass(frozen=True)
 class ReachAvoidSpec:
-    name: str  # fetch | maze | cardio
+    name: str  # the short name, one of names()
     env_id: str
     state_dim: int
     action_dim: int  # continuous: the action vector's size; discrete: the number of actions
@@ -83,67 +84,117 @@ class ReachAvoidSpec:
         return np.concatenate([self.state_low, self.state_high]).astype(np.float32)
 
 
-def _f32(*xs):
+def f32(*xs):
     return np.asarray(xs, dtype=np.float32)
 
 
-# Bounds measured from random-policy data (see tests/envs): they only have to cover the states a
-# policy sees, since a box's free dimensions are set to them.
-SPECS = {
-    "fetch": ReachAvoidSpec(
-        name="fetch",
-        env_id=ENV_IDS["fetch"],
-        state_dim=10,
-        action_dim=4,
-        discrete=False,
-        # grip_pos(3), gripper_state(2), grip_velp(3), gripper_vel(2)
-        state_low=_f32(0.9, 0.2, 0.3, -0.05, -0.05, -0.1, -0.1, -0.1, -0.1, -0.1),
-        state_high=_f32(1.7, 1.25, 1.05, 0.05, 0.05, 0.1, 0.1, 0.1, 0.1, 0.1),
-        box_dims=(0, 1, 2),
-        max_episode_steps=50,
-        suite_key="box_width", suite_values=(0.16, 0.18, 0.20, 0.22, 0.24), suite_label="Box Width",
-        default_steps=2_000_000, success_distance=0.05, fixed_start=True,
-    ),
-    "maze": ReachAvoidSpec(
-        name="maze",
-        env_id=ENV_IDS["maze"],
-        state_dim=4,
-        action_dim=2,
-        discrete=False,
-        # (x, y) inside the U-maze's outer walls; PointMaze keeps velocities near +-5 (a rare state
-        # of the random data lies a hair past it, and no box can then hold it)
-        state_low=_f32(-1.5, -1.5, -5.0, -5.0),
-        state_high=_f32(1.5, 1.5, 5.0, 5.0),
-        box_dims=(0, 1),
-        max_episode_steps=300,
-        suite_key="n_avoid", suite_values=(1,) + tuple(range(3, 21)), suite_label="# Avoid",
-        mnc_scale=100.0, default_steps=1_000_000, success_distance=0.45, start_radius=0.5,
-        limited_region="free_cells", cell_map=tuple(map(tuple, _U_MAZE)), cell_size=1.0,
-    ),
-    "cardio": ReachAvoidSpec(
-        name="cardio",
-        env_id=ENV_IDS["cardio"],
-        state_dim=15,
-        action_dim=15,
-        discrete=True,
-        state_low=np.zeros(15, np.float32),
-        state_high=np.ones(15, np.float32),
-        box_dims=tuple(range(15)),
-        max_episode_steps=30,
-        env_kwargs_keys=("goal",), default_steps=60_000, success_distance=0.0,
-        limited_region="frequent_states",
-    ),
-}
+@dataclass(frozen=True)
+class Drawing:
+    """How a recording draws the env's states (radt/record): `view` "3d" (points in space), "2d" (a
+    plane from above) or "genes" (a per-gene strip), of the state dimensions `dims`; `static`, the
+    geometry drawn once: "" none, "mujoco_bodies" the env's MuJoCo bodies posed along each episode
+    (`exclude_geoms`: the env's attribute listing geoms to leave out, as the prompt's own boxes are
+    drawn per prompt), "cell_walls" the spec's wall cells; `eye`, the 3-D view's camera (position,
+    look-at) in the env's world frame."""
+    view: str
+    dims: tuple[int, ...]
+    static: str = ""
+    eye: tuple[tuple[float, ...], tuple[float, ...]] | None = None
+    exclude_geoms: str = ""
+
+
+@dataclass(frozen=True)
+class EnvEntry:
+    """One environment as the pipeline knows it. Written once, in the env's own file, and read by
+    the collector, the samplers, the evaluator, the recorder, the configs and the command line."""
+    spec: ReachAvoidSpec
+    # gymnasium's entry point: "module:Class" (imported only when the env is built) or a callable
+    entry_point: str | Callable
+    drawing: Drawing
+    # "episodes": resets and uniform random actions, in shards over workers; "walk": one random walk
+    # of the whole size, never reset, cut into max_episode_steps pieces (the paper's cardio data, C.2)
+    collection: str = "episodes"
+    paper_sampler: str = "uniform"  # relabel.sampler when neither a config nor --sampler says (appendix C)
+    # on-path prompts' route (relabel.path_route=auto): "straight" the start->goal segment, "corridor"
+    # the shortest way through the spec's cell map
+    path_route: str = "straight"
+    # the evaluator can put a region on the goal-only rollout's own path (train.eval_on_path, the
+    # on-path ablation's placement); envs whose evaluator draws its box on the way already do not need it
+    on_path_eval: bool = False
+    # "": the paper's zero-shot suites over spec.suite_values; "visitation": the paper's cardio protocol
+    # (radt.evaluate.cardio_protocol: visit rates per phase, with and without the avoid state)
+    protocol: str = ""
+    # Cao et al.'s augmented state for the baselines (radt/baselines/task.py): "box" one cube's pose,
+    # "circles" n circle centres; "": no baseline runs on this env
+    baseline_regions: str = ""
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+
+_ENTRIES: dict[str, EnvEntry] = {}
+# views of the registry, kept for their callers: name -> spec, name -> gymnasium id
+SPECS: dict[str, ReachAvoidSpec] = {}
+ENV_IDS: dict[str, str] = {}
+DEFAULT_ENV = "fetch"  # what a command or a config uses when no env is named
+DEFAULT_BASELINE_ENV = "maze"  # the baselines' (radt-lab baseline train without --env)
+
+
+def register(e: EnvEntry) -> EnvEntry:
+    """Add an environment to radt and to gymnasium (id e.spec.env_id). Registering the same name
+    again replaces its entry (a test re-importing its env)."""
+    for k, allowed in (("collection", ("episodes", "walk")), ("path_route", ("straight", "corridor")),
+                       ("protocol", ("", "visitation")), ("baseline_regions", ("", "box", "circles"))):
+        if getattr(e, k) not in allowed:
+            raise ValueError(f"register {e.spec.name!r}: {k}={getattr(e, k)!r}; expected one of {allowed}")
+    if e.collection == "walk" and not e.spec.discrete:
+        raise ValueError(f"register {e.spec.name!r}: collection='walk' draws discrete actions; {e.spec.name} is continuous")
+    if e.path_route == "corridor" and not e.spec.cell_map:
+        raise ValueError(f"register {e.spec.name!r}: path_route='corridor' follows the spec's cell_map, which is empty")
+    _ENTRIES[e.spec.name] = e
+    SPECS[e.spec.name] = e.spec
+    ENV_IDS[e.spec.name] = e.spec.env_id
+    if e.spec.env_id in gym.registry:
+        del gym.registry[e.spec.env_id]
+    gym.register(id=e.spec.env_id, entry_point=e.entry_point, max_episode_steps=e.spec.max_episode_steps)
+    return e
+
+
+def unregister(name: str) -> None:
+    """Take an environment out again (a test's own env, after the test)."""
+    e = _ENTRIES.pop(name)
+    SPECS.pop(name), ENV_IDS.pop(name)
+    gym.registry.pop(e.spec.env_id, None)
+    SHARED_POOL.drop(name)
+
+
+def names() -> tuple[str, ...]:
+    """The registered short names, in registration order."""
+    return tuple(_ENTRIES)
+
+
+def entry(name: str) -> EnvEntry:
+    """The registry entry by short name or by env id."""
+    for e in _ENTRIES.values():
+        if name in (e.spec.name, e.spec.env_id):
+            return e
+    raise ValueError(f"unknown environment {name!r}; expected one of {sorted(_ENTRIES)} or {sorted(ENV_IDS.values())}")
 
 
 def spec(name: str) -> ReachAvoidSpec:
-    """Spec by short name (fetch | maze | cardio) or by env id."""
-    for s in SPECS.values():
-        if name in (s.name, s.env_id):
-            return s
-    raise ValueError(
-        f"unknown environment {name!r}; expected one of {sorted(SPECS)} or {sorted(ENV_IDS.values())}"
-    )
+    """Spec by short name or by env id."""
+    return entry(name).spec
+
+
+def cell_centres(cell_map, cell_size: float) -> np.ndarray:
+    """(rows, cols, 2) xy centre of every cell of a spec's cell_map (row 0 at the largest y, centred on
+    the origin), by gymnasium_robotics' Maze.cell_rowcol_to_xy."""
+    rows, cols = np.asarray(cell_map).shape
+    i, j = np.meshgrid(np.arange(rows), np.arange(cols), indexing="ij")
+    x = (j + 0.5) * cell_size - cols / 2 * cell_size
+    y = rows / 2 * cell_size - (i + 0.5) * cell_size
+    return np.stack([x, y], axis=-1).astype(np.float32)
 
 
 def check_impassable(value) -> bool:
@@ -177,6 +228,12 @@ class EnvPool:
             pool.append(self._make(key[0], **kwargs))
         return pool[:n]
 
+    def drop(self, name: str) -> None:
+        """Close and forget the envs of one name (an env taken out of the registry)."""
+        for key in [k for k in self._pools if k[0] == name]:
+            for env in self._pools.pop(key):
+                env.close()
+
     def close(self) -> None:
         for pool in self._pools.values():
             for env in pool:
@@ -187,16 +244,7 @@ class EnvPool:
 SHARED_POOL = EnvPool()
 
 
-def _register():
-    entry = {
-        "fetch": "radt.envs.fetch_obstacle:FetchReachObstacleEnv",
-        "maze": "radt.envs.maze_obstacle:MazeObstacleEnv",
-        "cardio": "radt.envs.cardiogenesis:CardiogenesisEnv",
-    }
-    for name, point in entry.items():
-        s = SPECS[name]
-        if s.env_id not in gym.registry:
-            gym.register(id=s.env_id, entry_point=point, max_episode_steps=s.max_episode_steps)
-
-
-_register()
+# the entries, each in its own file; they import this module's names, so they come last
+from radt.envs import fetch  # noqa: E402, F401
+from radt.envs import maze  # noqa: E402, F401
+from radt.envs import cardio  # noqa: E402, F401

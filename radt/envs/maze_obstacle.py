@@ -19,7 +19,6 @@ from __future__ import annotations
 import gymnasium as gym
 import mujoco
 import numpy as np
-from gymnasium_robotics.envs.maze.maps import U_MAZE
 from gymnasium_robotics.envs.maze.point import PointEnv
 from gymnasium_robotics.envs.maze.point_maze import PointMazeEnv
 from gymnasium_robotics.utils.mujoco_utils import MujocoModelNames
@@ -99,7 +98,7 @@ class MazeObstacleEnv(gym.Env):
         if self.impassable and self.n_avoid > SOLID_CIRCLES:
             raise ValueError(f"impassable=True: n_avoid={self.n_avoid}, but the model holds {SOLID_CIRCLES} "
                              "cylinders that can be solid")
-        self._maze_env = PointMazeEnv(maze_map=U_MAZE, continuing_task=False, reward_type="sparse",
+        self._maze_env = PointMazeEnv(maze_map=[list(row) for row in _spec("maze").cell_map], continuing_task=False, reward_type="sparse",
                                       render_mode=render_mode)
         if self.impassable:
             self._use_solid_point_env(render_mode)

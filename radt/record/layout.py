@@ -2,7 +2,7 @@
 exact event payloads, and how each environment's states are drawn. Kept apart from the sinks so
 that neither sink, nor reading one format, imports the other format's library.
 
-    view, dims = env_drawing("maze")     # ("2d", (0, 1)): the maze's x, y from above
+    view, dims = env_drawing(name)       # maze: ("2d", (0, 1)), its x, y from above (radt.envs' Drawing)
 """
 
 from __future__ import annotations
@@ -26,15 +26,29 @@ def topic(kind: str) -> str:
     return f"/radt/{kind}"
 
 
-# (view, state dimensions shown) per env: "3d" fetch's gripper xyz; "2d" the maze's x, y from above;
-# "genes" a per-gene heat strip
-ENV_DRAWING = {"fetch": ("3d", (0, 1, 2)), "maze": ("2d", (0, 1)), "cardio": ("genes", ())}
+def _registered(env: str):
+    """The env's registry Drawing (radt.envs: its entry's `drawing`), or None for an env this process
+    has not registered (a recording made elsewhere still reads and draws)."""
+    import radt.envs
+
+    try:
+        return radt.envs.entry(env).drawing
+    except ValueError:
+        return None
+
+
+def env_camera(env: str | None) -> tuple | None:
+    """The 3-D view's (eye position, look-at) the env's entry asks for, or None (the viewer's own)."""
+    d = _registered(env) if env else None
+    return d.eye if d is not None else None
 
 
 def env_drawing(env: str, state_dim: int | None = None, box_dims: tuple = ()) -> tuple[str, tuple]:
-    """(view kind, dims) for an env; an unknown env is drawn from its first 3 (or 2) dimensions."""
-    if env in ENV_DRAWING:
-        view, dims = ENV_DRAWING[env]
+    """(view kind, dims) for an env: "3d" points in space, "2d" a plane from above, "genes" a per-gene
+    strip (its entry's Drawing); an unknown env is drawn from its first 3 (or 2) dimensions."""
+    d = _registered(env) if env else None
+    if d is not None:
+        view, dims = d.view, tuple(d.dims)
         if box_dims and view != "genes" and len(box_dims) == len(dims):
             dims = tuple(box_dims)
         return view, dims

@@ -41,7 +41,7 @@ import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 
-from .layout import EVENTS_COMPONENT, EVENTS_ENTITY, EVENTS_TIMELINE, PLAYBACK_TIMELINE, env_drawing
+from .layout import EVENTS_COMPONENT, EVENTS_ENTITY, EVENTS_TIMELINE, PLAYBACK_TIMELINE, env_camera, env_drawing
 from .scene import vertex_normals
 from .state import WriterLock
 from .events import (
@@ -61,7 +61,6 @@ AVOID_COLOR = (230, 60, 60, 90)
 GOAL_COLOR = (40, 200, 80, 255)
 PATH_COLOR = (70, 150, 255, 255)
 WALL_COLOR = (120, 120, 140, 255)
-FETCH_EYE, FETCH_LOOK_AT = (2.6, 1.85, 1.25), (1.3, 0.75, 0.45)  # metres, FetchReach's world frame
 
 _ROOT = {"3d": "/world", "2d": "/maze", "genes": "/genes"}
 
@@ -74,8 +73,9 @@ def blueprint(env: str | None, timeline: str, attention_origin: str = "/attentio
     has = set(PANES if has is None else has)
     view = env_drawing(env)[0] if env else "3d"
     if view == "3d":
-        # fetch: look at the table's workspace from the front right, not at the whole arm from afar
-        eye = rrb.EyeControls3D(position=FETCH_EYE, look_target=FETCH_LOOK_AT) if env == "fetch" else None
+        # where the env's entry says (fetch: the table's workspace from the front right, not the whole arm from afar)
+        camera = env_camera(env)
+        eye = rrb.EyeControls3D(position=camera[0], look_target=camera[1]) if camera else None
         scene = rrb.Spatial3DView(origin="/world", name="Scene", eye_controls=eye)
     elif view == "2d":
         scene = rrb.Spatial2DView(origin="/maze", name="Maze (top view)")

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from radt.envs import fetch as _fetch, maze as _maze
+
 from .events import Mesh, Scene
 
 
@@ -55,7 +57,7 @@ def _geom_mesh(model, g: int):
     return mesh
 
 
-def fetch_scene(model, data=None, env: str = "fetch", exclude_geoms=()) -> Scene:
+def fetch_scene(model, data=None, env: str = _fetch.SPEC.name, exclude_geoms=()) -> Scene:
     """One merged mesh per body that has visible geoms (alpha > 0), in the body's frame, named after
     the body; with `data`, the bodies' current poses too. Geoms of the world body (the table) are
     merged into a body named "world" at the identity pose. `exclude_geoms`: geom ids left out (the
@@ -105,7 +107,7 @@ def fetch_body_poses(model, data, bodies=None) -> np.ndarray:
     return np.concatenate([data.xquat[idx], data.xpos[idx]], axis=1).astype(np.float32)
 
 
-def maze_scene(walls, cell_size: float | None = None, env: str = "maze") -> Scene:
+def maze_scene(walls, cell_size: float | None = None, env: str = _maze.SPEC.name) -> Scene:
     """The maze's wall cells as 2-D boxes. `walls`: a maze env (its `walls()` method), the
     `(centres (W, 2), cell_size)` that method returns, or centres with `cell_size` given."""
     if hasattr(walls, "walls"):

@@ -83,35 +83,39 @@ def setting_label(options: dict) -> str:
 
 # -- the environment's scene ------------------------------------------------------------------------
 
-# env kwargs (JSON) -> the Fetch arm's static Scene and its body ids, per process
-_FETCH_STATIC: dict[str, tuple] = {}
+# (env, env kwargs as JSON) -> the env's static bodies Scene and their body ids, per process
+_BODIES_STATIC: dict[tuple[str, str], tuple] = {}
 
 
-class RecordedFetchArm:
-    """The Fetch arm of recorded episodes: its meshes, and body poses from a private re-simulation
-    for rollouts that were made without the capture hook."""
+class RecordedBodies:
+    """The MuJoCo bodies of recorded episodes (an entry's Drawing.static "mujoco_bodies": the Fetch
+    arm): their meshes, and body poses from a private re-simulation for rollouts that were made
+    without the capture hook."""
 
-    def __init__(self, env_kwargs: dict | None = None):
-        from radt.envs import SHARED_POOL
+    def __init__(self, env_name: str, env_kwargs: dict | None = None):
+        from radt.envs import SHARED_POOL, entry
 
         from .scene import fetch_scene, scene_body_ids
 
+        self.env_name = entry(env_name).name
+        exclude = entry(env_name).drawing.exclude_geoms
         self.env_kwargs = dict(env_kwargs or {})
-        key = json.dumps(self.env_kwargs, sort_keys=True, default=str)
-        if key not in _FETCH_STATIC:
+        key = (self.env_name, json.dumps(self.env_kwargs, sort_keys=True, default=str))
+        if key not in _BODIES_STATIC:
             # The meshes are static geometry of the MuJoCo model: read them off the evaluator's pooled
             # env (built once per process for the evaluation anyway) rather than compiling a private
             # one, and only once per process: every recording of the same env draws the same arm (the
             # extraction off a pooled env is cheap; building an env first is not). The reset only sets
             # the scene's rest pose; every rollout resets the env again with its own seed.
-            shown = SHARED_POOL.get("fetch", 1, **self.env_kwargs)[0]
+            shown = SHARED_POOL.get(self.env_name, 1, **self.env_kwargs)[0]
             shown.reset(seed=0)
             u = shown.unwrapped
             # the env's own avoid-box geoms are left out: the recording draws each prompt's boxes
-            scene = fetch_scene(u.model, u.data, exclude_geoms=u.box_geom_ids)
-            _FETCH_STATIC[key] = (scene, scene_body_ids(u.model, scene))
+            scene = fetch_scene(u.model, u.data, env=self.env_name,
+                                exclude_geoms=getattr(u, exclude) if exclude else ())
+            _BODIES_STATIC[key] = (scene, scene_body_ids(u.model, scene))
         # shared, so read-only: sinks only read a Scene
-        self.scene, self.bodies = _FETCH_STATIC[key]
+        self.scene, self.bodies = _BODIES_STATIC[key]
         self._env = None
         self._warned = False
 
@@ -121,7 +125,7 @@ class RecordedFetchArm:
         if self._env is None:
             from radt.envs import make
 
-            self._env = make("fetch", disable_env_checker=True, **self.env_kwargs)
+            self._env = make(self.env_name, disable_env_checker=True, **self.env_kwargs)
         return self._env
 
     def poses(self, seed: int, options: dict | None, states: np.ndarray, actions: np.ndarray) -> np.ndarray | None:
@@ -139,30 +143,28 @@ class RecordedFetchArm:
             poses.append(fetch_body_poses(u.model, u.data, self.bodies))
         if not np.array_equal(np.stack(replay), states):
             if not self._warned:
-                warnings.warn(f"recording: re-simulating fetch episode (seed {seed}, options {options}) did not reproduce "
-                              "its states; its arm is recorded in the scene pose only", RuntimeWarning, stacklevel=3)
+                warnings.warn(f"recording: re-simulating {self.env_name} episode (seed {seed}, options {options}) did not reproduce "
+                              "its states; its bodies are recorded in the scene pose only", RuntimeWarning, stacklevel=3)
                 self._warned = True
             return None
         return np.stack(poses)
 
 
-def env_scene(env_name: str, env_kwargs: dict | None = None) -> tuple[Scene, RecordedFetchArm | None]:
-    """The static Scene of an environment, and for fetch the RecordedFetchArm that poses its bodies."""
-    from radt.envs import make, spec
+def env_scene(env_name: str, env_kwargs: dict | None = None) -> tuple[Scene, RecordedBodies | None]:
+    """The static Scene of an environment as its registry entry draws it (Drawing.static), and for
+    posed MuJoCo bodies (fetch's arm) the RecordedBodies that poses them along each episode."""
+    from radt.envs import cell_centres, entry
 
-    name = spec(env_name).name
-    if name == "fetch":
-        arm = RecordedFetchArm(env_kwargs)
-        return arm.scene, arm
-    if name == "maze":
+    e = entry(env_name)
+    if e.drawing.static == "mujoco_bodies":
+        bodies = RecordedBodies(e.name, env_kwargs)
+        return bodies.scene, bodies
+    if e.drawing.static == "cell_walls":
         from .scene import maze_scene
 
-        env = make("maze", disable_env_checker=True, **(env_kwargs or {}))
-        try:
-            return maze_scene(env.unwrapped), None
-        finally:
-            env.close()
-    return Scene(env=name), None  # cardio: the gene strip needs no static geometry
+        cells = np.asarray(e.spec.cell_map)
+        return maze_scene(cell_centres(cells, e.spec.cell_size)[cells == 1], e.spec.cell_size, env=e.name), None
+    return Scene(env=e.name), None  # nothing static (cardio's gene strip needs no geometry)
 
 
 # -- evaluation batches -> events ---------------------------------------------------------------------
@@ -176,7 +178,7 @@ class RolloutRecording:
     entity in the viewer."""
 
     def __init__(self, recorder: Recorder, env_name: str, every_nth: int = 10, attention: bool = True,
-                 arm: RecordedFetchArm | None = None, step: int = 0, flush: bool = True):
+                 arm: RecordedBodies | None = None, step: int = 0, flush: bool = True):
         from radt.envs import spec
 
         if isinstance(every_nth, bool) or not isinstance(every_nth, int) or every_nth < 1:
@@ -399,5 +401,5 @@ def _fresh_prefix(run_dir: Path, stem: str, sinks) -> Path:
     raise FileExistsError(f"{run_dir}: {stem}-1 ... {stem}-9999 recordings all exist")
 
 
-__all__ = ["eval_recorder", "train_recorder", "TrainRecorder", "RolloutRecording", "RecordedFetchArm", "env_scene",
+__all__ = ["eval_recorder", "train_recorder", "TrainRecorder", "RolloutRecording", "RecordedBodies", "env_scene",
            "record_config", "setting_label"]

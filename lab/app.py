@@ -44,7 +44,7 @@ from lab.rollout import BaselinePolicy, Request, RolloutResult, has_attention, p
 from lab.runs_panel import RunsPanel, RunsWatcher
 from lab.scenes import PromptError, Task, check_fits_policy, make_scene
 from lab.scheduler import Job, RolloutScheduler
-from radt.envs import EnvPool
+from radt.envs import DEFAULT_ENV, EnvPool
 
 
 def default_checkpoint(env: str) -> Path:
@@ -384,7 +384,7 @@ class Session:
 class LabServer:
     """The viser server and its sessions. `policy=` and `make_env=` let tests inject stand-ins."""
 
-    def __init__(self, env: str = "fetch", checkpoint=None, host: str = "127.0.0.1", port: int = 8080,
+    def __init__(self, env: str = DEFAULT_ENV, checkpoint=None, host: str = "127.0.0.1", port: int = 8080,
                  recordings_root="recordings", policy=None, make_env: Callable | None = None,
                  runs_interval: float = 3.0):
         import torch
@@ -472,7 +472,7 @@ class LabServer:
         self.server.stop()
 
 
-def serve(env: str = "fetch", checkpoint=None, host: str = "127.0.0.1", port: int = 8080,
+def serve(env: str = DEFAULT_ENV, checkpoint=None, host: str = "127.0.0.1", port: int = 8080,
           recordings_root="recordings", runs_interval: float = 3.0) -> LabServer:
     """Start the lab and return the running LabServer (`radt-lab serve` then waits for Ctrl-C).
     `runs_interval`: seconds between the Runs panel's polls of `recordings_root`."""

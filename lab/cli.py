@@ -26,8 +26,6 @@ import json
 import sys
 from pathlib import Path
 
-ENVS = ("fetch", "maze", "cardio")
-
 
 def _collect(a):
     from radt.data.collect import collect
@@ -61,14 +59,10 @@ def _dataset_info(a):
         print(f"wrote {a.map}")
 
 
-# The paper's sampler per environment (appendix C): what relabel-stats uses when neither --sampler
-# nor --config says
-PAPER_SAMPLER = {"fetch": "contour", "maze": "limited", "cardio": "limited"}
-
-
 def _relabel_cfg(a, ds):
     """The relabel settings: --config's (else the defaults, for the dataset's own env), --sampler on top."""
     from radt.config import ConfigError, load
+    from radt.envs import entry as env_entry
 
     cfg = load(a.config, list(a.overrides or []))
     env = ds.spec.name
@@ -76,7 +70,8 @@ def _relabel_cfg(a, ds):
         raise ConfigError(f"--config {a.config} is for env {cfg.env.name!r}, but {a.path} holds {env!r} data")
     cfg.env.name = env
     explicit = a.config or any(o.startswith("relabel.sampler=") for o in (a.overrides or []))
-    cfg.relabel.sampler = a.sampler or (cfg.relabel.sampler if explicit else PAPER_SAMPLER[env])
+    # the paper's sampler for the env (appendix C, its registry entry) when neither --sampler nor --config says
+    cfg.relabel.sampler = a.sampler or (cfg.relabel.sampler if explicit else env_entry(env).paper_sampler)
     return cfg
 
 
@@ -220,14 +215,15 @@ BASELINE_CONFIGS = Path("configs/baselines")
 def _baseline_train(a):
     import importlib
 
-    from radt.baselines import ALGOS
+    from radt.baselines import ALGOS, envs as baseline_envs
+    from radt.envs import DEFAULT_BASELINE_ENV
 
     if a.algo not in ALGOS:
         raise ValueError(f"baseline {a.algo!r}: expected one of {', '.join(ALGOS)}")
-    config = Path(a.config) if a.config else BASELINE_CONFIGS / f"{a.algo}-{a.env or 'maze'}.yaml"
+    config = Path(a.config) if a.config else BASELINE_CONFIGS / f"{a.algo}-{a.env or DEFAULT_BASELINE_ENV}.yaml"
     if not config.exists():
         raise FileNotFoundError(f"{config}: no such config; the presets are {BASELINE_CONFIGS}/{a.algo}-ENV.yaml "
-                                "(ENV fetch or maze), or pass --config FILE")
+                                f"(ENV {' or '.join(baseline_envs())}), or pass --config FILE")
     overrides = list(a.overrides or [])
     if a.env and a.config:  # the preset names its env; a config file given with --env is pointed at it
         overrides.insert(0, f"env.name={a.env}")
@@ -299,11 +295,15 @@ class DefaultsHelp(argparse.ArgumentDefaultsHelpFormatter):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from radt.baselines import envs as baseline_envs
+    from radt.envs import DEFAULT_BASELINE_ENV, DEFAULT_ENV, names
+
+    envs = names()  # every --env's choices: the registered environments
     p = argparse.ArgumentParser(prog="radt-lab", description="RADT: the Reach-Avoid Decision Transformer, and its lab.")
     sub = p.add_subparsers(dest="cmd", required=True)
 
     c = sub.add_parser("collect", help="collect a random-policy dataset")
-    c.add_argument("env", choices=ENVS)
+    c.add_argument("env", choices=envs)
     c.add_argument("--steps", type=int, default=None, help="transitions (default: the paper's: fetch 2M, maze 1M, cardio 60k)")
     c.add_argument("--out", default=None, help="dataset folder (default data/ENV)")
     c.add_argument("--seed", type=int, default=0)
@@ -383,8 +383,8 @@ def build_parser() -> argparse.ArgumentParser:
     bsub = b.add_subparsers(dest="bcmd", required=True)
     bt = bsub.add_parser("train", help="radt-lab baseline train wgcsl --env maze [key=value ...]")
     bt.add_argument("algo", help="wgcsl, amlag or rbsl")
-    bt.add_argument("--env", choices=("fetch", "maze"), default=None,
-                    help="picks the preset configs/baselines/ALGO-ENV.yaml (default maze)")
+    bt.add_argument("--env", choices=baseline_envs(), default=None,
+                    help=f"picks the preset configs/baselines/ALGO-ENV.yaml (default {DEFAULT_BASELINE_ENV})")
     bt.add_argument("--config", default=None, help="a config YAML instead of the preset")
     bt.add_argument("overrides", nargs="*", help="key=value, e.g. env.n_avoid=3 train.steps=2000")
     bt.set_defaults(fn=_baseline_train)
@@ -414,7 +414,7 @@ def build_parser() -> argparse.ArgumentParser:
     tb.set_defaults(fn=_table)
 
     s = sub.add_parser("serve", help="the interactive lab (viser web app)")
-    s.add_argument("--env", choices=ENVS, default="fetch")
+    s.add_argument("--env", choices=envs, default=DEFAULT_ENV)
     s.add_argument("--checkpoint", default=None)
     s.add_argument("--host", default="127.0.0.1")
     s.add_argument("--port", type=int, default=8080)
@@ -441,7 +441,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "unique prefix of one; a SWEEP is a folder of run folders or the name of one under --root.")
     u.add_argument("args", nargs="*", help="[ROOT] | tag RUN TAG | note RUN TEXT | compare RUN RUN ... | compare SWEEP | "
                                            "plot RUN ... | export RUN ...")
-    u.add_argument("--env", default=None, choices=ENVS, help="list only runs of this environment")
+    u.add_argument("--env", default=None, choices=envs, help="list only runs of this environment")
     u.add_argument("--where", default=None, metavar="EXPR",
                    help='filter: comparisons (=, !=, <, >, <=, >=) of columns and config keys joined by and/or, '
                         'e.g. "env=maze and model.n_layer>=2 and tags=baseline"')

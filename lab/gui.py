@@ -13,7 +13,8 @@ import numpy as np
 
 from lab.prompt import ADELTA_RANGE, MAX_ROLLOUTS, RolloutInputs, bounded_text, check_inputs
 from lab.rollout import has_attention, policy_label
-from lab.scenes import GHOST_COLORS, GHOST_NAMES, MAX_BOXES, PATH_COLOR, PromptError, box_label, read_defaults
+from lab.scenes import (GHOST_COLORS, GHOST_NAMES, MAX_BOXES, PATH_COLOR, PromptError, box_label, read_defaults,
+                        scene_class)
 from radt.envs import spec as env_spec
 
 
@@ -86,7 +87,7 @@ class TabGui:
         with gui.add_folder("Avoid boxes"):
             self.box_count = gui.add_markdown("")
             self.add_box_button = gui.add_button("Add box")
-            if tab.env == "cardio":
+            if hasattr(scene, "candidates"):  # a scene of discrete states offers its likeliest ones (cardio)
                 self.picker = gui.add_dropdown("Pick avoid state", options=list(scene.candidates()))
                 self.pick_button = gui.add_button("Add picked state")
                 self.pick_button.on_click(lambda ev: tab.add_picked(self.picker.value))
@@ -215,7 +216,7 @@ class TabGui:
             for i, (name, c, w) in enumerate(zip(task.names, task.centers, task.sizes)):
                 folder = gui.add_folder(box_label(i))  # the scene's label and the prompt's token box[i]
                 with folder:
-                    centre = gui.add_text("Centre" if tab.env != "cardio" else "State",
+                    centre = gui.add_text(scene.centre_label,
                                           initial_value=scene.format_point(c))
                     centre.on_update(self._box_centre_cb(name, centre))
                     inputs = {"centre": centre}
@@ -307,7 +308,7 @@ class TabGui:
         self.step_slider.value = chosen
         if chosen != T:
             self.tab.scene.show_step(chosen)
-        if self.tab.env == "cardio":
+        if hasattr(self.tab.scene, "candidates"):
             self.picker.options = list(self.tab.scene.candidates())
         if res.prompt_attention is not None:
             L, H = res.prompt_attention.shape[1:3]
@@ -385,17 +386,7 @@ def legend_text(env: str) -> str:
     from lab.scenes import AGENT_COLOR, BOX_COLOR, GOAL_COLOR, OTHER_PATH_COLOR, PATH_COLOR, PATH_COST_COLOR, START_COLOR
 
     sw = swatch
-    scene = {
-        "fetch": "the arm's gripper moves in (x, y, z); the gizmos move the goal and each avoid box (a cube). "
-                 "The View folder frames the task, looks from the top or the side, and draws the arm translucent "
-                 "or hides it",
-        "maze": "the ball moves in the U-maze (dark walls are the maze's own, impassable); the gizmos move the "
-                "goal and each avoid circle (the policy sees its square, which the lab's cost counts)",
-        "cardio": "the network (top) shows the state at the chosen step (orange: expressed; a green ring: the goal "
-                  "wants it on). Below, the visited states of each prompt side by side: each row one of the 15 "
-                  "genes (named on the left), each column a step (left: the start); a red mark under a column: "
-                  "that state is the avoid state, green: the goal",
-    }[env]
+    scene = scene_class(env).legend
     ghosts = " · ".join(f"{sw(GHOST_COLORS[k])} {GHOST_NAMES[k]}" for k in ("z = 0", "no avoid token"))
     return "\n".join([
         f"{scene}.",
@@ -415,19 +406,10 @@ def legend_text(env: str) -> str:
     ])
 
 
-STORIES = {  # what each env's task is, where scripts/lab_defaults.py has not written a measured one
-    "fetch": "The task: move the gripper from its start (dark) to the goal (green) without entering the red box "
-             "between them.",
-    "maze": "The task: roll the ball from the start (dark) to the goal (green) around the red circle on its way.",
-    "cardio": "The task: reprogram the cell from the start state to the goal state without passing through the "
-              "avoid state (the paper's Scenario 1: the state goal-only rollouts visit most).",
-}
-
-
 def story_text(env: str) -> str:
     """The default task in words: the measured one (lab/scenes/defaults.json) or the env's own."""
     entry = read_defaults(env) or {}
-    return (entry.get("story") or STORIES[env]).replace("The task", "**The task**", 1)
+    return (entry.get("story") or scene_class(env).story).replace("The task", "**The task**", 1)
 
 
 def verdict_text(env: str, res, counterfactuals: list) -> str:
@@ -436,7 +418,8 @@ def verdict_text(env: str, res, counterfactuals: list) -> str:
     n_boxes = len(res.avoid_boxes)
     if not n_boxes and not counterfactuals:
         return ""
-    thing = "the avoid state" if env == "cardio" else ("the box" if n_boxes == 1 else "the boxes")
+    words = scene_class(env)
+    thing = words.avoid_noun or ("the box" if n_boxes == 1 else "the boxes")
 
     def said(r) -> str:
         T = int(r.lengths[0])
@@ -444,7 +427,7 @@ def verdict_text(env: str, res, counterfactuals: list) -> str:
         where = f"stayed out of {thing} ({T} steps)" if k == 0 else f"spent {k} of {T} steps in {thing}"
         return f"{where}, {'reached the goal' if r.success[0] else 'did not reach the goal'}"
 
-    me = "the avoid-state prompt" if env == "cardio" else ("the box prompt" if res.z == 1 else "the z = 0 prompt")
+    me = words.avoid_prompt_noun or ("the box prompt" if res.z == 1 else "the z = 0 prompt")
     parts = [f"{swatch(PATH_COLOR)} **{me}** {said(res)}"]
     for c in counterfactuals:
         parts.append(f"{swatch(GHOST_COLORS.get(c.prompt, (128, 128, 128)))} **{GHOST_NAMES.get(c.prompt, c.prompt)}** "

@@ -7,7 +7,9 @@ one conversion serves every environment: a box is a centre and a width per const
 and reaches the policy as the paper's vector [l_1..l_d, u_1..u_d] (`radt.boxes.from_centroid`).
 
 A scene (`make_scene`) draws one environment into one viser scene: the server's (replay,
-screenshots) or one browser tab's (`client.scene`), so every tab keeps its own prompt.
+screenshots) or one browser tab's (`client.scene`), so every tab keeps its own prompt. Each env's
+scene class registers itself beside its drawing (`@register_scene`, as radt.envs registers the env),
+with the page's words for it (`legend`, `story`); the tab reads the class, never a list of names.
 """
 
 from __future__ import annotations
@@ -178,7 +180,7 @@ def check_fits_policy(policy, task: Task) -> None:
         return
     name = getattr(policy, "name", "baseline")
     what = "avoid region" if trained == 1 else "avoid regions"
-    if getattr(getattr(policy, "spec", None), "name", "") == "fetch":  # its 19-dim state has one box, always
+    if _box_baseline(getattr(getattr(policy, "spec", None), "name", "")):  # its 19-dim state has one box, always
         fix = f"give the prompt {trained} box"
     else:
         fix = (f"retrain with env.n_avoid={task.n_boxes} (or give the prompt {trained})" if task.n_boxes
@@ -187,17 +189,46 @@ def check_fits_policy(policy, task: Task) -> None:
                       f"{fix}. No rollout ran")
 
 
+def _box_baseline(env: str) -> bool:
+    from radt.envs import entry
+
+    try:
+        return entry(env).baseline_regions == "box"
+    except ValueError:
+        return False
+
+
+_SCENES: dict[str, type] = {}
+
+
+def register_scene(cls: type) -> type:
+    """Class decorator: `cls` draws the registered radt env `cls.env` (radt.envs.names())."""
+    from radt.envs import entry
+
+    entry(cls.env)  # an unknown env name fails here, naming the registered ones
+    _SCENES[cls.env] = cls
+    return cls
+
+
+def unregister_scene(env: str) -> None:
+    _SCENES.pop(env, None)
+
+
+def scene_class(env: str) -> type:
+    """The scene class registered for `env` (radt's own three register on first use)."""
+    from lab.scenes import cardio, fetch, maze  # noqa: F401  (each registers its scene)
+    from radt.envs import entry
+
+    name = entry(env).name
+    if name not in _SCENES:
+        raise ValueError(f"environment {name!r} has no lab scene; scenes are registered for {sorted(_SCENES)} "
+                         "(decorate an EnvScene subclass with lab.scenes.register_scene)")
+    return _SCENES[name]
+
+
 def make_scene(env: str, scene, editable: bool = True):
     """The scene class for an environment, drawing into `scene` (a viser SceneApi)."""
-    if env == "fetch":
-        from lab.scenes.fetch import FetchScene as cls
-    elif env == "maze":
-        from lab.scenes.maze import MazeScene as cls
-    elif env == "cardio":
-        from lab.scenes.cardio import CardioScene as cls
-    else:
-        raise ValueError(f"unknown environment {env!r}; expected fetch, maze or cardio")
-    return cls(scene, editable=editable)
+    return scene_class(env)(scene, editable=editable)
 
 
 OnEdit = Callable[[str, int, np.ndarray], None]  # (what: "goal" | "box", box index, new centre)
@@ -224,6 +255,14 @@ class EnvScene:
     resizable = True
     default_size = 0.16
     capture = None  # optional capture(env) -> per-state drawing data for show_rollouts(body_poses=...)
+    # the page's words: what the picture shows (the legend's first sentence), the default task (where
+    # scripts/lab_defaults.py has not written a measured one), the Centre field's name, and what the
+    # verdict calls the avoid region and the prompt (None: "the box(es)", "the box prompt")
+    legend = ""
+    story = ""
+    centre_label = "Centre"
+    avoid_noun: str | None = None
+    avoid_prompt_noun: str | None = None
 
     def format_point(self, x) -> str:
         return ", ".join(f"{v:.3f}" for v in np.asarray(x, np.float64))

@@ -18,7 +18,7 @@ import functools
 
 import numpy as np
 
-from lab.scenes import BOX_COLOR, GOAL_COLOR, EnvScene, PromptError, Task, native
+from lab.scenes import BOX_COLOR, GOAL_COLOR, EnvScene, PromptError, Task, native, register_scene
 
 RADIUS = 1.25
 NODE = 0.13
@@ -62,8 +62,18 @@ def network() -> tuple[tuple[str, ...], list[tuple[int, int, int]]]:
     return GENES, edges
 
 
+@register_scene
 class CardioScene(EnvScene):
     env = "cardio"
+    legend = ("the network (top) shows the state at the chosen step (orange: expressed; a green ring: the goal "
+              "wants it on). Below, the visited states of each prompt side by side: each row one of the 15 "
+              "genes (named on the left), each column a step (left: the start); a red mark under a column: "
+              "that state is the avoid state, green: the goal")
+    story = ("The task: reprogram the cell from the start state to the goal state without passing through the "
+             "avoid state (the paper's Scenario 1: the state goal-only rollouts visit most).")
+    centre_label = "State"
+    avoid_noun = "the avoid state"
+    avoid_prompt_noun = "the avoid-state prompt"
     resizable = False
     default_size = 2 * MARGIN
     camera = dict(position=(1.7, -0.3, 7.4), look_at=(1.7, 0.9, 0.0))  # the page's panel covers the right

@@ -17,7 +17,7 @@ import functools
 
 import numpy as np
 
-from lab.scenes import AGENT_COLOR, GizmoScene, Task, default_from_file
+from lab.scenes import AGENT_COLOR, GizmoScene, Task, default_from_file, register_scene
 
 N_SETTLE = 20  # physics substeps per state: FetchReach's own n_substeps
 N_SETTLE_FIRST = 200  # from the home pose to a start far away
@@ -95,8 +95,14 @@ def fetch_arm() -> FetchArm:
     return FetchArm()
 
 
+@register_scene
 class FetchScene(GizmoScene):
     env = "fetch"
+    legend = ("the arm's gripper moves in (x, y, z); the gizmos move the goal and each avoid box (a cube). "
+              "The View folder frames the task, looks from the top or the side, and draws the arm translucent "
+              "or hides it")
+    story = ("The task: move the gripper from its start (dark) to the goal (green) without entering the red box "
+             "between them.")
     gizmo_scale = 0.08  # the task is a few tenths across: a larger gizmo hides it
     frame_detour = True
     camera = dict(position=(1.95, 0.2, 0.9), look_at=(1.36, 0.8, 0.56))  # framed on the default task

@@ -8,7 +8,9 @@ import functools
 
 import numpy as np
 
-from lab.scenes import AGENT_COLOR, BOX_COLOR, GOAL_COLOR, GizmoScene, Task, default_from_file
+from radt.envs import cell_centres, spec
+
+from lab.scenes import AGENT_COLOR, BOX_COLOR, GOAL_COLOR, GizmoScene, Task, default_from_file, register_scene
 
 WALL_HEIGHT = 0.25
 BALL_RADIUS = 0.1  # PointMaze's ball
@@ -16,22 +18,22 @@ BALL_RADIUS = 0.1  # PointMaze's ball
 
 @functools.lru_cache(maxsize=1)
 def maze_walls() -> tuple[np.ndarray, float]:
-    """(centres (W, 2) of the wall cells, cell size), from radt's maze env or PointMaze's U_MAZE map."""
-    try:
-        import radt.envs
-
-        env = radt.envs.make("maze")
-        walls = env.unwrapped.walls()
-        env.close()
-        return walls
-    except Exception:  # noqa: BLE001 - draw the same map without the env
-        from radt.data.samplers import MAZE_CELL_SIZE, U_MAZE, maze_cell_centres
-
-        return maze_cell_centres(U_MAZE)[U_MAZE == 1].astype(np.float64), MAZE_CELL_SIZE
+    """(centres (W, 2) of the wall cells, cell size), from the maze spec's cell map (radt/envs/maze.py)."""
+    cells, size = _cells()
+    return cell_centres(cells, size)[cells == 1].astype(np.float64), size
 
 
+def _cells() -> tuple[np.ndarray, float]:
+    sp = spec(MazeScene.env)
+    return np.asarray(sp.cell_map), sp.cell_size
+
+
+@register_scene
 class MazeScene(GizmoScene):
     env = "maze"
+    legend = ("the ball moves in the U-maze (dark walls are the maze's own, impassable); the gizmos move the "
+              "goal and each avoid circle (the policy sees its square, which the lab's cost counts)")
+    story = ("The task: roll the ball from the start (dark) to the goal (green) around the red circle on its way.")
     gizmo_scale = 0.45
     goal_radius = 0.1
     active_axes = (True, True, False)  # the maze is a plane
@@ -58,9 +60,8 @@ class MazeScene(GizmoScene):
     def new_box(self, task: Task) -> tuple[np.ndarray, np.ndarray]:
         """An added box goes on a free cell of the U (never inside a wall, where it would hide), one that
         holds neither the start nor the goal, as far as possible from the boxes already there."""
-        from radt.data.samplers import U_MAZE, maze_cell_centres
-
-        free = maze_cell_centres(U_MAZE)[U_MAZE == 0].astype(np.float64)
+        cells, size = _cells()
+        free = cell_centres(cells, size)[cells == 0].astype(np.float64)
         ends = [e for e in (task.start, task.goal) if e is not None]
         ok = [c for c in free if all(np.abs(c - np.asarray(e)[:2]).max() > 0.5 for e in ends)] or list(free)
         taken = np.asarray(task.centers, np.float64).reshape(-1, 2)

@@ -31,6 +31,7 @@ from radt.envs import _task
 from radt.envs import check_impassable as _check_impassable, spec as _spec
 
 SUCCESS_DISTANCE = 0.05  # FetchReach's distance_threshold
+SETTLED_KEPT = 16  # settled arm states kept per env (move_gripper), one per start; about 110 kB each
 DRAWN_BOXES = 8  # box geoms in the MuJoCo model; more boxes still count, they are just not drawn
 BOX_RGBA = (0.15, 0.35, 0.95, 0.3)  # the paper's translucent blue
 # A solid box's contact bits. FetchReach's robot geoms are contype = conaffinity = 1, so contype 1
@@ -66,6 +67,7 @@ class _FetchReachScene(MujocoFetchReachEnv):
         self.initial_qvel = np.copy(self.data.qvel)
         self.box_geom_ids = [self._model_names.geom_name2id[f"radt:avoid_box{i}"] for i in range(DRAWN_BOXES)]
         self.box_body_ids = [int(self.model.geom_bodyid[g]) for g in self.box_geom_ids]
+        self._settled: dict[bytes, tuple[mujoco.MjData, np.ndarray]] = {}  # move_gripper's, per target
 
     def show_boxes(self, centres: np.ndarray, half_sizes: np.ndarray, solid: bool = False) -> None:
         """Place the first DRAWN_BOXES (x, y, z) boxes in the scene and hide the other geoms; with
@@ -99,7 +101,19 @@ class _FetchReachScene(MujocoFetchReachEnv):
     def move_gripper(self, target: np.ndarray, tolerance: float = 0.01) -> np.ndarray:
         """Drive the gripper to `target` (x, y, z) through the arm's mocap weld, as FetchReach's own
         set-up does, correcting for the offset between the mocap and the grip site; return where
-        the grip site settled."""
+        the grip site settled.
+
+        Settling takes up to 1,200 physics steps, the larger part of a lab rollout's time (the lab
+        resets three envs to the same start on every drag: the rollout and its counterfactuals). It
+        always starts from the same state (reset() restores FetchReach's initial one, and no box
+        collides on the way: passable boxes never do, solid ones are made passable before), so the
+        settled MjData is kept per target and copied back whole (mj_copyData: the same bits as
+        settling again, derived quantities and warm start included)."""
+        key = np.asarray(target, np.float64).tobytes() + np.float64(tolerance).tobytes()
+        if key in self._settled:
+            snapshot, grip = self._settled[key]
+            mujoco.mj_copyData(self.data, self.model, snapshot)
+            return grip.copy()
         mocap = target.copy()
         grip = self._utils.get_site_xpos(self.model, self.data, "robot0:grip").copy()
         for _ in range(6):
@@ -117,6 +131,11 @@ class _FetchReachScene(MujocoFetchReachEnv):
                 f"start_state: the gripper cannot reach {target.tolist()}; it settled at "
                 f"{np.round(grip, 4).tolist()} (the table top is at z = 0.4 and the arm's reach is limited)"
             )
+        snapshot = mujoco.MjData(self.model)
+        mujoco.mj_copyData(snapshot, self.model, self.data)
+        if len(self._settled) >= SETTLED_KEPT:
+            self._settled.pop(next(iter(self._settled)))  # the oldest start
+        self._settled[key] = (snapshot, grip.copy())
         return grip
 
 

@@ -38,6 +38,29 @@ def test_start_state_places_the_gripper(env):
     np.testing.assert_allclose(obs[5:], 0, atol=2e-3)  # settled, at rest
 
 
+def test_a_kept_settled_start_gives_the_same_episode_bit_for_bit():
+    """move_gripper keeps the settled arm per start; an env that settles afresh and one that copies
+    the kept state back give the same observations, step after step, with boxes placed in between."""
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (8, 4)).astype(np.float32)
+    opts = {"start_state": START, "goal": [1.4, 0.8, 0.55]}
+    fresh, kept = (radt.envs.make("fetch", terminate_on_success=False).unwrapped for _ in range(2))
+    try:
+        kept.reset(seed=1, options={**opts, "avoid_centers": [[1.2, 0.6, 0.5]]})  # settles and keeps START
+        kept.step(actions[0])
+        assert len(kept._fetch._settled) == 1
+        runs = []
+        for e in (fresh, kept):
+            obs = [e.reset(seed=3, options=opts)[0]]
+            obs += [e.step(a)[0] for a in actions]
+            runs.append(np.stack(obs))
+        assert len(fresh._fetch._settled) == 1 and len(kept._fetch._settled) == 1
+        np.testing.assert_array_equal(runs[0], runs[1])
+    finally:
+        fresh.close()
+        kept.close()
+
+
 def test_unreachable_start_is_an_error(env):
     # inside the bounds, but below the table top (z = 0.4): the arm stops on the table
     with pytest.raises(ValueError, match=r"start_state: the gripper cannot reach \[1.3, 0.75, 0.32\]"):

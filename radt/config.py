@@ -270,6 +270,14 @@ class ModelConfig:
     # the posterior's mode, the most likely action given the goal, which the tilt puts at full speed.
     action_bins: int = 0
     action_temperature: float = 1.0
+    # Ours, a decoding choice (radt.policy.Policy reads it; no retraining): z-guidance, as classifier-free
+    # guidance does with its two prompts. Each episode with an avoid box is also decoded with z flipped,
+    # and the action read from logits + z_guidance * (logits - logits with z flipped) (continuous: the
+    # same on the action, or on the bins' logits). Hindsight on random walks teaches "z = 0: walk into
+    # the box" crisply, since every z = 0 window holds the step that entered it, but "z = 1: go around"
+    # only as a slightly lower chance of that step, too little to move an argmax (cardio, issue #25);
+    # guidance acts on the difference. 0: off (the paper's decoding, one pass).
+    z_guidance: float = 0.0
 
     def check(self) -> None:
         _one_of(self.box_token, "model.box_token", ("full", "constrained"))
@@ -278,6 +286,7 @@ class ModelConfig:
             raise ConfigError(f"model.action_bins: {self.action_bins!r}; expected 0 (the paper's tanh head) "
                               "or an integer >= 2 (bins per action dimension)")
         _finite(self.action_temperature, "model.action_temperature", above=0)
+        _finite(self.z_guidance, "model.z_guidance", at_least=0)
         if isinstance(self.context_len, bool) or not isinstance(self.context_len, int) or self.context_len < 0:
             raise ConfigError(f"model.context_len: {self.context_len!r}; expected an integer >= 0 (0: the whole trajectory)")
         for key in ("n_layer", "n_head", "embed_dim", "max_timestep"):  # a zero size fails deep in torch otherwise

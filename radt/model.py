@@ -675,8 +675,10 @@ class RADT(nn.Module):
         cache.steps += 1
         cache.last_timestep = timestep.long()
 
-        action, k_logit, _ = self._heads(h[:, -1])
+        action, k_logit, bin_logits = self._heads(h[:, -1])
         out = {"logits" if self.discrete else "action": action, "k": torch.sigmoid(k_logit)}
+        if bin_logits is not None:
+            out["action_logits"] = bin_logits
         if return_attention:
             out["attention"] = att[:, :, :, -1]  # (L, B, H, K): the row of s_t
             out["tokens"] = token_labels(cache.n_boxes, cache.length, first_step)

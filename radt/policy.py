@@ -217,8 +217,11 @@ class Policy:
         self.metrics: dict = {}
         self.last_k: np.ndarray | None = None  # (B,) avoid-awareness probability of the last act
         self._cache = None
+        self._contrast = None  # with z_guidance: the same episodes decoded with z flipped
+        self._has_box: torch.Tensor | None = None  # (B,) the episodes guidance acts on
         self._t = 0
         self._prev_action: torch.Tensor | None = None
+        self.z_guidance = float(model.cfg.z_guidance)  # a decoding choice, model.z_guidance; may be changed
 
     @classmethod
     def from_checkpoint(cls, path, device: str | torch.device = "cpu", expect_env: str | None = None) -> "Policy":
@@ -275,6 +278,8 @@ class Policy:
         goal, boxes, box_mask, z = check_prompt(self.spec, goal, boxes, box_mask, z)
         t = lambda x: torch.tensor(x, device=self.device)  # noqa: E731  (a copy: inputs may be read-only views)
         self._cache = self.model.start(t(goal), t(boxes), t(box_mask), t(z))
+        self._contrast = self.model.start(t(goal), t(boxes), t(box_mask), 1 - t(z)) if self.z_guidance else None
+        self._has_box = t(box_mask).any(dim=-1)
         self._t = 0
         self._prev_action = None
 
@@ -286,16 +291,31 @@ class Policy:
         would have every episode act as on its first step."""
         if self._cache is None:
             raise RuntimeError("Policy.retarget before Policy.reset: call reset(goal, boxes, ...) to start episodes")
-        cache = self._cache
         goal = check_prompt(self.spec, goal)[0]  # the boxes and z were checked at reset
-        if goal.shape[0] != cache.batch_size:
-            raise PromptError(f"goal: expected {cache.batch_size} rows, one per running episode, got {goal.shape[0]}")
-        fresh = self.model.start(torch.tensor(goal, device=self.device), cache.boxes, cache.box_mask, cache.z)
-        P = cache.n_prompt
-        for store, new in ((cache.keys, fresh.keys), (cache.values, fresh.values)):
-            for layer, buf in enumerate(store):
-                buf[:, :, :P] = new[layer][:, :, :P]
-        cache.goal = fresh.goal
+        if goal.shape[0] != self._cache.batch_size:
+            raise PromptError(f"goal: expected {self._cache.batch_size} rows, one per running episode, got {goal.shape[0]}")
+        for cache in (self._cache, self._contrast):
+            if cache is None:
+                continue
+            fresh = self.model.start(torch.tensor(goal, device=self.device), cache.boxes, cache.box_mask, cache.z)
+            P = cache.n_prompt
+            for store, new in ((cache.keys, fresh.keys), (cache.values, fresh.values)):
+                for layer, buf in enumerate(store):
+                    buf[:, :, :P] = new[layer][:, :, :P]
+            cache.goal = fresh.goal
+
+    def _guided(self, out: dict, flipped: dict) -> dict:
+        """z-guidance (model.z_guidance): x + w (x - x with z flipped), on the logits, the bins' logits
+        or the action, for the episodes with an avoid box (without one, z names nothing to avoid)."""
+        w = self.z_guidance * self._has_box.to(torch.float32)
+        key = "logits" if self.spec.discrete else "action_logits" if "action_logits" in out else "action"
+        x, x0 = out[key].float(), flipped[key].float()
+        guided = x + w.view(-1, *[1] * (x.dim() - 1)) * (x - x0)
+        out = dict(out)
+        if key == "action_logits":
+            out["action"] = self.model.bin_action(guided)
+        out[key] = guided
+        return out
 
     def act(self, states, return_attention: bool = False):
         """states (B, d_s) -> greedy actions: (B, d_a) float32 in [-1, 1], or (B,) int64.
@@ -314,6 +334,8 @@ class Policy:
         s = torch.tensor(states, device=self.device)
         timestep = torch.full((B,), self._t, dtype=torch.long, device=self.device)
         out = self.model.step(self._cache, s, timestep, self._prev_action, return_attention=return_attention)
+        if self._contrast is not None:
+            out = self._guided(out, self.model.step(self._contrast, s, timestep, self._prev_action))
         if self.spec.discrete:
             a = out["logits"].argmax(dim=-1)  # (B,) int64
         else:

@@ -133,8 +133,8 @@ def check_inputs(cfg: Config, resuming: bool = False) -> tuple[Dataset, dict | N
 
 
 # model keys an init_from checkpoint may differ in: dropout is a training choice; the action head may be
-# replaced (action_bins: its weights are left out and start afresh) and its temperature is a rollout choice
-INIT_MAY_DIFFER = ("dropout", "action_bins", "action_temperature")
+# replaced (action_bins: its weights are left out and start afresh); its temperature and z_guidance are decoding choices
+INIT_MAY_DIFFER = ("dropout", "action_bins", "action_temperature", "z_guidance")
 
 
 def _init_weights(source: str, cfg: Config, sp) -> dict:

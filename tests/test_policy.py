@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from radt.boxes import BoxError
-from radt.config import Config, ModelConfig, to_dict
+from radt.config import Config, ConfigError, ModelConfig, to_dict
 from radt.envs import spec as env_spec
 from radt.model import RADT
 from radt.policy import CheckpointError, Policy, checkpoint_dict
@@ -94,6 +94,47 @@ def test_reset_starts_over_and_z_matters():
         first.append([policy.act(S[:, t]) for t in range(3)])
     assert np.array_equal(np.stack(first[0]), np.stack(first[1]))  # reset clears cache and counter
     assert not np.allclose(np.stack(first[0]), np.stack(first[2]), atol=1e-4)
+
+
+@pytest.mark.parametrize("env", ["cardio", "fetch"])
+def test_z_guidance_moves_away_from_the_flipped_z_on_episodes_with_a_box(env):
+    """model.z_guidance w: every step's logits (cardio) or action (fetch) are x + w (x - x'), x' the
+    same episode decoded with z flipped, fed the actions the guided policy took; episodes without a
+    box (row 3 here) are decoded as without guidance."""
+    sp = env_spec(env)
+    goal, boxes, box_mask = prompt(env)
+    box_mask[3] = False
+    B, T, w = 4, 4, 1.5
+    S = states_seq(env, B, T)
+    guided = Policy(tiny_model(env), sp, {})
+    guided.z_guidance = w
+    plain, flipped = Policy(tiny_model(env), sp, {}), Policy(tiny_model(env), sp, {})
+    guided.reset(goal, boxes, box_mask, z=1)
+    plain.reset(goal, boxes, box_mask, z=1)
+    flipped.reset(goal, boxes, box_mask, z=0)
+    key = "logits" if sp.discrete else "action"
+    for t in range(T):
+        a = guided.act(S[:, t])
+        x, x0 = (p.model.step(p._cache, torch.as_tensor(S[:, t]), torch.full((B,), t), p._prev_action)[key]
+                 for p in (plain, flipped))
+        want = x + w * torch.tensor([1.0, 1.0, 1.0, 0.0]).view(-1, *[1] * (x.dim() - 1)) * (x - x0)
+        if sp.discrete:
+            assert np.array_equal(a, want.argmax(-1).numpy())
+        else:
+            assert np.allclose(a, want.clamp(-1, 1).numpy(), atol=1e-5)
+        for p in (plain, flipped):  # both fed the guided policy's actions, as its own contrast cache is
+            p._prev_action, p._t = torch.as_tensor(a), p._t + 1
+    # the flip is what guidance reads: w = 0 is the plain policy
+    off = Policy(tiny_model(env), sp, {})
+    off.reset(goal, boxes, box_mask, z=1)
+    plain.reset(goal, boxes, box_mask, z=1)
+    assert off._contrast is None
+    assert np.allclose(off.act(S[:, 0]), plain.act(S[:, 0]))
+
+
+def test_z_guidance_is_refused_below_zero():
+    with pytest.raises(ConfigError, match="model.z_guidance"):
+        ModelConfig(z_guidance=-1.0).check()
 
 
 def test_no_boxes_and_attention_output():

@@ -61,3 +61,66 @@ def test_no_import_cycles():
         if m not in state:
             visit(m, [m])
     assert not cycles, "import cycles: " + "; ".join(" -> ".join(c) for c in cycles)
+
+
+# -- one home per environment ---------------------------------------------------------------------
+# An env's name as a string literal ("fetch", "maze", "cardio", or any registered one) may appear only
+# in the env's own registry entry and env code (radt/envs) and in the lab's drawing of it (lab/scenes);
+# everything else reads the registry (radt.envs.names(), entry(name)), so a fourth env is one file
+# (tests/envs/test_fourth_env.py). Docstrings and comments may name envs: they are not checked.
+# configs/, docs/, tests/, scripts/ and benchmarks/ are outside radt/ and lab/, so not checked either.
+ENV_HOMES = ("radt/envs/", "lab/scenes/")
+# radt/checkpoints/ holds the shipped checkpoints and their eval.json files (data, not code: no .py
+# file in it is scanned). Files named here still hold env names, each for its reason:
+ENV_NAME_EXCEPTIONS = {
+    # the paper's Tables 1-2 transcribed (PAPER_ZERO_SHOT, the fetch-widths / maze-counts kinds): the
+    # paper's own per-env content, as configs/ are; owned by the run-folder work (issue 26 item 2)
+    "radt/tables.py",
+    # EnvSection.name = "maze", the baselines' default env: should read radt.envs.DEFAULT_BASELINE_ENV;
+    # left while the run-folder work edits this file (issue 26 item 2)
+    "radt/baselines/common.py",
+}
+
+
+def _env_names() -> set[str]:
+    import radt.envs
+
+    return {"fetch", "maze", "cardio"} | set(radt.envs.names())
+
+
+def _docstrings(tree: ast.AST) -> set[int]:
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)) and node.body:
+            first = node.body[0]
+            if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant) and isinstance(first.value.value, str):
+                out.add(id(first.value))
+    return out
+
+
+def env_name_strings(source: str, names: set[str], where: str = "") -> list[str]:
+    """`where:line: 'name'` for every string literal (f-string parts too) that is an env name."""
+    tree = ast.parse(source)
+    docs = _docstrings(tree)
+    return [f"{where}:{node.lineno}: {node.value!r}" for node in ast.walk(tree)
+            if isinstance(node, ast.Constant) and isinstance(node.value, str) and node.value in names
+            and id(node) not in docs]
+
+
+def test_env_names_live_in_their_env_files():
+    names = _env_names()
+    found = []
+    for d in ("radt", "lab"):
+        for p in sorted((ROOT / d).rglob("*.py")):
+            rel = p.relative_to(ROOT).as_posix()
+            if rel.startswith(ENV_HOMES) or rel in ENV_NAME_EXCEPTIONS:
+                continue
+            found += env_name_strings(p.read_text(), names, rel)
+    assert not found, ("env names outside radt/envs and lab/scenes (read radt.envs.names() / entry(name) "
+                       "instead):\n" + "\n".join(found))
+
+
+def test_env_name_check_catches_a_name():
+    # the check itself: a literal is caught, in an f-string too; a docstring or a longer string is not
+    source = '"""Docs may say "maze"."""\nx = "maze"\ny = f"{x == \'fetch\'}"\nz = "maze-counts"\n'
+    assert [s.split(": ", 1)[1] for s in env_name_strings(source, {"maze", "fetch"})] == ["'maze'", "'fetch'"]

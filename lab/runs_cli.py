@@ -1,4 +1,4 @@
-"""`radt-lab runs`: the terminal face of radt.tracking (tables of runs, comparisons, plots).
+"""`radt-lab runs`: the terminal face of radt.runs (tables of runs, comparisons, plots).
 
     radt-lab runs                                   # every run under recordings/, oldest first
     radt-lab runs /tmp/sweep --env maze --sort sr --reverse
@@ -12,7 +12,7 @@
     radt-lab runs export RUN --tensorboard tb/ --mlflow mlruns/  # TensorBoard event files, an MLflow file store
     radt-lab runs --json | jq '.[] | select(.state == "crashed") | .path'
 
-The logic lives in radt/tracking.py (which never prints); this module only lays its dicts out as
+The logic lives in radt/runs/ (which never prints); this module only lays its dicts out as
 aligned plain-text tables, so it needs no table library and reads in any terminal or log file.
 """
 
@@ -25,7 +25,7 @@ import sys
 from datetime import datetime
 from typing import Any, Sequence
 
-from radt import tracking
+from radt import runs
 from radt.envs import SPECS
 from radt.io import json_default
 
@@ -142,7 +142,7 @@ def _sweep_heading(name: str, trials: list[dict[str, Any]]) -> str:
         states[t["state"]] = states.get(t["state"], 0) + 1
     what = ", ".join(f"{n} {st}" for st, n in sorted(states.items()))
     text = f"sweep {name}: {len(trials)} trial{'s' if len(trials) != 1 else ''} ({what})"
-    order = tracking.rank_by_selection(trials)
+    order = runs.rank_by_selection(trials)
     if order and trials[order[0]]["mnc"] is not None:
         b = trials[order[0]]
         unit = f" ({mnc_unit(b['env'])})" if mnc_unit(b["env"]) else ""
@@ -210,7 +210,7 @@ def compare_text(cmp: dict[str, Any]) -> str:
     group_names = {}
     if multi:
         out.append("")
-        out.append("seed groups (runs that differ only in " + ", ".join(tracking.SEED_KEYS) + "): mean ± std over runs")
+        out.append("seed groups (runs that differ only in " + ", ".join(runs.SEED_KEYS) + "): mean ± std over runs")
         for n, j in enumerate(multi):
             name = "seeds" if len(groups) == 1 else f"g{n + 1}"
             group_names[j] = name
@@ -268,7 +268,7 @@ def sweep_text(rank: dict[str, Any], best_yaml: str | None) -> str:
     trials, ranking = rank["trials"], rank["ranking"]
     env = trials[0]["env"] if trials else None
     scale = MNC_SCALE.get(env, 1)
-    keys = [k for k in rank["differing"] if k not in tracking.SEED_KEYS]
+    keys = [k for k in rank["differing"] if k not in runs.SEED_KEYS]
     seeds = any(len(e["runs"]) > 1 for e in ranking)
     out = [f"sweep {rank['sweep']}: {len(trials)} trials, ranked by the selection rule (lowest MNC among the "
            "settings within 0.05 of the best SR)" + ("; a setting's trials differ only in seed: mean ± std" if seeds else "")]
@@ -296,7 +296,7 @@ def sweep_text(rank: dict[str, Any], best_yaml: str | None) -> str:
 def _compare_sweep(a, name: str) -> None:
     from omegaconf import OmegaConf
 
-    rank = tracking.rank_sweep(name, a.root)
+    rank = runs.rank_sweep(name, a.root)
     best_yaml = OmegaConf.to_yaml(OmegaConf.create(rank["best"]["config"])) if rank["best"] else None
     if a.out:
         if best_yaml is None:
@@ -313,9 +313,9 @@ def _compare_sweep(a, name: str) -> None:
 def _is_sweep_name(name: str, root: str) -> bool:
     """A sweep wins over a run prefix: `compare tune` with one trial `tune-t0` means the sweep."""
     try:
-        tracking.resolve_sweep(name, root)
+        runs.resolve_sweep(name, root)
         return True
-    except tracking.RunError:
+    except runs.RunError:
         return False
 
 
@@ -340,35 +340,31 @@ def main(a) -> None:
         if len(words) < 3 or (cmd == "tag" and len(words) != 3):
             raise ValueError(f"runs {cmd}: expected `radt-lab runs {cmd} RUN " + ("TAG [--remove]`" if cmd == "tag" else
                              "TEXT` (an empty TEXT clears the note)") + f", got {' '.join(words[1:]) or 'nothing'}")
-        run = tracking.resolve_run(words[1], a.root)
+        run = runs.resolve_run(words[1], a.root)
         if cmd == "tag":
-            tags = tracking.tag(run, words[2], remove=a.remove)
+            tags = runs.tag(run, words[2], remove=a.remove)
             _emit(json.dumps({"run": str(run), "tags": tags}) if a.json else
                   f"{run.name}: tags {', '.join(tags) if tags else '(none)'}")
         else:
-            text = tracking.note(run, " ".join(words[2:]))
+            text = runs.note(run, " ".join(words[2:]))
             _emit(json.dumps({"run": str(run), "note": text}) if a.json else
                   f"{run.name}: note {text!r}" if text else f"{run.name}: note cleared")
         return
     if cmd == "export":
-        from radt import tb_events
-
         mlflow_dir = getattr(a, "mlflow", None)
         if not a.tensorboard and not mlflow_dir:
             raise ValueError("runs export needs --tensorboard DIR (event files) or --mlflow DIR (an MLflow file store)")
         if len(words) < 2:
             raise ValueError("runs export needs at least one RUN")
-        paths = [tracking.resolve_run(n, a.root) for n in words[1:]]
+        paths = [runs.resolve_run(n, a.root) for n in words[1:]]
         out: dict[str, Any] = {}
         lines = []
         if a.tensorboard:
-            written = tb_events.export_runs(paths, a.tensorboard)
+            written = runs.export_tensorboard(paths, a.tensorboard)
             out["files"] = [str(f) for f in written]
             lines += [f"wrote {f}" for f in written] + [f"view them with: tensorboard --logdir {a.tensorboard}"]
         if mlflow_dir:
-            from radt.mlflow_export import export_runs
-
-            ids = export_runs(paths, mlflow_dir)
+            ids = runs.export_mlflow(paths, mlflow_dir)
             out["mlflow_runs"] = ids
             lines += [f"exported {p.name} as MLflow run {i}" for p, i in zip(paths, ids)]
             lines.append(f"view them with: MLFLOW_ALLOW_FILE_STORE=true mlflow ui --backend-store-uri {mlflow_dir}")
@@ -379,9 +375,9 @@ def main(a) -> None:
         if cmd == "compare" and len(names) == 1 and _is_sweep_name(names[0], a.root):
             _compare_sweep(a, names[0])
             return
-        paths = [tracking.resolve_run(n, a.root) for n in names] if not getattr(a, "parallel", False) else []
+        paths = [runs.resolve_run(n, a.root) for n in names] if not getattr(a, "parallel", False) else []
         if cmd == "compare":
-            cmp = tracking.compare(paths)
+            cmp = runs.compare(paths)
             _emit(json.dumps(cmp, indent=2, default=json_default) if a.json else compare_text(cmp))
             return
         if not a.out:
@@ -389,22 +385,22 @@ def main(a) -> None:
         if a.parallel:
             if len(names) != 1:
                 raise ValueError(f"runs plot --parallel: expected one SWEEP, got {' '.join(names) or 'nothing'}")
-            out = tracking.plot_parallel(names[0], a.out, a.root)
+            out = runs.plot_parallel(names[0], a.out, a.root)
             _emit(json.dumps({"png": str(out)}) if a.json else f"wrote {out}")
             return
         if not paths:
             raise ValueError("runs plot needs at least one RUN")
-        out = tracking.plot(paths, a.out, smooth=a.smooth)
+        out = runs.plot(paths, a.out, smooth=a.smooth)
         _emit(json.dumps({"png": str(out)}) if a.json else f"wrote {out}")
         return
     if len(words) > 1:
         raise ValueError(f"runs: expected at most one ROOT folder, got {' '.join(words)!r} "
                          f"(did you mean `radt-lab runs compare {' '.join(words)}`?)")
     root = words[0] if words else a.root
-    rows = tracking.list_runs(root, env=a.env)
+    rows = runs.list_runs(root, env=a.env)
     if a.where:
-        rows = tracking.where(rows, a.where)
-    rows = tracking.sort_runs(rows, a.sort, descending=a.reverse)
+        rows = runs.where(rows, a.where)
+    rows = runs.sort_runs(rows, a.sort, descending=a.reverse)
     if a.json:
         _emit(json.dumps(rows, indent=2, default=json_default))
     elif not rows:

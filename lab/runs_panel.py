@@ -1,7 +1,7 @@
 """The lab's Runs panel: the runs under the recordings root, their curves, their checkpoints, their
 recordings, in every tab.
 
-One `RunsWatcher` per server polls `radt.tracking.list_runs(root)` in a background thread (cheap: it
+One `RunsWatcher` per server polls `radt.runs.list_runs(root)` in a background thread (cheap: it
 reads only status.json, chosen.json and the tail of metrics.jsonl) and tells each tab's `RunsPanel`
 when a row changed, so a run that is training moves forward on the page by itself.
 
@@ -66,7 +66,7 @@ class RunsWatcher:
 
     def refresh(self) -> bool:
         """Poll once and tell the listeners; True when the rows changed."""
-        from radt.tracking import list_runs
+        from radt.runs import list_runs
 
         try:
             rows, error = list_runs(self.root), ""
@@ -137,7 +137,7 @@ def runs_table(rows: list[dict], what: str = "runs") -> str:
     header) and SR. A sweep's trials come after the other runs, as a group under the sweep's name,
     ranked as `radt-lab runs compare SWEEP` ranks them (the selection rule applied again and again)."""
     from lab.runs_cli import mnc_column
-    from radt.tracking import rank_by_selection
+    from radt.runs import rank_by_selection
 
     if not rows:
         return f"no {what} yet"
@@ -190,15 +190,15 @@ def run_detail(row: dict) -> str:
 
 def checkpoint_entries(run) -> dict[str, str]:
     """{dropdown label: path} of a run's checkpoints, oldest first, then model.pt (the chosen one's
-    copy); regular files inside the run only (tracking.own_file)."""
-    from radt import tracking
+    copy); regular files inside the run only (runs.own_file)."""
+    from radt import runs
 
     out = {}
-    for c in tracking.checkpoints(run):
+    for c in runs.checkpoints(run):
         label = f"step {c['step']} · MNC {_cell(c['mnc'])} · SR {_pct(c['success_rate'])}"
         out[label + (" ★" if c["chosen"] else "")] = c["path"]
-    model = Path(run) / "model.pt"
-    if tracking.own_file(model, Path(run)):
+    model = runs.RunDir(run).model
+    if runs.own_file(model, Path(run)):
         out["model.pt (the chosen checkpoint)"] = str(model)
     return out
 
@@ -251,7 +251,7 @@ def _set_options(dropdown, options: list[str]) -> None:
 
 class Chart:
     """One chart of the panel: which curves it draws and how its y axis reads.
-    kind: "train" | "eval" (tracking.curves); keys: the curves, drawn per run in its colour (the
+    kind: "train" | "eval" (runs.curves); keys: the curves, drawn per run in its colour (the
     first solid, then dashed, dotted); y: the axis label; log: the "log y" control applies; smooth:
     the smoothing applies (raw drawn faint beneath); mnc: values in the env's MNC unit; unit01: SR."""
 
@@ -372,7 +372,7 @@ class RunsPanel:
 
     def env_rows(self) -> list[dict]:
         """This env's runs that pass the filter (all of them when the filter is empty or does not parse)."""
-        from radt.tracking import RunError, where
+        from radt.runs import RunError, where
 
         rows = [r for r in self.rows if r["env"] == self.env]
         expr = str(self.where.value)[:MAX_TEXT].strip()
@@ -476,7 +476,7 @@ class RunsPanel:
 
     def show_selected(self) -> None:
         """Draw the selected run and the overlaid ones unless they are drawn as they are already."""
-        from radt.tracking import recordings, run_labels
+        from radt.runs import recordings, run_labels
 
         with self._lock:
             rows = self.drawn()
@@ -511,7 +511,7 @@ class RunsPanel:
         """Every chart over the drawn runs. The learning rate is drawn times 10^-e (in the axis label),
         so that its ticks are readable; MNC in the env's unit (the maze's 1e-2)."""
         from lab.runs_cli import mnc_unit
-        from radt.tracking import curves, smooth_ema
+        from radt.runs import curves, smooth_ema
 
         data = [curves(r["path"]) for r in rows]
         names = [self.names.get(r["path"], r["name"]) for r in rows]
@@ -543,9 +543,9 @@ class RunsPanel:
 
     # -- tags and note ------------------------------------------------------------------------------
     def save_marks(self) -> bool:
-        """The Tags and Note fields into the selected run's tags.json (tracking.tag / note); a bad tag
+        """The Tags and Note fields into the selected run's tags.json (runs.tag / note); a bad tag
         is a message and nothing is written."""
-        from radt import tracking
+        from radt import runs
 
         with self._lock:
             a = self.row(self.run_choice.value)
@@ -554,7 +554,7 @@ class RunsPanel:
                 return False
             raw = str(self.tags_text.value)[:MAX_TEXT]
             wanted = [t for t in (x.strip() for x in raw.replace(";", ",").split(",")) if t]
-            bad = [t for t in wanted if not tracking.TAG_PATTERN.fullmatch(t)]
+            bad = [t for t in wanted if not runs.TAG_PATTERN.fullmatch(t)]
             if bad:
                 self.marks_md.content = (f"⚠️ tag {bad[0][:80]!r}: expected 1-64 letters, digits or _ . : + - "
                                          "(starting with a letter or digit); nothing saved")
@@ -562,18 +562,18 @@ class RunsPanel:
             try:
                 run = Path(a["path"])
                 # the folder's tags as they are now: the listing's row may predate the last save
-                have = list(tracking.summary(run).get("tags") or [])
+                have = list(runs.summary(run).get("tags") or [])
                 for t in have:
                     if t not in wanted:
-                        tracking.tag(run, t, remove=True)
+                        runs.tag(run, t, remove=True)
                 for t in wanted:
                     if t not in have:
-                        tracking.tag(run, t)
-                tracking.note(run, str(self.note_text.value)[:MAX_TEXT])
-            except tracking.RunError as e:
+                        runs.tag(run, t)
+                runs.note(run, str(self.note_text.value)[:MAX_TEXT])
+            except runs.RunError as e:
                 self.marks_md.content = f"⚠️ {str(e)[:300]}"
                 return False
-            self.marks_md.content = f"saved in `{run.name}/{tracking.TAGS_FILE}`"
+            self.marks_md.content = f"saved in `{run.name}/{runs.RunDir.TAGS}`"
         self.watcher.refresh()  # the table and the filter see the new tags now, not at the next poll
         return True
 
@@ -592,7 +592,7 @@ class RunsPanel:
         self.checkpoint_choice.value = label
 
     def _choose_checkpoint(self) -> None:
-        from radt.tracking import own_file
+        from radt.runs import own_file
 
         with self._lock:
             path = self.checkpoints.get(self.checkpoint_choice.value)
@@ -612,7 +612,7 @@ class RunsPanel:
     # -- recordings -----------------------------------------------------------------------------------
     def _check_recordings(self) -> None:
         """A run's new .rrd/.mcap (`radt-lab eval --record` of a finished run) changes no row."""
-        from radt.tracking import recordings
+        from radt.runs import recordings
 
         a = self.row(self.run_choice.value)
         if a is not None:
@@ -631,7 +631,7 @@ class RunsPanel:
         """Serve the chosen recording with lab.replay on a free port (stopping this tab's previous
         replay); its URL goes in the page. Returns the URL, or None with a message."""
         from lab.replay import ReplayError, replay
-        from radt.tracking import own_file
+        from radt.runs import own_file
 
         with self._lock:
             path = self.recording_paths.get(self.recording_choice.value)

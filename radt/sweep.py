@@ -31,7 +31,7 @@ same trials. Trial i is the run folder `<root>/<name>/<name>-tNNN`, trained by `
 in a Tune worker; its checkpoint evaluations are reported to Tune as they come (MNC, SR, and the
 trial's chosen checkpoint so far). Tune's scalar `objective` (for ASHA) is the chosen checkpoint's
 SR minus its MNC; the ranking that `radt-lab sweep` prints at the end and `radt-lab runs compare
-SWEEP` gives is the selection rule itself (radt.tracking.rank_sweep).
+SWEEP` gives is the selection rule itself (radt.runs.rank_sweep).
 
 With an address, trials run on that Ray cluster's nodes: each needs radt-lab installed, the dataset at
 data.path, and the sweep folder on a filesystem they share (trials write their run folders there).
@@ -317,9 +317,10 @@ def _metrics(ev: dict[str, Any], chosen: dict[str, Any], run_dir: Path) -> dict[
 
 def _mark_trial(run_dir: Path, spec: SweepSpec, index: int) -> None:
     """run.json names the sweep and the trial's index, so a trial copied out of its folder still says so."""
-    info = runs.read_json(run_dir / "run.json")
+    rd = runs.RunDir(run_dir)
+    info = runs.read_json(rd.info)
     if info is not None and info.get("sweep") != spec.name:
-        write_json(run_dir / "run.json", dict(info, sweep=spec.name, trial=index))
+        write_json(rd.info, dict(info, sweep=spec.name, trial=index))
 
 
 def run_trial(config: dict[str, Any], spec: dict[str, Any]) -> None:
@@ -342,12 +343,12 @@ def run_trial(config: dict[str, Any], spec: dict[str, Any]) -> None:
         reported.append(ev["step"])
         tune.report(_metrics(ev, chosen, run_dir))
 
-    status = runs.read_json(run_dir / "status.json") or {}
+    rd = runs.RunDir(run_dir)
+    status = rd.read_status()
     try:
-        if (run_dir / "run.json").exists():
-            for rec in runs.iter_metrics(run_dir / "metrics.jsonl"):
-                if rec.get("kind") == "eval":
-                    evals[rec["step"]] = rec
+        if rd.info.exists():
+            for rec in rd.read_metrics("eval"):
+                evals[rec["step"]] = rec
             # finished, or stopped by the scheduler in an earlier driver: its result stands, reported again
             if status.get("state") not in ("finished", "stopped"):
                 train(resume=run_dir, progress=False, on_checkpoint=on_checkpoint)
@@ -415,12 +416,9 @@ def set_aside_tune_state(folder: Path) -> Path | None:
 def _mark_left_running(folder: Path, state: str, why: str) -> list[Path]:
     """Trials whose status still says running once Tune is done with them: stopped by the scheduler
     (their worker killed before it could say so) or cut off by the driver's end."""
-    from radt.tracking import sweep_trials
-
     marked = []
-    for run in sweep_trials(folder):
-        st = runs.read_json(run / "status.json") or {}
-        if st.get("state") == "running":
+    for run in runs.sweep_trials(folder):
+        if runs.RunDir(run).read_status().get("state") == "running":
             runs.set_status(run, state, error=why)
             marked.append(run)
     return marked

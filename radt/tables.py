@@ -17,7 +17,8 @@ Where each number comes from:
   the training-time eval line of the chosen step (evaluation seed 0). The cell is the mean ± std over the
   runs of one (algo, setting), i.e. over training seeds as in the paper, with their number n.
 
-Stds are population stds (ddof 0), as radt.evaluate and radt.tracking report them.
+Stds are population stds (ddof 0), as radt.evaluate and radt.runs report them. Run folders are read
+through radt.runs.RunDir, which also has the rule for which evaluation stands for a run.
 """
 
 from __future__ import annotations
@@ -28,7 +29,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from radt import runs, tracking
+from radt import runs
+from radt.runs import RunDir
 from radt.io import atomic_write
 from radt.baselines import NAMES as BASELINE_NAMES
 
@@ -146,20 +148,20 @@ def _read_result(path: Path) -> dict[str, Any]:
 
 def _config(run: Path) -> dict[str, Any] | None:
     try:
-        return tracking.load_config(run)
+        return RunDir(run).read_config()
     except Exception:  # no or unreadable config.yaml: the caller says what that means for it
         return None
 
 
 def _run_default_eval(run: Path) -> Path:
-    """A RADT run's `--suite default` task result, by the rule tracking applies to a run's eval folder
-    (its model.pt's, else its latest checkpoint's)."""
+    """A RADT run's `--suite default` task result, the one that stands for the run (RunDir.evaluations:
+    its chosen model's, else its latest checkpoint's)."""
     cfg = _config(run)
     if cfg and cfg.get("algo"):
         raise ValueError(f"--radt {run}: a {cfg['algo']} baseline run; --radt takes a RADT run or its evaluation JSON")
-    res = tracking.eval_results(run).get(("default", "task"))
+    res = RunDir(run).evaluations().get(("default", "task"))
     if res is None:
-        raise FileNotFoundError(f"--radt {run}: no default-suite evaluation in {run / 'eval'}; run "
+        raise FileNotFoundError(f"--radt {run}: no default-suite evaluation in {RunDir(run).eval_dir}; run "
                                 f"`radt-lab eval {run} --suite default` first")
     return Path(res["file"])
 
@@ -168,16 +170,16 @@ def _training_config(path: Path, res: dict) -> tuple[dict | None, str]:
     """The config RADT was trained with, and where it was found: the run folder the result sits in or
     names, else the checkpoint file beside it (the shipped layout: eval.json next to model.pt)."""
     candidates = []
-    if path.parent.name == "eval":
+    if path.parent.name == RunDir.EVAL:
         candidates.append(path.parent.parent)
     ckpt = Path(str(res.get("checkpoint", "")))
     if res.get("checkpoint") and ckpt.exists():
-        candidates.append(ckpt.parent.parent if ckpt.parent.name == "checkpoints" else ckpt.parent)
+        candidates.append(ckpt.parent.parent if ckpt.parent.name == RunDir.CHECKPOINTS else ckpt.parent)
     for run in candidates:
         cfg = _config(run)
         if cfg is not None:
-            return cfg, str(run / "config.yaml")
-    for f in ([ckpt] if res.get("checkpoint") and ckpt.is_file() else []) + [path.parent / "model.pt"]:
+            return cfg, str(RunDir(run).config)
+    for f in ([ckpt] if res.get("checkpoint") and ckpt.is_file() else []) + [path.parent / RunDir.MODEL]:
         if f.is_file():
             try:  # the shipped models keep their config inside the checkpoint
                 from radt.policy import read_checkpoint
@@ -204,7 +206,7 @@ def radt_cells(kind: Kind, radt: str | Path | None = None, runs_root: str | Path
                                         "--suite default` writes, e.g. RUN/eval/default-model.json)")
             path = p
         else:
-            path = _run_default_eval(p if p.is_dir() else tracking.resolve_run(p, runs_root))
+            path = _run_default_eval(p if p.is_dir() else runs.resolve_run(p, runs_root))
     res = _read_result(path)
     if res.get("algo"):
         raise ValueError(f"--radt {path}: a {res['algo']} baseline's evaluation; --radt takes a RADT evaluation")
@@ -236,49 +238,30 @@ def radt_cells(kind: Kind, radt: str | Path | None = None, runs_root: str | Path
 
 # -- ours: the baselines, one finished run per (algo, setting, training seed) ----------------------
 
-def _candidate_runs(root: Path) -> list[Path]:
-    """Run folders directly under root and the trials of sweep folders in it (as `radt-lab runs` lists)."""
-    out = []
-    for p in sorted(root.iterdir()):
-        if p.is_symlink() or not p.is_dir():
-            continue
-        out.extend([p] if tracking.is_run(p) else tracking.sweep_trials(p))
-    return out
-
-
-def _chosen_eval_file(run: Path, chosen: dict, setting, kind: Kind, min_episodes: int = 0) -> tuple[dict, Path] | None:
-    """The `radt-lab baseline eval` result of the run's chosen checkpoint (model.pt is a copy of it) on
-    the run's setting over at least `min_episodes` episodes: the one with the most evaluation seeds, then the newest."""
-    names = {"model", Path(str(chosen.get("checkpoint", ""))).stem}
-    best = None
-    for f in sorted((run / "eval").glob("*.json")):
-        res = runs.read_json(f)
-        if not isinstance(res, dict) or Path(str(res.get("checkpoint", ""))).stem not in names:
-            continue
-        if res.get("step") is not None and chosen.get("step") is not None and int(res["step"]) != int(chosen["step"]):
-            continue  # an older model.pt's evaluation, or another checkpoint of the same name
+def _chosen_eval(rd: RunDir, setting, kind: Kind, min_episodes: int = 0) -> tuple[dict, Path] | None:
+    """The run's setting in the evaluation that stands for the run (RunDir.evaluations), where that is its
+    chosen model's task result over at least `min_episodes` episodes."""
+    for res in rd.evaluations().values():
+        if not res["chosen"] or res.get("prompt", "task") not in ("task", None):
+            continue  # another checkpoint's evaluation, or a prompt ablation
         if not isinstance(res.get("episodes"), int) or res["episodes"] < min_episodes:
             continue  # a quick look, not the table's protocol
         for s in res.get("settings") or []:
             v = (s.get("setting") or {}).get(kind.key)
             if v is not None and same_setting(v, setting):
-                rank = (len(res.get("seeds") or [0]), f.stat().st_mtime)
-                if best is None or rank > best[0]:
-                    best = (rank, (s | {"seeds": res.get("seeds") or [0], "episodes": res["episodes"]}, f))
-    return best[1] if best else None
-
-
-def _eval_line(run: Path, step) -> dict | None:
-    for rec in runs.iter_metrics(run / "metrics.jsonl"):
-        if rec.get("kind") == "eval" and rec.get("step") == step:
-            return rec
+                return s | {"seeds": res.get("seeds") or [0], "episodes": res["episodes"]}, Path(res["file"])
     return None
+
+
+def _eval_line(rd: RunDir, step) -> dict | None:
+    return next((rec for rec in rd.read_metrics("eval") if rec.get("step") == step), None)
 
 
 def run_result(run: Path, kind: Kind, protocol: Protocol = PROTOCOL) -> tuple[str, dict[str, Any]]:
     """("used", result) | ("skipped", {"reason"}) for a baseline run of this env | ("other", {"reason"})
     for a folder that is not one (a RADT run, another env's). A run short of the protocol is skipped."""
     run = Path(run)
+    rd = RunDir(run)
     cfg = _config(run)
     base = {"run": run.name, "path": str(run)}
     if cfg is None:
@@ -302,12 +285,11 @@ def run_result(run: Path, kind: Kind, protocol: Protocol = PROTOCOL) -> tuple[st
     state = runs.state_of(run)
     if state != "finished":
         return "skipped", base | {"reason": f"not finished (state: {state})"}
-    status = runs.read_json(run / "status.json") or {}
-    trained = status.get("step")
+    trained = rd.read_status().get("step")
     if not isinstance(trained, int) or trained < protocol.steps:
         return "skipped", base | {"reason": f"trained {trained if trained is not None else 'an unknown number of'} "
                                             f"updates; the table's protocol is >= {protocol.steps:,}"}
-    chosen = runs.read_json(run / "chosen.json") or status.get("chosen")
+    chosen = rd.read_chosen()
     if not chosen or "step" not in chosen:
         return "skipped", base | {"reason": "finished without a chosen checkpoint (no chosen.json)"}
     def short(episodes, where):
@@ -315,12 +297,12 @@ def run_result(run: Path, kind: Kind, protocol: Protocol = PROTOCOL) -> tuple[st
             f"its number is over {episodes if episodes is not None else 'an unknown number of'} evaluation episodes "
             f"({where}); the table's protocol is >= {protocol.episodes}")}
 
-    found = _chosen_eval_file(run, chosen, setting, kind, protocol.episodes)
+    found = _chosen_eval(rd, setting, kind, protocol.episodes)
     if found is not None:
         s, f = found
         return "used", base | {"step": chosen["step"], "mnc": s["mnc"], "success_rate": s["success_rate"],
                                "seeds": list(s["seeds"]), "episodes": s["episodes"], "source": str(f.relative_to(run))}
-    line, source = _eval_line(run, chosen["step"]), f"metrics.jsonl eval line, step {chosen['step']}"
+    line, source = _eval_line(rd, chosen["step"]), f"metrics.jsonl eval line, step {chosen['step']}"
     if line is None and "mnc" in chosen and "success_rate" in chosen:
         # chosen.json is a copy of that line (the selection rule returns it): a trimmed metrics.jsonl loses nothing
         line, source = chosen, f"chosen.json, step {chosen['step']}"
@@ -340,7 +322,7 @@ def baseline_runs(kind: Kind, runs_root: str | Path = "recordings", protocol: Pr
     out: dict[str, list[dict]] = {"used": [], "skipped": [], "other": []}
     if not root.is_dir():
         return out
-    for run in _candidate_runs(root):
+    for run, _ in runs.listing.run_folders(root):
         what, rec = run_result(run, kind, protocol)
         out[what].append(rec)
     return out
@@ -360,8 +342,8 @@ def baseline_cells(used: list[dict], kind: Kind) -> dict[str, list[tuple[Any, di
     cells: dict[str, list[tuple[Any, dict]]] = {}
     for algo, rows in groups.items():
         for v, members in rows:
-            mnc, mnc_std = tracking.mean_std([kind.mnc_scale * m["mnc"] for m in members])
-            sr, sr_std = tracking.mean_std([m["success_rate"] for m in members])
+            mnc, mnc_std = runs.mean_std([kind.mnc_scale * m["mnc"] for m in members])
+            sr, sr_std = runs.mean_std([m["success_rate"] for m in members])
             seeds = [m.get("train_seed") for m in members]
             cells.setdefault(algo, []).append((v, {
                 "mnc": mnc, "mnc_std": mnc_std, "success_rate": sr, "success_rate_std": sr_std, "n": len(members),

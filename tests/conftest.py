@@ -31,7 +31,7 @@ def tiny_fetch(tmp_path_factory):
     return collect("fetch", steps=500, out=tmp_path_factory.mktemp("data") / "fetch", workers=1, progress=False)
 
 
-# -- run folders in each state (tracking's and the runs CLI's tests) --------------------------------
+# -- run folders in each state (radt.runs' and the runs CLI's tests) --------------------------------
 
 
 @pytest.fixture

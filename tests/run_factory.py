@@ -1,4 +1,4 @@
-"""Run directories made by hand, as radt.train writes them: one factory for the tracking tests and the
+"""Run directories made by hand, as radt.train writes them: one factory for the radt.runs tests and the
 lab's Runs panel tests (they differ in the env, the curves' offset and what a checkpoint file holds)."""
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ def make_run(root, name, *, env: str = "maze", overrides=(), state: str = "finis
     steps of `evals` = {step: (mnc, sr)}), checkpoints, chosen.json.
 
     offset: added to the loss and avoid-loss curves (tells runs apart in charts). write_checkpoint(path,
-    step): what a checkpoint file holds (default: placeholder bytes, which tracking never reads).
+    step): what a checkpoint file holds (default: placeholder bytes, which radt.runs never reads).
     ablations: eval lines also carry the z0 / no-avoid MNC (as train.eval_ablations logs them).
     live: the status belongs to this process (a "running" run of this host); else pid (default 1).
     suites = {file stem: {n_avoid: (mnc, sr)}} become eval/*.json (maze), evaluated over `eval_seeds`;

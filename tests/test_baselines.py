@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from radt import runs, tracking
+from radt import runs
 from radt.baselines import amlag, wgcsl
 from radt.baselines.common import GoalPolicy, evaluate_run
 from radt.baselines.task import (FETCH_Z_DROP, AugmentedEnv, BaselineData, BaselineTask, augment, centres_from_boxes,
@@ -298,7 +298,7 @@ def test_short_training_run_writes_a_run_folder_that_loads_and_evaluates(tiny_ma
     assert json.loads((run / "chosen.json").read_text()) == runs.select_checkpoint(evals)  # radt's rule
     assert runs.read_json(run / "status.json")["state"] == "finished"
 
-    (row,) = tracking.list_runs(tmp_path)  # `radt-lab runs` lists it
+    (row,) = runs.list_runs(tmp_path)  # `radt-lab runs` lists it
     assert row["env"] == "maze" and row["preset"] == "wgcsl-maze" and row["chosen_step"] in (3, 6)
 
     policy = GoalPolicy.from_checkpoint(run / "model.pt")
@@ -346,7 +346,7 @@ def test_short_amlag_run_writes_a_run_folder_that_baseline_eval_evaluates(tiny_m
     evals = [r for r in recs if r["kind"] == "eval"]
     assert json.loads((run / "chosen.json").read_text()) == runs.select_checkpoint(evals)
     assert runs.read_json(run / "status.json")["state"] == "finished"
-    assert tracking.list_runs(tmp_path)[0]["preset"] == "amlag-maze"
+    assert runs.list_runs(tmp_path)[0]["preset"] == "amlag-maze"
     policy = GoalPolicy.from_checkpoint(run / "model.pt")
     assert policy.algo == "amlag" and policy.task == BaselineTask("maze", n_avoid=1)
     import torch

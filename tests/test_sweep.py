@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from radt import runs, tracking
+from radt import runs
 from radt.sweep import SweepError, SweepSpec, check_spec, expand, load_spec, trial_config
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -150,19 +150,19 @@ def test_tiny_sweep_on_local_ray(tiny_maze, tmp_path, ray_env):
     done = subprocess.run(sweep_cmd(f), cwd=tmp_path, env=ray_env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-3000:] + done.stdout[-3000:]
     folder = tmp_path / "runs" / "tiny"
-    trials = tracking.sweep_trials(folder)
+    trials = runs.sweep_trials(folder)
     assert [t.name for t in trials] == ["tiny-t000", "tiny-t001"]
     sweep = json.loads((folder / "sweep.json").read_text())
     for t, values in zip(trials, sweep["trials"]):
-        cfg = tracking.load_config(t)
+        cfg = runs.load_config(t)
         assert cfg["model"]["n_layer"] == values["model.n_layer"] and cfg["model"]["adelta"] == values["model.adelta"]
         assert json.loads((t / "run.json").read_text())["sweep"] == "tiny"
         # ASHA may stop one at the first checkpoint; anything else, say what the trial's status says
         assert runs.state_of(t) in ("finished", "stopped"), (t / "status.json").read_text()
-    rows = tracking.list_runs(tmp_path / "runs")
+    rows = runs.list_runs(tmp_path / "runs")
     assert {r["sweep"] for r in rows} == {"tiny"} and len(rows) == 2
     assert "RANK" in done.stdout and "best config" in done.stdout
-    assert tracking.rank_sweep(folder)["best"] is not None
+    assert runs.rank_sweep(folder)["best"] is not None
 
 
 def _descendants(pid: int) -> list[int]:

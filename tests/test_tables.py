@@ -1,5 +1,5 @@
 """`radt-lab table fetch-widths|maze-counts` (radt/tables.py): the paper's Tables 1-2 beside ours, from
-baseline run folders made here in the layout radt/runs.py and radt/baselines/common.py write."""
+baseline run folders made here in the layout radt/runs/rundir.py lists and radt/baselines/common.py writes."""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """What every baseline shares: its config sections, its checkpoint file, its policy (radt.evaluate's
 PolicyLike; `load_policy` builds it from a checkpoint as the class its algorithm names, the one path
 both training-time evaluation and `radt-lab baseline eval` take), and the run folder it trains into,
-which is radt's (radt/runs.py): config.yaml, run.json, status.json, metrics.jsonl, checkpoints/step-*.pt,
+which is radt's (radt/runs/rundir.py): config.yaml, run.json, status.json, metrics.jsonl, checkpoints/step-*.pt,
 chosen.json by the same selection rule, model.pt. So `radt-lab runs` lists a baseline run beside RADT
 runs, and its MNC and SR come from the same rollouts (radt.evaluate.evaluate_setting, episode seeds and all).
 
@@ -263,7 +263,7 @@ def checkpoint_and_evaluate(run_dir: Path, ckpt: dict, policy: GoalPolicy, episo
     """Write checkpoints/step-N.pt, evaluate it on the run's own setting (evaluation seed 0, as radt's
     trainer does), log the eval line, update chosen.json by radt's selection rule."""
     step = ckpt["step"]
-    rel = f"checkpoints/step-{step:06d}.pt"
+    rel = runs.RunDir.checkpoint_name(step)
     torch_save(run_dir / rel, ckpt)
     t0 = time.time()
     s = evaluate_setting(policy, policy.task.env, policy.task.env_options(), episodes=episodes, seeds=[0],
@@ -272,7 +272,7 @@ def checkpoint_and_evaluate(run_dir: Path, ckpt: dict, policy: GoalPolicy, episo
           "setting": s["setting"], "episodes": episodes, "eval_seconds": round(time.time() - t0, 2)}
     log.write(ev)
     evals.append(ev)
-    write_json(run_dir / "chosen.json", runs.select_checkpoint(evals))
+    write_json(runs.RunDir(run_dir).chosen, runs.select_checkpoint(evals))
     return ev
 
 
@@ -317,7 +317,7 @@ def _train_loop(cfg, algo_name, make_algo, task: BaselineTask, ds, run_dir: Path
     data = BaselineData.from_dataset(ds, task, seed=cfg.data.obstacle_seed)
     algo = make_algo(task, ds.spec.action_dim, data)
     algo.set_normalizers(*data.stats())
-    log = runs.MetricsLog(run_dir / "metrics.jsonl")
+    log = runs.MetricsLog(runs.RunDir(run_dir).metrics)
     log.write({"kind": "info", "step": 0, "algo": algo_name, "obstacle_seconds": round(time.time() - t0, 2),
                "state_dim": task.state_dim, "episodes": len(data),
                "parameters": sum(p.numel() for n in algo.nets for p in n.parameters())})
@@ -362,7 +362,7 @@ def _train_loop(cfg, algo_name, make_algo, task: BaselineTask, ds, run_dir: Path
 def finish_run(run_dir: Path, evals: list[dict], step: int, wall_time: float) -> dict | None:
     chosen = runs.select_checkpoint(evals)
     if chosen is not None:
-        shutil.copyfile(run_dir / chosen["checkpoint"], run_dir / "model.pt")
+        shutil.copyfile(run_dir / chosen["checkpoint"], runs.RunDir(run_dir).model)
     runs.set_status(run_dir, "finished", step=step, wall_time=wall_time, chosen=chosen)
     return chosen
 
@@ -388,7 +388,7 @@ def evaluate_run(target: str | Path, episodes: int = 60, seeds=(0,), out: str | 
               "checkpoint": str(ckpt), "step": policy.step}
     if task.impassable:
         result["impassable"] = True
-    out_dir = Path(out) if out else (run_dir / "eval" if run_dir else ckpt.parent / "eval")
+    out_dir = Path(out) if out else (runs.RunDir(run_dir).eval_dir if run_dir else ckpt.parent / runs.RunDir.EVAL)
     out_dir.mkdir(parents=True, exist_ok=True)
     stem = f"{suite}-{ckpt.stem}"
     table = markdown_table(result)

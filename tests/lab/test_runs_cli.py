@@ -1,5 +1,5 @@
 """The `radt-lab runs` command line (lab/runs_cli.py): its table, JSON and compare text; what it reads
-(radt.tracking) is tested in tests/test_tracking.py."""
+(radt.runs) is tested in tests/runs/."""
 
 import json
 
@@ -7,7 +7,7 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from lab import cli, runs_cli
-from radt import tracking
+from radt import runs
 from run_factory import make_run
 
 
@@ -40,7 +40,7 @@ def test_compare_text_names_the_keys_filled_from_defaults(tmp_path):
     del cfg["model"]["max_timestep"]  # made before the key existed
     cfg["model"]["future_knob"] = 3  # a key this code does not know
     (old / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
-    text = runs_cli.compare_text(tracking.compare([old, new]))
+    text = runs_cli.compare_text(runs.compare([old, new]))
     assert "made before it existed: model.future_knob ([2]), model.max_timestep ([1])" in text
 
 
@@ -48,7 +48,7 @@ def test_compare_text_gives_maze_mnc_in_the_papers_units_over_seeds(tmp_path):
     paths = [make_run(tmp_path, f"s{seed}", overrides=[f"train.seed={seed}"],
                       suites={"default-model": {1: (m, 0.5), 3: (m, 0.4)}})
              for seed, m in enumerate((0.02, 0.04, 0.06))]
-    text = runs_cli.compare_text(tracking.compare(paths))
+    text = runs_cli.compare_text(runs.compare(paths))
     assert "train.seed" in text and "seeds MNC" in text
     assert f"4.000±{np.std([2, 4, 6]):.3f}" in text  # 0.04 in 1e-2 units, std over the three seeds
 
@@ -57,7 +57,7 @@ def test_compare_text_shows_the_task_result_and_the_ablations_under_their_own_na
     suites = {"in_dist-model": {1: (0.00261, 0.7)}, "in_dist-model-no-avoid": {1: (0.00185, 0.8)}}
     a, b = (make_run(tmp_path, n, overrides=[f"model.adelta={i}"], evals={50: (0.01, 0.5), 200: (0.02, 0.5)},
                      steps=(50, 200), total=200, suites=suites) for i, n in enumerate("ab"))
-    text = runs_cli.compare_text(tracking.compare([a, b]))
+    text = runs_cli.compare_text(runs.compare([a, b]))
     task = text.split("evaluation: suite in_dist, prompt task (radt-lab eval)\n", 1)[1].split("\n\n", 1)[0]
     ablation = text.split("evaluation: suite in_dist, prompt no-avoid (ablation) (radt-lab eval)\n", 1)[1].split("\n\n")[0]
     assert "0.261" in task and "0.185" not in task and "0.185" in ablation

@@ -75,7 +75,7 @@ def direct_rollout(path, s):
 
 
 def test_panel_lists_runs_with_state_metrics_and_curves(lab_runs):
-    from radt.tracking import smooth_ema
+    from radt.runs import smooth_ema
 
     lab, a, b, start = lab_runs
     client, s = connect(lab)
@@ -156,7 +156,7 @@ def test_three_runs_overlaid_smoothed_and_on_a_log_axis(lab_runs, tmp_path):
 
 
 def test_filter_by_tag_and_where_and_tags_and_notes_edited_in_the_panel(lab_runs):
-    from radt import tracking
+    from radt import runs
 
     lab, a, b, start = lab_runs
     client, s = connect(lab)
@@ -165,7 +165,7 @@ def test_filter_by_tag_and_where_and_tags_and_notes_edited_in_the_panel(lab_runs
     client.set_gui(p.note_text, "the paper's settings")
     client.set_gui(p.marks_button, True)
     wait_until(lambda: "saved" in p.marks_md.content, what="tags saved")
-    assert tracking.summary(a)["tags"] == ["baseline", "paper"] and tracking.summary(a)["note"] == "the paper's settings"
+    assert runs.summary(a)["tags"] == ["baseline", "paper"] and runs.summary(a)["note"] == "the paper's settings"
     wait_until(lambda: "`baseline, paper`" in p.table.content, timeout=5, what="the tags in the table")
     # filter by tag, then by a --where over columns and config keys
     client.set_gui(p.where, "tags=baseline")
@@ -185,10 +185,10 @@ def test_filter_by_tag_and_where_and_tags_and_notes_edited_in_the_panel(lab_runs
     client.set_gui(p.tags_text, "paper, no spaces allowed")
     client.set_gui(p.marks_button, True)
     wait_until(lambda: "nothing saved" in p.marks_md.content, what="the refusal")
-    assert tracking.summary(a)["tags"] == ["baseline", "paper"]
+    assert runs.summary(a)["tags"] == ["baseline", "paper"]
     client.set_gui(p.tags_text, "paper")
     client.set_gui(p.marks_button, True)
-    wait_until(lambda: tracking.summary(a)["tags"] == ["paper"], what="the tag removed")
+    wait_until(lambda: runs.summary(a)["tags"] == ["paper"], what="the tag removed")
     client.close()
 
 

@@ -17,8 +17,9 @@ import pytest
 
 from lab.cli import main
 from radt import runs
+from radt.io import write_json
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 TINY = ["model.n_layer=1", "model.n_head=2", "model.embed_dim=16", "model.max_timestep=512", "train.batch_size=4",
         "train.eval_episodes=2", "train.threads=1", "relabel.w_max=0.4"]
 HOLD = ("import sys, time, pathlib; from radt import runs\n"
@@ -79,9 +80,9 @@ def test_the_heartbeat_beats_on_a_timer_and_stops_with_the_writer(tmp_path):
     assert runs.lock_held(run) is False
     # a run of another host is judged by its heartbeat alone
     st = runs.read_json(run / "status.json")
-    runs.write_json(run / "status.json", dict(st, state="running", host="elsewhere", heartbeat=time.time()))
+    write_json(run / "status.json", dict(st, state="running", host="elsewhere", heartbeat=time.time()))
     assert runs.state_of(run) == "running"
-    runs.write_json(run / "status.json", dict(st, state="running", host="elsewhere",
+    write_json(run / "status.json", dict(st, state="running", host="elsewhere",
                                               heartbeat=time.time() - runs.HEARTBEAT_STALE_S - 1))
     assert runs.state_of(run) == "crashed"
 

@@ -1,4 +1,4 @@
-"""`radt-lab runs export --mlflow DIR` (radt/mlflow_export.py): run folders into a local MLflow file
+"""`radt-lab runs export --mlflow DIR` (radt.runs.export): run folders into a local MLflow file
 store, read back through MLflow's own client. Skips where the mlflow extra is not installed."""
 
 import os
@@ -6,7 +6,7 @@ import os
 import pytest
 
 from lab.cli import main
-from radt import tracking
+from radt import runs
 from run_factory import make_run
 
 mlflow = pytest.importorskip("mlflow")
@@ -18,8 +18,8 @@ def test_runs_read_back_through_mlflows_client(tmp_path, capsys):
     root, store = tmp_path / "runs", tmp_path / "mlruns"
     a = make_run(root, "a", overrides=["model.n_layer=2"], ablations=True, evals={10: (0.05, 0.5), 20: (0.03, 0.52)})
     b = make_run(root, "b", state="crashed", steps=(10,), evals={10: (0.07, 0.4)})
-    tracking.tag(a, "baseline")
-    tracking.note(a, "the paper's settings")
+    runs.tag(a, "baseline")
+    runs.note(a, "the paper's settings")
     assert main(["runs", "export", "a", "b", "--root", str(root), "--mlflow", str(store)]) == 0
     assert "exported a as MLflow run" in capsys.readouterr().out
 

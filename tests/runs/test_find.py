@@ -1,12 +1,12 @@
-"""Finding runs (radt.tracking): --where expressions, sorting by config keys, tags and notes, sweeps
+"""Finding runs (radt.runs: listing, query, marks, sweeps): --where expressions, sorting by config keys, tags and notes, sweeps
 as folders of run folders and their ranking by the selection rule, on run folders made by hand."""
 
 import json
 
 import pytest
 
-from radt import tracking
-from radt.tracking import ExprError, RunError
+from radt import runs
+from radt.runs import ExprError, RunError
 from run_factory import make_run
 
 
@@ -27,10 +27,10 @@ def names(rows):
 
 
 def test_list_runs_includes_a_sweeps_trials(found):
-    rows = {r["name"]: r for r in tracking.list_runs(found)}
+    rows = {r["name"]: r for r in runs.list_runs(found)}
     assert set(rows) == {"solo", "fetch1", "tune-t0", "tune-t1", "tune-t2"}
     assert rows["tune-t1"]["sweep"] == "tune" and rows["solo"]["sweep"] is None
-    assert tracking.resolve_run("tune-t1", found) == found / "tune" / "tune-t1"  # a trial by its name
+    assert runs.resolve_run("tune-t1", found) == found / "tune" / "tune-t1"  # a trial by its name
 
 
 @pytest.mark.parametrize("expr,want", [
@@ -45,8 +45,8 @@ def test_list_runs_includes_a_sweeps_trials(found):
     ("record.sinks=rrd", []),
 ])
 def test_where_filters_on_columns_and_config_keys(found, expr, want):
-    rows = tracking.list_runs(found)
-    assert sorted(names(tracking.where(rows, expr))) == sorted(want)
+    rows = runs.list_runs(found)
+    assert sorted(names(runs.where(rows, expr))) == sorted(want)
 
 
 @pytest.mark.parametrize("expr,message", [
@@ -63,53 +63,53 @@ def test_where_filters_on_columns_and_config_keys(found, expr, want):
 ])
 def test_bad_expressions_name_the_token_and_what_was_expected(found, expr, message):
     with pytest.raises(ExprError, match=message):
-        tracking.where(tracking.list_runs(found), expr)
+        runs.where(runs.list_runs(found), expr)
 
 
 def test_where_refuses_unknown_keys_and_type_mismatches(found):
-    rows = tracking.list_runs(found)
+    rows = runs.list_runs(found)
     with pytest.raises(RunError, match="'model.nlayer': unknown key.*did you mean model.n_layer"):
-        tracking.where(rows, "env=maze or model.nlayer=2")  # the key of a branch never reached too
+        runs.where(rows, "env=maze or model.nlayer=2")  # the key of a branch never reached too
     with pytest.raises(RunError, match="model.n_layer < 'two': model.n_layer holds numbers; expected a number"):
-        tracking.where(rows, "n_layer<two")
+        runs.where(rows, "n_layer<two")
     with pytest.raises(RunError, match="tags holds a list; expected = or !="):
-        tracking.where(rows, "tags>a")
+        runs.where(rows, "tags>a")
     with pytest.raises(RunError, match="'knob': ambiguous; expected one of a.knob, b.knob"):
-        tracking.resolve_key("knob", {"a.knob", "b.knob"}, "--where key")
+        runs.resolve_key("knob", {"a.knob", "b.knob"}, "--where key")
 
 
 def test_sort_by_config_keys_and_best_aliases_missing_last(found):
-    rows = tracking.list_runs(found)
-    assert names(tracking.sort_runs(rows, "best.mnc")) == ["tune-t1", "solo", "tune-t0", "fetch1", "tune-t2"]
-    by_layers = names(tracking.sort_runs(rows, "model.n_layer", descending=True))
+    rows = runs.list_runs(found)
+    assert names(runs.sort_runs(rows, "best.mnc")) == ["tune-t1", "solo", "tune-t0", "fetch1", "tune-t2"]
+    by_layers = names(runs.sort_runs(rows, "model.n_layer", descending=True))
     assert by_layers[:2] == ["fetch1", "tune-t2"] and by_layers[-1] == "tune-t0"
-    assert names(tracking.sort_runs(rows, "n_layer")) == names(tracking.sort_runs(rows, "model.n_layer"))
+    assert names(runs.sort_runs(rows, "n_layer")) == names(runs.sort_runs(rows, "model.n_layer"))
     with pytest.raises(RunError, match="--sort 'speed': unknown key"):
-        tracking.sort_runs(rows, "speed")
+        runs.sort_runs(rows, "speed")
 
 
 def test_tags_and_notes_live_in_the_run_folder(found):
     run = found / "solo"
-    assert tracking.tag(run, "baseline") == ["baseline"]
-    assert tracking.tag(run, "paper") == ["baseline", "paper"]
-    assert tracking.tag(run, "baseline") == ["baseline", "paper"]  # once
-    assert tracking.note(run, "  the paper's\nsettings ") == "the paper's settings"
+    assert runs.tag(run, "baseline") == ["baseline"]
+    assert runs.tag(run, "paper") == ["baseline", "paper"]
+    assert runs.tag(run, "baseline") == ["baseline", "paper"]  # once
+    assert runs.note(run, "  the paper's\nsettings ") == "the paper's settings"
     assert json.loads((run / "tags.json").read_text()) == {"tags": ["baseline", "paper"], "note": "the paper's settings"}
-    assert tracking.tag(run, "baseline", remove=True) == ["paper"]
-    row = tracking.summary(run)
+    assert runs.tag(run, "baseline", remove=True) == ["paper"]
+    row = runs.summary(run)
     assert row["tags"] == ["paper"] and row["note"] == "the paper's settings"
-    assert names(tracking.where(tracking.list_runs(found), "tags=paper")) == ["solo"]
+    assert names(runs.where(runs.list_runs(found), "tags=paper")) == ["solo"]
     with pytest.raises(RunError, match="has no such tag"):
-        tracking.tag(run, "nope", remove=True)
+        runs.tag(run, "nope", remove=True)
     with pytest.raises(RunError, match="tag 'two words': expected 1-64 letters"):
-        tracking.tag(run, "two words")
+        runs.tag(run, "two words")
     with pytest.raises(RunError, match="not a run directory"):
-        tracking.note(found / "tune", "x")
+        runs.note(found / "tune", "x")
     assert not list(run.glob(".tags.json.*"))  # no temporary file left behind
 
 
 def test_rank_sweep_by_the_selection_rule(found):
-    r = tracking.rank_sweep("tune", found)
+    r = runs.rank_sweep("tune", found)
     assert r["sweep"] == "tune" and r["differing"] == {"model.n_layer": [1, 2, 3]}
     # t0 has the best SR (0.60); t1 is within 0.05 of it with a lower MNC: the rule picks t1
     assert [(e["rank"], [r["trials"][i]["name"] for i in e["runs"]]) for e in r["ranking"]] == [
@@ -117,7 +117,7 @@ def test_rank_sweep_by_the_selection_rule(found):
     assert r["ranking"][2]["n"] == 0 and r["ranking"][2]["mnc"] is None
     assert r["best"]["run"].endswith("tune-t1")
     assert r["best"]["config"]["model"]["n_layer"] == 2 and r["best"]["config"]["run"]["name"] == ""
-    assert tracking.rank_sweep(found / "tune")["sweep"] == "tune"  # by path too
+    assert runs.rank_sweep(found / "tune")["sweep"] == "tune"  # by path too
 
 
 def test_rank_sweep_averages_seed_repeats(tmp_path):
@@ -125,7 +125,7 @@ def test_rank_sweep_averages_seed_repeats(tmp_path):
         for seed, ev in seeds.items():
             make_run(tmp_path / "s", f"lr{lr}-s{seed}", overrides=[f"train.lr={lr}", f"train.seed={seed}"],
                      evals={10: ev}, steps=(10,))
-    r = tracking.rank_sweep(tmp_path / "s")
+    r = runs.rank_sweep(tmp_path / "s")
     first, second = r["ranking"]
     # 3e-4: mean SR 0.5 is not within 0.05 of 0.6, so 1e-4 (mean MNC 0.05) ranks first despite its MNC
     assert first["config"] == {"train.lr": 0.0001} and first["n"] == 2
@@ -140,23 +140,23 @@ def test_sweep_named_in_run_json_and_bad_sweeps(tmp_path):
         run = make_run(tmp_path, f"r{i}", evals={10: (0.1 * (i + 1), 0.5)}, steps=(10,))
         info = json.loads((run / "run.json").read_text())
         write_json(run / "run.json", dict(info, sweep="remote"))
-    assert [t.name for t in tracking.resolve_sweep("remote", tmp_path)[1]] == ["r0", "r1"]
-    assert tracking.rank_sweep("remote", tmp_path)["best"]["run"].endswith("r0")
+    assert [t.name for t in runs.resolve_sweep("remote", tmp_path)[1]] == ["r0", "r1"]
+    assert runs.rank_sweep("remote", tmp_path)["best"]["run"].endswith("r0")
     (tmp_path / "empty").mkdir()
     with pytest.raises(RunError, match="holds no trial run folders yet"):
-        tracking.resolve_sweep("empty", tmp_path)
+        runs.resolve_sweep("empty", tmp_path)
     with pytest.raises(RunError, match="sweep 'nope': not a folder of run folders"):
-        tracking.resolve_sweep("nope", tmp_path)
+        runs.resolve_sweep("nope", tmp_path)
 
 
 def test_parallel_plot_of_a_sweep(found, tmp_path, capsys):
     from lab import cli
 
     out = tmp_path / "out" / "par.png"
-    assert tracking.plot_parallel("tune", out, found, dpi=40) == out
+    assert runs.plot_parallel("tune", out, found, dpi=40) == out
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     with pytest.raises(ValueError, match="expected a .png"):
-        tracking.plot_parallel("tune", tmp_path / "par.pdf", found)
+        runs.plot_parallel("tune", tmp_path / "par.pdf", found)
     assert cli.main(["runs", "plot", "tune", "--parallel", "--out", str(tmp_path / "cli.png"), "--root", str(found)]) == 0
     assert (tmp_path / "cli.png").exists()
     assert cli.main(["runs", "plot", "tune", "solo", "--parallel", "--out", str(out), "--root", str(found)]) == 2

@@ -1,17 +1,4 @@
-"""Run directories: everything one experiment made, in one folder that can be copied whole.
-
-    recordings/fetch-small-s0-20261214-031502-3fa2/
-      config.yaml          the resolved config (every default filled in)
-      run.json             name, env, preset, seed, git revision, package versions, created
-      status.json          state (running | finished | crashed), pid, heartbeat, step, wall time
-      writer.lock          held (flock) by the one process writing the run: its pid and host inside
-      metrics.jsonl        one JSON object a line: {"kind": "train", "step", "loss", ...} and
-                           {"kind": "eval", "step", "mnc", "success_rate", ...} per checkpoint
-      checkpoints/step-000500.pt ...   model checkpoints (radt.policy format)
-      trainer.pt           the latest trainer state (optimiser, RNG, data order) for --resume
-      chosen.json          the checkpoint the selection rule picked, with its metrics
-      eval/                `radt-lab eval` results for this run
-      *.rrd, *.mcap        recordings
+"""Writing a run folder (radt/runs/rundir.py lists its files): create it, hold its lock, keep its status.
 
 One process writes a run at a time (`Writer`): it holds an exclusive flock on writer.lock, which the OS
 releases when the process ends however it ends (kill -9 included), so a lock is never stale; a second
@@ -33,14 +20,14 @@ import time
 import uuid
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 from radt.config import ConfigError, check_run_name
 from radt.io import atomic_write, flock_held, git_revision, package_versions, write_json
+from radt.runs.rundir import RunDir, iter_metrics, read_json
 
 HEARTBEAT_STALE_S = 120
 HEARTBEAT_EVERY_S = 10.0  # a twelfth of the staleness limit: a live run never looks crashed
-LOCK_FILE = "writer.lock"
 _STATUS_LOCK = threading.Lock()  # the heartbeat thread and the trainer both rewrite status.json
 
 
@@ -60,11 +47,12 @@ def create(root: str | Path, cfg_dict: dict[str, Any], config_yaml: str, name: s
     seed = cfg_dict["train"]["seed"]
     name = name or new_run_name(env, preset, seed)
     run = run_path(root, name)
-    if (run / "run.json").exists():
+    rd = RunDir(run)
+    if rd.info.exists():
         raise FileExistsError(f"run {run} already exists; use --resume {run} to continue it")
-    (run / "checkpoints").mkdir(parents=True, exist_ok=True)
-    (run / "config.yaml").write_text(config_yaml)
-    write_json(run / "run.json", {
+    rd.checkpoints.mkdir(parents=True, exist_ok=True)
+    rd.config.write_text(config_yaml)
+    write_json(rd.info, {
         "name": name,
         "env": env,
         "preset": preset,
@@ -89,37 +77,31 @@ def run_path(root: str | Path, name: str) -> Path:
 
 def set_status(run: Path, state: str, **extra) -> None:
     with _STATUS_LOCK:
-        old = read_json(run / "status.json") or {}
+        old = RunDir(run).read_status()
         if state == "running":
             old.pop("error", None)  # a resumed run is no longer the crash it was
         old.update(extra)
         old.update(state=state, pid=os.getpid(), host=socket.gethostname(), heartbeat=time.time())
-        write_json(run / "status.json", old)
+        write_json(RunDir(run).status, old)
 
 
 def beat(run: Path) -> bool:
     """Renew the heartbeat of a run this process is writing; a status another state or process wrote
     (finished, crashed, stopped by a sweep) is left alone. Returns whether it wrote."""
     with _STATUS_LOCK:
-        st = read_json(run / "status.json")
+        st = read_json(RunDir(run).status)
         if not st or st.get("state") != "running" or st.get("pid") != os.getpid():
             return False
         st["heartbeat"] = time.time()
-        write_json(run / "status.json", st)
+        write_json(RunDir(run).status, st)
         return True
 
-
-def read_json(path: Path) -> dict[str, Any] | None:
-    try:
-        return json.loads(Path(path).read_text())
-    except (FileNotFoundError, json.JSONDecodeError):
-        return None
 
 
 def state_of(run: Path) -> str:
     """running | finished | crashed | interrupted | new, judged from status.json and, for a run that
     says running, its writer's lock on this host (its heartbeat for another host's run)."""
-    st = read_json(Path(run) / "status.json")
+    st = read_json(RunDir(run).status)
     if st is None:
         return "new"
     if st.get("state") != "running":
@@ -136,13 +118,13 @@ def state_of(run: Path) -> str:
 def lock_held(run: Path) -> bool | None:
     """Whether a process holds RUN/writer.lock (None: the run has no lock file). A shared probe,
     released at once; Writer retries for a moment, so a probe never refuses a real writer."""
-    return flock_held(Path(run) / LOCK_FILE)
+    return flock_held(RunDir(run).lock)
 
 
 def lock_holder(run: Path) -> dict[str, Any]:
     """What the writer wrote into its lock file: pid, host, since (empty when unreadable)."""
     try:
-        info = json.loads((Path(run) / LOCK_FILE).read_text() or "{}")
+        info = json.loads(RunDir(run).lock.read_text() or "{}")
         return info if isinstance(info, dict) else {}
     except (OSError, ValueError):
         return {}
@@ -167,7 +149,7 @@ class Writer:
         self._thread: threading.Thread | None = None
 
     def __enter__(self) -> "Writer":
-        fd = os.open(self.run / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o644)
+        fd = os.open(RunDir(self.run).lock, os.O_RDWR | os.O_CREAT, 0o644)
         for i in range(self.ACQUIRE_TRIES):
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -204,7 +186,7 @@ class Writer:
             self._thread.join()
         try:
             if e is not None:  # whatever stopped it, the run's status says so; the error goes on up
-                st = read_json(self.run / "status.json") or {}
+                st = RunDir(self.run).read_status()
                 set_status(self.run, "interrupted" if isinstance(e, KeyboardInterrupt) else "crashed",
                            step=int(st.get("step", 0)), error=repr(e)[:500])
         finally:
@@ -275,15 +257,6 @@ class MetricsLog:
     def read(self) -> list[dict[str, Any]]:
         return list(iter_metrics(self.path))
 
-
-def iter_metrics(path: Path) -> Iterator[dict[str, Any]]:
-    if not Path(path).exists():
-        return
-    for line in Path(path).read_text().splitlines():
-        try:
-            yield json.loads(line)
-        except json.JSONDecodeError:
-            continue  # a line cut by a crash
 
 
 def select_checkpoint(evals: list[dict[str, Any]], sr_tolerance: float = 0.05) -> dict[str, Any] | None:

@@ -3,27 +3,39 @@
     python docs/make_eval_rrd_screenshot.py                        # evaluates the shipped fetch policy first
     python docs/make_eval_rrd_screenshot.py --rrd recordings/run/eval/default-model.rrd --out docs/eval-rrd.png
 
-The native viewer cannot render without a GPU here (`rerun --screenshot-to` panics on llvmpipe), so
-this starts the same viewer as its web build (`rerun FILE --web-viewer`, the binary the rerun-sdk
-wheel ships), opens it in headless Chromium with software WebGL, waits for the data to arrive and
-saves a screenshot. The viewer opens on the recording's own blueprint, which is what is shown.
+docs/eval-rrd.png: `radt-lab eval radt/checkpoints/fetch/model.pt --record --episodes 10 --out DIR`, then
+`--rrd DIR/default-model.rrd --at 6 --nice 0` (playback #6 is the first episode's last step there; the
+machine was so busy that the viewer at nice 10 drew no frame in minutes).
+
+How: the viewer binary the rerun-sdk wheel ships runs as `rerun --headless` (no window: egui_kittest draws
+it offscreen through wgpu), and `rerun.experimental.ViewerClient` drives it over gRPC: open the .rrd,
+wait until it has loaded, put the time cursor on the `playback` timeline (paused) and take a screenshot.
+The viewer shows the recording's own blueprint, which is what the picture shows.
+
+Why this way: it needs a Vulkan adapter, and on a machine without a GPU that is Mesa's lavapipe
+(`apt-get install mesa-vulkan-drivers`, the `lvp_icd` driver). Without it the viewer finds only the GL
+llvmpipe adapter and panics ("Failed to get render context"), with `--screenshot-to` as well. The
+web viewer in headless Chromium (software WebGL through SwiftShader) was tried before and never drew
+on a 2-core machine kept busy by training runs; `--screenshot-to` draws, but at once, before the
+recording has loaded and before a time can be picked.
+
+The viewer runs at `nice -n 10` (--nice), beside training runs. On a busy CPU one frame in lavapipe can take longer
+than a ViewerClient call waits (15 s), so every call is retried.
 """
 
 from __future__ import annotations
 
 import argparse
-import base64
 import os
 import socket
 import subprocess
 import sys
 import tempfile
 import time
-import urllib.parse
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-CHROMIUM_ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
+PLAYBACK_TIMELINE = "playback"  # radt/record/layout.py: episodes play one after another on it
 
 
 def free_port() -> int:
@@ -46,48 +58,47 @@ def evaluate_shipped(out_dir: Path, episodes: int) -> Path:
     return out_dir / "default-model.rrd"
 
 
-def screenshot(rrd: Path, out: Path, wait_s: float, size=(1600, 900)) -> None:
-    from playwright.sync_api import sync_playwright
+def retried(call, *args, deadline: float, **kwargs):
+    """A ViewerClient call, again while the viewer is busy drawing (each call waits 15 s at most)."""
+    while True:
+        try:
+            return call(*args, **kwargs)
+        except (TimeoutError, ConnectionError):
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(2)
 
-    web, grpc = free_port(), free_port()
-    viewer = subprocess.Popen([rerun_binary(), str(rrd), "--web-viewer", "--web-viewer-port", str(web), "--port", str(grpc),
-                               "--bind", "127.0.0.1"], env=dict(os.environ, BROWSER="true"),
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+def screenshot(rrd: Path, out: Path, at: int | None, nice: int = 10, size=(1600, 900), timeout_s: float = 1200) -> None:
+    from rerun.experimental import ViewerClient
+
+    port = free_port()
+    env = dict(os.environ, RUST_LOG=os.environ.get("RUST_LOG", "error"))
+    env.setdefault("XDG_RUNTIME_DIR", tempfile.mkdtemp(prefix="rerun-xdg-"))
+    viewer = subprocess.Popen(["nice", "-n", str(nice), rerun_binary(), "--headless", "--window-size", f"{size[0]}x{size[1]}",
+                               "--port", str(port), "--bind", "127.0.0.1", "--hide-welcome-screen"], env=env)
+    deadline = time.monotonic() + timeout_s
     try:
-        source = urllib.parse.quote(f"rerun+http://127.0.0.1:{grpc}/proxy", safe="")
-        url = f"http://127.0.0.1:{web}/?url={source}&renderer=webgl"
-        with sync_playwright() as p:
-            browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_ARGS)
-            page = browser.new_page(viewport={"width": size[0], "height": size[1]})
-            deadline = time.monotonic() + 60
-            while True:  # the web server comes up a moment after the process starts
-                try:
-                    page.goto(url, wait_until="commit", timeout=120000)
-                    break
-                except Exception:  # noqa: BLE001 - connection refused until it listens
-                    if time.monotonic() > deadline:
-                        raise
-                    time.sleep(1)
-            # the wasm bundle compiles first (minutes on a busy CPU); then the data arrives and is drawn,
-            # which software rendering makes slow too
-            # through the DevTools protocol: Playwright's own screenshot first waits for the page's fonts,
-            # which a viewer busy drawing in software never reports
-            cdp = page.context.new_cdp_session(page)
-
-            def shot() -> bytes:
-                return base64.b64decode(cdp.send("Page.captureScreenshot", {"format": "png"})["data"])
-
-            # the wasm bundle compiles first (minutes on a busy CPU) behind a plain loading page, a small
-            # PNG; the viewer's panels make a much larger one
-            deadline = time.monotonic() + 900
-            while len(shot()) < 40_000:
-                if time.monotonic() > deadline:
-                    raise TimeoutError("the Rerun web viewer did not start within 15 minutes")
-                page.wait_for_timeout(10_000)
-            page.wait_for_timeout(int(wait_s * 1000))  # the data arrives and is drawn, in software
-            out.parent.mkdir(parents=True, exist_ok=True)
-            out.write_bytes(shot())
-            browser.close()
+        client = retried(ViewerClient, f"rerun+http://127.0.0.1:{port}/proxy", deadline=deadline)
+        try:
+            client.open(str(rrd.resolve()))
+        except TimeoutError:  # it answers within 10 s "even if still loading"; a starved viewer may not
+            pass
+        while True:
+            state = retried(client.get_state, deadline=deadline)
+            if state.recordings and not state.loading:
+                break
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"the viewer did not load {rrd}")
+            time.sleep(3)
+        rec = state.recordings[0]
+        if at is None:  # the longest episode's last step: the first episode drawn whole (or, if it ended
+            at = next(t.end for t in rec.timelines if t.name == "step")  # sooner, the second, part way)
+        retried(client.set_time, PLAYBACK_TIMELINE, sequence=at, play_state="paused", deadline=deadline)
+        time.sleep(5)
+        png = retried(client.take_screenshot, deadline=deadline)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_bytes(png)
     finally:
         viewer.terminate()
         viewer.wait(timeout=30)
@@ -98,10 +109,12 @@ def main() -> int:
     ap.add_argument("--rrd", default=None, help="an evaluation recording (default: evaluate the shipped fetch policy)")
     ap.add_argument("--episodes", type=int, default=10, help="per setting, when evaluating the shipped policy")
     ap.add_argument("--out", default=str(ROOT / "docs" / "eval-rrd.png"))
-    ap.add_argument("--wait", type=float, default=40.0, help="seconds to let the viewer load and draw")
+    ap.add_argument("--at", type=int, default=None,
+                    help="time on the playback timeline (default: the first episode's last step)")
+    ap.add_argument("--nice", type=int, default=10, help="the viewer's niceness (training runs may share the CPU)")
     a = ap.parse_args()
     rrd = Path(a.rrd) if a.rrd else evaluate_shipped(Path(tempfile.mkdtemp(prefix="eval-rrd-")), a.episodes)
-    screenshot(rrd, Path(a.out), a.wait)
+    screenshot(rrd, Path(a.out), a.at, nice=a.nice)
     print(f"wrote {a.out}")
     return 0
 

@@ -76,9 +76,6 @@ ENV_NAME_EXCEPTIONS = {
     # the paper's Tables 1-2 transcribed (PAPER_ZERO_SHOT, the fetch-widths / maze-counts kinds): the
     # paper's own per-env content, as configs/ are; owned by the run-folder work (issue 26 item 2)
     "radt/tables.py",
-    # EnvSection.name = "maze", the baselines' default env: should read radt.envs.DEFAULT_BASELINE_ENV;
-    # left while the run-folder work edits this file (issue 26 item 2)
-    "radt/baselines/common.py",
 }
 
 

@@ -25,11 +25,12 @@ import torch
 from omegaconf import OmegaConf
 
 from radt import runs
+from radt.baselines import envs as baseline_envs
 from radt.baselines.nets import Actor
-from radt.baselines.task import (BASELINE_ENVS, BaselineData, BaselineTask, augment, centres_from_boxes,
-                                 stored_centres)
+from radt.baselines.task import BaselineData, BaselineTask, augment, centres_from_boxes, stored_centres
 from radt.config import ConfigError, load_structured
 from radt.data.dataset import Dataset
+from radt.envs import DEFAULT_BASELINE_ENV
 from radt.evaluate import evaluate_setting, markdown_table, resolve_checkpoint
 from radt.io import torch_save, write_json
 
@@ -41,7 +42,7 @@ CHECKPOINT_VERSION = 1
 
 @dataclass
 class EnvSection:
-    name: str = "maze"  # maze | fetch
+    name: str = DEFAULT_BASELINE_ENV  # one of radt.baselines.envs(): maze | fetch
     n_avoid: int = 1  # maze: circles in the augmented state (retrain per count)
     box_width: float = 0.16  # fetch: the cube the cost counts (retrain per width)
     # Cao et al.'s setting, not the paper's: solid obstacles, in the data (radt-lab collect --impassable)
@@ -49,8 +50,8 @@ class EnvSection:
     impassable: bool = False
 
     def task(self) -> BaselineTask:
-        if self.name not in BASELINE_ENVS:
-            raise ConfigError(f"env.name: {self.name!r}; the baselines run on {' or '.join(BASELINE_ENVS)}")
+        if self.name not in baseline_envs():
+            raise ConfigError(f"env.name: {self.name!r}; the baselines run on {' or '.join(baseline_envs())}")
         try:
             return BaselineTask(self.name, n_avoid=self.n_avoid, box_width=self.box_width, impassable=self.impassable)
         except ValueError as e:

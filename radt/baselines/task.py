@@ -40,7 +40,6 @@ from radt.envs.maze_obstacle import AVOID_RADIUS
 
 FETCH_Z_DROP = 0.03  # Cao's env reports the obstacle 0.03 below its body (reach_obstacle.py, _get_obs)
 FETCH_STATE_DIM = 10
-BASELINE_ENVS = baseline_envs()  # kept for callers (radt.baselines.envs(), read when asked, knows later ones)
 
 
 @dataclass(frozen=True)

@@ -110,17 +110,17 @@ def counterfactual_view(page):
 
 def pick_runs(root: Path) -> tuple[str, dict, dict | None, str]:
     """(env, run to show, run to overlay or None, checkpoint to prompt) for the Runs panel shot."""
-    from radt import tracking
+    from radt import runs as run_folders
 
-    rows = [r for r in tracking.list_runs(root) if r["env"]]
-    n_ckpt = {r["name"]: len(tracking.checkpoints(r["path"])) for r in rows}
+    rows = [r for r in run_folders.list_runs(root) if r["env"]]
+    n_ckpt = {r["name"]: len(run_folders.checkpoints(r["path"])) for r in rows}
     with_ckpt = [r for r in rows if n_ckpt[r["name"]]]
     if not with_ckpt:
         raise SystemExit(f"{root}: no run has a checkpoint yet; wait for the first ckpt_every steps")
     env = max({r["env"] for r in with_ckpt}, key=lambda e: sum(n_ckpt[r["name"]] for r in rows if r["env"] == e))
     same = sorted((r for r in rows if r["env"] == env), key=lambda r: (n_ckpt[r["name"]], r["step"] or 0), reverse=True)
     run = same[0]
-    ckpts = tracking.checkpoints(run["path"])
+    ckpts = run_folders.checkpoints(run["path"])
     ckpt = next((c["path"] for c in ckpts if c["chosen"]), ckpts[-1]["path"])
     return env, run, (same[1] if len(same) > 1 else None), ckpt
 

@@ -266,7 +266,7 @@ def _runs(a):
 
 def _sweep(a):
     from lab import runs_cli
-    from radt import tracking
+    from radt import runs
     from radt.sweep import load_spec, run_sweep
 
     spec = load_spec(a.file)
@@ -277,7 +277,7 @@ def _sweep(a):
         print(f"sweep {spec.name} interrupted; its unfinished trials are marked so. Rerun "
               f"`radt-lab sweep {a.file}` (same options) to resume it", file=sys.stderr)
         raise
-    rank = tracking.rank_sweep(folder)
+    rank = runs.rank_sweep(folder)
     best = None
     if rank["best"]:
         from omegaconf import OmegaConf

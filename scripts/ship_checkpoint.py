@@ -23,7 +23,8 @@ from radt.config import flatten, from_dict, load as load_config, to_dict
 from radt.data.dataset import Dataset
 from radt.envs import spec as env_spec
 from radt.evaluate import ablation_table, markdown_table, run as run_eval
-from radt.io import write_json
+from radt.io import torch_save, write_json
+from radt.policy import read_checkpoint
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -74,6 +75,13 @@ def main(argv=None) -> int:
     ap.add_argument("--ablation-suite", choices=("default", "in_dist"), default="default",
                     help="where the z0 / no-avoid ablations run: the whole suite, or its training setting only "
                          "(maze's 19 circle counts three times over take an hour of a busy 2-core CPU)")
+    ap.add_argument("--checkpoint", default=None,
+                    help="ship this checkpoint of the run (e.g. checkpoints/step-009000.pt) instead of the one "
+                         "training chose (chosen.json); the card names it and says why it was not the chosen one")
+    ap.add_argument("--why", default="", help="with --checkpoint: the reason, for the card")
+    ap.add_argument("--z-guidance", type=float, default=None,
+                    help="model.z_guidance written into the shipped checkpoint's config: a decoding choice "
+                         "(ours, radt.policy), evaluated as shipped")
     a = ap.parse_args(argv)
     run = Path(a.run)
     status = json.loads((run / "status.json").read_text())
@@ -83,7 +91,21 @@ def main(argv=None) -> int:
     chosen = json.loads((run / "chosen.json").read_text())
     cfg = OmegaConf.to_container(OmegaConf.load(run / "config.yaml"))
     env = info["env"]
-    result = run_eval(run, suite="default", episodes=a.episodes, seeds=a.seeds, print_table=False)
+    source = run / "model.pt"
+    chosen_line = f"step {chosen['step']} (lowest MNC among checkpoints within 0.05 of the best SR, appendix B.2)"
+    if a.checkpoint:
+        source = run / a.checkpoint
+        step = read_checkpoint(source)["step"]
+        chosen_line = (f"step {step}, named for shipping (`--checkpoint {a.checkpoint}`" + (f": {a.why}" if a.why else "")
+                       + f"); the training rule chose step {chosen['step']}")
+    if a.z_guidance is not None:  # the checkpoint that ships carries its decoding choice: write it, evaluate it
+        ckpt = read_checkpoint(source)
+        ckpt["config"]["model"]["z_guidance"] = float(a.z_guidance)
+        cfg["model"]["z_guidance"] = float(a.z_guidance)
+        source = run / "checkpoints" / f"{source.stem}-z_guidance-{a.z_guidance:g}.pt"
+        torch_save(source, ckpt)
+    target = run if source == run / "model.pt" else source
+    result = run_eval(target, suite="default", episodes=a.episodes, seeds=a.seeds, print_table=False)
     table = markdown_table(result)
     ablation = ""
     sp = env_spec(env)
@@ -92,7 +114,7 @@ def main(argv=None) -> int:
         if a.ablation_suite == "in_dist":  # the task's first setting is the training setting
             by_prompt["task"] = dict(result, settings=result["settings"][:1])
         for prompt in ("z0", "no-avoid"):
-            by_prompt[prompt] = run_eval(run, suite=a.ablation_suite, episodes=a.episodes, seeds=a.seeds,
+            by_prompt[prompt] = run_eval(target, suite=a.ablation_suite, episodes=a.episodes, seeds=a.seeds,
                                          print_table=False, prompt=prompt)
         ablation = (f"\n## Does it read the prompt? (`radt-lab eval {run.name} --suite {a.ablation_suite} --prompt P`)\n\n"
                     "task: the env's goal and boxes with z = 1; z0: the same boxes with z = 0; no-avoid: the goal "
@@ -100,7 +122,7 @@ def main(argv=None) -> int:
                     "with `task` than with the other two.\n\n" + ablation_table(by_prompt) + "\n")
     dest = ROOT / "radt" / "checkpoints" / env
     dest.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(run / "model.pt", dest / "model.pt")
+    shutil.copyfile(source, dest / "model.pt")
     write_json(dest / "eval.json", result)
     (dest / "eval.md").write_text(table + "\n")
     meta = Dataset.load(cfg["data"]["path"]).meta
@@ -120,6 +142,11 @@ def main(argv=None) -> int:
     if "loss_reduction" not in cfg["train"]:
         notes += ("\nTrained before `train.loss_reduction` existed, so with the per-step mean of the loss "
                  "(`loss_reduction: step`), not today's per-trajectory default.\n")
+    if a.z_guidance is not None:
+        notes += (f"\nDecoded with z-guidance {a.z_guidance:g} (`model.z_guidance`, ours, not the paper's: each episode "
+                  "with an avoid token is also decoded with z flipped, and the action read from logits + w (logits - "
+                  "logits with z flipped); written into the shipped checkpoint, so every rollout of it, the lab's too, "
+                  "decodes this way). The checkpoint evaluations during training below were decoded without it.\n")
     trip_note = ("\nA trip's length is the cells a shortest path along the U's corridor steps through from the "
                  "start's cell to the goal's; the longest trips run from one arm's end to the other.\n"
                  if sp.cell_map else "")
@@ -138,7 +165,7 @@ The lab's default policy for `{env}` (`radt-lab serve --env {env}`). Made by thi
 | training | {status['step']:,} steps of batch {cfg['train']['batch_size']}, lr {cfg['train']['lr']} ({cfg['train']['scheduler']}), sampler `{cfg['relabel']['sampler']}`, relabel mode `{cfg['relabel']['mode']}`, random-prefix goals {cfg['relabel']['random_prefix']}, box-free prompts {cfg['relabel'].get('box_free_fraction', 0.0):.0%}, box token `{cfg['model'].get('box_token', 'full')}`, box-relative states {cfg['model'].get('box_relative', False)} |
 | wall time | {status.get('wall_time', 0) / 60:.1f} min |
 | final losses | action {last.get('action_loss', float('nan')):.4f}, avoid-awareness {last.get('avoid_loss', float('nan')):.4f} |
-| chosen checkpoint | step {chosen['step']} (lowest MNC among checkpoints within 0.05 of the best SR, appendix B.2) |
+| chosen checkpoint | {chosen_line} |
 
 {notes}
 ## Evaluation (z = 1, {result['episodes']} episodes per setting, mean ± std over evaluation seeds {seeds})

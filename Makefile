@@ -8,7 +8,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 PYTEST_ARGS ?=
 
-.PHONY: venv serve test test-fast bench clean
+.PHONY: venv serve lint test test-fast bench clean
 
 venv: $(STAMP)
 
@@ -22,10 +22,15 @@ $(STAMP): pyproject.toml
 serve: $(STAMP)
 	$(BIN)/radt-lab serve
 
-test: $(STAMP)
+# the house rules first ([tool.ruff] in pyproject.toml): lint, and the formatter's layout
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+test: lint
 	$(BIN)/python -m pytest -q $(PYTEST_ARGS)
 
-test-fast: $(STAMP)
+test-fast: lint
 	$(BIN)/python -m pytest -q -m "not slow" $(PYTEST_ARGS)
 
 bench: $(STAMP)

@@ -47,10 +47,14 @@ def run(quick: bool = False) -> dict:
     E = 40_000
     with tempfile.TemporaryDirectory() as d:
         rng = np.random.default_rng(0)
-        ds = Dataset(states=rng.normal(size=(E, 51, 10)).astype(np.float32),
-                     actions=rng.uniform(-1, 1, (E, 50, 4)).astype(np.float32), lengths=np.full(E, 50),
-                     terminations=np.zeros((E, 50), bool), truncations=np.zeros((E, 50), bool),
-                     meta={"env": "fetch"})
+        ds = Dataset(
+            states=rng.normal(size=(E, 51, 10)).astype(np.float32),
+            actions=rng.uniform(-1, 1, (E, 50, 4)).astype(np.float32),
+            lengths=np.full(E, 50),
+            terminations=np.zeros((E, 50), bool),
+            truncations=np.zeros((E, 50), bool),
+            meta={"env": "fetch"},
+        )
         ds.save(Path(d) / "big")
         t0 = time.perf_counter()
         big = Dataset.load(Path(d) / "big")

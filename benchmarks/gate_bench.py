@@ -35,17 +35,32 @@ def run(quick: bool = False) -> dict:
         t0 = time.time()
         ds = collect("fetch", steps=data_steps, out=Path(tmp) / "fetch", workers=2, progress=False)
         t_collect = time.time() - t0
-        cfg = load(ROOT / "configs" / "fetch-small.yaml", [
-            f"data.path={ds.meta['path']}", f"run.root={tmp}/runs", f"train.steps={steps}",
-            f"train.ckpt_every={steps}", "train.eval_ablations=false", "run.name=gate"])
+        cfg = load(
+            ROOT / "configs" / "fetch-small.yaml",
+            [
+                f"data.path={ds.meta['path']}",
+                f"run.root={tmp}/runs",
+                f"train.steps={steps}",
+                f"train.ckpt_every={steps}",
+                "train.eval_ablations=false",
+                "run.name=gate",
+            ],
+        )
         t1 = time.time()
         run_dir = train(cfg, progress=False)
         t_train = time.time() - t1
         policy = Policy.from_checkpoint(run_dir / f"checkpoints/step-{steps:06d}.pt")
-        res = {p: evaluate(policy, "fetch", suite="in_dist", episodes=60, seeds=(0,), prompt=p)["settings"][0]
-               for p in ("task", "z0", "no-avoid")}
-    out = {"data_steps": data_steps, "train_steps": steps, "threads": torch.get_num_threads(),
-           "collect_s": round(t_collect, 1), "train_s": round(t_train, 1)}
+        res = {
+            p: evaluate(policy, "fetch", suite="in_dist", episodes=60, seeds=(0,), prompt=p)["settings"][0]
+            for p in ("task", "z0", "no-avoid")
+        }
+    out = {
+        "data_steps": data_steps,
+        "train_steps": steps,
+        "threads": torch.get_num_threads(),
+        "collect_s": round(t_collect, 1),
+        "train_s": round(t_train, 1),
+    }
     for p, r in res.items():
         out[f"mnc_{p.replace('-', '_')}"] = round(r["mnc"], 3)
         out[f"sr_{p.replace('-', '_')}"] = round(r["success_rate"], 3)

@@ -25,8 +25,10 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-PAPER_MODEL = {"fetch": dict(n_layer=4, n_head=4, embed_dim=256, adelta=2.0),
-               "maze": dict(n_layer=6, n_head=6, embed_dim=384, adelta=1.0)}
+PAPER_MODEL = {
+    "fetch": dict(n_layer=4, n_head=4, embed_dim=256, adelta=2.0),
+    "maze": dict(n_layer=6, n_head=6, embed_dim=384, adelta=1.0),
+}
 FETCH_TARGET_MS, MAZE_TARGET_MS = 150, 300  # drag end -> path p95, one tab, counterfactuals on (issue 23)
 GOALS = {"fetch": [(1.30, 0.62, 0.58), (1.45, 0.92, 0.50)], "maze": [(1.0, -1.0, 0.1), (-1.0, -1.0, 0.1)]}
 
@@ -74,16 +76,22 @@ def _drag_loop(client, s, env: str, drags: int, wire: list, offset: int = 0) -> 
         goal = np.asarray(goals[(i + offset) % 2], float)
         goal[:2] += 0.02 * (offset % 4)  # tabs prompt different goals
         client.send("TransformControlsDragStartMessage", name="/task/goal", owner=owner)
-        client.send("TransformControlsUpdateMessage", name="/task/goal", wxyz=(1.0, 0, 0, 0),
-                    position=tuple(float(v) for v in goal), owner=owner)
+        client.send(
+            "TransformControlsUpdateMessage",
+            name="/task/goal",
+            wxyz=(1.0, 0, 0, 0),
+            position=tuple(float(v) for v in goal),
+            owner=owner,
+        )
         t0 = time.perf_counter()
         client.send("TransformControlsDragEndMessage", name="/task/goal", owner=owner)
         end = time.monotonic() + 60
         while time.monotonic() < end:
             # the path node exists after the first rollout: a new path is an update of its points.
             # Blocks until messages come (no polling: these clients share the server's process)
-            got = client.wait_received("SceneNodeUpdateMessage", "/rollout/path0", since=t0,
-                                       where=lambda m: "points" in m.get("updates", {}))
+            got = client.wait_received(
+                "SceneNodeUpdateMessage", "/rollout/path0", since=t0, where=lambda m: "points" in m.get("updates", {})
+            )
             if got and s.worker.finished > gen:
                 if i:
                     wire.append(min(m["_received"] for m in got) - t0)
@@ -94,8 +102,9 @@ def _drag_loop(client, s, env: str, drags: int, wire: list, offset: int = 0) -> 
             raise RuntimeError(f"{env}: no new path 60 s after drag {i}")
 
 
-def drag_latency(env: str, drags: int, tmp: Path, paper: bool = False, clients: int = 1,
-                 counterfactuals: bool = True) -> dict:
+def drag_latency(
+    env: str, drags: int, tmp: Path, paper: bool = False, clients: int = 1, counterfactuals: bool = True
+) -> dict:
     """Drag end -> new path received, with `clients` tabs dragging at once (each waits for its own path);
     `counterfactuals`: the tabs' Counterfactuals box (on by default in the lab)."""
     import threading
@@ -132,8 +141,14 @@ def drag_latency(env: str, drags: int, tmp: Path, paper: bool = False, clients: 
         for c in conns:
             c.close()
         server = [t["latency_s"] for s in sessions for t in s.timings[-drags:]]
-        return {"wire": _pcts(wire), "server": _pcts(server), "steps": int(sessions[0].result.lengths[0]),
-                "model": model, "max_batch": max(lab.scheduler.batches, default=0), "restarts": lab.scheduler.restarts}
+        return {
+            "wire": _pcts(wire),
+            "server": _pcts(server),
+            "steps": int(sessions[0].result.lengths[0]),
+            "model": model,
+            "max_batch": max(lab.scheduler.batches, default=0),
+            "restarts": lab.scheduler.restarts,
+        }
     finally:
         lab.stop()
 

@@ -88,9 +88,18 @@ class ReferenceDT(nn.Module):
         if GPT2Model is None:
             raise ImportError("the reference Decision Transformer needs transformers: pip install -e '.[bench]'")
         H = cfg.embed_dim
-        gcfg = GPT2Config(vocab_size=1, n_embd=H, n_layer=cfg.n_layer, n_head=cfg.n_head, n_inner=4 * H,
-                          activation_function="gelu_new", n_positions=1024, resid_pdrop=cfg.dropout,
-                          attn_pdrop=cfg.dropout, embd_pdrop=cfg.dropout)
+        gcfg = GPT2Config(
+            vocab_size=1,
+            n_embd=H,
+            n_layer=cfg.n_layer,
+            n_head=cfg.n_head,
+            n_inner=4 * H,
+            activation_function="gelu_new",
+            n_positions=1024,
+            resid_pdrop=cfg.dropout,
+            attn_pdrop=cfg.dropout,
+            embd_pdrop=cfg.dropout,
+        )
         self.gpt = GPT2Model(gcfg)
         self.state_dim = state_dim
         self.embed_timestep = nn.Embedding(max_timestep, H)
@@ -112,8 +121,15 @@ class ReferenceDT(nn.Module):
         marks = torch.zeros(B, 4, 2 * self.state_dim, device=goal.device)
         prompt = self.embed_prompt(torch.cat([marks, prompt_vec], dim=1))
         P = prompt.shape[1]
-        mask = torch.cat([torch.ones(B, 4, device=goal.device), b["box_mask"].float(),
-                          torch.ones(B, 1, device=goal.device), b["traj_mask"].float().repeat_interleave(2, 1)], 1)
+        mask = torch.cat(
+            [
+                torch.ones(B, 4, device=goal.device),
+                b["box_mask"].float(),
+                torch.ones(B, 1, device=goal.device),
+                b["traj_mask"].float().repeat_interleave(2, 1),
+            ],
+            1,
+        )
         h = self.gpt(inputs_embeds=torch.cat([prompt, traj], dim=1), attention_mask=mask).last_hidden_state
         return self.predict_action(h[:, P::2])
 
@@ -131,8 +147,9 @@ def train_throughput(quick: bool = False) -> dict:
     ours = fetch_model(device).train()
     ref = ReferenceDT(ours.cfg, ours.state_dim, ours.action_dim).to(device).train()
     batch = fetch_batch(B, device)
-    autocast = torch.autocast("cuda", dtype=torch.bfloat16) if device.type == "cuda" else torch.autocast(
-        "cpu", enabled=False)
+    autocast = (
+        torch.autocast("cuda", dtype=torch.bfloat16) if device.type == "cuda" else torch.autocast("cpu", enabled=False)
+    )
 
     def training_step(loss_of, ctx):
         def step(opt):
@@ -141,6 +158,7 @@ def train_throughput(quick: bool = False) -> dict:
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
+
         return step
 
     ours_loss = lambda: ours.loss(ours.forward_batch(batch), batch)[0]  # noqa: E731
@@ -232,8 +250,12 @@ def rollout_latency(quick: bool = False) -> dict:
     policy = Policy(fetch_model(device, dropout=0.0), env_spec("fetch"), {})
     reps = 5 if quick else 30
     default_threads = torch.get_num_threads()
-    out = {"device": str(device), "rollouts": reps, "env_step_cost": "0 (pure model time)",
-           "default_threads": default_threads}
+    out = {
+        "device": str(device),
+        "rollouts": reps,
+        "env_step_cost": "0 (pure model time)",
+        "default_threads": default_threads,
+    }
     try:
         for threads in sorted({1, default_threads}):
             torch.set_num_threads(threads)
@@ -292,8 +314,16 @@ def batched_vs_serial(quick: bool = False) -> dict:
             states = tt(S[:, i])[None]  # (1, T, d_s)
             actions = torch.zeros(1, T, d_a, device=device)
             for t in range(T):
-                out = model(states[:, : t + 1], actions[:, : t + 1], torch.arange(t + 1, device=device)[None],
-                            torch.ones(1, t + 1, dtype=torch.bool, device=device), g, b, bm, z)
+                out = model(
+                    states[:, : t + 1],
+                    actions[:, : t + 1],
+                    torch.arange(t + 1, device=device)[None],
+                    torch.ones(1, t + 1, dtype=torch.bool, device=device),
+                    g,
+                    b,
+                    bm,
+                    z,
+                )
                 actions[:, t] = out["action"][:, t].clamp(-1, 1)  # a_t is only read from step t + 1 on
     _sync(device)
     t_serial = (time.perf_counter() - t0) * E / serial_eps
@@ -321,8 +351,11 @@ def small_train_speed(quick: bool = False) -> dict:
     cfg = load(Path(__file__).resolve().parents[1] / "configs" / "fetch-small.yaml")
     sp = env_spec("fetch")
     torch.manual_seed(0)
-    model = RADT(cfg.model, sp.state_dim, sp.action_dim, sp.discrete, max_len=sp.max_episode_steps,
-                 box_dims=sp.box_dims).to(device).train()
+    model = (
+        RADT(cfg.model, sp.state_dim, sp.action_dim, sp.discrete, max_len=sp.max_episode_steps, box_dims=sp.box_dims)
+        .to(device)
+        .train()
+    )
     mean, std = torch.zeros(sp.state_dim), torch.ones(sp.state_dim)
     model.set_normalizer(mean, std)
     batch = fetch_batch(cfg.train.batch_size, device)
@@ -342,8 +375,12 @@ def small_train_speed(quick: bool = False) -> dict:
                 opt.step()
             _sync(device)
             times[m].append(n / (time.perf_counter() - t0))
-    out = {"device": str(device), "batch": cfg.train.batch_size, "threads": torch.get_num_threads(),
-           "model": f"{cfg.model.n_layer}x{cfg.model.embed_dim}, {cfg.model.n_head} head(s)"}
+    out = {
+        "device": str(device),
+        "batch": cfg.train.batch_size,
+        "threads": torch.get_num_threads(),
+        "model": f"{cfg.model.n_layer}x{cfg.model.embed_dim}, {cfg.model.n_head} head(s)",
+    }
     for m in modes:
         out[f"{m}_steps_per_s"] = round(float(np.median(times[m])), 1)
     if "bf16" in modes:

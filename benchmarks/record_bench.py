@@ -63,7 +63,9 @@ def random_policy(seed: int = 0):
     cfg.model, source = model_config()
     cfg.record.every_nth_rollout, cfg.record.attention = 10, True
     sp = spec("fetch")
-    model = RADT(cfg.model, sp.state_dim, sp.action_dim, sp.discrete, max_len=sp.max_episode_steps, box_dims=sp.box_dims)
+    model = RADT(
+        cfg.model, sp.state_dim, sp.action_dim, sp.discrete, max_len=sp.max_episode_steps, box_dims=sp.box_dims
+    )
     return Policy(model, sp, to_dict(cfg)), source
 
 
@@ -88,8 +90,9 @@ def _evaluation(policy, episodes: int, out: Path):
         c0, t0 = time.process_time(), time.perf_counter()
         recorder, on_rollouts = eval_recorder(out / "eval", policy, sinks=("rrd", "mcap"))
         t1 = time.perf_counter()
-        ro = rollout(policy, "fetch", seeds, SETTING, attention=on_rollouts.wants_attention,
-                     capture=on_rollouts.capture)
+        ro = rollout(
+            policy, "fetch", seeds, SETTING, attention=on_rollouts.wants_attention, capture=on_rollouts.capture
+        )
         t2 = time.perf_counter()
         on_rollouts(SETTING, 0, ro)
         t3 = time.perf_counter()
@@ -98,7 +101,14 @@ def _evaluation(policy, episodes: int, out: Path):
         recorded.files = {p.suffix[1:]: p.stat().st_size / 2**20 for p in recorder.paths}
         recorded.events = on_rollouts.episodes_recorded
         recorded.resimulated = on_rollouts.resimulated
-        return {"total": t4 - t0, "cpu": c4 - c0, "open": t1 - t0, "rollout": t2 - t1, "on_rollouts": t3 - t2, "close": t4 - t3}
+        return {
+            "total": t4 - t0,
+            "cpu": c4 - c0,
+            "open": t1 - t0,
+            "rollout": t2 - t1,
+            "on_rollouts": t3 - t2,
+            "close": t4 - t3,
+        }
 
     return {"plain": plain, "attention": attention, "recorded": recorded}
 
@@ -112,11 +122,26 @@ def _emit_only(episodes: int, steps: int = 50, layers: int = 3, heads: int = 4, 
     events = []
     for e in range(0, episodes, 10):
         lo = rng.uniform(0, 1, 10).astype(np.float32)
-        events.append(record.Prompt(episode=e, env="fetch", goal=rng.uniform(0, 1, 10), avoid_boxes=np.r_[lo, lo + 0.16][None],
-                                    box_dims=(0, 1, 2)))
-        events.append(record.Rollout(episode=e, env="fetch", states=rng.uniform(0, 1, (steps + 1, 10)),
-                                     actions=rng.uniform(-1, 1, (steps, 4)), costs=rng.random(steps) < 0.1,
-                                     inside=rng.random((steps, 1)) < 0.1, success=True))
+        events.append(
+            record.Prompt(
+                episode=e,
+                env="fetch",
+                goal=rng.uniform(0, 1, 10),
+                avoid_boxes=np.r_[lo, lo + 0.16][None],
+                box_dims=(0, 1, 2),
+            )
+        )
+        events.append(
+            record.Rollout(
+                episode=e,
+                env="fetch",
+                states=rng.uniform(0, 1, (steps + 1, 10)),
+                actions=rng.uniform(-1, 1, (steps, 4)),
+                costs=rng.random(steps) < 0.1,
+                inside=rng.random((steps, 1)) < 0.1,
+                success=True,
+            )
+        )
         for t in range(steps):
             K = 6 + 2 * t + 1
             a = rng.random((layers, heads, 1, K), dtype=np.float32)
@@ -161,7 +186,7 @@ def _run(quick: bool, repeats: int | None) -> dict:
         rollout(policy, "fetch", episode_seeds(0, episodes), SETTING, attention=True)  # first-call costs
         order = list(variants)
         for r in range(repeats):
-            for name in (order if r % 2 == 0 else order[::-1]):  # interleaved: drifts in load hit all alike
+            for name in order if r % 2 == 0 else order[::-1]:  # interleaved: drifts in load hit all alike
                 times[name].append(variants[name]())
         files, recorded_episodes = variants["recorded"].files, variants["recorded"].events
         assert variants["recorded"].resimulated == 0  # the poses came through the capture hook
@@ -194,7 +219,9 @@ def _run(quick: bool, repeats: int | None) -> dict:
         "recorded_split_s": {part: med("recorded", part) for part in ("open", "rollout", "on_rollouts", "close")},
         # the first recording of a process also extracts the Fetch scene's meshes (cached after it)
         "first_open_s": times["recorded"][0]["open"],
-        "recording_work_pct": 100 * sum(med("recorded", p) for p in ("open", "on_rollouts", "close")) / med("attention"),
+        "recording_work_pct": 100
+        * sum(med("recorded", p) for p in ("open", "on_rollouts", "close"))
+        / med("attention"),
         "file_MB": files,
     }
     out.update(_emit_only(episodes))

@@ -34,8 +34,9 @@ def fetch_like(E: int, T: int = 50, seed: int = 0):
         pos = np.clip(pos + rng.uniform(-0.03, 0.03, (E, 3)), lo, hi)
     st[:, :, 3:5] = rng.uniform(-0.02, 0.02, (E, T + 1, 2))
     st[:, 1:, 5:8] = np.diff(st[:, :, :3], axis=1)
-    return types.SimpleNamespace(states=st, actions=rng.uniform(-1, 1, (E, T, 4)).astype(np.float32),
-                                 lengths=np.full(E, T, np.int64), spec=sp)
+    return types.SimpleNamespace(
+        states=st, actions=rng.uniform(-1, 1, (E, T, 4)).astype(np.float32), lengths=np.full(E, T, np.int64), spec=sp
+    )
 
 
 def maze_like(E: int, T: int = 300, seed: int = 0):
@@ -46,8 +47,9 @@ def maze_like(E: int, T: int = 300, seed: int = 0):
     for t in range(T + 1):
         st[:, t, :2] = xy
         xy = np.clip(xy + rng.normal(0, 0.03, (E, 2)), -1.45, 1.45)
-    return types.SimpleNamespace(states=st, actions=rng.uniform(-1, 1, (E, T, 2)).astype(np.float32),
-                                 lengths=np.full(E, T, np.int64), spec=sp)
+    return types.SimpleNamespace(
+        states=st, actions=rng.uniform(-1, 1, (E, T, 2)).astype(np.float32), lengths=np.full(E, T, np.int64), spec=sp
+    )
 
 
 def cardio_like(E: int, T: int = 30, seed: int = 0):
@@ -56,7 +58,9 @@ def cardio_like(E: int, T: int = 30, seed: int = 0):
     pool = rng.integers(0, 2, (200, 15))  # a few hundred states recur, as attractors do
     p = 1.0 / np.arange(1, 201)
     st = pool[rng.choice(200, size=(E, T + 1), p=p / p.sum())].astype(np.float32)
-    return types.SimpleNamespace(states=st, actions=rng.integers(0, 15, (E, T)), lengths=np.full(E, T, np.int64), spec=sp)
+    return types.SimpleNamespace(
+        states=st, actions=rng.integers(0, 15, (E, T)), lengths=np.full(E, T, np.int64), spec=sp
+    )
 
 
 def _time_paired(ds, cfg) -> dict:
@@ -64,8 +68,13 @@ def _time_paired(ds, cfg) -> dict:
     p = relabel_paired(ds, ds.spec, cfg, seed=0)
     s = time.perf_counter() - t0
     E = len(ds.lengths)
-    return {"s": s, "traj_per_s": E / s, "z1_pass_one": float(p.z[:E].mean()), "fallback_rate": p.fallbacks / E,
-            "sampler_fallback_rate": p.sampler_fallbacks / E}
+    return {
+        "s": s,
+        "traj_per_s": E / s,
+        "z1_pass_one": float(p.z[:E].mean()),
+        "fallback_rate": p.fallbacks / E,
+        "sampler_fallback_rate": p.sampler_fallbacks / E,
+    }
 
 
 def run(quick: bool = False) -> dict:

@@ -17,9 +17,18 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-OVERRIDES = ["train.ckpt_every=10", "train.eval_episodes=2", "train.log_every=5", "train.batch_size=4",
-             "model.n_head=2", "model.embed_dim=16", "train.eval_ablations=false", "relabel.w_max=0.4",
-             "train.device=cpu", "train.threads=1"]
+OVERRIDES = [
+    "train.ckpt_every=10",
+    "train.eval_episodes=2",
+    "train.log_every=5",
+    "train.batch_size=4",
+    "model.n_head=2",
+    "model.embed_dim=16",
+    "train.eval_ablations=false",
+    "relabel.w_max=0.4",
+    "train.device=cpu",
+    "train.threads=1",
+]
 
 
 def _timed(cmd: list[str], cwd: Path, env: dict) -> float:
@@ -42,18 +51,42 @@ def run(quick: bool = False) -> dict:
         sweep_s, train_s = [], []
         for r in range(repeats):
             f = tmp / f"bench{r}.yaml"
-            f.write_text(f"name: bench{r}\nbase: {ROOT / 'configs/maze-small.yaml'}\nroot: {tmp / 'sweeps'}\n"
-                         f"overrides: [{', '.join(over)}]\nmax_concurrent: 1\nresources: {{cpu: 1}}\n"
-                         "space:\n  train.seed: [0, 1]\n")
+            f.write_text(
+                f"name: bench{r}\nbase: {ROOT / 'configs/maze-small.yaml'}\nroot: {tmp / 'sweeps'}\n"
+                f"overrides: [{', '.join(over)}]\nmax_concurrent: 1\nresources: {{cpu: 1}}\n"
+                "space:\n  train.seed: [0, 1]\n"
+            )
             sweep_s.append(_timed([sys.executable, "-m", "lab.cli", "sweep", str(f), "--num-cpus", "2"], tmp, env))
-            train_s.append(sum(_timed([sys.executable, "-m", "lab.cli", "train", str(ROOT / "configs/maze-small.yaml"),
-                                       *over, f"train.seed={seed}", f"run.root={tmp / 'runs'}",
-                                       f"run.name=bench{r}-s{seed}"], tmp, env) for seed in (0, 1)))
+            train_s.append(
+                sum(
+                    _timed(
+                        [
+                            sys.executable,
+                            "-m",
+                            "lab.cli",
+                            "train",
+                            str(ROOT / "configs/maze-small.yaml"),
+                            *over,
+                            f"train.seed={seed}",
+                            f"run.root={tmp / 'runs'}",
+                            f"run.name=bench{r}-s{seed}",
+                        ],
+                        tmp,
+                        env,
+                    )
+                    for seed in (0, 1)
+                )
+            )
     best_sweep, best_train = min(sweep_s), min(train_s)
-    return {"trials": 2, "train_steps": steps, "repeats": repeats,
-            "sweep_s": [round(x, 2) for x in sweep_s], "train_s": [round(x, 2) for x in train_s],
-            "overhead_per_trial_s": round((best_sweep - best_train) / 2, 2),
-            "ratio": round(best_sweep / best_train, 2)}
+    return {
+        "trials": 2,
+        "train_steps": steps,
+        "repeats": repeats,
+        "sweep_s": [round(x, 2) for x in sweep_s],
+        "train_s": [round(x, 2) for x in train_s],
+        "overhead_per_trial_s": round((best_sweep - best_train) / 2, 2),
+        "ratio": round(best_sweep / best_train, 2),
+    }
 
 
 if __name__ == "__main__":

@@ -53,8 +53,22 @@ def rerun_binary() -> str:
 
 def evaluate_shipped(out_dir: Path, episodes: int) -> Path:
     ckpt = ROOT / "radt" / "checkpoints" / "fetch" / "model.pt"
-    subprocess.run([sys.executable, "-m", "lab.cli", "eval", str(ckpt), "--record", "--episodes", str(episodes),
-                    "--out", str(out_dir)], check=True, cwd=ROOT)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "lab.cli",
+            "eval",
+            str(ckpt),
+            "--record",
+            "--episodes",
+            str(episodes),
+            "--out",
+            str(out_dir),
+        ],
+        check=True,
+        cwd=ROOT,
+    )
     return out_dir / "default-model.rrd"
 
 
@@ -75,8 +89,23 @@ def screenshot(rrd: Path, out: Path, at: int | None, nice: int = 10, size=(1600,
     port = free_port()
     env = dict(os.environ, RUST_LOG=os.environ.get("RUST_LOG", "error"))
     env.setdefault("XDG_RUNTIME_DIR", tempfile.mkdtemp(prefix="rerun-xdg-"))
-    viewer = subprocess.Popen(["nice", "-n", str(nice), rerun_binary(), "--headless", "--window-size", f"{size[0]}x{size[1]}",
-                               "--port", str(port), "--bind", "127.0.0.1", "--hide-welcome-screen"], env=env)
+    viewer = subprocess.Popen(
+        [
+            "nice",
+            "-n",
+            str(nice),
+            rerun_binary(),
+            "--headless",
+            "--window-size",
+            f"{size[0]}x{size[1]}",
+            "--port",
+            str(port),
+            "--bind",
+            "127.0.0.1",
+            "--hide-welcome-screen",
+        ],
+        env=env,
+    )
     deadline = time.monotonic() + timeout_s
     try:
         client = retried(ViewerClient, f"rerun+http://127.0.0.1:{port}/proxy", deadline=deadline)
@@ -109,8 +138,9 @@ def main() -> int:
     ap.add_argument("--rrd", default=None, help="an evaluation recording (default: evaluate the shipped fetch policy)")
     ap.add_argument("--episodes", type=int, default=10, help="per setting, when evaluating the shipped policy")
     ap.add_argument("--out", default=str(ROOT / "docs" / "eval-rrd.png"))
-    ap.add_argument("--at", type=int, default=None,
-                    help="time on the playback timeline (default: the first episode's last step)")
+    ap.add_argument(
+        "--at", type=int, default=None, help="time on the playback timeline (default: the first episode's last step)"
+    )
     ap.add_argument("--nice", type=int, default=10, help="the viewer's niceness (training runs may share the CPU)")
     a = ap.parse_args()
     rrd = Path(a.rrd) if a.rrd else evaluate_shipped(Path(tempfile.mkdtemp(prefix="eval-rrd-")), a.episodes)

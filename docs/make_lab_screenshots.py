@@ -44,7 +44,9 @@ def random_checkpoint(env: str, path: Path) -> Path:
     cfg = Config()
     cfg.env.name = env
     cfg.model = ModelConfig(n_layer=2, n_head=2, embed_dim=32)
-    model = RADT(cfg.model, sp.state_dim, sp.action_dim, sp.discrete, max_len=sp.max_episode_steps, box_dims=sp.box_dims)
+    model = RADT(
+        cfg.model, sp.state_dim, sp.action_dim, sp.discrete, max_len=sp.max_episode_steps, box_dims=sp.box_dims
+    )
     torch.save(checkpoint_dict(model, cfg, env, step=0), path)
     return path
 
@@ -99,12 +101,14 @@ COUNTERFACTUAL_ENV = "fetch"
 def counterfactual_view(page):
     """The counterfactual shot: the arm hidden and the task framed closer, so that the three paths
     (the box prompt's, z = 0's and the goal alone's) and the box fill the view; the legend open."""
+
     def setup(s):
         s.scene.show_robot("hidden")
         s.gui.robot.value = "hidden"
         for client in s.lab.server.get_clients().values():
             s.scene.set_camera(client.camera, "task")
         page.get_by_text("What you see", exact=True).first.click()
+
     return setup
 
 
@@ -130,8 +134,10 @@ def shoot_runs(root: Path, out: Path, page, settle_s: float) -> int:
     from lab.app import LabServer
 
     env, run, other, ckpt = pick_runs(root)
-    print(f"runs: {env}, showing {run['name']}" + (f" with {other['name']}" if other else "") + f", prompting {ckpt}",
-          flush=True)
+    print(
+        f"runs: {env}, showing {run['name']}" + (f" with {other['name']}" if other else "") + f", prompting {ckpt}",
+        flush=True,
+    )
     lab = LabServer(env, checkpoint=ckpt, port=0, recordings_root=root)
     try:
         page.goto(lab.url)
@@ -162,8 +168,12 @@ def main(argv=None) -> None:
     ap.add_argument("--checkpoint-dir", type=Path, default=None, help="folder with <env>/model.pt")
     ap.add_argument("--out", type=Path, default=ROOT / "docs")
     ap.add_argument("--envs", nargs="*", default=["fetch", "maze", "cardio"], help="scenes to shoot (none: --envs)")
-    ap.add_argument("--recordings", type=Path, default=None,
-                    help="a runs root (read only): also shoot the Runs panel to OUT/lab-runs.png")
+    ap.add_argument(
+        "--recordings",
+        type=Path,
+        default=None,
+        help="a runs root (read only): also shoot the Runs panel to OUT/lab-runs.png",
+    )
     ap.add_argument("--settle", type=float, default=8.0, help="seconds to let software WebGL draw")
     args = ap.parse_args(argv)
     if not Path(CHROMIUM).exists():

@@ -35,8 +35,10 @@ def _measured(setting: dict | None, mnc_scale: float = 1) -> tuple[str, str]:
     """A setting of our eval.json as (MNC, SR) cells, '-' where it was not measured."""
     if setting is None:
         return "-", "-"
-    return (_pm(mnc_scale * setting["mnc"], mnc_scale * setting["mnc_std"]),
-            _pm(setting["success_rate"], setting["success_rate_std"]))
+    return (
+        _pm(mnc_scale * setting["mnc"], mnc_scale * setting["mnc_std"]),
+        _pm(setting["success_rate"], setting["success_rate_std"]),
+    )
 
 
 def fetch_table() -> str:

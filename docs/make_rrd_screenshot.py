@@ -41,7 +41,11 @@ def record_evaluation(prefix: Path, episodes: int = 8, every_nth: int = 3) -> tu
     from radt.record.wiring import eval_recorder
 
     if TRAINED.exists():
-        policy, ckpt, what = Policy.from_checkpoint(TRAINED, expect_env="fetch"), TRAINED, f"trained checkpoint {TRAINED}"
+        policy, ckpt, what = (
+            Policy.from_checkpoint(TRAINED, expect_env="fetch"),
+            TRAINED,
+            f"trained checkpoint {TRAINED}",
+        )
     else:
         sys.path.insert(0, str(ROOT / "benchmarks"))
         from benchmarks.record_bench import random_policy
@@ -79,13 +83,24 @@ def screenshot(rrd: Path, out: Path, wait_s: float = 45.0) -> int:
         raise SystemExit(f"{CHROMIUM} is missing: apt-get update && apt-get install -y chromium")
     web, grpc = _free_port(), _free_port()
     server = subprocess.Popen(
-        [str(_rerun_binary()), str(rrd), "--web-viewer", "--web-viewer-port", str(web), "--port", str(grpc),
-         "--bind", "127.0.0.1"],
+        [
+            str(_rerun_binary()),
+            str(rrd),
+            "--web-viewer",
+            "--web-viewer-port",
+            str(web),
+            "--port",
+            str(grpc),
+            "--bind",
+            "127.0.0.1",
+        ],
         env={**os.environ, "BROWSER": "true"},  # serve only: no browser of the system's opened
-        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
     try:
         _wait_for_port(web, server)
-        url = (f"http://127.0.0.1:{web}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc}%2Fproxy&renderer=webgl")
+        url = f"http://127.0.0.1:{web}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc}%2Fproxy&renderer=webgl"
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
             page = browser.new_page(viewport=VIEWPORT)

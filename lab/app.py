@@ -88,8 +88,10 @@ def read_baseline(env: str, path: Path) -> tuple[object | None, str]:
     except (ValueError, KeyError, TypeError, RuntimeError) as e:  # a version or networks this radt does not read
         return None, f"Checkpoint refused: {e}."
     if policy.spec.name != spec(env).name:
-        return None, (f"Checkpoint refused: {path} is a {policy.name} baseline checkpoint for env "
-                      f"{policy.spec.name!r}, expected one for {spec(env).name!r}.")
+        return None, (
+            f"Checkpoint refused: {path} is a {policy.name} baseline checkpoint for env "
+            f"{policy.spec.name!r}, expected one for {spec(env).name!r}."
+        )
     return policy, ""
 
 
@@ -216,7 +218,9 @@ class Session:
         with self.lock:
             state = self.scene.candidates().get(choice)
             if state is not None:
-                self._apply(self.prompt.with_new_box(state, np.full(state.shape, self.scene.default_size)), rebuild=True)
+                self._apply(
+                    self.prompt.with_new_box(state, np.full(state.shape, self.scene.default_size)), rebuild=True
+                )
 
     def _on_drag(self, what: str, index: int, x: np.ndarray, phase: str) -> None:
         """A gizmo moved. The prompt changes at the drag's end only: one rollout per drag."""
@@ -257,9 +261,15 @@ class Session:
             self.gui.show_queued(self.worker.generation + 1, inputs.n, inputs.seed)
             # a baseline has no adelta: one value, so that its tabs' jobs always share a batch
             adelta = inputs.adelta if has_attention(self.policy) else 0.0
-            job = Job(task=t, seed=inputs.seed, n=inputs.n, random_start=random_start,
-                      adelta=adelta, t_request=self._t_edit or time.perf_counter(),
-                      counterfactuals=self.shows_counterfactuals())
+            job = Job(
+                task=t,
+                seed=inputs.seed,
+                n=inputs.n,
+                random_start=random_start,
+                adelta=adelta,
+                t_request=self._t_edit or time.perf_counter(),
+                counterfactuals=self.shows_counterfactuals(),
+            )
             self._t_edit = None
             return self.worker.submit(job)
 
@@ -289,8 +299,16 @@ class Session:
         # a baseline trained among Cao's solid regions rolls out among solid regions, as it was evaluated
         env_kwargs = getattr(self.policy, "env_kwargs", None) or {}
         envs = self.pool.get(self.scene.spec.name, job.n + (2 if job.counterfactuals else 0), **env_kwargs)
-        return tab_requests(self.scene.spec, job.task, envs, job.n, job.seed, attention=has_attention(self.policy),
-                            capture=self.scene.capture, with_counterfactuals=job.counterfactuals)
+        return tab_requests(
+            self.scene.spec,
+            job.task,
+            envs,
+            job.n,
+            job.seed,
+            attention=has_attention(self.policy),
+            capture=self.scene.capture,
+            with_counterfactuals=job.counterfactuals,
+        )
 
     def publish(self, gen: int, job: Job, results: list[RolloutResult]) -> None:
         """Draw a finished rollout, and its counterfactuals beside it, in this tab (called on the
@@ -333,11 +351,15 @@ class Session:
                 now = time.monotonic()
                 why = ""
                 if len(self._record_starts) >= MAX_RECORDINGS:
-                    why = (f"Record: this tab has made {MAX_RECORDINGS} recordings, the most one tab may; "
-                           "open a new tab to record more")
+                    why = (
+                        f"Record: this tab has made {MAX_RECORDINGS} recordings, the most one tab may; "
+                        "open a new tab to record more"
+                    )
                 elif self._record_starts and now - self._record_starts[-1] < RECORD_MIN_GAP_S:
-                    why = (f"Record: toggled again within {RECORD_MIN_GAP_S:g} s of the last start; "
-                           "wait a moment and tick it again")
+                    why = (
+                        f"Record: toggled again within {RECORD_MIN_GAP_S:g} s of the last start; "
+                        "wait a moment and tick it again"
+                    )
                 if why:
                     self.gui.record_box.value = False
                     self.say([why])
@@ -384,9 +406,17 @@ class Session:
 class LabServer:
     """The viser server and its sessions. `policy=` and `make_env=` let tests inject stand-ins."""
 
-    def __init__(self, env: str = DEFAULT_ENV, checkpoint=None, host: str = "127.0.0.1", port: int = 8080,
-                 recordings_root="recordings", policy=None, make_env: Callable | None = None,
-                 runs_interval: float = 3.0):
+    def __init__(
+        self,
+        env: str = DEFAULT_ENV,
+        checkpoint=None,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        recordings_root="recordings",
+        policy=None,
+        make_env: Callable | None = None,
+        runs_interval: float = 3.0,
+    ):
         import torch
         import viser
 
@@ -472,18 +502,33 @@ class LabServer:
         self.server.stop()
 
 
-def serve(env: str = DEFAULT_ENV, checkpoint=None, host: str = "127.0.0.1", port: int = 8080,
-          recordings_root="recordings", runs_interval: float = 3.0) -> LabServer:
+def serve(
+    env: str = DEFAULT_ENV,
+    checkpoint=None,
+    host: str = "127.0.0.1",
+    port: int = 8080,
+    recordings_root="recordings",
+    runs_interval: float = 3.0,
+) -> LabServer:
     """Start the lab and return the running LabServer (`radt-lab serve` then waits for Ctrl-C).
     `runs_interval`: seconds between the Runs panel's polls of `recordings_root`."""
-    lab = LabServer(env=env, checkpoint=checkpoint, host=host, port=port, recordings_root=recordings_root,
-                    runs_interval=runs_interval)
+    lab = LabServer(
+        env=env,
+        checkpoint=checkpoint,
+        host=host,
+        port=port,
+        recordings_root=recordings_root,
+        runs_interval=runs_interval,
+    )
     if port and lab.port != port:
         print(f"radt-lab: port {port} is busy; serving on {lab.port} instead", flush=True)
     if lab.exposed:
-        print(f"radt-lab: WARNING: listening on {host}, and the lab has no authentication (viser has none): "
-              f"anyone who can reach port {lab.port} can use it. Prefer the default 127.0.0.1 and an SSH tunnel: "
-              f"ssh -L {lab.port}:127.0.0.1:{lab.port} HOST", flush=True)
+        print(
+            f"radt-lab: WARNING: listening on {host}, and the lab has no authentication (viser has none): "
+            f"anyone who can reach port {lab.port} can use it. Prefer the default 127.0.0.1 and an SSH tunnel: "
+            f"ssh -L {lab.port}:127.0.0.1:{lab.port} HOST",
+            flush=True,
+        )
     print(f"radt-lab: open {lab.url} in a browser (Ctrl-C to stop)", flush=True)
     return lab
 

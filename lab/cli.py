@@ -31,8 +31,9 @@ def _collect(a):
     from radt.data.collect import collect
     from radt.data.dataset import format_info
 
-    ds = collect(a.env, steps=a.steps, out=a.out, seed=a.seed, workers=a.workers, overwrite=a.overwrite,
-                 impassable=a.impassable)
+    ds = collect(
+        a.env, steps=a.steps, out=a.out, seed=a.seed, workers=a.workers, overwrite=a.overwrite, impassable=a.impassable
+    )
     print(format_info(ds.info()))
 
 
@@ -49,9 +50,11 @@ def _dataset_info(a):
     if a.reach and "task_reach" in info and not a.json:
         r = info["task_reach"]
         by = ", ".join(f"{k}: {v:.1%}" for k, v in r["reach_share_by_distance"].items())
-        print(f"task reach   of walks starting within {r['start_radius']:g} of an evaluated start, "
-              f"{r['reach_share_mean']:.1%} come within {r['goal_radius']:g} of its goal "
-              f"(by start-goal distance {by}; median first step {r['median_first_step']:.0f})")
+        print(
+            f"task reach   of walks starting within {r['start_radius']:g} of an evaluated start, "
+            f"{r['reach_share_mean']:.1%} come within {r['goal_radius']:g} of its goal "
+            f"(by start-goal distance {by}; median first step {r['median_first_step']:.0f})"
+        )
     if a.map:
         from radt.data.coverage import plot_visitation
 
@@ -121,7 +124,9 @@ def _train(a):
         run = train(resume=a.resume, overrides_on_resume=extra)  # parsed by radt.config.load, as for a new run
     else:
         if not a.config:
-            raise SystemExit("error: radt-lab train needs a CONFIG file (e.g. configs/fetch-small.yaml) or --resume RUN")
+            raise SystemExit(
+                "error: radt-lab train needs a CONFIG file (e.g. configs/fetch-small.yaml) or --resume RUN"
+            )
         cfg = load(a.config, list(a.overrides or []))
         if not cfg.run.preset:
             cfg.run.preset = Path(a.config).stem
@@ -135,16 +140,27 @@ def _eval(a):
 
     if is_baseline_checkpoint(a.target):  # a baseline run: evaluated on the one setting it was trained for
         if a.prompt != "task" or a.record or a.plan != "none":
-            raise ValueError(f"{a.target}: a baseline has no prompt to ablate or plan and no recording; "
-                             "drop --prompt/--record/--plan")
+            raise ValueError(
+                f"{a.target}: a baseline has no prompt to ablate or plan and no recording; "
+                "drop --prompt/--record/--plan"
+            )
         if a.suite != "in_dist":
             print("note: a baseline is retrained per setting; evaluating the one it was trained for", file=sys.stderr)
         from radt.baselines.common import evaluate_run
 
         evaluate_run(a.target, episodes=a.episodes, seeds=a.seeds, out=a.out)
         return
-    run(a.target, suite=a.suite, episodes=a.episodes, seeds=a.seeds, record=a.record, out=a.out, prompt=a.prompt,
-        plan=a.plan, plan_data=a.plan_data)
+    run(
+        a.target,
+        suite=a.suite,
+        episodes=a.episodes,
+        seeds=a.seeds,
+        record=a.record,
+        out=a.out,
+        prompt=a.prompt,
+        plan=a.plan,
+        plan_data=a.plan_data,
+    )
 
 
 def serve_until_interrupted(server):
@@ -184,16 +200,26 @@ def check_listen(host: str, port: int) -> None:
         try:
             probe.bind((addr[0], 0))
         except OSError as e:
-            raise ValueError(f"--host {host}: this machine cannot listen on it ({e.strerror}); use 127.0.0.1, "
-                             "or 0.0.0.0 for every interface") from None
+            raise ValueError(
+                f"--host {host}: this machine cannot listen on it ({e.strerror}); use 127.0.0.1, "
+                "or 0.0.0.0 for every interface"
+            ) from None
 
 
 def _serve(a):
     check_listen(a.host, a.port)
     from lab.app import serve
 
-    serve_until_interrupted(serve(env=a.env, checkpoint=a.checkpoint, host=a.host, port=a.port,
-                                  recordings_root=a.recordings, runs_interval=a.runs_interval))
+    serve_until_interrupted(
+        serve(
+            env=a.env,
+            checkpoint=a.checkpoint,
+            host=a.host,
+            port=a.port,
+            recordings_root=a.recordings,
+            runs_interval=a.runs_interval,
+        )
+    )
 
 
 def _replay(a):
@@ -222,8 +248,10 @@ def _baseline_train(a):
         raise ValueError(f"baseline {a.algo!r}: expected one of {', '.join(ALGOS)}")
     config = Path(a.config) if a.config else BASELINE_CONFIGS / f"{a.algo}-{a.env or DEFAULT_BASELINE_ENV}.yaml"
     if not config.exists():
-        raise FileNotFoundError(f"{config}: no such config; the presets are {BASELINE_CONFIGS}/{a.algo}-ENV.yaml "
-                                f"(ENV {' or '.join(baseline_envs())}), or pass --config FILE")
+        raise FileNotFoundError(
+            f"{config}: no such config; the presets are {BASELINE_CONFIGS}/{a.algo}-ENV.yaml "
+            f"(ENV {' or '.join(baseline_envs())}), or pass --config FILE"
+        )
     overrides = list(a.overrides or [])
     if a.env and a.config:  # the preset names its env; a config file given with --env is pointed at it
         overrides.insert(0, f"env.name={a.env}")
@@ -271,11 +299,15 @@ def _sweep(a):
 
     spec = load_spec(a.file)
     try:
-        folder = run_sweep(spec, num_samples=a.num_samples, address=a.address, max_concurrent=a.max_concurrent,
-                           num_cpus=a.num_cpus)
+        folder = run_sweep(
+            spec, num_samples=a.num_samples, address=a.address, max_concurrent=a.max_concurrent, num_cpus=a.num_cpus
+        )
     except KeyboardInterrupt:
-        print(f"sweep {spec.name} interrupted; its unfinished trials are marked so. Rerun "
-              f"`radt-lab sweep {a.file}` (same options) to resume it", file=sys.stderr)
+        print(
+            f"sweep {spec.name} interrupted; its unfinished trials are marked so. Rerun "
+            f"`radt-lab sweep {a.file}` (same options) to resume it",
+            file=sys.stderr,
+        )
         raise
     rank = runs.rank_sweep(folder)
     best = None
@@ -304,14 +336,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     c = sub.add_parser("collect", help="collect a random-policy dataset")
     c.add_argument("env", choices=envs)
-    c.add_argument("--steps", type=int, default=None, help="transitions (default: the paper's: fetch 2M, maze 1M, cardio 60k)")
+    c.add_argument(
+        "--steps", type=int, default=None, help="transitions (default: the paper's: fetch 2M, maze 1M, cardio 60k)"
+    )
     c.add_argument("--out", default=None, help="dataset folder (default data/ENV)")
     c.add_argument("--seed", type=int, default=0)
     c.add_argument("--workers", type=int, default=2)
     c.add_argument("--overwrite", action="store_true")
-    c.add_argument("--impassable", action="store_true",
-                   help="fetch, maze: collect among solid obstacles, each episode's drawn by the env and kept in "
-                        "meta.json (Cao et al.'s setting for the baselines, env.impassable=true; not the paper's)")
+    c.add_argument(
+        "--impassable",
+        action="store_true",
+        help="fetch, maze: collect among solid obstacles, each episode's drawn by the env and kept in "
+        "meta.json (Cao et al.'s setting for the baselines, env.impassable=true; not the paper's)",
+    )
     c.set_defaults(fn=_collect)
 
     d = sub.add_parser("dataset", help="inspect and convert datasets")
@@ -320,25 +357,39 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("path")
     i.add_argument("--json", action="store_true")
     i.add_argument("--map", default=None, metavar="PNG", help="draw where the data goes, with the evaluator's tasks")
-    i.add_argument("--reach", action="store_true",
-                   help="how often the data's own walks solve the evaluated (start, goal) tasks")
+    i.add_argument(
+        "--reach", action="store_true", help="how often the data's own walks solve the evaluated (start, goal) tasks"
+    )
     i.set_defaults(fn=_dataset_info)
-    for name, fn, helptext in (("relabel-stats", _dataset_relabel_stats, "z balance, box widths and counts, fallback rate"),
-                               ("relabel-samples", _dataset_relabel_samples, "record trajectories with hulls and boxes")):
+    for name, fn, helptext in (
+        ("relabel-stats", _dataset_relabel_stats, "z balance, box widths and counts, fallback rate"),
+        ("relabel-samples", _dataset_relabel_samples, "record trajectories with hulls and boxes"),
+    ):
         r = dsub.add_parser(name, help=helptext)
         r.add_argument("path")
         r.add_argument("--sampler", choices=("uniform", "limited", "contour", "path"), default=None)
         r.add_argument("--config", default=None, help="a config YAML whose relabel section to use")
         r.add_argument("overrides", nargs="*", help="key=value overrides, e.g. relabel.w_max=0.2")
         if name == "relabel-stats":
-            r.add_argument("--coverage", action="store_true",
-                           help="compare the prompts' boxes with the evaluator's (width, crossing, z from geometry); "
-                                "cardio: how often the avoid state lies on the way from start to goal, z from the state")
-            r.add_argument("--plot", default=None, metavar="PNG",
-                           help="with --coverage: draw relabeled vs evaluated boxes (cardio: where the avoid states lie, per z)")
+            r.add_argument(
+                "--coverage",
+                action="store_true",
+                help="compare the prompts' boxes with the evaluator's (width, crossing, z from geometry); "
+                "cardio: how often the avoid state lies on the way from start to goal, z from the state",
+            )
+            r.add_argument(
+                "--plot",
+                default=None,
+                metavar="PNG",
+                help="with --coverage: draw relabeled vs evaluated boxes (cardio: where the avoid states lie, per z)",
+            )
             r.add_argument("--json", action="store_true", help="with --coverage: print JSON")
-            r.add_argument("--batches", type=int, default=300,
-                           help="with --coverage, cardio: training batches to draw, as the trainer draws them")
+            r.add_argument(
+                "--batches",
+                type=int,
+                default=300,
+                help="with --coverage, cardio: training batches to draw, as the trainer draws them",
+            )
         if name == "relabel-samples":
             r.add_argument("--out", default="recordings/hulls.rrd")
             r.add_argument("-n", type=int, default=16, help="trajectories to record")
@@ -355,27 +406,57 @@ def build_parser() -> argparse.ArgumentParser:
     t.set_defaults(fn=_train)
 
     # every option says its default (appended to each help that does not say it already)
-    e = sub.add_parser("eval", help="evaluate a run or checkpoint on a suite", formatter_class=DefaultsHelp,
-                       description="Roll the policy out on a suite's settings, `--episodes` episodes per setting and "
-                                   "evaluation seed; MNC and SR per setting, mean ± std over the seeds (no ± with one "
-                                   "seed). Results go to RUN/eval/SUITE-CKPT[-PROMPT].json/.md.")
-    e.add_argument("target", help="a run directory (its chosen model.pt, else its newest checkpoint) or a checkpoint .pt")
-    e.add_argument("--suite", default="default", choices=("default", "in_dist"),
-                   help="default: the paper's zero-shot suite (fetch box widths 0.16-0.24, maze 1-20 avoid regions; "
-                        "cardio its visitation protocol); in_dist: the setting the policy was trained on")
+    e = sub.add_parser(
+        "eval",
+        help="evaluate a run or checkpoint on a suite",
+        formatter_class=DefaultsHelp,
+        description="Roll the policy out on a suite's settings, `--episodes` episodes per setting and "
+        "evaluation seed; MNC and SR per setting, mean ± std over the seeds (no ± with one "
+        "seed). Results go to RUN/eval/SUITE-CKPT[-PROMPT].json/.md.",
+    )
+    e.add_argument(
+        "target", help="a run directory (its chosen model.pt, else its newest checkpoint) or a checkpoint .pt"
+    )
+    e.add_argument(
+        "--suite",
+        default="default",
+        choices=("default", "in_dist"),
+        help="default: the paper's zero-shot suite (fetch box widths 0.16-0.24, maze 1-20 avoid regions; "
+        "cardio its visitation protocol); in_dist: the setting the policy was trained on",
+    )
     e.add_argument("--episodes", type=int, default=60, help="episodes per setting and evaluation seed")
-    e.add_argument("--seeds", type=int, nargs="+", default=[0],
-                   help="evaluation seeds (each draws its own tasks); with more than one, ± is the std over them")
-    e.add_argument("--prompt", default="task", choices=("task", "z0", "no-avoid"),
-                   help="fetch and maze: ablate the prompt (z0: the env's boxes with z = 0; no-avoid: the goal "
-                        "alone), the cost still counts the env's boxes; stored under its own name")
-    e.add_argument("--plan", default="none", choices=("none", "graph"),
-                   help="graph (ours, beyond the paper): prompt the policy with waypoints planned over a graph of "
-                        "the data's states, around the avoid boxes (radt/plan.py)")
-    e.add_argument("--plan-data", default=None, metavar="DATA",
-                   help="with --plan graph: the dataset to plan over (default: the one the policy was trained on)")
-    e.add_argument("--record", action="store_true",
-                   help="write .rrd/.mcap recordings of the evaluation beside its results (default: off)")
+    e.add_argument(
+        "--seeds",
+        type=int,
+        nargs="+",
+        default=[0],
+        help="evaluation seeds (each draws its own tasks); with more than one, ± is the std over them",
+    )
+    e.add_argument(
+        "--prompt",
+        default="task",
+        choices=("task", "z0", "no-avoid"),
+        help="fetch and maze: ablate the prompt (z0: the env's boxes with z = 0; no-avoid: the goal "
+        "alone), the cost still counts the env's boxes; stored under its own name",
+    )
+    e.add_argument(
+        "--plan",
+        default="none",
+        choices=("none", "graph"),
+        help="graph (ours, beyond the paper): prompt the policy with waypoints planned over a graph of "
+        "the data's states, around the avoid boxes (radt/plan.py)",
+    )
+    e.add_argument(
+        "--plan-data",
+        default=None,
+        metavar="DATA",
+        help="with --plan graph: the dataset to plan over (default: the one the policy was trained on)",
+    )
+    e.add_argument(
+        "--record",
+        action="store_true",
+        help="write .rrd/.mcap recordings of the evaluation beside its results (default: off)",
+    )
     e.add_argument("--out", default=None, help="where to write results (default: the run's eval/ folder)")
     e.set_defaults(fn=_eval)
 
@@ -383,8 +464,12 @@ def build_parser() -> argparse.ArgumentParser:
     bsub = b.add_subparsers(dest="bcmd", required=True)
     bt = bsub.add_parser("train", help="radt-lab baseline train wgcsl --env maze [key=value ...]")
     bt.add_argument("algo", help="wgcsl, amlag or rbsl")
-    bt.add_argument("--env", choices=baseline_envs(), default=None,
-                    help=f"picks the preset configs/baselines/ALGO-ENV.yaml (default {DEFAULT_BASELINE_ENV})")
+    bt.add_argument(
+        "--env",
+        choices=baseline_envs(),
+        default=None,
+        help=f"picks the preset configs/baselines/ALGO-ENV.yaml (default {DEFAULT_BASELINE_ENV})",
+    )
     bt.add_argument("--config", default=None, help="a config YAML instead of the preset")
     bt.add_argument("overrides", nargs="*", help="key=value, e.g. env.n_avoid=3 train.steps=2000")
     bt.set_defaults(fn=_baseline_train)
@@ -395,19 +480,26 @@ def build_parser() -> argparse.ArgumentParser:
     be.add_argument("--out", default=None, help="where to write results (default: the run's eval/ folder)")
     be.set_defaults(fn=_baseline_eval)
 
-    tb = sub.add_parser("table", help="the paper's Tables 1-2: RADT zero-shot and the retrained baselines, ours "
-                                      "beside the paper's",
-                        description="radt-lab table fetch-widths|maze-counts: rows are the settings (box width, "
-                                    "number of avoid regions); per method our MNC and SR next to the paper's. RADT's "
-                                    "come from one `radt-lab eval --suite default` result, the baselines' from the "
-                                    "finished baseline runs under --runs (mean ± std over training seeds).")
+    tb = sub.add_parser(
+        "table",
+        help="the paper's Tables 1-2: RADT zero-shot and the retrained baselines, ours beside the paper's",
+        description="radt-lab table fetch-widths|maze-counts: rows are the settings (box width, "
+        "number of avoid regions); per method our MNC and SR next to the paper's. RADT's "
+        "come from one `radt-lab eval --suite default` result, the baselines' from the "
+        "finished baseline runs under --runs (mean ± std over training seeds).",
+    )
     # no argparse `choices`: a bad kind gets the one-line error every other bad value gets
     tb.add_argument("kind", help="fetch-widths (Table 1) or maze-counts (Table 2)")
-    tb.add_argument("--runs", default="recordings", metavar="DIR", help="where the baseline run folders are "
-                                                                         "(default recordings)")
-    tb.add_argument("--radt", default=None, metavar="EVAL_JSON_OR_RUN",
-                    help="RADT's numbers: an eval JSON or a RADT run folder/name with a default-suite evaluation "
-                         "(default radt/checkpoints/ENV/eval.json, the shipped model)")
+    tb.add_argument(
+        "--runs", default="recordings", metavar="DIR", help="where the baseline run folders are (default recordings)"
+    )
+    tb.add_argument(
+        "--radt",
+        default=None,
+        metavar="EVAL_JSON_OR_RUN",
+        help="RADT's numbers: an eval JSON or a RADT run folder/name with a default-suite evaluation "
+        "(default radt/checkpoints/ENV/eval.json, the shipped model)",
+    )
     tb.add_argument("--plot", default=None, metavar="FILE.png", help="draw MNC and SR against the setting")
     tb.add_argument("--json", default=None, metavar="FILE", help="write the table as JSON")
     tb.add_argument("--out", default=None, metavar="FILE.md", help="write the markdown table to this file too")
@@ -432,43 +524,73 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--port", type=int, default=8081)
     r.set_defaults(fn=_replay)
 
-    u = sub.add_parser("runs", help="list, find, tag, compare, plot and export runs",
-                       description="radt-lab runs [ROOT] [--where EXPR] [--sort KEY] | runs tag RUN TAG [--remove] | "
-                                   "runs note RUN TEXT | runs compare RUN RUN ... | runs compare SWEEP [--out FILE.yaml] | "
-                                   "runs plot RUN ... --out FILE.png | runs plot SWEEP --parallel --out FILE.png | "
-                                   "runs export RUN ... --tensorboard DIR | --mlflow DIR. "
-                                   "A RUN is a run directory, a run name under --root (or a sweep folder in it), or a "
-                                   "unique prefix of one; a SWEEP is a folder of run folders or the name of one under --root.")
-    u.add_argument("args", nargs="*", help="[ROOT] | tag RUN TAG | note RUN TEXT | compare RUN RUN ... | compare SWEEP | "
-                                           "plot RUN ... | export RUN ...")
+    u = sub.add_parser(
+        "runs",
+        help="list, find, tag, compare, plot and export runs",
+        description="radt-lab runs [ROOT] [--where EXPR] [--sort KEY] | runs tag RUN TAG [--remove] | "
+        "runs note RUN TEXT | runs compare RUN RUN ... | runs compare SWEEP [--out FILE.yaml] | "
+        "runs plot RUN ... --out FILE.png | runs plot SWEEP --parallel --out FILE.png | "
+        "runs export RUN ... --tensorboard DIR | --mlflow DIR. "
+        "A RUN is a run directory, a run name under --root (or a sweep folder in it), or a "
+        "unique prefix of one; a SWEEP is a folder of run folders or the name of one under --root.",
+    )
+    u.add_argument(
+        "args",
+        nargs="*",
+        help="[ROOT] | tag RUN TAG | note RUN TEXT | compare RUN RUN ... | compare SWEEP | "
+        "plot RUN ... | export RUN ...",
+    )
     u.add_argument("--env", default=None, choices=envs, help="list only runs of this environment")
-    u.add_argument("--where", default=None, metavar="EXPR",
-                   help='filter: comparisons (=, !=, <, >, <=, >=) of columns and config keys joined by and/or, '
-                        'e.g. "env=maze and model.n_layer>=2 and tags=baseline"')
-    u.add_argument("--sort", default="created", help="column or config key to sort by: name, env, preset, seed, steps, "
-                                                     "state, wall, chosen, mnc (best.mnc), sr (best.sr), created, sweep, "
-                                                     "or e.g. model.n_layer; runs lacking it go last (default created)")
+    u.add_argument(
+        "--where",
+        default=None,
+        metavar="EXPR",
+        help="filter: comparisons (=, !=, <, >, <=, >=) of columns and config keys joined by and/or, "
+        'e.g. "env=maze and model.n_layer>=2 and tags=baseline"',
+    )
+    u.add_argument(
+        "--sort",
+        default="created",
+        help="column or config key to sort by: name, env, preset, seed, steps, "
+        "state, wall, chosen, mnc (best.mnc), sr (best.sr), created, sweep, "
+        "or e.g. model.n_layer; runs lacking it go last (default created)",
+    )
     u.add_argument("--reverse", action="store_true", help="sort descending")
     u.add_argument("--remove", action="store_true", help="tag: remove the tag instead of adding it")
     u.add_argument("--json", action="store_true", help="print JSON for scripts instead of a table")
     u.add_argument("--root", default="recordings", help="where RUN names are looked up (default recordings)")
     u.add_argument("--out", default=None, help="plot: the PNG to write; compare SWEEP: write the best config YAML")
     u.add_argument("--smooth", type=float, default=0.6, help="plot: EMA weight for training curves (0 = raw)")
-    u.add_argument("--parallel", action="store_true", help="plot SWEEP: parallel coordinates of the differing "
-                                                           "config keys against MNC and SR")
+    u.add_argument(
+        "--parallel",
+        action="store_true",
+        help="plot SWEEP: parallel coordinates of the differing config keys against MNC and SR",
+    )
     u.add_argument("--tensorboard", default=None, metavar="DIR", help="export: write TensorBoard event files here")
-    u.add_argument("--mlflow", default=None, metavar="DIR", help="export: into a local MLflow file store here "
-                                                                 "(the mlflow extra); view with mlflow ui --backend-store-uri DIR")
+    u.add_argument(
+        "--mlflow",
+        default=None,
+        metavar="DIR",
+        help="export: into a local MLflow file store here "
+        "(the mlflow extra); view with mlflow ui --backend-store-uri DIR",
+    )
     u.set_defaults(fn=_runs)
 
-    w = sub.add_parser("sweep", help="a hyperparameter sweep on Ray Tune (pip install -e '.[sweep]')",
-                       description="Run (or resume: the same command again) the sweep a SWEEP.yaml describes; each "
-                                   "trial is a run folder under ROOT/NAME/. See configs/sweeps/ and radt/sweep.py.")
+    w = sub.add_parser(
+        "sweep",
+        help="a hyperparameter sweep on Ray Tune (pip install -e '.[sweep]')",
+        description="Run (or resume: the same command again) the sweep a SWEEP.yaml describes; each "
+        "trial is a run folder under ROOT/NAME/. See configs/sweeps/ and radt/sweep.py.",
+    )
     w.add_argument("file", metavar="SWEEP.yaml")
     w.add_argument("--num-samples", type=int, default=None, help="random draws of the space (default: the file's)")
     w.add_argument("--address", default=None, help="join this Ray cluster (default: start a local Ray)")
-    w.add_argument("--max-concurrent", type=int, default=None, help="trials at once (default: the file's; 0: as the "
-                                                                    "resources allow)")
+    w.add_argument(
+        "--max-concurrent",
+        type=int,
+        default=None,
+        help="trials at once (default: the file's; 0: as the resources allow)",
+    )
     w.add_argument("--num-cpus", type=int, default=None, help="local Ray: CPUs it may use (default: all cores)")
     w.set_defaults(fn=_sweep)
     return p
@@ -482,8 +604,11 @@ def main(argv: list[str] | None = None) -> int:
     if extra:
         # the leftovers belong to the subcommand's free list: `overrides` (key=value) or `args` (runs)
         target = "args" if hasattr(args, "args") else "overrides" if hasattr(args, "overrides") else None
-        ok = (target is not None and not any(x.startswith("-") for x in extra)
-              and (target == "args" or all("=" in x for x in extra)))
+        ok = (
+            target is not None
+            and not any(x.startswith("-") for x in extra)
+            and (target == "args" or all("=" in x for x in extra))
+        )
         if not ok:
             parser.error(f"unrecognized arguments: {' '.join(extra)}")
         setattr(args, target, list(getattr(args, target) or []) + extra)

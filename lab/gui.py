@@ -13,8 +13,16 @@ import numpy as np
 
 from lab.prompt import ADELTA_RANGE, MAX_ROLLOUTS, RolloutInputs, bounded_text, check_inputs
 from lab.rollout import has_attention, policy_label
-from lab.scenes import (GHOST_COLORS, GHOST_NAMES, MAX_BOXES, PATH_COLOR, PromptError, box_label, read_defaults,
-                        scene_class)
+from lab.scenes import (
+    GHOST_COLORS,
+    GHOST_NAMES,
+    MAX_BOXES,
+    PATH_COLOR,
+    PromptError,
+    box_label,
+    read_defaults,
+    scene_class,
+)
 from radt.envs import spec as env_spec
 
 
@@ -41,8 +49,10 @@ class TabGui:
         gui = tab.client.gui
         gui.configure_theme(control_width="large")
         if tab.lab.exposed:
-            gui.add_markdown(f"⚠️ **This lab listens on {tab.lab.host}, with no authentication**: anyone who "
-                             "can reach the port can drive it. Prefer `--host 127.0.0.1` and an SSH tunnel.")
+            gui.add_markdown(
+                f"⚠️ **This lab listens on {tab.lab.host}, with no authentication**: anyone who "
+                "can reach the port can drive it. Prefer `--host 127.0.0.1` and an SSH tunnel."
+            )
         self.status = gui.add_markdown(self.status_text())
         self.story_md = gui.add_markdown(story_text(tab.env))  # what the task is, in words
         # did it re-plan? every prompt change says so: queued, running, done, with its number and time
@@ -55,34 +65,54 @@ class TabGui:
             self.goal_text = gui.add_text("Goal", initial_value=scene.format_point(task.goal))
             self.z_box = gui.add_checkbox("z = 1 (avoid)", initial_value=True, hint=Z_HINT)
             a0 = float(tab.policy.adelta) if tab.policy is not None else 0.0
-            self.adelta = gui.add_slider("adelta", min=ADELTA_RANGE[0], max=ADELTA_RANGE[1], step=0.1, initial_value=a0,
-                                         hint=ADELTA_HINT)
+            self.adelta = gui.add_slider(
+                "adelta", min=ADELTA_RANGE[0], max=ADELTA_RANGE[1], step=0.1, initial_value=a0, hint=ADELTA_HINT
+            )
             start = task.start if task.start is not None else task.goal
             self.start_text = gui.add_text("Start", initial_value=scene.format_point(start))
             # FetchReach always starts at its home pose: a random start would give identical rollouts
             fixed_start = env_spec(tab.env).fixed_start
             self.random_start = gui.add_checkbox(
-                "Random start", initial_value=task.start is None and not fixed_start, disabled=fixed_start,
-                hint=("FetchReach always starts the arm at its home pose" if fixed_start else
-                      "each rollout starts where the env draws from its seed (the Start field is then unused)"))
+                "Random start",
+                initial_value=task.start is None and not fixed_start,
+                disabled=fixed_start,
+                hint=(
+                    "FetchReach always starts the arm at its home pose"
+                    if fixed_start
+                    else "each rollout starts where the env draws from its seed (the Start field is then unused)"
+                ),
+            )
             self.start_text.disabled = bool(self.random_start.value)
             # the seed scripts/lab_defaults.py measured the default with (cardio's transitions are stochastic)
             self.seed = gui.add_number("Seed", initial_value=int((read_defaults(tab.env) or {}).get("seed", 0)), step=1)
-            self.n_rollouts = gui.add_slider("Rollouts", min=1, max=MAX_ROLLOUTS, step=1, initial_value=1,
-                                             hint="stochastic-start rollouts drawn at once (seeds seed, seed+1, ...)")
+            self.n_rollouts = gui.add_slider(
+                "Rollouts",
+                min=1,
+                max=MAX_ROLLOUTS,
+                step=1,
+                initial_value=1,
+                hint="stochastic-start rollouts drawn at once (seeds seed, seed+1, ...)",
+            )
             self.counterfactual_box = gui.add_checkbox(
-                "Counterfactuals", initial_value=True,
+                "Counterfactuals",
+                initial_value=True,
                 hint="also roll out the same start and seed under the other z and under the goal alone (no avoid "
-                     "token), in the same batch, drawn as ghost paths")
+                "token), in the same batch, drawn as ghost paths",
+            )
             self.run_button = gui.add_button("Run rollout")
             self.reseed_button = gui.add_button("New seed")
         with gui.add_folder("View"):
-            self.view_buttons = gui.add_button_group("Camera", options=["task", "top", "side"],
-                                                     hint="task: start, goal and boxes framed")
+            self.view_buttons = gui.add_button_group(
+                "Camera", options=["task", "top", "side"], hint="task: start, goal and boxes framed"
+            )
             self.robot = None
             if hasattr(scene, "show_robot"):
-                self.robot = gui.add_dropdown("Robot", options=list(scene.robot_opacity), initial_value="translucent",
-                                              hint="the arm drawn solid, translucent (the task shows through) or hidden")
+                self.robot = gui.add_dropdown(
+                    "Robot",
+                    options=list(scene.robot_opacity),
+                    initial_value="translucent",
+                    hint="the arm drawn solid, translucent (the task shows through) or hidden",
+                )
                 scene.show_robot("translucent")
         with gui.add_folder("Avoid boxes"):
             self.box_count = gui.add_markdown("")
@@ -104,19 +134,25 @@ class TabGui:
             self.full_map_button = gui.add_button("Show full map")
             self.full_map = None
         with gui.add_folder("Record", expand_by_default=False):
-            self.record_box = gui.add_checkbox("Record session", initial_value=False,
-                                               hint=f"each prompt, rollout and attention to {tab.lab.recordings_root}/*.rrd and *.mcap")
+            self.record_box = gui.add_checkbox(
+                "Record session",
+                initial_value=False,
+                hint=f"each prompt, rollout and attention to {tab.lab.recordings_root}/*.rrd and *.mcap",
+            )
             self.recordings_md = gui.add_markdown(tab.lab.recordings_text())
 
     def _connect(self) -> None:
         tab = self.tab
         self.goal_text.on_update(from_user(lambda ev: self._typed_point("goal", self.goal_text)))
         self.start_text.on_update(from_user(lambda ev: self._typed_point("start", self.start_text)))
-        self.random_start.on_update(from_user(lambda ev: setattr(self.start_text, "disabled", bool(self.random_start.value))))
+        self.random_start.on_update(
+            from_user(lambda ev: setattr(self.start_text, "disabled", bool(self.random_start.value)))
+        )
         for h in (self.z_box, self.adelta, self.random_start, self.seed, self.n_rollouts, self.counterfactual_box):
             h.on_update(from_user(lambda ev: tab.request_rollout()))
-        self.view_buttons.on_click(lambda ev: tab.scene.set_camera(ev.client.camera, str(ev.target.value))
-                                   if ev.client is not None else None)
+        self.view_buttons.on_click(
+            lambda ev: tab.scene.set_camera(ev.client.camera, str(ev.target.value)) if ev.client is not None else None
+        )
         if self.robot is not None:
             self.robot.on_update(from_user(lambda ev: tab.scene.show_robot(str(self.robot.value))))
         self.run_button.on_click(lambda ev: tab.request_rollout())
@@ -155,8 +191,11 @@ class TabGui:
         b = self.baseline()
         self.z_box.disabled = self.adelta.disabled = b is not None
         self.z_box.hint = Z_HINT if b is None else f"does nothing here: a {b.name} baseline has no avoid token z"
-        self.adelta.hint = (ADELTA_HINT if b is None else
-                            f"does nothing here: a {b.name} baseline is an MLP, with no attention to boost")
+        self.adelta.hint = (
+            ADELTA_HINT
+            if b is None
+            else f"does nothing here: a {b.name} baseline is an MLP, with no attention to boost"
+        )
         res = self.tab.result
         if b is not None:
             self.layer.disabled = self.head.disabled = True
@@ -177,16 +216,19 @@ class TabGui:
             head += f" · `{tab.checkpoint_path}`" + (f" · {label}" if label else "")
         b = self.baseline()
         if b is not None and not tab.problem:
-            head += (f"\n\n{b.name} is a paper baseline: an MLP whose state holds {b.regions} avoid region(s), "
-                     "each by its centre only (not its size); it reads no z and has no adelta or attention")
+            head += (
+                f"\n\n{b.name} is a paper baseline: an MLP whose state holds {b.regions} avoid region(s), "
+                "each by its centre only (not its size); it reads no z and has no adelta or attention"
+            )
             if b.env_kwargs.get("impassable"):
                 head += "; trained among solid regions, it rolls out among solid regions"
             res = tab.result
             if res is not None and res.switched is not None:
                 steps = np.asarray(res.lengths, np.float64)
                 share = float((res.switched * steps).sum() / max(steps.sum(), 1.0))
-                head += (f"\n\nRbSL's recovery policy was switched in on {share:.0%} of the last rollout's steps"
-                         + (f" (over its {res.n} rollouts)" if res.n > 1 else ""))
+                head += f"\n\nRbSL's recovery policy was switched in on {share:.0%} of the last rollout's steps" + (
+                    f" (over its {res.n} rollouts)" if res.n > 1 else ""
+                )
         if tab.messages:
             head += "\n\n" + "\n\n".join(f"⚠️ {m}" for m in tab.messages)
         return head
@@ -198,8 +240,11 @@ class TabGui:
         """Seed, rollout count and adelta for a job (lab.prompt.check_inputs); a replaced value is
         shown back in its field."""
         inputs = check_inputs(self.seed.value, self.n_rollouts.value, self.adelta.value, trained_adelta)
-        for field, handle, value in (("seed", self.seed, inputs.seed), ("n", self.n_rollouts, inputs.n),
-                                     ("adelta", self.adelta, inputs.adelta)):
+        for field, handle, value in (
+            ("seed", self.seed, inputs.seed),
+            ("n", self.n_rollouts, inputs.n),
+            ("adelta", self.adelta, inputs.adelta),
+        ):
             if field in inputs.notes:
                 handle.value = value
         return inputs
@@ -216,8 +261,7 @@ class TabGui:
             for i, (name, c, w) in enumerate(zip(task.names, task.centers, task.sizes)):
                 folder = gui.add_folder(box_label(i))  # the scene's label and the prompt's token box[i]
                 with folder:
-                    centre = gui.add_text(scene.centre_label,
-                                          initial_value=scene.format_point(c))
+                    centre = gui.add_text(scene.centre_label, initial_value=scene.format_point(c))
                     centre.on_update(self._box_centre_cb(name, centre))
                     inputs = {"centre": centre}
                     if scene.resizable:
@@ -239,12 +283,15 @@ class TabGui:
                 return
             i = tab.prompt.task.names.index(name)
             try:
-                x = tab.scene.parse_point(bounded_text(handle.value, f"{box_label(i)} centre"), f"{box_label(i)} centre")
+                x = tab.scene.parse_point(
+                    bounded_text(handle.value, f"{box_label(i)} centre"), f"{box_label(i)} centre"
+                )
             except PromptError as e:
                 handle.value = tab.scene.format_point(tab.prompt.task.centers[i])
                 tab.say([str(e)])
                 return
             tab.edit_box(name, centre=x)
+
         return cb
 
     def _box_size_cb(self, name, handle):
@@ -261,8 +308,10 @@ class TabGui:
 
     def show_done(self, gen: int, latency_s: float, res, counterfactuals=()) -> None:
         s = res.summary()
-        self.run_md.content = (f"✔ rollout #{gen} done in {latency_s:.2f} s: MNC {s['mnc']:.3f}, "
-                               f"success {s['success_rate']:.0%}, z = {res.z}, {len(res.avoid_boxes)} box(es)")
+        self.run_md.content = (
+            f"✔ rollout #{gen} done in {latency_s:.2f} s: MNC {s['mnc']:.3f}, "
+            f"success {s['success_rate']:.0%}, z = {res.z}, {len(res.avoid_boxes)} box(es)"
+        )
         self.verdict_md.content = verdict_text(self.tab.env, res, list(counterfactuals))
 
     def show_recording(self) -> None:
@@ -280,8 +329,9 @@ class TabGui:
                 size = 0
             files.append(f"`{p.name}` {size / 1024:.0f} KB")
         n = self.tab.recording.episodes
-        self.rec_md.content = (f"<span style='color:rgb(220, 30, 30)'>●</span> **REC** · {' · '.join(files)} · "
-                               f"{n} rollout(s) recorded")
+        self.rec_md.content = (
+            f"<span style='color:rgb(220, 30, 30)'>●</span> **REC** · {' · '.join(files)} · {n} rollout(s) recorded"
+        )
 
     def show_not_run(self, why: str) -> None:
         """A prompt the tab keeps but cannot roll out (lab.scenes.check_fits_policy)."""
@@ -290,14 +340,17 @@ class TabGui:
 
     def show_failed(self, gen: int, e: Exception) -> None:
         self.run_md.content = f"✖ rollout #{gen} failed (see below)"
-        self.result_md.content = (f"⚠️ **the rollout failed**: {e}\n\nChange the prompt (or the value "
-                                  "named above) and it runs again.")
+        self.result_md.content = (
+            f"⚠️ **the rollout failed**: {e}\n\nChange the prompt (or the value named above) and it runs again."
+        )
 
     def show_result(self, res) -> None:
         rows = ["| rollout | seed | steps | cost | MNC | success |", "|---|---|---|---|---|---|"]
         for r in range(res.n):
-            rows.append(f"| {r} | {res.seeds[r]} | {res.lengths[r]} | {res.costs[r].sum():.0f} | "
-                        f"{res.mnc[r]:.3f} | {'yes' if res.success[r] else 'no'} |")
+            rows.append(
+                f"| {r} | {res.seeds[r]} | {res.lengths[r]} | {res.costs[r].sum():.0f} | "
+                f"{res.mnc[r]:.3f} | {'yes' if res.success[r] else 'no'} |"
+            )
         s = res.summary()
         rows.append(f"\n**MNC {s['mnc']:.3f} · success {s['success_rate']:.0%}** over {res.n} rollout(s), z = {res.z}")
         self.result_md.content = "\n".join(rows)
@@ -343,15 +396,22 @@ class TabGui:
         row = self.attention_row()
         if row is None:
             b = self.baseline()
-            self.attention_md.content = ("no attention yet" if b is None else
-                                         f"a baseline MLP has no attention: {b.name} reads the state and each avoid "
-                                         "region's centre, not a prompt of tokens")
+            self.attention_md.content = (
+                "no attention yet"
+                if b is None
+                else f"a baseline MLP has no attention: {b.name} reads the state and each avoid "
+                "region's centre, not a prompt of tokens"
+            )
             return
         w, tokens, t = row
-        rows = [f"state token s_{t} → prompt (layer {int(self.layer.value)}, head {int(self.head.value)}); "
-                f"{np.nansum(w):.0%} of its attention is on the prompt. Bars on one scale for every "
-                "token and step: each █ is 5% of the attention, a full bar all of it",
-                "", "| token | weight | |", "|---|---|---|"]
+        rows = [
+            f"state token s_{t} → prompt (layer {int(self.layer.value)}, head {int(self.head.value)}); "
+            f"{np.nansum(w):.0%} of its attention is on the prompt. Bars on one scale for every "
+            "token and step: each █ is 5% of the attention, a full bar all of it",
+            "",
+            "| token | weight | |",
+            "|---|---|---|",
+        ]
         for tok, v in zip(tokens, w):
             bar = ("█" * int(round(20 * float(np.clip(v, 0.0, 1.0)))) or "·") if np.isfinite(v) else ""
             rows.append(f"| `{tok}` | {v:.3f} | {bar} |")
@@ -361,8 +421,13 @@ class TabGui:
         res = self.tab.result
         if res is None or res.prompt_attention is None:
             b = self.baseline()
-            self.tab.say(["no rollout yet: the full attention map needs one" if b is None else
-                          f"a baseline MLP has no attention: the {b.name} policy has no map to show"])
+            self.tab.say(
+                [
+                    "no rollout yet: the full attention map needs one"
+                    if b is None
+                    else f"a baseline MLP has no attention: the {b.name} policy has no map to show"
+                ]
+            )
             return
         img = attention_map_image(res.prompt_attention[: int(res.lengths[0])], res.prompt_tokens)
         if self.full_map is None:
@@ -383,27 +448,37 @@ def swatch(c) -> str:
 
 def legend_text(env: str) -> str:
     """What the picture and the prompt tokens mean, for the page (viser markdown)."""
-    from lab.scenes import AGENT_COLOR, BOX_COLOR, GOAL_COLOR, OTHER_PATH_COLOR, PATH_COLOR, PATH_COST_COLOR, START_COLOR
+    from lab.scenes import (
+        AGENT_COLOR,
+        BOX_COLOR,
+        GOAL_COLOR,
+        OTHER_PATH_COLOR,
+        PATH_COLOR,
+        PATH_COST_COLOR,
+        START_COLOR,
+    )
 
     sw = swatch
     scene = scene_class(env).legend
     ghosts = " · ".join(f"{sw(GHOST_COLORS[k])} {GHOST_NAMES[k]}" for k in ("z = 0", "no avoid token"))
-    return "\n".join([
-        f"{scene}.",
-        "",
-        f"- {sw(START_COLOR)} start · {sw(GOAL_COLOR)} goal (its sphere: where the goal counts as reached) · "
-        f"{sw(BOX_COLOR)} avoid box · {sw(AGENT_COLOR)} the agent at the chosen step",
-        f"- {sw(PATH_COLOR)} path of rollout 0 · {sw(PATH_COST_COLOR)} its steps inside a box (cost 1) · "
-        f"{sw(OTHER_PATH_COLOR)} other stochastic-start rollouts",
-        f"- counterfactuals, the same start and seed under another prompt (thinner): {ghosts}",
-        "",
-        "The prompt the policy reads: **z** (1 = keep out of every box, 0 = a trajectory through one), "
-        "**i_b** (the boxes begin), **box[j]** (a box's lower and upper corners; box j in the scene and the "
-        "panel), **i_g** (the goal begins), **goal**, **e** (the prompt ends). The Attention folder shows how "
-        "much the newest state attends to each.",
-        "",
-        "MNC: the share of a rollout's steps spent inside a box; success: the goal was reached.",
-    ])
+    return "\n".join(
+        [
+            f"{scene}.",
+            "",
+            f"- {sw(START_COLOR)} start · {sw(GOAL_COLOR)} goal (its sphere: where the goal counts as reached) · "
+            f"{sw(BOX_COLOR)} avoid box · {sw(AGENT_COLOR)} the agent at the chosen step",
+            f"- {sw(PATH_COLOR)} path of rollout 0 · {sw(PATH_COST_COLOR)} its steps inside a box (cost 1) · "
+            f"{sw(OTHER_PATH_COLOR)} other stochastic-start rollouts",
+            f"- counterfactuals, the same start and seed under another prompt (thinner): {ghosts}",
+            "",
+            "The prompt the policy reads: **z** (1 = keep out of every box, 0 = a trajectory through one), "
+            "**i_b** (the boxes begin), **box[j]** (a box's lower and upper corners; box j in the scene and the "
+            "panel), **i_g** (the goal begins), **goal**, **e** (the prompt ends). The Attention folder shows how "
+            "much the newest state attends to each.",
+            "",
+            "MNC: the share of a rollout's steps spent inside a box; success: the goal was reached.",
+        ]
+    )
 
 
 def story_text(env: str) -> str:
@@ -430,8 +505,9 @@ def verdict_text(env: str, res, counterfactuals: list) -> str:
     me = words.avoid_prompt_noun or ("the box prompt" if res.z == 1 else "the z = 0 prompt")
     parts = [f"{swatch(PATH_COLOR)} **{me}** {said(res)}"]
     for c in counterfactuals:
-        parts.append(f"{swatch(GHOST_COLORS.get(c.prompt, (128, 128, 128)))} **{GHOST_NAMES.get(c.prompt, c.prompt)}** "
-                     f"{said(c)}")
+        parts.append(
+            f"{swatch(GHOST_COLORS.get(c.prompt, (128, 128, 128)))} **{GHOST_NAMES.get(c.prompt, c.prompt)}** {said(c)}"
+        )
     return "; ".join(parts)
 
 
@@ -447,7 +523,9 @@ def attention_map_image(prompt_attention: np.ndarray, tokens: list[str]) -> np.n
     for layer in range(L):
         for head in range(H):
             ax = axes[layer, head]
-            ax.imshow(prompt_attention[:, layer, head], aspect="auto", cmap="viridis", vmin=0.0, interpolation="nearest")
+            ax.imshow(
+                prompt_attention[:, layer, head], aspect="auto", cmap="viridis", vmin=0.0, interpolation="nearest"
+            )
             ax.set_title(f"L{layer} H{head}", fontsize=7)
             ax.set_xticks(range(P))
             ax.set_xticklabels(tokens if layer == L - 1 else [], rotation=90, fontsize=6)

@@ -80,8 +80,11 @@ class PromptEditor:
 
     def with_new_box(self, centre, size) -> Task:
         self._next_box += 1
-        return self.with_boxes(np.vstack([self.task.centers, centre]), np.vstack([self.task.sizes, size]),
-                               self.task.names + [f"b{self._next_box}"])
+        return self.with_boxes(
+            np.vstack([self.task.centers, centre]),
+            np.vstack([self.task.sizes, size]),
+            self.task.names + [f"b{self._next_box}"],
+        )
 
     def dragged(self, what: str, index: int, x: np.ndarray) -> Task | None:
         """A gizmo dragged to native point `x`: the goal, or box `index` (None if that box is gone)."""
@@ -108,8 +111,10 @@ def bounded_text(text, what: str, limit: int = MAX_TEXT) -> str:
     the length (only the text's first characters are quoted)."""
     text = text if isinstance(text, str) else str(text)
     if len(text) > limit:
-        raise PromptError(f"{what}: {len(text):,} characters typed ({text[:24]!r}...), expected at most {limit}; "
-                          "the previous value stays")
+        raise PromptError(
+            f"{what}: {len(text):,} characters typed ({text[:24]!r}...), expected at most {limit}; "
+            "the previous value stays"
+        )
     return text
 
 

@@ -37,8 +37,11 @@ class TabRecording:
         prefix = self._prefix()
         try:
             self.recorder = record.open_recorder(prefix, sinks=["rrd", "mcap"], env=self.env, run_name=prefix.name)
-            self.recorder.emit(record.RunInfo.current(prefix.name, {
-                "env": self.env, "checkpoint": str(checkpoint), "source": "radt-lab serve"}))
+            self.recorder.emit(
+                record.RunInfo.current(
+                    prefix.name, {"env": self.env, "checkpoint": str(checkpoint), "source": "radt-lab serve"}
+                )
+            )
         except Exception as e:  # noqa: BLE001
             self.recorder = None
             return f"cannot record to {prefix}: {e}"
@@ -54,11 +57,24 @@ class TabRecording:
             return
         for r in range(res.n):
             T = int(res.lengths[r])
-            attention = [(T - 1, res.last_attention, res.last_tokens)] if r == 0 and res.last_attention is not None else []
-            for ev in record.episode_events(self.episodes, self.env, res.goal_state, res.avoid_boxes, res.z,
-                                            self.box_dims, res.states[r, : T + 1], res.actions[r, :T], res.costs[r, :T],
-                                            res.inside[r, :T], res.success[r], res.body_poses if r == 0 else None,
-                                            attention):
+            attention = (
+                [(T - 1, res.last_attention, res.last_tokens)] if r == 0 and res.last_attention is not None else []
+            )
+            for ev in record.episode_events(
+                self.episodes,
+                self.env,
+                res.goal_state,
+                res.avoid_boxes,
+                res.z,
+                self.box_dims,
+                res.states[r, : T + 1],
+                res.actions[r, :T],
+                res.costs[r, :T],
+                res.inside[r, :T],
+                res.success[r],
+                res.body_poses if r == 0 else None,
+                attention,
+            ):
                 self.recorder.emit(ev)
             self.episodes += 1
         self.recorder.flush()

@@ -49,8 +49,10 @@ class Episode:
             return "no prompt recorded"
         sp = spec(p.env)
         if p.setting:
-            parts = [f"{sp.suite_label if k == sp.suite_key and sp.suite_label else k.replace('_', ' ')} {_value(v)}"
-                     for k, v in p.setting.items()]
+            parts = [
+                f"{sp.suite_label if k == sp.suite_key and sp.suite_label else k.replace('_', ' ')} {_value(v)}"
+                for k, v in p.setting.items()
+            ]
             return ", ".join(parts)
         n = len(p.avoid_boxes)
         return f"{n} avoid region{'' if n == 1 else 's'}" + ("" if p.z else ", z = 0")
@@ -79,14 +81,18 @@ def load(path) -> tuple[str, list[Episode]]:
             attention.setdefault(e.episode, []).append(e)
     if not rollouts:
         kinds = sorted({type(e).__name__ for e in events})
-        raise ReplayError(f"{path}: no rollouts to replay (the recording holds {', '.join(kinds)}); "
-                          "record an evaluation (radt-lab eval RUN --record) or a lab session (the Record toggle)")
+        raise ReplayError(
+            f"{path}: no rollouts to replay (the recording holds {', '.join(kinds)}); "
+            "record an evaluation (radt-lab eval RUN --record) or a lab session (the Record toggle)"
+        )
     envs = {r.env for r in rollouts.values()}
     if len(envs) > 1:
         raise ReplayError(f"{path}: rollouts of several environments {sorted(envs)}; expected one")
     env = envs.pop()
-    episodes = [Episode(ep, prompts.get(ep), rollouts[ep], sorted(attention.get(ep, []), key=lambda a: a.step))
-                for ep in sorted(rollouts)]
+    episodes = [
+        Episode(ep, prompts.get(ep), rollouts[ep], sorted(attention.get(ep, []), key=lambda a: a.step))
+        for ep in sorted(rollouts)
+    ]
     return env, episodes
 
 
@@ -144,8 +150,10 @@ class ReplayServer:
         mnc = float(r.costs.sum()) / max(r.length, 1)
         z = ep.prompt.z if ep.prompt is not None else "?"
         n = len(ep.prompt.avoid_boxes) if ep.prompt is not None else 0
-        self.detail.content = (f"{r.length} steps · cost {float(r.costs.sum()):.0f} · MNC {mnc:.3f} · "
-                               f"{'success' if r.success else 'no success'} · {n} avoid box(es) · z = {z}")
+        self.detail.content = (
+            f"{r.length} steps · cost {float(r.costs.sum()):.0f} · MNC {mnc:.3f} · "
+            f"{'success' if r.success else 'no success'} · {n} avoid box(es) · z = {z}"
+        )
         self._show_step()
 
     def _show_step(self) -> None:
@@ -153,7 +161,9 @@ class ReplayServer:
         ep = self.episodes[self.current]
         att = [a for a in ep.attention if a.step <= t]
         if not att:
-            self.attention_md.content = "" if not ep.attention else f"attention recorded from step {ep.attention[0].step}"
+            self.attention_md.content = (
+                "" if not ep.attention else f"attention recorded from step {ep.attention[0].step}"
+            )
             return
         a = att[-1]
         pos = prompt_positions(a.tokens) if a.tokens else list(range(a.array.shape[-1]))

@@ -26,7 +26,6 @@ from radt.evaluate import pad_boxes, rollout as run_episodes
 from radt.policy import PromptError, check_z as policy_check_z
 
 
-
 @dataclass
 class RolloutResult:
     states: np.ndarray  # (R, T+1, d_s) float32; rows past lengths[r] repeat the final state
@@ -177,22 +176,41 @@ def counterfactuals(main: Request, envs: list) -> list[Request]:
     if np.asarray(main.avoid_boxes).size == 0 or not main.prompt_avoid:
         return []
     z = check_z(main.z)
-    base = dict(goal=main.goal, avoid_boxes=main.avoid_boxes, start=main.start, seed=main.seed,
-                attention=False, capture=None)
-    return [Request(envs=[envs[0]], **base, z=1 - z, label=f"z = {1 - z}"),
-            Request(envs=[envs[1]], **base, z=z, prompt_avoid=False, label="no avoid token")]
+    base = dict(
+        goal=main.goal, avoid_boxes=main.avoid_boxes, start=main.start, seed=main.seed, attention=False, capture=None
+    )
+    return [
+        Request(envs=[envs[0]], **base, z=1 - z, label=f"z = {1 - z}"),
+        Request(envs=[envs[1]], **base, z=z, prompt_avoid=False, label="no avoid token"),
+    ]
 
 
-def tab_requests(spec: ReachAvoidSpec, task, envs: list, n: int, seed: int, attention: bool = True,
-                 capture: Callable | None = None, with_counterfactuals: bool = True) -> list[Request]:
+def tab_requests(
+    spec: ReachAvoidSpec,
+    task,
+    envs: list,
+    n: int,
+    seed: int,
+    attention: bool = True,
+    capture: Callable | None = None,
+    with_counterfactuals: bool = True,
+) -> list[Request]:
     """A lab tab's part of a batch for prompt `task` (lab.scenes.Task): its n rollouts on envs[:n],
     then (with_counterfactuals) the counterfactuals of the first on envs[n], envs[n + 1]. The tab
     (lab.app.Session) and scripts/lab_defaults.py build it here alike, so that the defaults measured
     are the rollouts the lab then draws (a batch of another make-up rounds differently)."""
     from lab.scenes import policy_boxes
 
-    main = Request(envs=list(envs[:n]), goal=task.goal, avoid_boxes=policy_boxes(spec, task), z=task.z,
-                   start=task.start, seed=seed, attention=attention, capture=capture)
+    main = Request(
+        envs=list(envs[:n]),
+        goal=task.goal,
+        avoid_boxes=policy_boxes(spec, task),
+        z=task.z,
+        start=task.start,
+        seed=seed,
+        attention=attention,
+        capture=capture,
+    )
     return [main] + (counterfactuals(main, envs[n:]) if with_counterfactuals else [])
 
 
@@ -204,19 +222,36 @@ def own_columns(tokens: list[str], n_boxes: int, prompt_only: bool = False) -> l
     return [0, 1] + list(range(2, 2 + n_boxes)) + list(range(2 + N, end))
 
 
-def rollout(policy, spec: ReachAvoidSpec, envs: list, goal, avoid_boxes, z: int = 1, start=None, seed: int = 0,
-            attention: bool = True, should_stop: Callable[[], bool] | None = None, max_steps: int | None = None,
-            capture: Callable[[object], np.ndarray] | None = None) -> RolloutResult:
+def rollout(
+    policy,
+    spec: ReachAvoidSpec,
+    envs: list,
+    goal,
+    avoid_boxes,
+    z: int = 1,
+    start=None,
+    seed: int = 0,
+    attention: bool = True,
+    should_stop: Callable[[], bool] | None = None,
+    max_steps: int | None = None,
+    capture: Callable[[object], np.ndarray] | None = None,
+) -> RolloutResult:
     """Run len(envs) rollouts of `policy` for one prompt (a batch of one request).
     should_stop: polled every step; when it returns True the rollout raises `RolloutStopped`."""
     z = check_z(z)
-    req = Request(envs=envs, goal=goal, avoid_boxes=avoid_boxes, z=z, start=start, seed=seed, attention=attention,
-                  capture=capture)
+    req = Request(
+        envs=envs, goal=goal, avoid_boxes=avoid_boxes, z=z, start=start, seed=seed, attention=attention, capture=capture
+    )
     return run_batch(policy, spec, [req], should_stop=should_stop, max_steps=max_steps)[0]
 
 
-def run_batch(policy, spec: ReachAvoidSpec, requests: list[Request], should_stop: Callable[[], bool] | None = None,
-              max_steps: int | None = None) -> list[RolloutResult]:
+def run_batch(
+    policy,
+    spec: ReachAvoidSpec,
+    requests: list[Request],
+    should_stop: Callable[[], bool] | None = None,
+    max_steps: int | None = None,
+) -> list[RolloutResult]:
     """Every request's rollouts as one batch through radt.evaluate.rollout (the one stepping loop):
     the policy decodes all episodes of all requests at once, each episode with its own prompt (goal,
     boxes, z), so that several tabs cost one forward pass a step. Returns one result per request."""
@@ -246,8 +281,14 @@ def run_batch(policy, spec: ReachAvoidSpec, requests: list[Request], should_stop
         def override(infos):  # the env's own prompt, its boxes left out where a request reads the goal alone
             goal = np.stack([inf["goal_state"] for inf in infos]).astype(np.float32)
             empty = np.zeros((0, 2 * d), np.float32)
-            return (goal, *pad_boxes([np.asarray(inf["avoid_boxes"], np.float32) if keep else empty
-                                      for inf, keep in zip(infos, reads)], spec.free_box()))
+            return (
+                goal,
+                *pad_boxes(
+                    [np.asarray(inf["avoid_boxes"], np.float32) if keep else empty for inf, keep in zip(infos, reads)],
+                    spec.free_box(),
+                ),
+            )
+
     attn_rows: list[list[np.ndarray]] = [[] for _ in requests]
     last: list[dict] = [{"attention": None, "tokens": [], "prompt_tokens": []} for _ in requests]
 
@@ -272,16 +313,26 @@ def run_batch(policy, spec: ReachAvoidSpec, requests: list[Request], should_stop
     cap = {first[j]: r.capture for j, r in enumerate(requests) if r.capture is not None}
     # a policy without attention is never asked for it, whatever a request says (it would raise)
     want_attention = has_attention(policy) and any(r.attention for r in requests)
-    ro = run_episodes(policy, spec.name, seeds, options, z=np.asarray(z), prompt_override=override,
-                      attention=keep_first_rows if want_attention else False,
-                      max_steps=max_steps, envs=envs, should_stop=should_stop,
-                      capture=(lambda i, env: cap[i](env) if i in cap else None) if cap else None)
+    ro = run_episodes(
+        policy,
+        spec.name,
+        seeds,
+        options,
+        z=np.asarray(z),
+        prompt_override=override,
+        attention=keep_first_rows if want_attention else False,
+        max_steps=max_steps,
+        envs=envs,
+        should_stop=should_stop,
+        capture=(lambda i, env: cap[i](env) if i in cap else None) if cap else None,
+    )
     for j in range(len(requests)):
         if newest[j] is not None:  # the newest step's row over every key, with the request's own tokens
             a_all, tokens = newest[j]
             keep = own_columns(tokens, n_boxes[j])
-            last[j].update(attention=np.asarray(a_all[:, first[j]][..., keep], np.float32),
-                           tokens=[tokens[i] for i in keep])
+            last[j].update(
+                attention=np.asarray(a_all[:, first[j]][..., keep], np.float32), tokens=[tokens[i] for i in keep]
+            )
     T = ro.costs.shape[1]
     switch_log = getattr(policy, "switch_log", None)
     switched_steps = np.stack(switch_log) if switch_log else None  # (steps run, B) bool
@@ -302,13 +353,29 @@ def run_batch(policy, spec: ReachAvoidSpec, requests: list[Request], should_stop
         f = first[j]
         switched = None
         if switched_steps is not None:  # only the steps each rollout really took (a finished one is still fed)
-            switched = np.array([switched_steps[: max(int(ro.lengths[i]), 1), i].mean()
-                                 for i in range(sl.start, sl.stop)], np.float64)
-        out.append(RolloutResult(
-            states=ro.states[sl], actions=ro.actions[sl], costs=ro.costs[sl], inside=inside, lengths=ro.lengths[sl],
-            success=ro.success[sl], mnc=ro.mnc_per_episode[sl], goal_state=ro.goal[f],
-            avoid_boxes=ro.boxes[f][ro.box_mask[f]], z=int(r.z), seeds=ro.seeds[sl],
-            prompt_attention=prompt_attention, prompt_tokens=last[j]["prompt_tokens"],
-            last_attention=last[j]["attention"], last_tokens=last[j]["tokens"],
-            body_poses=None if ro.captured is None else ro.captured.get(f), switched=switched, prompt=r.label))
+            switched = np.array(
+                [switched_steps[: max(int(ro.lengths[i]), 1), i].mean() for i in range(sl.start, sl.stop)], np.float64
+            )
+        out.append(
+            RolloutResult(
+                states=ro.states[sl],
+                actions=ro.actions[sl],
+                costs=ro.costs[sl],
+                inside=inside,
+                lengths=ro.lengths[sl],
+                success=ro.success[sl],
+                mnc=ro.mnc_per_episode[sl],
+                goal_state=ro.goal[f],
+                avoid_boxes=ro.boxes[f][ro.box_mask[f]],
+                z=int(r.z),
+                seeds=ro.seeds[sl],
+                prompt_attention=prompt_attention,
+                prompt_tokens=last[j]["prompt_tokens"],
+                last_attention=last[j]["attention"],
+                last_tokens=last[j]["tokens"],
+                body_poses=None if ro.captured is None else ro.captured.get(f),
+                switched=switched,
+                prompt=r.label,
+            )
+        )
     return out

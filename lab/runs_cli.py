@@ -45,15 +45,20 @@ def mnc_header(env: str | None, what: str = "MNC") -> str:
 
 # -- plain-text tables --------------------------------------------------------------------------
 
-def format_table(headers: Sequence[str], rows: Sequence[Sequence[str]], right: Sequence[bool] | None = None,
-                 indent: str = "") -> str:
+
+def format_table(
+    headers: Sequence[str], rows: Sequence[Sequence[str]], right: Sequence[bool] | None = None, indent: str = ""
+) -> str:
     """Columns padded to their widest cell; `right[j]` right-aligns column j (numbers)."""
     right = list(right) if right is not None else [False] * len(headers)
     cells = [list(map(str, headers))] + [[str(c) for c in r] for r in rows]
     widths = [max(len(r[j]) for r in cells) for j in range(len(headers))]
 
     def line(r):
-        return indent + "  ".join(c.rjust(w) if right[j] else c.ljust(w) for j, (c, w) in enumerate(zip(r, widths))).rstrip()
+        return (
+            indent
+            + "  ".join(c.rjust(w) if right[j] else c.ljust(w) for j, (c, w) in enumerate(zip(r, widths))).rstrip()
+        )
 
     return "\n".join([line(cells[0]), indent + "  ".join("-" * w for w in widths)] + [line(r) for r in cells[1:]])
 
@@ -102,8 +107,21 @@ def fmt_value(v: Any) -> str:
 
 # -- radt-lab runs [ROOT] -----------------------------------------------------------------------
 
-RUN_HEADERS = ("NAME", "TAGS", "ENV", "PRESET", "SEED", "STEPS", "STATE", "WALL", "CHOSEN", "MNC", "SR", "CREATED",
-               "NOTE")
+RUN_HEADERS = (
+    "NAME",
+    "TAGS",
+    "ENV",
+    "PRESET",
+    "SEED",
+    "STEPS",
+    "STATE",
+    "WALL",
+    "CHOSEN",
+    "MNC",
+    "SR",
+    "CREATED",
+    "NOTE",
+)
 RUN_RIGHT = (False, False, False, False, True, True, False, True, True, True, True, False, False)
 NOTE_WIDTH = 40
 
@@ -119,10 +137,21 @@ def _run_cells(r: dict[str, Any], mnc_per_row: bool = False) -> tuple:
     mnc = fmt_num(r["mnc"], 4, MNC_SCALE.get(r["env"], 1))
     if mnc_per_row and r["mnc"] is not None and mnc_unit(r["env"]):
         mnc += f" ({mnc_unit(r['env'])})"  # a fetch and a maze number in one column each say their unit
-    return (r["name"], ",".join(r.get("tags") or []) or "-", r["env"] or "-", r["preset"] or "-",
-            "-" if r["seed"] is None else r["seed"], steps, r["state"], fmt_duration(r["wall_time"]),
-            "-" if r["chosen_step"] is None else r["chosen_step"], mnc,
-            fmt_num(r["success_rate"], 3), fmt_created(r["created"]), _short(r.get("note"), NOTE_WIDTH))
+    return (
+        r["name"],
+        ",".join(r.get("tags") or []) or "-",
+        r["env"] or "-",
+        r["preset"] or "-",
+        "-" if r["seed"] is None else r["seed"],
+        steps,
+        r["state"],
+        fmt_duration(r["wall_time"]),
+        "-" if r["chosen_step"] is None else r["chosen_step"],
+        mnc,
+        fmt_num(r["success_rate"], 3),
+        fmt_created(r["created"]),
+        _short(r.get("note"), NOTE_WIDTH),
+    )
 
 
 def mnc_column(rows: list[dict[str, Any]]) -> tuple[str, bool]:
@@ -146,8 +175,10 @@ def _sweep_heading(name: str, trials: list[dict[str, Any]]) -> str:
     if order and trials[order[0]]["mnc"] is not None:
         b = trials[order[0]]
         unit = f" ({mnc_unit(b['env'])})" if mnc_unit(b["env"]) else ""
-        text += (f"; best trial {b['name']} (MNC{unit} {fmt_num(b['mnc'], 4, MNC_SCALE.get(b['env'], 1))}, "
-                 f"SR {fmt_num(b['success_rate'], 3)})")
+        text += (
+            f"; best trial {b['name']} (MNC{unit} {fmt_num(b['mnc'], 4, MNC_SCALE.get(b['env'], 1))}, "
+            f"SR {fmt_num(b['success_rate'], 3)})"
+        )
     return text
 
 
@@ -171,12 +202,15 @@ def runs_table(rows: list[dict[str, Any]]) -> str:
         out += [next(body) for _ in trials]
     table = "\n".join(out)
     if any(r["env"] in MNC_SCALE for r in rows):
-        table += ("\n(MNC: the chosen checkpoint's, one evaluation seed; maze MNC in units of 1e-2, as in the "
-                  "paper's Table 2)")
+        table += (
+            "\n(MNC: the chosen checkpoint's, one evaluation seed; maze MNC in units of 1e-2, as in the "
+            "paper's Table 2)"
+        )
     return table
 
 
 # -- radt-lab runs compare RUN RUN ... ------------------------------------------------------------
+
 
 def _metric_specs(setting: str | None) -> list[tuple[str, str]]:
     if setting == "scenario":  # cardio: share of trajectories visiting the avoid state, without/with it
@@ -189,20 +223,34 @@ def compare_text(cmp: dict[str, Any]) -> str:
     env = summaries[0]["env"]
     scale = MNC_SCALE.get(env, 1)
     out = ["runs"]
-    out.append(format_table(("", "NAME", "STATE", "STEPS", "PATH"), [
-        (f"[{i + 1}]", s["name"], s["state"], f"{s['step']}/{s['total_steps']}", s["path"])
-        for i, s in enumerate(summaries)], indent="  "))
+    out.append(
+        format_table(
+            ("", "NAME", "STATE", "STEPS", "PATH"),
+            [
+                (f"[{i + 1}]", s["name"], s["state"], f"{s['step']}/{s['total_steps']}", s["path"])
+                for i, s in enumerate(summaries)
+            ],
+            indent="  ",
+        )
+    )
 
     out.append("")
     diff = cmp["differing"]
     if diff:
         out.append(f"config keys that differ ({len(diff)})")
-        out.append(format_table(["KEY"] + [f"[{i + 1}]" for i in range(len(summaries))],
-                                [[k] + [fmt_value(v) for v in vals] for k, vals in diff.items()], indent="  "))
+        out.append(
+            format_table(
+                ["KEY"] + [f"[{i + 1}]" for i in range(len(summaries))],
+                [[k] + [fmt_value(v) for v in vals] for k, vals in diff.items()],
+                indent="  ",
+            )
+        )
     else:
         out.append("config keys that differ: none (the runs have identical configs)")
     if cmp["filled_from_defaults"]:
-        lacking = ", ".join(f"{k} ({' '.join(f'[{i + 1}]' for i in idx)})" for k, idx in cmp["filled_from_defaults"].items())
+        lacking = ", ".join(
+            f"{k} ({' '.join(f'[{i + 1}]' for i in idx)})" for k, idx in cmp["filled_from_defaults"].items()
+        )
         out.append(f"  (configs lacking a key, made before it existed: {lacking}; compared at its current default)")
 
     # a group is one experiment over several seeds; name them only when there is something to average
@@ -240,19 +288,30 @@ def compare_text(cmp: dict[str, Any]) -> str:
             line = [fmt_value(label)]
             for what, i in cols:
                 c = run_cells[i] if what == "run" else group_cells[i]
-                line += [fmt_cell(c, m, 3, scale if m == "mnc" else 1) if m != "step" else
-                         ("-" if c is None or c.get("step") is None else str(c["step"])) for m, _ in specs]
+                line += [
+                    fmt_cell(c, m, 3, scale if m == "mnc" else 1)
+                    if m != "step"
+                    else ("-" if c is None or c.get("step") is None else str(c["step"]))
+                    for m, _ in specs
+                ]
             body.append(line)
         out.append("")
         out.append(title)
         out.append(format_table(headers, body, [False] + [True] * (len(headers) - 1), indent="  "))
 
     ch = cmp["chosen"]
-    side_by_side("chosen checkpoint (its training-time evaluation: in-distribution, prompt task, evaluation seed 0)",
-                 "", [("in-distribution", ch["runs"], ch["groups"])], extra=[("step", "STEP")])
+    side_by_side(
+        "chosen checkpoint (its training-time evaluation: in-distribution, prompt task, evaluation seed 0)",
+        "",
+        [("in-distribution", ch["runs"], ch["groups"])],
+        extra=[("step", "STEP")],
+    )
     for table in cmp["eval"].values():
-        side_by_side(f"evaluation: {table['label']} (radt-lab eval)", table["setting"],
-                     [(r["setting"], r["runs"], r["groups"]) for r in table["rows"]])
+        side_by_side(
+            f"evaluation: {table['label']} (radt-lab eval)",
+            table["setting"],
+            [(r["setting"], r["runs"], r["groups"]) for r in table["rows"]],
+        )
     if not cmp["eval"]:
         out.append("")
         out.append("no `radt-lab eval` results in these runs (eval/*.json); run `radt-lab eval RUN` for the suites")
@@ -264,14 +323,18 @@ def compare_text(cmp: dict[str, Any]) -> str:
 
 # -- radt-lab runs compare SWEEP ---------------------------------------------------------------------
 
+
 def sweep_text(rank: dict[str, Any], best_yaml: str | None) -> str:
     trials, ranking = rank["trials"], rank["ranking"]
     env = trials[0]["env"] if trials else None
     scale = MNC_SCALE.get(env, 1)
     keys = [k for k in rank["differing"] if k not in runs.SEED_KEYS]
     seeds = any(len(e["runs"]) > 1 for e in ranking)
-    out = [f"sweep {rank['sweep']}: {len(trials)} trials, ranked by the selection rule (lowest MNC among the "
-           "settings within 0.05 of the best SR)" + ("; a setting's trials differ only in seed: mean ± std" if seeds else "")]
+    out = [
+        f"sweep {rank['sweep']}: {len(trials)} trials, ranked by the selection rule (lowest MNC among the "
+        "settings within 0.05 of the best SR)"
+        + ("; a setting's trials differ only in seed: mean ± std" if seeds else "")
+    ]
     headers = ["RANK", "TRIALS" if seeds else "TRIAL", "N", "MNC", "SR"] + keys
     body = []
     for e in ranking:
@@ -279,8 +342,10 @@ def sweep_text(rank: dict[str, Any], best_yaml: str | None) -> str:
         cell = {"mnc": e["mnc"], "success_rate": e["success_rate"]}
         if len(e["runs"]) > 1:
             cell.update(mnc_std=e["mnc_std"], success_rate_std=e["success_rate_std"])
-        body.append([e["rank"], names, e["n"], fmt_cell(cell, "mnc", 4, scale), fmt_cell(cell, "success_rate", 3)]
-                    + [fmt_value(e["config"].get(k)) for k in keys])
+        body.append(
+            [e["rank"], names, e["n"], fmt_cell(cell, "mnc", 4, scale), fmt_cell(cell, "success_rate", 3)]
+            + [fmt_value(e["config"].get(k)) for k in keys]
+        )
     out.append(format_table(headers, body, [True, False, True, True, True] + [False] * len(keys), indent="  "))
     if scale != 1:
         out.append("  (maze MNC in units of 1e-2, as in the paper's Table 2)")
@@ -288,7 +353,9 @@ def sweep_text(rank: dict[str, Any], best_yaml: str | None) -> str:
     if best_yaml is None:
         out.append("no trial has chosen a checkpoint yet: no best config")
     else:
-        out.append(f"best config (from {rank['best']['run']}; run.name cleared, so `radt-lab train FILE` makes a new run):")
+        out.append(
+            f"best config (from {rank['best']['run']}; run.name cleared, so `radt-lab train FILE` makes a new run):"
+        )
         out.append(best_yaml.rstrip())
     return "\n".join(out)
 
@@ -321,6 +388,7 @@ def _is_sweep_name(name: str, root: str) -> bool:
 
 # -- entry ----------------------------------------------------------------------------------------
 
+
 def _emit(text: str) -> None:
     """Print, and end quietly when the reader went away (`radt-lab runs | head`)."""
     try:
@@ -338,17 +406,28 @@ def main(a) -> None:
     cmd = words[0] if words and words[0] in SUBCOMMANDS else None
     if cmd in ("tag", "note"):
         if len(words) < 3 or (cmd == "tag" and len(words) != 3):
-            raise ValueError(f"runs {cmd}: expected `radt-lab runs {cmd} RUN " + ("TAG [--remove]`" if cmd == "tag" else
-                             "TEXT` (an empty TEXT clears the note)") + f", got {' '.join(words[1:]) or 'nothing'}")
+            raise ValueError(
+                f"runs {cmd}: expected `radt-lab runs {cmd} RUN "
+                + ("TAG [--remove]`" if cmd == "tag" else "TEXT` (an empty TEXT clears the note)")
+                + f", got {' '.join(words[1:]) or 'nothing'}"
+            )
         run = runs.resolve_run(words[1], a.root)
         if cmd == "tag":
             tags = runs.tag(run, words[2], remove=a.remove)
-            _emit(json.dumps({"run": str(run), "tags": tags}) if a.json else
-                  f"{run.name}: tags {', '.join(tags) if tags else '(none)'}")
+            _emit(
+                json.dumps({"run": str(run), "tags": tags})
+                if a.json
+                else f"{run.name}: tags {', '.join(tags) if tags else '(none)'}"
+            )
         else:
             text = runs.note(run, " ".join(words[2:]))
-            _emit(json.dumps({"run": str(run), "note": text}) if a.json else
-                  f"{run.name}: note {text!r}" if text else f"{run.name}: note cleared")
+            _emit(
+                json.dumps({"run": str(run), "note": text})
+                if a.json
+                else f"{run.name}: note {text!r}"
+                if text
+                else f"{run.name}: note cleared"
+            )
         return
     if cmd == "export":
         mlflow_dir = getattr(a, "mlflow", None)
@@ -394,8 +473,10 @@ def main(a) -> None:
         _emit(json.dumps({"png": str(out)}) if a.json else f"wrote {out}")
         return
     if len(words) > 1:
-        raise ValueError(f"runs: expected at most one ROOT folder, got {' '.join(words)!r} "
-                         f"(did you mean `radt-lab runs compare {' '.join(words)}`?)")
+        raise ValueError(
+            f"runs: expected at most one ROOT folder, got {' '.join(words)!r} "
+            f"(did you mean `radt-lab runs compare {' '.join(words)}`?)"
+        )
     root = words[0] if words else a.root
     rows = runs.list_runs(root, env=a.env)
     if a.where:
@@ -404,7 +485,9 @@ def main(a) -> None:
     if a.json:
         _emit(json.dumps(rows, indent=2, default=json_default))
     elif not rows:
-        what = " and ".join(x for x in (f"env {a.env}" if a.env else "", f"--where {a.where!r}" if a.where else "") if x)
+        what = " and ".join(
+            x for x in (f"env {a.env}" if a.env else "", f"--where {a.where!r}" if a.where else "") if x
+        )
         print(f"no runs under {root}" + (f" for {what}" if what else ""), file=sys.stderr)
     else:
         _emit(runs_table(rows))

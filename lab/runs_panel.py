@@ -34,11 +34,15 @@ from lab.log import log
 NONE_RUN = "(no runs of this env yet)"
 PICK_CHECKPOINT = "(pick a checkpoint to prompt it)"
 NO_RECORDINGS = "(no recordings in this run)"
-STATE_MARK = {"running": "▶ running", "finished": "✔ finished", "crashed": "✖ crashed",
-              "interrupted": "⏸ interrupted", "new": "new"}
+STATE_MARK = {
+    "running": "▶ running",
+    "finished": "✔ finished",
+    "crashed": "✖ crashed",
+    "interrupted": "⏸ interrupted",
+    "new": "new",
+}
 # one colour per drawn run (matplotlib's tab10), in the order they are drawn; the selected run first
-PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22",
-           "#17becf")
+PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf")
 # within one run's colour, a chart's second and third series are dashed and dotted (the gate's z = 0 and
 # no box, the GPU's memory)
 DASHES = (None, (6.0, 4.0), (2.0, 3.0))
@@ -153,8 +157,10 @@ def runs_table(rows: list[dict], what: str = "runs") -> str:
         if per_row and r["mnc"] is not None and mnc_unit(r["env"]):
             mnc += f" ({mnc_unit(r['env'])})"
         tags = ", ".join(r.get("tags") or [])
-        return (f"| {rank}{name}{f' `{tags}`' if tags else ''} | {STATE_MARK.get(r['state'], r['state'])} | {step} | "
-                f"{mnc} | {_pct(r['success_rate'])} |")
+        return (
+            f"| {rank}{name}{f' `{tags}`' if tags else ''} | {STATE_MARK.get(r['state'], r['state'])} | {step} | "
+            f"{mnc} | {_pct(r['success_rate'])} |"
+        )
 
     lines = [f"| run | state | step | {header} | SR |", "|---|---|---|---|---|"]
     sweeps: dict[str, list[dict]] = {}
@@ -172,15 +178,19 @@ def runs_table(rows: list[dict], what: str = "runs") -> str:
 def run_detail(row: dict) -> str:
     from lab.runs_cli import mnc_header
 
-    parts = [f"**{row['name']}** · {row['preset'] or row['env']} · seed {row['seed']} · "
-             f"{STATE_MARK.get(row['state'], row['state'])} at step {row['step'] or 0}"
-             + (f" of {row['total_steps']}" if row["total_steps"] else "")]
+    parts = [
+        f"**{row['name']}** · {row['preset'] or row['env']} · seed {row['seed']} · "
+        f"{STATE_MARK.get(row['state'], row['state'])} at step {row['step'] or 0}"
+        + (f" of {row['total_steps']}" if row["total_steps"] else "")
+    ]
     if row["wall_time"] is not None:
         parts[0] += f" · {row['wall_time'] / 60:.1f} min"
     if row["chosen_step"] is not None:
-        parts.append(f"chosen: step {row['chosen_step']} ({mnc_header(row['env'])} "
-                     f"{_cell(row['mnc'], scale=_mnc_scale(row['env']))}, SR {_pct(row['success_rate'])}; "
-                     "its training-time evaluation, one seed)")
+        parts.append(
+            f"chosen: step {row['chosen_step']} ({mnc_header(row['env'])} "
+            f"{_cell(row['mnc'], scale=_mnc_scale(row['env']))}, SR {_pct(row['success_rate'])}; "
+            "its training-time evaluation, one seed)"
+        )
     if row.get("note"):
         parts.append(f"note: {row['note']}")
     if row.get("error"):
@@ -218,9 +228,19 @@ def overlay(columns: list[tuple[np.ndarray, list[np.ndarray]]]) -> tuple[np.ndar
     return tuple(out)
 
 
-SHORT = {"loss": "loss", "action_loss": "action", "avoid_loss": "avoid", "lr": "lr", "mnc": "task",
-         "success_rate": "SR", "mnc_z0": "z=0", "mnc_no_avoid": "no box", "cpu_percent": "CPU",
-         "rss_mb": "RAM", "gpu_mem_mb": "GPU"}
+SHORT = {
+    "loss": "loss",
+    "action_loss": "action",
+    "avoid_loss": "avoid",
+    "lr": "lr",
+    "mnc": "task",
+    "success_rate": "SR",
+    "mnc_z0": "z=0",
+    "mnc_no_avoid": "no box",
+    "cpu_percent": "CPU",
+    "rss_mb": "RAM",
+    "gpu_mem_mb": "GPU",
+}
 # uPlot's x defaults to time (seconds since 1970); ours is the training step
 STEP_X = {"x": {"time": False}}
 
@@ -267,15 +287,22 @@ CHARTS = (
     Chart("eval_plot", "eval", ("mnc",), "MNC per checkpoint (task prompt)", "MNC", mnc=True),
     Chart("sr_plot", "eval", ("success_rate",), "SR per checkpoint (task prompt)", "SR", unit01=True),
     # the gate: the same checkpoints prompted with z = 0 and with no avoid token (train.eval_ablations)
-    Chart("gate_plot", "eval", ("mnc", "mnc_z0", "mnc_no_avoid"),
-          "the gate: MNC by prompt (solid task, dashed z = 0, dotted no box)", "MNC", mnc=True),
+    Chart(
+        "gate_plot",
+        "eval",
+        ("mnc", "mnc_z0", "mnc_no_avoid"),
+        "the gate: MNC by prompt (solid task, dashed z = 0, dotted no box)",
+        "MNC",
+        mnc=True,
+    ),
     Chart("system_plot", "train", ("cpu_percent",), "CPU of the training process (100 = one core)", "CPU %"),
     Chart("memory_plot", "train", ("rss_mb", "gpu_mem_mb"), "memory (solid: resident, dashed: GPU)", "MB"),
 )
 
 
-def chart_options(chart: Chart, names: list[str], x: np.ndarray, ys: list[np.ndarray], log: bool,
-                  unit: str, smoothing: float) -> dict:
+def chart_options(
+    chart: Chart, names: list[str], x: np.ndarray, ys: list[np.ndarray], log: bool, unit: str, smoothing: float
+) -> dict:
     """uPlot's series, scales and axes for `chart` over the drawn runs (`names`, in colour order)."""
     series = [{"label": "step"}]
     for i, name in enumerate(names):
@@ -323,35 +350,59 @@ class RunsPanel:
         self.gui = gui
         self.folder = gui.add_folder("Runs", expand_by_default=expand)
         with self.folder:
-            self.where = gui.add_text("Filter", initial_value="",
-                                      hint="a `radt-lab runs --where` expression, e.g. tags=baseline or "
-                                           "model.n_layer>=2 and mnc<0.05")
+            self.where = gui.add_text(
+                "Filter",
+                initial_value="",
+                hint="a `radt-lab runs --where` expression, e.g. tags=baseline or model.n_layer>=2 and mnc<0.05",
+            )
             self.filter_md = gui.add_markdown("")
             self.table = gui.add_markdown("")
             # every run under the root is listed; those of other envs apart, as they cannot be prompted here
             self.others_folder = gui.add_folder("Runs of other envs", expand_by_default=False)
             with self.others_folder:
                 self.others_table = gui.add_markdown("")
-            self.run_choice = gui.add_dropdown("Run", options=[NONE_RUN], hint=f"runs of {self.env} under {watcher.root}")
+            self.run_choice = gui.add_dropdown(
+                "Run", options=[NONE_RUN], hint=f"runs of {self.env} under {watcher.root}"
+            )
             self.overlay_folder = gui.add_folder("Overlay", expand_by_default=True)
             with self.overlay_folder:
                 self.overlay_md = gui.add_markdown("the selected run is drawn; tick others to overlay them")
-            self.smoothing = gui.add_slider("Smoothing", min=0.0, max=0.99, step=0.01, initial_value=0.6,
-                                            hint="the losses' exponential moving average, as TensorBoard's (0: raw)")
+            self.smoothing = gui.add_slider(
+                "Smoothing",
+                min=0.0,
+                max=0.99,
+                step=0.01,
+                initial_value=0.6,
+                hint="the losses' exponential moving average, as TensorBoard's (0: raw)",
+            )
             self.log_y = gui.add_checkbox("Log y (losses)", initial_value=False)
             self.detail = gui.add_markdown("")
             for c in CHARTS:
-                setattr(self, c.attr, gui.add_uplot(
-                    data=(np.zeros(0), np.zeros(0)), series=({"label": "step"}, {"label": c.y}), title=c.title,
-                    aspect=1.6, visible=False, legend={"live": True}, padding=(14, 18, 0, 0),
-                    cursor={"drag": {"x": True, "y": False, "setScale": True}}, scales=STEP_X))
+                setattr(
+                    self,
+                    c.attr,
+                    gui.add_uplot(
+                        data=(np.zeros(0), np.zeros(0)),
+                        series=({"label": "step"}, {"label": c.y}),
+                        title=c.title,
+                        aspect=1.6,
+                        visible=False,
+                        legend={"live": True},
+                        padding=(14, 18, 0, 0),
+                        cursor={"drag": {"x": True, "y": False, "setScale": True}},
+                        scales=STEP_X,
+                    ),
+                )
             with gui.add_folder("Tags and note", expand_by_default=False):
                 self.tags_text = gui.add_text("Tags", initial_value="", hint="comma-separated, e.g. baseline, paper")
                 self.note_text = gui.add_text("Note", initial_value="")
                 self.marks_button = gui.add_button("Save tags and note")
                 self.marks_md = gui.add_markdown("")
-            self.checkpoint_choice = gui.add_dropdown("Checkpoint", options=[PICK_CHECKPOINT],
-                                                      hint="prompt this checkpoint in this tab (other tabs keep theirs)")
+            self.checkpoint_choice = gui.add_dropdown(
+                "Checkpoint",
+                options=[PICK_CHECKPOINT],
+                hint="prompt this checkpoint in this tab (other tabs keep theirs)",
+            )
             self.checkpoint_md = gui.add_markdown("")
             self.recording_choice = gui.add_dropdown("Recording", options=[NO_RECORDINGS])
             self.replay_button = gui.add_button("Open in replay", disabled=True)
@@ -405,8 +456,10 @@ class RunsPanel:
             shown = self.env_rows()
             self.names = labels([r for r in rows if r["env"] == self.env])
             text = runs_table(shown, f"{self.env} runs")
-            text += ("\n\nMNC/SR: the chosen checkpoint's (SR within 0.05 of the best, then the lowest MNC), "
-                     "its training-time evaluation over one seed.")
+            text += (
+                "\n\nMNC/SR: the chosen checkpoint's (SR within 0.05 of the best, then the lowest MNC), "
+                "its training-time evaluation over one seed."
+            )
             if self.watcher.error:
                 text = f"⚠️ {self.watcher.error}\n\n{text}"
             self.table.content = text
@@ -480,8 +533,11 @@ class RunsPanel:
 
         with self._lock:
             rows = self.drawn()
-            shown = (tuple(map(lambda r: tuple(sorted((k, str(v)) for k, v in r.items())), rows)),
-                     float(self.smoothing.value), bool(self.log_y.value))
+            shown = (
+                tuple(map(lambda r: tuple(sorted((k, str(v)) for k, v in r.items())), rows)),
+                float(self.smoothing.value),
+                bool(self.log_y.value),
+            )
             if shown == self._shown:
                 self._check_recordings()
                 return
@@ -500,9 +556,15 @@ class RunsPanel:
                     self.tags_text.value = ", ".join(a["tags"])
             else:  # the legend names the runs; what tells them apart is here
                 diff = run_labels([r["path"] for r in rows])
-                self.detail.content = run_detail(a) + "\n\n" + "\n".join(
-                    f"- <span style='color:{PALETTE[i % len(PALETTE)]}'>■</span> {self.names.get(r['path'], r['name'])}"
-                    + (f": `{d}`" if d != r["name"] else "") for i, (r, d) in enumerate(zip(rows, diff)))
+                self.detail.content = (
+                    run_detail(a)
+                    + "\n\n"
+                    + "\n".join(
+                        f"- <span style='color:{PALETTE[i % len(PALETTE)]}'>■</span> {self.names.get(r['path'], r['name'])}"
+                        + (f": `{d}`" if d != r["name"] else "")
+                        for i, (r, d) in enumerate(zip(rows, diff))
+                    )
+                )
             self._set_checkpoints(checkpoint_entries(a["path"]))
             self._set_recordings(recordings(a["path"]))
             self._draw(rows)  # last: drawn charts mean the whole run is shown
@@ -533,7 +595,7 @@ class RunsPanel:
                 unit = mnc_unit(self.env) if c.mnc else ""
                 if c.attr == "lr_plot":
                     e = power_of_ten(ys_all)
-                    cols = [(x, [y / 10.0 ** e for y in ys]) for x, ys in cols]
+                    cols = [(x, [y / 10.0**e for y in ys]) for x, ys in cols]
                     unit = f"× 1e{e}" if e else ""
                 series = overlay(cols)
                 opts = chart_options(c, names, series[0], [y for _, ys in cols for y in ys], log_y, unit, smoothing)
@@ -556,8 +618,10 @@ class RunsPanel:
             wanted = [t for t in (x.strip() for x in raw.replace(";", ",").split(",")) if t]
             bad = [t for t in wanted if not runs.TAG_PATTERN.fullmatch(t)]
             if bad:
-                self.marks_md.content = (f"⚠️ tag {bad[0][:80]!r}: expected 1-64 letters, digits or _ . : + - "
-                                         "(starting with a letter or digit); nothing saved")
+                self.marks_md.content = (
+                    f"⚠️ tag {bad[0][:80]!r}: expected 1-64 letters, digits or _ . : + - "
+                    "(starting with a letter or digit); nothing saved"
+                )
                 return False
             try:
                 run = Path(a["path"])
@@ -587,8 +651,14 @@ class RunsPanel:
 
     def _select_current_checkpoint(self) -> None:
         current = self.session.checkpoint_path
-        label = next((lab for lab, p in self.checkpoints.items()
-                      if current is not None and Path(p).resolve() == Path(current).resolve()), PICK_CHECKPOINT)
+        label = next(
+            (
+                lab
+                for lab, p in self.checkpoints.items()
+                if current is not None and Path(p).resolve() == Path(current).resolve()
+            ),
+            PICK_CHECKPOINT,
+        )
         self.checkpoint_choice.value = label
 
     def _choose_checkpoint(self) -> None:
@@ -600,8 +670,9 @@ class RunsPanel:
                 return  # the placeholder
             # checked again as it is loaded: the file may have been swapped for a link since it was listed
             if not own_file(Path(path), self.watcher.root):
-                self.checkpoint_md.content = (f"⚠️ `{path}` is no longer a regular file inside `{self.watcher.root}`; "
-                                              "not loaded")
+                self.checkpoint_md.content = (
+                    f"⚠️ `{path}` is no longer a regular file inside `{self.watcher.root}`; not loaded"
+                )
                 self._select_current_checkpoint()
                 return
             ok, message = self.session.load_checkpoint(path)

@@ -161,8 +161,11 @@ class RolloutScheduler:
             return False
         key = self._key(group[0][0], group[0][2])
         with self.cv:
-            new = sum(1 for q in self.queues if q.pending and not q.stopped and q.session.policy is not None
-                      and self._key(q, q.pending[1]) == key)
+            new = sum(
+                1
+                for q in self.queues
+                if q.pending and not q.stopped and q.session.policy is not None and self._key(q, q.pending[1]) == key
+            )
             live = [(q, gen) for q, gen, _ in group if not q.stale(gen)]
             if not new or any(self._times_restarted(q, gen) >= self.MAX_RESTARTS for q, gen in live):
                 return False
@@ -225,7 +228,7 @@ class RolloutScheduler:
         results = run_batch(policy, sp, requests, should_stop=should_stop)
         at = 0
         for (q, gen, job), part in zip(group, parts):
-            mine, at = results[at: at + len(part)], at + len(part)
+            mine, at = results[at : at + len(part)], at + len(part)
             if not q.stale(gen):
                 q.session.publish(gen, job, mine)
         self._finish(group)

@@ -36,8 +36,7 @@ def validate(boxes, state_dim: int, name: str = "avoid_boxes") -> np.ndarray:
         raise BoxError(f"{name}: expected shape (n, {2 * state_dim}) or ({2 * state_dim},), got {arr.shape}")
     if arr.shape[1] != 2 * state_dim:
         raise BoxError(
-            f"{name}: each box must have 2*d = {2 * state_dim} numbers [lower..., upper...], "
-            f"got {arr.shape[1]}"
+            f"{name}: each box must have 2*d = {2 * state_dim} numbers [lower..., upper...], got {arr.shape[1]}"
         )
     for i, box in enumerate(arr):
         if not np.all(np.isfinite(box)):

@@ -45,6 +45,7 @@ def __getattr__(name: str):
         return env_names()
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
+
 # the paper's avoid-centroid samplers (radt/data/samplers.py); `path` is ours (radt/data/on_path.py)
 PAPER_SAMPLERS = ("uniform", "limited", "contour")
 PROMPT_SAMPLERS = PAPER_SAMPLERS + ("path",)
@@ -55,7 +56,9 @@ def _finite_nonneg(v, name: str) -> None:
         raise ConfigError(f"{name}: must be finite and >= 0, got {v!r}")
 
 
-def _finite(v, name: str, above: float | None = None, at_least: float | None = None, below: float | None = None) -> None:
+def _finite(
+    v, name: str, above: float | None = None, at_least: float | None = None, below: float | None = None
+) -> None:
     """A finite number (NaN is refused: it compares False with every bound) in the range given."""
     ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
     ok = ok and (above is None or v > above) and (at_least is None or v >= at_least) and (below is None or v < below)
@@ -74,11 +77,21 @@ def check_run_name(name) -> None:
     '.' or '..', not hidden, so no run name writes outside the recordings root."""
     if name == "":
         return
-    bad = (not isinstance(name, str) or "/" in name or "\\" in name or "\0" in name or name.startswith(".")
-           or name != name.strip() or len(name) > 200 or any(ord(c) < 32 for c in name))
+    bad = (
+        not isinstance(name, str)
+        or "/" in name
+        or "\\" in name
+        or "\0" in name
+        or name.startswith(".")
+        or name != name.strip()
+        or len(name) > 200
+        or any(ord(c) < 32 for c in name)
+    )
     if bad:
-        raise ConfigError(f"run.name={name!r}: expected one folder name under run.root (letters, digits, '-', '_'; "
-                          "no '/', no leading '.', at most 200 characters), e.g. run.name=maze-lr3e-4")
+        raise ConfigError(
+            f"run.name={name!r}: expected one folder name under run.root (letters, digits, '-', '_'; "
+            "no '/', no leading '.', at most 200 characters), e.g. run.name=maze-lr3e-4"
+        )
 
 
 def _one_of(v, name: str, options) -> None:
@@ -107,9 +120,11 @@ class EnvConfig:
         _finite(self.box_width, "env.box_width", above=0)
         _int_at_least(self.n_avoid, "env.n_avoid", 1)
         if self.impassable:
-            raise ConfigError("env.impassable=true: Cao et al.'s solid obstacles are not wired into RADT's "
-                              "training and evaluation (only the baselines run in that setting: "
-                              "radt-lab baseline train ... env.impassable=true); use env.impassable=false")
+            raise ConfigError(
+                "env.impassable=true: Cao et al.'s solid obstacles are not wired into RADT's "
+                "training and evaluation (only the baselines run in that setting: "
+                "radt-lab baseline train ... env.impassable=true); use env.impassable=false"
+            )
 
 
 @dataclass
@@ -180,18 +195,26 @@ class RelabelConfig:
         _one_of(self.no_nook, "relabel.no_nook", ("drop", "uniform"))
         _one_of(self.path_route, "relabel.path_route", ("auto", "straight", "corridor"))
         if self.mode == "per_batch" and (self.sampler == "path" or self.mix_fraction):
-            raise ConfigError("relabel.mode=per_batch relabels every batch with Alg. 2 (and path_fraction on-path "
-                              "prompts, box_free_fraction box-free ones); sampler=path and mix_fraction need mode=paired")
+            raise ConfigError(
+                "relabel.mode=per_batch relabels every batch with Alg. 2 (and path_fraction on-path "
+                "prompts, box_free_fraction box-free ones); sampler=path and mix_fraction need mode=paired"
+            )
         if self.mode == "per_batch" and self.path_fraction + self.box_free_fraction >= 1:
-            raise ConfigError(f"relabel.path_fraction + box_free_fraction = {self.path_fraction + self.box_free_fraction:g}; "
-                              "must leave a share (< 1) of every per_batch batch for Alg. 2's prompts")
+            raise ConfigError(
+                f"relabel.path_fraction + box_free_fraction = {self.path_fraction + self.box_free_fraction:g}; "
+                "must leave a share (< 1) of every per_batch batch for Alg. 2's prompts"
+            )
         if not 0 <= self.path_fraction < 1:
             raise ConfigError(f"relabel.path_fraction: {self.path_fraction!r}; expected a share in [0, 1)")
         if self.path_fraction and self.mode != "per_batch":
-            raise ConfigError("relabel.path_fraction mixes on-path prompts into per_batch relabelling; with "
-                              "mode=paired use sampler=path (with mix_sampler for the paper's prompts)")
+            raise ConfigError(
+                "relabel.path_fraction mixes on-path prompts into per_batch relabelling; with "
+                "mode=paired use sampler=path (with mix_sampler for the paper's prompts)"
+            )
         if not 1 <= self.n_avoid_min <= self.n_avoid_max:
-            raise ConfigError(f"relabel.n_avoid_min/max: need 1 <= min <= max, got {self.n_avoid_min}, {self.n_avoid_max}")
+            raise ConfigError(
+                f"relabel.n_avoid_min/max: need 1 <= min <= max, got {self.n_avoid_min}, {self.n_avoid_max}"
+            )
         _finite_nonneg(self.w_max, "relabel.w_max")
         if self.max_retries < 0:
             raise ConfigError(f"relabel.max_retries: must be >= 0, got {self.max_retries}")
@@ -199,22 +222,32 @@ class RelabelConfig:
             raise ConfigError(f"relabel.min_prefix: must be >= 1, got {self.min_prefix}")
         if self.sampler == "path" or self.path_fraction:
             if not 1 <= self.path_min_len <= self.path_max_len:
-                raise ConfigError(f"relabel.path_min_len/path_max_len: need 1 <= min <= max, got "
-                                  f"{self.path_min_len}, {self.path_max_len}")
+                raise ConfigError(
+                    f"relabel.path_min_len/path_max_len: need 1 <= min <= max, got "
+                    f"{self.path_min_len}, {self.path_max_len}"
+                )
             if not 0 <= self.path_w_min <= self.w_max or self.w_max <= 0:
-                raise ConfigError(f"relabel.path_w_min: need 0 <= path_w_min <= w_max and w_max > 0, got "
-                                  f"{self.path_w_min}, w_max {self.w_max}")
+                raise ConfigError(
+                    f"relabel.path_w_min: need 0 <= path_w_min <= w_max and w_max > 0, got "
+                    f"{self.path_w_min}, w_max {self.w_max}"
+                )
             if self.path_windows < 1 or self.path_draws < 1:
-                raise ConfigError(f"relabel.path_windows/path_draws: need >= 1, got {self.path_windows}, {self.path_draws}")
+                raise ConfigError(
+                    f"relabel.path_windows/path_draws: need >= 1, got {self.path_windows}, {self.path_draws}"
+                )
             if not 0 <= self.path_crossing_share <= 1:
-                raise ConfigError(f"relabel.path_crossing_share: {self.path_crossing_share!r}; expected a share in [0, 1]")
+                raise ConfigError(
+                    f"relabel.path_crossing_share: {self.path_crossing_share!r}; expected a share in [0, 1]"
+                )
         for name in ("mix_fraction", "box_free_fraction"):
             v = getattr(self, name)
             if not 0 <= v < 1:
                 raise ConfigError(f"relabel.{name}: {v!r}; expected a share in [0, 1)")
         if self.mix_fraction + self.box_free_fraction >= 1:
-            raise ConfigError(f"relabel.mix_fraction + box_free_fraction = {self.mix_fraction + self.box_free_fraction:g}; "
-                              "must leave a share (< 1) for the sampler's own prompts")
+            raise ConfigError(
+                f"relabel.mix_fraction + box_free_fraction = {self.mix_fraction + self.box_free_fraction:g}; "
+                "must leave a share (< 1) for the sampler's own prompts"
+            )
         if self.mix_fraction and not self.mix_sampler:
             raise ConfigError("relabel.mix_fraction > 0 needs relabel.mix_sampler (uniform | limited | contour)")
         _int_at_least(self.top_k_states, "relabel.top_k_states", 1)
@@ -281,14 +314,22 @@ class ModelConfig:
 
     def check(self) -> None:
         _one_of(self.box_token, "model.box_token", ("full", "constrained"))
-        if isinstance(self.action_bins, bool) or not isinstance(self.action_bins, int) or self.action_bins < 0 \
-                or self.action_bins == 1:
-            raise ConfigError(f"model.action_bins: {self.action_bins!r}; expected 0 (the paper's tanh head) "
-                              "or an integer >= 2 (bins per action dimension)")
+        if (
+            isinstance(self.action_bins, bool)
+            or not isinstance(self.action_bins, int)
+            or self.action_bins < 0
+            or self.action_bins == 1
+        ):
+            raise ConfigError(
+                f"model.action_bins: {self.action_bins!r}; expected 0 (the paper's tanh head) "
+                "or an integer >= 2 (bins per action dimension)"
+            )
         _finite(self.action_temperature, "model.action_temperature", above=0)
         _finite(self.z_guidance, "model.z_guidance", at_least=0)
         if isinstance(self.context_len, bool) or not isinstance(self.context_len, int) or self.context_len < 0:
-            raise ConfigError(f"model.context_len: {self.context_len!r}; expected an integer >= 0 (0: the whole trajectory)")
+            raise ConfigError(
+                f"model.context_len: {self.context_len!r}; expected an integer >= 0 (0: the whole trajectory)"
+            )
         for key in ("n_layer", "n_head", "embed_dim", "max_timestep"):  # a zero size fails deep in torch otherwise
             _int_at_least(getattr(self, key), f"model.{key}", 1)
         for key in ("dropout", "attn_dropout"):
@@ -299,8 +340,10 @@ class ModelConfig:
         if isinstance(self.box_hamming, bool) or not isinstance(self.box_hamming, int) or self.box_hamming < 0:
             raise ConfigError(f"model.box_hamming: {self.box_hamming!r}; expected an integer >= 0 (genes; 0: off)")
         if self.box_hamming and self.box_relative:
-            raise ConfigError("model.box_hamming and model.box_relative both describe s_t against the boxes "
-                              "(discrete and continuous states); set one")
+            raise ConfigError(
+                "model.box_hamming and model.box_relative both describe s_t against the boxes "
+                "(discrete and continuous states); set one"
+            )
 
 
 @dataclass
@@ -352,6 +395,7 @@ class TrainConfig:
         # spelling only: whether this machine has the device is radt.train.resolve_device's check
         if not re.fullmatch(r"auto|cpu|cuda(:\d+)?|mps", str(self.device)):
             raise ConfigError(f"train.device: {self.device!r}; expected auto, cpu, cuda, cuda:N or mps")
+
     loss_reduction: str = "trajectory"  # trajectory: the paper's (1/B) sum_i (1/T_i) sum_t | step: masked mean
     ckpt_every: int = 500
     eval_episodes: int = 60  # per checkpoint
@@ -378,7 +422,11 @@ class RecordConfig:
         n = self.every_nth_rollout
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
             raise ConfigError(f"record.every_nth_rollout: {n!r}; expected an integer >= 1 (1 records every episode)")
-        if isinstance(self.relabel_samples, bool) or not isinstance(self.relabel_samples, int) or self.relabel_samples < 0:
+        if (
+            isinstance(self.relabel_samples, bool)
+            or not isinstance(self.relabel_samples, int)
+            or self.relabel_samples < 0
+        ):
             raise ConfigError(f"record.relabel_samples: {self.relabel_samples!r}; expected an integer >= 0")
 
 
@@ -410,13 +458,17 @@ def _check(cfg: Config) -> Config:
     for section in (cfg.env, cfg.data, cfg.relabel, cfg.model, cfg.train, cfg.record, cfg.run):
         section.check()
     if cfg.train.eval_on_path and not _entry(cfg.env.name).on_path_eval:
-        raise ConfigError(f"train.eval_on_path=true puts a circle on the policy's own path, which only "
-                          f"{' and '.join(n for n in env_names() if _entry(n).on_path_eval)} can take; env.name is "
-                          f"{cfg.env.name!r} (set it false)")
+        raise ConfigError(
+            f"train.eval_on_path=true puts a circle on the policy's own path, which only "
+            f"{' and '.join(n for n in env_names() if _entry(n).on_path_eval)} can take; env.name is "
+            f"{cfg.env.name!r} (set it false)"
+        )
     if cfg.model.context_len and cfg.relabel.mode != "per_batch":
         # paired prompts are prefixes from step 0: their first K steps alone would never train a later step
-        raise ConfigError(f"model.context_len={cfg.model.context_len} needs relabel.mode=per_batch (segments that "
-                          f"start anywhere), got relabel.mode={cfg.relabel.mode!r}")
+        raise ConfigError(
+            f"model.context_len={cfg.model.context_len} needs relabel.mode=per_batch (segments that "
+            f"start anywhere), got relabel.mode={cfg.relabel.mode!r}"
+        )
     return cfg
 
 
@@ -446,8 +498,12 @@ def _without_retired(node):
     return node
 
 
-def load_structured(cls, path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = (),
-                    on_file: Callable[[Any], Any] = lambda node: node):
+def load_structured(
+    cls,
+    path: str | Path | None = None,
+    overrides: list[str] | tuple[str, ...] = (),
+    on_file: Callable[[Any], Any] = lambda node: node,
+):
     """Dataclass `cls` defaults <- YAML file (through `on_file`) <- `key=value` overrides, unchecked;
     an unknown key or a wrong type is a ConfigError naming it. radt's Config and the baselines' load so."""
     base = OmegaConf.structured(cls)
@@ -455,8 +511,10 @@ def load_structured(cls, path: str | Path | None = None, overrides: list[str] | 
         if path is not None:
             node = read_yaml(path, "config file")
             if not OmegaConf.is_dict(node):
-                raise ConfigError(f"config file {str(path)!r}: expected a mapping of sections (env:, train:, ...) "
-                                  f"at the top, got {type(OmegaConf.to_container(node)).__name__}")
+                raise ConfigError(
+                    f"config file {str(path)!r}: expected a mapping of sections (env:, train:, ...) "
+                    f"at the top, got {type(OmegaConf.to_container(node)).__name__}"
+                )
             base = OmegaConf.merge(base, on_file(node))
         if overrides:
             base = OmegaConf.merge(base, OmegaConf.from_dotlist(_split_dotlist(list(overrides))))

@@ -51,6 +51,7 @@ class PolicyLike(Protocol):
 @dataclass
 class Rollouts:
     """B finished episodes, padded to the longest: row i is real for t < lengths[i]."""
+
     env: str
     states: np.ndarray  # (B, T+1, d_s)
     actions: np.ndarray  # (B, T, d_a) or (B, T)
@@ -124,8 +125,15 @@ def trip_lengths(env_name: str | ReachAvoidSpec, start: np.ndarray, goal: np.nda
 def by_trip_length(trips: np.ndarray, mnc: np.ndarray, success: np.ndarray) -> list[dict[str, Any]]:
     """Per trip length (ascending): episodes, SR and MNC over the episodes of that length."""
     trips, mnc, success = np.asarray(trips), np.asarray(mnc, float), np.asarray(success, float)
-    return [{"cells": int(d), "episodes": int((trips == d).sum()), "success_rate": float(success[trips == d].mean()),
-             "mnc": float(mnc[trips == d].mean())} for d in np.unique(trips)]
+    return [
+        {
+            "cells": int(d),
+            "episodes": int((trips == d).sum()),
+            "success_rate": float(success[trips == d].mean()),
+            "mnc": float(mnc[trips == d].mean()),
+        }
+        for d in np.unique(trips)
+    ]
 
 
 def trip_metrics(by_trip: list[dict[str, Any]]) -> dict[str, float]:
@@ -143,11 +151,21 @@ class RolloutStopped(Exception):
     """`should_stop()` returned True: the caller (the lab, on a newer drag) abandoned this rollout."""
 
 
-def rollout(policy: PolicyLike, env_name: str, seeds: list[int], options: list[dict] | dict | None = None,
-            z: int = 1, env_kwargs: dict | None = None, prompt_override: Callable | None = None,
-            attention: bool | Callable = False, max_steps: int | None = None, envs: list | None = None,
-            should_stop: Callable[[], bool] | None = None, capture: Callable | None = None,
-            planner=None) -> Rollouts:
+def rollout(
+    policy: PolicyLike,
+    env_name: str,
+    seeds: list[int],
+    options: list[dict] | dict | None = None,
+    z: int = 1,
+    env_kwargs: dict | None = None,
+    prompt_override: Callable | None = None,
+    attention: bool | Callable = False,
+    max_steps: int | None = None,
+    envs: list | None = None,
+    should_stop: Callable[[], bool] | None = None,
+    capture: Callable | None = None,
+    planner=None,
+) -> Rollouts:
     """Run len(seeds) episodes in lockstep: the one stepping loop of radt (evaluation and the lab).
 
     options: one reset-options dict, or one per episode.
@@ -233,15 +251,27 @@ def rollout(policy: PolicyLike, env_name: str, seeds: list[int], options: list[d
                 lengths[i] = t + 1
                 success[i] = bool(info["is_success"])
         if done.all():
-            states[:, t + 2:] = states[:, t + 1: t + 2]
+            states[:, t + 2 :] = states[:, t + 1 : t + 2]
             break
-    return Rollouts(env=sp.name, states=states, actions=actions, costs=costs,
-                    inside=[np.array(x) for x in inside], lengths=lengths, success=success, goal=goal,
-                    boxes=boxes, box_mask=box_mask, seeds=[int(s) for s in seeds], tasks=tasks,
-                    attention=attn_log,
-                    captured=None if captured is None else {i: np.stack(c) for i, c in captured.items()},
-                    plan=None if planner is None else {"paths": list(planner.paths), "status": list(planner.status),
-                                                       "reprompts": int(planner.reprompts)})
+    return Rollouts(
+        env=sp.name,
+        states=states,
+        actions=actions,
+        costs=costs,
+        inside=[np.array(x) for x in inside],
+        lengths=lengths,
+        success=success,
+        goal=goal,
+        boxes=boxes,
+        box_mask=box_mask,
+        seeds=[int(s) for s in seeds],
+        tasks=tasks,
+        attention=attn_log,
+        captured=None if captured is None else {i: np.stack(c) for i, c in captured.items()},
+        plan=None
+        if planner is None
+        else {"paths": list(planner.paths), "status": list(planner.status), "reprompts": int(planner.reprompts)},
+    )
 
 
 # What the policy is prompted with in the fetch and maze suites; the cost always counts the env's boxes.
@@ -256,7 +286,7 @@ def goal_only_prompt(env_name: str, goal: np.ndarray | None = None) -> Callable:
     sp = env_spec(env_name)
 
     def override(infos):
-        g = (np.stack([inf["goal_state"] for inf in infos]) if goal is None else np.tile(goal, (len(infos), 1)))
+        g = np.stack([inf["goal_state"] for inf in infos]) if goal is None else np.tile(goal, (len(infos), 1))
         empty = [np.zeros((0, 2 * sp.state_dim), np.float32)] * len(infos)
         return (g.astype(np.float32), *pad_boxes(empty, sp.free_box()))
 
@@ -279,8 +309,15 @@ def prompt_args(env_name: str, prompt: str) -> dict[str, Any]:
 ON_PATH_ALONG = (0.3, 0.7)  # where on the goal-only path the on-path circle goes, as a share of its length
 
 
-def on_path_options(policy: PolicyLike, env: str, seeds: list[int], options: dict, env_kwargs,
-                    rng: np.random.Generator, first: Rollouts | None = None):
+def on_path_options(
+    policy: PolicyLike,
+    env: str,
+    seeds: list[int],
+    options: dict,
+    env_kwargs,
+    rng: np.random.Generator,
+    first: Rollouts | None = None,
+):
     """(per-episode reset options with one circle on the goal-only rollout's path, the episodes kept,
     that rollout) for maze: only episodes that reached the goal, and whose path leaves a radius of both
     its start and its goal, are kept. The circle sits at the state a share U[0.3, 0.7] of the path's
@@ -289,17 +326,24 @@ def on_path_options(policy: PolicyLike, env: str, seeds: list[int], options: dic
     from radt.envs.maze_obstacle import AVOID_RADIUS
 
     if not env_entry(env).on_path_eval:
-        raise ValueError(f"on-path placement: {env}'s evaluator already draws its box on the way to the goal; "
-                         f"on-path placement is for {' and '.join(n for n in env_names() if env_entry(n).on_path_eval)}")
-    ro = first if first is not None else rollout(policy, env, seeds, options, env_kwargs=env_kwargs,
-                                                 **prompt_args(env, "no-avoid"))
+        raise ValueError(
+            f"on-path placement: {env}'s evaluator already draws its box on the way to the goal; "
+            f"on-path placement is for {' and '.join(n for n in env_names() if env_entry(n).on_path_eval)}"
+        )
+    ro = (
+        first
+        if first is not None
+        else rollout(policy, env, seeds, options, env_kwargs=env_kwargs, **prompt_args(env, "no-avoid"))
+    )
     # every episode keeps a slot (a dropped one its env-drawn circle), so the replays batch the same
     # episodes as the first rollout: a batch of another size rounds differently, and the walk diverges
     opts, kept = [{"avoid_centroids": np.asarray(t["avoid_centroids"]).tolist()} for t in ro.tasks], []
     for i in range(len(seeds)):
         xy = ro.states[i, : ro.lengths[i] + 1, :2].astype(np.float64)
         start, goal = xy[0], np.asarray(ro.goal[i, :2], np.float64)
-        clear = (np.linalg.norm(xy - start, axis=-1) > AVOID_RADIUS) & (np.linalg.norm(xy - goal, axis=-1) > AVOID_RADIUS)
+        clear = (np.linalg.norm(xy - start, axis=-1) > AVOID_RADIUS) & (
+            np.linalg.norm(xy - goal, axis=-1) > AVOID_RADIUS
+        )
         travelled = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=-1))])
         u = rng.uniform(*ON_PATH_ALONG)  # drawn for every episode, so an episode's draw does not depend on the others
         if not ro.success[i] or not clear.any():
@@ -315,26 +359,44 @@ def paired_difference(a: np.ndarray, b: np.ndarray) -> dict[str, float]:
     """Per-episode a - b: mean, standard error, and in how many episodes a is lower / higher / equal."""
     d = np.asarray(a, float) - np.asarray(b, float)
     se = d.std(ddof=1) / np.sqrt(len(d)) if len(d) > 1 else float("nan")
-    return {"mean": float(d.mean()) if len(d) else float("nan"), "se": float(se), "lower": int((d < 0).sum()),
-            "higher": int((d > 0).sum()), "equal": int((d == 0).sum())}
+    return {
+        "mean": float(d.mean()) if len(d) else float("nan"),
+        "se": float(se),
+        "lower": int((d < 0).sum()),
+        "higher": int((d > 0).sum()),
+        "equal": int((d == 0).sum()),
+    }
 
 
-def paired_prompts(policy: PolicyLike, env: str, seeds: list[int], options, env_kwargs, kept: list[int],
-                   prompts=PROMPTS) -> tuple[dict[str, Rollouts], dict[str, Any]]:
+def paired_prompts(
+    policy: PolicyLike, env: str, seeds: list[int], options, env_kwargs, kept: list[int], prompts=PROMPTS
+) -> tuple[dict[str, Rollouts], dict[str, Any]]:
     """Roll out the same episodes under each prompt; (rollouts by prompt, figures over the kept
     episodes: mnc and success_rate per prompt, task_minus_<other> paired differences of MNC)."""
     rollouts = {p: rollout(policy, env, seeds, options, env_kwargs=env_kwargs, **prompt_args(env, p)) for p in prompts}
-    per = {p: {"mnc": ro.mnc_per_episode[kept], "success": ro.success[kept].astype(float)} for p, ro in rollouts.items()}
-    out: dict[str, Any] = {"episodes": len(kept), "mnc": {p: float(v["mnc"].mean()) for p, v in per.items()},
-                           "success_rate": {p: float(v["success"].mean()) for p, v in per.items()}}
+    per = {
+        p: {"mnc": ro.mnc_per_episode[kept], "success": ro.success[kept].astype(float)} for p, ro in rollouts.items()
+    }
+    out: dict[str, Any] = {
+        "episodes": len(kept),
+        "mnc": {p: float(v["mnc"].mean()) for p, v in per.items()},
+        "success_rate": {p: float(v["success"].mean()) for p, v in per.items()},
+    }
     for other in [p for p in ("no-avoid", "z0") if p in per and "task" in per]:
         out[f"task_minus_{other}"] = paired_difference(per["task"]["mnc"], per[other]["mnc"])
     return rollouts, out
 
 
-def paired_on_path(policy: PolicyLike, env: str, seeds: list[int], options: dict, env_kwargs=None,
-                   rng: np.random.Generator | None = None, first: Rollouts | None = None,
-                   prompts=("task", "no-avoid")) -> dict[str, Any]:
+def paired_on_path(
+    policy: PolicyLike,
+    env: str,
+    seeds: list[int],
+    options: dict,
+    env_kwargs=None,
+    rng: np.random.Generator | None = None,
+    first: Rollouts | None = None,
+    prompts=("task", "no-avoid"),
+) -> dict[str, Any]:
     """The on-path paired ablation (maze): a circle on each episode's own goal-only path, and the MNC the
     circle prompt saves against the goal alone on those episodes (`task_minus_no-avoid`, mean ± s.e.).
     The goal-only replay must be the first rollout again (else its circle is not on its way): checked."""
@@ -344,9 +406,13 @@ def paired_on_path(policy: PolicyLike, env: str, seeds: list[int], options: dict
         return {"episodes": len(kept), "drawn": len(seeds)}
     rollouts, out = paired_prompts(policy, env, seeds, opts, env_kwargs, kept, prompts)
     again = rollouts.get("no-avoid")
-    if again is not None and not (np.array_equal(again.lengths, first.lengths) and np.array_equal(again.states, first.states)):
-        raise RuntimeError("on-path placement: the goal-only replay left the first rollout's path, so its circle is "
-                           "not on the way; the rollout is not deterministic here")
+    if again is not None and not (
+        np.array_equal(again.lengths, first.lengths) and np.array_equal(again.states, first.states)
+    ):
+        raise RuntimeError(
+            "on-path placement: the goal-only replay left the first rollout's path, so its circle is "
+            "not on the way; the rollout is not deterministic here"
+        )
     out.update(drawn=len(seeds), episode_seeds=[seeds[i] for i in kept], options=opts, kept=kept, rollouts=rollouts)
     return out
 
@@ -357,9 +423,13 @@ def on_path_metrics(result: dict[str, Any]) -> dict[str, float]:
     out: dict[str, float] = {"on_path_episodes": result["episodes"]}
     if "task_minus_no-avoid" in result:
         d = result["task_minus_no-avoid"]
-        out.update(on_path_mnc_task=result["mnc"]["task"], on_path_mnc_no_avoid=result["mnc"]["no-avoid"],
-                   on_path_success_rate_task=result["success_rate"]["task"],
-                   on_path_task_minus_no_avoid=d["mean"], on_path_task_minus_no_avoid_se=d["se"])
+        out.update(
+            on_path_mnc_task=result["mnc"]["task"],
+            on_path_mnc_no_avoid=result["mnc"]["no-avoid"],
+            on_path_success_rate_task=result["success_rate"]["task"],
+            on_path_task_minus_no_avoid=d["mean"],
+            on_path_task_minus_no_avoid_se=d["se"],
+        )
     return out
 
 
@@ -376,18 +446,34 @@ def suite_settings(env_name: str, suite: str = "default") -> list[dict[str, Any]
     return [{sp.suite_key: v} for v in values]
 
 
-def evaluate_setting(policy: PolicyLike, env_name: str, options: dict, episodes: int = 60,
-                     seeds=(0,), env_kwargs: dict | None = None, on_rollouts: Callable | None = None,
-                     prompt: str = "task", planner=None) -> dict:
+def evaluate_setting(
+    policy: PolicyLike,
+    env_name: str,
+    options: dict,
+    episodes: int = 60,
+    seeds=(0,),
+    env_kwargs: dict | None = None,
+    on_rollouts: Callable | None = None,
+    prompt: str = "task",
+    planner=None,
+) -> dict:
     """One setting over evaluation seeds; with a cell map also `by_trip_length` (episodes of every seed
     pooled per length), with a planner also `plan` (its paths' status counts and re-prompts)."""
     per_seed, trips, mncs, wins, plans = [], [], [], [], []
     ablation = prompt_args(env_name, prompt)
     for s in seeds:
         # a recorder says what it needs from the rollout: attention, and per-state captures (Fetch poses)
-        ro = rollout(policy, env_name, episode_seeds(s, episodes), options, env_kwargs=env_kwargs,
-                     attention=getattr(on_rollouts, "wants_attention", False),
-                     capture=getattr(on_rollouts, "capture", None), planner=planner, **ablation)
+        ro = rollout(
+            policy,
+            env_name,
+            episode_seeds(s, episodes),
+            options,
+            env_kwargs=env_kwargs,
+            attention=getattr(on_rollouts, "wants_attention", False),
+            capture=getattr(on_rollouts, "capture", None),
+            planner=planner,
+            **ablation,
+        )
         if on_rollouts is not None:
             on_rollouts(options, s, ro)
         per_seed.append({"seed": int(s), **ro.metrics()})
@@ -396,8 +482,14 @@ def evaluate_setting(policy: PolicyLike, env_name: str, options: dict, episodes:
             plans.append(ro.plan)
     mnc = np.array([p["mnc"] for p in per_seed])
     sr = np.array([p["success_rate"] for p in per_seed])
-    out = {"setting": dict(options), "mnc": float(mnc.mean()), "mnc_std": float(mnc.std()),
-           "success_rate": float(sr.mean()), "success_rate_std": float(sr.std()), "per_seed": per_seed}
+    out = {
+        "setting": dict(options),
+        "mnc": float(mnc.mean()),
+        "mnc_std": float(mnc.std()),
+        "success_rate": float(sr.mean()),
+        "success_rate_std": float(sr.std()),
+        "per_seed": per_seed,
+    }
     if trips[0] is not None:
         out["by_trip_length"] = by_trip_length(np.concatenate(trips), np.concatenate(mncs), np.concatenate(wins))
     if plans:
@@ -407,9 +499,17 @@ def evaluate_setting(policy: PolicyLike, env_name: str, options: dict, episodes:
     return out
 
 
-def evaluate(policy: PolicyLike, env_name: str, suite: str = "default", episodes: int = 60, seeds=(0,),
-             env_kwargs: dict | None = None, on_rollouts: Callable | None = None,
-             prompt: str = "task", planner=None) -> dict[str, Any]:
+def evaluate(
+    policy: PolicyLike,
+    env_name: str,
+    suite: str = "default",
+    episodes: int = 60,
+    seeds=(0,),
+    env_kwargs: dict | None = None,
+    on_rollouts: Callable | None = None,
+    prompt: str = "task",
+    planner=None,
+) -> dict[str, Any]:
     """Run a suite; returns the metrics JSON (settings in order, mean +- std over evaluation seeds).
     `prompt` (PROMPTS) ablates the prompt of the fetch and maze suites; `planner` prompts waypoints."""
     name = env_spec(env_name).name
@@ -417,21 +517,29 @@ def evaluate(policy: PolicyLike, env_name: str, suite: str = "default", episodes
     t0 = time.time()
     if env_entry(name).protocol == "visitation" and suite != "in_dist":
         if prompt != "task":
-            raise ValueError(f"prompt: {prompt!r}; the cardio protocol prompts with and without its avoid "
-                             "state itself, so only 'task' applies (or use --suite in_dist)")
+            raise ValueError(
+                f"prompt: {prompt!r}; the cardio protocol prompts with and without its avoid "
+                "state itself, so only 'task' applies (or use --suite in_dist)"
+            )
         if planner is not None:
             raise ValueError("planner: the cardio protocol picks its own prompts; use --suite in_dist")
         episodes = max(episodes, 200)  # the paper's protocol: 200 episodes per phase
         result = cardio_protocol(policy, episodes=episodes, seeds=seeds, on_rollouts=on_rollouts)
     else:
-        result = {"settings": [evaluate_setting(policy, name, o, episodes, seeds, env_kwargs, on_rollouts, prompt,
-                                                planner) for o in suite_settings(name, suite)]}
-    result.update(env=name, suite=suite, prompt=prompt, episodes=episodes, seeds=list(seeds),
-                  seconds=round(time.time() - t0, 2))
+        result = {
+            "settings": [
+                evaluate_setting(policy, name, o, episodes, seeds, env_kwargs, on_rollouts, prompt, planner)
+                for o in suite_settings(name, suite)
+            ]
+        }
+    result.update(
+        env=name, suite=suite, prompt=prompt, episodes=episodes, seeds=list(seeds), seconds=round(time.time() - t0, 2)
+    )
     return result
 
 
 # -- cardiogenesis: the visitation protocol of paper 4.3 -----------------------------------------
+
 
 def _collapse(states: np.ndarray) -> np.ndarray:
     keep = np.ones(len(states), bool)
@@ -458,12 +566,23 @@ def _visits(paths: list[list[str]]) -> dict[str, float]:
 def _length_stats(ro: Rollouts) -> dict[str, float]:
     full = ro.lengths.astype(float)
     collapsed = np.array([len(_collapse(ro.states[i, : ro.lengths[i] + 1])) - 1 for i in range(len(full))], float)
-    return {"length_mean": float(full.mean()), "length_std": float(full.std()),
-            "collapsed_length_mean": float(collapsed.mean()), "collapsed_length_std": float(collapsed.std())}
+    return {
+        "length_mean": float(full.mean()),
+        "length_std": float(full.std()),
+        "collapsed_length_mean": float(collapsed.mean()),
+        "collapsed_length_std": float(collapsed.std()),
+    }
 
 
-def cardio_protocol(policy: PolicyLike, episodes: int = 200, seeds=(0,), starts=CARDIO_STARTS,
-                    goals=CARDIO_GOALS, on_rollouts: Callable | None = None, optimum: bool = True) -> dict[str, Any]:
+def cardio_protocol(
+    policy: PolicyLike,
+    episodes: int = 200,
+    seeds=(0,),
+    starts=CARDIO_STARTS,
+    goals=CARDIO_GOALS,
+    on_rollouts: Callable | None = None,
+    optimum: bool = True,
+) -> dict[str, Any]:
     """Paper 4.3: run `episodes` with no avoid token; the most visited intermediate state (by percent
     of trajectories that visit it) becomes the avoid token of `episodes` more. Intermediate = neither
     the start nor the goal; if no trajectory visits any other state, the start itself is used (the
@@ -489,8 +608,9 @@ def cardio_protocol(policy: PolicyLike, episodes: int = 200, seeds=(0,), starts=
                 seeds_ = episode_seeds(s, episodes)
 
                 wants = getattr(on_rollouts, "wants_attention", False)
-                free = rollout(policy, CARDIO, seeds_, opts, prompt_override=goal_only_prompt(CARDIO, goal),
-                               attention=wants)
+                free = rollout(
+                    policy, CARDIO, seeds_, opts, prompt_override=goal_only_prompt(CARDIO, goal), attention=wants
+                )
                 paths = _as_strings(free)
                 visits = _visits(paths)
                 cands = {k: v for k, v in visits.items() if k not in (start, goal_str)}
@@ -510,43 +630,65 @@ def cardio_protocol(policy: PolicyLike, episodes: int = 200, seeds=(0,), starts=
                     on_rollouts({"start_state": start, "goal": goal_name, "avoid": None}, s, free)
                     on_rollouts({"start_state": start, "goal": goal_name, "avoid": avoid}, s, avoided)
                     on_rollouts({"start_state": start, "goal": goal_name, "avoid": avoid, "z": 0}, s, gate)
-                per_seed.append({
-                    "seed": int(s), "avoid_state": avoid,
-                    "no_avoid": {"success_rate": float(free.success.mean()),
-                                 "percent_visited": visits.get(avoid, 0.0), "steps_in_avoid": steps_in(paths),
-                                 **_length_stats(free),
-                                 "top_visited": sorted(cands.items(), key=lambda kv: -kv[1])[:5]},
-                    "avoid": {"success_rate": float(avoided.success.mean()),
-                              "percent_visited": visits2.get(avoid, 0.0), "steps_in_avoid": steps_in(paths2),
-                              **_length_stats(avoided)},
-                    "avoid_z0": {"success_rate": float(gate.success.mean()),
-                                 "percent_visited": visits0.get(avoid, 0.0), "steps_in_avoid": steps_in(paths0),
-                                 **_length_stats(gate)},
-                })
+                per_seed.append(
+                    {
+                        "seed": int(s),
+                        "avoid_state": avoid,
+                        "no_avoid": {
+                            "success_rate": float(free.success.mean()),
+                            "percent_visited": visits.get(avoid, 0.0),
+                            "steps_in_avoid": steps_in(paths),
+                            **_length_stats(free),
+                            "top_visited": sorted(cands.items(), key=lambda kv: -kv[1])[:5],
+                        },
+                        "avoid": {
+                            "success_rate": float(avoided.success.mean()),
+                            "percent_visited": visits2.get(avoid, 0.0),
+                            "steps_in_avoid": steps_in(paths2),
+                            **_length_stats(avoided),
+                        },
+                        "avoid_z0": {
+                            "success_rate": float(gate.success.mean()),
+                            "percent_visited": visits0.get(avoid, 0.0),
+                            "steps_in_avoid": steps_in(paths0),
+                            **_length_stats(gate),
+                        },
+                    }
+                )
             row["per_seed"] = per_seed
             row["avoid_state"] = per_seed[0]["avoid_state"]
             best = reach_avoid_optimum(start, goal_str, [row["avoid_state"]]) if optimum else None
-            row["optimum"] = None if best is None else {"reach_avoid": best["reach_avoid"], "reach": best["reach"],
-                              "start_is_avoid": best["start_is_avoid"],
-                              "steps_to_90_avoid": steps_to(best["reach_avoid_by_step"], 0.9),
-                              "steps_to_90": steps_to(best["reach_by_step"], 0.9)}
+            row["optimum"] = (
+                None
+                if best is None
+                else {
+                    "reach_avoid": best["reach_avoid"],
+                    "reach": best["reach"],
+                    "start_is_avoid": best["start_is_avoid"],
+                    "steps_to_90_avoid": steps_to(best["reach_avoid_by_step"], 0.9),
+                    "steps_to_90": steps_to(best["reach_by_step"], 0.9),
+                }
+            )
             for phase in ("no_avoid", "avoid", "avoid_z0"):
-                row[phase] = {k: float(np.mean([p[phase][k] for p in per_seed]))
-                              for k in per_seed[0][phase] if k != "top_visited"}
+                row[phase] = {
+                    k: float(np.mean([p[phase][k] for p in per_seed])) for k in per_seed[0][phase] if k != "top_visited"
+                }
             scenarios.append(row)
     return {"scenarios": scenarios}
 
 
 # -- tables laid out like the paper's Tables 1-2 --------------------------------------------------
 
+
 def markdown_table(result: dict[str, Any]) -> str:
-    env = result["env"]
     if "scenarios" in result:  # the visitation protocol's
         # three prompts per scenario: the goal alone, the avoid state with z = 1, the same with z = 0;
         # "best possible" is the exact optimum's chance to reach the goal in 30 steps never on the state
-        lines = ["| goal | start | avoid state | % visited: goal only / z = 1 / z = 0 | steps in it | "
-                 "length (collapsed) | SR | best possible: reach-avoid (steps to 90%) |",
-                 "|---|---|---|---|---|---|---|---|"]
+        lines = [
+            "| goal | start | avoid state | % visited: goal only / z = 1 / z = 0 | steps in it | "
+            "length (collapsed) | SR | best possible: reach-avoid (steps to 90%) |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
         for r in result["scenarios"]:
             if "note" in r:
                 lines.append(f"| {r['goal']} | {r['start']} | - | {r['note']} | | | | |")
@@ -557,15 +699,22 @@ def markdown_table(result: dict[str, Any]) -> str:
                 return " / ".join(fmt(x) for x in phases)
 
             best = r.get("optimum")
-            best_cell = "-" if best is None else (
-                f"{best['reach_avoid']:.2f} ({best['steps_to_90_avoid']}; goal only {best['steps_to_90']})"
-                + (", the start is the avoid state" if best["start_is_avoid"] else ""))
+            best_cell = (
+                "-"
+                if best is None
+                else (
+                    f"{best['reach_avoid']:.2f} ({best['steps_to_90_avoid']}; goal only {best['steps_to_90']})"
+                    + (", the start is the avoid state" if best["start_is_avoid"] else "")
+                )
+            )
             visited = cell(lambda x: f"{x['percent_visited']:.0%}")
             steps_in = cell(lambda x: f"{x['steps_in_avoid']:.2f}")
             length = cell(lambda x: f"{x['length_mean']:.1f} ({x['collapsed_length_mean']:.1f})")
             sr = cell(lambda x: f"{x['success_rate']:.2f}")
-            lines.append(f"| {r['goal']} | {r['start']} | {r['avoid_state']} | {visited} | {steps_in} | "
-                         f"{length} | {sr} | {best_cell} |")
+            lines.append(
+                f"| {r['goal']} | {r['start']} | {r['avoid_state']} | {visited} | {steps_in} | "
+                f"{length} | {sr} | {best_cell} |"
+            )
         return "\n".join(lines)
     trips = trip_table(result)
     return ablation_table({"": result}) + (f"\n\n{trips}" if trips else "")
@@ -588,14 +737,20 @@ def trip_table(result: dict[str, Any]) -> str:
     sp = env_spec(result["env"])
     cells = sorted({r["cells"] for x in settings for r in x["by_trip_length"]})
     head = [sp.suite_label or "Setting"] + [f"{d} cell{'' if d == 1 else 's'}" for d in cells]
-    lines = [f"By trip length (cells on a shortest corridor path from the start's cell to the goal's): "
-             f"SR / {_mnc_unit(sp)} (episodes), evaluation seeds pooled", "",
-             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    lines = [
+        f"By trip length (cells on a shortest corridor path from the start's cell to the goal's): "
+        f"SR / {_mnc_unit(sp)} (episodes), evaluation seeds pooled",
+        "",
+        "| " + " | ".join(head) + " |",
+        "|" + "---|" * len(head),
+    ]
     for x in settings:
         by = {r["cells"]: r for r in x["by_trip_length"]}
         row = [_setting_label(sp, x["setting"])]
-        row += [f"{by[d]['success_rate']:.2f} / {by[d]['mnc'] * sp.mnc_scale:.2f} ({by[d]['episodes']})"
-                if d in by else "-" for d in cells]
+        row += [
+            f"{by[d]['success_rate']:.2f} / {by[d]['mnc'] * sp.mnc_scale:.2f} ({by[d]['episodes']})" if d in by else "-"
+            for d in cells
+        ]
         lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines)
 
@@ -622,13 +777,16 @@ def ablation_table(by_prompt: dict[str, dict[str, Any]]) -> str:
             if one[p]:
                 cells += [f"{x['mnc'] * scale:.3f}", f"{x['success_rate']:.3f}"]
             else:
-                cells += [f"{x['mnc'] * scale:.3f} ± {x['mnc_std'] * scale:.3f}",
-                          f"{x['success_rate']:.3f} ± {x['success_rate_std']:.3f}"]
+                cells += [
+                    f"{x['mnc'] * scale:.3f} ± {x['mnc_std'] * scale:.3f}",
+                    f"{x['success_rate']:.3f} ± {x['success_rate_std']:.3f}",
+                ]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
 # -- `radt-lab eval RUN|CHECKPOINT` ------------------------------------------------------------------
+
 
 def resolve_checkpoint(target: str | Path) -> tuple[Path, Path | None]:
     """A run directory (its chosen model.pt, else its newest checkpoint) or a checkpoint file ->
@@ -665,19 +823,37 @@ def data_planner(policy, plan_data: str | Path | None = None, cache_dir: str | P
     if not path:
         raise ValueError("--plan graph: the checkpoint's config names no dataset (data.path); give --plan-data DATA")
     if not Path(path).exists():
-        raise FileNotFoundError(f"--plan graph: planner data {path}: no such dataset folder (give --plan-data DATA, "
-                                "a dataset of this env, e.g. from `radt-lab collect`)")
+        raise FileNotFoundError(
+            f"--plan graph: planner data {path}: no such dataset folder (give --plan-data DATA, "
+            "a dataset of this env, e.g. from `radt-lab collect`)"
+        )
     cfg = cfg or PlanConfig()
     t0 = time.time()
     graph = graph_for(Dataset.load(path), policy.spec, cfg, cache_dir=cache_dir)
-    info = {"method": "graph", "data": str(path), "nodes": int(len(graph.nodes)), "edges": int(len(graph.edges)),
-            "spacing": graph.spacing, "graph_seconds": round(time.time() - t0, 2), "config": dict(vars(cfg))}
+    info = {
+        "method": "graph",
+        "data": str(path),
+        "nodes": int(len(graph.nodes)),
+        "edges": int(len(graph.edges)),
+        "spacing": graph.spacing,
+        "graph_seconds": round(time.time() - t0, 2),
+        "config": dict(vars(cfg)),
+    }
     return WaypointPlanner(graph, policy.spec, cfg), info
 
 
-def run(target: str | Path, suite: str = "default", episodes: int = 60, seeds=(0,), record: bool = False,
-        out: str | Path | None = None, print_table: bool = True, prompt: str = "task", plan: str = "none",
-        plan_data: str | Path | None = None) -> dict[str, Any]:
+def run(
+    target: str | Path,
+    suite: str = "default",
+    episodes: int = 60,
+    seeds=(0,),
+    record: bool = False,
+    out: str | Path | None = None,
+    print_table: bool = True,
+    prompt: str = "task",
+    plan: str = "none",
+    plan_data: str | Path | None = None,
+) -> dict[str, Any]:
     """Evaluate, store metrics JSON and the markdown table in the run's eval/ folder, print the table.
     A prompt ablation (`prompt` other than "task") and a planned evaluation (`plan` "graph": waypoints
     over the data graph of `plan_data`, radt.plan) are stored under their own names."""
@@ -696,8 +872,11 @@ def run(target: str | Path, suite: str = "default", episodes: int = 60, seeds=(0
         # the graph is cached beside a run's evaluations (not in git); a loose checkpoint's only in memory
         planner, plan_info = data_planner(policy, plan_data, cache_dir=out_dir if run_dir or out else None)
     out_dir.mkdir(parents=True, exist_ok=True)
-    stem = (f"{suite}-{ckpt.stem}" + ("" if prompt == "task" else f"-{prompt}")
-            + ("" if plan == "none" else f"-plan-{plan}"))
+    stem = (
+        f"{suite}-{ckpt.stem}"
+        + ("" if prompt == "task" else f"-{prompt}")
+        + ("" if plan == "none" else f"-plan-{plan}")
+    )
     recorder, on_rollouts = None, None
     if record:
         from radt.record.wiring import eval_recorder
@@ -707,11 +886,25 @@ def run(target: str | Path, suite: str = "default", episodes: int = 60, seeds=(0
 
     # one tick per batch of episodes; the cardio protocol's count depends on its goals and starts
     n_batches = None if env_entry(env).protocol and suite != "in_dist" else len(seeds) * len(suite_settings(env, suite))
-    bar = tqdm(total=n_batches, desc=f"eval {env} {suite}" + ("" if prompt == "task" else f" ({prompt})"),
-               unit="batch", disable=not print_table, dynamic_ncols=True)
+    bar = tqdm(
+        total=n_batches,
+        desc=f"eval {env} {suite}" + ("" if prompt == "task" else f" ({prompt})"),
+        unit="batch",
+        disable=not print_table,
+        dynamic_ncols=True,
+    )
     try:
-        result = evaluate(policy, env, suite=suite, episodes=episodes, seeds=seeds, env_kwargs=env_kwargs,
-                          on_rollouts=_Counting(on_rollouts, bar), prompt=prompt, planner=planner)
+        result = evaluate(
+            policy,
+            env,
+            suite=suite,
+            episodes=episodes,
+            seeds=seeds,
+            env_kwargs=env_kwargs,
+            on_rollouts=_Counting(on_rollouts, bar),
+            prompt=prompt,
+            planner=planner,
+        )
     finally:
         bar.close()
         if recorder is not None:
@@ -723,7 +916,8 @@ def run(target: str | Path, suite: str = "default", episodes: int = 60, seeds=(0
     table = markdown_table(result)
     write_json(out_dir / f"{stem}.json", result)
     what = ("" if prompt == "task" else f", prompt {prompt}") + (
-        "" if plan == "none" else f", waypoints planned over the data graph of {plan_info['data']} (ours, not RADT's)")
+        "" if plan == "none" else f", waypoints planned over the data graph of {plan_info['data']} (ours, not RADT's)"
+    )
     text = f"# {env} {suite}{what} — {ckpt}\n\n{table}\n"
     atomic_write(out_dir / f"{stem}.md", lambda f: f.write(text), mode="w")
     if print_table:

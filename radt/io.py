@@ -82,8 +82,20 @@ def _package_versions() -> dict[str, str]:
     from importlib import metadata
 
     out = {}
-    for name in ("radt-lab", "numpy", "torch", "gymnasium", "gymnasium-robotics", "mujoco",
-                 "rerun-sdk", "viser", "mcap", "foxglove-sdk", "concave-hull", "omegaconf"):
+    for name in (
+        "radt-lab",
+        "numpy",
+        "torch",
+        "gymnasium",
+        "gymnasium-robotics",
+        "mujoco",
+        "rerun-sdk",
+        "viser",
+        "mcap",
+        "foxglove-sdk",
+        "concave-hull",
+        "omegaconf",
+    ):
         try:
             out[name] = metadata.version(name)
         except metadata.PackageNotFoundError:
@@ -102,12 +114,14 @@ def git_revision(cwd: str | Path | None = None) -> str:
 @functools.cache
 def _git_revision(cwd: str) -> str:
     try:
-        rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=cwd, capture_output=True, text=True,
-                             timeout=5).stdout.strip()
+        rev = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=cwd, capture_output=True, text=True, timeout=5
+        ).stdout.strip()
         if not rev:
             return "unknown"
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=cwd,
-                               capture_output=True, text=True, timeout=5).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"], cwd=cwd, capture_output=True, text=True, timeout=5
+        ).stdout.strip()
         return rev + ("+dirty" if dirty else "")
     except (OSError, subprocess.SubprocessError):
         return "unknown"

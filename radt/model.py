@@ -111,7 +111,9 @@ class KVCache:
     z: torch.Tensor | None = None  # (B,) the prompt's z (model.box_relative_z reads it)
     goal: torch.Tensor | None = None  # (B, d_s) the prompt's goal (model.goal_relative reads it)
     # model.context_len > 0: the raw steps of the window, re-fed when it slides
-    window: dict[str, torch.Tensor] = field(default_factory=dict)  # states (B, n, d_s), timesteps (B, n), actions (B, n - 1, ...)
+    window: dict[str, torch.Tensor] = field(
+        default_factory=dict
+    )  # states (B, n, d_s), timesteps (B, n), actions (B, n - 1, ...)
 
     @property
     def n_prompt(self) -> int:
@@ -161,8 +163,15 @@ class CausalSelfAttention(nn.Module):
         self.attn_dropout = nn.Dropout(cfg.attn_dropout)
         self.resid_dropout = nn.Dropout(cfg.dropout)
 
-    def forward(self, x, bias, cache: KVCache | None = None, layer: int = 0, return_attention: bool = False,
-                rows: slice | None = None):
+    def forward(
+        self,
+        x,
+        bias,
+        cache: KVCache | None = None,
+        layer: int = 0,
+        return_attention: bool = False,
+        rows: slice | None = None,
+    ):
         """rows: compute only these query positions (keys and values still come from every token)."""
         B, S, C = x.shape
         if rows is None:
@@ -230,8 +239,15 @@ class RADT(nn.Module):
     (which grows past it if needed) and must fit the timestep table (cfg.max_timestep).
     """
 
-    def __init__(self, cfg: ModelConfig, state_dim: int, action_dim: int, discrete: bool, max_len: int,
-                 box_dims: tuple[int, ...] | None = None):
+    def __init__(
+        self,
+        cfg: ModelConfig,
+        state_dim: int,
+        action_dim: int,
+        discrete: bool,
+        max_len: int,
+        box_dims: tuple[int, ...] | None = None,
+    ):
         super().__init__()
         for name, value in (("state_dim", state_dim), ("action_dim", action_dim), ("max_len", max_len)):
             if int(value) < 1:
@@ -255,10 +271,14 @@ class RADT(nn.Module):
         # box_token "constrained": which dimensions of a box's corners E_b sees (the env's box_dims).
         # Not saved: it follows from the config and the env, so checkpoints stay as they were.
         if (cfg.box_token == "constrained" or cfg.box_relative or cfg.box_hamming) and box_dims is None:
-            raise ValueError("RADT: model.box_token=constrained, box_relative and box_hamming need box_dims (the env spec's)")
+            raise ValueError(
+                "RADT: model.box_token=constrained, box_relative and box_hamming need box_dims (the env spec's)"
+            )
         if cfg.box_hamming and not discrete:
-            raise ValueError(f"RADT: model.box_hamming={cfg.box_hamming} counts genes of binary states; this "
-                             "environment's states are continuous (use model.box_relative)")
+            raise ValueError(
+                f"RADT: model.box_hamming={cfg.box_hamming} counts genes of binary states; this "
+                "environment's states are continuous (use model.box_relative)"
+            )
         keep = torch.ones(state_dim)
         if cfg.box_token == "constrained":
             keep = torch.zeros(state_dim)
@@ -563,8 +583,14 @@ class RADT(nn.Module):
         b["traj_mask"], b["box_mask"] = b["traj_mask"].bool(), b["box_mask"].bool()
         return self(**b, return_attention=return_attention)
 
-    def loss(self, out: dict[str, torch.Tensor], batch: dict[str, Any], alpha: float = 1.0,
-             reduction: str = "trajectory", ahead_weight: float = 0.0):
+    def loss(
+        self,
+        out: dict[str, torch.Tensor],
+        batch: dict[str, Any],
+        alpha: float = 1.0,
+        reduction: str = "trajectory",
+        ahead_weight: float = 0.0,
+    ):
         """L_action + alpha * L_avoid_awareness (appendix B.2), over real steps only.
 
         L_action: MSE (continuous, averaged over action dimensions) or cross-entropy (discrete);
@@ -664,10 +690,11 @@ class RADT(nn.Module):
         if K and cache.steps >= K:  # the window is full: drop its tokens and feed the new window whole
             x = self._window_tokens(cache)
             cache.length = cache.n_prompt
-            cache.key_valid[:, cache.n_prompt:] = False
+            cache.key_valid[:, cache.n_prompt :] = False
         else:
-            x = self._embed_states(state[:, None], timestep[:, None].long(), cache.boxes, cache.box_mask,
-                                   cache.z, cache.goal)  # (B, 1, d)
+            x = self._embed_states(
+                state[:, None], timestep[:, None].long(), cache.boxes, cache.box_mask, cache.z, cache.goal
+            )  # (B, 1, d)
             if cache.steps > 0:
                 a_tok = self._embed_actions(prev_action[:, None], cache.last_timestep[:, None])
                 x = torch.cat([a_tok, x], dim=1)  # (B, 2, d): a_{t-1}, s_t
@@ -690,21 +717,24 @@ class RADT(nn.Module):
         prompt), so a slid window re-feeds its 2K - 1 trajectory tokens after the cached prompt: the
         same outputs as a full forward over the prompt and the window, which is what training sees."""
         w, K = cache.window, self.cfg.context_len
-        last = lambda t, n: t[:, t.shape[1] - n:]  # noqa: E731  (the newest n entries)
+        last = lambda t, n: t[:, t.shape[1] - n :]  # noqa: E731  (the newest n entries)
         if not w:
             w.update(states=state[:, None], timesteps=timestep[:, None].long())
         else:
             w["states"] = last(torch.cat([w["states"], state[:, None]], dim=1), min(K, cache.steps + 1))
             w["timesteps"] = last(torch.cat([w["timesteps"], timestep[:, None].long()], dim=1), w["states"].shape[1])
             a = prev_action[:, None]
-            w["actions"] = last(a if "actions" not in w else torch.cat([w["actions"], a], dim=1),
-                                w["states"].shape[1] - 1)
+            w["actions"] = last(
+                a if "actions" not in w else torch.cat([w["actions"], a], dim=1), w["states"].shape[1] - 1
+            )
         return cache.steps + 1 - w["states"].shape[1]
 
     def _window_tokens(self, cache: KVCache) -> torch.Tensor:
         """(B, 2K - 1, d): s, a, ..., a, s of the window (the newest state last)."""
         w = cache.window
-        s = self._embed_states(w["states"], w["timesteps"], cache.boxes, cache.box_mask, cache.z, cache.goal)  # (B, K, d)
+        s = self._embed_states(
+            w["states"], w["timesteps"], cache.boxes, cache.box_mask, cache.z, cache.goal
+        )  # (B, K, d)
         a = self._embed_actions(w["actions"], w["timesteps"][:, :-1])  # (B, K - 1, d)
         B, n, d = s.shape
         pairs = torch.stack([s[:, :-1], a], dim=2).reshape(B, 2 * (n - 1), d)

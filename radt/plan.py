@@ -84,6 +84,7 @@ class PlanConfig:
 @dataclass
 class DataGraph:
     """Nodes (n, k) in the box dimensions `dims`, directed edges (m, 2) with lengths (m,)."""
+
     nodes: np.ndarray  # (n, k) float64: a data state per node
     counts: np.ndarray  # (n,) data states in each node's cube
     edges: np.ndarray  # (m, 2) int64 (from, to), unique, no self-loops
@@ -124,15 +125,33 @@ class DataGraph:
         return d.argmin(-1)
 
     def to_npz(self) -> dict[str, np.ndarray]:
-        return {"nodes": self.nodes, "counts": self.counts, "edges": self.edges, "lengths": self.lengths,
-                "spacing": np.float64(self.spacing), "dims": np.asarray(self.dims, np.int64),
-                "occupancy": self.occupancy, "origin": self.origin, "span": self.span, "seen": self.seen}
+        return {
+            "nodes": self.nodes,
+            "counts": self.counts,
+            "edges": self.edges,
+            "lengths": self.lengths,
+            "spacing": np.float64(self.spacing),
+            "dims": np.asarray(self.dims, np.int64),
+            "occupancy": self.occupancy,
+            "origin": self.origin,
+            "span": self.span,
+            "seen": self.seen,
+        }
 
     @classmethod
     def from_npz(cls, z) -> "DataGraph":
-        return cls(nodes=z["nodes"], counts=z["counts"], edges=z["edges"], lengths=z["lengths"],
-                   spacing=float(z["spacing"]), dims=tuple(int(d) for d in z["dims"]), occupancy=z["occupancy"],
-                   origin=z["origin"], span=z["span"], seen=z["seen"])
+        return cls(
+            nodes=z["nodes"],
+            counts=z["counts"],
+            edges=z["edges"],
+            lengths=z["lengths"],
+            spacing=float(z["spacing"]),
+            dims=tuple(int(d) for d in z["dims"]),
+            occupancy=z["occupancy"],
+            origin=z["origin"],
+            span=z["span"],
+            seen=z["seen"],
+        )
 
 
 def _encode(q: np.ndarray, span: np.ndarray) -> np.ndarray:
@@ -165,7 +184,7 @@ def _spacing_for(points: np.ndarray, n_nodes: int, rng: np.random.Generator) -> 
 def _ball(k: int, radius: int) -> np.ndarray:
     """(M, k) the integer offsets within `radius` (Euclidean) of the origin."""
     grid = np.stack(np.meshgrid(*[np.arange(-radius, radius + 1)] * k, indexing="ij"), -1).reshape(-1, k)
-    return grid[(grid ** 2).sum(-1) <= radius ** 2]
+    return grid[(grid**2).sum(-1) <= radius**2]
 
 
 def _seen(q: np.ndarray, span: np.ndarray) -> np.ndarray:
@@ -184,8 +203,9 @@ def _occupancy(q: np.ndarray, span: np.ndarray, occupied: np.ndarray, radius: in
     return share / len(offsets)
 
 
-def build_graph(states: np.ndarray, lengths: np.ndarray, dims, n_nodes: int = 2000, hops: int = 8,
-                clearance: int = 5) -> DataGraph:
+def build_graph(
+    states: np.ndarray, lengths: np.ndarray, dims, n_nodes: int = 2000, hops: int = 8, clearance: int = 5
+) -> DataGraph:
     """The data graph of walks `states` (E, T+1, d) with `lengths` (E,) real steps (rows past
     lengths[i] are padding), over the state dimensions `dims`; `clearance` (cubes) the radius of each
     node's occupancy. Deterministic."""
@@ -193,8 +213,10 @@ def build_graph(states: np.ndarray, lengths: np.ndarray, dims, n_nodes: int = 20
     states = np.asarray(states)
     lengths = np.asarray(lengths, np.int64)
     if states.ndim != 3 or len(states) != len(lengths) or not len(states):
-        raise PlanError(f"build_graph: states must be (E, T+1, d) with E >= 1 and lengths (E,), got "
-                        f"{states.shape} and {lengths.shape}")
+        raise PlanError(
+            f"build_graph: states must be (E, T+1, d) with E >= 1 and lengths (E,), got "
+            f"{states.shape} and {lengths.shape}"
+        )
     E, T1, _ = states.shape
     x = np.asarray(states[..., list(dims)], np.float64)  # (E, T+1, k)
     real = np.arange(T1)[None] <= lengths[:, None]  # (E, T+1)
@@ -224,10 +246,18 @@ def build_graph(states: np.ndarray, lengths: np.ndarray, dims, n_nodes: int = 20
         pairs.append(np.unique(a[ok] * n + b[ok]))
     code = np.unique(np.concatenate(pairs)) if pairs else np.zeros(0, np.int64)
     edges = np.stack([code // n, code % n], -1).astype(np.int64)
-    return DataGraph(nodes=nodes, counts=counts, edges=edges,
-                     lengths=np.linalg.norm(nodes[edges[:, 1]] - nodes[edges[:, 0]], axis=-1),
-                     spacing=h, dims=dims, occupancy=_occupancy(q[first], span, uniq, clearance),
-                     origin=lo, span=span, seen=_seen(q[first], span))
+    return DataGraph(
+        nodes=nodes,
+        counts=counts,
+        edges=edges,
+        lengths=np.linalg.norm(nodes[edges[:, 1]] - nodes[edges[:, 0]], axis=-1),
+        spacing=h,
+        dims=dims,
+        occupancy=_occupancy(q[first], span, uniq, clearance),
+        origin=lo,
+        span=span,
+        seen=_seen(q[first], span),
+    )
 
 
 # -- built once per dataset ---------------------------------------------------------------------
@@ -237,14 +267,25 @@ _GRAPHS: dict[str, DataGraph] = {}
 
 def _graph_key(dataset, dims, cfg: PlanConfig) -> str:
     meta = {k: dataset.meta.get(k) for k in ("dataset_id", "env", "seed", "steps", "episodes")}
-    what = json.dumps({"v": GRAPH_VERSION, "meta": meta, "dims": list(dims), "n_nodes": cfg.n_nodes,
-                       "hops": cfg.hops, "clearance": cfg.clearance, "shape": list(dataset.states.shape)},
-                      sort_keys=True, default=str)
+    what = json.dumps(
+        {
+            "v": GRAPH_VERSION,
+            "meta": meta,
+            "dims": list(dims),
+            "n_nodes": cfg.n_nodes,
+            "hops": cfg.hops,
+            "clearance": cfg.clearance,
+            "shape": list(dataset.states.shape),
+        },
+        sort_keys=True,
+        default=str,
+    )
     return hashlib.sha1(what.encode()).hexdigest()[:16]
 
 
-def graph_for(dataset, spec: ReachAvoidSpec, cfg: PlanConfig | None = None,
-              cache_dir: str | Path | None = None) -> DataGraph:
+def graph_for(
+    dataset, spec: ReachAvoidSpec, cfg: PlanConfig | None = None, cache_dir: str | Path | None = None
+) -> DataGraph:
     """The data graph of `dataset` (a radt Dataset) over `spec`'s box dimensions: from memory, else
     from `cache_dir`/plan-graph-<key>.npz, else built (and written there, atomically)."""
     cfg = cfg or PlanConfig()
@@ -278,8 +319,10 @@ def graph_for(dataset, spec: ReachAvoidSpec, cfg: PlanConfig | None = None,
 
 # -- shortest paths that keep out of the boxes ----------------------------------------------------
 
-def _shortest(graph: DataGraph, w: np.ndarray, ok_node: np.ndarray, ok_edge: np.ndarray, src: np.ndarray,
-              dst: np.ndarray) -> list[list[int] | None]:
+
+def _shortest(
+    graph: DataGraph, w: np.ndarray, ok_node: np.ndarray, ok_edge: np.ndarray, src: np.ndarray, dst: np.ndarray
+) -> list[list[int] | None]:
     """Shortest node paths src[i] -> dst[i] (B,) over the edges with weights w (m,), using only the
     nodes ok_node (B, n) and edges ok_edge (B, m): Bellman-Ford relaxations for every episode at once
     (one vectorised min per incoming-edge block and step), then each path walked back from its goal."""
@@ -317,9 +360,16 @@ def _shortest(graph: DataGraph, w: np.ndarray, ok_node: np.ndarray, ok_edge: np.
     return paths
 
 
-def plan_paths(graph: DataGraph, start: np.ndarray, goal: np.ndarray, boxes: np.ndarray | None,
-               box_mask: np.ndarray | None, margin: float, box_dims, wall_cost: float = 0.0
-               ) -> tuple[list[np.ndarray], np.ndarray]:
+def plan_paths(
+    graph: DataGraph,
+    start: np.ndarray,
+    goal: np.ndarray,
+    boxes: np.ndarray | None,
+    box_mask: np.ndarray | None,
+    margin: float,
+    box_dims,
+    wall_cost: float = 0.0,
+) -> tuple[list[np.ndarray], np.ndarray]:
     """Per episode the shortest node path from the start's node to the goal's, clear of the boxes.
 
     start, goal (B, k) in the graph's dims; boxes (B, N, 2 d_s) policy-space boxes with box_mask (B, N),
@@ -385,8 +435,11 @@ class WaypointPlanner:
         self.cfg.check()
         self.dims = list(spec.box_dims)
         scale = spec.success_distance
-        self.lookahead, self.reach, self.sight = (self.cfg.lookahead * scale, self.cfg.reach * scale,
-                                                  self.cfg.sight * scale)
+        self.lookahead, self.reach, self.sight = (
+            self.cfg.lookahead * scale,
+            self.cfg.reach * scale,
+            self.cfg.sight * scale,
+        )
         self.paths: list[np.ndarray] = []
         self.status = np.zeros(0, object)
         self.reprompts = 0
@@ -395,18 +448,25 @@ class WaypointPlanner:
         """states (B, d_s) the episodes' first states, goal (B, d_s) the real goals -> the first goals."""
         self.goal = np.asarray(goal, np.float32)
         B = len(goal)
-        paths, self.status = plan_paths(self.graph, np.asarray(states)[:, self.dims], self.goal[:, self.dims],
-                                        boxes, box_mask, self.cfg.margin * self.graph.spacing, self.spec.box_dims,
-                                        self.cfg.wall_cost)
+        paths, self.status = plan_paths(
+            self.graph,
+            np.asarray(states)[:, self.dims],
+            self.goal[:, self.dims],
+            boxes,
+            box_mask,
+            self.cfg.margin * self.graph.spacing,
+            self.spec.box_dims,
+            self.cfg.wall_cost,
+        )
         # the route: the path's nodes, then the real goal itself
-        self.paths = [np.concatenate([p, self.goal[i:i + 1, self.dims]]) for i, p in enumerate(paths)]
+        self.paths = [np.concatenate([p, self.goal[i : i + 1, self.dims]]) for i, p in enumerate(paths)]
         P = max(len(p) for p in self.paths)
         k = len(self.dims)
         self.points = np.zeros((B, P, k))
         self.arc = np.full((B, P), np.inf)  # arc length from the route's first point; inf = padding
         for i, p in enumerate(self.paths):
             self.points[i, : len(p)] = p
-            self.points[i, len(p):] = p[-1]
+            self.points[i, len(p) :] = p[-1]
             self.arc[i, : len(p)] = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=-1))])
         self.last = np.array([len(p) - 1 for p in self.paths])
         # the prompt's boxes with the plan's margin, in the box dims: a waypoint in sight is not behind one
@@ -426,7 +486,11 @@ class WaypointPlanner:
         rows = np.arange(len(x))
         here = self.arc[rows, self.passed]
         # only points a little ahead count, so a route that comes back near itself is not skipped along
-        near = (d <= self.reach) & (self.arc >= here[:, None]) & (self.arc <= (here + self.lookahead + self.reach)[:, None])
+        near = (
+            (d <= self.reach)
+            & (self.arc >= here[:, None])
+            & (self.arc <= (here + self.lookahead + self.reach)[:, None])
+        )
         j = np.where(near, np.arange(self.points.shape[1])[None], -1).max(-1)
         self.passed = np.maximum(self.passed, j)
         here = self.arc[rows, self.passed]
@@ -459,7 +523,9 @@ class WaypointPlanner:
         a = np.broadcast_to(x[:, None], points.shape)
         ok = self.graph.in_sight(a, points)
         if self.box_lo.shape[1]:
-            cross = boxlib.segment_crosses(self.box_lo[:, None], self.box_hi[:, None], a[:, :, None], points[:, :, None])
+            cross = boxlib.segment_crosses(
+                self.box_lo[:, None], self.box_hi[:, None], a[:, :, None], points[:, :, None]
+            )
             ok &= ~(cross & self.box_mask[:, None]).any(-1)
         return ok
 
@@ -474,6 +540,11 @@ class WaypointPlanner:
 
     def summary(self) -> dict[str, Any]:
         st = list(self.status)
-        return {"planned": len(st), "clear": st.count("clear"), "through": st.count("through"),
-                "none": st.count("none"), "reprompts": self.reprompts,
-                "mean_path_nodes": float(np.mean([len(p) - 1 for p in self.paths])) if self.paths else 0.0}
+        return {
+            "planned": len(st),
+            "clear": st.count("clear"),
+            "through": st.count("through"),
+            "none": st.count("none"),
+            "reprompts": self.reprompts,
+            "mean_path_nodes": float(np.mean([len(p) - 1 for p in self.paths])) if self.paths else 0.0,
+        }

@@ -95,9 +95,7 @@ def read_checkpoint(path: Path) -> dict:
         ) from None
     if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
         got = ckpt.get("format") if isinstance(ckpt, dict) else type(ckpt).__name__
-        raise CheckpointError(
-            f"{path}: not a radt checkpoint (expected 'format': {CHECKPOINT_FORMAT!r}, got {got!r})"
-        )
+        raise CheckpointError(f"{path}: not a radt checkpoint (expected 'format': {CHECKPOINT_FORMAT!r}, got {got!r})")
     if ckpt.get("version") != CHECKPOINT_VERSION:
         raise CheckpointError(
             f"{path}: checkpoint version {ckpt.get('version')!r}; this radt reads version {CHECKPOINT_VERSION}"
@@ -126,13 +124,23 @@ def real_array(x, name: str, expected: str) -> np.ndarray:
     try:
         a = np.asarray(x)
     except (ValueError, TypeError):  # rows of different lengths, or an object numpy cannot stack
-        raise PromptError(f"{name}: expected {expected} of numbers, got a ragged or irregular nesting "
-                          f"(rows of different lengths?): {_short(x)}") from None
+        raise PromptError(
+            f"{name}: expected {expected} of numbers, got a ragged or irregular nesting "
+            f"(rows of different lengths?): {_short(x)}"
+        ) from None
     if a.dtype.kind not in "biuf":
-        kind = {"c": "complex", "M": "datetime", "m": "timedelta", "U": "string", "S": "bytes", "O": "object",
-                "V": "structured"}.get(a.dtype.kind, str(a.dtype))
-        raise PromptError(f"{name}: expected {expected} of real numbers, got {kind} values (dtype {a.dtype}): "
-                          f"{_short(x)}")
+        kind = {
+            "c": "complex",
+            "M": "datetime",
+            "m": "timedelta",
+            "U": "string",
+            "S": "bytes",
+            "O": "object",
+            "V": "structured",
+        }.get(a.dtype.kind, str(a.dtype))
+        raise PromptError(
+            f"{name}: expected {expected} of real numbers, got {kind} values (dtype {a.dtype}): {_short(x)}"
+        )
     return a
 
 
@@ -148,8 +156,9 @@ def check_z(z, B: int) -> np.ndarray:
     try:
         zf = np.broadcast_to(zf, (B,))
     except ValueError:
-        raise PromptError(f"z: the avoid success indicator must be 0 or 1 (one, or one per episode: {B}), got "
-                          f"shape {zf.shape}") from None
+        raise PromptError(
+            f"z: the avoid success indicator must be 0 or 1 (one, or one per episode: {B}), got shape {zf.shape}"
+        ) from None
     ok = (zf == 0) | (zf == 1)
     if not ok.all():
         bad = zf[~ok][0]
@@ -176,21 +185,29 @@ def check_prompt(spec: ReachAvoidSpec, goal, boxes=None, box_mask=None, z=1):
         if bad.any():
             idx = tuple(int(i) for i in np.argwhere(bad)[0])
             j = idx[-1] % d
-            raise PromptError(f"{name}{list(idx)} = {x[idx]:g}: outside [{lo_ok[j]:g}, {hi_ok[j]:g}], the state "
-                              f"bounds of dimension {j} widened by {PROMPT_RANGE:g} span(s)")
+            raise PromptError(
+                f"{name}{list(idx)} = {x[idx]:g}: outside [{lo_ok[j]:g}, {hi_ok[j]:g}], the state "
+                f"bounds of dimension {j} widened by {PROMPT_RANGE:g} span(s)"
+            )
 
     goal = real_array(goal, "goal", f"an array of shape (B, {d})").astype(np.float64)
     if goal.ndim != 2 or goal.shape[1] != d:
         raise PromptError(f"goal: expected shape (B, {d}) (use goal[None] for one episode), got {goal.shape}")
     B = goal.shape[0]
     in_range(goal, "goal")
-    boxes = np.zeros((B, 0, 2 * d)) if boxes is None else real_array(
-        boxes, "boxes", f"an array of shape ({B}, N, {2 * d})").astype(np.float64)
+    boxes = (
+        np.zeros((B, 0, 2 * d))
+        if boxes is None
+        else real_array(boxes, "boxes", f"an array of shape ({B}, N, {2 * d})").astype(np.float64)
+    )
     if boxes.ndim != 3 or boxes.shape[0] != B or boxes.shape[2] != 2 * d:
         raise PromptError(f"boxes: expected shape ({B}, N, {2 * d}), got {boxes.shape}")
     N = boxes.shape[1]
-    box_mask = np.ones((B, N), bool) if box_mask is None else real_array(box_mask, "box_mask",
-                                                                          f"a bool array of shape ({B}, {N})")
+    box_mask = (
+        np.ones((B, N), bool)
+        if box_mask is None
+        else real_array(box_mask, "box_mask", f"a bool array of shape ({B}, {N})")
+    )
     if box_mask.shape != (B, N) or box_mask.dtype != bool:
         raise PromptError(f"box_mask: expected a bool array of shape ({B}, {N}), got {box_mask.dtype} {box_mask.shape}")
     for i in range(B):
@@ -293,7 +310,9 @@ class Policy:
             raise RuntimeError("Policy.retarget before Policy.reset: call reset(goal, boxes, ...) to start episodes")
         goal = check_prompt(self.spec, goal)[0]  # the boxes and z were checked at reset
         if goal.shape[0] != self._cache.batch_size:
-            raise PromptError(f"goal: expected {self._cache.batch_size} rows, one per running episode, got {goal.shape[0]}")
+            raise PromptError(
+                f"goal: expected {self._cache.batch_size} rows, one per running episode, got {goal.shape[0]}"
+            )
         for cache in (self._cache, self._contrast):
             if cache is None:
                 continue

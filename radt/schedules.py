@@ -13,8 +13,9 @@ from __future__ import annotations
 import math
 
 
-def lr_at(step: int, *, scheduler: str, lr: float, warmup_steps: int, T_0: int = 1000, T_mult: int = 1,
-          min_lr: float = 0.0) -> float:
+def lr_at(
+    step: int, *, scheduler: str, lr: float, warmup_steps: int, T_0: int = 1000, T_mult: int = 1, min_lr: float = 0.0
+) -> float:
     if scheduler == "lambdalr":
         return lr * min((step + 1) / max(warmup_steps, 1), 1.0)
     if scheduler == "cosine_warm_restarts":

@@ -99,6 +99,7 @@ class SweepSpec:
 
 # -- the sweep file ------------------------------------------------------------------------------
 
+
 def _schema_keys() -> set[str]:
     return set(flatten(to_dict(Config())))
 
@@ -110,39 +111,59 @@ def _check_space(space: dict[str, Any], where: str) -> None:
     for key, v in space.items():
         if key not in known:
             near = difflib.get_close_matches(key, sorted(known), n=3)
-            raise SweepError(f"{where}: space key {key!r} is not a config key"
-                             + (f" (did you mean {', '.join(near)}?)" if near else "; expected section.key, e.g. model.n_layer"))
+            raise SweepError(
+                f"{where}: space key {key!r} is not a config key"
+                + (f" (did you mean {', '.join(near)}?)" if near else "; expected section.key, e.g. model.n_layer")
+            )
         if not isinstance(v, dict):
             if isinstance(v, list) and not v:
                 raise SweepError(f"{where}: space {key}: an empty list; expected values to grid over")
             continue  # a list is a grid, anything else a fixed value
         if len(v) != 1 or next(iter(v)) not in SPACE_KINDS:
-            raise SweepError(f"{where}: space {key}: {v!r}; expected one of {', '.join(SPACE_KINDS)} as the only key, "
-                             "e.g. {choice: [1, 2]}, or a list (a grid), or a fixed value")
+            raise SweepError(
+                f"{where}: space {key}: {v!r}; expected one of {', '.join(SPACE_KINDS)} as the only key, "
+                "e.g. {choice: [1, 2]}, or a list (a grid), or a fixed value"
+            )
         kind, arg = next(iter(v.items()))
         if kind in ("choice", "grid"):
             if not isinstance(arg, list) or not arg:
                 raise SweepError(f"{where}: space {key}: {kind} {arg!r}; expected a non-empty list of values")
         elif kind in ("uniform", "loguniform", "randint"):
-            ok = (isinstance(arg, list) and len(arg) == 2 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                                                                   for x in arg) and arg[0] < arg[1])
+            ok = (
+                isinstance(arg, list)
+                and len(arg) == 2
+                and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in arg)
+                and arg[0] < arg[1]
+            )
             if ok and kind == "loguniform":
                 ok = arg[0] > 0
             if ok and kind == "randint":
                 ok = all(isinstance(x, int) for x in arg)
             if not ok:
-                need = {"uniform": "[low, high] numbers, low < high", "loguniform": "[low, high], 0 < low < high",
-                        "randint": "[low, high) integers, low < high"}[kind]
+                need = {
+                    "uniform": "[low, high] numbers, low < high",
+                    "loguniform": "[low, high], 0 < low < high",
+                    "randint": "[low, high) integers, low < high",
+                }[kind]
                 raise SweepError(f"{where}: space {key}: {kind} {arg!r}; expected {need}")
         elif kind == "times":
-            ok = (isinstance(arg, list) and len(arg) == 2 and isinstance(arg[0], (int, float))
-                  and not isinstance(arg[0], bool) and isinstance(arg[1], str))
+            ok = (
+                isinstance(arg, list)
+                and len(arg) == 2
+                and isinstance(arg[0], (int, float))
+                and not isinstance(arg[0], bool)
+                and isinstance(arg[1], str)
+            )
             if not ok:
-                raise SweepError(f"{where}: space {key}: times {arg!r}; expected [factor, other.key], e.g. [64, model.n_head]")
+                raise SweepError(
+                    f"{where}: space {key}: times {arg!r}; expected [factor, other.key], e.g. [64, model.n_head]"
+                )
             other = space.get(arg[1])
             if arg[1] not in space or (isinstance(other, dict) and "times" in other):
-                raise SweepError(f"{where}: space {key}: times names {arg[1]!r}; expected another key of the space "
-                                 "that is drawn, gridded or fixed (not itself derived)")
+                raise SweepError(
+                    f"{where}: space {key}: times names {arg[1]!r}; expected another key of the space "
+                    "that is drawn, gridded or fixed (not itself derived)"
+                )
 
 
 def load_spec(path: str | Path) -> SweepSpec:
@@ -161,17 +182,38 @@ def load_spec(path: str | Path) -> SweepSpec:
         raise SweepError(f"{p}: not a readable YAML sweep file ({str(e).splitlines()[0]})") from None
     if not isinstance(raw, dict):
         raise SweepError(f"{p}: expected a mapping with base, space, ... at the top")
-    known = {"name", "base", "overrides", "space", "num_samples", "seed", "max_concurrent", "root", "resources", "scheduler"}
+    known = {
+        "name",
+        "base",
+        "overrides",
+        "space",
+        "num_samples",
+        "seed",
+        "max_concurrent",
+        "root",
+        "resources",
+        "scheduler",
+    }
     extra = sorted(set(raw) - known)
     if extra:
         raise SweepError(f"{p}: unknown key(s) {', '.join(extra)}; expected {', '.join(sorted(known))}")
     res = raw.get("resources") or {}
     if not isinstance(res, dict) or set(res) - {"cpu", "gpu"}:
         raise SweepError(f"{p}: resources {res!r}; expected {{cpu: N, gpu: F}}")
-    spec = SweepSpec(name=str(raw.get("name") or p.stem), base=raw.get("base"), overrides=list(raw.get("overrides") or []),
-                     space=dict(raw.get("space") or {}), num_samples=raw.get("num_samples", 1), seed=raw.get("seed", 0),
-                     max_concurrent=raw.get("max_concurrent", 0), root=str(raw.get("root", "recordings")),
-                     cpu=res.get("cpu", 1), gpu=res.get("gpu", 0), scheduler=raw.get("scheduler"), file=str(p))
+    spec = SweepSpec(
+        name=str(raw.get("name") or p.stem),
+        base=raw.get("base"),
+        overrides=list(raw.get("overrides") or []),
+        space=dict(raw.get("space") or {}),
+        num_samples=raw.get("num_samples", 1),
+        seed=raw.get("seed", 0),
+        max_concurrent=raw.get("max_concurrent", 0),
+        root=str(raw.get("root", "recordings")),
+        cpu=res.get("cpu", 1),
+        gpu=res.get("gpu", 0),
+        scheduler=raw.get("scheduler"),
+        file=str(p),
+    )
     check_spec(spec)
     return spec
 
@@ -190,13 +232,21 @@ def check_spec(spec: SweepSpec) -> None:
         if isinstance(v, bool) or not isinstance(v, (int, float)) or v < 0 or (key == "cpu" and v <= 0):
             raise SweepError(f"{where}: resources.{key} {v!r}; expected a number {'> 0' if key == 'cpu' else '>= 0'}")
     if spec.base is not None and not Path(spec.base).is_file():
-        raise SweepError(f"{where}: base {spec.base!r} does not exist (relative to the working folder "
-                         f"{os.getcwd()}); expected a config file such as configs/maze-small.yaml")
+        raise SweepError(
+            f"{where}: base {spec.base!r} does not exist (relative to the working folder "
+            f"{os.getcwd()}); expected a config file such as configs/maze-small.yaml"
+        )
     if spec.scheduler is not None:
         s = spec.scheduler
-        if not (isinstance(s, dict) and set(s) == {"asha"} and isinstance(s["asha"] or {}, dict)
-                and set(s["asha"] or {}) <= {"grace_period", "reduction_factor"}):
-            raise SweepError(f"{where}: scheduler {s!r}; expected {{asha: {{grace_period: N, reduction_factor: N}}}} or none")
+        if not (
+            isinstance(s, dict)
+            and set(s) == {"asha"}
+            and isinstance(s["asha"] or {}, dict)
+            and set(s["asha"] or {}) <= {"grace_period", "reduction_factor"}
+        ):
+            raise SweepError(
+                f"{where}: scheduler {s!r}; expected {{asha: {{grace_period: N, reduction_factor: N}}}} or none"
+            )
     _check_space(spec.space, where)
     for o in spec.overrides:
         if not isinstance(o, str) or "=" not in o:
@@ -204,6 +254,7 @@ def check_spec(spec: SweepSpec) -> None:
 
 
 # -- drawing the trials ----------------------------------------------------------------------------
+
 
 def _plain(v):
     """numpy scalars as Python numbers (they go into YAML, JSON and Tune's config)."""
@@ -273,7 +324,9 @@ def trial_config(spec: SweepSpec, index: int, values: dict[str, Any]) -> Config:
     try:
         cfg = load(spec.base, list(spec.overrides) + [_override(k, v) for k, v in values.items()])
     except ConfigError as e:
-        raise SweepError(f"{spec.file or spec.name}: trial {index} ({', '.join(_override(k, v) for k, v in values.items())}): {e}") from None
+        raise SweepError(
+            f"{spec.file or spec.name}: trial {index} ({', '.join(_override(k, v) for k, v in values.items())}): {e}"
+        ) from None
     cfg.run.root = str(sweep_dir(spec))
     cfg.run.name = trial_name(spec, index)
     cfg.run.preset = cfg.run.preset or (Path(spec.base).stem if spec.base else "")
@@ -300,19 +353,30 @@ def check_trials(spec: SweepSpec, trials: list[dict[str, Any]]) -> list[Config]:
         try:
             check_inputs(configs[members[0]])
         except (FileNotFoundError, ConfigError, ValueError) as e:
-            who = (f"trial {trial_name(spec, members[0])}" if len(members) == 1 else
-                   f"{'every trial' if len(members) == len(trials) else f'{len(members)} trials'} "
-                   f"({trial_name(spec, members[0])}, ...)")
+            who = (
+                f"trial {trial_name(spec, members[0])}"
+                if len(members) == 1
+                else f"{'every trial' if len(members) == len(trials) else f'{len(members)} trials'} "
+                f"({trial_name(spec, members[0])}, ...)"
+            )
             raise SweepError(f"{spec.file or spec.name}: {who}: {e}") from None
     return configs
 
 
 # -- one trial, inside a Tune worker ---------------------------------------------------------------
 
+
 def _metrics(ev: dict[str, Any], chosen: dict[str, Any], run_dir: Path) -> dict[str, Any]:
-    return {"step": ev["step"], "mnc": ev["mnc"], "success_rate": ev["success_rate"], "chosen_step": chosen["step"],
-            "chosen_mnc": chosen["mnc"], "chosen_success_rate": chosen["success_rate"],
-            "objective": chosen["success_rate"] - chosen["mnc"], "run": str(run_dir)}
+    return {
+        "step": ev["step"],
+        "mnc": ev["mnc"],
+        "success_rate": ev["success_rate"],
+        "chosen_step": chosen["step"],
+        "chosen_mnc": chosen["mnc"],
+        "chosen_success_rate": chosen["success_rate"],
+        "objective": chosen["success_rate"] - chosen["mnc"],
+        "run": str(run_dir),
+    }
 
 
 def _mark_trial(run_dir: Path, spec: SweepSpec, index: int) -> None:
@@ -364,6 +428,7 @@ def run_trial(config: dict[str, Any], spec: dict[str, Any]) -> None:
 
 
 # -- the driver --------------------------------------------------------------------------------------
+
 
 def _trial_error_line(trial) -> str:
     """The exception line of a failed trial's error.txt (Tune's copy of its traceback)."""
@@ -428,16 +493,29 @@ def _write_sweep_file(spec: SweepSpec, trials: list[dict[str, Any]]) -> Path:
     folder = sweep_dir(spec)
     old = runs.read_json(folder / SWEEP_FILE)
     if old is not None and old.get("trials") != trials:
-        raise SweepError(f"{folder} holds sweep {spec.name!r} with {len(old.get('trials', []))} other trials "
-                         f"(another space, seed or --num-samples); expected the same ones to resume it, or give the "
-                         "sweep another name (name: in the file) or root")
-    doc = {"name": spec.name, "file": spec.file, "spec": dataclasses.asdict(spec), "trials": trials,
-           "created": (old or {}).get("created") or datetime.now(timezone.utc).isoformat(timespec="seconds")}
+        raise SweepError(
+            f"{folder} holds sweep {spec.name!r} with {len(old.get('trials', []))} other trials "
+            f"(another space, seed or --num-samples); expected the same ones to resume it, or give the "
+            "sweep another name (name: in the file) or root"
+        )
+    doc = {
+        "name": spec.name,
+        "file": spec.file,
+        "spec": dataclasses.asdict(spec),
+        "trials": trials,
+        "created": (old or {}).get("created") or datetime.now(timezone.utc).isoformat(timespec="seconds"),
+    }
     return write_json(folder / SWEEP_FILE, doc)
 
 
-def run_sweep(spec: SweepSpec, num_samples: int | None = None, address: str | None = None,
-              max_concurrent: int | None = None, num_cpus: int | None = None, verbose: int = 1) -> Path:
+def run_sweep(
+    spec: SweepSpec,
+    num_samples: int | None = None,
+    address: str | None = None,
+    max_concurrent: int | None = None,
+    num_cpus: int | None = None,
+    verbose: int = 1,
+) -> Path:
     """Run (or resume) the sweep on Ray Tune; returns the sweep folder. address=None starts a local
     Ray with `num_cpus` (default: the machine's cores); an address joins that cluster."""
     trials = expand(spec, num_samples)
@@ -463,14 +541,18 @@ def run_sweep(spec: SweepSpec, num_samples: int | None = None, address: str | No
         if address:
             ray.init(address=address, log_to_driver=True)
         else:
-            ray.init(num_cpus=num_cpus or os.cpu_count(), include_dashboard=False,
-                     object_store_memory=200 * 1024 * 1024)
-    trainable = tune.with_resources(tune.with_parameters(run_trial, spec=dataclasses.asdict(spec)),
-                                    {"cpu": spec.cpu, "gpu": spec.gpu})
+            ray.init(
+                num_cpus=num_cpus or os.cpu_count(), include_dashboard=False, object_store_memory=200 * 1024 * 1024
+            )
+    trainable = tune.with_resources(
+        tune.with_parameters(run_trial, spec=dataclasses.asdict(spec)), {"cpu": spec.cpu, "gpu": spec.gpu}
+    )
     set_aside_tune_state(folder)  # never restored: see there
     errors = _error_callback(spec.name)
     # SIGTERM ends the sweep as Ctrl-C does (Ray's own handler would exit without marking the trials)
-    old_term = signal.signal(signal.SIGTERM, _interrupt) if threading.current_thread() is threading.main_thread() else None
+    old_term = (
+        signal.signal(signal.SIGTERM, _interrupt) if threading.current_thread() is threading.main_thread() else None
+    )
     interrupted = True
     try:
         scheduler, extra = None, {}
@@ -479,19 +561,31 @@ def run_sweep(spec: SweepSpec, num_samples: int | None = None, address: str | No
 
             base = trial_config(spec, 0, trials[0])
             asha = dict(spec.scheduler["asha"] or {})
-            scheduler = ASHAScheduler(max_t=math.ceil(base.train.steps / base.train.ckpt_every),
-                                      grace_period=asha.get("grace_period", 1),
-                                      reduction_factor=asha.get("reduction_factor", 2))
+            scheduler = ASHAScheduler(
+                max_t=math.ceil(base.train.steps / base.train.ckpt_every),
+                grace_period=asha.get("grace_period", 1),
+                reduction_factor=asha.get("reduction_factor", 2),
+            )
             extra = {"metric": "objective", "mode": "max"}
         tuner = tune.Tuner(
             trainable,
             param_space={"trial": tune.grid_search([{"index": i, "values": v} for i, v in enumerate(trials)])},
-            tune_config=tune.TuneConfig(num_samples=1, max_concurrent_trials=k or None, scheduler=scheduler,
-                                        trial_name_creator=functools.partial(_tune_trial_name, spec.name),
-                                        trial_dirname_creator=functools.partial(_tune_trial_name, spec.name),
-                                        **extra),
-            run_config=tune.RunConfig(name=TUNE_DIR, storage_path=str(folder), verbose=verbose, callbacks=[errors],
-                                      failure_config=tune.FailureConfig(max_failures=0)))
+            tune_config=tune.TuneConfig(
+                num_samples=1,
+                max_concurrent_trials=k or None,
+                scheduler=scheduler,
+                trial_name_creator=functools.partial(_tune_trial_name, spec.name),
+                trial_dirname_creator=functools.partial(_tune_trial_name, spec.name),
+                **extra,
+            ),
+            run_config=tune.RunConfig(
+                name=TUNE_DIR,
+                storage_path=str(folder),
+                verbose=verbose,
+                callbacks=[errors],
+                failure_config=tune.FailureConfig(max_failures=0),
+            ),
+        )
         tuner.fit()
         interrupted = False
     finally:
@@ -505,8 +599,10 @@ def run_sweep(spec: SweepSpec, num_samples: int | None = None, address: str | No
             _mark_left_running(folder, "stopped", "stopped early by the sweep's scheduler")
     if errors.errors and len(errors.errors) == len(trials):
         first, line = next(iter(errors.errors.items()))
-        raise SweepError(f"sweep {spec.name}: every trial failed ({len(trials)}); the first, {first}: {line} "
-                         f"(each trial's traceback is in {folder / TUNE_DIR}/<trial>/error.txt)")
+        raise SweepError(
+            f"sweep {spec.name}: every trial failed ({len(trials)}); the first, {first}: {line} "
+            f"(each trial's traceback is in {folder / TUNE_DIR}/<trial>/error.txt)"
+        )
     return folder
 
 

@@ -43,29 +43,69 @@ BASELINES = METHODS[1:]
 
 # Table 1, FetchReachObstacle: {method: {box width: (MNC, MNC std, SR, SR std)}}
 PAPER_FETCH = {
-    "radt": {0.16: (0.049, 0.016, 0.989, 0.01), 0.18: (0.107, 0.018, 0.978, 0.009),
-             0.20: (0.164, 0.027, 0.983, 0.017), 0.22: (0.247, 0.018, 0.989, 0.019),
-             0.24: (0.409, 0.012, 1.0, 0.0)},
-    "amlag": {0.16: (0.011, 0.003, 0.95, 0.029), 0.18: (0.11, 0.01, 0.95, 0.033),
-              0.20: (0.255, 0.023, 0.955, 0.025), 0.22: (0.387, 0.039, 0.944, 0.02),
-              0.24: (0.457, 0.008, 0.964, 0.017)},
-    "rbsl": {0.16: (0.362, 0.066, 0.994, 0.01), 0.18: (0.484, 0.016, 1.0, 0.0),
-             0.20: (0.571, 0.013, 1.0, 0.0), 0.22: (0.64, 0.053, 0.99, 0.01),
-             0.24: (0.701, 0.019, 1.0, 0.0)},
-    "wgcsl": {0.16: (0.462, 0.0148, 1.0, 0.0), 0.18: (0.513, 0.048, 0.994, 0.01),
-              0.20: (0.588, 0.066, 1.0, 0.0), 0.22: (0.699, 0.019, 0.994, 0.01),
-              0.24: (0.729, 0.038, 0.989, 0.01)},
+    "radt": {
+        0.16: (0.049, 0.016, 0.989, 0.01),
+        0.18: (0.107, 0.018, 0.978, 0.009),
+        0.20: (0.164, 0.027, 0.983, 0.017),
+        0.22: (0.247, 0.018, 0.989, 0.019),
+        0.24: (0.409, 0.012, 1.0, 0.0),
+    },
+    "amlag": {
+        0.16: (0.011, 0.003, 0.95, 0.029),
+        0.18: (0.11, 0.01, 0.95, 0.033),
+        0.20: (0.255, 0.023, 0.955, 0.025),
+        0.22: (0.387, 0.039, 0.944, 0.02),
+        0.24: (0.457, 0.008, 0.964, 0.017),
+    },
+    "rbsl": {
+        0.16: (0.362, 0.066, 0.994, 0.01),
+        0.18: (0.484, 0.016, 1.0, 0.0),
+        0.20: (0.571, 0.013, 1.0, 0.0),
+        0.22: (0.64, 0.053, 0.99, 0.01),
+        0.24: (0.701, 0.019, 1.0, 0.0),
+    },
+    "wgcsl": {
+        0.16: (0.462, 0.0148, 1.0, 0.0),
+        0.18: (0.513, 0.048, 0.994, 0.01),
+        0.20: (0.588, 0.066, 1.0, 0.0),
+        0.22: (0.699, 0.019, 0.994, 0.01),
+        0.24: (0.729, 0.038, 0.989, 0.01),
+    },
 }
 # Table 2, MazeObstacle: {method: {# avoid: (MNC (1e-2), MNC std (1e-2), SR, SR std)}}
 PAPER_MAZE = {
-    "radt": {1: (1.495, 0.096, 0.928, 0.022), 3: (4.455, 0.895, 0.868, 0.028), 4: (7.006, 1.156, 0.865, 0.02),
-             5: (8.75, 0.531, 0.853, 0.015), 6: (10.38, 1.015, 0.843, 0.038), 7: (12.7, 1.0, 0.832, 0.038)},
-    "amlag": {1: (2.521, 0.613, 0.893, 0.029), 3: (4.47, 0.94, 0.645, 0.01), 4: (7.511, 1.342, 0.738, 0.006),
-              5: (10.14, 1.9, 0.76, 0.01), 6: (11.278, 1.629, 0.738, 0.058), 7: (12.72, 0.702, 0.777, 0.028)},
-    "rbsl": {1: (2.276, 0.193, 0.809, 0.031), 3: (5.857, 0.754, 0.175, 0.054), 4: (7.648, 0.357, 0.768, 0.043),
-             5: (9.622, 0.531, 0.053, 0.012), 6: (11.35, 1.604, 0.755, 0.065), 7: (24.17, 3.65, 0.002, 0.003)},
-    "wgcsl": {1: (3.117, 0.922, 0.82, 0.041), 3: (6.92, 0.404, 0.842, 0.033), 4: (9.62, 1.701, 0.852, 0.043),
-              5: (10.28, 0.503, 0.807, 0.033), 6: (12.364, 1.414, 0.9, 0.017), 7: (14.48, 1.439, 0.825, 0.018)},
+    "radt": {
+        1: (1.495, 0.096, 0.928, 0.022),
+        3: (4.455, 0.895, 0.868, 0.028),
+        4: (7.006, 1.156, 0.865, 0.02),
+        5: (8.75, 0.531, 0.853, 0.015),
+        6: (10.38, 1.015, 0.843, 0.038),
+        7: (12.7, 1.0, 0.832, 0.038),
+    },
+    "amlag": {
+        1: (2.521, 0.613, 0.893, 0.029),
+        3: (4.47, 0.94, 0.645, 0.01),
+        4: (7.511, 1.342, 0.738, 0.006),
+        5: (10.14, 1.9, 0.76, 0.01),
+        6: (11.278, 1.629, 0.738, 0.058),
+        7: (12.72, 0.702, 0.777, 0.028),
+    },
+    "rbsl": {
+        1: (2.276, 0.193, 0.809, 0.031),
+        3: (5.857, 0.754, 0.175, 0.054),
+        4: (7.648, 0.357, 0.768, 0.043),
+        5: (9.622, 0.531, 0.053, 0.012),
+        6: (11.35, 1.604, 0.755, 0.065),
+        7: (24.17, 3.65, 0.002, 0.003),
+    },
+    "wgcsl": {
+        1: (3.117, 0.922, 0.82, 0.041),
+        3: (6.92, 0.404, 0.842, 0.033),
+        4: (9.62, 1.701, 0.852, 0.043),
+        5: (10.28, 0.503, 0.807, 0.033),
+        6: (12.364, 1.414, 0.9, 0.017),
+        7: (14.48, 1.439, 0.825, 0.018),
+    },
 }
 # The RADT cells the paper highlights in blue (zero-shot): its RADT saw width 0.16 in training, and
 # the maze's 1 and 3 regions (the paper trains "all models" on 3 before testing 4-7)
@@ -100,9 +140,11 @@ class Protocol:
     seeds: int
 
     def text(self) -> str:
-        return (f"a baseline run counts when it trained >= {self.steps:,} updates and its number is over >= "
-                f"{self.episodes} evaluation episodes; the paper's cells are over {self.seeds} training seeds, ours "
-                "give their n")
+        return (
+            f"a baseline run counts when it trained >= {self.steps:,} updates and its number is over >= "
+            f"{self.episodes} evaluation episodes; the paper's cells are over {self.seeds} training seeds, ours "
+            "give their n"
+        )
 
 
 def _default_protocol() -> Protocol:
@@ -141,8 +183,10 @@ DEFAULT_RADT = Path(__file__).resolve().parent / "checkpoints"
 def _read_result(path: Path) -> dict[str, Any]:
     res = runs.read_json(path)
     if not isinstance(res, dict):
-        raise ValueError(f"--radt {path}: not a JSON evaluation result (expected the file `radt-lab eval ... "
-                         "--suite default` writes)")
+        raise ValueError(
+            f"--radt {path}: not a JSON evaluation result (expected the file `radt-lab eval ... "
+            "--suite default` writes)"
+        )
     return res
 
 
@@ -161,8 +205,10 @@ def _run_default_eval(run: Path) -> Path:
         raise ValueError(f"--radt {run}: a {cfg['algo']} baseline run; --radt takes a RADT run or its evaluation JSON")
     res = RunDir(run).evaluations().get(("default", "task"))
     if res is None:
-        raise FileNotFoundError(f"--radt {run}: no default-suite evaluation in {RunDir(run).eval_dir}; run "
-                                f"`radt-lab eval {run} --suite default` first")
+        raise FileNotFoundError(
+            f"--radt {run}: no default-suite evaluation in {RunDir(run).eval_dir}; run "
+            f"`radt-lab eval {run} --suite default` first"
+        )
     return Path(res["file"])
 
 
@@ -202,8 +248,10 @@ def radt_cells(kind: Kind, radt: str | Path | None = None, runs_root: str | Path
         p = Path(radt)
         if p.suffix == ".json":
             if not p.is_file():
-                raise FileNotFoundError(f"--radt {p}: no such evaluation JSON (expected the file `radt-lab eval RUN "
-                                        "--suite default` writes, e.g. RUN/eval/default-model.json)")
+                raise FileNotFoundError(
+                    f"--radt {p}: no such evaluation JSON (expected the file `radt-lab eval RUN "
+                    "--suite default` writes, e.g. RUN/eval/default-model.json)"
+                )
             path = p
         else:
             path = _run_default_eval(p if p.is_dir() else runs.resolve_run(p, runs_root))
@@ -211,8 +259,10 @@ def radt_cells(kind: Kind, radt: str | Path | None = None, runs_root: str | Path
     if res.get("algo"):
         raise ValueError(f"--radt {path}: a {res['algo']} baseline's evaluation; --radt takes a RADT evaluation")
     if res.get("env") != kind.env or not isinstance(res.get("settings"), list):
-        raise ValueError(f"--radt {path}: an evaluation of env {res.get('env')!r}; `table {kind.name}` needs a "
-                         f"{kind.env} evaluation with a `settings` list (radt-lab eval ... --suite default)")
+        raise ValueError(
+            f"--radt {path}: an evaluation of env {res.get('env')!r}; `table {kind.name}` needs a "
+            f"{kind.env} evaluation with a `settings` list (radt-lab eval ... --suite default)"
+        )
     cfg, cfg_from = _training_config(path, res)
     # zero-shot: a setting past what the relabelled training prompts held (fetch: the widest box,
     # maze: the most regions in one prompt)
@@ -220,23 +270,49 @@ def radt_cells(kind: Kind, radt: str | Path | None = None, runs_root: str | Path
     trained = (cfg or {}).get("relabel", {}).get(field)
     note = ""
     if trained is None:
-        trained, note = kind.in_dist, (f"RADT's training config was not found; assumed it was trained on "
-                                       f"{kind.key} {kind.fmt(kind.in_dist)} only")
+        trained, note = (
+            kind.in_dist,
+            (
+                f"RADT's training config was not found; assumed it was trained on "
+                f"{kind.key} {kind.fmt(kind.in_dist)} only"
+            ),
+        )
     cells = []
     for s in res["settings"]:
         if kind.key not in s.get("setting", {}):
             continue
         v = s["setting"][kind.key]
-        cells.append((v, {"mnc": kind.mnc_scale * s["mnc"], "mnc_std": kind.mnc_scale * s.get("mnc_std", 0.0),
-                          "success_rate": s["success_rate"], "success_rate_std": s.get("success_rate_std", 0.0),
-                          "n": 1, "runs": [str(path)],
-                          "zero_shot": float(v) > float(trained) + SETTING_TOL}))
-    return {"source": str(path), "checkpoint": res.get("checkpoint"), "step": res.get("step"), "suite": res.get("suite"),
-            "seeds": res.get("seeds"), "episodes": res.get("episodes"), "trained_field": f"relabel.{field}",
-            "trained_max": trained, "trained_from": cfg_from, "cells": cells, "note": note}
+        cells.append(
+            (
+                v,
+                {
+                    "mnc": kind.mnc_scale * s["mnc"],
+                    "mnc_std": kind.mnc_scale * s.get("mnc_std", 0.0),
+                    "success_rate": s["success_rate"],
+                    "success_rate_std": s.get("success_rate_std", 0.0),
+                    "n": 1,
+                    "runs": [str(path)],
+                    "zero_shot": float(v) > float(trained) + SETTING_TOL,
+                },
+            )
+        )
+    return {
+        "source": str(path),
+        "checkpoint": res.get("checkpoint"),
+        "step": res.get("step"),
+        "suite": res.get("suite"),
+        "seeds": res.get("seeds"),
+        "episodes": res.get("episodes"),
+        "trained_field": f"relabel.{field}",
+        "trained_max": trained,
+        "trained_from": cfg_from,
+        "cells": cells,
+        "note": note,
+    }
 
 
 # -- ours: the baselines, one finished run per (algo, setting, training seed) ----------------------
+
 
 def _chosen_eval(rd: RunDir, setting, kind: Kind, min_episodes: int = 0) -> tuple[dict, Path] | None:
     """The run's setting in the evaluation that stands for the run (RunDir.evaluations), where that is its
@@ -279,7 +355,9 @@ def run_result(run: Path, kind: Kind, protocol: Protocol = PROTOCOL) -> tuple[st
     if setting is None:
         return "skipped", base | {"reason": f"config.yaml has no env.{kind.key}"}
     if (cfg.get("amlag") or {}).get("bc_weight"):  # our diagnostic variant, not the paper's AM-Lag
-        return "skipped", base | {"reason": "amlag.bc_weight > 0: our behaviour-cloning variant, not the paper's AM-Lag"}
+        return "skipped", base | {
+            "reason": "amlag.bc_weight > 0: our behaviour-cloning variant, not the paper's AM-Lag"
+        }
     if cfg["env"].get("impassable"):  # Cao's solid obstacles: another task than the paper's tables hold
         return "skipped", base | {"reason": "env.impassable: Cao's solid-obstacle setting, not Tables 1-2's"}
     state = runs.state_of(run)
@@ -287,36 +365,58 @@ def run_result(run: Path, kind: Kind, protocol: Protocol = PROTOCOL) -> tuple[st
         return "skipped", base | {"reason": f"not finished (state: {state})"}
     trained = rd.read_status().get("step")
     if not isinstance(trained, int) or trained < protocol.steps:
-        return "skipped", base | {"reason": f"trained {trained if trained is not None else 'an unknown number of'} "
-                                            f"updates; the table's protocol is >= {protocol.steps:,}"}
+        return "skipped", base | {
+            "reason": f"trained {trained if trained is not None else 'an unknown number of'} "
+            f"updates; the table's protocol is >= {protocol.steps:,}"
+        }
     chosen = rd.read_chosen()
     if not chosen or "step" not in chosen:
         return "skipped", base | {"reason": "finished without a chosen checkpoint (no chosen.json)"}
+
     def short(episodes, where):
-        return "skipped", base | {"reason": (
-            f"its number is over {episodes if episodes is not None else 'an unknown number of'} evaluation episodes "
-            f"({where}); the table's protocol is >= {protocol.episodes}")}
+        return "skipped", base | {
+            "reason": (
+                f"its number is over {episodes if episodes is not None else 'an unknown number of'} evaluation episodes "
+                f"({where}); the table's protocol is >= {protocol.episodes}"
+            )
+        }
 
     found = _chosen_eval(rd, setting, kind, protocol.episodes)
     if found is not None:
         s, f = found
-        return "used", base | {"step": chosen["step"], "mnc": s["mnc"], "success_rate": s["success_rate"],
-                               "seeds": list(s["seeds"]), "episodes": s["episodes"], "source": str(f.relative_to(run))}
+        return "used", base | {
+            "step": chosen["step"],
+            "mnc": s["mnc"],
+            "success_rate": s["success_rate"],
+            "seeds": list(s["seeds"]),
+            "episodes": s["episodes"],
+            "source": str(f.relative_to(run)),
+        }
     line, source = _eval_line(rd, chosen["step"]), f"metrics.jsonl eval line, step {chosen['step']}"
     if line is None and "mnc" in chosen and "success_rate" in chosen:
         # chosen.json is a copy of that line (the selection rule returns it): a trimmed metrics.jsonl loses nothing
         line, source = chosen, f"chosen.json, step {chosen['step']}"
     if line is None:
-        return "skipped", base | {"reason": f"no evaluation of its chosen step {chosen['step']} (no eval/*.json, "
-                                            "no eval line in metrics.jsonl)"}
+        return "skipped", base | {
+            "reason": f"no evaluation of its chosen step {chosen['step']} (no eval/*.json, "
+            "no eval line in metrics.jsonl)"
+        }
     episodes = line.get("episodes", (cfg.get("train") or {}).get("eval_episodes"))
     if not isinstance(episodes, int) or episodes < protocol.episodes:
         return short(episodes, source)
-    return "used", base | {"step": chosen["step"], "mnc": line["mnc"], "success_rate": line["success_rate"],
-                           "seeds": [0], "episodes": episodes, "source": source}
+    return "used", base | {
+        "step": chosen["step"],
+        "mnc": line["mnc"],
+        "success_rate": line["success_rate"],
+        "seeds": [0],
+        "episodes": episodes,
+        "source": source,
+    }
 
 
-def baseline_runs(kind: Kind, runs_root: str | Path = "recordings", protocol: Protocol = PROTOCOL) -> dict[str, list[dict]]:
+def baseline_runs(
+    kind: Kind, runs_root: str | Path = "recordings", protocol: Protocol = PROTOCOL
+) -> dict[str, list[dict]]:
     """{"used", "skipped", "other"}: every run folder under runs_root, sorted by what run_result says."""
     root = Path(runs_root)
     out: dict[str, list[dict]] = {"used": [], "skipped": [], "other": []}
@@ -345,18 +445,30 @@ def baseline_cells(used: list[dict], kind: Kind) -> dict[str, list[tuple[Any, di
             mnc, mnc_std = runs.mean_std([kind.mnc_scale * m["mnc"] for m in members])
             sr, sr_std = runs.mean_std([m["success_rate"] for m in members])
             seeds = [m.get("train_seed") for m in members]
-            cells.setdefault(algo, []).append((v, {
-                "mnc": mnc, "mnc_std": mnc_std, "success_rate": sr, "success_rate_std": sr_std, "n": len(members),
-                "runs": [m["run"] for m in members],
-                # two runs of one training seed are one seed twice, not two seeds
-                "repeated_seeds": sorted({s for s in seeds if s is not None and seeds.count(s) > 1})}))
+            cells.setdefault(algo, []).append(
+                (
+                    v,
+                    {
+                        "mnc": mnc,
+                        "mnc_std": mnc_std,
+                        "success_rate": sr,
+                        "success_rate_std": sr_std,
+                        "n": len(members),
+                        "runs": [m["run"] for m in members],
+                        # two runs of one training seed are one seed twice, not two seeds
+                        "repeated_seeds": sorted({s for s in seeds if s is not None and seeds.count(s) > 1}),
+                    },
+                )
+            )
     return cells
 
 
 # -- the table ------------------------------------------------------------------------------------
 
-def build(name: str, runs_root: str | Path = "recordings", radt: str | Path | None = None,
-          protocol: Protocol = PROTOCOL) -> dict[str, Any]:
+
+def build(
+    name: str, runs_root: str | Path = "recordings", radt: str | Path | None = None, protocol: Protocol = PROTOCOL
+) -> dict[str, Any]:
     """The table as plain JSON data. MNC values are in the table's unit (`mnc_scale` times the
     per-step cost: 100 for the maze, as the paper prints it); settings as the paper writes them.
     Baseline runs count only when they meet `protocol` (the others are in runs.skipped, with why)."""
@@ -382,17 +494,35 @@ def build(name: str, runs_root: str | Path = "recordings", radt: str | Path | No
         cells = {}
         for m in METHODS:
             p = pick(kind.paper[m].items(), v)
-            cells[m] = {"ours": pick(ours.get(m, []), v),
-                        "paper": None if p is None else dict(zip(("mnc", "mnc_std", "success_rate", "success_rate_std"), p))}
+            cells[m] = {
+                "ours": pick(ours.get(m, []), v),
+                "paper": None if p is None else dict(zip(("mnc", "mnc_std", "success_rate", "success_rate_std"), p)),
+            }
         r_ours = cells["radt"]["ours"]
-        rows.append({"setting": v, "cells": cells,
-                     "zero_shot": {"ours": bool(r_ours and r_ours["zero_shot"]),
-                                   "paper": any(same_setting(v, z) for z in PAPER_ZERO_SHOT[kind.env])}})
+        rows.append(
+            {
+                "setting": v,
+                "cells": cells,
+                "zero_shot": {
+                    "ours": bool(r_ours and r_ours["zero_shot"]),
+                    "paper": any(same_setting(v, z) for z in PAPER_ZERO_SHOT[kind.env]),
+                },
+            }
+        )
     extra = [v for v, _ in ours_radt["cells"] if not any(same_setting(v, s) for s in settings)]
-    return {"kind": kind.name, "env": kind.env, "setting": kind.key, "label": kind.label, "mnc_scale": kind.mnc_scale,
-            "methods": list(METHODS), "rows": rows,
-            "radt": {k: v for k, v in ours_radt.items() if k != "cells"} | {"other_settings": extra},
-            "runs": found, "runs_root": str(runs_root), "protocol": dataclasses.asdict(protocol)}
+    return {
+        "kind": kind.name,
+        "env": kind.env,
+        "setting": kind.key,
+        "label": kind.label,
+        "mnc_scale": kind.mnc_scale,
+        "methods": list(METHODS),
+        "rows": rows,
+        "radt": {k: v for k, v in ours_radt.items() if k != "cells"} | {"other_settings": extra},
+        "runs": found,
+        "runs_root": str(runs_root),
+        "protocol": dataclasses.asdict(protocol),
+    }
 
 
 def _shown(path) -> str:
@@ -421,8 +551,15 @@ def _paper_pm(cell: dict | None) -> tuple[str, str]:
 
 def _row_label(kind: Kind, row: dict) -> str:
     z = row["zero_shot"]
-    mark = (" (zero-shot)" if z["ours"] and z["paper"] else " (zero-shot: ours)" if z["ours"]
-            else " (zero-shot: paper)" if z["paper"] else "")
+    mark = (
+        " (zero-shot)"
+        if z["ours"] and z["paper"]
+        else " (zero-shot: ours)"
+        if z["ours"]
+        else " (zero-shot: paper)"
+        if z["paper"]
+        else ""
+    )
     return kind.fmt(row["setting"]) + mark
 
 
@@ -437,8 +574,14 @@ def markdown(table: dict[str, Any]) -> str:
         n = METHOD_NAMES[m]
         head += [f"{n} ours MNC{unit}", f"{n} ours SR", f"{n} paper MNC{unit}", f"{n} paper SR"]
     protocol = Protocol(**table["protocol"])
-    lines = [f"## {title}", "", f"Protocol: {protocol.text()}; runs short of it are listed under \"Skipped\".", "",
-             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    lines = [
+        f"## {title}",
+        "",
+        f'Protocol: {protocol.text()}; runs short of it are listed under "Skipped".',
+        "",
+        "| " + " | ".join(head) + " |",
+        "|" + "---|" * len(head),
+    ]
     for row in table["rows"]:
         cells = [_row_label(kind, row)]
         for m in METHODS:
@@ -451,24 +594,32 @@ def markdown(table: dict[str, Any]) -> str:
         lines.append("| " + " | ".join(cells) + " |")
 
     r = table["radt"]
-    lines += ["", "(zero-shot): RADT is evaluated on a setting it was not trained for, ours and the paper's alike "
-                  "(the paper's blue cells); \"(zero-shot: ours)\" / \"(zero-shot: paper)\" where only one of the two was. "
-                  "The baselines are trained on each setting. \"-\": not measured.",
-              "RADT ours: one model, ± over evaluation seeds; baselines ours: ± over training runs (n), each run "
-              "its chosen checkpoint's evaluation (n=1: one run, no ±); paper: ± over 3 seeds. Stds are population stds."]
+    lines += [
+        "",
+        "(zero-shot): RADT is evaluated on a setting it was not trained for, ours and the paper's alike "
+        '(the paper\'s blue cells); "(zero-shot: ours)" / "(zero-shot: paper)" where only one of the two was. '
+        'The baselines are trained on each setting. "-": not measured.',
+        "RADT ours: one model, ± over evaluation seeds; baselines ours: ± over training runs (n), each run "
+        "its chosen checkpoint's evaluation (n=1: one run, no ±); paper: ± over 3 seeds. Stds are population stds.",
+    ]
     lines += ["", "### Runs behind each cell", ""]
     if r.get("step") is not None or r.get("seeds") is not None:
         trained = f"trained with {r['trained_field']} = {r['trained_max']}"
         trained += f" ({_shown(r['trained_from'])})" if r.get("trained_from") else ""
-        lines.append(f"- RADT: {_shown(r['source'])} (checkpoint {r.get('checkpoint')}, step {r.get('step')}, suite "
-                     f"{r.get('suite')}, {r.get('episodes')} episodes x seeds {r.get('seeds')}; {trained})")
+        lines.append(
+            f"- RADT: {_shown(r['source'])} (checkpoint {r.get('checkpoint')}, step {r.get('step')}, suite "
+            f"{r.get('suite')}, {r.get('episodes')} episodes x seeds {r.get('seeds')}; {trained})"
+        )
     else:
         lines.append(f"- RADT: nothing measured ({_shown(r['source'])})")
     if r.get("note"):
         lines.append(f"  - note: {r['note']}")
     if r.get("other_settings"):
-        lines.append(f"  - also evaluated at {kind.key} " + ", ".join(kind.fmt(v) for v in r["other_settings"])
-                     + " (not rows of the paper's table; see the evaluation JSON)")
+        lines.append(
+            f"  - also evaluated at {kind.key} "
+            + ", ".join(kind.fmt(v) for v in r["other_settings"])
+            + " (not rows of the paper's table; see the evaluation JSON)"
+        )
     by_run = {u["run"]: u for u in table["runs"]["used"]}
     any_cell = False
     for row in table["rows"]:
@@ -480,13 +631,17 @@ def markdown(table: dict[str, Any]) -> str:
             parts = []
             for name in c["runs"]:
                 u = by_run[name]
-                parts.append(f"{name} (train seed {u.get('train_seed')}, step {u['step']}, {u['source']}, "
-                             f"{u.get('episodes')} episodes x eval seeds {' '.join(map(str, u['seeds']))}: "
-                             f"MNC{unit} {kind.mnc_scale * u['mnc']:.4f}, SR {u['success_rate']:.3f})")
-            warn = (f"; training seed(s) {', '.join(map(str, c['repeated_seeds']))} repeated"
-                    if c["repeated_seeds"] else "")
-            lines.append(f"- {METHOD_NAMES[m]}, {kind.key} {kind.fmt(row['setting'])} (n={c['n']}{warn}): "
-                         + "; ".join(parts))
+                parts.append(
+                    f"{name} (train seed {u.get('train_seed')}, step {u['step']}, {u['source']}, "
+                    f"{u.get('episodes')} episodes x eval seeds {' '.join(map(str, u['seeds']))}: "
+                    f"MNC{unit} {kind.mnc_scale * u['mnc']:.4f}, SR {u['success_rate']:.3f})"
+                )
+            warn = (
+                f"; training seed(s) {', '.join(map(str, c['repeated_seeds']))} repeated" if c["repeated_seeds"] else ""
+            )
+            lines.append(
+                f"- {METHOD_NAMES[m]}, {kind.key} {kind.fmt(row['setting'])} (n={c['n']}{warn}): " + "; ".join(parts)
+            )
     if not any_cell:
         where = _shown(table["runs_root"]) + ("" if Path(table["runs_root"]).is_dir() else " (no such folder)")
         lines.append(f"- baselines: no finished {kind.env} baseline run under {where}")
@@ -495,8 +650,10 @@ def markdown(table: dict[str, Any]) -> str:
         lines += ["", "### Skipped baseline runs", ""]
         lines += [f"- {s['run']} ({s.get('algo')}, {kind.key} {s.get('setting')}): {s['reason']}" for s in skipped]
     if other:
-        lines += ["", f"Not {kind.env} baseline runs, so not counted: " +
-                  ", ".join(f"{o['run']} ({o['reason']})" for o in other)]
+        lines += [
+            "",
+            f"Not {kind.env} baseline runs, so not counted: " + ", ".join(f"{o['run']} ({o['reason']})" for o in other),
+        ]
     return "\n".join(lines) + "\n"
 
 
@@ -529,8 +686,9 @@ def plot(table: dict[str, Any], path: str | Path) -> Path:
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     axes[1].legend(fontsize=7, ncol=2)
-    fig.suptitle(f"{'FetchReachObstacle' if kind.env == 'fetch' else 'MazeObstacle'}: ours (solid, ± std) "
-                 "vs the paper (dashed)")
+    fig.suptitle(
+        f"{'FetchReachObstacle' if kind.env == 'fetch' else 'MazeObstacle'}: ours (solid, ± std) vs the paper (dashed)"
+    )
     fig.tight_layout()
     path = atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=110))  # as the project's other plots
     plt.close(fig)

@@ -31,8 +31,15 @@ from radt.config import Config, ConfigError, load, to_dict, to_yaml
 from radt.data.dataset import Dataset
 from radt.data.relabel import BatchSampler
 from radt.envs import entry as env_entry, spec as env_spec
-from radt.evaluate import (cardio_protocol, episode_seeds, evaluate_setting, on_path_metrics, paired_on_path, resolve_checkpoint,
-                           trip_metrics)
+from radt.evaluate import (
+    cardio_protocol,
+    episode_seeds,
+    evaluate_setting,
+    on_path_metrics,
+    paired_on_path,
+    resolve_checkpoint,
+    trip_metrics,
+)
 from radt.io import atomic_write, torch_save, write_json
 from radt.model import RADT
 from radt.policy import Policy, read_checkpoint, checkpoint_dict
@@ -56,8 +63,11 @@ def to_tensors(batch: dict[str, np.ndarray], device: torch.device) -> dict[str, 
 def _rng_state() -> dict[str, Any]:
     _, keys, pos, has_gauss, cached = np.random.get_state()
     version, internal, gauss_next = random.getstate()
-    st = {"torch": torch.get_rng_state(), "numpy": [keys.tolist(), int(pos), int(has_gauss), float(cached)],
-          "python": [version, list(internal), gauss_next]}
+    st = {
+        "torch": torch.get_rng_state(),
+        "numpy": [keys.tolist(), int(pos), int(has_gauss), float(cached)],
+        "python": [version, list(internal), gauss_next],
+    }
     if torch.cuda.is_available():
         st["cuda"] = torch.cuda.get_rng_state_all()
     return st
@@ -73,9 +83,13 @@ def _set_rng_state(st: dict[str, Any]) -> None:
         torch.cuda.set_rng_state_all(st["cuda"])
 
 
-def train(cfg: Config | None = None, resume: str | Path | None = None, progress: bool = True,
-          on_checkpoint: Callable[[dict], None] | None = None,
-          overrides_on_resume: dict | list[str] | None = None) -> Path:
+def train(
+    cfg: Config | None = None,
+    resume: str | Path | None = None,
+    progress: bool = True,
+    on_checkpoint: Callable[[dict], None] | None = None,
+    overrides_on_resume: dict | list[str] | None = None,
+) -> Path:
     """Train (or resume) a run; returns its run directory."""
     if resume is not None:
         run_dir = Path(resume)
@@ -106,9 +120,12 @@ def warn_data_size(cfg: Config, ds) -> None:
     for a try-out)."""
     have = int(ds.meta.get("steps", ds.n_steps))
     if have != cfg.data.steps:
-        print(f"warning: data.steps={cfg.data.steps} but {cfg.data.path} holds {have} transitions; the preset's "
-              f"numbers assume its own size (collect it with `radt-lab collect {cfg.env.name} --steps "
-              f"{cfg.data.steps} --out PATH`, or set data.steps={have} to say this is meant)", file=sys.stderr)
+        print(
+            f"warning: data.steps={cfg.data.steps} but {cfg.data.path} holds {have} transitions; the preset's "
+            f"numbers assume its own size (collect it with `radt-lab collect {cfg.env.name} --steps "
+            f"{cfg.data.steps} --out PATH`, or set data.steps={have} to say this is meant)",
+            file=sys.stderr,
+        )
 
 
 def check_inputs(cfg: Config, resuming: bool = False) -> tuple[Dataset, dict | None]:
@@ -119,15 +136,18 @@ def check_inputs(cfg: Config, resuming: bool = False) -> tuple[Dataset, dict | N
         raise FileNotFoundError(
             f"data.path {cfg.data.path}: no such dataset folder; collect it with `radt-lab collect {cfg.env.name} "
             f"--steps {cfg.data.steps} --seed {cfg.data.seed} --workers {cfg.data.workers} --out {cfg.data.path}` "
-            "(or point data.path=... at one)")
+            "(or point data.path=... at one)"
+        )
     ds = Dataset.load(cfg.data.path)
     sp = ds.spec
     if sp.name != cfg.env.name:
         raise ConfigError(f"data.path {cfg.data.path} holds {sp.name!r} data but env.name={cfg.env.name!r}")
     if ds.meta.get("avoid_regions") is not None:  # `collect --impassable`: walks that could not enter the regions
-        raise ConfigError(f"data.path {cfg.data.path} was collected among solid obstacles (collect --impassable, Cao's "
-                          "setting for the baselines); RADT learns from passable random-policy data, whose relabelled "
-                          "boxes the walks may enter: collect one without --impassable")
+        raise ConfigError(
+            f"data.path {cfg.data.path} was collected among solid obstacles (collect --impassable, Cao's "
+            "setting for the baselines); RADT learns from passable random-policy data, whose relabelled "
+            "boxes the walks may enter: collect one without --impassable"
+        )
     init = _init_weights(cfg.train.init_from, cfg, sp) if not resuming and cfg.train.init_from else None
     return ds, init
 
@@ -152,16 +172,26 @@ def _init_weights(source: str, cfg: Config, sp) -> dict:
     theirs = {**defaults, **theirs}
     diff = sorted(k for k in set(theirs) | set(ours) if theirs.get(k) != ours.get(k) and k not in INIT_MAY_DIFFER)
     if diff:
-        raise ConfigError(f"train.init_from {source}: its model config differs from this run's in "
-                          + ", ".join(f"model.{k} ({theirs.get(k)!r} there, {ours.get(k)!r} here)" for k in diff))
+        raise ConfigError(
+            f"train.init_from {source}: its model config differs from this run's in "
+            + ", ".join(f"model.{k} ({theirs.get(k)!r} there, {ours.get(k)!r} here)" for k in diff)
+        )
     weights = dict(ckpt["model"])
     if theirs["action_bins"] != ours["action_bins"]:  # a new action head on the same trunk: it starts afresh
         weights = {k: v for k, v in weights.items() if not k.startswith("action_head.")}
     return weights
 
 
-def _train_run(cfg: Config, run_dir: Path, ds, sp, saved: dict | None, progress: bool,
-               on_checkpoint: Callable[[dict], None] | None, init: dict | None = None) -> Path:
+def _train_run(
+    cfg: Config,
+    run_dir: Path,
+    ds,
+    sp,
+    saved: dict | None,
+    progress: bool,
+    on_checkpoint: Callable[[dict], None] | None,
+    init: dict | None = None,
+) -> Path:
     """The training of a run whose directory exists: relabel, model, the loop, the final selection."""
     tc = cfg.train
     device = resolve_device(tc.device)
@@ -173,13 +203,21 @@ def _train_run(cfg: Config, run_dir: Path, ds, sp, saved: dict | None, progress:
 
     t_relabel = time.time()
     # compiled graphs want fixed shapes; eager CPU training saves work by padding to the longest row
-    sampler = BatchSampler(ds, sp, cfg.relabel, seed=cfg.relabel.seed, pad_to="dataset" if tc.compile else "batch",
-                           context_len=cfg.model.context_len, with_ahead=tc.box_ahead_weight > 0)
+    sampler = BatchSampler(
+        ds,
+        sp,
+        cfg.relabel,
+        seed=cfg.relabel.seed,
+        pad_to="dataset" if tc.compile else "batch",
+        context_len=cfg.model.context_len,
+        with_ahead=tc.box_ahead_weight > 0,
+    )
     t_relabel = time.time() - t_relabel
 
     # -- model and optimiser ------------------------------------------------------------------------
-    model = RADT(cfg.model, sp.state_dim, sp.action_dim, sp.discrete, max_len=ds.horizon,
-                 box_dims=sp.box_dims).to(device)
+    model = RADT(cfg.model, sp.state_dim, sp.action_dim, sp.discrete, max_len=ds.horizon, box_dims=sp.box_dims).to(
+        device
+    )
     mean, std = ds.state_stats()
     model.set_normalizer(torch.from_numpy(mean), torch.from_numpy(std))
     opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
@@ -209,30 +247,52 @@ def _train_run(cfg: Config, run_dir: Path, ds, sp, saved: dict | None, progress:
         rec = train_recorder(run_dir, cfg, ds, sp)
     runs.set_status(run_dir, "running", step=step, total_steps=tc.steps, device=str(device))
     if saved is None:
-        log.write({"kind": "info", "step": 0, "relabel_seconds": round(t_relabel, 2),
-                   "parameters": sum(p.numel() for p in model.parameters()), "device": str(device)})
+        log.write(
+            {
+                "kind": "info",
+                "step": 0,
+                "relabel_seconds": round(t_relabel, 2),
+                "parameters": sum(p.numel() for p in model.parameters()),
+                "device": str(device),
+            }
+        )
 
     from tqdm import tqdm
 
     # smoothing=0: the rate is the mean over this process's training steps (checkpoint evaluations
     # excluded, see runs.pause_bar), so the ETA is remaining steps / that rate, not the last few updates'
-    bar = tqdm(total=tc.steps, initial=step, desc=f"train {run_dir.name}", unit="step", disable=not progress,
-               dynamic_ncols=True, smoothing=0)
+    bar = tqdm(
+        total=tc.steps,
+        initial=step,
+        desc=f"train {run_dir.name}",
+        unit="step",
+        disable=not progress,
+        dynamic_ncols=True,
+        smoothing=0,
+    )
     t_start = time.time()
     t_window, tokens_window, steps_window = time.time(), 0, 0
     try:
         while step < tc.steps:
             # -- one optimisation step ------------------------------------------------------------
-            lr = lr_at(step, scheduler=tc.scheduler, lr=tc.lr, warmup_steps=tc.warmup_steps, T_0=tc.T_0,
-                       T_mult=tc.T_mult, min_lr=tc.min_lr)
+            lr = lr_at(
+                step,
+                scheduler=tc.scheduler,
+                lr=tc.lr,
+                warmup_steps=tc.warmup_steps,
+                T_0=tc.T_0,
+                T_mult=tc.T_mult,
+                min_lr=tc.min_lr,
+            )
             for g in opt.param_groups:
                 g["lr"] = lr
             batch = to_tensors(sampler.sample(tc.batch_size), device)
             model.train()
             with autocast:
                 out = fwd(**RADT.forward_args(batch))
-                loss, parts = model.loss(out, batch, alpha=tc.alpha, reduction=tc.loss_reduction,
-                                         ahead_weight=tc.box_ahead_weight)
+                loss, parts = model.loss(
+                    out, batch, alpha=tc.alpha, reduction=tc.loss_reduction, ahead_weight=tc.box_ahead_weight
+                )
             opt.zero_grad(set_to_none=True)
             loss.backward()
             grad_norm = torch.nn.utils.clip_grad_norm_(model.parameters(), tc.grad_clip)
@@ -244,10 +304,19 @@ def _train_run(cfg: Config, run_dir: Path, ds, sp, saved: dict | None, progress:
 
             if step % tc.log_every == 0 or step == tc.steps:
                 dt = max(time.time() - t_window, 1e-9)
-                line = {"kind": "train", "step": step, "loss": loss.item(), "action_loss": float(parts["action"]),
-                       "avoid_loss": float(parts["avoid"]), "lr": lr, "grad_norm": float(grad_norm),
-                       "steps_per_s": steps_window / dt, "tokens_per_s": tokens_window / dt,
-                       "wall_time": wall_before + time.time() - t_start, **runs.system_figures(device)}
+                line = {
+                    "kind": "train",
+                    "step": step,
+                    "loss": loss.item(),
+                    "action_loss": float(parts["action"]),
+                    "avoid_loss": float(parts["avoid"]),
+                    "lr": lr,
+                    "grad_norm": float(grad_norm),
+                    "steps_per_s": steps_window / dt,
+                    "tokens_per_s": tokens_window / dt,
+                    "wall_time": wall_before + time.time() - t_start,
+                    **runs.system_figures(device),
+                }
                 log.write(line)
                 if rec is not None:
                     rec.scalars(step, {k: v for k, v in line.items() if k not in ("kind", "step")})
@@ -263,30 +332,52 @@ def _train_run(cfg: Config, run_dir: Path, ds, sp, saved: dict | None, progress:
                 bar.set_description_str(f"train {run_dir.name}: evaluating step {step}")  # not stuck at 100%
                 bar.refresh()
                 # the evaluation's own progress, in episodes, on a bar below the training one
-                with tqdm(total=tc.eval_episodes * len(checkpoint_prompts(cfg)), desc=f"evaluating step {step}",
-                          unit="episode", leave=False, disable=not progress, dynamic_ncols=True) as ebar:
-                    ev = _checkpoint_and_evaluate(model, cfg, cfg_d, sp.name, step, run_dir, log,
-                                                  on_rollouts=rec.on_rollouts if rec is not None else None,
-                                                  on_episodes=ebar.update)
+                with tqdm(
+                    total=tc.eval_episodes * len(checkpoint_prompts(cfg)),
+                    desc=f"evaluating step {step}",
+                    unit="episode",
+                    leave=False,
+                    disable=not progress,
+                    dynamic_ncols=True,
+                ) as ebar:
+                    ev = _checkpoint_and_evaluate(
+                        model,
+                        cfg,
+                        cfg_d,
+                        sp.name,
+                        step,
+                        run_dir,
+                        log,
+                        on_rollouts=rec.on_rollouts if rec is not None else None,
+                        on_episodes=ebar.update,
+                    )
                 evals.append(ev)
                 chosen = runs.select_checkpoint(evals)
                 write_json(run_dir / "chosen.json", chosen)
                 # the trainer state is written after the checkpoint it refers to
-                torch_save(run_dir / TRAINER_FILE, {
-                    "step": step, "model": model.state_dict(), "optimizer": opt.state_dict(),
-                    "sampler": sampler.state_dict(), "rng": _rng_state(), "evals": evals,
-                    "wall_time": wall_before + time.time() - t_start,
-                })
-                gate = (f"  | z0 MNC {ev['mnc_z0']:.3f}  no-avoid MNC {ev['mnc_no_avoid']:.3f}"
-                        if "mnc_z0" in ev else "")
+                torch_save(
+                    run_dir / TRAINER_FILE,
+                    {
+                        "step": step,
+                        "model": model.state_dict(),
+                        "optimizer": opt.state_dict(),
+                        "sampler": sampler.state_dict(),
+                        "rng": _rng_state(),
+                        "evals": evals,
+                        "wall_time": wall_before + time.time() - t_start,
+                    },
+                )
+                gate = f"  | z0 MNC {ev['mnc_z0']:.3f}  no-avoid MNC {ev['mnc_no_avoid']:.3f}" if "mnc_z0" in ev else ""
                 # checkpoint, evaluation and trainer state are not training: the bar's rate and ETA and the
                 # next metrics window's steps_per_s count optimisation steps only
                 paused = time.time() - t_ckpt
                 runs.pause_bar(bar, paused)
                 t_window += paused
                 bar.set_description_str(f"train {run_dir.name}")
-                bar.write(f"step {step}: MNC {ev['mnc']:.3f}  SR {ev['success_rate']:.3f}{gate}  "
-                          f"(chosen: step {chosen['step']}; evaluated in {paused:.0f} s, not in the rate)")
+                bar.write(
+                    f"step {step}: MNC {ev['mnc']:.3f}  SR {ev['success_rate']:.3f}{gate}  "
+                    f"(chosen: step {chosen['step']}; evaluated in {paused:.0f} s, not in the rate)"
+                )
                 if on_checkpoint is not None:
                     on_checkpoint(ev)
             if out_of_time:
@@ -299,8 +390,7 @@ def _train_run(cfg: Config, run_dir: Path, ds, sp, saved: dict | None, progress:
     chosen = runs.select_checkpoint(evals)
     if chosen is not None:
         shutil.copyfile(run_dir / chosen["checkpoint"], run_dir / "model.pt")
-    runs.set_status(run_dir, "finished", step=step, wall_time=wall_before + time.time() - t_start,
-                    chosen=chosen)
+    runs.set_status(run_dir, "finished", step=step, wall_time=wall_before + time.time() - t_start, chosen=chosen)
     return run_dir
 
 
@@ -324,8 +414,11 @@ def _resume_state(run_dir: Path, overrides: dict | list[str]) -> tuple[Config, d
     if not (run_dir / "config.yaml").exists():
         raise FileNotFoundError(f"--resume {run_dir}: not a run directory (no config.yaml)")
     # key=value strings (the command line) or a {key: value} dict (Python callers), parsed by config.load alone
-    dotlist = list(overrides) if not isinstance(overrides, dict) else [
-        f"{k}={json.dumps(v) if not isinstance(v, str) else v}" for k, v in overrides.items()]
+    dotlist = (
+        list(overrides)
+        if not isinstance(overrides, dict)
+        else [f"{k}={json.dumps(v) if not isinstance(v, str) else v}" for k, v in overrides.items()]
+    )
     for item in dotlist:
         k, _, v = item.partition("=")
         if "." not in k:
@@ -339,16 +432,26 @@ def _resume_state(run_dir: Path, overrides: dict | list[str]) -> tuple[Config, d
         step = int(saved["step"])
         model_state = saved["model"]
     except Exception as e:  # truncated zip, a foreign pickle, a dict without our keys
-        raise ConfigError(f"--resume {run_dir}: {TRAINER_FILE} cannot be read ({type(e).__name__}); "
-                          "the file is cut short or not a radt trainer state") from None
+        raise ConfigError(
+            f"--resume {run_dir}: {TRAINER_FILE} cannot be read ({type(e).__name__}); "
+            "the file is cut short or not a radt trainer state"
+        ) from None
     sp = env_spec(cfg.env.name)
-    probe = RADT(cfg.model, sp.state_dim, sp.action_dim, sp.discrete, max_len=min(sp.max_episode_steps,
-                 cfg.model.max_timestep), box_dims=sp.box_dims)
+    probe = RADT(
+        cfg.model,
+        sp.state_dim,
+        sp.action_dim,
+        sp.discrete,
+        max_len=min(sp.max_episode_steps, cfg.model.max_timestep),
+        box_dims=sp.box_dims,
+    )
     want = {k: tuple(v.shape) for k, v in probe.state_dict().items()}
     got = {k: tuple(v.shape) for k, v in model_state.items()}
     if want != got:
-        raise ConfigError(f"--resume {run_dir}: {TRAINER_FILE} holds a model that does not fit the run's config "
-                          f"({cfg.env.name}, {cfg.model.n_layer}x{cfg.model.embed_dim}): another run's file?")
+        raise ConfigError(
+            f"--resume {run_dir}: {TRAINER_FILE} holds a model that does not fit the run's config "
+            f"({cfg.env.name}, {cfg.model.n_layer}x{cfg.model.embed_dim}): another run's file?"
+        )
     if cfg.train.steps < step:
         raise ConfigError(f"--resume {run_dir}: train.steps={cfg.train.steps} is below the step reached ({step})")
     return cfg, saved
@@ -358,13 +461,24 @@ def checkpoint_prompts(cfg: Config) -> list[str]:
     """The passes of eval_episodes episodes each checkpoint is evaluated with: the task, with
     train.eval_ablations (fetch, maze: cardio's protocol is its own ablation) z0 and no-avoid, the gate,
     and with train.eval_on_path the paired on-path replay."""
-    return (["task"] + (["z0", "no-avoid"] if cfg.train.eval_ablations and env_spec(cfg.env.name).suite_key else [])
-            + (["on-path"] if cfg.train.eval_on_path else []))
+    return (
+        ["task"]
+        + (["z0", "no-avoid"] if cfg.train.eval_ablations and env_spec(cfg.env.name).suite_key else [])
+        + (["on-path"] if cfg.train.eval_on_path else [])
+    )
 
 
-def _checkpoint_and_evaluate(model: RADT, cfg: Config, cfg_d: dict, env: str, step: int, run_dir: Path,
-                             log: runs.MetricsLog, on_rollouts: Callable | None = None,
-                             on_episodes: Callable[[int], Any] | None = None) -> dict[str, Any]:
+def _checkpoint_and_evaluate(
+    model: RADT,
+    cfg: Config,
+    cfg_d: dict,
+    env: str,
+    step: int,
+    run_dir: Path,
+    log: runs.MetricsLog,
+    on_rollouts: Callable | None = None,
+    on_episodes: Callable[[int], Any] | None = None,
+) -> dict[str, Any]:
     rel = f"checkpoints/step-{step:06d}.pt"
     ckpt = checkpoint_dict(model, cfg_d, env, step, {})
     torch_save(run_dir / rel, ckpt)
@@ -372,32 +486,70 @@ def _checkpoint_and_evaluate(model: RADT, cfg: Config, cfg_d: dict, env: str, st
     model.eval()
     policy = Policy(model, env_spec(env), cfg_d)
     options, env_kwargs = in_dist_setting(cfg)
-    s = evaluate_setting(policy, env, options, episodes=cfg.train.eval_episodes, seeds=[0], env_kwargs=env_kwargs,
-                         on_rollouts=on_rollouts)
-    ev = {"kind": "eval", "step": step, "checkpoint": rel, "mnc": s["mnc"], "success_rate": s["success_rate"],
-          "setting": s["setting"], "episodes": cfg.train.eval_episodes}
+    s = evaluate_setting(
+        policy,
+        env,
+        options,
+        episodes=cfg.train.eval_episodes,
+        seeds=[0],
+        env_kwargs=env_kwargs,
+        on_rollouts=on_rollouts,
+    )
+    ev = {
+        "kind": "eval",
+        "step": step,
+        "checkpoint": rel,
+        "mnc": s["mnc"],
+        "success_rate": s["success_rate"],
+        "setting": s["setting"],
+        "episodes": cfg.train.eval_episodes,
+    }
     if "by_trip_length" in s:  # maze: SR and MNC per trip length (success_rate_trip_<cells>, ...)
         ev.update(trip_metrics(s["by_trip_length"]))
-    if env_entry(env).protocol == "visitation":  # the paper's protocol (4.3) at the run's goal: does the avoidance appear?
-        ev.update(protocol_metrics(cardio_protocol(policy, episodes=cfg.train.eval_episodes, seeds=(0,),
-                                                   goals=(cfg.env.goal,), optimum=False)))
+    if (
+        env_entry(env).protocol == "visitation"
+    ):  # the paper's protocol (4.3) at the run's goal: does the avoidance appear?
+        ev.update(
+            protocol_metrics(
+                cardio_protocol(
+                    policy, episodes=cfg.train.eval_episodes, seeds=(0,), goals=(cfg.env.goal,), optimum=False
+                )
+            )
+        )
     goal_only = []  # the no-avoid ablation's rollout: the on-path measurement's first rollout
     if on_episodes is not None:
         on_episodes(cfg.train.eval_episodes)
     if "z0" in checkpoint_prompts(cfg):
         # the gate: does the model read z and the box? (the selection rule still reads mnc / success_rate)
         for prompt, key in (("z0", "z0"), ("no-avoid", "no_avoid")):
-            a = evaluate_setting(policy, env, options, episodes=cfg.train.eval_episodes, seeds=[0],
-                                 env_kwargs=env_kwargs, prompt=prompt,
-                                 on_rollouts=lambda o, seed, ro: goal_only.append(ro) if prompt == "no-avoid" else None)
+            a = evaluate_setting(
+                policy,
+                env,
+                options,
+                episodes=cfg.train.eval_episodes,
+                seeds=[0],
+                env_kwargs=env_kwargs,
+                prompt=prompt,
+                on_rollouts=lambda o, seed, ro: goal_only.append(ro) if prompt == "no-avoid" else None,
+            )
             ev[f"mnc_{key}"], ev[f"success_rate_{key}"] = a["mnc"], a["success_rate"]
             if on_episodes is not None:
                 on_episodes(cfg.train.eval_episodes)
     if cfg.train.eval_on_path:
         t1 = time.time()
         try:  # on_path_* keys; a replay that left its path is logged, not a crash of the run
-            ev.update(on_path_metrics(paired_on_path(policy, env, episode_seeds(0, cfg.train.eval_episodes), options,
-                                                     env_kwargs, first=goal_only[0] if goal_only else None)))
+            ev.update(
+                on_path_metrics(
+                    paired_on_path(
+                        policy,
+                        env,
+                        episode_seeds(0, cfg.train.eval_episodes),
+                        options,
+                        env_kwargs,
+                        first=goal_only[0] if goal_only else None,
+                    )
+                )
+            )
         except RuntimeError as e:
             ev["on_path_error"] = str(e)
         ev["on_path_seconds"] = round(time.time() - t1, 2)
@@ -430,5 +582,3 @@ def in_dist_setting(cfg: Config) -> tuple[dict[str, Any], dict[str, Any]]:
 def run(cfg: Config) -> Path:
     """CLI entry: `radt-lab train CONFIG [key=value ...]`."""
     return train(cfg)
-
-

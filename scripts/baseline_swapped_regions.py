@@ -37,10 +37,19 @@ def main(argv=None) -> dict:
 
     out = {"checkpoint": str(ckpt)}
     for name, override in (("own", None), ("swapped", swapped)):
-        m = [rollout(policy, policy.task.env, episode_seeds(s, a.episodes), policy.task.env_options(),
-                     prompt_override=override).metrics() for s in a.seeds]
-        out[name] = {k: [float(np.mean([x[k] for x in m])), float(np.std([x[k] for x in m]))]
-                     for k in ("mnc", "success_rate")}
+        m = [
+            rollout(
+                policy,
+                policy.task.env,
+                episode_seeds(s, a.episodes),
+                policy.task.env_options(),
+                prompt_override=override,
+            ).metrics()
+            for s in a.seeds
+        ]
+        out[name] = {
+            k: [float(np.mean([x[k] for x in m])), float(np.std([x[k] for x in m]))] for k in ("mnc", "success_rate")
+        }
     print(json.dumps(out, indent=2))
     return out
 

@@ -52,8 +52,18 @@ def main(argv=None) -> int:
             for seed in a.seeds:
                 name = run_name(algo, a.env, setting, seed)
                 run = Path(a.runs) / name
-                train = [str(bin_), "baseline", "train", algo, "--env", a.env, f"{key}={value}", f"train.seed={seed}",
-                         f"run.name={name}", f"run.root={a.runs}"]
+                train = [
+                    str(bin_),
+                    "baseline",
+                    "train",
+                    algo,
+                    "--env",
+                    a.env,
+                    f"{key}={value}",
+                    f"train.seed={seed}",
+                    f"run.name={name}",
+                    f"run.root={a.runs}",
+                ]
                 train += [f"train.steps={a.steps}"] if a.steps else []
                 train += [f"train.ckpt_every={a.ckpt_every}"] if a.ckpt_every else []
                 evaluate = [str(bin_), "baseline", "eval", str(run), "--seeds", *map(str, a.eval_seeds)]
@@ -61,8 +71,12 @@ def main(argv=None) -> int:
                     print(f"skip {name}: finished and evaluated", flush=True)
                     continue
                 if run.exists() and not finished(run):
-                    print(f"skip {name}: {run} exists but did not finish (crashed or still running); "
-                          "remove it to train it again", file=sys.stderr, flush=True)
+                    print(
+                        f"skip {name}: {run} exists but did not finish (crashed or still running); "
+                        "remove it to train it again",
+                        file=sys.stderr,
+                        flush=True,
+                    )
                     continue
                 for cmd in ([] if finished(run) else [train]) + [evaluate]:
                     print("$ " + " ".join(cmd), flush=True)

@@ -25,11 +25,28 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 # what the fetch-small runs of issue #11 trained with, on the paper's model
-RECIPE = ["relabel.sampler=path", "relabel.box_free_fraction=0.3", "relabel.random_prefix=true",
-          "relabel.prefix_sampling=loguniform", "model.box_token=constrained", "model.box_relative=true",
-          "model.max_timestep=64", "train.ckpt_every=1000", "train.eval_episodes=60"]
-TINY = ["model.n_layer=1", "model.n_head=2", "model.embed_dim=16", "train.batch_size=8", "train.ckpt_every=5",
-        "train.eval_episodes=4", "train.log_every=5", "train.steps=10", "relabel.path_windows=4"]
+RECIPE = [
+    "relabel.sampler=path",
+    "relabel.box_free_fraction=0.3",
+    "relabel.random_prefix=true",
+    "relabel.prefix_sampling=loguniform",
+    "model.box_token=constrained",
+    "model.box_relative=true",
+    "model.max_timestep=64",
+    "train.ckpt_every=1000",
+    "train.eval_episodes=60",
+]
+TINY = [
+    "model.n_layer=1",
+    "model.n_head=2",
+    "model.embed_dim=16",
+    "train.batch_size=8",
+    "train.ckpt_every=5",
+    "train.eval_episodes=4",
+    "train.log_every=5",
+    "train.steps=10",
+    "relabel.path_windows=4",
+]
 
 
 def main(argv=None) -> int:
@@ -58,10 +75,15 @@ def main(argv=None) -> int:
 
     if a.tiny:
         a.steps, a.workers, a.episodes, a.seeds = min(a.steps, 1000), 1, 4, a.seeds[:1]
-    result = {"command": " ".join([Path(sys.argv[0]).name] + (argv if argv is not None else sys.argv[1:])),
-              "machine": {"python": platform.python_version(), "torch": torch.__version__,
-                          "cuda": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
-                          "cpus": __import__("os").cpu_count()}}
+    result = {
+        "command": " ".join([Path(sys.argv[0]).name] + (argv if argv is not None else sys.argv[1:])),
+        "machine": {
+            "python": platform.python_version(),
+            "torch": torch.__version__,
+            "cuda": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
+            "cpus": __import__("os").cpu_count(),
+        },
+    }
     t0 = time.time()
     try:
         ds = Dataset.load(a.data)
@@ -71,8 +93,15 @@ def main(argv=None) -> int:
         ds = collect("fetch", steps=a.steps, out=a.data, workers=a.workers, overwrite=Path(a.data).exists())
     result["collect"] = {"steps": int(ds.n_steps), "workers": a.workers, "seconds": round(time.time() - t0, 1)}
 
-    overrides = [f"data.path={a.data}", f"data.steps={a.steps}", f"run.root={a.root}", f"train.max_minutes={a.minutes}",
-                 *RECIPE, *(TINY if a.tiny else []), *a.overrides]
+    overrides = [
+        f"data.path={a.data}",
+        f"data.steps={a.steps}",
+        f"run.root={a.root}",
+        f"train.max_minutes={a.minutes}",
+        *RECIPE,
+        *(TINY if a.tiny else []),
+        *a.overrides,
+    ]
     if torch.cuda.is_available():
         overrides.append("train.compile=true")
     cfg = load(ROOT / "configs" / "fetch.yaml", overrides)
@@ -81,23 +110,29 @@ def main(argv=None) -> int:
     run = train(cfg, progress=not a.tiny)
     lines = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines() if x.strip()]
     trains = [x for x in lines if x.get("kind") == "train"]
-    result["train"] = {"run": str(run), "seconds": round(time.time() - t1, 1),
-                       "steps": trains[-1]["step"] if trains else 0,
-                       "steps_per_s": trains[-1].get("steps_per_s") if trains else None,
-                       "evals": [x for x in lines if x.get("kind") == "eval"],
-                       "overrides": overrides}
+    result["train"] = {
+        "run": str(run),
+        "seconds": round(time.time() - t1, 1),
+        "steps": trains[-1]["step"] if trains else 0,
+        "steps_per_s": trains[-1].get("steps_per_s") if trains else None,
+        "evals": [x for x in lines if x.get("kind") == "eval"],
+        "overrides": overrides,
+    }
 
     t2 = time.time()
     policy = Policy.from_checkpoint(run / "model.pt", expect_env="fetch")
     result["chosen_step"] = policy.step
-    result["eval"] = {p: evaluate(policy, "fetch", suite="default", episodes=a.episodes, seeds=a.seeds, prompt=p)
-                      for p in ("task", "z0", "no-avoid")}
+    result["eval"] = {
+        p: evaluate(policy, "fetch", suite="default", episodes=a.episodes, seeds=a.seeds, prompt=p)
+        for p in ("task", "z0", "no-avoid")
+    }
     result["eval_seconds"] = round(time.time() - t2, 1)
     result["total_seconds"] = round(time.time() - t0, 1)
     write_json(a.out, result)
     for p, r in result["eval"].items():
-        cells = "  ".join(f"w={s['setting']['box_width']:.2f} MNC {s['mnc']:.3f} SR {s['success_rate']:.2f}"
-                          for s in r["settings"])
+        cells = "  ".join(
+            f"w={s['setting']['box_width']:.2f} MNC {s['mnc']:.3f} SR {s['success_rate']:.2f}" for s in r["settings"]
+        )
         print(f"{p:9} {cells}")
     print(f"wrote {a.out} ({result['total_seconds']:.0f} s)")
     return 0

@@ -30,8 +30,18 @@ sys.path.insert(0, str(REPO))
 
 from radt import runs  # noqa: E402
 
-TINY = ["model.n_layer=1", "model.n_head=2", "model.embed_dim=16", "model.max_timestep=512", "train.batch_size=4",
-        "train.eval_episodes=4", "train.threads=1", "relabel.w_max=0.4", "train.log_every=5", "train.ckpt_every=20"]
+TINY = [
+    "model.n_layer=1",
+    "model.n_head=2",
+    "model.embed_dim=16",
+    "model.max_timestep=512",
+    "train.batch_size=4",
+    "train.eval_episodes=4",
+    "train.threads=1",
+    "relabel.w_max=0.4",
+    "train.log_every=5",
+    "train.ckpt_every=20",
+]
 
 
 def duplicates(run: Path) -> list:
@@ -67,15 +77,23 @@ def main(argv=None) -> int:
     root = Path(a.out)
     root.mkdir(parents=True, exist_ok=True)
     run = root / f"probe-s{a.seed}"
-    first = cli("train", "configs/maze-small.yaml", f"data.path={a.data}", f"run.root={root}", f"run.name={run.name}",
-                f"train.steps={a.steps}", *TINY)
+    first = cli(
+        "train",
+        "configs/maze-small.yaml",
+        f"data.path={a.data}",
+        f"run.root={root}",
+        f"run.name={run.name}",
+        f"train.steps={a.steps}",
+        *TINY,
+    )
     resume = cli("train", "--resume", str(run))
     kills, refused, let_in, finished_early, rounds = 0, 0, 0, 0, []
     while kills < a.kills:
         # stderr to a file: a pipe nobody reads fills with the progress bar and stalls the trainer
         log = open(root / "trainer-stderr.txt", "w")
-        proc = subprocess.Popen(first if not run.exists() else resume, cwd=REPO, stdout=subprocess.DEVNULL,
-                                stderr=log, text=True)
+        proc = subprocess.Popen(
+            first if not run.exists() else resume, cwd=REPO, stdout=subprocess.DEVNULL, stderr=log, text=True
+        )
         if not wait_held(run, proc):
             proc.wait()
             out = (root / "trainer-stderr.txt").read_text()
@@ -102,15 +120,31 @@ def main(argv=None) -> int:
         log.close()
         kills += 1
         st = runs.read_json(run / "status.json") or {}
-        rounds.append({"kill": kills, "delay_s": round(delay, 2), "step": st.get("step"),
-                       "trainer_pt": (run / "trainer.pt").exists(), "duplicates_now": len(duplicates(run))})
+        rounds.append(
+            {
+                "kill": kills,
+                "delay_s": round(delay, 2),
+                "step": st.get("step"),
+                "trainer_pt": (run / "trainer.pt").exists(),
+                "duplicates_now": len(duplicates(run)),
+            }
+        )
     final = subprocess.run(resume, cwd=REPO, capture_output=True, text=True)
     st = runs.read_json(run / "status.json") or {}
     dups = duplicates(run)
-    result = {"kills": kills, "killed_before_first_trainer_pt": sum(not r["trainer_pt"] for r in rounds),
-              "second_writers_refused": refused, "second_writers_let_in": let_in,
-              "finished_before_a_kill": finished_early, "final_rc": final.returncode, "final_state": st.get("state"),
-              "final_step": st.get("step"), "duplicated_lines": len(dups), "duplicates": dups[:10], "rounds": rounds}
+    result = {
+        "kills": kills,
+        "killed_before_first_trainer_pt": sum(not r["trainer_pt"] for r in rounds),
+        "second_writers_refused": refused,
+        "second_writers_let_in": let_in,
+        "finished_before_a_kill": finished_early,
+        "final_rc": final.returncode,
+        "final_state": st.get("state"),
+        "final_step": st.get("step"),
+        "duplicated_lines": len(dups),
+        "duplicates": dups[:10],
+        "rounds": rounds,
+    }
     print(json.dumps(result, indent=1))
     return 1 if dups or let_in or final.returncode != 0 else 0
 

@@ -53,12 +53,19 @@ def measure(policy, spec, task, pool, with_counterfactuals: bool = True, seed: i
     from lab.rollout import run_batch, tab_requests
 
     envs = pool.get(spec.name, 3)
-    results = run_batch(policy, spec, tab_requests(spec, task, envs, 1, seed, with_counterfactuals=with_counterfactuals))
+    results = run_batch(
+        policy, spec, tab_requests(spec, task, envs, 1, seed, with_counterfactuals=with_counterfactuals)
+    )
     out = {}
     for r in results:
         T = int(r.lengths[0])
-        out[r.prompt] = {"cost": float(r.costs[0, :T].sum()), "steps": T, "success": bool(r.success[0]),
-                         "mnc": float(r.mnc[0]), "path": r.states[0, : T + 1][:, list(spec.box_dims)].tolist()}
+        out[r.prompt] = {
+            "cost": float(r.costs[0, :T].sum()),
+            "steps": T,
+            "success": bool(r.success[0]),
+            "mnc": float(r.mnc[0]),
+            "path": r.states[0, : T + 1][:, list(spec.box_dims)].tolist(),
+        }
     return out
 
 
@@ -112,19 +119,27 @@ def choose_fetch(policy, spec, pool, log) -> dict | None:
         task = Task(goal=goal, centers=[centre], sizes=[[FETCH_WIDTH] * 3], start=start)
         m = measure(policy, spec, task, pool)
         ok = qualifies(m)
-        log(f"fetch goal {np.round(goal, 3).tolist()}, box at {np.round(centre, 3).tolist()}: task cost "
+        log(
+            f"fetch goal {np.round(goal, 3).tolist()}, box at {np.round(centre, 3).tolist()}: task cost "
             f"{m['task']['cost']:.0f} ({'success' if m['task']['success'] else 'no success'}), goal alone "
-            f"{m['no avoid token']['cost']:.0f}, z = 0 {m['z = 0']['cost']:.0f}" + ("  <- qualifies" if ok else ""))
+            f"{m['no avoid token']['cost']:.0f}, z = 0 {m['z = 0']['cost']:.0f}" + ("  <- qualifies" if ok else "")
+        )
         key = (saving(m), m["z = 0"]["cost"] - m["task"]["cost"])
         if ok and (best is None or key > best[0]):
             best = (key, task, m)
     if best is None:
         return None
     _, task, m = best
-    return entry(task, m, (f"The task: move the gripper from its start (dark) to the goal (green) without entering "
-                           f"the red {FETCH_WIDTH:g} box between them (the env's own box). Measured on the shipped "
-                           f"policy: the goal alone spends {m['no avoid token']['cost']:.0f} steps in the box, the "
-                           f"box prompt {m['task']['cost']:.0f}."))
+    return entry(
+        task,
+        m,
+        (
+            f"The task: move the gripper from its start (dark) to the goal (green) without entering "
+            f"the red {FETCH_WIDTH:g} box between them (the env's own box). Measured on the shipped "
+            f"policy: the goal alone spends {m['no avoid token']['cost']:.0f} steps in the box, the "
+            f"box prompt {m['task']['cost']:.0f}."
+        ),
+    )
 
 
 def choose_maze(policy, spec, pool, log, budget_s: float) -> dict | None:
@@ -132,8 +147,9 @@ def choose_maze(policy, spec, pool, log, budget_s: float) -> dict | None:
     from radt.data.samplers import U_MAZE, maze_cell_centres
 
     free = maze_cell_centres(U_MAZE)[U_MAZE == 0].astype(np.float64)
-    pairs = [(a, b) for a, b in itertools.permutations(range(len(free)), 2)
-             if np.abs(free[a] - free[b]).sum() >= 2.0]  # at least two cells apart: a trip with a way to block
+    pairs = [
+        (a, b) for a, b in itertools.permutations(range(len(free)), 2) if np.abs(free[a] - free[b]).sum() >= 2.0
+    ]  # at least two cells apart: a trip with a way to block
     pairs.sort(key=lambda ab: -np.abs(free[ab[0]] - free[ab[1]]).sum())
     best, t0 = None, time.monotonic()
     for a, b in pairs:
@@ -141,8 +157,13 @@ def choose_maze(policy, spec, pool, log, budget_s: float) -> dict | None:
             log(f"maze: search stopped after {budget_s:.0f} s")
             break
         start, goal = free[a], free[b]
-        alone = measure(policy, spec, Task(goal=goal, centers=np.zeros((0, 2)), sizes=np.zeros((0, 2)), start=start),
-                        pool, with_counterfactuals=False)["task"]
+        alone = measure(
+            policy,
+            spec,
+            Task(goal=goal, centers=np.zeros((0, 2)), sizes=np.zeros((0, 2)), start=start),
+            pool,
+            with_counterfactuals=False,
+        )["task"]
         if not alone["success"]:
             log(f"maze {start.tolist()} -> {goal.tolist()}: the goal alone does not reach it")
             continue
@@ -156,20 +177,28 @@ def choose_maze(policy, spec, pool, log, budget_s: float) -> dict | None:
             task = Task(goal=goal, centers=[xy[t]], sizes=[[0.4, 0.4]], start=start)
             m = measure(policy, spec, task, pool)
             ok = qualifies(m)
-            log(f"maze {start.tolist()} -> {goal.tolist()}, circle at {np.round(xy[t], 2).tolist()}: task cost "
+            log(
+                f"maze {start.tolist()} -> {goal.tolist()}, circle at {np.round(xy[t], 2).tolist()}: task cost "
                 f"{m['task']['cost']:.0f} ({'success' if m['task']['success'] else 'no success'}, {m['task']['steps']} "
                 f"steps), goal alone {m['no avoid token']['cost']:.0f}, z = 0 {m['z = 0']['cost']:.0f}"
-                + ("  <- qualifies" if ok else ""))
+                + ("  <- qualifies" if ok else "")
+            )
             key = (saving(m), -m["task"]["steps"])
             if ok and (best is None or key > best[0]):
                 best = (key, task, m)
     if best is None:
         return None
     _, task, m = best
-    return entry(task, m, ("The task: roll the ball from the start (dark) to the goal (green) around the red circle, "
-                           "which lies on the way the policy takes when prompted with the goal alone. Measured on the "
-                           f"shipped policy: the goal alone spends {m['no avoid token']['cost']:.0f} steps in the "
-                           f"circle's box, the circle prompt {m['task']['cost']:.0f}."))
+    return entry(
+        task,
+        m,
+        (
+            "The task: roll the ball from the start (dark) to the goal (green) around the red circle, "
+            "which lies on the way the policy takes when prompted with the goal alone. Measured on the "
+            f"shipped policy: the goal alone spends {m['no avoid token']['cost']:.0f} steps in the "
+            f"circle's box, the circle prompt {m['task']['cost']:.0f}."
+        ),
+    )
 
 
 def choose_cardio(policy, spec, pool, log) -> dict:
@@ -177,11 +206,17 @@ def choose_cardio(policy, spec, pool, log) -> dict:
     from radt.envs.cardiogenesis import GOALS, state_from_string
     from radt.evaluate import cardio_protocol
 
-    row = cardio_protocol(policy, episodes=200, seeds=(0,), starts=(CARDIO_START,), goals=(CARDIO_GOAL,))["scenarios"][0]
+    row = cardio_protocol(policy, episodes=200, seeds=(0,), starts=(CARDIO_START,), goals=(CARDIO_GOAL,))["scenarios"][
+        0
+    ]
     avoid = row["avoid_state"]
     goal = state_from_string(GOALS[CARDIO_GOAL]).astype(np.float64)
-    task = Task(goal=goal, centers=[state_from_string(avoid).astype(np.float64)], sizes=np.full((1, 15), 0.002),
-                start=state_from_string(CARDIO_START).astype(np.float64))
+    task = Task(
+        goal=goal,
+        centers=[state_from_string(avoid).astype(np.float64)],
+        sizes=np.full((1, 15), 0.002),
+        start=state_from_string(CARDIO_START).astype(np.float64),
+    )
     # the lab's seed: the first whose goal-only rollout passes through the avoid state while the task's
     # reaches the goal without it (the scenario's story in one rollout), else the one that saves most
     best = None
@@ -194,23 +229,42 @@ def choose_cardio(policy, spec, pool, log) -> dict:
             break
     _, seed, m = best
     na, av = row["no_avoid"], row["avoid"]
-    log(f"cardio: avoid state {avoid}, visited by {na['percent_visited']:.0%} of goal-only rollouts, "
+    log(
+        f"cardio: avoid state {avoid}, visited by {na['percent_visited']:.0%} of goal-only rollouts, "
         f"{av['percent_visited']:.0%} with it as the avoid token; the lab's rollout of seed {seed}: task cost "
-        f"{m['task']['cost']:.0f}, goal alone {m['no avoid token']['cost']:.0f}")
-    e = entry(task, m, (f"The task (the paper's Scenario 1): reprogram the cell from {CARDIO_START} to "
-                        f"{CARDIO_GOAL} ({GOALS[CARDIO_GOAL]}) without passing through {avoid}, the state most "
-                        f"goal-only rollouts visit on the way ({na['percent_visited']:.0%} of 200 here; "
-                        f"{av['percent_visited']:.0%} with it as the avoid token)."))
+        f"{m['task']['cost']:.0f}, goal alone {m['no avoid token']['cost']:.0f}"
+    )
+    e = entry(
+        task,
+        m,
+        (
+            f"The task (the paper's Scenario 1): reprogram the cell from {CARDIO_START} to "
+            f"{CARDIO_GOAL} ({GOALS[CARDIO_GOAL]}) without passing through {avoid}, the state most "
+            f"goal-only rollouts visit on the way ({na['percent_visited']:.0%} of 200 here; "
+            f"{av['percent_visited']:.0%} with it as the avoid token)."
+        ),
+    )
     e["seed"] = seed
-    e["protocol"] = {"avoid_state": avoid, "percent_visited_goal_only": na["percent_visited"],
-                     "percent_visited_avoid": av["percent_visited"], "episodes": 200}
+    e["protocol"] = {
+        "avoid_state": avoid,
+        "percent_visited_goal_only": na["percent_visited"],
+        "percent_visited_avoid": av["percent_visited"],
+        "episodes": 200,
+    }
     return e
 
 
 def entry(task, m: dict, story: str) -> dict:
-    return {"task": {"goal": np.asarray(task.goal).tolist(), "start": np.asarray(task.start).tolist(),
-                     "centers": np.asarray(task.centers).tolist(), "sizes": np.asarray(task.sizes).tolist()},
-            "story": story, "measured": summary(m)}
+    return {
+        "task": {
+            "goal": np.asarray(task.goal).tolist(),
+            "start": np.asarray(task.start).tolist(),
+            "centers": np.asarray(task.centers).tolist(),
+            "sizes": np.asarray(task.sizes).tolist(),
+        },
+        "story": story,
+        "measured": summary(m),
+    }
 
 
 def main(argv=None) -> int:
@@ -257,15 +311,19 @@ def main(argv=None) -> int:
         finally:
             pool.close()
         if e is None:
-            log(f"{env}: no candidate qualified (the task prompt reaching the goal at a lower cost than the goal "
-                "alone); its entry is left as it was")
+            log(
+                f"{env}: no candidate qualified (the task prompt reaching the goal at a lower cost than the goal "
+                "alone); its entry is left as it was"
+            )
             continue
         e["checkpoint"] = str(ckpt.resolve().relative_to(ROOT)) if ckpt.resolve().is_relative_to(ROOT) else str(ckpt)
         e["checkpoint_step"] = policy.step
         chosen[env] = e
         m = e["measured"]
-        log(f"{env}: chosen in {time.monotonic() - t0:.0f} s: task cost {m['task']['cost']:.0f} "
-            f"(success {m['task']['success']}), goal alone {m['no avoid token']['cost']:.0f}, z = 0 {m['z = 0']['cost']:.0f}")
+        log(
+            f"{env}: chosen in {time.monotonic() - t0:.0f} s: task cost {m['task']['cost']:.0f} "
+            f"(success {m['task']['success']}), goal alone {m['no avoid token']['cost']:.0f}, z = 0 {m['z = 0']['cost']:.0f}"
+        )
         atomic_write(out, lambda f: f.write((json.dumps(chosen, indent=2) + "\n").encode()))
         log(f"wrote {out}")
     return 0

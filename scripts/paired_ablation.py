@@ -27,8 +27,14 @@ import json
 
 import numpy as np
 
-from radt.evaluate import (episode_seeds, on_path_options, paired_prompts, policy_env_kwargs, resolve_checkpoint,
-                           suite_settings)
+from radt.evaluate import (
+    episode_seeds,
+    on_path_options,
+    paired_prompts,
+    policy_env_kwargs,
+    resolve_checkpoint,
+    suite_settings,
+)
 from radt.policy import Policy
 
 
@@ -55,7 +61,7 @@ def plot_episodes(path: str, rollouts: dict, kept: list[int], title: str, n: int
     rows = 1 if len(show) <= 4 else 2
     cols = -(-len(show) // rows)
     fig, axes = plt.subplots(rows, cols, figsize=(max(3 * cols, 5), 3.1 * rows), squeeze=False)
-    for ax in axes.flat[len(show):]:
+    for ax in axes.flat[len(show) :]:
         ax.axis("off")
     for ax, i in zip(axes.flat, show):
         for w in walls:
@@ -83,8 +89,12 @@ def main(argv=None) -> int:
     ap.add_argument("target", help="a run directory or a checkpoint .pt")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--episodes", type=int, default=60)
-    ap.add_argument("--placement", choices=("env", "on-path"), default="env",
-                    help="env: the evaluator's circles (default); on-path: one circle on the goal-only path (maze)")
+    ap.add_argument(
+        "--placement",
+        choices=("env", "on-path"),
+        default="env",
+        help="env: the evaluator's circles (default); on-path: one circle on the goal-only path (maze)",
+    )
     ap.add_argument("--json", default=None, help="also write the figures here")
     ap.add_argument("--plot", default=None, help="maze: draw the episodes the circle prompt changed most (PNG)")
     a = ap.parse_args(argv)
@@ -99,41 +109,63 @@ def main(argv=None) -> int:
     n_drawn = len(seeds)
     if a.placement == "on-path":
         if env != "maze":
-            raise SystemExit(f"--placement on-path: {env}'s evaluator already draws its box on the way to the goal; "
-                             "on-path placement is for maze")
+            raise SystemExit(
+                f"--placement on-path: {env}'s evaluator already draws its box on the way to the goal; "
+                "on-path placement is for maze"
+            )
         options, kept, first = on_path_options(policy, env, seeds, options, env_kwargs, np.random.default_rng(a.seeds))
         if len(kept) < 2:
-            raise SystemExit(f"--placement on-path: {len(kept)} of {n_drawn} episodes reached the goal with a path "
-                             "to put a circle on")
+            raise SystemExit(
+                f"--placement on-path: {len(kept)} of {n_drawn} episodes reached the goal with a path "
+                "to put a circle on"
+            )
     else:
         kept = list(range(len(seeds)))
     rollouts, figures = paired_prompts(policy, env, seeds, options, env_kwargs, kept, ("task", "z0", "no-avoid"))
     ro = rollouts["no-avoid"]
-    if a.placement == "on-path" and not (np.array_equal(ro.lengths, first.lengths) and np.array_equal(ro.states, first.states)):
-        raise SystemExit("--placement on-path: the goal-only replay left the first rollout's path, so its circle "
-                         "is not on the way; the rollout is not deterministic here")
+    if a.placement == "on-path" and not (
+        np.array_equal(ro.lengths, first.lengths) and np.array_equal(ro.states, first.states)
+    ):
+        raise SystemExit(
+            "--placement on-path: the goal-only replay left the first rollout's path, so its circle "
+            "is not on the way; the rollout is not deterministic here"
+        )
     scale = policy.spec.mnc_scale
     setting = options if a.placement == "env" else {"placement": "on-path", "n_avoid": 1, "drawn": n_drawn}
-    out = {"checkpoint": str(ckpt), "step": policy.step, "setting": setting, "episodes": len(kept),
-           "mnc": figures["mnc"], "success_rate": figures["success_rate"],
-           # per episode, for looking at which episodes carry a difference
-           "episode_seeds": [seeds[i] for i in kept],
-           "per_episode": {p: {"mnc": r.mnc_per_episode[kept].tolist(), "success": r.success[kept].astype(float).tolist()}
-                           for p, r in rollouts.items()}}
+    out = {
+        "checkpoint": str(ckpt),
+        "step": policy.step,
+        "setting": setting,
+        "episodes": len(kept),
+        "mnc": figures["mnc"],
+        "success_rate": figures["success_rate"],
+        # per episode, for looking at which episodes carry a difference
+        "episode_seeds": [seeds[i] for i in kept],
+        "per_episode": {
+            p: {"mnc": r.mnc_per_episode[kept].tolist(), "success": r.success[kept].astype(float).tolist()}
+            for p, r in rollouts.items()
+        },
+    }
     print(f"{ckpt} (step {policy.step}), {setting}, {len(kept)} episodes (seeds {a.seeds} x {a.episodes})")
     for p in rollouts:
         print(f"  {p:9}  MNC {out['mnc'][p] * scale:.3f}  SR {out['success_rate'][p]:.3f}")
     for other in ("no-avoid", "z0"):
         d = out[f"task_minus_{other}"] = figures[f"task_minus_{other}"]  # mean < 0: the task prompt cost less
-        print(f"  task - {other:8}  MNC {d['mean'] * scale:+.3f} ± {d['se'] * scale:.3f} (s.e.)   the task prompt cost "
-              f"less in {d['lower']}, more in {d['higher']}, the same in {d['equal']} episodes")
+        print(
+            f"  task - {other:8}  MNC {d['mean'] * scale:+.3f} ± {d['se'] * scale:.3f} (s.e.)   the task prompt cost "
+            f"less in {d['lower']}, more in {d['higher']}, the same in {d['equal']} episodes"
+        )
     if policy.spec.mnc_scale != 1:
         print(f"  (MNC in units of {1 / scale:g})")
     if a.plot:
         if env != "maze":
             raise SystemExit("--plot draws maze episodes")
-        plot_episodes(a.plot, rollouts, kept, f"{run_dir.name if run_dir else ckpt.name} step {policy.step}, "
-                      f"circle placement: {a.placement}")
+        plot_episodes(
+            a.plot,
+            rollouts,
+            kept,
+            f"{run_dir.name if run_dir else ckpt.name} step {policy.step}, circle placement: {a.placement}",
+        )
     if a.json:
         from radt.io import write_json
 

@@ -71,8 +71,12 @@ def hostile_prompt(sp, rng: np.random.Generator) -> tuple[dict, str]:
     goal = rng.uniform(sp.state_low, sp.state_high, (B, d))
     c = rng.uniform(sp.state_low, sp.state_high, (B, N, d))
     w = rng.uniform(0, 0.3, (B, N, d)) * (sp.state_high - sp.state_low)
-    p = {"goal": goal, "boxes": np.concatenate([c - w / 2, c + w / 2], -1), "box_mask": np.ones((B, N), bool),
-         "z": int(rng.integers(0, 2))}
+    p = {
+        "goal": goal,
+        "boxes": np.concatenate([c - w / 2, c + w / 2], -1),
+        "box_mask": np.ones((B, N), bool),
+        "z": int(rng.integers(0, 2)),
+    }
     what = int(rng.integers(0, 4))
     field = FIELDS[int(rng.integers(0, 4))]
     if what == 0:
@@ -129,9 +133,12 @@ def run(n: int, seed: int = 0, envs=("fetch", "maze", "cardio")) -> dict:
         counts[kind] += 1
         if kind not in ("accepted", "refused"):
             examples.setdefault(kind, f"{what}: {verdict}")
-    return {"prompts": n, "seed": seed, **{k: counts.get(k, 0) for k in ("accepted", "refused", "silent change",
-                                                                        "raw error")},
-            "examples": examples}
+    return {
+        "prompts": n,
+        "seed": seed,
+        **{k: counts.get(k, 0) for k in ("accepted", "refused", "silent change", "raw error")},
+        "examples": examples,
+    }
 
 
 def main(argv=None) -> int:

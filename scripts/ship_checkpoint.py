@@ -47,12 +47,15 @@ def curve_table(evals: list[dict], mnc_scale: float = 1.0) -> str:
     multiplied by `mnc_scale` (the spec's: maze reports in 1e-2), which the headers then name."""
     unit = f" (1e{-round(math.log10(mnc_scale))})" if mnc_scale != 1 else ""
     gate = lambda e, k: f"{e[k] * mnc_scale:.4f}" if k in e else "-"  # noqa: E731
-    longest = max([int(k.rsplit("_", 1)[1]) for e in evals for k in e if k.startswith("success_rate_trip_")],
-                  default=None)
+    longest = max(
+        [int(k.rsplit("_", 1)[1]) for e in evals for k in e if k.startswith("success_rate_trip_")], default=None
+    )
     on_path = any("on_path_task_minus_no_avoid" in e for e in evals)
-    head = ["step", f"MNC{unit}", "SR", f"MNC z0{unit}", f"MNC no-avoid{unit}"] \
-        + ([f"SR {longest}-cell trips"] if longest is not None else []) \
+    head = (
+        ["step", f"MNC{unit}", "SR", f"MNC z0{unit}", f"MNC no-avoid{unit}"]
+        + ([f"SR {longest}-cell trips"] if longest is not None else [])
         + ([f"on-path task - no-avoid{unit} (± s.e.)"] if on_path else [])
+    )
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for e in evals:
         row = [str(e["step"]), gate(e, "mnc"), f"{e['success_rate']:.3f}", gate(e, "mnc_z0"), gate(e, "mnc_no_avoid")]
@@ -60,9 +63,12 @@ def curve_table(evals: list[dict], mnc_scale: float = 1.0) -> str:
             key = f"success_rate_trip_{longest}"  # a rate, not an MNC: never scaled
             row.append(f"{e[key]:.4f}" if key in e else "-")
         if on_path:
-            row.append(f"{e['on_path_task_minus_no_avoid'] * mnc_scale:+.4f} ± "
-                       f"{e['on_path_task_minus_no_avoid_se'] * mnc_scale:.4f}"
-                       if "on_path_task_minus_no_avoid" in e else "-")
+            row.append(
+                f"{e['on_path_task_minus_no_avoid'] * mnc_scale:+.4f} ± "
+                f"{e['on_path_task_minus_no_avoid_se'] * mnc_scale:.4f}"
+                if "on_path_task_minus_no_avoid" in e
+                else "-"
+            )
         lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines)
 
@@ -72,16 +78,27 @@ def main(argv=None) -> int:
     ap.add_argument("run")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--episodes", type=int, default=60)
-    ap.add_argument("--ablation-suite", choices=("default", "in_dist"), default="default",
-                    help="where the z0 / no-avoid ablations run: the whole suite, or its training setting only "
-                         "(maze's 19 circle counts three times over take an hour of a busy 2-core CPU)")
-    ap.add_argument("--checkpoint", default=None,
-                    help="ship this checkpoint of the run (e.g. checkpoints/step-009000.pt) instead of the one "
-                         "training chose (chosen.json); the card names it and says why it was not the chosen one")
+    ap.add_argument(
+        "--ablation-suite",
+        choices=("default", "in_dist"),
+        default="default",
+        help="where the z0 / no-avoid ablations run: the whole suite, or its training setting only "
+        "(maze's 19 circle counts three times over take an hour of a busy 2-core CPU)",
+    )
+    ap.add_argument(
+        "--checkpoint",
+        default=None,
+        help="ship this checkpoint of the run (e.g. checkpoints/step-009000.pt) instead of the one "
+        "training chose (chosen.json); the card names it and says why it was not the chosen one",
+    )
     ap.add_argument("--why", default="", help="with --checkpoint: the reason, for the card")
-    ap.add_argument("--z-guidance", type=float, default=None,
-                    help="model.z_guidance written into the shipped checkpoint's config: a decoding choice "
-                         "(ours, radt.policy), evaluated as shipped")
+    ap.add_argument(
+        "--z-guidance",
+        type=float,
+        default=None,
+        help="model.z_guidance written into the shipped checkpoint's config: a decoding choice "
+        "(ours, radt.policy), evaluated as shipped",
+    )
     a = ap.parse_args(argv)
     run = Path(a.run)
     status = json.loads((run / "status.json").read_text())
@@ -96,8 +113,11 @@ def main(argv=None) -> int:
     if a.checkpoint:
         source = run / a.checkpoint
         step = read_checkpoint(source)["step"]
-        chosen_line = (f"step {step}, named for shipping (`--checkpoint {a.checkpoint}`" + (f": {a.why}" if a.why else "")
-                       + f"); the training rule chose step {chosen['step']}")
+        chosen_line = (
+            f"step {step}, named for shipping (`--checkpoint {a.checkpoint}`"
+            + (f": {a.why}" if a.why else "")
+            + f"); the training rule chose step {chosen['step']}"
+        )
     if a.z_guidance is not None:  # the checkpoint that ships carries its decoding choice: write it, evaluate it
         ckpt = read_checkpoint(source)
         ckpt["config"]["model"]["z_guidance"] = float(a.z_guidance)
@@ -114,12 +134,15 @@ def main(argv=None) -> int:
         if a.ablation_suite == "in_dist":  # the task's first setting is the training setting
             by_prompt["task"] = dict(result, settings=result["settings"][:1])
         for prompt in ("z0", "no-avoid"):
-            by_prompt[prompt] = run_eval(target, suite=a.ablation_suite, episodes=a.episodes, seeds=a.seeds,
-                                         print_table=False, prompt=prompt)
-        ablation = (f"\n## Does it read the prompt? (`radt-lab eval {run.name} --suite {a.ablation_suite} --prompt P`)\n\n"
-                    "task: the env's goal and boxes with z = 1; z0: the same boxes with z = 0; no-avoid: the goal "
-                    "alone. The cost counts the env's boxes in all three, so a model that avoids has a lower MNC "
-                    "with `task` than with the other two.\n\n" + ablation_table(by_prompt) + "\n")
+            by_prompt[prompt] = run_eval(
+                target, suite=a.ablation_suite, episodes=a.episodes, seeds=a.seeds, print_table=False, prompt=prompt
+            )
+        ablation = (
+            f"\n## Does it read the prompt? (`radt-lab eval {run.name} --suite {a.ablation_suite} --prompt P`)\n\n"
+            "task: the env's goal and boxes with z = 1; z0: the same boxes with z = 0; no-avoid: the goal "
+            "alone. The cost counts the env's boxes in all three, so a model that avoids has a lower MNC "
+            "with `task` than with the other two.\n\n" + ablation_table(by_prompt) + "\n"
+        )
     dest = ROOT / "radt" / "checkpoints" / env
     dest.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(source, dest / "model.pt")
@@ -134,46 +157,58 @@ def main(argv=None) -> int:
     notes = ""
     overrides = preset_overrides(cfg, info["preset"])
     if overrides:
-        notes += ("\nTrained with these settings changed from the preset (the full config is below):\n\n"
-                  + "\n".join(f"- `{k}={v}`" for k, v in overrides.items()) + "\n")
+        notes += (
+            "\nTrained with these settings changed from the preset (the full config is below):\n\n"
+            + "\n".join(f"- `{k}={v}`" for k, v in overrides.items())
+            + "\n"
+        )
         if cfg["train"].get("init_from"):
-            notes += (f"\nIts weights started from `{cfg['train']['init_from']}` (`train.init_from`), so it is a "
-                      "continuation of that run, whose own config is in its run folder.\n")
+            notes += (
+                f"\nIts weights started from `{cfg['train']['init_from']}` (`train.init_from`), so it is a "
+                "continuation of that run, whose own config is in its run folder.\n"
+            )
     if "loss_reduction" not in cfg["train"]:
-        notes += ("\nTrained before `train.loss_reduction` existed, so with the per-step mean of the loss "
-                 "(`loss_reduction: step`), not today's per-trajectory default.\n")
+        notes += (
+            "\nTrained before `train.loss_reduction` existed, so with the per-step mean of the loss "
+            "(`loss_reduction: step`), not today's per-trajectory default.\n"
+        )
     if a.z_guidance is not None:
-        notes += (f"\nDecoded with z-guidance {a.z_guidance:g} (`model.z_guidance`, ours, not the paper's: each episode "
-                  "with an avoid token is also decoded with z flipped, and the action read from logits + w (logits - "
-                  "logits with z flipped); written into the shipped checkpoint, so every rollout of it, the lab's too, "
-                  "decodes this way). The checkpoint evaluations during training below were decoded without it.\n")
-    trip_note = ("\nA trip's length is the cells a shortest path along the U's corridor steps through from the "
-                 "start's cell to the goal's; the longest trips run from one arm's end to the other.\n"
-                 if sp.cell_map else "")
-    card = f"""# radt-lab checkpoint: {env} ({info['preset']})
+        notes += (
+            f"\nDecoded with z-guidance {a.z_guidance:g} (`model.z_guidance`, ours, not the paper's: each episode "
+            "with an avoid token is also decoded with z flipped, and the action read from logits + w (logits - "
+            "logits with z flipped); written into the shipped checkpoint, so every rollout of it, the lab's too, "
+            "decodes this way). The checkpoint evaluations during training below were decoded without it.\n"
+        )
+    trip_note = (
+        "\nA trip's length is the cells a shortest path along the U's corridor steps through from the "
+        "start's cell to the goal's; the longest trips run from one arm's end to the other.\n"
+        if sp.cell_map
+        else ""
+    )
+    card = f"""# radt-lab checkpoint: {env} ({info["preset"]})
 
 The lab's default policy for `{env}` (`radt-lab serve --env {env}`). Made by this project's own
-`radt-lab train configs/{info['preset']}.yaml` on a 2-core CPU, no GPU; evaluated by
+`radt-lab train configs/{info["preset"]}.yaml` on a 2-core CPU, no GPU; evaluated by
 `radt-lab eval {run.name} --suite default --episodes {a.episodes} --seeds {seeds}`.
 
 | | |
 |---|---|
 | run | `{run.name}` |
-| git revision | `{info['git_revision']}` |
-| dataset | `{meta['dataset_id']}` ({meta['episodes']:,} episodes, {meta['steps']:,} steps, seed {meta['seed']}) |
-| model | {cfg['model']['n_layer']} layers, {cfg['model']['n_head']} heads, d_h {cfg['model']['embed_dim']}, adelta {cfg['model']['adelta']} |
-| training | {status['step']:,} steps of batch {cfg['train']['batch_size']}, lr {cfg['train']['lr']} ({cfg['train']['scheduler']}), sampler `{cfg['relabel']['sampler']}`, relabel mode `{cfg['relabel']['mode']}`, random-prefix goals {cfg['relabel']['random_prefix']}, box-free prompts {cfg['relabel'].get('box_free_fraction', 0.0):.0%}, box token `{cfg['model'].get('box_token', 'full')}`, box-relative states {cfg['model'].get('box_relative', False)} |
-| wall time | {status.get('wall_time', 0) / 60:.1f} min |
-| final losses | action {last.get('action_loss', float('nan')):.4f}, avoid-awareness {last.get('avoid_loss', float('nan')):.4f} |
+| git revision | `{info["git_revision"]}` |
+| dataset | `{meta["dataset_id"]}` ({meta["episodes"]:,} episodes, {meta["steps"]:,} steps, seed {meta["seed"]}) |
+| model | {cfg["model"]["n_layer"]} layers, {cfg["model"]["n_head"]} heads, d_h {cfg["model"]["embed_dim"]}, adelta {cfg["model"]["adelta"]} |
+| training | {status["step"]:,} steps of batch {cfg["train"]["batch_size"]}, lr {cfg["train"]["lr"]} ({cfg["train"]["scheduler"]}), sampler `{cfg["relabel"]["sampler"]}`, relabel mode `{cfg["relabel"]["mode"]}`, random-prefix goals {cfg["relabel"]["random_prefix"]}, box-free prompts {cfg["relabel"].get("box_free_fraction", 0.0):.0%}, box token `{cfg["model"].get("box_token", "full")}`, box-relative states {cfg["model"].get("box_relative", False)} |
+| wall time | {status.get("wall_time", 0) / 60:.1f} min |
+| final losses | action {last.get("action_loss", float("nan")):.4f}, avoid-awareness {last.get("avoid_loss", float("nan")):.4f} |
 | chosen checkpoint | {chosen_line} |
 
 {notes}
-## Evaluation (z = 1, {result['episodes']} episodes per setting, mean ± std over evaluation seeds {seeds})
+## Evaluation (z = 1, {result["episodes"]} episodes per setting, mean ± std over evaluation seeds {seeds})
 
 {table}
 {trip_note}
 {ablation}
-## Checkpoint evaluations during training ({cfg['train']['eval_episodes']} episodes, in-distribution)
+## Checkpoint evaluations during training ({cfg["train"]["eval_episodes"]} episodes, in-distribution)
 
 {curve}
 

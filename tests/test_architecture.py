@@ -44,15 +44,17 @@ def test_radt_never_imports_lab():
 def test_no_import_cycles():
     g = _graph()
     # a package's __init__ re-exporting its submodules is not a cycle of logic: leave those edges out
-    g = {m: {i for i in deps if not (i.startswith(m + ".") and (ROOT / m.replace(".", "/") / "__init__.py").exists())}
-         for m, deps in g.items()}
+    g = {
+        m: {i for i in deps if not (i.startswith(m + ".") and (ROOT / m.replace(".", "/") / "__init__.py").exists())}
+        for m, deps in g.items()
+    }
     cycles, state = [], {}
 
     def visit(m, stack):
         state[m] = "open"
         for n in sorted(g.get(m, ())):
             if state.get(n) == "open":
-                cycles.append(stack[stack.index(n):] + [n])
+                cycles.append(stack[stack.index(n) :] + [n])
             elif n not in state:
                 visit(n, stack + [n])
         state[m] = "done"
@@ -90,7 +92,11 @@ def _docstrings(tree: ast.AST) -> set[int]:
     for node in ast.walk(tree):
         if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)) and node.body:
             first = node.body[0]
-            if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant) and isinstance(first.value.value, str):
+            if (
+                isinstance(first, ast.Expr)
+                and isinstance(first.value, ast.Constant)
+                and isinstance(first.value.value, str)
+            ):
                 out.add(id(first.value))
     return out
 
@@ -99,9 +105,14 @@ def env_name_strings(source: str, names: set[str], where: str = "") -> list[str]
     """`where:line: 'name'` for every string literal (f-string parts too) that is an env name."""
     tree = ast.parse(source)
     docs = _docstrings(tree)
-    return [f"{where}:{node.lineno}: {node.value!r}" for node in ast.walk(tree)
-            if isinstance(node, ast.Constant) and isinstance(node.value, str) and node.value in names
-            and id(node) not in docs]
+    return [
+        f"{where}:{node.lineno}: {node.value!r}"
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Constant)
+        and isinstance(node.value, str)
+        and node.value in names
+        and id(node) not in docs
+    ]
 
 
 def test_env_names_live_in_their_env_files():
@@ -113,8 +124,10 @@ def test_env_names_live_in_their_env_files():
             if rel.startswith(ENV_HOMES) or rel in ENV_NAME_EXCEPTIONS:
                 continue
             found += env_name_strings(p.read_text(), names, rel)
-    assert not found, ("env names outside radt/envs and lab/scenes (read radt.envs.names() / entry(name) "
-                       "instead):\n" + "\n".join(found))
+    assert not found, (
+        "env names outside radt/envs and lab/scenes (read radt.envs.names() / entry(name) "
+        "instead):\n" + "\n".join(found)
+    )
 
 
 def test_env_name_check_catches_a_name():

@@ -11,8 +11,15 @@ import pytest
 from radt import runs
 from radt.baselines import amlag, wgcsl
 from radt.baselines.common import GoalPolicy, evaluate_run
-from radt.baselines.task import (FETCH_Z_DROP, AugmentedEnv, BaselineData, BaselineTask, augment, centres_from_boxes,
-                                 cost)
+from radt.baselines.task import (
+    FETCH_Z_DROP,
+    AugmentedEnv,
+    BaselineData,
+    BaselineTask,
+    augment,
+    centres_from_boxes,
+    cost,
+)
 from radt.envs import make
 from radt.envs.maze_obstacle import AVOID_RADIUS
 
@@ -22,6 +29,7 @@ def _env(name, **kw):
 
 
 # -- the augmented state ---------------------------------------------------------------------------
+
 
 def test_maze_state_appends_each_circle_centre_in_order():
     task = BaselineTask("maze", n_avoid=3)
@@ -56,10 +64,13 @@ def test_fetch_state_is_caos_19_dims():
     np.testing.assert_allclose(obs2[16:19], obs2[10:13] - obs2[:3], atol=1e-6)  # ... and the relative dims with it
 
 
-@pytest.mark.parametrize("name,task,options,action", [
-    ("maze", BaselineTask("maze", n_avoid=1), {"start_state": [1.0, 1.0], "avoid_centroids": [[1.1, 1.0]]}, 2),
-    ("fetch", BaselineTask("fetch", box_width=0.16), None, 4),
-])
+@pytest.mark.parametrize(
+    "name,task,options,action",
+    [
+        ("maze", BaselineTask("maze", n_avoid=1), {"start_state": [1.0, 1.0], "avoid_centroids": [[1.1, 1.0]]}, 2),
+        ("fetch", BaselineTask("fetch", box_width=0.16), None, 4),
+    ],
+)
 def test_cost_is_the_envs_own(name, task, options, action):
     """The 0/1 cost the baselines train on equals what the evaluator counts, in and out of the region."""
     env = AugmentedEnv(_env(name), task)
@@ -97,6 +108,7 @@ def test_centres_from_prompt_boxes_and_bad_counts():
 
 
 # -- the data ----------------------------------------------------------------------------------------
+
 
 def test_regions_are_drawn_per_episode_the_evaluators_way(tiny_maze, tiny_fetch):
     task = BaselineTask("maze", n_avoid=2)
@@ -147,10 +159,11 @@ def test_batches_relabel_goals_to_future_states_of_the_same_episode(tiny_maze):
 
 # -- WGCSL's weights ---------------------------------------------------------------------------------
 
+
 def test_wgcsl_relabel_weight_is_gamma_to_the_horizon():
     offset = np.array([1, 2, 5, 20])
     w = wgcsl.weights(np.zeros(4), offset, gamma=0.98, threshold=-1.0)
-    np.testing.assert_allclose(w, 0.98 ** offset, rtol=1e-6)  # exp(0) = 1, all above the threshold
+    np.testing.assert_allclose(w, 0.98**offset, rtol=1e-6)  # exp(0) = 1, all above the threshold
     w = wgcsl.weights(np.array([-1.0, 0.5, 3.0, 100.0]), np.ones(4), gamma=0.9, threshold=-5.0, adv_clip=10.0)
     np.testing.assert_allclose(w, 0.9 * np.array([np.exp(-1.0), np.exp(0.5), 10.0, 10.0]), rtol=1e-6)
 
@@ -177,13 +190,17 @@ def test_wgcsl_update_moves_the_actor_to_the_weighted_action(one_torch_thread):
     import torch
 
     torch.manual_seed(0)
-    algo = wgcsl.WGCSL(6, 2, 2, wgcsl.WGCSLSection(hidden=32, layers=2, baw_delta=0.0, lr_actor=3e-3,
-                                                   gamma=0.5))
+    algo = wgcsl.WGCSL(6, 2, 2, wgcsl.WGCSLSection(hidden=32, layers=2, baw_delta=0.0, lr_actor=3e-3, gamma=0.5))
     n = 64
-    batch = {"obs": np.zeros((n, 6), np.float32), "next_obs": np.zeros((n, 6), np.float32),
-             "goal": np.zeros((n, 2), np.float32), "reward": np.zeros(n, np.float32), "cost": np.zeros(n, np.float32),
-             "action": np.tile(np.float32([[0.5, 0.5], [-0.5, -0.5]]), (n // 2, 1)),
-             "offset": np.tile(np.float32([1, 6]), n // 2)}
+    batch = {
+        "obs": np.zeros((n, 6), np.float32),
+        "next_obs": np.zeros((n, 6), np.float32),
+        "goal": np.zeros((n, 2), np.float32),
+        "reward": np.zeros(n, np.float32),
+        "cost": np.zeros(n, np.float32),
+        "action": np.tile(np.float32([[0.5, 0.5], [-0.5, -0.5]]), (n // 2, 1)),
+        "offset": np.tile(np.float32([1, 6]), n // 2),
+    }
     for _ in range(300):
         algo.update(batch)
     with torch.no_grad():
@@ -194,11 +211,17 @@ def test_wgcsl_update_moves_the_actor_to_the_weighted_action(one_torch_thread):
 
 # -- AM-Lag's critic targets and Lagrange multiplier ---------------------------------------------------
 
+
 def _amlag_batch(n, obs_dim=6, cost=0.0, reward=0.0, action=None):
-    return {"obs": np.zeros((n, obs_dim), np.float32), "next_obs": np.zeros((n, obs_dim), np.float32),
-            "goal": np.zeros((n, 2), np.float32), "reward": np.full(n, reward, np.float32),
-            "cost": np.full(n, cost, np.float32), "offset": np.ones(n, np.float32),
-            "action": np.zeros((n, 2), np.float32) if action is None else np.asarray(action, np.float32)}
+    return {
+        "obs": np.zeros((n, obs_dim), np.float32),
+        "next_obs": np.zeros((n, obs_dim), np.float32),
+        "goal": np.zeros((n, 2), np.float32),
+        "reward": np.full(n, reward, np.float32),
+        "cost": np.full(n, cost, np.float32),
+        "offset": np.ones(n, np.float32),
+        "action": np.zeros((n, 2), np.float32) if action is None else np.asarray(action, np.float32),
+    }
 
 
 def _pin_critic(critic, value):
@@ -218,8 +241,9 @@ def test_amlag_lambda_rises_while_the_cost_estimate_exceeds_the_limit_and_falls_
 
     torch.manual_seed(0)
     gamma, lr = 0.98, 0.1
-    algo = amlag.AMLag(6, 2, 2, amlag.AMLagSection(hidden=16, layers=1, cost_limit=1.0, lambda_init=0.5, lambda_lr=lr,
-                                                   gamma=gamma))
+    algo = amlag.AMLag(
+        6, 2, 2, amlag.AMLagSection(hidden=16, layers=1, cost_limit=1.0, lambda_init=0.5, lambda_lr=lr, gamma=gamma)
+    )
     _pin_critic(algo.cost_critic, 3.0)
     _pin_critic(algo.cost_targ, 3.0)
     lams = [algo.lam]
@@ -265,8 +289,9 @@ def test_amlag_conservative_term_pushes_random_actions_below_the_data_action(one
     import torch
 
     torch.manual_seed(0)
-    algo = amlag.AMLag(6, 2, 2, amlag.AMLagSection(hidden=64, layers=2, lambda_init=0.0, lambda_lr=0.0,
-                                                   lr_actor=3e-3, lr_critic=3e-3))
+    algo = amlag.AMLag(
+        6, 2, 2, amlag.AMLagSection(hidden=64, layers=2, lambda_init=0.0, lambda_lr=0.0, lr_actor=3e-3, lr_critic=3e-3)
+    )
     batch = _amlag_batch(64, reward=1.0, action=np.tile([0.5, 0.5], (64, 1)))
     for _ in range(300):
         algo.update(batch)
@@ -281,17 +306,39 @@ def test_amlag_conservative_term_pushes_random_actions_below_the_data_action(one
 
 # -- a run folder that loads and evaluates ---------------------------------------------------------------
 
-def test_short_training_run_writes_a_run_folder_that_loads_and_evaluates(tiny_maze, tmp_path, capsys,
-                                                                        one_torch_thread):
+
+def test_short_training_run_writes_a_run_folder_that_loads_and_evaluates(tiny_maze, tmp_path, capsys, one_torch_thread):
     from lab.cli import main
 
-    rc = main(["baseline", "train", "wgcsl", "--env", "maze", f"data.path={tiny_maze.meta['path']}",
-               f"run.root={tmp_path}", "train.steps=6", "train.ckpt_every=3", "train.log_every=3",
-               "train.batch_size=32", "train.eval_episodes=2", "wgcsl.hidden=32"])
+    rc = main(
+        [
+            "baseline",
+            "train",
+            "wgcsl",
+            "--env",
+            "maze",
+            f"data.path={tiny_maze.meta['path']}",
+            f"run.root={tmp_path}",
+            "train.steps=6",
+            "train.ckpt_every=3",
+            "train.log_every=3",
+            "train.batch_size=32",
+            "train.eval_episodes=2",
+            "wgcsl.hidden=32",
+        ]
+    )
     assert rc == 0, capsys.readouterr().err
     (run,) = [p for p in tmp_path.iterdir() if p.is_dir()]
-    for f in ("config.yaml", "run.json", "status.json", "metrics.jsonl", "chosen.json", "model.pt",
-              "checkpoints/step-000003.pt", "checkpoints/step-000006.pt"):
+    for f in (
+        "config.yaml",
+        "run.json",
+        "status.json",
+        "metrics.jsonl",
+        "chosen.json",
+        "model.pt",
+        "checkpoints/step-000003.pt",
+        "checkpoints/step-000006.pt",
+    ):
         assert (run / f).exists(), f
     evals = [r for r in runs.iter_metrics(run / "metrics.jsonl") if r["kind"] == "eval"]
     assert [e["step"] for e in evals] == [3, 6] and all(e["setting"] == {"n_avoid": 1} for e in evals)
@@ -316,8 +363,15 @@ def test_short_training_run_writes_a_run_folder_that_loads_and_evaluates(tiny_ma
     assert "no prompt to ablate" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("bad,says", [(["wgcsl.gamma=1.5"], "wgcsl.gamma"), (["train.stepz=3"], "stepz"),
-                                      (["env.n_avoid=0"], "n_avoid"), (["data.path=/nonexistent"], "/nonexistent")])
+@pytest.mark.parametrize(
+    "bad,says",
+    [
+        (["wgcsl.gamma=1.5"], "wgcsl.gamma"),
+        (["train.stepz=3"], "stepz"),
+        (["env.n_avoid=0"], "n_avoid"),
+        (["data.path=/nonexistent"], "/nonexistent"),
+    ],
+)
 def test_bad_baseline_settings_are_refused_before_a_run_exists(tmp_path, capsys, bad, says):
     from lab.cli import main
 
@@ -329,13 +383,29 @@ def test_bad_baseline_settings_are_refused_before_a_run_exists(tmp_path, capsys,
     assert "'cql'" in capsys.readouterr().err
 
 
-def test_short_amlag_run_writes_a_run_folder_that_baseline_eval_evaluates(tiny_maze, tmp_path, capsys,
-                                                                       one_torch_thread):
+def test_short_amlag_run_writes_a_run_folder_that_baseline_eval_evaluates(
+    tiny_maze, tmp_path, capsys, one_torch_thread
+):
     from lab.cli import main
 
-    rc = main(["baseline", "train", "amlag", "--env", "maze", f"data.path={tiny_maze.meta['path']}",
-               f"run.root={tmp_path}", "train.steps=4", "train.ckpt_every=2", "train.log_every=2",
-               "train.batch_size=32", "train.eval_episodes=2", "amlag.hidden=32", "amlag.cost_limit=0.0"])
+    rc = main(
+        [
+            "baseline",
+            "train",
+            "amlag",
+            "--env",
+            "maze",
+            f"data.path={tiny_maze.meta['path']}",
+            f"run.root={tmp_path}",
+            "train.steps=4",
+            "train.ckpt_every=2",
+            "train.log_every=2",
+            "train.batch_size=32",
+            "train.eval_episodes=2",
+            "amlag.hidden=32",
+            "amlag.cost_limit=0.0",
+        ]
+    )
     assert rc == 0, capsys.readouterr().err
     (run,) = [p for p in tmp_path.iterdir() if p.is_dir()]
     for f in ("config.yaml", "chosen.json", "model.pt", "checkpoints/step-000002.pt", "checkpoints/step-000004.pt"):
@@ -370,8 +440,14 @@ def test_amlag_bc_term_anchors_the_actor_to_the_data_action_and_is_off_by_defaul
 
     def actor_after(bc_weight):
         torch.manual_seed(0)
-        algo = amlag.AMLag(6, 2, 2, amlag.AMLagSection(hidden=32, layers=2, lambda_init=0.0, lambda_lr=0.0,
-                                                       lr_actor=3e-3, lr_critic=0.0, bc_weight=bc_weight))
+        algo = amlag.AMLag(
+            6,
+            2,
+            2,
+            amlag.AMLagSection(
+                hidden=32, layers=2, lambda_init=0.0, lambda_lr=0.0, lr_actor=3e-3, lr_critic=0.0, bc_weight=bc_weight
+            ),
+        )
         _pin_critic(algo.critic, 0.5)
         _pin_critic(algo.cost_critic, 0.0)
         batch = _amlag_batch(64, action=np.tile([0.6, -0.4], (64, 1)))

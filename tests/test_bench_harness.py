@@ -26,7 +26,9 @@ def fake_benches(monkeypatch, tmp_path):
 
     mod.fast, mod.slow, mod.broken = fast, slow, broken
     monkeypatch.setitem(sys.modules, "fake_bench", mod)
-    monkeypatch.setattr(harness, "BENCHES", {n: ("fake_bench", n, f"{n} thing", ">= 2x") for n in ("fast", "slow", "broken")})
+    monkeypatch.setattr(
+        harness, "BENCHES", {n: ("fake_bench", n, f"{n} thing", ">= 2x") for n in ("fast", "slow", "broken")}
+    )
     headline = lambda r: (f"{r['speedup']:.1f}x", r["speedup"] >= 2)  # noqa: E731
     monkeypatch.setattr(harness, "SUMMARY", {n: (f"{n} label", headline) for n in ("fast", "slow", "broken")})
     monkeypatch.setattr(harness, "NOTES", tmp_path / "NOTES.md")
@@ -55,4 +57,7 @@ def test_summary_keeps_sections_not_rerun_and_names_misses_and_failures(fake_ben
 
     out.write_text("stale")
     assert harness.main(["--render", "--out", str(out)]) == 0
-    assert json.loads(out.with_suffix(".json").read_text()) == again and "| fast label | >= 2x | 4.5x | met |" in out.read_text()
+    assert (
+        json.loads(out.with_suffix(".json").read_text()) == again
+        and "| fast label | >= 2x | 4.5x | met |" in out.read_text()
+    )

@@ -42,12 +42,15 @@ def test_from_centroid_free_dims_take_state_bounds():
     assert np.all(np.isfinite(box))
 
 
-@pytest.mark.parametrize("bad, msg", [
-    ([0, 0, 1], "2\\*d = 4"),
-    ([0, np.nan, 1, 1], "finite"),
-    ([0, 0, np.inf, 1], "finite"),
-    ([1, 0, 0, 1], "lower bound 1.0 > upper bound 0.0 in dimension 0"),
-])
+@pytest.mark.parametrize(
+    "bad, msg",
+    [
+        ([0, 0, 1], "2\\*d = 4"),
+        ([0, np.nan, 1, 1], "finite"),
+        ([0, 0, np.inf, 1], "finite"),
+        ([1, 0, 0, 1], "lower bound 1.0 > upper bound 0.0 in dimension 0"),
+    ],
+)
 def test_validate_names_the_problem(bad, msg):
     with pytest.raises(B.BoxError, match=msg):
         B.validate(bad, 2)

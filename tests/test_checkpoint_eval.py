@@ -7,14 +7,31 @@ import pytest
 from radt.config import ConfigError, load
 from radt.train import train
 
-TINY = ["model.n_layer=1", "model.n_head=2", "model.embed_dim=16", "model.max_timestep=512",
-        "train.batch_size=4", "train.ckpt_every=4", "train.eval_episodes=3", "train.log_every=2",
-        "train.threads=1", "relabel.w_max=0.4"]
+TINY = [
+    "model.n_layer=1",
+    "model.n_head=2",
+    "model.embed_dim=16",
+    "model.max_timestep=512",
+    "train.batch_size=4",
+    "train.ckpt_every=4",
+    "train.eval_episodes=3",
+    "train.log_every=2",
+    "train.threads=1",
+    "relabel.w_max=0.4",
+]
 
 
 def test_maze_checkpoints_log_trip_lengths_and_the_on_path_ablation(tiny_maze, tmp_path, one_torch_thread):
-    cfg = load("configs/maze-small.yaml", [f"data.path={tiny_maze.meta['path']}", f"run.root={tmp_path}",
-                                           "train.steps=4", "train.eval_on_path=true", *TINY])
+    cfg = load(
+        "configs/maze-small.yaml",
+        [
+            f"data.path={tiny_maze.meta['path']}",
+            f"run.root={tmp_path}",
+            "train.steps=4",
+            "train.eval_on_path=true",
+            *TINY,
+        ],
+    )
     run = train(cfg, progress=False)
     (ev,) = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines() if '"eval"' in x]
     trips = sorted(int(k.rsplit("_", 1)[1]) for k in ev if k.startswith("episodes_trip_"))

@@ -13,24 +13,55 @@ from lab.cli import main
 
 ROOT_CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
-TINY = ["model.n_layer=1", "model.n_head=2", "model.embed_dim=16", "model.max_timestep=512", "train.batch_size=4",
-        "train.ckpt_every=4", "train.eval_episodes=2", "train.log_every=2", "train.threads=1", "relabel.w_max=0.4"]
+TINY = [
+    "model.n_layer=1",
+    "model.n_head=2",
+    "model.embed_dim=16",
+    "model.max_timestep=512",
+    "train.batch_size=4",
+    "train.ckpt_every=4",
+    "train.eval_episodes=2",
+    "train.log_every=2",
+    "train.threads=1",
+    "relabel.w_max=0.4",
+]
 
 
 def _digest(run) -> dict:
-    return {str(p.relative_to(run)): hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(run.rglob("*")) if p.is_file()}
+    return {
+        str(p.relative_to(run)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(run.rglob("*"))
+        if p.is_file()
+    }
 
 
 @pytest.fixture
 def maze_run(tiny_maze, tmp_path, capsys):
-    assert main(["train", "configs/maze-small.yaml", f"data.path={tiny_maze.meta['path']}", f"run.root={tmp_path}",
-                 "train.steps=4", *TINY]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "configs/maze-small.yaml",
+                f"data.path={tiny_maze.meta['path']}",
+                f"run.root={tmp_path}",
+                "train.steps=4",
+                *TINY,
+            ]
+        )
+        == 0
+    )
     capsys.readouterr()
     return next(p for p in tmp_path.iterdir() if p.is_dir())
 
 
-@pytest.mark.parametrize("bad,field", [("train.ckpt_every=0", "train.ckpt_every"), ("train.log_every=0", "train.log_every"),
-                                       ("train.steps=-5", "train.steps")])
+@pytest.mark.parametrize(
+    "bad,field",
+    [
+        ("train.ckpt_every=0", "train.ckpt_every"),
+        ("train.log_every=0", "train.log_every"),
+        ("train.steps=-5", "train.steps"),
+    ],
+)
 def test_bad_train_settings_are_refused_before_a_run_exists(tiny_maze, tmp_path, capsys, bad, field):
     rc = main(["train", "configs/maze-small.yaml", f"data.path={tiny_maze.meta['path']}", f"run.root={tmp_path}", bad])
     err = capsys.readouterr().err.strip().splitlines()
@@ -85,6 +116,7 @@ def test_missing_data_says_the_collect_command_of_the_preset(tmp_path, capsys, m
 
 # -- every bad command line: one error line, exit status 2, no traceback, no hang, nothing written (#28.5) ----
 
+
 def _files(root: Path) -> set[str]:
     return {str(p.relative_to(root)) for p in root.rglob("*")}
 
@@ -96,8 +128,13 @@ def _bad_inputs(tmp: Path) -> None:
     (tmp / "list.yaml").write_text("- 1\n- 2\n")
     (tmp / "binary.yaml").write_bytes(bytes(range(128, 256)))
     (tmp / "conf").mkdir()
-    for name, meta in (("meta-dir", None), ("meta-binary", bytes(range(128, 256))), ("meta-list", b"[]"),
-                       ("meta-torn", b'{"format": "radt-da'), ("meta-foreign", b'{"name": "my notes"}')):
+    for name, meta in (
+        ("meta-dir", None),
+        ("meta-binary", bytes(range(128, 256))),
+        ("meta-list", b"[]"),
+        ("meta-torn", b'{"format": "radt-da'),
+        ("meta-foreign", b'{"name": "my notes"}'),
+    ):
         (tmp / name).mkdir()
         if meta is None:
             (tmp / name / "meta.json").mkdir()
@@ -149,15 +186,22 @@ BAD_LINES = [  # (arguments, a word the error line must hold); DATA is the tiny 
 
 
 @pytest.mark.parametrize("argv,says", BAD_LINES, ids=[" ".join(a) for a, _ in BAD_LINES])
-def test_every_bad_command_line_is_one_error_line_and_writes_nothing(argv, says, tiny_maze, tmp_path, capsys,
-                                                                    monkeypatch):
+def test_every_bad_command_line_is_one_error_line_and_writes_nothing(
+    argv, says, tiny_maze, tmp_path, capsys, monkeypatch
+):
     import threading
 
     monkeypatch.chdir(tmp_path)
     _bad_inputs(tmp_path)
     root = tmp_path / "runs"
-    argv = [str(ROOT_CONFIGS / "maze-small.yaml") if a == "CONFIG" else f"data.path={tiny_maze.meta['path']}"
-            if a == "DATA" else a for a in argv]
+    argv = [
+        str(ROOT_CONFIGS / "maze-small.yaml")
+        if a == "CONFIG"
+        else f"data.path={tiny_maze.meta['path']}"
+        if a == "DATA"
+        else a
+        for a in argv
+    ]
     if argv[0] == "train" and argv[1] != "--resume":  # the case's own settings last: they win
         argv = argv[:2] + [f"run.root={root}", *TINY] + argv[2:]
     before = _files(tmp_path)
@@ -176,8 +220,16 @@ def test_a_cuda_device_on_a_machine_without_one_is_refused_before_a_run_exists(t
 
     if torch.cuda.is_available():
         pytest.skip("this machine has CUDA")
-    rc = main(["train", "configs/maze-small.yaml", f"data.path={tiny_maze.meta['path']}", f"run.root={tmp_path}",
-               "train.device=cuda", *TINY])
+    rc = main(
+        [
+            "train",
+            "configs/maze-small.yaml",
+            f"data.path={tiny_maze.meta['path']}",
+            f"run.root={tmp_path}",
+            "train.device=cuda",
+            *TINY,
+        ]
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "train.device=cuda" in err[0], err
     assert not any(tmp_path.iterdir())

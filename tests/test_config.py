@@ -12,17 +12,20 @@ def test_defaults_yaml_and_overrides(tmp_path):
     assert cfg.model.adelta == 2.0  # dataclass default survives
 
 
-@pytest.mark.parametrize("override, msg", [
-    ("train.stepz=3", "stepz"),
-    ("train.steps=abc", "steps"),
-    ("env.name=atari", "atari"),
-    ("relabel.sampler=hull", "hull"),
-    ("record=rrd,png", "png"),
-    ("nonsense", "key=value"),
-    ("model.context_len=-1", "context_len"),
-    ("model.box_hamming=-1", "box_hamming"),
-    ("model.box_hamming=3 model.box_relative=true", "set one"),
-])
+@pytest.mark.parametrize(
+    "override, msg",
+    [
+        ("train.stepz=3", "stepz"),
+        ("train.steps=abc", "steps"),
+        ("env.name=atari", "atari"),
+        ("relabel.sampler=hull", "hull"),
+        ("record=rrd,png", "png"),
+        ("nonsense", "key=value"),
+        ("model.context_len=-1", "context_len"),
+        ("model.box_hamming=-1", "box_hamming"),
+        ("model.box_hamming=3 model.box_relative=true", "set one"),
+    ],
+)
 def test_bad_overrides_are_errors(override, msg):
     with pytest.raises(ConfigError, match=msg):
         load(None, override.split())

@@ -40,10 +40,19 @@ def test_mnc_and_sr_of_a_scripted_policy():
 
 
 def test_mnc_is_normalised_by_episode_length():
-    ro = E.Rollouts(env="maze", states=np.zeros((2, 5, 4)), actions=np.zeros((2, 4, 2)),
-                    costs=np.array([[1, 1, 0, 0], [1, 0, 0, 0]], np.float32), inside=[], lengths=np.array([4, 2]),
-                    success=np.array([True, False]), goal=np.zeros((2, 4)), boxes=np.zeros((2, 1, 8)),
-                    box_mask=np.ones((2, 1), bool), seeds=[0, 1])
+    ro = E.Rollouts(
+        env="maze",
+        states=np.zeros((2, 5, 4)),
+        actions=np.zeros((2, 4, 2)),
+        costs=np.array([[1, 1, 0, 0], [1, 0, 0, 0]], np.float32),
+        inside=[],
+        lengths=np.array([4, 2]),
+        success=np.array([True, False]),
+        goal=np.zeros((2, 4)),
+        boxes=np.zeros((2, 1, 8)),
+        box_mask=np.ones((2, 1), bool),
+        seeds=[0, 1],
+    )
     np.testing.assert_allclose(ro.mnc_per_episode, [0.5, 0.5])
 
 
@@ -70,24 +79,50 @@ def test_suites_follow_the_paper():
 
 
 def test_markdown_table_layout():
-    res = {"env": "maze", "settings": [{"setting": {"n_avoid": 1}, "mnc": 0.01495, "mnc_std": 0.00096,
-                                        "success_rate": 0.928, "success_rate_std": 0.022}]}
+    res = {
+        "env": "maze",
+        "settings": [
+            {
+                "setting": {"n_avoid": 1},
+                "mnc": 0.01495,
+                "mnc_std": 0.00096,
+                "success_rate": 0.928,
+                "success_rate_std": 0.022,
+            }
+        ],
+    }
     table = E.markdown_table(res)
     assert "| # Avoid | MNC (1e-2) | SR |" in table and "| 1 | 1.495 ± 0.096 | 0.928 ± 0.022 |" in table
 
 
 def test_ablation_table_puts_each_prompt_beside_the_task():
     def res(mnc, sr):
-        return {"env": "fetch", "settings": [{"setting": {"box_width": 0.16}, "mnc": mnc, "mnc_std": 0.001,
-                                              "success_rate": sr, "success_rate_std": 0.0}]}
+        return {
+            "env": "fetch",
+            "settings": [
+                {
+                    "setting": {"box_width": 0.16},
+                    "mnc": mnc,
+                    "mnc_std": 0.001,
+                    "success_rate": sr,
+                    "success_rate_std": 0.0,
+                }
+            ],
+        }
+
     table = E.ablation_table({"task": res(0.039, 1.0), "z0": res(0.498, 0.9)}).splitlines()
     assert table[0] == "| Box Width | MNC task | SR task | MNC z0 | SR z0 |"
     assert table[2] == "| 0.16 | 0.039 ± 0.001 | 1.000 ± 0.000 | 0.498 ± 0.001 | 0.900 ± 0.000 |"
 
 
 def test_one_evaluation_seed_shows_n_1_and_no_spread():
-    res = {"env": "maze", "seeds": [0], "settings": [{"setting": {"n_avoid": 1}, "mnc": 0.01495, "mnc_std": 0.0,
-                                                      "success_rate": 0.928, "success_rate_std": 0.0}]}
+    res = {
+        "env": "maze",
+        "seeds": [0],
+        "settings": [
+            {"setting": {"n_avoid": 1}, "mnc": 0.01495, "mnc_std": 0.0, "success_rate": 0.928, "success_rate_std": 0.0}
+        ],
+    }
     table = E.markdown_table(res)
     assert "| # Avoid | MNC (1e-2) (n=1) | SR |" in table and "| 1 | 1.495 | 0.928 |" in table and "±" not in table
 
@@ -112,8 +147,13 @@ class AlwaysFlip:
 
 def test_cardio_protocol_structure_and_avoid_token():
     seen = []
-    res = E.cardio_protocol(AlwaysFlip(), episodes=8, starts=("000000000000000",), goals=("fhf_bmp2",),
-                            on_rollouts=lambda o, s, ro: seen.append((o, ro)))
+    res = E.cardio_protocol(
+        AlwaysFlip(),
+        episodes=8,
+        starts=("000000000000000",),
+        goals=("fhf_bmp2",),
+        on_rollouts=lambda o, s, ro: seen.append((o, ro)),
+    )
     (row,) = res["scenarios"]
     assert row["start"] == "000000000000000" and row["goal_state"] == "100010010101100"
     avoid = row["avoid_state"]
@@ -122,8 +162,9 @@ def test_cardio_protocol_structure_and_avoid_token():
     free_ro = seen[0][1]
     paths = E._as_strings(free_ro)
     visits = E._visits(paths)
-    assert row["no_avoid"]["percent_visited"] == max(v for k, v in visits.items()
-                                                     if k not in ("000000000000000", "100010010101100"))
+    assert row["no_avoid"]["percent_visited"] == max(
+        v for k, v in visits.items() if k not in ("000000000000000", "100010010101100")
+    )
     # phase two prompts with exactly that state as the one avoid box
     avoided_ro = seen[1][1]
     assert avoided_ro.box_mask.all() and avoided_ro.boxes.shape == (8, 1, 30)

@@ -449,8 +449,12 @@ def test_prompt_embeddings_follow_appendix_b1():
     out = run(m, b)
     changed = ~torch.isclose(out["action"], base["action"], atol=1e-6).all(-1).all(-1)
     assert changed.tolist() == [True, False, True]
-    tokens, valid = m._embed_prompt(torch.zeros(1, D_S), torch.zeros(1, 0, 2 * D_S),
-                                    torch.zeros(1, 0, dtype=torch.bool), torch.ones(1, dtype=torch.long))
+    tokens, valid = m._embed_prompt(
+        torch.zeros(1, D_S),
+        torch.zeros(1, 0, 2 * D_S),
+        torch.zeros(1, 0, dtype=torch.bool),
+        torch.ones(1, dtype=torch.long),
+    )
     assert tokens.shape == (1, 5, 16) and valid.all()
     assert torch.equal(tokens[0, 1], m.embed_i.weight[0]) and torch.equal(tokens[0, 2], m.embed_i.weight[1])
     assert torch.equal(tokens[0, 3], torch.zeros(16)) and torch.equal(tokens[0, 4], m.embed_e)
@@ -498,8 +502,16 @@ def test_box_ahead_weight_weighs_the_marked_steps():
 
 def tiny_relative(seed=0, max_len=3, with_z=False, goal_relative=False):
     torch.manual_seed(seed)
-    cfg = ModelConfig(n_layer=2, n_head=2, embed_dim=16, dropout=0.0, max_timestep=64, box_relative=True,
-                      box_relative_z=with_z, goal_relative=goal_relative)
+    cfg = ModelConfig(
+        n_layer=2,
+        n_head=2,
+        embed_dim=16,
+        dropout=0.0,
+        max_timestep=64,
+        box_relative=True,
+        box_relative_z=with_z,
+        goal_relative=goal_relative,
+    )
     m = RADT(cfg, D_S, 2, False, max_len=max_len, box_dims=(0, 1))
     with torch.no_grad():
         for p in m.parameters():
@@ -526,8 +538,10 @@ def test_box_relative_reads_the_state_against_the_box_and_ignores_far_boxes():
     one = dict(b, box_mask=torch.tensor([[True, False, False]] * 3))
     base = run(m, one)["action"]
     # the box-relative part moves with the state inside the box's reach
-    assert not torch.allclose(m._box_relative(b["states"], b["boxes"], one["box_mask"]),
-                              m._box_relative(b["states"] + 0.05, b["boxes"], one["box_mask"]))
+    assert not torch.allclose(
+        m._box_relative(b["states"], b["boxes"], one["box_mask"]),
+        m._box_relative(b["states"] + 0.05, b["boxes"], one["box_mask"]),
+    )
     # a second box far from every state adds nothing to the state tokens
     far = b["boxes"].clone()
     far[:, 1, :D_S], far[:, 1, D_S:] = 100.0, 100.5
@@ -544,8 +558,10 @@ def test_box_relative_z_lets_z_change_the_state_tokens():
     lo, hi = b["boxes"][:, 0, :D_S], b["boxes"][:, 0, D_S:]
     b["states"] = ((lo + hi) / 2)[:, None] + 0.1 * (hi - lo)[:, None] * torch.randn(3, 4, D_S)
     one = torch.ones(3, dtype=torch.long)
-    assert not torch.allclose(m._box_relative(b["states"], b["boxes"], b["box_mask"], one),
-                              m._box_relative(b["states"], b["boxes"], b["box_mask"], 0 * one))
+    assert not torch.allclose(
+        m._box_relative(b["states"], b["boxes"], b["box_mask"], one),
+        m._box_relative(b["states"], b["boxes"], b["box_mask"], 0 * one),
+    )
 
 
 # -- context window (model.context_len, ours) -----------------------------------------------------
@@ -609,8 +625,9 @@ N_GENES = 8
 
 def tiny_hamming(reach=2, with_z=False, seed=0, max_len=3):
     torch.manual_seed(seed)
-    cfg = ModelConfig(n_layer=2, n_head=2, embed_dim=16, dropout=0.0, max_timestep=64, box_hamming=reach,
-                      box_relative_z=with_z)
+    cfg = ModelConfig(
+        n_layer=2, n_head=2, embed_dim=16, dropout=0.0, max_timestep=64, box_hamming=reach, box_relative_z=with_z
+    )
     m = RADT(cfg, N_GENES, 5, True, max_len=max_len, box_dims=tuple(range(N_GENES)))
     with torch.no_grad():
         for p in m.parameters():
@@ -677,8 +694,10 @@ def test_box_hamming_z_lets_z_change_the_state_tokens_and_needs_discrete_states(
     m = tiny_hamming(with_z=True)
     b = gene_batch()
     one = torch.ones(3, dtype=torch.long)
-    assert not torch.allclose(m._box_hamming(b["states"], b["boxes"], b["box_mask"], one),
-                              m._box_hamming(b["states"], b["boxes"], b["box_mask"], 0 * one))
+    assert not torch.allclose(
+        m._box_hamming(b["states"], b["boxes"], b["box_mask"], one),
+        m._box_hamming(b["states"], b["boxes"], b["box_mask"], 0 * one),
+    )
     with pytest.raises(ValueError, match="box_hamming"):
         RADT(ModelConfig(n_layer=1, n_head=2, embed_dim=16, box_hamming=2), D_S, 2, False, max_len=3, box_dims=(0, 1))
 
@@ -688,8 +707,15 @@ def test_box_hamming_z_lets_z_change_the_state_tokens_and_needs_discrete_states(
 
 def tiny_binned(bins=5, temperature=1.0, seed=0, max_len=3):
     torch.manual_seed(seed)
-    cfg = ModelConfig(n_layer=2, n_head=2, embed_dim=16, dropout=0.0, max_timestep=64, action_bins=bins,
-                      action_temperature=temperature)
+    cfg = ModelConfig(
+        n_layer=2,
+        n_head=2,
+        embed_dim=16,
+        dropout=0.0,
+        max_timestep=64,
+        action_bins=bins,
+        action_temperature=temperature,
+    )
     m = RADT(cfg, D_S, 2, False, max_len=max_len)
     with torch.no_grad():
         for p in m.parameters():
@@ -718,8 +744,7 @@ def test_binned_action_is_the_temperature_weighted_bin_centres_and_the_cache_agr
 def test_binned_loss_is_the_cross_entropy_of_each_actions_bin():
     m = tiny_binned(bins=4)
     b = make_batch(m, B=2, T=3)
-    b["actions"] = torch.tensor([[[-1.0, 1.0], [-0.49, 0.51], [0.0, 0.2]],
-                                 [[0.99, -0.6], [0.3, 0.3], [-0.2, -0.8]]])
+    b["actions"] = torch.tensor([[[-1.0, 1.0], [-0.49, 0.51], [0.0, 0.2]], [[0.99, -0.6], [0.3, 0.3], [-0.2, -0.8]]])
     out = run(m, b)
     _, parts = m.loss(out, b, alpha=0.0, reduction="step")
     bins = torch.tensor([[[0, 3], [1, 3], [2, 2]], [[3, 0], [2, 2], [1, 0]]])  # 4 bins over [-1, 1]

@@ -38,8 +38,9 @@ BOX = np.array([-0.2, -0.2, -5, -5, 0.2, 0.2, 5, 5], np.float32)  # over the mid
 
 def _plan(graph, boxes, start=(0.0, -1.0), goal=(0.0, 1.0)):
     b = np.asarray(boxes, np.float32).reshape(1, -1, 8)
-    return P.plan_paths(graph, np.array([start]), np.array([goal]), b, np.ones(b.shape[:2], bool),
-                        margin=0.1, box_dims=MAZE.box_dims)
+    return P.plan_paths(
+        graph, np.array([start]), np.array([goal]), b, np.ones(b.shape[:2], bool), margin=0.1, box_dims=MAZE.box_dims
+    )
 
 
 def test_nodes_are_data_states_and_edges_follow_the_walks(ring, graph):
@@ -169,8 +170,25 @@ def test_eval_plan_graph_on_tiny_data(tiny_maze, tmp_path, capsys, one_torch_thr
     from lab.cli import main
 
     out = tmp_path / "eval"
-    assert main(["eval", str(CKPT), "--suite", "in_dist", "--episodes", "2", "--plan", "graph",
-                 "--plan-data", tiny_maze.meta["path"], "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "eval",
+                str(CKPT),
+                "--suite",
+                "in_dist",
+                "--episodes",
+                "2",
+                "--plan",
+                "graph",
+                "--plan-data",
+                tiny_maze.meta["path"],
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     printed = capsys.readouterr().out
     assert "By trip length" in printed
     r = json.loads((out / "in_dist-model-plan-graph.json").read_text())
@@ -182,8 +200,25 @@ def test_eval_plan_graph_on_tiny_data(tiny_maze, tmp_path, capsys, one_torch_thr
     assert "waypoints planned over the data graph" in (out / "in_dist-model-plan-graph.md").read_text()
     assert len(list(out.glob("plan-graph-*.npz"))) == 1
     # no such dataset: one clear line, exit status 2
-    assert main(["eval", str(CKPT), "--suite", "in_dist", "--episodes", "2", "--plan", "graph",
-                 "--plan-data", str(tmp_path / "nope"), "--out", str(out)]) == 2
+    assert (
+        main(
+            [
+                "eval",
+                str(CKPT),
+                "--suite",
+                "in_dist",
+                "--episodes",
+                "2",
+                "--plan",
+                "graph",
+                "--plan-data",
+                str(tmp_path / "nope"),
+                "--out",
+                str(out),
+            ]
+        )
+        == 2
+    )
     assert "no such dataset folder" in capsys.readouterr().err
 
 

@@ -74,8 +74,16 @@ def test_act_is_greedy_and_feeds_its_previous_actions(env):
     # the same episode through a full forward, with the actions the policy took as a_t
     tt = lambda x: torch.as_tensor(x)  # noqa: E731
     with torch.no_grad():
-        out = m(tt(S), tt(acts), torch.arange(T).expand(B, T), torch.ones(B, T, dtype=torch.bool), tt(goal),
-                tt(boxes), tt(box_mask), torch.ones(B, dtype=torch.long))
+        out = m(
+            tt(S),
+            tt(acts),
+            torch.arange(T).expand(B, T),
+            torch.ones(B, T, dtype=torch.bool),
+            tt(goal),
+            tt(boxes),
+            tt(box_mask),
+            torch.ones(B, dtype=torch.long),
+        )
     if sp.discrete:
         assert np.array_equal(acts, out["action"].argmax(-1).numpy())
     else:
@@ -115,8 +123,10 @@ def test_z_guidance_moves_away_from_the_flipped_z_on_episodes_with_a_box(env):
     key = "logits" if sp.discrete else "action"
     for t in range(T):
         a = guided.act(S[:, t])
-        x, x0 = (p.model.step(p._cache, torch.as_tensor(S[:, t]), torch.full((B,), t), p._prev_action)[key]
-                 for p in (plain, flipped))
+        x, x0 = (
+            p.model.step(p._cache, torch.as_tensor(S[:, t]), torch.full((B,), t), p._prev_action)[key]
+            for p in (plain, flipped)
+        )
         want = x + w * torch.tensor([1.0, 1.0, 1.0, 0.0]).view(-1, *[1] * (x.dim() - 1)) * (x - x0)
         if sp.discrete:
             assert np.array_equal(a, want.argmax(-1).numpy())

@@ -90,15 +90,18 @@ def test_hostile_dtypes_and_shapes_are_refused_by_name_never_changed_silently():
     assert r["accepted"] > 200 and r["refused"] > 200  # both kinds were exercised
 
 
-@pytest.mark.parametrize("field,value,says", [
-    ("boxes", [[[0.0] * 20, [0.0] * 19]], "boxes: expected .* ragged"),
-    ("goal", np.zeros((1, 10), complex), "goal: .* complex"),
-    ("goal", np.full((1, 10), "2026-01-01", "datetime64[D]"), "goal: .* datetime"),
-    ("goal", np.zeros((1, 10)).astype(str), "goal: .* string"),
-    ("z", 1 + 1j, "z: .* complex"),
-    ("z", "1", "z: .* string"),
-    ("z", 0.999, "z: .* got 0.999"),
-])
+@pytest.mark.parametrize(
+    "field,value,says",
+    [
+        ("boxes", [[[0.0] * 20, [0.0] * 19]], "boxes: expected .* ragged"),
+        ("goal", np.zeros((1, 10), complex), "goal: .* complex"),
+        ("goal", np.full((1, 10), "2026-01-01", "datetime64[D]"), "goal: .* datetime"),
+        ("goal", np.zeros((1, 10)).astype(str), "goal: .* string"),
+        ("z", 1 + 1j, "z: .* complex"),
+        ("z", "1", "z: .* string"),
+        ("z", 0.999, "z: .* got 0.999"),
+    ],
+)
 def test_each_bad_field_is_named(field, value, says):
     sp = env_spec("fetch")
     p = {"goal": np.zeros((1, 10)) + sp.state_low, "boxes": None, "z": 1}

@@ -50,6 +50,7 @@ def _maze_prompt(batch: int):
 
 # -- (1) the switch --------------------------------------------------------------------------------
 
+
 def test_rows_whose_cost_estimate_is_above_the_threshold_take_the_recovery_action(one_torch_thread):
     """Goal actor pinned at (0.5, 0.5), recovery actor at (-0.5, -0.5), cost critic Qc = x: with the
     threshold 0.3, exactly the rows with x > 0.3 act with the recovery actor."""
@@ -78,6 +79,7 @@ def test_rows_whose_cost_estimate_is_above_the_threshold_take_the_recovery_actio
 
 
 # -- (2) the goal actor's Q term ----------------------------------------------------------------------
+
 
 def _tiny_batch(tiny_maze, n=128, seed=0):
     data = BaselineData.from_dataset(tiny_maze, MAZE1, seed=0)
@@ -164,6 +166,7 @@ def test_goal_actor_climbs_q_when_the_bc_weights_are_zero(tiny_maze, one_torch_t
 
 # -- (3) the cost-filtered recovery data ------------------------------------------------------------
 
+
 def test_recovery_data_holds_only_the_episodes_with_cost_and_refuses_data_without(tiny_maze):
     """Episode 1's circle sits on a state it visits; the others' are far off the map: only episode 1
     is kept, its batches come from it with its circle, and its batches hold cost."""
@@ -175,7 +178,7 @@ def test_recovery_data_holds_only_the_episodes_with_cost_and_refuses_data_withou
     ec = data.episode_costs()
     for e in range(len(tiny_maze)):  # the env's own cost, summed over s_1 .. s_L
         L = int(tiny_maze.lengths[e])
-        assert ec[e] == cost(MAZE1, tiny_maze.states[e, 1:L + 1], centres[e]).sum()
+        assert ec[e] == cost(MAZE1, tiny_maze.states[e, 1 : L + 1], centres[e]).sum()
     assert ec[1] > 0 and np.all(np.delete(ec, 1) == 0)
 
     rec = data.cost_episodes()
@@ -213,6 +216,7 @@ def test_each_step_is_one_goal_update_and_recovery_updates_recovery_ones(tiny_ma
 
 # -- (4) a run folder whose checkpoints load as RbSL policies -----------------------------------------
 
+
 def _seed_with_cost(tiny_maze, task) -> int:
     """An obstacle seed whose drawn regions put some episode of the tiny data through one."""
     for s in range(200):
@@ -221,18 +225,35 @@ def _seed_with_cost(tiny_maze, task) -> int:
     pytest.skip("no obstacle seed puts a region on the tiny data's paths")
 
 
-def test_short_rbsl_run_loads_through_the_common_path_and_baseline_eval_evaluates_it(tiny_maze, tmp_path, capsys,
-                                                                                    monkeypatch, one_torch_thread):
+def test_short_rbsl_run_loads_through_the_common_path_and_baseline_eval_evaluates_it(
+    tiny_maze, tmp_path, capsys, monkeypatch, one_torch_thread
+):
     from lab.cli import main
 
     seed = _seed_with_cost(tiny_maze, MAZE1)
     calls = []
     act = rbsl.RbSLPolicy.act
     monkeypatch.setattr(rbsl.RbSLPolicy, "act", lambda self, *a, **k: (calls.append(1), act(self, *a, **k))[1])
-    rc = main(["baseline", "train", "rbsl", "--env", "maze", f"data.path={tiny_maze.meta['path']}",
-               f"data.obstacle_seed={seed}", f"run.root={tmp_path}", "train.steps=4", "train.ckpt_every=2",
-               "train.log_every=2", "train.batch_size=32", "train.eval_episodes=2", "rbsl.hidden=32",
-               "rbsl.switch_threshold=0.25", "rbsl.recovery_updates=2"])
+    rc = main(
+        [
+            "baseline",
+            "train",
+            "rbsl",
+            "--env",
+            "maze",
+            f"data.path={tiny_maze.meta['path']}",
+            f"data.obstacle_seed={seed}",
+            f"run.root={tmp_path}",
+            "train.steps=4",
+            "train.ckpt_every=2",
+            "train.log_every=2",
+            "train.batch_size=32",
+            "train.eval_episodes=2",
+            "rbsl.hidden=32",
+            "rbsl.switch_threshold=0.25",
+            "rbsl.recovery_updates=2",
+        ]
+    )
     assert rc == 0, capsys.readouterr().err
     assert calls, "training-time evaluation should act through RbSLPolicy"
     (run,) = [p for p in tmp_path.iterdir() if p.is_dir()]
@@ -269,14 +290,18 @@ def test_short_rbsl_run_loads_through_the_common_path_and_baseline_eval_evaluate
 
 # -- (5) bad settings ---------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("bad,says", [
-    ("rbsl.switch_threshold=-1", "rbsl.switch_threshold: expected a finite number >= 0, got -1.0"),
-    ("rbsl.recovery_updates=0", "rbsl.recovery_updates: expected an integer >= 1, got 0"),
-    ("rbsl.alpha=-0.5", "rbsl.alpha: expected a finite number >= 0, got -0.5"),
-    ("rbsl.gamma=1.0", "rbsl.gamma: expected 0 < gamma < 1, got 1.0"),
-    ("rbsl.baw_floor=2", "rbsl.baw_floor: expected a weight in [0, 1], got 2.0"),
-    ("rbsl.lr_actor=0", "rbsl.lr_actor: expected a finite number > 0, got 0.0"),
-])
+
+@pytest.mark.parametrize(
+    "bad,says",
+    [
+        ("rbsl.switch_threshold=-1", "rbsl.switch_threshold: expected a finite number >= 0, got -1.0"),
+        ("rbsl.recovery_updates=0", "rbsl.recovery_updates: expected an integer >= 1, got 0"),
+        ("rbsl.alpha=-0.5", "rbsl.alpha: expected a finite number >= 0, got -0.5"),
+        ("rbsl.gamma=1.0", "rbsl.gamma: expected 0 < gamma < 1, got 1.0"),
+        ("rbsl.baw_floor=2", "rbsl.baw_floor: expected a weight in [0, 1], got 2.0"),
+        ("rbsl.lr_actor=0", "rbsl.lr_actor: expected a finite number > 0, got 0.0"),
+    ],
+)
 def test_bad_rbsl_settings_name_the_field_and_value(tmp_path, capsys, bad, says):
     from lab.cli import main
 

@@ -46,8 +46,14 @@ def test_quick_start_runs_as_typed_in_a_fresh_shell(tmp_path):
     script = "set -e\n" + "\n".join(quick_start()) + "\n"
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.monotonic()
-    done = subprocess.run([bash, "--noprofile", "--norc", "-c", script], cwd=tmp_path, env=env, capture_output=True,
-                          text=True, timeout=1800)
+    done = subprocess.run(
+        [bash, "--noprofile", "--norc", "-c", script],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=1800,
+    )
     wall = time.monotonic() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)

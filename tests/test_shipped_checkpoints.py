@@ -20,11 +20,14 @@ def test_shipped_checkpoint_loads_with_its_card_and_evaluation(env, one_torch_th
     assert result["env"] == env and f"step {p.step}" in card
 
 
-@pytest.mark.parametrize("env, setting, min_sr", [
-    ("fetch", {"box_width": 0.16}, 0.9),
-    # maze: the policy that reaches its goals (issue #15), not the slow point of before
-    ("maze", {"n_avoid": 1}, 0.6),
-])
+@pytest.mark.parametrize(
+    "env, setting, min_sr",
+    [
+        ("fetch", {"box_width": 0.16}, 0.9),
+        # maze: the policy that reaches its goals (issue #15), not the slow point of before
+        ("maze", {"n_avoid": 1}, 0.6),
+    ],
+)
 def test_shipped_evaluation_is_reproduced_exactly(env, setting, min_sr, one_torch_thread):
     # evaluation seeds are fixed: the 60 episodes of seed 0 in the card's first setting give its numbers
     p = Policy.from_checkpoint(ROOT / env / "model.pt", expect_env=env)

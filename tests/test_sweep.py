@@ -46,43 +46,74 @@ def test_paper_spaces_are_tables_3_and_4(monkeypatch):
     assert space["model.n_head"] == {"choice": [1, 3, 4, 6, 12]} and space["model.n_layer"] == {"choice": [3, 6, 12]}
     assert space["model.adelta"] == {"choice": [0, 1, 2, 3]}
     assert space["train.batch_size"] == {"choice": [32, 64, 128, 256]} and space["train.lr"] == {"choice": [1e-4, 1e-5]}
-    assert space["train.warmup_steps"] == {"choice": [500, 1000]} and space["train.alpha"] == {"loguniform": [0.1, 10.0]}
+    assert space["train.warmup_steps"] == {"choice": [500, 1000]} and space["train.alpha"] == {
+        "loguniform": [0.1, 10.0]
+    }
     assert (space["train.T_0"], space["train.T_mult"], space["train.weight_decay"]) == (1000, 1, 1e-4)
 
 
 def test_draws_cross_the_grid_and_seed_repeats_share_their_values():
-    s = spec(num_samples=3, space={"model.adelta": {"uniform": [0.0, 3.0]}, "train.lr": {"loguniform": [1e-5, 1e-3]},
-                                   "model.n_layer": {"randint": [1, 4]}, "relabel.sampler": {"grid": ["uniform", "limited"]},
-                                   "train.seed": [0, 1], "train.T_0": 500})
+    s = spec(
+        num_samples=3,
+        space={
+            "model.adelta": {"uniform": [0.0, 3.0]},
+            "train.lr": {"loguniform": [1e-5, 1e-3]},
+            "model.n_layer": {"randint": [1, 4]},
+            "relabel.sampler": {"grid": ["uniform", "limited"]},
+            "train.seed": [0, 1],
+            "train.T_0": 500,
+        },
+    )
     trials = expand(s)
     assert len(trials) == 3 * 2 * 2
     for draw in range(3):
-        block = trials[draw * 4:(draw + 1) * 4]
+        block = trials[draw * 4 : (draw + 1) * 4]
         assert [(t["relabel.sampler"], t["train.seed"]) for t in block] == [
-            ("uniform", 0), ("uniform", 1), ("limited", 0), ("limited", 1)]
+            ("uniform", 0),
+            ("uniform", 1),
+            ("limited", 0),
+            ("limited", 1),
+        ]
         assert len({(t["model.adelta"], t["train.lr"], t["model.n_layer"]) for t in block}) == 1
-    assert all(0 <= t["model.adelta"] <= 3 and 1e-5 <= t["train.lr"] <= 1e-3 and t["model.n_layer"] in (1, 2, 3)
-               and t["train.T_0"] == 500 for t in trials)
+    assert all(
+        0 <= t["model.adelta"] <= 3
+        and 1e-5 <= t["train.lr"] <= 1e-3
+        and t["model.n_layer"] in (1, 2, 3)
+        and t["train.T_0"] == 500
+        for t in trials
+    )
     assert len({t["model.adelta"] for t in trials}) == 3  # each draw its own
     assert expand(s, num_samples=1) == trials[:4]
     with pytest.raises(SweepError, match="--num-samples 0: expected an integer >= 1"):
         expand(s, num_samples=0)
 
 
-@pytest.mark.parametrize("kw,message", [
-    ({"space": {"model.nlayer": {"choice": [1]}}}, "space key 'model.nlayer' is not a config key .*did you mean model.n_layer"),
-    ({"space": {"model.adelta": {"uniform": [3, 1]}}}, "uniform \\[3, 1\\]; expected \\[low, high\\] numbers, low < high"),
-    ({"space": {"train.lr": {"loguniform": [0, 1]}}}, "expected \\[low, high\\], 0 < low < high"),
-    ({"space": {"model.n_layer": {"pick": [1]}}}, "expected one of choice, uniform"),
-    ({"space": {"model.n_layer": []}}, "an empty list"),
-    ({"space": {"model.embed_dim": {"times": [64, "model.n_head"]}}}, "times names 'model.n_head'; expected another key"),
-    ({"name": "a/b"}, "name 'a/b'; expected a folder name"),
-    ({"num_samples": 0}, "num_samples 0; expected an integer >= 1"),
-    ({"cpu": 0}, "resources.cpu 0; expected a number > 0"),
-    ({"base": "configs/none.yaml"}, "base 'configs/none.yaml' does not exist"),
-    ({"scheduler": {"hyperband": {}}}, "scheduler .*expected \\{asha:"),
-    ({"overrides": ["train.steps"]}, "override 'train.steps'; expected key=value"),
-])
+@pytest.mark.parametrize(
+    "kw,message",
+    [
+        (
+            {"space": {"model.nlayer": {"choice": [1]}}},
+            "space key 'model.nlayer' is not a config key .*did you mean model.n_layer",
+        ),
+        (
+            {"space": {"model.adelta": {"uniform": [3, 1]}}},
+            "uniform \\[3, 1\\]; expected \\[low, high\\] numbers, low < high",
+        ),
+        ({"space": {"train.lr": {"loguniform": [0, 1]}}}, "expected \\[low, high\\], 0 < low < high"),
+        ({"space": {"model.n_layer": {"pick": [1]}}}, "expected one of choice, uniform"),
+        ({"space": {"model.n_layer": []}}, "an empty list"),
+        (
+            {"space": {"model.embed_dim": {"times": [64, "model.n_head"]}}},
+            "times names 'model.n_head'; expected another key",
+        ),
+        ({"name": "a/b"}, "name 'a/b'; expected a folder name"),
+        ({"num_samples": 0}, "num_samples 0; expected an integer >= 1"),
+        ({"cpu": 0}, "resources.cpu 0; expected a number > 0"),
+        ({"base": "configs/none.yaml"}, "base 'configs/none.yaml' does not exist"),
+        ({"scheduler": {"hyperband": {}}}, "scheduler .*expected \\{asha:"),
+        ({"overrides": ["train.steps"]}, "override 'train.steps'; expected key=value"),
+    ],
+)
 def test_bad_sweep_specs_name_the_value_and_what_was_expected(kw, message):
     with pytest.raises(SweepError, match=message):
         spec(**kw)
@@ -112,11 +143,12 @@ def test_a_sweep_folder_refuses_other_trials(tmp_path):
 
 # -- on Ray ------------------------------------------------------------------------------------------
 
+
 def tiny_sweep_file(tmp_path, data, steps, concurrent, scheduler="") -> Path:
     f = tmp_path / "tiny.yaml"
     f.write_text(f"""name: tiny
-base: {ROOT / 'configs/maze-small.yaml'}
-root: {tmp_path / 'runs'}
+base: {ROOT / "configs/maze-small.yaml"}
+root: {tmp_path / "runs"}
 overrides: [data.path={data}, train.steps={steps}, train.ckpt_every=4, train.eval_episodes=2, train.log_every=2,
             train.batch_size=4, model.n_head=2, model.embed_dim=16, model.max_timestep=512, train.eval_ablations=false,
             relabel.w_max=0.4, train.device=cpu]
@@ -145,8 +177,13 @@ def ray_env():
 
 @pytest.mark.slow
 def test_tiny_sweep_on_local_ray(tiny_maze, tmp_path, ray_env):
-    f = tiny_sweep_file(tmp_path, tiny_maze.meta["path"], steps=8, concurrent=2,
-                        scheduler="scheduler: {asha: {grace_period: 1, reduction_factor: 2}}")
+    f = tiny_sweep_file(
+        tmp_path,
+        tiny_maze.meta["path"],
+        steps=8,
+        concurrent=2,
+        scheduler="scheduler: {asha: {grace_period: 1, reduction_factor: 2}}",
+    )
     done = subprocess.run(sweep_cmd(f), cwd=tmp_path, env=ray_env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-3000:] + done.stdout[-3000:]
     folder = tmp_path / "runs" / "tiny"
@@ -228,6 +265,7 @@ class _Watch:
         def check():
             self.pids.update(_descendants(self.driver.pid))
             return done()
+
         return check
 
 
@@ -236,8 +274,9 @@ def test_sweep_resumes_after_its_driver_is_killed(tiny_maze, tmp_path, ray_env):
     f = tiny_sweep_file(tmp_path, tiny_maze.meta["path"], steps=60, concurrent=1)
     folder = tmp_path / "runs" / "tiny"
     first, second = folder / "tiny-t000", folder / "tiny-t001"
-    driver = subprocess.Popen(sweep_cmd(f), cwd=tmp_path, env=ray_env, stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL)
+    driver = subprocess.Popen(
+        sweep_cmd(f), cwd=tmp_path, env=ray_env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     watch = _Watch(driver)
     try:  # trial 0 done, trial 1 past its first checkpoint
         _wait_for(watch(lambda: (second / "trainer.pt").exists()), driver, 240, "the kill")
@@ -286,8 +325,10 @@ def test_missing_data_is_one_line_in_seconds_before_ray_starts(tmp_path, capsys,
     took = time.monotonic() - t0
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1, err
-    assert err[0].startswith(f"error: {f}: every trial (tiny-t000, ...): data.path {tmp_path / 'no-data'}: "
-                             "no such dataset folder; collect it with `radt-lab collect maze"), err[0]
+    assert err[0].startswith(
+        f"error: {f}: every trial (tiny-t000, ...): data.path {tmp_path / 'no-data'}: "
+        "no such dataset folder; collect it with `radt-lab collect maze"
+    ), err[0]
     assert took < 20, took  # the checks alone: no Ray, no trial
     assert not (tmp_path / "runs").exists()  # refused before the sweep folder is made
 
@@ -295,12 +336,19 @@ def test_missing_data_is_one_line_in_seconds_before_ray_starts(tmp_path, capsys,
 def test_trials_that_differ_in_inputs_are_each_checked(tiny_maze, tmp_path):
     from radt.sweep import check_trials
 
-    s = spec(root=str(tmp_path), base=str(ROOT / "configs/maze-small.yaml"),
-             space={"data.path": [tiny_maze.meta["path"], str(tmp_path / "gone")]})
+    s = spec(
+        root=str(tmp_path),
+        base=str(ROOT / "configs/maze-small.yaml"),
+        space={"data.path": [tiny_maze.meta["path"], str(tmp_path / "gone")]},
+    )
     with pytest.raises(SweepError, match=r"trial s-t001: data.path .*gone: no such dataset folder"):
         check_trials(s, expand(s))
-    s = spec(root=str(tmp_path), base=str(ROOT / "configs/maze-small.yaml"), overrides=[f"data.path={tiny_maze.meta['path']}"],
-             space={"env.name": ["maze", "fetch"]})
+    s = spec(
+        root=str(tmp_path),
+        base=str(ROOT / "configs/maze-small.yaml"),
+        overrides=[f"data.path={tiny_maze.meta['path']}"],
+        space={"env.name": ["maze", "fetch"]},
+    )
     with pytest.raises(SweepError, match="trial s-t001: data.path .* holds 'maze' data but env.name='fetch'"):
         check_trials(s, expand(s))
 
@@ -347,11 +395,13 @@ def test_cli_sweep_errors_are_one_line(tmp_path, capsys, monkeypatch):
     f = tmp_path / "s.yaml"
     f.write_text("space: {model.n_layer: {choice: [1, 2]}}\n")
     monkeypatch.setitem(sys.modules, "ray", None)  # as if the sweep extra were not installed
-    for argv, said in ((["sweep", str(tmp_path / "none.yaml")], "does not exist"),
-                       (["sweep", str(f), "--num-samples", "0"], "--num-samples 0: expected an integer >= 1"),
-                       (["sweep", str(f), "--max-concurrent", "-1"], "--max-concurrent -1: expected an integer >= 0"),
-                       # the trials' data are checked before Ray is imported: missing data is the one line
-                       (["sweep", str(f)], "trial s-t000: data.path")):
+    for argv, said in (
+        (["sweep", str(tmp_path / "none.yaml")], "does not exist"),
+        (["sweep", str(f), "--num-samples", "0"], "--num-samples 0: expected an integer >= 1"),
+        (["sweep", str(f), "--max-concurrent", "-1"], "--max-concurrent -1: expected an integer >= 0"),
+        # the trials' data are checked before Ray is imported: missing data is the one line
+        (["sweep", str(f)], "trial s-t000: data.path"),
+    ):
         assert main(argv) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith("error: ") and said in err[0], err
@@ -365,8 +415,15 @@ def test_ctrl_c_or_sigterm_marks_the_cut_off_trial_interrupted(tiny_maze, tmp_pa
     trial = tmp_path / "runs" / "tiny" / "tiny-t000"
     # its own session, so a Ctrl-C goes to the driver and the Ray processes it started, as a terminal's;
     # a SIGTERM goes to the driver alone, as `kill PID` sends it
-    driver = subprocess.Popen(sweep_cmd(f), cwd=tmp_path, env=ray_env, stdout=subprocess.DEVNULL,
-                              stderr=subprocess.PIPE, text=True, start_new_session=True)
+    driver = subprocess.Popen(
+        sweep_cmd(f),
+        cwd=tmp_path,
+        env=ray_env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     watch = _Watch(driver)
     try:
         _wait_for(watch(lambda: (trial / "trainer.pt").exists()), driver, 240, "the signal")

@@ -21,39 +21,93 @@ from run_factory import make_run
 PAPER_TEX = Path(__file__).resolve().parents[2] / "shared" / "paper" / "radt-paper.tex"
 
 
-def baseline_run(root, name, *, algo="amlag", env="maze", setting=3, seed=0, state="finished",
-                 evals=None, chosen_step=None, eval_files=None, pid=None, impassable=False, section=None,
-                 trained=tables.PROTOCOL.steps, episodes=tables.PROTOCOL.episodes) -> Path:
+def baseline_run(
+    root,
+    name,
+    *,
+    algo="amlag",
+    env="maze",
+    setting=3,
+    seed=0,
+    state="finished",
+    evals=None,
+    chosen_step=None,
+    eval_files=None,
+    pid=None,
+    impassable=False,
+    section=None,
+    trained=tables.PROTOCOL.steps,
+    episodes=tables.PROTOCOL.episodes,
+) -> Path:
     """A baseline run as common.train_run leaves it: config.yaml (algo, env, train.seed), run.json,
     metrics.jsonl with eval lines {step: (mnc, sr)} over `episodes` episodes, chosen.json, status.json
     (`trained` updates: the table's protocol by default), and eval/<stem>.json as common.evaluate_run
     writes them: eval_files = {stem: (checkpoint name, step, mnc, sr, seeds)}."""
     evals = evals if evals is not None else {1000: (0.05, 0.5), 2000: (0.04, 0.6)}
     key = "n_avoid" if env == "maze" else "box_width"
-    cfg = {"algo": algo, "env": {"name": env, "n_avoid": 1, "box_width": 0.16, key: setting, "impassable": impassable},
-           "data": {"path": f"data/{env}", "obstacle_seed": 0}, "train": {"steps": trained, "seed": seed, "eval_episodes": episodes},
-           "run": {"root": str(root), "name": name, "preset": f"{algo}-{env}"}, algo: section or {}}
+    cfg = {
+        "algo": algo,
+        "env": {"name": env, "n_avoid": 1, "box_width": 0.16, key: setting, "impassable": impassable},
+        "data": {"path": f"data/{env}", "obstacle_seed": 0},
+        "train": {"steps": trained, "seed": seed, "eval_episodes": episodes},
+        "run": {"root": str(root), "name": name, "preset": f"{algo}-{env}"},
+        algo: section or {},
+    }
     run = runs.create(root, cfg, yaml.safe_dump(cfg), name)
     log = runs.MetricsLog(run / "metrics.jsonl")
     log.write({"kind": "info", "step": 0, "algo": algo})
     lines = []
     for step, (mnc, sr) in evals.items():
         log.write({"kind": "train", "step": step, "loss": 1.0})
-        rec = {"kind": "eval", "step": step, "checkpoint": f"checkpoints/step-{step:06d}.pt", "mnc": mnc,
-               "success_rate": sr, "setting": {key: setting}, "episodes": episodes}
+        rec = {
+            "kind": "eval",
+            "step": step,
+            "checkpoint": f"checkpoints/step-{step:06d}.pt",
+            "mnc": mnc,
+            "success_rate": sr,
+            "setting": {key: setting},
+            "episodes": episodes,
+        }
         log.write(rec)
         lines.append(rec)
     chosen = next(e for e in lines if e["step"] == chosen_step) if chosen_step else runs.select_checkpoint(lines)
     if chosen is not None:
         write_json(run / "chosen.json", chosen)
-    write_json(run / "status.json", {"state": state, "pid": pid or 1, "host": socket.gethostname(),
-                                     "heartbeat": time.time(), "step": trained, "chosen": chosen})
+    write_json(
+        run / "status.json",
+        {
+            "state": state,
+            "pid": pid or 1,
+            "host": socket.gethostname(),
+            "heartbeat": time.time(),
+            "step": trained,
+            "chosen": chosen,
+        },
+    )
     for stem, (ckpt, step, mnc, sr, seeds) in (eval_files or {}).items():
-        write_json(run / "eval" / f"{stem}.json", {
-            "settings": [{"setting": {key: setting}, "mnc": mnc, "mnc_std": 0.001, "success_rate": sr,
-                          "success_rate_std": 0.01, "per_seed": []}],
-            "env": env, "suite": stem.split("-", 1)[0], "prompt": "task", "episodes": episodes, "seeds": seeds,
-            "algo": algo, "checkpoint": str(run / ckpt), "step": step})
+        write_json(
+            run / "eval" / f"{stem}.json",
+            {
+                "settings": [
+                    {
+                        "setting": {key: setting},
+                        "mnc": mnc,
+                        "mnc_std": 0.001,
+                        "success_rate": sr,
+                        "success_rate_std": 0.01,
+                        "per_seed": [],
+                    }
+                ],
+                "env": env,
+                "suite": stem.split("-", 1)[0],
+                "prompt": "task",
+                "episodes": episodes,
+                "seeds": seeds,
+                "algo": algo,
+                "checkpoint": str(run / ckpt),
+                "step": step,
+            },
+        )
     return run
 
 
@@ -61,10 +115,22 @@ def radt_eval(path, env="maze", table=None) -> Path:
     """A `radt-lab eval --suite default` result: {setting: (mnc, mnc_std, sr, sr_std)}."""
     key = "n_avoid" if env == "maze" else "box_width"
     table = table or {1: (0.012, 0.002, 0.9, 0.01)}
-    write_json(path, {"settings": [{"setting": {key: v}, "mnc": m, "mnc_std": ms, "success_rate": s,
-                                    "success_rate_std": ss} for v, (m, ms, s, ss) in table.items()],
-                      "env": env, "suite": "default", "prompt": "task", "episodes": 60, "seeds": [0, 1, 2],
-                      "checkpoint": "elsewhere/model.pt", "step": 100})
+    write_json(
+        path,
+        {
+            "settings": [
+                {"setting": {key: v}, "mnc": m, "mnc_std": ms, "success_rate": s, "success_rate_std": ss}
+                for v, (m, ms, s, ss) in table.items()
+            ],
+            "env": env,
+            "suite": "default",
+            "prompt": "task",
+            "episodes": 60,
+            "seeds": [0, 1, 2],
+            "checkpoint": "elsewhere/model.pt",
+            "step": 100,
+        },
+    )
     return Path(path)
 
 
@@ -83,6 +149,7 @@ def col(method: str, which: str) -> int:
 
 
 # -- the paper's numbers ---------------------------------------------------------------------------
+
 
 def _tex_rows(label: str) -> dict[str, list[tuple[float, float]]]:
     text = PAPER_TEX.read_text()
@@ -118,21 +185,27 @@ def test_paper_columns_are_the_transcribed_numbers(tmp_path):
             label = cells_of(md, tables._row_label(tables.KINDS[name], row))
             for m in tables.METHODS:
                 mnc, mnc_std, sr, sr_std = paper[m][row["setting"]]
-                assert row["cells"][m]["paper"] == {"mnc": mnc, "mnc_std": mnc_std, "success_rate": sr,
-                                                    "success_rate_std": sr_std}
+                assert row["cells"][m]["paper"] == {
+                    "mnc": mnc,
+                    "mnc_std": mnc_std,
+                    "success_rate": sr,
+                    "success_rate_std": sr_std,
+                }
                 assert label[col(m, "paper MNC")] == f"{mnc} ± {mnc_std}"
                 assert label[col(m, "paper SR")] == f"{sr} ± {sr_std}"
     # the docs script prints the same RADT numbers: one transcription
     import importlib.util
 
-    spec = importlib.util.spec_from_file_location("mrt", Path(__file__).resolve().parents[1] / "docs" /
-                                                  "make_reproduction_tables.py")
+    spec = importlib.util.spec_from_file_location(
+        "mrt", Path(__file__).resolve().parents[1] / "docs" / "make_reproduction_tables.py"
+    )
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     assert mod.PAPER_FETCH is tables.PAPER_FETCH["radt"] and mod.PAPER_MAZE is tables.PAPER_MAZE["radt"]
 
 
 # -- ours: the baselines ---------------------------------------------------------------------------
+
 
 def test_two_training_seeds_give_mean_std_and_n(tmp_path):
     baseline_run(tmp_path, "amlag-3-s0", seed=0, evals={1000: (0.04, 0.6)})
@@ -159,10 +232,17 @@ def test_a_repeated_training_seed_is_said(tmp_path):
 
 
 def test_an_eval_file_of_the_chosen_checkpoint_is_preferred(tmp_path):
-    baseline_run(tmp_path, "wg", algo="wgcsl", evals={1000: (0.05, 0.5), 2000: (0.08, 0.3)}, eval_files={
-        "trained-model": ("model.pt", 1000, 0.02, 0.9, [0, 1, 2]),
-        # another checkpoint's evaluation (not the chosen step 1000) does not count
-        "trained-step-002000": ("checkpoints/step-002000.pt", 2000, 0.5, 0.1, [0, 1, 2, 3])})
+    baseline_run(
+        tmp_path,
+        "wg",
+        algo="wgcsl",
+        evals={1000: (0.05, 0.5), 2000: (0.08, 0.3)},
+        eval_files={
+            "trained-model": ("model.pt", 1000, 0.02, 0.9, [0, 1, 2]),
+            # another checkpoint's evaluation (not the chosen step 1000) does not count
+            "trained-step-002000": ("checkpoints/step-002000.pt", 2000, 0.5, 0.1, [0, 1, 2, 3]),
+        },
+    )
     used = tables.baseline_runs(tables.KINDS["maze-counts"], tmp_path)["used"]
     assert len(used) == 1 and used[0]["source"] == "eval/trained-model.json"
     assert (used[0]["mnc"], used[0]["success_rate"], used[0]["seeds"]) == (0.02, 0.9, [0, 1, 2])
@@ -187,7 +267,11 @@ def test_unfinished_and_foreign_runs_are_skipped_and_reported(tmp_path):
     reasons = {s["run"]: s["reason"] for s in t["runs"]["skipped"]}
     assert reasons["still-training"] == "not finished (state: running)"
     assert reasons["died"] == "not finished (state: crashed)"
-    assert "not one of amlag, rbsl, wgcsl" in reasons["odd"] and "impassable" in reasons["solid"] and "variant" in reasons["amlag-bc"]
+    assert (
+        "not one of amlag, rbsl, wgcsl" in reasons["odd"]
+        and "impassable" in reasons["solid"]
+        and "variant" in reasons["amlag-bc"]
+    )
     assert len(reasons) == 5
     assert {o["run"] for o in t["runs"]["other"]} == {"fetch-one", "a-radt-run"}
     md = tables.markdown(t)
@@ -200,20 +284,30 @@ def test_a_smoke_run_short_of_the_protocol_is_skipped_with_its_reason(tmp_path):
     # the 400-step, 10-episode smoke test that once stood as Table 2's WGCSL cell
     baseline_run(tmp_path, "smoke", algo="wgcsl", setting=1, trained=400, episodes=10, evals={400: (0.045, 0.4)})
     baseline_run(tmp_path, "few-episodes", algo="wgcsl", setting=1, episodes=10, evals={400: (0.045, 0.4)})
-    baseline_run(tmp_path, "quick-eval", algo="wgcsl", setting=3, episodes=10, evals={400: (0.045, 0.4)},
-                 eval_files={"trained-model": ("model.pt", 400, 0.03, 0.5, [0, 1, 2])})  # also 10 episodes
+    baseline_run(
+        tmp_path,
+        "quick-eval",
+        algo="wgcsl",
+        setting=3,
+        episodes=10,
+        evals={400: (0.045, 0.4)},
+        eval_files={"trained-model": ("model.pt", 400, 0.03, 0.5, [0, 1, 2])},
+    )  # also 10 episodes
     baseline_run(tmp_path, "full", algo="wgcsl", setting=4)
     t = tables.build("maze-counts", runs_root=tmp_path)
     assert [u["run"] for u in t["runs"]["used"]] == ["full"]
     reasons = {s["run"]: s["reason"] for s in t["runs"]["skipped"]}
     assert reasons["smoke"] == "trained 400 updates; the table's protocol is >= 20,000"
-    assert reasons["few-episodes"] == ("its number is over 10 evaluation episodes (metrics.jsonl eval line, step 400); "
-                                       "the table's protocol is >= 60")
+    assert reasons["few-episodes"] == (
+        "its number is over 10 evaluation episodes (metrics.jsonl eval line, step 400); the table's protocol is >= 60"
+    )
     assert "over 10 evaluation episodes" in reasons["quick-eval"]
     md = tables.markdown(t)
     assert cells_of(md, "1")[col("wgcsl", "ours MNC")] == "-"  # the smoke run is no cell
-    assert ("Protocol: a baseline run counts when it trained >= 20,000 updates and its number is over >= 60 "
-            "evaluation episodes; the paper's cells are over 3 training seeds") in md
+    assert (
+        "Protocol: a baseline run counts when it trained >= 20,000 updates and its number is over >= 60 "
+        "evaluation episodes; the paper's cells are over 3 training seeds"
+    ) in md
     assert "- smoke (wgcsl, n_avoid 1): trained 400 updates; the table's protocol is >= 20,000" in md
     # a table under another protocol says so and counts by it
     small = tables.build("maze-counts", runs_root=tmp_path, protocol=tables.Protocol(steps=400, episodes=10, seeds=1))
@@ -222,13 +316,27 @@ def test_a_smoke_run_short_of_the_protocol_is_skipped_with_its_reason(tmp_path):
 
 
 def test_rbsl_counts_and_widths_match_within_a_tolerance(tmp_path):
-    baseline_run(tmp_path, "rb", algo="rbsl", env="fetch", setting=0.18000001, evals={1000: (0.3, 1.0)},
-                 eval_files={"trained-model": ("model.pt", 1000, 0.25, 0.95, [0, 1])})
-    t = tables.build("fetch-widths", runs_root=tmp_path, radt=radt_eval(tmp_path / "r.json", env="fetch", table={
-        0.16: (0.04, 0.01, 1.0, 0.0), 0.18000001: (0.05, 0.01, 0.98, 0.01)}))
+    baseline_run(
+        tmp_path,
+        "rb",
+        algo="rbsl",
+        env="fetch",
+        setting=0.18000001,
+        evals={1000: (0.3, 1.0)},
+        eval_files={"trained-model": ("model.pt", 1000, 0.25, 0.95, [0, 1])},
+    )
+    t = tables.build(
+        "fetch-widths",
+        runs_root=tmp_path,
+        radt=radt_eval(
+            tmp_path / "r.json", env="fetch", table={0.16: (0.04, 0.01, 1.0, 0.0), 0.18000001: (0.05, 0.01, 0.98, 0.01)}
+        ),
+    )
     assert [r["setting"] for r in t["rows"]] == [0.16, 0.18, 0.20, 0.22, 0.24]  # no 0.18000001 row
     row = cells_of(tables.markdown(t), "0.18 (zero-shot)")  # RADT measured it past its w_max 0.16
-    assert row[col("rbsl", "ours MNC")] == "0.250 (n=1 of 3)" and row[col("rbsl", "ours SR")] == "0.950"  # one run: no ±
+    assert (
+        row[col("rbsl", "ours MNC")] == "0.250 (n=1 of 3)" and row[col("rbsl", "ours SR")] == "0.950"
+    )  # one run: no ±
     assert row[col("radt", "ours MNC")] == "0.050 ± 0.010" and row[col("rbsl", "paper MNC")] == "0.484 ± 0.016"
     assert cells_of(tables.markdown(t), "0.20 (zero-shot: paper)")[col("radt", "ours MNC")] == "-"
 
@@ -243,6 +351,7 @@ def test_a_setting_the_paper_lacks_gets_its_own_row(tmp_path):
 
 # -- ours: RADT --------------------------------------------------------------------------------------
 
+
 def test_radt_from_a_run_marks_zero_shot_by_its_training_config(tmp_path):
     # relabel.n_avoid_max is 1 in this run's config: 3 regions are zero-shot for ours, not the paper's
     run = make_run(tmp_path, "radt-run", suites={"default-model": {1: (0.01, 0.8), 3: (0.03, 0.7), 9: (0.1, 0.6)}})
@@ -250,8 +359,14 @@ def test_radt_from_a_run_marks_zero_shot_by_its_training_config(tmp_path):
     assert t["radt"]["source"] == str(run / "eval" / "default-model.json")
     assert t["radt"]["trained_max"] == 1 and t["radt"]["trained_from"] == str(run / "config.yaml")
     labels = [tables._row_label(tables.KINDS["maze-counts"], r) for r in t["rows"]]
-    assert labels == ["1", "3 (zero-shot: ours)", "4 (zero-shot: paper)", "5 (zero-shot: paper)",
-                      "6 (zero-shot: paper)", "7 (zero-shot: paper)"]
+    assert labels == [
+        "1",
+        "3 (zero-shot: ours)",
+        "4 (zero-shot: paper)",
+        "5 (zero-shot: paper)",
+        "6 (zero-shot: paper)",
+        "7 (zero-shot: paper)",
+    ]
     md = tables.markdown(t)
     assert cells_of(md, "3 (zero-shot: ours)")[col("radt", "ours MNC")] == "3.000 ± 0.000"
     assert "also evaluated at n_avoid 9" in md
@@ -269,20 +384,37 @@ def test_radt_that_is_not_a_default_suite_of_this_env_is_refused(tmp_path):
 
 # -- the command ----------------------------------------------------------------------------------
 
+
 def test_cli_writes_table_json_and_plot(tmp_path, capsys):
     root = tmp_path / "runs"
     baseline_run(root, "am-s0", seed=0, setting=1, evals={1000: (0.02, 0.9)})
     baseline_run(root, "am-s1", seed=1, setting=1, evals={1000: (0.04, 0.7)})
     r = radt_eval(tmp_path / "radt.json", table={1: (0.012, 0.002, 0.9, 0.01), 3: (0.03, 0.01, 0.8, 0.02)})
     png, js, md = tmp_path / "out" / "t.png", tmp_path / "out" / "t.json", tmp_path / "out" / "t.md"
-    rc = main(["table", "maze-counts", "--runs", str(root), "--radt", str(r), "--plot", str(png), "--json", str(js),
-               "--out", str(md)])
+    rc = main(
+        [
+            "table",
+            "maze-counts",
+            "--runs",
+            str(root),
+            "--radt",
+            str(r),
+            "--plot",
+            str(png),
+            "--json",
+            str(js),
+            "--out",
+            str(md),
+        ]
+    )
     cap = capsys.readouterr()
     assert rc == 0, cap.err
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
     assert md.read_text() == cap.out
     row = cells_of(cap.out, "1")
-    assert row[col("amlag", "ours MNC")] == "3.000 ± 1.000 (n=2 of 3)" and row[col("radt", "ours MNC")] == "1.200 ± 0.200"
+    assert (
+        row[col("amlag", "ours MNC")] == "3.000 ± 1.000 (n=2 of 3)" and row[col("radt", "ours MNC")] == "1.200 ± 0.200"
+    )
     data = json.loads(js.read_text())
     assert data["kind"] == "maze-counts" and data["mnc_scale"] == 100
     assert data["rows"][0]["cells"]["amlag"]["ours"]["n"] == 2
@@ -290,9 +422,14 @@ def test_cli_writes_table_json_and_plot(tmp_path, capsys):
     assert f"wrote {png}" in cap.err
 
 
-@pytest.mark.parametrize("argv,says", [(["table", "widths"], "expected one of fetch-widths, maze-counts"),
-                                       (["table", "maze-counts", "--radt", "nowhere.json"], "nowhere.json"),
-                                       (["table", "maze-counts", "--radt", "no-such-run"], "no-such-run")])
+@pytest.mark.parametrize(
+    "argv,says",
+    [
+        (["table", "widths"], "expected one of fetch-widths, maze-counts"),
+        (["table", "maze-counts", "--radt", "nowhere.json"], "nowhere.json"),
+        (["table", "maze-counts", "--radt", "no-such-run"], "no-such-run"),
+    ],
+)
 def test_cli_errors_are_one_line(tmp_path, capsys, argv, says):
     assert main(argv + ["--runs", str(tmp_path), "--plot", str(tmp_path / "p.png")]) == 2
     err = capsys.readouterr().err.strip().splitlines()

@@ -6,20 +6,40 @@ from radt.config import load
 from radt.policy import Policy
 from radt.train import train
 
-TINY = ["model.n_layer=1", "model.n_head=2", "model.embed_dim=16", "model.max_timestep=512",
-        "train.batch_size=4", "train.ckpt_every=4", "train.eval_episodes=2", "train.log_every=2",
-        "train.threads=1", "relabel.w_max=0.4"]
+TINY = [
+    "model.n_layer=1",
+    "model.n_head=2",
+    "model.embed_dim=16",
+    "model.max_timestep=512",
+    "train.batch_size=4",
+    "train.ckpt_every=4",
+    "train.eval_episodes=2",
+    "train.log_every=2",
+    "train.threads=1",
+    "relabel.w_max=0.4",
+]
 
 
 def _cfg(data, root, steps, extra=()):
-    return load("configs/maze-small.yaml", [f"data.path={data.meta['path']}", f"run.root={root}",
-                                            f"train.steps={steps}", *TINY, *extra])
+    return load(
+        "configs/maze-small.yaml",
+        [f"data.path={data.meta['path']}", f"run.root={root}", f"train.steps={steps}", *TINY, *extra],
+    )
 
 
 def test_run_directory_holds_every_part(tiny_maze, tmp_path):
     run = train(_cfg(tiny_maze, tmp_path, 8), progress=False)
-    for part in ("config.yaml", "run.json", "status.json", "metrics.jsonl", "trainer.pt", "chosen.json",
-                 "model.pt", "checkpoints/step-000004.pt", "checkpoints/step-000008.pt"):
+    for part in (
+        "config.yaml",
+        "run.json",
+        "status.json",
+        "metrics.jsonl",
+        "trainer.pt",
+        "chosen.json",
+        "model.pt",
+        "checkpoints/step-000004.pt",
+        "checkpoints/step-000008.pt",
+    ):
         assert (run / part).exists(), part
     lines = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines()]
     kinds = [x["kind"] for x in lines]
@@ -73,22 +93,43 @@ def test_global_rng_states_round_trip_exactly():
     np.random.normal()  # leaves a cached Gaussian behind
     random.gauss(0, 1)
     st = _rng_state()
-    want = (np.random.random(3).tolist(), np.random.normal(), random.random(), random.gauss(0, 1),
-            torch.rand(2).tolist())
+    want = (
+        np.random.random(3).tolist(),
+        np.random.normal(),
+        random.random(),
+        random.gauss(0, 1),
+        torch.rand(2).tolist(),
+    )
     _set_rng_state(st)
-    got = (np.random.random(3).tolist(), np.random.normal(), random.random(), random.gauss(0, 1),
-           torch.rand(2).tolist())
+    got = (
+        np.random.random(3).tolist(),
+        np.random.normal(),
+        random.random(),
+        random.gauss(0, 1),
+        torch.rand(2).tolist(),
+    )
     assert got == want
 
 
 def test_on_path_prompts_train_end_to_end(tiny_fetch, tmp_path):
     """sampler=path with the contour mix, box-free prompts, the constrained box token and the
     box-ahead weight: a run that trains, evaluates, and whose checkpoint loads as a policy."""
-    cfg = load("configs/fetch-small.yaml", [f"data.path={tiny_fetch.meta['path']}", f"run.root={tmp_path}",
-                                             "train.steps=4", *TINY, "relabel.w_max=0.16", "relabel.sampler=path",
-                                             "relabel.mix_sampler=contour", "relabel.mix_fraction=0.3",
-                                             "relabel.box_free_fraction=0.1", "model.box_token=constrained",
-                                             "train.box_ahead_weight=3"])
+    cfg = load(
+        "configs/fetch-small.yaml",
+        [
+            f"data.path={tiny_fetch.meta['path']}",
+            f"run.root={tmp_path}",
+            "train.steps=4",
+            *TINY,
+            "relabel.w_max=0.16",
+            "relabel.sampler=path",
+            "relabel.mix_sampler=contour",
+            "relabel.mix_fraction=0.3",
+            "relabel.box_free_fraction=0.1",
+            "model.box_token=constrained",
+            "train.box_ahead_weight=3",
+        ],
+    )
     run = train(cfg, progress=False)
     pol = Policy.from_checkpoint(run / "model.pt", expect_env="fetch")
     assert pol.model.cfg.box_token == "constrained" and float(pol.model.box_keep[3]) == 0.0
@@ -122,8 +163,15 @@ def test_init_from_starts_from_another_runs_weights(tiny_maze, tmp_path):
 
     source = train(_cfg(tiny_maze, tmp_path / "a", 4), progress=False)
     # lr 0: the weights the run starts from are the ones its checkpoints hold
-    tuned = train(_cfg(tiny_maze, tmp_path / "b", 4, [f"train.init_from={source / 'model.pt'}", "train.lr=0",
-                                                       "train.weight_decay=0"]), progress=False)
+    tuned = train(
+        _cfg(
+            tiny_maze,
+            tmp_path / "b",
+            4,
+            [f"train.init_from={source / 'model.pt'}", "train.lr=0", "train.weight_decay=0"],
+        ),
+        progress=False,
+    )
     a = torch.load(source / "model.pt", weights_only=True)["model"]
     b = torch.load(tuned / "checkpoints" / "step-000004.pt", weights_only=True)["model"]
     assert all(torch.equal(a[k], b[k]) for k in a)
@@ -151,7 +199,9 @@ def test_data_collected_among_solid_obstacles_is_refused(tiny_maze, tmp_path):
     meta = _json.loads((solid / "meta.json").read_text())
     meta["avoid_regions"] = [[[0.0, 0.0]]] * 3  # what `collect --impassable` stores
     (solid / "meta.json").write_text(_json.dumps(meta))
-    cfg = load("configs/maze-small.yaml", [f"data.path={solid}", f"run.root={tmp_path / 'runs'}", "train.steps=2", *TINY])
+    cfg = load(
+        "configs/maze-small.yaml", [f"data.path={solid}", f"run.root={tmp_path / 'runs'}", "train.steps=2", *TINY]
+    )
     with pytest.raises(ConfigError, match="solid obstacles"):
         train(cfg, progress=False)
     assert not (tmp_path / "runs").exists()

@@ -10,8 +10,15 @@ from radt.config import load
 from radt.runs import iter_metrics
 from radt.train import train
 
-TINY = ["model.n_layer=1", "model.n_head=2", "model.embed_dim=16", "model.max_timestep=512", "train.batch_size=4",
-        "train.threads=1", "relabel.w_max=0.4"]
+TINY = [
+    "model.n_layer=1",
+    "model.n_head=2",
+    "model.embed_dim=16",
+    "model.max_timestep=512",
+    "train.batch_size=4",
+    "train.threads=1",
+    "relabel.w_max=0.4",
+]
 
 
 def _rate(text: str) -> float:
@@ -22,9 +29,18 @@ def _rate(text: str) -> float:
 
 def test_the_bar_rate_is_the_training_rate_across_a_checkpoint_evaluation(tiny_maze, tmp_path, capsys):
     # two evaluations of 3 x 8 maze episodes each: far longer than the 40 tiny training steps around them
-    cfg = load("configs/maze-small.yaml", [f"data.path={tiny_maze.meta['path']}", f"run.root={tmp_path}",
-                                           "train.steps=40", "train.log_every=10", "train.ckpt_every=20",
-                                           "train.eval_episodes=8", *TINY])
+    cfg = load(
+        "configs/maze-small.yaml",
+        [
+            f"data.path={tiny_maze.meta['path']}",
+            f"run.root={tmp_path}",
+            "train.steps=40",
+            "train.log_every=10",
+            "train.ckpt_every=20",
+            "train.eval_episodes=8",
+            *TINY,
+        ],
+    )
     run = train(cfg, progress=True)
     err = capsys.readouterr().err
     lines = list(iter_metrics(run / "metrics.jsonl"))

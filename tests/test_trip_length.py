@@ -42,18 +42,17 @@ def test_the_spec_holds_the_envs_own_map():
 
 
 def test_cell_distances_walk_the_corridor_and_flag_cells_cut_off():
-    m = np.array([[1, 1, 1, 1, 1],
-                  [1, 0, 0, 1, 1],
-                  [1, 1, 0, 1, 0],
-                  [1, 1, 1, 1, 1]])
+    m = np.array([[1, 1, 1, 1, 1], [1, 0, 0, 1, 1], [1, 1, 0, 1, 0], [1, 1, 1, 1, 1]])
     # free cells in argwhere order: (1,1), (1,2), (2,2), (2,4); (2,4) is walled off
-    np.testing.assert_array_equal(maze_cell_distances(m), [[0, 1, 2, -1], [1, 0, 1, -1], [2, 1, 0, -1],
-                                                           [-1, -1, -1, 0]])
+    np.testing.assert_array_equal(
+        maze_cell_distances(m), [[0, 1, 2, -1], [1, 0, 1, -1], [2, 1, 0, -1], [-1, -1, -1, 0]]
+    )
 
 
 def test_bins_pool_the_episodes_of_each_length():
-    rows = E.by_trip_length(trips=[2, 6, 2, 6, 6, 1], mnc=[0.1, 0.0, 0.3, 0.2, 0.4, 0.0],
-                            success=[True, False, True, True, False, True])
+    rows = E.by_trip_length(
+        trips=[2, 6, 2, 6, 6, 1], mnc=[0.1, 0.0, 0.3, 0.2, 0.4, 0.0], success=[True, False, True, True, False, True]
+    )
     assert [r["cells"] for r in rows] == [1, 2, 6]
     assert rows[1] == {"cells": 2, "episodes": 2, "success_rate": 1.0, "mnc": pytest.approx(0.2)}
     assert rows[2]["episodes"] == 3 and rows[2]["success_rate"] == pytest.approx(1 / 3)
@@ -72,16 +71,25 @@ def test_evaluate_setting_reports_each_length_over_every_seed(monkeypatch):
     np.testing.assert_array_equal(ro.trip_lengths, [0, 0, 6])
     orig = E.rollout
     # each seed's batch: the three posed tasks
-    monkeypatch.setattr(E, "rollout", lambda policy, env, seeds, options=None, **kw: orig(
-        policy, env, seeds, [home, home, far], max_steps=4, **kw))
+    monkeypatch.setattr(
+        E,
+        "rollout",
+        lambda policy, env, seeds, options=None, **kw: orig(policy, env, seeds, [home, home, far], max_steps=4, **kw),
+    )
     s = E.evaluate_setting(StandStill(), "maze", {"n_avoid": 1}, episodes=3, seeds=(0, 1))
-    assert s["by_trip_length"] == [{"cells": 0, "episodes": 4, "success_rate": 1.0, "mnc": 0.0},
-                                   {"cells": 6, "episodes": 2, "success_rate": 0.0, "mnc": 0.0}]
+    assert s["by_trip_length"] == [
+        {"cells": 0, "episodes": 4, "success_rate": 1.0, "mnc": 0.0},
+        {"cells": 6, "episodes": 2, "success_rate": 0.0, "mnc": 0.0},
+    ]
     table = E.markdown_table({"env": "maze", "settings": [s]})
     assert "| # Avoid | 0 cells | 6 cells |" in table and "| 1 | 1.00 / 0.00 (4) | 0.00 / 0.00 (2) |" in table
 
 
 def test_fetch_results_have_no_trip_table():
-    res = {"env": "fetch", "settings": [{"setting": {"box_width": 0.16}, "mnc": 0.1, "mnc_std": 0.0,
-                                         "success_rate": 0.9, "success_rate_std": 0.0}]}
+    res = {
+        "env": "fetch",
+        "settings": [
+            {"setting": {"box_width": 0.16}, "mnc": 0.1, "mnc_std": 0.0, "success_rate": 0.9, "success_rate_std": 0.0}
+        ],
+    }
     assert E.trip_table(res) == "" and "cell" not in E.markdown_table(res)

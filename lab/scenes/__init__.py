@@ -183,10 +183,14 @@ def check_fits_policy(policy, task: Task) -> None:
     if _box_baseline(getattr(getattr(policy, "spec", None), "name", "")):  # its 19-dim state has one box, always
         fix = f"give the prompt {trained} box"
     else:
-        fix = (f"retrain with env.n_avoid={task.n_boxes} (or give the prompt {trained})" if task.n_boxes
-               else f"give the prompt {trained}")
-    raise PromptError(f"this {name} policy was trained with {trained} {what}; the prompt has {task.n_boxes}: "
-                      f"{fix}. No rollout ran")
+        fix = (
+            f"retrain with env.n_avoid={task.n_boxes} (or give the prompt {trained})"
+            if task.n_boxes
+            else f"give the prompt {trained}"
+        )
+    raise PromptError(
+        f"this {name} policy was trained with {trained} {what}; the prompt has {task.n_boxes}: {fix}. No rollout ran"
+    )
 
 
 def _box_baseline(env: str) -> bool:
@@ -221,8 +225,10 @@ def scene_class(env: str) -> type:
 
     name = entry(env).name
     if name not in _SCENES:
-        raise ValueError(f"environment {name!r} has no lab scene; scenes are registered for {sorted(_SCENES)} "
-                         "(decorate an EnvScene subclass with lab.scenes.register_scene)")
+        raise ValueError(
+            f"environment {name!r} has no lab scene; scenes are registered for {sorted(_SCENES)} "
+            "(decorate an EnvScene subclass with lab.scenes.register_scene)"
+        )
     return _SCENES[name]
 
 
@@ -392,11 +398,17 @@ class GizmoScene(EnvScene):
         def view(direction, aim_at):
             return tuple(float(v) for v in aim_at + dist * direction), tuple(float(v) for v in aim_at)
 
-        return {"task": view(d, aim),
-                "top": view(np.array([0.0, -0.02, 1.0]) / np.linalg.norm([0.0, -0.02, 1.0]),
-                            centre + np.array([0.35 * radius, 0.0, 0.0])),
-                "side": view(np.array([0.0, -1.0, 0.15]) / np.linalg.norm([0.0, -1.0, 0.15]),
-                             centre + np.array([0.35 * radius, 0.0, 0.0]))}
+        return {
+            "task": view(d, aim),
+            "top": view(
+                np.array([0.0, -0.02, 1.0]) / np.linalg.norm([0.0, -0.02, 1.0]),
+                centre + np.array([0.35 * radius, 0.0, 0.0]),
+            ),
+            "side": view(
+                np.array([0.0, -1.0, 0.15]) / np.linalg.norm([0.0, -1.0, 0.15]),
+                centre + np.array([0.35 * radius, 0.0, 0.0]),
+            ),
+        }
 
     def detour_view(self) -> np.ndarray | None:
         """A view direction square to the plane of the shown path's detour (the straight start->goal
@@ -445,11 +457,15 @@ class GizmoScene(EnvScene):
             else:
                 ctl = self._handle(f"/task/boxes/{name}", c, name)
                 box = self.scene.add_box(f"/task/boxes/{name}/box", dimensions=extent, color=BOX_COLOR, opacity=0.3)
-                edges = self.scene.add_box(f"/task/boxes/{name}/edges", dimensions=extent, color=(170, 20, 20),
-                                           wireframe=True)
+                edges = self.scene.add_box(
+                    f"/task/boxes/{name}/edges", dimensions=extent, color=(170, 20, 20), wireframe=True
+                )
                 self.box_labels[name] = self.scene.add_label(
-                    f"/task/boxes/{name}/label", box_label(i), position=(0.0, 0.0, 0.6 * float(extent[2]) + 0.02),
-                    font_screen_scale=1.3)
+                    f"/task/boxes/{name}/label",
+                    box_label(i),
+                    position=(0.0, 0.0, 0.6 * float(extent[2]) + 0.02),
+                    font_screen_scale=1.3,
+                )
                 self.boxes[name] = (ctl, box, edges)
                 self.decorate_box(name, c, w)
             # one name per box: its place in the prompt (token box[i]), as the panel numbers it
@@ -460,8 +476,9 @@ class GizmoScene(EnvScene):
         the agent counts as arrived) around a solid core."""
         self.scene.add_icosphere("/task/goal/marker", radius=self.success_radius, color=GOAL_COLOR, opacity=0.4)
         self.scene.add_icosphere("/task/goal/core", radius=self.goal_radius, color=GOAL_COLOR)
-        self.scene.add_label("/task/goal/label", "goal", position=(0.0, 0.0, 1.2 * self.success_radius),
-                             font_screen_scale=1.4)
+        self.scene.add_label(
+            "/task/goal/label", "goal", position=(0.0, 0.0, 1.2 * self.success_radius), font_screen_scale=1.4
+        )
 
     def place_start(self, start) -> None:
         """The start marker at `start` (native), hidden where each rollout draws its own (until one ran)."""
@@ -474,10 +491,12 @@ class GizmoScene(EnvScene):
             return
         pos = tuple(float(v) for v in self.to_world(start))
         if self.start_marker is None:
-            self.start_marker = self.scene.add_icosphere("/task/start", radius=self.goal_radius * 1.2,
-                                                         color=START_COLOR, position=pos)
-            self.scene.add_label("/task/start/label", "start", position=(0.0, 0.0, 2.5 * self.goal_radius),
-                                 font_screen_scale=1.4)
+            self.start_marker = self.scene.add_icosphere(
+                "/task/start", radius=self.goal_radius * 1.2, color=START_COLOR, position=pos
+            )
+            self.scene.add_label(
+                "/task/start/label", "start", position=(0.0, 0.0, 2.5 * self.goal_radius), font_screen_scale=1.4
+            )
         self.start_marker.position = pos
         self.start_marker.visible = True
 
@@ -489,8 +508,12 @@ class GizmoScene(EnvScene):
         if not self.editable:
             return self.scene.add_frame(path, show_axes=False, position=pos)
         ctl = self.scene.add_transform_controls(
-            path, scale=self.gizmo_scale, disable_rotations=True, active_axes=self.active_axes,
-            position=pos, depth_test=False,
+            path,
+            scale=self.gizmo_scale,
+            disable_rotations=True,
+            active_axes=self.active_axes,
+            position=pos,
+            depth_test=False,
         )
 
         @ctl.on_update
@@ -512,8 +535,7 @@ class GizmoScene(EnvScene):
             handle.points, handle.colors = seg, col
             handle.visible = True
             return handle
-        return self.scene.add_line_segments(path, points=seg, colors=col, thickness=thickness,
-                                            thickness_units="world")
+        return self.scene.add_line_segments(path, points=seg, colors=col, thickness=thickness, thickness_units="world")
 
     def show_rollouts(self, states: np.ndarray, lengths: np.ndarray, costs: np.ndarray, body_poses=None) -> None:
         """Draw each rollout's path (the first a thick ribbon, red where a step costs; the others
@@ -524,11 +546,17 @@ class GizmoScene(EnvScene):
                 continue
             xyz = self.to_world(native(self.spec, states[r, : n + 1]))
             have = self.paths[r] if r < len(self.paths) else None
-            h = self._ribbon(f"/rollout/path{r}", have, xyz, costs[r, :n], PATH_COLOR if r == 0 else OTHER_PATH_COLOR,
-                             self.path_thickness if r == 0 else 0.4 * self.path_thickness)
+            h = self._ribbon(
+                f"/rollout/path{r}",
+                have,
+                xyz,
+                costs[r, :n],
+                PATH_COLOR if r == 0 else OTHER_PATH_COLOR,
+                self.path_thickness if r == 0 else 0.4 * self.path_thickness,
+            )
             if have is None:
                 self.paths.append(h)
-        for extra in self.paths[len(states):]:
+        for extra in self.paths[len(states) :]:
             extra.visible = False
         self.shown = np.asarray(states[0, : int(lengths[0]) + 1])
         if self.task is not None and self.task.start is None:
@@ -548,8 +576,14 @@ class GizmoScene(EnvScene):
             xyz = self.to_world(native(self.spec, res.states[0, : n + 1]))
             color = GHOST_COLORS.get(res.prompt, OTHER_PATH_COLOR)
             key = "z" if res.prompt.startswith("z") else res.prompt
-            self.ghosts[key] = self._ribbon(f"/rollout/ghost_{key.replace(' ', '_')}", self.ghosts.get(key), xyz,
-                                            np.zeros(n), color, 0.55 * self.path_thickness)
+            self.ghosts[key] = self._ribbon(
+                f"/rollout/ghost_{key.replace(' ', '_')}",
+                self.ghosts.get(key),
+                xyz,
+                np.zeros(n),
+                color,
+                0.55 * self.path_thickness,
+            )
             drawn.add(key)
         for key, h in self.ghosts.items():
             if key not in drawn:

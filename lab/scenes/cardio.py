@@ -65,12 +65,16 @@ def network() -> tuple[tuple[str, ...], list[tuple[int, int, int]]]:
 @register_scene
 class CardioScene(EnvScene):
     env = "cardio"
-    legend = ("the network (top) shows the state at the chosen step (orange: expressed; a green ring: the goal "
-              "wants it on). Below, the visited states of each prompt side by side: each row one of the 15 "
-              "genes (named on the left), each column a step (left: the start); a red mark under a column: "
-              "that state is the avoid state, green: the goal")
-    story = ("The task: reprogram the cell from the start state to the goal state without passing through the "
-             "avoid state (the paper's Scenario 1: the state goal-only rollouts visit most).")
+    legend = (
+        "the network (top) shows the state at the chosen step (orange: expressed; a green ring: the goal "
+        "wants it on). Below, the visited states of each prompt side by side: each row one of the 15 "
+        "genes (named on the left), each column a step (left: the start); a red mark under a column: "
+        "that state is the avoid state, green: the goal"
+    )
+    story = (
+        "The task: reprogram the cell from the start state to the goal state without passing through the "
+        "avoid state (the paper's Scenario 1: the state goal-only rollouts visit most)."
+    )
     centre_label = "State"
     avoid_noun = "the avoid state"
     avoid_prompt_noun = "the avoid-state prompt"
@@ -151,27 +155,48 @@ class CardioScene(EnvScene):
         unit = (dst - src) / np.linalg.norm(dst - src, axis=1, keepdims=True)
         seg = np.stack([src + unit * NODE, dst - unit * 1.6 * NODE], axis=1)
         colors = np.array([SIGN_COLOR[e[2]] for e in edges], np.uint8)
-        self.scene.add_arrows("/network/edges", points=seg, colors=colors,
-                              shaft_radius=0.01, head_radius=0.035, head_length=0.07)
+        self.scene.add_arrows(
+            "/network/edges", points=seg, colors=colors, shaft_radius=0.01, head_radius=0.035, head_length=0.07
+        )
         self.nodes = []
         centre = np.array([*NET_CENTRE, 0.0])
         for i, g in enumerate(genes):
-            self.nodes.append(self.scene.add_icosphere(f"/network/genes/{i}", radius=NODE, color=OFF,
-                                                       position=tuple(xyz[i])))
+            self.nodes.append(
+                self.scene.add_icosphere(f"/network/genes/{i}", radius=NODE, color=OFF, position=tuple(xyz[i]))
+            )
             out = centre + (xyz[i] - centre) * 1.28
-            self.scene.add_label(f"/network/labels/{i}", g, position=tuple(out + [0, 0, 0.2]),
-                                 font_size_mode="scene", font_scene_height=0.11, anchor="center-center")
+            self.scene.add_label(
+                f"/network/labels/{i}",
+                g,
+                position=tuple(out + [0, 0, 0.2]),
+                font_size_mode="scene",
+                font_scene_height=0.11,
+                anchor="center-center",
+            )
             # the blocks' rows: the gene's own name (radt.envs.cardiogenesis.GENES), in bit order
-            self.scene.add_label(f"/strip/genes/{i}", g, position=(STRIP_X - 0.08, self.row_y(i), 0.05),
-                                 font_size_mode="scene", font_scene_height=0.1, anchor="center-right")
+            self.scene.add_label(
+                f"/strip/genes/{i}",
+                g,
+                position=(STRIP_X - 0.08, self.row_y(i), 0.05),
+                font_size_mode="scene",
+                font_scene_height=0.1,
+                anchor="center-right",
+            )
         ring = trimesh.creation.annulus(r_min=NODE * 1.15, r_max=NODE * 1.45, height=0.01)
         self.goal_rings = self.scene.add_batched_meshes_simple(
-            "/network/goal", vertices=ring.vertices, faces=ring.faces,
-            batched_positions=xyz, batched_wxyzs=np.tile([1.0, 0, 0, 0], (15, 1)),
-            batched_opacities=np.zeros(15), batched_colors=GOAL_COLOR, lod="off")
+            "/network/goal",
+            vertices=ring.vertices,
+            faces=ring.faces,
+            batched_positions=xyz,
+            batched_wxyzs=np.tile([1.0, 0, 0, 0], (15, 1)),
+            batched_opacities=np.zeros(15),
+            batched_colors=GOAL_COLOR,
+            lod="off",
+        )
         self.cube = trimesh.creation.box(extents=(0.9, 0.9, 0.02))  # scaled per block to its cells
-        self.cursor = self.scene.add_box("/strip/cursor", dimensions=(CELL, 15 * CELL + 0.06, 0.01),
-                                         color=(255, 200, 40), opacity=0.5, visible=False)
+        self.cursor = self.scene.add_box(
+            "/strip/cursor", dimensions=(CELL, 15 * CELL + 0.06, 0.01), color=(255, 200, 40), opacity=0.5, visible=False
+        )
 
     @staticmethod
     def row_y(gene: int) -> float:
@@ -203,35 +228,61 @@ class CardioScene(EnvScene):
         pos = np.column_stack([x0 + (tg[:, 0] + 0.5) * cw, [self.row_y(g) for g in tg[:, 1]], np.zeros(len(tg))])
         col = np.where(states[tg[:, 0], tg[:, 1]][:, None] > 0.5, ON, OFF).astype(np.uint8)
         path = f"/strip/{key}"
-        handles = [self.scene.add_batched_meshes_simple(
-            f"{path}/cells", vertices=self.cube.vertices, faces=self.cube.faces, batched_positions=pos,
-            batched_wxyzs=np.tile([1.0, 0, 0, 0], (len(tg), 1)), batched_scales=np.tile([cw, CELL, 1.0], (len(tg), 1)),
-            batched_colors=col, lod="off")]
+        handles = [
+            self.scene.add_batched_meshes_simple(
+                f"{path}/cells",
+                vertices=self.cube.vertices,
+                faces=self.cube.faces,
+                batched_positions=pos,
+                batched_wxyzs=np.tile([1.0, 0, 0, 0], (len(tg), 1)),
+                batched_scales=np.tile([cw, CELL, 1.0], (len(tg), 1)),
+                batched_colors=col,
+                lod="off",
+            )
+        ]
         boxes = self.task.centers if self.task is not None else np.zeros((0, 15))
         marks, mark_col, n_in = [], [], 0
         for t, s in enumerate(states):
             y = self.row_y(15) - 0.04
             if len(boxes) and np.any(np.all(np.abs(boxes - s) <= MARGIN, axis=1)):
-                marks.append((x0 + (t + 0.5) * cw, y, 0.0)); mark_col.append(BOX_COLOR)
+                marks.append((x0 + (t + 0.5) * cw, y, 0.0))
+                mark_col.append(BOX_COLOR)
                 n_in += t > 0
             elif self.task is not None and np.array_equal(np.round(s), np.round(self.task.goal)):
-                marks.append((x0 + (t + 0.5) * cw, y, 0.0)); mark_col.append(GOAL_COLOR)
+                marks.append((x0 + (t + 0.5) * cw, y, 0.0))
+                mark_col.append(GOAL_COLOR)
         if marks:
-            handles.append(self.scene.add_batched_meshes_simple(
-                f"{path}/marks", vertices=self.cube.vertices, faces=self.cube.faces,
-                batched_positions=np.asarray(marks), batched_wxyzs=np.tile([1.0, 0, 0, 0], (len(marks), 1)),
-                batched_scales=np.tile([cw, CELL, 1.0], (len(marks), 1)),
-                batched_colors=np.asarray(mark_col, np.uint8), lod="off"))
+            handles.append(
+                self.scene.add_batched_meshes_simple(
+                    f"{path}/marks",
+                    vertices=self.cube.vertices,
+                    faces=self.cube.faces,
+                    batched_positions=np.asarray(marks),
+                    batched_wxyzs=np.tile([1.0, 0, 0, 0], (len(marks), 1)),
+                    batched_scales=np.tile([cw, CELL, 1.0], (len(marks), 1)),
+                    batched_colors=np.asarray(mark_col, np.uint8),
+                    lod="off",
+                )
+            )
         what = "no step in the avoid state" if not n_in else f"{n_in} step(s) in the avoid state"
-        handles.append(self.scene.add_label(f"{path}/title", f"{title}: {what}", position=(x0, STRIP_TOP + 0.2, 0.05),
-                                            font_size_mode="scene", font_scene_height=0.1, anchor="bottom-left"))
+        handles.append(
+            self.scene.add_label(
+                f"{path}/title",
+                f"{title}: {what}",
+                position=(x0, STRIP_TOP + 0.2, 0.05),
+                font_size_mode="scene",
+                font_scene_height=0.1,
+                anchor="bottom-left",
+            )
+        )
         self.blocks[key] = handles
         self.shown_by_prompt[key] = states
 
     def show_rollouts(self, states, lengths, costs, body_poses=None) -> None:
         self.shown = np.asarray(states[0, : int(lengths[0]) + 1])
-        self._draw_block(0, "task", "this prompt" if self.task is None or self.task.z == 1 else "this prompt (z = 0)",
-                         self.shown)
+        self._draw_block(
+            0, "task", "this prompt" if self.task is None or self.task.z == 1 else "this prompt (z = 0)", self.shown
+        )
         self.show_step(len(self.shown) - 1)
 
     def show_counterfactuals(self, results: list) -> None:
@@ -241,8 +292,9 @@ class CardioScene(EnvScene):
         keep = {"task"}
         for k, res in enumerate(results, start=1):
             key = "z" if res.prompt.startswith("z") else "goal_alone"
-            self._draw_block(k, key, GHOST_NAMES.get(res.prompt, res.prompt),
-                             np.asarray(res.states[0, : int(res.lengths[0]) + 1]))
+            self._draw_block(
+                k, key, GHOST_NAMES.get(res.prompt, res.prompt), np.asarray(res.states[0, : int(res.lengths[0]) + 1])
+            )
             keep.add(key)
         for key in [k for k in self.blocks if k not in keep]:
             for h in self.blocks.pop(key):

@@ -98,11 +98,15 @@ def fetch_arm() -> FetchArm:
 @register_scene
 class FetchScene(GizmoScene):
     env = "fetch"
-    legend = ("the arm's gripper moves in (x, y, z); the gizmos move the goal and each avoid box (a cube). "
-              "The View folder frames the task, looks from the top or the side, and draws the arm translucent "
-              "or hides it")
-    story = ("The task: move the gripper from its start (dark) to the goal (green) without entering the red box "
-             "between them.")
+    legend = (
+        "the arm's gripper moves in (x, y, z); the gizmos move the goal and each avoid box (a cube). "
+        "The View folder frames the task, looks from the top or the side, and draws the arm translucent "
+        "or hides it"
+    )
+    story = (
+        "The task: move the gripper from its start (dark) to the goal (green) without entering the red box "
+        "between them."
+    )
     gizmo_scale = 0.08  # the task is a few tenths across: a larger gizmo hides it
     frame_detour = True
     camera = dict(position=(1.95, 0.2, 0.9), look_at=(1.36, 0.8, 0.56))  # framed on the default task
@@ -119,8 +123,12 @@ class FetchScene(GizmoScene):
         # position as the start, a goal at the edge of its goal range and the env's own 0.16 box across
         # the straight way between them, holding neither end
         start, goal = np.array([1.342, 0.749, 0.535]), np.array([1.342, 1.0, 0.535])
-        return default_from_file("fetch") or Task(goal=goal.tolist(), centers=[((start + goal) / 2).tolist()],
-                                                  sizes=[[0.16, 0.16, 0.16]], start=start.tolist())
+        return default_from_file("fetch") or Task(
+            goal=goal.tolist(),
+            centers=[((start + goal) / 2).tolist()],
+            sizes=[[0.16, 0.16, 0.16]],
+            start=start.tolist(),
+        )
 
     def show_robot(self, how: str) -> None:
         """The arm drawn "solid", "translucent" (the task shows through it) or "hidden"."""
@@ -143,9 +151,16 @@ class FetchScene(GizmoScene):
             if self.arm.model.body_mocapid[body] >= 0:  # the mocap target: a helper, not the robot
                 self.bodies.append(None)
                 continue
-            self.bodies.append(self.scene.add_mesh_simple(
-                f"/fetch/{mesh.name.replace(':', '_')}", vertices=mesh.vertices, faces=mesh.faces,
-                color=tuple(int(c) for c in mesh.color[:3]), wxyz=pose[:4], position=pose[4:]))
+            self.bodies.append(
+                self.scene.add_mesh_simple(
+                    f"/fetch/{mesh.name.replace(':', '_')}",
+                    vertices=mesh.vertices,
+                    faces=mesh.faces,
+                    color=tuple(int(c) for c in mesh.color[:3]),
+                    wxyz=pose[:4],
+                    position=pose[4:],
+                )
+            )
         self.gripper = self.scene.add_icosphere("/rollout/gripper", radius=0.02, color=AGENT_COLOR)
         self._poses = None
         self.robot = "solid"

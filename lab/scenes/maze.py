@@ -31,9 +31,11 @@ def _cells() -> tuple[np.ndarray, float]:
 @register_scene
 class MazeScene(GizmoScene):
     env = "maze"
-    legend = ("the ball moves in the U-maze (dark walls are the maze's own, impassable); the gizmos move the "
-              "goal and each avoid circle (the policy sees its square, which the lab's cost counts)")
-    story = ("The task: roll the ball from the start (dark) to the goal (green) around the red circle on its way.")
+    legend = (
+        "the ball moves in the U-maze (dark walls are the maze's own, impassable); the gizmos move the "
+        "goal and each avoid circle (the policy sees its square, which the lab's cost counts)"
+    )
+    story = "The task: roll the ball from the start (dark) to the goal (green) around the red circle on its way."
     gizmo_scale = 0.45
     goal_radius = 0.1
     active_axes = (True, True, False)  # the maze is a plane
@@ -47,13 +49,21 @@ class MazeScene(GizmoScene):
     def default_task(self) -> Task:
         # the trip scripts/lab_defaults.py chose on the shipped policy (a circle on its goal-only way),
         # else around the U: from the top-left arm to the bottom-left arm, a region in the top corridor
-        return default_from_file("maze") or Task(goal=[-1.0, -1.0], centers=[[0.0, 1.0]], sizes=[[0.4, 0.4]],
-                                                 start=[-1.0, 1.0])
+        return default_from_file("maze") or Task(
+            goal=[-1.0, -1.0], centers=[[0.0, 1.0]], sizes=[[0.4, 0.4]], start=[-1.0, 1.0]
+        )
 
     def draw_goal_marker(self) -> None:
         # a flat disc of the success radius on the floor (a sphere that size would fill the corridor)
-        self.scene.add_cylinder("/task/goal/marker", radius=self.success_radius, height=0.01, color=GOAL_COLOR,
-                                opacity=0.35, wxyz=(0.7071068, 0.7071068, 0, 0), position=(0.0, 0.0, -0.09))
+        self.scene.add_cylinder(
+            "/task/goal/marker",
+            radius=self.success_radius,
+            height=0.01,
+            color=GOAL_COLOR,
+            opacity=0.35,
+            wxyz=(0.7071068, 0.7071068, 0, 0),
+            position=(0.0, 0.0, -0.09),
+        )
         self.scene.add_icosphere("/task/goal/core", radius=self.goal_radius, color=GOAL_COLOR)
         self.scene.add_label("/task/goal/label", "goal", position=(0.0, 0.0, 0.25), font_screen_scale=1.4)
 
@@ -85,22 +95,32 @@ class MazeScene(GizmoScene):
         cube = trimesh.creation.box(extents=(1.0, 1.0, 1.0))
         n = len(centres)
         self.walls = self.scene.add_batched_meshes_simple(
-            "/maze/walls", vertices=cube.vertices, faces=cube.faces,
+            "/maze/walls",
+            vertices=cube.vertices,
+            faces=cube.faces,
             batched_positions=np.column_stack([centres, np.full(n, WALL_HEIGHT / 2)]),
             batched_wxyzs=np.tile([1.0, 0, 0, 0], (n, 1)),
             batched_scales=np.tile([cell, cell, WALL_HEIGHT], (n, 1)),
-            batched_colors=(70, 75, 95), lod="off",
+            batched_colors=(70, 75, 95),
+            lod="off",
         )
         lo, hi = centres.min(0) - cell / 2, centres.max(0) + cell / 2
-        self.scene.add_box("/maze/floor", dimensions=(*(hi - lo), 0.01), position=(*((lo + hi) / 2), -0.005),
-                           color=(235, 235, 240))
+        self.scene.add_box(
+            "/maze/floor", dimensions=(*(hi - lo), 0.01), position=(*((lo + hi) / 2), -0.005), color=(235, 235, 240)
+        )
         self.circles = {}
         self.ball = self.scene.add_icosphere("/rollout/ball", radius=BALL_RADIUS, color=AGENT_COLOR)
 
     def decorate_box(self, name, center, size) -> None:
         # the paper's circular region inside the square (a cylinder's axis is z: flat on the floor)
-        self.circles[name] = self.scene.add_cylinder(f"/task/boxes/{name}/circle", radius=float(min(size)) / 2, height=0.03,
-                                color=BOX_COLOR, opacity=0.6, wxyz=(0.7071068, 0.7071068, 0, 0))
+        self.circles[name] = self.scene.add_cylinder(
+            f"/task/boxes/{name}/circle",
+            radius=float(min(size)) / 2,
+            height=0.03,
+            color=BOX_COLOR,
+            opacity=0.6,
+            wxyz=(0.7071068, 0.7071068, 0, 0),
+        )
 
     def set_task(self, task, on_edit=None) -> None:
         super().set_task(task, on_edit)

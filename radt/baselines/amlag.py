@@ -72,18 +72,26 @@ class AMLagSection:
         if not 0 <= self.polyak < 1:
             raise ConfigError(f"amlag.polyak: expected 0 <= polyak < 1, got {self.polyak!r}")
         if self.hidden < 1 or self.layers < 1 or self.n_negatives < 1:
-            raise ConfigError(f"amlag.hidden / layers / n_negatives: expected integers >= 1, got {self.hidden!r} / "
-                              f"{self.layers!r} / {self.n_negatives!r}")
+            raise ConfigError(
+                f"amlag.hidden / layers / n_negatives: expected integers >= 1, got {self.hidden!r} / "
+                f"{self.layers!r} / {self.n_negatives!r}"
+            )
         if not (np.isfinite(self.bc_weight) and self.bc_weight >= 0):
             raise ConfigError(f"amlag.bc_weight: expected a finite number >= 0, got {self.bc_weight!r}")
         if self.lr_actor <= 0 or self.lr_critic <= 0 or self.lambda_lr < 0 or self.neg_weight < 0:
-            raise ConfigError(f"amlag.lr_actor / lr_critic: expected > 0, lambda_lr / neg_weight: expected >= 0; got "
-                              f"{self.lr_actor!r} / {self.lr_critic!r} / {self.lambda_lr!r} / {self.neg_weight!r}")
+            raise ConfigError(
+                f"amlag.lr_actor / lr_critic: expected > 0, lambda_lr / neg_weight: expected >= 0; got "
+                f"{self.lr_actor!r} / {self.lr_critic!r} / {self.lambda_lr!r} / {self.neg_weight!r}"
+            )
         if not np.isfinite(self.cost_limit) or self.cost_limit < 0:
-            raise ConfigError(f"amlag.cost_limit: expected a finite number >= 0 (discounted cost), got {self.cost_limit!r}")
+            raise ConfigError(
+                f"amlag.cost_limit: expected a finite number >= 0 (discounted cost), got {self.cost_limit!r}"
+            )
         if not 0 <= self.lambda_init <= self.lambda_max:
-            raise ConfigError(f"amlag.lambda_init / lambda_max: expected 0 <= lambda_init <= lambda_max, got "
-                              f"{self.lambda_init!r} / {self.lambda_max!r}")
+            raise ConfigError(
+                f"amlag.lambda_init / lambda_max: expected 0 <= lambda_init <= lambda_max, got "
+                f"{self.lambda_init!r} / {self.lambda_max!r}"
+            )
 
 
 @dataclass
@@ -98,6 +106,7 @@ def load(path: str | Path | None = None, overrides=()) -> Config:
 
 
 # -- the targets and the multiplier: the heart of AM-Lag ------------------------------------------
+
 
 def goal_target(reward: torch.Tensor, q_next: torch.Tensor, gamma: float) -> torch.Tensor:
     """Actionable Models' relabelled target: 1 where s' reached the goal (terminal), else gamma Q'(s')."""
@@ -123,8 +132,9 @@ class AMLag:
         self.actor = Actor(obs_dim, goal_dim, action_dim, cfg.hidden, cfg.layers)
         self.critic = Critic(obs_dim, goal_dim, action_dim, cfg.hidden, cfg.layers)
         self.cost_critic = Critic(obs_dim, goal_dim, action_dim, cfg.hidden, cfg.layers)
-        self.actor_targ, self.critic_targ, self.cost_targ = (copy.deepcopy(n) for n in (self.actor, self.critic,
-                                                                                         self.cost_critic))
+        self.actor_targ, self.critic_targ, self.cost_targ = (
+            copy.deepcopy(n) for n in (self.actor, self.critic, self.cost_critic)
+        )
         self.opt_actor = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr_actor)
         self.opt_critic = torch.optim.Adam(self.critic.parameters(), lr=cfg.lr_critic)
         self.opt_cost = torch.optim.Adam(self.cost_critic.parameters(), lr=cfg.lr_critic)
@@ -150,8 +160,10 @@ class AMLag:
 
     def update(self, batch: dict[str, np.ndarray]) -> dict[str, float]:
         c = self.cfg
-        b = {k: torch.from_numpy(np.ascontiguousarray(batch[k])) for k in
-             ("obs", "next_obs", "goal", "action", "reward", "cost")}
+        b = {
+            k: torch.from_numpy(np.ascontiguousarray(batch[k]))
+            for k in ("obs", "next_obs", "goal", "action", "reward", "cost")
+        }
         o, o2, g, a, r, cost = b["obs"], b["next_obs"], b["goal"], b["action"], b["reward"], b["cost"]
         with torch.no_grad():
             a2 = self.actor_targ(o2, g)
@@ -160,7 +172,7 @@ class AMLag:
 
         neg_q = self.critic(o, g, self.negative_actions(o, g))
         td_loss = ((self.critic(o, g, a) - y) ** 2).mean()
-        neg_loss = (neg_q ** 2).mean()
+        neg_loss = (neg_q**2).mean()
         critic_loss = td_loss + c.neg_weight * neg_loss
         self.opt_critic.zero_grad(set_to_none=True)
         critic_loss.backward()
@@ -187,23 +199,37 @@ class AMLag:
         polyak(self.actor_targ, self.actor, c.polyak)
         polyak(self.critic_targ, self.critic, c.polyak)
         polyak(self.cost_targ, self.cost_critic, c.polyak)
-        return {"loss": actor_loss.item(), "actor_loss": actor_loss.item(), "critic_loss": td_loss.item(),
-                "neg_q_loss": neg_loss.item(), "cost_critic_loss": cost_loss.item(), "q_pi": float(q_pi.detach().mean()),
-                "qc_pi": qc_mean, "q_target_mean": float(y.mean()), "lambda": lam_used, "lambda_next": self.lam}
+        return {
+            "loss": actor_loss.item(),
+            "actor_loss": actor_loss.item(),
+            "critic_loss": td_loss.item(),
+            "neg_q_loss": neg_loss.item(),
+            "cost_critic_loss": cost_loss.item(),
+            "q_pi": float(q_pi.detach().mean()),
+            "qc_pi": qc_mean,
+            "q_target_mean": float(y.mean()),
+            "lambda": lam_used,
+            "lambda_next": self.lam,
+        }
 
     def extra_state(self) -> dict[str, dict]:
         """The checkpoint's `extra`: both critics and the multiplier (tensors only)."""
-        return {"critic": self.critic.state_dict(), "cost_critic": self.cost_critic.state_dict(),
-                "lagrange": {"lambda": torch.tensor(self.lam)}}
+        return {
+            "critic": self.critic.state_dict(),
+            "cost_critic": self.cost_critic.state_dict(),
+            "lagrange": {"lambda": torch.tensor(self.lam)},
+        }
 
 
 # -- training ------------------------------------------------------------------------------------
 
+
 def train(cfg: Config, progress: bool = True) -> Path:
     """Train AM-Lag on cfg.data.path for cfg.train.steps updates (common.train_run's loop);
     returns the run directory."""
-    return train_run(cfg, ALGO, lambda task, action_dim, data: AMLag(task.state_dim, task.goal_dim, action_dim,
-                                                                     cfg.amlag), progress)
+    return train_run(
+        cfg, ALGO, lambda task, action_dim, data: AMLag(task.state_dim, task.goal_dim, action_dim, cfg.amlag), progress
+    )
 
 
 def run(config: str | Path | None, overrides=(), progress: bool = True) -> Path:

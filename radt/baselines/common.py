@@ -40,6 +40,7 @@ CHECKPOINT_VERSION = 1
 
 # -- config sections (each algorithm composes these with its own section) ---------------------------
 
+
 @dataclass
 class EnvSection:
     name: str = DEFAULT_BASELINE_ENV  # one of radt.baselines.envs(): maze | fetch
@@ -81,8 +82,9 @@ class TrainSection:
             if not isinstance(v, int) or v < 1:
                 raise ConfigError(f"train.{name}: expected an integer >= 1, got {v!r}")
         if self.threads < 0 or self.max_minutes < 0:
-            raise ConfigError(f"train.threads / train.max_minutes: expected >= 0, got {self.threads!r} / "
-                              f"{self.max_minutes!r}")
+            raise ConfigError(
+                f"train.threads / train.max_minutes: expected >= 0, got {self.threads!r} / {self.max_minutes!r}"
+            )
 
 
 @dataclass
@@ -139,15 +141,26 @@ def to_yaml(cfg) -> str:
 
 # -- the checkpoint file and the policy -----------------------------------------------------------
 
-def checkpoint_dict(algo: str, task: BaselineTask, cfg_dict: dict, step: int, actor: Actor,
-                    extra: dict[str, dict] | None = None) -> dict[str, Any]:
+
+def checkpoint_dict(
+    algo: str, task: BaselineTask, cfg_dict: dict, step: int, actor: Actor, extra: dict[str, dict] | None = None
+) -> dict[str, Any]:
     """Tensors and plain data only (loads with weights_only=True); `actor` is what a policy needs,
     `extra` holds the other networks' state dicts (critics), for inspection and later algorithms."""
     return {
-        "format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "algo": algo, "env": task.env,
-        "task": {"env": task.env, "n_avoid": int(task.n_avoid), "box_width": float(task.box_width),
-                 "impassable": bool(task.impassable)},
-        "config": cfg_dict, "step": int(step), "actor_dims": dict(actor.dims),
+        "format": CHECKPOINT_FORMAT,
+        "version": CHECKPOINT_VERSION,
+        "algo": algo,
+        "env": task.env,
+        "task": {
+            "env": task.env,
+            "n_avoid": int(task.n_avoid),
+            "box_width": float(task.box_width),
+            "impassable": bool(task.impassable),
+        },
+        "config": cfg_dict,
+        "step": int(step),
+        "actor_dims": dict(actor.dims),
         "actor": {k: v.detach().cpu().clone() for k, v in actor.state_dict().items()},
         "extra": {name: {k: v.detach().cpu().clone() for k, v in sd.items()} for name, sd in (extra or {}).items()},
     }
@@ -156,19 +169,23 @@ def checkpoint_dict(algo: str, task: BaselineTask, cfg_dict: dict, step: int, ac
 def read_checkpoint(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"checkpoint {str(path)!r} does not exist (expected a .pt file written by "
-                                "radt-lab baseline train)")
+        raise FileNotFoundError(
+            f"checkpoint {str(path)!r} does not exist (expected a .pt file written by radt-lab baseline train)"
+        )
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:
-        raise ValueError(f"{path}: could not be read as a checkpoint ({type(e).__name__}); the file may be "
-                         "truncated or not a torch file") from None
+        raise ValueError(
+            f"{path}: could not be read as a checkpoint ({type(e).__name__}); the file may be "
+            "truncated or not a torch file"
+        ) from None
     if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
         got = ckpt.get("format") if isinstance(ckpt, dict) else type(ckpt).__name__
         raise ValueError(f"{path}: not a baseline checkpoint (expected 'format': {CHECKPOINT_FORMAT!r}, got {got!r})")
     if ckpt.get("version") != CHECKPOINT_VERSION:
-        raise ValueError(f"{path}: baseline checkpoint version {ckpt.get('version')!r}; this radt reads "
-                         f"version {CHECKPOINT_VERSION}")
+        raise ValueError(
+            f"{path}: baseline checkpoint version {ckpt.get('version')!r}; this radt reads version {CHECKPOINT_VERSION}"
+        )
     return ckpt
 
 
@@ -207,8 +224,13 @@ class GoalPolicy:
     def from_checkpoint_dict(cls, ckpt: dict[str, Any]) -> "GoalPolicy":
         """This class's policy from a checkpoint dict (an algorithm's Policy overrides it to read its
         other networks from ckpt["extra"])."""
-        return cls(load_actor(ckpt["actor_dims"], ckpt["actor"]), BaselineTask(**ckpt["task"]), ckpt.get("algo", ""),
-                   ckpt.get("step", 0), ckpt.get("config"))
+        return cls(
+            load_actor(ckpt["actor_dims"], ckpt["actor"]),
+            BaselineTask(**ckpt["task"]),
+            ckpt.get("algo", ""),
+            ckpt.get("step", 0),
+            ckpt.get("config"),
+        )
 
     def reset(self, goal, boxes, box_mask=None, z: int = 1):
         goal = np.asarray(goal, np.float32)
@@ -259,26 +281,43 @@ def load_policy(source: str | Path | dict[str, Any]) -> GoalPolicy:
 
 # -- the run folder: start, checkpoint + evaluate, finish -----------------------------------------
 
-def checkpoint_and_evaluate(run_dir: Path, ckpt: dict, policy: GoalPolicy, episodes: int,
-                            log: runs.MetricsLog, evals: list[dict]) -> dict[str, Any]:
+
+def checkpoint_and_evaluate(
+    run_dir: Path, ckpt: dict, policy: GoalPolicy, episodes: int, log: runs.MetricsLog, evals: list[dict]
+) -> dict[str, Any]:
     """Write checkpoints/step-N.pt, evaluate it on the run's own setting (evaluation seed 0, as radt's
     trainer does), log the eval line, update chosen.json by radt's selection rule."""
     step = ckpt["step"]
     rel = runs.RunDir.checkpoint_name(step)
     torch_save(run_dir / rel, ckpt)
     t0 = time.time()
-    s = evaluate_setting(policy, policy.task.env, policy.task.env_options(), episodes=episodes, seeds=[0],
-                         env_kwargs=policy.task.env_kwargs() or None)
-    ev = {"kind": "eval", "step": step, "checkpoint": rel, "mnc": s["mnc"], "success_rate": s["success_rate"],
-          "setting": s["setting"], "episodes": episodes, "eval_seconds": round(time.time() - t0, 2)}
+    s = evaluate_setting(
+        policy,
+        policy.task.env,
+        policy.task.env_options(),
+        episodes=episodes,
+        seeds=[0],
+        env_kwargs=policy.task.env_kwargs() or None,
+    )
+    ev = {
+        "kind": "eval",
+        "step": step,
+        "checkpoint": rel,
+        "mnc": s["mnc"],
+        "success_rate": s["success_rate"],
+        "setting": s["setting"],
+        "episodes": episodes,
+        "eval_seconds": round(time.time() - t0, 2),
+    }
     log.write(ev)
     evals.append(ev)
     write_json(runs.RunDir(run_dir).chosen, runs.select_checkpoint(evals))
     return ev
 
 
-def train_run(cfg, algo_name: str, make_algo: Callable[[BaselineTask, int, BaselineData], Any],
-              progress: bool = True) -> Path:
+def train_run(
+    cfg, algo_name: str, make_algo: Callable[[BaselineTask, int, BaselineData], Any], progress: bool = True
+) -> Path:
     """The loop every baseline shares: data -> its augmented view -> `algo.update(batch)` for
     cfg.train.steps updates, train lines every log_every, a checkpoint + evaluation every ckpt_every
     (and at a train.max_minutes stop), radt's selection rule at the end. `make_algo(task, action_dim,
@@ -289,8 +328,10 @@ def train_run(cfg, algo_name: str, make_algo: Callable[[BaselineTask, int, Basel
     progress bar). Each checkpoint is evaluated as the policy `load_policy` builds from it."""
     task = cfg.env.task()
     if not Path(cfg.data.path).is_dir():
-        raise FileNotFoundError(f"data.path {cfg.data.path}: no such dataset folder; collect it with "
-                                f"`radt-lab collect {task.env} --out {cfg.data.path}` (or point data.path=... at one)")
+        raise FileNotFoundError(
+            f"data.path {cfg.data.path}: no such dataset folder; collect it with "
+            f"`radt-lab collect {task.env} --out {cfg.data.path}` (or point data.path=... at one)"
+        )
     ds = Dataset.load(cfg.data.path)
     if ds.spec.name != task.env:
         raise ConfigError(f"data.path {cfg.data.path} holds {ds.spec.name!r} data but env.name={task.env!r}")
@@ -319,12 +360,26 @@ def _train_loop(cfg, algo_name, make_algo, task: BaselineTask, ds, run_dir: Path
     algo = make_algo(task, ds.spec.action_dim, data)
     algo.set_normalizers(*data.stats())
     log = runs.MetricsLog(runs.RunDir(run_dir).metrics)
-    log.write({"kind": "info", "step": 0, "algo": algo_name, "obstacle_seconds": round(time.time() - t0, 2),
-               "state_dim": task.state_dim, "episodes": len(data),
-               "parameters": sum(p.numel() for n in algo.nets for p in n.parameters())})
+    log.write(
+        {
+            "kind": "info",
+            "step": 0,
+            "algo": algo_name,
+            "obstacle_seconds": round(time.time() - t0, 2),
+            "state_dim": task.state_dim,
+            "episodes": len(data),
+            "parameters": sum(p.numel() for n in algo.nets for p in n.parameters()),
+        }
+    )
     cfg_d = to_dict(cfg)
-    bar = tqdm(total=tc.steps, desc=f"{algo_name} {run_dir.name}", unit="step", disable=not progress,
-               dynamic_ncols=True, smoothing=0)  # the mean training rate, as radt's trainer shows it
+    bar = tqdm(
+        total=tc.steps,
+        desc=f"{algo_name} {run_dir.name}",
+        unit="step",
+        disable=not progress,
+        dynamic_ncols=True,
+        smoothing=0,
+    )  # the mean training rate, as radt's trainer shows it
     evals: list[dict] = []
     t_start = t_window = time.time()
     step = 0
@@ -335,8 +390,15 @@ def _train_loop(cfg, algo_name, make_algo, task: BaselineTask, ds, run_dir: Path
             bar.update(1)
             if step % tc.log_every == 0 or step == tc.steps:
                 now = time.time()
-                log.write({"kind": "train", "step": step, **parts, "steps_per_s": tc.log_every / max(now - t_window, 1e-9),
-                           "wall_time": now - t_start})
+                log.write(
+                    {
+                        "kind": "train",
+                        "step": step,
+                        **parts,
+                        "steps_per_s": tc.log_every / max(now - t_window, 1e-9),
+                        "wall_time": now - t_start,
+                    }
+                )
                 t_window = now
                 bar.set_postfix({k: f"{v:.3f}" for k, v in algo.progress(parts).items()})
                 runs.set_status(run_dir, "running", step=step)
@@ -350,7 +412,9 @@ def _train_loop(cfg, algo_name, make_algo, task: BaselineTask, ds, run_dir: Path
                 paused = time.time() - t_ckpt  # not training: out of the bar's rate and the next steps_per_s
                 runs.pause_bar(bar, paused)
                 t_window += paused
-                bar.write(f"step {step}: MNC {ev['mnc']:.4f}  SR {ev['success_rate']:.3f}  (chosen: step {chosen['step']})")
+                bar.write(
+                    f"step {step}: MNC {ev['mnc']:.4f}  SR {ev['success_rate']:.3f}  (chosen: step {chosen['step']})"
+                )
             if out_of_time:
                 print(f"train.max_minutes={tc.max_minutes:g}: stopping at step {step} of {tc.steps}", file=sys.stderr)
                 break
@@ -370,8 +434,10 @@ def finish_run(run_dir: Path, evals: list[dict], step: int, wall_time: float) ->
 
 # -- `radt-lab baseline eval RUN` (and `radt-lab eval` on a baseline run) ------------------------------
 
-def evaluate_run(target: str | Path, episodes: int = 60, seeds=(0,), out: str | Path | None = None,
-                 print_table: bool = True) -> dict[str, Any]:
+
+def evaluate_run(
+    target: str | Path, episodes: int = 60, seeds=(0,), out: str | Path | None = None, print_table: bool = True
+) -> dict[str, Any]:
     """Evaluate a baseline run (its model.pt, else its newest checkpoint) or checkpoint on the setting it
     was trained for; write eval/<suite>-<checkpoint>.json and .md as `radt-lab eval` does, where the
     suite is `in_dist` for the paper's training setting (maze 1 circle, fetch width 0.16), else `trained`."""
@@ -379,14 +445,24 @@ def evaluate_run(target: str | Path, episodes: int = 60, seeds=(0,), out: str | 
     policy = load_policy(ckpt)
     task = policy.task
     t0 = time.time()
-    setting = evaluate_setting(policy, task.env, task.env_options(), episodes=episodes, seeds=list(seeds),
-                               env_kwargs=task.env_kwargs() or None)
+    setting = evaluate_setting(
+        policy, task.env, task.env_options(), episodes=episodes, seeds=list(seeds), env_kwargs=task.env_kwargs() or None
+    )
     sp = task.spec
     # the paper's training setting has passable regions: an impassable run is never in_dist
     suite = "in_dist" if task.env_options()[sp.suite_key] == sp.suite_values[0] and not task.impassable else "trained"
-    result = {"settings": [setting], "env": task.env, "suite": suite, "prompt": "task", "episodes": episodes,
-              "seeds": list(seeds), "seconds": round(time.time() - t0, 2), "algo": policy.algo,
-              "checkpoint": str(ckpt), "step": policy.step}
+    result = {
+        "settings": [setting],
+        "env": task.env,
+        "suite": suite,
+        "prompt": "task",
+        "episodes": episodes,
+        "seeds": list(seeds),
+        "seconds": round(time.time() - t0, 2),
+        "algo": policy.algo,
+        "checkpoint": str(ckpt),
+        "step": policy.step,
+    }
     if task.impassable:
         result["impassable"] = True
     out_dir = Path(out) if out else (runs.RunDir(run_dir).eval_dir if run_dir else ckpt.parent / runs.RunDir.EVAL)
@@ -396,8 +472,9 @@ def evaluate_run(target: str | Path, episodes: int = 60, seeds=(0,), out: str | 
     write_json(out_dir / f"{stem}.json", result)
     from radt.io import atomic_write
 
-    atomic_write(out_dir / f"{stem}.md", lambda f: f.write(f"# {policy.algo} {task.env} {suite} — {ckpt}\n\n{table}\n"),
-                 mode="w")
+    atomic_write(
+        out_dir / f"{stem}.md", lambda f: f.write(f"# {policy.algo} {task.env} {suite} — {ckpt}\n\n{table}\n"), mode="w"
+    )
     if print_table:
         print(table)
         print(f"\nwrote {out_dir / (stem + '.json')}, {out_dir / (stem + '.md')}")

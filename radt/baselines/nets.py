@@ -41,8 +41,13 @@ class Actor(nn.Module):
 
     def __init__(self, obs_dim: int, goal_dim: int, action_dim: int, hidden: int = 256, layers: int = 3):
         super().__init__()
-        self.dims = {"obs_dim": obs_dim, "goal_dim": goal_dim, "action_dim": action_dim, "hidden": hidden,
-                     "layers": layers}
+        self.dims = {
+            "obs_dim": obs_dim,
+            "goal_dim": goal_dim,
+            "action_dim": action_dim,
+            "hidden": hidden,
+            "layers": layers,
+        }
         self.obs_norm, self.goal_norm = Normalizer(obs_dim), Normalizer(goal_dim)
         self.net = mlp(obs_dim + goal_dim, action_dim, hidden, layers)
 

@@ -72,7 +72,7 @@ from radt.baselines.wgcsl import WGCSL, WGCSLSection
 from radt.config import ConfigError
 
 ALGO = "rbsl"
-CAO_Q_THRES = 1.5 * (1 - 0.98 ** 50) / (1 - 0.98) / 50  # 0.954: Cao's switch threshold at gamma 0.98
+CAO_Q_THRES = 1.5 * (1 - 0.98**50) / (1 - 0.98) / 50  # 0.954: Cao's switch threshold at gamma 0.98
 
 
 def _need(ok: bool, name: str, expected: str, value) -> None:
@@ -122,17 +122,36 @@ class RbSLSection:
 
     def goal_section(self) -> WGCSLSection:
         """The goal agent's WGCSL settings."""
-        return WGCSLSection(gamma=self.gamma, hidden=self.hidden, layers=self.layers, lr_actor=self.lr_actor,
-                            lr_critic=self.lr_critic, polyak=self.polyak, adv_clip=self.adv_clip,
-                            baw_max=self.baw_max, baw_delta=self.baw_delta, baw_queue=self.baw_queue,
-                            baw_floor=self.baw_floor)
+        return WGCSLSection(
+            gamma=self.gamma,
+            hidden=self.hidden,
+            layers=self.layers,
+            lr_actor=self.lr_actor,
+            lr_critic=self.lr_critic,
+            polyak=self.polyak,
+            adv_clip=self.adv_clip,
+            baw_max=self.baw_max,
+            baw_delta=self.baw_delta,
+            baw_queue=self.baw_queue,
+            baw_floor=self.baw_floor,
+        )
 
     def recovery_section(self) -> AMLagSection:
         """The recovery agent's AM-Lag settings: lambda held at recovery_lambda (no dual ascent)."""
-        return AMLagSection(gamma=self.gamma, hidden=self.hidden, layers=self.layers, lr_actor=self.lr_actor,
-                            lr_critic=self.lr_critic, polyak=self.polyak, n_negatives=self.n_negatives,
-                            neg_weight=self.neg_weight, cost_limit=self.switch_threshold,
-                            lambda_init=self.recovery_lambda, lambda_lr=0.0, lambda_max=self.recovery_lambda)
+        return AMLagSection(
+            gamma=self.gamma,
+            hidden=self.hidden,
+            layers=self.layers,
+            lr_actor=self.lr_actor,
+            lr_critic=self.lr_critic,
+            polyak=self.polyak,
+            n_negatives=self.n_negatives,
+            neg_weight=self.neg_weight,
+            cost_limit=self.switch_threshold,
+            lambda_init=self.recovery_lambda,
+            lambda_lr=0.0,
+            lambda_max=self.recovery_lambda,
+        )
 
 
 @dataclass
@@ -147,6 +166,7 @@ def load(path: str | Path | None = None, overrides=()) -> Config:
 
 
 # -- the goal agent: WGCSL whose actor also climbs Q -----------------------------------------------
+
 
 class GoalAgent(WGCSL):
     """WGCSL with the TD3+BC-style Q term in its actor loss; everything else is WGCSL's update."""
@@ -164,18 +184,24 @@ class GoalAgent(WGCSL):
         # an all-zero critic from dividing by zero)
         lam = self.alpha / q.detach().abs().mean().clamp_min(1e-8)
         q_term = lam * q.mean()
-        return bc - q_term, {"bc_loss": bc.item(), "q_pi": float(q.detach().mean()), "q_lambda": float(lam),
-                             "q_term": q_term.item()}
+        return bc - q_term, {
+            "bc_loss": bc.item(),
+            "q_pi": float(q.detach().mean()),
+            "q_lambda": float(lam),
+            "q_term": q_term.item(),
+        }
 
 
 # -- both agents and one training step ------------------------------------------------------------
+
 
 class RbSL:
     """The goal agent, the recovery agent and its cost-filtered data. `update(batch)` takes a batch of
     the full data (BaselineData.sample's dict) and draws the recovery agent's batches itself."""
 
-    def __init__(self, obs_dim: int, goal_dim: int, action_dim: int, cfg: RbSLSection,
-                 recovery_data: BaselineData, seed: int = 0):
+    def __init__(
+        self, obs_dim: int, goal_dim: int, action_dim: int, cfg: RbSLSection, recovery_data: BaselineData, seed: int = 0
+    ):
         self.cfg = cfg
         self.goal = GoalAgent(obs_dim, goal_dim, action_dim, cfg.goal_section(), cfg.alpha)
         self.recovery = AMLag(obs_dim, goal_dim, action_dim, cfg.recovery_section())
@@ -203,30 +229,54 @@ class RbSL:
             rec = self.recovery.update(self.recovery_data.sample(self.rng, n))
         parts.update({f"recovery_{k}": v for k, v in rec.items() if k not in ("loss", "lambda_next")})
         qc, switched = self.switch_rows(batch["obs"], batch["goal"])
-        parts.update({"qc_goal_mean": float(qc.mean()), "qc_goal_p90": float(np.percentile(qc, 90)),
-                      "switch_rate": float(switched.mean()), "recovery_episodes": len(self.recovery_data)})
+        parts.update(
+            {
+                "qc_goal_mean": float(qc.mean()),
+                "qc_goal_p90": float(np.percentile(qc, 90)),
+                "switch_rate": float(switched.mean()),
+                "recovery_episodes": len(self.recovery_data),
+            }
+        )
         return parts
 
     @staticmethod
     def progress(parts: dict[str, float]) -> dict[str, float]:
-        return {"actor": parts["actor_loss"], "critic": parts["critic_loss"], "qc": parts["qc_goal_mean"],
-                "switch": parts["switch_rate"]}
+        return {
+            "actor": parts["actor_loss"],
+            "critic": parts["critic_loss"],
+            "qc": parts["qc_goal_mean"],
+            "switch": parts["switch_rate"],
+        }
 
     def extra_state(self) -> dict[str, dict]:
         """The checkpoint's `extra`: the goal critic and the recovery agent's three networks."""
-        return {"critic": self.goal.critic.state_dict(), "recovery_actor": self.recovery.actor.state_dict(),
-                "recovery_critic": self.recovery.critic.state_dict(),
-                "recovery_cost_critic": self.recovery.cost_critic.state_dict()}
+        return {
+            "critic": self.goal.critic.state_dict(),
+            "recovery_actor": self.recovery.actor.state_dict(),
+            "recovery_critic": self.recovery.critic.state_dict(),
+            "recovery_cost_critic": self.recovery.cost_critic.state_dict(),
+        }
 
 
 # -- the policy: the goal actor, switched to the recovery actor where its cost critic says so -------
+
 
 class RbSLPolicy(GoalPolicy):
     """GoalPolicy whose act() applies RbSL's switch. After each act(), `last_switched` (B,) bool says
     which rows took the recovery action and `last_qc` (B,) holds Qc_recovery(s, pi_goal(s, g), g)."""
 
-    def __init__(self, actor: Actor, task: BaselineTask, algo: str = ALGO, step: int = 0, config: dict | None = None,
-                 *, recovery_actor: Actor, cost_critic: Critic, switch_threshold: float = CAO_Q_THRES):
+    def __init__(
+        self,
+        actor: Actor,
+        task: BaselineTask,
+        algo: str = ALGO,
+        step: int = 0,
+        config: dict | None = None,
+        *,
+        recovery_actor: Actor,
+        cost_critic: Critic,
+        switch_threshold: float = CAO_Q_THRES,
+    ):
         super().__init__(actor, task, algo, step, config)
         self.recovery_actor, self.cost_critic = recovery_actor.eval(), cost_critic.eval()
         self.switch_threshold = float(switch_threshold)
@@ -238,14 +288,23 @@ class RbSLPolicy(GoalPolicy):
         extra, dims = ckpt.get("extra") or {}, ckpt["actor_dims"]
         missing = {"recovery_actor", "recovery_cost_critic"} - set(extra)
         if missing:
-            raise ValueError(f"an {ckpt.get('algo')!r} checkpoint without {sorted(missing)} in its extra networks: "
-                             "not one rbsl.train wrote")
+            raise ValueError(
+                f"an {ckpt.get('algo')!r} checkpoint without {sorted(missing)} in its extra networks: "
+                "not one rbsl.train wrote"
+            )
         cost_critic = Critic(**dims)
         cost_critic.load_state_dict(extra["recovery_cost_critic"])
         threshold = ((ckpt.get("config") or {}).get(ALGO) or {}).get("switch_threshold", CAO_Q_THRES)
-        return cls(load_actor(dims, ckpt["actor"]), BaselineTask(**ckpt["task"]), ckpt.get("algo", ALGO),
-                   ckpt.get("step", 0), ckpt.get("config"), recovery_actor=load_actor(dims, extra["recovery_actor"]),
-                   cost_critic=cost_critic, switch_threshold=threshold)
+        return cls(
+            load_actor(dims, ckpt["actor"]),
+            BaselineTask(**ckpt["task"]),
+            ckpt.get("algo", ALGO),
+            ckpt.get("step", 0),
+            ckpt.get("config"),
+            recovery_actor=load_actor(dims, extra["recovery_actor"]),
+            cost_critic=cost_critic,
+            switch_threshold=threshold,
+        )
 
     def reset(self, goal, boxes, box_mask=None, z: int = 1):
         super().reset(goal, boxes, box_mask, z)
@@ -268,11 +327,18 @@ Policy = RbSLPolicy  # what common.load_policy builds for an rbsl checkpoint
 
 # -- training ------------------------------------------------------------------------------------
 
+
 def train(cfg: Config, progress: bool = True) -> Path:
     """Train RbSL on cfg.data.path for cfg.train.steps steps (common.train_run's loop), each one goal
     update and rbsl.recovery_updates recovery updates; returns the run directory."""
-    return train_run(cfg, ALGO, lambda task, action_dim, data: RbSL(task.state_dim, task.goal_dim, action_dim, cfg.rbsl,
-                                                                    data.cost_episodes(), cfg.train.seed), progress)
+    return train_run(
+        cfg,
+        ALGO,
+        lambda task, action_dim, data: RbSL(
+            task.state_dim, task.goal_dim, action_dim, cfg.rbsl, data.cost_episodes(), cfg.train.seed
+        ),
+        progress,
+    )
 
 
 def run(config: str | Path | None, overrides=(), progress: bool = True) -> Path:

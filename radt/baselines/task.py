@@ -45,6 +45,7 @@ FETCH_STATE_DIM = 10
 @dataclass(frozen=True)
 class BaselineTask:
     """Which augmented state and cost: the env, how many regions (maze), how wide the cube (fetch)."""
+
     env: str
     n_avoid: int = 1  # maze: circles in the state; fetch: always 1
     box_width: float = 0.16  # fetch: the cube's edge, which only the cost knows
@@ -52,13 +53,16 @@ class BaselineTask:
 
     def __post_init__(self):
         if self.env not in baseline_envs():
-            raise ValueError(f"env {self.env!r}: the baselines run on {' or '.join(baseline_envs())} "
-                             "(the others have no augmented-state baseline in the paper)")
+            raise ValueError(
+                f"env {self.env!r}: the baselines run on {' or '.join(baseline_envs())} "
+                "(the others have no augmented-state baseline in the paper)"
+            )
         if isinstance(self.n_avoid, bool) or not isinstance(self.n_avoid, (int, np.integer)) or self.n_avoid < 1:
             raise ValueError(f"n_avoid: expected an integer >= 1, got {self.n_avoid!r}")
         if self.regions == "box" and self.n_avoid != 1:
-            raise ValueError(f"n_avoid={self.n_avoid}: FetchReachObstacle's baselines see one box (19 dims); "
-                             "use n_avoid=1")
+            raise ValueError(
+                f"n_avoid={self.n_avoid}: FetchReachObstacle's baselines see one box (19 dims); use n_avoid=1"
+            )
         if not (np.isfinite(self.box_width) and self.box_width > 0):
             raise ValueError(f"box_width: expected a finite number > 0, got {self.box_width!r}")
         if not isinstance(self.impassable, (bool, np.bool_)):
@@ -116,7 +120,7 @@ def cost(task: BaselineTask, states: np.ndarray, centres: np.ndarray) -> np.ndar
     pos = np.asarray(states, np.float64)[..., list(task.region_dims)][..., None, :]  # (..., 1, k)
     d = pos - np.asarray(centres, np.float64)  # (..., n, k)
     if task.regions == "circles":
-        inside = (d * d).sum(-1) <= AVOID_RADIUS ** 2
+        inside = (d * d).sum(-1) <= AVOID_RADIUS**2
     else:
         inside = np.all(np.abs(d) <= task.box_width / 2 + 1e-9, axis=-1)
     return inside.any(-1).astype(np.float32)
@@ -134,9 +138,11 @@ def centres_from_boxes(task: BaselineTask, boxes: np.ndarray, box_mask: np.ndarr
     for i in range(len(boxes)):
         b = boxes[i][mask[i]]
         if len(b) != task.n_avoid:
-            raise ValueError(f"episode {i}: the prompt has {len(b)} avoid region(s), but this baseline was trained "
-                             f"with {task.n_avoid} in its state ({task.env}); retrain it for {len(b)} (the paper's "
-                             "baselines are retrained per setting)")
+            raise ValueError(
+                f"episode {i}: the prompt has {len(b)} avoid region(s), but this baseline was trained "
+                f"with {task.n_avoid} in its state ({task.env}); retrain it for {len(b)} (the paper's "
+                "baselines are retrained per setting)"
+            )
         out[i] = (b[:, dims] + b[:, [d + j for j in dims]]) / 2
     return out
 
@@ -173,20 +179,28 @@ def stored_centres(task: BaselineTask, ds: Dataset) -> np.ndarray | None:
     stored = ds.meta.get("avoid_regions")
     if stored is None:
         if task.impassable:
-            raise ValueError(f"dataset {where}: collected without obstacles, but env.impassable=true needs data "
-                             f"collected among solid ones: `radt-lab collect {task.env} --impassable --out ...`")
+            raise ValueError(
+                f"dataset {where}: collected without obstacles, but env.impassable=true needs data "
+                f"collected among solid ones: `radt-lab collect {task.env} --impassable --out ...`"
+            )
         return None
     if not task.impassable:
-        raise ValueError(f"dataset {where}: collected among solid obstacles (radt-lab collect --impassable); set "
-                         "env.impassable=true to train in that setting, or use data collected without them")
+        raise ValueError(
+            f"dataset {where}: collected among solid obstacles (radt-lab collect --impassable); set "
+            "env.impassable=true to train in that setting, or use data collected without them"
+        )
     centres = np.asarray(stored["centres"], np.float32)
     want = (len(ds), task.n_avoid, task.goal_dim)
     if centres.shape != want:
-        raise ValueError(f"dataset {where}: its stored regions have shape {centres.shape}, this task needs {want} "
-                         f"(episodes, {'n_avoid' if task.regions == 'circles' else 'boxes'}, dims)")
+        raise ValueError(
+            f"dataset {where}: its stored regions have shape {centres.shape}, this task needs {want} "
+            f"(episodes, {'n_avoid' if task.regions == 'circles' else 'boxes'}, dims)"
+        )
     if task.regions == "box" and not np.isclose(stored.get("width", np.nan), task.box_width):
-        raise ValueError(f"dataset {where}: collected with solid boxes of width {stored.get('width')}, the task's "
-                         f"env.box_width is {task.box_width}")
+        raise ValueError(
+            f"dataset {where}: collected with solid boxes of width {stored.get('width')}, the task's "
+            f"env.box_width is {task.box_width}"
+        )
     return centres
 
 
@@ -241,14 +255,18 @@ class BaselineData:
         recovery buffer): same task, same regions per episode, the kept episodes in their order."""
         keep = np.flatnonzero(self.episode_costs() > 0)
         if not len(keep) and self.task.impassable:
-            raise ValueError(f"dataset {self.source}: none of its {len(self)} episodes enters an avoid region, as "
-                             "expected with solid obstacles (the cost counts being inside one), so there is no "
-                             "cost-filtered data to train a recovery policy on. Cao et al.'s cost also counts a "
-                             "0.06 margin around the obstacle; radt's envs do not")
+            raise ValueError(
+                f"dataset {self.source}: none of its {len(self)} episodes enters an avoid region, as "
+                "expected with solid obstacles (the cost counts being inside one), so there is no "
+                "cost-filtered data to train a recovery policy on. Cao et al.'s cost also counts a "
+                "0.06 margin around the obstacle; radt's envs do not"
+            )
         if not len(keep):
-            raise ValueError(f"dataset {self.source}: none of its {len(self)} episodes enters an avoid region "
-                             f"({self.task.env}, obstacle regions as drawn), so there is no cost-filtered data to "
-                             "train a recovery policy on; draw other regions (data.obstacle_seed) or collect more")
+            raise ValueError(
+                f"dataset {self.source}: none of its {len(self)} episodes enters an avoid region "
+                f"({self.task.env}, obstacle regions as drawn), so there is no cost-filtered data to "
+                "train a recovery policy on; draw other regions (data.obstacle_seed) or collect more"
+            )
         sub = copy.copy(self)
         sub.states, sub.actions = self.states[keep], self.actions[keep]
         sub.lengths, sub.centres = self.lengths[keep], self.centres[keep]
@@ -282,11 +300,17 @@ class BaselineData:
         c = self.centres[e]
         goal = self.states[e, future][:, dims]
         gap = s2[:, dims] - goal
-        reward = ((gap * gap).sum(-1) <= self.spec.success_distance ** 2).astype(np.float32)
+        reward = ((gap * gap).sum(-1) <= self.spec.success_distance**2).astype(np.float32)
         return {
-            "obs": augment(self.task, s, c), "next_obs": augment(self.task, s2, c), "action": self.actions[e, t],
-            "goal": goal.astype(np.float32), "offset": (future - t).astype(np.float32), "reward": reward,
-            "cost": cost(self.task, s2, c), "episode": e, "t": t,
+            "obs": augment(self.task, s, c),
+            "next_obs": augment(self.task, s2, c),
+            "action": self.actions[e, t],
+            "goal": goal.astype(np.float32),
+            "offset": (future - t).astype(np.float32),
+            "reward": reward,
+            "cost": cost(self.task, s2, c),
+            "episode": e,
+            "t": t,
         }
 
 

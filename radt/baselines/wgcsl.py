@@ -60,11 +60,15 @@ class WGCSLSection:
         if not 0 <= self.polyak < 1:
             raise ConfigError(f"wgcsl.polyak: expected 0 <= polyak < 1, got {self.polyak!r}")
         if not 0 <= self.baw_max <= 100 or self.baw_delta < 0:
-            raise ConfigError(f"wgcsl.baw_max / baw_delta: expected a percentile in [0, 100] and a rise >= 0, got "
-                              f"{self.baw_max!r} / {self.baw_delta!r}")
+            raise ConfigError(
+                f"wgcsl.baw_max / baw_delta: expected a percentile in [0, 100] and a rise >= 0, got "
+                f"{self.baw_max!r} / {self.baw_delta!r}"
+            )
         if not 0 <= self.baw_floor <= 1 or self.adv_clip <= 0:
-            raise ConfigError(f"wgcsl.baw_floor / adv_clip: expected a floor in [0, 1] and a clip > 0, got "
-                              f"{self.baw_floor!r} / {self.adv_clip!r}")
+            raise ConfigError(
+                f"wgcsl.baw_floor / adv_clip: expected a floor in [0, 1] and a clip > 0, got "
+                f"{self.baw_floor!r} / {self.adv_clip!r}"
+            )
         if self.hidden < 1 or self.layers < 1 or self.baw_queue < 1 or self.lr_actor <= 0 or self.lr_critic <= 0:
             raise ConfigError("wgcsl.hidden, layers, baw_queue: expected >= 1 and lr_actor, lr_critic > 0")
 
@@ -82,6 +86,7 @@ def load(path: str | Path | None = None, overrides=()) -> Config:
 
 # -- the weights: the heart of WGCSL ---------------------------------------------------------------
 
+
 class BestAdvantageFilter:
     """The running percentile threshold of the best-advantage weight: a FIFO of recent advantages, and
     a percentile that starts at 0 and rises by `delta` per batch up to `max_pct`."""
@@ -93,7 +98,7 @@ class BestAdvantageFilter:
 
     def threshold(self, adv: np.ndarray) -> float:
         """Push this batch's advantages, step the percentile, return the threshold for this batch."""
-        adv = np.asarray(adv, np.float64).ravel()[-len(self.buf):]
+        adv = np.asarray(adv, np.float64).ravel()[-len(self.buf) :]
         idx = (self.head + np.arange(len(adv))) % len(self.buf)
         self.buf[idx] = adv
         self.head, self.n = (self.head + len(adv)) % len(self.buf), min(self.n + len(adv), len(self.buf))
@@ -101,11 +106,12 @@ class BestAdvantageFilter:
         return float(np.percentile(self.buf[: self.n], self.pct))
 
 
-def weights(adv: np.ndarray, offset: np.ndarray, gamma: float, threshold: float, adv_clip: float = 10.0,
-            floor: float = 0.05) -> np.ndarray:
+def weights(
+    adv: np.ndarray, offset: np.ndarray, gamma: float, threshold: float, adv_clip: float = 10.0, floor: float = 0.05
+) -> np.ndarray:
     """gamma ** offset * clip(exp(adv), 0, adv_clip) * (1 if adv >= threshold else floor), per sample."""
     adv, offset = np.asarray(adv, np.float64), np.asarray(offset, np.float64)
-    w = gamma ** offset * np.clip(np.exp(np.minimum(adv, 50.0)), 0.0, adv_clip)
+    w = gamma**offset * np.clip(np.exp(np.minimum(adv, 50.0)), 0.0, adv_clip)
     return (w * np.where(adv >= threshold, 1.0, floor)).astype(np.float32)
 
 
@@ -135,15 +141,18 @@ class WGCSL:
             net.obs_norm.set(obs_mean, obs_std)
             net.goal_norm.set(goal_mean, goal_std)
 
-    def actor_loss(self, o: torch.Tensor, g: torch.Tensor, a: torch.Tensor, w: torch.Tensor
-                   ) -> tuple[torch.Tensor, dict[str, float]]:
+    def actor_loss(
+        self, o: torch.Tensor, g: torch.Tensor, a: torch.Tensor, w: torch.Tensor
+    ) -> tuple[torch.Tensor, dict[str, float]]:
         """The weighted regression mean_i w_i ||pi(s_i, g_i) - a_i||^2 and its extra train-line figures
         (none). One method so that an algorithm built on WGCSL (RbSL's goal actor) changes only this."""
         return (w * ((self.actor(o, g) - a) ** 2).sum(-1)).mean(), {}
 
     def update(self, batch: dict[str, np.ndarray]) -> dict[str, float]:
         c = self.cfg
-        b = {k: torch.from_numpy(np.ascontiguousarray(batch[k])) for k in ("obs", "next_obs", "goal", "action", "reward")}
+        b = {
+            k: torch.from_numpy(np.ascontiguousarray(batch[k])) for k in ("obs", "next_obs", "goal", "action", "reward")
+        }
         o, o2, g, a, r = b["obs"], b["next_obs"], b["goal"], b["action"], b["reward"]
         with torch.no_grad():
             v_next = self.critic_targ(o2, g, self.actor_targ(o2, g))
@@ -164,18 +173,29 @@ class WGCSL:
         polyak(self.actor_targ, self.actor, c.polyak)
         polyak(self.critic_targ, self.critic, c.polyak)
         kept = float((adv >= thr).mean())
-        return {"loss": actor_loss.item(), "actor_loss": actor_loss.item(), "critic_loss": critic_loss.item(),
-                "q_mean": float(target.mean()), "adv_mean": float(adv.mean()), "baw_threshold": thr,
-                "baw_percentile": self.baw.pct, "baw_kept": kept, "weight_mean": float(w.mean()), **actor_parts}
+        return {
+            "loss": actor_loss.item(),
+            "actor_loss": actor_loss.item(),
+            "critic_loss": critic_loss.item(),
+            "q_mean": float(target.mean()),
+            "adv_mean": float(adv.mean()),
+            "baw_threshold": thr,
+            "baw_percentile": self.baw.pct,
+            "baw_kept": kept,
+            "weight_mean": float(w.mean()),
+            **actor_parts,
+        }
 
 
 # -- training ------------------------------------------------------------------------------------
 
+
 def train(cfg: Config, progress: bool = True) -> Path:
     """Train WGCSL on cfg.data.path for cfg.train.steps updates (common.train_run's loop);
     returns the run directory."""
-    return train_run(cfg, ALGO, lambda task, action_dim, data: WGCSL(task.state_dim, task.goal_dim, action_dim,
-                                                                     cfg.wgcsl), progress)
+    return train_run(
+        cfg, ALGO, lambda task, action_dim, data: WGCSL(task.state_dim, task.goal_dim, action_dim, cfg.wgcsl), progress
+    )
 
 
 def run(config: str | Path | None, overrides=(), progress: bool = True) -> Path:

@@ -96,6 +96,7 @@ class Drawing:
     (`exclude_geoms`: the env's attribute listing geoms to leave out, as the prompt's own boxes are
     drawn per prompt), "cell_walls" the spec's wall cells; `eye`, the 3-D view's camera (position,
     look-at) in the env's world frame."""
+
     view: str
     dims: tuple[int, ...]
     static: str = ""
@@ -107,6 +108,7 @@ class Drawing:
 class EnvEntry:
     """One environment as the pipeline knows it. Written once, in the env's own file, and read by
     the collector, the samplers, the evaluator, the recorder, the configs and the command line."""
+
     spec: ReachAvoidSpec
     # gymnasium's entry point: "module:Class" (imported only when the env is built) or a callable
     entry_point: str | Callable
@@ -144,12 +146,18 @@ DEFAULT_BASELINE_ENV = "maze"  # the baselines' (radt-lab baseline train without
 def register(e: EnvEntry) -> EnvEntry:
     """Add an environment to radt and to gymnasium (id e.spec.env_id). Registering the same name
     again replaces its entry (a test re-importing its env)."""
-    for k, allowed in (("collection", ("episodes", "walk")), ("path_route", ("straight", "corridor")),
-                       ("protocol", ("", "visitation")), ("baseline_regions", ("", "box", "circles"))):
+    for k, allowed in (
+        ("collection", ("episodes", "walk")),
+        ("path_route", ("straight", "corridor")),
+        ("protocol", ("", "visitation")),
+        ("baseline_regions", ("", "box", "circles")),
+    ):
         if getattr(e, k) not in allowed:
             raise ValueError(f"register {e.spec.name!r}: {k}={getattr(e, k)!r}; expected one of {allowed}")
     if e.collection == "walk" and not e.spec.discrete:
-        raise ValueError(f"register {e.spec.name!r}: collection='walk' draws discrete actions; {e.spec.name} is continuous")
+        raise ValueError(
+            f"register {e.spec.name!r}: collection='walk' draws discrete actions; {e.spec.name} is continuous"
+        )
     if e.path_route == "corridor" and not e.spec.cell_map:
         raise ValueError(f"register {e.spec.name!r}: path_route='corridor' follows the spec's cell_map, which is empty")
     _ENTRIES[e.spec.name] = e

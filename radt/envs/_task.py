@@ -38,9 +38,7 @@ def vector(value, size: int | tuple[int, ...], name: str) -> np.ndarray:
     except (TypeError, ValueError):
         raise ValueError(f"{name}: expected {' or '.join(map(str, sizes))} numbers, got {value!r}") from None
     if arr.ndim != 1 or arr.shape[0] not in sizes:
-        raise ValueError(
-            f"{name}: expected a vector of {' or '.join(map(str, sizes))} numbers, got shape {arr.shape}"
-        )
+        raise ValueError(f"{name}: expected a vector of {' or '.join(map(str, sizes))} numbers, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name}: every value must be finite, got {arr.tolist()}")
     return arr
@@ -82,8 +80,13 @@ def check_width(width, name: str = "box_width") -> float:
 
 
 def check_count(n, name: str) -> int:
-    if isinstance(n, (bool, np.bool_)) or not isinstance(n, (int, float, np.integer, np.floating)) \
-            or not np.isfinite(n) or n != int(n) or n < 0:
+    if (
+        isinstance(n, (bool, np.bool_))
+        or not isinstance(n, (int, float, np.integer, np.floating))
+        or not np.isfinite(n)
+        or n != int(n)
+        or n < 0
+    ):
         raise ValueError(f"{name}: must be an integer >= 0, got {n!r}")
     return int(n)
 

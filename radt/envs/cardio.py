@@ -16,15 +16,19 @@ SPEC = ReachAvoidSpec(
     state_high=np.ones(15, np.float32),
     box_dims=tuple(range(15)),
     max_episode_steps=30,
-    env_kwargs_keys=("goal",), default_steps=60_000, success_distance=0.0,
+    env_kwargs_keys=("goal",),
+    default_steps=60_000,
+    success_distance=0.0,
     limited_region="frequent_states",
 )
 
-ENTRY = register(EnvEntry(
-    spec=SPEC,
-    entry_point="radt.envs.cardiogenesis:CardiogenesisEnv",
-    collection="walk",  # appendix C.2: one random walk, split into 30-step trajectories
-    paper_sampler="limited",  # the most frequent states
-    protocol="visitation",  # section 4.3's protocol, not the zero-shot suites
-    drawing=Drawing(view="genes", dims=()),
-))
+ENTRY = register(
+    EnvEntry(
+        spec=SPEC,
+        entry_point="radt.envs.cardiogenesis:CardiogenesisEnv",
+        collection="walk",  # appendix C.2: one random walk, split into 30-step trajectories
+        paper_sampler="limited",  # the most frequent states
+        protocol="visitation",  # section 4.3's protocol, not the zero-shot suites
+        drawing=Drawing(view="genes", dims=()),
+    )
+)

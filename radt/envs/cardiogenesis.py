@@ -97,7 +97,9 @@ def _parse_rule(rule: str, where: str):
         if kind == "const":
             take()
             return ("const", text == "1")
-        raise BnetError(f"{where}: expected a gene name, a constant, '!' or '(', got {text or 'end of rule'!r} in {rule!r}")
+        raise BnetError(
+            f"{where}: expected a gene name, a constant, '!' or '(', got {text or 'end of rule'!r} in {rule!r}"
+        )
 
     tree = disjunction()
     if pos != len(tokens):
@@ -170,8 +172,9 @@ _INDEX = np.arange(N_STATES, dtype=np.int64)
 ALL_STATES = ((_INDEX[:, None] >> np.arange(N_GENES)) & 1).astype(np.int8)  # (2^15, 15) bits of each index
 _ALL_STATES_F32 = ALL_STATES.astype(np.float32)
 # _NEXT[g, s]: the value gene g's rule gives in state s
-_NEXT = np.stack([evaluate(RULES[g], {n: ALL_STATES[:, j].astype(bool) for j, n in enumerate(GENES)})
-                  for g in GENES]).astype(np.int64)
+_NEXT = np.stack(
+    [evaluate(RULES[g], {n: ALL_STATES[:, j].astype(bool) for j, n in enumerate(GENES)}) for g in GENES]
+).astype(np.int64)
 # _UPDATE[g, s]: the state index after setting gene g to its rule's value in state s
 _UPDATE = (_INDEX & ~(1 << np.arange(N_GENES))[:, None]) | (_NEXT << np.arange(N_GENES)[:, None])
 
@@ -233,8 +236,7 @@ class CardiogenesisEnv(gym.Env):
     metadata = {"render_modes": ["ansi"], "render_fps": 4}
     OPTIONS = ("goal", "avoid_boxes", "avoid_states", "start_state")
 
-    def __init__(self, goal="fhf_bmp2", k: int = 10, terminate_on_success: bool = True,
-                 render_mode: str | None = None):
+    def __init__(self, goal="fhf_bmp2", k: int = 10, terminate_on_success: bool = True, render_mode: str | None = None):
         self.default_goal = _bits(goal, "goal")
         self.k = _task.check_count(k, "k")
         self.terminate_on_success = bool(terminate_on_success)
@@ -323,6 +325,7 @@ class CardiogenesisEnv(gym.Env):
 # (the paper's Scenario 1) from one where there is none (its Scenario 3), and how close a policy comes.
 # ---------------------------------------------------------------------------------------------
 
+
 def _settle(values: np.ndarray, k: int) -> np.ndarray:
     """E[values(state after k asynchronous updates) | post-perturbation state], for every state: each
     update picks one of the genes uniformly, so one update averages `values` over _UPDATE's rows."""
@@ -344,8 +347,10 @@ def reach_avoid_optimum(start, goal, avoid_states=(), horizon: int = 30, k: int 
     k = _task.check_count(k, "k")
     s0 = state_to_index(_bits(start, "start"))
     g = state_to_index(_bits(goal, "goal"))
-    avoid = [state_to_index(_bits(a, f"avoid_states[{i}]")) for i, a in enumerate(
-        [avoid_states] if isinstance(avoid_states, str) else avoid_states)]
+    avoid = [
+        state_to_index(_bits(a, f"avoid_states[{i}]"))
+        for i, a in enumerate([avoid_states] if isinstance(avoid_states, str) else avoid_states)
+    ]
     flips = _INDEX[:, None] ^ (1 << np.arange(N_GENES))  # (2^15, 15): the state after flipping gene a
 
     def solve(blocked: list[int]) -> tuple[list[float], int]:
@@ -361,8 +366,14 @@ def reach_avoid_optimum(start, goal, avoid_states=(), horizon: int = 30, k: int 
 
     with_avoid, a0 = solve([a for a in avoid if a != g])
     free, _ = solve([])
-    return {"reach_avoid": with_avoid[-1], "reach": free[-1], "reach_avoid_by_step": with_avoid,
-            "reach_by_step": free, "start_is_avoid": s0 in avoid, "first_action": a0}
+    return {
+        "reach_avoid": with_avoid[-1],
+        "reach": free[-1],
+        "reach_avoid_by_step": with_avoid,
+        "reach_by_step": free,
+        "start_is_avoid": s0 in avoid,
+        "first_action": a0,
+    }
 
 
 def steps_to(by_step: list[float], p: float) -> int | None:

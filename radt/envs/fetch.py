@@ -17,17 +17,28 @@ SPEC = ReachAvoidSpec(
     state_high=f32(1.7, 1.25, 1.05, 0.05, 0.05, 0.1, 0.1, 0.1, 0.1, 0.1),
     box_dims=(0, 1, 2),
     max_episode_steps=50,
-    suite_key="box_width", suite_values=(0.16, 0.18, 0.20, 0.22, 0.24), suite_label="Box Width",
-    default_steps=2_000_000, success_distance=0.05, fixed_start=True,
+    suite_key="box_width",
+    suite_values=(0.16, 0.18, 0.20, 0.22, 0.24),
+    suite_label="Box Width",
+    default_steps=2_000_000,
+    success_distance=0.05,
+    fixed_start=True,
 )
 
-ENTRY = register(EnvEntry(
-    spec=SPEC,
-    entry_point="radt.envs.fetch_obstacle:FetchReachObstacleEnv",
-    paper_sampler="contour",  # appendix C: the hull nooks of the gripper's paths
-    baseline_regions="box",
-    # the arm's meshes off the MuJoCo model, the env's own avoid-box geoms left out (each prompt's
-    # boxes are drawn instead); the camera in metres, FetchReach's world frame
-    drawing=Drawing(view="3d", dims=(0, 1, 2), static="mujoco_bodies", exclude_geoms="box_geom_ids",
-                    eye=((2.6, 1.85, 1.25), (1.3, 0.75, 0.45))),
-))
+ENTRY = register(
+    EnvEntry(
+        spec=SPEC,
+        entry_point="radt.envs.fetch_obstacle:FetchReachObstacleEnv",
+        paper_sampler="contour",  # appendix C: the hull nooks of the gripper's paths
+        baseline_regions="box",
+        # the arm's meshes off the MuJoCo model, the env's own avoid-box geoms left out (each prompt's
+        # boxes are drawn instead); the camera in metres, FetchReach's world frame
+        drawing=Drawing(
+            view="3d",
+            dims=(0, 1, 2),
+            static="mujoco_bodies",
+            exclude_geoms="box_geom_ids",
+            eye=((2.6, 1.85, 1.25), (1.3, 0.75, 0.45)),
+        ),
+    )
+)

@@ -52,9 +52,15 @@ class _FetchReachScene(MujocoFetchReachEnv):
         spec = mujoco.MjSpec.from_file(self.fullpath)
         for i in range(DRAWN_BOXES):
             body = spec.worldbody.add_body(name=f"radt:avoid_box{i}", pos=[0.0, 0.0, -1.0])
-            body.add_geom(name=f"radt:avoid_box{i}", type=mujoco.mjtGeom.mjGEOM_BOX,
-                          size=[0.08, 0.08, 0.08], rgba=[*BOX_RGBA[:3], 0.0],
-                          contype=0, conaffinity=0, mass=0.0)
+            body.add_geom(
+                name=f"radt:avoid_box{i}",
+                type=mujoco.mjtGeom.mjGEOM_BOX,
+                size=[0.08, 0.08, 0.08],
+                rgba=[*BOX_RGBA[:3], 0.0],
+                contype=0,
+                conaffinity=0,
+                mass=0.0,
+            )
         # the rest as MujocoRobotEnv._initialize_simulation, on the model compiled from the spec
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
@@ -151,8 +157,13 @@ class FetchReachObstacleEnv(gym.Env):
 
     OPTIONS = ("goal", "avoid_boxes", "avoid_centers", "start_state", "box_width")
 
-    def __init__(self, box_width: float = 0.16, terminate_on_success: bool = True,
-                 render_mode: str | None = None, impassable: bool = False):
+    def __init__(
+        self,
+        box_width: float = 0.16,
+        terminate_on_success: bool = True,
+        render_mode: str | None = None,
+        impassable: bool = False,
+    ):
         self.task_spec = _spec("fetch")
         self.box_width = _task.check_width(box_width)
         self.terminate_on_success = bool(terminate_on_success)
@@ -215,24 +226,34 @@ class FetchReachObstacleEnv(gym.Env):
             if opts.get("avoid_centers") is not None:
                 centres = _task.points(opts["avoid_centers"], 3, "avoid_centers")
             else:
-                centres = self._sample_box_centre(state[:3].astype(np.float64), goal_state[:3], width,
-                                                  clear=self._arm_clear if self.impassable else None)
+                centres = self._sample_box_centre(
+                    state[:3].astype(np.float64),
+                    goal_state[:3],
+                    width,
+                    clear=self._arm_clear if self.impassable else None,
+                )
                 drawn = True
             avoid_boxes = _boxes.from_centroid(centres, width, low, high, self.task_spec.box_dims)
         if self.impassable and len(avoid_boxes) > DRAWN_BOXES:
-            raise ValueError(f"impassable=True: {len(avoid_boxes)} avoid regions, but the scene holds "
-                             f"{DRAWN_BOXES} box geoms that can be solid; pose at most {DRAWN_BOXES} "
-                             "(or use impassable=False, where further boxes count without being drawn)")
+            raise ValueError(
+                f"impassable=True: {len(avoid_boxes)} avoid regions, but the scene holds "
+                f"{DRAWN_BOXES} box geoms that can be solid; pose at most {DRAWN_BOXES} "
+                "(or use impassable=False, where further boxes count without being drawn)"
+            )
         lo, hi = _boxes.split(avoid_boxes)
-        fetch.show_boxes((lo[:, self._dims] + hi[:, self._dims]) / 2, (hi[:, self._dims] - lo[:, self._dims]) / 2,
-                         solid=self.impassable)
+        fetch.show_boxes(
+            (lo[:, self._dims] + hi[:, self._dims]) / 2,
+            (hi[:, self._dims] - lo[:, self._dims]) / 2,
+            solid=self.impassable,
+        )
         if self.impassable and not drawn:
             hit = fetch.box_contacts()
             if hit:  # the caller asked for these boxes: say so rather than move them
                 raise ValueError(
                     f"impassable=True: avoid region(s) {hit} cut into the arm at its start "
                     f"{np.round(state[:3], 4).tolist()} (its hand and wrist reach beyond the grip site), so "
-                    "solid boxes there would throw the arm off; pose them clear of the arm")
+                    "solid boxes there would throw the arm off; pose them clear of the arm"
+                )
         # the cost counts the gripper position only: the region is the box's (x, y, z) cube
         self._regions = np.concatenate([lo[:, self._dims], hi[:, self._dims]], axis=-1)
         self._goal_xyz = goal_state[:3].astype(np.float32)
@@ -260,8 +281,7 @@ class FetchReachObstacleEnv(gym.Env):
             out[i] = not fetch.box_contacts()
         return out
 
-    def _sample_box_centre(self, start: np.ndarray, goal: np.ndarray, width: float,
-                           clear=None) -> np.ndarray:
+    def _sample_box_centre(self, start: np.ndarray, goal: np.ndarray, width: float, clear=None) -> np.ndarray:
         """(1, 3): a point on the start->goal segment plus Gaussian noise of std width/2 per axis,
         redrawn while the box contains the start or the goal. Among valid draws one that crosses the
         straight path is preferred, so that the box is usually in the way: with FetchReach's goals
@@ -281,8 +301,10 @@ class FetchReachObstacleEnv(gym.Env):
             if valid.any():
                 crossing = valid & _boxes.contains(cubes, path[:, None]).any(axis=0)
                 return c[np.argmax(crossing if crossing.any() else valid)][None]
-        raise RuntimeError(f"could not place an avoid box of width {width} off the start {start} and goal {goal}"
-                           + (" and clear of the arm" if clear is not None else ""))
+        raise RuntimeError(
+            f"could not place an avoid box of width {width} off the start {start} and goal {goal}"
+            + (" and clear of the arm" if clear is not None else "")
+        )
 
     def task(self) -> dict:
         """The current task for drawing: goal (x, y, z), goal_state, avoid_boxes, avoid_centers,

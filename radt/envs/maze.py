@@ -28,17 +28,26 @@ SPEC = ReachAvoidSpec(
     state_high=f32(1.5, 1.5, 5.0, 5.0),
     box_dims=(0, 1),
     max_episode_steps=300,
-    suite_key="n_avoid", suite_values=(1,) + tuple(range(3, 21)), suite_label="# Avoid",
-    mnc_scale=100.0, default_steps=1_000_000, success_distance=0.45, start_radius=0.5,
-    limited_region="free_cells", cell_map=tuple(map(tuple, U_MAZE.tolist())), cell_size=CELL_SIZE,
+    suite_key="n_avoid",
+    suite_values=(1,) + tuple(range(3, 21)),
+    suite_label="# Avoid",
+    mnc_scale=100.0,
+    default_steps=1_000_000,
+    success_distance=0.45,
+    start_radius=0.5,
+    limited_region="free_cells",
+    cell_map=tuple(map(tuple, U_MAZE.tolist())),
+    cell_size=CELL_SIZE,
 )
 
-ENTRY = register(EnvEntry(
-    spec=SPEC,
-    entry_point="radt.envs.maze_obstacle:MazeObstacleEnv",
-    paper_sampler="limited",  # appendix C: the free cells, never a wall
-    path_route="corridor",  # the straight segment runs through the wall
-    on_path_eval=True,
-    baseline_regions="circles",
-    drawing=Drawing(view="2d", dims=(0, 1), static="cell_walls"),
-))
+ENTRY = register(
+    EnvEntry(
+        spec=SPEC,
+        entry_point="radt.envs.maze_obstacle:MazeObstacleEnv",
+        paper_sampler="limited",  # appendix C: the free cells, never a wall
+        path_route="corridor",  # the straight segment runs through the wall
+        on_path_eval=True,
+        baseline_regions="circles",
+        drawing=Drawing(view="2d", dims=(0, 1), static="cell_walls"),
+    )
+)

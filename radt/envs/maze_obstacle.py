@@ -49,9 +49,14 @@ class _SolidPointEnv(PointEnv):
         spec = mujoco.MjSpec.from_file(self.fullpath)
         for i in range(SOLID_CIRCLES):
             body = spec.worldbody.add_body(name=f"radt:avoid_circle{i}", pos=[0.0, 0.0, 0.0])
-            body.add_geom(name=f"radt:avoid_circle{i}", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
-                          size=[AVOID_RADIUS, CYLINDER_HALF_HEIGHT, 0.0], rgba=[*SOLID_RGBA[:3], 0.0],
-                          contype=0, conaffinity=0)
+            body.add_geom(
+                name=f"radt:avoid_circle{i}",
+                type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                size=[AVOID_RADIUS, CYLINDER_HALF_HEIGHT, 0.0],
+                rgba=[*SOLID_RGBA[:3], 0.0],
+                contype=0,
+                conaffinity=0,
+            )
         model = spec.compile()
         # as MujocoEnv._initialize_simulation: only grow the offscreen buffer
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)
@@ -89,17 +94,28 @@ class MazeObstacleEnv(gym.Env):
 
     OPTIONS = ("goal", "avoid_boxes", "avoid_centroids", "start_state", "n_avoid")
 
-    def __init__(self, n_avoid: int = 1, terminate_on_success: bool = True, render_mode: str | None = None,
-                 impassable: bool = False):
+    def __init__(
+        self,
+        n_avoid: int = 1,
+        terminate_on_success: bool = True,
+        render_mode: str | None = None,
+        impassable: bool = False,
+    ):
         self.task_spec = _spec("maze")
         self.n_avoid = _task.check_count(n_avoid, "n_avoid")
         self.terminate_on_success = bool(terminate_on_success)
         self.impassable = _check_impassable(impassable)
         if self.impassable and self.n_avoid > SOLID_CIRCLES:
-            raise ValueError(f"impassable=True: n_avoid={self.n_avoid}, but the model holds {SOLID_CIRCLES} "
-                             "cylinders that can be solid")
-        self._maze_env = PointMazeEnv(maze_map=[list(row) for row in _spec("maze").cell_map], continuing_task=False, reward_type="sparse",
-                                      render_mode=render_mode)
+            raise ValueError(
+                f"impassable=True: n_avoid={self.n_avoid}, but the model holds {SOLID_CIRCLES} "
+                "cylinders that can be solid"
+            )
+        self._maze_env = PointMazeEnv(
+            maze_map=[list(row) for row in _spec("maze").cell_map],
+            continuing_task=False,
+            reward_type="sparse",
+            render_mode=render_mode,
+        )
         if self.impassable:
             self._use_solid_point_env(render_mode)
         self.metadata = dict(self._maze_env.metadata)
@@ -122,8 +138,11 @@ class MazeObstacleEnv(gym.Env):
         so the default env stays PointMaze's own)."""
         inner = self._maze_env
         plain = inner.point_env
-        inner.point_env = _SolidPointEnv(xml_file=inner.tmp_xml_file_path, render_mode=render_mode,
-                                         default_camera_config=plain.mujoco_renderer.default_cam_config)
+        inner.point_env = _SolidPointEnv(
+            xml_file=inner.tmp_xml_file_path,
+            render_mode=render_mode,
+            default_camera_config=plain.mujoco_renderer.default_cam_config,
+        )
         plain.close()
         inner._model_names = MujocoModelNames(inner.point_env.model)
         inner.target_site_id = inner._model_names.site_name2id["target"]
@@ -190,8 +209,10 @@ class MazeObstacleEnv(gym.Env):
 
         if opts.get("avoid_boxes") is not None:
             if self.impassable:
-                raise ValueError("impassable=True: avoid regions are solid cylinders, posed as circles; give "
-                                 "avoid_centroids (or n_avoid) instead of avoid_boxes")
+                raise ValueError(
+                    "impassable=True: avoid regions are solid cylinders, posed as circles; give "
+                    "avoid_centroids (or n_avoid) instead of avoid_boxes"
+                )
             avoid_boxes = _task.policy_boxes(opts["avoid_boxes"], 4)
             centroids = None  # the cost then counts the boxes themselves
         else:
@@ -202,11 +223,13 @@ class MazeObstacleEnv(gym.Env):
             else:
                 n = self.n_avoid if opts.get("n_avoid") is None else _task.check_count(opts["n_avoid"], "n_avoid")
                 if self.impassable and n > SOLID_CIRCLES:
-                    raise ValueError(f"impassable=True: n_avoid={n}, but the model holds {SOLID_CIRCLES} cylinders "
-                                     "that can be solid")
+                    raise ValueError(
+                        f"impassable=True: n_avoid={n}, but the model holds {SOLID_CIRCLES} cylinders that can be solid"
+                    )
                 centroids = self._sample_centroids(n, start[:2], goal_state[:2])
-            avoid_boxes = _boxes.from_centroid(centroids, BOX_WIDTH, self.task_spec.state_low,
-                                               self.task_spec.state_high, self.task_spec.box_dims)
+            avoid_boxes = _boxes.from_centroid(
+                centroids, BOX_WIDTH, self.task_spec.state_low, self.task_spec.state_high, self.task_spec.box_dims
+            )
             if self.impassable:
                 inner.point_env.place_circles(centroids)
         lo, hi = _boxes.split(avoid_boxes)
@@ -233,21 +256,27 @@ class MazeObstacleEnv(gym.Env):
         state[: v.shape[0]] = v
         _task.check_in_bounds(state, self.task_spec.state_low, self.task_spec.state_high, name)
         if self.in_wall(state[:2]):
-            raise ValueError(f"{name}: (x, y) = {state[:2].tolist()} lies inside a wall of the U-maze; "
-                             f"free cells are centred at {self._free_centres.tolist()} (side {self._cell_size})")
+            raise ValueError(
+                f"{name}: (x, y) = {state[:2].tolist()} lies inside a wall of the U-maze; "
+                f"free cells are centred at {self._free_centres.tolist()} (side {self._cell_size})"
+            )
         return state
 
     def _check_solid(self, centroids: np.ndarray, start_xy: np.ndarray) -> None:
         """Posed solid circles: no more than the model holds, none over the ball at its start (the
         contact would shoot it away on the first step)."""
         if len(centroids) > SOLID_CIRCLES:
-            raise ValueError(f"impassable=True: {len(centroids)} avoid regions, but the model holds {SOLID_CIRCLES} "
-                             "cylinders that can be solid; pose at most that many")
+            raise ValueError(
+                f"impassable=True: {len(centroids)} avoid regions, but the model holds {SOLID_CIRCLES} "
+                "cylinders that can be solid; pose at most that many"
+            )
         reach = AVOID_RADIUS + self._maze_env.point_env.ball_radius
         near = np.flatnonzero(np.linalg.norm(centroids - start_xy, axis=-1) < reach)
         if len(near):
-            raise ValueError(f"impassable=True: avoid region(s) {near.tolist()} lie within {reach:g} of the start "
-                             f"{np.round(start_xy, 4).tolist()}, so their cylinders overlap the ball; move them")
+            raise ValueError(
+                f"impassable=True: avoid region(s) {near.tolist()} lie within {reach:g} of the start "
+                f"{np.round(start_xy, 4).tolist()}, so their cylinders overlap the ball; move them"
+            )
 
     def _sample_centroids(self, n: int, start_xy: np.ndarray, goal_xy: np.ndarray) -> np.ndarray:
         """n centroids uniform over the free cells (all cells have the same area), rejecting those
@@ -262,7 +291,8 @@ class MazeObstacleEnv(gym.Env):
             cells = self._free_centres[self.np_random.integers(len(self._free_centres), size=m)]
             c = cells + self.np_random.uniform(-0.5, 0.5, size=(m, 2)) * self._cell_size
             ok = (np.linalg.norm(c - start_xy, axis=-1) > start_clear) & (
-                np.linalg.norm(c - goal_xy, axis=-1) > AVOID_RADIUS)
+                np.linalg.norm(c - goal_xy, axis=-1) > AVOID_RADIUS
+            )
             found = np.concatenate([found, c[ok]])
         if len(found) < n:
             raise RuntimeError(f"could not place {n} avoid regions off the start and the goal")

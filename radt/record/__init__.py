@@ -75,9 +75,17 @@ class Recorder:
         self.close()
 
 
-def open_recorder(prefix, sinks=SINKS, *, run_name: str | None = None, app_id: str = "radt_lab",
-                  recording_id: str | None = None, env: str | None = None, timeline: str | None = None,
-                  write_footer: bool = True) -> Recorder:
+def open_recorder(
+    prefix,
+    sinks=SINKS,
+    *,
+    run_name: str | None = None,
+    app_id: str = "radt_lab",
+    recording_id: str | None = None,
+    env: str | None = None,
+    timeline: str | None = None,
+    write_footer: bool = True,
+) -> Recorder:
     """A Recorder writing `prefix`.rrd and/or `prefix`.mcap.
 
     `prefix` may be a run directory (files `recording.rrd`/`.mcap` inside it) or a path with or
@@ -99,14 +107,39 @@ def open_recorder(prefix, sinks=SINKS, *, run_name: str | None = None, app_id: s
     run_name = run_name or prefix.name
     out = []
     if "rrd" in sinks:
-        out.append(RerunSink(prefix.with_name(prefix.name + ".rrd"), app_id=app_id, recording_id=recording_id,
-                             run_name=run_name, env=env, timeline=timeline, write_footer=write_footer))
+        out.append(
+            RerunSink(
+                prefix.with_name(prefix.name + ".rrd"),
+                app_id=app_id,
+                recording_id=recording_id,
+                run_name=run_name,
+                env=env,
+                timeline=timeline,
+                write_footer=write_footer,
+            )
+        )
     if "mcap" in sinks:
         out.append(McapSink(prefix.with_name(prefix.name + ".mcap"), run_name=run_name))
     return Recorder(out)
 
 
 __all__ = [
-    "Attention", "Mesh", "Prompt", "RecordingError", "RelabelSample", "Rollout", "RolloutStep", "RunInfo",
-    "Scalars", "Scene", "Recorder", "open_recorder", "read", "encode", "decode", "episode_events", "events_equal", "SINKS",
+    "Attention",
+    "Mesh",
+    "Prompt",
+    "RecordingError",
+    "RelabelSample",
+    "Rollout",
+    "RolloutStep",
+    "RunInfo",
+    "Scalars",
+    "Scene",
+    "Recorder",
+    "open_recorder",
+    "read",
+    "encode",
+    "decode",
+    "episode_events",
+    "events_equal",
+    "SINKS",
 ]

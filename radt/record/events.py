@@ -46,7 +46,9 @@ def _array(value, dtype, ndim: int | tuple[int, ...], what: str) -> np.ndarray:
     a = np.ascontiguousarray(value, dtype=dtype)
     ndims = (ndim,) if isinstance(ndim, int) else ndim
     if a.ndim not in ndims:
-        raise ValueError(f"{what}: expected an array with {' or '.join(map(str, ndims))} dimensions, got shape {a.shape}")
+        raise ValueError(
+            f"{what}: expected an array with {' or '.join(map(str, ndims))} dimensions, got shape {a.shape}"
+        )
     return a
 
 
@@ -72,7 +74,9 @@ class RunInfo:
     @classmethod
     def current(cls, run_name: str, config: dict | None = None) -> "RunInfo":
         """RunInfo of this process: versions of the packages that shape results, and the git revision."""
-        return cls(run_name=run_name, config=dict(config or {}), versions=package_versions(), git_revision=git_revision())
+        return cls(
+            run_name=run_name, config=dict(config or {}), versions=package_versions(), git_revision=git_revision()
+        )
 
 
 @dataclass
@@ -109,7 +113,9 @@ class Mesh:
         self.color = _array(self.color, np.uint8, 1, f"Mesh({self.name}).color")
         self.normals = _optional(self.normals, np.float32, 2, f"Mesh({self.name}).normals")
         if self.vertices.shape[1] != 3 or self.faces.shape[1] != 3:
-            raise ValueError(f"Mesh({self.name}): vertices {self.vertices.shape} and faces {self.faces.shape}; expected (V, 3) and (F, 3)")
+            raise ValueError(
+                f"Mesh({self.name}): vertices {self.vertices.shape} and faces {self.faces.shape}; expected (V, 3) and (F, 3)"
+            )
         if self.faces.size and (self.faces.min() < 0 or self.faces.max() >= len(self.vertices)):
             raise ValueError(f"Mesh({self.name}).faces: indices must lie in [0, {len(self.vertices)})")
         _check_len(f"Mesh({self.name}).color", len(self.color), 4, "RGBA")
@@ -147,7 +153,9 @@ class Scene:
         self.meshes = [m if isinstance(m, Mesh) else Mesh(**m) for m in self.meshes]
         self.body_poses = _optional(self.body_poses, np.float32, 2, "Scene.body_poses")
         if self.body_poses is not None and self.body_poses.shape != (len(self.meshes), 7):
-            raise ValueError(f"Scene.body_poses: shape {self.body_poses.shape}, expected ({len(self.meshes)}, 7) wxyz+xyz")
+            raise ValueError(
+                f"Scene.body_poses: shape {self.body_poses.shape}, expected ({len(self.meshes)}, 7) wxyz+xyz"
+            )
 
 
 @dataclass
@@ -167,12 +175,16 @@ class Prompt:
         self.episode = int(self.episode)
         self.z = _z(self.z, "Prompt.z")
         if not isinstance(self.setting, dict):
-            raise ValueError(f"Prompt.setting: {self.setting!r}; expected a dict of reset options such as {{'box_width': 0.16}}")
+            raise ValueError(
+                f"Prompt.setting: {self.setting!r}; expected a dict of reset options such as {{'box_width': 0.16}}"
+            )
         self.setting = {str(k): as_jsonable(v) for k, v in self.setting.items()}
         self.goal = _array(self.goal, np.float32, 1, "Prompt.goal")
         self.avoid_boxes = _array(self.avoid_boxes, np.float32, 2, "Prompt.avoid_boxes")
         if self.avoid_boxes.shape[1] != 2 * len(self.goal):
-            raise ValueError(f"Prompt.avoid_boxes: shape {self.avoid_boxes.shape}, expected (n, {2 * len(self.goal)}) = (n, 2 d_s)")
+            raise ValueError(
+                f"Prompt.avoid_boxes: shape {self.avoid_boxes.shape}, expected (n, {2 * len(self.goal)}) = (n, 2 d_s)"
+            )
         self.box_dims = tuple(int(d) for d in self.box_dims)
 
 
@@ -225,7 +237,9 @@ class Rollout:
             _check_len(f"Rollout.{name}", len(getattr(self, name)), T, f"T = len(states) - 1 = {T}")
         self.body_poses = _optional(self.body_poses, np.float32, 3, "Rollout.body_poses")
         if self.body_poses is not None and (len(self.body_poses) != T + 1 or self.body_poses.shape[2] != 7):
-            raise ValueError(f"Rollout.body_poses: shape {self.body_poses.shape}, expected ({T + 1}, n_bodies, 7): one wxyz+xyz pose per state")
+            raise ValueError(
+                f"Rollout.body_poses: shape {self.body_poses.shape}, expected ({T + 1}, n_bodies, 7): one wxyz+xyz pose per state"
+            )
 
     @property
     def length(self) -> int:
@@ -260,11 +274,18 @@ class RelabelSample:
             if idx.size and (idx.min() < 0 or idx.max() >= len(self.points)):
                 raise ValueError(f"RelabelSample.{name}: indices must lie in [0, {len(self.points)}) (rows of points)")
             setattr(self, name, idx)
-        self.border_points = _array(np.zeros((0, 2, k)) if self.border_points is None else self.border_points,
-                                    np.float32, 3, "RelabelSample.border_points")
-        self.centroids = _array(np.zeros((0, k)) if self.centroids is None else self.centroids,
-                                np.float32, 2, "RelabelSample.centroids")
-        self.boxes = _array(np.zeros((0, 2 * k)) if self.boxes is None else self.boxes, np.float32, 2, "RelabelSample.boxes")
+        self.border_points = _array(
+            np.zeros((0, 2, k)) if self.border_points is None else self.border_points,
+            np.float32,
+            3,
+            "RelabelSample.border_points",
+        )
+        self.centroids = _array(
+            np.zeros((0, k)) if self.centroids is None else self.centroids, np.float32, 2, "RelabelSample.centroids"
+        )
+        self.boxes = _array(
+            np.zeros((0, 2 * k)) if self.boxes is None else self.boxes, np.float32, 2, "RelabelSample.boxes"
+        )
         self.box_dims = tuple(int(d) for d in self.box_dims)
 
 
@@ -286,21 +307,56 @@ class Attention:
             _check_len("Attention.tokens", len(self.tokens), self.array.shape[3], "one label per key")
 
 
-EVENT_TYPES = {cls.kind: cls for cls in (RunInfo, Scalars, Scene, Prompt, RolloutStep, Rollout, RelabelSample, Attention)}
+EVENT_TYPES = {
+    cls.kind: cls for cls in (RunInfo, Scalars, Scene, Prompt, RolloutStep, Rollout, RelabelSample, Attention)
+}
 
 
 # ---------------------------------------------------------------------------------------- codec
-def episode_events(episode: int, env: str, goal, avoid_boxes, z: int, box_dims, states, actions, costs, inside,
-                   success: bool, body_poses=None, attention=(), setting: dict | None = None) -> list:
+def episode_events(
+    episode: int,
+    env: str,
+    goal,
+    avoid_boxes,
+    z: int,
+    box_dims,
+    states,
+    actions,
+    costs,
+    inside,
+    success: bool,
+    body_poses=None,
+    attention=(),
+    setting: dict | None = None,
+) -> list:
     """One episode as events, the same for every recorder (the evaluator's and the lab's): its Prompt
     (with the evaluated `setting`'s reset options), its Rollout, then one Attention per (step,
     (L, H, K) array of the newest state's row, token labels)."""
-    out = [Prompt(episode=episode, env=env, goal=goal, avoid_boxes=avoid_boxes, z=z, box_dims=tuple(box_dims),
-                  setting=dict(setting or {})),
-           Rollout(episode=episode, env=env, states=states, actions=actions, costs=costs, inside=inside,
-                   success=bool(success), body_poses=body_poses)]
-    out += [Attention(episode=episode, step=int(t), array=np.asarray(a)[:, :, None, :], tokens=tokens)
-            for t, a, tokens in attention]
+    out = [
+        Prompt(
+            episode=episode,
+            env=env,
+            goal=goal,
+            avoid_boxes=avoid_boxes,
+            z=z,
+            box_dims=tuple(box_dims),
+            setting=dict(setting or {}),
+        ),
+        Rollout(
+            episode=episode,
+            env=env,
+            states=states,
+            actions=actions,
+            costs=costs,
+            inside=inside,
+            success=bool(success),
+            body_poses=body_poses,
+        ),
+    ]
+    out += [
+        Attention(episode=episode, step=int(t), array=np.asarray(a)[:, :, None, :], tokens=tokens)
+        for t, a, tokens in attention
+    ]
     return out
 
 
@@ -341,7 +397,9 @@ def encode(event, inline: bool = True) -> dict:
     array out (the sinks store it themselves)."""
     kind = getattr(type(event), "kind", None)
     if EVENT_TYPES.get(kind) is not type(event):
-        raise TypeError(f"not a recording event: {type(event).__name__}; expected one of {sorted(c.__name__ for c in EVENT_TYPES.values())}")
+        raise TypeError(
+            f"not a recording event: {type(event).__name__}; expected one of {sorted(c.__name__ for c in EVENT_TYPES.values())}"
+        )
     d = {"kind": kind}
     beside = None if inline else BESIDE.get(kind)
     for f in dataclasses.fields(event):
@@ -367,7 +425,9 @@ def fill_beside(d: dict, array: np.ndarray) -> dict:
     field_ = BESIDE[d["kind"]]
     shape = beside_shape(d)
     if tuple(array.shape) != shape:
-        raise RecordingError(f"{d['kind']} payload: stored {field_} has shape {tuple(array.shape)}, the payload says {shape}")
+        raise RecordingError(
+            f"{d['kind']} payload: stored {field_} has shape {tuple(array.shape)}, the payload says {shape}"
+        )
     return dict(d, **{field_: array})
 
 
@@ -376,7 +436,9 @@ def decode(d: dict):
     d = dict(d)
     cls = EVENT_TYPES.get(d.pop("kind", None))
     if cls is None:
-        raise RecordingError(f"unknown event kind in recording: {d.get('kind')!r}; expected one of {sorted(EVENT_TYPES)}")
+        raise RecordingError(
+            f"unknown event kind in recording: {d.get('kind')!r}; expected one of {sorted(EVENT_TYPES)}"
+        )
     kwargs = {k: _decode_value(v) for k, v in d.items()}
     if cls is Scalars:
         kwargs["values"] = {k: float(v) for k, v in kwargs["values"].items()}  # "nan" -> nan
@@ -400,7 +462,9 @@ def events_equal(a, b) -> bool:
             x, y = np.asarray(x), np.asarray(y)
             return x.shape == y.shape and x.dtype == y.dtype and np.array_equal(x, y, equal_nan=x.dtype.kind == "f")
         if isinstance(x, Mesh):
-            return isinstance(y, Mesh) and all(same(getattr(x, f.name), getattr(y, f.name)) for f in dataclasses.fields(x))
+            return isinstance(y, Mesh) and all(
+                same(getattr(x, f.name), getattr(y, f.name)) for f in dataclasses.fields(x)
+            )
         if isinstance(x, (list, tuple)):
             return isinstance(y, (list, tuple)) and len(x) == len(y) and all(same(p, q) for p, q in zip(x, y))
         if isinstance(x, dict):

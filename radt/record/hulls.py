@@ -17,36 +17,55 @@ import numpy as np
 from .events import RelabelSample
 
 
-def relabel_samples(samples_info, env: str, boxes=None, z=None, box_dims: tuple = (), sample_ids=None) -> list[RelabelSample]:
+def relabel_samples(
+    samples_info, env: str, boxes=None, z=None, box_dims: tuple = (), sample_ids=None
+) -> list[RelabelSample]:
     """RelabelSample events from a sampler's `info` (its "hulls" list, or that list itself: one dict
     per trajectory with `points`, `concave`, `convex`, `nooks`, `border_points`, `centroids`).
     `boxes`: (E, N, 2 d_s) relabeled boxes per trajectory (or a list of (N_i, 2 d_s)); `z`: (E,) or
     one int (default 1); `sample_ids`: (E,) numbers of the samples (default 0..E-1; the dataset rows)."""
     rows = samples_info.get("hulls") if isinstance(samples_info, dict) else samples_info
     if rows is None:
-        raise ValueError("relabel_samples: info has no 'hulls'; call sampler.sample(..., return_info=True) with the contour sampler")
+        raise ValueError(
+            "relabel_samples: info has no 'hulls'; call sampler.sample(..., return_info=True) with the contour sampler"
+        )
     rows = list(rows)
     z = np.broadcast_to(np.asarray(1 if z is None else z, np.int64), (len(rows),))
     if boxes is not None and len(boxes) != len(rows):
-        raise ValueError(f"relabel_samples: {len(boxes)} box sets for {len(rows)} trajectories; expected one per trajectory")
+        raise ValueError(
+            f"relabel_samples: {len(boxes)} box sets for {len(rows)} trajectories; expected one per trajectory"
+        )
     ids = np.arange(len(rows)) if sample_ids is None else np.asarray(sample_ids, np.int64).reshape(-1)
     if len(ids) != len(rows):
-        raise ValueError(f"relabel_samples: {len(ids)} sample_ids for {len(rows)} trajectories; expected one per trajectory")
+        raise ValueError(
+            f"relabel_samples: {len(ids)} sample_ids for {len(rows)} trajectories; expected one per trajectory"
+        )
     out = []
     for i, h in enumerate(rows):
         missing = [k for k in ("points",) if k not in h]
         if missing:
             raise ValueError(f"relabel_samples: trajectory {i} info lacks {missing}; got keys {sorted(h)}")
-        out.append(RelabelSample(
-            sample=int(ids[i]), env=env, points=h["points"], concave=h.get("concave", ()), convex=h.get("convex", ()),
-            nooks=h.get("nooks", ()), border_points=h.get("border_points"), centroids=h.get("centroids"),
-            boxes=None if boxes is None else boxes[i], z=int(z[i]), box_dims=box_dims,
-        ))
+        out.append(
+            RelabelSample(
+                sample=int(ids[i]),
+                env=env,
+                points=h["points"],
+                concave=h.get("concave", ()),
+                convex=h.get("convex", ()),
+                nooks=h.get("nooks", ()),
+                border_points=h.get("border_points"),
+                centroids=h.get("centroids"),
+                boxes=None if boxes is None else boxes[i],
+                z=int(z[i]),
+                box_dims=box_dims,
+            )
+        )
     return out
 
 
-def write_relabel_samples(samples_info, path, env: str, boxes=None, z=None, box_dims: tuple = (),
-                          sinks=("rrd",), run_info=None):
+def write_relabel_samples(
+    samples_info, path, env: str, boxes=None, z=None, box_dims: tuple = (), sinks=("rrd",), run_info=None
+):
     """Write the samples of a sampler's `info` to `path` (a prefix or .rrd/.mcap path); returns the
     files written."""
     return _write(path, env, sinks, run_info, relabel_samples(samples_info, env, boxes=boxes, z=z, box_dims=box_dims))
@@ -82,8 +101,9 @@ def dataset_relabel_samples(dataset, spec, relabel_cfg, n: int = 16, seed: int |
     ex = relabel_examples(dataset, spec, relabel_cfg, n=n, seed=seed)
     boxes = [b[m] for b, m in zip(ex["boxes"], ex["box_mask"])]  # padding slots repeat box 0
     # numbered by dataset row, so a sample can be found again in the dataset
-    return relabel_samples(ex["info"], spec.name, boxes=boxes, z=ex["z"], box_dims=tuple(spec.box_dims),
-                           sample_ids=ex["traj"])
+    return relabel_samples(
+        ex["info"], spec.name, boxes=boxes, z=ex["z"], box_dims=tuple(spec.box_dims), sample_ids=ex["traj"]
+    )
 
 
 def record_relabel_samples(dataset, spec, relabel_cfg, out, n: int = 16, seed: int | None = None, sinks=None):
@@ -93,6 +113,13 @@ def record_relabel_samples(dataset, spec, relabel_cfg, out, n: int = 16, seed: i
 
     events = dataset_relabel_samples(dataset, spec, relabel_cfg, n=n, seed=seed)
     meta = {k: v for k, v in getattr(dataset, "meta", {}).items() if k != "shapes"}
-    info = RunInfo.current(Path(out).stem, {"env": {"name": spec.name}, "dataset": as_jsonable(meta),
-                                            "relabel": as_jsonable(relabel_cfg), "samples": len(events)})
+    info = RunInfo.current(
+        Path(out).stem,
+        {
+            "env": {"name": spec.name},
+            "dataset": as_jsonable(meta),
+            "relabel": as_jsonable(relabel_cfg),
+            "samples": len(events),
+        },
+    )
     return _write(out, spec.name, sinks_for(out) if sinks is None else sinks, info, events)

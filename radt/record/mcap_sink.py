@@ -80,13 +80,22 @@ def _json_schema(cls) -> bytes:
     return json.dumps({"title": schema_name(cls.kind), "type": "object", "properties": props}).encode()
 
 
-_STEP_SCHEMA = json.dumps({
-    "title": "radt.RolloutStep", "type": "object",
-    "properties": {"episode": {"type": "integer"}, "env": {"type": "string"}, "step": {"type": "integer"},
-                   "state": {"type": "array", "items": {"type": "number"}},
-                   "action": {"type": ["array", "number", "null"]}, "cost": {"type": "number"},
-                   "inside": {"type": "array", "items": {"type": "boolean"}}, "seq": {"type": "integer"}},
-}).encode()
+_STEP_SCHEMA = json.dumps(
+    {
+        "title": "radt.RolloutStep",
+        "type": "object",
+        "properties": {
+            "episode": {"type": "integer"},
+            "env": {"type": "string"},
+            "step": {"type": "integer"},
+            "state": {"type": "array", "items": {"type": "number"}},
+            "action": {"type": ["array", "number", "null"]},
+            "cost": {"type": "number"},
+            "inside": {"type": "array", "items": {"type": "boolean"}},
+            "seq": {"type": "integer"},
+        },
+    }
+).encode()
 
 
 def _color(rgba, alpha=None):
@@ -141,10 +150,16 @@ class McapSink:
         # held while this sink writes (radt.record.state): a reader can tell a live file from a cut one
         self.path.open("ab").close()
         self._lock = WriterLock(self.path)
-        self.writer = foxglove.open_mcap(self.path, allow_overwrite=True, context=self.ctx,
-                                         writer_options=MCAPWriteOptions(chunk_size=chunk_size, profile="radt"))
-        self.writer.write_metadata("radt.format", {"version": str(FORMAT_VERSION), "foxglove_sdk": _version("foxglove-sdk"),
-                                                   "run_name": run_name or ""})
+        self.writer = foxglove.open_mcap(
+            self.path,
+            allow_overwrite=True,
+            context=self.ctx,
+            writer_options=MCAPWriteOptions(chunk_size=chunk_size, profile="radt"),
+        )
+        self.writer.write_metadata(
+            "radt.format",
+            {"version": str(FORMAT_VERSION), "foxglove_sdk": _version("foxglove-sdk"), "run_name": run_name or ""},
+        )
         self.scene = SceneUpdateChannel("/scene", context=self.ctx)
         self.tf = FrameTransformsChannel("/tf", context=self.ctx)
         self.genes = RawImageChannel("/genes", context=self.ctx)
@@ -160,8 +175,12 @@ class McapSink:
         ch = self._channels.get(kind)
         if ch is None:
             data = _STEP_SCHEMA if kind == "rollout_step" else _json_schema(EVENT_TYPES[kind])
-            ch = foxglove.Channel(topic(kind), schema=foxglove.Schema(name=schema_name(kind), encoding="jsonschema", data=data),
-                                  message_encoding="json", context=self.ctx)
+            ch = foxglove.Channel(
+                topic(kind),
+                schema=foxglove.Schema(name=schema_name(kind), encoding="jsonschema", data=data),
+                message_encoding="json",
+                context=self.ctx,
+            )
             self._channels[kind] = ch
         return ch
 
@@ -184,8 +203,9 @@ class McapSink:
         t = self._tick()
         if isinstance(event, RunInfo):
             # metadata, so Foxglove and `mcap info` show it; the reader takes the payload from here
-            self.writer.write_metadata(RUN_INFO_METADATA, {"event": payload, "run_name": event.run_name,
-                                                           "git_revision": event.git_revision})
+            self.writer.write_metadata(
+                RUN_INFO_METADATA, {"event": payload, "run_name": event.run_name, "git_revision": event.git_revision}
+            )
         else:
             self._channel(event.kind).log(payload.encode(), log_time=t)
         _DRAW[type(event)](self, event, t)
@@ -222,9 +242,22 @@ class McapSink:
             entities.append(self._entity("scene/boxes", t, cubes=cubes))
         self._bodies = [m.name for m in ev.meshes]
         for m in ev.meshes:
-            entities.append(self._entity(f"body/{m.name}", t, frame_id=m.name, frame_locked=True, triangles=[
-                TriangleListPrimitive(pose=_pose(), points=_points(m.vertices), color=_color(m.color),
-                                      indices=m.faces.reshape(-1).tolist())]))
+            entities.append(
+                self._entity(
+                    f"body/{m.name}",
+                    t,
+                    frame_id=m.name,
+                    frame_locked=True,
+                    triangles=[
+                        TriangleListPrimitive(
+                            pose=_pose(),
+                            points=_points(m.vertices),
+                            color=_color(m.color),
+                            indices=m.faces.reshape(-1).tolist(),
+                        )
+                    ],
+                )
+            )
         self.scene.log(SceneUpdate(entities=entities), log_time=t)
         if ev.body_poses is not None:
             self._log_poses(ev.body_poses, t)
@@ -232,9 +265,16 @@ class McapSink:
     def _log_poses(self, poses, t):
         rows = np.asarray(poses, np.float64).tolist()  # (n, 7): wxyz then xyz; one conversion per call
         stamp = self._stamp(t)
-        tfs = [FrameTransform(timestamp=stamp, parent_frame_id="world", child_frame_id=name,
-                              translation=Vector3(x=p[4], y=p[5], z=p[6]), rotation=Quaternion(x=p[1], y=p[2], z=p[3], w=p[0]))
-               for name, p in zip(self._body_names(len(rows)), rows)]
+        tfs = [
+            FrameTransform(
+                timestamp=stamp,
+                parent_frame_id="world",
+                child_frame_id=name,
+                translation=Vector3(x=p[4], y=p[5], z=p[6]),
+                rotation=Quaternion(x=p[1], y=p[2], z=p[3], w=p[0]),
+            )
+            for name, p in zip(self._body_names(len(rows)), rows)
+        ]
         self.tf.log(FrameTransforms(transforms=tfs), log_time=t)
 
     def _body_names(self, n):
@@ -249,33 +289,85 @@ class McapSink:
         lo, hi = ev.avoid_boxes[:, dims], ev.avoid_boxes[:, [d + i for i in dims]]
         gx, gy, gz = _xyz(ev.goal[dims])
         r = 0.04 if view == "3d" else 0.1
-        self.scene.log(SceneUpdate(entities=[
-            self._entity(f"episode/{ev.episode}/avoid", t, cubes=_cubes(lo, hi, _color((230, 60, 60, 255), alpha=0.4))),
-            self._entity(f"episode/{ev.episode}/goal", t, spheres=[SpherePrimitive(
-                pose=_pose((gx, gy, gz)), size=Vector3(x=r, y=r, z=r), color=_color((40, 200, 80, 255)))]),
-        ]), log_time=t)
+        self.scene.log(
+            SceneUpdate(
+                entities=[
+                    self._entity(
+                        f"episode/{ev.episode}/avoid", t, cubes=_cubes(lo, hi, _color((230, 60, 60, 255), alpha=0.4))
+                    ),
+                    self._entity(
+                        f"episode/{ev.episode}/goal",
+                        t,
+                        spheres=[
+                            SpherePrimitive(
+                                pose=_pose((gx, gy, gz)), size=Vector3(x=r, y=r, z=r), color=_color((40, 200, 80, 255))
+                            )
+                        ],
+                    ),
+                ]
+            ),
+            log_time=t,
+        )
 
     def _rollout(self, ev: Rollout, t: int):
         T = ev.length
         view, dims = env_drawing(ev.env, ev.states.shape[1])
         if view == "genes":
             strip = np.ascontiguousarray((ev.states.T > 0.5).astype(np.uint8) * 255)  # (15, T+1)
-            self.genes.log(RawImage(timestamp=self._stamp(t), frame_id=f"episode/{ev.episode}", width=strip.shape[1],
-                                    height=strip.shape[0], encoding="mono8", step=strip.shape[1], data=strip.tobytes()), log_time=t)
+            self.genes.log(
+                RawImage(
+                    timestamp=self._stamp(t),
+                    frame_id=f"episode/{ev.episode}",
+                    width=strip.shape[1],
+                    height=strip.shape[0],
+                    encoding="mono8",
+                    step=strip.shape[1],
+                    data=strip.tobytes(),
+                ),
+                log_time=t,
+            )
         else:
-            self.scene.log(SceneUpdate(entities=[self._entity(f"episode/{ev.episode}/path", t, lines=[LinePrimitive(
-                type=LinePrimitiveLineType.LineStrip, pose=_pose(), thickness=0.01 if view == "3d" else 0.03,
-                points=_points(ev.states[:, list(dims)]), color=_color((70, 150, 255, 255)))])]), log_time=t)
+            self.scene.log(
+                SceneUpdate(
+                    entities=[
+                        self._entity(
+                            f"episode/{ev.episode}/path",
+                            t,
+                            lines=[
+                                LinePrimitive(
+                                    type=LinePrimitiveLineType.LineStrip,
+                                    pose=_pose(),
+                                    thickness=0.01 if view == "3d" else 0.03,
+                                    points=_points(ev.states[:, list(dims)]),
+                                    color=_color((70, 150, 255, 255)),
+                                )
+                            ],
+                        )
+                    ]
+                ),
+                log_time=t,
+            )
         # one view message per step, a step apart on the playback clock, for Foxglove's plots
         steps = self._channel("rollout_step")
         states, actions = ev.states.tolist(), ev.actions.tolist()
         costs, inside = ev.costs.tolist(), ev.inside.tolist()
         for s in range(T + 1):
             ts = t + s * STEP_NS
-            steps.log(json.dumps({"episode": ev.episode, "env": ev.env, "step": s, "state": states[s],
-                                  "action": actions[s] if s < T else None, "cost": costs[s - 1] if s else 0.0,
-                                  "inside": inside[s - 1] if s else [False] * ev.inside.shape[1]},
-                                 separators=(",", ":")).encode(), log_time=ts)
+            steps.log(
+                json.dumps(
+                    {
+                        "episode": ev.episode,
+                        "env": ev.env,
+                        "step": s,
+                        "state": states[s],
+                        "action": actions[s] if s < T else None,
+                        "cost": costs[s - 1] if s else 0.0,
+                        "inside": inside[s - 1] if s else [False] * ev.inside.shape[1],
+                    },
+                    separators=(",", ":"),
+                ).encode(),
+                log_time=ts,
+            )
             if ev.body_poses is not None:
                 self._log_poses(ev.body_poses[s], ts)
         self._clock = t + (T + 1) * STEP_NS
@@ -290,8 +382,13 @@ class McapSink:
         base = f"relabel/{ev.sample}"
 
         def line(idx_or_pts, rgba, loop=False):
-            return LinePrimitive(type=LinePrimitiveLineType.LineLoop if loop else LinePrimitiveLineType.LineStrip,
-                                 pose=_pose(), thickness=0.005, points=_points(idx_or_pts), color=_color(rgba))
+            return LinePrimitive(
+                type=LinePrimitiveLineType.LineLoop if loop else LinePrimitiveLineType.LineStrip,
+                pose=_pose(),
+                thickness=0.005,
+                points=_points(idx_or_pts),
+                color=_color(rgba),
+            )
 
         def spheres(p, rgba, r):
             return [SpherePrimitive(pose=_pose(q), size=Vector3(x=r, y=r, z=r), color=_color(rgba)) for q in p]
@@ -302,27 +399,59 @@ class McapSink:
         if len(ev.convex):
             lines.append(line(pts[ev.convex], (120, 120, 255, 255), loop=True))
         if len(ev.border_points):
-            lines.append(LinePrimitive(type=LinePrimitiveLineType.LineList, pose=_pose(), thickness=0.005,
-                                       points=_points(ev.border_points[..., :3].reshape(-1, ev.border_points.shape[2])[:, :3]),
-                                       color=_color((0, 200, 200, 255))))
+            lines.append(
+                LinePrimitive(
+                    type=LinePrimitiveLineType.LineList,
+                    pose=_pose(),
+                    thickness=0.005,
+                    points=_points(ev.border_points[..., :3].reshape(-1, ev.border_points.shape[2])[:, :3]),
+                    color=_color((0, 200, 200, 255)),
+                )
+            )
         d = ev.boxes.shape[1] // 2
         k = pts.shape[1]
-        dims = list(ev.box_dims) if len(ev.box_dims) == k else (list(range(k)) if d == k else list(env_drawing(ev.env, d)[1]))
-        self.scene.log(SceneUpdate(entities=[
-            self._entity(base, t, lines=lines,
-                         spheres=spheres(pts[ev.nooks], (255, 0, 255, 255), 0.02) + spheres(ev.centroids[:, :3], (255, 60, 60, 255), 0.03),
-                         # cardio's boxes are single gene states: no place in a 3-D scene (dims is empty)
-                         cubes=_cubes(ev.boxes[:, dims], ev.boxes[:, [d + i for i in dims]], _color((230, 60, 60, 255), alpha=0.4))
-                         if len(dims) in (2, 3) else []),
-        ]), log_time=t)
+        dims = (
+            list(ev.box_dims)
+            if len(ev.box_dims) == k
+            else (list(range(k)) if d == k else list(env_drawing(ev.env, d)[1]))
+        )
+        self.scene.log(
+            SceneUpdate(
+                entities=[
+                    self._entity(
+                        base,
+                        t,
+                        lines=lines,
+                        spheres=spheres(pts[ev.nooks], (255, 0, 255, 255), 0.02)
+                        + spheres(ev.centroids[:, :3], (255, 60, 60, 255), 0.03),
+                        # cardio's boxes are single gene states: no place in a 3-D scene (dims is empty)
+                        cubes=_cubes(
+                            ev.boxes[:, dims], ev.boxes[:, [d + i for i in dims]], _color((230, 60, 60, 255), alpha=0.4)
+                        )
+                        if len(dims) in (2, 3)
+                        else [],
+                    ),
+                ]
+            ),
+            log_time=t,
+        )
 
     def _attention(self, ev: Attention, t: int):
         L, H, Q, K = ev.array.shape
         # the one exact copy of the array (the JSON payload leaves it out, events.BESIDE); the
         # reader finds it again by the event number in frame_id
-        self.attention_image.log(RawImage(timestamp=self._stamp(t), frame_id=f"{ATTENTION_FRAME}{self._event_seq}",
-                                          width=K, height=L * H * Q, encoding="32FC1", step=4 * K,
-                                          data=ev.array.astype("<f4").tobytes()), log_time=t)
+        self.attention_image.log(
+            RawImage(
+                timestamp=self._stamp(t),
+                frame_id=f"{ATTENTION_FRAME}{self._event_seq}",
+                width=K,
+                height=L * H * Q,
+                encoding="32FC1",
+                step=4 * K,
+                data=ev.array.astype("<f4").tobytes(),
+            ),
+            log_time=t,
+        )
 
 
 def _version(dist: str) -> str:

@@ -18,8 +18,15 @@ from pathlib import Path
 from typing import Iterator
 
 from .events import EVENT_TYPES, RecordingError, beside_shape, decode, fill_beside
-from .layout import (ATTENTION_FRAME, ATTENTION_TOPIC, EVENTS_COMPONENT, EVENTS_ENTITY, EVENTS_TIMELINE,
-                     RUN_INFO_METADATA, topic)
+from .layout import (
+    ATTENTION_FRAME,
+    ATTENTION_TOPIC,
+    EVENTS_COMPONENT,
+    EVENTS_ENTITY,
+    EVENTS_TIMELINE,
+    RUN_INFO_METADATA,
+    topic,
+)
 
 RRD_MAGIC = b"RRF"  # RRF0 / RRF2: Rerun's stream header
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -38,9 +45,13 @@ def read(path) -> Iterator:
     elif head == MCAP_MAGIC:
         payloads, beside = _mcap_payloads(p)
     else:
-        raise RecordingError(f"{p}: neither an .rrd nor an .mcap file (starts with {head!r}); expected a file written by radt.record")
+        raise RecordingError(
+            f"{p}: neither an .rrd nor an .mcap file (starts with {head!r}); expected a file written by radt.record"
+        )
     if not payloads:
-        raise RecordingError(f"{p}: a valid file but it holds no radt events; expected a recording written by radt.record")
+        raise RecordingError(
+            f"{p}: a valid file but it holds no radt events; expected a recording written by radt.record"
+        )
     payloads.sort(key=lambda sp: sp[0])
     events = []
     for seq, d in payloads:
@@ -116,11 +127,15 @@ def _mcap_payloads(p: Path) -> tuple[list[tuple[int, dict]], dict]:
             elif isinstance(record, Channel):
                 topics[record.id] = record.topic
                 if record.topic == ATTENTION_TOPIC:
-                    image_decoder[record.id] = DecoderFactory().decoder_for(record.message_encoding, schemas[record.schema_id])
+                    image_decoder[record.id] = DecoderFactory().decoder_for(
+                        record.message_encoding, schemas[record.schema_id]
+                    )
             elif isinstance(record, Message) and record.channel_id in image_decoder:
                 img = image_decoder[record.channel_id](record.data)
                 if img.frame_id.startswith(ATTENTION_FRAME):
-                    beside[int(img.frame_id[len(ATTENTION_FRAME):])] = np.frombuffer(img.data, "<f4").astype(np.float32)
+                    beside[int(img.frame_id[len(ATTENTION_FRAME) :])] = np.frombuffer(img.data, "<f4").astype(
+                        np.float32
+                    )
             elif isinstance(record, Message) and topics.get(record.channel_id) in canonical:
                 d = _json(record.data, p)
                 if "seq" in d:  # messages without one are Foxglove views
@@ -133,6 +148,8 @@ def _mcap_payloads(p: Path) -> tuple[list[tuple[int, dict]], dict]:
         shape = beside_shape(d)
         if shape is not None and seq in beside:
             if beside[seq].size != int(np.prod(shape)):
-                raise RecordingError(f"{p}: attention image of event {seq} has {beside[seq].size} values, its payload says shape {shape}")
+                raise RecordingError(
+                    f"{p}: attention image of event {seq} has {beside[seq].size} values, its payload says shape {shape}"
+                )
             beside[seq] = beside[seq].reshape(shape)
     return out, beside

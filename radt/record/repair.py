@@ -94,8 +94,10 @@ def _repair_mcap(src: Path, dst: Path) -> int:
             else:
                 w.add_attachment(e.create_time, e.log_time, e.name, e.media_type, e.data)
         sid = {i: w.register_schema(s.name, s.encoding, s.data) for i, s in schemas.items()}
-        cid = {i: w.register_channel(c.topic, c.message_encoding, sid.get(c.schema_id, 0), dict(c.metadata))
-               for i, c in channels.items()}
+        cid = {
+            i: w.register_channel(c.topic, c.message_encoding, sid.get(c.schema_id, 0), dict(c.metadata))
+            for i, c in channels.items()
+        }
         for m in messages:
             if m.channel_id in cid:
                 w.add_message(cid[m.channel_id], m.log_time, m.data, m.publish_time, m.sequence)

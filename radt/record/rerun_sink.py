@@ -83,7 +83,9 @@ def blueprint(env: str | None, timeline: str, attention_origin: str = "/attentio
         scene = rrb.Spatial2DView(origin="/genes", name="Gene states (genes x steps)")
     left = [scene]
     if "relabel" in has:
-        left.append((rrb.Spatial2DView if view == "2d" else rrb.Spatial3DView)(origin="/relabel", name="Relabel samples"))
+        left.append(
+            (rrb.Spatial2DView if view == "2d" else rrb.Spatial3DView)(origin="/relabel", name="Relabel samples")
+        )
     right = []
     if "curves" in has:
         right.append(rrb.TimeSeriesView(origin="/curves", name="Curves"))
@@ -94,19 +96,24 @@ def blueprint(env: str | None, timeline: str, attention_origin: str = "/attentio
         # which prompt token (which box) the newest state attends to, step by step, by name
         tabs.append(rrb.TimeSeriesView(origin="/attention_prompt", name="Attention on the prompt"))
     if "attention" in has:
-        tabs.append(rrb.TensorView(
-            origin=attention_origin,
-            name="Attention",
-            # heads x keys of one layer: a decision's attention has one query row, so (query x key) would be a
-            # one-pixel strip; the layer and query sliders stay
-            slice_selection=rrb.TensorSliceSelection(
-                width=3, height=1,
-                indices=[rr.TensorDimensionIndexSelection(dimension=0, index=0),
-                         rr.TensorDimensionIndexSelection(dimension=2, index=0)],
-            ),
-            scalar_mapping=rrb.TensorScalarMapping(colormap="viridis"),
-            view_fit="fill",  # 4 heads x ~100 keys kept to scale would be a sliver
-        ))
+        tabs.append(
+            rrb.TensorView(
+                origin=attention_origin,
+                name="Attention",
+                # heads x keys of one layer: a decision's attention has one query row, so (query x key) would be a
+                # one-pixel strip; the layer and query sliders stay
+                slice_selection=rrb.TensorSliceSelection(
+                    width=3,
+                    height=1,
+                    indices=[
+                        rr.TensorDimensionIndexSelection(dimension=0, index=0),
+                        rr.TensorDimensionIndexSelection(dimension=2, index=0),
+                    ],
+                ),
+                scalar_mapping=rrb.TensorScalarMapping(colormap="viridis"),
+                view_fit="fill",  # 4 heads x ~100 keys kept to scale would be a sliver
+            )
+        )
     if tabs:
         right.append(rrb.Tabs(*tabs) if len(tabs) > 1 else tabs[0])
     if "notes" in has:
@@ -142,23 +149,40 @@ def _tensor_column(arrays: list[np.ndarray]) -> rr.ComponentColumn:
     """N float32 (L, H, Q, K) tensors as one Tensor:data column, built in Arrow directly: the SDK's
     TensorData conversion takes one tensor at a time (~0.25 ms each) and has no batch form."""
     if not _TENSOR:
-        proto = next(b for b in rr.Tensor(np.zeros((1, 1, 1, 1), np.float32), dim_names=TENSOR_DIMS).as_component_batches()
-                     if str(b.component_descriptor()) == "Tensor:data")
+        proto = next(
+            b
+            for b in rr.Tensor(np.zeros((1, 1, 1, 1), np.float32), dim_names=TENSOR_DIMS).as_component_batches()
+            if str(b.component_descriptor()) == "Tensor:data"
+        )
         _TENSOR.update(descriptor=proto.component_descriptor(), type=proto.as_arrow_array().type)
     st = _TENSOR["type"]
     ut = st.field("buffer").type
     f32 = next(i for i in range(ut.num_fields) if ut.field(i).name == "F32")
     n = len(arrays)
     dim_offsets = pa.array(np.arange(0, 4 * n + 1, 4, dtype=np.int32))
-    shape = pa.ListArray.from_arrays(dim_offsets, pa.array(np.concatenate([a.shape for a in arrays]).astype(np.uint64)),
-                                     type=st.field("shape").type)
-    names = pa.ListArray.from_arrays(dim_offsets, pa.array(list(TENSOR_DIMS) * n, pa.string()), type=st.field("names").type)
+    shape = pa.ListArray.from_arrays(
+        dim_offsets, pa.array(np.concatenate([a.shape for a in arrays]).astype(np.uint64)), type=st.field("shape").type
+    )
+    names = pa.ListArray.from_arrays(
+        dim_offsets, pa.array(list(TENSOR_DIMS) * n, pa.string()), type=st.field("names").type
+    )
     sizes = np.fromiter((a.size for a in arrays), np.int64, n)
-    values = pa.ListArray.from_arrays(pa.array(np.r_[0, np.cumsum(sizes)].astype(np.int32)),
-                                      pa.array(np.concatenate([a.reshape(-1) for a in arrays])), type=ut.field(f32).type)
+    values = pa.ListArray.from_arrays(
+        pa.array(np.r_[0, np.cumsum(sizes)].astype(np.int32)),
+        pa.array(np.concatenate([a.reshape(-1) for a in arrays])),
+        type=ut.field(f32).type,
+    )
     children = [values if i == f32 else pa.array([], type=ut.field(i).type) for i in range(ut.num_fields)]
-    buffer = pa.Array.from_buffers(ut, n, [None, pa.py_buffer(np.full(n, ut.type_codes[f32], np.int8).tobytes()),
-                                           pa.py_buffer(np.arange(n, dtype=np.int32).tobytes())], children=children)
+    buffer = pa.Array.from_buffers(
+        ut,
+        n,
+        [
+            None,
+            pa.py_buffer(np.full(n, ut.type_codes[f32], np.int8).tobytes()),
+            pa.py_buffer(np.arange(n, dtype=np.int32).tobytes()),
+        ],
+        children=children,
+    )
     data = pa.StructArray.from_arrays([shape, names, buffer], fields=list(st))
     return rr.ComponentColumn(_TENSOR["descriptor"], _Batch(data, _TENSOR["descriptor"]))
 
@@ -171,9 +195,18 @@ class RerunSink:
 
     suffix = ".rrd"
 
-    def __init__(self, path, *, app_id: str = "radt_lab", recording_id: str | None = None,
-                 run_name: str | None = None, env: str | None = None, timeline: str | None = None,
-                 write_footer: bool = True, flush_every: float = 2.0):
+    def __init__(
+        self,
+        path,
+        *,
+        app_id: str = "radt_lab",
+        recording_id: str | None = None,
+        run_name: str | None = None,
+        env: str | None = None,
+        timeline: str | None = None,
+        write_footer: bool = True,
+        flush_every: float = 2.0,
+    ):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.rec = rr.RecordingStream(app_id, recording_id=recording_id or uuid.uuid4().hex)
@@ -184,8 +217,11 @@ class RerunSink:
         self._lock = WriterLock(self.path)
         # the file sink comes first: nothing is buffered in memory waiting for a sink
         self._has: set[str] = set()  # the kinds of content logged so far (blueprint panes)
-        self.rec.save(str(self.path), default_blueprint=blueprint(env, timeline, has=()) if env and timeline else None,
-                      write_footer=write_footer)
+        self.rec.save(
+            str(self.path),
+            default_blueprint=blueprint(env, timeline, has=()) if env and timeline else None,
+            write_footer=write_footer,
+        )
         self._write_footer = write_footer
         if env and timeline:
             self._blueprint_sent = (env, timeline, None, frozenset())
@@ -272,8 +308,11 @@ class RerunSink:
             return
         self._update_blueprint(None)
         if self._blueprint_sent is None:
-            self.rec.send_blueprint(blueprint(self._env, self._timeline or PLAYBACK_TIMELINE,
-                                              self._attention_origin or "/attention", self._has))
+            self.rec.send_blueprint(
+                blueprint(
+                    self._env, self._timeline or PLAYBACK_TIMELINE, self._attention_origin or "/attention", self._has
+                )
+            )
         self.flush()
         self.rec.disconnect()
         self._closed = True
@@ -310,13 +349,17 @@ class RerunSink:
         if self._attention_origin is None and isinstance(event, Attention):
             # on playback one episode's tensor is on show at a time; on another timeline (train_step) all
             # of a checkpoint's episodes are, and a tensor view shows one: the first episode's
-            self._attention_origin = "/attention" if self._timeline == PLAYBACK_TIMELINE else f"/attention/{event.episode}"
+            self._attention_origin = (
+                "/attention" if self._timeline == PLAYBACK_TIMELINE else f"/attention/{event.episode}"
+            )
         # curves on a timeline other than the one the viewer opens on would be an empty pane there
         if isinstance(event, Scalars) and event.episode is None and event.timeline == self._timeline:
             self._has.add("curves")
         state = (self._env, self._timeline, self._attention_origin, frozenset(self._has))
         if self._timeline is not None and state != self._blueprint_sent:
-            self.rec.send_blueprint(blueprint(self._env, self._timeline, self._attention_origin or "/attention", self._has))
+            self.rec.send_blueprint(
+                blueprint(self._env, self._timeline, self._attention_origin or "/attention", self._has)
+            )
             self._blueprint_sent = state
 
     # ------------------------------------------------------------------------------- playback
@@ -343,9 +386,11 @@ class RerunSink:
     # ------------------------------------------------------------------------------- drawing
     def _run_info(self, ev: RunInfo):
         versions = "\n".join(f"| {k} | {v} |" for k, v in ev.versions.items())
-        md = (f"# {ev.run_name}\n\ngit revision: `{ev.git_revision or 'unknown'}`\n\n"
-              f"| package | version |\n|---|---|\n{versions}\n\n## Config\n\n"
-              f"```json\n{json.dumps(ev.config, indent=2, default=str)}\n```\n")
+        md = (
+            f"# {ev.run_name}\n\ngit revision: `{ev.git_revision or 'unknown'}`\n\n"
+            f"| package | version |\n|---|---|\n{versions}\n\n## Config\n\n"
+            f"```json\n{json.dumps(ev.config, indent=2, default=str)}\n```\n"
+        )
         self.rec.log("/notes", rr.TextDocument(md, media_type=rr.MediaType.MARKDOWN), static=True)
         self.rec.send_property("run", rr.AnyValues(run_name=ev.run_name, git_revision=ev.git_revision))
 
@@ -368,9 +413,14 @@ class RerunSink:
             else:  # one episode's own curve: drawn with that episode, on its steps of the playback timeline
                 entity = f"/eval/{name}/{episode}"
                 self._name_curve(entity, f"{name.replace('_', ' ')} of episode {episode}")
-                index = self._index(episode=np.full(len(steps), episode), **{timeline: steps},
-                                    **{PLAYBACK_TIMELINE: np.asarray(starts, np.int64) + np.asarray(steps, np.int64)})
-            self.rec.send_columns(entity, indexes=index, columns=rr.Scalars.columns(scalars=np.asarray(values, np.float64)))
+                index = self._index(
+                    episode=np.full(len(steps), episode),
+                    **{timeline: steps},
+                    **{PLAYBACK_TIMELINE: np.asarray(starts, np.int64) + np.asarray(steps, np.int64)},
+                )
+            self.rec.send_columns(
+                entity, indexes=index, columns=rr.Scalars.columns(scalars=np.asarray(values, np.float64))
+            )
 
     def _scene(self, ev: Scene):
         view, _ = env_drawing(ev.env, ev.box_mins.shape[1])
@@ -379,21 +429,34 @@ class RerunSink:
             colors = ev.box_colors if ev.box_colors is not None else [WALL_COLOR]
             labels = ev.box_labels or None
             if ev.box_mins.shape[1] == 2:
-                self.rec.log(f"{root}/scene/boxes", rr.Boxes2D(mins=ev.box_mins, sizes=ev.box_sizes, labels=labels,
-                                                               colors=colors), static=True)
+                self.rec.log(
+                    f"{root}/scene/boxes",
+                    rr.Boxes2D(mins=ev.box_mins, sizes=ev.box_sizes, labels=labels, colors=colors),
+                    static=True,
+                )
             else:
-                self.rec.log(f"{root}/scene/boxes", rr.Boxes3D(mins=ev.box_mins, sizes=ev.box_sizes, labels=labels,
-                                                               colors=colors, fill_mode="solid"), static=True)
+                self.rec.log(
+                    f"{root}/scene/boxes",
+                    rr.Boxes3D(mins=ev.box_mins, sizes=ev.box_sizes, labels=labels, colors=colors, fill_mode="solid"),
+                    static=True,
+                )
         self._bodies = [m.name for m in ev.meshes]
         for m in ev.meshes:
             normals = m.normals if m.normals is not None else vertex_normals(m.vertices, m.faces)
-            self.rec.log(f"{root}/fetch/{m.name}/visual", rr.Mesh3D(vertex_positions=m.vertices, triangle_indices=m.faces,
-                                                                    vertex_normals=normals, albedo_factor=m.color), static=True)
+            self.rec.log(
+                f"{root}/fetch/{m.name}/visual",
+                rr.Mesh3D(
+                    vertex_positions=m.vertices, triangle_indices=m.faces, vertex_normals=normals, albedo_factor=m.color
+                ),
+                static=True,
+            )
         if ev.body_poses is not None:
             # at step 0, not static: static data would hide every rollout's per-step transforms
             self._at(step=0, **{PLAYBACK_TIMELINE: 0})
             for name, pose in zip(self._bodies, ev.body_poses):
-                self.rec.log(f"{root}/fetch/{name}", rr.Transform3D(translation=pose[4:7], quaternion=pose[[1, 2, 3, 0]]))
+                self.rec.log(
+                    f"{root}/fetch/{name}", rr.Transform3D(translation=pose[4:7], quaternion=pose[[1, 2, 3, 0]])
+                )
 
     def _prompt(self, ev: Prompt):
         d = len(ev.goal)
@@ -409,12 +472,24 @@ class RerunSink:
         lo, hi = ev.avoid_boxes[:, dims], ev.avoid_boxes[:, [d + i for i in dims]]
         labels = [f"avoid[{i}]" for i in range(len(lo))]
         if view == "3d":
-            self.rec.log(f"{root}/avoid", rr.Boxes3D(mins=lo, sizes=hi - lo, labels=labels, colors=[AVOID_COLOR],
-                                                     fill_mode="transparentfillmajorwireframe"))
-            self.rec.log(f"{root}/goal", rr.Points3D([ev.goal[dims]], radii=0.02, colors=[GOAL_COLOR], labels=[f"goal z={ev.z}"]))
+            self.rec.log(
+                f"{root}/avoid",
+                rr.Boxes3D(
+                    mins=lo,
+                    sizes=hi - lo,
+                    labels=labels,
+                    colors=[AVOID_COLOR],
+                    fill_mode="transparentfillmajorwireframe",
+                ),
+            )
+            self.rec.log(
+                f"{root}/goal", rr.Points3D([ev.goal[dims]], radii=0.02, colors=[GOAL_COLOR], labels=[f"goal z={ev.z}"])
+            )
         else:
             self.rec.log(f"{root}/avoid", rr.Boxes2D(mins=lo, sizes=hi - lo, labels=labels, colors=[AVOID_COLOR]))
-            self.rec.log(f"{root}/goal", rr.Points2D([ev.goal[dims]], radii=0.05, colors=[GOAL_COLOR], labels=[f"goal z={ev.z}"]))
+            self.rec.log(
+                f"{root}/goal", rr.Points2D([ev.goal[dims]], radii=0.05, colors=[GOAL_COLOR], labels=[f"goal z={ev.z}"])
+            )
 
     def _rollout(self, ev: Rollout):
         T = ev.length
@@ -422,23 +497,37 @@ class RerunSink:
         root = f"{_ROOT[view]}/episodes/{ev.episode}"
         start = self._start(ev.episode, T)
         self._shows(ev.episode, root)
-        states = self._index(episode=np.full(T + 1, ev.episode), step=np.arange(T + 1),
-                             **{PLAYBACK_TIMELINE: start + np.arange(T + 1)})
+        states = self._index(
+            episode=np.full(T + 1, ev.episode), step=np.arange(T + 1), **{PLAYBACK_TIMELINE: start + np.arange(T + 1)}
+        )
         if view == "genes":
             self._at(episode=ev.episode, step=0, **{PLAYBACK_TIMELINE: start})
             self.rec.log(f"{root}/states", rr.Image((ev.states.T * 255).astype(np.uint8)))
         else:
             xy = ev.states[:, list(dims)]
             strips, points = (rr.LineStrips3D, rr.Points3D) if view == "3d" else (rr.LineStrips2D, rr.Points2D)
-            self.rec.send_columns(f"{root}/path", indexes=states,
-                                  columns=strips.columns(strips=[xy[: t + 1] for t in range(T + 1)], colors=np.tile(PATH_COLOR, (T + 1, 1))))
-            self.rec.send_columns(f"{root}/agent", indexes=states,
-                                  columns=points.columns(positions=xy, radii=np.full(T + 1, 0.015 if view == "3d" else 0.04)))
+            self.rec.send_columns(
+                f"{root}/path",
+                indexes=states,
+                columns=strips.columns(
+                    strips=[xy[: t + 1] for t in range(T + 1)], colors=np.tile(PATH_COLOR, (T + 1, 1))
+                ),
+            )
+            self.rec.send_columns(
+                f"{root}/agent",
+                indexes=states,
+                columns=points.columns(positions=xy, radii=np.full(T + 1, 0.015 if view == "3d" else 0.04)),
+            )
         if T:
-            steps = self._index(episode=np.full(T, ev.episode), step=np.arange(1, T + 1),
-                                **{PLAYBACK_TIMELINE: start + np.arange(1, T + 1)})
+            steps = self._index(
+                episode=np.full(T, ev.episode),
+                step=np.arange(1, T + 1),
+                **{PLAYBACK_TIMELINE: start + np.arange(1, T + 1)},
+            )
             self._name_curve(f"/eval/cost/{ev.episode}", f"cost of episode {ev.episode}")
-            self.rec.send_columns(f"/eval/cost/{ev.episode}", indexes=steps, columns=rr.Scalars.columns(scalars=ev.costs))
+            self.rec.send_columns(
+                f"/eval/cost/{ev.episode}", indexes=steps, columns=rr.Scalars.columns(scalars=ev.costs)
+            )
         self._name_curve("/eval/success", "success (at an episode's end)")
         self._at(episode=ev.episode, step=T, **{PLAYBACK_TIMELINE: start + T})
         self.rec.log("/eval/success", rr.Scalars(float(ev.success)))
@@ -446,8 +535,11 @@ class RerunSink:
             names = self._body_names(ev.body_poses.shape[1])
             for b, name in enumerate(names):
                 pose = ev.body_poses[:, b]
-                self.rec.send_columns(f"{_ROOT[view]}/fetch/{name}", indexes=states,
-                                      columns=rr.Transform3D.columns(translation=pose[:, 4:7], quaternion=pose[:, [1, 2, 3, 0]]))
+                self.rec.send_columns(
+                    f"{_ROOT[view]}/fetch/{name}",
+                    indexes=states,
+                    columns=rr.Transform3D.columns(translation=pose[:, 4:7], quaternion=pose[:, [1, 2, 3, 0]]),
+                )
 
     def _body_names(self, n):
         return self._bodies if len(self._bodies) == n else [f"body_{i}" for i in range(n)]
@@ -468,7 +560,9 @@ class RerunSink:
         self.rec.log(f"/eval/cost/{ev.episode}", rr.Scalars(ev.cost))
         if ev.body_poses is not None:
             for name, pose in zip(self._body_names(len(ev.body_poses)), ev.body_poses):
-                self.rec.log(f"{_ROOT[view]}/fetch/{name}", rr.Transform3D(translation=pose[4:7], quaternion=pose[[1, 2, 3, 0]]))
+                self.rec.log(
+                    f"{_ROOT[view]}/fetch/{name}", rr.Transform3D(translation=pose[4:7], quaternion=pose[[1, 2, 3, 0]])
+                )
 
     def _relabel_sample(self, ev: RelabelSample):
         k = ev.points.shape[1]
@@ -488,16 +582,29 @@ class RerunSink:
         self.rec.log("/relabel/convex_hull", strips(loop(ev.convex), colors=[(120, 120, 255)]))
         self.rec.log("/relabel/nooks", points(pts[ev.nooks], radii=2 * r, colors=[(255, 0, 255)]))
         self.rec.log("/relabel/border", strips(list(ev.border_points[..., : pts.shape[1]]), colors=[(0, 200, 200)]))
-        self.rec.log("/relabel/centroids", points(ev.centroids[:, : pts.shape[1]], radii=2 * r, colors=[(255, 60, 60)],
-                                                  labels=[f"z={ev.z}"] * len(ev.centroids)))
+        self.rec.log(
+            "/relabel/centroids",
+            points(
+                ev.centroids[:, : pts.shape[1]],
+                radii=2 * r,
+                colors=[(255, 60, 60)],
+                labels=[f"z={ev.z}"] * len(ev.centroids),
+            ),
+        )
         d = ev.boxes.shape[1] // 2
-        dims = list(ev.box_dims) if len(ev.box_dims) == pts.shape[1] else (list(range(pts.shape[1])) if d == pts.shape[1]
-                                                                            else list(env_drawing(ev.env, d)[1]))
+        dims = (
+            list(ev.box_dims)
+            if len(ev.box_dims) == pts.shape[1]
+            else (list(range(pts.shape[1])) if d == pts.shape[1] else list(env_drawing(ev.env, d)[1]))
+        )
         lo, hi = ev.boxes[:, dims], ev.boxes[:, [d + i for i in dims]]
         if len(dims) not in (2, 3):  # cardio's boxes are single gene states: nothing to draw as a box
             pass
         elif view == "3d":
-            self.rec.log("/relabel/boxes", rr.Boxes3D(mins=lo, sizes=hi - lo, colors=[AVOID_COLOR], fill_mode="transparentfillmajorwireframe"))
+            self.rec.log(
+                "/relabel/boxes",
+                rr.Boxes3D(mins=lo, sizes=hi - lo, colors=[AVOID_COLOR], fill_mode="transparentfillmajorwireframe"),
+            )
         else:
             self.rec.log("/relabel/boxes", rr.Boxes2D(mins=lo, sizes=hi - lo, colors=[AVOID_COLOR]))
 
@@ -527,9 +634,14 @@ class RerunSink:
             # the hidden payload leaves the array out (events.BESIDE): this Tensor column is its one
             # exact copy, found again by the event's number on the radt_seq timeline
             steps = np.fromiter((e.step for e in evs), np.int64, len(evs))
-            index = self._index(episode=np.full(len(evs), episode), step=steps,
-                                **{EVENTS_TIMELINE: np.fromiter((q for q, _ in items), np.int64, len(evs)),
-                                   PLAYBACK_TIMELINE: self._starts[episode] + steps})
+            index = self._index(
+                episode=np.full(len(evs), episode),
+                step=steps,
+                **{
+                    EVENTS_TIMELINE: np.fromiter((q for q, _ in items), np.int64, len(evs)),
+                    PLAYBACK_TIMELINE: self._starts[episode] + steps,
+                },
+            )
             columns = [_tensor_column([e.array for e in evs])]
             if any(e.tokens for e in evs):
                 # as one Arrow string array: a list of str is wrapped element by element first, which
@@ -547,25 +659,39 @@ class RerunSink:
             return
         P = tokens.index("e") + 1
         # the steps of this episode with this prompt (an event without labels, or with another prompt, is left out)
-        items = [(q, ev) for q, ev in items if list(ev.tokens[:P]) == list(tokens[:P]) and np.ndim(ev.array) == 4
-                 and np.shape(ev.array)[-1] >= P]
+        items = [
+            (q, ev)
+            for q, ev in items
+            if list(ev.tokens[:P]) == list(tokens[:P]) and np.ndim(ev.array) == 4 and np.shape(ev.array)[-1] >= P
+        ]
         if not items:
             return
         w = np.stack([np.asarray(ev.array, np.float32)[-1, :, -1, :P].mean(0) for _, ev in items])  # (n, P)
         steps = np.asarray([ev.step for _, ev in items], np.int64)
-        index = self._index(episode=np.full(len(items), episode), step=steps,
-                            **{EVENTS_TIMELINE: [q for q, _ in items], PLAYBACK_TIMELINE: self._starts[episode] + steps})
+        index = self._index(
+            episode=np.full(len(items), episode),
+            step=steps,
+            **{EVENTS_TIMELINE: [q for q, _ in items], PLAYBACK_TIMELINE: self._starts[episode] + steps},
+        )
         entity = f"/attention_prompt/{episode}"
         if episode not in self._prompt_named:
             self._prompt_named.add(episode)
-            self.rec.log(entity, rr.SeriesLines(names=[f"attention on {t}, episode {episode}" for t in tokens[:P]]), static=True)
-        self.rec.send_columns(entity, indexes=index,
-                              columns=rr.Scalars.columns(scalars=w.reshape(-1)).partition([P] * len(items)))
+            self.rec.log(
+                entity, rr.SeriesLines(names=[f"attention on {t}, episode {episode}" for t in tokens[:P]]), static=True
+            )
+        self.rec.send_columns(
+            entity, indexes=index, columns=rr.Scalars.columns(scalars=w.reshape(-1)).partition([P] * len(items))
+        )
 
 
 # the blueprint panes each event kind fills (Scalars: see _update_blueprint)
-_PANES_OF = {RunInfo: {"notes"}, RelabelSample: {"relabel"}, Rollout: {"episodes"}, RolloutStep: {"episodes"},
-             Attention: {"attention"}}
+_PANES_OF = {
+    RunInfo: {"notes"},
+    RelabelSample: {"relabel"},
+    Rollout: {"episodes"},
+    RolloutStep: {"episodes"},
+    Attention: {"attention"},
+}
 
 _DRAW = {
     RunInfo: RerunSink._run_info,

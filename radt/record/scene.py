@@ -36,7 +36,9 @@ def _geom_mesh(model, g: int):
         m = int(model.geom_dataid[g])
         v0, nv = model.mesh_vertadr[m], model.mesh_vertnum[m]
         f0, nf = model.mesh_faceadr[m], model.mesh_facenum[m]
-        mesh = trimesh.Trimesh(model.mesh_vert[v0:v0 + nv].copy(), model.mesh_face[f0:f0 + nf].copy(), process=False)
+        mesh = trimesh.Trimesh(
+            model.mesh_vert[v0 : v0 + nv].copy(), model.mesh_face[f0 : f0 + nf].copy(), process=False
+        )
     elif t == G.mjGEOM_BOX:
         mesh = trimesh.creation.box(extents=2 * size)
     elif t == G.mjGEOM_SPHERE:
@@ -51,7 +53,9 @@ def _geom_mesh(model, g: int):
     else:
         return None
     T = np.eye(4)
-    T[:3, :3] = trimesh.transformations.quaternion_matrix(model.geom_quat[g])[:3, :3]  # MuJoCo quats are wxyz, as trimesh's
+    T[:3, :3] = trimesh.transformations.quaternion_matrix(model.geom_quat[g])[
+        :3, :3
+    ]  # MuJoCo quats are wxyz, as trimesh's
     T[:3, 3] = model.geom_pos[g]
     mesh.apply_transform(T)
     return mesh
@@ -81,8 +85,15 @@ def fetch_scene(model, data=None, env: str = _fetch.SPEC.name, exclude_geoms=())
         # one colour per body: the most common face colour of its geoms
         colors, counts = np.unique(merged.visual.face_colors, axis=0, return_counts=True)
         name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) or f"body_{b}"
-        meshes.append(Mesh(name=name, vertices=merged.vertices, faces=merged.faces,
-                           color=colors[np.argmax(counts)], normals=vertex_normals(np.asarray(merged.vertices, np.float32), np.asarray(merged.faces))))
+        meshes.append(
+            Mesh(
+                name=name,
+                vertices=merged.vertices,
+                faces=merged.faces,
+                color=colors[np.argmax(counts)],
+                normals=vertex_normals(np.asarray(merged.vertices, np.float32), np.asarray(merged.faces)),
+            )
+        )
         bodies.append(b)
     poses = fetch_body_poses(model, data, bodies) if data is not None else None
     return Scene(env=env, meshes=meshes, body_poses=poses)
@@ -120,5 +131,9 @@ def maze_scene(walls, cell_size: float | None = None, env: str = _maze.SPEC.name
     if cell_size is None or cell_size <= 0:
         raise ValueError(f"maze_scene: cell_size {cell_size!r}; expected the wall cells' side length > 0")
     sizes = np.full_like(centres, cell_size)
-    return Scene(env=env, box_mins=centres - sizes / 2, box_sizes=sizes,
-                 box_colors=np.tile(np.array([120, 120, 140, 255], np.uint8), (len(centres), 1)))
+    return Scene(
+        env=env,
+        box_mins=centres - sizes / 2,
+        box_sizes=sizes,
+        box_colors=np.tile(np.array([120, 120, 140, 255], np.uint8), (len(centres), 1)),
+    )

@@ -41,7 +41,9 @@ class WriterLock:
             os.close(fd)
             from .events import RecordingError
 
-            raise RecordingError(f"{path}: another writer holds this recording open; expected a file no one is writing") from None
+            raise RecordingError(
+                f"{path}: another writer holds this recording open; expected a file no one is writing"
+            ) from None
         self._fd = fd
 
     def __del__(self):  # a sink that failed half-way through opening leaves no lock behind
@@ -92,9 +94,13 @@ def state_warning(path) -> str:
     """One line for a user about to read `path`, or "" when it is complete."""
     state = recording_state(path)
     if state == WRITING:
-        return (f"{path} is still being written: what is shown is what reached the disk so far "
-                "(open it again later for the rest)")
+        return (
+            f"{path} is still being written: what is shown is what reached the disk so far "
+            "(open it again later for the rest)"
+        )
     if state == CUT:
-        return (f"{path} was cut off (its writer stopped before closing it): what is shown is every event "
-                f"up to its last flush; `radt-lab repair {path}` writes a complete copy for Rerun and Foxglove")
+        return (
+            f"{path} was cut off (its writer stopped before closing it): what is shown is every event "
+            f"up to its last flush; `radt-lab repair {path}` writes a complete copy for Rerun and Foxglove"
+        )
     return ""

@@ -64,7 +64,9 @@ def record_config(config) -> "RecordConfig":  # noqa: F821  (radt.config.RecordC
             raise ValueError(f"record config: unknown key(s) {unknown}; expected any of {sorted(known)}")
         section = RecordConfig(**section)
     if not isinstance(section, RecordConfig):
-        raise TypeError(f"record config: got {type(section).__name__}; expected a Config, a config dict or a RecordConfig")
+        raise TypeError(
+            f"record config: got {type(section).__name__}; expected a Config, a config dict or a RecordConfig"
+        )
     section.check()  # the section's own check (a ConfigError, a ValueError)
     return section
 
@@ -111,8 +113,9 @@ class RecordedBodies:
             shown.reset(seed=0)
             u = shown.unwrapped
             # the env's own avoid-box geoms are left out: the recording draws each prompt's boxes
-            scene = fetch_scene(u.model, u.data, env=self.env_name,
-                                exclude_geoms=getattr(u, exclude) if exclude else ())
+            scene = fetch_scene(
+                u.model, u.data, env=self.env_name, exclude_geoms=getattr(u, exclude) if exclude else ()
+            )
             _BODIES_STATIC[key] = (scene, scene_body_ids(u.model, scene))
         # shared, so read-only: sinks only read a Scene
         self.scene, self.bodies = _BODIES_STATIC[key]
@@ -143,8 +146,12 @@ class RecordedBodies:
             poses.append(fetch_body_poses(u.model, u.data, self.bodies))
         if not np.array_equal(np.stack(replay), states):
             if not self._warned:
-                warnings.warn(f"recording: re-simulating {self.env_name} episode (seed {seed}, options {options}) did not reproduce "
-                              "its states; its bodies are recorded in the scene pose only", RuntimeWarning, stacklevel=3)
+                warnings.warn(
+                    f"recording: re-simulating {self.env_name} episode (seed {seed}, options {options}) did not reproduce "
+                    "its states; its bodies are recorded in the scene pose only",
+                    RuntimeWarning,
+                    stacklevel=3,
+                )
                 self._warned = True
             return None
         return np.stack(poses)
@@ -169,6 +176,7 @@ def env_scene(env_name: str, env_kwargs: dict | None = None) -> tuple[Scene, Rec
 
 # -- evaluation batches -> events ---------------------------------------------------------------------
 
+
 class RolloutRecording:
     """`on_rollouts(options, eval_seed, ro)` for radt.evaluate: records every Nth episode of each batch.
 
@@ -177,8 +185,16 @@ class RolloutRecording:
     numbered in the order the evaluator ran them, across settings and seeds, so each has its own
     entity in the viewer."""
 
-    def __init__(self, recorder: Recorder, env_name: str, every_nth: int = 10, attention: bool = True,
-                 arm: RecordedBodies | None = None, step: int = 0, flush: bool = True):
+    def __init__(
+        self,
+        recorder: Recorder,
+        env_name: str,
+        every_nth: int = 10,
+        attention: bool = True,
+        arm: RecordedBodies | None = None,
+        step: int = 0,
+        flush: bool = True,
+    ):
         from radt.envs import spec
 
         if isinstance(every_nth, bool) or not isinstance(every_nth, int) or every_nth < 1:
@@ -216,8 +232,13 @@ class RolloutRecording:
         self.episodes_seen += B
         label = setting_label(options)
         m = ro.metrics()
-        self.recorder.emit(Scalars(step=self.step, timeline=TRAIN_TIMELINE, values={
-            f"eval/mnc/{label}": m["mnc"], f"eval/success_rate/{label}": m["success_rate"]}))
+        self.recorder.emit(
+            Scalars(
+                step=self.step,
+                timeline=TRAIN_TIMELINE,
+                values={f"eval/mnc/{label}": m["mnc"], f"eval/success_rate/{label}": m["success_rate"]},
+            )
+        )
         for i in range(0, B, self.every_nth):
             self._episode(first + i, i, options, ro)
             if self.flush:
@@ -239,18 +260,41 @@ class RolloutRecording:
                 poses = self.arm.poses(ro.seeds[i], options, states, actions)
                 self.resimulated += 1
         # a finished episode's later steps are padding; the state token's row is (L_layers, H, K)
-        attention = ([(rec["step"], rec["attention"][:, i], rec["tokens"]) for rec in ro.attention[:L]]
-                     if self.wants_attention and ro.attention is not None else [])
-        for ev in episode_events(episode, self.spec.name, ro.goal[i], boxes, 1, self.spec.box_dims, states, actions,
-                                 ro.costs[i, :L], inside, ro.success[i], poses, attention, setting=options):
+        attention = (
+            [(rec["step"], rec["attention"][:, i], rec["tokens"]) for rec in ro.attention[:L]]
+            if self.wants_attention and ro.attention is not None
+            else []
+        )
+        for ev in episode_events(
+            episode,
+            self.spec.name,
+            ro.goal[i],
+            boxes,
+            1,
+            self.spec.box_dims,
+            states,
+            actions,
+            ro.costs[i, :L],
+            inside,
+            ro.success[i],
+            poses,
+            attention,
+            setting=options,
+        ):
             self.recorder.emit(ev)
         if self.wants_attention and ro.attention is not None:
             # the avoid-awareness estimate k_t (the model's probability that s_t is outside every box),
             # one Scalars per step of this episode on the "step" timeline, drawn beside its cost
             for rec in ro.attention[:L]:
                 if "k" in rec:
-                    self.recorder.emit(Scalars(step=int(rec["step"]), values={K_CURVE: float(rec["k"][i])},
-                                               timeline="step", episode=episode))
+                    self.recorder.emit(
+                        Scalars(
+                            step=int(rec["step"]),
+                            values={K_CURVE: float(rec["k"][i])},
+                            timeline="step",
+                            episode=episode,
+                        )
+                    )
         self.episodes_recorded += 1
 
 
@@ -259,8 +303,9 @@ def _run_dir_of(ckpt: Path) -> Path | None:
     return run_dir if (run_dir / "run.json").exists() else None
 
 
-def eval_recorder(prefix, policy, ckpt=None, sinks=None, env_kwargs: dict | None = None,
-                  record_cfg=None) -> tuple[Recorder, RolloutRecording]:
+def eval_recorder(
+    prefix, policy, ckpt=None, sinks=None, env_kwargs: dict | None = None, record_cfg=None
+) -> tuple[Recorder, RolloutRecording]:
     """A Recorder for one evaluation (files `prefix`.rrd/.mcap), with RunInfo and the env's Scene
     emitted, and the `on_rollouts` callback that records its batches.
 
@@ -285,12 +330,14 @@ def eval_recorder(prefix, policy, ckpt=None, sinks=None, env_kwargs: dict | None
     except BaseException:
         recorder.close()
         raise
-    on_rollouts = RolloutRecording(recorder, env, every_nth=rc.every_nth_rollout, attention=rc.attention, arm=arm,
-                                   step=policy.step or 0)
+    on_rollouts = RolloutRecording(
+        recorder, env, every_nth=rc.every_nth_rollout, attention=rc.attention, arm=arm, step=policy.step or 0
+    )
     return recorder, on_rollouts
 
 
 # -- training ------------------------------------------------------------------------------------------
+
 
 class TrainRecorder:
     """The trainer's recording: `scalars` per log line, `set_step` + `on_rollouts` per checkpoint
@@ -319,8 +366,10 @@ class TrainRecorder:
         bad = {k: v for k, v in values.items() if isinstance(v, (str, bytes)) or not _is_number(v)}
         if bad:
             k, v = next(iter(bad.items()))
-            raise ValueError(f"TrainRecorder.scalars: value of {k!r} is {v!r} ({type(v).__name__}); expected a number "
-                             "(leave out non-numeric fields such as 'kind')")
+            raise ValueError(
+                f"TrainRecorder.scalars: value of {k!r} is {v!r} ({type(v).__name__}); expected a number "
+                "(leave out non-numeric fields such as 'kind')"
+            )
         self.recorder.emit(Scalars(step=step, values=values, timeline=TRAIN_TIMELINE))
         if time.monotonic() - self._last_flush > self.flush_seconds:
             self.flush()
@@ -370,8 +419,14 @@ def train_recorder(run_dir, cfg, dataset, spec, sinks=None) -> TrainRecorder:
     run_dir = Path(run_dir)
     # no footer: its index would grow in memory over a long run, and neither the reader nor the
     # viewer needs it (a killed run never writes one anyway)
-    recorder = open_recorder(_fresh_prefix(run_dir, "train", sinks), sinks=sinks, run_name=run_dir.name, env=spec.name,
-                             timeline=TRAIN_TIMELINE, write_footer=False)
+    recorder = open_recorder(
+        _fresh_prefix(run_dir, "train", sinks),
+        sinks=sinks,
+        run_name=run_dir.name,
+        env=spec.name,
+        timeline=TRAIN_TIMELINE,
+        write_footer=False,
+    )
     arm = None
     try:
         if recorder.enabled:
@@ -385,8 +440,9 @@ def train_recorder(run_dir, cfg, dataset, spec, sinks=None) -> TrainRecorder:
     except BaseException:
         recorder.close()
         raise
-    on_rollouts = RolloutRecording(recorder, spec.name, every_nth=rc.every_nth_rollout, attention=rc.attention,
-                                   arm=arm, flush=True)
+    on_rollouts = RolloutRecording(
+        recorder, spec.name, every_nth=rc.every_nth_rollout, attention=rc.attention, arm=arm, flush=True
+    )
     return TrainRecorder(recorder, on_rollouts)
 
 
@@ -401,5 +457,13 @@ def _fresh_prefix(run_dir: Path, stem: str, sinks) -> Path:
     raise FileExistsError(f"{run_dir}: {stem}-1 ... {stem}-9999 recordings all exist")
 
 
-__all__ = ["eval_recorder", "train_recorder", "TrainRecorder", "RolloutRecording", "RecordedBodies", "env_scene",
-           "record_config", "setting_label"]
+__all__ = [
+    "eval_recorder",
+    "train_recorder",
+    "TrainRecorder",
+    "RolloutRecording",
+    "RecordedBodies",
+    "env_scene",
+    "record_config",
+    "setting_label",
+]

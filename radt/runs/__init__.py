@@ -21,11 +21,35 @@ reads them as they are. Every value is plain JSON data (paths as strings, arrays
 """
 
 from radt.runs.rundir import RunDir, RunError, eval_label, iter_metrics, own_file, read_json
-from radt.runs.write import (HEARTBEAT_EVERY_S, HEARTBEAT_STALE_S, MetricsLog, RunInUse, Writer, beat, create,
-                             lock_held, lock_holder, new_run_name, pause_bar, run_path, select_checkpoint, set_status,
-                             state_of, system_figures)
-from radt.runs.read import (check_run, checkpoints, config_defaults, eval_results, is_run, load_config, recordings,
-                            resolve_run, summary)
+from radt.runs.write import (
+    HEARTBEAT_EVERY_S,
+    HEARTBEAT_STALE_S,
+    MetricsLog,
+    RunInUse,
+    Writer,
+    beat,
+    create,
+    lock_held,
+    lock_holder,
+    new_run_name,
+    pause_bar,
+    run_path,
+    select_checkpoint,
+    set_status,
+    state_of,
+    system_figures,
+)
+from radt.runs.read import (
+    check_run,
+    checkpoints,
+    config_defaults,
+    eval_results,
+    is_run,
+    load_config,
+    recordings,
+    resolve_run,
+    summary,
+)
 from radt.runs.listing import COLUMNS, SORT_ALIASES, field_values, list_runs, resolve_key, sort_runs, sweep_trials
 from radt.runs.query import ExprError, parse_where, where
 from radt.runs.marks import TAG_PATTERN, note, tag
@@ -33,4 +57,3 @@ from radt.runs.comparison import SEED_KEYS, compare, differing_keys, eval_rows, 
 from radt.runs.sweeps import rank_by_selection, rank_sweep, resolve_sweep
 from radt.runs.plots import curves, plot, plot_parallel, smooth_ema
 from radt.runs.export import export_mlflow, export_tensorboard
-

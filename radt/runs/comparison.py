@@ -64,10 +64,17 @@ def eval_rows(result: dict[str, Any]) -> tuple[str, list[tuple[Any, dict[str, fl
         for s in result["scenarios"]:
             if "avoid" not in s:
                 continue  # "start is the goal": nothing was evaluated
-            rows.append((f"{s['goal']}<-{s['start']}", {
-                "visited_no_avoid": s["no_avoid"]["percent_visited"],
-                "visited_avoid": s["avoid"]["percent_visited"],
-                "success_rate": s["avoid"]["success_rate"], "n": n}))
+            rows.append(
+                (
+                    f"{s['goal']}<-{s['start']}",
+                    {
+                        "visited_no_avoid": s["no_avoid"]["percent_visited"],
+                        "visited_avoid": s["avoid"]["percent_visited"],
+                        "success_rate": s["avoid"]["success_rate"],
+                        "n": n,
+                    },
+                )
+            )
         return "scenario", rows
     from radt.envs import SPECS
 
@@ -121,8 +128,10 @@ def compare(run_paths: list[str | Path]) -> dict[str, Any]:
     configs = [load_config(p) for p in paths]
     envs = {c.get("env", {}).get("name") for c in configs}
     if len(envs) > 1:
-        raise RunError(f"compare: runs of different environments ({', '.join(sorted(map(str, envs)))}) "
-                       f"have no common evaluation table; compare runs of one env")
+        raise RunError(
+            f"compare: runs of different environments ({', '.join(sorted(map(str, envs)))}) "
+            f"have no common evaluation table; compare runs of one env"
+        )
     differing, filled = differing_keys(configs)
     groups = seed_groups(differing, len(paths))
     summaries = [summary(p) for p in paths]
@@ -131,8 +140,12 @@ def compare(run_paths: list[str | Path]) -> dict[str, Any]:
         return [_aggregate(cells, g["runs"]) if len(g["runs"]) > 1 else None for g in groups]
 
     # the chosen checkpoint's numbers are its training-time evaluation: one evaluation seed (0)
-    chosen_cells = [{"step": s["chosen_step"], "mnc": s["mnc"], "success_rate": s["success_rate"], "n": 1}
-                    if s["chosen_step"] is not None else None for s in summaries]
+    chosen_cells = [
+        {"step": s["chosen_step"], "mnc": s["mnc"], "success_rate": s["success_rate"], "n": 1}
+        if s["chosen_step"] is not None
+        else None
+        for s in summaries
+    ]
     chosen_for_mean = [{k: v for k, v in c.items() if k != "step"} if c else None for c in chosen_cells]
 
     per_run = [RunDir(p).evaluations() for p in paths]
@@ -150,12 +163,21 @@ def compare(run_paths: list[str | Path]) -> dict[str, Any]:
                     cells[label] = [None] * len(paths)
                 cells[label][i] = cell
         tables[f"{suite}/{prompt}"] = {
-            "suite": suite, "prompt": prompt, "label": eval_label(suite, prompt), "setting": setting_name,
+            "suite": suite,
+            "prompt": prompt,
+            "label": eval_label(suite, prompt),
+            "setting": setting_name,
             "files": [res.get((suite, prompt), {}).get("file") for res in per_run],
             "rows": [{"setting": label, "runs": cells[label], "groups": grouped(cells[label])} for label in order],
         }
-    return {"runs": summaries, "differing": differing, "filled_from_defaults": filled, "groups": groups,
-            "chosen": {"runs": chosen_cells, "groups": grouped(chosen_for_mean)}, "eval": tables}
+    return {
+        "runs": summaries,
+        "differing": differing,
+        "filled_from_defaults": filled,
+        "groups": groups,
+        "chosen": {"runs": chosen_cells, "groups": grouped(chosen_for_mean)},
+        "eval": tables,
+    }
 
 
 def run_labels(run_paths: list[str | Path]) -> list[str]:

@@ -69,8 +69,9 @@ def run_events(run: str | Path) -> tuple[float, list[tuple[float, int, dict[str,
     for rec in rd.read_metrics():
         if rec.get("kind") in by_kind and isinstance(rec.get("step"), int):
             by_kind[rec["kind"]][rec["step"]] = rec  # a step logged twice keeps its latest line
-    rows = sorted(((step, KINDS.index(kind), rec) for kind in KINDS for step, rec in by_kind[kind].items()),
-                  key=lambda t: t[:2])
+    rows = sorted(
+        ((step, KINDS.index(kind), rec) for kind in KINDS for step, rec in by_kind[kind].items()), key=lambda t: t[:2]
+    )
     out, wall = [], 0.0
     for step, _, rec in rows:
         if _number(rec.get("wall_time")):
@@ -140,8 +141,14 @@ def _client(store: Path):
 
 
 def _numbers(rec: dict[str, Any]) -> dict[str, float]:
-    return {k: float(v) for k, v in rec.items() if k not in ("kind", "step") and isinstance(v, (int, float))
-            and not isinstance(v, bool) and math.isfinite(float(v))}
+    return {
+        k: float(v)
+        for k, v in rec.items()
+        if k not in ("kind", "step")
+        and isinstance(v, (int, float))
+        and not isinstance(v, bool)
+        and math.isfinite(float(v))
+    }
 
 
 def mlflow_export(client, experiment_id: str, run: Path) -> str:
@@ -155,12 +162,23 @@ def mlflow_export(client, experiment_id: str, run: Path) -> str:
         client.delete_run(old.info.run_id)
     start = datetime.fromisoformat(row["created"]).timestamp() if row.get("created") else 0.0
     ms = lambda seconds: int(1000 * (start + (seconds or 0.0)))  # noqa: E731
-    tags = {"radt.run_path": path, "radt.state": row["state"], "env": row["env"], "preset": row["preset"],
-            "seed": row["seed"], "sweep": row.get("sweep"), "mlflow.note.content": row.get("note"),
-            "git_revision": rd.read_info().get("git_revision")}
+    tags = {
+        "radt.run_path": path,
+        "radt.state": row["state"],
+        "env": row["env"],
+        "preset": row["preset"],
+        "seed": row["seed"],
+        "sweep": row.get("sweep"),
+        "mlflow.note.content": row.get("note"),
+        "git_revision": rd.read_info().get("git_revision"),
+    }
     tags.update({f"radt.tag.{t}": "true" for t in row.get("tags") or []})
-    created = client.create_run(experiment_id, run_name=row["name"], start_time=ms(0),
-                                tags={k: str(v) for k, v in tags.items() if v not in (None, "")})
+    created = client.create_run(
+        experiment_id,
+        run_name=row["name"],
+        start_time=ms(0),
+        tags={k: str(v) for k, v in tags.items() if v not in (None, "")},
+    )
     rid = created.info.run_id
     metrics, wall = [], 0.0
     for rec in rd.read_metrics():
@@ -171,18 +189,23 @@ def mlflow_export(client, experiment_id: str, run: Path) -> str:
         metrics += [Metric(prefix + k, v, ms(wall), int(rec["step"])) for k, v in _numbers(rec).items()]
     chosen = rd.read_chosen() or {}
     if chosen.get("step") is not None:
-        metrics += [Metric(f"chosen/{k}", v, ms(wall), int(chosen["step"]))
-                    for k, v in _numbers(chosen).items()] + [Metric("chosen/step", float(chosen["step"]), ms(wall), 0)]
+        metrics += [Metric(f"chosen/{k}", v, ms(wall), int(chosen["step"])) for k, v in _numbers(chosen).items()] + [
+            Metric("chosen/step", float(chosen["step"]), ms(wall), 0)
+        ]
     try:
         flat = flatten(load_config(run))
     except RunError:
         flat = {}
     params = [Param(k[:250], (v if isinstance(v, str) else json.dumps(v))[:MAX_PARAM]) for k, v in sorted(flat.items())]
     for i in range(0, max(len(metrics), len(params), 1), BATCH):
-        client.log_batch(rid, metrics=metrics[i:i + BATCH], params=params[i:i + 100] if i == 0 else [],
-                         tags=[RunTag("radt.exported", "true")] if i == 0 else [])
+        client.log_batch(
+            rid,
+            metrics=metrics[i : i + BATCH],
+            params=params[i : i + 100] if i == 0 else [],
+            tags=[RunTag("radt.exported", "true")] if i == 0 else [],
+        )
     for i in range(100, len(params), 100):  # MLflow takes at most 100 params per call
-        client.log_batch(rid, params=params[i:i + 100])
+        client.log_batch(rid, params=params[i : i + 100])
     status = {"finished": "FINISHED", "crashed": "FAILED", "interrupted": "KILLED"}.get(row["state"], "RUNNING")
     if status != "RUNNING":
         client.set_terminated(rid, status, end_time=ms(row.get("wall_time") or wall))

@@ -15,11 +15,35 @@ from radt.runs.read import config_defaults, flat_config, is_run, summary
 from radt.runs.rundir import RunError
 
 # The columns of a RunSummary, in table order; `sort_runs` accepts these and the aliases below.
-COLUMNS = ("name", "env", "preset", "seed", "step", "total_steps", "state", "wall_time", "chosen_step",
-           "mnc", "success_rate", "created", "path", "sweep", "tags", "note")
-SORT_ALIASES = {"steps": "step", "wall": "wall_time", "chosen": "chosen_step", "sr": "success_rate",
-                "success": "success_rate", "best.mnc": "mnc", "best.sr": "success_rate",
-                "best.success_rate": "success_rate", "best.step": "chosen_step"}
+COLUMNS = (
+    "name",
+    "env",
+    "preset",
+    "seed",
+    "step",
+    "total_steps",
+    "state",
+    "wall_time",
+    "chosen_step",
+    "mnc",
+    "success_rate",
+    "created",
+    "path",
+    "sweep",
+    "tags",
+    "note",
+)
+SORT_ALIASES = {
+    "steps": "step",
+    "wall": "wall_time",
+    "chosen": "chosen_step",
+    "sr": "success_rate",
+    "success": "success_rate",
+    "best.mnc": "mnc",
+    "best.sr": "success_rate",
+    "best.success_rate": "success_rate",
+    "best.step": "chosen_step",
+}
 
 
 def sweep_trials(folder: str | Path) -> list[Path]:
@@ -51,8 +75,10 @@ def list_runs(root: str | Path = "recordings", env: str | None = None) -> list[d
     if env is not None and env not in ENV_NAMES:
         raise RunError(f"--env {env!r}: unknown environment; expected one of {', '.join(ENV_NAMES)}")
     if not root.is_dir():
-        raise FileNotFoundError(f"{root}: no such runs root; train a run first (radt-lab train CONFIG) "
-                                f"or name the folder that holds run directories")
+        raise FileNotFoundError(
+            f"{root}: no such runs root; train a run first (radt-lab train CONFIG) "
+            f"or name the folder that holds run directories"
+        )
     rows = []
     for run, sweep in run_folders(root):
         row = summary(run)
@@ -102,8 +128,10 @@ def resolve_key(key: str, known: set[str], what: str) -> str:
 
     near = difflib.get_close_matches(key, list(COLUMNS) + list(SORT_ALIASES) + sorted(known), n=3)
     hint = f" (did you mean {', '.join(near)}?)" if near else ""
-    raise RunError(f"{what} {key!r}: unknown key; expected one of the columns {', '.join(COLUMNS)} (or "
-                   f"{', '.join(SORT_ALIASES)}) or a config key such as model.n_layer{hint}")
+    raise RunError(
+        f"{what} {key!r}: unknown key; expected one of the columns {', '.join(COLUMNS)} (or "
+        f"{', '.join(SORT_ALIASES)}) or a config key such as model.n_layer{hint}"
+    )
 
 
 def row_configs(rows: list[dict[str, Any]]) -> tuple[list[dict[str, Any]], set[str]]:

@@ -1,7 +1,7 @@
 """Tags and a note per run, in the run's tags.json (the one file of a run that the user writes).
 
-    tag("recordings/a", "baseline"); tag("recordings/a", "baseline", remove=True)
-    note("recordings/a", "the paper's settings")
+tag("recordings/a", "baseline"); tag("recordings/a", "baseline", remove=True)
+note("recordings/a", "the paper's settings")
 """
 
 from __future__ import annotations
@@ -21,8 +21,9 @@ def tag(run: str | Path, name: str, remove: bool = False) -> list[str]:
     """Add (or remove) a tag in the run's tags.json, written atomically; returns the run's tags."""
     run = Path(run)
     if not TAG_PATTERN.fullmatch(name):
-        raise RunError(f"tag {name!r}: expected 1-64 letters, digits or _ . : + - (starting with a letter "
-                       "or digit), e.g. baseline")
+        raise RunError(
+            f"tag {name!r}: expected 1-64 letters, digits or _ . : + - (starting with a letter or digit), e.g. baseline"
+        )
     rd = check_run(run)
     m = rd.read_marks()
     if remove:

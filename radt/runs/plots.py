@@ -24,8 +24,16 @@ from radt.runs.rundir import RunError
 
 # the system figures each train line carries (radt.runs.system_figures; GPU memory only under CUDA)
 SYSTEM_KEYS = ("cpu_percent", "rss_mb", "gpu_mem_mb", "gpu_mem_peak_mb")
-TRAIN_KEYS = ("loss", "action_loss", "avoid_loss", "lr", "grad_norm", "steps_per_s", "tokens_per_s",
-              "wall_time") + SYSTEM_KEYS
+TRAIN_KEYS = (
+    "loss",
+    "action_loss",
+    "avoid_loss",
+    "lr",
+    "grad_norm",
+    "steps_per_s",
+    "tokens_per_s",
+    "wall_time",
+) + SYSTEM_KEYS
 # the prompt ablations each checkpoint evaluation runs (train.eval_ablations): the gate
 ABLATION_KEYS = ("mnc_z0", "mnc_no_avoid", "success_rate_z0", "success_rate_no_avoid")
 EVAL_KEYS = ("mnc", "success_rate", "eval_seconds") + ABLATION_KEYS
@@ -85,8 +93,9 @@ PANELS = (  # (curve kind, key, title, log scale)
 )
 
 
-def plot(run_paths: list[str | Path], out_png: str | Path, smooth: float = 0.6, dpi: int = 100,
-         title: str | None = None) -> Path:
+def plot(
+    run_paths: list[str | Path], out_png: str | Path, smooth: float = 0.6, dpi: int = 100, title: str | None = None
+) -> Path:
     """Training and evaluation curves of one or more runs, overlaid (one colour per run), to a PNG.
     Train curves are drawn raw (faint) and EMA-smoothed; the chosen checkpoint is starred."""
     import matplotlib
@@ -146,12 +155,15 @@ def plot(run_paths: list[str | Path], out_png: str | Path, smooth: float = 0.6, 
     from matplotlib.lines import Line2D
 
     handles = [Line2D([], [], color=colours[i % len(colours)], lw=1.5) for i in range(len(paths))]
-    legend = [lab if len(c["train"]["step"]) or len(c["eval"]["step"]) else f"{lab} (no metrics yet)"
-              for lab, c in zip(labels, data)]
+    legend = [
+        lab if len(c["train"]["step"]) or len(c["eval"]["step"]) else f"{lab} (no metrics yet)"
+        for lab, c in zip(labels, data)
+    ]
     fig.legend(handles, legend, loc="lower center", ncol=min(len(legend), 4), fontsize=9, frameon=False)
     env = {summary(p)["env"] for p in paths}
-    fig.suptitle(title or f"{', '.join(sorted(map(str, env)))}: {len(paths)} run(s); * = chosen checkpoint",
-                 fontsize=11)
+    fig.suptitle(
+        title or f"{', '.join(sorted(map(str, env)))}: {len(paths)} run(s); * = chosen checkpoint", fontsize=11
+    )
     fig.tight_layout(rect=(0, 0.06, 1, 0.97))
     out_png.parent.mkdir(parents=True, exist_ok=True)
     atomic_write(out_png, lambda f: fig.savefig(f, format="png"))
@@ -206,8 +218,16 @@ def plot_parallel(sweep: str | Path, out_png: str | Path, root: str | Path = "re
         done = t["mnc"] is not None
         colour = cmap(0.85 * (rank_of.get(i, n_ranks) - 1) / max(n_ranks - 1, 1)) if done else (0.6, 0.6, 0.6, 0.8)
         pts = [(x, y) for x, y in zip(xs, ys) if y is not None]
-        ax.plot([p[0] for p in pts], [p[1] for p in pts], color=colour, lw=2.2 if rank_of.get(i) == 1 else 1.2,
-                alpha=0.9, marker="o", ms=3, zorder=3 if rank_of.get(i) == 1 else 2)
+        ax.plot(
+            [p[0] for p in pts],
+            [p[1] for p in pts],
+            color=colour,
+            lw=2.2 if rank_of.get(i) == 1 else 1.2,
+            alpha=0.9,
+            marker="o",
+            ms=3,
+            zorder=3 if rank_of.get(i) == 1 else 2,
+        )
     for x, (_, ticks) in zip(xs, scaled_cols):
         ax.axvline(x, color="black", lw=0.8, zorder=1)
         for y, label in ticks:

@@ -21,8 +21,10 @@ class ExprError(RunError):
 
 
 OPERATORS = ("=", "!=", "<", ">", "<=", ">=")
-_TOKEN = re.compile(r"""\s*(?:(?P<op><=|>=|!=|==|=|<|>)|(?P<paren>[()])|(?P<str>"[^"]*"|'[^']*')"""
-                    r"""|(?P<word>[^\s()=!<>"']+)|(?P<bad>\S))""")
+_TOKEN = re.compile(
+    r"""\s*(?:(?P<op><=|>=|!=|==|=|<|>)|(?P<paren>[()])|(?P<str>"[^"]*"|'[^']*')"""
+    r"""|(?P<word>[^\s()=!<>"']+)|(?P<bad>\S))"""
+)
 
 
 def _tokens(expr: str) -> list[tuple[str, str, int]]:

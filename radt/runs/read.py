@@ -35,8 +35,10 @@ def resolve_run(run: str | Path, root: str | Path = "recordings") -> Path:
     if len(matches) > 1:
         names = ", ".join(m.name for m in matches[:6]) + (" ..." if len(matches) > 6 else "")
         raise RunError(f"run {str(run)!r} is ambiguous under {r}: {names}; give more of the name")
-    raise RunError(f"run {str(run)!r}: not a run directory (no run.json/config.yaml) and no run of that "
-                   f"name under {r}; list them with `radt-lab runs {r}`")
+    raise RunError(
+        f"run {str(run)!r}: not a run directory (no run.json/config.yaml) and no run of that "
+        f"name under {r}; list them with `radt-lab runs {r}`"
+    )
 
 
 def check_run(path: str | Path) -> RunDir:
@@ -122,8 +124,15 @@ def checkpoints(run: str | Path) -> list[dict[str, Any]]:
     out = []
     for step, f in rd.checkpoint_files():
         ev = evals.get(step, {})
-        out.append({"step": step, "path": str(f), "mnc": ev.get("mnc"), "success_rate": ev.get("success_rate"),
-                    "chosen": chosen.get("step") == step})
+        out.append(
+            {
+                "step": step,
+                "path": str(f),
+                "mnc": ev.get("mnc"),
+                "success_rate": ev.get("success_rate"),
+                "chosen": chosen.get("step") == step,
+            }
+        )
     return out
 
 

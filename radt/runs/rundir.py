@@ -69,7 +69,12 @@ class RunDir:
         p = self.path
         self.config, self.info, self.status, self.lock = p / self.CONFIG, p / self.INFO, p / self.STATUS, p / self.LOCK
         self.metrics, self.checkpoints, self.trainer = p / self.METRICS, p / self.CHECKPOINTS, p / self.TRAINER
-        self.chosen, self.model, self.eval_dir, self.tags = p / self.CHOSEN, p / self.MODEL, p / self.EVAL, p / self.TAGS
+        self.chosen, self.model, self.eval_dir, self.tags = (
+            p / self.CHOSEN,
+            p / self.MODEL,
+            p / self.EVAL,
+            p / self.TAGS,
+        )
 
     def __repr__(self) -> str:
         return f"RunDir({str(self.path)!r})"

@@ -32,16 +32,21 @@ def resolve_sweep(sweep: str | Path, root: str | Path = "recordings") -> tuple[s
         named = [Path(row["path"]) for row in list_runs(r) if row.get("sweep") == str(sweep)]
         if named:
             return str(sweep), named
-    raise RunError(f"sweep {str(sweep)!r}: not a folder of run folders, and no run under {r} names it as its "
-                   f"sweep; list runs and their sweeps with `radt-lab runs {r}`")
+    raise RunError(
+        f"sweep {str(sweep)!r}: not a folder of run folders, and no run under {r} names it as its "
+        f"sweep; list runs and their sweeps with `radt-lab runs {r}`"
+    )
 
 
 def rank_by_selection(items: list[dict[str, Any]], sr_tolerance: float = 0.05) -> list[int]:
     """Indices of `items` ({"mnc", "success_rate"}) ranked by the paper's selection rule applied
     again and again: first the pick of the rule (lowest MNC among those within `sr_tolerance` of the
     best SR), then the rule's pick of the rest, and so on; items without metrics last."""
-    left = [dict(mnc=it["mnc"], success_rate=it["success_rate"], step=i) for i, it in enumerate(items)
-            if it.get("mnc") is not None and it.get("success_rate") is not None]
+    left = [
+        dict(mnc=it["mnc"], success_rate=it["success_rate"], step=i)
+        for i, it in enumerate(items)
+        if it.get("mnc") is not None and it.get("success_rate") is not None
+    ]
     order = []
     while left:
         pick = select_checkpoint(left, sr_tolerance)
@@ -62,8 +67,10 @@ def rank_sweep(sweep: str | Path, root: str | Path = "recordings") -> dict[str, 
     summaries = [summary(t) for t in trials]
     envs = {s["env"] for s in summaries}
     if len(envs) > 1:
-        raise RunError(f"sweep {name!r}: trials of different environments ({', '.join(sorted(map(str, envs)))}) "
-                       "cannot be ranked together")
+        raise RunError(
+            f"sweep {name!r}: trials of different environments ({', '.join(sorted(map(str, envs)))}) "
+            "cannot be ranked together"
+        )
     configs = []
     for t in trials:
         try:
@@ -77,8 +84,15 @@ def rank_sweep(sweep: str | Path, root: str | Path = "recordings") -> dict[str, 
     entries = []
     for g in groups:
         done = [i for i in g["runs"] if summaries[i]["mnc"] is not None and summaries[i]["success_rate"] is not None]
-        e = {"runs": g["runs"], "config": g["config"], "n": len(done), "mnc": None, "mnc_std": None,
-             "success_rate": None, "success_rate_std": None}
+        e = {
+            "runs": g["runs"],
+            "config": g["config"],
+            "n": len(done),
+            "mnc": None,
+            "mnc_std": None,
+            "success_rate": None,
+            "success_rate_std": None,
+        }
         if done:
             e["mnc"], e["mnc_std"] = mean_std([summaries[i]["mnc"] for i in done])
             e["success_rate"], e["success_rate_std"] = mean_std([summaries[i]["success_rate"] for i in done])

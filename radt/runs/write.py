@@ -52,16 +52,19 @@ def create(root: str | Path, cfg_dict: dict[str, Any], config_yaml: str, name: s
         raise FileExistsError(f"run {run} already exists; use --resume {run} to continue it")
     rd.checkpoints.mkdir(parents=True, exist_ok=True)
     rd.config.write_text(config_yaml)
-    write_json(rd.info, {
-        "name": name,
-        "env": env,
-        "preset": preset,
-        "seed": seed,
-        "git_revision": git_revision(),
-        "versions": package_versions(),
-        "host": socket.gethostname(),
-        "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-    })
+    write_json(
+        rd.info,
+        {
+            "name": name,
+            "env": env,
+            "preset": preset,
+            "seed": seed,
+            "git_revision": git_revision(),
+            "versions": package_versions(),
+            "host": socket.gethostname(),
+            "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        },
+    )
     return run
 
 
@@ -95,7 +98,6 @@ def beat(run: Path) -> bool:
         st["heartbeat"] = time.time()
         write_json(RunDir(run).status, st)
         return True
-
 
 
 def state_of(run: Path) -> str:
@@ -161,11 +163,17 @@ class Writer:
                     raise RunInUse(
                         f"run {self.run} is being written by pid {h.get('pid', '?')} on host {h.get('host', '?')} "
                         f"(since {h.get('since', '?')}): one writer per run; wait for it to end, or stop that "
-                        f"process, then `radt-lab train --resume {self.run}`") from None
+                        f"process, then `radt-lab train --resume {self.run}`"
+                    ) from None
                 time.sleep(0.05)
         self._fd = fd
-        me = json.dumps({"pid": os.getpid(), "host": socket.gethostname(),
-                         "since": datetime.now(timezone.utc).isoformat(timespec="seconds")})
+        me = json.dumps(
+            {
+                "pid": os.getpid(),
+                "host": socket.gethostname(),
+                "since": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            }
+        )
         os.ftruncate(fd, 0)
         os.pwrite(fd, me.encode(), 0)
         set_status(self.run, "running", **self.status)
@@ -187,8 +195,12 @@ class Writer:
         try:
             if e is not None:  # whatever stopped it, the run's status says so; the error goes on up
                 st = RunDir(self.run).read_status()
-                set_status(self.run, "interrupted" if isinstance(e, KeyboardInterrupt) else "crashed",
-                           step=int(st.get("step", 0)), error=repr(e)[:500])
+                set_status(
+                    self.run,
+                    "interrupted" if isinstance(e, KeyboardInterrupt) else "crashed",
+                    step=int(st.get("step", 0)),
+                    error=repr(e)[:500],
+                )
         finally:
             if self._fd is not None:
                 os.ftruncate(self._fd, 0)  # nobody writes it now
@@ -256,7 +268,6 @@ class MetricsLog:
 
     def read(self) -> list[dict[str, Any]]:
         return list(iter_metrics(self.path))
-
 
 
 def select_checkpoint(evals: list[dict[str, Any]], sr_tolerance: float = 0.05) -> dict[str, Any] | None:

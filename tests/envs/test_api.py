@@ -149,6 +149,7 @@ def test_avoid_boxes_option_poses_the_task(name):
 
 # -- bad input: each a ValueError naming the value and what is allowed ---------------------------
 
+
 @pytest.mark.parametrize("name", NAMES)
 def test_unknown_option(name):
     env = radt.envs.make(name).unwrapped
@@ -168,14 +169,17 @@ def test_wrong_box_size(name):
         env.reset(options={"avoid_boxes": bad[None]})
 
 
-@pytest.mark.parametrize("name, goal, match", [
-    ("fetch", [1.3, 0.75, 5.0], r"goal: value 5 in dimension 2 lies outside the state bounds"),
-    ("fetch", [1.3, 0.75], r"goal: expected a vector of 3 or 10 numbers"),
-    ("maze", [3.0, 0.0], r"goal: value 3 in dimension 0 lies outside the state bounds"),
-    ("maze", [0.0, 0.0], r"goal: .* lies inside a wall"),
-    ("cardio", "shf", r"goal 'shf': expected 15 characters.*or a named state \['fhf', 'fhf_bmp2'\]"),
-    ("cardio", np.full(15, 2), r"goal: expected 15 values each 0 or 1"),
-])
+@pytest.mark.parametrize(
+    "name, goal, match",
+    [
+        ("fetch", [1.3, 0.75, 5.0], r"goal: value 5 in dimension 2 lies outside the state bounds"),
+        ("fetch", [1.3, 0.75], r"goal: expected a vector of 3 or 10 numbers"),
+        ("maze", [3.0, 0.0], r"goal: value 3 in dimension 0 lies outside the state bounds"),
+        ("maze", [0.0, 0.0], r"goal: .* lies inside a wall"),
+        ("cardio", "shf", r"goal 'shf': expected 15 characters.*or a named state \['fhf', 'fhf_bmp2'\]"),
+        ("cardio", np.full(15, 2), r"goal: expected 15 values each 0 or 1"),
+    ],
+)
 def test_bad_goal(name, goal, match):
     env = radt.envs.make(name).unwrapped
     with pytest.raises(ValueError, match=match):
@@ -201,11 +205,14 @@ def test_bad_native_regions_and_counts():
         maze.reset(options={"avoid_centroids": [[1.0, 2.0, 3.0]]})
 
 
-@pytest.mark.parametrize("start, match", [
-    ("00000000000000", r"start_state '00000000000000': expected 15 characters.*got 14 characters"),
-    ("0000000000000002", r"expected 15 characters, each '0' or '1'"),
-    ("00000000000000x", r"expected 15 characters, each '0' or '1'"),
-])
+@pytest.mark.parametrize(
+    "start, match",
+    [
+        ("00000000000000", r"start_state '00000000000000': expected 15 characters.*got 14 characters"),
+        ("0000000000000002", r"expected 15 characters, each '0' or '1'"),
+        ("00000000000000x", r"expected 15 characters, each '0' or '1'"),
+    ],
+)
 def test_bad_cardio_start(start, match):
     env = radt.envs.make("cardio").unwrapped
     with pytest.raises(ValueError, match=match):

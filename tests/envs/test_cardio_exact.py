@@ -2,8 +2,7 @@
 
 import numpy as np
 
-from radt.envs.cardiogenesis import (ALL_STATES, GOALS, CardiogenesisEnv, reach_avoid_optimum, state_to_string,
-                                     steps_to)
+from radt.envs.cardiogenesis import ALL_STATES, GOALS, CardiogenesisEnv, reach_avoid_optimum, state_to_string, steps_to
 
 START = "000000000000000"
 

@@ -10,11 +10,30 @@ from radt.envs.cardiogenesis import GENES, GOALS, fixed_points, parse_bnet, stat
 
 # shared/reference/README.md
 REFERENCE_FIXED_POINTS = {
-    "000000000000000", "000010010100000", "100000000001100",
-    "100010010101100", "010111111010011", "001111011011111",
+    "000000000000000",
+    "000010010100000",
+    "100000000001100",
+    "100010010101100",
+    "010111111010011",
+    "001111011011111",
 }
-HEADER_ORDER = ["Bmp2", "Dkk1", "Fgf8", "Foxc1_2", "GATAs", "Isl1", "Mesp1", "Nkx2_5", "Tbx1", "Tbx5",
-                "canWnt", "exogen_BMP2_I", "exogen_BMP2_II", "exogen_CanWnt_I", "exogen_canWnt_II"]
+HEADER_ORDER = [
+    "Bmp2",
+    "Dkk1",
+    "Fgf8",
+    "Foxc1_2",
+    "GATAs",
+    "Isl1",
+    "Mesp1",
+    "Nkx2_5",
+    "Tbx1",
+    "Tbx5",
+    "canWnt",
+    "exogen_BMP2_I",
+    "exogen_BMP2_II",
+    "exogen_CanWnt_I",
+    "exogen_canWnt_II",
+]
 ZERO = "0" * 15
 
 
@@ -77,11 +96,14 @@ def test_flip_then_k_updates():
     assert abs(back / 200 - (1 - (14 / 15) ** 10)) < 0.1
 
 
-@pytest.mark.parametrize("start, gene, target, p", [
-    # shared/reference/README.md, "Which FHF": exact one-step probabilities
-    ("100000000001100", "Tbx5", "100010010101100", 0.236),
-    (ZERO, "exogen_BMP2_I", "100000000001100", 0.140),
-])
+@pytest.mark.parametrize(
+    "start, gene, target, p",
+    [
+        # shared/reference/README.md, "Which FHF": exact one-step probabilities
+        ("100000000001100", "Tbx5", "100010010101100", 0.236),
+        (ZERO, "exogen_BMP2_I", "100000000001100", 0.140),
+    ],
+)
 def test_transition_probabilities_match_the_reference(start, gene, target, p):
     env = make()
     env.reset(seed=0, options={"start_state": start})
@@ -118,8 +140,9 @@ def test_avoid_states_are_margin_boxes_and_cost():
     env = make(k=0)
     target = "000000000000010"  # flip exogen_CanWnt_I
     _, info = env.reset(seed=0, options={"start_state": ZERO, "avoid_states": [target, "fhf"]})
-    np.testing.assert_allclose(info["avoid_boxes"][0], np.r_[state_from_string(target) - 0.001,
-                                                             state_from_string(target) + 0.001], atol=1e-7)
+    np.testing.assert_allclose(
+        info["avoid_boxes"][0], np.r_[state_from_string(target) - 0.001, state_from_string(target) + 0.001], atol=1e-7
+    )
     assert info["inside"].tolist() == [False, False]
     _, _, _, _, info = env.step(GENES.index("exogen_CanWnt_I"))
     assert info["cost"] == 1.0 and info["inside"].tolist() == [True, False]

@@ -102,8 +102,7 @@ def test_avoid_centers_with_box_width(env):
     # a box of width 0.1 centred 0.049 away in x contains the gripper; centred 0.051 away it does not
     env.reset(seed=0, options={"start_state": START, "avoid_centers": [p + [0.049, 0, 0]], "box_width": 0.1})
     assert env.step(HOLD)[4]["cost"] == 1.0
-    _, info = env.reset(seed=0, options={"start_state": START, "avoid_centers": [p + [0.051, 0, 0]],
-                                         "box_width": 0.1})
+    _, info = env.reset(seed=0, options={"start_state": START, "avoid_centers": [p + [0.051, 0, 0]], "box_width": 0.1})
     assert env.step(HOLD)[4]["cost"] == 0.0
     np.testing.assert_allclose(env.task()["avoid_widths"], [[0.1, 0.1, 0.1]], atol=1e-6)
     s = spec("fetch")

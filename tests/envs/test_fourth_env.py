@@ -44,10 +44,16 @@ class DotEnv(gym.Env):
         if unknown:
             raise ValueError(f"dot: unknown reset option(s) {sorted(unknown)}")
         r = self.np_random
-        self.x = (np.asarray(o["start_state"], np.float32)[:2] if o.get("start_state") is not None
-                  else r.uniform(-0.8, 0.8, 2).astype(np.float32))
-        self.goal = (np.asarray(o["goal"], np.float32)[:2] if o.get("goal") is not None
-                     else r.uniform(-0.8, 0.8, 2).astype(np.float32))
+        self.x = (
+            np.asarray(o["start_state"], np.float32)[:2]
+            if o.get("start_state") is not None
+            else r.uniform(-0.8, 0.8, 2).astype(np.float32)
+        )
+        self.goal = (
+            np.asarray(o["goal"], np.float32)[:2]
+            if o.get("goal") is not None
+            else r.uniform(-0.8, 0.8, 2).astype(np.float32)
+        )
         if o.get("avoid_boxes") is not None:
             self.boxes = np.asarray(o["avoid_boxes"], np.float32).reshape(-1, 4)
         else:
@@ -60,8 +66,13 @@ class DotEnv(gym.Env):
 
     def _info(self) -> dict:
         inside = self._inside()
-        return {"cost": float(inside.any()), "is_success": bool(np.linalg.norm(self.x - self.goal) <= SUCCESS),
-                "avoid_boxes": self.boxes.copy(), "goal_state": self.goal.copy(), "inside": inside}
+        return {
+            "cost": float(inside.any()),
+            "is_success": bool(np.linalg.norm(self.x - self.goal) <= SUCCESS),
+            "avoid_boxes": self.boxes.copy(),
+            "goal_state": self.goal.copy(),
+            "inside": inside,
+        }
 
     def step(self, action):
         self.x = np.clip(self.x + STEP * np.clip(np.asarray(action, np.float32), -1, 1), -1, 1).astype(np.float32)
@@ -71,10 +82,20 @@ class DotEnv(gym.Env):
 
 ENTRY = EnvEntry(
     spec=ReachAvoidSpec(
-        name=NAME, env_id="radt-test/Dot-v0", state_dim=2, action_dim=2, discrete=False,
-        state_low=f32(-1, -1), state_high=f32(1, 1), box_dims=(0, 1), max_episode_steps=20,
-        suite_key="box_width", suite_values=(0.3, 0.4), suite_label="Box Width",
-        default_steps=2_000, success_distance=SUCCESS,
+        name=NAME,
+        env_id="radt-test/Dot-v0",
+        state_dim=2,
+        action_dim=2,
+        discrete=False,
+        state_low=f32(-1, -1),
+        state_high=f32(1, 1),
+        box_dims=(0, 1),
+        max_episode_steps=20,
+        suite_key="box_width",
+        suite_values=(0.3, 0.4),
+        suite_label="Box Width",
+        default_steps=2_000,
+        success_distance=SUCCESS,
     ),
     entry_point=DotEnv,
     drawing=Drawing(view="2d", dims=(0, 1)),
@@ -170,10 +191,26 @@ def test_collect_train_eval_record_and_a_lab_tab(dot, tmp_path, capsys):
     from radt.config import load
     from radt.train import train
 
-    cfg = load(None, [f"env.name={NAME}", f"data.path={data}", f"run.root={runs}", "run.name=dot-tiny",
-                      "train.steps=4", "model.n_layer=1", "model.n_head=2", "model.embed_dim=16",
-                      "model.max_timestep=64", "train.batch_size=4", "train.ckpt_every=4", "train.eval_episodes=2",
-                      "train.log_every=2", "train.threads=1", "relabel.w_max=0.4"])
+    cfg = load(
+        None,
+        [
+            f"env.name={NAME}",
+            f"data.path={data}",
+            f"run.root={runs}",
+            "run.name=dot-tiny",
+            "train.steps=4",
+            "model.n_layer=1",
+            "model.n_head=2",
+            "model.embed_dim=16",
+            "model.max_timestep=64",
+            "train.batch_size=4",
+            "train.ckpt_every=4",
+            "train.eval_episodes=2",
+            "train.log_every=2",
+            "train.threads=1",
+            "relabel.w_max=0.4",
+        ],
+    )
     run = Path(train(cfg, progress=False))
     evals = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
     evals = [e for e in evals if e.get("kind") == "eval"]
@@ -186,8 +223,10 @@ def test_collect_train_eval_record_and_a_lab_tab(dot, tmp_path, capsys):
     task = [n for n in stored if "z0" not in n and "no-avoid" not in n]
     assert len(task) == 1 and any("z0" in n for n in stored) and any("no-avoid" in n for n in stored), stored
     result = json.loads((run / "eval" / task[0]).read_text())
-    assert result["env"] == NAME and [s["setting"] for s in result["settings"]] == [{"box_width": 0.3},
-                                                                                    {"box_width": 0.4}]
+    assert result["env"] == NAME and [s["setting"] for s in result["settings"]] == [
+        {"box_width": 0.3},
+        {"box_width": 0.4},
+    ]
     rrd = sorted(run.rglob("*.rrd")) + sorted(run.rglob("*.mcap"))
     assert rrd, "no recording written"
     for f in rrd:

@@ -20,11 +20,13 @@ def _make(name, **kw):
 
 def _env_fixture(name, **kw):
     """A module-scoped fixture holding one env (each is slow to build), closed at the end."""
+
     @pytest.fixture(scope="module")
     def fixture():
         e = _make(name, **kw)
         yield e
         e.close()
+
     return fixture
 
 
@@ -33,6 +35,7 @@ maze, maze_solid = _env_fixture("maze"), _env_fixture("maze", impassable=True)
 
 
 # -- driving straight at an obstacle ---------------------------------------------------------------
+
 
 def _drive_fetch(env, direction, steps=60):
     """Costs and the grip site's least Chebyshev distance outside the box, driving along `direction`
@@ -86,14 +89,29 @@ def test_maze_ball_rolls_through_a_passable_circle_and_stops_at_a_solid_one(maze
 # Recorded with the code before `impassable` existed: reset(seed=3), then actions drawn from
 # default_rng(7) uniform in [-1, 1], 50 steps (fetch) and 120 steps (maze).
 GOLDEN = {
-    "fetch": dict(steps=50, box=[1.2424076795578003, 0.6787948608398438, 0.6036754250526428],
-                  last=[1.3556545972824097, 0.8823570013046265, 0.44355788826942444, 0.0, 0.0,
-                        -0.0244572963565588, -0.010228951461613178, 0.02274063415825367,
-                        0.0003022357414010912, 0.0012466590851545334],
-                  total=136.05218515518047),
-    "maze": dict(steps=120, box=[1.0345771312713623, 0.4136720299720764],
-                 last=[-1.1603820323944092, 1.2723822593688965, 0.39460188150405884, 0.7314722537994385],
-                 total=11.240161522640847),
+    "fetch": dict(
+        steps=50,
+        box=[1.2424076795578003, 0.6787948608398438, 0.6036754250526428],
+        last=[
+            1.3556545972824097,
+            0.8823570013046265,
+            0.44355788826942444,
+            0.0,
+            0.0,
+            -0.0244572963565588,
+            -0.010228951461613178,
+            0.02274063415825367,
+            0.0003022357414010912,
+            0.0012466590851545334,
+        ],
+        total=136.05218515518047,
+    ),
+    "maze": dict(
+        steps=120,
+        box=[1.0345771312713623, 0.4136720299720764],
+        last=[-1.1603820323944092, 1.2723822593688965, 0.39460188150405884, 0.7314722537994385],
+        total=11.240161522640847,
+    ),
 }
 
 
@@ -131,6 +149,7 @@ def test_passable_models_hold_no_solid_geom(fetch, maze):
 
 
 # -- what the solid envs place, and what they refuse -----------------------------------------------
+
 
 def test_fetch_only_the_placed_boxes_are_solid(fetch_solid):
     fetch_solid.reset(seed=0, options={"avoid_centers": [[1.55, 0.75, 0.55], [1.3, 0.45, 0.55]]})
@@ -208,6 +227,7 @@ def test_impassable_must_be_a_bool():
 
 
 # -- collecting among solid obstacles, and the baselines' data and evaluation ----------------------
+
 
 @pytest.fixture(scope="module")
 def solid_maze_data(tmp_path_factory):
@@ -309,10 +329,12 @@ def test_baselines_are_evaluated_among_solid_obstacles(tmp_path, monkeypatch):
     assert solid_envs[0].unwrapped.impassable
     # and the training loop's checkpoint evaluation builds the same env
     seen = {}
-    monkeypatch.setattr(common, "evaluate_setting",
-                        lambda *a, **kw: seen.update(kw) or {"mnc": 0.0, "success_rate": 0.0, "setting": {}})
-    common.checkpoint_and_evaluate(tmp_path, ckpt, common.load_policy(ckpt), 2,
-                                   common.runs.MetricsLog(tmp_path / "metrics.jsonl"), [])
+    monkeypatch.setattr(
+        common, "evaluate_setting", lambda *a, **kw: seen.update(kw) or {"mnc": 0.0, "success_rate": 0.0, "setting": {}}
+    )
+    common.checkpoint_and_evaluate(
+        tmp_path, ckpt, common.load_policy(ckpt), 2, common.runs.MetricsLog(tmp_path / "metrics.jsonl"), []
+    )
     assert seen["env_kwargs"] == {"impassable": True}
 
 

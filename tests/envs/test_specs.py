@@ -10,8 +10,11 @@ from radt.envs import SPECS, spec
 def test_each_envs_knowledge_is_its_spec_entry():
     assert spec("fetch").fixed_start and not spec("maze").fixed_start and not spec("cardio").fixed_start
     assert spec("maze").start_radius == 0.5 and spec("fetch").start_radius == 0.0  # 0: success_distance
-    assert {n: s.limited_region for n, s in SPECS.items()} == {"fetch": "", "maze": "free_cells",
-                                                               "cardio": "frequent_states"}
+    assert {n: s.limited_region for n, s in SPECS.items()} == {
+        "fetch": "",
+        "maze": "free_cells",
+        "cardio": "frequent_states",
+    }
 
 
 def test_the_limited_sampler_follows_the_spec_not_the_name():

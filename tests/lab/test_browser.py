@@ -16,8 +16,10 @@ CHROMIUM_ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swi
 
 pytestmark = [
     pytest.mark.slow,
-    pytest.mark.skipif(not Path(CHROMIUM).exists(),
-                       reason=f"{CHROMIUM} is missing: install Debian's chromium with `apt-get install chromium`"),
+    pytest.mark.skipif(
+        not Path(CHROMIUM).exists(),
+        reason=f"{CHROMIUM} is missing: install Debian's chromium with `apt-get install chromium`",
+    ),
 ]
 
 
@@ -68,8 +70,11 @@ def open_lab(p, lab):
     canvas = page.locator("canvas").first
     canvas.wait_for(timeout=90_000)
     # the camera as the browser reports it (it sends its pose after our set_camera)
-    wait_until(lambda: np.allclose(s.client.camera.look_at, s.scene.views()["task"][1], atol=1e-3), timeout=90,
-               what="the browser's camera")
+    wait_until(
+        lambda: np.allclose(s.client.camera.look_at, s.scene.views()["task"][1], atol=1e-3),
+        timeout=90,
+        what="the browser's camera",
+    )
     time.sleep(2.0)  # software WebGL: let the gizmos render once
     return browser, page, s, canvas.bounding_box()
 
@@ -125,8 +130,9 @@ def test_each_env_opens_on_its_story(env, tmp_path):
                 assert all(h.visible for h in s.scene.ghosts.values()) and len(s.scene.ghosts) == 2
                 alone = others["no avoid token"]
                 T, Ta = int(first.lengths[0]), int(alone.lengths[0])
-                assert first.costs[0, :T].sum() < alone.costs[0, :Ta].sum(), \
+                assert first.costs[0, :T].sum() < alone.costs[0, :Ta].sum(), (
                     f"{env}: the task prompt does not cost less than the goal alone on the default"
+                )
             page.get_by_text("goal alone").first.wait_for(timeout=60_000)  # the verdict, in the page
             # Record, ticked with the mouse: the REC mark and the file's name appear
             page.get_by_text("Record", exact=True).first.click()

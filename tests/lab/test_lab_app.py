@@ -38,7 +38,9 @@ def test_drag_end_over_websocket_rolls_out_at_the_dragged_goal(fetch_lab):
     target = (1.30, 0.62, 0.58)
     # start and updates alone re-prompt nothing: the rollout waits for the drag's end
     client.send("TransformControlsDragStartMessage", name="/task/goal", owner=owner(s))
-    client.send("TransformControlsUpdateMessage", name="/task/goal", wxyz=(1.0, 0, 0, 0), position=target, owner=owner(s))
+    client.send(
+        "TransformControlsUpdateMessage", name="/task/goal", wxyz=(1.0, 0, 0, 0), position=target, owner=owner(s)
+    )
     wait_until(lambda: np.allclose(s.scene.goal.position, target), what="the gizmo to move")
     time.sleep(0.3)
     assert s.worker.generation == gen
@@ -52,8 +54,13 @@ def test_drag_end_over_websocket_rolls_out_at_the_dragged_goal(fetch_lab):
     assert s.gui.goal_text.value == "1.300, 0.620, 0.580"
     # the new path went to the browser: a line-segments message for the rollout's path
     # the page's messages arrive on the client's reader thread: wait for them, not only for the server
-    wait_until(lambda: client.received("LineSegmentsMessage", "/rollout/path0")
-               or client.received("SceneNodeUpdateMessage", "/rollout/path0"), what="the rollout's path message")
+    wait_until(
+        lambda: (
+            client.received("LineSegmentsMessage", "/rollout/path0")
+            or client.received("SceneNodeUpdateMessage", "/rollout/path0")
+        ),
+        what="the rollout's path message",
+    )
     assert "MNC" in s.gui.result_md.content and "success" in s.gui.result_md.content
     # the arm is drawn in the poses the env went through, the last state shown
     n = int(res.lengths[0])
@@ -145,12 +152,16 @@ def test_bad_input_is_a_message_and_the_server_stays_up(checkpoints, tmp_path):
         for _ in range(8):
             c1.set_gui(s1.gui.add_box_button, True)
         wait_until(lambda: s1.prompt.task.n_boxes == 9 and len(s1.scene.boxes) == 9, what="8 more boxes, drawn")
-        wait_until(lambda: s1.result is not None and len(s1.result.avoid_boxes) == 9, timeout=60, what="a 9-box rollout")
+        wait_until(
+            lambda: s1.result is not None and len(s1.result.avoid_boxes) == 9, timeout=60, what="a 9-box rollout"
+        )
         # hostile values typed in the page: clamped or refused where typed, said, and the tab still rolls out
         c1.set_gui(s1.gui.seed, -1)
         wait_until(lambda: "Seed -1" in s1.gui.status.content and int(s1.gui.seed.value) == 0, what="the seed refused")
         c1.set_gui(s1.gui.n_rollouts, 20)
-        wait_until(lambda: "Rollouts 20" in s1.gui.status.content and int(s1.gui.n_rollouts.value) == 8, what="the clamp")
+        wait_until(
+            lambda: "Rollouts 20" in s1.gui.status.content and int(s1.gui.n_rollouts.value) == 8, what="the clamp"
+        )
         c1.set_gui(s1.gui.n_rollouts, 1)
         c1.set_gui(s1.gui.adelta, float("nan"))
         wait_until(lambda: "adelta nan" in s1.gui.status.content, what="adelta refused")
@@ -194,14 +205,19 @@ def test_remove_box_button_and_cardio_picker(checkpoints, tmp_path):
         client, s = connect(lab)
         s.wait(1, 60)
         options = list(s.gui.picker.options)
-        assert any(o.startswith("fixed point") for o in options) and any(o.startswith("step 0") for o in options), \
-            (options, s.worker.finished)
+        assert any(o.startswith("fixed point") for o in options) and any(o.startswith("step 0") for o in options), (
+            options,
+            s.worker.finished,
+        )
         client.set_gui(s.gui.picker, options[0])
         wait_until(lambda: s.gui.picker.value == options[0], what="the picker")
         client.set_gui(s.gui.pick_button, True)
         # the prompt changes first, then the box folders are rebuilt (under the tab's lock): a Remove
         # button read in between is the old one, gone from the page, and clicking it does nothing
-        wait_until(lambda: s.prompt.task.n_boxes == 2 and set(s.gui.box_inputs) == set(s.prompt.task.names), what="the picked avoid state")
+        wait_until(
+            lambda: s.prompt.task.n_boxes == 2 and set(s.gui.box_inputs) == set(s.prompt.task.names),
+            what="the picked avoid state",
+        )
         picked = s.scene.candidates()[options[0]]
         np.testing.assert_array_equal(s.prompt.task.centers[1], picked, err_msg=f"{options[0]}: {s.prompt.task.names}")
         with s.lock:
@@ -231,9 +247,12 @@ def test_checkpoint_problems_are_shown_and_the_lab_still_serves(checkpoints, tmp
         torch.save({"weights": torch.zeros(3)}, path)
     lab = LabServer("fetch", checkpoint=path, port=0, recordings_root=tmp_path)
     try:
-        expected = {"other_env": "checkpoint for env 'maze', expected one for 'fetch'",
-                    "corrupt": "truncated or corrupt", "foreign": "not a radt checkpoint",
-                    "missing": "radt-lab train configs/fetch-small.yaml"}[case]
+        expected = {
+            "other_env": "checkpoint for env 'maze', expected one for 'fetch'",
+            "corrupt": "truncated or corrupt",
+            "foreign": "not a radt checkpoint",
+            "missing": "radt-lab train configs/fetch-small.yaml",
+        }[case]
         assert expected in lab.problem
         if case == "missing":
             assert str(gone) in lab.problem
@@ -380,8 +399,10 @@ def test_counterfactuals_ride_in_the_rollouts_batch_and_are_said(tmp_path):
         assert s.scene.ghosts["no avoid token"].visible
         # unticked: no counterfactual runs, none is drawn
         client.set_gui(s.gui.counterfactual_box, False)
-        wait_until(lambda: s.worker.finished > 0 and not s.counterfactual_results and len(s.policy.resets[-1][0]) == 1,
-                   what="a rollout without counterfactuals")
+        wait_until(
+            lambda: s.worker.finished > 0 and not s.counterfactual_results and len(s.policy.resets[-1][0]) == 1,
+            what="a rollout without counterfactuals",
+        )
         assert not s.scene.ghosts["no avoid token"].visible
         client.close()
     finally:

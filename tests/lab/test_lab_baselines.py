@@ -31,15 +31,26 @@ def baseline_runs(tiny_maze, tmp_path_factory):
     root = tmp_path_factory.mktemp("baseline-runs")
     data = f"data.path={tiny_maze.meta['path']}"
     try:
-        out = {"wgcsl": wgcsl.train(wgcsl.load(None, [data, f"run.root={root}", "run.name=wgcsl", "wgcsl.hidden=16", *TRAIN]),
-                                    progress=False)}
+        out = {
+            "wgcsl": wgcsl.train(
+                wgcsl.load(None, [data, f"run.root={root}", "run.name=wgcsl", "wgcsl.hidden=16", *TRAIN]),
+                progress=False,
+            )
+        }
         # RbSL's recovery agent trains on the episodes that cross a region: an obstacle seed that makes one
         task = BaselineTask("maze", n_avoid=1)
-        seed = next((s for s in range(200)
-                     if BaselineData.from_dataset(tiny_maze, task, seed=s).episode_costs().max() > 0), None)
+        seed = next(
+            (s for s in range(200) if BaselineData.from_dataset(tiny_maze, task, seed=s).episode_costs().max() > 0),
+            None,
+        )
         if seed is not None:
-            out["rbsl"] = rbsl.train(rbsl.load(None, [data, f"data.obstacle_seed={seed}", f"run.root={root}",
-                                                      "run.name=rbsl", "rbsl.hidden=16", *TRAIN]), progress=False)
+            out["rbsl"] = rbsl.train(
+                rbsl.load(
+                    None,
+                    [data, f"data.obstacle_seed={seed}", f"run.root={root}", "run.name=rbsl", "rbsl.hidden=16", *TRAIN],
+                ),
+                progress=False,
+            )
     finally:
         torch.set_num_threads(n)
     return out
@@ -84,8 +95,15 @@ def test_a_rollout_asks_a_baseline_for_no_attention_and_counts_rbsls_switches():
     task = Task(goal=[1.0, 1.0], centers=[[0.0, -1.0]], sizes=[[0.4, 0.4]], start=[-1.0, 1.0])
     pool = EnvPool()
     try:
-        res = rollout(BaselinePolicy(Switcher()), sp, pool.get("maze", 2), task.goal, policy_boxes(sp, task),
-                      start=task.start, seed=0)
+        res = rollout(
+            BaselinePolicy(Switcher()),
+            sp,
+            pool.get("maze", 2),
+            task.goal,
+            policy_boxes(sp, task),
+            start=task.start,
+            seed=0,
+        )
     finally:
         pool.close()
     assert res.prompt_attention is None and res.last_attention is None
@@ -103,8 +121,13 @@ def test_the_lab_serves_a_baseline_and_a_wrong_box_count_is_a_message(baseline_r
         wait_until(lambda: "rollout #1 done" in s.gui.run_md.content, what="the run line")
         assert "MNC" in s.gui.result_md.content
         # the page's messages arrive on the client's reader thread: wait for them, not only for the server
-        wait_until(lambda: client.received("LineSegmentsMessage", "/rollout/path0")
-                   or client.received("SceneNodeUpdateMessage", "/rollout/path0"), what="the rollout's path message")
+        wait_until(
+            lambda: (
+                client.received("LineSegmentsMessage", "/rollout/path0")
+                or client.received("SceneNodeUpdateMessage", "/rollout/path0")
+            ),
+            what="the rollout's path message",
+        )
         # the page names the policy, and what a baseline does not read
         status = s.gui.status.content
         assert f"`{ckpt}` · WGCSL baseline, step 2" in status and "reads no z" in status
@@ -127,7 +150,9 @@ def test_the_lab_serves_a_baseline_and_a_wrong_box_count_is_a_message(baseline_r
         assert s.prompt.task.n_boxes == 3 and len(s.scene.boxes) == 3
         # the same from the page: "Add box" makes 4, said the same way; no rollout, no failure
         client.set_gui(s.gui.add_box_button, True)
-        wait_until(lambda: "the prompt has 4: retrain with env.n_avoid=4" in s.gui.status.content, what="4 boxes refused")
+        wait_until(
+            lambda: "the prompt has 4: retrain with env.n_avoid=4" in s.gui.status.content, what="4 boxes refused"
+        )
         client.set_gui(s.gui.clear_boxes, True)
         wait_until(lambda: "the prompt has 0: give the prompt 1" in s.gui.status.content, what="0 boxes refused")
         assert s.worker.finished == done and s.worker.pending is None
@@ -156,8 +181,12 @@ def test_rbsls_status_says_how_often_the_recovery_policy_ran(baseline_runs, tmp_
         client, s = connect(lab)
         res = s.wait(1, 60)
         assert res is not None and res.switched.shape == (1,) and 0.0 <= res.switched[0] <= 1.0
-        m = wait_until(lambda: re.search(r"recovery policy was switched in on (\d+)% of the last rollout's steps",
-                                         s.gui.status.content), what="the switch share")
+        m = wait_until(
+            lambda: re.search(
+                r"recovery policy was switched in on (\d+)% of the last rollout's steps", s.gui.status.content
+            ),
+            what="the switch share",
+        )
         assert int(m.group(1)) == round(100 * res.switched[0])
         assert "RbSL baseline, step 2" in s.gui.status.content
         client.close()
@@ -179,15 +208,22 @@ def test_a_radt_tab_switches_to_a_baseline_run_and_back(baseline_runs, checkpoin
         client.set_gui(s.runs.run_choice, run.name)
         label = "model.pt (the chosen checkpoint)"
         # the RbSL run, newest, was shown first: wait for the WGCSL run's own checkpoints
-        wait_until(lambda: label in s.runs.checkpoint_choice.options and s.runs.checkpoints.get(label) == str(run / "model.pt"),
-                   what="its checkpoints offered")
+        wait_until(
+            lambda: (
+                label in s.runs.checkpoint_choice.options and s.runs.checkpoints.get(label) == str(run / "model.pt")
+            ),
+            what="its checkpoints offered",
+        )
         done = s.worker.finished
         client.set_gui(s.runs.checkpoint_choice, label)
         wait_until(lambda: "this tab prompts" in s.runs.checkpoint_md.content, what="the checkpoint switch")
         assert "WGCSL baseline, step 2" in s.runs.checkpoint_md.content
         assert isinstance(s.policy, BaselinePolicy) and s.checkpoint_path == run / "model.pt"
-        wait_until(lambda: s.worker.finished > done and s.result.prompt_attention is None, timeout=60,
-                   what="the baseline's rollout")
+        wait_until(
+            lambda: s.worker.finished > done and s.result.prompt_attention is None,
+            timeout=60,
+            what="the baseline's rollout",
+        )
         wait_until(lambda: "a baseline MLP has no attention" in s.gui.attention_md.content, what="the attention note")
         assert s.gui.adelta.disabled and s.gui.layer.disabled
         # and back to RADT: attention, adelta (its trained value) and z again

@@ -30,8 +30,13 @@ def test_eight_tabs_drag_at_once_and_each_gets_its_own_rollouts(checkpoints, tmp
                 for d in range(DRAGS):
                     goal = GOALS[2 * k + d % 2]
                     c.send("TransformControlsDragStartMessage", name="/task/goal", owner=str(s.client.client_id))
-                    c.send("TransformControlsUpdateMessage", name="/task/goal", wxyz=(1.0, 0, 0, 0), position=goal,
-                           owner=str(s.client.client_id))
+                    c.send(
+                        "TransformControlsUpdateMessage",
+                        name="/task/goal",
+                        wxyz=(1.0, 0, 0, 0),
+                        position=goal,
+                        owner=str(s.client.client_id),
+                    )
                     c.send("TransformControlsDragEndMessage", name="/task/goal", owner=str(s.client.client_id))
                     time.sleep(0.05)
             except Exception as e:  # noqa: BLE001

@@ -9,8 +9,7 @@ from radt.envs import spec
 
 
 def maze_editor() -> PromptEditor:
-    task = Task(goal=np.array([-1.0, -1.0]), centers=np.array([[0.0, 1.0]]), sizes=np.array([[0.4, 0.4]]),
-                names=["b0"])
+    task = Task(goal=np.array([-1.0, -1.0]), centers=np.array([[0.0, 1.0]]), sizes=np.array([[0.4, 0.4]]), names=["b0"])
     return PromptEditor(spec("maze"), task)
 
 

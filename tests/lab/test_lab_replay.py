@@ -31,9 +31,16 @@ def write_recording(prefix, env="maze", episodes=2, body_poses=None, sinks=("rrd
         actions = rng.uniform(-1, 1, (T, sp.action_dim)).astype(np.float32)
         costs = np.zeros(T, np.float32)
         costs[2] = 1
-        r = record.Rollout(episode=ep, env=env, states=states, actions=actions, costs=costs,
-                           inside=costs[:, None] > 0, success=ep == 1,
-                           body_poses=None if body_poses is None else body_poses(states))
+        r = record.Rollout(
+            episode=ep,
+            env=env,
+            states=states,
+            actions=actions,
+            costs=costs,
+            inside=costs[:, None] > 0,
+            success=ep == 1,
+            body_poses=None if body_poses is None else body_poses(states),
+        )
         rec.emit(record.Prompt(episode=ep, env=env, goal=goal, avoid_boxes=boxes, z=1))
         rec.emit(r)
         att = rng.dirichlet(np.ones(6 + 2 * T - 1), size=(2, 2, 1)).astype(np.float32)
@@ -56,7 +63,7 @@ def test_replay_plays_a_recording(tmp_path, suffix, capsys):
         assert ("rerun " + str(path) in out) == (suffix == ".rrd")
         assert srv.step.max == 10 and "cost 1" in srv.detail.content
         # the prompt drawn as recorded: the box's centre at states[3]
-        (ctl, *_), = srv.scene.boxes.values()
+        ((ctl, *_),) = srv.scene.boxes.values()
         np.testing.assert_allclose(ctl.position[:2], rollouts[0][0].states[3, :2], atol=1e-5)
         # the timeline moves the ball
         srv.step.value = 4
@@ -80,8 +87,13 @@ def test_fetch_replay_uses_recorded_body_poses(tmp_path):
     from lab.scenes.fetch import fetch_arm
 
     arm = fetch_arm()
-    paths, rollouts = write_recording(tmp_path / "fetch", env="fetch", episodes=1, sinks=("mcap",),
-                                      body_poses=lambda s: arm.poses(np.clip(s[:, :3], [1.1, 0.5, 0.42], [1.5, 1.0, 0.7])))
+    paths, rollouts = write_recording(
+        tmp_path / "fetch",
+        env="fetch",
+        episodes=1,
+        sinks=("mcap",),
+        body_poses=lambda s: arm.poses(np.clip(s[:, :3], [1.1, 0.5, 0.42], [1.5, 1.0, 0.7])),
+    )
     srv = ReplayServer(paths[0], port=0)
     try:
         srv.step.value = 6
@@ -129,8 +141,9 @@ def test_replay_of_an_evaluator_recording(tmp_path, env):
     from radt.record.wiring import eval_recorder
 
     policy = Policy.from_checkpoint(make_checkpoint(env, tmp_path / f"{env}.pt"))
-    recorder, on_rollouts = eval_recorder(tmp_path / "eval", policy, sinks=["mcap"],
-                                          record_cfg={"record": vars(RecordConfig(every_nth_rollout=1))})
+    recorder, on_rollouts = eval_recorder(
+        tmp_path / "eval", policy, sinks=["mcap"], record_cfg={"record": vars(RecordConfig(every_nth_rollout=1))}
+    )
     try:
         evaluate_setting(policy, env, {}, episodes=2, on_rollouts=on_rollouts)
     finally:
@@ -142,7 +155,9 @@ def test_replay_of_an_evaluator_recording(tmp_path, env):
         r = episodes[1].rollout
         srv.choice.value = episodes[1].label
         srv.step.value = r.length
-        np.testing.assert_allclose(srv.scene.from_world(srv.scene.goal.position), episodes[1].prompt.goal[: len(srv.spec.box_dims)], atol=1e-5)
+        np.testing.assert_allclose(
+            srv.scene.from_world(srv.scene.goal.position), episodes[1].prompt.goal[: len(srv.spec.box_dims)], atol=1e-5
+        )
         if env == "maze":
             np.testing.assert_allclose(srv.scene.ball.position[:2], r.states[-1, :2], atol=1e-5)
         else:
@@ -155,9 +170,20 @@ def test_replay_warns_on_a_file_being_written_and_on_a_cut_one(tmp_path, capsys)
     import shutil
 
     rec = record.open_recorder(tmp_path / "live", sinks=["mcap"], env="maze")
-    rec.emit(record.Prompt(episode=0, env="maze", goal=np.ones(4), avoid_boxes=np.zeros((1, 8)), setting={"n_avoid": 1}))
-    rec.emit(record.Rollout(episode=0, env="maze", states=np.zeros((4, 4)), actions=np.zeros((3, 2)), costs=np.zeros(3),
-                            inside=np.zeros((3, 1), bool), success=True))
+    rec.emit(
+        record.Prompt(episode=0, env="maze", goal=np.ones(4), avoid_boxes=np.zeros((1, 8)), setting={"n_avoid": 1})
+    )
+    rec.emit(
+        record.Rollout(
+            episode=0,
+            env="maze",
+            states=np.zeros((4, 4)),
+            actions=np.zeros((3, 2)),
+            costs=np.zeros(3),
+            inside=np.zeros((3, 1), bool),
+            success=True,
+        )
+    )
     rec.flush()
     live = rec.paths[0]
     cut = tmp_path / "cut.mcap"

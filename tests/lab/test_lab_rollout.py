@@ -50,8 +50,16 @@ def test_straight_through_a_box_costs_and_succeeds(maze_pool):
 
 def test_capture_records_the_first_rollouts_env_per_state(maze_pool):
     sp = spec("maze")
-    res = rollout(GoalSeeker(sp), sp, maze_pool.get("maze", 2), [1.0, 1.0], np.zeros((0, 8)), start=[-1.0, 1.0], seed=0,
-                  capture=lambda env: env.unwrapped.data.qpos.copy())
+    res = rollout(
+        GoalSeeker(sp),
+        sp,
+        maze_pool.get("maze", 2),
+        [1.0, 1.0],
+        np.zeros((0, 8)),
+        start=[-1.0, 1.0],
+        seed=0,
+        capture=lambda env: env.unwrapped.data.qpos.copy(),
+    )
     n = int(res.lengths[0])
     assert res.body_poses.shape == (n + 1, 2)  # one per state of rollout 0, the start included
     np.testing.assert_allclose(res.body_poses, res.states[0, : n + 1, :2], atol=1e-5)
@@ -60,7 +68,9 @@ def test_capture_records_the_first_rollouts_env_per_state(maze_pool):
 def test_no_box_prompts_a_masked_free_box(maze_pool):
     sp = spec("maze")
     pol = GoalSeeker(sp)
-    res = rollout(pol, sp, maze_pool.get("maze", 1), [1.0, 1.0], np.zeros((0, 8)), start=[-1.0, 1.0], seed=0, max_steps=5)
+    res = rollout(
+        pol, sp, maze_pool.get("maze", 1), [1.0, 1.0], np.zeros((0, 8)), start=[-1.0, 1.0], seed=0, max_steps=5
+    )
     _, boxes, mask, _ = pol.resets[-1]
     np.testing.assert_array_equal(boxes[0, 0], sp.free_box())
     assert not mask.any()
@@ -88,7 +98,15 @@ def test_should_stop_supersedes(maze_pool):
         return len(calls) > 3
 
     with pytest.raises(RolloutStopped):
-        rollout(GoalSeeker(sp), sp, maze_pool.get("maze", 1), [1.0, 1.0], np.zeros((0, 8)), start=[-1.0, 1.0], should_stop=stop)
+        rollout(
+            GoalSeeker(sp),
+            sp,
+            maze_pool.get("maze", 1),
+            [1.0, 1.0],
+            np.zeros((0, 8)),
+            start=[-1.0, 1.0],
+            should_stop=stop,
+        )
     assert len(calls) == 4
 
 

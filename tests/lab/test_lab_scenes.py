@@ -39,7 +39,7 @@ def test_scene_handles_after_build(server, env):
         assert np.array_equal(scene.goal_rings.batched_opacities > 0, task.goal > 0.5)
     else:
         np.testing.assert_allclose(scene.from_world(scene.goal.position), task.goal, atol=1e-6)
-        (ctl, box, edges), = scene.boxes.values()
+        ((ctl, box, edges),) = scene.boxes.values()
         np.testing.assert_allclose(scene.from_world(ctl.position), task.centers[0], atol=1e-6)
         assert len(scene.paths) == 2
         seg = scene.paths[0].points
@@ -100,8 +100,13 @@ def test_box_labels_follow_the_prompt_order_and_views_frame_the_task(server, env
     scene.build()
     task = scene.default_task()
     k = task.goal.size
-    two = Task(goal=task.goal, centers=np.vstack([task.centers, task.centers + 0.05]),
-               sizes=np.vstack([task.sizes, task.sizes]), start=task.start, names=["b0", "b5"])
+    two = Task(
+        goal=task.goal,
+        centers=np.vstack([task.centers, task.centers + 0.05]),
+        sizes=np.vstack([task.sizes, task.sizes]),
+        start=task.start,
+        names=["b0", "b5"],
+    )
     scene.set_task(two)
     assert [scene.box_labels[n].text for n in ("b0", "b5")] == ["box 0", "box 1"]
     one = Task(goal=task.goal, centers=two.centers[1:], sizes=two.sizes[1:], start=task.start, names=["b5"])
@@ -273,5 +278,6 @@ def test_maze_add_box_lands_in_free_space_off_the_start_and_goal():
         c, w = scene.new_box(task)
         assert np.abs(walls - c).max(axis=1).min() >= 1.0 - 1e-9  # its cell is not a wall
         assert np.abs(c - task.goal).max() > 0.5 and np.abs(c - task.start).max() > 0.5
-        task = Task(goal=task.goal, centers=np.vstack([task.centers, c]), sizes=np.vstack([task.sizes, w]),
-                    start=task.start)
+        task = Task(
+            goal=task.goal, centers=np.vstack([task.centers, c]), sizes=np.vstack([task.sizes, w]), start=task.start
+        )

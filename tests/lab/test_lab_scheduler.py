@@ -7,7 +7,7 @@ import threading
 from types import SimpleNamespace
 
 import numpy as np
-from lab_helpers import GoalSeeker, wait_until
+from lab_helpers import GoalSeeker
 from viser_client import FakeViserClient
 
 from lab.app import LabServer
@@ -55,8 +55,9 @@ def alone(s):
     sp = s.scene.spec
     t = s.prompt.task
     envs = EnvPool().get("maze", 1)
-    return rollout(GoalSeeker(sp, gain=0.3), sp, envs, t.goal, policy_boxes(sp, t), z=1, start=t.start,
-                   seed=int(s.gui.seed.value))
+    return rollout(
+        GoalSeeker(sp, gain=0.3), sp, envs, t.goal, policy_boxes(sp, t), z=1, start=t.start, seed=int(s.gui.seed.value)
+    )
 
 
 def published(s) -> list[int]:

@@ -45,9 +45,12 @@ def test_compare_text_names_the_keys_filled_from_defaults(tmp_path):
 
 
 def test_compare_text_gives_maze_mnc_in_the_papers_units_over_seeds(tmp_path):
-    paths = [make_run(tmp_path, f"s{seed}", overrides=[f"train.seed={seed}"],
-                      suites={"default-model": {1: (m, 0.5), 3: (m, 0.4)}})
-             for seed, m in enumerate((0.02, 0.04, 0.06))]
+    paths = [
+        make_run(
+            tmp_path, f"s{seed}", overrides=[f"train.seed={seed}"], suites={"default-model": {1: (m, 0.5), 3: (m, 0.4)}}
+        )
+        for seed, m in enumerate((0.02, 0.04, 0.06))
+    ]
     text = runs_cli.compare_text(runs.compare(paths))
     assert "train.seed" in text and "seeds MNC" in text
     assert f"4.000±{np.std([2, 4, 6]):.3f}" in text  # 0.04 in 1e-2 units, std over the three seeds
@@ -55,11 +58,23 @@ def test_compare_text_gives_maze_mnc_in_the_papers_units_over_seeds(tmp_path):
 
 def test_compare_text_shows_the_task_result_and_the_ablations_under_their_own_names(tmp_path):
     suites = {"in_dist-model": {1: (0.00261, 0.7)}, "in_dist-model-no-avoid": {1: (0.00185, 0.8)}}
-    a, b = (make_run(tmp_path, n, overrides=[f"model.adelta={i}"], evals={50: (0.01, 0.5), 200: (0.02, 0.5)},
-                     steps=(50, 200), total=200, suites=suites) for i, n in enumerate("ab"))
+    a, b = (
+        make_run(
+            tmp_path,
+            n,
+            overrides=[f"model.adelta={i}"],
+            evals={50: (0.01, 0.5), 200: (0.02, 0.5)},
+            steps=(50, 200),
+            total=200,
+            suites=suites,
+        )
+        for i, n in enumerate("ab")
+    )
     text = runs_cli.compare_text(runs.compare([a, b]))
     task = text.split("evaluation: suite in_dist, prompt task (radt-lab eval)\n", 1)[1].split("\n\n", 1)[0]
-    ablation = text.split("evaluation: suite in_dist, prompt no-avoid (ablation) (radt-lab eval)\n", 1)[1].split("\n\n")[0]
+    ablation = text.split("evaluation: suite in_dist, prompt no-avoid (ablation) (radt-lab eval)\n", 1)[1].split(
+        "\n\n"
+    )[0]
     assert "0.261" in task and "0.185" not in task and "0.185" in ablation
     assert text.index("prompt task") < text.index("prompt no-avoid")
     # one seed: n = 1 in the header, no ± in the cells; the maze unit goes with the value
@@ -103,8 +118,11 @@ def test_cli_groups_a_sweeps_trials_under_a_heading_and_filters(tmp_path, capsys
 
 def test_cli_bad_where_is_one_error_line(tmp_path, capsys):
     root = _sweep_root(tmp_path)
-    for expr, said in (("env=maze and", "expected a key"), ("model.nlayer=2", "did you mean model.n_layer"),
-                       ("env=maze or (sr>", "after 'sr' > expected a value")):
+    for expr, said in (
+        ("env=maze and", "expected a key"),
+        ("model.nlayer=2", "did you mean model.n_layer"),
+        ("env=maze or (sr>", "after 'sr' > expected a value"),
+    ):
         assert cli.main(["runs", str(root), "--where", expr]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith("error: --where") and said in err[0]
@@ -115,7 +133,7 @@ def test_cli_tag_and_note_show_in_the_table(tmp_path, capsys):
     assert cli.main(["runs", "tag", "tune-t1", "baseline", "--root", str(root)]) == 0
     assert "tune-t1: tags baseline" in capsys.readouterr().out
     assert cli.main(["runs", "note", "solo", "the", "paper's", "settings", "--root", str(root)]) == 0
-    assert capsys.readouterr().out.strip() == "solo: note \"the paper's settings\""
+    assert capsys.readouterr().out.strip() == 'solo: note "the paper\'s settings"'
     assert cli.main(["runs", str(root)]) == 0
     out = capsys.readouterr().out
     row = next(ln for ln in out.splitlines() if ln.startswith("tune-t1"))

@@ -29,9 +29,22 @@ def make_run(root, name, seed, env="fetch", state="finished", steps=(10, 20, 30)
     """A run with real checkpoints of a tiny RADT (weights from `seed`); a "running" one belongs to a
     live process of this host: this test's own."""
     evals = {20: (0.10 + seed / 100, 0.40)} if evals is None else evals
-    return _make_run(root, name, env=env, overrides=[f"train.seed={seed}"], state=state, steps=steps, total=total,
-                     wall=0.4 * total, evals=evals, offset=seed, ablations=True, live=True, info=False,
-                     write_checkpoint=lambda path, s: make_checkpoint(env, path, seed=seed + s))
+    return _make_run(
+        root,
+        name,
+        env=env,
+        overrides=[f"train.seed={seed}"],
+        state=state,
+        steps=steps,
+        total=total,
+        wall=0.4 * total,
+        evals=evals,
+        offset=seed,
+        ablations=True,
+        live=True,
+        info=False,
+        write_checkpoint=lambda path, s: make_checkpoint(env, path, seed=seed + s),
+    )
 
 
 @pytest.fixture
@@ -56,8 +69,11 @@ def connect(lab, n_before=0):
 def drag_goal(client, s, goal):
     gen = s.worker.finished
     client.drag("/task/goal", goal, owner=str(s.client.client_id))
-    wait_until(lambda: s.worker.finished > gen and np.allclose(s.result.goal_state[:3], goal, atol=1e-6),
-               timeout=30, what="the rollout of the dragged goal")
+    wait_until(
+        lambda: s.worker.finished > gen and np.allclose(s.result.goal_state[:3], goal, atol=1e-6),
+        timeout=30,
+        what="the rollout of the dragged goal",
+    )
     return s.result
 
 
@@ -68,8 +84,17 @@ def direct_rollout(path, s):
     task, spec = s.result_task, s.scene.spec
     pool = EnvPool()
     try:
-        return rollout(policy, spec, pool.get(spec.name, 1), task.goal, policy_boxes(spec, task), z=task.z,
-                       start=task.start, seed=int(s.gui.seed.value), attention=True)
+        return rollout(
+            policy,
+            spec,
+            pool.get(spec.name, 1),
+            task.goal,
+            policy_boxes(spec, task),
+            z=task.z,
+            start=task.start,
+            seed=int(s.gui.seed.value),
+            attention=True,
+        )
     finally:
         pool.close()
 
@@ -90,7 +115,11 @@ def test_panel_lists_runs_with_state_metrics_and_curves(lab_runs):
     # ... but only this env's runs are offered; the run of the lab's checkpoint is the one shown
     assert p.run_choice.options == ("fetch-a", "fetch-b") and p.run_choice.value == "fetch-a"
     assert [box.label for box in p.overlay_boxes.values()] == ["fetch-a", "fetch-b"]
-    assert p.checkpoint_choice.options == (PICK_CHECKPOINT, "step 10 · MNC 0.300 · SR 20%", "step 20 · MNC 0.050 · SR 50% ★")
+    assert p.checkpoint_choice.options == (
+        PICK_CHECKPOINT,
+        "step 10 · MNC 0.300 · SR 20%",
+        "step 20 · MNC 0.050 · SR 50% ★",
+    )
     assert p.checkpoint_choice.value.startswith("step 20")  # the checkpoint this tab prompts
     # the losses: raw (faint) and smoothed as TensorBoard smooths (0.6 by default); labelled axes,
     # hover values (a live legend), drag to zoom
@@ -150,7 +179,12 @@ def test_three_runs_overlaid_smoothed_and_on_a_log_axis(lab_runs, tmp_path):
     wait_until(lambda: p.loss_plot.scales["y"].get("distr") == 3, what="the log axis")
     assert p.loss_plot.axes[1]["label"] == "loss, log" and p.lr_plot.scales["y"].get("distr") is None
     # system figures, where a run logged them
-    assert p.system_plot.visible and [sr["label"] for sr in p.system_plot.series] == ["step", "fetch-a", "fetch-b", "fetch-e"]
+    assert p.system_plot.visible and [sr["label"] for sr in p.system_plot.series] == [
+        "step",
+        "fetch-a",
+        "fetch-b",
+        "fetch-e",
+    ]
     np.testing.assert_allclose(p.system_plot.data[3], [90.0, 91.0, 92.0, 93.0])
     client.close()
 
@@ -289,8 +323,17 @@ def test_a_new_run_appears_and_a_running_one_moves_on(lab_runs, tmp_path):
     # a poll may land between the run's files being written (state "new"): the next one must fix it
     wait_until(lambda: "| fetch-d | ✖ crashed |" in p.table.content, timeout=5, what="the new run's state")
     # run b logs another step: its curves grow without anyone touching the page
-    runs.MetricsLog(b / "metrics.jsonl").write({"kind": "train", "step": 30, "loss": 0.1, "action_loss": 0.05,
-                                                "avoid_loss": 0.05, "lr": 1e-4, "wall_time": 12.0})
+    runs.MetricsLog(b / "metrics.jsonl").write(
+        {
+            "kind": "train",
+            "step": 30,
+            "loss": 0.1,
+            "action_loss": 0.05,
+            "avoid_loss": 0.05,
+            "lr": 1e-4,
+            "wall_time": 12.0,
+        }
+    )
     wait_until(lambda: len(p.loss_plot.data[0]) == 3, timeout=5, what="run b's new step drawn")
     assert p.run_choice.value == "fetch-b"
     client.close()
@@ -307,18 +350,32 @@ def test_a_runs_recording_opens_in_replay(lab_runs):
     rec = record.open_recorder(a / "eval" / "default-step-20", sinks=["mcap"], env="fetch", run_name="fetch-a")
     goal = np.zeros(10, np.float32)
     rec.emit(record.Prompt(episode=0, env="fetch", goal=goal, avoid_boxes=np.zeros((0, 20), np.float32)))
-    rec.emit(record.Rollout(episode=0, env="fetch", states=np.zeros((3, 10), np.float32), actions=np.zeros((2, 4), np.float32),
-                            costs=np.zeros(2, np.float32), inside=np.zeros((2, 0), bool), success=False))
+    rec.emit(
+        record.Rollout(
+            episode=0,
+            env="fetch",
+            states=np.zeros((3, 10), np.float32),
+            actions=np.zeros((2, 4), np.float32),
+            costs=np.zeros(2, np.float32),
+            inside=np.zeros((2, 0), bool),
+            success=False,
+        )
+    )
     rec.close()
-    wait_until(lambda: "eval/default-step-20.mcap" in p.recording_choice.options and not p.replay_button.disabled,
-               timeout=5, what="the recording listed at the next refresh")
+    wait_until(
+        lambda: "eval/default-step-20.mcap" in p.recording_choice.options and not p.replay_button.disabled,
+        timeout=5,
+        what="the recording listed at the next refresh",
+    )
     client.set_gui(p.replay_button, True)
     wait_until(lambda: "replaying" in p.replay_md.content, timeout=20, what="the replay server")
     first = p.replay_server.url
     assert first in p.replay_md.content
     assert urllib.request.urlopen(first, timeout=10).status == 200
     client.set_gui(p.replay_button, True)  # a second replay stops the first
-    wait_until(lambda: p.replay_server is not None and p.replay_server.url != first, timeout=20, what="the second replay")
+    wait_until(
+        lambda: p.replay_server is not None and p.replay_server.url != first, timeout=20, what="the second replay"
+    )
     with pytest.raises(urllib.error.URLError):
         urllib.request.urlopen(first, timeout=5)
     client.close()
@@ -335,11 +392,25 @@ def test_a_single_checkpoint_is_drawn():
 
 def test_runs_table_groups_a_sweeps_trials_ranked_by_the_selection_rule():
     def row(name, mnc, sr, sweep=None):
-        return {"name": name, "env": "maze", "state": "finished", "step": 10, "total_steps": 10, "mnc": mnc,
-                "success_rate": sr, "sweep": sweep, "path": f"recordings/{sweep or '.'}/{name}"}
+        return {
+            "name": name,
+            "env": "maze",
+            "state": "finished",
+            "step": 10,
+            "total_steps": 10,
+            "mnc": mnc,
+            "success_rate": sr,
+            "sweep": sweep,
+            "path": f"recordings/{sweep or '.'}/{name}",
+        }
 
-    rows = [row("t000", 0.05, 0.70, "s"), row("plain", 0.01, 0.9), row("t001", 0.02, 0.72, "s"),
-            row("t002", 0.01, 0.40, "s"), row("t003", None, None, "s")]
+    rows = [
+        row("t000", 0.05, 0.70, "s"),
+        row("plain", 0.01, 0.9),
+        row("t001", 0.02, 0.72, "s"),
+        row("t002", 0.01, 0.40, "s"),
+        row("t003", None, None, "s"),
+    ]
     lines = runs_table(rows).splitlines()
     assert lines[2].startswith("| plain |")  # runs outside a sweep first
     assert lines[3].startswith("| **sweep s**: 4 trials")
@@ -356,14 +427,17 @@ DOCS = Path(__file__).resolve().parents[2] / "docs"
 
 def _chart(page, handle) -> dict:
     """The uPlot chart of a handle as the page holds it (viser's testpoint): its x range and series."""
-    return page.evaluate("""(uuid) => {
+    return page.evaluate(
+        """(uuid) => {
         const tp = window.__viserTestpoints && window.__viserTestpoints.uplots && window.__viserTestpoints.uplots[uuid];
         if (!tp) return null;
         const u = tp.chart;
         return {min: u.scales.x.min, max: u.scales.x.max, series: u.series.map(s => s.label),
                 legend: u.legend.values ? u.legend.values.map(v => v ? v._ : null) : null,
                 idx: u.cursor.idx, width: u.bbox.width / devicePixelRatio};
-    }""", handle._impl.uuid)
+    }""",
+        handle._impl.uuid,
+    )
 
 
 @pytest.mark.slow
@@ -379,10 +453,21 @@ def test_browser_overlays_three_runs_zooms_and_smooths(tmp_path):
 
     steps = tuple(range(10, 401, 10))
     for i, name in enumerate(("fetch-a", "fetch-b", "fetch-c")):
-        make_run(tmp_path, name, seed=i + 1, steps=steps, total=400,
-                 evals={100: (0.3 - 0.05 * i, 0.4), 200: (0.12, 0.6), 300: (0.08 + 0.02 * i, 0.7), 400: (0.06, 0.72)})
-    lab = LabServer("fetch", checkpoint=tmp_path / "fetch-a" / "checkpoints" / "step-000400.pt", port=0,
-                    recordings_root=tmp_path, runs_interval=1.0)
+        make_run(
+            tmp_path,
+            name,
+            seed=i + 1,
+            steps=steps,
+            total=400,
+            evals={100: (0.3 - 0.05 * i, 0.4), 200: (0.12, 0.6), 300: (0.08 + 0.02 * i, 0.7), 400: (0.06, 0.72)},
+        )
+    lab = LabServer(
+        "fetch",
+        checkpoint=tmp_path / "fetch-a" / "checkpoints" / "step-000400.pt",
+        port=0,
+        recordings_root=tmp_path,
+        runs_interval=1.0,
+    )
     shots = []
     try:
         with sync_playwright() as pw:
@@ -397,21 +482,30 @@ def test_browser_overlays_three_runs_zooms_and_smooths(tmp_path):
                 page.locator(f"[id='{box._impl.uuid}']").click(timeout=60_000)
             wait_until(lambda: len(p.avoid_plot.series) == 7, timeout=60, what="three runs overlaid")
             chart = p.avoid_plot
-            wait_until(lambda: (c := _chart(page, chart)) and len(c["series"]) == 7, timeout=120,
-                       what="the page's chart holding the three runs")
+            wait_until(
+                lambda: (c := _chart(page, chart)) and len(c["series"]) == 7,
+                timeout=120,
+                what="the page's chart holding the three runs",
+            )
             # the chart's plotting area (uPlot's `over` element), scrolled into view
-            box = page.evaluate("""(uuid) => {
+            box = page.evaluate(
+                """(uuid) => {
                 const over = window.__viserTestpoints.uplots[uuid].chart.over;
                 over.scrollIntoView({block: "center"});
                 const r = over.getBoundingClientRect();
                 return {x: r.x, y: r.y, width: r.width, height: r.height};
-            }""", chart._impl.uuid)
+            }""",
+                chart._impl.uuid,
+            )
 
             def where_now():
-                return page.evaluate("""(uuid) => {
+                return page.evaluate(
+                    """(uuid) => {
                     const r = window.__viserTestpoints.uplots[uuid].chart.over.getBoundingClientRect();
                     return {x: r.x, y: r.y, width: r.width, height: r.height};
-                }""", chart._impl.uuid)
+                }""",
+                    chart._impl.uuid,
+                )
 
             last = [box]
 
@@ -434,21 +528,32 @@ def test_browser_overlays_three_runs_zooms_and_smooths(tmp_path):
             page.mouse.down()
             page.mouse.move(box["x"] + 0.35 * box["width"], box["y"] + 0.5 * box["height"], steps=8)
             page.mouse.up()
-            wait_until(lambda: _chart(page, chart)["max"] < before["max"] - 0.3 * (before["max"] - before["min"]),
-                       timeout=30, what="the drag's zoom")
+            wait_until(
+                lambda: _chart(page, chart)["max"] < before["max"] - 0.3 * (before["max"] - before["min"]),
+                timeout=30,
+                what="the drag's zoom",
+            )
             zoomed = _chart(page, chart)
             assert before["min"] <= zoomed["min"] < zoomed["max"] <= 0.5 * (before["min"] + before["max"])
             shots.append(("zoom", page.screenshot()))
             # smoothing: the slider to 0 with the keyboard, and the raw curves come back alone
-            slider = page.locator(f"[id='{p.smoothing._impl.uuid}'] [role=slider], [id='{p.smoothing._impl.uuid}'][role=slider]")
+            slider = page.locator(
+                f"[id='{p.smoothing._impl.uuid}'] [role=slider], [id='{p.smoothing._impl.uuid}'][role=slider]"
+            )
             slider.first.focus(timeout=30_000)
             page.keyboard.press("Home")
-            wait_until(lambda: float(p.smoothing.value) == 0.0 and len(p.avoid_plot.series) == 4, timeout=60,
-                       what="smoothing off from the page")
+            wait_until(
+                lambda: float(p.smoothing.value) == 0.0 and len(p.avoid_plot.series) == 4,
+                timeout=60,
+                what="smoothing off from the page",
+            )
             wait_until(lambda: len(_chart(page, chart)["series"]) == 4, timeout=60, what="the page's unsmoothed chart")
             page.keyboard.press("End")
-            wait_until(lambda: float(p.smoothing.value) > 0.9 and len(p.avoid_plot.series) == 7, timeout=60,
-                       what="heavy smoothing from the page")
+            wait_until(
+                lambda: float(p.smoothing.value) > 0.9 and len(p.avoid_plot.series) == 7,
+                timeout=60,
+                what="heavy smoothing from the page",
+            )
             shots.append(("smooth", page.screenshot()))
             browser.close()
     finally:

@@ -55,9 +55,24 @@ def start_eval(ckpt: Path, out: Path, episodes: int = EPISODES) -> tuple[subproc
     err = out / "stderr.txt"
     env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
     with open(err, "w") as fh:
-        child = subprocess.Popen([sys.executable, "-m", "lab.cli", "eval", str(ckpt), "--record", "--episodes",
-                                  str(episodes), "--out", str(out)], stdout=subprocess.DEVNULL, stderr=fh, env=env,
-                                 cwd=ROOT)
+        child = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "lab.cli",
+                "eval",
+                str(ckpt),
+                "--record",
+                "--episodes",
+                str(episodes),
+                "--out",
+                str(out),
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=fh,
+            env=env,
+            cwd=ROOT,
+        )
     return child, err
 
 
@@ -114,8 +129,14 @@ def kill_once(ckpt: Path, out: Path, reference: list, delay: float, after_bar: b
     child.send_signal(signal.SIGKILL)
     child.wait(timeout=60)
     done = batches_done(err)
-    row = {"delay": round(delay, 2), "after_bar": after_bar, "batches_done": done, "episodes_finished": done * EPISODES,
-           "exited_first": finished_before_kill, "problems": []}
+    row = {
+        "delay": round(delay, 2),
+        "after_bar": after_bar,
+        "batches_done": done,
+        "episodes_finished": done * EPISODES,
+        "exited_first": finished_before_kill,
+        "problems": [],
+    }
     for suffix in (".rrd", ".mcap"):
         f = out / f"default-model{suffix}"
         if not f.exists():
@@ -193,13 +214,19 @@ def probe(work: Path, kills: int, seed: int = 0, report=None) -> list[dict]:
     rng = random.Random(seed)
     ckpt = make_checkpoint(work / "ckpt")
     reference, startup, seconds = reference_run(ckpt, work / "reference")
-    head = {"reference_seconds": round(seconds, 1), "startup_seconds": round(startup, 1), "reference_events": len(reference),
-            "reference_episodes": len(episode_groups(reference))}
+    head = {
+        "reference_seconds": round(seconds, 1),
+        "startup_seconds": round(startup, 1),
+        "reference_events": len(reference),
+        "reference_episodes": len(episode_groups(reference)),
+    }
     report(head)
     rows = []
     for k in range(kills):
         if k % 5 == 4:  # one in five during start-up: the run info and scene, before any episode
-            rows.append(kill_once(ckpt, work / f"kill-{k}", reference, rng.uniform(0.5, startup + 0.5), after_bar=False))
+            rows.append(
+                kill_once(ckpt, work / f"kill-{k}", reference, rng.uniform(0.5, startup + 0.5), after_bar=False)
+            )
         else:  # the others anywhere in the evaluation itself, to just past its end
             rows.append(kill_once(ckpt, work / f"kill-{k}", reference, rng.uniform(0.0, 1.05 * (seconds - startup))))
         report(rows[-1])
@@ -217,8 +244,10 @@ def main() -> int:
     work = Path(a.work) if a.work else Path(tempfile.mkdtemp(prefix="eval-kill-"))
     head, *rows = probe(work, a.kills, a.seed, report=lambda row: print(row, flush=True))
     bad = sum(bool(r["problems"]) for r in rows)
-    print(f"{len(rows)} kills, {bad} with problems; episodes finished before the kill vs complete after repair "
-          f"(rrd, mcap): " + ", ".join(f"{r['episodes_finished']}->{_n(r, '.rrd')},{_n(r, '.mcap')}" for r in rows))
+    print(
+        f"{len(rows)} kills, {bad} with problems; episodes finished before the kill vs complete after repair "
+        f"(rrd, mcap): " + ", ".join(f"{r['episodes_finished']}->{_n(r, '.rrd')},{_n(r, '.mcap')}" for r in rows)
+    )
     return 1 if bad else 0
 
 

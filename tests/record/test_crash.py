@@ -37,8 +37,14 @@ def event(i: int):
     if i % 3 == 1:
         return record.Attention(episode=i, step=0, array=rng.random((4, 4, 1, 110), dtype=np.float32))
     T = 50
-    return record.Rollout(episode=i, env="fetch", states=rng.random((T + 1, 10), dtype=np.float32),
-                          actions=rng.random((T, 4), dtype=np.float32), costs=np.zeros(T), inside=np.zeros((T, 1), bool))
+    return record.Rollout(
+        episode=i,
+        env="fetch",
+        states=rng.random((T + 1, 10), dtype=np.float32),
+        actions=rng.random((T, 4), dtype=np.float32),
+        costs=np.zeros(T),
+        inside=np.zeros((T, 1), bool),
+    )
 
 
 @pytest.mark.timeout(120)

@@ -13,15 +13,28 @@ def test_bad_shapes_name_the_value_and_what_was_expected():
     with pytest.raises(ValueError, match=r"Prompt.avoid_boxes.*\(n, 6\)"):
         record.Prompt(episode=0, env="fetch", goal=np.zeros(3), avoid_boxes=np.zeros((1, 4)))
     with pytest.raises(ValueError, match=r"Rollout.costs: length 4, expected 5"):
-        record.Rollout(episode=0, env="maze", states=np.zeros((6, 4)), actions=np.zeros((5, 2)),
-                       costs=np.zeros(4), inside=np.zeros((5, 1), bool))
+        record.Rollout(
+            episode=0,
+            env="maze",
+            states=np.zeros((6, 4)),
+            actions=np.zeros((5, 2)),
+            costs=np.zeros(4),
+            inside=np.zeros((5, 1), bool),
+        )
     with pytest.raises(ValueError, match=r"Attention.tokens: length 2, expected 3"):
         record.Attention(episode=0, step=0, array=np.zeros((1, 1, 1, 3)), tokens=["z", "goal"])
     with pytest.raises(ValueError, match=r"RelabelSample.nooks: indices must lie in \[0, 4\)"):
         record.RelabelSample(sample=0, env="fetch", points=np.zeros((4, 3)), nooks=[7])
     with pytest.raises(ValueError, match="body_poses"):
-        record.Rollout(episode=0, env="fetch", states=np.zeros((3, 10)), actions=np.zeros((2, 4)), costs=np.zeros(2),
-                       inside=np.zeros((2, 1), bool), body_poses=np.zeros((2, 5, 7)))
+        record.Rollout(
+            episode=0,
+            env="fetch",
+            states=np.zeros((3, 10)),
+            actions=np.zeros((2, 4)),
+            costs=np.zeros(2),
+            inside=np.zeros((2, 1), bool),
+            body_poses=np.zeros((2, 5, 7)),
+        )
 
 
 def test_codec_is_exact_and_json():

@@ -20,24 +20,62 @@ def _events():
         record.RunInfo.current("roundtrip", {"env": {"name": "fetch"}, "seed": 3}),
         record.Scalars(step=10, values={"loss/action": 0.25, "loss/avoid": 0.125, "lr": 3e-4}),
         record.Scalars(step=3, values={"mnc": 1.5, "success_rate": 0.75}, timeline="eval_round"),
-        record.Scene(env="fetch", box_mins=[[1.0, 0.4, 0.0]], box_sizes=[[0.7, 0.8, 0.4]], box_labels=["table"],
-                     meshes=[record.Mesh("robot0:link", f32(5, 3), [[0, 1, 2], [2, 3, 4]])],
-                     body_poses=[[1, 0, 0, 0, 0.5, 0.5, 0.5]]),
-        record.Scene(env="maze", box_mins=f32(3, 2), box_sizes=np.ones((3, 2)),
-                     box_colors=np.tile(np.uint8([1, 2, 3, 255]), (3, 1))),
+        record.Scene(
+            env="fetch",
+            box_mins=[[1.0, 0.4, 0.0]],
+            box_sizes=[[0.7, 0.8, 0.4]],
+            box_labels=["table"],
+            meshes=[record.Mesh("robot0:link", f32(5, 3), [[0, 1, 2], [2, 3, 4]])],
+            body_poses=[[1, 0, 0, 0, 0.5, 0.5, 0.5]],
+        ),
+        record.Scene(
+            env="maze",
+            box_mins=f32(3, 2),
+            box_sizes=np.ones((3, 2)),
+            box_colors=np.tile(np.uint8([1, 2, 3, 255]), (3, 1)),
+        ),
         record.Prompt(episode=0, env="fetch", goal=f32(10), avoid_boxes=boxes, z=1, box_dims=(0, 1, 2)),
-        record.Rollout(episode=0, env="fetch", states=f32(T + 1, 10), actions=f32(T, 4), costs=(f32(T) > 0).astype(np.float32),
-                       inside=f32(T, 2) > 0, success=True, body_poses=f32(T + 1, 1, 7)),
-        record.Rollout(episode=1, env="cardio", states=(f32(T + 1, 15) > 0).astype(np.float32), actions=np.arange(T) % 15,
-                       costs=np.zeros(T), inside=np.zeros((T, 1), bool), success=False),
+        record.Rollout(
+            episode=0,
+            env="fetch",
+            states=f32(T + 1, 10),
+            actions=f32(T, 4),
+            costs=(f32(T) > 0).astype(np.float32),
+            inside=f32(T, 2) > 0,
+            success=True,
+            body_poses=f32(T + 1, 1, 7),
+        ),
+        record.Rollout(
+            episode=1,
+            env="cardio",
+            states=(f32(T + 1, 15) > 0).astype(np.float32),
+            actions=np.arange(T) % 15,
+            costs=np.zeros(T),
+            inside=np.zeros((T, 1), bool),
+            success=False,
+        ),
         record.Prompt(episode=2, env="maze", goal=f32(4), avoid_boxes=np.zeros((0, 8)), z=0),
         record.RolloutStep(episode=2, env="maze", step=0, state=f32(4), action=f32(2), cost=1.0, inside=[True]),
         record.RolloutStep(episode=2, env="maze", step=1, state=f32(4), action=f32(2), cost=0.0, inside=[False]),
-        record.RelabelSample(sample=0, env="fetch", points=f32(30, 3), concave=[0, 4, 9, 2], convex=[0, 9, 2], nooks=[4],
-                             border_points=f32(1, 2, 3), centroids=f32(2, 3), boxes=boxes, z=1),
+        record.RelabelSample(
+            sample=0,
+            env="fetch",
+            points=f32(30, 3),
+            concave=[0, 4, 9, 2],
+            convex=[0, 9, 2],
+            nooks=[4],
+            border_points=f32(1, 2, 3),
+            centroids=f32(2, 3),
+            boxes=boxes,
+            z=1,
+        ),
         record.RelabelSample(sample=1, env="maze", points=f32(20, 2), z=0),
-        record.Attention(episode=0, step=5, array=RNG.random((4, 4, 1, 110), dtype=np.float32),
-                         tokens=["z", "i_b", "box[0]", "i_g", "goal", "e"] + [f"t{i}" for i in range(104)]),
+        record.Attention(
+            episode=0,
+            step=5,
+            array=RNG.random((4, 4, 1, 110), dtype=np.float32),
+            tokens=["z", "i_b", "box[0]", "i_g", "goal", "e"] + [f"t{i}" for i in range(104)],
+        ),
         record.Attention(episode=0, step=6, array=RNG.random((2, 1, 3, 4), dtype=np.float32)),
     ]
 
@@ -72,7 +110,9 @@ def _rerun_cli() -> Path:
 
 def test_rerun_verifies_the_rrd_and_it_has_a_blueprint(written):
     _, paths = written
-    out = subprocess.run([str(_rerun_cli()), "rrd", "verify", str(paths[".rrd"])], capture_output=True, text=True, timeout=60)
+    out = subprocess.run(
+        [str(_rerun_cli()), "rrd", "verify", str(paths[".rrd"])], capture_output=True, text=True, timeout=60
+    )
     assert out.returncode == 0, out.stderr
     from rerun.chunk import RrdReader
 
@@ -80,14 +120,25 @@ def test_rerun_verifies_the_rrd_and_it_has_a_blueprint(written):
     assert [s.application_id for s in r.recordings()] == ["radt_lab"]
     assert r.blueprints(), "no default blueprint was sent"
     entities = {c.entity_path for c in r.stream().to_chunks()}
-    for expected in ("/world/episodes/0/avoid", "/world/episodes/0/path", "/world/fetch/robot0\\:link",
-                     "/genes/episodes/1/states", "/maze/episodes/2/path", "/relabel/concave_hull",
-                     "/attention/0", "/curves/loss/action", "/notes", "/_events"):
+    for expected in (
+        "/world/episodes/0/avoid",
+        "/world/episodes/0/path",
+        "/world/fetch/robot0\\:link",
+        "/genes/episodes/1/states",
+        "/maze/episodes/2/path",
+        "/relabel/concave_hull",
+        "/attention/0",
+        "/curves/loss/action",
+        "/notes",
+        "/_events",
+    ):
         assert expected in entities, (expected, sorted(entities))
     # curves are drawn (buffered and sent as columns) at their steps, on their own timeline
     chunks = [c.to_record_batch() for c in r.stream().to_chunks() if c.entity_path == "/curves/mnc"]
     batches = [b for b in chunks if "Scalars:scalars" in b.schema.names]
-    assert [(b.column("eval_round").to_pylist(), b.column("Scalars:scalars").to_pylist()) for b in batches] == [([3], [[1.5]])]
+    assert [(b.column("eval_round").to_pylist(), b.column("Scalars:scalars").to_pylist()) for b in batches] == [
+        ([3], [[1.5]])
+    ]
     # attention on the prompt, one named curve per prompt token: last layer, mean over heads
     ev = next(e for e in _events() if isinstance(e, record.Attention) and e.tokens)
     att = [c.to_record_batch() for c in r.stream().to_chunks() if c.entity_path == f"/attention_prompt/{ev.episode}"]
@@ -125,9 +176,15 @@ def test_mcap_summary_lists_channels_schemas_and_metadata(written):
     assert got["/tf"] == "foxglove.FrameTransforms"
     assert got["/genes"] == "foxglove.RawImage"
     assert got["/radt/attention_image"] == "foxglove.RawImage"
-    for kind, name in [("scalars", "radt.Scalars"), ("rollout_step", "radt.RolloutStep"), ("prompt", "radt.Prompt"),
-                       ("relabel_sample", "radt.RelabelSample"), ("rollout", "radt.Rollout"), ("attention", "radt.Attention"),
-                       ("scene", "radt.Scene")]:
+    for kind, name in [
+        ("scalars", "radt.Scalars"),
+        ("rollout_step", "radt.RolloutStep"),
+        ("prompt", "radt.Prompt"),
+        ("relabel_sample", "radt.RelabelSample"),
+        ("rollout", "radt.Rollout"),
+        ("attention", "radt.Attention"),
+        ("scene", "radt.Scene"),
+    ]:
         assert got[f"/radt/{kind}"] == name
     assert meta["radt.RunInfo"]["run_name"] == "roundtrip"
     assert s.statistics.channel_message_counts  # a summary with statistics: Foxglove can seek
@@ -140,7 +197,9 @@ def test_mcap_scene_update_draws_boxes_goal_and_path(written):
     events, paths = written
     with open(paths[".mcap"], "rb") as f:
         ents = {}
-        for _, _, _, msg in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(topics=["/scene"]):
+        for _, _, _, msg in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
+            topics=["/scene"]
+        ):
             ents.update({e.id: e for e in msg.entities})
     prompt, rollout = events[5], events[6]
     cube = ents["episode/0/avoid"].cubes[0]
@@ -159,8 +218,12 @@ def test_mcap_attention_image_is_the_exact_grid(written):
 
     events, paths = written
     with open(paths[".mcap"], "rb") as f:
-        imgs = [m for _, _, _, m in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
-            topics=["/radt/attention_image"])]
+        imgs = [
+            m
+            for _, _, _, m in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
+                topics=["/radt/attention_image"]
+            )
+        ]
     a = events[-2].array
     assert (imgs[0].height, imgs[0].width, imgs[0].encoding) == (16, 110, "32FC1")
     assert np.array_equal(np.frombuffer(imgs[0].data, "<f4").reshape(a.shape), a)
@@ -172,8 +235,9 @@ def test_missing_file(tmp_path):
         record.read(tmp_path / "nope.rrd")
 
 
-@pytest.mark.parametrize("content", [b"", b"hello world, not a recording", b"RRF2" + bytes(range(256)) * 4,
-                                     b"\x89MCAP0\r\n" + b"\x00" * 50])
+@pytest.mark.parametrize(
+    "content", [b"", b"hello world, not a recording", b"RRF2" + bytes(range(256)) * 4, b"\x89MCAP0\r\n" + b"\x00" * 50]
+)
 def test_corrupt_files_raise_recording_error(tmp_path, content):
     p = tmp_path / "bad.rrd"
     p.write_bytes(content)

@@ -41,8 +41,15 @@ def test_fetch_scene_has_a_mesh_per_visible_body_and_matching_poses(fetch, tmp_p
         mujoco.mj_step(m, d)
         poses.append(fetch_body_poses(m, d, ids))
     T = len(poses) - 1
-    ro = record.Rollout(episode=0, env="fetch", states=np.zeros((T + 1, 10)), actions=np.zeros((T, 4)),
-                        costs=np.zeros(T), inside=np.zeros((T, 1), bool), body_poses=np.stack(poses))
+    ro = record.Rollout(
+        episode=0,
+        env="fetch",
+        states=np.zeros((T + 1, 10)),
+        actions=np.zeros((T, 4)),
+        costs=np.zeros(T),
+        inside=np.zeros((T, 1), bool),
+        body_poses=np.stack(poses),
+    )
     rec = record.open_recorder(tmp_path / "fetch")
     rec.emit(scene)
     rec.emit(ro)
@@ -73,8 +80,19 @@ def test_relabel_samples_from_a_contour_sampler_info(tmp_path):
     rng = np.random.default_rng(0)
     t = np.linspace(0, 2 * np.pi, 40, endpoint=False)
     pts = np.c_[np.cos(t), np.sin(t), 0.1 * t].astype(np.float32)
-    info = {"hulls": [dict(points=pts, concave=np.arange(40), convex=np.arange(0, 40, 2), nooks=np.array([1, 3]),
-                           border_points=pts[[[0, 2]]], centroids=rng.random((2, 3)))] * 2}
+    info = {
+        "hulls": [
+            dict(
+                points=pts,
+                concave=np.arange(40),
+                convex=np.arange(0, 40, 2),
+                nooks=np.array([1, 3]),
+                border_points=pts[[[0, 2]]],
+                centroids=rng.random((2, 3)),
+            )
+        ]
+        * 2
+    }
     boxes = rng.random((2, 2, 20)).astype(np.float32)
     [path] = write_relabel_samples(info, tmp_path / "hulls.rrd", env="fetch", boxes=boxes, z=[1, 0])
     back = list(record.read(path))

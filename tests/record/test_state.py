@@ -14,9 +14,18 @@ def _events():
     yield record.RunInfo.current("state-test", {"env": {"name": "maze"}, "seed": 3})
     for ep in range(2):
         T = 5
-        yield record.Prompt(episode=ep, env="maze", goal=np.ones(4), avoid_boxes=np.zeros((1, 8)), setting={"n_avoid": 1})
-        yield record.Rollout(episode=ep, env="maze", states=np.full((T + 1, 4), ep, np.float32), actions=np.zeros((T, 2)),
-                             costs=np.zeros(T), inside=np.zeros((T, 1), bool), success=True)
+        yield record.Prompt(
+            episode=ep, env="maze", goal=np.ones(4), avoid_boxes=np.zeros((1, 8)), setting={"n_avoid": 1}
+        )
+        yield record.Rollout(
+            episode=ep,
+            env="maze",
+            states=np.full((T + 1, 4), ep, np.float32),
+            actions=np.zeros((T, 2)),
+            costs=np.zeros(T),
+            inside=np.zeros((T, 1), bool),
+            success=True,
+        )
 
 
 @pytest.mark.parametrize("suffix", [".rrd", ".mcap"])

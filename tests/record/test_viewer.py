@@ -11,8 +11,7 @@ from radt.record.layout import PLAYBACK_TIMELINE
 def _chunks(path, store=None):
     from rerun.chunk import RrdReader
 
-    return [(c.entity_path, c.to_record_batch())
-            for c in RrdReader(str(path)).stream(store=store).to_chunks()]
+    return [(c.entity_path, c.to_record_batch()) for c in RrdReader(str(path)).stream(store=store).to_chunks()]
 
 
 def _panes(path) -> set[str]:
@@ -31,9 +30,21 @@ def _panes(path) -> set[str]:
 def _episode(rec, ep, T, k=True):
     tokens = ["z", "i_b", "box[0]", "i_g", "goal", "e", "s_0"]
     attention = [(t, np.full((1, 2, len(tokens)), 1 / len(tokens), np.float32), tokens) for t in range(T)]
-    for ev in record.episode_events(ep, "maze", np.ones(4), np.zeros((1, 8)), 1, (0, 1), np.full((T + 1, 4), ep, np.float32),
-                                    np.zeros((T, 2)), np.zeros(T), np.zeros((T, 1), bool), True, attention=attention,
-                                    setting={"n_avoid": 1}):
+    for ev in record.episode_events(
+        ep,
+        "maze",
+        np.ones(4),
+        np.zeros((1, 8)),
+        1,
+        (0, 1),
+        np.full((T + 1, 4), ep, np.float32),
+        np.zeros((T, 2)),
+        np.zeros(T),
+        np.zeros((T, 1), bool),
+        True,
+        attention=attention,
+        setting={"n_avoid": 1},
+    ):
         rec.emit(ev)
     if k:
         for t in range(T):
@@ -50,8 +61,12 @@ def test_episodes_play_one_at_a_time_with_named_series(tmp_path):
     chunks = _chunks(rec.paths[0])
 
     def playback(entity, column):
-        return sorted(t for e, rb in chunks if e == entity and column in rb.schema.names and PLAYBACK_TIMELINE in rb.schema.names
-                      for t in rb.column(PLAYBACK_TIMELINE).to_pylist())
+        return sorted(
+            t
+            for e, rb in chunks
+            if e == entity and column in rb.schema.names and PLAYBACK_TIMELINE in rb.schema.names
+            for t in rb.column(PLAYBACK_TIMELINE).to_pylist()
+        )
 
     # episode 10 starts on the playback timeline right after episode 0's last state, where episode 0 is cleared
     assert playback("/maze/episodes/0/path", "LineStrips2D:strips") == list(range(6))
@@ -61,8 +76,14 @@ def test_episodes_play_one_at_a_time_with_named_series(tmp_path):
     assert playback("/eval/cost/10", "Scalars:scalars") == [7, 8, 9]
     assert playback("/eval/avoid_awareness_k/10", "Scalars:scalars") == [6, 7, 8]
     # on "step" the clear does not exist: every episode's step t is there, overlaid
-    assert not any("step" in rb.schema.names for e, rb in chunks if e == "/maze/episodes/0" and "Clear:is_recursive" in rb.schema.names)
-    names = {e: rb.column("SeriesLines:names").to_pylist()[0] for e, rb in chunks if "SeriesLines:names" in rb.schema.names}
+    assert not any(
+        "step" in rb.schema.names
+        for e, rb in chunks
+        if e == "/maze/episodes/0" and "Clear:is_recursive" in rb.schema.names
+    )
+    names = {
+        e: rb.column("SeriesLines:names").to_pylist()[0] for e, rb in chunks if "SeriesLines:names" in rb.schema.names
+    }
     assert names["/eval/cost/10"] == ["cost of episode 10"]
     assert names["/eval/avoid_awareness_k/10"] == ["avoid awareness k of episode 10"]
     assert names["/attention_prompt/10"][2] == "attention on box[0], episode 10"

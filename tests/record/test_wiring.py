@@ -54,7 +54,9 @@ def fetch_eval(tmp_path_factory):
     assert on_rollouts.wants_attention
     batches = []
     for options in ({"box_width": 0.16}, {"box_width": 0.2}):
-        ro = rollout(policy, "fetch", episode_seeds(0, 5), options, attention=on_rollouts.wants_attention, max_steps=STEPS)
+        ro = rollout(
+            policy, "fetch", episode_seeds(0, 5), options, attention=on_rollouts.wants_attention, max_steps=STEPS
+        )
         on_rollouts(options, 0, ro)
         batches.append(ro)
     recorder.close()
@@ -68,8 +70,14 @@ def test_eval_recording_has_every_nth_episode_with_its_attention(fetch_eval, suf
     recorded = [0, 2, 4]  # of each batch of 5, every 2nd
     n_steps = sum(int(ro.lengths[i]) for ro in batches for i in recorded)
     k_steps = n_steps  # one k Scalars per step of each recorded episode
-    assert kinds(events) == {"RunInfo": 1, "Scene": 1, "Scalars": 2 + k_steps, "Prompt": 6, "Rollout": 6,
-                             "Attention": n_steps}
+    assert kinds(events) == {
+        "RunInfo": 1,
+        "Scene": 1,
+        "Scalars": 2 + k_steps,
+        "Prompt": 6,
+        "Rollout": 6,
+        "Attention": n_steps,
+    }
     info = events[0]
     assert isinstance(info, record.RunInfo) and info.config["checkpoint"]["step"] == 7
     assert info.config["record"]["every_nth_rollout"] == 2
@@ -187,12 +195,24 @@ def test_train_recorder_relabel_samples_scalars_and_stamped_evals(tmp_path, fetc
     with pytest.raises(ValueError, match="'kind' is 'train'"):
         rec.scalars(100, {"kind": "train", "loss": 1.0})
     rec.set_step(100)
-    ro = rollout(policy, "fetch", episode_seeds(0, 3), {"box_width": 0.16}, attention=rec.on_rollouts.wants_attention,
-                 max_steps=4)
+    ro = rollout(
+        policy,
+        "fetch",
+        episode_seeds(0, 3),
+        {"box_width": 0.16},
+        attention=rec.on_rollouts.wants_attention,
+        max_steps=4,
+    )
     rec.on_rollouts({"box_width": 0.16}, 0, ro)  # flushes: a run killed now keeps all of it
-    expected = {"RunInfo": 1, "Scene": 1, "RelabelSample": 3, "Prompt": 2, "Rollout": 2,
-                "Scalars": 3 + int(ro.lengths[0] + ro.lengths[2]),  # 2 train lines, the batch, k per recorded step
-                "Attention": int(ro.lengths[0] + ro.lengths[2])}
+    expected = {
+        "RunInfo": 1,
+        "Scene": 1,
+        "RelabelSample": 3,
+        "Prompt": 2,
+        "Rollout": 2,
+        "Scalars": 3 + int(ro.lengths[0] + ro.lengths[2]),  # 2 train lines, the batch, k per recorded step
+        "Attention": int(ro.lengths[0] + ro.lengths[2]),
+    }
     for p in rec.paths:  # readable before close: the prefix a crash would leave
         assert kinds(record.read(p)) == expected, p
     rec.close()
@@ -252,8 +272,9 @@ def test_relabel_samples_command_writes_hulls_and_boxes(tmp_path, fetch_dataset)
     # the same draw through the function the command calls, with the same seed: the same samples
     from radt.config import RelabelConfig
 
-    [again] = record_relabel_samples(fetch_dataset, fetch_dataset.spec, RelabelConfig(sampler="contour"),
-                                     tmp_path / "again.mcap", n=3)
+    [again] = record_relabel_samples(
+        fetch_dataset, fetch_dataset.spec, RelabelConfig(sampler="contour"), tmp_path / "again.mcap", n=3
+    )
     back = [e for e in record.read(again) if isinstance(e, record.RelabelSample)]
     assert all(record.events_equal(a, b) for a, b in zip(events[1:], back))
     with pytest.raises(ValueError, match="n=0"):

@@ -17,7 +17,7 @@ def test_runs_read_back_through_mlflows_client(tmp_path, capsys):
 
     root, store = tmp_path / "runs", tmp_path / "mlruns"
     a = make_run(root, "a", overrides=["model.n_layer=2"], ablations=True, evals={10: (0.05, 0.5), 20: (0.03, 0.52)})
-    b = make_run(root, "b", state="crashed", steps=(10,), evals={10: (0.07, 0.4)})
+    make_run(root, "b", state="crashed", steps=(10,), evals={10: (0.07, 0.4)})
     runs.tag(a, "baseline")
     runs.note(a, "the paper's settings")
     assert main(["runs", "export", "a", "b", "--root", str(root), "--mlflow", str(store)]) == 0
@@ -50,9 +50,10 @@ def test_export_needs_a_target_and_a_folder(tmp_path, capsys):
     root = tmp_path / "runs"
     make_run(root, "a")
     (tmp_path / "file").write_text("x")
-    for argv, says in ((["runs", "export", "a", "--root", str(root)], "--tensorboard DIR (event files) or --mlflow DIR"),
-                       (["runs", "export", "a", "--root", str(root), "--mlflow", str(tmp_path / "file")],
-                        "a file; expected a folder")):
+    for argv, says in (
+        (["runs", "export", "a", "--root", str(root)], "--tensorboard DIR (event files) or --mlflow DIR"),
+        (["runs", "export", "a", "--root", str(root), "--mlflow", str(tmp_path / "file")], "a file; expected a folder"),
+    ):
         assert main(argv) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and says in err[0], err

@@ -33,34 +33,40 @@ def test_list_runs_includes_a_sweeps_trials(found):
     assert runs.resolve_run("tune-t1", found) == found / "tune" / "tune-t1"  # a trial by its name
 
 
-@pytest.mark.parametrize("expr,want", [
-    ("env=maze and model.n_layer=2", ["solo", "tune-t1"]),
-    ("env=fetch or model.n_layer>=3", ["fetch1", "tune-t2"]),
-    ("n_layer<2", ["fetch1", "tune-t0"][1:]),  # fetch1 has n_layer 4, the default
-    ("model.adelta=1", ["solo"]),  # 1 matches 1.0
-    ("sweep=tune and (best.sr>0.59 or mnc<=0.02)", ["tune-t0", "tune-t1"]),
-    ("sweep!=tune", ["solo", "fetch1"]),  # a run without the value matches !=
-    ("mnc>0", ["solo", "fetch1", "tune-t0", "tune-t1"]),  # and no ordering
-    ("state = 'finished' AND env == maze", ["solo", "tune-t0", "tune-t1", "tune-t2"]),
-    ("record.sinks=rrd", []),
-])
+@pytest.mark.parametrize(
+    "expr,want",
+    [
+        ("env=maze and model.n_layer=2", ["solo", "tune-t1"]),
+        ("env=fetch or model.n_layer>=3", ["fetch1", "tune-t2"]),
+        ("n_layer<2", ["fetch1", "tune-t0"][1:]),  # fetch1 has n_layer 4, the default
+        ("model.adelta=1", ["solo"]),  # 1 matches 1.0
+        ("sweep=tune and (best.sr>0.59 or mnc<=0.02)", ["tune-t0", "tune-t1"]),
+        ("sweep!=tune", ["solo", "fetch1"]),  # a run without the value matches !=
+        ("mnc>0", ["solo", "fetch1", "tune-t0", "tune-t1"]),  # and no ordering
+        ("state = 'finished' AND env == maze", ["solo", "tune-t0", "tune-t1", "tune-t2"]),
+        ("record.sinks=rrd", []),
+    ],
+)
 def test_where_filters_on_columns_and_config_keys(found, expr, want):
     rows = runs.list_runs(found)
     assert sorted(names(runs.where(rows, expr))) == sorted(want)
 
 
-@pytest.mark.parametrize("expr,message", [
-    ("", "expected a comparison such as env=maze, got the end of the expression"),
-    ("env=maze and", "expected a key .* got the end of the expression"),
-    ("env maze", "after 'env' expected an operator \\(=, !=, <, >, <=, >=\\), got 'maze'"),
-    ("env=", "after 'env' = expected a value"),
-    ("(env=maze", "expected '\\)' to close the '\\(' at character 1"),
-    ("env=maze)", "expected 'and', 'or' or the end of the expression, got '\\)'"),
-    ("env='maze", "an unclosed quote '"),
-    ("env=maze and or", "expected a key .* got 'or'"),
-    ("a!b", "got '!'"),
-    ("import os", "after 'import' expected an operator"),
-])
+@pytest.mark.parametrize(
+    "expr,message",
+    [
+        ("", "expected a comparison such as env=maze, got the end of the expression"),
+        ("env=maze and", "expected a key .* got the end of the expression"),
+        ("env maze", "after 'env' expected an operator \\(=, !=, <, >, <=, >=\\), got 'maze'"),
+        ("env=", "after 'env' = expected a value"),
+        ("(env=maze", "expected '\\)' to close the '\\(' at character 1"),
+        ("env=maze)", "expected 'and', 'or' or the end of the expression, got '\\)'"),
+        ("env='maze", "an unclosed quote '"),
+        ("env=maze and or", "expected a key .* got 'or'"),
+        ("a!b", "got '!'"),
+        ("import os", "after 'import' expected an operator"),
+    ],
+)
 def test_bad_expressions_name_the_token_and_what_was_expected(found, expr, message):
     with pytest.raises(ExprError, match=message):
         runs.where(runs.list_runs(found), expr)
@@ -94,7 +100,10 @@ def test_tags_and_notes_live_in_the_run_folder(found):
     assert runs.tag(run, "paper") == ["baseline", "paper"]
     assert runs.tag(run, "baseline") == ["baseline", "paper"]  # once
     assert runs.note(run, "  the paper's\nsettings ") == "the paper's settings"
-    assert json.loads((run / "tags.json").read_text()) == {"tags": ["baseline", "paper"], "note": "the paper's settings"}
+    assert json.loads((run / "tags.json").read_text()) == {
+        "tags": ["baseline", "paper"],
+        "note": "the paper's settings",
+    }
     assert runs.tag(run, "baseline", remove=True) == ["paper"]
     row = runs.summary(run)
     assert row["tags"] == ["paper"] and row["note"] == "the paper's settings"
@@ -113,7 +122,10 @@ def test_rank_sweep_by_the_selection_rule(found):
     assert r["sweep"] == "tune" and r["differing"] == {"model.n_layer": [1, 2, 3]}
     # t0 has the best SR (0.60); t1 is within 0.05 of it with a lower MNC: the rule picks t1
     assert [(e["rank"], [r["trials"][i]["name"] for i in e["runs"]]) for e in r["ranking"]] == [
-        (1, ["tune-t1"]), (2, ["tune-t0"]), (3, ["tune-t2"])]
+        (1, ["tune-t1"]),
+        (2, ["tune-t0"]),
+        (3, ["tune-t2"]),
+    ]
     assert r["ranking"][2]["n"] == 0 and r["ranking"][2]["mnc"] is None
     assert r["best"]["run"].endswith("tune-t1")
     assert r["best"]["config"]["model"]["n_layer"] == 2 and r["best"]["config"]["run"]["name"] == ""
@@ -123,8 +135,13 @@ def test_rank_sweep_by_the_selection_rule(found):
 def test_rank_sweep_averages_seed_repeats(tmp_path):
     for lr, seeds in (("1e-4", {0: (0.04, 0.6), 1: (0.06, 0.6)}), ("3e-4", {0: (0.03, 0.6), 1: (0.03, 0.4)})):
         for seed, ev in seeds.items():
-            make_run(tmp_path / "s", f"lr{lr}-s{seed}", overrides=[f"train.lr={lr}", f"train.seed={seed}"],
-                     evals={10: ev}, steps=(10,))
+            make_run(
+                tmp_path / "s",
+                f"lr{lr}-s{seed}",
+                overrides=[f"train.lr={lr}", f"train.seed={seed}"],
+                evals={10: ev},
+                steps=(10,),
+            )
     r = runs.rank_sweep(tmp_path / "s")
     first, second = r["ranking"]
     # 3e-4: mean SR 0.5 is not within 0.05 of 0.6, so 1e-4 (mean MNC 0.05) ranks first despite its MNC
@@ -157,7 +174,9 @@ def test_parallel_plot_of_a_sweep(found, tmp_path, capsys):
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     with pytest.raises(ValueError, match="expected a .png"):
         runs.plot_parallel("tune", tmp_path / "par.pdf", found)
-    assert cli.main(["runs", "plot", "tune", "--parallel", "--out", str(tmp_path / "cli.png"), "--root", str(found)]) == 0
+    assert (
+        cli.main(["runs", "plot", "tune", "--parallel", "--out", str(tmp_path / "cli.png"), "--root", str(found)]) == 0
+    )
     assert (tmp_path / "cli.png").exists()
     assert cli.main(["runs", "plot", "tune", "solo", "--parallel", "--out", str(out), "--root", str(found)]) == 2
     assert "expected one SWEEP" in capsys.readouterr().err

@@ -12,17 +12,42 @@ from radt.config import load
 from run_factory import make_run as _make_run
 
 
-def make_run(root, name, overrides=(), state="finished", pid=None, steps=(10, 20), total=20, wall=12.5,
-             evals=None, suites=None, **kw):
+def make_run(
+    root,
+    name,
+    overrides=(),
+    state="finished",
+    pid=None,
+    steps=(10, 20),
+    total=20,
+    wall=12.5,
+    evals=None,
+    suites=None,
+    **kw,
+):
     """A maze run with placeholder checkpoints (radt.runs never reads them)."""
-    return _make_run(root, name, overrides=overrides, state=state, pid=pid, steps=steps, total=total, wall=wall,
-                     evals=evals, suites=suites, **kw)
+    return _make_run(
+        root,
+        name,
+        overrides=overrides,
+        state=state,
+        pid=pid,
+        steps=steps,
+        total=total,
+        wall=wall,
+        evals=evals,
+        suites=suites,
+        **kw,
+    )
 
 
 def test_list_runs_tells_running_finished_crashed(three_states):
     rows = {r["name"]: r for r in runs.list_runs(three_states)}
-    assert {n: r["state"] for n, r in rows.items()} == {"a-finished": "finished", "b-running": "running",
-                                                          "c-crashed": "crashed"}
+    assert {n: r["state"] for n, r in rows.items()} == {
+        "a-finished": "finished",
+        "b-running": "running",
+        "c-crashed": "crashed",
+    }
     fin, crashed = rows["a-finished"], rows["c-crashed"]
     assert (fin["step"], fin["total_steps"], fin["wall_time"]) == (20, 20, 12.5)
     # the selection rule picked step 20 (SR within 0.05 of the best, lower MNC)
@@ -62,8 +87,11 @@ def test_compare_shows_exactly_the_differing_keys(tmp_path):
     a = make_run(tmp_path, "a", overrides=["model.adelta=1.0", "train.seed=0"])
     b = make_run(tmp_path, "b", overrides=["model.adelta=2.0", "train.seed=1", "relabel.sampler=contour"])
     c = runs.compare([a, b])
-    assert c["differing"] == {"model.adelta": [1.0, 2.0], "relabel.sampler": ["uniform", "contour"],
-                              "train.seed": [0, 1]}
+    assert c["differing"] == {
+        "model.adelta": [1.0, 2.0],
+        "relabel.sampler": ["uniform", "contour"],
+        "train.seed": [0, 1],
+    }
     # two experiments (adelta, sampler), one seed each: nothing to average
     assert [g["runs"] for g in c["groups"]] == [[0], [1]]
     assert c["chosen"]["groups"] == [None, None]
@@ -93,9 +121,11 @@ def test_compare_eval_tables_mean_std_over_seeds(tmp_path):
     mnc = {0: (0.02, 0.04), 1: (0.04, 0.08), 2: (0.06, 0.09)}  # seed: (n_avoid=1 MNC, n_avoid=3 MNC)
     paths = []
     for seed, (m1, m3) in mnc.items():
-        suites = {"default-model": {1: (m1, 0.5 + 0.1 * seed), 3: (m3, 0.4)},
-                  # an older checkpoint's result: the chosen model's must win
-                  "default-step-000010": {1: (9.0, 0.0), 3: (9.0, 0.0)}}
+        suites = {
+            "default-model": {1: (m1, 0.5 + 0.1 * seed), 3: (m3, 0.4)},
+            # an older checkpoint's result: the chosen model's must win
+            "default-step-000010": {1: (9.0, 0.0), 3: (9.0, 0.0)},
+        }
         paths.append(make_run(tmp_path, f"s{seed}", overrides=[f"train.seed={seed}"], suites=suites))
     c = runs.compare(paths)
     assert list(c["differing"]) == ["train.seed"]
@@ -114,8 +144,11 @@ def test_compare_eval_tables_mean_std_over_seeds(tmp_path):
 def test_compare_names_the_task_result_and_each_ablation_by_suite_and_prompt(tmp_path):
     # the ablation's file sorts before the task's (in_dist-model-no-avoid < in_dist-model.): it once
     # stood in for the task result under "suite in_dist"
-    suites = {"in_dist-model": {1: (0.261, 0.7)}, "in_dist-model-no-avoid": {1: (0.185, 0.8)},
-              "in_dist-model-z0": {1: (0.3, 0.6)}}
+    suites = {
+        "in_dist-model": {1: (0.261, 0.7)},
+        "in_dist-model-no-avoid": {1: (0.185, 0.8)},
+        "in_dist-model-z0": {1: (0.3, 0.6)},
+    }
     a, b = (make_run(tmp_path, n, overrides=[f"train.seed={i}"], suites=suites) for i, n in enumerate("ab"))
     c = runs.compare([a, b])
     assert list(c["eval"]) == ["in_dist/task", "in_dist/no-avoid", "in_dist/z0"]
@@ -133,7 +166,9 @@ def test_one_rule_says_which_evaluation_stands_for_a_run(tmp_path):
     """RunDir.evaluations, which runs compare and the paper tables both read: per suite and prompt, the
     chosen model's result (model.pt, or the chosen checkpoint at the chosen step) over the most seeds, else
     the latest checkpoint's."""
-    run = make_run(tmp_path, "a", suites={"in_dist-step-000010": {1: (0.5, 0.1)}, "in_dist-step-000020": {1: (0.4, 0.2)}})
+    run = make_run(
+        tmp_path, "a", suites={"in_dist-step-000010": {1: (0.5, 0.1)}, "in_dist-step-000020": {1: (0.4, 0.2)}}
+    )
     rd = runs.RunDir(run)
     # nothing of the chosen model (step 20 is chosen, but its file says step 20 only through the factory's
     # `step`: make both name their own step) -> the latest checkpoint's
@@ -225,8 +260,10 @@ def test_plot_writes_a_png_of_the_asked_size(three_states, tmp_path):
 def test_run_labels_name_the_differing_values(tmp_path):
     a = make_run(tmp_path, "a", overrides=["model.adelta=1.0", "train.seed=0", "relabel.seed=5"])
     b = make_run(tmp_path, "b", overrides=["model.adelta=2.0", "train.seed=1", "relabel.seed=6"])
-    assert runs.run_labels([a, b]) == ["adelta=1.0 relabel.seed=5 train.seed=0",
-                                           "adelta=2.0 relabel.seed=6 train.seed=1"]
+    assert runs.run_labels([a, b]) == [
+        "adelta=1.0 relabel.seed=5 train.seed=0",
+        "adelta=2.0 relabel.seed=6 train.seed=1",
+    ]
 
 
 def test_resolve_run_by_path_name_and_prefix(tmp_path):
@@ -243,6 +280,7 @@ def test_resolve_run_by_path_name_and_prefix(tmp_path):
 
 # -- one real short training --------------------------------------------------------------------
 
+
 @pytest.fixture(scope="module")
 def trained_run(tmp_path_factory):
     from radt.data.collect import collect
@@ -251,10 +289,24 @@ def trained_run(tmp_path_factory):
 
     tmp = tmp_path_factory.mktemp("tracking")
     collect("maze", steps=600, out=tmp / "data", seed=0, workers=1, progress=False)
-    cfg = load("configs/maze.yaml", [f"data.path={tmp / 'data'}", f"run.root={tmp / 'runs'}", "model.n_layer=1",
-                                     "model.embed_dim=32", "model.n_head=2", "train.steps=20", "train.ckpt_every=10",
-                                     "train.eval_episodes=4", "train.log_every=5", "train.batch_size=8",
-                                     "train.warmup_steps=5", "train.device=cpu", "record.sinks=[rrd,mcap]"])
+    cfg = load(
+        "configs/maze.yaml",
+        [
+            f"data.path={tmp / 'data'}",
+            f"run.root={tmp / 'runs'}",
+            "model.n_layer=1",
+            "model.embed_dim=32",
+            "model.n_head=2",
+            "train.steps=20",
+            "train.ckpt_every=10",
+            "train.eval_episodes=4",
+            "train.log_every=5",
+            "train.batch_size=8",
+            "train.warmup_steps=5",
+            "train.device=cpu",
+            "record.sinks=[rrd,mcap]",
+        ],
+    )
     run = train(cfg, progress=False)
     evaluate_run(run, suite="in_dist", episodes=2, print_table=False)
     return run

@@ -4,7 +4,6 @@ trimmed to the trainer state on every resume, a run killed before its first trai
 from __future__ import annotations
 
 import collections
-import json
 import os
 import signal
 import socket
@@ -20,11 +19,21 @@ from radt import runs
 from radt.io import write_json
 
 REPO = Path(__file__).resolve().parents[2]
-TINY = ["model.n_layer=1", "model.n_head=2", "model.embed_dim=16", "model.max_timestep=512", "train.batch_size=4",
-        "train.eval_episodes=2", "train.threads=1", "relabel.w_max=0.4"]
-HOLD = ("import sys, time, pathlib; from radt import runs\n"
-        "with runs.Writer(pathlib.Path(sys.argv[1])):\n"
-        "    print('held', flush=True); time.sleep(120)\n")
+TINY = [
+    "model.n_layer=1",
+    "model.n_head=2",
+    "model.embed_dim=16",
+    "model.max_timestep=512",
+    "train.batch_size=4",
+    "train.eval_episodes=2",
+    "train.threads=1",
+    "relabel.w_max=0.4",
+]
+HOLD = (
+    "import sys, time, pathlib; from radt import runs\n"
+    "with runs.Writer(pathlib.Path(sys.argv[1])):\n"
+    "    print('held', flush=True); time.sleep(120)\n"
+)
 
 
 def _train_args(data, root, *extra):
@@ -42,8 +51,10 @@ def _digest(run: Path) -> dict:
 
 @pytest.fixture
 def small_run(tiny_maze, tmp_path, capsys):
-    assert main(_train_args(tiny_maze, tmp_path, "train.steps=4", "train.ckpt_every=4", "train.log_every=2",
-                            "run.name=r")) == 0
+    assert (
+        main(_train_args(tiny_maze, tmp_path, "train.steps=4", "train.ckpt_every=4", "train.log_every=2", "run.name=r"))
+        == 0
+    )
     capsys.readouterr()
     return tmp_path / "r"
 
@@ -82,8 +93,10 @@ def test_the_heartbeat_beats_on_a_timer_and_stops_with_the_writer(tmp_path):
     st = runs.read_json(run / "status.json")
     write_json(run / "status.json", dict(st, state="running", host="elsewhere", heartbeat=time.time()))
     assert runs.state_of(run) == "running"
-    write_json(run / "status.json", dict(st, state="running", host="elsewhere",
-                                              heartbeat=time.time() - runs.HEARTBEAT_STALE_S - 1))
+    write_json(
+        run / "status.json",
+        dict(st, state="running", host="elsewhere", heartbeat=time.time() - runs.HEARTBEAT_STALE_S - 1),
+    )
     assert runs.state_of(run) == "crashed"
 
 
@@ -100,8 +113,14 @@ def test_an_error_inside_the_writer_leaves_the_run_crashed_and_unlocked(tmp_path
 
 def test_a_run_killed_before_its_first_trainer_state_resumes_without_duplicated_lines(tiny_maze, tmp_path):
     # a real kill -9 of a real trainer, once it has logged a few lines and before its only checkpoint
-    cmd = [sys.executable, "-m", "lab.cli", *_train_args(tiny_maze, tmp_path, "train.steps=4000", "train.ckpt_every=4000",
-                                                        "train.log_every=2", "run.name=k")]
+    cmd = [
+        sys.executable,
+        "-m",
+        "lab.cli",
+        *_train_args(
+            tiny_maze, tmp_path, "train.steps=4000", "train.ckpt_every=4000", "train.log_every=2", "run.name=k"
+        ),
+    ]
     err = open(tmp_path / "stderr.txt", "w")
     proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=err)
     run = tmp_path / "k"
@@ -113,8 +132,10 @@ def test_a_run_killed_before_its_first_trainer_state_resumes_without_duplicated_
                 break
             time.sleep(0.05)
         else:
-            pytest.fail(f"the trainer logged no 3 train lines (rc {proc.poll()}): "
-                        f"{(tmp_path / 'stderr.txt').read_text()[-2000:]}")
+            pytest.fail(
+                f"the trainer logged no 3 train lines (rc {proc.poll()}): "
+                f"{(tmp_path / 'stderr.txt').read_text()[-2000:]}"
+            )
     finally:
         if proc.poll() is None:
             os.kill(proc.pid, signal.SIGKILL)

@@ -17,8 +17,11 @@ def test_selection_rule_lowest_mnc_within_005_of_best_sr():
 
 
 def test_selection_ties_prefer_higher_sr_then_earlier():
-    evals = [{"step": 1, "mnc": 0.1, "success_rate": 0.9}, {"step": 2, "mnc": 0.1, "success_rate": 0.95},
-             {"step": 3, "mnc": 0.1, "success_rate": 0.95}]
+    evals = [
+        {"step": 1, "mnc": 0.1, "success_rate": 0.9},
+        {"step": 2, "mnc": 0.1, "success_rate": 0.95},
+        {"step": 3, "mnc": 0.1, "success_rate": 0.95},
+    ]
     assert runs.select_checkpoint(evals)["step"] == 2
 
 

@@ -14,8 +14,12 @@ import gpu_reproduce  # noqa: E402
 @pytest.mark.slow
 def test_tiny_run_writes_one_json_with_the_ablations(tmp_path):
     out = tmp_path / "r.json"
-    assert gpu_reproduce.main(["--tiny", "--out", str(out), "--data", str(tmp_path / "data"),
-                               "--root", str(tmp_path / "runs")]) == 0
+    assert (
+        gpu_reproduce.main(
+            ["--tiny", "--out", str(out), "--data", str(tmp_path / "data"), "--root", str(tmp_path / "runs")]
+        )
+        == 0
+    )
     r = json.loads(out.read_text())
     assert r["collect"]["steps"] >= 1000 and r["train"]["steps"] == 10
     assert set(r["eval"]) == {"task", "z0", "no-avoid"}

@@ -42,8 +42,10 @@ def test_prompts_share_their_episodes_and_the_evaluator_agrees(tmp_path, one_tor
 def test_on_path_placement_puts_the_circle_on_the_goal_only_path(tmp_path, one_torch_thread):
     """Each kept episode's circle lies on its own goal-only path: that replay crosses it in every episode."""
     out = tmp_path / "paired.json"
-    assert _script().main([str(CKPT), "--seeds", "0", "--episodes", "4", "--placement", "on-path",
-                           "--json", str(out)]) == 0
+    assert (
+        _script().main([str(CKPT), "--seeds", "0", "--episodes", "4", "--placement", "on-path", "--json", str(out)])
+        == 0
+    )
     r = json.loads(out.read_text())
     assert r["setting"] == {"placement": "on-path", "n_avoid": 1, "drawn": 4}
     assert 2 <= r["episodes"] <= 4
@@ -67,13 +69,20 @@ def test_plot_draws_the_changed_episodes_and_refuses_when_none_changed(tmp_path)
     states = np.concatenate([xy, np.zeros_like(xy)], -1)[None].repeat(2, 0)
 
     def ro(mnc):
-        return SimpleNamespace(states=states, lengths=np.array([T, T]), mnc_per_episode=np.asarray(mnc),
-                               tasks=[{"avoid_centroids": [[-0.5, 1.0]]}] * 2, goal=states[:, -1], seeds=[3, 4])
+        return SimpleNamespace(
+            states=states,
+            lengths=np.array([T, T]),
+            mnc_per_episode=np.asarray(mnc),
+            tasks=[{"avoid_centroids": [[-0.5, 1.0]]}] * 2,
+            goal=states[:, -1],
+            seeds=[3, 4],
+        )
 
     out = tmp_path / "episodes.png"
     _script().plot_episodes(str(out), {"task": ro([0.0, 0.2]), "no-avoid": ro([0.4, 0.2])}, [0, 1], "t")
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     with pytest.raises(SystemExit, match="changed no episode"):
-        _script().plot_episodes(str(tmp_path / "none.png"), {"task": ro([0.1, 0.2]), "no-avoid": ro([0.1, 0.2])},
-                                [0, 1], "t")
+        _script().plot_episodes(
+            str(tmp_path / "none.png"), {"task": ro([0.1, 0.2]), "no-avoid": ro([0.1, 0.2])}, [0, 1], "t"
+        )
     assert not (tmp_path / "none.png").exists()

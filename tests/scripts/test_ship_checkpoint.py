@@ -20,10 +20,17 @@ def test_preset_overrides_are_the_command_lines_changes():
     preset = ROOT / "configs" / "maze-small.yaml"
     plain = to_dict(load(preset, ["run.name=anything", "train.seed=0"]))
     assert ship.preset_overrides(plain, "maze-small") == {}  # run.* is bookkeeping; train.seed=0 is the preset's
-    tuned = to_dict(load(preset, ["relabel.path_fraction=0.25", "train.lr=2e-4",
-                                  "train.init_from=recordings/x/checkpoints/step-000001.pt"]))
+    tuned = to_dict(
+        load(
+            preset,
+            ["relabel.path_fraction=0.25", "train.lr=2e-4", "train.init_from=recordings/x/checkpoints/step-000001.pt"],
+        )
+    )
     assert ship.preset_overrides(tuned, "maze-small") == {
-        "relabel.path_fraction": 0.25, "train.lr": 2e-4, "train.init_from": "recordings/x/checkpoints/step-000001.pt"}
+        "relabel.path_fraction": 0.25,
+        "train.lr": 2e-4,
+        "train.init_from": "recordings/x/checkpoints/step-000001.pt",
+    }
     assert ship.preset_overrides(tuned, "no-such-preset") == {}
 
 
@@ -31,10 +38,25 @@ def test_curve_table_adds_the_longest_trips_and_on_path_where_logged():
     ship = _script()
     plain = [{"step": 500, "mnc": 0.02, "success_rate": 0.5}]
     assert ship.curve_table(plain).splitlines()[0] == "| step | MNC | SR | MNC z0 | MNC no-avoid |"
-    maze = [{"step": 500, "mnc": 0.02, "success_rate": 0.5, "mnc_z0": 0.03, "mnc_no_avoid": 0.04,
-             "success_rate_trip_1": 1.0, "success_rate_trip_6": 0.25},
-            {"step": 1000, "mnc": 0.01, "success_rate": 0.7, "success_rate_trip_6": 0.5,
-             "on_path_task_minus_no_avoid": -0.031, "on_path_task_minus_no_avoid_se": 0.01}]
+    maze = [
+        {
+            "step": 500,
+            "mnc": 0.02,
+            "success_rate": 0.5,
+            "mnc_z0": 0.03,
+            "mnc_no_avoid": 0.04,
+            "success_rate_trip_1": 1.0,
+            "success_rate_trip_6": 0.25,
+        },
+        {
+            "step": 1000,
+            "mnc": 0.01,
+            "success_rate": 0.7,
+            "success_rate_trip_6": 0.5,
+            "on_path_task_minus_no_avoid": -0.031,
+            "on_path_task_minus_no_avoid_se": 0.01,
+        },
+    ]
     lines = ship.curve_table(maze).splitlines()
     assert lines[0].endswith("| SR 6-cell trips | on-path task - no-avoid (± s.e.) |")
     assert lines[2] == "| 500 | 0.0200 | 0.500 | 0.0300 | 0.0400 | 0.2500 | - |"

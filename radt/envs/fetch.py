@@ -38,7 +38,9 @@ ENTRY = register(
             dims=(0, 1, 2),
             static="mujoco_bodies",
             exclude_geoms="box_geom_ids",
-            eye=((2.6, 1.85, 1.25), (1.3, 0.75, 0.45)),
+            # close enough that the task (start, goal, a 0.16 box) fills the view, from the front-right
+            # and above so the arm does not stand between the camera and the box
+            eye=((1.95, 1.25, 0.95), (1.3, 0.75, 0.5)),
         ),
     )
 )

@@ -60,6 +60,9 @@ from .events import (
 AVOID_COLOR = (230, 60, 60, 90)
 GOAL_COLOR = (40, 200, 80, 255)
 PATH_COLOR = (70, 150, 255, 255)
+# a path's line radius in scene units (fetch metres, maze cells): the viewer's default hairline is lost
+# under the Fetch arm's meshes at any distance that frames the task
+PATH_RADIUS = {"3d": 0.006, "2d": 0.02}
 WALL_COLOR = (120, 120, 140, 255)
 
 _ROOT = {"3d": "/world", "2d": "/maze", "genes": "/genes"}
@@ -510,7 +513,9 @@ class RerunSink:
                 f"{root}/path",
                 indexes=states,
                 columns=strips.columns(
-                    strips=[xy[: t + 1] for t in range(T + 1)], colors=np.tile(PATH_COLOR, (T + 1, 1))
+                    strips=[xy[: t + 1] for t in range(T + 1)],
+                    colors=np.tile(PATH_COLOR, (T + 1, 1)),
+                    radii=np.full(T + 1, PATH_RADIUS[view]),
                 ),
             )
             self.rec.send_columns(
@@ -554,7 +559,7 @@ class RerunSink:
             path = self._live_paths.setdefault(ev.episode, [])
             path.append(ev.state[list(dims)])
             strips, points = (rr.LineStrips3D, rr.Points3D) if view == "3d" else (rr.LineStrips2D, rr.Points2D)
-            self.rec.log(f"{root}/path", strips([np.stack(path)], colors=[PATH_COLOR]))
+            self.rec.log(f"{root}/path", strips([np.stack(path)], colors=[PATH_COLOR], radii=PATH_RADIUS[view]))
             self.rec.log(f"{root}/agent", points([path[-1]], radii=0.015 if view == "3d" else 0.04))
         self._name_curve(f"/eval/cost/{ev.episode}", f"cost of episode {ev.episode}")
         self.rec.log(f"/eval/cost/{ev.episode}", rr.Scalars(ev.cost))

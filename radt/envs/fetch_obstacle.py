@@ -75,6 +75,24 @@ class _FetchReachScene(MujocoFetchReachEnv):
         self.box_body_ids = [int(self.model.geom_bodyid[g]) for g in self.box_geom_ids]
         self._settled: dict[bytes, tuple[mujoco.MjData, np.ndarray]] = {}  # move_gripper's, per target
 
+    def generate_mujoco_observations(self):
+        """FetchReach's own observation parts, read the same way but for the fingers: FetchReach looks
+        up all 15 robot joints by name on every step (robot_get_obs) to keep the last two, a fifth of a
+        lab rollout's time; here those two joints' addresses are found once. No object: its parts are
+        empty, as FetchReach's are (tests/envs/test_fetch_obstacle.py checks the two agree)."""
+        if getattr(self, "_finger_adr", None) is None:
+            robot = [n for n in self._model_names.joint_names if n.startswith("robot")][-2:]
+            ids = [self._model_names.joint_name2id[n] for n in robot]
+            self._finger_adr = (self.model.jnt_qposadr[ids].copy(), self.model.jnt_dofadr[ids].copy())
+        dt = self.n_substeps * self.model.opt.timestep
+        grip_pos = self._utils.get_site_xpos(self.model, self.data, "robot0:grip")
+        grip_velp = self._utils.get_site_xvelp(self.model, self.data, "robot0:grip") * dt
+        qpos_adr, dof_adr = self._finger_adr
+        gripper_state = self.data.qpos[qpos_adr].copy()
+        gripper_vel = self.data.qvel[dof_adr] * dt
+        empty = np.zeros(0)
+        return grip_pos, empty, empty, gripper_state, empty, empty, empty, grip_velp, gripper_vel
+
     def show_boxes(self, centres: np.ndarray, half_sizes: np.ndarray, solid: bool = False) -> None:
         """Place the first DRAWN_BOXES (x, y, z) boxes in the scene and hide the other geoms; with
         `solid` the placed boxes collide with the arm (the others never do)."""

@@ -61,6 +61,22 @@ def test_a_kept_settled_start_gives_the_same_episode_bit_for_bit():
         kept.close()
 
 
+def test_observation_parts_are_fetchreachs_own(env):
+    """The scene's faster observation parts equal FetchReach's (MujocoFetchReachEnv's method) bit for bit."""
+    from gymnasium_robotics.envs.fetch.reach import MujocoFetchReachEnv
+
+    scene = env._fetch
+    env.reset(seed=0, options={"start_state": START})
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        env.step(rng.uniform(-1, 1, 4).astype(np.float32))
+        ours = scene.generate_mujoco_observations()
+        theirs = MujocoFetchReachEnv.generate_mujoco_observations(scene)
+        assert len(ours) == len(theirs)
+        for a, b in zip(ours, theirs):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
 def test_unreachable_start_is_an_error(env):
     # inside the bounds, but below the table top (z = 0.4): the arm stops on the table
     with pytest.raises(ValueError, match=r"start_state: the gripper cannot reach \[1.3, 0.75, 0.32\]"):

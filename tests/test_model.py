@@ -23,9 +23,14 @@ def tiny(discrete=False, adelta=2.0, n_layer=2, max_len=4, seed=0):
     GPT-2's 0.02 initialisation makes outputs nearly constant, which would let a broken mask pass an
     `allclose`; weights of std 0.3 make every token matter.
     """
+    return tiny_with(D_S, 4 if discrete else 2, discrete, seed=seed, max_len=max_len, n_layer=n_layer, adelta=adelta)
+
+
+def tiny_with(state_dim, action_dim, discrete, seed=0, max_len=3, box_dims=None, **model):
+    """tiny()'s model with the ModelConfig keys given (2 layers, 2 heads, 16 wide unless said)."""
     torch.manual_seed(seed)
-    cfg = ModelConfig(n_layer=n_layer, n_head=2, embed_dim=16, dropout=0.0, adelta=adelta, max_timestep=64)
-    m = RADT(cfg, D_S, 4 if discrete else 2, discrete, max_len=max_len)
+    cfg = ModelConfig(**{"n_layer": 2, "n_head": 2, "embed_dim": 16, "dropout": 0.0, "max_timestep": 64, **model})
+    m = RADT(cfg, state_dim, action_dim, discrete, max_len=max_len, box_dims=box_dims)
     with torch.no_grad():
         for p in m.parameters():
             p.normal_(0, 0.3)
@@ -501,22 +506,17 @@ def test_box_ahead_weight_weighs_the_marked_steps():
 
 
 def tiny_relative(seed=0, max_len=3, with_z=False, goal_relative=False):
-    torch.manual_seed(seed)
-    cfg = ModelConfig(
-        n_layer=2,
-        n_head=2,
-        embed_dim=16,
-        dropout=0.0,
-        max_timestep=64,
+    return tiny_with(
+        D_S,
+        2,
+        False,
+        seed,
+        max_len,
+        box_dims=(0, 1),
         box_relative=True,
         box_relative_z=with_z,
         goal_relative=goal_relative,
     )
-    m = RADT(cfg, D_S, 2, False, max_len=max_len, box_dims=(0, 1))
-    with torch.no_grad():
-        for p in m.parameters():
-            p.normal_(0, 0.3)
-    return m.eval()
 
 
 @pytest.mark.parametrize("with_z", [False, True])
@@ -624,15 +624,9 @@ N_GENES = 8
 
 
 def tiny_hamming(reach=2, with_z=False, seed=0, max_len=3):
-    torch.manual_seed(seed)
-    cfg = ModelConfig(
-        n_layer=2, n_head=2, embed_dim=16, dropout=0.0, max_timestep=64, box_hamming=reach, box_relative_z=with_z
+    return tiny_with(
+        N_GENES, 5, True, seed, max_len, box_dims=tuple(range(N_GENES)), box_hamming=reach, box_relative_z=with_z
     )
-    m = RADT(cfg, N_GENES, 5, True, max_len=max_len, box_dims=tuple(range(N_GENES)))
-    with torch.no_grad():
-        for p in m.parameters():
-            p.normal_(0, 0.3)
-    return m.eval()
 
 
 def gene_batch(B=3, T=7, seed=1, margin=0.001):
@@ -706,21 +700,7 @@ def test_box_hamming_z_lets_z_change_the_state_tokens_and_needs_discrete_states(
 
 
 def tiny_binned(bins=5, temperature=1.0, seed=0, max_len=3):
-    torch.manual_seed(seed)
-    cfg = ModelConfig(
-        n_layer=2,
-        n_head=2,
-        embed_dim=16,
-        dropout=0.0,
-        max_timestep=64,
-        action_bins=bins,
-        action_temperature=temperature,
-    )
-    m = RADT(cfg, D_S, 2, False, max_len=max_len)
-    with torch.no_grad():
-        for p in m.parameters():
-            p.normal_(0, 0.3)
-    return m.eval()
+    return tiny_with(D_S, 2, False, seed, max_len, action_bins=bins, action_temperature=temperature)
 
 
 def test_binned_action_is_the_temperature_weighted_bin_centres_and_the_cache_agrees():

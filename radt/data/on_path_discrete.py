@@ -60,10 +60,15 @@ class StateGraph:
     dist: np.ndarray
     dist_t: np.ndarray
 
+    def lookup(self, codes: np.ndarray) -> np.ndarray:
+        """Node index of each state code, -1 where the state is not a node."""
+        idx = np.minimum(np.searchsorted(self.codes, codes), len(self.codes) - 1)
+        return np.where(self.codes[idx] == codes, idx, -1)
+
     def nodes(self, codes: np.ndarray) -> np.ndarray:
         """Node index of each state code (every code must be a node)."""
-        idx = np.searchsorted(self.codes, codes)
-        if np.any(idx >= len(self.codes)) or np.any(self.codes[np.minimum(idx, len(self.codes) - 1)] != codes):
+        idx = self.lookup(codes)
+        if np.any(idx < 0):
             raise RelabelError("StateGraph.nodes: a state that is not in the dataset's graph")
         return idx
 
@@ -124,19 +129,15 @@ def state_graph(states: np.ndarray, lengths: np.ndarray) -> StateGraph:
 
 def box_one_step_ahead(graph: StateGraph, states, lengths, boxes, box_mask) -> np.ndarray:
     """(E, S) float32, the discrete counterpart of radt.data.prompts.box_ahead: 1 where the data steps
-    from s_t (t < lengths[e], s_t in no box) straight into an avoid state, one transition of the data's
-    graph. These are the steps where the window chose: a z = 0 window's step into the state, a z = 1
+    from s_t (t < lengths[e]) straight into an avoid state, one transition of the data's graph (s_t
+    itself may be another prompt box's state: unlike the continuous test, no inside check). These are the steps where the window chose: a z = 0 window's step into the state, a z = 1
     window's step that could have entered it and did not (issue #25: the only steps that tell z apart).
     A box is its centre state ([A +- margin], one state); a state outside the data's graph has no edges."""
     states, boxes = np.asarray(states), np.asarray(boxes)
     d = states.shape[-1]
 
-    def lookup(codes):  # node index, -1 where the state is not in the graph
-        idx = np.minimum(np.searchsorted(graph.codes, codes), len(graph.codes) - 1)
-        return np.where(graph.codes[idx] == codes, idx, -1)
-
-    s_node = lookup(state_codes(states))  # (E, S)
-    a_node = lookup(state_codes((boxes[..., :d] + boxes[..., d:]) / 2))  # (E, N)
+    s_node = graph.lookup(state_codes(states))  # (E, S)
+    a_node = graph.lookup(state_codes((boxes[..., :d] + boxes[..., d:]) / 2))  # (E, N)
     one = graph.dist[np.maximum(s_node, 0)[:, :, None], np.maximum(a_node, 0)[:, None, :]] == 1  # (E, S, N)
     one &= (s_node >= 0)[:, :, None] & (a_node >= 0)[:, None, :] & np.asarray(box_mask, bool)[:, None, :]
     real = np.arange(states.shape[1])[None, :] < np.asarray(lengths)[:, None]
@@ -175,7 +176,9 @@ def balance_per_key(keys: np.ndarray, z: np.ndarray, rng: np.random.Generator) -
 def relabel_on_path_discrete(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, seed: int | None = None) -> Prompts:
     """The discrete on-path prompts of `dataset` (see the module docstring). Deterministic for a seed."""
     if not spec.discrete:
-        raise RelabelError(f"relabel_on_path_discrete: {spec.name} is continuous; use radt.data.on_path.relabel_on_path")
+        raise RelabelError(
+            f"relabel_on_path_discrete: {spec.name} is continuous; use radt.data.on_path.relabel_on_path"
+        )
     check_config(cfg)
     states, lengths = _check_data(dataset, spec)
     graph = state_graph(states, lengths)
@@ -230,5 +233,12 @@ def relabel_on_path_discrete(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, 
     rows, boxes, mask, z = rows[keep], boxes[keep], mask[keep], z[keep]
     w, t0, l = traj[rows], start[rows], length[rows]
     goal = np.asarray(states[w, t0 + l], np.float32)
-    return Prompts(traj=w.astype(np.int64), length=l, goal=goal, boxes=boxes.astype(np.float32), box_mask=mask,
-                   z=z.astype(np.int64), start=t0.astype(np.int64))
+    return Prompts(
+        traj=w.astype(np.int64),
+        length=l,
+        goal=goal,
+        boxes=boxes.astype(np.float32),
+        box_mask=mask,
+        z=z.astype(np.int64),
+        start=t0.astype(np.int64),
+    )

@@ -33,8 +33,9 @@ def walk_ds(E=80, T=12, seed=0, genes=5):
     lengths = rng.integers(4, T + 1, E)
     pad = np.arange(T + 1)[None] > lengths[:, None]
     st[pad] = rng.integers(0, 2, (int(pad.sum()), 15))
-    return types.SimpleNamespace(states=st, actions=rng.integers(0, 15, (E, T)).astype(np.int64),
-                                 lengths=lengths, spec=CARDIO)
+    return types.SimpleNamespace(
+        states=st, actions=rng.integers(0, 15, (E, T)).astype(np.int64), lengths=lengths, spec=CARDIO
+    )
 
 
 def brute_distances(ds) -> dict:
@@ -60,8 +61,17 @@ def brute_distances(ds) -> dict:
 
 
 def _cfg(**kw):
-    return RelabelConfig(**{"sampler": "path", "state_margin": 0.001, "path_windows": 8, "path_draws": 4,
-                            "path_min_len": 2, "path_max_len": 12, **kw})
+    return RelabelConfig(
+        **{
+            "sampler": "path",
+            "state_margin": 0.001,
+            "path_windows": 8,
+            "path_draws": 4,
+            "path_min_len": 2,
+            "path_max_len": 12,
+            **kw,
+        }
+    )
 
 
 def test_graph_distances_match_a_plain_bfs():
@@ -73,6 +83,33 @@ def test_graph_distances_match_a_plain_bfs():
         for j, b in enumerate(g.codes):
             assert g.dist[i, j] == want[int(a)].get(int(b), OD.UNREACHABLE)
             assert g.dist_t[j, i] == g.dist[i, j]
+
+
+def test_box_one_step_ahead_marks_the_steps_the_data_goes_from_straight_into_the_avoid_state():
+    ds = walk_ds(seed=3)
+    graph = OD.state_graph(ds.states, ds.lengths)
+    succ = {}  # the data's own one-step successors, in plain Python
+    codes = OD.state_codes(ds.states)
+    for e, l in enumerate(ds.lengths):
+        for t in range(l):
+            succ.setdefault(int(codes[e, t]), set()).add(int(codes[e, t + 1]))
+    E, S = 6, 10
+    states = ds.states[:E, :S]
+    lengths = np.minimum(ds.lengths[:E], S)
+    avoid = ds.states[E : 2 * E, 2]  # a state each row may or may not step into
+    avoid[1] = 1 - ds.states[1, 0]  # (most likely) no state of the data: no edges into it
+    boxes = np.concatenate([avoid - 0.001, avoid + 0.001], -1)[:, None].repeat(2, 1)
+    mask = np.ones((E, 2), bool)
+    mask[:, 1] = False  # a padded box slot counts for nothing
+    boxes[:, 1] = np.concatenate([ds.states[0, 0] - 0.001, ds.states[0, 0] + 0.001])
+    got = OD.box_one_step_ahead(graph, states, lengths, boxes, mask)
+    want = np.zeros((E, S), np.float32)
+    for e in range(E):
+        a = int(OD.state_codes(avoid[e]))
+        for t in range(lengths[e]):
+            want[e, t] = a in succ.get(int(codes[e, t]), set()) and a != int(codes[e, t])
+    np.testing.assert_array_equal(got, want)
+    assert want.any()  # the check saw marked steps
 
 
 def test_pick_draws_only_true_columns_and_all_of_them():
@@ -107,16 +144,16 @@ def test_avoid_state_is_on_the_window_or_a_shortest_data_path_and_z_is_the_outco
     for i in range(len(p)):
         t, a, l = p.traj[i], p.start[i], p.length[i]
         assert a >= 0 and l >= 1 and a + l <= ds.lengths[t]
-        win = ds.states[t, a: a + l + 1]
+        win = ds.states[t, a : a + l + 1]
         np.testing.assert_array_equal(p.goal[i], win[-1])
         assert p.box_mask[i].tolist() == [True] + [False] * (p.box_mask.shape[1] - 1)
         box = p.boxes[i, 0]
         A = int(OD.state_codes(B.centroid(box)))
         assert p.z[i] == brute_z(win, l, p.boxes[i], p.box_mask[i])
-        s0, g, visited = int(codes[t, a]), int(codes[t, a + l]), set(codes[t, a: a + l + 1].tolist())
+        s0, g, visited = int(codes[t, a]), int(codes[t, a + l]), set(codes[t, a : a + l + 1].tolist())
         assert A not in (s0, g)
         if p.z[i] == 0:
-            assert A in set(codes[t, a + 1: a + l].tolist())  # an intermediate state of the window
+            assert A in set(codes[t, a + 1 : a + l].tolist())  # an intermediate state of the window
         else:
             assert A not in visited
             assert dist[s0].get(A, 1 << 30) + dist[A].get(g, 1 << 30) == dist[s0][g]
@@ -140,21 +177,32 @@ def test_deterministic_for_a_seed_and_refuses_continuous_specs():
     np.testing.assert_array_equal(a.boxes, b.boxes)
     np.testing.assert_array_equal(a.traj, b.traj)
     from test_relabel import FETCH
+
     with pytest.raises(R.RelabelError, match="continuous"):
         OD.relabel_on_path_discrete(ds, FETCH, _cfg())
 
 
 def test_per_batch_path_fraction_for_cardio():
     ds = walk_ds(E=120, seed=6)
-    cfg = RelabelConfig(sampler="limited", top_k_states=5, state_margin=0.001, mode="per_batch", random_prefix=True,
-                        path_fraction=0.5, path_windows=8, path_draws=4, path_min_len=2, path_max_len=12)
+    cfg = RelabelConfig(
+        sampler="limited",
+        top_k_states=5,
+        state_margin=0.001,
+        mode="per_batch",
+        random_prefix=True,
+        path_fraction=0.5,
+        path_windows=8,
+        path_draws=4,
+        path_min_len=2,
+        path_max_len=12,
+    )
     bs = R.BatchSampler(ds, CARDIO, cfg, seed=0)
     b = bs.sample(64)
     path = np.flatnonzero(b["start"] > 0)
     assert len(path) > 0  # on-path windows (a window from step 0 is indistinguishable, and fine)
     for i in range(64):
         t, a, l = b["traj"][i], b["start"][i], int(b["traj_mask"][i].sum())
-        win = ds.states[t, a: a + l + 1]
+        win = ds.states[t, a : a + l + 1]
         np.testing.assert_array_equal(b["states"][i, :l], win[:l])
         assert b["z"][i] == brute_z(win, l, b["boxes"][i], b["box_mask"][i])
     assert b["timesteps"][path, 0].tolist() == [0] * len(path)  # windows count from their own start
@@ -162,9 +210,19 @@ def test_per_batch_path_fraction_for_cardio():
 
 def test_per_batch_box_free_share_beside_the_on_path_one():
     ds = walk_ds(E=120, seed=7)
-    cfg = RelabelConfig(sampler="limited", top_k_states=5, state_margin=0.001, mode="per_batch", random_prefix=True,
-                        path_fraction=0.5, box_free_fraction=0.25, path_windows=8, path_draws=4, path_min_len=2,
-                        path_max_len=12)
+    cfg = RelabelConfig(
+        sampler="limited",
+        top_k_states=5,
+        state_margin=0.001,
+        mode="per_batch",
+        random_prefix=True,
+        path_fraction=0.5,
+        box_free_fraction=0.25,
+        path_windows=8,
+        path_draws=4,
+        path_min_len=2,
+        path_max_len=12,
+    )
     b = R.BatchSampler(ds, CARDIO, cfg, seed=0).sample(64)
     free = ~b["box_mask"].any(1)
     assert free.sum() == 16 and (b["z"][free] == 1).all() and (b["start"][free] == 0).all()
@@ -173,5 +231,6 @@ def test_per_batch_box_free_share_beside_the_on_path_one():
         l = int(b["traj_mask"][i].sum())
         np.testing.assert_array_equal(b["goal"][i], ds.states[b["traj"][i], l])
     with pytest.raises(R.RelabelError, match="path_fraction \\+ box_free_fraction"):
-        R.BatchSampler(ds, CARDIO, RelabelConfig(sampler="limited", mode="per_batch", path_fraction=0.6,
-                                                 box_free_fraction=0.4))
+        R.BatchSampler(
+            ds, CARDIO, RelabelConfig(sampler="limited", mode="per_batch", path_fraction=0.6, box_free_fraction=0.4)
+        )

@@ -145,9 +145,17 @@ def _random_walk(name: str, steps: int, seed: int, progress: Callable[[int], Non
     )
 
 
-def collect(env: str, steps: int | None = None, out: str | Path | None = None, seed: int = 0,
-            workers: int = 2, progress: bool = True, overwrite: bool = False,
-            shard_episodes: int = SHARD_EPISODES, impassable: bool = False) -> Dataset:
+def collect(
+    env: str,
+    steps: int | None = None,
+    out: str | Path | None = None,
+    seed: int = 0,
+    workers: int = 2,
+    progress: bool = True,
+    overwrite: bool = False,
+    shard_episodes: int = SHARD_EPISODES,
+    impassable: bool = False,
+) -> Dataset:
     sp = env_spec(env)
     env = sp.name
     steps = sp.default_steps if steps is None else int(steps)
@@ -210,8 +218,10 @@ def _check_replaceable(out: Path) -> None:
         except DatasetError as e:
             why = f"no dataset's meta.json ({e})"
     if why is not None:
-        raise DatasetError(f"{out}: exists and is not a radt dataset: {why}; --overwrite only replaces a dataset "
-                           "folder: choose another --out or remove it yourself")
+        raise DatasetError(
+            f"{out}: exists and is not a radt dataset: {why}; --overwrite only replaces a dataset "
+            "folder: choose another --out or remove it yourself"
+        )
 
 
 def _regions_meta(env: str, arrays: dict[str, np.ndarray]) -> dict:
@@ -239,8 +249,9 @@ def _partial_dir(out: Path) -> Path:
     return out.with_name(out.name + ".partial")
 
 
-def _collect_shards(env: str, steps: int, out: Path, seed: int, workers: int, bar,
-                    shard_episodes: int, impassable: bool = False) -> dict[str, np.ndarray]:
+def _collect_shards(
+    env: str, steps: int, out: Path, seed: int, workers: int, bar, shard_episodes: int, impassable: bool = False
+) -> dict[str, np.ndarray]:
     sp = env_spec(env)
     T = sp.max_episode_steps
     n_ep = -(-steps // T)  # whole episodes: at least `steps` transitions
@@ -290,5 +301,6 @@ def _collect_shards(env: str, steps: int, out: Path, seed: int, workers: int, ba
 def _progress_bar(total: int, desc: str, enabled: bool):
     from tqdm import tqdm
 
-    return tqdm(total=total, desc=desc, unit="step", unit_scale=True, disable=not enabled,
-                dynamic_ncols=True, smoothing=0.1)
+    return tqdm(
+        total=total, desc=desc, unit="step", unit_scale=True, disable=not enabled, dynamic_ncols=True, smoothing=0.1
+    )

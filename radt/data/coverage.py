@@ -66,8 +66,12 @@ def evaluator_prompts(spec: ReachAvoidSpec, options: dict, episodes: int = _EVAL
             obs, info = env.reset(seed=int(seed), options=dict(options))
             starts.append(obs), goals.append(info["goal_state"]), box_list.append(np.asarray(info["avoid_boxes"]))
     boxes, mask = pad_boxes(box_list, spec.free_box())
-    return {"start": np.stack(starts).astype(np.float32), "goal": np.stack(goals).astype(np.float32),
-            "boxes": boxes, "box_mask": mask}
+    return {
+        "start": np.stack(starts).astype(np.float32),
+        "goal": np.stack(goals).astype(np.float32),
+        "boxes": boxes,
+        "box_mask": mask,
+    }
 
 
 def _features(g: dict) -> np.ndarray:
@@ -120,16 +124,22 @@ def _summary(g: dict, z: np.ndarray | None, wide: float) -> dict:
     return out
 
 
-def prompt_coverage(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, options: dict | None = None,
-                    wide: float = 0.12, max_prompts: int = 200_000, batch_size: int = 64,
-                    batches: int = _BATCHES) -> dict[str, Any]:
+def prompt_coverage(
+    dataset,
+    spec: ReachAvoidSpec,
+    cfg: RelabelConfig,
+    options: dict | None = None,
+    wide: float = 0.12,
+    max_prompts: int = 200_000,
+    batch_size: int = 64,
+    batches: int = _BATCHES,
+) -> dict[str, Any]:
     """Coverage of the training prompts `cfg` makes from `dataset` against the evaluator's prompts
     (a discrete space: `discrete_coverage`, from `batches` trainer batches of `batch_size`)."""
     from radt.data.relabel import make_prompts
 
     if spec.discrete:
         return discrete_coverage(dataset, spec, cfg, batch_size=batch_size, batches=batches)
-    dims = list(spec.box_dims)
     p = make_prompts(dataset, spec, cfg, cfg.seed)
     if len(p) > max_prompts:  # the statistics settle long before; the plot needs fewer still
         p = p.take(np.sort(np.random.default_rng(0).choice(len(p), max_prompts, replace=False)))
@@ -140,13 +150,26 @@ def prompt_coverage(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, options: 
     ev = evaluator_prompts(spec, options)
     ge = _geo_of(ev["start"], ev["goal"], ev["boxes"], ev["box_mask"], spec, cfg.path_route)
     return {
-        "env": spec.name, "route": resolve_route(spec, cfg.path_route), "sampler": cfg.sampler, "mix_sampler": cfg.mix_sampler, "mix_fraction": cfg.mix_fraction,
-        "box_free_fraction": float((~has_box).mean()), "wide": wide, "evaluator_setting": dict(options),
-        "train": _summary(g, p.z, wide), "evaluator": _summary(ge, None, wide),
+        "env": spec.name,
+        "route": resolve_route(spec, cfg.path_route),
+        "sampler": cfg.sampler,
+        "mix_sampler": cfg.mix_sampler,
+        "mix_fraction": cfg.mix_fraction,
+        "box_free_fraction": float((~has_box).mean()),
+        "wide": wide,
+        "evaluator_setting": dict(options),
+        "train": _summary(g, p.z, wide),
+        "evaluator": _summary(ge, None, wide),
         "z_from_geometry": z_from_geometry({k: v[has_box] for k, v in g.items()}, p.z[has_box]),
-        "points": {"train_width": g["width"][has_box], "train_offset": g["offset"][has_box],
-                   "train_crossing": g["crossing"][has_box], "train_z": p.z[has_box],
-                   "eval_width": ge["width"], "eval_offset": ge["offset"], "eval_crossing": ge["crossing"]},
+        "points": {
+            "train_width": g["width"][has_box],
+            "train_offset": g["offset"][has_box],
+            "train_crossing": g["crossing"][has_box],
+            "train_z": p.z[has_box],
+            "eval_width": ge["width"],
+            "eval_offset": ge["offset"],
+            "eval_crossing": ge["crossing"],
+        },
     }
 
 
@@ -163,14 +186,17 @@ def avoid_codes(boxes: np.ndarray, box_mask: np.ndarray, spec: ReachAvoidSpec) -
     boxes, box_mask = np.asarray(boxes), np.asarray(box_mask, bool)
     w = boxlib.widths(boxes)[box_mask]
     if w.size and w.max() >= 1.0:
-        raise RelabelError(f"coverage: a {spec.name} avoid box {w.max():g} wide holds more than one state "
-                           "(expected widths below 1, i.e. relabel.state_margin < 0.5)")
+        raise RelabelError(
+            f"coverage: a {spec.name} avoid box {w.max():g} wide holds more than one state "
+            "(expected widths below 1, i.e. relabel.state_margin < 0.5)"
+        )
     codes = state_codes(np.rint(boxlib.centroid(boxes)))
     return np.where(box_mask, codes, -1)
 
 
-def training_draw(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, batch_size: int = 64,
-                  batches: int = _BATCHES) -> dict[str, np.ndarray]:
+def training_draw(
+    dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, batch_size: int = 64, batches: int = _BATCHES
+) -> dict[str, np.ndarray]:
     """`batches` batches of `batch_size` prompts as the trainer draws them (BatchSampler with
     relabel.seed: paired or per_batch, with its on-path and box-free shares): traj, start, length,
     boxes, box_mask, z, and `pool` whether a row came from the on-path pool."""
@@ -187,10 +213,14 @@ def training_draw(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, batch_size:
     if bs.path_pool is not None:  # a row is the pool's when its window and avoid state are one of the pool's
         pp = bs.path_pool
         key = lambda t, a, l, b, m: np.stack([t, a, l, avoid_codes(b, m, spec)[:, 0]], 1)  # noqa: E731
-        rows = np.concatenate([key(pp.traj, pp.start, pp.length, pp.boxes, pp.box_mask),
-                               key(out["traj"], out["start"], out["length"], out["boxes"], out["box_mask"])])
+        rows = np.concatenate(
+            [
+                key(pp.traj, pp.start, pp.length, pp.boxes, pp.box_mask),
+                key(out["traj"], out["start"], out["length"], out["boxes"], out["box_mask"]),
+            ]
+        )
         inv = np.unique(rows, axis=0, return_inverse=True)[1].ravel()
-        out["pool"] = np.isin(inv[len(pp):], inv[: len(pp)]) & out["box_mask"].any(1)
+        out["pool"] = np.isin(inv[len(pp) :], inv[: len(pp)]) & out["box_mask"].any(1)
     return out
 
 
@@ -199,14 +229,20 @@ def _discrete_summary(common, shortest, visited, endpoint, z, sel) -> dict:
     for zv in (1, 0):
         m = sel & (z == zv)
         share = (lambda a: float(a[m].mean())) if m.any() else (lambda a: 0.0)  # noqa: E731
-        out[f"z={zv}"] = {"prompts": int(m.sum()), "common_path": share(common), "shortest_path": share(shortest),
-                          "visited": share(visited & ~endpoint), "start_or_goal": share(endpoint),
-                          "elsewhere": share(~common & ~endpoint)}
+        out[f"z={zv}"] = {
+            "prompts": int(m.sum()),
+            "common_path": share(common),
+            "shortest_path": share(shortest),
+            "visited": share(visited & ~endpoint),
+            "start_or_goal": share(endpoint),
+            "elsewhere": share(~common & ~endpoint),
+        }
     return out
 
 
-def discrete_coverage(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, batch_size: int = 64,
-                      batches: int = _BATCHES) -> dict[str, Any]:
+def discrete_coverage(
+    dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, batch_size: int = 64, batches: int = _BATCHES
+) -> dict[str, Any]:
     """Do the training prompts pose cardio's evaluated task? (see the module docstring). The way from
     s0 to g is the data's own: radt.data.on_path_discrete's transition graph and hop distances."""
     from radt.data.on_path_discrete import UNREACHABLE, state_codes, state_graph
@@ -240,14 +276,24 @@ def discrete_coverage(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, batch_s
     by_source = {}
     for name, sel in sources.items():
         if sel.any():
-            by_source[name] = {"share": float(sel.mean()),
-                               **_discrete_summary(common, shortest, visited, endpoint, z, sel),
-                               "z_from_state": z_from_key(key[sel], z[sel])}
+            by_source[name] = {
+                "share": float(sel.mean()),
+                **_discrete_summary(common, shortest, visited, endpoint, z, sel),
+                "z_from_state": z_from_key(key[sel], z[sel]),
+            }
     return {
-        "env": spec.name, "discrete": True, "sampler": cfg.sampler, "mode": cfg.mode,
-        "mix_sampler": cfg.mix_sampler, "mix_fraction": cfg.mix_fraction, "path_fraction": cfg.path_fraction,
-        "box_free_fraction": float((~has).mean()) if len(has) else 0.0, "batches": batches, "batch_size": batch_size,
-        "prompts": int(len(z)), "graph": {"states": int(len(graph.codes)), "edges": int((graph.dist == 1).sum())},
+        "env": spec.name,
+        "discrete": True,
+        "sampler": cfg.sampler,
+        "mode": cfg.mode,
+        "mix_sampler": cfg.mix_sampler,
+        "mix_fraction": cfg.mix_fraction,
+        "path_fraction": cfg.path_fraction,
+        "box_free_fraction": float((~has).mean()) if len(has) else 0.0,
+        "batches": batches,
+        "batch_size": batch_size,
+        "prompts": int(len(z)),
+        "graph": {"states": int(len(graph.codes)), "edges": int((graph.dist == 1).sum())},
         "train": _discrete_summary(common, shortest, visited, endpoint, z, has),
         "by_source": by_source,
         "z_from_state": z_from_key(key[has], z[has]),
@@ -257,27 +303,33 @@ def discrete_coverage(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, batch_s
 def _format_discrete(c: dict) -> str:
     mix = f" + {c['mix_fraction']:.0%} {c['mix_sampler']}" if c["mix_fraction"] else ""
     path = f" + {c['path_fraction']:.0%} on-path" if c["path_fraction"] else ""
-    lines = [f"coverage  {c['env']}  sampler={c['sampler']}{mix}{path}  mode={c['mode']}  "
-             f"(box-free prompts {c['box_free_fraction']:.1%})",
-             f"  {c['prompts']} training prompts: {c['batches']} batches of {c['batch_size']} as the trainer draws "
-             f"them; the data's transition graph: {c['graph']['states']} states, {c['graph']['edges']} edges",
-             "  the evaluated task (cardio_protocol): avoid an intermediate state on the way from start to goal, z = 1",
-             f"  {'':24}{'prompts':>8}  {'common path':>11}  {'shortest':>8}  {'visited':>8}  {'start/goal':>10}  "
-             f"{'elsewhere':>9}  {'z from A':>8}"]
+    lines = [
+        f"coverage  {c['env']}  sampler={c['sampler']}{mix}{path}  mode={c['mode']}  "
+        f"(box-free prompts {c['box_free_fraction']:.1%})",
+        f"  {c['prompts']} training prompts: {c['batches']} batches of {c['batch_size']} as the trainer draws "
+        f"them; the data's transition graph: {c['graph']['states']} states, {c['graph']['edges']} edges",
+        "  the evaluated task (cardio_protocol): avoid an intermediate state on the way from start to goal, z = 1",
+        f"  {'':24}{'prompts':>8}  {'common path':>11}  {'shortest':>8}  {'visited':>8}  {'start/goal':>10}  "
+        f"{'elsewhere':>9}  {'z from A':>8}",
+    ]
 
     def row(label, r, zs=""):
-        return (f"  {label:24}{r['prompts']:>8}  {r['common_path']:>11.1%}  {r['shortest_path']:>8.1%}  "
-                f"{r['visited']:>8.1%}  {r['start_or_goal']:>10.1%}  {r['elsewhere']:>9.1%}  {zs:>8}")
+        return (
+            f"  {label:24}{r['prompts']:>8}  {r['common_path']:>11.1%}  {r['shortest_path']:>8.1%}  "
+            f"{r['visited']:>8.1%}  {r['start_or_goal']:>10.1%}  {r['elsewhere']:>9.1%}  {zs:>8}"
+        )
 
     for zv in ("z=1", "z=0"):
         lines.append(row(f"all {zv}", c["train"][zv], f"{c['z_from_state']:.1%}" if zv == "z=1" else ""))
     for name, s in c["by_source"].items():
         for zv in ("z=1", "z=0"):
             lines.append(row(f"{name} {zv}"[:24], s[zv], f"{s['z_from_state']:.1%}" if zv == "z=1" else ""))
-    lines += ["  common path: A on a shortest path of the data's graph from the window's start s0 to its goal g",
-              "  (d(s0, A) + d(A, g) == d(s0, g); 'shortest') or visited by the window ('visited'), A neither s0 nor g",
-              f"  z guessed from the avoid state alone: {c['z_from_state']:.1%} on held-out prompts "
-              "(50% = z must be read; the aim is <= 60%); per source in the last column"]
+    lines += [
+        "  common path: A on a shortest path of the data's graph from the window's start s0 to its goal g",
+        "  (d(s0, A) + d(A, g) == d(s0, g); 'shortest') or visited by the window ('visited'), A neither s0 nor g",
+        f"  z guessed from the avoid state alone: {c['z_from_state']:.1%} on held-out prompts "
+        "(50% = z must be read; the aim is <= 60%); per source in the last column",
+    ]
     return "\n".join(lines)
 
 
@@ -296,17 +348,22 @@ def _plot_discrete(c: dict, out) -> None:
     fig, ax = plt.subplots(figsize=(7, 0.45 * len(rows) + 1.6), dpi=110)
     y = np.arange(len(rows))[::-1]
     left = np.zeros(len(rows))
-    for key, colour, label in (("common_path", "tab:blue", "on a common path (the evaluated kind when z = 1)"),
-                               ("start_or_goal", "tab:orange", "the window's start or goal"),
-                               ("elsewhere", "tab:gray", "elsewhere")):
+    for key, colour, label in (
+        ("common_path", "tab:blue", "on a common path (the evaluated kind when z = 1)"),
+        ("start_or_goal", "tab:orange", "the window's start or goal"),
+        ("elsewhere", "tab:gray", "elsewhere"),
+    ):
         v = np.array([r[key] for _, r in rows])
         ax.barh(y, v, left=left, color=colour, label=label)
         left += v
     ax.set_yticks(y, [f"{n} ({r['prompts']})" for n, r in rows], fontsize=8)
     ax.set_xlim(0, 1)
     ax.set_xlabel("share of prompts")
-    ax.set_title(f"{c['env']}: where the training prompts' avoid state lies ({c['sampler']}, {c['mode']})\n"
-                 f"z from the avoid state alone {c['z_from_state']:.0%}", fontsize=10)
+    ax.set_title(
+        f"{c['env']}: where the training prompts' avoid state lies ({c['sampler']}, {c['mode']})\n"
+        f"z from the avoid state alone {c['z_from_state']:.0%}",
+        fontsize=10,
+    )
     ax.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
     atomic_write(out, lambda f: fig.savefig(f, format="png"))
@@ -317,23 +374,32 @@ def format_coverage(c: dict) -> str:
     if c.get("discrete"):
         return _format_discrete(c)
     mix = f" + {c['mix_fraction']:.0%} {c['mix_sampler']}" if c["mix_fraction"] else ""
-    lines = [f"coverage  {c['env']}  sampler={c['sampler']}{mix}  (box-free prompts {c['box_free_fraction']:.1%})",
-             f"  against the evaluator's {c['evaluator_setting']} task prompts (z = 1, {_EVAL_EPISODES} episodes x "
-             f"seeds {list(_EVAL_SEEDS)}); geometry relative to each prompt's {c.get('route', 'straight')} route "
-             "start -> goal",
-             f"  {'':14}{'prompts':>9}  {'width q10 / q50 / q90':>24}  {'crossing':>8}  {'goal in':>8}  "
-             f"{'wide+crossing':>13}"]
-    rows = [("train z=1", c["train"].get("z=1")), ("train z=0", c["train"].get("z=0")),
-            ("evaluator", c["evaluator"].get("z=1"))]
+    lines = [
+        f"coverage  {c['env']}  sampler={c['sampler']}{mix}  (box-free prompts {c['box_free_fraction']:.1%})",
+        f"  against the evaluator's {c['evaluator_setting']} task prompts (z = 1, {_EVAL_EPISODES} episodes x "
+        f"seeds {list(_EVAL_SEEDS)}); geometry relative to each prompt's {c.get('route', 'straight')} route "
+        "start -> goal",
+        f"  {'':14}{'prompts':>9}  {'width q10 / q50 / q90':>24}  {'crossing':>8}  {'goal in':>8}  "
+        f"{'wide+crossing':>13}",
+    ]
+    rows = [
+        ("train z=1", c["train"].get("z=1")),
+        ("train z=0", c["train"].get("z=0")),
+        ("evaluator", c["evaluator"].get("z=1")),
+    ]
     for label, r in rows:
         if not r:
             continue
         q = " / ".join(f"{x:.3f}" for x in r["width_q10_50_90"]) if r["width_q10_50_90"] else "-"
-        lines.append(f"  {label:14}{r['prompts']:>9}  {q:>24}  {r['crossing']:>8.1%}  {r['goal_inside']:>8.1%}  "
-                     f"{r['evaluator_kind']:>13.1%}")
+        lines.append(
+            f"  {label:14}{r['prompts']:>9}  {q:>24}  {r['crossing']:>8.1%}  {r['goal_inside']:>8.1%}  "
+            f"{r['evaluator_kind']:>13.1%}"
+        )
     lines.append(f"  wide+crossing: a box >= {c['wide']:g} wide across the route (the evaluator's kind)")
-    lines.append(f"  z guessed from geometry alone: {c['z_from_geometry']:.1%} on held-out prompts "
-                 "(50% = z must be read; the aim is <= 60%)")
+    lines.append(
+        f"  z guessed from geometry alone: {c['z_from_geometry']:.1%} on held-out prompts "
+        "(50% = z must be read; the aim is <= 60%)"
+    )
     return "\n".join(lines)
 
 
@@ -359,23 +425,38 @@ def plot_coverage(c: dict, out, max_points: int = 6000) -> None:
     for z, colour in ((0, "tab:red"), (1, "tab:blue")):
         idx = np.flatnonzero(pts["train_z"] == z)
         idx = rng.choice(idx, min(len(idx), max_points // 2), replace=False) if len(idx) else idx
-        ax.scatter(np.minimum(pts["train_offset"][idx], 3), pts["train_width"][idx], s=3, alpha=0.25, c=colour,
-                   label=f"training prompts, z = {z}")
-    ax.scatter(np.minimum(pts["eval_offset"], 3), pts["eval_width"], s=22, marker="x", c="black",
-               label="evaluator (z = 1)")
+        ax.scatter(
+            np.minimum(pts["train_offset"][idx], 3),
+            pts["train_width"][idx],
+            s=3,
+            alpha=0.25,
+            c=colour,
+            label=f"training prompts, z = {z}",
+        )
+    ax.scatter(
+        np.minimum(pts["eval_offset"], 3), pts["eval_width"], s=22, marker="x", c="black", label="evaluator (z = 1)"
+    )
     ax.set_xlabel("box centre's distance from the start -> goal segment (in box widths; clipped at 3)")
     ax.set_ylabel("box width")
     mix = f" + {c['mix_fraction']:.0%} {c['mix_sampler']}" if c["mix_fraction"] else ""
-    ax.set_title(f"{c['env']}: relabeled avoid boxes ({c['sampler']}{mix}) against evaluated ones\n"
-                 f"z from geometry {c['z_from_geometry']:.0%}", fontsize=10)
+    ax.set_title(
+        f"{c['env']}: relabeled avoid boxes ({c['sampler']}{mix}) against evaluated ones\n"
+        f"z from geometry {c['z_from_geometry']:.0%}",
+        fontsize=10,
+    )
     ax.legend(fontsize=8, markerscale=2)
     fig.tight_layout()
     atomic_write(out, lambda f: fig.savefig(f, format="png"))
     plt.close(fig)
 
 
-def task_reach(dataset, spec: ReachAvoidSpec, options: dict | None = None, start_radius: float | None = None,
-               goal_radius: float | None = None) -> dict[str, Any]:
+def task_reach(
+    dataset,
+    spec: ReachAvoidSpec,
+    options: dict | None = None,
+    start_radius: float | None = None,
+    goal_radius: float | None = None,
+) -> dict[str, Any]:
     """How often the random-policy data itself shows the evaluated tasks solved: for each of the
     evaluator's (start, goal) tasks, among the data trajectories that start within `start_radius` of
     its start, the share that come within `goal_radius` of its goal (the env's success distance) at
@@ -402,12 +483,19 @@ def task_reach(dataset, spec: ReachAvoidSpec, options: dict | None = None, start
         first += hit.argmax(1)[reached].tolist()
     share = np.asarray(share)
     dist = np.linalg.norm(ev["goal"][:, dims] - ev["start"][:, dims], axis=-1)
-    return {"env": spec.name, "tasks": int(len(share)), "tasks_with_nearby_starts": int(np.isfinite(share).sum()),
-            "start_radius": start_radius, "goal_radius": goal_radius,
-            "reach_share_mean": float(np.nanmean(share)) if np.isfinite(share).any() else float("nan"),
-            "reach_share_by_distance": {f"<= {d:g}": float(np.nanmean(share[dist <= d])) if np.isfinite(share[dist <= d]).any()
-                                        else float("nan") for d in (0.5, 1.0, 2.0, 4.0)},
-            "median_first_step": float(np.median(first)) if first else float("nan")}
+    return {
+        "env": spec.name,
+        "tasks": int(len(share)),
+        "tasks_with_nearby_starts": int(np.isfinite(share).sum()),
+        "start_radius": start_radius,
+        "goal_radius": goal_radius,
+        "reach_share_mean": float(np.nanmean(share)) if np.isfinite(share).any() else float("nan"),
+        "reach_share_by_distance": {
+            f"<= {d:g}": float(np.nanmean(share[dist <= d])) if np.isfinite(share[dist <= d]).any() else float("nan")
+            for d in (0.5, 1.0, 2.0, 4.0)
+        },
+        "median_first_step": float(np.median(first)) if first else float("nan"),
+    }
 
 
 def plot_visitation(dataset, spec: ReachAvoidSpec, out, options: dict | None = None, bins: int = 60) -> None:
@@ -427,7 +515,9 @@ def plot_visitation(dataset, spec: ReachAvoidSpec, out, options: dict | None = N
     options = in_dist_options(spec) if options is None else options
     ev = evaluator_prompts(spec, options, seeds=(0,))
     fig, ax = plt.subplots(figsize=(6, 5), dpi=110)
-    im = ax.imshow(np.log10(1 + h.T), origin="lower", extent=[xe[0], xe[-1], ye[0], ye[-1]], cmap="magma", aspect="auto")
+    im = ax.imshow(
+        np.log10(1 + h.T), origin="lower", extent=[xe[0], xe[-1], ye[0], ye[-1]], cmap="magma", aspect="auto"
+    )
     fig.colorbar(im, ax=ax, label="log10(1 + visits)")
     ax.scatter(ev["start"][:, dims[0]], ev["start"][:, dims[1]], s=14, c="cyan", marker="o", label="evaluator starts")
     ax.scatter(ev["goal"][:, dims[0]], ev["goal"][:, dims[1]], s=18, c="lime", marker="x", label="evaluator goals")

@@ -128,7 +128,9 @@ class Dataset:
             raise DatasetError(f"{path}: no meta.json, so not a complete radt dataset (an interrupted collect?)")
         meta = read_meta(path)
         if meta.get("format") != FORMAT or not meta.get("complete"):
-            raise DatasetError(f"{path}: meta.json does not describe a complete {FORMAT} (format={meta.get('format')!r})")
+            raise DatasetError(
+                f"{path}: meta.json does not describe a complete {FORMAT} (format={meta.get('format')!r})"
+            )
         arrays = {}
         for name in ARRAYS:
             f = path / f"{name}.npy"
@@ -204,34 +206,41 @@ def coverage(ds: Dataset, bins: int = 10) -> dict[str, Any]:
     sp = ds.spec
     if sp.discrete:
         distinct = np.unique(s.astype(np.uint8), axis=0).shape[0]
-        return {"distinct_states": int(distinct), "of": 2 ** sp.state_dim, "fraction": distinct / 2 ** sp.state_dim}
+        return {"distinct_states": int(distinct), "of": 2**sp.state_dim, "fraction": distinct / 2**sp.state_dim}
     dims = list(sp.box_dims)
     lo, hi = sp.state_low[dims], sp.state_high[dims]
     idx = np.clip(((s[:, dims] - lo) / (hi - lo) * bins).astype(np.int64), 0, bins - 1)
     flat = np.ravel_multi_index(idx.T, (bins,) * len(dims))
     occupied = np.unique(flat).size
-    return {"grid": f"{bins}^{len(dims)} over dims {dims}", "occupied_cells": int(occupied),
-            "fraction": occupied / bins ** len(dims)}
+    return {
+        "grid": f"{bins}^{len(dims)} over dims {dims}",
+        "occupied_cells": int(occupied),
+        "fraction": occupied / bins ** len(dims),
+    }
 
 
 def format_info(info: dict[str, Any]) -> str:
     f = lambda xs: "[" + ", ".join(f"{x:.3g}" for x in xs) + "]"  # noqa: E731
     cov = info["coverage"]
-    cov_s = (f"{cov['distinct_states']} distinct states of {cov['of']} ({cov['fraction']:.2%})"
-             if "distinct_states" in cov else
-             f"{cov['occupied_cells']} cells of {cov['grid']} ({cov['fraction']:.1%})")
-    return "\n".join([
-        f"dataset      {info['dataset_id']}  ({info['path']})",
-        f"env          {info['env']}   seed {info['seed']}",
-        f"episodes     {info['episodes']:,}",
-        f"steps        {info['steps']:,}",
-        f"lengths      min {info['length_min']}  mean {info['length_mean']:.1f}  max {info['length_max']}",
-        f"ends         {info['terminations']:,} terminations, {info['truncations']:,} truncations",
-        f"state min    {f(info['state_min'])}",
-        f"state max    {f(info['state_max'])}",
-        f"in bounds    {info['within_declared_bounds']:.2%} of states inside the env's declared bounds",
-        f"coverage     {cov_s}",
-    ])
+    cov_s = (
+        f"{cov['distinct_states']} distinct states of {cov['of']} ({cov['fraction']:.2%})"
+        if "distinct_states" in cov
+        else f"{cov['occupied_cells']} cells of {cov['grid']} ({cov['fraction']:.1%})"
+    )
+    return "\n".join(
+        [
+            f"dataset      {info['dataset_id']}  ({info['path']})",
+            f"env          {info['env']}   seed {info['seed']}",
+            f"episodes     {info['episodes']:,}",
+            f"steps        {info['steps']:,}",
+            f"lengths      min {info['length_min']}  mean {info['length_mean']:.1f}  max {info['length_max']}",
+            f"ends         {info['terminations']:,} terminations, {info['truncations']:,} truncations",
+            f"state min    {f(info['state_min'])}",
+            f"state max    {f(info['state_max'])}",
+            f"in bounds    {info['within_declared_bounds']:.2%} of states inside the env's declared bounds",
+            f"coverage     {cov_s}",
+        ]
+    )
 
 
 def export_minari(ds: Dataset, dataset_id: str | None = None) -> str:
@@ -247,23 +256,29 @@ def export_minari(ds: Dataset, dataset_id: str | None = None) -> str:
     buffers = []
     for i in range(len(ds)):
         n = int(ds.lengths[i])
-        buffers.append(EpisodeBuffer(
-            id=i,
-            observations=np.asarray(ds.states[i, : n + 1]),
-            actions=np.asarray(ds.actions[i, :n]),
-            rewards=np.zeros(n, np.float32),  # RADT is reward-free: no reward was ever computed
-            terminations=np.asarray(ds.terminations[i, :n]),
-            truncations=np.asarray(ds.truncations[i, :n]),
-            infos={},
-        ))
+        buffers.append(
+            EpisodeBuffer(
+                id=i,
+                observations=np.asarray(ds.states[i, : n + 1]),
+                actions=np.asarray(ds.actions[i, :n]),
+                rewards=np.zeros(n, np.float32),  # RADT is reward-free: no reward was ever computed
+                terminations=np.asarray(ds.terminations[i, :n]),
+                truncations=np.asarray(ds.truncations[i, :n]),
+                infos={},
+            )
+        )
     import warnings
 
     env = gym.make(ds.meta["env_id"], **ds.meta.get("env_kwargs", {}))
     with warnings.catch_warnings():  # minari's recommendations (author email, permalink) are not errors
         warnings.simplefilter("ignore", UserWarning)
         minari.create_dataset_from_buffers(
-            dataset_id=dataset_id, buffer=buffers, env=env, eval_env=ds.meta["env_id"],
-            algorithm_name="uniform-random", author="radt-lab",
+            dataset_id=dataset_id,
+            buffer=buffers,
+            env=env,
+            eval_env=ds.meta["env_id"],
+            algorithm_name="uniform-random",
+            author="radt-lab",
             description=f"radt-lab random-policy dataset {dataset_id} (no rewards: RADT is reward-free)",
         )
     return dataset_id

@@ -41,8 +41,15 @@ import numpy as np
 from radt import boxes as boxlib
 from radt.config import RelabelConfig
 from radt.data.on_path_discrete import relabel_on_path_discrete
-from radt.data.prompts import (Prompts, RelabelError, _check_data, avoid_success, check_config, prefix_lengths,
-                               window_lengths)
+from radt.data.prompts import (
+    Prompts,
+    RelabelError,
+    _check_data,
+    avoid_success,
+    check_config,
+    prefix_lengths,
+    window_lengths,
+)
 from radt.data.samplers import MAZE_CELL_SIZE, U_MAZE, maze_cell_centres
 from radt.envs import ReachAvoidSpec, entry as env_entry
 
@@ -60,8 +67,9 @@ def resolve_route(spec: ReachAvoidSpec, route: str) -> str:
     if route == "auto":
         return env_entry(spec.name).path_route
     if route == "corridor" and not spec.cell_map:
-        raise RelabelError(f"relabel.path_route=corridor follows a cell map's corridor; {spec.name} has none "
-                           "(use straight or auto)")
+        raise RelabelError(
+            f"relabel.path_route=corridor follows a cell map's corridor; {spec.name} has none (use straight or auto)"
+        )
     return route
 
 
@@ -74,7 +82,7 @@ def _maze_next_hops(maze_map: np.ndarray) -> np.ndarray:
         seen, frontier = {cb}, [cb]
         while frontier:
             nxt = []
-            for (i, j) in frontier:
+            for i, j in frontier:
                 for n in ((i + 1, j), (i - 1, j), (i, j + 1), (i, j - 1)):
                     if n in index and n not in seen:
                         seen.add(n), nxt.append(n)
@@ -109,8 +117,9 @@ def maze_cells(xy: np.ndarray, maze_map: np.ndarray = U_MAZE, cell_size: float =
     return np.linalg.norm(np.asarray(xy, np.float64)[..., None, :] - centres, axis=-1).argmin(-1)
 
 
-def corridor_route(start: np.ndarray, goal: np.ndarray, maze_map: np.ndarray = U_MAZE,
-                   cell_size: float = MAZE_CELL_SIZE) -> np.ndarray:
+def corridor_route(
+    start: np.ndarray, goal: np.ndarray, maze_map: np.ndarray = U_MAZE, cell_size: float = MAZE_CELL_SIZE
+) -> np.ndarray:
     """(R, P, 2) the way from each start (x, y) to its goal along the maze's corridor: the start, the
     centres of the cells a shortest cell path passes between them, the goal; padded with the goal.
     Each leg joins two points of adjacent cells (or one cell), whose union is a rectangle, so the
@@ -119,7 +128,7 @@ def corridor_route(start: np.ndarray, goal: np.ndarray, maze_map: np.ndarray = U
     centres = maze_cell_centres(maze_map, cell_size)[maze_map == 0]
     hop = _maze_next_hops(maze_map)
     a, b = maze_cells(start, maze_map, cell_size), maze_cells(goal, maze_map, cell_size)
-    R, P = len(a), len(centres) + 1
+    P = len(centres) + 1
     route = np.repeat(np.asarray(goal, np.float32)[:, None], P, axis=1)
     route[:, 0] = start
     cur = hop[a, b]  # the first cell after the start's (b itself when a and b are neighbours or equal)
@@ -170,8 +179,13 @@ def geometry(lo: np.ndarray, hi: np.ndarray, route: np.ndarray, mask: np.ndarray
     wmax = w.max(-1)
     goal = route[:, -1]
     goal_in = boxlib.contains(np.concatenate([lo, hi], -1), goal, mask).any(-1)
-    return {"crossing": cross.any(-1), "width": wmax, "offset": rel.min(-1),
-            "seglen": leg.sum(-1) / np.maximum(wmax, 1e-9), "goal_inside": goal_in}
+    return {
+        "crossing": cross.any(-1),
+        "width": wmax,
+        "offset": rel.min(-1),
+        "seglen": leg.sum(-1) / np.maximum(wmax, 1e-9),
+        "goal_inside": goal_in,
+    }
 
 
 def _bin_keys(g: dict, w_lo: float, w_hi: float) -> np.ndarray:
@@ -248,12 +262,20 @@ def relabel_on_path(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, seed: int
     boxes = boxlib.from_centroid(c, w[..., None], spec.state_low, spec.state_high, spec.box_dims)
     boxes = np.where(mask[..., None], boxes, boxes[:, :1])  # padding repeats box 0, as relabel._pad does
     goal = np.asarray(states[traj[rows], (start + length)[rows]], np.float32)
-    return Prompts(traj=traj[rows].astype(np.int64), length=length[rows], goal=goal, boxes=boxes.astype(np.float32),
-                   box_mask=mask, z=z.astype(np.int64), start=start[rows].astype(np.int64))
+    return Prompts(
+        traj=traj[rows].astype(np.int64),
+        length=length[rows],
+        goal=goal,
+        boxes=boxes.astype(np.float32),
+        box_mask=mask,
+        z=z.astype(np.int64),
+        start=start[rows].astype(np.int64),
+    )
 
 
-def box_free(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, n: int, rng: np.random.Generator,
-             n_boxes: int) -> Prompts:
+def box_free(
+    dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, n: int, rng: np.random.Generator, n_boxes: int
+) -> Prompts:
     """`n` prompts with no avoid token (z = 1, every box slot masked): MGPO's random prefixes from each
     trajectory's start (lengths as cfg.prefix_sampling draws them, from min_prefix), so that "just reach
     the goal" is a prompt the model knows, learned from the short prefixes whose actions the goal
@@ -261,6 +283,12 @@ def box_free(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, n: int, rng: np.
     states, lengths = _check_data(dataset, spec)
     traj = rng.integers(0, len(lengths), size=n)
     length = prefix_lengths(lengths[traj], dataclasses.replace(cfg, random_prefix=True), rng)
-    return Prompts(traj=traj.astype(np.int64), length=length, goal=np.asarray(states[traj, length], np.float32),
-                   boxes=np.tile(spec.free_box(), (n, n_boxes, 1)).astype(np.float32),
-                   box_mask=np.zeros((n, n_boxes), bool), z=np.ones(n, np.int64), start=np.zeros(n, np.int64))
+    return Prompts(
+        traj=traj.astype(np.int64),
+        length=length,
+        goal=np.asarray(states[traj, length], np.float32),
+        boxes=np.tile(spec.free_box(), (n, n_boxes, 1)).astype(np.float32),
+        box_mask=np.zeros((n, n_boxes), bool),
+        z=np.ones(n, np.int64),
+        start=np.zeros(n, np.int64),
+    )

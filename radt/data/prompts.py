@@ -48,17 +48,33 @@ class Prompts:
 
     def take(self, idx) -> "Prompts":
         idx = np.asarray(idx)
-        return Prompts(traj=self.traj[idx], length=self.length[idx], goal=self.goal[idx], boxes=self.boxes[idx],
-                       box_mask=self.box_mask[idx], z=self.z[idx], fallbacks=self.fallbacks,
-                       sampler_fallbacks=self.sampler_fallbacks, start=self.start[idx])
+        return Prompts(
+            traj=self.traj[idx],
+            length=self.length[idx],
+            goal=self.goal[idx],
+            boxes=self.boxes[idx],
+            box_mask=self.box_mask[idx],
+            z=self.z[idx],
+            fallbacks=self.fallbacks,
+            sampler_fallbacks=self.sampler_fallbacks,
+            start=self.start[idx],
+        )
 
 
 def concat_prompts(parts: list[Prompts]) -> Prompts:
     """One Prompts of several (the same box slots N); fallback counts add up."""
     cat = lambda name: np.concatenate([getattr(p, name) for p in parts])  # noqa: E731
-    return Prompts(traj=cat("traj"), length=cat("length"), goal=cat("goal"), boxes=cat("boxes"),
-                   box_mask=cat("box_mask"), z=cat("z"), start=cat("start"),
-                   fallbacks=sum(p.fallbacks for p in parts), sampler_fallbacks=sum(p.sampler_fallbacks for p in parts))
+    return Prompts(
+        traj=cat("traj"),
+        length=cat("length"),
+        goal=cat("goal"),
+        boxes=cat("boxes"),
+        box_mask=cat("box_mask"),
+        z=cat("z"),
+        start=cat("start"),
+        fallbacks=sum(p.fallbacks for p in parts),
+        sampler_fallbacks=sum(p.sampler_fallbacks for p in parts),
+    )
 
 
 # -- checks ------------------------------------------------------------------------------------------

@@ -41,15 +41,24 @@ from radt.data.samplers import Prepared, make_sampler
 from radt.envs import ReachAvoidSpec
 from radt.data.on_path import box_free, relabel_on_path
 from radt.data.on_path_discrete import box_one_step_ahead, state_graph
-from radt.data.prompts import (_BLOCK, Prompts, RelabelError, _check_data, avoid_labels, avoid_success, box_ahead,  # noqa: F401
-                               check_config, concat_prompts, goal_inside, inside_steps, prefix_lengths)
+from radt.data.prompts import (
+    _BLOCK,
+    Prompts,
+    RelabelError,
+    _check_data,
+    avoid_labels,
+    avoid_success,
+    box_ahead,
+    check_config,
+    concat_prompts,
+    goal_inside,
+    prefix_lengths,
+)
 
 # z = 1 fallback: candidate points tried per row (half from the sampler, half uniform in the bounds)
 _CANDIDATES = 32
 # a free candidate must be at least this far (L-infinity, box dims) from every state: float32 box faces
 _MIN_CLEARANCE = 1e-5
-
-
 
 
 # -- labels ------------------------------------------------------------------------------------------
@@ -108,8 +117,9 @@ def _boxes_around_states(sampler, prepared, rows, states, lengths, spec, cfg, rn
     # half-width below the goal's distance: the goal stays outside in at least one box dim
     w = np.where(keep_goal_out, np.minimum(w, 2 * (to_goal[np.arange(R), t] - _MIN_CLEARANCE)), w).astype(np.float32)
     fixable = containable.any(axis=1)  # the others keep their ordinary draw, and z = 1
-    boxes[:, 0] = np.where(fixable[:, None], boxlib.from_centroid(centre, w, spec.state_low, spec.state_high,
-                                                                  spec.box_dims), boxes[:, 0])
+    boxes[:, 0] = np.where(
+        fixable[:, None], boxlib.from_centroid(centre, w, spec.state_low, spec.state_high, spec.box_dims), boxes[:, 0]
+    )
     if keep_goal_out.any():
         holds_goal = boxlib.contains(boxes, goal, mask) & keep_goal_out[:, None]
         boxes = np.where(holds_goal[..., None], boxes[:, :1], boxes)
@@ -173,8 +183,17 @@ def _boxes_where_no_state_is(sampler, prepared, rows, states, lengths, spec, cfg
     return _pad(boxes, n, cfg.n_avoid_max)
 
 
-def relabel_to_target(states, lengths, want, sampler, prepared: Prepared, spec: ReachAvoidSpec,
-                      cfg: RelabelConfig, rng: np.random.Generator, prepared_rows=None):
+def relabel_to_target(
+    states,
+    lengths,
+    want,
+    sampler,
+    prepared: Prepared,
+    spec: ReachAvoidSpec,
+    cfg: RelabelConfig,
+    rng: np.random.Generator,
+    prepared_rows=None,
+):
     """Alg. 2 for every row at once: re-sample boxes until z == want[row], at most max_retries times,
     then build them directly. Only the rows not yet done are re-drawn.
 
@@ -226,16 +245,16 @@ def _redraw_where_goal_inside(boxes, mask, states, lengths, goal, sampler, prepa
         boxes[pending[ok]], mask[pending[ok]] = b[ok], m[ok]
         pending = pending[~ok]
     if len(pending):
-        boxes[pending], mask[pending] = _boxes_where_no_state_is(sampler, prepared, pending, states[pending],
-                                                                 lengths[pending], spec, cfg, rng)
+        boxes[pending], mask[pending] = _boxes_where_no_state_is(
+            sampler, prepared, pending, states[pending], lengths[pending], spec, cfg, rng
+        )
     return boxes, mask
 
 
 # -- the paired dataset ------------------------------------------------------------------------------
 
 
-def relabel_paired(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, seed: int | None = None,
-                   sampler=None) -> Prompts:
+def relabel_paired(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, seed: int | None = None, sampler=None) -> Prompts:
     """Alg. 1 then Alg. 2: each trajectory once with its pass-one z and once with the other z.
 
     `seed` defaults to cfg.seed. Deterministic for a seed. The two rows of a trajectory share the
@@ -275,8 +294,7 @@ def relabel_paired(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, seed: int 
     return p
 
 
-def make_prompts(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, seed: int | None = None,
-                 sampler=None) -> Prompts:
+def make_prompts(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, seed: int | None = None, sampler=None) -> Prompts:
     """The training prompts the config asks for: the sampler's (path: on-path; otherwise the paper's
     paired dataset), plus `mix_fraction` of the total from the paper's paired relabel with
     `mix_sampler`, plus `box_free_fraction` of the total without an avoid token."""
@@ -289,8 +307,12 @@ def make_prompts(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, seed: int | 
         own = relabel_paired(dataset, spec, cfg, seed, sampler)
     parts, total = [own], len(own) / (1 - cfg.mix_fraction - cfg.box_free_fraction - cfg.path_fraction)
     if cfg.mix_fraction:
-        mixed = relabel_paired(dataset, spec, dataclasses.replace(cfg, sampler=cfg.mix_sampler, mix_sampler="", mix_fraction=0.0,
-                                                                        box_free_fraction=0.0), seed + 1)
+        mixed = relabel_paired(
+            dataset,
+            spec,
+            dataclasses.replace(cfg, sampler=cfg.mix_sampler, mix_sampler="", mix_fraction=0.0, box_free_fraction=0.0),
+            seed + 1,
+        )
         k = int(round(cfg.mix_fraction * total))
         parts.append(mixed.take(rng.choice(len(mixed), k, replace=k > len(mixed))))
     if cfg.path_fraction:  # per_batch's on-path share, for relabel-stats and coverage to see
@@ -320,10 +342,18 @@ def relabel_examples(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, n: int =
     boxes, mask, info = _draw_boxes(sampler, prepared, np.arange(len(traj)), spec, cfg, rng, return_info=True)
     if "hulls" not in info:  # samplers that do not look at the trajectory: its points and the centroids
         dims = list(spec.box_dims)
-        info["hulls"] = [{"points": s[i, : length[i] + 1][:, dims], "centroids": boxlib.centroid(boxes[i][mask[i]])[:, dims]}
-                         for i in range(len(traj))]
-    return {"traj": traj, "length": length, "boxes": boxes, "box_mask": mask,
-            "z": avoid_success(s, length, boxes, mask), "info": info}
+        info["hulls"] = [
+            {"points": s[i, : length[i] + 1][:, dims], "centroids": boxlib.centroid(boxes[i][mask[i]])[:, dims]}
+            for i in range(len(traj))
+        ]
+    return {
+        "traj": traj,
+        "length": length,
+        "boxes": boxes,
+        "box_mask": mask,
+        "z": avoid_success(s, length, boxes, mask),
+        "info": info,
+    }
 
 
 def _path_examples(dataset, spec, cfg, n, rng) -> dict:
@@ -333,10 +363,18 @@ def _path_examples(dataset, spec, cfg, n, rng) -> dict:
     p = p.take(np.sort(rng.choice(len(p), size=min(n, len(p)), replace=False)))
     dims = list(spec.box_dims)
     states = np.asarray(dataset.states)
-    hulls = [{"points": states[t, a: a + l + 1][:, dims], "centroids": boxlib.centroid(b[m])[:, dims]}
-             for t, a, l, b, m in zip(p.traj, p.start, p.length, p.boxes, p.box_mask)]
-    return {"traj": p.traj, "length": p.length, "boxes": p.boxes, "box_mask": p.box_mask, "z": p.z,
-            "info": {"sampler": "path", "hulls": hulls}}
+    hulls = [
+        {"points": states[t, a : a + l + 1][:, dims], "centroids": boxlib.centroid(b[m])[:, dims]}
+        for t, a, l, b, m in zip(p.traj, p.start, p.length, p.boxes, p.box_mask)
+    ]
+    return {
+        "traj": p.traj,
+        "length": p.length,
+        "boxes": p.boxes,
+        "box_mask": p.box_mask,
+        "z": p.z,
+        "info": {"sampler": "path", "hulls": hulls},
+    }
 
 
 # -- batches -----------------------------------------------------------------------------------------
@@ -355,9 +393,17 @@ class BatchSampler:
     pad_to "dataset" pads every batch to the dataset's T (fixed shapes), "batch" to its longest row.
     """
 
-    def __init__(self, dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, seed: int = 0,
-                 prompts: Prompts | None = None, pad_to: str = "dataset", context_len: int = 0,
-                 with_ahead: bool = True):
+    def __init__(
+        self,
+        dataset,
+        spec: ReachAvoidSpec,
+        cfg: RelabelConfig,
+        seed: int = 0,
+        prompts: Prompts | None = None,
+        pad_to: str = "dataset",
+        context_len: int = 0,
+        with_ahead: bool = True,
+    ):
         check_config(cfg)
         if pad_to not in ("dataset", "batch"):
             raise RelabelError(f"pad_to: {pad_to!r}; expected dataset or batch")
@@ -371,8 +417,9 @@ class BatchSampler:
         self.spec, self.cfg, self.pad_to = spec, cfg, pad_to
         self.T = self.states.shape[1] - 1
         if self.actions.shape[:2] != (self.states.shape[0], self.T):
-            raise RelabelError(f"dataset.actions: expected leading shape ({self.states.shape[0]}, {self.T}), "
-                               f"got {self.actions.shape}")
+            raise RelabelError(
+                f"dataset.actions: expected leading shape ({self.states.shape[0]}, {self.T}), got {self.actions.shape}"
+            )
         self.rng = np.random.default_rng(seed)
         self.sampler = None if cfg.sampler == "path" else make_sampler(cfg.sampler, spec, dataset, cfg)
         self.prompts = None
@@ -385,8 +432,10 @@ class BatchSampler:
             if len(self.prompts) == 0:
                 raise RelabelError("BatchSampler: no prompts to draw from (empty dataset?)")
             if self.prompts.boxes.shape[1:] != (cfg.n_avoid_max, 2 * spec.state_dim):
-                raise RelabelError(f"prompts.boxes: expected (P, {cfg.n_avoid_max}, {2 * spec.state_dim}) for this config, "
-                                   f"got {self.prompts.boxes.shape}")
+                raise RelabelError(
+                    f"prompts.boxes: expected (P, {cfg.n_avoid_max}, {2 * spec.state_dim}) for this config, "
+                    f"got {self.prompts.boxes.shape}"
+                )
             self.fallbacks = self.prompts.fallbacks
         elif prompts is not None:
             raise RelabelError("BatchSampler: prompts are only used in mode paired; per_batch relabels every batch")
@@ -395,12 +444,16 @@ class BatchSampler:
         self.path_pool = None
         if cfg.mode == "per_batch" and cfg.path_fraction:
             if self.context_len:
-                raise RelabelError("relabel.path_fraction with model.context_len: an on-path window restarts its "
-                                   "timesteps at 0, a context segment keeps its place; use one or the other")
+                raise RelabelError(
+                    "relabel.path_fraction with model.context_len: an on-path window restarts its "
+                    "timesteps at 0, a context segment keeps its place; use one or the other"
+                )
             self.path_pool = relabel_on_path(dataset, spec, cfg, cfg.seed + 2)
             if len(self.path_pool) == 0:
-                raise RelabelError("relabel.path_fraction: the on-path relabel kept no prompts (no window had both "
-                                   "values of z in any geometry bin); widen path_max_len or w_max")
+                raise RelabelError(
+                    "relabel.path_fraction: the on-path relabel kept no prompts (no window had both "
+                    "values of z in any geometry bin); widen path_max_len or w_max"
+                )
 
     def sample(self, batch_size: int) -> dict[str, np.ndarray]:
         if batch_size < 1:
@@ -409,7 +462,9 @@ class BatchSampler:
             p = self.prompts.take(self.rng.integers(0, len(self.prompts), size=batch_size))
             return self._assemble(p.traj, p.length, p.goal, p.boxes, p.box_mask, p.z, p.start)
         # fixed counts, so that a batch always holds every kind asked for (and at least one fresh row)
-        n_path = min(int(round(self.cfg.path_fraction * batch_size)), batch_size - 1) if self.path_pool is not None else 0
+        n_path = (
+            min(int(round(self.cfg.path_fraction * batch_size)), batch_size - 1) if self.path_pool is not None else 0
+        )
         n_free = min(int(round(self.cfg.box_free_fraction * batch_size)), batch_size - 1 - n_path)
         fresh = self._per_batch(batch_size - n_path - n_free)
         parts = []
@@ -418,8 +473,10 @@ class BatchSampler:
         if n_free:  # "just reach the goal", the prompt a goal-only evaluation poses (no avoid token)
             parts.append(box_free(self._dataset, self.spec, self.cfg, n_free, self.rng, self.cfg.n_avoid_max))
         for p in parts:
-            fresh = [np.concatenate([a, b]) for a, b in zip(fresh, (p.traj, p.length, p.goal, p.boxes, p.box_mask,
-                                                                    p.z, p.start))]
+            fresh = [
+                np.concatenate([a, b])
+                for a, b in zip(fresh, (p.traj, p.length, p.goal, p.boxes, p.box_mask, p.z, p.start))
+            ]
         return self._assemble(*fresh)
 
     def _per_batch(self, batch_size: int) -> tuple:
@@ -439,8 +496,9 @@ class BatchSampler:
                 self._prepared_all = self.sampler.prepare(self.states, self.lengths)
             prepared, rows = self._prepared_all, traj
         want = np.ones(batch_size, np.int64) if self.cfg.z_one_only else self.rng.integers(0, 2, size=batch_size)
-        boxes, box_mask, z, fb = relabel_to_target(s, length, want, self.sampler, prepared, self.spec, self.cfg,
-                                                   self.rng, prepared_rows=rows)
+        boxes, box_mask, z, fb = relabel_to_target(
+            s, length, want, self.sampler, prepared, self.spec, self.cfg, self.rng, prepared_rows=rows
+        )
         self.fallbacks += fb
         goal = s[np.arange(batch_size), length]
         return traj, length, goal, boxes, box_mask, z, start
@@ -466,8 +524,9 @@ class BatchSampler:
             "actions": actions,
             # a segment's steps keep their place in the episode (Decision Transformer's timesteps), as a
             # sliding window's do in a rollout; on-path windows count from their own start
-            "timesteps": np.broadcast_to((start[:, None] if K else 0) + np.arange(T, dtype=np.int64),
-                                         (len(traj), T)).copy(),
+            "timesteps": np.broadcast_to(
+                (start[:, None] if K else 0) + np.arange(T, dtype=np.int64), (len(traj), T)
+            ).copy(),
             "traj_mask": traj_mask,
             "goal": np.asarray(goal, np.float32),
             "boxes": np.asarray(boxes, np.float32),
@@ -491,8 +550,12 @@ class BatchSampler:
         return 0 if pool is None else len(pool)
 
     def state_dict(self) -> dict:
-        return {"rng": self.rng.bit_generator.state, "mode": self.cfg.mode,
-                "n_prompts": self._n_prompts(), "fallbacks": int(self.fallbacks)}
+        return {
+            "rng": self.rng.bit_generator.state,
+            "mode": self.cfg.mode,
+            "n_prompts": self._n_prompts(),
+            "fallbacks": int(self.fallbacks),
+        }
 
     def load_state_dict(self, state: dict) -> None:
         n = self._n_prompts()
@@ -529,17 +592,25 @@ def relabel_stats(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig) -> dict:
         "z1_pass_one": float(p.z[:E].mean()) if E else 0.0,
         "z1_paired": float(p.z.mean()) if E else 0.0,
         "box_counts": {int(k): int(v) for k, v in zip(*np.unique(counts, return_counts=True))},
-        "box_width": {"min": float(q[0]), "median": float(q[1]), "max": float(q[2]),
-                      "mean": float(w.mean()) if w.size else 0.0},
-        "width_rule": (f"fixed {sampler.fixed_width:g} (2 x state_margin)" if sampler.fixed_width is not None
-                       else f"U[0, {cfg.w_max:g})"),
+        "box_width": {
+            "min": float(q[0]),
+            "median": float(q[1]),
+            "max": float(q[2]),
+            "mean": float(w.mean()) if w.size else 0.0,
+        },
+        "width_rule": (
+            f"fixed {sampler.fixed_width:g} (2 x state_margin)"
+            if sampler.fixed_width is not None
+            else f"U[0, {cfg.w_max:g})"
+        ),
         "goal_inside_rate": float(goal_in.mean()) if len(p) else 0.0,  # prompts whose goal lies in a box
         "fallbacks": int(p.fallbacks),
         "fallback_rate": p.fallbacks / E if E else 0.0,
         "sampler_fallbacks": int(p.sampler_fallbacks),
         # with no_nook=drop those rows are not among the E left: rate over all the sampler saw
-        "sampler_fallback_rate": (p.sampler_fallbacks / (E + (p.sampler_fallbacks if cfg.no_nook == "drop" else 0))
-                                  if E else 0.0),
+        "sampler_fallback_rate": (
+            p.sampler_fallbacks / (E + (p.sampler_fallbacks if cfg.no_nook == "drop" else 0)) if E else 0.0
+        ),
         "no_nook": cfg.no_nook,
         "seconds": seconds,
         "trajectories_per_second": E / seconds if seconds > 0 else float("inf"),
@@ -549,8 +620,11 @@ def relabel_stats(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig) -> dict:
 def format_relabel_stats(d: dict) -> str:
     counts = ", ".join(f"{k}: {v}" for k, v in d["box_counts"].items())
     w = d["box_width"]
-    fb_what = (("no nook: pair dropped" if d.get("no_nook") == "drop" else "no nook, drew uniformly")
-               if d["sampler"] == "contour" else "sampler could not serve")
+    fb_what = (
+        ("no nook: pair dropped" if d.get("no_nook") == "drop" else "no nook, drew uniformly")
+        if d["sampler"] == "contour"
+        else "sampler could not serve"
+    )
     lines = [
         f"relabel  {d['env']}  sampler={d['sampler']}",
         f"  trajectories      {d['trajectories']}  ->  {d['prompts']} prompts (paired), {d['steps_used']} steps",

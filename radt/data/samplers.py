@@ -114,8 +114,12 @@ class UniformSampler(_Sampler):
         rows, n = np.asarray(rows, np.int64), np.asarray(n, np.int64)
         c = _uniform(self.spec, (len(rows), int(n.max(initial=1))), rng)
         dims = list(self.spec.box_dims)
-        return c, {"sampler": self.name, "fallback": np.zeros(len(rows), bool),
-                   "low": self.spec.state_low[dims], "high": self.spec.state_high[dims]}
+        return c, {
+            "sampler": self.name,
+            "fallback": np.zeros(len(rows), bool),
+            "low": self.spec.state_low[dims],
+            "high": self.spec.state_high[dims],
+        }
 
 
 class MazeFreeCellSampler(_Sampler):
@@ -128,7 +132,9 @@ class MazeFreeCellSampler(_Sampler):
     def __init__(self, spec, cfg, cell_map=None, cell_size: float | None = None):
         super().__init__(spec, cfg)
         if self.k != 2:
-            raise SamplerError(f"free-cell limited-region sampler: boxes must constrain (x, y), got box_dims {spec.box_dims}")
+            raise SamplerError(
+                f"free-cell limited-region sampler: boxes must constrain (x, y), got box_dims {spec.box_dims}"
+            )
         self.maze_map = np.asarray(spec.cell_map if cell_map is None else cell_map)
         if self.maze_map.ndim != 2:
             raise SamplerError(f"free-cell limited-region sampler: {spec.name} has no cell map (spec.cell_map)")
@@ -142,8 +148,12 @@ class MazeFreeCellSampler(_Sampler):
         cell = rng.integers(0, len(self.free_centres), size=shape)
         offset = rng.uniform(-0.5, 0.5, size=shape + (2,)) * self.cell_size
         c = (self.free_centres[cell] + offset).astype(np.float32)
-        return c, {"sampler": self.name, "fallback": np.zeros(len(rows), bool), "cell": self.free_cells[cell],
-                   "free_centres": self.free_centres}
+        return c, {
+            "sampler": self.name,
+            "fallback": np.zeros(len(rows), bool),
+            "cell": self.free_cells[cell],
+            "free_centres": self.free_centres,
+        }
 
 
 class FrequentStateSampler(_Sampler):
@@ -156,19 +166,28 @@ class FrequentStateSampler(_Sampler):
     def __init__(self, spec, cfg, dataset):
         super().__init__(spec, cfg)
         if self.k != spec.state_dim:
-            raise SamplerError(f"frequent-state sampler: boxes must constrain every dimension, got box_dims {spec.box_dims}")
+            raise SamplerError(
+                f"frequent-state sampler: boxes must constrain every dimension, got box_dims {spec.box_dims}"
+            )
         if cfg.top_k_states < 1:
             raise SamplerError(f"relabel.top_k_states: must be >= 1, got {cfg.top_k_states}")
         if not 0 < cfg.state_margin < 0.5:
-            raise SamplerError(f"relabel.state_margin: must lie in (0, 0.5) so a box holds one state, got {cfg.state_margin}")
+            raise SamplerError(
+                f"relabel.state_margin: must lie in (0, 0.5) so a box holds one state, got {cfg.state_margin}"
+            )
         self.fixed_width = 2.0 * float(cfg.state_margin)
         self.top_states, self.top_counts = most_frequent_states(dataset.states, dataset.lengths, cfg.top_k_states)
 
     def draw(self, prepared, rows, n, rng):
         rows, n = np.asarray(rows, np.int64), np.asarray(n, np.int64)
         choice = rng.integers(0, len(self.top_states), size=(len(rows), int(n.max(initial=1))))
-        return self.top_states[choice], {"sampler": self.name, "fallback": np.zeros(len(rows), bool), "choice": choice,
-                                         "top_states": self.top_states, "top_counts": self.top_counts}
+        return self.top_states[choice], {
+            "sampler": self.name,
+            "fallback": np.zeros(len(rows), bool),
+            "choice": choice,
+            "top_states": self.top_states,
+            "top_counts": self.top_counts,
+        }
 
 
 def most_frequent_states(states, lengths, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -241,7 +260,9 @@ def hull_nooks(plane: np.ndarray) -> dict:
     out["convex"] = convex
     if len(convex) < 3:  # collinear points: no area, no nook
         return out
-    concave = np.asarray(concave_hull_indexes(p, concavity=CONCAVITY, convex_hull_indexes=convex.astype(np.int32)), np.int64)
+    concave = np.asarray(
+        concave_hull_indexes(p, concavity=CONCAVITY, convex_hull_indexes=convex.astype(np.int32)), np.int64
+    )
     out["concave"] = concave
     hull_pts = p[convex]
     nxt = np.arange(1, len(convex) + 1) % len(convex)
@@ -286,7 +307,9 @@ class ContourSampler(_Sampler):
     def __init__(self, spec, cfg):
         super().__init__(spec, cfg)
         if self.k < 2:
-            raise SamplerError(f"contour sampler: needs at least 2 box dimensions for a hull, got box_dims {spec.box_dims}")
+            raise SamplerError(
+                f"contour sampler: needs at least 2 box dimensions for a hull, got box_dims {spec.box_dims}"
+            )
 
     def project(self, pts: np.ndarray, valid: np.ndarray) -> np.ndarray:
         """(E, S, k) box-dimension points -> (E, S, 2) on each trajectory's plane of largest variance."""
@@ -366,8 +389,9 @@ class ContourSampler(_Sampler):
         info = {"sampler": self.name, "fallback": ~has}
         if prepared.info is not None:
             box_nook = np.where(has[:, None], local, -1)
-            info["hulls"] = [dict(prepared.info[r], centroids=c[i, :n[i]], box_nook=box_nook[i, :n[i]])
-                             for i, r in enumerate(rows)]
+            info["hulls"] = [
+                dict(prepared.info[r], centroids=c[i, : n[i]], box_nook=box_nook[i, : n[i]]) for i, r in enumerate(rows)
+            ]
         return c, info
 
 
@@ -385,11 +409,12 @@ def make_sampler(name: str, spec: ReachAvoidSpec, dataset, cfg: RelabelConfig) -
             return MazeFreeCellSampler(spec, cfg)
         if spec.limited_region == "frequent_states":
             if dataset is None:
-                raise SamplerError(f"limited sampler for {spec.name}: needs the dataset to count its most frequent states")
+                raise SamplerError(
+                    f"limited sampler for {spec.name}: needs the dataset to count its most frequent states"
+                )
             return FrequentStateSampler(spec, cfg, dataset)
         raise SamplerError(
             f"relabel.sampler=limited: no limited region is defined for {spec.name!r} (spec.limited_region: "
             "free_cells or frequent_states); use uniform or contour"
         )
     raise SamplerError(f"relabel.sampler: unknown sampler {name!r}; expected one of {SAMPLERS}")
-

@@ -83,12 +83,15 @@ def test_cardio_is_one_walk_cut_into_30_step_trajectories(tmp_path):
     assert set(np.unique(ds.states)) <= {0.0, 1.0}
 
 
-@pytest.mark.parametrize("kwargs, msg", [
-    ({"env": "atari"}, "unknown environment"),
-    ({"env": "maze", "steps": 0}, "positive"),
-    ({"env": "maze", "steps": 10, "workers": 0}, "workers"),
-    ({"env": "cardio", "steps": 10}, "at least 30"),
-])
+@pytest.mark.parametrize(
+    "kwargs, msg",
+    [
+        ({"env": "atari"}, "unknown environment"),
+        ({"env": "maze", "steps": 0}, "positive"),
+        ({"env": "maze", "steps": 10, "workers": 0}, "workers"),
+        ({"env": "cardio", "steps": 10}, "at least 30"),
+    ],
+)
 def test_bad_arguments(tmp_path, kwargs, msg):
     with pytest.raises(ValueError, match=msg):
         C.collect(out=tmp_path / "x", progress=False, **kwargs)

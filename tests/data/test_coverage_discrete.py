@@ -16,9 +16,21 @@ from radt.data.relabel import RelabelError
 
 from test_on_path_discrete import brute_distances, walk_ds
 
-MIXED = dict(sampler="limited", top_k_states=20, state_margin=0.001, n_avoid_min=1, n_avoid_max=1, mode="per_batch",
-             random_prefix=True, min_prefix=1, path_fraction=0.5, box_free_fraction=0.2, path_windows=4,
-             path_min_len=2, path_max_len=12)
+MIXED = dict(
+    sampler="limited",
+    top_k_states=20,
+    state_margin=0.001,
+    n_avoid_min=1,
+    n_avoid_max=1,
+    mode="per_batch",
+    random_prefix=True,
+    min_prefix=1,
+    path_fraction=0.5,
+    box_free_fraction=0.2,
+    path_windows=4,
+    path_min_len=2,
+    path_max_len=12,
+)
 
 
 def brute_shares(ds, d) -> dict:
@@ -33,7 +45,7 @@ def brute_shares(ds, d) -> dict:
                 continue
             n += 1
             A = int(OD.state_codes(np.rint(B.centroid(b[0]))))
-            win = [int(c) for c in codes[t, a: a + l + 1]]
+            win = [int(c) for c in codes[t, a : a + l + 1]]
             s0, g = win[0], win[-1]
             if A in (s0, g):
                 ends += 1
@@ -68,8 +80,15 @@ def test_shares_match_a_plain_count_over_the_trainers_draw():
 
 def test_paired_limited_sampler_has_no_pool_and_json_has_the_shares(tmp_path):
     ds = walk_ds(E=60, seed=2)
-    cfg = RelabelConfig(sampler="limited", top_k_states=20, state_margin=0.001, n_avoid_min=1, n_avoid_max=1,
-                        mode="paired", random_prefix=True)
+    cfg = RelabelConfig(
+        sampler="limited",
+        top_k_states=20,
+        state_margin=0.001,
+        n_avoid_min=1,
+        n_avoid_max=1,
+        mode="paired",
+        random_prefix=True,
+    )
     c = C.prompt_coverage(ds, ds.spec, cfg, batch_size=32, batches=10)
     assert list(c["by_source"]) == ["limited"] and c["box_free_fraction"] == 0.0
     want = brute_shares(ds, C.training_draw(ds, ds.spec, cfg, 32, 10))
@@ -101,12 +120,35 @@ def test_cli_coverage_for_cardio(tmp_path, capsys):
     from radt.data.collect import collect
 
     collect("cardio", steps=300, out=tmp_path / "c", workers=1, progress=False)
-    main(["dataset", "relabel-stats", str(tmp_path / "c"), "--sampler", "limited", "--coverage", "--batches", "4",
-          "--plot", str(tmp_path / "c.png")])
+    main(
+        [
+            "dataset",
+            "relabel-stats",
+            str(tmp_path / "c"),
+            "--sampler",
+            "limited",
+            "--coverage",
+            "--batches",
+            "4",
+            "--plot",
+            str(tmp_path / "c.png"),
+        ]
+    )
     out = capsys.readouterr().out
     assert "common path" in out and "z guessed from the avoid state alone" in out
     assert (tmp_path / "c.png").read_bytes()[:4] == b"\x89PNG"
-    main(["dataset", "relabel-stats", str(tmp_path / "c"), "--sampler", "limited", "--coverage", "--json",
-          "--batches", "4"])
+    main(
+        [
+            "dataset",
+            "relabel-stats",
+            str(tmp_path / "c"),
+            "--sampler",
+            "limited",
+            "--coverage",
+            "--json",
+            "--batches",
+            "4",
+        ]
+    )
     j = json.loads(capsys.readouterr().out)
     assert j["discrete"] and j["prompts"] == 4 * load(None, []).train.batch_size  # the trainer's batch size

@@ -1,8 +1,5 @@
-import json
-import os
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -53,7 +50,7 @@ D.np.save = slow_save
 ds = D.Dataset(states=np.zeros((3, 5, 4), np.float32), actions=np.zeros((3, 4, 2), np.float32),
                lengths=np.full(3, 4), terminations=np.zeros((3, 4), bool), truncations=np.zeros((3, 4), bool),
                meta={{"env": "maze"}})
-ds.save({str(tmp_path / 'd')!r})
+ds.save({str(tmp_path / "d")!r})
 """
     r = subprocess.run([sys.executable, "-c", code])
     assert r.returncode != 0
@@ -81,7 +78,6 @@ def test_batch_of_128_is_array_indexing(tmp_path):
     ds.save(tmp_path / "big")
     big = Dataset.load(tmp_path / "big")
     idx = np.random.default_rng(0).integers(0, len(big), 128)
-    t0 = time.perf_counter()
     batch = big.states[idx]
     assert batch.shape == (128, 51, 4)
     np.testing.assert_array_equal(batch, ds.states[idx])

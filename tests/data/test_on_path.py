@@ -52,7 +52,7 @@ def test_prompts_are_windows_with_outcome_z_and_no_box_on_an_end(make, sp):
     for i in range(0, len(p), max(1, len(p) // 200)):
         t, a, l = p.traj[i], p.start[i], p.length[i]
         assert 0 <= a and a + l <= ds.lengths[t] and l >= 1
-        win = ds.states[t, a: a + l + 1]
+        win = ds.states[t, a : a + l + 1]
         np.testing.assert_array_equal(p.goal[i], win[-1])
         box = p.boxes[i][p.box_mask[i]]
         inside = B.contains(box, win).any(-1)  # (l + 1,)
@@ -136,8 +136,8 @@ def test_batches_read_the_window_and_label_box_ahead():
     assert b["start"].any()
     for i in range(256):
         t, a, l = b["traj"][i], b["start"][i], int(b["traj_mask"][i].sum())
-        np.testing.assert_array_equal(b["states"][i, :l], ds.states[t, a: a + l])
-        np.testing.assert_array_equal(b["actions"][i, :l], ds.actions[t, a: a + l])
+        np.testing.assert_array_equal(b["states"][i, :l], ds.states[t, a : a + l])
+        np.testing.assert_array_equal(b["actions"][i, :l], ds.actions[t, a : a + l])
         np.testing.assert_array_equal(b["goal"][i], ds.states[t, a + l])
     # ahead: outside every box, with the straight way to the goal through one
     dims = list(FETCH.box_dims)
@@ -212,8 +212,16 @@ def test_maze_boxes_are_drawn_along_the_corridor():
 
 def test_per_batch_draws_its_path_fraction_from_on_path_windows():
     ds = maze_ds(E=64, T=40)
-    cfg = RelabelConfig(sampler="limited", mode="per_batch", random_prefix=True, w_max=0.4, path_w_min=0.2,
-                        path_fraction=0.25, path_windows=8, path_draws=8)
+    cfg = RelabelConfig(
+        sampler="limited",
+        mode="per_batch",
+        random_prefix=True,
+        w_max=0.4,
+        path_w_min=0.2,
+        path_fraction=0.25,
+        path_windows=8,
+        path_draws=8,
+    )
     bs = R.BatchSampler(ds, MAZE, cfg, seed=0, pad_to="dataset")
     b = bs.sample(64)
     n_path = 16  # a fixed count: round(0.25 * 64)
@@ -222,7 +230,7 @@ def test_per_batch_draws_its_path_fraction_from_on_path_windows():
     pool = bs.path_pool
     for i in range(64 - n_path, 64):  # each on-path row is a pool prompt's window, its steps from 0
         t, a, l = b["traj"][i], b["start"][i], int(b["traj_mask"][i].sum())
-        np.testing.assert_array_equal(b["states"][i, :l], ds.states[t, a: a + l])
+        np.testing.assert_array_equal(b["states"][i, :l], ds.states[t, a : a + l])
         np.testing.assert_array_equal(b["timesteps"][i, :3], [0, 1, 2])
         assert ((pool.traj == t) & (pool.start == a) & (pool.length == l) & (pool.z == b["z"][i])).any()
     # resumable: the pool is remade from the seed, the stream from the saved rng

@@ -29,8 +29,9 @@ def fetch_ds(E=48, T=30, seed=0):
     st[..., :3] = np.clip(pos, FETCH.state_low[:3], FETCH.state_high[:3])
     lengths = rng.integers(T // 2, T + 1, E)
     st = _pad_garbage(st, lengths, FETCH, rng)
-    return types.SimpleNamespace(states=st, actions=rng.uniform(-1, 1, (E, T, 4)).astype(np.float32),
-                                 lengths=lengths, spec=FETCH)
+    return types.SimpleNamespace(
+        states=st, actions=rng.uniform(-1, 1, (E, T, 4)).astype(np.float32), lengths=lengths, spec=FETCH
+    )
 
 
 def maze_ds(E=48, T=40, seed=0):
@@ -41,8 +42,9 @@ def maze_ds(E=48, T=40, seed=0):
     st[..., 2:] = np.clip(rng.normal(0, 1, (E, T + 1, 2)), -5, 5)
     lengths = rng.integers(5, T + 1, E)
     st = _pad_garbage(st, lengths, MAZE, rng)
-    return types.SimpleNamespace(states=st, actions=rng.uniform(-1, 1, (E, T, 2)).astype(np.float32),
-                                 lengths=lengths, spec=MAZE)
+    return types.SimpleNamespace(
+        states=st, actions=rng.uniform(-1, 1, (E, T, 2)).astype(np.float32), lengths=lengths, spec=MAZE
+    )
 
 
 def cardio_ds(E=60, T=12, seed=0, pool_size=30):
@@ -50,8 +52,9 @@ def cardio_ds(E=60, T=12, seed=0, pool_size=30):
     pool = rng.integers(0, 2, (pool_size, 15))
     st = pool[rng.integers(0, pool_size, (E, T + 1))].astype(np.float32)
     lengths = rng.integers(3, T + 1, E)
-    return types.SimpleNamespace(states=st, actions=rng.integers(0, 15, (E, T)).astype(np.int64),
-                                 lengths=lengths, spec=CARDIO)
+    return types.SimpleNamespace(
+        states=st, actions=rng.integers(0, 15, (E, T)).astype(np.int64), lengths=lengths, spec=CARDIO
+    )
 
 
 def brute_inside(state, box):
@@ -263,8 +266,17 @@ def test_batches_shapes_masks_padding_and_labels(make, sampler, mode, prefix):
     b = bs.sample(32)
     T = ds.states.shape[1] - 1
     d, N = sp.state_dim, cfg.n_avoid_max
-    shapes = {"states": (32, T, d), "timesteps": (32, T), "traj_mask": (32, T), "goal": (32, d),
-              "boxes": (32, N, 2 * d), "box_mask": (32, N), "z": (32,), "k": (32, T), "traj": (32,)}
+    shapes = {
+        "states": (32, T, d),
+        "timesteps": (32, T),
+        "traj_mask": (32, T),
+        "goal": (32, d),
+        "boxes": (32, N, 2 * d),
+        "box_mask": (32, N),
+        "z": (32,),
+        "k": (32, T),
+        "traj": (32,),
+    }
     for key, shape in shapes.items():
         assert b[key].shape == shape, key
     assert b["actions"].shape == ((32, T) if sp.discrete else (32, T, sp.action_dim))
@@ -367,13 +379,25 @@ def test_loguniform_prefixes_favour_short_ones_and_stay_in_range():
 
 
 def _goal_in_box(ds, p):
-    return np.array([any(p.box_mask[i][j] and brute_inside(ds.states[p.traj[i]][p.length[i]], p.boxes[i][j])
-                         for j in range(len(p.boxes[i]))) for i in range(len(p))])
+    return np.array(
+        [
+            any(
+                p.box_mask[i][j] and brute_inside(ds.states[p.traj[i]][p.length[i]], p.boxes[i][j])
+                for j in range(len(p.boxes[i]))
+            )
+            for i in range(len(p))
+        ]
+    )
 
 
 @pytest.mark.parametrize("max_retries", [0, 16])
-@pytest.mark.parametrize("make,kw", [(fetch_ds, dict(sampler="contour", random_prefix=True, prefix_sampling="loguniform")),
-                                     (maze_ds, dict(sampler="limited", w_max=0.4, n_avoid_max=3, random_prefix=True))])
+@pytest.mark.parametrize(
+    "make,kw",
+    [
+        (fetch_ds, dict(sampler="contour", random_prefix=True, prefix_sampling="loguniform")),
+        (maze_ds, dict(sampler="limited", w_max=0.4, n_avoid_max=3, random_prefix=True)),
+    ],
+)
 def test_goal_outside_boxes_keeps_every_goal_out_and_the_pairs_exact(make, kw, max_retries):
     ds = make()
     plain = R.relabel_paired(ds, ds.spec, RelabelConfig(max_retries=max_retries, **kw), seed=0)
@@ -386,8 +410,12 @@ def test_goal_outside_boxes_keeps_every_goal_out_and_the_pairs_exact(make, kw, m
     assert np.all(p.z[:E] + p.z[E:] == 1)
     # a z = 0 with the goal outside needs a state apart from the goal (a one-step prefix that did not move has none)
     dims = list(ds.spec.box_dims)
-    apart = np.array([np.abs(ds.states[p.traj[i]][: p.length[i]][:, dims] - p.goal[i, dims]).max(initial=0) > 1e-4
-                      for i in range(len(p))])
+    apart = np.array(
+        [
+            np.abs(ds.states[p.traj[i]][: p.length[i]][:, dims] - p.goal[i, dims]).max(initial=0) > 1e-4
+            for i in range(len(p))
+        ]
+    )
     assert not _goal_in_box(ds, p)[apart].any()
     if max_retries == 0:
         assert p.fallbacks == len(ds.lengths)  # every pass-two row went through the direct builders
@@ -405,12 +433,13 @@ def test_z_one_only_trains_on_avoiding_prompts_only(mode):
         assert brute_z(ds.states[b["traj"][i]], int(b["traj_mask"][i].sum()), b["boxes"][i], b["box_mask"][i]) == 1
 
 
-
 def test_no_nook_rows_are_dropped_or_drawn_uniformly():
     ds = fetch_ds(E=64)
     cfg = RelabelConfig(sampler="contour", w_max=0.16, max_retries=16)
     dropped = R.relabel_paired(ds, ds.spec, cfg, seed=0)
-    kept = R.relabel_paired(ds, ds.spec, RelabelConfig(sampler="contour", w_max=0.16, max_retries=16, no_nook="uniform"), seed=0)
+    kept = R.relabel_paired(
+        ds, ds.spec, RelabelConfig(sampler="contour", w_max=0.16, max_retries=16, no_nook="uniform"), seed=0
+    )
     assert len(kept) == 2 * 64 and dropped.sampler_fallbacks == kept.sampler_fallbacks
     assert len(dropped) == 2 * (64 - dropped.sampler_fallbacks)
 
@@ -419,7 +448,7 @@ def test_the_z0_fallback_never_puts_the_goal_in_a_box():
     ds = fetch_ds(E=48)
     cfg = RelabelConfig(sampler="uniform", w_max=0.16, max_retries=0)  # every pass-two row via the builders
     p = R.relabel_paired(ds, ds.spec, cfg, seed=0)
-    z0_second = np.flatnonzero(p.z[len(p) // 2:] == 0) + len(p) // 2
+    z0_second = np.flatnonzero(p.z[len(p) // 2 :] == 0) + len(p) // 2
     assert len(z0_second) and not R.goal_inside(p.goal[z0_second], p.boxes[z0_second], p.box_mask[z0_second]).any()
 
 
@@ -428,8 +457,14 @@ def test_context_windows_are_segments_relabelled_on_their_own(make, sampler):
     """model.context_len: a row is the first K steps of a segment that starts anywhere; the goal, boxes
     and z are the segment's own (z over its states up to the goal), timesteps keep the episode's."""
     ds, K = make(), 6
-    cfg = RelabelConfig(sampler=sampler, mode="per_batch", n_avoid_max=2, random_prefix=True,
-                        prefix_sampling="loguniform", max_retries=16)
+    cfg = RelabelConfig(
+        sampler=sampler,
+        mode="per_batch",
+        n_avoid_max=2,
+        random_prefix=True,
+        prefix_sampling="loguniform",
+        max_retries=16,
+    )
     b = R.BatchSampler(ds, ds.spec, cfg, seed=5, context_len=K).sample(48)
     start, traj = b["start"], b["traj"]
     assert b["states"].shape[1] == K and start.max() > 0
@@ -439,15 +474,15 @@ def test_context_windows_are_segments_relabelled_on_their_own(make, sampler):
     beyond = 0
     for i in range(48):
         st = ds.states[traj[i]]
-        np.testing.assert_array_equal(b["states"][i, : n[i]], st[start[i]: start[i] + n[i]])
-        np.testing.assert_array_equal(b["actions"][i, : n[i]], ds.actions[traj[i], start[i]: start[i] + n[i]])
+        np.testing.assert_array_equal(b["states"][i, : n[i]], st[start[i] : start[i] + n[i]])
+        np.testing.assert_array_equal(b["actions"][i, : n[i]], ds.actions[traj[i], start[i] : start[i] + n[i]])
         # the goal is a later state of the same segment, possibly past the window
         at = [j for j in range(start[i] + 1, ds.lengths[traj[i]] + 1) if np.array_equal(st[j], b["goal"][i])]
         assert at, i
         goal_t = at[0]
         beyond += goal_t > start[i] + K
         assert n[i] == min(K, goal_t - start[i])
-        assert b["z"][i] == brute_z(st[start[i]:], goal_t - start[i], b["boxes"][i], b["box_mask"][i])
+        assert b["z"][i] == brute_z(st[start[i] :], goal_t - start[i], b["boxes"][i], b["box_mask"][i])
     assert beyond > 0  # some goals lie past the window: the model sees K steps, not the whole segment
     with pytest.raises(R.RelabelError, match="per_batch"):
         R.BatchSampler(ds, ds.spec, RelabelConfig(sampler=sampler, mode="paired"), context_len=K)
@@ -463,8 +498,9 @@ def test_a_row_no_box_can_reach_keeps_z_one_instead_of_stopping_training():
     cfg = RelabelConfig(sampler="limited", w_max=0.4, max_retries=1)
     sampler = R.make_sampler("limited", MAZE, ds, cfg)
     want = np.zeros(8, np.int64)
-    boxes, mask, z, _ = R.relabel_to_target(s, lengths, want, sampler, sampler.prepare(s, lengths), MAZE, cfg,
-                                            np.random.default_rng(0))
+    boxes, mask, z, _ = R.relabel_to_target(
+        s, lengths, want, sampler, sampler.prepare(s, lengths), MAZE, cfg, np.random.default_rng(0)
+    )
     assert z[0] == 1 and np.all(z[1:] == 0)
 
 

@@ -29,8 +29,16 @@ def _seg(a, b, n):
 def gull_u():
     """A path that comes in level, dips into a U (tips (0, 1) and (1, 1), floor y = 0) and leaves level:
     the region between the legs is a nook of its outline."""
-    return np.concatenate([_seg((-1, 0.8), (0, 1), 8), _seg((0, 1), (0.3, 0), 10), _seg((0.3, 0), (0.7, 0), 6),
-                           _seg((0.7, 0), (1, 1), 10), _seg((1, 1), (2, 0.8), 8), [[2, 0.8]]])
+    return np.concatenate(
+        [
+            _seg((-1, 0.8), (0, 1), 8),
+            _seg((0, 1), (0.3, 0), 10),
+            _seg((0.3, 0), (0.7, 0), 6),
+            _seg((0.7, 0), (1, 1), 10),
+            _seg((1, 1), (2, 0.8), 8),
+            [[2, 0.8]],
+        ]
+    )
 
 
 def inside_u(xy, tol=1e-6):

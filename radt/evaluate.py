@@ -147,6 +147,18 @@ def trip_metrics(by_trip: list[dict[str, Any]]) -> dict[str, float]:
     return out
 
 
+def protocol_metrics(result: dict[str, Any]) -> dict[str, float]:
+    """cardio_protocol's scenarios as flat keys, scenario i = 1, 2, ... in CARDIO_STARTS' order:
+    protocol_<i>_visited_{goal_only,z1,z0} (share of trajectories that visit the avoid state) and
+    protocol_<i>_success_rate_{...}."""
+    out = {}
+    for i, row in enumerate((r for r in result["scenarios"] if "note" not in r), start=1):
+        for phase, key in (("no_avoid", "goal_only"), ("avoid", "z1"), ("avoid_z0", "z0")):
+            out[f"protocol_{i}_visited_{key}"] = row[phase]["percent_visited"]
+            out[f"protocol_{i}_success_rate_{key}"] = row[phase]["success_rate"]
+    return out
+
+
 class RolloutStopped(Exception):
     """`should_stop()` returned True: the caller (the lab, on a newer drag) abandoned this rollout."""
 

@@ -37,6 +37,7 @@ from radt.evaluate import (
     evaluate_setting,
     on_path_metrics,
     paired_on_path,
+    protocol_metrics,
     resolve_checkpoint,
     trip_metrics,
 )
@@ -506,9 +507,8 @@ def _checkpoint_and_evaluate(
     }
     if "by_trip_length" in s:  # maze: SR and MNC per trip length (success_rate_trip_<cells>, ...)
         ev.update(trip_metrics(s["by_trip_length"]))
-    if (
-        env_entry(env).protocol == "visitation"
-    ):  # the paper's protocol (4.3) at the run's goal: does the avoidance appear?
+    # the paper's protocol (4.3) at the run's goal: do the curves show when the avoidance appears?
+    if env_entry(env).protocol == "visitation":
         ev.update(
             protocol_metrics(
                 cardio_protocol(
@@ -558,18 +558,6 @@ def _checkpoint_and_evaluate(
     ev["eval_seconds"] = round(time.time() - t0, 2)
     log.write(ev)
     return ev
-
-
-def protocol_metrics(result: dict[str, Any]) -> dict[str, float]:
-    """cardio_protocol's scenarios as flat keys, scenario i = 1, 2, ... in CARDIO_STARTS' order:
-    protocol_<i>_visited_{goal_only,z1,z0} (share of trajectories that visit the avoid state) and
-    protocol_<i>_success_rate_{...}."""
-    out = {}
-    for i, row in enumerate((r for r in result["scenarios"] if "note" not in r), start=1):
-        for phase, key in (("no_avoid", "goal_only"), ("avoid", "z1"), ("avoid_z0", "z0")):
-            out[f"protocol_{i}_visited_{key}"] = row[phase]["percent_visited"]
-            out[f"protocol_{i}_success_rate_{key}"] = row[phase]["success_rate"]
-    return out
 
 
 def in_dist_setting(cfg: Config) -> tuple[dict[str, Any], dict[str, Any]]:

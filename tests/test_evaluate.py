@@ -179,6 +179,28 @@ def test_cardio_protocol_structure_and_avoid_token():
     assert "best possible" in E.markdown_table({"env": "cardio", **res})
 
 
+def test_protocol_metrics_flatten_each_scenarios_phases_and_skip_the_notes():
+    """What training's cardio checkpoint evaluations log: optimum=False leaves the exact optimum out,
+    a start that is the goal gives no keys, the others count 1, 2, ... in the starts' order."""
+    goal = "100010010101100"
+    res = E.cardio_protocol(
+        AlwaysFlip(),
+        episodes=6,
+        starts=("000000000000000", goal, "010111111010011"),
+        goals=("fhf_bmp2",),
+        optimum=False,
+    )
+    rows = res["scenarios"]
+    assert [("note" in r) for r in rows] == [False, True, False]
+    assert rows[0]["optimum"] is None and rows[2]["optimum"] is None
+    m = E.protocol_metrics(res)
+    assert len(m) == 2 * 3 * 2  # two scenarios x three phases x (visited, success rate)
+    for i, row in ((1, rows[0]), (2, rows[2])):
+        for phase, key in (("no_avoid", "goal_only"), ("avoid", "z1"), ("avoid_z0", "z0")):
+            assert m[f"protocol_{i}_visited_{key}"] == row[phase]["percent_visited"]
+            assert m[f"protocol_{i}_success_rate_{key}"] == row[phase]["success_rate"]
+
+
 @pytest.mark.parametrize("prompt", ["task", "z0", "no-avoid"])
 def test_prompt_ablations_change_the_prompt_and_not_the_cost(prompt):
     # a stand-still policy in a box: the cost counts the env's box whatever the policy was told

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import json
 import shutil
 import sys
 from pathlib import Path
@@ -25,6 +24,7 @@ from radt.envs import spec as env_spec
 from radt.evaluate import ablation_table, markdown_table, run as run_eval
 from radt.io import torch_save, write_json
 from radt.policy import read_checkpoint
+from radt.runs import RunDir
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -101,14 +101,15 @@ def main(argv=None) -> int:
     )
     a = ap.parse_args(argv)
     run = Path(a.run)
-    status = json.loads((run / "status.json").read_text())
-    if status["state"] != "finished":
-        raise SystemExit(f"{run}: state {status['state']!r}; ship only finished runs")
-    info = json.loads((run / "run.json").read_text())
-    chosen = json.loads((run / "chosen.json").read_text())
-    cfg = OmegaConf.to_container(OmegaConf.load(run / "config.yaml"))
+    rd = RunDir(run)
+    status = rd.read_status()
+    if status.get("state") != "finished":
+        raise SystemExit(f"{run}: state {status.get('state')!r}; ship only finished runs")
+    info, chosen, cfg = rd.read_info(), rd.read_chosen(), rd.read_config()
+    if chosen is None:
+        raise SystemExit(f"{run}: no chosen.json; ship only runs whose training chose a checkpoint")
     env = info["env"]
-    source = run / "model.pt"
+    source = rd.model
     chosen_line = f"step {chosen['step']} (lowest MNC among checkpoints within 0.05 of the best SR, appendix B.2)"
     if a.checkpoint:
         source = run / a.checkpoint
@@ -122,9 +123,9 @@ def main(argv=None) -> int:
         ckpt = read_checkpoint(source)
         ckpt["config"]["model"]["z_guidance"] = float(a.z_guidance)
         cfg["model"]["z_guidance"] = float(a.z_guidance)
-        source = run / "checkpoints" / f"{source.stem}-z_guidance-{a.z_guidance:g}.pt"
+        source = rd.checkpoints / f"{source.stem}-z_guidance-{a.z_guidance:g}.pt"
         torch_save(source, ckpt)
-    target = run if source == run / "model.pt" else source
+    target = run if source == rd.model else source
     result = run_eval(target, suite="default", episodes=a.episodes, seeds=a.seeds, print_table=False)
     table = markdown_table(result)
     ablation = ""
@@ -149,8 +150,7 @@ def main(argv=None) -> int:
     write_json(dest / "eval.json", result)
     (dest / "eval.md").write_text(table + "\n")
     meta = Dataset.load(cfg["data"]["path"]).meta
-    evals = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines() if '"eval"' in x]
-    trains = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines() if '"train"' in x]
+    evals, trains = list(rd.read_metrics("eval")), list(rd.read_metrics("train"))
     curve = curve_table(evals, sp.mnc_scale)
     last = trains[-1] if trains else {}
     seeds = " ".join(map(str, a.seeds))

@@ -65,6 +65,11 @@ class _FetchReachScene(MujocoFetchReachEnv):
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
         self._model_names = self._utils.MujocoModelNames(self.model)
+        # the two finger joints FetchReach's observation keeps of robot_get_obs (generate_mujoco_observations)
+        fingers = [self._model_names.joint_name2id[n] for n in self._model_names.joint_names if n.startswith("robot")][
+            -2:
+        ]
+        self._finger_adr = (self.model.jnt_qposadr[fingers].copy(), self.model.jnt_dofadr[fingers].copy())
         self.model.vis.global_.offwidth = self.width
         self.model.vis.global_.offheight = self.height
         self._env_setup(initial_qpos=self.initial_qpos)
@@ -78,12 +83,8 @@ class _FetchReachScene(MujocoFetchReachEnv):
     def generate_mujoco_observations(self):
         """FetchReach's own observation parts, read the same way but for the fingers: FetchReach looks
         up all 15 robot joints by name on every step (robot_get_obs) to keep the last two, a fifth of a
-        lab rollout's time; here those two joints' addresses are found once. No object: its parts are
+        lab rollout's time; here those two joints' addresses are found once, at set-up. No object: its parts are
         empty, as FetchReach's are (tests/envs/test_fetch_obstacle.py checks the two agree)."""
-        if getattr(self, "_finger_adr", None) is None:
-            robot = [n for n in self._model_names.joint_names if n.startswith("robot")][-2:]
-            ids = [self._model_names.joint_name2id[n] for n in robot]
-            self._finger_adr = (self.model.jnt_qposadr[ids].copy(), self.model.jnt_dofadr[ids].copy())
         dt = self.n_substeps * self.model.opt.timestep
         grip_pos = self._utils.get_site_xpos(self.model, self.data, "robot0:grip")
         grip_velp = self._utils.get_site_xvelp(self.model, self.data, "robot0:grip") * dt

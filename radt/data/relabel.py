@@ -415,6 +415,8 @@ class BatchSampler:
         self.actions = dataset.actions
         self._dataset = dataset  # per_batch box-free rows are drawn from it (on_path.box_free)
         self.spec, self.cfg, self.pad_to = spec, cfg, pad_to
+        # discrete `ahead` reads the data's transition graph: made (or found in its cache) once, here
+        self._graph = state_graph(self.states, self.lengths) if with_ahead and spec.discrete else None
         self.T = self.states.shape[1] - 1
         if self.actions.shape[:2] != (self.states.shape[0], self.T):
             raise RelabelError(
@@ -542,7 +544,7 @@ class BatchSampler:
         """The steps train.box_ahead_weight weighs: a box on the straight way to the goal (continuous
         states), or an avoid state one data transition away (discrete: the data's graph)."""
         if self.spec.discrete:
-            return box_one_step_ahead(state_graph(self.states, self.lengths), states, length, boxes, box_mask)
+            return box_one_step_ahead(self._graph, states, length, boxes, box_mask)
         return box_ahead(states, length, goal, boxes, box_mask, self.spec.box_dims)
 
     def _n_prompts(self) -> int:

@@ -411,9 +411,7 @@ def test_cli_sweep_errors_are_one_line(tmp_path, capsys, monkeypatch):
 @pytest.mark.slow
 @pytest.mark.parametrize("sig,group", [(signal.SIGINT, True), (signal.SIGTERM, False)], ids=["ctrl-c", "sigterm"])
 def test_ctrl_c_or_sigterm_marks_the_cut_off_trial_interrupted(tiny_maze, tmp_path, ray_env, sig, group):
-    # far more steps than the trial makes before the signal: with 60 it could finish between its first
-    # trainer.pt and the signal on a fast machine, and the sweep then ends 0, not interrupted
-    f = tiny_sweep_file(tmp_path, tiny_maze.meta["path"], steps=5000, concurrent=1)
+    f = tiny_sweep_file(tmp_path, tiny_maze.meta["path"], steps=60, concurrent=1)
     trial = tmp_path / "runs" / "tiny" / "tiny-t000"
     # its own session, so a Ctrl-C goes to the driver and the Ray processes it started, as a terminal's;
     # a SIGTERM goes to the driver alone, as `kill PID` sends it

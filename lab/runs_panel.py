@@ -117,7 +117,7 @@ def _cell(v, fmt: str = ".3f", scale: float = 1.0) -> str:
 
 
 def _mnc_scale(env: str | None) -> float:
-    from lab.runs_cli import MNC_SCALE
+    from radt.cli.runs import MNC_SCALE
 
     return MNC_SCALE.get(env, 1)
 
@@ -140,7 +140,7 @@ def runs_table(rows: list[dict], what: str = "runs") -> str:
     """Runs as a markdown table: state, progress, and the chosen checkpoint's MNC (its unit in the
     header) and SR. A sweep's trials come after the other runs, as a group under the sweep's name,
     ranked as `radt-lab runs compare SWEEP` ranks them (the selection rule applied again and again)."""
-    from lab.runs_cli import mnc_column
+    from radt.cli.runs import mnc_column
     from radt.runs import rank_by_selection
 
     if not rows:
@@ -149,7 +149,7 @@ def runs_table(rows: list[dict], what: str = "runs") -> str:
     names = labels(rows)
 
     def line(r: dict, rank: str = "") -> str:
-        from lab.runs_cli import mnc_unit
+        from radt.cli.runs import mnc_unit
 
         name = names[r["path"]] if r["env"] else f"{names[r['path']]} (env unknown)"
         step = f"{r['step'] or 0}/{r['total_steps']}" if r["total_steps"] else str(r["step"] or 0)
@@ -176,7 +176,7 @@ def runs_table(rows: list[dict], what: str = "runs") -> str:
 
 
 def run_detail(row: dict) -> str:
-    from lab.runs_cli import mnc_header
+    from radt.cli.runs import mnc_header
 
     parts = [
         f"**{row['name']}** · {row['preset'] or row['env']} · seed {row['seed']} · "
@@ -572,7 +572,7 @@ class RunsPanel:
     def _draw(self, rows: list[dict]) -> None:
         """Every chart over the drawn runs. The learning rate is drawn times 10^-e (in the axis label),
         so that its ticks are readable; MNC in the env's unit (the maze's 1e-2)."""
-        from lab.runs_cli import mnc_unit
+        from radt.cli.runs import mnc_unit
         from radt.runs import curves, smooth_ema
 
         data = [curves(r["path"]) for r in rows]

@@ -153,3 +153,16 @@ def segment_distance(c: np.ndarray, p0: np.ndarray, p1: np.ndarray) -> np.ndarra
     dd = (d * d).sum(-1)
     t = np.clip(((c - p0) * d).sum(-1) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
     return np.linalg.norm(c - (p0 + t[..., None] * d), axis=-1)
+
+
+def pad_boxes(box_list: list[np.ndarray], free_box: np.ndarray, min_n: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """Stack per-episode (n_i, 2d) boxes into (B, N, 2d) with a mask; N >= min_n so an episode with no
+    box still has one (masked) slot, which the model never attends to. Padding slots hold the free
+    box (the state bounds: a box that constrains nothing), so even an unmasked read is harmless."""
+    n = max([len(b) for b in box_list] + [min_n])
+    boxes = np.tile(np.asarray(free_box, np.float32), (len(box_list), n, 1))
+    mask = np.zeros((len(box_list), n), bool)
+    for i, b in enumerate(box_list):
+        boxes[i, : len(b)] = b
+        mask[i, : len(b)] = True
+    return boxes, mask

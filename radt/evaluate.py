@@ -31,16 +31,15 @@ from typing import Any, Callable, Protocol
 
 import numpy as np
 
-from radt.boxes import from_state
+from radt.boxes import from_state, pad_boxes
 from radt.envs import SHARED_POOL, ReachAvoidSpec, cardio as _cardio, entry as env_entry, fetch as _fetch, maze as _maze
-from radt.envs import names as env_names, spec as env_spec
+from radt.envs import episode_seeds, names as env_names, spec as env_spec, suite_settings
 
 FETCH_WIDTHS = _fetch.SPEC.suite_values  # the paper's Table 1 widths (the spec is their home)
 MAZE_COUNTS = _maze.SPEC.suite_values  # Table 2's counts, and on to 20
 CARDIO = _cardio.SPEC.name  # the env the visitation protocol (paper 4.3) is written for
 CARDIO_STARTS = ("000000000000000", "010111111010011", "000010010100000")
 CARDIO_GOALS = ("fhf", "fhf_bmp2")
-SEED_STRIDE = 100_003
 
 
 class PolicyLike(Protocol):
@@ -86,19 +85,6 @@ class Rollouts:
             "mean_length": float(self.lengths.mean()),
             "episodes": int(len(self.lengths)),
         }
-
-
-def pad_boxes(box_list: list[np.ndarray], free_box: np.ndarray, min_n: int = 1) -> tuple[np.ndarray, np.ndarray]:
-    """Stack per-episode (n_i, 2d) boxes into (B, N, 2d) with a mask; N >= min_n so an episode with no
-    box still has one (masked) slot, which the model never attends to. Padding slots hold the free
-    box (the state bounds: a box that constrains nothing), so even an unmasked read is harmless."""
-    n = max([len(b) for b in box_list] + [min_n])
-    boxes = np.tile(np.asarray(free_box, np.float32), (len(box_list), n, 1))
-    mask = np.zeros((len(box_list), n), bool)
-    for i, b in enumerate(box_list):
-        boxes[i, : len(b)] = b
-        mask[i, : len(b)] = True
-    return boxes, mask
 
 
 _CELL_DISTANCES: dict[tuple, np.ndarray] = {}
@@ -443,19 +429,6 @@ def on_path_metrics(result: dict[str, Any]) -> dict[str, float]:
             on_path_task_minus_no_avoid_se=d["se"],
         )
     return out
-
-
-def episode_seeds(eval_seed: int, episodes: int) -> list[int]:
-    return [eval_seed * SEED_STRIDE + i for i in range(episodes)]
-
-
-def suite_settings(env_name: str, suite: str = "default") -> list[dict[str, Any]]:
-    """The reset options of each setting of a suite; `in_dist` is the training setting only."""
-    sp = env_spec(env_name)
-    if not sp.suite_key:
-        return [{}]  # cardio: the env's own random task (random attractor start, the configured goal)
-    values = sp.suite_values[:1] if suite == "in_dist" else sp.suite_values
-    return [{sp.suite_key: v} for v in values]
 
 
 def evaluate_setting(
@@ -852,103 +825,3 @@ def data_planner(policy, plan_data: str | Path | None = None, cache_dir: str | P
         "config": dict(vars(cfg)),
     }
     return WaypointPlanner(graph, policy.spec, cfg), info
-
-
-def run(
-    target: str | Path,
-    suite: str = "default",
-    episodes: int = 60,
-    seeds=(0,),
-    record: bool = False,
-    out: str | Path | None = None,
-    print_table: bool = True,
-    prompt: str = "task",
-    plan: str = "none",
-    plan_data: str | Path | None = None,
-) -> dict[str, Any]:
-    """Evaluate, store metrics JSON and the markdown table in the run's eval/ folder, print the table.
-    A prompt ablation (`prompt` other than "task") and a planned evaluation (`plan` "graph": waypoints
-    over the data graph of `plan_data`, radt.plan) are stored under their own names."""
-    from radt.io import atomic_write, write_json
-    from radt.policy import Policy
-
-    if plan not in PLANS:
-        raise ValueError(f"plan: {plan!r}; expected one of {PLANS}")
-    ckpt, run_dir = resolve_checkpoint(target)
-    policy = Policy.from_checkpoint(ckpt)
-    env = policy.spec.name
-    env_kwargs = policy_env_kwargs(policy)
-    out_dir = Path(out) if out else (run_dir / "eval" if run_dir else ckpt.parent / "eval")
-    planner, plan_info = None, None
-    if plan == "graph":
-        # the graph is cached beside a run's evaluations (not in git); a loose checkpoint's only in memory
-        planner, plan_info = data_planner(policy, plan_data, cache_dir=out_dir if run_dir or out else None)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    stem = (
-        f"{suite}-{ckpt.stem}"
-        + ("" if prompt == "task" else f"-{prompt}")
-        + ("" if plan == "none" else f"-plan-{plan}")
-    )
-    recorder, on_rollouts = None, None
-    if record:
-        from radt.record.wiring import eval_recorder
-
-        recorder, on_rollouts = eval_recorder(out_dir / stem, policy, ckpt)
-    from tqdm import tqdm
-
-    # one tick per batch of episodes; the cardio protocol's count depends on its goals and starts
-    n_batches = None if env_entry(env).protocol and suite != "in_dist" else len(seeds) * len(suite_settings(env, suite))
-    bar = tqdm(
-        total=n_batches,
-        desc=f"eval {env} {suite}" + ("" if prompt == "task" else f" ({prompt})"),
-        unit="batch",
-        disable=not print_table,
-        dynamic_ncols=True,
-    )
-    try:
-        result = evaluate(
-            policy,
-            env,
-            suite=suite,
-            episodes=episodes,
-            seeds=seeds,
-            env_kwargs=env_kwargs,
-            on_rollouts=_Counting(on_rollouts, bar),
-            prompt=prompt,
-            planner=planner,
-        )
-    finally:
-        bar.close()
-        if recorder is not None:
-            recorder.close()
-    result["checkpoint"] = str(ckpt)
-    result["step"] = policy.step
-    if plan_info is not None:
-        result["plan"] = plan_info
-    table = markdown_table(result)
-    write_json(out_dir / f"{stem}.json", result)
-    what = ("" if prompt == "task" else f", prompt {prompt}") + (
-        "" if plan == "none" else f", waypoints planned over the data graph of {plan_info['data']} (ours, not RADT's)"
-    )
-    text = f"# {env} {suite}{what} — {ckpt}\n\n{table}\n"
-    atomic_write(out_dir / f"{stem}.md", lambda f: f.write(text), mode="w")
-    if print_table:
-        print(table)
-        written = [out_dir / f"{stem}{suffix}" for suffix in (".json", ".md", ".rrd", ".mcap")]
-        print("\nwrote " + ", ".join(str(p) for p in written if p.exists()))
-    return result
-
-
-class _Counting:
-    """An on_rollouts hook that also advances a progress bar, passing through what the wrapped
-    recorder asks of the rollouts (attention, captures)."""
-
-    def __init__(self, inner: Callable | None, bar):
-        self.inner, self.bar = inner, bar
-        self.wants_attention = getattr(inner, "wants_attention", False)
-        self.capture = getattr(inner, "capture", None)
-
-    def __call__(self, *args):
-        if self.inner is not None:
-            self.inner(*args)
-        self.bar.update(1)

@@ -29,7 +29,7 @@ import torch
 from radt import runs
 from radt.config import Config, ConfigError, load, to_dict, to_yaml
 from radt.data.dataset import Dataset
-from radt.data.relabel import BatchSampler
+from radt.data.relabel import BatchSampler, relabel_examples
 from radt.envs import entry as env_entry, spec as env_spec
 from radt.evaluate import (
     cardio_protocol,
@@ -44,6 +44,7 @@ from radt.evaluate import (
 from radt.io import atomic_write, torch_save, write_json
 from radt.model import RADT
 from radt.policy import Policy, read_checkpoint, checkpoint_dict
+from radt.record.wiring import train_recorder
 from radt.schedules import lr_at
 
 TRAINER_FILE = "trainer.pt"
@@ -243,9 +244,8 @@ def _train_run(
     cfg_d = to_dict(cfg)
     rec = None
     if cfg.record.sinks:  # RunInfo, Scene and relabel samples now; scalars and eval rollouts as they come
-        from radt.record.wiring import train_recorder
-
-        rec = train_recorder(run_dir, cfg, ds, sp)
+        n = cfg.record.relabel_samples
+        rec = train_recorder(run_dir, cfg, sp, relabel_examples(ds, sp, cfg.relabel, n=n) if n else None)
     runs.set_status(run_dir, "running", step=step, total_steps=tc.steps, device=str(device))
     if saved is None:
         log.write(

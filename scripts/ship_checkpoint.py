@@ -21,7 +21,8 @@ from omegaconf import OmegaConf
 from radt.config import flatten, from_dict, load as load_config, to_dict
 from radt.data.dataset import Dataset
 from radt.envs import spec as env_spec
-from radt.evaluate import ablation_table, markdown_table, run as run_eval
+from radt.cli.evaluate import run as run_eval
+from radt.evaluate import ablation_table, markdown_table
 from radt.io import torch_save, write_json
 from radt.policy import read_checkpoint
 from radt.runs import RunDir

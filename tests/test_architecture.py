@@ -65,6 +65,53 @@ def test_no_import_cycles():
     assert not cycles, "import cycles: " + "; ".join(" -> ".join(c) for c in cycles)
 
 
+# -- floors ----------------------------------------------------------------------------------------
+# docs/ARCHITECTURE.md's floors, lowest first: a module may import its own floor and those below it,
+# never one above. A module's floor is that of the longest prefix listed; a module not listed fails
+# the test, so a new room is placed on purpose.
+FLOORS = (
+    ("base", ("radt", "radt.io", "radt.boxes", "radt.schedules")),
+    ("envs", ("radt.envs",)),
+    ("config", ("radt.config",)),
+    ("data, model, record", ("radt.data", "radt.model", "radt.record")),
+    ("policy", ("radt.policy",)),
+    ("plan, runs", ("radt.plan", "radt.runs")),
+    ("evaluate", ("radt.evaluate",)),
+    ("train, baselines", ("radt.train", "radt.baselines")),
+    ("commands", ("radt.cli", "radt.sweep", "radt.tables")),
+    ("lab", ("lab",)),
+)
+
+
+def floor_of(module: str) -> int | None:
+    best, floor = -1, None
+    for i, (_, prefixes) in enumerate(FLOORS):
+        for p in prefixes:
+            if (module == p or module.startswith(p + ".")) and len(p) > best:
+                best, floor = len(p), i
+    return floor
+
+
+def test_every_module_has_a_floor():
+    assert not [m for m in _graph() if floor_of(m) is None]
+
+
+def test_no_import_runs_up_a_floor():
+    up = [
+        f"{m} ({FLOORS[floor_of(m)][0]}) imports {i} ({FLOORS[floor_of(i)][0]})"
+        for m, deps in _graph().items()
+        for i in sorted(deps)
+        if floor_of(i) > floor_of(m)
+    ]
+    assert not up, "imports that run up a floor:\n" + "\n".join(up)
+
+
+def test_floor_check_catches_an_upward_import():
+    # the check itself: evaluate importing the trainer is up a floor; train importing evaluate is not
+    assert floor_of("radt.evaluate") < floor_of("radt.train") < floor_of("radt.cli") < floor_of("lab.app")
+    assert floor_of("radt.data.relabel") == floor_of("radt.record.hulls") > floor_of("radt.envs.maze")
+
+
 # -- one home per environment ---------------------------------------------------------------------
 # An env's name as a string literal ("fetch", "maze", "cardio", or any registered one) may appear only
 # in the env's own registry entry and env code (radt/envs) and in the lab's drawing of it (lab/scenes);

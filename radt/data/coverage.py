@@ -32,7 +32,8 @@ import numpy as np
 from radt import boxes as boxlib
 from radt.config import RelabelConfig
 from radt.data.on_path import geometry, resolve_route, route_points
-from radt.envs import ReachAvoidSpec
+from radt.boxes import pad_boxes
+from radt.envs import SHARED_POOL, ReachAvoidSpec, episode_seeds, suite_settings
 
 _EVAL_EPISODES = 60
 _EVAL_SEEDS = (0, 1, 2)
@@ -43,8 +44,6 @@ _BATCHES = 300
 
 def in_dist_options(spec: ReachAvoidSpec) -> dict:
     """The evaluator's training setting (its `in_dist` suite)."""
-    from radt.evaluate import suite_settings
-
     return suite_settings(spec.name, "in_dist")[0]
 
 
@@ -56,8 +55,6 @@ def _geo_of(start, goal, boxes, mask, spec: ReachAvoidSpec, route: str) -> dict:
 
 def evaluator_prompts(spec: ReachAvoidSpec, options: dict, episodes: int = _EVAL_EPISODES, seeds=_EVAL_SEEDS) -> dict:
     """The evaluator's own task prompts: start state, goal state, boxes (as `rollout` prompts them)."""
-    from radt.envs import SHARED_POOL
-    from radt.evaluate import episode_seeds, pad_boxes
 
     env = SHARED_POOL.get(spec.name, 1)[0]
     starts, goals, box_list = [], [], []

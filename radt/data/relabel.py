@@ -329,6 +329,8 @@ def relabel_examples(dataset, spec: ReachAvoidSpec, cfg: RelabelConfig, n: int =
     (radt.record.hulls): `traj`, `length`, `boxes`, `box_mask`, `z` and `info`, the sampler's info with
     `hulls`, one dict per trajectory (`points`, `centroids`, and for the contour sampler the hulls,
     nooks and border points)."""
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"relabel samples: n={n!r}; expected an integer >= 1")
     check_config(cfg)
     states, lengths = _check_data(dataset, spec)
     rng = np.random.default_rng(cfg.seed if seed is None else seed)

@@ -195,6 +195,25 @@ def spec(name: str) -> ReachAvoidSpec:
     return entry(name).spec
 
 
+# The evaluation's seeding: episode i of evaluation seed s resets with seed s * SEED_STRIDE + i, so the
+# seeds of one evaluation seed never meet another's (a prime stride, far above any episode count).
+SEED_STRIDE = 100_003
+
+
+def episode_seeds(eval_seed: int, episodes: int) -> list[int]:
+    """The reset seeds of `episodes` episodes of evaluation seed `eval_seed`."""
+    return [eval_seed * SEED_STRIDE + i for i in range(episodes)]
+
+
+def suite_settings(env_name: str, suite: str = "default") -> list[dict]:
+    """The reset options of each setting of a suite; `in_dist` is the training setting only."""
+    sp = spec(env_name)
+    if not sp.suite_key:
+        return [{}]  # cardio: the env's own random task (random attractor start, the configured goal)
+    values = sp.suite_values[:1] if suite == "in_dist" else sp.suite_values
+    return [{sp.suite_key: v} for v in values]
+
+
 def cell_centres(cell_map, cell_size: float) -> np.ndarray:
     """(rows, cols, 2) xy centre of every cell of a spec's cell_map (row 0 at the largest y, centred on
     the origin), by gymnasium_robotics' Maze.cell_rowcol_to_xy."""

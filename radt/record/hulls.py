@@ -1,11 +1,12 @@
 """Relabel samples (paper Alg. 2) as recordings: trajectories with their concave and convex hulls
 (contour sampler), nooks, border points, sampled centroids and boxes.
 
-    record_relabel_samples(ds, ds.spec, cfg.relabel, "recordings/hulls.rrd", n=16)   # radt-lab dataset relabel-samples
+    ex = relabel_examples(ds, ds.spec, cfg.relabel, n=16)                            # radt.data.relabel
+    record_relabel_samples(ex, ds.spec, cfg.relabel, "recordings/hulls.rrd", ds.meta)  # radt-lab dataset relabel-samples
     write_relabel_samples(info, "recordings/hulls.rrd", env="fetch", boxes=boxes)   # from a sampler's own info
 
-`write_relabel_samples` takes what `sampler.sample(..., return_info=True)` returns; the dataset form
-draws the trajectories and relabels them itself (radt.data.relabel.relabel_examples).
+`write_relabel_samples` takes what `sampler.sample(..., return_info=True)` returns; `record_relabel_samples`
+what `relabel_examples` returns. The relabel always happens in radt.data, before: this module only draws.
 """
 
 from __future__ import annotations
@@ -91,28 +92,30 @@ def sinks_for(path) -> tuple[str, ...]:
     raise ValueError(f"{path}: recording suffix {suffix!r}; expected .rrd, .mcap or none (both)")
 
 
-def dataset_relabel_samples(dataset, spec, relabel_cfg, n: int = 16, seed: int | None = None) -> list:
-    """RelabelSample events of `n` random trajectories of `dataset`, relabeled (pass one) with the
-    configured sampler: each with its points, hulls and nooks (contour), centroids, real boxes and z."""
-    from radt.data.relabel import relabel_examples
-
-    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-        raise ValueError(f"relabel samples: n={n!r}; expected an integer >= 1")
-    ex = relabel_examples(dataset, spec, relabel_cfg, n=n, seed=seed)
-    boxes = [b[m] for b, m in zip(ex["boxes"], ex["box_mask"])]  # padding slots repeat box 0
+def example_samples(examples: dict, spec) -> list:
+    """RelabelSample events of a pass-one relabel's examples (what `radt.data.relabel.relabel_examples`
+    returns: each trajectory with its points, hulls and nooks (contour), centroids, real boxes and z).
+    The relabel is the caller's: a recording draws what it is given and never calls the relabeler."""
+    boxes = [b[m] for b, m in zip(examples["boxes"], examples["box_mask"])]  # padding slots repeat box 0
     # numbered by dataset row, so a sample can be found again in the dataset
     return relabel_samples(
-        ex["info"], spec.name, boxes=boxes, z=ex["z"], box_dims=tuple(spec.box_dims), sample_ids=ex["traj"]
+        examples["info"],
+        spec.name,
+        boxes=boxes,
+        z=examples["z"],
+        box_dims=tuple(spec.box_dims),
+        sample_ids=examples["traj"],
     )
 
 
-def record_relabel_samples(dataset, spec, relabel_cfg, out, n: int = 16, seed: int | None = None, sinks=None):
-    """Draw `n` trajectories of `dataset`, relabel them with `relabel_cfg`'s sampler, and write them
-    with their hulls, nooks and boxes to `out` (sinks from its suffix); returns the files written."""
+def record_relabel_samples(examples: dict, spec, relabel_cfg, out, meta: dict | None = None, sinks=None):
+    """Write the examples of a pass-one relabel (`relabel_examples(dataset, spec, relabel_cfg, n)`) with
+    their hulls, nooks and boxes to `out` (sinks from its suffix), after a RunInfo naming the dataset
+    (`meta`, its meta.json) and the relabel config; returns the files written."""
     from .events import RunInfo, as_jsonable
 
-    events = dataset_relabel_samples(dataset, spec, relabel_cfg, n=n, seed=seed)
-    meta = {k: v for k, v in getattr(dataset, "meta", {}).items() if k != "shapes"}
+    events = example_samples(examples, spec)
+    meta = {k: v for k, v in (meta or {}).items() if k != "shapes"}
     info = RunInfo.current(
         Path(out).stem,
         {

@@ -1,13 +1,14 @@
 """The recording wired into the pipeline: what the evaluator and the trainer emit, and when.
 
-    # radt.evaluate.run(..., record=True)
+    # radt.cli.evaluate.run(..., record=True): radt-lab eval --record
     recorder, on_rollouts = eval_recorder(out_dir / stem, policy, ckpt)   # RunInfo + Scene
     ro = rollout(..., attention=on_rollouts.wants_attention, capture=on_rollouts.capture)
     on_rollouts(options, eval_seed, ro)                                   # Scalars, Prompt, Rollout, Attention
     recorder.close()
 
     # radt.train.train, when cfg.record.sinks is not empty
-    rec = train_recorder(run_dir, cfg, dataset, spec)    # RunInfo + Scene + cfg.record.relabel_samples RelabelSamples
+    ex = relabel_examples(dataset, spec, cfg.relabel, n=cfg.record.relabel_samples)   # radt.data.relabel
+    rec = train_recorder(run_dir, cfg, spec, ex)         # RunInfo + Scene + the examples as RelabelSamples
     rec.scalars(step, {"loss": ..., "lr": ...})          # each log line, on the train_step timeline
     rec.set_step(step); evaluate_setting(..., on_rollouts=rec.on_rollouts)   # each checkpoint
     rec.close()                                          # also on a crash: what was flushed stays readable
@@ -40,7 +41,7 @@ import numpy as np
 
 from . import Recorder, open_recorder
 from .events import RunInfo, Scalars, Scene, as_jsonable, episode_events
-from .hulls import dataset_relabel_samples
+from .hulls import example_samples
 from .layout import PLAYBACK_TIMELINE
 
 TRAIN_TIMELINE = "train_step"
@@ -407,11 +408,11 @@ def _is_number(v) -> bool:
     return True
 
 
-def train_recorder(run_dir, cfg, dataset, spec, sinks=None) -> TrainRecorder:
+def train_recorder(run_dir, cfg, spec, relabel_examples: dict | None = None, sinks=None) -> TrainRecorder:
     """Open `run_dir`/train.rrd and/or .mcap (cfg.record.sinks, or `sinks`; train-1, train-2, ...
-    when resuming a run that has them) and emit RunInfo (the
-    resolved config), the env's Scene and cfg.record.relabel_samples relabel samples drawn with
-    the configured sampler (contour: hulls, nooks, border points; paper Alg. 2)."""
+    when resuming a run that has them) and emit RunInfo (the resolved config), the env's Scene and,
+    given them, the trainer's relabel examples (`radt.data.relabel.relabel_examples`: the configured
+    sampler's boxes, with the contour sampler's hulls, nooks and border points; paper Alg. 2)."""
     from radt.config import to_dict
 
     rc = record_config(cfg)
@@ -433,8 +434,8 @@ def train_recorder(run_dir, cfg, dataset, spec, sinks=None) -> TrainRecorder:
             recorder.emit(RunInfo.current(run_dir.name, as_jsonable(to_dict(cfg))))
             scene, arm = env_scene(spec.name)
             recorder.emit(scene)
-            if rc.relabel_samples:
-                for ev in dataset_relabel_samples(dataset, spec, cfg.relabel, n=rc.relabel_samples):
+            if relabel_examples is not None:
+                for ev in example_samples(relabel_examples, spec):
                     recorder.emit(ev)
             recorder.flush()
     except BaseException:

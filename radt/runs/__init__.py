@@ -14,9 +14,9 @@ its files). One module per job, all of it reachable as `runs.NAME`:
     export      TensorBoard event files (tensorboardX) and an MLflow file store
 
     with runs.Writer(runs.create(root, cfg, yaml)) ...         # radt.train, radt.baselines
-    rows = runs.where(runs.list_runs("recordings"), "env=maze")  # lab/runs_cli.py, the Runs panel
+    rows = runs.where(runs.list_runs("recordings"), "env=maze")  # radt/cli/runs.py, the Runs panel
 
-Nothing here prints: lab/runs_cli.py lays these dicts out for the terminal and the lab's Runs panel
+Nothing here prints: radt/cli/runs.py lays these dicts out for the terminal and the lab's Runs panel
 reads them as they are. Every value is plain JSON data (paths as strings, arrays only in `curves`).
 """
 

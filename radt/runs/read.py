@@ -1,6 +1,6 @@
 """Reading one run: find it by name, its config, its row of the runs table, its checkpoints and recordings.
 
-Every value is plain JSON data (paths as strings); nothing is printed (lab/runs_cli.py lays it out).
+Every value is plain JSON data (paths as strings); nothing is printed (radt/cli/runs.py lays it out).
 """
 
 from __future__ import annotations

@@ -10,6 +10,7 @@ import torch
 
 from radt import record
 from radt.config import Config, ModelConfig, to_dict
+from radt.data.relabel import relabel_examples
 from radt.envs import spec as env_spec
 from radt.evaluate import episode_seeds, rollout
 from radt.model import RADT
@@ -188,7 +189,8 @@ def test_train_recorder_relabel_samples_scalars_and_stamped_evals(tmp_path, fetc
     policy, cfg = tiny_policy(sinks=["rrd", "mcap"], relabel_samples=3, every_nth_rollout=2, attention=True)
     cfg.relabel.sampler = "contour"
     run_dir = tmp_path / "run"
-    rec = train_recorder(run_dir, cfg, fetch_dataset, fetch_dataset.spec)
+    ex = relabel_examples(fetch_dataset, fetch_dataset.spec, cfg.relabel, n=3)
+    rec = train_recorder(run_dir, cfg, fetch_dataset.spec, ex)
     assert sorted(p.name for p in rec.paths) == ["train.mcap", "train.rrd"]
     rec.scalars(50, {"loss": 0.5, "action_loss": 0.25, "lr": 1e-4})
     rec.scalars(100, {"loss": 0.375, "action_loss": 0.125, "lr": 2e-4})
@@ -218,7 +220,7 @@ def test_train_recorder_relabel_samples_scalars_and_stamped_evals(tmp_path, fetc
     rec.close()
     # a resumed run records beside the first part, never over it
     _, small = tiny_policy(sinks=["rrd"], relabel_samples=1)
-    with train_recorder(run_dir, small, fetch_dataset, fetch_dataset.spec) as resumed:
+    with train_recorder(run_dir, small, fetch_dataset.spec) as resumed:
         assert [p.name for p in resumed.paths] == ["train-1.rrd"]
     for p in rec.paths:
         events = list(record.read(p))
@@ -251,7 +253,7 @@ def test_train_recorder_relabel_samples_scalars_and_stamped_evals(tmp_path, fetc
 
 def test_train_recorder_without_sinks_records_nothing(tmp_path, fetch_dataset):
     _, cfg = tiny_policy(sinks=[])
-    rec = train_recorder(tmp_path / "run", cfg, fetch_dataset, fetch_dataset.spec)
+    rec = train_recorder(tmp_path / "run", cfg, fetch_dataset.spec)
     assert not rec.enabled and rec.paths == [] and not rec.on_rollouts.wants_attention
     rec.scalars(1, {"loss": 1.0})
     rec.close()
@@ -271,11 +273,12 @@ def test_relabel_samples_command_writes_hulls_and_boxes(tmp_path, fetch_dataset)
     assert not out.with_suffix(".mcap").exists()  # the suffix chose the sink
     # the same draw through the function the command calls, with the same seed: the same samples
     from radt.config import RelabelConfig
+    from radt.data.relabel import relabel_examples
 
-    [again] = record_relabel_samples(
-        fetch_dataset, fetch_dataset.spec, RelabelConfig(sampler="contour"), tmp_path / "again.mcap", n=3
-    )
+    cfg = RelabelConfig(sampler="contour")
+    ex = relabel_examples(fetch_dataset, fetch_dataset.spec, cfg, n=3)
+    [again] = record_relabel_samples(ex, fetch_dataset.spec, cfg, tmp_path / "again.mcap", meta=fetch_dataset.meta)
     back = [e for e in record.read(again) if isinstance(e, record.RelabelSample)]
-    assert all(record.events_equal(a, b) for a, b in zip(events[1:], back))
+    assert len(back) == 3 and all(record.events_equal(a, b) for a, b in zip(events[1:], back))
     with pytest.raises(ValueError, match="n=0"):
-        record_relabel_samples(fetch_dataset, fetch_dataset.spec, RelabelConfig(), tmp_path / "z.rrd", n=0)
+        relabel_examples(fetch_dataset, fetch_dataset.spec, RelabelConfig(), n=0)

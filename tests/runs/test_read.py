@@ -284,7 +284,7 @@ def test_resolve_run_by_path_name_and_prefix(tmp_path):
 @pytest.fixture(scope="module")
 def trained_run(tmp_path_factory):
     from radt.data.collect import collect
-    from radt.evaluate import run as evaluate_run
+    from radt.cli.evaluate import run as evaluate_run
     from radt.train import train
 
     tmp = tmp_path_factory.mktemp("tracking")

@@ -1,4 +1,4 @@
-"""The `radt-lab runs` command line (lab/runs_cli.py): its table, JSON and compare text; what it reads
+"""The `radt-lab runs` command line (radt/cli/runs.py): its table, JSON and compare text; what it reads
 (radt.runs) is tested in tests/runs/."""
 
 import json
@@ -6,7 +6,8 @@ import json
 import numpy as np
 from omegaconf import OmegaConf
 
-from lab import cli, runs_cli
+from radt.cli import runs as runs_cli
+from radt import cli
 from radt import runs
 from run_factory import make_run
 

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import json
 import random
-import shutil
 import sys
 import time
 from contextlib import nullcontext
@@ -41,7 +40,7 @@ from radt.evaluate import (
     resolve_checkpoint,
     trip_metrics,
 )
-from radt.io import atomic_write, torch_save, write_json
+from radt.io import atomic_write, torch_save
 from radt.model import RADT
 from radt.policy import Policy, read_checkpoint, checkpoint_dict
 from radt.record.wiring import train_recorder
@@ -134,16 +133,13 @@ def check_inputs(cfg: Config, resuming: bool = False) -> tuple[Dataset, dict | N
     """What a run needs before its folder exists: the dataset (present, of the config's env, not
     collected among solid obstacles) and train.init_from's weights; (dataset, init weights | None).
     `radt-lab sweep` runs these for every trial before Ray starts."""
-    if not Path(cfg.data.path).is_dir():  # say how to make exactly the data this config names
-        raise FileNotFoundError(
-            f"data.path {cfg.data.path}: no such dataset folder; collect it with `radt-lab collect {cfg.env.name} "
-            f"--steps {cfg.data.steps} --seed {cfg.data.seed} --workers {cfg.data.workers} --out {cfg.data.path}` "
-            "(or point data.path=... at one)"
-        )
-    ds = Dataset.load(cfg.data.path)
+    # a missing folder is told how to make exactly the data this config names
+    collect = (
+        f"radt-lab collect {cfg.env.name} --steps {cfg.data.steps} --seed {cfg.data.seed} "
+        f"--workers {cfg.data.workers} --out {cfg.data.path}"
+    )
+    ds = Dataset.load_for(cfg.data.path, cfg.env.name, collect)
     sp = ds.spec
-    if sp.name != cfg.env.name:
-        raise ConfigError(f"data.path {cfg.data.path} holds {sp.name!r} data but env.name={cfg.env.name!r}")
     if ds.meta.get("avoid_regions") is not None:  # `collect --impassable`: walks that could not enter the regions
         raise ConfigError(
             f"data.path {cfg.data.path} was collected among solid obstacles (collect --impassable, Cao's "
@@ -271,8 +267,8 @@ def _train_run(
         dynamic_ncols=True,
         smoothing=0,
     )
-    t_start = time.time()
-    t_window, tokens_window, steps_window = time.time(), 0, 0
+    clock = runs.Cadence(tc, wall_before)  # when to log, checkpoint and stop; the rate without the pauses
+    tokens_window = 0
     try:
         while step < tc.steps:
             # -- one optimisation step ------------------------------------------------------------
@@ -299,12 +295,12 @@ def _train_run(
             grad_norm = torch.nn.utils.clip_grad_norm_(model.parameters(), tc.grad_clip)
             opt.step()
             step += 1
-            steps_window += 1
+            clock.stepped()
             tokens_window += int(batch["traj_mask"].sum().item()) * 2 + batch["box_mask"].numel() + 5 * tc.batch_size
             bar.update(1)
 
-            if step % tc.log_every == 0 or step == tc.steps:
-                dt = max(time.time() - t_window, 1e-9)
+            if clock.log_due(step):
+                dt, steps_window = clock.window()
                 line = {
                     "kind": "train",
                     "step": step,
@@ -315,18 +311,18 @@ def _train_run(
                     "grad_norm": float(grad_norm),
                     "steps_per_s": steps_window / dt,
                     "tokens_per_s": tokens_window / dt,
-                    "wall_time": wall_before + time.time() - t_start,
+                    "wall_time": clock.wall_time(),
                     **runs.system_figures(device),
                 }
                 log.write(line)
                 if rec is not None:
                     rec.scalars(step, {k: v for k, v in line.items() if k not in ("kind", "step")})
                 bar.set_postfix(loss=f"{line['loss']:.4f}", act=f"{line['action_loss']:.4f}", lr=f"{lr:.1e}")
-                t_window, tokens_window, steps_window = time.time(), 0, 0
+                tokens_window = 0
                 runs.set_status(run_dir, "running", step=step)
 
-            out_of_time = bool(tc.max_minutes) and time.time() - t_start > 60.0 * tc.max_minutes
-            if step % tc.ckpt_every == 0 or step == tc.steps or out_of_time:
+            out_of_time = clock.out_of_time()
+            if clock.checkpoint_due(step):
                 t_ckpt = time.time()
                 if rec is not None:
                     rec.set_step(step)
@@ -353,8 +349,7 @@ def _train_run(
                         on_episodes=ebar.update,
                     )
                 evals.append(ev)
-                chosen = runs.select_checkpoint(evals)
-                write_json(run_dir / "chosen.json", chosen)
+                chosen = runs.write_chosen(run_dir, evals)
                 # the trainer state is written after the checkpoint it refers to
                 torch_save(
                     run_dir / TRAINER_FILE,
@@ -365,15 +360,14 @@ def _train_run(
                         "sampler": sampler.state_dict(),
                         "rng": _rng_state(),
                         "evals": evals,
-                        "wall_time": wall_before + time.time() - t_start,
+                        "wall_time": clock.wall_time(),
                     },
                 )
                 gate = f"  | z0 MNC {ev['mnc_z0']:.3f}  no-avoid MNC {ev['mnc_no_avoid']:.3f}" if "mnc_z0" in ev else ""
                 # checkpoint, evaluation and trainer state are not training: the bar's rate and ETA and the
                 # next metrics window's steps_per_s count optimisation steps only
                 paused = time.time() - t_ckpt
-                runs.pause_bar(bar, paused)
-                t_window += paused
+                clock.paused(paused, bar)
                 bar.set_description_str(f"train {run_dir.name}")
                 bar.write(
                     f"step {step}: MNC {ev['mnc']:.3f}  SR {ev['success_rate']:.3f}{gate}  "
@@ -382,16 +376,13 @@ def _train_run(
                 if on_checkpoint is not None:
                     on_checkpoint(ev)
             if out_of_time:
-                bar.write(f"train.max_minutes={tc.max_minutes:g}: stopping at step {step} of {tc.steps}")
+                bar.write(clock.stop_note(step))
                 break
     finally:
         bar.close()
         if rec is not None:
             rec.close()
-    chosen = runs.select_checkpoint(evals)
-    if chosen is not None:
-        shutil.copyfile(run_dir / chosen["checkpoint"], run_dir / "model.pt")
-    runs.set_status(run_dir, "finished", step=step, wall_time=wall_before + time.time() - t_start, chosen=chosen)
+    runs.finish(run_dir, evals, step, clock.wall_time())
     return run_dir
 
 

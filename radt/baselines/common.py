@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import dataclasses
 import random
-import shutil
 import sys
 import time
 from dataclasses import dataclass, field
@@ -311,7 +310,7 @@ def checkpoint_and_evaluate(
     }
     log.write(ev)
     evals.append(ev)
-    write_json(runs.RunDir(run_dir).chosen, runs.select_checkpoint(evals))
+    runs.write_chosen(run_dir, evals)
     return ev
 
 
@@ -327,14 +326,7 @@ def train_run(
     its checkpoint keeps besides the actor) and `progress(parts) -> dict` (a few figures for the
     progress bar). Each checkpoint is evaluated as the policy `load_policy` builds from it."""
     task = cfg.env.task()
-    if not Path(cfg.data.path).is_dir():
-        raise FileNotFoundError(
-            f"data.path {cfg.data.path}: no such dataset folder; collect it with "
-            f"`radt-lab collect {task.env} --out {cfg.data.path}` (or point data.path=... at one)"
-        )
-    ds = Dataset.load(cfg.data.path)
-    if ds.spec.name != task.env:
-        raise ConfigError(f"data.path {cfg.data.path} holds {ds.spec.name!r} data but env.name={task.env!r}")
+    ds = Dataset.load_for(cfg.data.path, task.env, f"radt-lab collect {task.env} --out {cfg.data.path}")
     try:  # solid-obstacle data and setting go together: checked before a run folder exists
         stored_centres(task, ds)
     except ValueError as e:
@@ -381,55 +373,39 @@ def _train_loop(cfg, algo_name, make_algo, task: BaselineTask, ds, run_dir: Path
         smoothing=0,
     )  # the mean training rate, as radt's trainer shows it
     evals: list[dict] = []
-    t_start = t_window = time.time()
+    clock = runs.Cadence(tc)  # RADT's trainer's cadence and clock
     step = 0
     try:
         while step < tc.steps:
             parts = algo.update(data.sample(rng, tc.batch_size))
             step += 1
+            clock.stepped()
             bar.update(1)
-            if step % tc.log_every == 0 or step == tc.steps:
-                now = time.time()
+            if clock.log_due(step):
+                dt, n = clock.window()
                 log.write(
-                    {
-                        "kind": "train",
-                        "step": step,
-                        **parts,
-                        "steps_per_s": tc.log_every / max(now - t_window, 1e-9),
-                        "wall_time": now - t_start,
-                    }
+                    {"kind": "train", "step": step, **parts, "steps_per_s": n / dt, "wall_time": clock.wall_time()}
                 )
-                t_window = now
                 bar.set_postfix({k: f"{v:.3f}" for k, v in algo.progress(parts).items()})
                 runs.set_status(run_dir, "running", step=step)
-            out_of_time = bool(tc.max_minutes) and time.time() - t_start > 60.0 * tc.max_minutes
-            if step % tc.ckpt_every == 0 or step == tc.steps or out_of_time:
+            out_of_time = clock.out_of_time()
+            if clock.checkpoint_due(step):
                 t_ckpt = time.time()
                 ckpt = checkpoint_dict(algo_name, task, cfg_d, step, algo.actor, algo.extra_state())
                 policy = load_policy(ckpt)  # its tensors are clones: training on does not change it
                 ev = checkpoint_and_evaluate(run_dir, ckpt, policy, tc.eval_episodes, log, evals)
                 chosen = runs.select_checkpoint(evals)
-                paused = time.time() - t_ckpt  # not training: out of the bar's rate and the next steps_per_s
-                runs.pause_bar(bar, paused)
-                t_window += paused
+                clock.paused(time.time() - t_ckpt, bar)  # not training: out of the bar's rate and the next steps_per_s
                 bar.write(
                     f"step {step}: MNC {ev['mnc']:.4f}  SR {ev['success_rate']:.3f}  (chosen: step {chosen['step']})"
                 )
             if out_of_time:
-                print(f"train.max_minutes={tc.max_minutes:g}: stopping at step {step} of {tc.steps}", file=sys.stderr)
+                print(clock.stop_note(step), file=sys.stderr)
                 break
     finally:
         bar.close()
-    finish_run(run_dir, evals, step, time.time() - t_start)
+    runs.finish(run_dir, evals, step, clock.wall_time())
     return run_dir
-
-
-def finish_run(run_dir: Path, evals: list[dict], step: int, wall_time: float) -> dict | None:
-    chosen = runs.select_checkpoint(evals)
-    if chosen is not None:
-        shutil.copyfile(run_dir / chosen["checkpoint"], runs.RunDir(run_dir).model)
-    runs.set_status(run_dir, "finished", step=step, wall_time=wall_time, chosen=chosen)
-    return chosen
 
 
 # -- `radt-lab baseline eval RUN` (and `radt-lab eval` on a baseline run) ------------------------------

@@ -119,6 +119,22 @@ class Dataset:
         return path
 
     @classmethod
+    def load_for(cls, path: str | Path, env: str, collect: str) -> "Dataset":
+        """A training run's dataset (RADT's and the baselines'): the folder at `path` holding `env`'s data,
+        refused before any run folder exists: a missing folder names `collect`, the command that makes
+        it; another env's data is a ConfigError."""
+        from radt.config import ConfigError
+
+        if not Path(path).is_dir():
+            raise FileNotFoundError(
+                f"data.path {path}: no such dataset folder; collect it with `{collect}` (or point data.path=... at one)"
+            )
+        ds = cls.load(path)
+        if ds.spec.name != env:
+            raise ConfigError(f"data.path {path} holds {ds.spec.name!r} data but env.name={env!r}")
+        return ds
+
+    @classmethod
     def load(cls, path: str | Path, mmap: bool = True) -> "Dataset":
         path = Path(path)
         meta_path = path / "meta.json"

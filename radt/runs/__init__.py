@@ -27,8 +27,10 @@ from radt.runs.write import (
     MetricsLog,
     RunInUse,
     Writer,
+    Cadence,
     beat,
     create,
+    finish,
     lock_held,
     lock_holder,
     new_run_name,
@@ -38,6 +40,7 @@ from radt.runs.write import (
     set_status,
     state_of,
     system_figures,
+    write_chosen,
 )
 from radt.runs.read import (
     check_run,

@@ -235,6 +235,69 @@ def pause_bar(bar, seconds: float) -> None:
         bar.last_print_t += seconds
 
 
+class Cadence:
+    """When a training loop (RADT's, radt/train.py, and the baselines', radt/baselines/common.py) writes
+    a train line, checkpoints and stops, and its clock: `tc` is the config's train section (steps,
+    log_every, ckpt_every, max_minutes). Checkpoint evaluations are not training: `paused(seconds, bar)`
+    takes them out of the rate of the next train line and of the progress bar's rate and ETA."""
+
+    def __init__(self, tc, wall_before: float = 0.0):
+        self.tc, self.wall_before = tc, float(wall_before)
+        self.t_start = self.t_window = time.time()
+        self.steps_window = 0
+
+    def stepped(self) -> None:
+        self.steps_window += 1
+
+    def log_due(self, step: int) -> bool:
+        return step % self.tc.log_every == 0 or step == self.tc.steps
+
+    def out_of_time(self) -> bool:
+        return bool(self.tc.max_minutes) and time.time() - self.t_start > 60.0 * self.tc.max_minutes
+
+    def checkpoint_due(self, step: int) -> bool:
+        """Every ckpt_every steps, at the last step, and at a train.max_minutes stop."""
+        return step % self.tc.ckpt_every == 0 or step == self.tc.steps or self.out_of_time()
+
+    def wall_time(self) -> float:
+        """Seconds of this run so far, across resumes."""
+        return self.wall_before + time.time() - self.t_start
+
+    def window(self) -> tuple[float, int]:
+        """(seconds, steps) since the last call: the train line's rate; a new window starts."""
+        now = time.time()
+        dt, n = max(now - self.t_window, 1e-9), self.steps_window
+        self.t_window, self.steps_window = now, 0
+        return dt, n
+
+    def paused(self, seconds: float, bar=None) -> None:
+        self.t_window += seconds
+        if bar is not None:
+            pause_bar(bar, seconds)
+
+    def stop_note(self, step: int) -> str:
+        return f"train.max_minutes={self.tc.max_minutes:g}: stopping at step {step} of {self.tc.steps}"
+
+
+def write_chosen(run: Path, evals: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """chosen.json after each checkpoint evaluation: the checkpoint the selection rule picks so far."""
+    chosen = select_checkpoint(evals)
+    write_json(RunDir(run).chosen, chosen)
+    return chosen
+
+
+def finish(run: Path, evals: list[dict[str, Any]], step: int, wall_time: float, **extra) -> dict[str, Any] | None:
+    """The end of a training loop: the chosen checkpoint copied to model.pt, the status "finished"."""
+    import shutil
+
+    rd = RunDir(run)
+    chosen = select_checkpoint(evals)
+    if chosen is not None:
+        shutil.copyfile(rd.path / chosen["checkpoint"], rd.model)
+    set_status(run, "finished", step=step, wall_time=wall_time, chosen=chosen, **extra)
+    return chosen
+
+
 class MetricsLog:
     """Append-only JSONL; on resume, lines past the resumed step are dropped (they will be redone)."""
 

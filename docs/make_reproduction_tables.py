@@ -3,7 +3,7 @@
     .venv/bin/python docs/make_reproduction_tables.py > /tmp/tables.md
 
 Paper numbers: the RADT columns of Table 1 (FetchReachObstacle) and Table 2 (MazeObstacle, MNC in
-units of 1e-2), from radt/tables.py's transcription of both tables; ours come from
+units of 1e-2), from the env entries' transcription of both tables (radt/envs/fetch.py, maze.py); ours come from
 radt/checkpoints/<env>/eval.json, which scripts/ship_checkpoint.py wrote with `radt-lab eval ... --suite
 default`. `radt-lab table fetch-widths|maze-counts` prints all four methods with our baseline runs.
 """
@@ -13,13 +13,13 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from radt import tables
+from radt.envs import entry as env_entry
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# one transcription of the paper's tables, shared with `radt-lab table` (radt/tables.py): the RADT column
-PAPER_FETCH = tables.PAPER_FETCH["radt"]
-PAPER_MAZE = tables.PAPER_MAZE["radt"]
+# one transcription of the paper's tables, shared with `radt-lab table` (radt/tables.py reads it): the RADT column
+PAPER_FETCH = env_entry("fetch").paper_table.results["radt"]
+PAPER_MAZE = env_entry("maze").paper_table.results["radt"]
 
 
 def _ours(env: str) -> dict | None:

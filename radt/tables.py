@@ -33,6 +33,7 @@ from radt import runs
 from radt.runs import RunDir
 from radt.io import atomic_write
 from radt.baselines import NAMES as BASELINE_NAMES
+from radt.envs import entry as env_entry, names as env_names
 
 # -- the paper's numbers ------------------------------------------------------------------------
 
@@ -41,80 +42,11 @@ METHOD_NAMES = {"radt": "RADT", **BASELINE_NAMES}
 # the baselines by the `algo` their configs carry; RbSL counts even where radt/baselines lacks it
 BASELINES = METHODS[1:]
 
-# Table 1, FetchReachObstacle: {method: {box width: (MNC, MNC std, SR, SR std)}}
-PAPER_FETCH = {
-    "radt": {
-        0.16: (0.049, 0.016, 0.989, 0.01),
-        0.18: (0.107, 0.018, 0.978, 0.009),
-        0.20: (0.164, 0.027, 0.983, 0.017),
-        0.22: (0.247, 0.018, 0.989, 0.019),
-        0.24: (0.409, 0.012, 1.0, 0.0),
-    },
-    "amlag": {
-        0.16: (0.011, 0.003, 0.95, 0.029),
-        0.18: (0.11, 0.01, 0.95, 0.033),
-        0.20: (0.255, 0.023, 0.955, 0.025),
-        0.22: (0.387, 0.039, 0.944, 0.02),
-        0.24: (0.457, 0.008, 0.964, 0.017),
-    },
-    "rbsl": {
-        0.16: (0.362, 0.066, 0.994, 0.01),
-        0.18: (0.484, 0.016, 1.0, 0.0),
-        0.20: (0.571, 0.013, 1.0, 0.0),
-        0.22: (0.64, 0.053, 0.99, 0.01),
-        0.24: (0.701, 0.019, 1.0, 0.0),
-    },
-    "wgcsl": {
-        0.16: (0.462, 0.0148, 1.0, 0.0),
-        0.18: (0.513, 0.048, 0.994, 0.01),
-        0.20: (0.588, 0.066, 1.0, 0.0),
-        0.22: (0.699, 0.019, 0.994, 0.01),
-        0.24: (0.729, 0.038, 0.989, 0.01),
-    },
-}
-# Table 2, MazeObstacle: {method: {# avoid: (MNC (1e-2), MNC std (1e-2), SR, SR std)}}
-PAPER_MAZE = {
-    "radt": {
-        1: (1.495, 0.096, 0.928, 0.022),
-        3: (4.455, 0.895, 0.868, 0.028),
-        4: (7.006, 1.156, 0.865, 0.02),
-        5: (8.75, 0.531, 0.853, 0.015),
-        6: (10.38, 1.015, 0.843, 0.038),
-        7: (12.7, 1.0, 0.832, 0.038),
-    },
-    "amlag": {
-        1: (2.521, 0.613, 0.893, 0.029),
-        3: (4.47, 0.94, 0.645, 0.01),
-        4: (7.511, 1.342, 0.738, 0.006),
-        5: (10.14, 1.9, 0.76, 0.01),
-        6: (11.278, 1.629, 0.738, 0.058),
-        7: (12.72, 0.702, 0.777, 0.028),
-    },
-    "rbsl": {
-        1: (2.276, 0.193, 0.809, 0.031),
-        3: (5.857, 0.754, 0.175, 0.054),
-        4: (7.648, 0.357, 0.768, 0.043),
-        5: (9.622, 0.531, 0.053, 0.012),
-        6: (11.35, 1.604, 0.755, 0.065),
-        7: (24.17, 3.65, 0.002, 0.003),
-    },
-    "wgcsl": {
-        1: (3.117, 0.922, 0.82, 0.041),
-        3: (6.92, 0.404, 0.842, 0.033),
-        4: (9.62, 1.701, 0.852, 0.043),
-        5: (10.28, 0.503, 0.807, 0.033),
-        6: (12.364, 1.414, 0.9, 0.017),
-        7: (14.48, 1.439, 0.825, 0.018),
-    },
-}
-# The RADT cells the paper highlights in blue (zero-shot): its RADT saw width 0.16 in training, and
-# the maze's 1 and 3 regions (the paper trains "all models" on 3 before testing 4-7)
-PAPER_ZERO_SHOT = {"fetch": (0.18, 0.20, 0.22, 0.24), "maze": (4, 5, 6, 7)}
-
 
 @dataclass(frozen=True)
 class Kind:
-    """One of the two tables: its env, the setting its rows vary and how that setting prints."""
+    """One of the paper's tables: its env, the setting its rows vary and how that setting prints (from
+    the env's registry entry, `EnvEntry.paper_table`, where the paper's numbers are transcribed)."""
 
     name: str
     env: str
@@ -123,9 +55,37 @@ class Kind:
     mnc_scale: float  # the table prints MNC times this (the paper's maze MNC is in 1e-2)
     paper: dict
     in_dist: float  # the training setting, assumed for RADT when its config cannot be found
+    title: str  # "FetchReachObstacle (Table 1)"
+    zero_shot: tuple  # the settings the paper marks zero-shot
+    trained_field: str  # the relabel config field bounding the training prompts' setting
+    digits: int  # a setting printed with this many decimals
 
     def fmt(self, v) -> str:
-        return f"{v:.2f}" if self.env == "fetch" else str(int(v))
+        return f"{v:.{self.digits}f}" if self.digits else str(int(v))
+
+
+def kinds() -> dict[str, Kind]:
+    """Every registered env's paper table, by its name on the command line (`radt-lab table NAME`)."""
+    out = {}
+    for name in env_names():
+        e = env_entry(name)
+        pt = e.paper_table
+        if pt is not None:
+            sp = e.spec
+            out[pt.kind] = Kind(
+                pt.kind,
+                name,
+                sp.suite_key,
+                sp.suite_label,
+                sp.mnc_scale,
+                pt.results,
+                sp.suite_values[0],
+                pt.title,
+                pt.zero_shot,
+                pt.trained_field,
+                pt.digits,
+            )
+    return out
 
 
 @dataclass(frozen=True)
@@ -157,18 +117,15 @@ def _default_protocol() -> Protocol:
 
 PROTOCOL = _default_protocol()
 
-KINDS = {
-    "fetch-widths": Kind("fetch-widths", "fetch", "box_width", "Box Width", 1.0, PAPER_FETCH, 0.16),
-    "maze-counts": Kind("maze-counts", "maze", "n_avoid", "# Avoid", 100.0, PAPER_MAZE, 1),
-}
 # 0.18 and 0.18000001 (a width through float32 or YAML) are one row
 SETTING_TOL = 1e-6
 
 
 def kind_of(name: str) -> Kind:
-    if name not in KINDS:
-        raise ValueError(f"table {name!r}: expected one of {', '.join(KINDS)}")
-    return KINDS[name]
+    known = kinds()
+    if name not in known:
+        raise ValueError(f"table {name!r}: expected one of {', '.join(known)}")
+    return known[name]
 
 
 def same_setting(a, b) -> bool:
@@ -266,8 +223,7 @@ def radt_cells(kind: Kind, radt: str | Path | None = None, runs_root: str | Path
     cfg, cfg_from = _training_config(path, res)
     # zero-shot: a setting past what the relabelled training prompts held (fetch: the widest box,
     # maze: the most regions in one prompt)
-    field = "w_max" if kind.env == "fetch" else "n_avoid_max"
-    trained = (cfg or {}).get("relabel", {}).get(field)
+    trained = (cfg or {}).get("relabel", {}).get(kind.trained_field)
     note = ""
     if trained is None:
         trained, note = (
@@ -303,7 +259,7 @@ def radt_cells(kind: Kind, radt: str | Path | None = None, runs_root: str | Path
         "suite": res.get("suite"),
         "seeds": res.get("seeds"),
         "episodes": res.get("episodes"),
-        "trained_field": f"relabel.{field}",
+        "trained_field": f"relabel.{kind.trained_field}",
         "trained_max": trained,
         "trained_from": cfg_from,
         "cells": cells,
@@ -505,7 +461,7 @@ def build(
                 "cells": cells,
                 "zero_shot": {
                     "ours": bool(r_ours and r_ours["zero_shot"]),
-                    "paper": any(same_setting(v, z) for z in PAPER_ZERO_SHOT[kind.env]),
+                    "paper": any(same_setting(v, z) for z in kind.zero_shot),
                 },
             }
         )
@@ -566,9 +522,9 @@ def _row_label(kind: Kind, row: dict) -> str:
 def markdown(table: dict[str, Any]) -> str:
     """The table laid out as the paper's (rows = settings; per method ours MNC, ours SR, paper MNC,
     paper SR), then where every number came from and which runs were left out."""
-    kind = KINDS[table["kind"]]
+    kind = kind_of(table["kind"])
     unit = " (1e-2)" if kind.mnc_scale == 100 else ""
-    title = "FetchReachObstacle (Table 1)" if kind.env == "fetch" else "MazeObstacle (Table 2)"
+    title = kind.title
     head = [kind.label]
     for m in METHODS:
         n = METHOD_NAMES[m]
@@ -664,7 +620,7 @@ def plot(table: dict[str, Any], path: str | Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    kind = KINDS[table["kind"]]
+    kind = kind_of(table["kind"])
     unit = " (1e-2)" if kind.mnc_scale == 100 else ""
     colours = dict(zip(METHODS, ("tab:blue", "tab:orange", "tab:green", "tab:red")))
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
@@ -686,9 +642,7 @@ def plot(table: dict[str, Any], path: str | Path) -> Path:
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     axes[1].legend(fontsize=7, ncol=2)
-    fig.suptitle(
-        f"{'FetchReachObstacle' if kind.env == 'fetch' else 'MazeObstacle'}: ours (solid, ± std) vs the paper (dashed)"
-    )
+    fig.suptitle(f"{kind.title.split(' (')[0]}: ours (solid, ± std) vs the paper (dashed)")
     fig.tight_layout()
     path = atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=110))  # as the project's other plots
     plt.close(fig)

@@ -120,12 +120,8 @@ def test_floor_check_catches_an_upward_import():
 # configs/, docs/, tests/, scripts/ and benchmarks/ are outside radt/ and lab/, so not checked either.
 ENV_HOMES = ("radt/envs/", "lab/scenes/")
 # radt/checkpoints/ holds the shipped checkpoints and their eval.json files (data, not code: no .py
-# file in it is scanned). Files named here still hold env names, each for its reason:
-ENV_NAME_EXCEPTIONS = {
-    # the paper's Tables 1-2 transcribed (PAPER_ZERO_SHOT, the fetch-widths / maze-counts kinds): the
-    # paper's own per-env content, as configs/ are; owned by the run-folder work (issue 26 item 2)
-    "radt/tables.py",
-}
+# file in it is scanned). No file is excepted: the paper's per-env tables live in the env entries too.
+ENV_NAME_EXCEPTIONS: set[str] = set()
 
 
 def _env_names() -> set[str]:

@@ -15,8 +15,12 @@ import yaml
 
 from lab.cli import main
 from radt import runs, tables
+from radt.envs import entry
 from radt.io import write_json
 from run_factory import make_run
+
+FETCH_PAPER = entry("fetch").paper_table.results
+MAZE_PAPER = entry("maze").paper_table.results
 
 PAPER_TEX = Path(__file__).resolve().parents[2] / "shared" / "paper" / "radt-paper.tex"
 
@@ -165,7 +169,7 @@ def _tex_rows(label: str) -> dict[str, list[tuple[float, float]]]:
 
 
 @pytest.mark.skipif(not PAPER_TEX.exists(), reason="the paper's source is not next to this checkout")
-@pytest.mark.parametrize("label,paper", [("tab:table1", tables.PAPER_FETCH), ("tab:table2", tables.PAPER_MAZE)])
+@pytest.mark.parametrize("label,paper", [("tab:table1", FETCH_PAPER), ("tab:table2", MAZE_PAPER)])
 def test_transcription_matches_the_paper_source(label, paper):
     rows = _tex_rows(label)
     assert len(rows) == len(paper["radt"])
@@ -177,12 +181,12 @@ def test_transcription_matches_the_paper_source(label, paper):
 
 
 def test_paper_columns_are_the_transcribed_numbers(tmp_path):
-    for name, paper in (("fetch-widths", tables.PAPER_FETCH), ("maze-counts", tables.PAPER_MAZE)):
+    for name, paper in (("fetch-widths", FETCH_PAPER), ("maze-counts", MAZE_PAPER)):
         t = tables.build(name, runs_root=tmp_path / "none")
         md = tables.markdown(t)
         assert [r["setting"] for r in t["rows"]] == sorted(paper["radt"])
         for row in t["rows"]:
-            label = cells_of(md, tables._row_label(tables.KINDS[name], row))
+            label = cells_of(md, tables._row_label(tables.kind_of(name), row))
             for m in tables.METHODS:
                 mnc, mnc_std, sr, sr_std = paper[m][row["setting"]]
                 assert row["cells"][m]["paper"] == {
@@ -201,7 +205,7 @@ def test_paper_columns_are_the_transcribed_numbers(tmp_path):
     )
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
-    assert mod.PAPER_FETCH is tables.PAPER_FETCH["radt"] and mod.PAPER_MAZE is tables.PAPER_MAZE["radt"]
+    assert mod.PAPER_FETCH is FETCH_PAPER["radt"] and mod.PAPER_MAZE is MAZE_PAPER["radt"]
 
 
 # -- ours: the baselines ---------------------------------------------------------------------------
@@ -243,12 +247,12 @@ def test_an_eval_file_of_the_chosen_checkpoint_is_preferred(tmp_path):
             "trained-step-002000": ("checkpoints/step-002000.pt", 2000, 0.5, 0.1, [0, 1, 2, 3]),
         },
     )
-    used = tables.baseline_runs(tables.KINDS["maze-counts"], tmp_path)["used"]
+    used = tables.baseline_runs(tables.kind_of("maze-counts"), tmp_path)["used"]
     assert len(used) == 1 and used[0]["source"] == "eval/trained-model.json"
     assert (used[0]["mnc"], used[0]["success_rate"], used[0]["seeds"]) == (0.02, 0.9, [0, 1, 2])
     # without it: the chosen step's training-time eval line, evaluation seed 0
     (tmp_path / "wg" / "eval" / "trained-model.json").unlink()
-    used = tables.baseline_runs(tables.KINDS["maze-counts"], tmp_path)["used"]
+    used = tables.baseline_runs(tables.kind_of("maze-counts"), tmp_path)["used"]
     assert (used[0]["mnc"], used[0]["success_rate"], used[0]["seeds"]) == (0.05, 0.5, [0])
     assert used[0]["source"] == "metrics.jsonl eval line, step 1000"
 
@@ -358,7 +362,7 @@ def test_radt_from_a_run_marks_zero_shot_by_its_training_config(tmp_path):
     t = tables.build("maze-counts", runs_root=tmp_path, radt="radt-run")  # a run name under --runs
     assert t["radt"]["source"] == str(run / "eval" / "default-model.json")
     assert t["radt"]["trained_max"] == 1 and t["radt"]["trained_from"] == str(run / "config.yaml")
-    labels = [tables._row_label(tables.KINDS["maze-counts"], r) for r in t["rows"]]
+    labels = [tables._row_label(tables.kind_of("maze-counts"), r) for r in t["rows"]]
     assert labels == [
         "1",
         "3 (zero-shot: ours)",

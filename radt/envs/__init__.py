@@ -105,6 +105,21 @@ class Drawing:
 
 
 @dataclass(frozen=True)
+class PaperTable:
+    """The paper's zero-shot table of an env (its Tables 1-2), transcribed in the env's own file;
+    `radt-lab table KIND` (radt/tables.py) lays ours beside it. Rows are the spec's suite settings."""
+
+    kind: str  # the table's name on the command line, e.g. "fetch-widths"
+    title: str  # e.g. "FetchReachObstacle (Table 1)"; the setting column's header is spec.suite_label
+    # {method: {setting: (MNC, MNC std, SR, SR std)}}, MNC in the table's unit (times spec.mnc_scale);
+    # methods "radt", "amlag", "rbsl", "wgcsl"
+    results: dict
+    zero_shot: tuple  # the settings the paper marks zero-shot (blue)
+    trained_field: str  # the relabel config field that bounds the training prompts' setting
+    digits: int = 0  # decimals a setting prints with (0: an integer)
+
+
+@dataclass(frozen=True)
 class EnvEntry:
     """One environment as the pipeline knows it. Written once, in the env's own file, and read by
     the collector, the samplers, the evaluator, the recorder, the configs and the command line."""
@@ -129,6 +144,7 @@ class EnvEntry:
     # Cao et al.'s augmented state for the baselines (radt/baselines/task.py): "box" one cube's pose,
     # "circles" n circle centres; "": no baseline runs on this env
     baseline_regions: str = ""
+    paper_table: PaperTable | None = None  # the paper's table for this env, if it has one
 
     @property
     def name(self) -> str:

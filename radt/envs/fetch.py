@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from radt.envs import Drawing, EnvEntry, ReachAvoidSpec, f32, register
+from radt.envs import Drawing, EnvEntry, PaperTable, ReachAvoidSpec, f32, register
 
 # Bounds measured from random-policy data (see tests/envs): they only have to cover the states a
 # policy sees, since a box's free dimensions are set to them.
@@ -25,9 +25,50 @@ SPEC = ReachAvoidSpec(
     fixed_start=True,
 )
 
+# The paper's Table 1: {method: {box width: (MNC, MNC std, SR, SR std)}}; zero-shot (blue): the widths
+# past the 0.16 its RADT saw in training
+PAPER_TABLE = PaperTable(
+    kind="fetch-widths",
+    title="FetchReachObstacle (Table 1)",
+    results={
+        "radt": {
+            0.16: (0.049, 0.016, 0.989, 0.01),
+            0.18: (0.107, 0.018, 0.978, 0.009),
+            0.20: (0.164, 0.027, 0.983, 0.017),
+            0.22: (0.247, 0.018, 0.989, 0.019),
+            0.24: (0.409, 0.012, 1.0, 0.0),
+        },
+        "amlag": {
+            0.16: (0.011, 0.003, 0.95, 0.029),
+            0.18: (0.11, 0.01, 0.95, 0.033),
+            0.20: (0.255, 0.023, 0.955, 0.025),
+            0.22: (0.387, 0.039, 0.944, 0.02),
+            0.24: (0.457, 0.008, 0.964, 0.017),
+        },
+        "rbsl": {
+            0.16: (0.362, 0.066, 0.994, 0.01),
+            0.18: (0.484, 0.016, 1.0, 0.0),
+            0.20: (0.571, 0.013, 1.0, 0.0),
+            0.22: (0.64, 0.053, 0.99, 0.01),
+            0.24: (0.701, 0.019, 1.0, 0.0),
+        },
+        "wgcsl": {
+            0.16: (0.462, 0.0148, 1.0, 0.0),
+            0.18: (0.513, 0.048, 0.994, 0.01),
+            0.20: (0.588, 0.066, 1.0, 0.0),
+            0.22: (0.699, 0.019, 0.994, 0.01),
+            0.24: (0.729, 0.038, 0.989, 0.01),
+        },
+    },
+    zero_shot=(0.18, 0.20, 0.22, 0.24),
+    trained_field="w_max",
+    digits=2,
+)
+
 ENTRY = register(
     EnvEntry(
         spec=SPEC,
+        paper_table=PAPER_TABLE,
         entry_point="radt.envs.fetch_obstacle:FetchReachObstacleEnv",
         paper_sampler="contour",  # appendix C: the hull nooks of the gripper's paths
         baseline_regions="box",

@@ -29,6 +29,7 @@ asks for the impossible, and what the policy does with it is worth seeing.
 from __future__ import annotations
 
 import copy
+from collections import Counter
 import threading
 import time
 from pathlib import Path
@@ -129,6 +130,7 @@ class Session:
         self.timings: list[dict] = []  # per published rollout: request -> path sent (benchmark)
         self.recording = TabRecording(self.env, self.scene.spec.box_dims, lab.recordings_root, client.client_id)
         self._t_edit: float | None = None  # when the drag that changed the prompt ended
+        self.drag_events: Counter[str] = Counter()  # gizmo events handled, by phase (tests wait on them)
         self.worker = lab.scheduler.queue(self)  # this tab's jobs, run by the lab's one scheduler
         self.gui = TabGui(self)
         self.runs = RunsPanel(self, lab.runs)
@@ -224,8 +226,13 @@ class Session:
 
     def _on_drag(self, what: str, index: int, x: np.ndarray, phase: str) -> None:
         """A gizmo moved. The prompt changes at the drag's end only: one rollout per drag."""
-        if phase != "end":
-            return
+        try:
+            if phase == "end":
+                self._drag_ended(what, index, x)
+        finally:  # counted once handled, so that a test can wait on the event instead of a sleep
+            self.drag_events[phase] += 1
+
+    def _drag_ended(self, what: str, index: int, x: np.ndarray) -> None:
         t0 = time.perf_counter()
         with self.lock:
             t = self.prompt.dragged(what, index, x)

@@ -149,6 +149,7 @@ class Writer:
         self._fd: int | None = None
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self.beats = 0  # heartbeat attempts made (written or left alone), for a caller to wait on
 
     def __enter__(self) -> "Writer":
         fd = os.open(RunDir(self.run).lock, os.O_RDWR | os.O_CREAT, 0o644)
@@ -187,6 +188,7 @@ class Writer:
                 beat(self.run)
             except OSError:  # a full disk or a removed folder: the trainer's own writes will say so
                 pass
+            self.beats += 1
 
     def __exit__(self, typ, e, tb) -> bool:
         self._stop.set()

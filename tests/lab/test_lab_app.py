@@ -41,9 +41,9 @@ def test_drag_end_over_websocket_rolls_out_at_the_dragged_goal(fetch_lab):
     client.send(
         "TransformControlsUpdateMessage", name="/task/goal", wxyz=(1.0, 0, 0, 0), position=target, owner=owner(s)
     )
-    wait_until(lambda: np.allclose(s.scene.goal.position, target), what="the gizmo to move")
-    time.sleep(0.3)
-    assert s.worker.generation == gen
+    # the update handled (the session counts each gizmo event once its handler returned): no request
+    wait_until(lambda: s.drag_events["update"] >= 1, what="the gizmo update to be handled")
+    assert np.allclose(s.scene.goal.position, target) and s.worker.generation == gen
     client.send("TransformControlsDragEndMessage", name="/task/goal", owner=owner(s))
     wait_until(lambda: s.worker.generation > gen, what="a rollout request")
     res = s.wait(s.worker.generation, 60)

@@ -78,16 +78,25 @@ def test_a_second_writer_is_refused_with_the_holders_pid_and_host_and_a_kill_fre
     assert runs.state_of(small_run) == "finished" and not _duplicates(small_run)
 
 
+def _wait(cond, what: str, timeout: float = 10.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not cond():
+        assert time.monotonic() < deadline, f"no {what} within {timeout} s"
+        time.sleep(0.01)
+
+
 def test_the_heartbeat_beats_on_a_timer_and_stops_with_the_writer(tmp_path):
     run = tmp_path / "r"
     run.mkdir()
-    with runs.Writer(run, every=0.05):
-        first = runs.read_json(run / "status.json")["heartbeat"]
-        time.sleep(0.5)  # no set_status call in between: only the timer can move it
-        assert runs.read_json(run / "status.json")["heartbeat"] > first
+    beat = lambda: runs.read_json(run / "status.json")["heartbeat"]  # noqa: E731
+    with runs.Writer(run, every=0.05) as w:
+        first = beat()
+        _wait(lambda: beat() > first, "a beat")  # no set_status call in between: only the timer moves it
         runs.set_status(run, "finished")
-        time.sleep(0.3)
-    assert runs.read_json(run / "status.json")["state"] == "finished"  # a beat never writes "running" back
+        n = w.beats
+        # two attempts counted after the finish: at least one began after it (the event, not a sleep)
+        _wait(lambda: w.beats >= n + 2, "heartbeat attempt after the finish")
+        assert runs.read_json(run / "status.json")["state"] == "finished"  # a beat never writes "running" back
     assert runs.lock_held(run) is False
     # a run of another host is judged by its heartbeat alone
     st = runs.read_json(run / "status.json")

@@ -373,9 +373,16 @@ def run_batch(
                 prompt_tokens=last[j]["prompt_tokens"],
                 last_attention=last[j]["attention"],
                 last_tokens=last[j]["tokens"],
-                body_poses=None if ro.captured is None else ro.captured.get(f),
+                body_poses=_own_states(ro.captured.get(f), ro.lengths[f]) if ro.captured is not None else None,
                 switched=switched,
                 prompt=r.label,
             )
         )
     return out
+
+
+def _own_states(captured: np.ndarray | None, length: int) -> np.ndarray | None:
+    """A rollout's captures, one per state of its own episode: the batch runs until its longest
+    episode ends and repeats a finished episode's last capture (radt.evaluate.rollout), so the first
+    rollout's stack is cut to its length + 1 states, the shape its drawing checks before using it."""
+    return None if captured is None else captured[: int(length) + 1]

@@ -65,6 +65,29 @@ def test_capture_records_the_first_rollouts_env_per_state(maze_pool):
     np.testing.assert_allclose(res.body_poses, res.states[0, : n + 1, :2], atol=1e-5)
 
 
+def test_capture_is_cut_to_the_first_rollouts_own_length_when_another_runs_longer(maze_pool):
+    # the batch steps until its longest episode ends; the first rollout's captures must still be one
+    # per state of its own episode, or the fetch scene re-poses the arm by physics instead (issue 23)
+    sp = spec("maze")
+    shorter = 0
+    for seed in range(12):
+        res = rollout(
+            GoalSeeker(sp),
+            sp,
+            maze_pool.get("maze", 2),
+            [1.0, 1.0],
+            np.zeros((0, 8)),
+            start=None,  # random starts: two episodes of different lengths
+            seed=seed,
+            capture=lambda env: env.unwrapped.data.qpos.copy(),
+        )
+        n = int(res.lengths[0])
+        assert res.body_poses.shape == (n + 1, 2)
+        np.testing.assert_allclose(res.body_poses, res.states[0, : n + 1, :2], atol=1e-5)
+        shorter += n < int(res.lengths.max())
+    assert shorter > 0  # the case the cut is for did occur
+
+
 def test_no_box_prompts_a_masked_free_box(maze_pool):
     sp = spec("maze")
     pol = GoalSeeker(sp)

@@ -93,11 +93,21 @@ def blueprint(env: str | None, timeline: str, attention_origin: str = "/attentio
     if "curves" in has:
         right.append(rrb.TimeSeriesView(origin="/curves", name="Curves"))
     if "episodes" in has:
-        right.append(rrb.TimeSeriesView(origin="/eval", name="Per step: cost, success, k"))
+        # one series per recorded episode and kind: a legend of them all would cover the plot (it has no
+        # place outside it); hovering a line names it, and the streams panel lists them
+        right.append(
+            rrb.TimeSeriesView(
+                origin="/eval", name="Per step: cost, success, k", plot_legend=rrb.PlotLegend(visible=False)
+            )
+        )
     tabs = []
     if "attention_prompt" in has:
         # which prompt token (which box) the newest state attends to, step by step, by name
-        tabs.append(rrb.TimeSeriesView(origin="/attention_prompt", name="Attention on the prompt"))
+        tabs.append(
+            rrb.TimeSeriesView(
+                origin="/attention_prompt", name="Attention on the prompt", plot_legend=rrb.PlotLegend(visible=False)
+            )
+        )
     if "attention" in has:
         tabs.append(
             rrb.TensorView(

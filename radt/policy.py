@@ -70,10 +70,18 @@ def checkpoint_dict(model: RADT, cfg_dict, env_name: str, step: int, metrics: di
 def read_checkpoint(path: Path) -> dict:
     """A radt checkpoint file as its dict (format, version and keys checked), or a CheckpointError
     saying what is wrong with it: Policy.from_checkpoint, train.init_from and the tables read it so."""
+    return read_checkpoint_file(path, CHECKPOINT_FORMAT, CHECKPOINT_VERSION, CHECKPOINT_KEYS, "radt", "radt-lab train")
+
+
+def read_checkpoint_file(
+    path, fmt: str, version: int, keys=(), what: str = "radt", writer: str = "radt-lab train"
+) -> dict:
+    """A checkpoint file of format `fmt` and `version` (RADT's, the baselines') as its dict, or a
+    CheckpointError that says what is wrong with it: missing, a broken or foreign pickle, another
+    format or version, lacking one of `keys`. `what` and `writer` name the kind in the messages."""
+    path = Path(path)
     if not path.is_file():
-        raise CheckpointError(
-            f"checkpoint {str(path)!r} does not exist (expected a .pt file written by radt-lab train)"
-        )
+        raise CheckpointError(f"checkpoint {str(path)!r} does not exist (expected a .pt file written by {writer})")
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as e:
@@ -81,7 +89,7 @@ def read_checkpoint(path: Path) -> dict:
         found = re.search(r"Unsupported global: GLOBAL (\S+)", str(e))
         if found:
             raise CheckpointError(
-                f"{path}: not a radt checkpoint: it holds objects other than tensors and plain data "
+                f"{path}: not a {what} checkpoint: it holds objects other than tensors and plain data "
                 f"(a {found.group(1)}), which torch.load(weights_only=True) refuses"
             ) from None
         raise CheckpointError(
@@ -93,14 +101,14 @@ def read_checkpoint(path: Path) -> dict:
             f"{path}: could not be read as a checkpoint ({type(e).__name__}: {why}); "
             "the file may be truncated or corrupt"
         ) from None
-    if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
+    if not isinstance(ckpt, dict) or ckpt.get("format") != fmt:
         got = ckpt.get("format") if isinstance(ckpt, dict) else type(ckpt).__name__
-        raise CheckpointError(f"{path}: not a radt checkpoint (expected 'format': {CHECKPOINT_FORMAT!r}, got {got!r})")
-    if ckpt.get("version") != CHECKPOINT_VERSION:
+        raise CheckpointError(f"{path}: not a {what} checkpoint (expected 'format': {fmt!r}, got {got!r})")
+    if ckpt.get("version") != version:
         raise CheckpointError(
-            f"{path}: checkpoint version {ckpt.get('version')!r}; this radt reads version {CHECKPOINT_VERSION}"
+            f"{path}: {what} checkpoint version {ckpt.get('version')!r}; this radt reads version {version}"
         )
-    missing = [k for k in CHECKPOINT_KEYS if k not in ckpt]
+    missing = [k for k in keys if k not in ckpt]
     if missing:
         raise CheckpointError(f"{path}: checkpoint lacks {missing}")
     return ckpt

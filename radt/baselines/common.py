@@ -32,6 +32,7 @@ from radt.data.dataset import Dataset
 from radt.envs import DEFAULT_BASELINE_ENV
 from radt.evaluate import evaluate_setting, markdown_table, resolve_checkpoint
 from radt.io import torch_save, write_json
+from radt.policy import read_checkpoint_file
 
 CHECKPOINT_FORMAT = "radt-baseline-checkpoint"
 CHECKPOINT_VERSION = 1
@@ -166,26 +167,8 @@ def checkpoint_dict(
 
 
 def read_checkpoint(path: str | Path) -> dict[str, Any]:
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(
-            f"checkpoint {str(path)!r} does not exist (expected a .pt file written by radt-lab baseline train)"
-        )
-    try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:
-        raise ValueError(
-            f"{path}: could not be read as a checkpoint ({type(e).__name__}); the file may be "
-            "truncated or not a torch file"
-        ) from None
-    if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
-        got = ckpt.get("format") if isinstance(ckpt, dict) else type(ckpt).__name__
-        raise ValueError(f"{path}: not a baseline checkpoint (expected 'format': {CHECKPOINT_FORMAT!r}, got {got!r})")
-    if ckpt.get("version") != CHECKPOINT_VERSION:
-        raise ValueError(
-            f"{path}: baseline checkpoint version {ckpt.get('version')!r}; this radt reads version {CHECKPOINT_VERSION}"
-        )
-    return ckpt
+    """A baseline checkpoint file as its dict, or a CheckpointError (a ValueError) saying what is wrong."""
+    return read_checkpoint_file(path, CHECKPOINT_FORMAT, CHECKPOINT_VERSION, (), "baseline", "radt-lab baseline train")
 
 
 def is_baseline_checkpoint(path: str | Path) -> bool:

@@ -273,7 +273,9 @@ def build_parser(prog: str = "radt-lab", description: str = "RADT: the Reach-Avo
 def add_commands(sub) -> None:
     """collect, dataset, train, eval, baseline, table, repair, runs, sweep: one subparser each."""
     from radt.baselines import envs as baseline_envs
-    from radt.envs import DEFAULT_BASELINE_ENV, names
+    from radt.config import PROMPT_SAMPLERS
+    from radt.envs import DEFAULT_BASELINE_ENV, SUITES, names
+    from radt.evaluate import PLANS, PROMPTS
 
     envs = names()  # every --env's choices: the registered environments
 
@@ -310,7 +312,7 @@ def add_commands(sub) -> None:
     ):
         r = dsub.add_parser(name, help=helptext)
         r.add_argument("path")
-        r.add_argument("--sampler", choices=("uniform", "limited", "contour", "path"), default=None)
+        r.add_argument("--sampler", choices=PROMPT_SAMPLERS, default=None)
         r.add_argument("--config", default=None, help="a config YAML whose relabel section to use")
         r.add_argument("overrides", nargs="*", help="key=value overrides, e.g. relabel.w_max=0.2")
         if name == "relabel-stats":
@@ -363,7 +365,7 @@ def add_commands(sub) -> None:
     e.add_argument(
         "--suite",
         default="default",
-        choices=("default", "in_dist"),
+        choices=SUITES,
         help="default: the paper's zero-shot suite (fetch box widths 0.16-0.24, maze 1-20 avoid regions; "
         "cardio its visitation protocol); in_dist: the setting the policy was trained on",
     )
@@ -378,14 +380,14 @@ def add_commands(sub) -> None:
     e.add_argument(
         "--prompt",
         default="task",
-        choices=("task", "z0", "no-avoid"),
+        choices=PROMPTS,
         help="fetch and maze: ablate the prompt (z0: the env's boxes with z = 0; no-avoid: the goal "
         "alone), the cost still counts the env's boxes; stored under its own name",
     )
     e.add_argument(
         "--plan",
         default="none",
-        choices=("none", "graph"),
+        choices=PLANS,
         help="graph (ours, beyond the paper): prompt the policy with waypoints planned over a graph of "
         "the data's states, around the avoid boxes (radt/plan.py)",
     )

@@ -224,8 +224,13 @@ def episode_seeds(eval_seed: int, episodes: int) -> list[int]:
     return [eval_seed * SEED_STRIDE + i for i in range(episodes)]
 
 
+SUITES = ("default", "in_dist")  # the paper's zero-shot suite; the training setting alone
+
+
 def suite_settings(env_name: str, suite: str = "default") -> list[dict]:
     """The reset options of each setting of a suite; `in_dist` is the training setting only."""
+    if suite not in SUITES:
+        raise ValueError(f"suite {suite!r}: expected one of {', '.join(SUITES)}")
     sp = spec(env_name)
     if not sp.suite_key:
         return [{}]  # cardio: the env's own random task (random attractor start, the configured goal)

@@ -32,7 +32,14 @@ def _collect(a):
     from radt.data.dataset import format_info
 
     ds = collect(
-        a.env, steps=a.steps, out=a.out, seed=a.seed, workers=a.workers, overwrite=a.overwrite, impassable=a.impassable
+        a.env,
+        steps=a.steps,
+        out=a.out,
+        seed=a.seed,
+        workers=a.workers,
+        overwrite=a.overwrite,
+        impassable=a.impassable,
+        episode_steps=a.episode_steps,
     )
     print(format_info(ds.info()))
 
@@ -293,6 +300,13 @@ def add_commands(sub) -> None:
         action="store_true",
         help="fetch, maze: collect among solid obstacles, each episode's drawn by the env and kept in "
         "meta.json (Cao et al.'s setting for the baselines, env.impassable=true; not the paper's)",
+    )
+    c.add_argument(
+        "--episode-steps",
+        type=int,
+        default=None,
+        help="steps per episode (default: the env's time limit, maze 300): longer walks, so that hindsight "
+        "goals can lie further along one (with model.context_len; ours)",
     )
     c.set_defaults(fn=_collect)
 

@@ -20,6 +20,11 @@ the regions the env's own reset draws (fetch: one box of the default width; maze
 solid, and their centres are kept in meta.json ("avoid_regions"), which radt.baselines.task reads
 instead of drawing new ones.
 
+`episode_steps` (ours; issue #24): episodes of that many steps instead of the env's max_episode_steps
+(its time limit, e.g. maze's 300), so that hindsight goals can lie further along one walk than an
+episode of the env reaches (a model with `model.context_len` sees a window of such a walk and the
+goal at its end). The dataset says so in its id (`random-1m-ep3000-v0`) and meta.json.
+
 An env whose registry entry says `collection="walk"` (cardiogenesis, as the paper collects it) gets one
 random walk of `steps` steps instead (no resets), split into max_episode_steps-step trajectories
 (appendix C.2). A walk is sequential, so it runs in one process (cardio's 60k steps take seconds).
@@ -47,23 +52,27 @@ def episode_seed(seed: int, episode: int) -> int:
     return int(np.random.SeedSequence(seed, spawn_key=(episode,)).generate_state(1)[0])
 
 
-def dataset_id(env: str, steps: int, impassable: bool = False) -> str:
-    """Minari-style id: radt/fetch/random-2m-v0 (impassable: radt/fetch/random-impassable-2m-v0)."""
+def dataset_id(env: str, steps: int, impassable: bool = False, episode_steps: int | None = None) -> str:
+    """Minari-style id: radt/fetch/random-2m-v0 (impassable: radt/fetch/random-impassable-2m-v0; episodes
+    of another length than the env's: radt/maze/random-1m-ep3000-v0)."""
     if steps % 1_000_000 == 0:
         size = f"{steps // 1_000_000}m"
     elif steps % 1000 == 0:
         size = f"{steps // 1000}k"
     else:
         size = str(steps)
-    return f"radt/{env}/random-{'impassable-' if impassable else ''}{size}-v0"
+    episodes = f"-ep{episode_steps}" if episode_steps else ""
+    return f"radt/{env}/random-{'impassable-' if impassable else ''}{size}{episodes}-v0"
 
 
-def _make_env(name: str, impassable: bool = False):
+def _make_env(name: str, impassable: bool = False, episode_steps: int | None = None):
     # registers radt's own envs in a spawned worker; an env registered elsewhere (a test's) is known
     # only to the process that registered it, so collect it with workers=1
     import radt.envs
 
     kwargs = {"impassable": True} if impassable else {}  # the default env exactly as before the option
+    if episode_steps:
+        kwargs["max_episode_steps"] = int(episode_steps)  # gymnasium's TimeLimit at that length
     return radt.envs.make(name, terminate_on_success=False, disable_env_checker=True, **kwargs)
 
 
@@ -79,10 +88,10 @@ def _regions(env) -> tuple[np.ndarray, float]:
 def _run_shard(args) -> tuple[int, dict[str, np.ndarray]]:
     """Roll out episodes [first, first + count) with uniform random actions (impassable: among the
     solid regions each reset draws, whose centres and sizes come back as "regions", "region_sizes")."""
-    name, seed, first, count, impassable = args
+    name, seed, first, count, impassable, episode_steps = args
     sp = env_spec(name)
-    env = _make_env(name, impassable)
-    T = sp.max_episode_steps
+    env = _make_env(name, impassable, episode_steps)
+    T = episode_steps or sp.max_episode_steps
     states = np.zeros((count, T + 1, sp.state_dim), np.float32)
     actions = np.zeros((count, T, sp.action_dim), np.float32)
     lengths = np.zeros(count, np.int64)
@@ -155,6 +164,7 @@ def collect(
     overwrite: bool = False,
     shard_episodes: int = SHARD_EPISODES,
     impassable: bool = False,
+    episode_steps: int | None = None,
 ) -> Dataset:
     sp = env_spec(env)
     env = sp.name
@@ -168,6 +178,13 @@ def collect(
         raise DatasetError(f"--impassable: {env} has no obstacles to make solid ({' and '.join(solid)} have)")
     if workers < 1:
         raise DatasetError(f"--workers must be >= 1, got {workers}")
+    if episode_steps is not None:
+        if isinstance(episode_steps, bool) or not isinstance(episode_steps, int) or episode_steps < 1:
+            raise DatasetError(f"--episode-steps: {episode_steps!r}; expected an integer >= 1")
+        if env_entry(env).collection == "walk":
+            raise DatasetError(f"--episode-steps: {env} is collected as one walk cut into its episodes")
+        if episode_steps == sp.max_episode_steps:
+            episode_steps = None  # the env's own length: the dataset as it always was
     out = Path(out or f"data/{env}")
     if out.exists() and not overwrite:
         raise DatasetError(f"{out}: already exists; choose another --out or remove it")
@@ -178,14 +195,15 @@ def collect(
     if env_entry(env).collection == "walk":
         arrays = _random_walk(env, steps, seed, bar.update)
     else:
-        arrays = _collect_shards(env, steps, out, seed, workers, bar, shard_episodes, impassable)
+        arrays = _collect_shards(env, steps, out, seed, workers, bar, shard_episodes, impassable, episode_steps)
     bar.close()
     regions = _regions_meta(env, arrays) if impassable else None
     meta = {
         "env": env,
         "env_id": sp.env_id,
         "env_kwargs": {"terminate_on_success": False, **({"impassable": True} if impassable else {})},
-        "dataset_id": dataset_id(env, steps, impassable),
+        "dataset_id": dataset_id(env, steps, impassable, episode_steps),
+        **({"episode_steps": episode_steps} if episode_steps else {}),
         "policy": "uniform-random",
         "seed": seed,
         "requested_steps": steps,
@@ -250,10 +268,18 @@ def _partial_dir(out: Path) -> Path:
 
 
 def _collect_shards(
-    env: str, steps: int, out: Path, seed: int, workers: int, bar, shard_episodes: int, impassable: bool = False
+    env: str,
+    steps: int,
+    out: Path,
+    seed: int,
+    workers: int,
+    bar,
+    shard_episodes: int,
+    impassable: bool = False,
+    episode_steps: int | None = None,
 ) -> dict[str, np.ndarray]:
     sp = env_spec(env)
-    T = sp.max_episode_steps
+    T = episode_steps or sp.max_episode_steps
     n_ep = -(-steps // T)  # whole episodes: at least `steps` transitions
     partial = _partial_dir(out)
     # A shard's episodes depend only on their indices and the seed, not on the total: a collection
@@ -261,6 +287,8 @@ def _collect_shards(
     plan = {"env": env, "seed": seed, "shard_episodes": shard_episodes}
     if impassable:  # only then, so a passable collection's plan is what it always was
         plan["impassable"] = True
+    if episode_steps:
+        plan["episode_steps"] = int(episode_steps)
     partial.mkdir(parents=True, exist_ok=True)
     plan_file = partial / "plan.json"
     if plan_file.exists():
@@ -279,7 +307,7 @@ def _collect_shards(
             shards[first] = f
             bar.update(min(shard_episodes, n_ep - first) * T)
         else:
-            jobs.append((env, seed, first, min(shard_episodes, n_ep - first), impassable))
+            jobs.append((env, seed, first, min(shard_episodes, n_ep - first), impassable, episode_steps))
 
     def save(first, arrays):
         f = partial / f"shard-{first:08d}.npz"

@@ -120,3 +120,21 @@ def test_overwrite_replaces_only_a_dataset(tmp_path):
     ds = tmp_path / "ds"
     collect("cardio", steps=60, out=ds, workers=1, progress=False)
     collect("cardio", steps=90, out=ds, workers=1, progress=False, overwrite=True)  # a dataset: replaced
+
+
+def test_episode_steps_collects_longer_walks_and_says_so(tmp_path):
+    ds = C.collect("maze", steps=1200, out=tmp_path / "long", workers=1, progress=False, episode_steps=600)
+    assert ds.lengths.tolist() == [600, 600] and ds.meta["episode_steps"] == 600
+    assert ds.meta["dataset_id"] == "radt/maze/random-1200-ep600-v0"
+    # one walk: each step follows the last, no reset inside an episode (the ball moves a little a step)
+    jumps = np.linalg.norm(np.diff(ds.states[0, :601, :2], axis=0), axis=-1)
+    assert jumps.max() < 0.2
+    # the env's own length is the ordinary dataset, byte for byte
+    a = C.collect("maze", steps=600, out=tmp_path / "a", workers=1, progress=False, episode_steps=300)
+    b = C.collect("maze", steps=600, out=tmp_path / "b", workers=1, progress=False)
+    assert a.meta["dataset_id"] == b.meta["dataset_id"] and "episode_steps" not in a.meta
+    np.testing.assert_array_equal(a.states, b.states)
+    with pytest.raises(DatasetError, match="episode-steps: 0"):
+        C.collect("maze", steps=600, out=tmp_path / "c", workers=1, progress=False, episode_steps=0)
+    with pytest.raises(DatasetError, match="one walk"):
+        C.collect("cardio", steps=60, out=tmp_path / "d", workers=1, progress=False, episode_steps=10)

@@ -24,7 +24,6 @@ data instead of the goal alone (`radt-lab eval --plan graph`); reported apart fr
 
 from __future__ import annotations
 
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -146,31 +145,6 @@ def protocol_metrics(result: dict[str, Any]) -> dict[str, float]:
     return out
 
 
-def _serial_each(fn: Callable, items) -> list:
-    return [fn(i) for i in items]
-
-
-_STEP_POOL = None
-_STEP_POOL_LOCK = threading.Lock()
-
-
-def _threaded_each(fn: Callable, items) -> list:
-    """fn(i) for each item, in threads (results in order): for envs whose reset and step run mostly
-    outside the GIL (EnvEntry.threaded_step). Each env is its own object, so the episodes are the same
-    bit for bit as stepped one after the other (tests/test_evaluate.py checks it)."""
-    global _STEP_POOL
-    items = list(items)
-    if len(items) < 2:
-        return [fn(i) for i in items]
-    with _STEP_POOL_LOCK:  # the lab's scheduler thread and a caller's may both be the first
-        if _STEP_POOL is None:
-            import os
-            from concurrent.futures import ThreadPoolExecutor
-
-            _STEP_POOL = ThreadPoolExecutor(max_workers=os.cpu_count() or 1, thread_name_prefix="radt-env-step")
-    return list(_STEP_POOL.map(fn, items))
-
-
 class RolloutStopped(Exception):
     """`should_stop()` returned True: the caller (the lab, on a newer drag) abandoned this rollout."""
 
@@ -224,11 +198,9 @@ def rollout(
     inside: list[list[np.ndarray]] = [[] for _ in range(B)]
     lengths = np.full(B, T, np.int64)
     success = np.zeros(B, bool)
-    each = _threaded_each if env_entry(env_name).threaded_step and B > 1 else _serial_each
     infos, tasks = [], []
-    for i, (obs, info) in enumerate(
-        each(lambda i: envs[i].reset(seed=int(seeds[i]), options=opts[i] or None), range(B))
-    ):
+    for i, seed in enumerate(seeds):
+        obs, info = envs[i].reset(seed=int(seed), options=opts[i] or None)
         states[i, 0] = obs
         infos.append(info)
         tasks.append(envs[i].unwrapped.task() if hasattr(envs[i].unwrapped, "task") else {})
@@ -259,15 +231,13 @@ def rollout(
                 attention(t, att, done.copy())
         else:
             act = policy.act(states[:, t])
-        running = [i for i in range(B) if not done[i]]
-        stepped = dict(zip(running, each(lambda i: envs[i].step(act[i]), running)))
         for i in range(B):
             if done[i]:  # a finished episode keeps feeding its last state; it is masked out later
                 states[i, t + 1] = states[i, t]
                 if captured is not None and i in captured:
                     captured[i].append(captured[i][-1])
                 continue
-            obs, _, terminated, truncated, info = stepped[i]
+            obs, _, terminated, truncated, info = envs[i].step(act[i])
             actions[i, t] = act[i]
             states[i, t + 1] = obs
             costs[i, t] = info["cost"]

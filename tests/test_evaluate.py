@@ -222,28 +222,3 @@ def test_bad_prompt_and_cardio_protocol_prompt_are_refused():
         E.evaluate(StandStill(), "maze", prompt="z1")
     with pytest.raises(ValueError, match="cardio protocol"):
         E.evaluate(StandStill(), "cardio", prompt="no-avoid")
-
-
-class Wobble:
-    """Actions that depend on the state (so a step taken from the wrong env would show)."""
-
-    def reset(self, goal, boxes, box_mask=None, z=1):
-        self.goal = np.asarray(goal)
-
-    def act(self, states, return_attention=False):
-        return np.clip(np.sin(7.0 * states[:, :4]) + 3.0 * (self.goal[:, :4] - states[:, :4]), -1, 1).astype(np.float32)
-
-
-def test_threaded_env_steps_give_the_same_episodes_as_serial_ones(monkeypatch):
-    # fetch's envs are reset and stepped in threads (EnvEntry.threaded_step: MuJoCo runs outside the
-    # GIL); each env is its own object, so every array must equal the one-after-the-other run's
-    from radt.envs import entry, make
-
-    assert entry("fetch").threaded_step
-    seeds = E.episode_seeds(0, 3)
-    opts = [{"box_width": 0.16}, {"box_width": 0.2, "start_state": [1.3, 0.7, 0.5]}, {"box_width": 0.16}]
-    threaded = E.rollout(Wobble(), "fetch", seeds, opts, max_steps=12, envs=[make("fetch") for _ in seeds])
-    monkeypatch.setattr(E, "_threaded_each", E._serial_each)
-    serial = E.rollout(Wobble(), "fetch", seeds, opts, max_steps=12, envs=[make("fetch") for _ in seeds])
-    for name in ("states", "actions", "costs", "lengths", "success", "goal", "boxes"):
-        np.testing.assert_array_equal(getattr(threaded, name), getattr(serial, name), err_msg=name)

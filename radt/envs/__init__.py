@@ -145,9 +145,6 @@ class EnvEntry:
     # "circles" n circle centres; "": no baseline runs on this env
     baseline_regions: str = ""
     paper_table: PaperTable | None = None  # the paper's table for this env, if it has one
-    # the env's reset and step spend most of their time in C code that releases the GIL (MuJoCo's
-    # mj_step): radt.evaluate.rollout then resets and steps a batch's envs in threads, one per core
-    threaded_step: bool = False
 
     @property
     def name(self) -> str:

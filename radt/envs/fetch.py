@@ -71,7 +71,6 @@ ENTRY = register(
         paper_table=PAPER_TABLE,
         entry_point="radt.envs.fetch_obstacle:FetchReachObstacleEnv",
         paper_sampler="contour",  # appendix C: the hull nooks of the gripper's paths
-        threaded_step=True,  # FetchReach's 20 physics substeps a step are ~70% of it, outside the GIL
         baseline_regions="box",
         # the arm's meshes off the MuJoCo model, the env's own avoid-box geoms left out (each prompt's
         # boxes are drawn instead); the camera in metres, FetchReach's world frame

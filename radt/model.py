@@ -637,7 +637,10 @@ class RADT(nn.Module):
 
     # -- incremental decoding (rollouts) --------------------------------------------------------
 
-    @torch.no_grad()
+    # inference_mode, not no_grad: a rollout step is ~50 small ops, and skipping autograd's version
+    # counters saves ~8% of Policy.act (benchmarks/NOTES.md); the cache's tensors are inference tensors,
+    # so whatever writes into them does it in inference mode too (Policy.retarget)
+    @torch.inference_mode()
     def start(self, goal, boxes, box_mask, z) -> KVCache:
         """Run the prompt tokens of B episodes; returns the cache that `step` continues."""
         tokens, valid = self._embed_prompt(goal, boxes, box_mask, z)
@@ -657,7 +660,7 @@ class RADT(nn.Module):
         self._decode(cache, tokens, valid, return_attention=False)
         return cache
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def step(self, cache: KVCache, state, timestep, prev_action=None, return_attention: bool = False):
         """Feed s_t (and a_{t-1} after the first step) of every episode; read the heads at s_t.
 

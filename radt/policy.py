@@ -321,15 +321,16 @@ class Policy:
             raise PromptError(
                 f"goal: expected {self._cache.batch_size} rows, one per running episode, got {goal.shape[0]}"
             )
-        for cache in (self._cache, self._contrast):
-            if cache is None:
-                continue
-            fresh = self.model.start(torch.tensor(goal, device=self.device), cache.boxes, cache.box_mask, cache.z)
-            P = cache.n_prompt
-            for store, new in ((cache.keys, fresh.keys), (cache.values, fresh.values)):
-                for layer, buf in enumerate(store):
-                    buf[:, :, :P] = new[layer][:, :, :P]
-            cache.goal = fresh.goal
+        with torch.inference_mode():  # the caches hold inference tensors (RADT.start / step)
+            for cache in (self._cache, self._contrast):
+                if cache is None:
+                    continue
+                fresh = self.model.start(torch.tensor(goal, device=self.device), cache.boxes, cache.box_mask, cache.z)
+                P = cache.n_prompt
+                for store, new in ((cache.keys, fresh.keys), (cache.values, fresh.values)):
+                    for layer, buf in enumerate(store):
+                        buf[:, :, :P] = new[layer][:, :, :P]
+                cache.goal = fresh.goal
 
     def _guided(self, out: dict, flipped: dict) -> dict:
         """z-guidance (model.z_guidance): x + w (x - x with z flipped), on the logits, the bins' logits

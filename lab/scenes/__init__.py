@@ -559,6 +559,7 @@ class GizmoScene(EnvScene):
         for extra in self.paths[len(states) :]:
             extra.visible = False
         self.shown = np.asarray(states[0, : int(lengths[0]) + 1])
+        self._shown_gen = getattr(self, "_shown_gen", 0) + 1  # a new path: the agent is placed afresh
         if self.task is not None and self.task.start is None:
             self.place_start(None)  # each rollout drew its start: mark the first one's
         self.prepare_agent(self.shown, body_poses)
@@ -594,7 +595,11 @@ class GizmoScene(EnvScene):
         if getattr(self, "shown", None) is None:
             return 0
         t = int(np.clip(t, 0, len(self.shown) - 1))
+        placed = (getattr(self, "_shown_gen", 0), t)
+        if getattr(self, "_placed", None) == placed:  # already there (the step slider echoing our own write)
+            return t
         self.place_agent(t, self.shown[t])
+        self._placed = placed
         return t
 
     def prepare_agent(self, states: np.ndarray, body_poses=None) -> None:

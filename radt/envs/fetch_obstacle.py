@@ -25,6 +25,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 from gymnasium_robotics.envs.fetch.reach import MujocoFetchReachEnv
+from gymnasium_robotics.envs.fetch.fetch_env import MujocoFetchEnv
 
 from radt import boxes as _boxes
 from radt.envs import _task
@@ -79,6 +80,17 @@ class _FetchReachScene(MujocoFetchReachEnv):
         self.box_geom_ids = [self._model_names.geom_name2id[f"radt:avoid_box{i}"] for i in range(DRAWN_BOXES)]
         self.box_body_ids = [int(self.model.geom_bodyid[g]) for g in self.box_geom_ids]
         self._settled: dict[bytes, tuple[mujoco.MjData, np.ndarray]] = {}  # move_gripper's, per target
+        # what FetchReach's step looks up by name or by a loop over the model on every step, found once:
+        # the blocked fingers' qpos addresses (_step_callback) and each weld's (mocap, body) (_set_action)
+        fingers = [
+            mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, f"robot0:{s}_gripper_finger_joint") for s in "lr"
+        ]
+        self._blocked_qpos = self.model.jnt_qposadr[fingers].copy()
+        self._welds = []
+        for eq_type, a, b in zip(self.model.eq_type, self.model.eq_obj1id, self.model.eq_obj2id):
+            if eq_type == mujoco.mjtEq.mjEQ_WELD:  # as mujoco_utils.reset_mocap2body_xpos pairs them
+                mocap = self.model.body_mocapid[a]
+                self._welds.append((mocap, b) if mocap != -1 else (self.model.body_mocapid[b], a))
 
     def generate_mujoco_observations(self):
         """FetchReach's own observation parts, read the same way but for the fingers: FetchReach looks
@@ -93,6 +105,26 @@ class _FetchReachScene(MujocoFetchReachEnv):
         gripper_vel = self.data.qvel[dof_adr] * dt
         empty = np.zeros(0)
         return grip_pos, empty, empty, gripper_state, empty, empty, empty, grip_velp, gripper_vel
+
+    def _step_callback(self):
+        """MujocoFetchEnv's: FetchReach holds both fingers at 0 every step, the same writes by address."""
+        if self.block_gripper:
+            self.data.qpos[self._blocked_qpos] = 0.0
+            mujoco.mj_forward(self.model, self.data)
+
+    def _set_action(self, action):
+        """MujocoFetchEnv's: the base's scaled action, the actuators', and the mocap moved by the action
+        from the welded body's pose (mujoco_utils.mocap_set_action), with the welds found at set-up."""
+        action = super(MujocoFetchEnv, self)._set_action(action)  # BaseFetchEnv's: clipped, scaled
+        self._utils.ctrl_set_action(self.model, self.data, action)
+        n = self.model.nmocap
+        if n > 0:
+            delta = action[: n * 7].reshape(n, 7)
+            for mocap, body in self._welds:
+                self.data.mocap_pos[mocap][:] = self.data.xpos[body]
+                self.data.mocap_quat[mocap][:] = self.data.xquat[body]
+            self.data.mocap_pos[:] = self.data.mocap_pos + delta[:, :3]
+            self.data.mocap_quat[:] = self.data.mocap_quat + delta[:, 3:]
 
     def show_boxes(self, centres: np.ndarray, half_sizes: np.ndarray, solid: bool = False) -> None:
         """Place the first DRAWN_BOXES (x, y, z) boxes in the scene and hide the other geoms; with

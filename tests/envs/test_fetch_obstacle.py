@@ -188,3 +188,30 @@ def test_box_in_the_scene_and_passable(env):
         x.append(s[0])
     assert max(costs) == 1.0 and costs[-1] == 0.0
     assert x[-1] > centre[0] + 0.08
+
+
+def test_step_parts_are_fetchreachs_own(monkeypatch):
+    """The scene's faster _step_callback and _set_action (addresses and welds found once) give the same
+    episodes as MujocoFetchEnv's own methods, bit for bit."""
+    from gymnasium_robotics.envs.fetch.fetch_env import MujocoFetchEnv
+
+    from radt.envs import make
+    from radt.envs.fetch_obstacle import _FetchReachScene
+
+    def episode():
+        e = make("fetch")
+        try:
+            rng = np.random.default_rng(3)
+            out = [e.reset(seed=4, options={"start_state": START})[0]]
+            out += [e.step(rng.uniform(-1, 1, 4).astype(np.float32))[0] for _ in range(25)]
+            return np.stack(out), e.unwrapped._fetch.data.mocap_quat.copy()
+        finally:
+            e.close()
+
+    ours = episode()
+    monkeypatch.setattr(_FetchReachScene, "_step_callback", MujocoFetchEnv._step_callback)
+    monkeypatch.setattr(_FetchReachScene, "_set_action", MujocoFetchEnv._set_action)
+    theirs = episode()
+    np.testing.assert_array_equal(ours[0], theirs[0])
+    np.testing.assert_array_equal(ours[1], theirs[1])
+    assert np.ptp(ours[0][:, :3], axis=0).max() > 0.05  # the arm moved: the actions were applied

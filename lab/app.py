@@ -29,6 +29,7 @@ asks for the impossible, and what the policy does with it is worth seeing.
 from __future__ import annotations
 
 import copy
+import functools
 from collections import Counter
 import threading
 import time
@@ -107,6 +108,16 @@ MAX_RECORDINGS = 50  # recording pairs one tab may open
 
 
 # ----------------------------------------------------------------------------------- session
+PLAN_GRAPH_FILE = "plan-graph.npz"  # beside a checkpoint: the data graph its Plan waypoints box plans over
+
+
+@functools.lru_cache(maxsize=4)
+def _plan_graph(path: str, mtime: float):
+    from radt.plan import read_graph
+
+    return read_graph(path)
+
+
 class Session:
     """One browser tab: its scene, prompt (lab/prompt.py), GUI (lab/gui.py), policy copy, place in
     the lab's RolloutScheduler (lab/scheduler.py) and recording (lab/recording.py). It takes the
@@ -276,6 +287,7 @@ class Session:
                 adelta=adelta,
                 t_request=self._t_edit or time.perf_counter(),
                 counterfactuals=self.shows_counterfactuals(),
+                plan=bool(self.gui.plan_box.value) and self.plan_graph_path() is not None,
             )
             self._t_edit = None
             return self.worker.submit(job)
@@ -299,6 +311,30 @@ class Session:
         box, for a RADT policy (a baseline reads no z, and a goal-only prompt has fewer regions than
         its state holds)."""
         return bool(self.gui.counterfactual_box.value) and has_attention(self.policy)
+
+    def plan_graph_path(self) -> Path | None:
+        """The plan graph shipped beside this tab's checkpoint (plan-graph.npz, radt.plan.write_graph),
+        for the Plan waypoints box; None where there is none (a discrete env, a run without one)."""
+        if self.checkpoint_path is None or self.scene.spec.discrete:
+            return None
+        path = Path(self.checkpoint_path).parent / PLAN_GRAPH_FILE
+        return path if path.is_file() else None
+
+    def make_planner(self):
+        """A fresh radt.plan.WaypointPlanner over this tab's plan graph (called on the scheduler's thread
+        for a planned batch; the graph file is read once per process)."""
+        from radt.plan import WaypointPlanner
+
+        path = self.plan_graph_path()
+        if path is None:
+            raise ValueError("Plan waypoints: no plan-graph.npz beside this checkpoint (radt.plan.write_graph)")
+        graph = _plan_graph(str(path), path.stat().st_mtime)
+        if tuple(graph.dims) != tuple(self.scene.spec.box_dims):
+            raise ValueError(
+                f"Plan waypoints: {path} is a graph over dims {list(graph.dims)}, this env's boxes constrain "
+                f"{list(self.scene.spec.box_dims)}: another env's graph"
+            )
+        return WaypointPlanner(graph, self.scene.spec)
 
     def rollout_requests(self, job: Job) -> list[Request]:
         """This tab's part of a batch (called on the scheduler's thread): its rollout, then the
@@ -324,6 +360,7 @@ class Session:
         with self.client.atomic():
             self.scene.show_rollouts(res.states, res.lengths, res.costs, body_poses=res.body_poses)
             self.scene.show_counterfactuals(others)
+            self.scene.show_plan(res.plan_path)
             if self.result is None:  # the tab's first rollout: frame the task with its path (later, the user's camera)
                 self.scene.set_camera(self.client.camera)
         t_sent = time.perf_counter()
@@ -394,6 +431,7 @@ class Session:
                 self.say([f"{problem} {keeps}"])
                 return False, f"{problem} {keeps}"
             self.policy, self.checkpoint_path, self.problem = policy, Path(path), ""
+            self.gui.plan_box.disabled = self.plan_graph_path() is None  # that checkpoint's own graph, if any
             if has_attention(policy):  # a baseline has no adelta: the slider keeps its value, disabled
                 self.gui.adelta.value = float(policy.adelta)
             self.gui.show_policy()

@@ -99,6 +99,15 @@ class TabGui:
                 hint="also roll out the same start and seed under the other z and under the goal alone (no avoid "
                 "token), in the same batch, drawn as ghost paths",
             )
+            # ours, beyond the paper (radt.plan): shown where a plan graph ships beside the checkpoint
+            self.plan_box = gui.add_checkbox(
+                "Plan waypoints",
+                initial_value=False,
+                disabled=tab.plan_graph_path() is None,
+                hint="ours, beyond the paper: prompt the policy with waypoints planned over a graph of the "
+                "data's own states, around the avoid boxes (radt/plan.py; the plan-graph.npz beside the "
+                "checkpoint), drawn as small spheres",
+            )
             self.run_button = gui.add_button("Run rollout")
             self.reseed_button = gui.add_button("New seed")
         with gui.add_folder("View"):
@@ -148,7 +157,15 @@ class TabGui:
         self.random_start.on_update(
             from_user(lambda ev: setattr(self.start_text, "disabled", bool(self.random_start.value)))
         )
-        for h in (self.z_box, self.adelta, self.random_start, self.seed, self.n_rollouts, self.counterfactual_box):
+        for h in (
+            self.z_box,
+            self.adelta,
+            self.random_start,
+            self.seed,
+            self.n_rollouts,
+            self.counterfactual_box,
+            self.plan_box,
+        ):
             h.on_update(from_user(lambda ev: tab.request_rollout()))
         self.view_buttons.on_click(
             lambda ev: tab.scene.set_camera(ev.client.camera, str(ev.target.value)) if ev.client is not None else None

@@ -45,6 +45,7 @@ class RolloutResult:
     last_attention: np.ndarray | None = None  # (L, H, K) the newest step's row over every key
     last_tokens: list[str] = field(default_factory=list)  # K labels
     body_poses: np.ndarray | None = None  # (T+1, n, 7) what `capture` returned per state of rollout 0
+    plan_path: np.ndarray | None = None  # (P, k) rollout 0's planned route in the box dims (a planner's), else None
     # RbSL: per rollout, the share of its steps where the recovery actor was switched in (else None)
     switched: np.ndarray | None = None  # (R,) float
     prompt: str = "task"  # which prompt ran: the tab's own ("task") or a counterfactual's (Request.label)
@@ -251,10 +252,13 @@ def run_batch(
     requests: list[Request],
     should_stop: Callable[[], bool] | None = None,
     max_steps: int | None = None,
+    planner=None,
 ) -> list[RolloutResult]:
     """Every request's rollouts as one batch through radt.evaluate.rollout (the one stepping loop):
     the policy decodes all episodes of all requests at once, each episode with its own prompt (goal,
-    boxes, z), so that several tabs cost one forward pass a step. Returns one result per request."""
+    boxes, z), so that several tabs cost one forward pass a step. Returns one result per request.
+    `planner` (radt.plan.WaypointPlanner): every episode follows its planned waypoints; each result's
+    `plan_path` is its first rollout's route."""
     if not requests or any(len(r.envs) < 1 for r in requests):
         raise ValueError("run_batch: need at least one request, each with at least one environment")
     d = spec.state_dim
@@ -325,6 +329,7 @@ def run_batch(
         envs=envs,
         should_stop=should_stop,
         capture=(lambda i, env: cap[i](env) if i in cap else None) if cap else None,
+        planner=planner,
     )
     for j in range(len(requests)):
         if newest[j] is not None:  # the newest step's row over every key, with the request's own tokens
@@ -376,6 +381,7 @@ def run_batch(
                 body_poses=_own_states(ro.captured.get(f), ro.lengths[f]) if ro.captured is not None else None,
                 switched=switched,
                 prompt=r.label,
+                plan_path=None if ro.plan is None else np.asarray(ro.plan["paths"][f], np.float32),
             )
         )
     return out

@@ -32,6 +32,7 @@ class Job:
     adelta: float
     t_request: float  # time.perf_counter() when the prompt changed (the drag's end)
     counterfactuals: bool = False  # also roll out the first rollout under the other prompts (same batch)
+    plan: bool = False  # prompt with waypoints planned over the data (radt.plan; ours), batched apart
 
 
 class TabQueue:
@@ -148,8 +149,9 @@ class RolloutScheduler:
 
     @staticmethod
     def _key(q: TabQueue, job) -> tuple:
-        """Jobs with the same key share a batch: the same checkpoint at the same adelta."""
-        return (str(q.session.checkpoint_path), float(job.adelta))
+        """Jobs with the same key share a batch: the same checkpoint at the same adelta, planned or not
+        (a batch's rollouts all follow one planner's waypoints, or none)."""
+        return (str(q.session.checkpoint_path), float(job.adelta), bool(job.plan))
 
     def absorbs(self, group: list, step: int, steps: int) -> bool:
         """Whether the batch of `group`, about to take step `step` of at most `steps`, should stop and
@@ -225,7 +227,8 @@ class RolloutScheduler:
                 return True
             return False
 
-        results = run_batch(policy, sp, requests, should_stop=should_stop)
+        planner = group[0][0].session.make_planner() if group[0][2].plan else None
+        results = run_batch(policy, sp, requests, should_stop=should_stop, planner=planner)
         at = 0
         for (q, gen, job), part in zip(group, parts):
             mine, at = results[at : at + len(part)], at + len(part)

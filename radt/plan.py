@@ -301,20 +301,34 @@ def graph_for(
     graph = None
     if path is not None and path.exists():
         try:
-            with np.load(path) as z:
-                graph = DataGraph.from_npz(z)
-        except (OSError, ValueError, KeyError):  # a file cut short or another format: rebuilt below
+            graph = read_graph(path)
+        except PlanError:  # a file cut short or another format: rebuilt below
             graph = None
     if graph is None:
         graph = build_graph(dataset.states, dataset.lengths, spec.box_dims, cfg.n_nodes, cfg.hops, cfg.clearance)
         if path is not None:
-            from radt.io import atomic_write
-
-            buf = io.BytesIO()
-            np.savez(buf, **graph.to_npz())
-            atomic_write(path, lambda f: f.write(buf.getvalue()))
+            write_graph(graph, path)
     _GRAPHS[key] = graph
     return graph
+
+
+def write_graph(graph: DataGraph, path: str | Path) -> Path:
+    """The graph as an .npz file, written atomically (a cache beside a run's evaluations, or the file
+    shipped beside a checkpoint for the lab: radt/checkpoints/<env>/plan-graph.npz)."""
+    from radt.io import atomic_write
+
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **graph.to_npz())
+    return atomic_write(Path(path), lambda f: f.write(buf.getvalue()))
+
+
+def read_graph(path: str | Path) -> DataGraph:
+    """A graph written by write_graph, or a PlanError naming the file and what is wrong with it."""
+    try:
+        with np.load(path) as z:
+            return DataGraph.from_npz(z)
+    except (OSError, ValueError, KeyError, EOFError) as e:
+        raise PlanError(f"{path}: not a plan graph file ({type(e).__name__}: {e})") from None
 
 
 # -- shortest paths that keep out of the boxes ----------------------------------------------------

@@ -4,7 +4,8 @@
 
 Runs `radt-lab eval RUN --suite default` (the paper's zero-shot suite) and writes, next to the
 checkpoint in radt/checkpoints/<env>/: model.pt, eval.json, eval.md and MODEL_CARD.md (config,
-dataset, steps, wall time, the selection, and the evaluation table with the command that made it).
+dataset, steps, wall time, the selection, and the evaluation table with the command that made it), and
+for a continuous state plan-graph.npz (the data graph the lab's Plan waypoints box plans over).
 For fetch and maze the card also holds the prompt ablations (`--prompt z0`, `--prompt no-avoid`).
 """
 
@@ -150,7 +151,12 @@ def main(argv=None) -> int:
     shutil.copyfile(source, dest / "model.pt")
     write_json(dest / "eval.json", result)
     (dest / "eval.md").write_text(table + "\n")
-    meta = Dataset.load(cfg["data"]["path"]).meta
+    dataset = Dataset.load(cfg["data"]["path"])
+    meta = dataset.meta
+    if not sp.discrete:  # the lab's Plan waypoints box plans over the training data's graph (radt.plan)
+        from radt.plan import PlanConfig, graph_for, write_graph
+
+        write_graph(graph_for(dataset, sp, PlanConfig()), dest / "plan-graph.npz")
     evals, trains = list(rd.read_metrics("eval")), list(rd.read_metrics("train"))
     curve = curve_table(evals, sp.mnc_scale)
     last = trains[-1] if trains else {}

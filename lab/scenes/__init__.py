@@ -36,6 +36,7 @@ AGENT_COLOR = (255, 200, 40)
 START_COLOR = (45, 55, 80)
 # the counterfactuals' ghost paths (lab.rollout.counterfactuals), by the prompt that drew them
 GHOST_COLORS = {"z = 0": (205, 130, 20), "z = 1": (205, 130, 20), "no avoid token": (150, 60, 215)}
+PLAN_COLOR = (20, 150, 140)  # the planned waypoints (Plan waypoints, radt.plan; ours)
 GHOST_NAMES = {"z = 0": "z = 0", "z = 1": "z = 1", "no avoid token": "goal alone"}
 
 DEFAULTS_FILE = Path(__file__).with_name("defaults.json")  # written by scripts/lab_defaults.py
@@ -285,6 +286,9 @@ class EnvScene:
 
     def default_task(self) -> Task:
         raise NotImplementedError
+
+    def show_plan(self, points) -> None:
+        """A planned route to draw (lab.rollout.RolloutResult.plan_path); nothing by default."""
 
     def new_box(self, task: Task) -> tuple[np.ndarray, np.ndarray]:
         """Centre and size of a box added by the user: between the start (or the workspace's middle)
@@ -589,6 +593,25 @@ class GizmoScene(EnvScene):
         for key, h in self.ghosts.items():
             if key not in drawn:
                 h.visible = False
+
+    def show_plan(self, points: np.ndarray | None) -> None:
+        """The first rollout's planned route (P, k) in native coordinates (lab.rollout.RolloutResult's
+        plan_path) as small points joined by a thin line; None hides it."""
+        handles = getattr(self, "_plan_handles", None)
+        if points is None or len(points) == 0:
+            for h in handles or ():
+                h.visible = False
+            return
+        xyz = self.to_world(np.asarray(points, np.float64)).astype(np.float32)
+        size = 0.6 * self.path_thickness
+        dots = self.scene.add_point_cloud(
+            "/rollout/plan/waypoints", points=xyz, colors=PLAN_COLOR, point_size=size, point_shape="circle"
+        )
+        segs = np.stack([xyz[:-1], xyz[1:]], axis=1) if len(xyz) > 1 else np.zeros((0, 2, 3), np.float32)
+        line = self.scene.add_line_segments(
+            "/rollout/plan/route", points=segs, colors=PLAN_COLOR, thickness=0.3 * self.path_thickness
+        )
+        self._plan_handles = (dots, line)
 
     def show_step(self, t: int) -> int:
         """Put the agent at step t of the first rollout shown; returns the step actually shown."""

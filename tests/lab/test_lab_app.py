@@ -449,3 +449,42 @@ def test_attention_panel_and_full_map(checkpoints, tmp_path):
         client.close()
     finally:
         lab.stop()
+
+
+def test_plan_waypoints_box_plans_over_the_graph_beside_the_checkpoint(checkpoints, tmp_path):
+    # ours (radt.plan): with a plan-graph.npz beside the checkpoint the box is enabled, a ticked box
+    # re-plans the rollout through the data graph and the route is drawn; without one it stays disabled
+    import shutil
+
+    from radt.data.collect import collect
+    from radt.plan import PlanConfig, graph_for, write_graph
+
+    ckpt = tmp_path / "maze" / "model.pt"
+    ckpt.parent.mkdir()
+    shutil.copy(checkpoints["maze"], ckpt)
+    data = collect("maze", steps=6000, out=tmp_path / "data", workers=1, progress=False)
+    write_graph(graph_for(data, spec("maze"), PlanConfig(n_nodes=200)), ckpt.parent / "plan-graph.npz")
+    lab = LabServer("maze", checkpoint=ckpt, port=0, recordings_root=tmp_path / "rec")
+    plain = LabServer("maze", checkpoint=checkpoints["maze"], port=0, recordings_root=tmp_path / "rec2")
+    try:
+        client, s = connect(lab)
+        assert s.wait(1, 120) is not None and s.result.plan_path is None  # off by default: RADT's own rollout
+        assert not s.gui.plan_box.disabled
+        gen = s.worker.generation
+        client.set_gui(s.gui.plan_box, True)
+        wait_until(lambda: s.worker.generation > gen, what="the planned rollout's request")
+        res = s.wait(s.worker.generation, 120)
+        assert res is not None and res.plan_path is not None and res.plan_path.shape[1] == 2
+        np.testing.assert_allclose(res.plan_path[-1], s.prompt.task.goal, atol=1e-5)  # the route ends at the goal
+        dots, _ = s.scene._plan_handles
+        assert dots.visible and len(dots.points) == len(res.plan_path)
+        client.set_gui(s.gui.plan_box, False)
+        wait_until(lambda: s.result is not res and s.result.plan_path is None, what="the unplanned rollout")
+        assert not s.scene._plan_handles[0].visible
+        client.close()
+        c2, s2 = connect(plain)
+        assert s2.gui.plan_box.disabled and s2.plan_graph_path() is None  # no graph beside that checkpoint
+        c2.close()
+    finally:
+        lab.stop()
+        plain.stop()

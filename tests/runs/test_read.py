@@ -2,6 +2,7 @@
 real short training, marked slow)."""
 
 import json
+import os
 import struct
 
 import numpy as np
@@ -203,7 +204,11 @@ def test_curves_carry_the_system_figures_a_train_line_logs(tmp_path):
     lines = list(runs.iter_metrics(run / "metrics.jsonl"))
     figures = runs.system_figures("cpu")
     assert figures["rss_mb"] > 10 and "gpu_mem_mb" not in figures  # a CPU run has no GPU memory
-    sum(i * i for i in range(200_000))  # some CPU time in this window
+    # CPU time in this window, until the process's own clock (ticks of 10 ms) has moved: a fixed amount
+    # of work could be counted as no tick on a loaded machine
+    t0 = sum(os.times()[:2])
+    while sum(os.times()[:2]) - t0 < 0.03:
+        sum(i * i for i in range(20_000))
     busy = runs.system_figures("cpu")
     assert 0 < busy["cpu_percent"] < 100 * 64
     lines[1].update(figures)

@@ -456,6 +456,12 @@ def _error_callback(name: str):
             self.errors[str(trial)] = line = _trial_error_line(trial)
             print(f"sweep {name}: trial {trial} failed: {line}", file=sys.stderr, flush=True)
 
+        def on_step_begin(self, iteration, trials, **info):
+            # a Ctrl-C or SIGTERM that landed while Ray's C++ wait checked the signals became an
+            # "interrupted" status there and no KeyboardInterrupt here: the latch keeps it (_interrupt)
+            if _was_signalled():  # by reference: Tune pickles its callbacks, and an Event holds a lock
+                raise KeyboardInterrupt("signal received during a Ray call")
+
     return TrialErrors()
 
 
@@ -549,10 +555,12 @@ def run_sweep(
     )
     set_aside_tune_state(folder)  # never restored: see there
     errors = _error_callback(spec.name)
-    # SIGTERM ends the sweep as Ctrl-C does (Ray's own handler would exit without marking the trials)
-    old_term = (
-        signal.signal(signal.SIGTERM, _interrupt) if threading.current_thread() is threading.main_thread() else None
-    )
+    # SIGTERM ends the sweep as Ctrl-C does (Ray's own handler would exit without marking the trials), and
+    # both are latched: a KeyboardInterrupt raised while Ray's C++ code polls the signals is swallowed there
+    _SIGNALLED.clear()
+    main = threading.current_thread() is threading.main_thread()
+    old_term = signal.signal(signal.SIGTERM, _interrupt) if main else None
+    old_int = signal.signal(signal.SIGINT, _interrupt) if main else None
     interrupted = True
     try:
         scheduler, extra = None, {}
@@ -593,6 +601,8 @@ def run_sweep(
             ray.shutdown()  # the trial workers end here, so what still says running did not finish
         if old_term is not None:
             signal.signal(signal.SIGTERM, old_term)
+        if old_int is not None:
+            signal.signal(signal.SIGINT, old_int)
         if interrupted:
             _mark_left_running(folder, "interrupted", "the sweep's driver ended before this trial did")
         else:
@@ -606,5 +616,13 @@ def run_sweep(
     return folder
 
 
+_SIGNALLED = threading.Event()  # a Ctrl-C or SIGTERM reached the driver during this sweep
+
+
 def _interrupt(signum, frame):
+    _SIGNALLED.set()
     raise KeyboardInterrupt(f"signal {signum}")
+
+
+def _was_signalled() -> bool:
+    return _SIGNALLED.is_set()

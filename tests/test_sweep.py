@@ -444,3 +444,22 @@ def test_ctrl_c_or_sigterm_marks_the_cut_off_trial_interrupted(tiny_maze, tmp_pa
     for dump in ("*** SIG", "Fatal Python error", "Traceback (most recent call last)", "Stack (most recent call"):
         assert dump not in err, err[-3000:]
     assert runs.state_of(trial) == "interrupted"
+
+
+def test_a_signal_swallowed_inside_a_ray_call_still_stops_the_sweep():
+    # Ray's C++ wait polls the signals and turns a KeyboardInterrupt into a status, so one Ctrl-C can
+    # vanish there (the flaky Ctrl-C test above ran its sweep to the end): the driver's handler latches
+    # it, and the sweep's Tune callback raises it at the next step of Tune's loop
+    pytest.importorskip("ray.tune")
+    from radt import sweep
+
+    cb = sweep._error_callback("tiny")
+    sweep._SIGNALLED.clear()
+    cb.on_step_begin(0, [])  # nothing signalled: nothing raised
+    try:
+        sweep._interrupt(signal.SIGINT, None)
+    except KeyboardInterrupt:
+        pass  # as Ray's signal check swallows it
+    with pytest.raises(KeyboardInterrupt):
+        cb.on_step_begin(1, [])
+    sweep._SIGNALLED.clear()

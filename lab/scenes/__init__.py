@@ -335,6 +335,9 @@ class GizmoScene(EnvScene):
         self.box_labels: dict[str, object] = {}  # box name -> its label in the scene
         self.paths: list = []
         self.ghosts: dict[str, object] = {}  # counterfactual label -> its ghost path
+        self._plan_handles: tuple = ()  # the planned route's points and line, once drawn
+        self._shown_gen = 0  # which rollout's path is shown (show_rollouts counts them)
+        self._placed: tuple | None = None  # (that count, step) the agent was last placed at
         self.start_marker = None
         self.task: Task | None = None
         self._on_edit: Callable | None = None
@@ -563,7 +566,7 @@ class GizmoScene(EnvScene):
         for extra in self.paths[len(states) :]:
             extra.visible = False
         self.shown = np.asarray(states[0, : int(lengths[0]) + 1])
-        self._shown_gen = getattr(self, "_shown_gen", 0) + 1  # a new path: the agent is placed afresh
+        self._shown_gen += 1  # a new path: the agent is placed afresh
         if self.task is not None and self.task.start is None:
             self.place_start(None)  # each rollout drew its start: mark the first one's
         self.prepare_agent(self.shown, body_poses)
@@ -597,9 +600,8 @@ class GizmoScene(EnvScene):
     def show_plan(self, points: np.ndarray | None) -> None:
         """The first rollout's planned route (P, k) in native coordinates (lab.rollout.RolloutResult's
         plan_path) as small points joined by a thin line; None hides it."""
-        handles = getattr(self, "_plan_handles", None)
         if points is None or len(points) == 0:
-            for h in handles or ():
+            for h in self._plan_handles:
                 h.visible = False
             return
         xyz = self.to_world(np.asarray(points, np.float64)).astype(np.float32)
@@ -618,8 +620,8 @@ class GizmoScene(EnvScene):
         if getattr(self, "shown", None) is None:
             return 0
         t = int(np.clip(t, 0, len(self.shown) - 1))
-        placed = (getattr(self, "_shown_gen", 0), t)
-        if getattr(self, "_placed", None) == placed:  # already there (the step slider echoing our own write)
+        placed = (self._shown_gen, t)
+        if self._placed == placed:  # already there (the step slider echoing our own write)
             return t
         self.place_agent(t, self.shown[t])
         self._placed = placed

@@ -38,8 +38,12 @@ from radt.envs import episode_seeds, names as env_names, spec as env_spec, suite
 FETCH_WIDTHS = _fetch.SPEC.suite_values  # the paper's Table 1 widths (the spec is their home)
 MAZE_COUNTS = _maze.SPEC.suite_values  # Table 2's counts, and on to 20
 CARDIO = _cardio.SPEC.name  # the env the visitation protocol (paper 4.3) is written for
-CARDIO_STARTS = ("000000000000000", "010111111010011", "000010010100000")
+CARDIO_STARTS = ("000000000000000", "010111111010011", "000010010100000")  # the paper's three scenarios
 CARDIO_GOALS = ("fhf", "fhf_bmp2")
+# where the protocol starts: the paper's three starts, or every stable attractor of the network (the
+# env's own evaluation starts), to find the scenarios a given policy poses (whether its goal-only
+# trajectories all pass one state, as the paper's Scenario 1 presumes)
+CARDIO_START_SETS = ("paper", "attractors")
 
 
 class PolicyLike(Protocol):
@@ -494,13 +498,20 @@ def evaluate(
     on_rollouts: Callable | None = None,
     prompt: str = "task",
     planner=None,
+    starts: str = "paper",
 ) -> dict[str, Any]:
     """Run a suite; returns the metrics JSON (settings in order, mean +- std over evaluation seeds).
-    `prompt` (PROMPTS) ablates the prompt of the fetch and maze suites; `planner` prompts waypoints."""
+    `prompt` (PROMPTS) ablates the prompt of the fetch and maze suites; `planner` prompts waypoints;
+    `starts` (CARDIO_START_SETS) is where the cardio protocol starts."""
     name = env_spec(env_name).name
     prompt_args(name, prompt)  # a bad value fails before any rollout
+    if starts not in CARDIO_START_SETS:
+        raise ValueError(f"starts: {starts!r}; expected one of {CARDIO_START_SETS}")
+    visitation = env_entry(name).protocol == "visitation" and suite != "in_dist"
+    if starts != "paper" and not visitation:
+        raise ValueError(f"starts: {starts!r} applies to the cardio protocol only (env {name}, suite {suite})")
     t0 = time.time()
-    if env_entry(name).protocol == "visitation" and suite != "in_dist":
+    if visitation:
         if prompt != "task":
             raise ValueError(
                 f"prompt: {prompt!r}; the cardio protocol prompts with and without its avoid "
@@ -509,7 +520,9 @@ def evaluate(
         if planner is not None:
             raise ValueError("planner: the cardio protocol picks its own prompts; use --suite in_dist")
         episodes = max(episodes, 200)  # the paper's protocol: 200 episodes per phase
-        result = cardio_protocol(policy, episodes=episodes, seeds=seeds, on_rollouts=on_rollouts)
+        result = cardio_protocol(
+            policy, episodes=episodes, seeds=seeds, on_rollouts=on_rollouts, starts=cardio_starts(starts)
+        )
     else:
         result = {
             "settings": [
@@ -520,6 +533,8 @@ def evaluate(
     result.update(
         env=name, suite=suite, prompt=prompt, episodes=episodes, seeds=list(seeds), seconds=round(time.time() - t0, 2)
     )
+    if visitation:
+        result["starts"] = starts
     return result
 
 
@@ -557,6 +572,17 @@ def _length_stats(ro: Rollouts) -> dict[str, float]:
         "collapsed_length_mean": float(collapsed.mean()),
         "collapsed_length_std": float(collapsed.std()),
     }
+
+
+def cardio_starts(which: str = "paper") -> tuple[str, ...]:
+    """The protocol's start states: the paper's three, or every stable attractor (CARDIO_START_SETS)."""
+    if which == "paper":
+        return CARDIO_STARTS
+    if which == "attractors":
+        from radt.envs.cardiogenesis import fixed_points, state_to_string
+
+        return tuple(state_to_string(s) for s in fixed_points())
+    raise ValueError(f"starts: {which!r}; expected one of {CARDIO_START_SETS}")
 
 
 def cardio_protocol(

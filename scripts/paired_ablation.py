@@ -95,11 +95,20 @@ def main(argv=None) -> int:
         default="env",
         help="env: the evaluator's circles (default); on-path: one circle on the goal-only path (maze)",
     )
+    ap.add_argument(
+        "--z-guidance",
+        type=float,
+        default=None,
+        metavar="W",
+        help="decode the avoid prompts with z-guidance W (model.z_guidance; default: the checkpoint's own)",
+    )
     ap.add_argument("--json", default=None, help="also write the figures here")
     ap.add_argument("--plot", default=None, help="maze: draw the episodes the circle prompt changed most (PNG)")
     a = ap.parse_args(argv)
     ckpt, run_dir = resolve_checkpoint(a.target)
     policy = Policy.from_checkpoint(ckpt)
+    if a.z_guidance is not None:
+        policy.z_guidance = a.z_guidance
     env = policy.spec.name
     if not policy.spec.suite_key:
         raise SystemExit(f"{env}: no avoid regions drawn by the env to ablate (fetch and maze only)")
@@ -136,6 +145,7 @@ def main(argv=None) -> int:
         "checkpoint": str(ckpt),
         "step": policy.step,
         "setting": setting,
+        "z_guidance": policy.z_guidance,
         "episodes": len(kept),
         "mnc": figures["mnc"],
         "success_rate": figures["success_rate"],

@@ -217,6 +217,30 @@ def test_prompt_ablations_change_the_prompt_and_not_the_cost(prompt):
     assert res["mnc"] == 1.0 and res["success_rate"] == 0.0
 
 
+def test_protocol_from_every_attractor_starts_each_stable_state_once():
+    """--starts attractors: the network's stable attractors, the paper's three among them; the goal's
+    own attractor is a note, every other one a scenario, and the result says which starts it used."""
+    from radt.envs.cardiogenesis import GOALS
+
+    starts = E.cardio_starts("attractors")
+    assert len(set(starts)) == len(starts) and set(E.CARDIO_STARTS) <= set(starts)
+    assert set(GOALS.values()) <= set(starts)  # both goals are attractors too: notes, not scenarios
+    res = E.evaluate(AlwaysFlip(), "cardio", episodes=1, starts="attractors")
+    assert res["starts"] == "attractors" and res["episodes"] == 200
+    rows = res["scenarios"]
+    assert [(r["goal"], r["start"]) for r in rows] == [(g, s) for g in E.CARDIO_GOALS for s in starts]
+    assert sum("note" in r for r in rows) == sum(GOALS[g] in starts for g in E.CARDIO_GOALS)
+
+
+def test_protocol_starts_are_checked_and_belong_to_cardio():
+    with pytest.raises(ValueError, match="'every'.*expected one of"):
+        E.evaluate(AlwaysFlip(), "cardio", starts="every")
+    with pytest.raises(ValueError, match="cardio protocol only"):
+        E.evaluate(StandStill(), "maze", starts="attractors")
+    with pytest.raises(ValueError, match="cardio protocol only"):
+        E.evaluate(AlwaysFlip(), "cardio", suite="in_dist", starts="attractors")
+
+
 def test_bad_prompt_and_cardio_protocol_prompt_are_refused():
     with pytest.raises(ValueError, match="'z1'.*expected one of"):
         E.evaluate(StandStill(), "maze", prompt="z1")

@@ -148,10 +148,10 @@ def _eval(a):
     from radt.cli.evaluate import run
 
     if is_baseline_checkpoint(a.target):  # a baseline run: evaluated on the one setting it was trained for
-        if a.prompt != "task" or a.record or a.plan != "none":
+        if a.prompt != "task" or a.record or a.plan != "none" or a.starts != "paper":
             raise ValueError(
-                f"{a.target}: a baseline has no prompt to ablate or plan and no recording; "
-                "drop --prompt/--record/--plan"
+                f"{a.target}: a baseline has no prompt to ablate or plan, no recording and no cardio "
+                "protocol; drop --prompt/--record/--plan/--starts"
             )
         if a.suite != "in_dist":
             print("note: a baseline is retrained per setting; evaluating the one it was trained for", file=sys.stderr)
@@ -169,6 +169,7 @@ def _eval(a):
         prompt=a.prompt,
         plan=a.plan,
         plan_data=a.plan_data,
+        starts=a.starts,
     )
 
 
@@ -282,7 +283,7 @@ def add_commands(sub) -> None:
     from radt.baselines import envs as baseline_envs
     from radt.config import PROMPT_SAMPLERS
     from radt.envs import DEFAULT_BASELINE_ENV, SUITES, names
-    from radt.evaluate import PLANS, PROMPTS
+    from radt.evaluate import CARDIO_START_SETS, PLANS, PROMPTS
 
     envs = names()  # every --env's choices: the registered environments
 
@@ -410,6 +411,13 @@ def add_commands(sub) -> None:
         default=None,
         metavar="DATA",
         help="with --plan graph: the dataset to plan over (default: the one the policy was trained on)",
+    )
+    e.add_argument(
+        "--starts",
+        default="paper",
+        choices=CARDIO_START_SETS,
+        help="cardio: where the visitation protocol starts: the paper's three states, or every stable "
+        "attractor of the network (which scenarios this policy poses); stored under its own name",
     )
     e.add_argument(
         "--record",

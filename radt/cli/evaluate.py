@@ -31,6 +31,7 @@ def run(
     prompt: str = "task",
     plan: str = "none",
     plan_data: str | Path | None = None,
+    starts: str = "paper",
 ) -> dict[str, Any]:
     """Evaluate, store metrics JSON and the markdown table in the run's eval/ folder, print the table.
     A prompt ablation (`prompt` other than "task") and a planned evaluation (`plan` "graph": waypoints
@@ -52,6 +53,7 @@ def run(
         f"{suite}-{ckpt.stem}"
         + ("" if prompt == "task" else f"-{prompt}")
         + ("" if plan == "none" else f"-plan-{plan}")
+        + ("" if starts == "paper" else f"-{starts}")
     )
     recorder, on_rollouts = None, None
     if record:
@@ -78,6 +80,7 @@ def run(
             on_rollouts=_Counting(on_rollouts, bar),
             prompt=prompt,
             planner=planner,
+            starts=starts,
         )
     finally:
         bar.close()

@@ -39,6 +39,31 @@ def test_prompts_share_their_episodes_and_the_evaluator_agrees(tmp_path, one_tor
 
 
 @pytest.mark.skipif(not CKPT.exists(), reason="no shipped maze checkpoint")
+def test_z_guidance_decodes_the_avoid_prompts_only(tmp_path, one_torch_thread):
+    """--z-guidance W: the task prompt decoded as `radt-lab eval` would with model.z_guidance W; the
+    goal-only prompt has no avoid token to flip, so its episodes are the unguided ones."""
+    from radt.evaluate import evaluate_setting
+    from radt.policy import Policy
+
+    runs = {}
+    for w in ("0", "2"):
+        out = tmp_path / f"paired-{w}.json"
+        assert (
+            _script().main([str(CKPT), "--seeds", "0", "--episodes", "3", "--z-guidance", w, "--json", str(out)]) == 0
+        )
+        runs[w] = json.loads(out.read_text())
+    assert runs["2"]["z_guidance"] == 2.0 and runs["0"]["z_guidance"] == 0.0
+    assert runs["2"]["per_episode"]["no-avoid"] == runs["0"]["per_episode"]["no-avoid"]
+    assert runs["2"]["per_episode"]["task"] != runs["0"]["per_episode"]["task"]  # the guided episodes moved
+    policy = Policy.from_checkpoint(CKPT)
+    policy.z_guidance = 2.0
+    s = evaluate_setting(policy, "maze", {"n_avoid": 1}, episodes=3, seeds=[0])
+    assert np.isclose(s["mnc"], runs["2"]["mnc"]["task"]) and np.isclose(
+        s["success_rate"], runs["2"]["success_rate"]["task"]
+    )
+
+
+@pytest.mark.skipif(not CKPT.exists(), reason="no shipped maze checkpoint")
 def test_on_path_placement_puts_the_circle_on_the_goal_only_path(tmp_path, one_torch_thread):
     """Each kept episode's circle lies on its own goal-only path: that replay crosses it in every episode."""
     out = tmp_path / "paired.json"

@@ -335,6 +335,21 @@ def _settle(values: np.ndarray, k: int) -> np.ndarray:
     return out
 
 
+def next_state_distribution(state, action: int, k: int = 10) -> np.ndarray:
+    """(2^15,) float64: the exact distribution of the state after one env step from `state` with the
+    gene flip `action` (the flip, then k asynchronous updates, each of a uniformly drawn gene), index
+    order as ALL_STATES. Says how often the dynamics alone put a trajectory in a given state."""
+    a = int(action)
+    if not 0 <= a < N_GENES:
+        raise ValueError(f"action {action!r}: expected a gene index in [0, {N_GENES})")
+    k = _task.check_count(k, "k")
+    p = np.zeros(N_STATES)
+    p[state_to_index(_bits(state, "state")) ^ (1 << a)] = 1.0
+    for _ in range(k):  # one update: the mass of each state moves to its row of _UPDATE, 1/15 per gene
+        p = sum(np.bincount(_UPDATE[g], weights=p, minlength=N_STATES) for g in range(N_GENES)) / N_GENES
+    return p
+
+
 def reach_avoid_optimum(start, goal, avoid_states=(), horizon: int = 30, k: int = 10) -> dict:
     """The best policy's probability of reaching `goal` from `start` within `horizon` steps without
     ever being in an avoid state after a step (the start itself does not count: it cannot be avoided,

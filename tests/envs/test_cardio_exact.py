@@ -2,7 +2,18 @@
 
 import numpy as np
 
-from radt.envs.cardiogenesis import ALL_STATES, GOALS, CardiogenesisEnv, reach_avoid_optimum, state_to_string, steps_to
+import pytest
+
+from radt.envs.cardiogenesis import (
+    ALL_STATES,
+    GOALS,
+    CardiogenesisEnv,
+    next_state_distribution,
+    reach_avoid_optimum,
+    state_to_index,
+    state_to_string,
+    steps_to,
+)
 
 START = "000000000000000"
 
@@ -19,6 +30,23 @@ def test_one_step_optimum_matches_sampled_env_steps():
             hits += env.step(a)[2]
         rng_hits.append(hits / 400)
     assert abs(max(rng_hits) - exact) < 0.06, (max(rng_hits), exact)
+
+
+def test_next_state_distribution_matches_sampled_env_steps():
+    """The exact one-step distribution against 2,000 env steps of the same flip from the same start."""
+    env = CardiogenesisEnv(goal="fhf", terminate_on_success=False)
+    for a in (4, 11):
+        p = next_state_distribution(START, a)
+        assert p.shape == (len(ALL_STATES),) and abs(p.sum() - 1) < 1e-9 and (p >= 0).all()
+        counts = np.zeros(len(ALL_STATES))
+        for ep in range(2000):
+            env.reset(seed=ep, options={"start_state": START})
+            counts[state_to_index(env.step(a)[0])] += 1
+        top = np.argsort(-p)[:3]
+        np.testing.assert_allclose(counts[top] / 2000, p[top], atol=0.04)
+        assert counts[p == 0].sum() == 0  # no sampled step lands where the exact one says it cannot
+    with pytest.raises(ValueError, match="gene index"):
+        next_state_distribution(START, 15)
 
 
 def test_avoiding_never_beats_reaching_and_more_steps_never_hurt():

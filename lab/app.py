@@ -5,7 +5,7 @@
     server.stop()
 
 Every browser tab is a `Session` with its own scene (client.scene), GUI (lab/gui.py), prompt
-(lab/prompt.py) and copy of the policy (adelta is a per-tab setting). Dragging the goal or a box
+(lab/prompt.py) and copy of the policy (adelta and z-guidance are per-tab settings). Dragging the goal or a box
 changes the prompt; when the drag ends, the lab's one RolloutScheduler (lab/scheduler.py) rolls the
 policy out (several stochastic-start rollouts at once if asked; the jobs of every tab on the same
 checkpoint in one batch) and the tab draws the paths with cost, MNC and success. Rollouts never run on viser's event loop; a new request bumps the tab's
@@ -273,18 +273,20 @@ class Session:
             except PromptError as e:
                 self._not_run(str(e))
                 return 0
-            inputs = self.gui.read_rollout_inputs(self.policy.adelta)
+            inputs = self.gui.read_rollout_inputs(self.policy.adelta, self.trained_z_guidance())
             if inputs.notes:
                 self.say(list(inputs.notes.values()))
             self.gui.show_queued(self.worker.generation + 1, inputs.n, inputs.seed)
-            # a baseline has no adelta: one value, so that its tabs' jobs always share a batch
-            adelta = inputs.adelta if has_attention(self.policy) else 0.0
+            # a baseline has no adelta and no z to flip: one value each, so that its tabs' jobs share a batch
+            radt = has_attention(self.policy)
+            adelta = inputs.adelta if radt else 0.0
             job = Job(
                 task=t,
                 seed=inputs.seed,
                 n=inputs.n,
                 random_start=random_start,
                 adelta=adelta,
+                z_guidance=inputs.z_guidance if radt else 0.0,
                 t_request=self._t_edit or time.perf_counter(),
                 counterfactuals=self.shows_counterfactuals(),
                 plan=bool(self.gui.plan_box.value) and self.plan_graph_path() is not None,
@@ -311,6 +313,12 @@ class Session:
         box, for a RADT policy (a baseline reads no z, and a goal-only prompt has fewer regions than
         its state holds)."""
         return bool(self.gui.counterfactual_box.value) and has_attention(self.policy)
+
+    def trained_z_guidance(self) -> float:
+        """The z-guidance this tab's checkpoint was shipped with (model.z_guidance; 0 for the paper's
+        decoding and for a baseline): the slider's value on loading it, and what a bad value falls back to."""
+        model = getattr(self.policy, "model", None)
+        return float(getattr(getattr(model, "cfg", None), "z_guidance", 0.0) or 0.0)
 
     def plan_graph_path(self) -> Path | None:
         """The plan graph shipped beside this tab's checkpoint (plan-graph.npz, radt.plan.write_graph),
@@ -432,8 +440,9 @@ class Session:
                 return False, f"{problem} {keeps}"
             self.policy, self.checkpoint_path, self.problem = policy, Path(path), ""
             self.gui.plan_box.disabled = self.plan_graph_path() is None  # that checkpoint's own graph, if any
-            if has_attention(policy):  # a baseline has no adelta: the slider keeps its value, disabled
+            if has_attention(policy):  # a baseline has no adelta: the sliders keep their values, disabled
                 self.gui.adelta.value = float(policy.adelta)
+                self.gui.z_guidance.value = self.trained_z_guidance()
             self.gui.show_policy()
             self.say([])
         log(f"client {self.client.client_id}: now prompting {path} ({policy_label(policy)})")

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from lab.prompt import ADELTA_RANGE, MAX_ROLLOUTS, RolloutInputs, bounded_text, check_inputs
+from lab.prompt import ADELTA_RANGE, MAX_ROLLOUTS, Z_GUIDANCE_RANGE, RolloutInputs, bounded_text, check_inputs
 from lab.rollout import has_attention, policy_label
 from lab.scenes import (
     GHOST_COLORS,
@@ -67,6 +67,15 @@ class TabGui:
             a0 = float(tab.policy.adelta) if tab.policy is not None else 0.0
             self.adelta = gui.add_slider(
                 "adelta", min=ADELTA_RANGE[0], max=ADELTA_RANGE[1], step=0.1, initial_value=a0, hint=ADELTA_HINT
+            )
+            w0 = float(getattr(tab.policy, "z_guidance", 0.0) or 0.0)
+            self.z_guidance = gui.add_slider(
+                "z-guidance",
+                min=Z_GUIDANCE_RANGE[0],
+                max=Z_GUIDANCE_RANGE[1],
+                step=0.5,
+                initial_value=w0,
+                hint=Z_GUIDANCE_HINT,
             )
             start = task.start if task.start is not None else task.goal
             self.start_text = gui.add_text("Start", initial_value=scene.format_point(start))
@@ -160,6 +169,7 @@ class TabGui:
         for h in (
             self.z_box,
             self.adelta,
+            self.z_guidance,
             self.random_start,
             self.seed,
             self.n_rollouts,
@@ -206,7 +216,10 @@ class TabGui:
         """What the prompt's fields mean for the tab's policy: a baseline reads neither z nor adelta,
         so they are disabled, and say so, rather than looking as if they changed something."""
         b = self.baseline()
-        self.z_box.disabled = self.adelta.disabled = b is not None
+        self.z_box.disabled = self.adelta.disabled = self.z_guidance.disabled = b is not None
+        self.z_guidance.hint = (
+            Z_GUIDANCE_HINT if b is None else f"does nothing here: a {b.name} baseline has no avoid token z to flip"
+        )
         self.z_box.hint = Z_HINT if b is None else f"does nothing here: a {b.name} baseline has no avoid token z"
         self.adelta.hint = (
             ADELTA_HINT
@@ -253,14 +266,22 @@ class TabGui:
     def show_status(self) -> None:
         self.status.content = self.status_text()
 
-    def read_rollout_inputs(self, trained_adelta: float) -> RolloutInputs:
-        """Seed, rollout count and adelta for a job (lab.prompt.check_inputs); a replaced value is
-        shown back in its field."""
-        inputs = check_inputs(self.seed.value, self.n_rollouts.value, self.adelta.value, trained_adelta)
+    def read_rollout_inputs(self, trained_adelta: float, trained_z_guidance: float = 0.0) -> RolloutInputs:
+        """Seed, rollout count, adelta and z-guidance for a job (lab.prompt.check_inputs); a replaced
+        value is shown back in its field."""
+        inputs = check_inputs(
+            self.seed.value,
+            self.n_rollouts.value,
+            self.adelta.value,
+            trained_adelta,
+            self.z_guidance.value,
+            trained_z_guidance,
+        )
         for field, handle, value in (
             ("seed", self.seed, inputs.seed),
             ("n", self.n_rollouts, inputs.n),
             ("adelta", self.adelta, inputs.adelta),
+            ("z_guidance", self.z_guidance, inputs.z_guidance),
         ):
             if field in inputs.notes:
                 handle.value = value
@@ -456,6 +477,11 @@ class TabGui:
 
 Z_HINT = "the avoid success token; 0 asks for a trajectory through a box"
 ADELTA_HINT = "attention boost on the prompt tokens"
+Z_GUIDANCE_HINT = (
+    "ours, beyond the paper: decode each rollout with an avoid box also with z flipped and act on "
+    "x + w (x - x flipped), pushing away from what z = 0 would do (0: the paper's decoding; the "
+    "checkpoint's own value is the default)"
+)
 
 
 def swatch(c) -> str:

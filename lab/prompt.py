@@ -5,7 +5,7 @@ candidates from it; a candidate becomes the prompt only through `take`, which ch
 (lab.scenes.check_task) and leaves the prompt as it was when the check refuses. Every box keeps a
 name while others come and go: its gizmo and its GUI folder are found by that name, so a box removed
 mid-drag is never confused with the one that took its index. `check_inputs` reads the seed, rollout
-count and adelta fields. No viser here: the tab (lab/app.py) draws what this accepts.
+count, adelta and z-guidance fields. No viser here: the tab (lab/app.py) draws what this accepts.
 """
 
 from __future__ import annotations
@@ -23,6 +23,8 @@ MAX_ROLLOUTS = 8  # stochastic-start rollouts one prompt may ask for at once
 # 20 MB paste costs what a short one does.
 MAX_TEXT = 200
 ADELTA_RANGE = (0.0, 5.0)  # the attention boost the tab offers
+# z-guidance (model.z_guidance, ours): x + w (x - x with z flipped); past 4 maze's SR falls fast
+Z_GUIDANCE_RANGE = (0.0, 4.0)
 
 
 class PromptEditor:
@@ -120,19 +122,23 @@ def bounded_text(text, what: str, limit: int = MAX_TEXT) -> str:
 
 @dataclass
 class RolloutInputs:
-    """The rollout fields as a job can take them. `notes`, by field ("seed", "n", "adelta"): why that
-    field's value was replaced; the tab shows the replacement in the field and the note on the page."""
+    """The rollout fields as a job can take them. `notes`, by field ("seed", "n", "adelta",
+    "z_guidance"): why that field's value was replaced; the tab shows the replacement in the field and
+    the note on the page."""
 
     seed: int
     n: int
     adelta: float
     notes: dict[str, str]
+    z_guidance: float = 0.0
 
 
-def check_inputs(seed, n, adelta, trained_adelta: float) -> RolloutInputs:
-    """Seed, rollout count and adelta as typed, clamped or refused: a value the rollout cannot take
-    is replaced here, where it was typed, instead of failing on the scheduler's thread. A refused
-    adelta falls back to `trained_adelta` (the policy's own)."""
+def check_inputs(
+    seed, n, adelta, trained_adelta: float, z_guidance=0.0, trained_z_guidance: float = 0.0
+) -> RolloutInputs:
+    """Seed, rollout count, adelta and z-guidance as typed, clamped or refused: a value the rollout
+    cannot take is replaced here, where it was typed, instead of failing on the scheduler's thread. A
+    refused adelta or z-guidance falls back to the policy's own (`trained_adelta`, `trained_z_guidance`)."""
     notes = {}
     typed_seed = seed
     try:
@@ -147,10 +153,20 @@ def check_inputs(seed, n, adelta, trained_adelta: float) -> RolloutInputs:
     if not 1 <= n <= MAX_ROLLOUTS:
         notes["n"] = f"Rollouts {typed_n!r}: expected 1..{MAX_ROLLOUTS}; clamped"
         n = int(np.clip(n, 1, MAX_ROLLOUTS))
-    lo, hi = ADELTA_RANGE
-    a = float(adelta)
-    if not (np.isfinite(a) and lo <= a <= hi):
-        keep = float(trained_adelta) if np.isfinite(trained_adelta) else 0.0
-        notes["adelta"] = f"adelta {adelta!r}: expected a number in [{lo:g}, {hi:g}]; kept {keep:g}"
-        a = keep
-    return RolloutInputs(seed, n, a, notes)
+    a = _in_range(adelta, ADELTA_RANGE, trained_adelta, "adelta", "adelta", notes)
+    w = _in_range(z_guidance, Z_GUIDANCE_RANGE, trained_z_guidance, "z_guidance", "z-guidance", notes)
+    return RolloutInputs(seed, n, a, notes, w)
+
+
+def _in_range(value, bounds: tuple[float, float], fallback: float, field: str, label: str, notes: dict) -> float:
+    """`value` as a float within `bounds`; else `fallback` (0 when it is not finite either), noted."""
+    lo, hi = bounds
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        x = float("nan")
+    if np.isfinite(x) and lo <= x <= hi:
+        return x
+    keep = float(fallback) if np.isfinite(fallback) and lo <= float(fallback) <= hi else 0.0
+    notes[field] = f"{label} {value!r}: expected a number in [{lo:g}, {hi:g}]; kept {keep:g}"
+    return keep

@@ -68,7 +68,7 @@ class BaselinePolicy:
     the lab reads from a RADT Policy, so that the scheduler, the tab and its GUI take either.
 
     A baseline is an MLP on an augmented state: it has no attention (`has_attention`; act() is never
-    asked for it), no adelta (the attribute is only a slot the scheduler writes, read by nothing) and
+    asked for it), no adelta or z-guidance (attributes only as slots the scheduler writes, read by nothing) and
     no z (reset takes it and ignores it). Its state holds exactly `regions` avoid regions, so the tab
     checks a prompt's box count before a job (lab.scenes.check_fits_policy). For RbSL, every act()'s
     `last_switched` is kept per step (`switch_log`) for the share of steps the recovery actor ran."""
@@ -83,7 +83,7 @@ class BaselinePolicy:
         self.task = inner.task
         self.spec = inner.spec
         self.config = getattr(inner, "config", {}) or {}
-        self.adelta = 0.0
+        self.adelta = self.z_guidance = 0.0  # slots the scheduler writes; a baseline reads neither
         self.last_k = None  # RADT's avoid-awareness output; an MLP has none
         self.switch_log: list[np.ndarray] = []
 

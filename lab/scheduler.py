@@ -33,6 +33,7 @@ class Job:
     t_request: float  # time.perf_counter() when the prompt changed (the drag's end)
     counterfactuals: bool = False  # also roll out the first rollout under the other prompts (same batch)
     plan: bool = False  # prompt with waypoints planned over the data (radt.plan; ours), batched apart
+    z_guidance: float = 0.0  # model.z_guidance for this job's decoding (ours); jobs share a batch only at one value
 
 
 class TabQueue:
@@ -149,9 +150,10 @@ class RolloutScheduler:
 
     @staticmethod
     def _key(q: TabQueue, job) -> tuple:
-        """Jobs with the same key share a batch: the same checkpoint at the same adelta, planned or not
-        (a batch's rollouts all follow one planner's waypoints, or none)."""
-        return (str(q.session.checkpoint_path), float(job.adelta), bool(job.plan))
+        """Jobs with the same key share a batch: the same checkpoint at the same adelta and z-guidance
+        (one policy decodes the batch), planned or not (a batch's rollouts all follow one planner's
+        waypoints, or none)."""
+        return (str(q.session.checkpoint_path), float(job.adelta), float(job.z_guidance), bool(job.plan))
 
     def absorbs(self, group: list, step: int, steps: int) -> bool:
         """Whether the batch of `group`, about to take step `step` of at most `steps`, should stop and
@@ -211,6 +213,7 @@ class RolloutScheduler:
 
         policy = group[0][0].session.policy
         policy.adelta = group[0][2].adelta
+        policy.z_guidance = group[0][2].z_guidance  # read at reset: run_batch resets the policy first
         parts = [list(q.session.rollout_requests(job)) for q, _, job in group]
         requests = [r for part in parts for r in part]
         self.batches.append(len(group))

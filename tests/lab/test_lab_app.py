@@ -5,7 +5,7 @@ import urllib.request
 
 import numpy as np
 import pytest
-from lab_helpers import GoalSeeker, checkpoints, wait_until  # noqa: F401 - fixture
+from lab_helpers import GoalSeeker, checkpoints, make_checkpoint, wait_until  # noqa: F401 - fixture
 from viser_client import FakeViserClient
 
 from lab.app import LabServer
@@ -92,9 +92,34 @@ def test_box_drag_and_tabs_keep_their_own_prompt(checkpoints, tmp_path):
         c2.set_gui(s2.gui.adelta, 3.0)
         wait_until(lambda: s2.worker.finished >= 2, what="tab 2's rollout")
         assert s2.policy.adelta == 3.0 and s1.policy.adelta == 1.0
+        # and z-guidance: the slider starts at the checkpoint's own (0 here), the tab's policy decodes
+        # its next rollout with the new value, and the other tab's keeps its own
+        assert s2.gui.z_guidance.value == 0.0 and s2.policy.z_guidance == 0.0
+        c2.set_gui(s2.gui.z_guidance, 2.0)
+        wait_until(lambda: s2.worker.finished >= 3, what="tab 2's guided rollout")
+        assert s2.policy.z_guidance == 2.0 and s1.policy.z_guidance == 0.0
+        assert s2.policy._contrast is not None  # the z-flipped decoding ran beside it
         c1.close()
         c2.close()
         wait_until(lambda: not lab.sessions, what="sessions to close")
+    finally:
+        lab.stop()
+
+
+def test_z_guidance_slider_starts_at_the_checkpoints_own_and_refuses_nonsense(tmp_path):
+    """A checkpoint shipped with model.z_guidance (as the cardio one is) opens with its value on the
+    slider; a value outside the slider's range is set back to it, and the page says why."""
+    ckpt = make_checkpoint("cardio", tmp_path / "guided.pt", z_guidance=1.5)
+    lab = LabServer("cardio", checkpoint=ckpt, port=0, recordings_root=tmp_path)
+    try:
+        c, s = connect(lab)
+        assert s.wait(1, 60) is not None
+        assert s.gui.z_guidance.value == 1.5 and s.policy.z_guidance == 1.5
+        c.set_gui(s.gui.z_guidance, 7.0)
+        wait_until(lambda: "z-guidance 7.0" in s.gui.status.content, what="z-guidance refused")
+        wait_until(lambda: s.worker.finished >= 2, what="the rollout at the kept value")
+        assert s.gui.z_guidance.value == 1.5 and s.policy.z_guidance == 1.5
+        c.close()
     finally:
         lab.stop()
 

@@ -133,6 +133,7 @@ def test_the_lab_serves_a_baseline_and_a_wrong_box_count_is_a_message(baseline_r
         assert f"`{ckpt}` · WGCSL baseline, step 2" in status and "reads no z" in status
         assert "a baseline MLP has no attention" in s.gui.attention_md.content
         assert s.gui.adelta.disabled and s.gui.z_box.disabled and "does nothing here" in s.gui.adelta.hint
+        assert s.gui.z_guidance.disabled and "no avoid token z to flip" in s.gui.z_guidance.hint
         client.set_gui(s.gui.full_map_button, True)
         wait_until(lambda: "has no map to show" in s.gui.status.content, what="the full map's refusal")
         assert s.gui.full_map is None
@@ -233,6 +234,7 @@ def test_a_radt_tab_switches_to_a_baseline_run_and_back(baseline_runs, checkpoin
         res = s.wait(gen, 60)
         assert res is not None and res.prompt_attention is not None
         assert not s.gui.adelta.disabled and not s.gui.z_box.disabled and s.gui.adelta.value == 1.0
+        assert not s.gui.z_guidance.disabled and s.gui.z_guidance.value == 0.0  # the tiny RADT's own
         wait_until(lambda: "`box[0]`" in s.gui.attention_md.content, what="the attention table")
         client.close()
     finally:

@@ -59,6 +59,16 @@ def test_rollout_fields_are_clamped_or_refused_with_a_note():
     assert check_inputs("x", float("inf"), 9.0, trained_adelta=float("nan")).adelta == 0.0
 
 
+def test_z_guidance_field_is_kept_in_range_or_falls_back_to_the_checkpoints():
+    ok = check_inputs(0, 1, 1.0, 1.0, z_guidance=2.5, trained_z_guidance=1.0)
+    assert ok.z_guidance == 2.5 and ok.notes == {}
+    for typed in (float("nan"), -0.5, 4.5, "x"):
+        bad = check_inputs(0, 1, 1.0, 1.0, z_guidance=typed, trained_z_guidance=1.0)
+        assert bad.z_guidance == 1.0 and list(bad.notes) == ["z_guidance"]
+        assert bad.notes["z_guidance"] == f"z-guidance {typed!r}: expected a number in [0, 4]; kept 1"
+    assert check_inputs(0, 1, 1.0, 1.0, z_guidance=9.0, trained_z_guidance=float("nan")).z_guidance == 0.0
+
+
 def test_typed_text_longer_than_a_point_is_refused_unread():
     import time
 

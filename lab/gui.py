@@ -68,13 +68,12 @@ class TabGui:
             self.adelta = gui.add_slider(
                 "adelta", min=ADELTA_RANGE[0], max=ADELTA_RANGE[1], step=0.1, initial_value=a0, hint=ADELTA_HINT
             )
-            w0 = float(getattr(tab.policy, "z_guidance", 0.0) or 0.0)
             self.z_guidance = gui.add_slider(
                 "z-guidance",
                 min=Z_GUIDANCE_RANGE[0],
                 max=Z_GUIDANCE_RANGE[1],
                 step=0.5,
-                initial_value=w0,
+                initial_value=tab.trained_z_guidance(),
                 hint=Z_GUIDANCE_HINT,
             )
             start = task.start if task.start is not None else task.goal

@@ -505,8 +505,7 @@ def evaluate(
     `starts` (CARDIO_START_SETS) is where the cardio protocol starts."""
     name = env_spec(env_name).name
     prompt_args(name, prompt)  # a bad value fails before any rollout
-    if starts not in CARDIO_START_SETS:
-        raise ValueError(f"starts: {starts!r}; expected one of {CARDIO_START_SETS}")
+    start_states = cardio_starts(starts)  # a bad value fails here, before any rollout
     visitation = env_entry(name).protocol == "visitation" and suite != "in_dist"
     if starts != "paper" and not visitation:
         raise ValueError(f"starts: {starts!r} applies to the cardio protocol only (env {name}, suite {suite})")
@@ -520,9 +519,7 @@ def evaluate(
         if planner is not None:
             raise ValueError("planner: the cardio protocol picks its own prompts; use --suite in_dist")
         episodes = max(episodes, 200)  # the paper's protocol: 200 episodes per phase
-        result = cardio_protocol(
-            policy, episodes=episodes, seeds=seeds, on_rollouts=on_rollouts, starts=cardio_starts(starts)
-        )
+        result = cardio_protocol(policy, episodes=episodes, seeds=seeds, on_rollouts=on_rollouts, starts=start_states)
     else:
         result = {
             "settings": [

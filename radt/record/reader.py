@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import struct
+import tempfile
 import warnings
 from pathlib import Path
 from typing import Iterator
@@ -69,11 +70,27 @@ def _rrd_payloads(p: Path) -> tuple[list[tuple[int, dict]], dict]:
     import numpy as np
     from rerun.chunk import RrdReader
 
-    out, beside = [], {}
-    try:
+    def chunks_of(path):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # "no footer": expected for long and killed runs
-            chunks = RrdReader(str(p)).stream().to_chunks()
+            return RrdReader(str(path)).stream().to_chunks()
+
+    out, beside = [], {}
+    try:
+        try:
+            chunks = chunks_of(p)
+        except Exception:  # noqa: BLE001 - the Rust reader's own error types
+            # A writer killed inside a frame (often the footer, the largest and last one) leaves a
+            # frame header whose payload is not all there, and the SDK's reader then refuses the
+            # whole file: read its whole frames instead, from a copy (the recording is not touched).
+            whole = rrd_whole_frames(p)
+            if whole == p.stat().st_size:
+                raise
+            with tempfile.TemporaryDirectory(prefix="radt-rrd-") as d:
+                prefix = Path(d) / p.name
+                with open(p, "rb") as src, open(prefix, "wb") as dst:
+                    _copy_bytes(src, dst, whole)
+                chunks = chunks_of(prefix)
     except Exception as e:  # the Rust reader raises its own error types
         raise RecordingError(f"{p}: unreadable .rrd ({type(e).__name__}: {e})") from e
     for c in chunks:
@@ -92,6 +109,41 @@ def _rrd_payloads(p: Path) -> tuple[list[tuple[int, dict]], dict]:
         for seq, texts in zip(rb.column(EVENTS_TIMELINE).to_pylist(), rb.column(EVENTS_COMPONENT).to_pylist()):
             out.append((int(seq), _json(texts[0], p)))
     return out, beside
+
+
+RRD_STREAM_HEADER = 12  # "RRF2", the format version (4 bytes), the encoding options (4 bytes)
+RRD_FRAME_HEADER = struct.Struct("<QQ")  # each message: its kind, then its payload's length in bytes
+
+
+def rrd_whole_frames(path) -> int:
+    """The length of `path`'s leading whole frames: where a writer killed inside a frame left its
+    last whole one (the file's size when it was cut between frames). Only for a file the SDK's reader
+    refused: a finished file ends with a stream footer that is not a frame, which this stops before.
+    Concatenated streams (each with its own header) are walked through."""
+    size = Path(path).stat().st_size
+    end = 0
+    with open(path, "rb") as f:
+        while True:
+            f.seek(end)
+            head = f.read(RRD_FRAME_HEADER.size)
+            if head[:3] == RRD_MAGIC and end + RRD_STREAM_HEADER <= size:
+                end += RRD_STREAM_HEADER
+                continue
+            if len(head) < RRD_FRAME_HEADER.size:
+                return end if len(head) else size
+            _, length = RRD_FRAME_HEADER.unpack(head)
+            if end + RRD_FRAME_HEADER.size + length > size:
+                return end
+            end += RRD_FRAME_HEADER.size + length
+
+
+def _copy_bytes(src, dst, n: int, block: int = 1 << 20) -> None:
+    while n > 0:
+        buf = src.read(min(block, n))
+        if not buf:
+            break
+        dst.write(buf)
+        n -= len(buf)
 
 
 def _json(text, p):

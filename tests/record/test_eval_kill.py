@@ -10,6 +10,7 @@ from eval_kill import probe
 def test_killed_eval_keeps_every_finished_episode(tmp_path):
     head, *rows = probe(tmp_path, kills=3, seed=1)
     assert head["reference_episodes"] == 15
-    assert all(not r["problems"] for r in rows), [r for r in rows if r["problems"]]
+    # the problems in full (a row's repr is cut short in pytest's report)
+    assert all(not r["problems"] for r in rows), [(r["delay"], r["batches_done"], r["problems"]) for r in rows]
     # the kills landed where they test something: at least one after a finished batch
     assert any(r["episodes_finished"] for r in rows), rows

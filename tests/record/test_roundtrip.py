@@ -274,3 +274,30 @@ def test_truncated_files_give_a_prefix_or_a_clear_error(written, tmp_path):
                 continue
             assert len(back) <= len(events)  # a cut in the footer or summary loses no event
             assert all(record.events_equal(a, b) for a, b in zip(events, back)), (suffix, frac)
+
+
+def test_an_rrd_cut_inside_its_last_frame_reads_every_event_before_it(written, tmp_path):
+    """A writer killed while writing a frame (the footer, the largest and last, most often) leaves a
+    frame header whose payload is not all there; Rerun's reader refuses that whole file, ours reads
+    the frames before it, and `repair` rewrites them (what the eval-kill probe once hit)."""
+    from radt.record.reader import RRD_FRAME_HEADER, RRD_STREAM_HEADER, rrd_whole_frames
+    from radt.record.repair import repair
+
+    events, paths = written
+    data = paths[".rrd"].read_bytes()
+    starts, at = [], RRD_STREAM_HEADER
+    while at + RRD_FRAME_HEADER.size <= len(data):
+        kind, length = RRD_FRAME_HEADER.unpack_from(data, at)
+        if at + RRD_FRAME_HEADER.size + length > len(data):
+            break  # the stream footer's bytes, read as a frame header
+        starts.append((at, kind, length))
+        at += RRD_FRAME_HEADER.size + length
+    last, kind, length = starts[-1]
+    assert kind == 0, "the file's last frame is its End frame (the footer)"
+    cut = tmp_path / "cut.rrd"
+    cut.write_bytes(data[: last + RRD_FRAME_HEADER.size + length // 2])
+    assert rrd_whole_frames(cut) == last
+    back = list(record.read(cut))
+    assert len(back) == len(events) and all(record.events_equal(a, b) for a, b in zip(events, back))
+    fixed = repair(cut)
+    assert len(list(record.read(fixed))) == len(events)

@@ -75,7 +75,7 @@ FLOORS = (
     ("config", ("radt.config",)),
     ("data, model, record", ("radt.data", "radt.model", "radt.record")),
     ("policy", ("radt.policy",)),
-    ("plan, runs", ("radt.plan", "radt.runs")),
+    ("plan, runs", ("radt.plan", "radt.stitch", "radt.runs")),
     ("evaluate", ("radt.evaluate",)),
     ("train, baselines", ("radt.train", "radt.baselines")),
     ("commands", ("radt.cli", "radt.sweep", "radt.tables")),

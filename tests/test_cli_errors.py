@@ -182,6 +182,8 @@ BAD_LINES = [  # (arguments, a word the error line must hold); DATA is the tiny 
     (["train", "--resume", "README.md"], "not a run directory"),
     (["eval", "README.md"], "README.md"),
     (["eval", "missing-run"], "missing-run"),
+    (["eval", "missing-run", "--starts", "0101"], "15 0/1 genes"),
+    (["dataset", "stitch", "missing-data", "--out", "stitched"], "missing-data"),
 ]
 
 

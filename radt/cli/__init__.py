@@ -116,6 +116,30 @@ def _dataset_relabel_samples(a):
     print("wrote " + ", ".join(str(p) for p in paths))
 
 
+def _dataset_stitch(a):
+    from radt.data.dataset import Dataset, DatasetError, format_info
+    from radt.stitch import stitch, with_source
+    from radt.plan import PlanConfig
+
+    src = Dataset.load(a.path)
+    if Path(a.out).exists() and not a.overwrite:  # before the minutes of stitching, not after
+        raise DatasetError(f"{a.out}: already exists (pass --overwrite or choose another --out)")
+    episodes = len(src) if a.episodes is None else a.episodes
+    plan = PlanConfig(n_nodes=a.nodes)
+    ds = stitch(src, episodes, hops=a.hops, top=a.top, n_goals=a.goals, seed=a.seed, plan=plan)
+    st = ds.meta["stitch"]
+    if not a.alone:
+        ds = with_source(ds, src)
+    ds.meta["path"] = a.out
+    ds.save(a.out, overwrite=a.overwrite)
+    print(
+        f"stitched {st['kept']} walks ({st['reached_goal']:.0%} reached their goal)"
+        + ("" if a.alone else f" after the {len(src)} source episodes")
+        + f" -> {a.out}"
+    )
+    print(format_info(ds.info()))
+
+
 def _dataset_export_minari(a):
     from radt.data.dataset import Dataset, export_minari
 
@@ -354,6 +378,25 @@ def add_commands(sub) -> None:
             r.add_argument("--out", default="recordings/hulls.rrd")
             r.add_argument("-n", type=int, default=16, help="trajectories to record")
         r.set_defaults(fn=fn)
+    st = dsub.add_parser(
+        "stitch",
+        help="far trips assembled from the data's own pieces, beside it (continuous envs; ours)",
+        formatter_class=DefaultsHelp,
+        description="Walks from a random data state to a random node of the data graph, `--hops` recorded "
+        "steps at a time, each piece the one from the current cube that ends nearest the goal "
+        "(radt/data/stitch.py). Written with the source's episodes first unless --alone.",
+    )
+    st.add_argument("path")
+    st.add_argument("--out", required=True, help="the new dataset folder")
+    st.add_argument("--episodes", type=int, default=None, help="walks to stitch (default: as many as the source has)")
+    st.add_argument("--hops", type=int, default=8, help="recorded steps per piece")
+    st.add_argument("--top", type=int, default=16, help="pieces nearest the goal to choose the velocity from")
+    st.add_argument("--goals", type=int, default=256, help="goal nodes drawn once, each walk's goal one of them")
+    st.add_argument("--nodes", type=int, default=2000, help="the data graph's nodes (the planner's n_nodes)")
+    st.add_argument("--seed", type=int, default=0)
+    st.add_argument("--alone", action="store_true", help="write the stitched walks without the source's")
+    st.add_argument("--overwrite", action="store_true")
+    st.set_defaults(fn=_dataset_stitch)
     m = dsub.add_parser("export-minari", help="write the dataset as a Minari dataset (needs minari)")
     m.add_argument("path")
     m.add_argument("--dataset-id", default=None)
@@ -415,9 +458,10 @@ def add_commands(sub) -> None:
     e.add_argument(
         "--starts",
         default="paper",
-        choices=CARDIO_START_SETS,
-        help="cardio: where the visitation protocol starts: the paper's three states, or every stable "
-        "attractor of the network (which scenarios this policy poses); stored under its own name",
+        metavar="|".join(CARDIO_START_SETS) + "|STATE,...",
+        help="cardio: where the visitation protocol starts: the paper's three states, every stable "
+        "attractor of the network (which scenarios this policy poses), or the states named "
+        "(comma-separated, 15 genes of 0/1 each); stored under its own name",
     )
     e.add_argument(
         "--record",

@@ -24,6 +24,7 @@ data instead of the goal alone (`radt-lab eval --plan graph`); reported apart fr
 
 from __future__ import annotations
 
+import hashlib
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -572,14 +573,33 @@ def _length_stats(ro: Rollouts) -> dict[str, float]:
 
 
 def cardio_starts(which: str = "paper") -> tuple[str, ...]:
-    """The protocol's start states: the paper's three, or every stable attractor (CARDIO_START_SETS)."""
+    """The protocol's start states: the paper's three, every stable attractor (CARDIO_START_SETS), or
+    the states named, comma-separated ("100000000001110,000000000000000": one bit per gene)."""
+    from radt.envs.cardiogenesis import N_GENES, fixed_points, state_to_string
+
     if which == "paper":
         return CARDIO_STARTS
     if which == "attractors":
-        from radt.envs.cardiogenesis import fixed_points, state_to_string
-
         return tuple(state_to_string(s) for s in fixed_points())
-    raise ValueError(f"starts: {which!r}; expected one of {CARDIO_START_SETS}")
+    named = tuple(x.strip() for x in str(which).split(","))
+    if not named or not all(len(x) == N_GENES and set(x) <= {"0", "1"} for x in named):
+        raise ValueError(
+            f"starts: {which!r}; expected one of {CARDIO_START_SETS} or comma-separated states of "
+            f"{N_GENES} 0/1 genes each (e.g. {'0' * N_GENES})"
+        )
+    return named
+
+
+def starts_suffix(starts: str) -> str:
+    """The name part an evaluation's files get for its cardio starts ("" for the paper's)."""
+    if starts == "paper":
+        return ""
+    if starts in CARDIO_START_SETS:
+        return f"-{starts}"
+    named = cardio_starts(starts)
+    if len(named) <= 3:
+        return "-starts-" + "_".join(named)
+    return "-starts-" + hashlib.sha1(",".join(named).encode()).hexdigest()[:10]
 
 
 def cardio_protocol(

@@ -232,9 +232,30 @@ def test_protocol_from_every_attractor_starts_each_stable_state_once():
     assert sum("note" in r for r in rows) == sum(GOALS[g] in starts for g in E.CARDIO_GOALS)
 
 
+def test_protocol_from_named_starts_runs_those_and_names_its_files_by_them():
+    """--starts STATE,...: a scenario per named start and goal, in the order given; the files' suffix
+    names the states (a hash past three of them)."""
+    named = "100000000001110,000000000000000"
+    assert E.cardio_starts(named) == ("100000000001110", "000000000000000")
+    res = E.evaluate(AlwaysFlip(), "cardio", episodes=1, starts=named)
+    assert res["starts"] == named
+    assert [(r["goal"], r["start"]) for r in res["scenarios"]] == [
+        (g, s) for g in E.CARDIO_GOALS for s in E.cardio_starts(named)
+    ]
+    assert E.starts_suffix("paper") == "" and E.starts_suffix("attractors") == "-attractors"
+    assert E.starts_suffix(named) == "-starts-100000000001110_000000000000000"
+    four = ",".join(f"{i:015b}" for i in range(4))
+    assert E.starts_suffix(four).startswith("-starts-") and len(E.starts_suffix(four)) == len("-starts-") + 10
+
+
 def test_protocol_starts_are_checked_and_belong_to_cardio():
     with pytest.raises(ValueError, match="'every'.*expected one of"):
         E.evaluate(AlwaysFlip(), "cardio", starts="every")
+    for bad in ("0101", "00000000000000x", "000000000000000,", ""):
+        with pytest.raises(ValueError, match="15 0/1 genes"):
+            E.cardio_starts(bad)
+    with pytest.raises(ValueError, match="cardio protocol only"):
+        E.evaluate(StandStill(), "maze", starts="000000000000000")
     with pytest.raises(ValueError, match="cardio protocol only"):
         E.evaluate(StandStill(), "maze", starts="attractors")
     with pytest.raises(ValueError, match="cardio protocol only"):

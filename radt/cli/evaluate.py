@@ -14,7 +14,15 @@ from pathlib import Path
 from typing import Any, Callable
 
 from radt.envs import entry as env_entry, suite_settings
-from radt.evaluate import PLANS, data_planner, evaluate, markdown_table, policy_env_kwargs, resolve_checkpoint
+from radt.evaluate import (
+    PLANS,
+    data_planner,
+    evaluate,
+    markdown_table,
+    policy_env_kwargs,
+    resolve_checkpoint,
+    starts_suffix,
+)
 from radt.io import atomic_write, write_json
 from radt.policy import Policy
 from radt.record.wiring import eval_recorder
@@ -39,6 +47,7 @@ def run(
 
     if plan not in PLANS:
         raise ValueError(f"plan: {plan!r}; expected one of {PLANS}")
+    suffix = starts_suffix(starts)  # a bad value fails here, before the checkpoint loads
     ckpt, run_dir = resolve_checkpoint(target)
     policy = Policy.from_checkpoint(ckpt)
     env = policy.spec.name
@@ -53,7 +62,7 @@ def run(
         f"{suite}-{ckpt.stem}"
         + ("" if prompt == "task" else f"-{prompt}")
         + ("" if plan == "none" else f"-plan-{plan}")
-        + ("" if starts == "paper" else f"-{starts}")
+        + suffix
     )
     recorder, on_rollouts = None, None
     if record:

@@ -18,10 +18,12 @@ counterfactuals, seed 0, one torch thread), so the numbers written are the ones 
   circle (the lab's 0.4 box around it) put on its path at a share of its length (as
   scripts/paired_ablation.py --placement on-path does). Kept: the circle prompt reaches the goal and
   costs less than the goal-only prompt in the lab's batch; the largest saving wins.
-- cardio: the paper's Scenario 1 (start 000000000000000, goal fhf_bmp2): the most visited
-  intermediate state of 200 goal-only rollouts (radt.evaluate.cardio_protocol) is the avoid state;
-  the lab's seed is the first whose goal-only rollout passes through it while the task's does not
-  (the env's transitions are stochastic, so one rollout is one draw of the 200).
+- cardio: a Scenario 1 toward fhf_bmp2 from each of CARDIO_STARTS (the paper's start, and the one
+  where a scan of data states found the paper's Scenario 1 whole: REPRODUCTION.md): the most visited
+  intermediate state of 200 goal-only rollouts (radt.evaluate.cardio_protocol) is the avoid state,
+  and the start whose avoid token removes most of those visits wins; the lab's seed is the first
+  whose goal-only rollout passes through it while the task's does not (the env's transitions are
+  stochastic, so one rollout is one draw of the 200).
 
 Re-run it when a checkpoint is shipped (scripts/ship_checkpoint.py); an env whose search finds no
 task that qualifies keeps its previous entry (or the scene's built-in default) and the script says so.
@@ -44,7 +46,11 @@ sys.path.insert(0, str(ROOT))
 FETCH_START = (1.342, 0.749, 0.535)  # FetchReach's home gripper position (the lab's fetch start)
 FETCH_WIDTH = 0.16  # the env's box (radt.envs.fetch_obstacle default, the evaluator's trained width)
 MAZE_ALONG = (0.5, 0.35, 0.65)  # where on the goal-only path the circle is tried, as a share of its length
-CARDIO_START, CARDIO_GOAL = "000000000000000", "fhf_bmp2"  # the paper's Scenario 1
+# the paper's Scenario 1 start, and a data state one gene from the attractor 100000000001100 from which
+# the shipped policy's goal-only trajectories all pass through that attractor (the paper's own Scenario 1
+# avoid state) and its avoid token keeps them all out (REPRODUCTION.md, the start scan)
+CARDIO_STARTS, CARDIO_GOAL = ("000000000000000", "100000000001110"), "fhf_bmp2"
+PAPER_CARDIO_START = CARDIO_STARTS[0]
 CARDIO_SEEDS = 40  # seeds tried for the lab's one cardio rollout
 
 
@@ -206,16 +212,20 @@ def choose_cardio(policy, spec, pool, log) -> dict:
     from radt.envs.cardiogenesis import GOALS, state_from_string
     from radt.evaluate import cardio_protocol
 
-    row = cardio_protocol(policy, episodes=200, seeds=(0,), starts=(CARDIO_START,), goals=(CARDIO_GOAL,))["scenarios"][
-        0
-    ]
-    avoid = row["avoid_state"]
+    rows = cardio_protocol(policy, episodes=200, seeds=(0,), starts=CARDIO_STARTS, goals=(CARDIO_GOAL,))["scenarios"]
+    for r in rows:
+        log(
+            f"cardio: from {r['start']}: avoid state {r['avoid_state']}, visited by "
+            f"{r['no_avoid']['percent_visited']:.0%} goal only, {r['avoid']['percent_visited']:.0%} with the token"
+        )
+    row = max(rows, key=lambda r: r["no_avoid"]["percent_visited"] - r["avoid"]["percent_visited"])
+    start, avoid = row["start"], row["avoid_state"]
     goal = state_from_string(GOALS[CARDIO_GOAL]).astype(np.float64)
     task = Task(
         goal=goal,
         centers=[state_from_string(avoid).astype(np.float64)],
         sizes=np.full((1, 15), 0.002),
-        start=state_from_string(CARDIO_START).astype(np.float64),
+        start=state_from_string(start).astype(np.float64),
     )
     # the lab's seed: the first whose goal-only rollout passes through the avoid state while the task's
     # reaches the goal without it (the scenario's story in one rollout), else the one that saves most
@@ -229,6 +239,7 @@ def choose_cardio(policy, spec, pool, log) -> dict:
             break
     _, seed, m = best
     na, av = row["no_avoid"], row["avoid"]
+    which = "the paper's Scenario 1" if start == PAPER_CARDIO_START else "a Scenario 1 like the paper's"
     log(
         f"cardio: avoid state {avoid}, visited by {na['percent_visited']:.0%} of goal-only rollouts, "
         f"{av['percent_visited']:.0%} with it as the avoid token; the lab's rollout of seed {seed}: task cost "
@@ -238,14 +249,16 @@ def choose_cardio(policy, spec, pool, log) -> dict:
         task,
         m,
         (
-            f"The task (the paper's Scenario 1): reprogram the cell from {CARDIO_START} to "
-            f"{CARDIO_GOAL} ({GOALS[CARDIO_GOAL]}) without passing through {avoid}, the state most "
-            f"goal-only rollouts visit on the way ({na['percent_visited']:.0%} of 200 here; "
-            f"{av['percent_visited']:.0%} with it as the avoid token)."
+            f"The task ({which}): reprogram the cell "
+            f"from {start} to {CARDIO_GOAL} ({GOALS[CARDIO_GOAL]}) without passing through {avoid}, the state "
+            f"most goal-only rollouts visit on the way ({na['percent_visited']:.0%} of 200 here; "
+            f"{av['percent_visited']:.0%} with it as the avoid token; the way round takes "
+            f"{av['length_mean']:.1f} steps against {na['length_mean']:.1f})."
         ),
     )
     e["seed"] = seed
     e["protocol"] = {
+        "start": start,
         "avoid_state": avoid,
         "percent_visited_goal_only": na["percent_visited"],
         "percent_visited_avoid": av["percent_visited"],

@@ -10,10 +10,14 @@ too small to learn (`maze-ep3000-k64`). Here a far trip is assembled from the da
    box dimensions the data visited, with edges where the data moved between them), and every node's
    distance to the goal over the graph's edges (Dijkstra, the planner's wall-shy edge weights);
 2. from the current state, every data state in the same cube is a place the walk can go on from (they
-   nearly coincide); of the `top` whose next `hops` data steps end nearest the goal (by that distance),
-   and of those only the ones that get at least half as much nearer as the best one, the one whose
-   velocity (the non-box dimensions) is nearest the current one; its `hops` recorded steps (states
-   and the actions that made them) are appended;
+   nearly coincide); `order="velocity"` (the default): of the `top` whose velocity (the non-box
+   dimensions) is nearest the walk's, the one whose next `hops` data steps end nearest the goal (by
+   that distance); its `hops` recorded steps (states and the actions that made them) are appended.
+   Among pieces that start at one velocity, what sets one nearer the goal than another is its
+   actions, so the appended actions are the ones that move the ball toward the goal. `order=
+   "progress"` (the first rule, `maze-stitched`'s data) takes the `top` that get nearest first and
+   the nearest velocity among them: that mostly picks pieces already moving the right way, whatever
+   their actions did;
 3. until the walk is in the goal's cube or `horizon` steps long.
 
 Every step of a stitched walk is a step the env made under a recorded random action; only the joins
@@ -31,6 +35,9 @@ import numpy as np
 from radt.plan import DataGraph, PlanConfig, _encode, graph_for
 
 from radt.data.dataset import Dataset, DatasetError
+
+
+STITCH_ORDERS = ("velocity", "progress")
 
 
 def node_of(graph: DataGraph, x: np.ndarray) -> np.ndarray:
@@ -80,6 +87,7 @@ def stitch(
     n_goals: int = 256,
     seed: int = 0,
     plan: PlanConfig | None = None,
+    order: str = "velocity",
 ) -> Dataset:
     """`episodes` walks stitched from `dataset`'s pieces, each from a random data state to a random
     graph node (one of `n_goals` drawn once), `hops` recorded steps at a time (module docstring)."""
@@ -91,6 +99,8 @@ def stitch(
     for name, v, lo in (("episodes", episodes, 1), ("hops", hops, 1), ("top", top, 1), ("n_goals", n_goals, 1)):
         if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < lo:
             raise DatasetError(f"stitch {name}: {v!r}; expected an integer >= {lo}")
+    if order not in STITCH_ORDERS:
+        raise DatasetError(f"stitch order: {order!r}; expected one of {STITCH_ORDERS}")
     T = int(horizon or dataset.horizon)
     if T < hops:
         raise DatasetError(f"stitch horizon: {T}; expected at least hops ({hops})")
@@ -135,16 +145,23 @@ def stitch(
                 reached[i] = True
                 break
             cands = flat[first[here] : first[here + 1]]
-            if not len(cands):
-                break
-            left = d[ahead[first[here] : first[here + 1]]]  # the distance to go after each piece
-            best = np.argsort(left, kind="stable")[:top]
-            gain = d[here] - left[best]
-            if not gain[0] > 0:
+            if not len(cands) or not np.isfinite(d[here]):
+                break  # nowhere to go on from, or no way from here to the goal along the graph
+            gain = d[here] - d[ahead[first[here] : first[here + 1]]]  # how much nearer each piece gets
+            dv = ((vel[cands] - states[i, n, other]) ** 2).sum(-1)  # how far its velocity is from the walk's
+            if not gain.max() > 0:
                 break  # no piece from this cube gets nearer the goal: the walk ends here
-            best = best[gain >= gain[0] / 2]  # only pieces that go at least half as far as the best one
-            v = vel[cands[best]] - states[i, n, other]
-            pick = int(cands[best[int(np.argmin((v**2).sum(-1)))]])
+            if order == "velocity":
+                near = np.argsort(dv, kind="stable")[:top]
+                j = near[int(np.argmax(gain[near]))]
+                if not gain[j] > 0:  # none of the nearest velocities gets nearer: the nearest that does
+                    ok = np.flatnonzero(gain > 0)
+                    j = ok[int(np.argmin(dv[ok]))]
+            else:  # "progress"
+                best = np.argsort(-gain, kind="stable")[:top]
+                best = best[gain[best] >= gain[best[0]] / 2]  # at least half as far as the best piece
+                j = best[int(np.argmin(dv[best]))]
+            pick = int(cands[j])
             e, t0 = divmod(pick, T1)
             states[i, n + 1 : n + hops + 1] = S[e, t0 + 1 : t0 + hops + 1]
             actions[i, n : n + hops] = A[e, t0 : t0 + hops]
@@ -172,6 +189,7 @@ def stitch(
             "horizon": T,
             "n_goals": n_goals,
             "seed": seed,
+            "order": order,
             "kept": int(len(out_len)),  # walks at least one piece long
             "reached_goal": float(reached.mean()),  # the rest stopped where no piece got nearer, or at T
         },

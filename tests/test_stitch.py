@@ -57,9 +57,11 @@ def test_stitched_walks_go_further_than_any_recorded_one_from_recorded_steps(lin
     _pieces_are_recorded(st, line, hops=4)
 
 
-def test_each_piece_gets_nearer_the_goal_and_the_walk_ends_in_its_cube(line):
+@pytest.mark.parametrize("order", ["velocity", "progress"])
+def test_each_piece_gets_nearer_the_goal_and_the_walk_ends_in_its_cube(line, order):
     graph = graph_for(line, line.spec, PLAN)
-    st = stitch(line, 30, hops=4, horizon=300, n_goals=5, seed=2, plan=PLAN)
+    st = stitch(line, 30, hops=4, horizon=300, n_goals=5, seed=2, plan=PLAN, order=order)
+    assert st.meta["stitch"]["order"] == order
     nodes = node_of(graph, st.states[..., :2])
     checked = 0
     for i in range(len(st)):
@@ -87,6 +89,8 @@ def test_bad_settings_and_a_discrete_state_are_refused(line):
     for kw in ({"hops": 0}, {"top": 1.5}, {"n_goals": True}):
         with pytest.raises(DatasetError, match=next(iter(kw))):
             stitch(line, 4, plan=PLAN, **kw)
+    with pytest.raises(DatasetError, match="order.*'fastest'"):
+        stitch(line, 4, plan=PLAN, order="fastest")
     with pytest.raises(DatasetError, match="horizon"):
         stitch(line, 4, hops=8, horizon=4, plan=PLAN)
     cardio = Dataset(
@@ -115,3 +119,28 @@ def test_cli_writes_the_dataset_and_will_not_overwrite_it(line, tmp_path, capsys
     assert main(["dataset", "stitch", str(src), "--out", str(out), "--episodes", "8"]) != 0
     assert "already exists" in capsys.readouterr().err
     assert len(Dataset.load(out)) == len(back)  # untouched
+
+
+def test_velocity_order_keeps_the_walks_velocity_where_progress_order_jumps_it():
+    """Two kinds of piece in every cube: slow ones (velocity 0.2) whose actions push towards +x, and
+    fast ones (velocity 1) coasting that way. Walking at the slow velocity, `velocity` order goes on
+    with slow pieces (the actions did the work); `progress` order jumps to the fast ones."""
+    E, T = 80, 40
+    states = np.zeros((E, T + 1, 4), np.float32)
+    actions = np.zeros((E, T, 2), np.float32)
+    rng = np.random.default_rng(0)
+    for e in range(E):
+        fast = e % 2 == 1
+        v = 1.0 if fast else 0.2
+        states[e, :, 0] = rng.uniform(-1.0, 0.4) + (0.02 if fast else 0.01) * np.arange(T + 1)
+        states[e, :, 2] = v
+        actions[e, :, 0] = 0.0 if fast else 1.0
+    line = Dataset(states, actions, np.full(E, T), np.zeros((E, T), bool), np.zeros((E, T), bool), {"env": "maze"})
+    kw = dict(hops=4, top=4, horizon=120, n_goals=4, seed=0, plan=PLAN)
+    by = {o: stitch(line, 20, order=o, **kw) for o in ("velocity", "progress")}
+    for o, st in by.items():
+        real = np.arange(st.horizon + 1)[None] <= st.lengths[:, None]
+        started_slow = np.isclose(st.states[:, 0, 2], 0.2)
+        slow_share = np.isclose(st.states[started_slow][real[started_slow]][:, 2], 0.2).mean()
+        by[o] = slow_share
+    assert by["velocity"] > 0.9 and by["progress"] < by["velocity"] - 0.3, by

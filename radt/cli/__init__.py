@@ -126,7 +126,7 @@ def _dataset_stitch(a):
         raise DatasetError(f"{a.out}: already exists (pass --overwrite or choose another --out)")
     episodes = len(src) if a.episodes is None else a.episodes
     plan = PlanConfig(n_nodes=a.nodes)
-    ds = stitch(src, episodes, hops=a.hops, top=a.top, n_goals=a.goals, seed=a.seed, plan=plan)
+    ds = stitch(src, episodes, hops=a.hops, top=a.top, n_goals=a.goals, seed=a.seed, plan=plan, order=a.order)
     st = ds.meta["stitch"]
     if not a.alone:
         ds = with_source(ds, src)
@@ -390,9 +390,16 @@ def add_commands(sub) -> None:
     st.add_argument("--out", required=True, help="the new dataset folder")
     st.add_argument("--episodes", type=int, default=None, help="walks to stitch (default: as many as the source has)")
     st.add_argument("--hops", type=int, default=8, help="recorded steps per piece")
-    st.add_argument("--top", type=int, default=16, help="pieces nearest the goal to choose the velocity from")
+    st.add_argument("--top", type=int, default=16, help="pieces to choose from (see --order)")
     st.add_argument("--goals", type=int, default=256, help="goal nodes drawn once, each walk's goal one of them")
     st.add_argument("--nodes", type=int, default=2000, help="the data graph's nodes (the planner's n_nodes)")
+    st.add_argument(
+        "--order",
+        choices=("velocity", "progress"),
+        default="velocity",
+        help="velocity: of the pieces at the nearest velocities, the one that gets nearest the goal; "
+        "progress: of the nearest-getting pieces, the nearest velocity (maze-stitched's data)",
+    )
     st.add_argument("--seed", type=int, default=0)
     st.add_argument("--alone", action="store_true", help="write the stitched walks without the source's")
     st.add_argument("--overwrite", action="store_true")

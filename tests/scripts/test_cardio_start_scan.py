@@ -1,20 +1,17 @@
 """scripts/cardio_start_scan.py: the visitation protocol from data states, candidates with their optimum."""
 
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
+from script_module import load_script
 
 ROOT = Path(__file__).resolve().parents[2]
 CKPT = ROOT / "radt" / "checkpoints" / "cardio" / "model.pt"
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location("cardio_start_scan", ROOT / "scripts" / "cardio_start_scan.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("cardio_start_scan")
 
 
 @pytest.fixture(scope="module")

@@ -1,21 +1,18 @@
 """scripts/paired_ablation.py: every prompt on the same episodes, differences counted per episode."""
 
-import importlib.util
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
+from script_module import load_script
 
 ROOT = Path(__file__).resolve().parents[2]
 CKPT = ROOT / "radt" / "checkpoints" / "maze" / "model.pt"
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location("paired_ablation", ROOT / "scripts" / "paired_ablation.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("paired_ablation")
 
 
 @pytest.mark.skipif(not CKPT.exists(), reason="no shipped maze checkpoint")

@@ -1,18 +1,15 @@
 """scripts/ship_checkpoint.py: the model card names what the run changed from its preset."""
 
-import importlib.util
 from pathlib import Path
 
 from radt.config import load, to_dict
+from script_module import load_script
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location("ship_checkpoint", ROOT / "scripts" / "ship_checkpoint.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("ship_checkpoint")
 
 
 def test_preset_overrides_are_the_command_lines_changes():

@@ -208,8 +208,12 @@ def test_filter_by_tag_and_where_and_tags_and_notes_edited_in_the_panel(lab_runs
     client.set_gui(p.where, "train.seed>=2")
     wait_until(lambda: p.run_choice.options == ("fetch-b",), what="the --where filter")
     client.set_gui(p.where, "train.seed>>")
-    wait_until(lambda: "⚠️" in p.filter_md.content, what="the bad filter's message")
-    assert p.run_choice.options == ("fetch-a", "fetch-b")  # a filter that does not parse hides nothing
+    # a filter that does not parse hides nothing (the message is written before the dropdown's options
+    # within one update, so wait for both: asserting on the options once the message showed raced it)
+    wait_until(
+        lambda: "⚠️" in p.filter_md.content and p.run_choice.options == ("fetch-a", "fetch-b"),
+        what="the bad filter's message, every run listed",
+    )
     # a bad tag is a message and writes nothing; removing a tag removes it
     client.set_gui(p.where, "")
     wait_until(lambda: p.run_choice.options == ("fetch-a", "fetch-b"), what="the filter cleared")

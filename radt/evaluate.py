@@ -582,7 +582,7 @@ def cardio_starts(which: str = "paper") -> tuple[str, ...]:
     if which == "attractors":
         return tuple(state_to_string(s) for s in fixed_points())
     named = tuple(x.strip() for x in str(which).split(","))
-    if not named or not all(len(x) == N_GENES and set(x) <= {"0", "1"} for x in named):
+    if not all(len(x) == N_GENES and set(x) <= {"0", "1"} for x in named):
         raise ValueError(
             f"starts: {which!r}; expected one of {CARDIO_START_SETS} or comma-separated states of "
             f"{N_GENES} 0/1 genes each (e.g. {'0' * N_GENES})"
@@ -602,6 +602,22 @@ def starts_suffix(starts: str) -> str:
     return "-starts-" + hashlib.sha1(",".join(named).encode()).hexdigest()[:10]
 
 
+def optimum_summary(start: str, goal_state: str, avoid_state: str) -> dict[str, Any]:
+    """What the dynamics allow at best from `start` to `goal_state` never stepping on `avoid_state`
+    (cardiogenesis.reach_avoid_optimum, exact; some seconds): its chances within 30 steps, with and
+    without the avoid state, and the steps each needs to reach 90%."""
+    from radt.envs.cardiogenesis import reach_avoid_optimum, steps_to
+
+    best = reach_avoid_optimum(start, goal_state, [avoid_state])
+    return {
+        "reach_avoid": best["reach_avoid"],
+        "reach": best["reach"],
+        "start_is_avoid": best["start_is_avoid"],
+        "steps_to_90_avoid": steps_to(best["reach_avoid_by_step"], 0.9),
+        "steps_to_90": steps_to(best["reach_by_step"], 0.9),
+    }
+
+
 def cardio_protocol(
     policy: PolicyLike,
     episodes: int = 200,
@@ -618,7 +634,7 @@ def cardio_protocol(
     with z = 0 (the gate: it should visit the state at least as often as the goal alone), and
     `optimum` is what the dynamics allow at best (`cardiogenesis.reach_avoid_optimum`, exact; some
     seconds per scenario, so training's checkpoint evaluations leave it out)."""
-    from radt.envs.cardiogenesis import GOALS, reach_avoid_optimum, state_from_string, steps_to
+    from radt.envs.cardiogenesis import GOALS, state_from_string
 
     scenarios = []
     for goal_name in goals:
@@ -685,18 +701,7 @@ def cardio_protocol(
                 )
             row["per_seed"] = per_seed
             row["avoid_state"] = per_seed[0]["avoid_state"]
-            best = reach_avoid_optimum(start, goal_str, [row["avoid_state"]]) if optimum else None
-            row["optimum"] = (
-                None
-                if best is None
-                else {
-                    "reach_avoid": best["reach_avoid"],
-                    "reach": best["reach"],
-                    "start_is_avoid": best["start_is_avoid"],
-                    "steps_to_90_avoid": steps_to(best["reach_avoid_by_step"], 0.9),
-                    "steps_to_90": steps_to(best["reach_by_step"], 0.9),
-                }
-            )
+            row["optimum"] = optimum_summary(start, goal_str, row["avoid_state"]) if optimum else None
             for phase in ("no_avoid", "avoid", "avoid_z0"):
                 row[phase] = {
                     k: float(np.mean([p[phase][k] for p in per_seed])) for k in per_seed[0][phase] if k != "top_visited"

@@ -21,7 +21,7 @@ too small to learn (`maze-ep3000-k64`). Here a far trip is assembled from the da
 3. until the walk is in the goal's cube or `horizon` steps long.
 
 Every step of a stitched walk is a step the env made under a recorded random action; only the joins
-jump (within one cube, to the nearest velocity of the best pieces). Nothing is collected: no env, no
+jump (within one cube, to another recorded state there). Nothing is collected: no env, no
 policy, no reward. The result is a Dataset like a collected one (shorter rows padded, as Minari keeps
 them), meant to be trained on beside the random data it came from (`with_source`).
 """
@@ -32,9 +32,8 @@ import heapq
 
 import numpy as np
 
-from radt.plan import DataGraph, PlanConfig, _encode, graph_for
-
 from radt.data.dataset import Dataset, DatasetError
+from radt.plan import DataGraph, PlanConfig, _encode, graph_for
 
 
 STITCH_ORDERS = ("velocity", "progress")
@@ -43,11 +42,14 @@ STITCH_ORDERS = ("velocity", "progress")
 def node_of(graph: DataGraph, x: np.ndarray) -> np.ndarray:
     """(...,) the node whose cube holds each point x (..., k) in the graph's dims; -1 for a cube the
     graph has no node for."""
-    keys_nodes = _encode(np.floor((graph.nodes - graph.origin) / graph.spacing).astype(np.int64), graph.span)
+
+    def cube_keys(pts):
+        return _encode(np.floor((pts - graph.origin) / graph.spacing).astype(np.int64), graph.span)
+
+    keys_nodes = cube_keys(graph.nodes)
     order = np.argsort(keys_nodes)
     sk = keys_nodes[order]
-    flat = np.asarray(x, np.float64).reshape(-1, graph.nodes.shape[1])
-    key = _encode(np.floor((flat - graph.origin) / graph.spacing).astype(np.int64), graph.span)
+    key = cube_keys(np.asarray(x, np.float64).reshape(-1, graph.nodes.shape[1]))
     i = np.clip(np.searchsorted(sk, key), 0, len(sk) - 1)
     out = np.where((key >= 0) & (sk[i] == key), order[i], -1)
     return out.reshape(np.shape(x)[:-1])
@@ -112,16 +114,16 @@ def stitch(
     A = np.asarray(dataset.actions, np.float32)
     E, T1, _ = S.shape
     lengths = np.asarray(dataset.lengths, np.int64)
-    node = node_of(graph, S[..., dims])  # (E, T+1)
-    # where a walk can go on from: data steps with `hops` recorded steps after them, grouped by node
+    node_rows = node_of(graph, S[..., dims])  # (E, T+1)
+    # where a walk can go on from: data steps with `hops` recorded steps after them, grouped by node;
+    # a step is indexed by its place in the flattened (E * (T+1)) rows
     t = np.arange(T1)[None]
-    can = (t + hops <= lengths[:, None]) & (node >= 0)
-    flat = np.flatnonzero(can.ravel())
-    by_node = np.argsort(node.ravel()[flat], kind="stable")
-    flat = flat[by_node]
-    first = np.searchsorted(node.ravel()[flat], np.arange(len(graph.nodes) + 1))
-    ahead = node.ravel()[flat + hops]  # each piece's node `hops` steps on (same row: t + hops <= length)
-    vel = S.reshape(E * T1, -1)[:, other]
+    flat = np.flatnonzero(((t + hops <= lengths[:, None]) & (node_rows >= 0)).ravel())
+    node, S_flat = node_rows.ravel(), S.reshape(E * T1, -1)
+    flat = flat[np.argsort(node[flat], kind="stable")]
+    first = np.searchsorted(node[flat], np.arange(len(graph.nodes) + 1))
+    ahead = node[flat + hops]  # each piece's node `hops` steps on (same row: t + hops <= length)
+    vel = S_flat[:, other]
 
     rng = np.random.default_rng(seed)
     goal_nodes = rng.choice(len(graph.nodes), size=min(n_goals, len(graph.nodes)), replace=False)
@@ -130,17 +132,16 @@ def stitch(
     actions = np.zeros((episodes, T, A.shape[-1]), np.float32)
     out_len = np.zeros(episodes, np.int64)
     reached = np.zeros(episodes, bool)
-    starts_all = flat  # any piece's first state is a start
     for i in range(episodes):
         g = int(goal_nodes[rng.integers(len(goal_nodes))])
         if g not in dist:
             dist[g] = distance_to(graph, g, plan.wall_cost)
         d = dist[g]
-        at = int(starts_all[rng.integers(len(starts_all))])
-        states[i, 0] = S.reshape(E * T1, -1)[at]
+        at = int(flat[rng.integers(len(flat))])  # any piece's first state is a start
+        states[i, 0] = S_flat[at]
         n = 0
         while n + hops <= T:
-            here = node.ravel()[at]
+            here = node[at]
             if here == g:
                 reached[i] = True
                 break

@@ -31,7 +31,8 @@ def data_starts(dataset, n: int, seed: int = 0, leave_out=()) -> list[tuple[str,
     s = (np.asarray(dataset.valid_states()) > 0.5).astype(np.uint8)
     keys, counts = np.unique(s, axis=0, return_counts=True)
     names = ["".join(map(str, k)) for k in keys]
-    pool = [i for i, name in enumerate(names) if name not in set(leave_out)]
+    leave_out = set(leave_out)
+    pool = [i for i, name in enumerate(names) if name not in leave_out]
     if not pool:
         raise SystemExit("no data state left to start from")
     p = counts[pool] / counts[pool].sum()
@@ -41,8 +42,7 @@ def data_starts(dataset, n: int, seed: int = 0, leave_out=()) -> list[tuple[str,
 
 def main(argv=None) -> int:
     from radt.data.dataset import Dataset
-    from radt.envs.cardiogenesis import reach_avoid_optimum, steps_to
-    from radt.evaluate import CARDIO_GOALS, cardio_protocol, cardio_starts, resolve_checkpoint
+    from radt.evaluate import CARDIO_GOALS, cardio_protocol, cardio_starts, optimum_summary, resolve_checkpoint
     from radt.io import write_json
     from radt.policy import Policy
 
@@ -80,12 +80,7 @@ def main(argv=None) -> int:
                 **{ph: sc[ph] for ph in ("no_avoid", "avoid", "avoid_z0")},
             }
             if sc["no_avoid"]["percent_visited"] >= a.share and sc["avoid_state"] != start:
-                best = reach_avoid_optimum(start, sc["goal_state"], [sc["avoid_state"]])
-                row["optimum"] = {
-                    "reach_avoid": best["reach_avoid"],
-                    "steps_to_90_avoid": steps_to(best["reach_avoid_by_step"], 0.9),
-                    "steps_to_90": steps_to(best["reach_by_step"], 0.9),
-                }
+                row["optimum"] = optimum_summary(start, sc["goal_state"], sc["avoid_state"])
             rows.append(row)
     inter = [r for r in rows if r["avoid_state"] != r["start"]]
     na, z1, z0 = (np.array([r[ph]["percent_visited"] for r in inter]) for ph in ("no_avoid", "avoid", "avoid_z0"))

@@ -308,6 +308,7 @@ def add_commands(sub) -> None:
     from radt.config import PROMPT_SAMPLERS
     from radt.envs import DEFAULT_BASELINE_ENV, SUITES, names
     from radt.evaluate import CARDIO_START_SETS, PLANS, PROMPTS
+    from radt.stitch import STITCH_ORDERS
 
     envs = names()  # every --env's choices: the registered environments
 
@@ -383,8 +384,8 @@ def add_commands(sub) -> None:
         help="far trips assembled from the data's own pieces, beside it (continuous envs; ours)",
         formatter_class=DefaultsHelp,
         description="Walks from a random data state to a random node of the data graph, `--hops` recorded "
-        "steps at a time, each piece the one from the current cube that ends nearest the goal "
-        "(radt/data/stitch.py). Written with the source's episodes first unless --alone.",
+        "steps at a time, each piece one that starts in the walk's current cube and gets nearer the goal "
+        "(chosen by --order; radt/stitch.py). Written with the source's episodes first unless --alone.",
     )
     st.add_argument("path")
     st.add_argument("--out", required=True, help="the new dataset folder")
@@ -395,8 +396,8 @@ def add_commands(sub) -> None:
     st.add_argument("--nodes", type=int, default=2000, help="the data graph's nodes (the planner's n_nodes)")
     st.add_argument(
         "--order",
-        choices=("velocity", "progress"),
-        default="velocity",
+        choices=STITCH_ORDERS,
+        default=STITCH_ORDERS[0],
         help="velocity: of the pieces at the nearest velocities, the one that gets nearest the goal; "
         "progress: of the nearest-getting pieces, the nearest velocity (maze-stitched's data)",
     )

@@ -12,6 +12,8 @@ every event up to the cut; a file with nothing readable, or none of our events, 
 from __future__ import annotations
 
 import json
+import os
+import shutil
 import struct
 import tempfile
 import warnings
@@ -88,8 +90,8 @@ def _rrd_payloads(p: Path) -> tuple[list[tuple[int, dict]], dict]:
                 raise
             with tempfile.TemporaryDirectory(prefix="radt-rrd-") as d:
                 prefix = Path(d) / p.name
-                with open(p, "rb") as src, open(prefix, "wb") as dst:
-                    _copy_bytes(src, dst, whole)
+                shutil.copyfile(p, prefix)
+                os.truncate(prefix, whole)
                 chunks = chunks_of(prefix)
     except Exception as e:  # the Rust reader raises its own error types
         raise RecordingError(f"{p}: unreadable .rrd ({type(e).__name__}: {e})") from e
@@ -130,20 +132,11 @@ def rrd_whole_frames(path) -> int:
                 end += RRD_STREAM_HEADER
                 continue
             if len(head) < RRD_FRAME_HEADER.size:
-                return end if len(head) else size
+                return end  # the file's end, or a frame header cut short
             _, length = RRD_FRAME_HEADER.unpack(head)
             if end + RRD_FRAME_HEADER.size + length > size:
                 return end
             end += RRD_FRAME_HEADER.size + length
-
-
-def _copy_bytes(src, dst, n: int, block: int = 1 << 20) -> None:
-    while n > 0:
-        buf = src.read(min(block, n))
-        if not buf:
-            break
-        dst.write(buf)
-        n -= len(buf)
 
 
 def _json(text, p):

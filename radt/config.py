@@ -154,6 +154,10 @@ class RelabelConfig:
     random_prefix: bool = False  # MGPO: goal = last state of a random prefix, trajectory cut there
     min_prefix: int = 1
     prefix_sampling: str = "uniform"  # uniform (MGPO) | loguniform (P(l) ~ 1/l: more short prefixes)
+    # Ours: this share of the random-prefix draws keeps the whole trajectory, so the goal is its last
+    # state s_T (the paper's own relabel). Log-uniform prefixes make a goal at a long trajectory's end
+    # rare, and a stitched far walk (radt-lab dataset stitch) says where to go only towards that end.
+    last_state_fraction: float = 0.0
     # Not the paper's: reject boxes that contain the goal (an infeasible reach-avoid task, which the
     # evaluation never poses). With short random prefixes about half the z = 0 prompts are such.
     goal_outside_boxes: bool = False
@@ -220,6 +224,13 @@ class RelabelConfig:
             raise ConfigError(f"relabel.max_retries: must be >= 0, got {self.max_retries}")
         if self.min_prefix < 1:
             raise ConfigError(f"relabel.min_prefix: must be >= 1, got {self.min_prefix}")
+        if not 0 <= self.last_state_fraction <= 1:
+            raise ConfigError(f"relabel.last_state_fraction: {self.last_state_fraction!r}; expected a share in [0, 1]")
+        if self.last_state_fraction and not self.random_prefix:
+            raise ConfigError(
+                "relabel.last_state_fraction needs relabel.random_prefix=true (without random prefixes "
+                "every goal is already the last state)"
+            )
         if self.sampler == "path" or self.path_fraction:
             if not 1 <= self.path_min_len <= self.path_max_len:
                 raise ConfigError(

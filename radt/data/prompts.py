@@ -157,16 +157,20 @@ def prefix_lengths(lengths, cfg: RelabelConfig, rng: np.random.Generator) -> np.
     """Steps used per trajectory: all of them, or (random_prefix) l in {min(min_prefix, length)..length},
     uniform (MGPO) or log-uniform (`prefix_sampling`): P(l) proportional to 1/l favours short prefixes,
     whose last actions are nearly determined by the goal, where a random policy's long prefixes say
-    little about it."""
+    little about it. A `last_state_fraction` share of the draws keeps the whole trajectory."""
     lengths = np.asarray(lengths, np.int64)
     if not cfg.random_prefix:
         return lengths.copy()
     low = np.minimum(cfg.min_prefix, lengths)
     if cfg.prefix_sampling == "uniform":
-        return rng.integers(low, lengths + 1)
-    # log-uniform on [low, length + 1): floor(exp(U(log low, log(length + 1))))
-    u = rng.uniform(np.log(low), np.log(lengths + 1))
-    return np.clip(np.floor(np.exp(u)).astype(np.int64), low, lengths)
+        drawn = rng.integers(low, lengths + 1)
+    else:
+        # log-uniform on [low, length + 1): floor(exp(U(log low, log(length + 1))))
+        u = rng.uniform(np.log(low), np.log(lengths + 1))
+        drawn = np.clip(np.floor(np.exp(u)).astype(np.int64), low, lengths)
+    if cfg.last_state_fraction:
+        drawn = np.where(rng.random(lengths.shape) < cfg.last_state_fraction, lengths, drawn)
+    return drawn
 
 
 def window_lengths(lengths: np.ndarray, cfg: RelabelConfig, rng: np.random.Generator) -> np.ndarray:

@@ -378,6 +378,27 @@ def test_loguniform_prefixes_favour_short_ones_and_stay_in_range():
     assert np.all(short >= 1) and np.all(short <= [1, 2, 3])
 
 
+def test_last_state_fraction_keeps_that_share_of_whole_trajectories():
+    from radt.config import ConfigError, RelabelConfig
+    from radt.data.relabel import prefix_lengths
+
+    lengths = np.full(20000, 120)
+    rng = np.random.default_rng(1)
+    base = RelabelConfig(random_prefix=True, prefix_sampling="loguniform")
+    plain = prefix_lengths(lengths, base, rng)
+    cfg = RelabelConfig(random_prefix=True, prefix_sampling="loguniform", last_state_fraction=0.3)
+    cfg.check()
+    mixed = prefix_lengths(lengths, cfg, rng)
+    whole = (plain == 120).mean()  # the log-uniform draw's own share of whole trajectories (~0.2%)
+    assert whole < 0.01 and abs((mixed == 120).mean() - (0.3 + 0.7 * whole)) < 0.015
+    assert mixed.min() >= 1 and np.median(mixed[mixed < 120]) < 15  # the rest stay log-uniform
+    for bad in (1.5, -0.1):
+        with pytest.raises(ConfigError, match=f"last_state_fraction: {bad}; expected a share"):
+            RelabelConfig(random_prefix=True, last_state_fraction=bad).check()
+    with pytest.raises(ConfigError, match="random_prefix"):
+        RelabelConfig(last_state_fraction=0.3).check()
+
+
 def _goal_in_box(ds, p):
     return np.array(
         [

@@ -322,6 +322,12 @@ class ModelConfig:
     # only as a slightly lower chance of that step, too little to move an argmax (cardio, issue #25);
     # guidance acts on the difference. 0: off (the paper's decoding, one pass).
     z_guidance: float = 0.0
+    # Ours, a decoding choice for continuous actions (Policy reads it; no retraining): the action is
+    # multiplied by action_gain and clipped to [-1, 1]. The paper's MSE head regresses the mean of the
+    # random data's actions given the context, the goal's direction at a tenth of full speed (maze);
+    # the gain keeps the direction and restores the pace, as a temperature below 1 does for the bins.
+    # 1: off (the paper's decoding).
+    action_gain: float = 1.0
 
     def check(self) -> None:
         _one_of(self.box_token, "model.box_token", ("full", "constrained"))
@@ -337,6 +343,7 @@ class ModelConfig:
             )
         _finite(self.action_temperature, "model.action_temperature", above=0)
         _finite(self.z_guidance, "model.z_guidance", at_least=0)
+        _finite(self.action_gain, "model.action_gain", above=0)
         if isinstance(self.context_len, bool) or not isinstance(self.context_len, int) or self.context_len < 0:
             raise ConfigError(
                 f"model.context_len: {self.context_len!r}; expected an integer >= 0 (0: the whole trajectory)"

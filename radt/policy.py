@@ -247,6 +247,12 @@ class Policy:
         self._t = 0
         self._prev_action: torch.Tensor | None = None
         self.z_guidance = float(model.cfg.z_guidance)  # a decoding choice, model.z_guidance; may be changed
+        self.action_gain = float(model.cfg.action_gain)  # a decoding choice, model.action_gain; may be changed
+        if spec.discrete and self.action_gain != 1.0:
+            raise ValueError(
+                f"model.action_gain={self.action_gain:g} scales continuous actions; env {spec.name!r} has "
+                "discrete ones (leave it at 1)"
+            )
 
     @classmethod
     def from_checkpoint(cls, path, device: str | torch.device = "cpu", expect_env: str | None = None) -> "Policy":
@@ -367,7 +373,8 @@ class Policy:
         if self.spec.discrete:
             a = out["logits"].argmax(dim=-1)  # (B,) int64
         else:
-            a = out["action"].float().clamp(-1.0, 1.0)  # tanh already; clip guards the env's bounds
+            # tanh already; the clip guards the env's bounds (guidance and the gain can leave them)
+            a = (out["action"].float() * self.action_gain).clamp(-1.0, 1.0)
         if not self.spec.discrete and not torch.isfinite(a).all():
             # never hand a NaN to an env (MuJoCo takes it and warns of "Nan, Inf or huge value in CTRL")
             raise RuntimeError("Policy.act: the model returned non-finite actions for these states and prompt")

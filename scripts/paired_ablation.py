@@ -102,6 +102,13 @@ def main(argv=None) -> int:
         metavar="W",
         help="decode the avoid prompts with z-guidance W (model.z_guidance; default: the checkpoint's own)",
     )
+    ap.add_argument(
+        "--action-gain",
+        type=float,
+        default=None,
+        metavar="G",
+        help="decode every prompt with the actions scaled by G (model.action_gain; default: the checkpoint's own)",
+    )
     ap.add_argument("--json", default=None, help="also write the figures here")
     ap.add_argument("--plot", default=None, help="maze: draw the episodes the circle prompt changed most (PNG)")
     a = ap.parse_args(argv)
@@ -109,6 +116,10 @@ def main(argv=None) -> int:
     policy = Policy.from_checkpoint(ckpt)
     if a.z_guidance is not None:
         policy.z_guidance = a.z_guidance
+    if a.action_gain is not None:
+        if not a.action_gain > 0:
+            raise SystemExit(f"--action-gain: {a.action_gain!r}; expected a number > 0")
+        policy.action_gain = a.action_gain
     env = policy.spec.name
     if not policy.spec.suite_key:
         raise SystemExit(f"{env}: no avoid regions drawn by the env to ablate (fetch and maze only)")
@@ -146,6 +157,7 @@ def main(argv=None) -> int:
         "step": policy.step,
         "setting": setting,
         "z_guidance": policy.z_guidance,
+        "action_gain": policy.action_gain,
         "episodes": len(kept),
         "mnc": figures["mnc"],
         "success_rate": figures["success_rate"],

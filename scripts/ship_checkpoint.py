@@ -42,6 +42,21 @@ def preset_overrides(cfg: dict, preset: str) -> dict:
     return {k: v for k, v in ran.items() if not k.startswith("run.") and base.get(k) != v}
 
 
+def with_decoding(source: Path, decode: dict[str, float]) -> Path:
+    """A copy of checkpoint `source` beside it whose config carries the decoding choices `decode`
+    (model.z_guidance, model.action_gain), named after them; the source is left as it was. A value the
+    config refuses stops here, before anything is written."""
+    ckpt = read_checkpoint(source)
+    ckpt["config"]["model"].update({k: float(v) for k, v in decode.items()})
+    try:
+        from_dict(ckpt["config"])
+    except ValueError as e:
+        raise SystemExit(f"{', '.join('--' + k.replace('_', '-') for k in decode)}: {e}") from None
+    path = source.with_name(source.stem + "".join(f"-{k}-{v:g}" for k, v in decode.items()) + ".pt")
+    torch_save(path, ckpt)
+    return path
+
+
 def curve_table(evals: list[dict], mnc_scale: float = 1.0) -> str:
     """The checkpoint evaluations of a run (its metrics.jsonl eval lines) as a markdown table: MNC, SR, the
     ablations' MNC, and for maze the SR of the longest trips (success_rate_trip_<cells>) and the on-path
@@ -101,8 +116,16 @@ def main(argv=None) -> int:
         help="model.z_guidance written into the shipped checkpoint's config: a decoding choice "
         "(ours, radt.policy), evaluated as shipped",
     )
+    ap.add_argument(
+        "--action-gain",
+        type=float,
+        default=None,
+        help="model.action_gain written into the shipped checkpoint's config: a decoding choice "
+        "(ours, radt.policy: continuous actions scaled and clipped), evaluated as shipped",
+    )
     a = ap.parse_args(argv)
     run = Path(a.run)
+    decode = {k: v for k, v in (("z_guidance", a.z_guidance), ("action_gain", a.action_gain)) if v is not None}
     rd = RunDir(run)
     status = rd.read_status()
     if status.get("state") != "finished":
@@ -121,12 +144,9 @@ def main(argv=None) -> int:
             + (f": {a.why}" if a.why else "")
             + f"); the training rule chose step {chosen['step']}"
         )
-    if a.z_guidance is not None:  # the checkpoint that ships carries its decoding choice: write it, evaluate it
-        ckpt = read_checkpoint(source)
-        ckpt["config"]["model"]["z_guidance"] = float(a.z_guidance)
-        cfg["model"]["z_guidance"] = float(a.z_guidance)
-        source = rd.checkpoints / f"{source.stem}-z_guidance-{a.z_guidance:g}.pt"
-        torch_save(source, ckpt)
+    if decode:  # the checkpoint that ships carries its decoding choices: write them, evaluate it so
+        source = with_decoding(source, decode)
+        cfg["model"].update({k: float(v) for k, v in decode.items()})
     target = run if source == rd.model else source
     result = run_eval(target, suite="default", episodes=a.episodes, seeds=a.seeds, print_table=False)
     table = markdown_table(result)
@@ -178,6 +198,13 @@ def main(argv=None) -> int:
         notes += (
             "\nTrained before `train.loss_reduction` existed, so with the per-step mean of the loss "
             "(`loss_reduction: step`), not today's per-trajectory default.\n"
+        )
+    if a.action_gain is not None:
+        notes += (
+            f"\nDecoded with action gain {a.action_gain:g} (`model.action_gain`, ours, not the paper's: the "
+            "action head's output multiplied by it and clipped to [-1, 1]; the MSE head regresses the mean of "
+            "the random data's actions, the goal's direction at a fraction of full speed, and the gain restores "
+            "the pace). Written into the shipped checkpoint like the guidance.\n"
         )
     if a.z_guidance is not None:
         notes += (

@@ -147,6 +147,32 @@ def test_z_guidance_is_refused_below_zero():
         ModelConfig(z_guidance=-1.0).check()
 
 
+def test_action_gain_scales_the_action_clips_it_and_feeds_it_back():
+    """model.action_gain g: the action is g times the head's, clipped to [-1, 1], and that action is
+    what the next step reads as a_t (the context holds what was done)."""
+    sp = env_spec("fetch")
+    goal, boxes, box_mask = prompt("fetch")
+    S = states_seq("fetch", 4, 3)
+    plain, fast = Policy(tiny_model("fetch"), sp, {}), Policy(tiny_model("fetch"), sp, {})
+    fast.action_gain = 3.0
+    for p in (plain, fast):
+        p.reset(goal, boxes, box_mask, z=1)
+    a, b = plain.act(S[:, 0]), fast.act(S[:, 0])
+    assert np.allclose(b, np.clip(3.0 * a, -1, 1), atol=1e-5)
+    assert (np.abs(a) > 1 / 3).any() and (np.abs(a) < 1 / 3).any()  # both sides of the clip are exercised
+    assert not np.allclose(a, b) and np.abs(b).max() <= 1.0
+    plain._prev_action = torch.as_tensor(b)  # the plain head fed the scaled action gives the scaled step's head
+    assert np.allclose(fast.act(S[:, 1]), np.clip(3.0 * plain.act(S[:, 1]), -1, 1), atol=1e-5)
+    with pytest.raises(ConfigError, match="model.action_gain"):
+        ModelConfig(action_gain=0.0).check()
+    sp = env_spec("cardio")
+    cfg = tiny_config("cardio")
+    cfg.model.action_gain = 2.0
+    model = RADT(cfg.model, sp.state_dim, sp.action_dim, sp.discrete, max_len=sp.max_episode_steps)
+    with pytest.raises(ValueError, match="action_gain=2 scales continuous actions; env 'cardio'"):
+        Policy(model, sp, to_dict(cfg))
+
+
 def test_no_boxes_and_attention_output():
     sp = env_spec("fetch")
     policy = Policy(tiny_model("fetch"), sp, {})

@@ -62,3 +62,27 @@ def test_curve_table_adds_the_longest_trips_and_on_path_where_logged():
     scaled = ship.curve_table(maze, 100.0).splitlines()
     assert scaled[0].startswith("| step | MNC (1e-2) | SR | MNC z0 (1e-2) | MNC no-avoid (1e-2) |")
     assert scaled[3] == "| 1000 | 1.0000 | 0.700 | - | - | 0.5000 | -3.1000 ± 1.0000 |"
+
+
+def test_with_decoding_writes_a_named_copy_and_refuses_bad_values(tmp_path):
+    import pytest
+    import torch
+
+    from radt.config import Config, ModelConfig
+    from radt.model import RADT
+    from radt.policy import checkpoint_dict, read_checkpoint
+
+    ship = _script()
+    cfg = Config()
+    cfg.env.name = "maze"
+    cfg.model = ModelConfig(n_layer=1, n_head=1, embed_dim=8, max_timestep=8)
+    src = tmp_path / "step-000010.pt"
+    torch.save(checkpoint_dict(RADT(cfg.model, 4, 2, False, max_len=8), cfg, "maze", 10), src)
+    before = src.read_bytes()
+    out = ship.with_decoding(src, {"z_guidance": 4.0, "action_gain": 3.0})
+    assert out.name == "step-000010-z_guidance-4-action_gain-3.pt" and src.read_bytes() == before
+    model = read_checkpoint(out)["config"]["model"]
+    assert (model["z_guidance"], model["action_gain"]) == (4.0, 3.0)
+    with pytest.raises(SystemExit, match="--action-gain: model.action_gain: -1.0; expected"):
+        ship.with_decoding(src, {"action_gain": -1.0})
+    assert sorted(p.name for p in tmp_path.iterdir()) == [out.name, src.name]

@@ -267,3 +267,67 @@ def test_bad_prompt_and_cardio_protocol_prompt_are_refused():
         E.evaluate(StandStill(), "maze", prompt="z1")
     with pytest.raises(ValueError, match="cardio protocol"):
         E.evaluate(StandStill(), "cardio", prompt="no-avoid")
+
+
+@pytest.mark.usefixtures("one_torch_thread")
+def test_eval_decoding_flags_decode_that_evaluation_and_name_its_files(tmp_path, monkeypatch):
+    """`radt-lab eval --z-guidance W --action-gain G`: the evaluation is decoded so (it differs from
+    the checkpoint's own), stored under its own name with the decoding in the JSON; the checkpoint's own
+    values name nothing; bad values and a gain for discrete actions are refused before anything is written."""
+    import json
+
+    import torch
+
+    from radt.cli.evaluate import run
+    from radt.config import Config, ModelConfig
+    from radt.envs import spec as env_spec
+    from radt.model import RADT
+    from radt.policy import checkpoint_dict
+
+    def checkpoint(env):
+        sp, cfg = env_spec(env), Config()
+        cfg.env.name = env
+        cfg.model = ModelConfig(n_layer=1, n_head=1, embed_dim=16, dropout=0.0, max_timestep=64)
+        torch.manual_seed(0)
+        m = RADT(cfg.model, sp.state_dim, sp.action_dim, sp.discrete, max_len=sp.max_episode_steps)
+        path = tmp_path / env / "step-000001.pt"
+        path.parent.mkdir()
+        torch.save(checkpoint_dict(m, cfg, env, 1), path)
+        return path
+
+    import radt.cli.evaluate as cli_eval
+
+    seen, real = [], cli_eval.evaluate
+
+    def spying(policy, *args, **kwargs):
+        seen.append((policy.z_guidance, policy.action_gain))
+        return real(policy, *args, **kwargs)
+
+    monkeypatch.setattr(cli_eval, "evaluate", spying)
+    ckpt = checkpoint("fetch")
+    out = tmp_path / "out"
+    own = run(ckpt, suite="in_dist", episodes=2, out=out, print_table=False, action_gain=1.0)
+    fast = run(ckpt, suite="in_dist", episodes=2, out=out, print_table=False, action_gain=8.0, z_guidance=2.0)
+    assert sorted(p.name for p in out.glob("*.json")) == [
+        "in_dist-step-000001-z_guidance-2-action_gain-8.json",
+        "in_dist-step-000001.json",
+    ]
+    assert own["decoding"] == {"z_guidance": 0.0, "action_gain": 1.0}
+    assert fast["decoding"] == {"z_guidance": 2.0, "action_gain": 8.0}
+    assert (
+        json.loads((out / "in_dist-step-000001-z_guidance-2-action_gain-8.json").read_text())["decoding"]
+        == (fast["decoding"])
+    )
+    assert "decoded with action_gain 8" in (out / "in_dist-step-000001-z_guidance-2-action_gain-8.md").read_text()
+    assert seen == [(0.0, 1.0), (2.0, 8.0)]  # what the rollouts' policy decoded with (Policy.act reads both)
+    before = sorted(p.name for p in out.iterdir())
+    for kwargs, says in (
+        ({"action_gain": 0.0}, "--action-gain: 0.0; expected a finite number > 0"),
+        ({"z_guidance": -1.0}, "--z-guidance: -1.0; expected a finite number >= 0"),
+        ({"action_gain": float("nan")}, "--action-gain: nan"),
+    ):
+        with pytest.raises(ValueError, match=says):
+            run(ckpt, suite="in_dist", episodes=2, out=out, print_table=False, **kwargs)
+    with pytest.raises(ValueError, match="--action-gain: cardio has discrete actions"):
+        run(checkpoint("cardio"), suite="in_dist", episodes=2, out=out, print_table=False, action_gain=2.0)
+    assert sorted(p.name for p in out.iterdir()) == before

@@ -172,10 +172,17 @@ def _eval(a):
     from radt.cli.evaluate import run
 
     if is_baseline_checkpoint(a.target):  # a baseline run: evaluated on the one setting it was trained for
-        if a.prompt != "task" or a.record or a.plan != "none" or a.starts != "paper":
+        if (
+            a.prompt != "task"
+            or a.record
+            or a.plan != "none"
+            or a.starts != "paper"
+            or a.z_guidance is not None
+            or a.action_gain is not None
+        ):
             raise ValueError(
-                f"{a.target}: a baseline has no prompt to ablate or plan, no recording and no cardio "
-                "protocol; drop --prompt/--record/--plan/--starts"
+                f"{a.target}: a baseline has no prompt to ablate, plan or decode otherwise, no recording "
+                "and no cardio protocol; drop --prompt/--record/--plan/--starts/--z-guidance/--action-gain"
             )
         if a.suite != "in_dist":
             print("note: a baseline is retrained per setting; evaluating the one it was trained for", file=sys.stderr)
@@ -194,6 +201,8 @@ def _eval(a):
         plan=a.plan,
         plan_data=a.plan_data,
         starts=a.starts,
+        z_guidance=a.z_guidance,
+        action_gain=a.action_gain,
     )
 
 
@@ -470,6 +479,22 @@ def add_commands(sub) -> None:
         help="cardio: where the visitation protocol starts: the paper's three states, every stable "
         "attractor of the network (which scenarios this policy poses), or the states named "
         "(comma-separated, 15 genes of 0/1 each); stored under its own name",
+    )
+    e.add_argument(
+        "--z-guidance",
+        type=float,
+        default=None,
+        metavar="W",
+        help="decode with z-guidance W (ours, model.z_guidance) instead of the checkpoint's own; "
+        "stored under its own name (default: the checkpoint's)",
+    )
+    e.add_argument(
+        "--action-gain",
+        type=float,
+        default=None,
+        metavar="G",
+        help="continuous actions: decode with the action scaled by G and clipped (ours, model.action_gain) "
+        "instead of the checkpoint's own; stored under its own name (default: the checkpoint's)",
     )
     e.add_argument(
         "--record",

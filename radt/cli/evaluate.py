@@ -10,6 +10,7 @@ the run folder, opens the recorders, writes the JSON and the markdown table atom
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any, Callable
 
@@ -40,16 +41,29 @@ def run(
     plan: str = "none",
     plan_data: str | Path | None = None,
     starts: str = "paper",
+    z_guidance: float | None = None,
+    action_gain: float | None = None,
 ) -> dict[str, Any]:
     """Evaluate, store metrics JSON and the markdown table in the run's eval/ folder, print the table.
-    A prompt ablation (`prompt` other than "task") and a planned evaluation (`plan` "graph": waypoints
-    over the data graph of `plan_data`, radt.plan) are stored under their own names."""
+    A prompt ablation (`prompt` other than "task"), a planned evaluation (`plan` "graph": waypoints
+    over the data graph of `plan_data`, radt.plan) and a decoding other than the checkpoint's own
+    (`z_guidance`, `action_gain`: model.z_guidance / model.action_gain) are stored under their own names."""
 
     if plan not in PLANS:
         raise ValueError(f"plan: {plan!r}; expected one of {PLANS}")
     suffix = starts_suffix(starts)  # a bad value fails here, before the checkpoint loads
+    decoding = {k: v for k, v in (("z_guidance", z_guidance), ("action_gain", action_gain)) if v is not None}
+    for key, value in decoding.items():
+        if not (math.isfinite(value) and (value >= 0 if key == "z_guidance" else value > 0)):
+            flag = "--" + key.replace("_", "-")
+            raise ValueError(f"{flag}: {value!r}; expected a finite number {'>= 0' if key == 'z_guidance' else '> 0'}")
     ckpt, run_dir = resolve_checkpoint(target)
     policy = Policy.from_checkpoint(ckpt)
+    if policy.spec.discrete and decoding.get("action_gain", 1.0) != 1.0:
+        raise ValueError(f"--action-gain: {policy.spec.name} has discrete actions; the gain scales continuous ones")
+    for key, value in decoding.items():  # Policy reads both at every step: set, they decode this evaluation
+        setattr(policy, key, float(value))
+    decoding = {k: v for k, v in decoding.items() if float(v) != float(getattr(policy.model.cfg, k))}
     env = policy.spec.name
     env_kwargs = policy_env_kwargs(policy)
     out_dir = Path(out) if out else (run_dir / "eval" if run_dir else ckpt.parent / "eval")
@@ -62,6 +76,7 @@ def run(
         f"{suite}-{ckpt.stem}"
         + ("" if prompt == "task" else f"-{prompt}")
         + ("" if plan == "none" else f"-plan-{plan}")
+        + "".join(f"-{k}-{v:g}" for k, v in decoding.items())
         + suffix
     )
     recorder, on_rollouts = None, None
@@ -97,12 +112,22 @@ def run(
             recorder.close()
     result["checkpoint"] = str(ckpt)
     result["step"] = policy.step
+    result["decoding"] = {"z_guidance": policy.z_guidance, "action_gain": policy.action_gain}
     if plan_info is not None:
         result["plan"] = plan_info
     table = markdown_table(result)
     write_json(out_dir / f"{stem}.json", result)
-    what = ("" if prompt == "task" else f", prompt {prompt}") + (
-        "" if plan == "none" else f", waypoints planned over the data graph of {plan_info['data']} (ours, not RADT's)"
+    what = (
+        ("" if prompt == "task" else f", prompt {prompt}")
+        + "".join(
+            f", decoded with {k} {v:g} (the checkpoint's own: {getattr(policy.model.cfg, k):g})"
+            for k, v in decoding.items()
+        )
+        + (
+            ""
+            if plan == "none"
+            else f", waypoints planned over the data graph of {plan_info['data']} (ours, not RADT's)"
+        )
     )
     text = f"# {env} {suite}{what} — {ckpt}\n\n{table}\n"
     atomic_write(out_dir / f"{stem}.md", lambda f: f.write(text), mode="w")

@@ -273,7 +273,9 @@ class Session:
             except PromptError as e:
                 self._not_run(str(e))
                 return 0
-            inputs = self.gui.read_rollout_inputs(self.policy.adelta, self.trained_z_guidance())
+            inputs = self.gui.read_rollout_inputs(
+                self.policy.adelta, self.trained_z_guidance(), self.trained_action_gain()
+            )
             if inputs.notes:
                 self.say(list(inputs.notes.values()))
             self.gui.show_queued(self.worker.generation + 1, inputs.n, inputs.seed)
@@ -287,6 +289,7 @@ class Session:
                 random_start=random_start,
                 adelta=adelta,
                 z_guidance=inputs.z_guidance if radt else 0.0,
+                action_gain=inputs.action_gain if radt and not self.scene.spec.discrete else 1.0,
                 t_request=self._t_edit or time.perf_counter(),
                 counterfactuals=self.shows_counterfactuals(),
                 plan=bool(self.gui.plan_box.value) and self.plan_graph_path() is not None,
@@ -319,6 +322,12 @@ class Session:
         decoding and for a baseline): the slider's value on loading it, and what a bad value falls back to."""
         model = getattr(self.policy, "model", None)
         return float(getattr(getattr(model, "cfg", None), "z_guidance", 0.0) or 0.0)
+
+    def trained_action_gain(self) -> float:
+        """The action gain this tab's checkpoint was shipped with (model.action_gain; 1 for the paper's
+        decoding, a baseline and discrete actions): the slider's value on loading it."""
+        model = getattr(self.policy, "model", None)
+        return float(getattr(getattr(model, "cfg", None), "action_gain", 1.0) or 1.0)
 
     def plan_graph_path(self) -> Path | None:
         """The plan graph shipped beside this tab's checkpoint (plan-graph.npz, radt.plan.write_graph),
@@ -443,6 +452,7 @@ class Session:
             if has_attention(policy):  # a baseline has no adelta: the sliders keep their values, disabled
                 self.gui.adelta.value = float(policy.adelta)
                 self.gui.z_guidance.value = self.trained_z_guidance()
+                self.gui.action_gain.value = self.trained_action_gain()
             self.gui.show_policy()
             self.say([])
         log(f"client {self.client.client_id}: now prompting {path} ({policy_label(policy)})")

@@ -11,7 +11,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from lab.prompt import ADELTA_RANGE, MAX_ROLLOUTS, Z_GUIDANCE_RANGE, RolloutInputs, bounded_text, check_inputs
+from lab.prompt import (
+    ACTION_GAIN_RANGE,
+    ADELTA_RANGE,
+    MAX_ROLLOUTS,
+    Z_GUIDANCE_RANGE,
+    RolloutInputs,
+    bounded_text,
+    check_inputs,
+)
 from lab.rollout import has_attention, policy_label
 from lab.scenes import (
     GHOST_COLORS,
@@ -75,6 +83,14 @@ class TabGui:
                 step=0.5,
                 initial_value=tab.trained_z_guidance(),
                 hint=Z_GUIDANCE_HINT,
+            )
+            self.action_gain = gui.add_slider(
+                "action gain",
+                min=ACTION_GAIN_RANGE[0],
+                max=ACTION_GAIN_RANGE[1],
+                step=0.25,
+                initial_value=tab.trained_action_gain(),
+                hint=ACTION_GAIN_HINT,
             )
             start = task.start if task.start is not None else task.goal
             self.start_text = gui.add_text("Start", initial_value=scene.format_point(start))
@@ -169,6 +185,7 @@ class TabGui:
             self.z_box,
             self.adelta,
             self.z_guidance,
+            self.action_gain,
             self.random_start,
             self.seed,
             self.n_rollouts,
@@ -216,6 +233,15 @@ class TabGui:
         so they are disabled, and say so, rather than looking as if they changed something."""
         b = self.baseline()
         self.z_box.disabled = self.adelta.disabled = self.z_guidance.disabled = b is not None
+        discrete = env_spec(self.tab.env).discrete
+        self.action_gain.disabled = b is not None or discrete
+        self.action_gain.hint = (
+            f"does nothing here: a {b.name} baseline decodes its own actions"
+            if b is not None
+            else f"does nothing here: {self.tab.env}'s actions are discrete"
+            if discrete
+            else ACTION_GAIN_HINT
+        )
         self.z_guidance.hint = (
             Z_GUIDANCE_HINT if b is None else f"does nothing here: a {b.name} baseline has no avoid token z to flip"
         )
@@ -265,9 +291,11 @@ class TabGui:
     def show_status(self) -> None:
         self.status.content = self.status_text()
 
-    def read_rollout_inputs(self, trained_adelta: float, trained_z_guidance: float = 0.0) -> RolloutInputs:
-        """Seed, rollout count, adelta and z-guidance for a job (lab.prompt.check_inputs); a replaced
-        value is shown back in its field."""
+    def read_rollout_inputs(
+        self, trained_adelta: float, trained_z_guidance: float = 0.0, trained_action_gain: float = 1.0
+    ) -> RolloutInputs:
+        """Seed, rollout count, adelta, z-guidance and action gain for a job (lab.prompt.check_inputs);
+        a replaced value is shown back in its field."""
         inputs = check_inputs(
             self.seed.value,
             self.n_rollouts.value,
@@ -275,12 +303,15 @@ class TabGui:
             trained_adelta,
             self.z_guidance.value,
             trained_z_guidance,
+            self.action_gain.value,
+            trained_action_gain,
         )
         for field, handle, value in (
             ("seed", self.seed, inputs.seed),
             ("n", self.n_rollouts, inputs.n),
             ("adelta", self.adelta, inputs.adelta),
             ("z_guidance", self.z_guidance, inputs.z_guidance),
+            ("action_gain", self.action_gain, inputs.action_gain),
         ):
             if field in inputs.notes:
                 handle.value = value
@@ -480,6 +511,12 @@ Z_GUIDANCE_HINT = (
     "ours, beyond the paper: decode each rollout with an avoid box also with z flipped and act on "
     "x + w (x - x flipped), pushing away from what z = 0 would do (0: the paper's decoding; the "
     "checkpoint's own value is the default)"
+)
+
+ACTION_GAIN_HINT = (
+    "ours, beyond the paper: continuous actions multiplied by this and clipped; the paper's MSE head "
+    "regresses the random data's mean action, which points the goal's way at a fraction of full speed "
+    "(1: the paper's decoding; the checkpoint's own value is the default)"
 )
 
 

@@ -25,6 +25,8 @@ MAX_TEXT = 200
 ADELTA_RANGE = (0.0, 5.0)  # the attention boost the tab offers
 # z-guidance (model.z_guidance, ours): x + w (x - x with z flipped); past 4 maze's SR falls fast
 Z_GUIDANCE_RANGE = (0.0, 4.0)
+# action gain (model.action_gain, ours): continuous actions scaled and clipped; 1 is the paper's decoding
+ACTION_GAIN_RANGE = (0.25, 8.0)
 
 
 class PromptEditor:
@@ -123,22 +125,30 @@ def bounded_text(text, what: str, limit: int = MAX_TEXT) -> str:
 @dataclass
 class RolloutInputs:
     """The rollout fields as a job can take them. `notes`, by field ("seed", "n", "adelta",
-    "z_guidance"): why that field's value was replaced; the tab shows the replacement in the field and
-    the note on the page."""
+    "z_guidance", "action_gain"): why that field's value was replaced; the tab shows the replacement in
+    the field and the note on the page."""
 
     seed: int
     n: int
     adelta: float
     notes: dict[str, str]
     z_guidance: float = 0.0
+    action_gain: float = 1.0
 
 
 def check_inputs(
-    seed, n, adelta, trained_adelta: float, z_guidance=0.0, trained_z_guidance: float = 0.0
+    seed,
+    n,
+    adelta,
+    trained_adelta: float,
+    z_guidance=0.0,
+    trained_z_guidance: float = 0.0,
+    action_gain=1.0,
+    trained_action_gain: float = 1.0,
 ) -> RolloutInputs:
-    """Seed, rollout count, adelta and z-guidance as typed, clamped or refused: a value the rollout
-    cannot take is replaced here, where it was typed, instead of failing on the scheduler's thread. A
-    refused adelta or z-guidance falls back to the policy's own (`trained_adelta`, `trained_z_guidance`)."""
+    """Seed, rollout count, adelta, z-guidance and action gain as typed, clamped or refused: a value the
+    rollout cannot take is replaced here, where it was typed, instead of failing on the scheduler's
+    thread. A refused adelta, z-guidance or gain falls back to the policy's own (`trained_*`)."""
     notes = {}
     typed_seed = seed
     try:
@@ -155,11 +165,15 @@ def check_inputs(
         n = int(np.clip(n, 1, MAX_ROLLOUTS))
     a = _in_range(adelta, ADELTA_RANGE, trained_adelta, "adelta", "adelta", notes)
     w = _in_range(z_guidance, Z_GUIDANCE_RANGE, trained_z_guidance, "z_guidance", "z-guidance", notes)
-    return RolloutInputs(seed, n, a, notes, w)
+    g = _in_range(action_gain, ACTION_GAIN_RANGE, trained_action_gain, "action_gain", "action gain", notes, 1.0)
+    return RolloutInputs(seed, n, a, notes, w, g)
 
 
-def _in_range(value, bounds: tuple[float, float], fallback: float, field: str, label: str, notes: dict) -> float:
-    """`value` as a float within `bounds`; else `fallback` (0 when it is not finite either), noted."""
+def _in_range(
+    value, bounds: tuple[float, float], fallback: float, field: str, label: str, notes: dict, neutral: float = 0.0
+) -> float:
+    """`value` as a float within `bounds`; else `fallback` (`neutral`, the paper's value, when that is
+    out of bounds too), noted."""
     lo, hi = bounds
     try:
         x = float(value)
@@ -167,6 +181,6 @@ def _in_range(value, bounds: tuple[float, float], fallback: float, field: str, l
         x = float("nan")
     if np.isfinite(x) and lo <= x <= hi:
         return x
-    keep = float(fallback) if np.isfinite(fallback) and lo <= float(fallback) <= hi else 0.0
+    keep = float(fallback) if np.isfinite(fallback) and lo <= float(fallback) <= hi else neutral
     notes[field] = f"{label} {value!r}: expected a number in [{lo:g}, {hi:g}]; kept {keep:g}"
     return keep

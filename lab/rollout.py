@@ -83,7 +83,8 @@ class BaselinePolicy:
         self.task = inner.task
         self.spec = inner.spec
         self.config = getattr(inner, "config", {}) or {}
-        self.adelta = self.z_guidance = 0.0  # slots the scheduler writes; a baseline reads neither
+        self.adelta = self.z_guidance = 0.0  # slots the scheduler writes; a baseline reads none of them
+        self.action_gain = 1.0
         self.last_k = None  # RADT's avoid-awareness output; an MLP has none
         self.switch_log: list[np.ndarray] = []
 

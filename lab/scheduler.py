@@ -34,6 +34,7 @@ class Job:
     counterfactuals: bool = False  # also roll out the first rollout under the other prompts (same batch)
     plan: bool = False  # prompt with waypoints planned over the data (radt.plan; ours), batched apart
     z_guidance: float = 0.0  # model.z_guidance for this job's decoding (ours); jobs share a batch only at one value
+    action_gain: float = 1.0  # model.action_gain (ours, continuous actions), the same
 
 
 class TabQueue:
@@ -150,10 +151,16 @@ class RolloutScheduler:
 
     @staticmethod
     def _key(q: TabQueue, job) -> tuple:
-        """Jobs with the same key share a batch: the same checkpoint at the same adelta and z-guidance
-        (one policy decodes the batch), planned or not (a batch's rollouts all follow one planner's
+        """Jobs with the same key share a batch: the same checkpoint at the same adelta, z-guidance and
+        action gain (one policy decodes the batch), planned or not (a batch's rollouts all follow one planner's
         waypoints, or none)."""
-        return (str(q.session.checkpoint_path), float(job.adelta), float(job.z_guidance), bool(job.plan))
+        return (
+            str(q.session.checkpoint_path),
+            float(job.adelta),
+            float(job.z_guidance),
+            float(job.action_gain),
+            bool(job.plan),
+        )
 
     def absorbs(self, group: list, step: int, steps: int) -> bool:
         """Whether the batch of `group`, about to take step `step` of at most `steps`, should stop and
@@ -214,6 +221,7 @@ class RolloutScheduler:
         policy = group[0][0].session.policy
         policy.adelta = group[0][2].adelta
         policy.z_guidance = group[0][2].z_guidance  # read at reset: run_batch resets the policy first
+        policy.action_gain = group[0][2].action_gain  # read at every act
         parts = [list(q.session.rollout_requests(job)) for q, _, job in group]
         requests = [r for part in parts for r in part]
         self.batches.append(len(group))

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 
-def make_checkpoint(env: str, path: Path, seed: int = 0, z_guidance: float = 0.0) -> Path:
+def make_checkpoint(env: str, path: Path, seed: int = 0, z_guidance: float = 0.0, action_gain: float = 1.0) -> Path:
     """A real radt checkpoint of a tiny RADT with random weights (what the lab loads in production)."""
     import torch
 
@@ -22,7 +22,9 @@ def make_checkpoint(env: str, path: Path, seed: int = 0, z_guidance: float = 0.0
     sp = spec(env)
     cfg = Config()
     cfg.env.name = env
-    cfg.model = ModelConfig(n_layer=2, n_head=2, embed_dim=16, adelta=1.0, z_guidance=z_guidance)
+    cfg.model = ModelConfig(
+        n_layer=2, n_head=2, embed_dim=16, adelta=1.0, z_guidance=z_guidance, action_gain=action_gain
+    )
     model = RADT(cfg.model, sp.state_dim, sp.action_dim, sp.discrete, max_len=sp.max_episode_steps)
     torch.save(checkpoint_dict(model, cfg, env, step=0), path)
     return path

@@ -106,6 +106,37 @@ def test_box_drag_and_tabs_keep_their_own_prompt(checkpoints, tmp_path):
         lab.stop()
 
 
+def test_action_gain_slider_starts_at_the_checkpoints_own_decodes_with_it_and_is_off_for_discrete(tmp_path):
+    """A continuous checkpoint shipped with model.action_gain (as the maze one is) opens with its value
+    on the slider and its rollouts decode with it; a new value decodes the next rollout; cardio's
+    discrete actions have nothing to scale, so its slider is disabled and says why."""
+    ckpt = make_checkpoint("maze", tmp_path / "fast.pt", action_gain=4.0)
+    lab = LabServer("maze", checkpoint=ckpt, port=0, recordings_root=tmp_path)
+    try:
+        c, s = connect(lab)
+        first = s.wait(1, 60)
+        assert first is not None
+        assert s.gui.action_gain.value == 4.0 and s.policy.action_gain == 4.0 and not s.gui.action_gain.disabled
+        c.set_gui(s.gui.action_gain, 0.25)
+        wait_until(lambda: s.worker.finished >= 2, what="the rollout at gain 0.25")
+        assert s.policy.action_gain == 0.25
+        slow = s.result
+        # the same task and seed, a sixteenth of the gain: smaller actions
+        size = lambda r: np.abs(r.actions[0, : r.lengths[0]]).mean()  # noqa: E731
+        assert size(slow) < size(first) / 2
+        c.close()
+    finally:
+        lab.stop()
+    lab = LabServer("cardio", checkpoint=make_checkpoint("cardio", tmp_path / "c.pt"), port=0, recordings_root=tmp_path)
+    try:
+        c, s = connect(lab)
+        assert s.wait(1, 60) is not None
+        assert s.gui.action_gain.disabled and "discrete" in s.gui.action_gain.hint and s.policy.action_gain == 1.0
+        c.close()
+    finally:
+        lab.stop()
+
+
 def test_z_guidance_slider_starts_at_the_checkpoints_own_and_refuses_nonsense(tmp_path):
     """A checkpoint shipped with model.z_guidance (as the cardio one is) opens with its value on the
     slider; a value outside the slider's range is set back to it, and the page says why."""

@@ -69,6 +69,17 @@ def test_z_guidance_field_is_kept_in_range_or_falls_back_to_the_checkpoints():
     assert check_inputs(0, 1, 1.0, 1.0, z_guidance=9.0, trained_z_guidance=float("nan")).z_guidance == 0.0
 
 
+def test_action_gain_field_is_kept_in_range_or_falls_back_to_the_checkpoints():
+    ok = check_inputs(0, 1, 1.0, 1.0, action_gain=3.0, trained_action_gain=4.0)
+    assert ok.action_gain == 3.0 and ok.notes == {}
+    for typed in (float("nan"), 0.0, -1.0, 9.0, "x"):
+        bad = check_inputs(0, 1, 1.0, 1.0, action_gain=typed, trained_action_gain=4.0)
+        assert bad.action_gain == 4.0 and list(bad.notes) == ["action_gain"]
+        assert bad.notes["action_gain"] == f"action gain {typed!r}: expected a number in [0.25, 8]; kept 4"
+    # a checkpoint's own value out of the field's range falls back to the paper's decoding, 1
+    assert check_inputs(0, 1, 1.0, 1.0, action_gain=20.0, trained_action_gain=float("nan")).action_gain == 1.0
+
+
 def test_typed_text_longer_than_a_point_is_refused_unread():
     import time
 

@@ -182,7 +182,10 @@ def main(argv=None) -> int:
     last = trains[-1] if trains else {}
     seeds = " ".join(map(str, a.seeds))
     notes = ""
-    overrides = preset_overrides(cfg, info["preset"])
+    # the decoding choices were written at shipping, not trained with: the notes below name them
+    overrides = {
+        k: v for k, v in preset_overrides(cfg, info["preset"]).items() if k.removeprefix("model.") not in decode
+    }
     if overrides:
         notes += (
             "\nTrained with these settings changed from the preset (the full config is below):\n\n"

@@ -183,8 +183,8 @@ BAD_LINES = [  # (arguments, a word the error line must hold); DATA is the tiny 
     (["eval", "README.md"], "README.md"),
     (["eval", "missing-run"], "missing-run"),
     (["eval", "missing-run", "--starts", "0101"], "15 0/1 genes"),
-    (["eval", "missing-run", "--action-gain", "0"], "--action-gain: 0.0"),
-    (["eval", "missing-run", "--z-guidance", "-1"], "--z-guidance: -1.0"),
+    (["eval", "missing-run", "--action-gain", "0"], "--action-gain: model.action_gain: 0.0"),
+    (["eval", "missing-run", "--z-guidance", "-1"], "--z-guidance: model.z_guidance: -1.0"),
     (["dataset", "stitch", "missing-data", "--out", "stitched"], "missing-data"),
 ]
 

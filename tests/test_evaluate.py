@@ -322,9 +322,9 @@ def test_eval_decoding_flags_decode_that_evaluation_and_name_its_files(tmp_path,
     assert seen == [(0.0, 1.0), (2.0, 8.0)]  # what the rollouts' policy decoded with (Policy.act reads both)
     before = sorted(p.name for p in out.iterdir())
     for kwargs, says in (
-        ({"action_gain": 0.0}, "--action-gain: 0.0; expected a finite number > 0"),
-        ({"z_guidance": -1.0}, "--z-guidance: -1.0; expected a finite number >= 0"),
-        ({"action_gain": float("nan")}, "--action-gain: nan"),
+        ({"action_gain": 0.0}, "--action-gain: model.action_gain: 0.0; expected a finite number > 0"),
+        ({"z_guidance": -1.0}, "--z-guidance: model.z_guidance: -1.0; expected"),
+        ({"action_gain": float("nan")}, "--action-gain: model.action_gain: nan"),
     ):
         with pytest.raises(ValueError, match=says):
             run(ckpt, suite="in_dist", episodes=2, out=out, print_table=False, **kwargs)

@@ -10,10 +10,10 @@ the run folder, opens the recorders, writes the JSON and the markdown table atom
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any, Callable
 
+from radt.config import ConfigError, ModelConfig
 from radt.envs import entry as env_entry, suite_settings
 from radt.evaluate import (
     PLANS,
@@ -53,10 +53,11 @@ def run(
         raise ValueError(f"plan: {plan!r}; expected one of {PLANS}")
     suffix = starts_suffix(starts)  # a bad value fails here, before the checkpoint loads
     decoding = {k: v for k, v in (("z_guidance", z_guidance), ("action_gain", action_gain)) if v is not None}
-    for key, value in decoding.items():
-        if not (math.isfinite(value) and (value >= 0 if key == "z_guidance" else value > 0)):
-            flag = "--" + key.replace("_", "-")
-            raise ValueError(f"{flag}: {value!r}; expected a finite number {'>= 0' if key == 'z_guidance' else '> 0'}")
+    for key, value in decoding.items():  # the config's own check of each value, named by its flag
+        try:
+            ModelConfig(**{key: value}).check()
+        except ConfigError as e:
+            raise ValueError(f"--{key.replace('_', '-')}: {e}") from None
     ckpt, run_dir = resolve_checkpoint(target)
     policy = Policy.from_checkpoint(ckpt)
     if policy.spec.discrete and decoding.get("action_gain", 1.0) != 1.0:

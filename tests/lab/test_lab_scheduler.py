@@ -143,7 +143,7 @@ def test_absorbs_weighs_the_steps_lost_against_the_steps_waited():
     sched = RolloutScheduler()
     try:
         tab = lambda: SimpleNamespace(policy=object(), checkpoint_path="m.pt")  # noqa: E731
-        job = SimpleNamespace(adelta=1.0, z_guidance=0.0, plan=False)
+        job = SimpleNamespace(adelta=1.0, z_guidance=0.0, action_gain=1.0, plan=False)
         running = [TabQueue(sched, tab()) for _ in range(3)]
         newcomer = TabQueue(sched, tab())
         other_policy = TabQueue(sched, SimpleNamespace(policy=object(), checkpoint_path="other.pt"))

@@ -162,7 +162,12 @@ def test_three_runs_overlaid_smoothed_and_on_a_log_axis(lab_runs, tmp_path):
     wait_until(lambda: "fetch-e" in p.run_choice.options, timeout=10, what="the third run listed")
     for name in ("fetch-b", "fetch-e"):
         client.set_gui(next(b for b in p.overlay_boxes.values() if b.label == name), True)
-    wait_until(lambda: len(p.avoid_plot.series) == 7, what="three runs overlaid")  # step + (raw, smoothed) x 3
+    # step + (raw, smoothed) x 3; the panel sets a chart's series, then its data, chart after chart, the
+    # system figures last: wait for all of it, not the first sign of it
+    wait_until(
+        lambda: len(p.avoid_plot.series) == 7 and len(p.avoid_plot.data) == 7 and len(p.system_plot.series) == 4,
+        what="three runs overlaid",
+    )
     names = [sr["label"] for sr in p.avoid_plot.series[2::2]]
     assert names == ["fetch-a", "fetch-b", "fetch-e"]  # the legend names each run
     assert len({sr["stroke"] for sr in p.avoid_plot.series[2::2]}) == 3  # a colour per run
@@ -172,7 +177,7 @@ def test_three_runs_overlaid_smoothed_and_on_a_log_axis(lab_runs, tmp_path):
     assert "fetch-b" in p.detail.content and "seed=2" in p.detail.content  # what differs between the runs
     # smoothing off: one series per run, the raw values
     client.set_gui(p.smoothing, 0.0)
-    wait_until(lambda: len(p.avoid_plot.series) == 4, what="the unsmoothed chart")
+    wait_until(lambda: len(p.avoid_plot.series) == 4 and len(p.avoid_plot.data) == 4, what="the unsmoothed chart")
     np.testing.assert_allclose(p.avoid_plot.data[3], [0.5 / 10 + 5, 0.5 / 20 + 5, 0.5 / 30 + 5, 0.5 / 40 + 5])
     # a log axis for the losses
     client.set_gui(p.log_y, True)

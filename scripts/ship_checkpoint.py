@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import shutil
 import sys
 from pathlib import Path
 
@@ -40,6 +39,22 @@ def preset_overrides(cfg: dict, preset: str) -> dict:
     base = flatten(to_dict(load_config(path)))
     ran = flatten(to_dict(from_dict(cfg)))
     return {k: v for k, v in ran.items() if not k.startswith("run.") and base.get(k) != v}
+
+
+# the config entries that name files: a run records them as it was started (absolute or relative to
+# where it ran); a shipped checkpoint is read from a clone anywhere, and `--plan graph` plans over its
+# data.path, so inside this project they ship relative to its root
+PATH_KEYS = (("data", "path"), ("train", "init_from"), ("run", "root"))
+
+
+def project_paths(cfg: dict) -> dict:
+    """A copy of config dict `cfg` whose PATH_KEYS that lie inside this project are relative to its root."""
+    out = {k: dict(v) if isinstance(v, dict) else v for k, v in cfg.items()}
+    for section, key in PATH_KEYS:
+        value = (out.get(section) or {}).get(key)
+        if value and Path(value).is_absolute() and Path(value).is_relative_to(ROOT):
+            out[section][key] = str(Path(value).relative_to(ROOT))
+    return out
 
 
 def with_decoding(source: Path, decode: dict[str, float]) -> Path:
@@ -130,7 +145,7 @@ def main(argv=None) -> int:
     status = rd.read_status()
     if status.get("state") != "finished":
         raise SystemExit(f"{run}: state {status.get('state')!r}; ship only finished runs")
-    info, chosen, cfg = rd.read_info(), rd.read_chosen(), rd.read_config()
+    info, chosen, cfg = rd.read_info(), rd.read_chosen(), project_paths(rd.read_config())
     if chosen is None:
         raise SystemExit(f"{run}: no chosen.json; ship only runs whose training chose a checkpoint")
     env = info["env"]
@@ -168,10 +183,12 @@ def main(argv=None) -> int:
         )
     dest = ROOT / "radt" / "checkpoints" / env
     dest.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(source, dest / "model.pt")
+    shipped = read_checkpoint(source)
+    shipped["config"] = project_paths(shipped["config"])
+    torch_save(dest / "model.pt", shipped)
     write_json(dest / "eval.json", result)
     (dest / "eval.md").write_text(table + "\n")
-    dataset = Dataset.load(cfg["data"]["path"])
+    dataset = Dataset.load(ROOT / cfg["data"]["path"])  # a relative path is the project's
     meta = dataset.meta
     if not sp.discrete:  # the lab's Plan waypoints box plans over the training data's graph (radt.plan)
         from radt.plan import PlanConfig, graph_for, write_graph

@@ -86,3 +86,21 @@ def test_with_decoding_writes_a_named_copy_and_refuses_bad_values(tmp_path):
     with pytest.raises(SystemExit, match="--action-gain: model.action_gain: -1.0; expected"):
         ship.with_decoding(src, {"action_gain": -1.0})
     assert sorted(p.name for p in tmp_path.iterdir()) == [out.name, src.name]
+
+
+def test_project_paths_ship_relative_to_the_project_and_leave_the_rest():
+    ship = _script()
+    root = ship.ROOT
+    cfg = {
+        "data": {"path": str(root / "data" / "maze"), "steps": 10},
+        "train": {"init_from": str(root / "radt" / "checkpoints" / "maze" / "model.pt"), "lr": 1e-4},
+        "run": {"root": "recordings", "name": "x"},
+        "model": {"n_layer": 2},
+    }
+    out = ship.project_paths(cfg)
+    assert out["data"] == {"path": "data/maze", "steps": 10}
+    assert out["train"] == {"init_from": "radt/checkpoints/maze/model.pt", "lr": 1e-4}
+    assert out["run"] == cfg["run"] and out["model"] == cfg["model"]  # relative already; no path key
+    assert cfg["data"]["path"] == str(root / "data" / "maze")  # the run's own config is not touched
+    outside = {"data": {"path": "/elsewhere/data"}, "train": {"init_from": ""}}
+    assert ship.project_paths(outside) == outside  # outside the project: kept as recorded

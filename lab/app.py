@@ -317,17 +317,21 @@ class Session:
         its state holds)."""
         return bool(self.gui.counterfactual_box.value) and has_attention(self.policy)
 
+    def _shipped_decoding(self, key: str, paper: float) -> float:
+        """A decoding choice this tab's checkpoint was shipped with (its model config's `key`); `paper`,
+        the paper's decoding, for a baseline or a config without it."""
+        model = getattr(self.policy, "model", None)
+        return float(getattr(getattr(model, "cfg", None), key, paper) or paper)
+
     def trained_z_guidance(self) -> float:
         """The z-guidance this tab's checkpoint was shipped with (model.z_guidance; 0 for the paper's
         decoding and for a baseline): the slider's value on loading it, and what a bad value falls back to."""
-        model = getattr(self.policy, "model", None)
-        return float(getattr(getattr(model, "cfg", None), "z_guidance", 0.0) or 0.0)
+        return self._shipped_decoding("z_guidance", 0.0)
 
     def trained_action_gain(self) -> float:
         """The action gain this tab's checkpoint was shipped with (model.action_gain; 1 for the paper's
         decoding, a baseline and discrete actions): the slider's value on loading it."""
-        model = getattr(self.policy, "model", None)
-        return float(getattr(getattr(model, "cfg", None), "action_gain", 1.0) or 1.0)
+        return self._shipped_decoding("action_gain", 1.0)
 
     def plan_graph_path(self) -> Path | None:
         """The plan graph shipped beside this tab's checkpoint (plan-graph.npz, radt.plan.write_graph),

@@ -27,6 +27,7 @@ import json
 
 import numpy as np
 
+from radt.config import ConfigError, ModelConfig
 from radt.evaluate import (
     episode_seeds,
     on_path_options,
@@ -117,8 +118,10 @@ def main(argv=None) -> int:
     if a.z_guidance is not None:
         policy.z_guidance = a.z_guidance
     if a.action_gain is not None:
-        if not a.action_gain > 0:
-            raise SystemExit(f"--action-gain: {a.action_gain!r}; expected a number > 0")
+        try:  # the config's own rule for the value
+            ModelConfig(action_gain=a.action_gain).check()
+        except ConfigError as e:
+            raise SystemExit(f"--action-gain: {e}") from None
         policy.action_gain = a.action_gain
     env = policy.spec.name
     if not policy.spec.suite_key:
